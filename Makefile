@@ -1,0 +1,112 @@
+# PHD in plain C++ — build. See README.md.
+#
+#   make              build the library and every program (into the repository root)
+#   make test         build and run the Catch2 suite
+#   make bench        build and run the benchmarks (figures on stdout)
+#   make OMP=0        without OpenMP            make DEBUG=1   -O0 -g, ASan + UBSan
+#   make NATIVE=1     -march=native (opt-in; default binaries run on any x86-64)
+#   make cross-test   the suite cross-built for aarch64, run under qemu-aarch64
+#   CI=1 (or CI=true) turns warnings into errors.
+#
+# Objects go to build/<config>/, so configurations never mix.
+
+OMP ?= 1
+DEBUG ?= 0
+NATIVE ?= 0
+STATIC ?= 0
+AR ?= ar
+
+CONFIG := release
+ifeq ($(DEBUG),1)
+CONFIG := debug
+endif
+ifeq ($(OMP),0)
+CONFIG := $(CONFIG)-noomp
+endif
+ifeq ($(NATIVE),1)
+CONFIG := $(CONFIG)-native
+endif
+BUILD ?= build/$(CONFIG)
+
+CPPFLAGS := -I. -isystem /usr/include/eigen3 -isystem /usr/include/stb -DEIGEN_DONT_PARALLELIZE -MMD -MP
+CXXFLAGS := -std=c++17 -Wall -Wextra
+LDFLAGS :=
+LDLIBS := -lm
+
+ifeq ($(DEBUG),1)
+CXXFLAGS += -O0 -g -fno-omit-frame-pointer -fsanitize=address,undefined
+LDFLAGS += -fsanitize=address,undefined
+else
+CXXFLAGS += -O2 -g0
+endif
+ifeq ($(OMP),1)
+CXXFLAGS += -fopenmp
+LDFLAGS += -fopenmp
+else
+CXXFLAGS += -Wno-unknown-pragmas
+endif
+ifeq ($(NATIVE),1)
+CXXFLAGS += -march=native
+endif
+ifeq ($(STATIC),1)
+LDFLAGS += -static
+endif
+ifneq ($(CI),)
+CXXFLAGS += -Werror
+endif
+
+LIB_SRCS := $(wildcard nn/*.cpp optim/*.cpp smpl/*.cpp phd/*.cpp eval/*.cpp)
+LIB_OBJS := $(LIB_SRCS:%.cpp=$(BUILD)/%.o)
+LIB := $(BUILD)/libphd.a
+
+# Each tools/phd_<name>.cpp is a program, built as ./phd_<name>.
+PROGRAM_SRCS := $(wildcard tools/phd_*.cpp)
+PROGRAMS := $(patsubst tools/%.cpp,%,$(PROGRAM_SRCS))
+
+TEST_SRCS := $(wildcard tests/*.cpp)
+TEST_OBJS := $(TEST_SRCS:%.cpp=$(BUILD)/%.o)
+TEST_BIN := $(BUILD)/phd_tests
+
+BENCH_SRCS := $(wildcard tests/bench/*.cpp)
+BENCH_OBJS := $(BENCH_SRCS:%.cpp=$(BUILD)/%.o)
+BENCH_BIN := $(BUILD)/phd_bench
+
+.PHONY: all test bench cross-test clean
+all: $(LIB) $(PROGRAMS) $(TEST_BIN)
+
+$(BUILD)/%.o: %.cpp
+	@mkdir -p $(dir $@)
+	$(CXX) $(CPPFLAGS) $(CXXFLAGS) -c $< -o $@
+
+$(LIB): $(LIB_OBJS)
+	@mkdir -p $(dir $@)
+	rm -f $@
+	$(AR) rcs $@ $^
+
+phd_%: $(BUILD)/tools/phd_%.o $(LIB)
+	$(CXX) $(LDFLAGS) $^ $(LDLIBS) -o $@
+
+$(TEST_BIN): $(TEST_OBJS) $(LIB)
+	$(CXX) $(LDFLAGS) $^ $(LDLIBS) -o $@
+
+$(BENCH_BIN): $(BENCH_OBJS) $(LIB)
+	$(CXX) $(LDFLAGS) $^ $(LDLIBS) -o $@
+
+# TEST_ARGS passes Catch2 options, e.g. make test TEST_ARGS='"[nn]"'.
+test: $(TEST_BIN)
+	$(TEST_BIN) $(TEST_ARGS)
+
+bench: $(BENCH_BIN)
+	$(BENCH_BIN) $(BENCH_ARGS)
+
+CROSS_CXX := aarch64-linux-gnu-g++
+cross-test:
+	@command -v $(CROSS_CXX) >/dev/null 2>&1 || { echo "cross-test needs the aarch64 cross compiler: apt-get install g++-aarch64-linux-gnu"; exit 1; }
+	@command -v qemu-aarch64 >/dev/null 2>&1 || { echo "cross-test needs qemu-aarch64: apt-get install qemu-user"; exit 1; }
+	$(MAKE) CXX=$(CROSS_CXX) AR=aarch64-linux-gnu-ar STATIC=1 BUILD=build/aarch64 build/aarch64/phd_tests
+	qemu-aarch64 build/aarch64/phd_tests $(TEST_ARGS)
+
+clean:
+	rm -rf build $(PROGRAMS)
+
+-include $(LIB_OBJS:.o=.d) $(TEST_OBJS:.o=.d) $(BENCH_OBJS:.o=.d) $(PROGRAM_SRCS:%.cpp=$(BUILD)/%.d)

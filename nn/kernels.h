@@ -1,0 +1,41 @@
+// nn/kernels.h — the hot kernels, each with its naive reference beside it.
+//
+// The fast kernels use Eigen's single-threaded GEMM on fixed-size output tiles and
+// spread the tiles over OpenMP threads (one writer per output element; a tile's
+// result does not depend on which thread computes it). The references are plain
+// loops, always compiled, and the tests compare the two.
+#pragma once
+
+namespace nn {
+
+// C[M,N] = alpha * op(A)[M,K] * op(B)[K,N] + beta * C, all row-major.
+// op(A) = A (stored [M,K], lda >= K) or A^T when ta (stored [K,M], lda >= M).
+// op(B) = B (stored [K,N], ldb >= N) or B^T when tb (stored [N,K], ldb >= K).
+// beta == 0 ignores the previous contents of C (NaN included).
+template <typename T>
+void gemm(bool ta, bool tb, int M, int N, int K, T alpha, const T* A, int lda, const T* B,
+          int ldb, T beta, T* C, int ldc);
+template <typename T>
+void gemm_reference(bool ta, bool tb, int M, int N, int K, T alpha, const T* A, int lda,
+                    const T* B, int ldb, T beta, T* C, int ldc);
+
+// Multi-head scaled-dot-product self-attention (no mask).
+//   qkv  [B, N, 3D]   q = qkv[..., 0:D], k = qkv[..., D:2D], v = qkv[..., 2D:3D];
+//                     head h uses columns h*Dh .. (h+1)*Dh of each, Dh = D / H
+//   out  [B, N, D]    head h written to columns h*Dh .. (h+1)*Dh
+//   P    [B, H, N, N] softmax(q k^T / sqrt(Dh)), saved for backward
+template <typename T>
+void attention_forward(const T* qkv, T* out, T* P, int B, int N, int D, int H);
+template <typename T>
+void attention_forward_reference(const T* qkv, T* out, T* P, int B, int N, int D, int H);
+
+// Adds the gradient of the attention above into dqkv [B, N, 3D] given dout [B, N, D].
+// scratch: B*H*N*N elements of work space.
+template <typename T>
+void attention_backward(const T* qkv, const T* P, const T* dout, T* dqkv, T* scratch, int B,
+                        int N, int D, int H);
+template <typename T>
+void attention_backward_reference(const T* qkv, const T* P, const T* dout, T* dqkv, T* scratch,
+                                  int B, int N, int D, int H);
+
+}  // namespace nn

@@ -1,0 +1,91 @@
+// nn/ops.h — the tensor ops. Each computes its output now and, when a gradient is
+// needed, records one Node whose backward (in ops.cpp, next to the forward) adds into
+// the inputs' gradients. Shapes are written [dims]; "..." means any leading dims.
+//
+// Broadcasting (add, sub, mul, div): shapes are right-aligned and each pair of sizes
+// must be equal or one of them 1 (NumPy's rule, up to 4 dims). A gradient flowing
+// into a broadcast operand is summed over the broadcast dims.
+#pragma once
+
+#include <initializer_list>
+
+#include "nn/tape.h"
+
+namespace nn {
+
+// ---- linear algebra --------------------------------------------------------------
+// a [..., M, K] (ta: [..., K, M]) times b [..., K, N] (tb: [..., N, K]) -> [..., M, N].
+// b either has a's leading dims or is 2-D (shared by every batch element).
+template <typename T>
+Tensor<T> matmul(Tape<T>& tp, const Tensor<T>& a, const Tensor<T>& b, bool ta = false, bool tb = false);
+// x [..., in], W [out, in] (PyTorch's layout), bias [out] or none -> x W^T + bias [..., out].
+template <typename T>
+Tensor<T> linear(Tape<T>& tp, const Tensor<T>& x, const Tensor<T>& W, const Tensor<T>* bias);
+
+// ---- elementwise -----------------------------------------------------------------
+template <typename T> Tensor<T> add(Tape<T>& tp, const Tensor<T>& a, const Tensor<T>& b);
+template <typename T> Tensor<T> sub(Tape<T>& tp, const Tensor<T>& a, const Tensor<T>& b);
+template <typename T> Tensor<T> mul(Tape<T>& tp, const Tensor<T>& a, const Tensor<T>& b);
+template <typename T> Tensor<T> div(Tape<T>& tp, const Tensor<T>& a, const Tensor<T>& b);
+// alpha * x + beta
+template <typename T> Tensor<T> scale(Tape<T>& tp, const Tensor<T>& x, double alpha, double beta = 0);
+template <typename T> Tensor<T> exp(Tape<T>& tp, const Tensor<T>& x);
+template <typename T> Tensor<T> log(Tape<T>& tp, const Tensor<T>& x);
+template <typename T> Tensor<T> sqrt(Tape<T>& tp, const Tensor<T>& x);
+template <typename T> Tensor<T> abs(Tape<T>& tp, const Tensor<T>& x);     // d/dx = sign(x), 0 at 0
+template <typename T> Tensor<T> square(Tape<T>& tp, const Tensor<T>& x);
+template <typename T> Tensor<T> tanh(Tape<T>& tp, const Tensor<T>& x);
+template <typename T> Tensor<T> sigmoid(Tape<T>& tp, const Tensor<T>& x);
+template <typename T> Tensor<T> silu(Tape<T>& tp, const Tensor<T>& x);    // x * sigmoid(x)
+// tanh approximation: 0.5 x (1 + tanh(sqrt(2/pi) (x + 0.044715 x^3)))
+template <typename T> Tensor<T> gelu(Tape<T>& tp, const Tensor<T>& x);
+
+// ---- reductions and normalisation ------------------------------------------------
+// Over one axis, which is removed ([..., n, ...] -> [..., ...]; a 1-D input gives [1]).
+template <typename T> Tensor<T> sum(Tape<T>& tp, const Tensor<T>& x, int axis);
+template <typename T> Tensor<T> mean(Tape<T>& tp, const Tensor<T>& x, int axis);
+// Over every element -> [1].
+template <typename T> Tensor<T> sum_all(Tape<T>& tp, const Tensor<T>& x);
+template <typename T> Tensor<T> mean_all(Tape<T>& tp, const Tensor<T>& x);
+// Over the last axis.
+template <typename T> Tensor<T> softmax(Tape<T>& tp, const Tensor<T>& x);
+// (x - mean) / sqrt(var + eps) over the last axis, no affine parameters.
+template <typename T> Tensor<T> layer_norm(Tape<T>& tp, const Tensor<T>& x, double eps = 1e-6);
+
+// ---- shape -----------------------------------------------------------------------
+// A view: shares data and gradient with x (same element count).
+template <typename T> Tensor<T> reshape(Tape<T>& tp, const Tensor<T>& x, const Shape& s);
+// out.dim(i) = x.dim(perm[i]); a copy.
+template <typename T> Tensor<T> permute(Tape<T>& tp, const Tensor<T>& x, std::initializer_list<int> perm);
+template <typename T> Tensor<T> transpose(Tape<T>& tp, const Tensor<T>& x, int d0, int d1);
+// Elements start .. end-1 of one axis; a copy.
+template <typename T> Tensor<T> slice(Tape<T>& tp, const Tensor<T>& x, int axis, int start, int end);
+// Up to kMaxInputs tensors equal in every dim but `axis`.
+template <typename T> Tensor<T> concat(Tape<T>& tp, std::initializer_list<Tensor<T>> xs, int axis);
+// table [V, D], rows idx[0..n) (each in [0, V)) -> [n, D]; idx is copied.
+template <typename T> Tensor<T> gather_rows(Tape<T>& tp, const Tensor<T>& table, const int* idx, int n);
+
+// ---- attention -------------------------------------------------------------------
+// Multi-head self-attention: qkv [B, N, 3D] (q | k | v, head h at columns h*D/H ..)
+// -> [B, N, D]; softmax(q k^T / sqrt(D/H)) v per head, no mask, no projections.
+template <typename T> Tensor<T> attention(Tape<T>& tp, const Tensor<T>& qkv, int heads);
+
+// ---- losses (-> [1]) ---------------------------------------------------------------
+template <typename T> Tensor<T> mse_loss(Tape<T>& tp, const Tensor<T>& a, const Tensor<T>& b);  // mean (a-b)^2
+template <typename T> Tensor<T> l1_loss(Tape<T>& tp, const Tensor<T>& a, const Tensor<T>& b);   // mean |a-b|
+
+// ---- user-defined ----------------------------------------------------------------
+// out is computed by the caller (made with tp.empty(...)); if a gradient is needed,
+// out gets a gradient buffer and a node whose backward is `backward`. Returns out.
+template <typename T>
+Tensor<T> custom(Tape<T>& tp, std::initializer_list<Tensor<T>> ins, Tensor<T> out,
+                 CustomBackward<T> backward, void* ctx = nullptr, double flops = 0);
+
+// A view without gradient (stops backpropagation).
+template <typename T> Tensor<T> detach(const Tensor<T>& x) {
+  Tensor<T> y = x;
+  y.grad = nullptr;
+  return y;
+}
+
+}  // namespace nn

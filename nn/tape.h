@@ -1,0 +1,139 @@
+// nn/tape.h — reverse-mode autograd on a linear tape.
+//
+// Every op (nn/ops.h) computes its output immediately. If gradients are enabled and
+// at least one input requires a gradient, the op appends one Node to the tape: the
+// op code, its inputs, its output, and whatever it saved for backward. Nodes are in
+// creation order, which is already a topological order, so backward() is a single
+// reverse loop in which each node *adds* into its inputs' gradients. Nothing is
+// recorded when no input needs a gradient, or inside a NoGrad scope (sampling,
+// evaluation): those passes are tape-free.
+//
+// Tensors made by a tape live in its arena; reset() rewinds both, once per training
+// step or sampler call, so hot loops make no heap allocations.
+#pragma once
+
+#include <cstdint>
+#include <iosfwd>
+#include <vector>
+
+#include "nn/tensor.h"
+
+namespace nn {
+
+enum class Op : uint8_t {
+  Matmul,
+  Linear,
+  Add,
+  Sub,
+  Mul,
+  Div,
+  Scale,
+  Exp,
+  Log,
+  Sqrt,
+  Abs,
+  Square,
+  Tanh,
+  Sigmoid,
+  Silu,
+  Gelu,
+  Sum,
+  Mean,
+  Softmax,
+  LayerNorm,
+  Reshape,
+  Permute,
+  Slice,
+  Concat,
+  GatherRows,
+  Attention,
+  MseLoss,
+  L1Loss,
+  Custom,
+  kCount
+};
+const char* op_name(Op op);
+
+constexpr int kMaxInputs = 8;
+
+template <typename T>
+struct Node;
+
+// A user-defined op's backward: adds into ins[i].grad where non-null.
+template <typename T>
+using CustomBackward = void (*)(const Node<T>& node);
+
+template <typename T>
+struct Node {
+  Op op = Op::Custom;
+  int n_in = 0;
+  Tensor<T> in[kMaxInputs];
+  Tensor<T> out;
+  int iarg[kMaxDims] = {0, 0, 0, 0};  // op-specific integers (axis, flags, heads, perm)
+  double farg[2] = {0, 0};            // op-specific reals (scale, eps)
+  T* saved = nullptr;                 // op-specific buffer (softmax output, LN stats, P)
+  const int* index = nullptr;         // GatherRows: the row indices
+  CustomBackward<T> custom = nullptr;
+  void* ctx = nullptr;                // Custom: the user's context
+  double flops = 0;                   // forward FLOPs (approximate for elementwise ops)
+  double fwd_seconds = 0, bwd_seconds = 0;
+};
+
+template <typename T>
+class Tape {
+ public:
+  explicit Tape(size_t arena_bytes = size_t(64) << 20);
+
+  // Tensors in the arena. empty(): uninitialised data. zeros(): zeroed data.
+  // leaf(): zeroed data and, if requires_grad, a zeroed gradient: an input to fit.
+  Tensor<T> empty(const Shape& s);
+  Tensor<T> zeros(const Shape& s);
+  Tensor<T> leaf(const Shape& s, bool requires_grad = true);
+  Tensor<T> constant(const Shape& s, const T* src);  // copy of src, no gradient
+  T* alloc_zeroed(int64_t n);
+
+  bool grad_enabled() const { return grad_enabled_; }
+  void set_grad_enabled(bool on) { grad_enabled_ = on; }
+  // When set, ops call the naive reference kernels instead of the fast ones.
+  bool reference_kernels = false;
+
+  // Seeds d(loss)/d(loss) = 1 (loss must have one element) and runs the tape backward.
+  void backward(const Tensor<T>& loss);
+  // Forgets all nodes and rewinds the arena (invalidates every tensor made by it).
+  void reset();
+
+  const std::vector<Node<T>>& nodes() const { return nodes_; }
+  Arena& arena() { return arena_; }
+  // One line per node: index, op, input shapes -> output shape, MFLOP, forward and
+  // backward milliseconds; then totals.
+  void print(std::ostream& os) const;
+
+  // Used by the ops.
+  void push(const Node<T>& n) { nodes_.push_back(n); }
+
+ private:
+  Arena arena_;
+  std::vector<Node<T>> nodes_;
+  bool grad_enabled_ = true;
+};
+
+// Disables recording for its lifetime.
+template <typename T>
+class NoGrad {
+ public:
+  explicit NoGrad(Tape<T>& t) : t_(t), prev_(t.grad_enabled()) { t.set_grad_enabled(false); }
+  ~NoGrad() { t_.set_grad_enabled(prev_); }
+  NoGrad(const NoGrad&) = delete;
+  NoGrad& operator=(const NoGrad&) = delete;
+
+ private:
+  Tape<T>& t_;
+  bool prev_;
+};
+
+// Runs one node's backward (defined with the ops in nn/ops.cpp); scratch space comes
+// from the tape's arena.
+template <typename T>
+void backward_node(Tape<T>& tp, const Node<T>& node);
+
+}  // namespace nn
