@@ -149,7 +149,8 @@ static void matmul_backward(Tape<T>& tp, const Node<T>& n) {
 // linear: x [..., in] · W[out, in]^T + bias[out]
 
 template <typename T>
-Tensor<T> linear(Tape<T>& tp, const Tensor<T>& x, const Tensor<T>& W, const Tensor<T>* bias) {
+Tensor<T> linear(Tape<T>& tp, const Tensor<T>& x, const Tensor<T>& W,
+                 const typename NonDeduced<Tensor<T>>::type* bias) {
   if (W.ndim() != 2) fail("linear", "weight must be [out, in], got " + W.shape.str());
   const int in = W.dim(1), out = W.dim(0);
   if (x.ndim() < 1 || x.dim(-1) != in) fail("linear", "input " + x.shape.str() + " does not match weight " + W.shape.str());

@@ -20,7 +20,12 @@ template <typename T>
 Tensor<T> matmul(Tape<T>& tp, const Tensor<T>& a, const Tensor<T>& b, bool ta = false, bool tb = false);
 // x [..., in], W [out, in] (PyTorch's layout), bias [out] or none -> x W^T + bias [..., out].
 template <typename T>
-Tensor<T> linear(Tape<T>& tp, const Tensor<T>& x, const Tensor<T>& W, const Tensor<T>* bias);
+struct NonDeduced {
+  using type = T;
+};
+template <typename T>
+Tensor<T> linear(Tape<T>& tp, const Tensor<T>& x, const Tensor<T>& W,
+                 const typename NonDeduced<Tensor<T>>::type* bias = nullptr);
 
 // ---- elementwise -----------------------------------------------------------------
 template <typename T> Tensor<T> add(Tape<T>& tp, const Tensor<T>& a, const Tensor<T>& b);

@@ -66,7 +66,14 @@ template <typename T>
 void Tape<T>::backward(const Tensor<T>& loss) {
   if (loss.numel() != 1) throw std::invalid_argument("backward: loss must have one element, got " + loss.shape.str());
   if (!loss.grad) throw std::invalid_argument("backward: the loss does not depend on anything that requires a gradient");
-  loss.grad[0] += T(1);
+  const T one = T(1);
+  backward(loss, &one);
+}
+
+template <typename T>
+void Tape<T>::backward(const Tensor<T>& out, const T* seed) {
+  if (!out.grad) throw std::invalid_argument("backward: the output does not depend on anything that requires a gradient");
+  for (int64_t i = 0; i < out.numel(); ++i) out.grad[i] += seed[i];
   using clock = std::chrono::steady_clock;
   for (size_t i = nodes_.size(); i-- > 0;) {
     Node<T>& n = nodes_[i];

@@ -99,6 +99,9 @@ class Tape {
 
   // Seeds d(loss)/d(loss) = 1 (loss must have one element) and runs the tape backward.
   void backward(const Tensor<T>& loss);
+  // Vector-Jacobian product: adds seed (out.numel() values) into out.grad and runs
+  // the tape backward.
+  void backward(const Tensor<T>& out, const T* seed);
   // Forgets all nodes and rewinds the arena (invalidates every tensor made by it).
   void reset();
 

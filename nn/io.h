@@ -1,0 +1,23 @@
+// nn/io.h — whole-file reads and atomic writes, with messages that name the file.
+#pragma once
+
+#include <stdexcept>
+#include <string>
+
+namespace nn {
+
+// An input or output problem; what() starts with the file's path.
+struct IoError : std::runtime_error {
+  using std::runtime_error::runtime_error;
+};
+
+// The file's bytes; throws IoError ("PATH: cannot open: No such file or directory").
+std::string read_file(const std::string& path);
+
+// Writes to PATH.tmp.<pid> and renames it over PATH, so a reader never sees a half
+// written file and an interrupted run leaves no partial output. Throws IoError.
+void write_file_atomic(const std::string& path, const std::string& bytes);
+
+bool file_exists(const std::string& path);
+
+}  // namespace nn
