@@ -18,6 +18,7 @@ namespace nn {
 // Runs f(i) for i in [0, n); in parallel when n >= min_parallel.
 template <class F>
 inline void parallel_for(int64_t n, F&& f, int64_t min_parallel = 2) {
+  (void)min_parallel;  // unused without OpenMP
 #ifdef _OPENMP
 #pragma omp parallel for schedule(static) if (n >= min_parallel)
 #endif
