@@ -79,6 +79,21 @@ template <typename T> Tensor<T> attention(Tape<T>& tp, const Tensor<T>& qkv, int
 template <typename T> Tensor<T> mse_loss(Tape<T>& tp, const Tensor<T>& a, const Tensor<T>& b);  // mean (a-b)^2
 template <typename T> Tensor<T> l1_loss(Tape<T>& tp, const Tensor<T>& a, const Tensor<T>& b);   // mean |a-b|
 
+// ---- body-model geometry (nn/ops_body.cpp) ------------------------------------------
+// Axis-angle [..., 3] -> rotation matrices [..., 3, 3] (Rodrigues' formula, with a
+// series expansion near angle 0 so values and derivatives stay exact there).
+template <typename T> Tensor<T> rodrigues(Tape<T>& tp, const Tensor<T>& axis_angle);
+// Forward kinematics. R [N, J, 3, 3] local rotations, joints [N, J, 3] rest joint
+// positions, parents[j] < j (parents[0] = -1) -> G [N, J, 3, 4] global transforms:
+// G_0 = [R_0 | j_0], G_j = G_parent [R_j | j_j - j_parent]; G[..., 3] is the posed joint.
+template <typename T>
+Tensor<T> kinematic_chain(Tape<T>& tp, const Tensor<T>& R, const Tensor<T>& joints, const int* parents);
+// Linear blend skinning. G [N, J, 3, 4] from kinematic_chain, joints [N, J, 3] (rest),
+// X [N or 1, P, 3] rest points, W [P, J] blend weights (constant: no gradient)
+// -> [N, P, 3]:  y_p = sum_j W[p, j] (G_j.R (x_p - j_j) + G_j.t).
+template <typename T>
+Tensor<T> skin(Tape<T>& tp, const Tensor<T>& G, const Tensor<T>& joints, const Tensor<T>& X, const Tensor<T>& W);
+
 // ---- user-defined ----------------------------------------------------------------
 // out is computed by the caller (made with tp.empty(...)); if a gradient is needed,
 // out gets a gradient buffer and a node whose backward is `backward`. Returns out.

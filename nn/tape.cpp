@@ -14,7 +14,7 @@ static const char* const kOpNames[] = {
     "exp",     "log",        "sqrt",   "abs",     "square",   "tanh",        "sigmoid",
     "silu",    "gelu",       "sum",    "mean",    "softmax",  "layer_norm",  "reshape",
     "permute", "slice",      "concat", "gather_rows", "attention", "mse_loss", "l1_loss",
-    "custom"};
+    "rodrigues", "kinematic_chain", "skin", "custom"};
 static_assert(sizeof(kOpNames) / sizeof(kOpNames[0]) == size_t(Op::kCount),
               "every op needs a name (and a row in tests/test_gradcheck.cpp)");
 

@@ -49,6 +49,9 @@ enum class Op : uint8_t {
   Attention,
   MseLoss,
   L1Loss,
+  Rodrigues,
+  KinematicChain,
+  Skin,
   Custom,
   kCount
 };

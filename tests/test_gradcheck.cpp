@@ -37,6 +37,13 @@ std::vector<double> draw(const Shape& s, Domain d, Rng& rng) {
 }
 
 const int kIdx[] = {2, 0, 3, 2, 1};  // gather_rows: repeated rows on purpose
+const int kParents[] = {-1, 0, 1, 0, 3};  // a small tree: two chains off the root
+
+// [4 points, 5 joints], rows sum to 1, some zeros (as real blend weights).
+Tensor<T> skin_weights(Tape<T>& t) {
+  static const double w[20] = {1, 0, 0, 0, 0, 0.5, 0.5, 0, 0, 0, 0.2, 0.3, 0, 0.4, 0.1, 0, 0, 0.7, 0.3, 0};
+  return t.constant(Shape{4, 5}, w);
+}
 
 std::vector<Row> rows() {
   return {
@@ -86,6 +93,21 @@ std::vector<Row> rows() {
        [](Tape<T>& t, const In& x) { return l1_loss(t, x[0], scale(t, abs(t, x[1]), 1.0, 3.0)); }},
       {"l1_loss swapped", {{3, 4}, {3, 4}}, Domain::Positive,
        [](Tape<T>& t, const In& x) { return l1_loss(t, scale(t, x[0], 1.0, 5.0), x[1]); }},
+      {"rodrigues", {{4, 3}}, Domain::Any, [](Tape<T>& t, const In& x) { return rodrigues(t, x[0]); }},
+      {"rodrigues near zero", {{2, 2, 3}}, Domain::Any,
+       [](Tape<T>& t, const In& x) { return rodrigues(t, scale(t, x[0], 1e-3)); }},
+      {"rodrigues at pi", {{2, 3}}, Domain::Any,
+       [](Tape<T>& t, const In& x) {  // |w| about 3 (angles near pi)
+         return rodrigues(t, scale(t, x[0], 0.3, 1.5));
+       }},
+      {"kinematic_chain", {{2, 5, 3, 3}, {2, 5, 3}}, Domain::Any,
+       [](Tape<T>& t, const In& x) { return kinematic_chain(t, x[0], x[1], kParents); }},
+      {"kinematic_chain of rotations", {{1, 5, 3}, {1, 5, 3}}, Domain::Any,
+       [](Tape<T>& t, const In& x) { return kinematic_chain(t, rodrigues(t, x[0]), x[1], kParents); }},
+      {"skin", {{2, 5, 3, 4}, {2, 5, 3}, {2, 4, 3}}, Domain::Any,
+       [](Tape<T>& t, const In& x) { return skin(t, x[0], x[1], x[2], skin_weights(t)); }},
+      {"skin shared points", {{3, 5, 3, 4}, {3, 5, 3}, {1, 4, 3}}, Domain::Any,
+       [](Tape<T>& t, const In& x) { return skin(t, x[0], x[1], x[2], skin_weights(t)); }},
   };
 }
 
