@@ -72,6 +72,7 @@ BENCH_OBJS := $(BENCH_SRCS:%.cpp=$(BUILD)/%.o)
 BENCH_BIN := $(BUILD)/phd_bench
 
 .PHONY: all test bench cross-test clean
+.SECONDARY:
 all: $(LIB) $(PROGRAMS) $(TEST_BIN)
 
 $(BUILD)/%.o: %.cpp

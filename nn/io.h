@@ -1,6 +1,8 @@
 // nn/io.h — whole-file reads and atomic writes, with messages that name the file.
 #pragma once
 
+#include <cstddef>
+#include <cstdint>
 #include <stdexcept>
 #include <string>
 
@@ -19,5 +21,13 @@ std::string read_file(const std::string& path);
 void write_file_atomic(const std::string& path, const std::string& bytes);
 
 bool file_exists(const std::string& path);
+// Creates a folder and its parents (like mkdir -p); throws IoError naming it.
+void make_dirs(const std::string& path);
+
+// The decompressed content of a gzip member (RFC 1952); source names the data in
+// messages. Throws IoError on a bad header, corrupt data or a CRC mismatch.
+std::string gunzip(const std::string& bytes, const std::string& source);
+// CRC-32 (IEEE 802.3, as zip and gzip use it).
+uint32_t crc32(const void* data, size_t n, uint32_t crc = 0);
 
 }  // namespace nn

@@ -3,7 +3,6 @@
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
-#include <functional>
 #include <vector>
 
 #include "nn/kernels.h"
@@ -11,28 +10,16 @@
 #include "nn/parallel.h"
 #include "nn/params.h"
 #include "../test_util.h"
+#include "bench.h"
 
 using namespace nn;
 
 namespace {
 
-double median_seconds(const std::function<void()>& f, int reps, double min_total = 0.5) {
-  std::vector<double> t;
-  double total = 0;
-  f();  // warm-up
-  while (int(t.size()) < reps || (total < min_total && t.size() < 1000)) {
-    const auto t0 = std::chrono::steady_clock::now();
-    f();
-    const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    t.push_back(s);
-    total += s;
-  }
-  std::sort(t.begin(), t.end());
-  return t[t.size() / 2];
-}
+using bench::median_seconds;
 
 void row(const char* what, const char* impl, double seconds, double flops) {
-  std::printf("%-46s %-10s %10.3f ms %9.2f GFLOP/s\n", what, impl, seconds * 1e3, flops / seconds * 1e-9);
+  std::printf("%-56s %-10s %10.3f ms %9.2f GFLOP/s\n", what, impl, seconds * 1e3, flops / seconds * 1e-9);
 }
 
 void bench_gemm(int M, int N, int K, bool with_reference) {
@@ -85,12 +72,11 @@ void bench_block(int B, int N, int D, int H, bool reference) {
 
 }  // namespace
 
-int main() {
-  std::printf("nn benchmarks: %d OpenMP thread(s); median over repeated runs\n", max_threads());
-  std::printf("%-46s %-10s %13s %17s\n", "what", "kernels", "time", "rate");
+void bench::run_nn() {
+  std::printf("\nnn: %d OpenMP thread(s); median over repeated runs\n", max_threads());
+  std::printf("%-56s %-10s %13s %17s\n", "what", "kernels", "time", "rate");
   bench_gemm(300, 1024, 256, true);
   bench_gemm(1024, 1024, 1024, false);  // a large GEMM: this machine's practical limit
   bench_block(1, 300, 256, 8, false);
   bench_block(1, 300, 256, 8, true);
-  return 0;
 }

@@ -1,0 +1,48 @@
+// nn/cli.h — command-line options for the programs: "--name value" and "--switch",
+// declared with their help text and default, so that --help documents every one and
+// an unknown option is an error naming it.
+#pragma once
+
+#include <map>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+namespace nn {
+
+struct UsageError : std::runtime_error {
+  using std::runtime_error::runtime_error;
+};
+
+class Cli {
+ public:
+  Cli(std::string program, std::string summary) : program_(std::move(program)), summary_(std::move(summary)) {}
+  // An option taking a value; default_value "" means none.
+  Cli& option(const std::string& name, const std::string& default_value, const std::string& help);
+  Cli& flag(const std::string& name, const std::string& help);  // a switch, off by default
+  // Parses argv[first..argc); positional arguments are kept in order. Throws UsageError.
+  void parse(int argc, char** argv, int first = 1);
+  bool help_requested() const { return help_; }
+  std::string help() const;
+
+  bool has(const std::string& name) const;  // given on the command line (or a flag set)
+  std::string str(const std::string& name) const;
+  double num(const std::string& name) const;   // throws UsageError if not a number
+  long integer(const std::string& name) const;  // throws UsageError if not an integer
+  bool on(const std::string& name) const { return has(name); }
+  const std::vector<std::string>& positional() const { return positional_; }
+
+ private:
+  struct Opt {
+    std::string name, default_value, help;
+    bool is_flag;
+  };
+  std::string program_, summary_;
+  std::vector<Opt> opts_;
+  std::map<std::string, std::string> given_;
+  std::vector<std::string> positional_;
+  bool help_ = false;
+  const Opt* find(const std::string& name) const;
+};
+
+}  // namespace nn

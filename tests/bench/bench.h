@@ -1,0 +1,30 @@
+// The benchmark programme (make bench): one binary, one section per library.
+#pragma once
+
+#include <algorithm>
+#include <chrono>
+#include <functional>
+#include <vector>
+
+namespace bench {
+
+// Median wall time of f over at least `reps` runs and at least min_total seconds.
+inline double median_seconds(const std::function<void()>& f, int reps, double min_total = 0.5) {
+  std::vector<double> t;
+  double total = 0;
+  f();  // warm-up
+  while (int(t.size()) < reps || (total < min_total && t.size() < 1000)) {
+    const auto t0 = std::chrono::steady_clock::now();
+    f();
+    const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    t.push_back(s);
+    total += s;
+  }
+  std::sort(t.begin(), t.end());
+  return t[t.size() / 2];
+}
+
+void run_nn();
+void run_body();
+
+}  // namespace bench

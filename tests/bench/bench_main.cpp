@@ -1,0 +1,17 @@
+#include <cstdio>
+#include <cstring>
+
+#include "bench.h"
+
+// Usage: phd_bench [nn|body ...]: the named sections, or all.
+int main(int argc, char** argv) {
+  auto want = [&](const char* name) {
+    if (argc < 2) return true;
+    for (int i = 1; i < argc; ++i)
+      if (std::strcmp(argv[i], name) == 0) return true;
+    return false;
+  };
+  if (want("nn")) bench::run_nn();
+  if (want("body")) bench::run_body();
+  return 0;
+}

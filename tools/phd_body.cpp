@@ -1,0 +1,170 @@
+// phd_body — build, inspect and picture SMPL-layout body models.
+//
+//   phd_body make   --makehuman DIR --out DIR     build phd_{neutral,female,male}.npz
+//   phd_body info   FILE                          sizes, mean height and weight, ranges
+//   phd_body render [FILE] --out PNG              mean shape and beta_0, beta_1 = +-2
+#include <cmath>
+#include <cstdio>
+#include <string>
+#include <vector>
+
+#include "nn/cli.h"
+#include "nn/io.h"
+#include "nn/progress.h"
+#include "smpl/body_layer.h"
+#include "smpl/body_model.h"
+#include "smpl/makehuman.h"
+#include "smpl/render.h"
+
+namespace {
+
+const char* kDefaultModel = "weights/body/phd_neutral.npz";
+
+int cmd_make(int argc, char** argv) {
+  nn::Cli cli("phd_body make", "Build SMPL-layout body models from MakeHuman's CC0 data.");
+  cli.option("makehuman", "../shared/data/makehuman", "the MakeHuman data folder")
+      .option("out", "weights/body", "output folder")
+      .option("genders", "neutral,female,male", "which models to build (comma separated)")
+      .option("samples", "1000", "phenotypes per model (each also mirrored)")
+      .option("components", "16", "shape components kept")
+      .option("seed", "1", "random seed");
+  cli.parse(argc, argv, 2);
+  if (cli.help_requested()) {
+    std::fputs(cli.help().c_str(), stdout);
+    return 0;
+  }
+  std::string genders = cli.str("genders") + ",";
+  for (size_t at; (at = genders.find(',')) != std::string::npos; genders.erase(0, at + 1)) {
+    const std::string g = genders.substr(0, at);
+    if (g.empty()) continue;
+    smpl::MakeHumanOptions opt;
+    opt.data_dir = cli.str("makehuman");
+    opt.gender = g;
+    opt.samples = int(cli.integer("samples"));
+    opt.components = int(cli.integer("components"));
+    opt.seed = uint64_t(cli.integer("seed"));
+    nn::ProgressBar bar("phd_" + g, 1000);
+    smpl::MakeHumanReport rep;
+    smpl::BodyModel m = smpl::build_from_makehuman(opt, &rep, [&](const std::string& step, double f) {
+      bar.update(long(f * 1000), step);
+    });
+    bar.finish();
+    nn::make_dirs(cli.str("out"));
+    const std::string path = cli.str("out") + "/phd_" + g + ".npz";
+    m.save(path);
+    std::printf("%s: %d vertices, %d faces, %d shape components, built in %.1f s\n", path.c_str(), m.V, m.F, m.B, rep.seconds);
+    std::printf("  held-out PCA reconstruction error: %.2f mm mean vertex (10 components), %.2f mm (all %d)\n",
+                rep.pca_error_mm_10, rep.pca_error_mm_all, m.B);
+    std::printf("  variance explained by 10 components: %.3f %%\n", 100 * rep.explained_variance_10);
+    std::printf("  joint regressor vs the rig's joints on held-out phenotypes: %.2f mm mean, %.2f mm 95th percentile, %.2f mm max\n",
+                rep.regressor_error_mm, rep.regressor_error_p95_mm, rep.regressor_error_max_mm);
+  }
+  return 0;
+}
+
+int cmd_info(int argc, char** argv) {
+  nn::Cli cli("phd_body info FILE", "Print a body model's sizes and measurements.");
+  cli.parse(argc, argv, 2);
+  if (cli.help_requested()) {
+    std::fputs(cli.help().c_str(), stdout);
+    return 0;
+  }
+  const std::string path = cli.positional().empty() ? kDefaultModel : cli.positional()[0];
+  const smpl::BodyModel m = smpl::BodyModel::load(path);
+  std::vector<double> beta(size_t(m.B), 0.0);
+  std::printf("%s\n", path.c_str());
+  std::printf("  vertices %d, faces %d, joints %d (+%d vertex keypoints), shape dimensions %d, pose blend shapes %s\n", m.V, m.F,
+              smpl::kJoints, smpl::kExtra, m.B, m.posedirs.empty() ? "none" : "yes");
+  std::printf("  mean shape: height %.3f m, weight %.1f kg, shoulder width %.3f m\n", smpl::body_height(m, beta.data(), m.B),
+              smpl::body_weight(m, beta.data(), m.B), smpl::shoulder_width(m, beta.data(), m.B));
+  std::printf("  population means: height %.3f m, weight %.1f kg\n", m.mean_height, m.mean_weight);
+  if (m.B > 0) {
+    beta[0] = -2;
+    const double h_lo = smpl::body_height(m, beta.data(), m.B), w_lo = smpl::body_weight(m, beta.data(), m.B);
+    beta[0] = 2;
+    const double h_hi = smpl::body_height(m, beta.data(), m.B), w_hi = smpl::body_weight(m, beta.data(), m.B);
+    std::printf("  beta_0 = -2 .. +2: height %.3f .. %.3f m, weight %.1f .. %.1f kg\n", h_lo, h_hi, w_lo, w_hi);
+  }
+  return 0;
+}
+
+// Front and side views of the mean shape and of beta_0, beta_1 = -2, +2, in a T-pose.
+int cmd_render(int argc, char** argv) {
+  nn::Cli cli("phd_body render [FILE]", "Render the mean shape and beta_0, beta_1 = -2, +2 in the rest (T) pose.");
+  cli.option("out", "out/body_shapes.png", "output PNG").option("size", "360", "height of each view in pixels");
+  cli.parse(argc, argv, 2);
+  if (cli.help_requested()) {
+    std::fputs(cli.help().c_str(), stdout);
+    return 0;
+  }
+  const std::string path = cli.positional().empty() ? kDefaultModel : cli.positional()[0];
+  const smpl::BodyModel m = smpl::BodyModel::load(path);
+  const int H = int(cli.integer("size")), W = H * 3 / 4;
+  struct Shape {
+    const char* label;
+    int index;
+    double value;
+  };
+  const Shape shapes[] = {{"mean", -1, 0}, {"beta0 -2", 0, -2}, {"beta0 +2", 0, 2}, {"beta1 -2", 1, -2}, {"beta1 +2", 1, 2}};
+  std::vector<render::Image> tiles;
+  for (int view = 0; view < 2; ++view)
+    for (const Shape& s : shapes) {
+      std::vector<double> beta(size_t(m.B), 0.0);
+      if (s.index >= 0 && s.index < m.B) beta[size_t(s.index)] = s.value;
+      const std::vector<double> v = m.shaped_vertices(beta.data(), m.B);
+      std::vector<float> vf(v.begin(), v.end());
+      const render::View cam_view = render::orbit(render::Vec3{0, 0, 0}, 4.0, view == 0 ? 0 : 90, 5);
+      // One camera for every tile of a row, fitted to the largest shape, so sizes compare.
+      static render::Camera cam[2];
+      if (s.index < 0 || !cam[view].fx) {
+        std::vector<double> big(size_t(m.B), 0.0);
+        if (m.B > 0) big[0] = 2.5;
+        const std::vector<double> vb = m.shaped_vertices(big.data(), m.B);
+        std::vector<float> fb(vb.begin(), vb.end());
+        cam[view] = render::fit_camera(W, H, cam_view, fb.data(), m.V, 0.04);
+      }
+      render::Canvas canvas(W, H, render::Color{245, 245, 240});
+      render::Mesh mesh;
+      mesh.vertices = vf.data();
+      mesh.num_vertices = m.V;
+      mesh.faces = m.faces.data();
+      mesh.num_faces = m.F;
+      canvas.draw_mesh(cam[view], cam_view, mesh, render::MeshStyle{});
+      char label[96];
+      std::snprintf(label, sizeof label, "%s  %.2f m %.0f kg", s.label, smpl::body_height(m, beta.data(), m.B),
+                    smpl::body_weight(m, beta.data(), m.B));
+      render::draw_text(canvas.image(), 6, 6, label, render::Color{20, 20, 20}, 1);
+      tiles.push_back(canvas.image());
+    }
+  const render::Image sheet = render::contact_sheet(tiles, 5, render::Color{255, 255, 255}, 4);
+  const std::string out = cli.str("out");
+  if (out.find('/') != std::string::npos) nn::make_dirs(out.substr(0, out.rfind('/')));
+  sheet.save_png(cli.str("out"));
+  std::printf("wrote %s (%dx%d)\n", cli.str("out").c_str(), sheet.width, sheet.height);
+  return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  const std::string usage =
+      "usage: phd_body make|info|render [options]   (phd_body COMMAND --help for each)\n";
+  if (argc < 2 || std::string(argv[1]) == "--help" || std::string(argv[1]) == "-h") {
+    std::fputs(usage.c_str(), argc < 2 ? stderr : stdout);
+    return argc < 2 ? 2 : 0;
+  }
+  const std::string cmd = argv[1];
+  try {
+    if (cmd == "make") return cmd_make(argc, argv);
+    if (cmd == "info") return cmd_info(argc, argv);
+    if (cmd == "render") return cmd_render(argc, argv);
+    std::fprintf(stderr, "phd_body: unknown command \"%s\"\n%s", cmd.c_str(), usage.c_str());
+    return 2;
+  } catch (const nn::UsageError& e) {
+    std::fprintf(stderr, "phd_body %s: %s\n", cmd.c_str(), e.what());
+    return 2;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "phd_body %s: %s\n", cmd.c_str(), e.what());
+    return 1;
+  }
+}
