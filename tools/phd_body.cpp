@@ -92,6 +92,7 @@ int cmd_info(int argc, char** argv) {
 int cmd_render(int argc, char** argv) {
   nn::Cli cli("phd_body render [FILE]", "Render the mean shape and beta_0, beta_1 = -2, +2 in the rest (T) pose.");
   cli.option("out", "out/body_shapes.png", "output PNG").option("size", "360", "height of each view in pixels");
+  cli.flag("points", "draw the prior's points: 24 joints (red), 21 keypoint vertices (yellow), 238 surface vertices (blue)");
   cli.parse(argc, argv, 2);
   if (cli.help_requested()) {
     std::fputs(cli.help().c_str(), stdout);
@@ -133,6 +134,15 @@ int cmd_render(int argc, char** argv) {
       char label[96];
       std::snprintf(label, sizeof label, "%s  %.2f m %.0f kg", s.label, smpl::body_height(m, beta.data(), m.B),
                     smpl::body_weight(m, beta.data(), m.B));
+      if (cli.on("points")) {
+        const std::vector<double> J = m.shaped_joints(beta.data(), m.B);
+        auto dot = [&](const double* p, render::Color c, double r) {
+          render::fill_circle(canvas.image(), render::project(cam[view], cam_view, render::Vec3{p[0], p[1], p[2]}), r, c);
+        };
+        for (int id : m.surface_vertex_ids) dot(&v[size_t(id) * 3], render::Color{40, 90, 230}, 1.5);
+        for (int id : m.extra_vertex_ids) dot(&v[size_t(id) * 3], render::Color{240, 200, 0}, 2.5);
+        for (int j = 0; j < smpl::kJoints; ++j) dot(&J[size_t(j) * 3], render::Color{220, 30, 30}, 2.5);
+      }
       render::draw_text(canvas.image(), 6, 6, label, render::Color{20, 20, 20}, 1);
       tiles.push_back(canvas.image());
     }
