@@ -14,7 +14,7 @@ constexpr int kMaxDepth = 512;
 
 class Parser {
  public:
-  Parser(const std::string& text, const std::string& source) : s_(text), src_(source) {}
+  Parser(const std::string& text, const std::string& source, bool nonfinite) : s_(text), src_(source), nonfinite_(nonfinite) {}
 
   Value document() {
     skip_ws();
@@ -27,6 +27,7 @@ class Parser {
  private:
   const std::string& s_;
   const std::string& src_;
+  bool nonfinite_;
   size_t pos_ = 0;
 
   [[noreturn]] void error(const std::string& what) const {
@@ -70,7 +71,20 @@ class Parser {
       case 't': literal("true"); return Value(true);
       case 'f': literal("false"); return Value(false);
       case 'n': literal("null"); return Value();
-      default: return Value(number());
+      case 'N':
+        if (!nonfinite_) error("NaN is not valid JSON");
+        literal("NaN");
+        return Value(std::nan(""));
+      case 'I':
+        if (!nonfinite_) error("Infinity is not valid JSON");
+        literal("Infinity");
+        return Value(HUGE_VAL);
+      default:
+        if (nonfinite_ && s_.compare(pos_, 9, "-Infinity") == 0) {
+          pos_ += 9;
+          return Value(-HUGE_VAL);
+        }
+        return Value(number());
     }
   }
 
@@ -261,8 +275,8 @@ void escape_to(std::string& out, const std::string& s) {
 
 }  // namespace
 
-Value Value::parse(const std::string& text, const std::string& source) {
-  return Parser(text, source).document();
+Value Value::parse(const std::string& text, const std::string& source, bool allow_nonfinite) {
+  return Parser(text, source, allow_nonfinite).document();
 }
 
 const char* Value::type_name(Type t) {

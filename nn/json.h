@@ -46,8 +46,9 @@ class Value {
     return v;
   }
 
-  // source: a name for messages (a path, or "<string>").
-  static Value parse(const std::string& text, const std::string& source = "<string>");
+  // source: a name for messages (a path, or "<string>"). allow_nonfinite accepts the
+  // NaN, Infinity and -Infinity literals that Python's json module writes.
+  static Value parse(const std::string& text, const std::string& source = "<string>", bool allow_nonfinite = false);
 
   Type type() const { return type_; }
   bool is_null() const { return type_ == Type::Null; }
