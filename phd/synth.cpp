@@ -23,10 +23,14 @@ constexpr double kDeg = 3.14159265358979323846 / 180;
 
 }  // namespace
 
+const std::vector<std::pair<int, int>> kCocoEdges = {{15, 13}, {13, 11}, {16, 14}, {14, 12}, {11, 12}, {5, 11}, {6, 12},
+                                                    {5, 6},   {5, 7},   {6, 8},   {7, 9},   {8, 10},  {1, 2},  {0, 1},
+                                                    {0, 2},   {1, 3},   {2, 4},   {3, 5},   {4, 6}};
+
 Synthesizer::Synthesizer(const smpl::BodyModel& model, CameraSampling cams, DetectorNoise noise)
     : model_(&model), layer_(model), cams_(cams), noise_(noise) {}
 
-void Synthesizer::detect(const float* exact, double depth, nn::Rng& rng, float* out) const {
+void Synthesizer::detect(const float* exact, double depth, nn::Rng& rng, float* out, const Intrinsics* K) const {
   for (int k = 0; k < 17; ++k) {
     float* o = out + 3 * k;
     o[0] = exact[2 * k];
@@ -53,6 +57,10 @@ void Synthesizer::detect(const float* exact, double depth, nn::Rng& rng, float* 
     const int* p = kCocoPairs[rng.below(8)];
     for (int c = 0; c < 2; ++c) std::swap(out[3 * p[0] + c], out[3 * p[1] + c]);
   }
+  if (K)
+    for (int k = 0; k < 17; ++k)
+      if (!(exact[2 * k] >= 0 && exact[2 * k] < K->width && exact[2 * k + 1] >= 0 && exact[2 * k + 1] < K->height))
+        out[3 * k] = out[3 * k + 1] = out[3 * k + 2] = 0;
 }
 
 bool keypoint_box(const float* kp, int count, float min_conf, float box[4]) {
@@ -81,16 +89,19 @@ void Synthesizer::sample_camera(const std::vector<float>& J, nn::Rng& rng, Intri
   K->fx = K->fy = rng.uniform(cams_.focal_min, cams_.focal_max);
   K->cx = 0.5 * (K->width - 1);
   K->cy = 0.5 * (K->height - 1);
-  // The body's centre and size, from its 45 joints.
+  // The body's centre and size, from its joints (45 per frame, any number of frames).
+  const int count = int(J.size() / 3);
   Vec3 lo(1e9, 1e9, 1e9), hi(-1e9, -1e9, -1e9);
-  for (int j = 0; j < smpl::kJoints45; ++j)
+  for (int j = 0; j < count; ++j)
     for (int c = 0; c < 3; ++c) {
       lo(c) = std::min(lo(c), double(J[size_t(j) * 3 + size_t(c)]));
       hi(c) = std::max(hi(c), double(J[size_t(j) * 3 + size_t(c)]));
     }
   const Vec3 centre = 0.5 * (lo + hi);
   const double size = (hi - lo).norm();
-  const Vec3 pelvis(J[0], J[1], J[2]);
+  Vec3 pelvis = Vec3::Zero();  // mean pelvis over the frames
+  for (int f = 0; f < count / smpl::kJoints45; ++f) pelvis += Vec3(J[size_t(f) * 135], J[size_t(f) * 135 + 1], J[size_t(f) * 135 + 2]);
+  pelvis /= std::max(1, count / smpl::kJoints45);
   for (int attempt = 0;; ++attempt) {
     const double azimuth = rng.uniform(0, 360) * kDeg;
     const double dist = rng.uniform(cams_.distance_min, cams_.distance_max) * (1 + 0.1 * attempt);
@@ -113,7 +124,7 @@ void Synthesizer::sample_camera(const std::vector<float>& J, nn::Rng& rng, Intri
     }
     // Accept when every joint is in front and inside the image (2% margin).
     bool inside = true;
-    for (int j = 0; j < smpl::kJoints45 && inside; ++j) {
+    for (int j = 0; j < count && inside; ++j) {
       const Vec3 p(J[size_t(j) * 3], J[size_t(j) * 3 + 1], J[size_t(j) * 3 + 2]);
       const Vec3 q = Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>(R) * (p - eye);
       const double u = K->fx * q.x() / q.z() + K->cx, v = K->fy * q.y() / q.z() + K->cy;
@@ -160,7 +171,7 @@ void Synthesizer::finish(Observation& o, const WorldPose& wp, const double* worl
   o.joints45.assign(o.points.begin() + smpl::kSurface * 3, o.points.end());
   float exact[34];
   for (int k = 0; k < 17; ++k) project(K, &o.joints45[size_t(smpl::kCocoFrom45[k]) * 3], exact + 2 * k);
-  detect(exact, o.joints45[2], rng, o.coco);
+  detect(exact, o.joints45[2], rng, o.coco, &K);
   if (!keypoint_box(o.coco, 17, 0.3f, o.bbox)) {
     float all[51];
     for (int k = 0; k < 17; ++k) {

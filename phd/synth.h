@@ -9,6 +9,7 @@
 #pragma once
 
 #include <cstdint>
+#include <utility>
 #include <vector>
 
 #include "nn/rng.h"
@@ -77,7 +78,10 @@ class Synthesizer {
                                   const double R_world_to_cam[9], const double cam_center[3], nn::Rng& rng) const;
 
   // Detector-like 2D keypoints from exact projections (COCO order) into out[17 * 3].
-  void detect(const float* exact_xy, double depth, nn::Rng& rng, float* out) const;
+  // Points outside the image (when K is given) are missing: confidence 0.
+  void detect(const float* exact_xy, double depth, nn::Rng& rng, float* out, const Intrinsics* K = nullptr) const;
+  // A phone-like camera that sees the given world joints ([F * 45, 3]: one or more frames).
+  void sample_camera(const std::vector<float>& world_joints, nn::Rng& rng, Intrinsics* K, double R[9], double C[3]) const;
 
   const DetectorNoise& noise() const { return noise_; }
 
@@ -86,7 +90,6 @@ class Synthesizer {
   smpl::BodyLayer<double> layer_;
   CameraSampling cams_;
   DetectorNoise noise_;
-  void sample_camera(const std::vector<float>& world_joints, nn::Rng& rng, Intrinsics* K, double R[9], double C[3]) const;
   // Fills o (whose beta is set) from the pose's world points [283, 3] and the camera.
   void finish(Observation& o, const WorldPose& wp, const double* world_points, const Intrinsics& K, const double R[9],
               const double C[3], nn::Rng& rng) const;
@@ -99,6 +102,9 @@ void i_pose(double theta69[69]);
 
 // Shapes drawn from the model's prior: beta ~ N(0, scale^2 I).
 std::vector<double> sample_shape(const smpl::BodyModel& model, nn::Rng& rng, double scale = 1.0);
+
+// COCO-17's skeleton, for drawing.
+extern const std::vector<std::pair<int, int>> kCocoEdges;
 
 // Projection of camera-space points.
 inline void project(const Intrinsics& K, const float* p, float* uv) {

@@ -1,0 +1,217 @@
+// phd_data — motion data: the pose dataset, the BVH/AMC agreement check, benchmark sets.
+//
+//   phd_data poses      --cmu DIR --fps 30 --out FILE
+//   phd_data crosscheck --cmu DIR
+//   phd_data benchmark  --poses FILE --split val --subjects 8 --frames 60 --seed 1 --out DIR
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <string>
+#include <vector>
+
+#include <Eigen/SVD>
+
+#include "nn/cli.h"
+#include "nn/io.h"
+#include "phd/benchmark_set.h"
+#include "phd/motion_data.h"
+#include "smpl/mocap.h"
+#include "smpl/retarget.h"
+#include "smpl/rotation.h"
+
+namespace {
+
+const char* kModel = "weights/body/phd_neutral.npz";
+
+int cmd_poses(int argc, char** argv) {
+  nn::Cli cli("phd_data poses", "Retarget every clip under a folder onto the body model: the pose dataset.");
+  cli.option("cmu", "../shared/data/cmu", "folder of BVH and/or ASF+AMC clips (searched recursively)")
+      .option("fps", "30", "frame rate of the dataset")
+      .option("body-model", kModel, "body model (.npz)")
+      .option("out", "weights/data/cmu_poses.npz", "output file");
+  cli.parse(argc, argv, 2);
+  if (cli.help_requested()) return std::fputs(cli.help().c_str(), stdout), 0;
+  const smpl::BodyModel model = smpl::BodyModel::load(cli.str("body-model"));
+  phd::BuildOptions opt;
+  opt.folder = cli.str("cmu");
+  opt.fps = cli.num("fps");
+  const phd::PoseDataset d = phd::build_pose_dataset(opt, model);
+  const std::string out = cli.str("out");
+  if (out.find('/') != std::string::npos) nn::make_dirs(out.substr(0, out.rfind('/')));
+  d.save(out);
+  int clips[2] = {0, 0};
+  for (int s : d.clip_split) ++clips[s];
+  std::printf("%s: %d frames at %g fps from %zu clips: train %d frames (%d clips), validation %d frames (%d clips)\n", out.c_str(),
+              d.frames(), d.fps, d.clip_names.size(), d.frames_in_split(0), clips[0], d.frames_in_split(1), clips[1]);
+  return 0;
+}
+
+// Bone-direction angles and joint errors between the BVH and the AMC version of a clip,
+// both retargeted onto the mean shape at 30 fps.
+struct Agreement {
+  std::string clip;
+  int offset = 0, frames = 0;
+  double mean_deg = 0, p95_deg = 0, joint_mm = 0;
+  double bone_deg[smpl::kJoints] = {0};  // mean angle of the bone ending at each joint
+};
+
+std::vector<smpl::Vec3> joints_at(const smpl::BodyModel& m, const smpl::Motion& mo, int f) {
+  std::vector<double> beta(size_t(m.B), 0.0);
+  return smpl::motion_joints(m, beta.data(), m.B, mo, f);
+}
+
+Agreement compare(const std::string& name, const smpl::BodyModel& model, const smpl::Motion& a, const smpl::Motion& b) {
+  // Frame offset: the shift of b against a with the smallest mean bone angle.
+  double per_bone[smpl::kJoints] = {0};
+  auto angles = [&](int off, std::vector<double>* all) {
+    double s = 0;
+    int n = 0;
+    for (int f = 0; f < a.frames; ++f) {
+      const int g = f + off;
+      if (g < 0 || g >= b.frames) continue;
+      const auto ja = joints_at(model, a, f), jb = joints_at(model, b, g);
+      for (int j = 1; j < smpl::kJoints; ++j) {
+        const smpl::Vec3 u = (ja[size_t(j)] - ja[size_t(smpl::kParents[j])]).normalized();
+        const smpl::Vec3 v = (jb[size_t(j)] - jb[size_t(smpl::kParents[j])]).normalized();
+        const double ang = std::atan2(u.cross(v).norm(), u.dot(v)) * 180 / M_PI;
+        s += ang;
+        ++n;
+        if (all) {
+          all->push_back(ang);
+          per_bone[j] += ang;
+        }
+      }
+    }
+    return n ? s / n : 1e9;
+  };
+  Agreement r;
+  r.clip = name;
+  double best = 1e18;
+  for (int off = -12; off <= 12; ++off) {
+    const double e = angles(off, nullptr);
+    if (e < best) {
+      best = e;
+      r.offset = off;
+    }
+  }
+  std::vector<double> all;
+  r.mean_deg = angles(r.offset, &all);
+  std::sort(all.begin(), all.end());
+  r.p95_deg = all.empty() ? 0 : all[all.size() * 95 / 100];
+  for (int j = 1; j < smpl::kJoints; ++j) r.bone_deg[j] = per_bone[j] / double(std::max<size_t>(1, all.size() / (smpl::kJoints - 1)));
+  // Joint positions after one similarity alignment of the whole clip (Umeyama).
+  std::vector<smpl::Vec3> A, B;
+  for (int f = 0; f < a.frames; ++f) {
+    const int g = f + r.offset;
+    if (g < 0 || g >= b.frames) continue;
+    const auto ja = joints_at(model, a, f), jb = joints_at(model, b, g);
+    A.insert(A.end(), ja.begin(), ja.end());
+    B.insert(B.end(), jb.begin(), jb.end());
+  }
+  r.frames = int(A.size() / smpl::kJoints);
+  smpl::Vec3 ma = smpl::Vec3::Zero(), mb = smpl::Vec3::Zero();
+  for (size_t i = 0; i < A.size(); ++i) {
+    ma += A[i];
+    mb += B[i];
+  }
+  ma /= double(A.size());
+  mb /= double(B.size());
+  smpl::Mat3 H = smpl::Mat3::Zero();
+  double vb = 0;
+  for (size_t i = 0; i < A.size(); ++i) {
+    H += (A[i] - ma) * (B[i] - mb).transpose();
+    vb += (B[i] - mb).squaredNorm();
+  }
+  Eigen::JacobiSVD<smpl::Mat3> svd(H, Eigen::ComputeFullU | Eigen::ComputeFullV);
+  smpl::Mat3 D = smpl::Mat3::Identity();
+  if ((svd.matrixU() * svd.matrixV().transpose()).determinant() < 0) D(2, 2) = -1;
+  const smpl::Mat3 R = svd.matrixU() * D * svd.matrixV().transpose();  // B -> A
+  const double s = (svd.singularValues().asDiagonal() * D).trace() / vb;
+  double e = 0;
+  for (size_t i = 0; i < A.size(); ++i) e += (A[i] - (ma + s * R * (B[i] - mb))).norm();
+  r.joint_mm = 1e3 * e / double(A.size());
+  return r;
+}
+
+int cmd_crosscheck(int argc, char** argv) {
+  nn::Cli cli("phd_data crosscheck", "Retarget the clips that exist both as BVH and as ASF/AMC, and compare them.");
+  cli.option("cmu", "../shared/data/cmu", "the CMU folder (bvh/ and asfamc/)").option("body-model", kModel, "body model (.npz)");
+  cli.flag("bones", "also print the mean angle of every bone");
+  cli.parse(argc, argv, 2);
+  if (cli.help_requested()) return std::fputs(cli.help().c_str(), stdout), 0;
+  const smpl::BodyModel model = smpl::BodyModel::load(cli.str("body-model"));
+  const std::vector<phd::ClipFile> files = phd::find_clips(cli.str("cmu"));
+  std::vector<double> beta(size_t(model.B), 0.0);
+  std::printf("%-8s %7s %7s %10s %10s %12s\n", "clip", "frames", "offset", "mean deg", "p95 deg", "joints mm");
+  for (size_t i = 0; i + 1 < files.size(); ++i) {
+    if (files[i].name != files[i + 1].name || !files[i].asf.empty() || files[i + 1].asf.empty()) continue;
+    const mocap::Clip bvh = mocap::read_bvh(files[i].path).resampled(30);
+    const mocap::Clip amc = mocap::read_amc(mocap::read_asf(files[i + 1].asf), files[i + 1].path).resampled(30);
+    const smpl::Motion a = smpl::retarget(bvh, smpl::JointMap::detect(bvh), model, beta.data(), model.B);
+    const smpl::Motion b = smpl::retarget(amc, smpl::JointMap::detect(amc), model, beta.data(), model.B);
+    const Agreement r = compare(files[i].name, model, a, b);
+    std::printf("%-8s %7d %7d %10.2f %10.2f %12.1f\n", r.clip.c_str(), r.frames, r.offset, r.mean_deg, r.p95_deg, r.joint_mm);
+    if (cli.on("bones"))
+      for (int j = 1; j < smpl::kJoints; ++j) std::printf("    bone to %-15s %6.2f deg\n", smpl::kJointNames[j], r.bone_deg[j]);
+  }
+  return 0;
+}
+
+int cmd_benchmark(int argc, char** argv) {
+  nn::Cli cli("phd_data benchmark", "Write a benchmark folder: per subject a calibration frame and a sequence, with the truth.");
+  cli.option("poses", "weights/data/cmu_poses.npz", "the pose dataset (phd_data poses)")
+      .option("cmu", "", "instead of --poses: a folder of BVH / ASF+AMC clips, retargeted first (all of them count as the split)")
+      .option("split", "val", "train or val")
+      .option("subjects", "8", "number of subjects (shape, camera, clip)")
+      .option("frames", "60", "frames per sequence")
+      .option("seed", "1", "random seed")
+      .option("body-model", kModel, "body model (.npz)")
+      .option("out", "bench/cmu-val", "output folder");
+  cli.parse(argc, argv, 2);
+  if (cli.help_requested()) return std::fputs(cli.help().c_str(), stdout), 0;
+  const smpl::BodyModel model = smpl::BodyModel::load(cli.str("body-model"));
+  phd::PoseDataset d;
+  int split = cli.str("split") == "val" ? 1 : cli.str("split") == "train" ? 0 : -1;
+  if (split < 0) throw nn::UsageError("--split must be train or val");
+  if (!cli.str("cmu").empty()) {
+    phd::BuildOptions opt;
+    opt.folder = cli.str("cmu");
+    d = phd::build_pose_dataset(opt, model);
+    std::fill(d.clip_split.begin(), d.clip_split.end(), split);
+  } else {
+    d = phd::PoseDataset::load(cli.str("poses"));
+  }
+  phd::BenchmarkOptions bo;
+  bo.split = split;
+  bo.subjects = int(cli.integer("subjects"));
+  bo.frames = int(cli.integer("frames"));
+  bo.seed = uint64_t(cli.integer("seed"));
+  const phd::BenchmarkSummary s = phd::write_benchmark(cli.str("out"), d, model, bo);
+  std::printf("%s: %d subjects, %d frames in all (%s split, seed %llu)\n", cli.str("out").c_str(), s.subjects, s.frames,
+              cli.str("split").c_str(), (unsigned long long)bo.seed);
+  return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  const std::string usage = "usage: phd_data poses|crosscheck|benchmark [options]   (phd_data COMMAND --help for each)\n";
+  if (argc < 2 || std::string(argv[1]) == "--help" || std::string(argv[1]) == "-h") {
+    std::fputs(usage.c_str(), argc < 2 ? stderr : stdout);
+    return argc < 2 ? 2 : 0;
+  }
+  const std::string cmd = argv[1];
+  try {
+    if (cmd == "poses") return cmd_poses(argc, argv);
+    if (cmd == "crosscheck") return cmd_crosscheck(argc, argv);
+    if (cmd == "benchmark") return cmd_benchmark(argc, argv);
+    std::fprintf(stderr, "phd_data: unknown command \"%s\"\n%s", cmd.c_str(), usage.c_str());
+    return 2;
+  } catch (const nn::UsageError& e) {
+    std::fprintf(stderr, "phd_data %s: %s\n", cmd.c_str(), e.what());
+    return 2;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "phd_data %s: %s\n", cmd.c_str(), e.what());
+    return 1;
+  }
+}
