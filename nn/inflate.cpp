@@ -73,8 +73,9 @@ const uint8_t kLenExtra[29] = {0, 0, 0, 0, 0, 0, 0, 0, 1, 1, 1, 1, 2, 2, 2, 2, 3
 const uint16_t kDistBase[30] = {1, 2, 3, 4, 5, 7, 9, 13, 17, 25, 33, 49, 65, 97, 129, 193, 257, 385, 513, 769, 1025, 1537, 2049, 3073, 4097, 6145, 8193, 12289, 16385, 24577};
 const uint8_t kDistExtra[30] = {0, 0, 0, 0, 1, 1, 2, 2, 3, 3, 4, 4, 5, 5, 6, 6, 7, 7, 8, 8, 9, 9, 10, 10, 11, 11, 12, 12, 13, 13};
 
-void codes(Bits& b, std::string& out, const Huffman& lit, const Huffman& dist) {
+void codes(Bits& b, std::string& out, const Huffman& lit, const Huffman& dist, size_t max_size) {
   for (;;) {
+    if (out.size() > max_size) b.fail("output larger than expected");
     const int s = lit.decode(b);
     if (s < 256) {
       out += char(s);
@@ -95,7 +96,8 @@ void codes(Bits& b, std::string& out, const Huffman& lit, const Huffman& dist) {
 
 }  // namespace
 
-std::string inflate_raw(const uint8_t* data, size_t n, size_t size_hint, const std::string& source, size_t* consumed) {
+std::string inflate_raw(const uint8_t* data, size_t n, size_t size_hint, const std::string& source, size_t* consumed,
+                        size_t max_size) {
   Bits b{data, n, 0, 0, 0, &source};
   std::string out;
   out.reserve(size_hint);
@@ -112,6 +114,7 @@ std::string inflate_raw(const uint8_t* data, size_t n, size_t size_hint, const s
       if (b.pos + len > n) b.fail("truncated stored block");
       out.append(reinterpret_cast<const char*>(data + b.pos), len);
       b.pos += len;
+      if (out.size() > max_size) b.fail("output larger than expected");
     } else if (type == 1) {
       static Huffman lit, dist;
       static const bool ready = [] {
@@ -124,7 +127,7 @@ std::string inflate_raw(const uint8_t* data, size_t n, size_t size_hint, const s
         return true;
       }();
       (void)ready;
-      codes(b, out, lit, dist);
+      codes(b, out, lit, dist, max_size);
     } else if (type == 2) {
       const int nlen = int(b.get(5)) + 257, ndist = int(b.get(5)) + 1, ncode = int(b.get(4)) + 4;
       if (nlen > 286 || ndist > 30) b.fail("bad code counts");
@@ -157,7 +160,7 @@ std::string inflate_raw(const uint8_t* data, size_t n, size_t size_hint, const s
       if (lengths[256] == 0) b.fail("no end-of-block code");
       Huffman lit, dist;
       if (!lit.build(lengths, nlen) || !dist.build(lengths + nlen, ndist)) b.fail("over-subscribed code");
-      codes(b, out, lit, dist);
+      codes(b, out, lit, dist, max_size);
     } else {
       b.fail("invalid block type");
     }

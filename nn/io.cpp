@@ -104,7 +104,7 @@ std::string gunzip(const std::string& bytes, const std::string& source) {
   if (pos + 8 > n) throw bad("truncated");
   const uint32_t want_crc = uint32_t(p[n - 8]) | uint32_t(p[n - 7]) << 8 | uint32_t(p[n - 6]) << 16 | uint32_t(p[n - 5]) << 24;
   const uint32_t want_len = uint32_t(p[n - 4]) | uint32_t(p[n - 3]) << 8 | uint32_t(p[n - 2]) << 16 | uint32_t(p[n - 1]) << 24;
-  const std::string result = inflate_raw(p + pos, n - 8 - pos, want_len, source);
+  const std::string result = inflate_raw(p + pos, n - 8 - pos, want_len, source, nullptr, size_t(want_len) + (size_t(1) << 32));
   if (uint32_t(result.size()) != want_len || crc32(result.data(), result.size()) != want_crc) throw bad("CRC or length mismatch");
   return result;
 }

@@ -12,6 +12,7 @@
 
 #include <stb_image.h>
 
+#include "nn/inflate.h"
 #include "nn/io.h"
 
 // stb_image_write.h declares its zlib compressor only inside its implementation
@@ -45,20 +46,7 @@ void put_le(std::string& out, uint64_t v, int n) {
   for (int i = 0; i < n; ++i) out += char((v >> (8 * i)) & 0xFF);
 }
 
-uint32_t crc32(const char* p, size_t n) {
-  static const std::array<uint32_t, 256> table = [] {
-    std::array<uint32_t, 256> t{};
-    for (uint32_t i = 0; i < 256; ++i) {
-      uint32_t c = i;
-      for (int k = 0; k < 8; ++k) c = (c & 1) ? 0xEDB88320u ^ (c >> 1) : c >> 1;  // reflected 0x04C11DB7
-      t[i] = c;
-    }
-    return t;
-  }();
-  uint32_t c = 0xFFFFFFFFu;
-  for (size_t i = 0; i < n; ++i) c = table[(c ^ static_cast<unsigned char>(p[i])) & 0xFF] ^ (c >> 8);
-  return c ^ 0xFFFFFFFFu;
-}
+uint32_t crc32(const char* p, size_t n) { return nn::crc32(p, n); }
 
 std::string hex32(uint32_t v) {
   char buf[16];
@@ -538,7 +526,7 @@ NpzFile NpzFile::from_bytes(const std::string& bytes, const std::string& source)
 
   NpzFile f;
   f.source_ = source;
-  std::string padded, inflated;
+  std::string inflated;
   for (const Entry& e : entries) {
     if (!e.name.empty() && e.name.back() == '/' && e.usize == 0) continue;  // a folder
     const bool npy = e.name.size() >= 4 && e.name.compare(e.name.size() - 4, 4, ".npy") == 0;
@@ -564,15 +552,10 @@ NpzFile NpzFile::from_bytes(const std::string& bytes, const std::string& source)
       // before allocating.
       if (e.usize / 1032 > e.csize) throw bad("claims " + std::to_string(e.usize) + " bytes from " + std::to_string(e.csize) + " deflated (corrupt)");
       if (e.usize > uint64_t(INT_MAX) || e.csize > uint64_t(INT_MAX) - 8) throw bad("deflated entries over 2 GiB are not supported");
-      // Debian 12's stb_image (2.27) fails a stream whose last codes sit in its final
-      // 16 bits once the input is used up (in PNG the Adler-32 follows); zero padding
-      // avoids that and is never decoded as part of a valid stream.
-      padded.assign(data, size_t(e.csize));
-      padded.append(8, '\0');
-      inflated.assign(size_t(e.usize), '\0');
-      const int got = stbi_zlib_decode_noheader_buffer(&inflated[0], int(e.usize), padded.data(), int(padded.size()));
-      if (got < 0) throw bad("corrupt deflate data");
-      if (uint64_t(got) != e.usize) throw bad("inflates to " + std::to_string(got) + " bytes, the directory says " + std::to_string(e.usize));
+      inflated = nn::inflate_raw(reinterpret_cast<const uint8_t*>(data), size_t(e.csize), size_t(e.usize), entry, nullptr,
+                                 size_t(e.usize));
+      if (uint64_t(inflated.size()) != e.usize)
+        throw bad("inflates to " + std::to_string(inflated.size()) + " bytes, the directory says " + std::to_string(e.usize));
       data = inflated.data();
       size = inflated.size();
     } else {

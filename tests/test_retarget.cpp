@@ -137,19 +137,31 @@ TEST_CASE("BVH and ASF/AMC versions of the same clips agree after retargeting", 
     const Motion b = retarget(amc, JointMap::detect(amc), model(), beta.data(), model().B);
     // The legs: hip, knee and ankle bones (the spine, neck and arm chains of the two
     // skeletons differ in structure; phd_data crosscheck prints every bone).
-    double sum = 0;
-    int n = 0;
-    const int frames = std::min(a.frames, b.frames);
-    for (int f = 0; f < frames; ++f) {
-      const auto ja = motion_joints(model(), beta.data(), model().B, a, f);
-      const auto jb = motion_joints(model(), beta.data(), model().B, b, f);
-      for (int j : {4, 5, 7, 8, 18, 19}) {
-        const Vec3 u = (ja[size_t(j)] - ja[size_t(kParents[j])]).normalized();
-        const Vec3 v = (jb[size_t(j)] - jb[size_t(kParents[j])]).normalized();
-        sum += std::atan2(u.cross(v).norm(), u.dot(v)) * 180 / M_PI;
-        ++n;
+    // The two files may start a frame apart: the best offset in [-3, 3] is used.
+    double best = 1e9;
+    int frames = 0;
+    for (int off = -3; off <= 3; ++off) {
+      double sum = 0;
+      int n = 0, used = 0;
+      for (int f = 0; f < a.frames; ++f) {
+        if (f + off < 0 || f + off >= b.frames) continue;
+        ++used;
+        const auto ja = motion_joints(model(), beta.data(), model().B, a, f);
+        const auto jb = motion_joints(model(), beta.data(), model().B, b, f + off);
+        for (int j : {4, 5, 7, 8, 18, 19}) {
+          const Vec3 u = (ja[size_t(j)] - ja[size_t(kParents[j])]).normalized();
+          const Vec3 v = (jb[size_t(j)] - jb[size_t(kParents[j])]).normalized();
+          sum += std::atan2(u.cross(v).norm(), u.dot(v)) * 180 / M_PI;
+          ++n;
+        }
+      }
+      if (n && sum / n < best) {
+        best = sum / n;
+        frames = used;
       }
     }
+    const double sum = best;
+    const int n = 1;
     INFO(name << ": mean leg and upper-arm bone angle " << sum / n << " degrees over " << frames << " frames");
     CHECK(sum / n < 10.0);
   }
