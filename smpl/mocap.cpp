@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cctype>
+#include <charconv>
 #include <cmath>
 #include <cstdlib>
 #include <cstring>
@@ -20,10 +21,10 @@ namespace mocap {
 namespace {
 
 constexpr double kDeg = M_PI / 180;
-// Frames x joints above this is refused (about 3.6 GB of rotations): a corrupt or
-// hostile file must not exhaust memory. Real clips are far below (30 min at 120 fps
-// with 100 joints is 2.2e7).
-constexpr double kMaxJointFrames = 5e7;
+// Frames x joints above this is refused (1.4 GB of rotations): a corrupt or hostile
+// file must not exhaust memory. Real clips are far below (10 min at 120 fps with 60
+// joints is 4.3e6).
+constexpr double kMaxJointFrames = 2e7;
 
 // A token for an error message: non-printable bytes escaped, long text cut.
 std::string printable(std::string_view s) {
@@ -58,17 +59,20 @@ inline bool space(char c) { return blank(c) || c == '\n'; }
   throw nn::IoError(source + ":" + std::to_string(line) + ": " + what);
 }
 
-// A finite number filling the whole token; the token lies in a NUL-terminated buffer
-// and ends at a blank, a newline, a '#' or the buffer's end.
+// A finite decimal number at p (before end): the end of its text, or nullptr (inf, nan
+// and out-of-range values are not numbers here). Locale-independent.
+const char* scan_number(const char* p, const char* end, double* out) {
+  if (p < end && *p == '+') ++p;  // from_chars takes no '+'
+  if (p >= end || !(std::isdigit(static_cast<unsigned char>(*p)) || *p == '-' || *p == '.')) return nullptr;
+  const std::from_chars_result r = std::from_chars(p, end, *out);
+  if (r.ec != std::errc() || !std::isfinite(*out)) return nullptr;
+  return r.ptr;
+}
+
+// A number filling the whole token.
 bool to_number(std::string_view tok, double* out) {
-  if (tok.empty()) return false;
-  const char c = tok[0];
-  if (!(std::isdigit(static_cast<unsigned char>(c)) || c == '-' || c == '+' || c == '.')) return false;
-  char* e = nullptr;
-  const double v = std::strtod(tok.data(), &e);
-  if (e != tok.data() + tok.size() || !std::isfinite(v)) return false;
-  *out = v;
-  return true;
+  const char* e = tok.data() + tok.size();
+  return scan_number(tok.data(), e, out) == e && !tok.empty();
 }
 
 bool to_count(std::string_view tok, long long limit, long long* out) {
@@ -91,11 +95,8 @@ bool line_numbers(const char* p, const char* e, std::vector<double>* out, std::s
     if (p >= e) return true;
     const char* t = p;
     while (t < e && !blank(*t)) ++t;
-    char* q = nullptr;
-    const double v = std::strtod(p, &q);
-    const char c = *p;
-    const bool starts = std::isdigit(static_cast<unsigned char>(c)) || c == '-' || c == '+' || c == '.';
-    if (!starts || q != t || !std::isfinite(v)) {
+    double v;
+    if (scan_number(p, t, &v) != t) {
       *bad = std::string_view(p, size_t(t - p));
       return false;
     }
@@ -220,6 +221,7 @@ Clip parse_bvh(const std::string& text, const std::string& source, double scale)
   if (!iequals(t, "HIERARCHY")) tk.fail("expected HIERARCHY, found '" + printable(t) + "' (not a BVH file?)");
 
   std::vector<BvhJoint> js;
+  int C = 0;  // channels, all joints
   std::vector<int> stack;  // open blocks
   std::unordered_set<std::string> names;
   auto open = [&](const std::string& name, bool end_site) {
@@ -266,6 +268,8 @@ Clip parse_bvh(const std::string& text, const std::string& source, double scale)
         cur.channels.push_back(code);
       }
       cur.has_channels = true;
+      cur.first_channel = C;  // frame values follow the order of the CHANNELS lines
+      C += int(n);
     } else if (iequals(t, "JOINT")) {
       if (cur.end_site) tk.fail("a JOINT inside an End Site");
       const std::string_view n = tk.expect("a joint name");
@@ -294,19 +298,45 @@ Clip parse_bvh(const std::string& text, const std::string& source, double scale)
   // Names of the End Sites: "<parent>_end", numbered when taken.
   for (BvhJoint& j : js)
     if (j.end_site) j.name = unique_name(js[size_t(j.parent)].name + "_end", &names);
-  int C = 0;
-  for (BvhJoint& j : js) {
-    j.first_channel = C;
-    C += int(j.channels.size());
-  }
 
   Clip clip;
   clip.source = source;
   for (const BvhJoint& j : js) clip.joints.push_back(Joint{j.name, j.parent, j.offset * scale});
   const int J = int(js.size());
 
+  // Each frame is converted as soon as it is read: G_j = G_parent Rl_j.
+  bool joint_translations = false;
+  for (int j = 1; j < J; ++j)
+    for (int c : js[size_t(j)].channels) joint_translations |= c < 3;
+  auto emit = [&](const double* v) {
+    const size_t base = clip.rotations.size();
+    clip.rotations.resize(base + size_t(J));
+    if (joint_translations) clip.translations.resize(base + size_t(J), Vec3::Zero());
+    Mat3* G = clip.rotations.data() + base;
+    for (int j = 0; j < J; ++j) {
+      const BvhJoint& bj = js[size_t(j)];
+      Mat3 R = Mat3::Identity();
+      Vec3 tr = Vec3::Zero();
+      for (size_t k = 0; k < bj.channels.size(); ++k) {
+        const int c = bj.channels[k];
+        const double x = v[bj.first_channel + int(k)];
+        if (c < 3)
+          tr(c) += x;
+        else if (x != 0)
+          R = R * smpl::axis_rotation(char('X' + c - 3), x * kDeg);
+      }
+      if (bj.parent < 0) {
+        G[j] = R;
+        clip.root_position.push_back((bj.offset + tr) * scale);
+      } else {
+        G[j] = G[bj.parent] * R;
+        if (joint_translations) clip.translations[base + size_t(j)] = tr * scale;
+      }
+    }
+  };
+
   // MOTION
-  std::vector<double> values;
+  std::vector<double> row(static_cast<size_t>(C));
   long long frames = 0;
   double frame_time = 0;
   t = tk.next();
@@ -328,7 +358,13 @@ Clip parse_bvh(const std::string& text, const std::string& source, double scale)
     const char*& p = tk.p_;
     const char* const end = tk.end_;
     int& line = tk.line_;
-    values.reserve(size_t(std::min<double>(double(frames) * C, double(text.size()) / 2 + 1)));
+    // A frame takes at least 2 bytes a value: no more room than the text can fill.
+    const double room = C > 0 ? std::min<double>(double(frames), double(end - p) / (2.0 * C) + 1) : double(frames);
+    clip.rotations.reserve(size_t(room) * size_t(J));
+    clip.root_position.reserve(size_t(room));
+    if (joint_translations) clip.translations.reserve(size_t(room) * size_t(J));
+    if (C == 0)
+      for (long long f = 0; f < frames; ++f) emit(nullptr);
     for (long long f = 0; f < frames && C > 0; ++f) {
       // Skip blank and comment lines.
       while (true) {
@@ -350,21 +386,20 @@ Clip parse_bvh(const std::string& text, const std::string& source, double scale)
         while (p < end && blank(*p)) ++p;
         if (p >= end || *p == '\n' || *p == '#') break;
         if (k == C) fail_at(source, line, "frame " + std::to_string(f + 1) + " has more than " + std::to_string(C) + " values (the channel count)");
-        char* q = nullptr;
-        const double v = std::strtod(p, &q);
-        const char c0 = *p;
-        const bool starts = std::isdigit(static_cast<unsigned char>(c0)) || c0 == '-' || c0 == '+' || c0 == '.';
-        if (!starts || q == p || (q < end && !space(*q) && *q != '#') || !std::isfinite(v)) {
+        double v;
+        const char* q = scan_number(p, end, &v);
+        if (!q || (q < end && !space(*q) && *q != '#')) {
           const char* b = p;
           while (p < end && !space(*p)) ++p;
           fail_at(source, line, "frame " + std::to_string(f + 1) + ": value " + std::to_string(k + 1) + " is not a number: '" + printable(std::string_view(b, size_t(p - b))) + "'");
         }
-        values.push_back(v);
+        row[size_t(k)] = v;
         ++k;
         p = q;
       }
       if (k < C)
         fail_at(source, line, "frame " + std::to_string(f + 1) + " has " + std::to_string(k) + " values, expected " + std::to_string(C) + " (the channel count)");
+      emit(row.data());
       while (p < end && *p != '\n') ++p;
       if (p < end) {
         ++p;
@@ -380,36 +415,6 @@ Clip parse_bvh(const std::string& text, const std::string& source, double scale)
     clip.fps = 1 / frame_time;
     const double r = std::round(clip.fps);
     if (r >= 1 && std::fabs(clip.fps - r) <= 1e-4 * clip.fps) clip.fps = r;  // 0.00833333 s is 120 Hz
-  }
-  bool joint_translations = false;
-  for (int j = 1; j < J; ++j)
-    for (int c : js[size_t(j)].channels) joint_translations |= c < 3;
-  clip.root_position.resize(size_t(frames));
-  clip.rotations.resize(size_t(frames) * size_t(J));
-  if (joint_translations) clip.translations.assign(size_t(frames) * size_t(J), Vec3::Zero());
-  for (long long f = 0; f < frames; ++f) {
-    const double* v = values.empty() ? nullptr : values.data() + size_t(f) * size_t(C);
-    Mat3* G = clip.rotations.data() + size_t(f) * size_t(J);
-    for (int j = 0; j < J; ++j) {
-      const BvhJoint& bj = js[size_t(j)];
-      Mat3 R = Mat3::Identity();
-      Vec3 tr = Vec3::Zero();
-      for (size_t k = 0; k < bj.channels.size(); ++k) {
-        const int c = bj.channels[k];
-        const double x = v[bj.first_channel + int(k)];
-        if (c < 3)
-          tr(c) += x;
-        else
-          R = R * smpl::axis_rotation(char('X' + c - 3), x * kDeg);
-      }
-      if (bj.parent < 0) {
-        G[j] = R;
-        clip.root_position[size_t(f)] = (bj.offset + tr) * scale;
-      } else {
-        G[j] = G[bj.parent] * R;
-        if (joint_translations) clip.translations[size_t(f) * size_t(J) + size_t(j)] = tr * scale;
-      }
-    }
   }
   return clip;
 }
@@ -629,7 +634,7 @@ Asf parse_asf(const std::string& text, const std::string& source) {
   asf.root_order = {Dof::TX, Dof::TY, Dof::TZ, Dof::RX, Dof::RY, Dof::RZ};
   Lines lines(text);
   std::vector<std::string_view> tk;
-  auto fail = [&](const std::string& what) { fail_at(source, lines.line(), what); };
+  auto fail = [&](const std::string& what) { fail_at(source, std::max(1, lines.line()), what); };
   auto num = [&](size_t i, const char* what) {
     if (i >= tk.size()) fail(std::string("missing ") + what);
     double v;
@@ -828,7 +833,6 @@ Clip parse_amc(const Asf& asf, const std::string& text, const std::string& sourc
   std::vector<double> values;  // [frames, V]
   std::vector<char> seen(size_t(B) + 1);
   long long frames = 0, last_number = 0;
-  int bones_in_frame = 0, previous_bones = 0, frame_line = 0;
   std::vector<double> nums;
   const char* p = text.data();
   const char* const end = text.data() + text.size();
@@ -867,9 +871,6 @@ Clip parse_amc(const Asf& asf, const std::string& text, const std::string& sourc
       ++frames;
       check_size(source, line, double(frames), double(clip.joints.size()));
       values.resize(values.size() + size_t(V), 0.0);
-      previous_bones = bones_in_frame;
-      bones_in_frame = 0;
-      frame_line = line;
       std::fill(seen.begin(), seen.end(), 0);
       p = next;
       continue;
@@ -880,7 +881,6 @@ Clip parse_amc(const Asf& asf, const std::string& text, const std::string& sourc
     const int slot = it->second;
     if (seen[size_t(slot)]) fail_at(source, line, "bone '" + printable(name) + "' given twice in frame " + std::to_string(last_number));
     seen[size_t(slot)] = 1;
-    ++bones_in_frame;
     nums.clear();
     std::string_view bad;
     if (!line_numbers(t, e, &nums, &bad)) fail_at(source, line, "bone '" + printable(name) + "': not a number: '" + printable(bad) + "'");
@@ -890,12 +890,6 @@ Clip parse_amc(const Asf& asf, const std::string& text, const std::string& sourc
     std::copy(nums.begin(), nums.end(), values.end() - V + first[size_t(slot)]);
     p = next;
   }
-
-  // A missing bone is zero, but a last frame with fewer bones than the one before is a
-  // file cut short.
-  if (frames > 1 && bones_in_frame < previous_bones)
-    fail_at(source, frame_line, "truncated: the last frame (" + std::to_string(last_number) + ") has " + std::to_string(bones_in_frame) +
-                                    " bones, the frame before it " + std::to_string(previous_bones));
 
   // Bone rotations and translations per frame.
   const double au = degrees ? kDeg : 1.0, m = asf.metres_per_unit;

@@ -137,6 +137,7 @@ int cmd_crosscheck(int argc, char** argv) {
   nn::Cli cli("phd_data crosscheck", "Retarget the clips that exist both as BVH and as ASF/AMC, and compare them.");
   cli.option("cmu", "../shared/data/cmu", "the CMU folder (bvh/ and asfamc/)").option("body-model", kModel, "body model (.npz)");
   cli.flag("bones", "also print the mean angle of every bone");
+  cli.flag("raw", "also compare the source skeletons' own bones (before retargeting)");
   cli.parse(argc, argv, 2);
   if (cli.help_requested()) return std::fputs(cli.help().c_str(), stdout), 0;
   const smpl::BodyModel model = smpl::BodyModel::load(cli.str("body-model"));
@@ -150,6 +151,22 @@ int cmd_crosscheck(int argc, char** argv) {
     const smpl::Motion a = smpl::retarget(bvh, smpl::JointMap::detect(bvh), model, beta.data(), model.B);
     const smpl::Motion b = smpl::retarget(amc, smpl::JointMap::detect(amc), model, beta.data(), model.B);
     const Agreement r = compare(files[i].name, model, a, b);
+    if (cli.on("raw")) {  // the same bones straight from the two source skeletons (no retargeting)
+      const smpl::JointMap ma = smpl::JointMap::detect(bvh), mb = smpl::JointMap::detect(amc);
+      double per[smpl::kJoints] = {0};
+      int n = 0;
+      for (int f = 0; f < std::min(bvh.frames, amc.frames - r.offset); ++f) {
+        if (f + r.offset < 0) continue;
+        const auto la = smpl::landmarks(bvh, ma, f), lb = smpl::landmarks(amc, mb, f + r.offset);
+        for (int j = 1; j < smpl::kJoints; ++j) {
+          const smpl::Vec3 u = (la[size_t(j)] - la[size_t(smpl::kParents[j])]).normalized();
+          const smpl::Vec3 v = (lb[size_t(j)] - lb[size_t(smpl::kParents[j])]).normalized();
+          per[j] += std::atan2(u.cross(v).norm(), u.dot(v)) * 180 / M_PI;
+        }
+        ++n;
+      }
+      for (int j = 1; j < smpl::kJoints; ++j) std::printf("    raw source bone to %-15s %6.2f deg\n", smpl::kJointNames[j], per[j] / std::max(n, 1));
+    }
     std::printf("%-8s %7d %7d %10.2f %10.2f %12.1f\n", r.clip.c_str(), r.frames, r.offset, r.mean_deg, r.p95_deg, r.joint_mm);
     if (cli.on("bones"))
       for (int j = 1; j < smpl::kJoints; ++j) std::printf("    bone to %-15s %6.2f deg\n", smpl::kJointNames[j], r.bone_deg[j]);

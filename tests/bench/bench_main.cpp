@@ -3,7 +3,7 @@
 
 #include "bench.h"
 
-// Usage: phd_bench [nn|body ...]: the named sections, or all.
+// Usage: phd_bench [nn|body|synth ...]: the named sections, or all.
 int main(int argc, char** argv) {
   auto want = [&](const char* name) {
     if (argc < 2) return true;
@@ -13,5 +13,6 @@ int main(int argc, char** argv) {
   };
   if (want("nn")) bench::run_nn();
   if (want("body")) bench::run_body();
+  if (want("synth")) bench::run_synth();
   return 0;
 }
