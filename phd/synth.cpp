@@ -200,9 +200,10 @@ std::vector<Observation> Synthesizer::observe(const std::vector<WorldPose>& pose
   if (shapes.empty() || (shapes.size() != 1 && shapes.size() != poses.size()))
     throw std::invalid_argument("Synthesizer::observe: give one shape, or one per pose");
   const int B = int(shapes[0].size());
-  // World points of every pose in one batched pass.
-  nn::Tape<double> tp(size_t(16) << 20);
-  tp.set_grad_enabled(false);
+  // World points of every pose in one batched pass (on this thread's reused tape).
+  thread_local nn::Tape<double> tp(size_t(16) << 20);
+  tp.reset();
+  nn::NoGrad<double> ng(tp);
   nn::Tensor<double> b = tp.empty(nn::Shape{shapes.size() == 1 ? 1 : N, B});
   for (size_t i = 0; i < shapes.size(); ++i) std::copy(shapes[i].begin(), shapes[i].end(), b.data + i * size_t(B));
   nn::Tensor<double> p = tp.empty(nn::Shape{N, 24, 3});

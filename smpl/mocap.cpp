@@ -4,7 +4,6 @@
 #include <cctype>
 #include <charconv>
 #include <cmath>
-#include <cstdlib>
 #include <cstring>
 #include <stdexcept>
 #include <string_view>
@@ -105,7 +104,6 @@ bool line_numbers(const char* p, const char* e, std::vector<double>* out, std::s
   }
 }
 
-// Rotation about axis 'X', 'Y' or 'Z' (case-insensitive).
 char upper_axis(char c) { return char(std::toupper(static_cast<unsigned char>(c))); }
 
 // The Acclaim order: "XYZ" with angles (ax, ay, az) about x, y, z is Rz(az) Ry(ay) Rx(ax).
@@ -132,9 +130,9 @@ void check_size(const std::string& source, int line, double frames, double joint
 // ---------------------------------------------------------------------------
 // BVH
 
-// Whitespace-separated tokens with line numbers; '#' and "//" start comments.
-class Tokens {
- public:
+// Whitespace-separated tokens with line numbers; '#' and "//" start comments. The
+// MOTION data is read straight from p_ / end_ / line_.
+struct Tokens {
   Tokens(const std::string& text, const std::string& source)
       : p_(text.data()), end_(text.data() + text.size()), source_(source) {}
 

@@ -19,19 +19,24 @@
 // (G = the parent's G). G_j = G_q Rl_j with Rl_j the product of j's rotation channels in
 // the listed order (ZXY -> Rz Rx Ry, as smpl::euler_to_matrix). Position channels,
 // wherever they are listed, translate before the rotations: the joint's local transform
-// is T(offset + t) Rl. The root position is offset + its position channels. Lengths are
-// multiplied by scale (default 0.01: the CMU BVH files are in centimetres).
+// is T(offset + t) Rl. The root position is offset + its position channels. Frame
+// values follow the order of the CHANNELS lines. fps = 1 / Frame Time, rounded to an
+// integer when within 1e-4 of one (0.00833333 s -> 120). Lengths are multiplied by
+// scale (default 0.01: the CMU BVH files are in centimetres). One ROOT per file.
+// (The CMU "DAZ-friendly" BVH conversions start with one extra near-T-pose frame: BVH
+// frame k + 1 is AMC frame k, AMC frame numbers starting at 1.)
 //
 // ASF/AMC (read_asf, read_amc): "root" is joint 0, at the root position. Every ASF bone b
 // contributes the joint named b at the END of the bone (its start is its parent bone's
-// end, or the root): for the CMU skeleton
-//   lhipjoint = left hip joint centre     lfemur = left knee      ltibia = left ankle
-//   lfoot = left toe base (ball)          ltoes = left toe tip
-//   lowerback, upperback = points up the spine    thorax = base of the neck
-//   lowerneck = mid neck   upperneck = top of the neck (skull base)   head = head top
-//   lclavicle = left shoulder    lhumerus = left elbow    lradius = left wrist
-//   lwrist = left hand (end of the wrist bone)  lhand = knuckles  lfingers = finger tip
-//   lthumb = thumb tip;  r... mirrored.
+// end, or the root); joints follow the :hierarchy depth first, each "<b>_start" (below)
+// just before b. For the CMU skeleton:
+//   lhipjoint = left hip joint centre   lfemur = left knee   ltibia = left ankle
+//   lfoot = left toe base (ball of the foot)   ltoes = left toe tip
+//   lowerback, upperback = two points up the spine   thorax = base of the neck
+//   lowerneck = mid neck   upperneck = top of the neck (skull base)   head = upper head
+//   lclavicle = left shoulder   lhumerus = left elbow   lradius = left wrist
+//   lwrist, lhand, lfingers = points along the hand in line with the forearm (the wrist
+//   bone's ry dof is the forearm twist)   lthumb = thumb tip;   r... the same, right.
 // offset_b = direction_b * length_b (direction normalised; rest-pose world axes).
 // Bone rotations chain as R_b = R_parent(b) C_b M_b C_b^-1 (root: R_root = C M C^-1
 // with C from `orientation` in the root's `axis` order), C_b the bone's `axis ax ay az
@@ -50,8 +55,8 @@
 //     rthumb_start);
 //   * a bone end where nothing starts (head, ltoes, lfingers, ...) has G = its own R_b.
 // The root position per frame is `position` + (TX, TY, TZ). A bone's tx ty tz dofs
-// translate it (and what hangs from it) along its C axes, its l dof along its
-// direction. Lengths in metres: ASF length x 0.0254 / (:units length), e.g. CMU's
+// move its end (and what hangs from it) by R_parent C t, its l dof by R_b direction l
+// (both in t of the bone's joint); its start, the parent's end, stays. Lengths in metres: ASF length x 0.0254 / (:units length), e.g. CMU's
 // "length 0.45" makes one unit 1/0.45 inch = 0.056444 m. Angles follow ":units angle"
 // (deg or rad), unless the AMC says :DEGREES or :RADIANS. AMC carries no frame rate
 // (CMU captured at 120 Hz).

@@ -1,0 +1,52 @@
+#include "eval/metrics.h"
+
+#include <Eigen/Dense>
+
+namespace eval {
+
+double mpjpe(const float* a, const float* b, int n) {
+  double s = 0;
+  for (int j = 0; j < n; ++j) {
+    double d = 0;
+    for (int c = 0; c < 3; ++c) {
+      const double e = (a[3 * j + c] - a[c]) - (b[3 * j + c] - b[c]);
+      d += e * e;
+    }
+    s += std::sqrt(d);
+  }
+  return s / n;
+}
+
+double c_mpjpe(const float* a, const float* b, int n) {
+  double s = 0;
+  for (int j = 0; j < n; ++j) {
+    double d = 0;
+    for (int c = 0; c < 3; ++c) d += double(a[3 * j + c] - b[3 * j + c]) * (a[3 * j + c] - b[3 * j + c]);
+    s += std::sqrt(d);
+  }
+  return s / n;
+}
+
+double pa_mpjpe(const float* a, const float* b, int n) {
+  Eigen::MatrixXd A(3, n), B(3, n);
+  for (int j = 0; j < n; ++j)
+    for (int c = 0; c < 3; ++c) {
+      A(c, j) = a[3 * j + c];
+      B(c, j) = b[3 * j + c];
+    }
+  const Eigen::Vector3d ma = A.rowwise().mean(), mb = B.rowwise().mean();
+  A.colwise() -= ma;
+  B.colwise() -= mb;
+  const Eigen::Matrix3d H = B * A.transpose();
+  Eigen::JacobiSVD<Eigen::Matrix3d> svd(H, Eigen::ComputeFullU | Eigen::ComputeFullV);
+  Eigen::Matrix3d D = Eigen::Matrix3d::Identity();
+  if ((svd.matrixU() * svd.matrixV().transpose()).determinant() < 0) D(2, 2) = -1;
+  const Eigen::Matrix3d R = svd.matrixU() * D * svd.matrixV().transpose();  // a -> b
+  const double var = A.squaredNorm();
+  const double s = var > 0 ? (svd.singularValues().asDiagonal() * D).trace() / var : 1.0;
+  double e = 0;
+  for (int j = 0; j < n; ++j) e += (s * R * A.col(j) - B.col(j)).norm();
+  return e / n;
+}
+
+}  // namespace eval
