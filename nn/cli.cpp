@@ -2,6 +2,7 @@
 
 #include <cerrno>
 #include <cmath>
+#include <cstdio>
 #include <cstdlib>
 
 namespace nn {
@@ -94,6 +95,31 @@ long Cli::integer(const std::string& name) const {
   const long v = std::strtol(s.c_str(), &end, 10);
   if (s.empty() || *end != 0 || errno != 0) throw UsageError("--" + name + ": \"" + s + "\" is not an integer");
   return v;
+}
+
+int run_commands(const std::string& program, const std::vector<std::pair<std::string, Command>>& commands, int argc, char** argv) {
+  std::string names;
+  for (const auto& c : commands) names += (names.empty() ? "" : "|") + c.first;
+  const std::string usage = "usage: " + program + " " + names + " [options]   (" + program + " COMMAND --help for each)\n";
+  if (argc < 2 || std::string(argv[1]) == "--help" || std::string(argv[1]) == "-h") {
+    std::fputs(usage.c_str(), argc < 2 ? stderr : stdout);
+    return argc < 2 ? 2 : 0;
+  }
+  const std::string cmd = argv[1];
+  for (const auto& c : commands) {
+    if (c.first != cmd) continue;
+    try {
+      return c.second(argc, argv);
+    } catch (const UsageError& e) {
+      std::fprintf(stderr, "%s %s: %s\n", program.c_str(), cmd.c_str(), e.what());
+      return 2;
+    } catch (const std::exception& e) {
+      std::fprintf(stderr, "%s %s: %s\n", program.c_str(), cmd.c_str(), e.what());
+      return 1;
+    }
+  }
+  std::fprintf(stderr, "%s: unknown command \"%s\"\n%s", program.c_str(), cmd.c_str(), usage.c_str());
+  return 2;
 }
 
 }  // namespace nn

@@ -6,6 +6,7 @@
 #include <map>
 #include <stdexcept>
 #include <string>
+#include <utility>
 #include <vector>
 
 namespace nn {
@@ -44,5 +45,12 @@ class Cli {
   bool help_ = false;
   const Opt* find(const std::string& name) const;
 };
+
+// A program made of subcommands ("phd_body make ..."): runs the one named by argv[1]
+// (each gets the whole argv; its options start at argv[2]). Prints the usage for
+// none, --help or an unknown name; turns a UsageError into exit status 2 and any other
+// exception into a one-line message and status 1, both naming program and command.
+using Command = int (*)(int argc, char** argv);
+int run_commands(const std::string& program, const std::vector<std::pair<std::string, Command>>& commands, int argc, char** argv);
 
 }  // namespace nn

@@ -156,25 +156,4 @@ int cmd_render(int argc, char** argv) {
 
 }  // namespace
 
-int main(int argc, char** argv) {
-  const std::string usage =
-      "usage: phd_body make|info|render [options]   (phd_body COMMAND --help for each)\n";
-  if (argc < 2 || std::string(argv[1]) == "--help" || std::string(argv[1]) == "-h") {
-    std::fputs(usage.c_str(), argc < 2 ? stderr : stdout);
-    return argc < 2 ? 2 : 0;
-  }
-  const std::string cmd = argv[1];
-  try {
-    if (cmd == "make") return cmd_make(argc, argv);
-    if (cmd == "info") return cmd_info(argc, argv);
-    if (cmd == "render") return cmd_render(argc, argv);
-    std::fprintf(stderr, "phd_body: unknown command \"%s\"\n%s", cmd.c_str(), usage.c_str());
-    return 2;
-  } catch (const nn::UsageError& e) {
-    std::fprintf(stderr, "phd_body %s: %s\n", cmd.c_str(), e.what());
-    return 2;
-  } catch (const std::exception& e) {
-    std::fprintf(stderr, "phd_body %s: %s\n", cmd.c_str(), e.what());
-    return 1;
-  }
-}
+int main(int argc, char** argv) { return nn::run_commands("phd_body", {{"make", cmd_make}, {"info", cmd_info}, {"render", cmd_render}}, argc, argv); }

@@ -211,24 +211,4 @@ int cmd_benchmark(int argc, char** argv) {
 
 }  // namespace
 
-int main(int argc, char** argv) {
-  const std::string usage = "usage: phd_data poses|crosscheck|benchmark [options]   (phd_data COMMAND --help for each)\n";
-  if (argc < 2 || std::string(argv[1]) == "--help" || std::string(argv[1]) == "-h") {
-    std::fputs(usage.c_str(), argc < 2 ? stderr : stdout);
-    return argc < 2 ? 2 : 0;
-  }
-  const std::string cmd = argv[1];
-  try {
-    if (cmd == "poses") return cmd_poses(argc, argv);
-    if (cmd == "crosscheck") return cmd_crosscheck(argc, argv);
-    if (cmd == "benchmark") return cmd_benchmark(argc, argv);
-    std::fprintf(stderr, "phd_data: unknown command \"%s\"\n%s", cmd.c_str(), usage.c_str());
-    return 2;
-  } catch (const nn::UsageError& e) {
-    std::fprintf(stderr, "phd_data %s: %s\n", cmd.c_str(), e.what());
-    return 2;
-  } catch (const std::exception& e) {
-    std::fprintf(stderr, "phd_data %s: %s\n", cmd.c_str(), e.what());
-    return 1;
-  }
-}
+int main(int argc, char** argv) { return nn::run_commands("phd_data", {{"poses", cmd_poses}, {"crosscheck", cmd_crosscheck}, {"benchmark", cmd_benchmark}}, argc, argv); }
