@@ -55,6 +55,12 @@ void Cli::parse(int argc, char** argv, int first) {
   }
 }
 
+bool Cli::parse_or_help(int argc, char** argv, int first) {
+  parse(argc, argv, first);
+  if (help_) std::fputs(help().c_str(), stdout);
+  return help_;
+}
+
 std::string Cli::help() const {
   std::string s = "usage: " + program_ + " [options]\n" + summary_ + "\n\noptions:\n";
   for (const Opt& o : opts_) {

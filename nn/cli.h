@@ -24,6 +24,9 @@ class Cli {
   // Parses argv[first..argc); positional arguments are kept in order. Throws UsageError.
   void parse(int argc, char** argv, int first = 1);
   bool help_requested() const { return help_; }
+  // parse(), then print the help on stdout if it was asked for: returns true when the
+  // program should stop there (exit 0).
+  bool parse_or_help(int argc, char** argv, int first = 1);
   std::string help() const;
 
   bool has(const std::string& name) const;  // given on the command line (or a flag set)

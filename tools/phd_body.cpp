@@ -28,11 +28,7 @@ int cmd_make(int argc, char** argv) {
       .option("samples", "1000", "phenotypes per model (each also mirrored)")
       .option("components", "16", "shape components kept")
       .option("seed", "1", "random seed");
-  cli.parse(argc, argv, 2);
-  if (cli.help_requested()) {
-    std::fputs(cli.help().c_str(), stdout);
-    return 0;
-  }
+  if (cli.parse_or_help(argc, argv, 2)) return 0;
   std::string genders = cli.str("genders") + ",";
   for (size_t at; (at = genders.find(',')) != std::string::npos; genders.erase(0, at + 1)) {
     const std::string g = genders.substr(0, at);
@@ -64,11 +60,7 @@ int cmd_make(int argc, char** argv) {
 
 int cmd_info(int argc, char** argv) {
   nn::Cli cli("phd_body info FILE", "Print a body model's sizes and measurements.");
-  cli.parse(argc, argv, 2);
-  if (cli.help_requested()) {
-    std::fputs(cli.help().c_str(), stdout);
-    return 0;
-  }
+  if (cli.parse_or_help(argc, argv, 2)) return 0;
   const std::string path = cli.positional().empty() ? kDefaultModel : cli.positional()[0];
   const smpl::BodyModel m = smpl::BodyModel::load(path);
   std::vector<double> beta(size_t(m.B), 0.0);
@@ -93,11 +85,7 @@ int cmd_render(int argc, char** argv) {
   nn::Cli cli("phd_body render [FILE]", "Render the mean shape and beta_0, beta_1 = -2, +2 in the rest (T) pose.");
   cli.option("out", "out/body_shapes.png", "output PNG").option("size", "360", "height of each view in pixels");
   cli.flag("points", "draw the prior's points: 24 joints (red), 21 keypoint vertices (yellow), 238 surface vertices (blue)");
-  cli.parse(argc, argv, 2);
-  if (cli.help_requested()) {
-    std::fputs(cli.help().c_str(), stdout);
-    return 0;
-  }
+  if (cli.parse_or_help(argc, argv, 2)) return 0;
   const std::string path = cli.positional().empty() ? kDefaultModel : cli.positional()[0];
   const smpl::BodyModel m = smpl::BodyModel::load(path);
   const int H = int(cli.integer("size")), W = H * 3 / 4;

@@ -29,8 +29,7 @@ int cmd_poses(int argc, char** argv) {
       .option("fps", "30", "frame rate of the dataset")
       .option("body-model", kModel, "body model (.npz)")
       .option("out", "weights/data/cmu_poses.npz", "output file");
-  cli.parse(argc, argv, 2);
-  if (cli.help_requested()) return std::fputs(cli.help().c_str(), stdout), 0;
+  if (cli.parse_or_help(argc, argv, 2)) return 0;
   const smpl::BodyModel model = smpl::BodyModel::load(cli.str("body-model"));
   phd::BuildOptions opt;
   opt.folder = cli.str("cmu");
@@ -138,8 +137,7 @@ int cmd_crosscheck(int argc, char** argv) {
   cli.option("cmu", "../shared/data/cmu", "the CMU folder (bvh/ and asfamc/)").option("body-model", kModel, "body model (.npz)");
   cli.flag("bones", "also print the mean angle of every bone");
   cli.flag("raw", "also compare the source skeletons' own bones (before retargeting)");
-  cli.parse(argc, argv, 2);
-  if (cli.help_requested()) return std::fputs(cli.help().c_str(), stdout), 0;
+  if (cli.parse_or_help(argc, argv, 2)) return 0;
   const smpl::BodyModel model = smpl::BodyModel::load(cli.str("body-model"));
   const std::vector<phd::ClipFile> files = phd::find_clips(cli.str("cmu"));
   std::vector<double> beta(size_t(model.B), 0.0);
@@ -184,8 +182,7 @@ int cmd_benchmark(int argc, char** argv) {
       .option("seed", "1", "random seed")
       .option("body-model", kModel, "body model (.npz)")
       .option("out", "bench/cmu-val", "output folder");
-  cli.parse(argc, argv, 2);
-  if (cli.help_requested()) return std::fputs(cli.help().c_str(), stdout), 0;
+  if (cli.parse_or_help(argc, argv, 2)) return 0;
   const smpl::BodyModel model = smpl::BodyModel::load(cli.str("body-model"));
   phd::PoseDataset d;
   int split = cli.str("split") == "val" ? 1 : cli.str("split") == "train" ? 0 : -1;

@@ -30,8 +30,7 @@ int main(int argc, char** argv) {
       .option("seed", "1", "random seed");
   cli.flag("resume", "continue from --checkpoint (same options: the run continues bit for bit)");
   try {
-    cli.parse(argc, argv);
-    if (cli.help_requested()) return std::fputs(cli.help().c_str(), stdout), 0;
+    if (cli.parse_or_help(argc, argv)) return 0;
     phd::TrainOptions o;
     o.model.width = int(cli.integer("width"));
     o.model.depth = int(cli.integer("depth"));
