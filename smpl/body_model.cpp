@@ -13,6 +13,8 @@ namespace smpl {
 
 const int kParents[kJoints] = {-1, 0, 0, 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 9, 9, 12, 13, 14, 16, 17, 18, 19, 20, 21};
 
+const int kMirrorJoints[kJoints] = {0, 2, 1, 3, 5, 4, 6, 8, 7, 9, 11, 10, 12, 14, 13, 15, 17, 16, 19, 18, 21, 20, 23, 22};
+
 const char* const kJointNames[kJoints] = {
     "pelvis",     "left_hip",      "right_hip",      "spine1",     "left_knee",   "right_knee",
     "spine2",     "left_ankle",    "right_ankle",    "spine3",     "left_foot",   "right_foot",

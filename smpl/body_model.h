@@ -32,6 +32,8 @@ constexpr int kPoints = 283;      // kSurface + kJoints45
 constexpr int kPoseBlend = 207;   // 23 * 9
 
 extern const int kParents[kJoints];
+// The left/right counterpart of each joint (the centre line maps to itself).
+extern const int kMirrorJoints[kJoints];
 extern const char* const kJointNames[kJoints];
 extern const char* const kExtraNames[kExtra];
 // The 21 vertex keypoints and the height vertices of the real SMPL mesh (6890 vertices).

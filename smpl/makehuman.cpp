@@ -76,7 +76,6 @@ const std::vector<BoneMap>& bone_map() {
   return m;
 }
 
-const int kMirrorJoint[kJoints] = {0, 2, 1, 3, 5, 4, 6, 8, 7, 9, 11, 10, 12, 14, 13, 15, 17, 16, 19, 18, 21, 20, 23, 22};
 
 // ---------------------------------------------------------------------------
 // Files
@@ -369,14 +368,6 @@ std::vector<double> joint_positions(const Rig& rig, const std::vector<double>& v
 // rotated so that each bone points along +-X, by the minimal rotation, through the
 // model's own skinning. v: body vertices [kBodyVerts, 3]; J: [24, 3]; both updated.
 
-Mat3 minimal_rotation(const Vec3& from, const Vec3& to) {
-  const Vec3 a = from.normalized(), b = to.normalized();
-  const Vec3 axis = a.cross(b);
-  const double s = axis.norm(), c = a.dot(b);
-  if (s < 1e-12) return Mat3::Identity();
-  return axis_angle_to_matrix(axis / s * std::atan2(s, c));
-}
-
 void t_pose(std::vector<double>& v, std::vector<double>& J, const std::vector<double>& weights) {
   auto joint = [&](int j) { return Vec3(J[size_t(j) * 3], J[size_t(j) * 3 + 1], J[size_t(j) * 3 + 2]); };
   Mat3 local[kJoints];
@@ -622,7 +613,7 @@ BodyModel build_from_makehuman(const MakeHumanOptions& opt, MakeHumanReport* rep
       for (int c = 0; c < 3; ++c) X(2 * s + 1, i * 3 + c) = (c == 0 ? -1 : 1) * v[size_t(mirror[size_t(i)]) * 3 + size_t(c)];
     for (int j = 0; j < kJoints; ++j)
       for (int c = 0; c < 3; ++c)
-        X(2 * s + 1, kBodyVerts * 3 + j * 3 + c) = kJointScale * (c == 0 ? -1 : 1) * J[size_t(kMirrorJoint[j]) * 3 + size_t(c)];
+        X(2 * s + 1, kBodyVerts * 3 + j * 3 + c) = kJointScale * (c == 0 ? -1 : 1) * J[size_t(kMirrorJoints[j]) * 3 + size_t(c)];
     if (s % 20 == 0) say("building phenotype meshes", 0.05 + 0.55 * s / opt.samples);
   }
 

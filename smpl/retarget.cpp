@@ -11,8 +11,6 @@
 
 namespace smpl {
 
-const int kMirrorJoints[kJoints] = {0, 2, 1, 3, 5, 4, 6, 8, 7, 9, 11, 10, 12, 14, 13, 15, 17, 16, 19, 18, 21, 20, 23, 22};
-
 JointMap JointMap::load(const std::string& path) {
   json::Value js;
   try {
@@ -71,13 +69,7 @@ namespace {
 // The rotation R minimising sum_k w_k |R a_k - b_k|^2 over unit vectors (Kabsch); with
 // one vector, the minimal rotation.
 Mat3 align(const std::vector<Vec3>& a, const std::vector<Vec3>& b) {
-  if (a.size() == 1) {
-    const Vec3 u = a[0].normalized(), v = b[0].normalized();
-    const Vec3 axis = u.cross(v);
-    const double s = axis.norm(), c = u.dot(v);
-    if (s < 1e-12) return c > 0 ? Mat3::Identity() : axis_angle_to_matrix(Vec3(0, 0, M_PI));
-    return axis_angle_to_matrix(axis / s * std::atan2(s, c));
-  }
+  if (a.size() == 1) return minimal_rotation(a[0], b[0]);
   Mat3 H = Mat3::Zero();
   for (size_t k = 0; k < a.size(); ++k) H += b[k].normalized() * a[k].normalized().transpose();
   return project_to_so3(H);

@@ -92,6 +92,18 @@ Mat3 euler_to_matrix(const double angles[3], const char order[3]) {
   return axis_rotation(order[0], angles[0]) * axis_rotation(order[1], angles[1]) * axis_rotation(order[2], angles[2]);
 }
 
+Mat3 minimal_rotation(const Vec3& from, const Vec3& to) {
+  const Vec3 a = from.normalized(), b = to.normalized();
+  const Vec3 axis = a.cross(b);
+  const double s = axis.norm(), c = a.dot(b);
+  if (s >= 1e-12) return axis_angle_to_matrix(axis / s * std::atan2(s, c));
+  if (c > 0) return Mat3::Identity();
+  // Opposite: half a turn about the coordinate axis least aligned with a, made perpendicular.
+  Vec3 e = Vec3::Zero();
+  e(std::abs(a.x()) < std::abs(a.y()) ? (std::abs(a.x()) < std::abs(a.z()) ? 0 : 2) : (std::abs(a.y()) < std::abs(a.z()) ? 1 : 2)) = 1;
+  return axis_angle_to_matrix(a.cross(e).normalized() * M_PI);
+}
+
 double rotation_angle_between(const Mat3& A, const Mat3& B) {
   return matrix_to_axis_angle(A.transpose() * B).norm();
 }

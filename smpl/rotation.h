@@ -28,6 +28,9 @@ void matrix_to_rot6d(const Mat3& R, double r6[6]);
 // list them: order "ZXY" gives R = Rz(a0) Rx(a1) Ry(a2). Angles in radians.
 Mat3 euler_to_matrix(const double angles[3], const char order[3]);
 Mat3 axis_rotation(char axis, double angle);  // about 'X', 'Y' or 'Z'
+// The smallest rotation taking direction `from` onto direction `to` (any non-zero
+// lengths); for opposite directions, a half turn about an axis perpendicular to both.
+Mat3 minimal_rotation(const Vec3& from, const Vec3& to);
 // Geodesic angle between two rotations, radians in [0, pi].
 double rotation_angle_between(const Mat3& A, const Mat3& B);
 

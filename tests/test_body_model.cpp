@@ -258,6 +258,11 @@ TEST_CASE("rotation conversions round-trip", "[smpl][rotation]") {
   const Mat3 E = euler_to_matrix(zxy, "ZXY");
   CHECK((E - axis_rotation('Z', 0.3) * axis_rotation('X', -0.2) * axis_rotation('Y', 0.5)).norm() < 1e-15);
   CHECK(matrix_to_axis_angle(Mat3::Identity()).norm() == 0.0);
+  for (const Vec3& to : {Vec3(0, 2, 0), Vec3(-1, 0, 0), Vec3(1, 0, 0), Vec3(0.3, -0.2, 0.9)}) {
+    const Mat3 M = minimal_rotation(Vec3(1, 0, 0), to);
+    CHECK((M * Vec3(1, 0, 0) - to.normalized()).norm() < 1e-12);
+    CHECK(M.determinant() == Approx(1.0));
+  }
 }
 
 TEST_CASE("model files with problems give clear errors", "[smpl][npz]") {
