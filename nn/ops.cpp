@@ -204,9 +204,50 @@ void bcast_reduce(const Bcast& bc, const Shape& px, const int64_t* sx, T* gx, F&
     return;
   }
   const int* o = bc.o;
+  const bool is_a = sx == bc.sa;
+  if (px.numel() == int64_t(o[0]) * o[1] * o[2] * o[3]) {
+    // X is not broadcast: each result element is X's only reader of one element.
+    bcast_for_each(bc, [&](int64_t oi, int64_t ia, int64_t ib) { gx[is_a ? ia : ib] += contrib(oi, ia, ib); });
+    return;
+  }
   int64_t ostride[4];
   ostride[3] = 1;
   for (int d = 2; d >= 0; --d) ostride[d] = ostride[d + 1] * o[d + 1];
+  const bool last_broadcast = sx[3] == 0 && o[3] != 1;
+  if (!last_broadcast) {
+    // Rows of X along the last dimension: sum over the broadcast dimensions in the same
+    // (lexicographic) order as the general loop below, a row at a time.
+    const int L = o[3];
+    if (px.numel() == 0) return;
+    const int64_t rows = px.numel() / L;
+    parallel_for(rows, [&](int64_t r) {
+      int lo[3], hi[3];
+      int64_t rem = r;
+      for (int d = 2; d >= 0; --d) {
+        const int c = int(rem % px.d[d]);
+        rem /= px.d[d];
+        const bool broadcast = sx[d] == 0 && o[d] != 1;
+        lo[d] = broadcast ? 0 : c;
+        hi[d] = broadcast ? o[d] : c + 1;
+      }
+      double acc[256];
+      for (int c0 = 0; c0 < L; c0 += 256) {
+        const int c1 = L - c0 < 256 ? L : c0 + 256;
+        for (int c = c0; c < c1; ++c) acc[c - c0] = 0;
+        for (int i0 = lo[0]; i0 < hi[0]; ++i0)
+          for (int i1 = lo[1]; i1 < hi[1]; ++i1)
+            for (int i2 = lo[2]; i2 < hi[2]; ++i2) {
+              const int64_t orow = i0 * ostride[0] + i1 * ostride[1] + i2 * ostride[2];
+              const int64_t arow = i0 * bc.sa[0] + i1 * bc.sa[1] + i2 * bc.sa[2];
+              const int64_t brow = i0 * bc.sb[0] + i1 * bc.sb[1] + i2 * bc.sb[2];
+              for (int c = c0; c < c1; ++c)
+                acc[c - c0] += double(contrib(orow + c, arow + c * bc.sa[3], brow + c * bc.sb[3]));
+            }
+        for (int c = c0; c < c1; ++c) gx[r * L + c] += T(acc[c - c0]);
+      }
+    }, 1 + kGrain / 16 / (int64_t(L) * (int64_t(o[0]) * o[1] * o[2] * o[3] / px.numel()) + 1));
+    return;
+  }
   parallel_for(px.numel(), [&](int64_t ix) {
     int lo[4], hi[4];
     int64_t rem = ix;
@@ -309,9 +350,12 @@ template <typename T> struct SiluF {
 template <typename T> struct GeluF {
   static constexpr double kC = 0.7978845608028654;  // sqrt(2 / pi)
   static constexpr double kA = 0.044715;
-  static T f(T x) { return T(0.5) * x * (T(1) + std::tanh(T(kC) * (x + T(kA) * x * x * x))); }
+  // tanh(u) = 1 - 2 / (exp(2u) + 1): one exp instead of libm's slower tanh (exact in
+  // exact arithmetic, within a few ulp of tanh in absolute terms, right at +-inf).
+  static T th(T u) { return T(1) - T(2) / (std::exp(T(2) * u) + T(1)); }
+  static T f(T x) { return T(0.5) * x * (T(1) + th(T(kC) * (x + T(kA) * x * x * x))); }
   static T df(T x, T) {
-    const T t = std::tanh(T(kC) * (x + T(kA) * x * x * x));
+    const T t = th(T(kC) * (x + T(kA) * x * x * x));
     return T(0.5) * (T(1) + t) + T(0.5) * x * (T(1) - t * t) * T(kC) * (T(1) + T(3 * kA) * x * x);
   }
 };

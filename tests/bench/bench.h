@@ -27,5 +27,6 @@ inline double median_seconds(const std::function<void()>& f, int reps, double mi
 void run_nn();
 void run_body();
 void run_synth();
+void run_pointdit();
 
 }  // namespace bench
