@@ -33,6 +33,15 @@ inline int max_threads() {
 #endif
 }
 
+// Sets the thread count of later parallel loops (ignored without OpenMP).
+inline void set_threads(int n) {
+#ifdef _OPENMP
+  omp_set_num_threads(n);
+#else
+  (void)n;
+#endif
+}
+
 inline bool in_parallel() {
 #ifdef _OPENMP
   return omp_in_parallel() != 0;

@@ -59,12 +59,15 @@ void bench_config(const phd::PointDiTConfig& c, int train_batch, bool profile) {
   char what[96];
   for (int N : {1, 32}) {
     const Inputs v = make_inputs(c, N, rng);
-    double flops = 0;
+    // FLOPs from one recorded forward (a tape-free forward records nothing).
+    tp.reset();
+    net.params().zero_grad();
+    net.forward(tp, bind(tp, c, N, v));
+    const double flops = tape_flops(tp);
     const double s = bench::median_seconds([&] {
       tp.reset();
       nn::NoGrad<float> ng(tp);
       net.forward(tp, bind(tp, c, N, v));
-      flops = tape_flops(tp);
     }, 5);
     std::snprintf(what, sizeof what, "D=%d depth=%d heads=%d: denoising step, batch %d", c.width, c.depth, c.heads, N);
     std::printf("%-56s %10.3f ms %9.2f GFLOP/s %8.1f MFLOP/sample\n", what, s * 1e3, flops / s * 1e-9, flops / N * 1e-6);
