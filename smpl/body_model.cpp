@@ -282,6 +282,106 @@ double body_weight(const BodyModel& m, const double* beta, int nbeta, double* gr
   return w;
 }
 
+VolumePolynomial::VolumePolynomial(const BodyModel& m, int nbeta) : nb_(std::min(nbeta, m.B)) {
+  const int nb = nb_;
+  const size_t n1 = size_t(nb), n2 = n1 * n1, n3 = n2 * n1;
+  // Faces in fixed chunks, each summed in order, chunks added in order: deterministic.
+  constexpr int kChunk = 512;
+  const int chunks = (m.F + kChunk - 1) / kChunk;
+  std::vector<std::vector<double>> part(static_cast<size_t>(chunks));
+  nn::parallel_for(chunks, [&](int64_t ch) {
+    std::vector<double>& acc = part[size_t(ch)];
+    acc.assign(1 + n1 + n2 + n3, 0.0);
+    double* a1 = acc.data() + 1;
+    double* a2 = a1 + n1;
+    double* a3 = a2 + n2;
+    std::vector<double> BxC(n2 * 3);
+    auto cross = [](const double* x, const double* y, double* o) {
+      o[0] = x[1] * y[2] - x[2] * y[1];
+      o[1] = x[2] * y[0] - x[0] * y[2];
+      o[2] = x[0] * y[1] - x[1] * y[0];
+    };
+    auto dot = [](const double* x, const double* y) { return x[0] * y[0] + x[1] * y[1] + x[2] * y[2]; };
+    const int f_end = std::min(m.F, int(ch + 1) * kChunk);
+    std::vector<double> D(3 * n1 * 3);  // per corner, per component: the shape direction
+    for (int f = int(ch) * kChunk; f < f_end; ++f) {
+      const double* v0[3];
+      double* dirs[3] = {&D[0], &D[3 * n1], &D[6 * n1]};
+      for (int k = 0; k < 3; ++k) {
+        const size_t v = size_t(m.faces[size_t(f) * 3 + size_t(k)]);
+        v0[k] = &m.v_template[v * 3];
+        for (int i = 0; i < nb; ++i)
+          for (int c = 0; c < 3; ++c) dirs[k][size_t(i) * 3 + size_t(c)] = m.shapedirs[(v * 3 + size_t(c)) * size_t(m.B) + size_t(i)];
+      }
+      const double *a0 = v0[0], *b0 = v0[1], *c0 = v0[2];
+      const double *A = dirs[0], *B = dirs[1], *C = dirs[2];
+      double bc[3], ca[3], ab[3], t[3];
+      cross(b0, c0, bc);
+      cross(c0, a0, ca);
+      cross(a0, b0, ab);
+      acc[0] += dot(a0, bc);
+      for (int i = 0; i < nb; ++i) a1[i] += dot(A + 3 * i, bc) + dot(B + 3 * i, ca) + dot(C + 3 * i, ab);
+      for (int i = 0; i < nb; ++i)
+        for (int j = 0; j < nb; ++j) {
+          double s = 0;
+          cross(A + 3 * i, B + 3 * j, t);
+          s += dot(c0, t);
+          cross(b0, C + 3 * j, t);
+          s += dot(A + 3 * i, t);
+          cross(B + 3 * i, C + 3 * j, t);
+          s += dot(a0, t);
+          a2[size_t(i) * n1 + size_t(j)] += s;
+        }
+      for (int j = 0; j < nb; ++j)
+        for (int k = 0; k < nb; ++k) cross(B + 3 * j, C + 3 * k, &BxC[(size_t(j) * n1 + size_t(k)) * 3]);
+      for (int i = 0; i < nb; ++i)
+        for (size_t jk = 0; jk < n2; ++jk) a3[size_t(i) * n2 + jk] += dot(A + 3 * i, &BxC[jk * 3]);
+    }
+  });
+  c1_.assign(n1, 0.0);
+  c2_.assign(n2, 0.0);
+  c3_.assign(n3, 0.0);
+  for (const std::vector<double>& acc : part) {
+    c0_ += acc[0];
+    for (size_t i = 0; i < n1; ++i) c1_[i] += acc[1 + i];
+    for (size_t i = 0; i < n2; ++i) c2_[i] += acc[1 + n1 + i];
+    for (size_t i = 0; i < n3; ++i) c3_[i] += acc[1 + n1 + n2 + i];
+  }
+}
+
+double VolumePolynomial::volume(const double* beta, double* grad) const {
+  const int nb = nb_;
+  const size_t n1 = size_t(nb), n2 = n1 * n1;
+  double v = c0_;
+  for (int i = 0; i < nb; ++i) v += c1_[size_t(i)] * beta[i];
+  for (int i = 0; i < nb; ++i)
+    for (int j = 0; j < nb; ++j) v += c2_[size_t(i) * n1 + size_t(j)] * beta[i] * beta[j];
+  for (int i = 0; i < nb; ++i)
+    for (int j = 0; j < nb; ++j) {
+      const double bij = beta[i] * beta[j];
+      const double* row = &c3_[size_t(i) * n2 + size_t(j) * n1];
+      for (int k = 0; k < nb; ++k) v += row[k] * bij * beta[k];
+    }
+  if (grad)
+    for (int m = 0; m < nb; ++m) {
+      double g = c1_[size_t(m)];
+      for (int j = 0; j < nb; ++j) g += (c2_[size_t(m) * n1 + size_t(j)] + c2_[size_t(j) * n1 + size_t(m)]) * beta[j];
+      for (int j = 0; j < nb; ++j)
+        for (int k = 0; k < nb; ++k)
+          g += (c3_[size_t(m) * n2 + size_t(j) * n1 + size_t(k)] + c3_[size_t(j) * n2 + size_t(m) * n1 + size_t(k)] +
+                c3_[size_t(j) * n2 + size_t(k) * n1 + size_t(m)]) * beta[j] * beta[k];
+      grad[m] += g / 6;
+    }
+  return v / 6;
+}
+
+double VolumePolynomial::weight(const double* beta, double* grad) const {
+  std::vector<double> g(grad ? size_t(nb_) : 0, 0.0);
+  const double w = kBodyDensity * volume(beta, grad ? g.data() : nullptr);
+  for (size_t b = 0; b < g.size(); ++b) grad[b] += kBodyDensity * g[b];
+  return w;
+}
+
 double shoulder_width(const BodyModel& m, const double* beta, int nbeta, double* grad) {
   nbeta = std::min(nbeta, m.B);
   const std::vector<double> J = m.shaped_joints(beta, nbeta);

@@ -87,6 +87,24 @@ double body_weight(const BodyModel& m, const double* beta, int nbeta, double* gr
 double shoulder_width(const BodyModel& m, const double* beta, int nbeta, double* grad = nullptr);  // |J16 - J17|
 constexpr double kBodyDensity = 985.0;
 
+// The mesh volume as the exact cubic polynomial in beta it is (sum of signed tetrahedra,
+// each a triple product of vertices affine in beta), for fast repeated evaluation with
+// its gradient (SHAPify evaluates it every iteration). Building it costs
+// O(faces * nbeta^3) once; evaluating O(nbeta^3).
+class VolumePolynomial {
+ public:
+  VolumePolynomial(const BodyModel& m, int nbeta);
+  int nbeta() const { return nb_; }
+  // Volume (m^3) of beta [nbeta]; adds d volume / d beta into grad if non-null.
+  double volume(const double* beta, double* grad = nullptr) const;
+  double weight(const double* beta, double* grad = nullptr) const;  // kg (kBodyDensity)
+
+ private:
+  int nb_;
+  double c0_ = 0;
+  std::vector<double> c1_, c2_, c3_;  // [nb], [nb, nb], [nb, nb, nb]; volume = (sum) / 6
+};
+
 // ---- point sets chosen from the mesh ----------------------------------------------
 // 238 well-spread surface vertices: farthest-point sampling over the rest mesh with
 // distances scaled by 1.5 on the hands, feet and head (denser extremities), seeded at
