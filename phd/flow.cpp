@@ -19,8 +19,10 @@ int FlowSchedule::first_step_at_or_below(double s) const {
 double sample_level(nn::Rng& rng) { return 1.0 / (1.0 + std::exp(-rng.normal())); }
 
 std::vector<float> sample(const Velocity& velocity, size_t n, const SamplerOptions& opt, nn::Rng& rng,
-                          const std::vector<float>* init, int* network_calls) {
+                          const std::vector<float>* init, int* network_calls, const std::vector<float>* noise) {
   if (opt.schedule.steps < 1) throw std::invalid_argument("sampler: at least one step");
+  if (noise && noise->size() != n) throw std::invalid_argument("sampler: the given noise has the wrong size");
+  auto eps = [&](size_t k) { return noise ? double((*noise)[k]) : rng.normal(); };
   std::vector<float> x(n), v(n), vu(n);
   int first = 0;
   double s = 1.0;
@@ -28,9 +30,9 @@ std::vector<float> sample(const Velocity& velocity, size_t n, const SamplerOptio
     if (!init || init->size() != n) throw std::invalid_argument("sampler: re-noising needs a clean cloud of the same size");
     first = opt.schedule.first_step_at_or_below(opt.start_level);
     s = opt.schedule.level(first);
-    for (size_t k = 0; k < n; ++k) x[k] = float(s * rng.normal() + (1 - s) * (*init)[k]);
+    for (size_t k = 0; k < n; ++k) x[k] = float(s * eps(k) + (1 - s) * (*init)[k]);
   } else {
-    for (float& e : x) e = float(rng.normal());
+    for (size_t k = 0; k < n; ++k) x[k] = float(eps(k));
   }
   int calls = 0;
   for (int i = first; i < opt.schedule.steps; ++i) {

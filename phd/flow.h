@@ -38,8 +38,11 @@ struct SamplerOptions {
 
 // Runs the sampler. init: the clean cloud to re-noise (ignored when start_level >= 1).
 // Returns the clean estimate. Deterministic in rng.
+// noise: the starting draws eps [n] to use instead of drawing them from rng (a batch of
+// frames, each with its own stream).
 std::vector<float> sample(const Velocity& velocity, size_t n, const SamplerOptions& opt, nn::Rng& rng,
-                          const std::vector<float>* init = nullptr, int* network_calls = nullptr);
+                          const std::vector<float>* init = nullptr, int* network_calls = nullptr,
+                          const std::vector<float>* noise = nullptr);
 
 // Training draws: s = sigmoid(N(0, 1)) (logit-normal).
 double sample_level(nn::Rng& rng);

@@ -1,0 +1,86 @@
+#include "eval/benchmark.h"
+
+#include <algorithm>
+
+#include "nn/io.h"
+#include "nn/json.h"
+
+namespace eval {
+
+namespace {
+
+json::Value read_json(const std::string& path) {
+  try {
+    return json::Value::parse(nn::read_file(path), path);
+  } catch (const json::Error& e) {
+    throw nn::IoError(e.what());
+  }
+}
+
+std::vector<double> numbers(const json::Value& v, size_t n, const std::string& what, const std::string& path) {
+  if (!v.is_array() || (n && v.size() != n))
+    throw nn::IoError(path + ": " + what + " must be an array of " + std::to_string(n) + " numbers");
+  std::vector<double> out;
+  for (const json::Value& x : v.elements()) out.push_back(x.as_number());
+  return out;
+}
+
+TruthFrame truth_frame(const json::Value& v, const std::string& path, bool joints) {
+  TruthFrame t{};
+  const std::vector<double> pose = numbers(v.at("pose"), 72, "pose", path), tr = numbers(v.at("transl"), 3, "transl", path);
+  std::copy(pose.begin(), pose.end(), t.pose);
+  std::copy(tr.begin(), tr.end(), t.transl);
+  if (joints) {
+    const std::vector<double> j = numbers(v.at("joints24"), 72, "joints24", path);
+    for (int k = 0; k < 72; ++k) t.joints24[k] = float(j[size_t(k)]);
+  }
+  return t;
+}
+
+}  // namespace
+
+Benchmark load_benchmark(const std::string& dir, int max_subjects, int max_frames) {
+  Benchmark b;
+  b.dir = dir;
+  const std::string bpath = dir + "/benchmark.json";
+  try {
+    const json::Value meta = read_json(bpath);
+    b.seed = int(meta.at("seed").as_number());
+    b.split = meta.at("split").as_string();
+    const json::Value& subs = meta.at("subjects");
+    for (size_t s = 0; s < subs.size(); ++s) {
+      if (max_subjects > 0 && int(s) >= max_subjects) break;
+      BenchSubject sub;
+      const json::Value& sv = subs[s];
+      sub.name = sv.is_string() ? sv.as_string() : sv.at("name").as_string();
+      sub.dir = dir + "/" + sub.name;
+      sub.K = phd::read_camera(sub.dir + "/camera.json");
+      sub.measured = phd::read_subject(sub.dir + "/subject.json");
+      const phd::Keypoints2D cal = phd::read_keypoints_file(sub.dir + "/calibration.json");
+      std::copy(cal.coco, cal.coco + 51, sub.calibration);
+      const std::string tpath = sub.dir + "/truth.json";
+      const json::Value truth = read_json(tpath);
+      sub.beta = numbers(truth.at("beta"), 0, "beta", tpath);
+      sub.true_height = truth.at("height").as_number();
+      sub.true_weight = truth.at("weight").as_number();
+      sub.clip = truth.at("clip").as_string();
+      const json::Value& ct = truth.at("calibration");
+      sub.calibration_truth = truth_frame(ct, tpath, false);
+      sub.rest = ct.at("rest_pose").as_string() == "I" ? phd::RestPose::IPose : phd::RestPose::TPose;
+      const json::Value& frames = truth.at("frames");
+      for (size_t f = 0; f < frames.size(); ++f) {
+        if (max_frames > 0 && int(f) >= max_frames) break;
+        sub.truth.push_back(truth_frame(frames[f], tpath, true));
+        char fn[32];
+        std::snprintf(fn, sizeof fn, "/frames/%06d.json", int(f));
+        sub.frames.push_back(phd::read_keypoints_file(sub.dir + fn));
+      }
+      b.subjects.push_back(std::move(sub));
+    }
+  } catch (const json::Error& e) {
+    throw nn::IoError(std::string(e.what()));
+  }
+  return b;
+}
+
+}  // namespace eval

@@ -1,0 +1,44 @@
+// eval/benchmark.h — reads a benchmark folder (format: eval/README.md) back: per subject
+// the camera, measurements, calibration frame, sequence keypoints and the truth.
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "phd/keypoints_io.h"
+#include "phd/shapify.h"
+#include "phd/synth.h"
+
+namespace eval {
+
+struct TruthFrame {
+  double pose[72];
+  double transl[3];
+  float joints24[72];  // camera coordinates
+};
+
+struct BenchSubject {
+  std::string name, dir, clip;
+  phd::Intrinsics K;
+  phd::Subject measured;             // height, weight as "measured"
+  double true_height = 0, true_weight = 0;
+  std::vector<double> beta;          // the true shape
+  phd::RestPose rest = phd::RestPose::TPose;
+  float calibration[51];             // COCO-17 of the rest-pose frame
+  TruthFrame calibration_truth;
+  std::vector<phd::Keypoints2D> frames;
+  std::vector<TruthFrame> truth;
+};
+
+struct Benchmark {
+  std::string dir;
+  int seed = 0;
+  std::string split;
+  std::vector<BenchSubject> subjects;
+};
+
+// Throws nn::IoError naming the file and the problem. max_frames > 0 keeps the first
+// frames of each subject; max_subjects > 0 the first subjects.
+Benchmark load_benchmark(const std::string& dir, int max_subjects = 0, int max_frames = 0);
+
+}  // namespace eval

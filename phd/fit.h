@@ -1,0 +1,105 @@
+// phd/fit.h — prior-guided fitting of every frame (method.md §6): the subject's shape
+// beta* fixed, each frame's root rotation phi, joint rotations theta and pelvis position
+// p fitted to its 2D keypoints with the point prior guiding the optimisation.
+//
+// Per frame and iteration:
+//   L = lambda_data * sum_k c_k m_k(it) (|du_k| + |dv_k|) / box side     (data term)
+//     + lambda_prior * (L_p + L_a)                                       (point distillation)
+//   L_p = lambda_p (mean_j |x0_j - P_j| + 0.1 mean_v |x0_v - P_v|)   pelvis-aligned, metres
+//         over the 24 joints j and the 259 surface/keypoint vertices v
+//   L_a = lambda_phi |phi_g - phi| + lambda_theta |theta_g - theta|
+// m_k(it) is the keypoint schedule (shoulders and hips for the first quarter, then also the
+// head, elbows and knees until half-way, then all). Every `refresh_every` iterations the
+// current 283 points are re-noised to sigma ~ 0.75 and denoised by PointDiT conditioned on
+// the keypoints and beta* into x0; (phi_g, theta_g) is the point fitter's reading of x0.
+// phi is optimised as a small rotation delta about a reference (phi = exp(delta) R_ref),
+// so the angle term compares deltas. Adam with per-group rates (theta 3e-3, phi and p 1e-3).
+//
+// Initialisation: a prior sample through the point fitter, a given pose (an external
+// regressor's output), or the previous frame's result; p by weighted linear least squares
+// of the projection equations.
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+#include "phd/point_fitter.h"
+#include "phd/prior.h"
+#include "phd/synth.h"
+#include "smpl/body_layer.h"
+#include "smpl/body_model.h"
+
+namespace phd {
+
+enum class InitSource { PriorSample, Given, Previous };
+
+struct FitOptions {
+  int iterations = 100;
+  double lr_theta = 3e-3, lr_phi = 1e-3, lr_p = 1e-3;
+  double lambda_data = 1, lambda_prior = 100;
+  double lambda_p = 0.1, lambda_phi = 0.1, lambda_theta = 1.0;
+  bool prior = true;          // point distillation (false: the data term only)
+  bool angle_term = true;     // L_a (false: L_p only)
+  bool keypoint_schedule = true;
+  int refresh_every = 10;
+  double renoise_level = 0.75;
+  int sampler_steps = 5;
+  double guidance = 1.5;
+  InitSource init = InitSource::PriorSample;
+  int batch = 32;             // frames fitted together (one network call per sampler step)
+  uint64_t seed = 1;
+};
+
+struct FrameInput {
+  float coco[51];             // COCO-17 pixels and confidence
+  Intrinsics K;
+  bool has_init = false;      // for InitSource::Given
+  double init_pose[72];       // phi (camera axes) then theta
+};
+
+struct FrameFit {
+  bool ok = false;            // false: skipped (no usable keypoints); the rest is unset
+  double pose[72];            // phi (camera axes), theta
+  double transl[3];           // the body layer's translation (pelvis = J0(beta) + transl)
+  double pelvis[3];           // the pelvis in camera coordinates
+  double init_pose[72];       // where the optimisation started
+  // Final terms: the mean confidence-weighted keypoint error (pixels) over all keypoints,
+  // the data term as optimised, and the last L_p and L_a (0 without the prior).
+  double reprojection_px = 0, data = 0, point_loss = 0, angle_loss = 0;
+};
+
+struct FitTiming {
+  double total = 0, network = 0, point_fitter = 0;  // seconds
+  int network_calls = 0;                            // batched calls
+  int frames = 0;
+};
+
+class Fitter {
+ public:
+  // prior may be null when opt.prior is false and the init is not a prior sample.
+  Fitter(const smpl::BodyModel& model, const PointPrior* prior, std::vector<double> beta, FitOptions opt = {});
+  const FitOptions& options() const { return opt_; }
+
+  // Fits the frames: in batches of opt.batch when each frame starts on its own (prior
+  // sample or given init), one after another when each starts from the previous one.
+  // Frames without a usable keypoint (fewer than 2 with confidence) come back !ok.
+  // Deterministic for any thread count (each frame's draws from its own stream).
+  std::vector<FrameFit> fit(const std::vector<FrameInput>& frames, FitTiming* timing = nullptr) const;
+
+ private:
+  const smpl::BodyModel* m_;
+  const PointPrior* prior_;
+  std::vector<double> beta_;
+  FitOptions opt_;
+  smpl::BodyLayer<float> layer_;
+  PointFitter fitter_;
+
+  // Fits frames [first, first + n) of `frames` with the inits given in init[] (72 each).
+  void fit_batch(const std::vector<FrameInput>& frames, const std::vector<int>& idx, std::vector<FrameFit>& out,
+                 const std::vector<std::vector<double>>& init, FitTiming& timing) const;
+  // Initial poses from prior samples (point fitter on a sample from noise).
+  std::vector<std::vector<double>> prior_init(const std::vector<FrameInput>& frames, const std::vector<int>& idx,
+                                              FitTiming& timing) const;
+};
+
+}  // namespace phd
