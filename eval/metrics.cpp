@@ -49,4 +49,37 @@ double pa_mpjpe(const float* a, const float* b, int n) {
   return e / n;
 }
 
+double aligned_error(const float* a, const float* b, int n, const float* ra, const float* rb) {
+  double s = 0;
+  for (int j = 0; j < n; ++j) {
+    double d = 0;
+    for (int c = 0; c < 3; ++c) {
+      const double e = (double(a[3 * j + c]) - ra[c]) - (double(b[3 * j + c]) - rb[c]);
+      d += e * e;
+    }
+    s += std::sqrt(d);
+  }
+  return n > 0 ? s / n : 0;
+}
+
+double point_error(const float* a, const float* b) { return c_mpjpe(a, b, 1); }
+
+double accel_error(const float* a, const float* b, int frames, int n) {
+  if (frames < 3) return 0;
+  double s = 0;
+  for (int t = 1; t + 1 < frames; ++t)
+    for (int j = 0; j < n; ++j) {
+      double d = 0;
+      for (int c = 0; c < 3; ++c) {
+        auto acc = [&](const float* x) {
+          return double(x[(size_t(t + 1) * n + j) * 3 + c]) - 2.0 * x[(size_t(t) * n + j) * 3 + c] + x[(size_t(t - 1) * n + j) * 3 + c];
+        };
+        const double e = acc(a) - acc(b);
+        d += e * e;
+      }
+      s += std::sqrt(d);
+    }
+  return s / (double(frames - 2) * n);
+}
+
 }  // namespace eval

@@ -12,4 +12,14 @@ double pa_mpjpe(const float* a, const float* b, int n);
 // Without any alignment (camera coordinates).
 double c_mpjpe(const float* a, const float* b, int n);
 
+// Mean distance of n points after moving a's reference point ra onto b's rb (MVE: the
+// mesh vertices with the pelvis joints as references).
+double aligned_error(const float* a, const float* b, int n, const float* ra, const float* rb);
+// Distance of two points (pelvis error).
+double point_error(const float* a, const float* b);
+// Acceleration error over a sequence: frames x n points [frames, n, 3] each; the mean over
+// the inner frames and points of |(a[t+1] - 2 a[t] + a[t-1]) - (same for b)|. Per frame^2
+// (multiply by fps^2 for m/s^2); 0 for fewer than 3 frames.
+double accel_error(const float* a, const float* b, int frames, int n);
+
 }  // namespace eval

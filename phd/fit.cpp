@@ -164,7 +164,7 @@ void Fitter::fit_batch(const std::vector<FrameInput>& frames, const std::vector<
       conf[size_t(i * 17 + k)] = ok ? p[2] : 0.f;
     }
     float box[4];
-    side[size_t(i)] = keypoint_box(f.coco, 17, 0.f, box) ? std::max(box[2], 1.f) : float(std::max(f.K.width, f.K.height));
+    side[size_t(i)] = person_box(f.coco, box) ? std::max(box[2], 1.f) : float(std::max(f.K.width, f.K.height));
     // p from the projection equations with the initial pose.
     const std::vector<double> pts = fitter_.points(pose.data(), zero_t.data(), beta_);
     double rel[45 * 3], p[3] = {0, 0, 5};
@@ -274,13 +274,24 @@ void Fitter::fit_batch(const std::vector<FrameInput>& frames, const std::vector<
     }
   };
 
+  auto resolve = [&] {
+    for (int i = 0; i < N; ++i) {
+      const FrameInput& f = frames[size_t(idx[size_t(i)])];
+      double rel[45 * 3], p[3];
+      for (int j = 0; j < 45; ++j)
+        for (int c = 0; c < 3; ++c) rel[j * 3 + c] = double(current[size_t((i * P + kPelvis + j) * 3 + c)]) - current[size_t((i * P + kPelvis) * 3 + c)];
+      if (solve_pelvis(rel, f.coco, f.K, p) && p[2] > 0.1)
+        for (int c = 0; c < 3; ++c) ps.get(id_p).data[i * 3 + c] = float(p[c]);
+    }
+  };
   for (int it = 0; it < opt_.iterations; ++it) {
-    if (opt_.prior && it % opt_.refresh_every == 0) {
-      if (it == 0) {
+    if (it % opt_.refresh_every == 0 && (opt_.prior || (opt_.resolve_pelvis && it > 0))) {
+      {
         nn::NoGrad<float> ng(tp);
-        forward(it, false);
+        forward(it, false);  // the current points
       }
-      refresh(it / opt_.refresh_every);
+      if (opt_.resolve_pelvis && it > 0) resolve();
+      if (opt_.prior) refresh(it / opt_.refresh_every);
     }
     forward(it, true);
   }

@@ -42,6 +42,10 @@ struct FitOptions {
   bool angle_term = true;     // L_a (false: L_p only)
   bool keypoint_schedule = true;
   int refresh_every = 10;
+  // Re-solve p by weighted least squares of the projection equations (the current
+  // rotations held) at every refresh: p's Adam rate (1e-3 per step) alone moves the depth
+  // at most 0.1 m in 100 iterations, far less than a poor start is off at 5-10 m.
+  bool resolve_pelvis = true;
   double renoise_level = 0.75;
   int sampler_steps = 5;
   double guidance = 1.5;

@@ -11,7 +11,7 @@ namespace phd {
 PriorCondition make_condition(const float coco[51], const Intrinsics& K) {
   PriorCondition c;
   float box[4];
-  if (!keypoint_box(coco, 17, 0.f, box)) {
+  if (!person_box(coco, box)) {
     box[0] = 0;
     box[1] = 0;
     box[2] = box[3] = float(std::max(K.width, K.height));

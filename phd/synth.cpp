@@ -82,6 +82,10 @@ bool keypoint_box(const float* kp, int count, float min_conf, float box[4]) {
   return true;
 }
 
+bool person_box(const float coco[51], float box[4]) {
+  return keypoint_box(coco, 17, 0.3f, box) || keypoint_box(coco, 17, 1e-6f, box);
+}
+
 void Synthesizer::sample_camera(const std::vector<float>& J, nn::Rng& rng, Intrinsics* K, double R[9], double C[3]) const {
   const bool portrait = rng.uniform() < cams_.portrait_prob;
   K->width = portrait ? 1440 : 1920;

@@ -115,5 +115,8 @@ inline void project(const Intrinsics& K, const float* p, float* uv) {
 // The person's box from keypoints above min_conf: their extent, enlarged 1.2x and made
 // square about its centre (x, y, w, h in pixels). Returns false if fewer than 2 points.
 bool keypoint_box(const float* kp, int count, float min_conf, float box[4]);
+// The person's box as training saw it: from the COCO-17 keypoints of confidence >= 0.3,
+// else from any with confidence > 0. False if fewer than 2 such points.
+bool person_box(const float coco[51], float box[4]);
 
 }  // namespace phd

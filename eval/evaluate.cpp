@@ -1,0 +1,386 @@
+#include "eval/evaluate.h"
+
+#include <cmath>
+#include <cstdio>
+#include <map>
+#include <sstream>
+#include <stdexcept>
+
+#include "eval/metrics.h"
+#include "phd/shapify.h"
+#include "smpl/body_layer.h"
+#include "smpl/rotation.h"
+
+namespace eval {
+
+using phd::InitSource;
+
+const char* shape_source_name(ShapeSource s) {
+  switch (s) {
+    case ShapeSource::Zero: return "zero shape";
+    case ShapeSource::Mean: return "mean shape";
+    case ShapeSource::ShapifyNoMeasurements: return "SHAPify w/o measurements";
+    case ShapeSource::Shapify: return "SHAPify";
+    case ShapeSource::Truth: return "true shape";
+  }
+  return "?";
+}
+
+const std::vector<Method>& known_methods() {
+  static const std::vector<Method> m = [] {
+    std::vector<Method> v;
+    auto add = [&](const char* name, const char* what) {
+      Method x;
+      x.name = name;
+      x.description = what;
+      v.push_back(x);
+      return &v.back();
+    };
+    Method* x = add("sample", "one prior sample through the point fitter, no optimisation");
+    x->optimise = false;
+    x->prior = false;
+    x = add("data", "data term only (prior-sample init, SHAPify shape)");
+    x->prior = false;
+    x = add("phd-no-angle", "point distillation with L_p only");
+    x->angle_term = false;
+    add("phd", "the full method (prior-sample init, SHAPify with measurements)");
+    x = add("phd-zero-shape", "the full method with the zero shape");
+    x->shape = ShapeSource::Zero;
+    x = add("phd-mean-shape", "the full method with the per-subject mean of per-frame shape estimates");
+    x->shape = ShapeSource::Mean;
+    x = add("phd-shapify-nom", "the full method, SHAPify without height and weight");
+    x->shape = ShapeSource::ShapifyNoMeasurements;
+    x = add("phd-true-shape", "the full method with the true shape");
+    x->shape = ShapeSource::Truth;
+    x = add("phd-regressor-init", "the full method started from the truth perturbed like a regressor");
+    x->init = InitSource::Given;
+    x->noisy_truth_init = true;
+    x = add("phd-previous-init", "the full method, each frame started from the previous one");
+    x->init = InitSource::Previous;
+    x = add("data-zero-shape", "data term only with the zero shape");
+    x->prior = false;
+    x->shape = ShapeSource::Zero;
+    return v;
+  }();
+  return m;
+}
+
+std::vector<Method> parse_methods(const std::string& list) {
+  std::vector<Method> out;
+  std::stringstream ss(list);
+  std::string name;
+  while (std::getline(ss, name, ',')) {
+    if (name.empty()) continue;
+    bool found = false;
+    for (const Method& m : known_methods())
+      if (m.name == name) {
+        out.push_back(m);
+        found = true;
+      }
+    if (!found) {
+      std::string names;
+      for (const Method& m : known_methods()) names += (names.empty() ? "" : ", ") + m.name;
+      throw std::invalid_argument("unknown method '" + name + "' (known: " + names + ")");
+    }
+  }
+  return out;
+}
+
+ShapeResult shape_error(const smpl::BodyModel& m, const std::vector<double>& a, const std::vector<double>& b) {
+  const std::vector<double> va = m.shaped_vertices(a.data(), int(a.size())), vb = m.shaped_vertices(b.data(), int(b.size()));
+  const std::vector<double> ja = m.shaped_joints(a.data(), int(a.size())), jb = m.shaped_joints(b.data(), int(b.size()));
+  ShapeResult r;
+  auto walk = [](const std::vector<double>& x, const std::vector<double>& y, double* mean, double* mx) {
+    const size_t n = x.size() / 3;
+    for (size_t i = 0; i < n; ++i) {
+      const double d = 1e3 * std::sqrt(std::pow(x[i * 3] - y[i * 3], 2) + std::pow(x[i * 3 + 1] - y[i * 3 + 1], 2) + std::pow(x[i * 3 + 2] - y[i * 3 + 2], 2));
+      *mean += d / double(n);
+      *mx = std::max(*mx, d);
+    }
+  };
+  walk(va, vb, &r.vertex_mean, &r.vertex_max);
+  walk(ja, jb, &r.joint_mean, &r.joint_max);
+  return r;
+}
+
+namespace {
+
+uint64_t mix(uint64_t a, uint64_t b) {
+  uint64_t z = a * 0x9E3779B97F4A7C15ULL ^ (b + 0x632BE59BD9B4E019ULL);
+  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ULL;
+  z = (z ^ (z >> 27)) * 0x94D049BB133111EBULL;
+  return z ^ (z >> 31);
+}
+
+struct Shapes {
+  std::vector<double> zero, mean, shapify_nom, shapify, truth;
+  const std::vector<double>& get(ShapeSource s) const {
+    switch (s) {
+      case ShapeSource::Zero: return zero;
+      case ShapeSource::Mean: return mean;
+      case ShapeSource::ShapifyNoMeasurements: return shapify_nom;
+      case ShapeSource::Shapify: return shapify;
+      case ShapeSource::Truth: return truth;
+    }
+    return zero;
+  }
+};
+
+// The per-subject mean of per-frame shape estimates: the point fitter (shape free) on one
+// shape-blind prior sample per frame.
+std::vector<double> mean_shape(const smpl::BodyModel& model, const phd::PointPrior& prior, const BenchSubject& s, int nb,
+                               uint64_t seed) {
+  const int n = int(s.frames.size());
+  std::vector<phd::PriorCondition> cond;
+  std::vector<uint64_t> seeds;
+  for (int f = 0; f < n; ++f) {
+    cond.push_back(phd::make_condition(s.frames[size_t(f)].coco, s.K));
+    seeds.push_back(mix(seed, uint64_t(f) + 77));
+  }
+  phd::SamplerOptions so;
+  const std::vector<float> clouds = prior.sample(n, cond.data(), std::vector<double>(size_t(nb), 0.0), so, seeds.data());
+  const phd::PointFitter pf(model, nb);
+  const std::vector<phd::PointFit> fits = pf.fit_batch(n, clouds.data(), nullptr, {phd::PointFitOptions{}});
+  std::vector<double> mean(size_t(nb), 0.0);
+  for (const phd::PointFit& f : fits)
+    for (int b = 0; b < nb; ++b) mean[size_t(b)] += f.beta[size_t(b)] / n;
+  return mean;
+}
+
+// A regressor-like start: the truth with per-joint rotation noise (sigma 0.15 rad per
+// axis-angle component, 0.1 rad on the root).
+void noisy_truth(const TruthFrame& t, uint64_t seed, double out[72]) {
+  nn::Rng rng(seed);
+  const smpl::Mat3 R = smpl::axis_angle_to_matrix(smpl::Vec3(t.pose[0], t.pose[1], t.pose[2]));
+  const smpl::Mat3 N = smpl::axis_angle_to_matrix(smpl::Vec3(0.1 * rng.normal(), 0.1 * rng.normal(), 0.1 * rng.normal()));
+  const smpl::Vec3 a = smpl::matrix_to_axis_angle(N * R);
+  for (int c = 0; c < 3; ++c) out[c] = a[c];
+  for (int k = 3; k < 72; ++k) out[k] = t.pose[k] + 0.15 * rng.normal();
+}
+
+}  // namespace
+
+Report evaluate(const Benchmark& bench, const smpl::BodyModel& model, const phd::PointPrior* prior, const std::vector<Method>& methods,
+                const EvalOptions& opt, const std::function<void(int, int)>& progress) {
+  Report rep;
+  rep.bench_dir = bench.dir;
+  rep.split = bench.split;
+  rep.bench_seed = bench.seed;
+  rep.subjects = int(bench.subjects.size());
+  rep.frames_per_subject = bench.subjects.empty() ? 0 : int(bench.subjects[0].frames.size());
+  rep.options = opt;
+  const int nb = std::min(opt.shape_dims, model.B);
+  bool need_mean = false;
+  for (const Method& m : methods) {
+    need_mean |= m.shape == ShapeSource::Mean;
+    if ((m.prior || m.init == InitSource::PriorSample || m.shape == ShapeSource::Mean) && !prior)
+      throw std::invalid_argument("method " + m.name + " needs the PointDiT weights");
+  }
+
+  // Shapes per subject.
+  phd::ShapifyOptions so;
+  so.shape_dims = nb;
+  const phd::Shapifier shapifier(model, so);
+  std::vector<Shapes> shapes(bench.subjects.size());
+  ShapeResult zero_r{"zero shape"}, mean_r{"mean shape (per-frame estimates)"}, nom_r{"SHAPify w/o measurements"}, with_r{"SHAPify"};
+  for (size_t s = 0; s < bench.subjects.size(); ++s) {
+    const BenchSubject& sub = bench.subjects[s];
+    Shapes& sh = shapes[s];
+    sh.zero.assign(size_t(nb), 0.0);
+    sh.truth = sub.beta;
+    phd::ShapifyInput in;
+    std::copy(sub.calibration, sub.calibration + 51, in.coco);
+    in.K = sub.K;
+    in.rest = sub.rest;
+    sh.shapify_nom = shapifier.run(in).beta;
+    in.height = sub.measured.height;
+    in.weight = sub.measured.weight;
+    sh.shapify = shapifier.run(in).beta;
+    if (need_mean || prior) sh.mean = prior ? mean_shape(model, *prior, sub, nb, opt.seed + s) : sh.zero;
+    auto acc = [&](ShapeResult& r, const std::vector<double>& b, bool have) {
+      if (!have) return;
+      const ShapeResult e = shape_error(model, b, sub.beta);
+      const double n = double(bench.subjects.size());
+      r.joint_mean += e.joint_mean / n;
+      r.joint_max += e.joint_max / n;
+      r.vertex_mean += e.vertex_mean / n;
+      r.vertex_max += e.vertex_max / n;
+    };
+    acc(zero_r, sh.zero, true);
+    acc(mean_r, sh.mean, !sh.mean.empty());
+    acc(nom_r, sh.shapify_nom, true);
+    acc(with_r, sh.shapify, true);
+  }
+  rep.shapes = {zero_r};
+  if (prior) rep.shapes.push_back(mean_r);
+  rep.shapes.push_back(nom_r);
+  rep.shapes.push_back(with_r);
+
+  const smpl::BodyLayer<double> layer(model);
+  int done = 0;
+  const int total = int(methods.size() * bench.subjects.size());
+  for (const Method& m : methods) {
+    MethodResult mr;
+    mr.name = m.name;
+    mr.description = m.description;
+    double seconds = 0, network = 0;
+    for (size_t s = 0; s < bench.subjects.size(); ++s) {
+      const BenchSubject& sub = bench.subjects[s];
+      const std::vector<double>& beta = shapes[s].get(m.shape);
+      std::vector<double> fit_beta = beta;
+      fit_beta.resize(size_t(m.shape == ShapeSource::Truth ? model.B : nb), 0.0);
+      phd::FitOptions fo;
+      fo.iterations = m.optimise ? opt.iterations : 0;
+      fo.prior = m.optimise && m.prior;
+      fo.angle_term = m.angle_term;
+      fo.init = m.init;
+      fo.batch = opt.batch;
+      fo.seed = opt.seed;
+      std::vector<phd::FrameInput> in;
+      for (size_t f = 0; f < sub.frames.size(); ++f) {
+        phd::FrameInput fi;
+        std::copy(sub.frames[f].coco, sub.frames[f].coco + 51, fi.coco);
+        fi.K = sub.K;
+        if (m.noisy_truth_init) {
+          fi.has_init = true;
+          noisy_truth(sub.truth[f], mix(opt.seed, s * 100003 + f), fi.init_pose);
+        }
+        in.push_back(fi);
+      }
+      // The prior sees at most its own shape dimensions; the truth's extra ones still shape the body.
+      const phd::Fitter fitter(model, prior, fit_beta, fo);
+      phd::FitTiming timing;
+      const std::vector<phd::FrameFit> fits = fitter.fit(in, &timing);
+      seconds += timing.total;
+      network += timing.network;
+      // Metrics.
+      const int F = int(fits.size());
+      std::vector<float> fj(size_t(F) * 72), tj(size_t(F) * 72);
+      for (int f = 0; f < F; ++f) {
+        const phd::FrameFit& r = fits[size_t(f)];
+        if (!r.ok) continue;
+        const TruthFrame& t = sub.truth[size_t(f)];
+        nn::Tape<double> tp;
+        nn::NoGrad<double> ng(tp);
+        auto mesh = [&](const std::vector<double>& b, const double* pose, const double* tr) {
+          const nn::Tensor<double> bt = tp.constant(nn::Shape{1, int(b.size())}, b.data());
+          const nn::Tensor<double> pt = tp.constant(nn::Shape{1, 24, 3}, pose);
+          const nn::Tensor<double> tt = tp.constant(nn::Shape{1, 3}, tr);
+          return std::make_pair(layer.vertices(tp, bt, pt, &tt), layer.joints24(tp, bt, pt, &tt));
+        };
+        const auto a = mesh(fit_beta, r.pose, r.transl);
+        const auto b = mesh(sub.beta, t.pose, t.transl);
+        std::vector<float> va(a.first.data, a.first.data + a.first.numel()), vb(b.first.data, b.first.data + b.first.numel());
+        float* ja = &fj[size_t(f) * 72];
+        float* jb = &tj[size_t(f) * 72];
+        for (int k = 0; k < 72; ++k) {
+          ja[k] = float(a.second.data[k]);
+          jb[k] = float(b.second.data[k]);
+        }
+        mr.mpjpe += 1e3 * mpjpe(ja, jb, 24);
+        mr.pa_mpjpe += 1e3 * pa_mpjpe(ja, jb, 24);
+        mr.c_mpjpe += 1e3 * c_mpjpe(ja, jb, 24);
+        mr.pelvis += 1e3 * point_error(ja, jb);
+        mr.mve += 1e3 * aligned_error(va.data(), vb.data(), model.V, ja, jb);
+        mr.pa_mve += 1e3 * pa_mpjpe(va.data(), vb.data(), model.V);
+        mr.reprojection_px += r.reprojection_px;
+        ++mr.frames;
+      }
+      mr.accel += 1e3 * accel_error(fj.data(), tj.data(), F, 24) * double(F);
+      if (progress) progress(++done, total);
+    }
+    const double n = std::max(1, mr.frames);
+    mr.mpjpe /= n;
+    mr.pa_mpjpe /= n;
+    mr.c_mpjpe /= n;
+    mr.pelvis /= n;
+    mr.mve /= n;
+    mr.pa_mve /= n;
+    mr.reprojection_px /= n;
+    mr.accel /= n;
+    mr.seconds_per_frame = seconds / n;
+    mr.network_share = seconds > 0 ? network / seconds : 0;
+    rep.methods.push_back(mr);
+  }
+  return rep;
+}
+
+json::Value to_json(const Report& r) {
+  json::Value v = json::Value::object();
+  v.set("benchmark", r.bench_dir);
+  v.set("split", r.split);
+  v.set("benchmark_seed", r.bench_seed);
+  v.set("subjects", r.subjects);
+  v.set("frames_per_subject", r.frames_per_subject);
+  v.set("weights", r.weights);
+  json::Value o = json::Value::object();
+  o.set("iterations", r.options.iterations);
+  o.set("batch", r.options.batch);
+  o.set("seed", double(r.options.seed));
+  o.set("shape_dims", r.options.shape_dims);
+  v.set("options", o);
+  json::Value shapes = json::Value::array();
+  for (const ShapeResult& s : r.shapes) {
+    json::Value x = json::Value::object();
+    x.set("name", s.name);
+    x.set("joint_mean_mm", s.joint_mean);
+    x.set("joint_max_mm", s.joint_max);
+    x.set("vertex_mean_mm", s.vertex_mean);
+    x.set("vertex_max_mm", s.vertex_max);
+    shapes.push_back(x);
+  }
+  v.set("shape", shapes);
+  json::Value ms = json::Value::array();
+  for (const MethodResult& m : r.methods) {
+    json::Value x = json::Value::object();
+    x.set("name", m.name);
+    x.set("description", m.description);
+    x.set("frames", m.frames);
+    x.set("mpjpe_mm", m.mpjpe);
+    x.set("pa_mpjpe_mm", m.pa_mpjpe);
+    x.set("mve_mm", m.mve);
+    x.set("pa_mve_mm", m.pa_mve);
+    x.set("c_mpjpe_mm", m.c_mpjpe);
+    x.set("pelvis_mm", m.pelvis);
+    x.set("reprojection_px", m.reprojection_px);
+    x.set("accel_mm_per_frame2", m.accel);
+    x.set("seconds_per_frame", m.seconds_per_frame);
+    x.set("network_share", m.network_share);
+    ms.push_back(x);
+  }
+  v.set("methods", ms);
+  return v;
+}
+
+std::string markdown(const Report& r, const std::string& command) {
+  std::string s;
+  char line[512];
+  s += "# Evaluation report\n\n";
+  s += "Made by:\n\n```sh\n" + command + "\n```\n\n";
+  std::snprintf(line, sizeof line, "Benchmark `%s` (split %s, seed %d): %d subjects x %d frames. Fitting: %d iterations, batch %d, seed %llu. Weights: `%s`.\n\n",
+                r.bench_dir.c_str(), r.split.c_str(), r.bench_seed, r.subjects, r.frames_per_subject, r.options.iterations, r.options.batch,
+                (unsigned long long)r.options.seed, r.weights.c_str());
+  s += line;
+  s += "All errors in millimetres on the 24 skeleton joints (MVE/PA-MVE: all mesh vertices).\n\n";
+  s += "## Table 1: pelvis-aligned\n\n| method | MPJPE | PA-MPJPE | MVE | PA-MVE | 2D error (px) | accel (mm/frame²) | s/frame | PointDiT share |\n|---|---|---|---|---|---|---|---|---|\n";
+  for (const MethodResult& m : r.methods) {
+    std::snprintf(line, sizeof line, "| %s | %.1f | %.1f | %.1f | %.1f | %.1f | %.1f | %.3f | %.0f %% |\n", m.name.c_str(), m.mpjpe, m.pa_mpjpe, m.mve,
+                  m.pa_mve, m.reprojection_px, m.accel, m.seconds_per_frame, 100 * m.network_share);
+    s += line;
+  }
+  s += "\n## Table 2: camera coordinates\n\n| method | C-MPJPE | pelvis error |\n|---|---|---|\n";
+  for (const MethodResult& m : r.methods) {
+    std::snprintf(line, sizeof line, "| %s | %.1f | %.1f |\n", m.name.c_str(), m.c_mpjpe, m.pelvis);
+    s += line;
+  }
+  s += "\n## Table 3: shape (zero-pose mesh against the true shape)\n\n| shape | joint mean | joint max | vertex mean | vertex max |\n|---|---|---|---|---|\n";
+  for (const ShapeResult& x : r.shapes) {
+    std::snprintf(line, sizeof line, "| %s | %.1f | %.1f | %.1f | %.1f |\n", x.name.c_str(), x.joint_mean, x.joint_max, x.vertex_mean, x.vertex_max);
+    s += line;
+  }
+  s += "\n## Methods\n\n";
+  for (const MethodResult& m : r.methods) s += "- `" + m.name + "`: " + m.description + "\n";
+  return s;
+}
+
+}  // namespace eval

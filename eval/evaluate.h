@@ -1,0 +1,81 @@
+// eval/evaluate.h — runs fitting methods on a benchmark folder and measures them the way
+// the paper's tables do (method.md §7), in millimetres on the 24 skeleton joints.
+//
+//   Table 1 (pelvis-aligned): MPJPE, PA-MPJPE, MVE, PA-MVE
+//   Table 2 (camera):         C-MPJPE, pelvis error
+//   Table 3 (shape):          mean / max joint and vertex error of the zero-pose mesh
+//   Table 6 (ablations):      shape source, point distillation, initialisation
+// plus the 2D reprojection error (pixels, against the input keypoints), the acceleration
+// error (mm / frame^2) and seconds per frame.
+#pragma once
+
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "eval/benchmark.h"
+#include "nn/json.h"
+#include "phd/fit.h"
+#include "phd/prior.h"
+#include "smpl/body_model.h"
+
+namespace eval {
+
+enum class ShapeSource { Zero, Mean, ShapifyNoMeasurements, Shapify, Truth };
+const char* shape_source_name(ShapeSource s);
+
+struct Method {
+  std::string name, description;
+  ShapeSource shape = ShapeSource::Shapify;
+  bool optimise = true;   // false: the initialisation alone (a prior sample through the point fitter)
+  bool prior = true;      // point distillation
+  bool angle_term = true;
+  phd::InitSource init = phd::InitSource::PriorSample;
+  bool noisy_truth_init = false;  // init = the truth perturbed like a regressor (see evaluate.cpp)
+};
+
+// The named methods phd_eval knows (see Method::description).
+const std::vector<Method>& known_methods();
+// Comma-separated names -> methods; throws std::invalid_argument naming an unknown one.
+std::vector<Method> parse_methods(const std::string& list);
+
+struct EvalOptions {
+  int iterations = 100;  // fitting iterations
+  int batch = 32;        // frames per batch
+  uint64_t seed = 1;
+  int shape_dims = 10;
+};
+
+struct MethodResult {
+  std::string name, description;
+  int frames = 0;
+  double mpjpe = 0, pa_mpjpe = 0, mve = 0, pa_mve = 0, c_mpjpe = 0, pelvis = 0;  // mm
+  double reprojection_px = 0, accel = 0;
+  double seconds_per_frame = 0, network_share = 0;
+};
+
+struct ShapeResult {
+  std::string name;
+  double joint_mean = 0, joint_max = 0, vertex_mean = 0, vertex_max = 0;  // mm, mean over subjects
+};
+
+struct Report {
+  std::string bench_dir, split, weights;
+  int bench_seed = 0, subjects = 0, frames_per_subject = 0;
+  EvalOptions options;
+  std::vector<ShapeResult> shapes;
+  std::vector<MethodResult> methods;
+};
+
+// progress(done, total) after each (method, subject).
+Report evaluate(const Benchmark& bench, const smpl::BodyModel& model, const phd::PointPrior* prior,
+                const std::vector<Method>& methods, const EvalOptions& opt,
+                const std::function<void(int, int)>& progress = nullptr);
+
+json::Value to_json(const Report& r);
+std::string markdown(const Report& r, const std::string& command);
+
+// Shape error (mm) of the zero-pose shaped meshes of a against b (each any length <= B).
+ShapeResult shape_error(const smpl::BodyModel& model, const std::vector<double>& a, const std::vector<double>& b);
+
+}  // namespace eval

@@ -1,0 +1,57 @@
+// phd_eval — runs fitting methods on a benchmark folder and writes the paper-shaped
+// tables (eval/evaluate.h): a results JSON and a markdown report.
+#include <cstdio>
+#include <string>
+
+#include "eval/evaluate.h"
+#include "nn/cli.h"
+#include "nn/io.h"
+#include "nn/progress.h"
+
+int main(int argc, char** argv) {
+  std::string methods_help = "comma-separated methods:";
+  for (const eval::Method& m : eval::known_methods()) methods_help += "\n      " + m.name + ": " + m.description;
+  nn::Cli cli("phd_eval", "Evaluate fitting methods on a benchmark folder (phd_data benchmark) and write the tables of the paper.");
+  cli.option("bench", "bench/cmu-val", "benchmark folder")
+      .option("methods", "sample,data,phd-no-angle,phd", methods_help)
+      .option("subjects", "0", "use the first N subjects (0: all)")
+      .option("frames", "0", "use the first N frames of each subject (0: all)")
+      .option("iterations", "100", "fitting iterations per frame")
+      .option("batch", "32", "frames fitted together")
+      .option("seed", "1", "random seed of the fitting (prior samples, re-noising)")
+      .option("body-model", "weights/body/phd_neutral.npz", "body model (.npz)")
+      .option("weights", "weights/pointdit.safetensors", "PointDiT weights")
+      .option("out", "out/eval", "output folder: results.json and report.md");
+  try {
+    if (cli.parse_or_help(argc, argv)) return 0;
+    const std::vector<eval::Method> methods = eval::parse_methods(cli.str("methods"));
+    const smpl::BodyModel model = smpl::BodyModel::load(cli.str("body-model"));
+    const eval::Benchmark bench = eval::load_benchmark(cli.str("bench"), int(cli.integer("subjects")), int(cli.integer("frames")));
+    if (bench.subjects.empty()) throw nn::IoError(cli.str("bench") + ": no subjects");
+    const phd::PointPrior prior = phd::PointPrior::load(cli.str("weights"));
+    eval::EvalOptions opt;
+    opt.iterations = int(cli.integer("iterations"));
+    opt.batch = int(cli.integer("batch"));
+    opt.seed = uint64_t(cli.integer("seed"));
+    if (opt.iterations < 0 || opt.batch < 1) throw nn::UsageError("--iterations must be >= 0 and --batch >= 1");
+    const std::string out = cli.str("out");
+    nn::make_dirs(out);
+    nn::ProgressBar bar("evaluating", long(methods.size() * bench.subjects.size()), "subject fits");
+    eval::Report rep = eval::evaluate(bench, model, &prior, methods, opt, [&](int done, int) { bar.update(done); });
+    bar.finish();
+    rep.weights = cli.str("weights");
+    std::string command = "./phd_eval";
+    for (int i = 1; i < argc; ++i) command += std::string(" ") + argv[i];
+    nn::write_file_atomic(out + "/results.json", eval::to_json(rep).dump(2) + "\n");
+    const std::string md = eval::markdown(rep, command);
+    nn::write_file_atomic(out + "/report.md", md);
+    std::printf("%s\nwrote %s/results.json and %s/report.md\n", md.c_str(), out.c_str(), out.c_str());
+    return 0;
+  } catch (const nn::UsageError& e) {
+    std::fprintf(stderr, "phd_eval: %s (see --help)\n", e.what());
+    return 2;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "phd_eval: %s\n", e.what());
+    return 1;
+  }
+}
