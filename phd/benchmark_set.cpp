@@ -48,6 +48,22 @@ render::Image picture(const smpl::BodyLayer<float>& layer, const Observation& o,
   return canvas.image();
 }
 
+// The body alone, as a camera would have filmed it (for the demo's video frames).
+render::Image video_frame(const smpl::BodyLayer<float>& layer, const Observation& o) {
+  const smpl::BodyModel& m = layer.model();
+  nn::Tape<float> tp(size_t(8) << 20);
+  tp.set_grad_enabled(false);
+  std::vector<float> b(o.beta.begin(), o.beta.end()), p(o.pose, o.pose + 72), t(o.transl, o.transl + 3);
+  const nn::Tensor<float> tt = tp.constant(nn::Shape{1, 3}, t.data());
+  const nn::Tensor<float> V = layer.vertices(tp, tp.constant(nn::Shape{1, m.B}, b.data()), tp.constant(nn::Shape{1, 24, 3}, p.data()), &tt);
+  const render::Camera cam{o.K.fx, o.K.fy, o.K.cx, o.K.cy, o.K.width, o.K.height};
+  render::Canvas canvas(cam.width, cam.height, render::Color{200, 206, 212});
+  render::MeshStyle style;
+  style.color = render::Color{176, 132, 104};
+  canvas.draw_mesh(cam, render::Mesh{V.data, m.V, m.faces.data(), m.F}, style);
+  return canvas.image();
+}
+
 }  // namespace
 
 BenchmarkSummary write_benchmark(const std::string& dir, const PoseDataset& data, const smpl::BodyModel& model,
@@ -65,7 +81,7 @@ BenchmarkSummary write_benchmark(const std::string& dir, const PoseDataset& data
     if (data.clip_split[c] == opt.split && count[c] > 0) clips.push_back(int(c));
   if (clips.empty()) throw nn::IoError("benchmark: the pose dataset has no clip in the requested split");
   nn::make_dirs(dir);
-  const Synthesizer syn(model);
+  const Synthesizer syn(model, opt.cameras);
   const smpl::BodyLayer<float> layer(model);
   BenchmarkSummary sum;
   json::Value meta = json::Value::object();
@@ -76,12 +92,14 @@ BenchmarkSummary write_benchmark(const std::string& dir, const PoseDataset& data
   json::Value subjects = json::Value::array();
   std::vector<render::Image> tiles;
   nn::ProgressBar bar("benchmark", opt.subjects, "subjects");
-  for (int s = 0; s < opt.subjects; ++s) {
+  int done = 0;
+  for (int s = opt.first_subject; s < opt.first_subject + opt.subjects; ++s) {
     nn::Rng rng(opt.seed * 1000003ULL + uint64_t(s));
     char name[32];
     std::snprintf(name, sizeof name, "subject_%02d", s);
     const std::string sdir = dir + "/" + name;
     nn::make_dirs(sdir + "/frames");
+    if (opt.render_frames) nn::make_dirs(sdir + "/images");
     const std::vector<double> beta = sample_shape(model, rng);
     // A clip and a window of it.
     int clip = clips[rng.below(clips.size())];
@@ -156,18 +174,22 @@ BenchmarkSummary write_benchmark(const std::string& dir, const PoseDataset& data
       char fn[32];
       std::snprintf(fn, sizeof fn, "/frames/%06d.json", f);
       write_coco_keypoints(sdir + fn, o.coco, o.bbox, 1.0f);
+      if (opt.render_frames) {
+        std::snprintf(fn, sizeof fn, "/images/%06d.png", f);
+        video_frame(layer, o).save_png(sdir + fn);
+      }
       json::Value ft = json::Value::object();
       ft.set("pose", numbers(o.pose, 72));
       ft.set("transl", numbers(o.transl, 3));
       ft.set("joints24", numbers(o.joints45.data(), 72));
       frames.push_back(ft);
-      if (opt.contact_sheet && s < 4 && (f == 0 || f == n / 2)) {
+      if (opt.contact_sheet && s < opt.first_subject + 4 && (f == 0 || f == n / 2)) {
         char label[64];
         std::snprintf(label, sizeof label, "%s %s f%d", name, data.clip_names[size_t(clip)].c_str(), start + f);
         tiles.push_back(picture(layer, o, 6, label));
       }
     }
-    if (opt.contact_sheet && s < 4) tiles.push_back(picture(layer, co, 6, std::string(name) + " calibration"));
+    if (opt.contact_sheet && s < opt.first_subject + 4) tiles.push_back(picture(layer, co, 6, std::string(name) + " calibration"));
     truth.set("frames", frames);
     nn::write_file_atomic(sdir + "/truth.json", truth.dump() + "\n");
     json::Value sj = json::Value::object();
@@ -177,7 +199,7 @@ BenchmarkSummary write_benchmark(const std::string& dir, const PoseDataset& data
     subjects.push_back(sj);
     sum.frames += n;
     ++sum.subjects;
-    bar.update(s + 1);
+    bar.update(++done);
   }
   bar.finish();
   meta.set("subjects", subjects);

@@ -83,7 +83,8 @@ std::vector<std::vector<double>> Fitter::prior_init(const std::vector<FrameInput
   return out;
 }
 
-std::vector<FrameFit> Fitter::fit(const std::vector<FrameInput>& frames, FitTiming* timing_out) const {
+std::vector<FrameFit> Fitter::fit(const std::vector<FrameInput>& frames, FitTiming* timing_out,
+                                  const std::function<void(int, int)>& progress) const {
   const auto t0 = clock_type::now();
   FitTiming timing;
   std::vector<FrameFit> out(frames.size());
@@ -92,7 +93,7 @@ std::vector<FrameFit> Fitter::fit(const std::vector<FrameInput>& frames, FitTimi
     if (usable(frames[i])) good.push_back(int(i));
   if (opt_.init == InitSource::Previous) {
     std::vector<double> prev;
-    for (int f : good) {
+    for (const int& f : good) {
       std::vector<std::vector<double>> init;
       if (prev.empty()) {
         if (prior_) {
@@ -109,6 +110,7 @@ std::vector<FrameFit> Fitter::fit(const std::vector<FrameInput>& frames, FitTimi
       }
       fit_batch(frames, {f}, out, init, timing);
       prev.assign(out[size_t(f)].pose, out[size_t(f)].pose + 72);
+      if (progress) progress(int(&f - good.data()) + 1, int(good.size()));
     }
   } else {
     for (size_t b = 0; b < good.size(); b += size_t(opt_.batch)) {
@@ -123,6 +125,7 @@ std::vector<FrameFit> Fitter::fit(const std::vector<FrameInput>& frames, FitTimi
         }
       }
       fit_batch(frames, idx, out, init, timing);
+      if (progress) progress(int(b + idx.size()), int(good.size()));
     }
   }
   timing.frames = int(good.size());

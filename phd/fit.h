@@ -21,6 +21,7 @@
 #pragma once
 
 #include <cstdint>
+#include <functional>
 #include <vector>
 
 #include "phd/point_fitter.h"
@@ -88,7 +89,9 @@ class Fitter {
   // sample or given init), one after another when each starts from the previous one.
   // Frames without a usable keypoint (fewer than 2 with confidence) come back !ok.
   // Deterministic for any thread count (each frame's draws from its own stream).
-  std::vector<FrameFit> fit(const std::vector<FrameInput>& frames, FitTiming* timing = nullptr) const;
+  // progress(done, total) after each batch (or frame, when fitted one after another).
+  std::vector<FrameFit> fit(const std::vector<FrameInput>& frames, FitTiming* timing = nullptr,
+                            const std::function<void(int, int)>& progress = nullptr) const;
 
  private:
   const smpl::BodyModel* m_;

@@ -88,9 +88,9 @@ bool person_box(const float coco[51], float box[4]) {
 
 void Synthesizer::sample_camera(const std::vector<float>& J, nn::Rng& rng, Intrinsics* K, double R[9], double C[3]) const {
   const bool portrait = rng.uniform() < cams_.portrait_prob;
-  K->width = portrait ? 1440 : 1920;
-  K->height = portrait ? 1920 : 1080;
-  K->fx = K->fy = rng.uniform(cams_.focal_min, cams_.focal_max);
+  K->width = int(std::lround((portrait ? 1440 : 1920) * cams_.image_scale));
+  K->height = int(std::lround((portrait ? 1920 : 1080) * cams_.image_scale));
+  K->fx = K->fy = rng.uniform(cams_.focal_min, cams_.focal_max) * cams_.image_scale;
   K->cx = 0.5 * (K->width - 1);
   K->cy = 0.5 * (K->height - 1);
   // The body's centre and size, from its joints (45 per frame, any number of frames).

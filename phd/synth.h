@@ -37,6 +37,7 @@ struct CameraSampling {
   double height_min = 1, height_max = 2;       // camera above the ground, metres
   double roll_sigma_deg = 3;                   // small roll
   double aim_jitter = 0.25;                    // aim point offset, as a share of the body's size
+  double image_scale = 1.0;                    // resolution and focal scaled (a smaller video)
 };
 
 // Per COCO keypoint, detection noise in pixels: sigma = pixel_sigma * (0.5 + 0.25 Z / 1 m)

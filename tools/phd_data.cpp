@@ -3,6 +3,7 @@
 //   phd_data poses      --cmu DIR --fps 30 --out FILE
 //   phd_data crosscheck --cmu DIR
 //   phd_data benchmark  --poses FILE --split val --subjects 8 --frames 60 --seed 1 --out DIR
+//   phd_data demo       --frames 48 --seed 7 --out examples/demo
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -206,6 +207,34 @@ int cmd_benchmark(int argc, char** argv) {
   return 0;
 }
 
+int cmd_demo(int argc, char** argv) {
+  nn::Cli cli("phd_data demo", "Write the demo phd_fit runs by default: one subject of the validation split, filmed close by a "
+              "half-resolution phone camera, with rendered video frames (subject_XX/images) besides the benchmark files.");
+  cli.option("poses", "weights/data/cmu_poses.npz", "the pose dataset (phd_data poses)")
+      .option("frames", "48", "frames of the sequence")
+      .option("seed", "7", "random seed")
+      .option("subject", "0", "which subject of the seed's set")
+      .option("body-model", kModel, "body model (.npz)")
+      .option("out", "examples/demo", "output folder");
+  if (cli.parse_or_help(argc, argv, 2)) return 0;
+  const smpl::BodyModel model = smpl::BodyModel::load(cli.str("body-model"));
+  const phd::PoseDataset d = phd::PoseDataset::load(cli.str("poses"));
+  phd::BenchmarkOptions bo;
+  bo.split = 1;
+  bo.subjects = 1;
+  bo.first_subject = int(cli.integer("subject"));
+  bo.frames = int(cli.integer("frames"));
+  bo.seed = uint64_t(cli.integer("seed"));
+  bo.contact_sheet = false;
+  bo.render_frames = true;
+  bo.cameras.distance_min = 2.5;
+  bo.cameras.distance_max = 3.5;
+  bo.cameras.image_scale = 0.5;
+  const phd::BenchmarkSummary s = phd::write_benchmark(cli.str("out"), d, model, bo);
+  std::printf("%s: %d frames with video frames (seed %llu)\n", cli.str("out").c_str(), s.frames, (unsigned long long)bo.seed);
+  return 0;
+}
+
 }  // namespace
 
-int main(int argc, char** argv) { return nn::run_commands("phd_data", {{"poses", cmd_poses}, {"crosscheck", cmd_crosscheck}, {"benchmark", cmd_benchmark}}, argc, argv); }
+int main(int argc, char** argv) { return nn::run_commands("phd_data", {{"poses", cmd_poses}, {"crosscheck", cmd_crosscheck}, {"benchmark", cmd_benchmark}, {"demo", cmd_demo}}, argc, argv); }
