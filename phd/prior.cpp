@@ -22,13 +22,13 @@ PriorCondition make_condition(const float coco[51], const Intrinsics& K) {
 
 PointPrior PointPrior::load(const std::string& path) {
   PointDiT net = PointDiT::load(path);
+  if (net.config().points != smpl::kPoints || net.config().keypoints != 17)
+    throw nn::IoError(path + ": the network is for " + std::to_string(net.config().points) + " points and " +
+                      std::to_string(net.config().keypoints) + " keypoints, fitting needs 283 and 17");
   const nn::SafeTensors st = nn::SafeTensors::load(path);
   PointNormalizer norm;
   norm.mean = st.read_f32("norm.mean", {smpl::kPoints, 3});
   norm.stddev = st.read_f32("norm.std", {smpl::kPoints, 3});
-  if (net.config().points != smpl::kPoints || net.config().keypoints != 17)
-    throw nn::IoError(path + ": the network is for " + std::to_string(net.config().points) + " points and " +
-                      std::to_string(net.config().keypoints) + " keypoints, fitting needs 283 and 17");
   return PointPrior(std::move(net), std::move(norm));
 }
 
