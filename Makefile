@@ -6,6 +6,7 @@
 #   make OMP=0        without OpenMP            make DEBUG=1   -O0 -g, ASan + UBSan
 #   make NATIVE=1     -march=native (opt-in; default binaries run on any x86-64)
 #   make cross-test   the suite cross-built for aarch64, run under qemu-aarch64
+#   make fuzz         libFuzzer targets for every reader (clang), each run FUZZ_SECONDS
 #   CI=1 (or CI=true) turns warnings into errors.
 #
 # Objects go to build/<config>/, so configurations never mix.
@@ -71,7 +72,7 @@ BENCH_SRCS := $(wildcard tests/bench/*.cpp)
 BENCH_OBJS := $(BENCH_SRCS:%.cpp=$(BUILD)/%.o)
 BENCH_BIN := $(BUILD)/phd_bench
 
-.PHONY: all test bench cross-test clean
+.PHONY: all test bench cross-test fuzz clean
 .SECONDARY:
 all: $(LIB) $(PROGRAMS) $(TEST_BIN)
 
@@ -106,6 +107,31 @@ cross-test:
 	@command -v qemu-aarch64 >/dev/null 2>&1 || { echo "cross-test needs qemu-aarch64: apt-get install qemu-user"; exit 1; }
 	$(MAKE) CXX=$(CROSS_CXX) AR=aarch64-linux-gnu-ar STATIC=1 BUILD=build/aarch64 build/aarch64/phd_tests
 	qemu-aarch64 build/aarch64/phd_tests $(TEST_ARGS)
+
+# Fuzzing: clang with libFuzzer, ASan and UBSan; the library without OpenMP. Each target
+# runs FUZZ_SECONDS on a working corpus under build/fuzz/corpus, seeded from tests/fuzz/corpus.
+FUZZ_CXX ?= clang++
+FUZZ_SECONDS ?= 60
+FUZZ_BUILD := build/fuzz
+FUZZ_FLAGS := -std=c++17 -g -O1 -fno-omit-frame-pointer -fsanitize=address,undefined -fno-sanitize-recover=undefined -Wno-unknown-pragmas
+FUZZ_TARGETS := $(patsubst tests/fuzz/fuzz_%.cpp,%,$(wildcard tests/fuzz/fuzz_*.cpp))
+FUZZ_LIB_OBJS := $(LIB_SRCS:%.cpp=$(FUZZ_BUILD)/%.o)
+$(FUZZ_BUILD)/%.o: %.cpp
+	@mkdir -p $(dir $@)
+	$(FUZZ_CXX) $(CPPFLAGS) $(FUZZ_FLAGS) -fsanitize=fuzzer-no-link -c $< -o $@
+$(FUZZ_BUILD)/libphd.a: $(FUZZ_LIB_OBJS)
+	rm -f $@ && $(AR) rcs $@ $^
+$(FUZZ_BUILD)/fuzz_%: tests/fuzz/fuzz_%.cpp tests/fuzz/fuzz.h $(FUZZ_BUILD)/libphd.a
+	$(FUZZ_CXX) $(CPPFLAGS) $(FUZZ_FLAGS) -fsanitize=fuzzer $< $(FUZZ_BUILD)/libphd.a -o $@
+fuzz: $(FUZZ_TARGETS:%=$(FUZZ_BUILD)/fuzz_%)
+	@command -v $(FUZZ_CXX) >/dev/null 2>&1 || { echo "fuzz needs clang: apt-get install clang"; exit 1; }
+	@for t in $(FUZZ_TARGETS); do \
+	  mkdir -p $(FUZZ_BUILD)/corpus/$$t tests/fuzz/corpus/$$t; \
+	  echo "=== fuzz $$t ($(FUZZ_SECONDS) s)"; \
+	  $(FUZZ_BUILD)/fuzz_$$t -max_total_time=$(FUZZ_SECONDS) -timeout=10 -rss_limit_mb=2048 -print_final_stats=1 \
+	    -artifact_prefix=$(FUZZ_BUILD)/crash-$$t- $(FUZZ_BUILD)/corpus/$$t tests/fuzz/corpus/$$t 2>&1 \
+	    | grep -E "stat::number_of_executed_units|stat::new_units_added|ERROR|SUMMARY|Done" || true; \
+	done
 
 clean:
 	rm -rf build $(PROGRAMS)

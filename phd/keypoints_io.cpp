@@ -15,9 +15,9 @@ namespace {
 
 [[noreturn]] void bad(const std::string& path, const std::string& what) { throw nn::IoError(path + ": " + what); }
 
-json::Value parse_file(const std::string& path) {
+json::Value parse_text(const std::string& text, const std::string& path) {
   try {
-    return json::Value::parse(nn::read_file(path), path, /*allow_nonfinite=*/true);
+    return json::Value::parse(text, path, /*allow_nonfinite=*/true);
   } catch (const json::Error& e) {
     throw nn::IoError(std::string(e.what()) + " (malformed JSON)");
   }
@@ -44,8 +44,10 @@ std::vector<float> read_points(const std::string& path, const json::Value& arr, 
 
 }  // namespace
 
-Keypoints2D read_keypoints_file(const std::string& path) {
-  const json::Value js = parse_file(path);
+Keypoints2D read_keypoints_file(const std::string& path) { return parse_keypoints(nn::read_file(path), path); }
+
+Keypoints2D parse_keypoints(const std::string& text, const std::string& path) {
+  const json::Value js = parse_text(text, path);
   Keypoints2D k;
   k.source = path;
   if (js.is_object() && js.find("people")) {  // OpenPose
@@ -159,7 +161,7 @@ void write_openpose_keypoints(const std::string& path, const float kp[75]) {
 }
 
 Intrinsics read_camera(const std::string& path) {
-  const json::Value js = parse_file(path);
+  const json::Value js = parse_text(nn::read_file(path), path);
   if (!js.is_object()) bad(path, "a camera file is a JSON object");
   auto num = [&](const char* key, double fallback, bool required) {
     const json::Value* v = js.find(key);
@@ -198,7 +200,7 @@ void write_camera(const std::string& path, const Intrinsics& K) {
 }
 
 Subject read_subject(const std::string& path) {
-  const json::Value js = parse_file(path);
+  const json::Value js = parse_text(nn::read_file(path), path);
   if (!js.is_object()) bad(path, "a subject file is a JSON object");
   Subject s{std::nan(""), std::nan("")};
   if (const json::Value* h = js.find("height")) {

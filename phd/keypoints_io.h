@@ -30,6 +30,8 @@ struct Keypoints2D {
 };
 
 Keypoints2D read_keypoints_file(const std::string& path);
+// The same from the file's text (source names it in messages).
+Keypoints2D parse_keypoints(const std::string& text, const std::string& source);
 // A folder: every *.json in it, sorted by name; a file: that one frame.
 std::vector<Keypoints2D> read_keypoints(const std::string& path);
 // True when every confidence is zero (such a frame cannot be fitted).

@@ -671,7 +671,7 @@ DrawStats Canvas::draw(const Camera& camera, const View* view, const Mesh& mesh,
   for (const Triangle& t : tris)
     for (int b = t.y0 / kBandRows; b <= t.y1 / kBandRows; ++b) ++start[size_t(b) + 1];
   for (int b = 0; b < bands; ++b) start[size_t(b) + 1] += start[size_t(b)];
-  std::vector<int> binned(size_t(start[size_t(bands)]));
+  std::vector<int> binned(static_cast<size_t>(start[size_t(bands)]));
   {
     std::vector<int> fill(start.begin(), start.end() - 1);
     for (size_t i = 0; i < tris.size(); ++i)

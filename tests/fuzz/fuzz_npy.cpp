@@ -1,0 +1,3 @@
+#include "fuzz.h"
+#include "smpl/npz.h"
+PHD_FUZZ({ (void)npz::parse_npy(input, "<fuzz>"); })
