@@ -37,8 +37,14 @@ enum class InitSource { PriorSample, Given, Previous };
 struct FitOptions {
   int iterations = 100;
   double lr_theta = 3e-3, lr_phi = 1e-3, lr_p = 1e-3;
-  double lambda_data = 1, lambda_prior = 100;
-  double lambda_p = 0.1, lambda_phi = 0.1, lambda_theta = 1.0;
+  // The paper's constants are lambda_data 1, lambda_prior 100, (lambda_p, lambda_phi,
+  // lambda_theta) = (0.1, 0.1, 1.0), with a data term whose normalisation it does not
+  // give. Ours is in box-side units (above); with it, data 10 and theta 0.1 were the best
+  // of the few settings tried on a tuning set (./phd_data benchmark --seed 2, 4 subjects x
+  // 6 frames, never the reported benchmark): MPJPE 98.9 mm data term only, 103.4 mm with
+  // the paper's constants, 93.0 mm with these.
+  double lambda_data = 10, lambda_prior = 100;
+  double lambda_p = 0.1, lambda_phi = 0.1, lambda_theta = 0.1;
   bool prior = true;          // point distillation (false: the data term only)
   bool angle_term = true;     // L_a (false: L_p only)
   bool keypoint_schedule = true;

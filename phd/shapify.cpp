@@ -31,15 +31,26 @@ ShapifyResult Shapifier::run(const ShapifyInput& in) const {
     throw std::invalid_argument("shapify: height and weight must be positive (or 0: unknown)");
   const float* kp = in.coco;
   auto seen = [&](int k) { return kp[k * 3 + 2] > 0; };
-  if (!seen(5) || !seen(6)) throw std::invalid_argument("shapify: the calibration frame needs both shoulders");
-  if (!seen(11) || !seen(12)) throw std::invalid_argument("shapify: the calibration frame needs both hips");
-
-  // Initialisation (method.md §2).
-  const double sw_model = smpl::shoulder_width(model, nullptr, 0);
-  const double sw_kp = std::hypot(kp[5 * 3] - kp[6 * 3], kp[5 * 3 + 1] - kp[6 * 3 + 1]);
-  if (!(sw_kp > 1)) throw std::invalid_argument("shapify: the shoulders are less than a pixel apart");
-  const double Z = in.K.fx * sw_model / sw_kp;
-  const double xp = 0.5 * (kp[11 * 3] + kp[12 * 3]), yp = 0.5 * (kp[11 * 3 + 1] + kp[12 * 3 + 1]);
+  // Depth from the 2D shoulder width against the mean shape's (method.md §2); without
+  // both shoulders, from the hips' width the same way.
+  auto joint_distance = [&](int a, int b) {
+    const std::vector<double> J = model.shaped_joints(nullptr, 0);
+    return std::sqrt(std::pow(J[size_t(a * 3)] - J[size_t(b * 3)], 2) + std::pow(J[size_t(a * 3 + 1)] - J[size_t(b * 3 + 1)], 2) +
+                     std::pow(J[size_t(a * 3 + 2)] - J[size_t(b * 3 + 2)], 2));
+  };
+  double Z = 0;
+  for (const auto& pair : {std::pair<int, int>{5, 6}, std::pair<int, int>{11, 12}}) {
+    if (!seen(pair.first) || !seen(pair.second)) continue;
+    const double d2 = std::hypot(kp[pair.first * 3] - kp[pair.second * 3], kp[pair.first * 3 + 1] - kp[pair.second * 3 + 1]);
+    if (!(d2 > 1)) continue;
+    const double d3 = pair.first == 5 ? smpl::shoulder_width(model, nullptr, 0) : joint_distance(1, 2);  // COCO hips = SMPL hips
+    Z = in.K.fx * d3 / d2;
+    break;
+  }
+  if (!(Z > 0)) throw std::invalid_argument("shapify: the calibration frame needs both shoulders or both hips, more than a pixel apart");
+  if (!seen(11) && !seen(12)) throw std::invalid_argument("shapify: the calibration frame needs a hip");
+  const double xp = seen(11) && seen(12) ? 0.5 * (kp[11 * 3] + kp[12 * 3]) : seen(11) ? kp[11 * 3] : kp[12 * 3];
+  const double yp = seen(11) && seen(12) ? 0.5 * (kp[11 * 3 + 1] + kp[12 * 3 + 1]) : seen(11) ? kp[11 * 3 + 1] : kp[12 * 3 + 1];
 
   nn::ParamStore<double> ps;
   const int id_pitch = ps.add("pitch", Shape{1, 1});

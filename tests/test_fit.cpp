@@ -136,7 +136,7 @@ TEST_CASE("frames without keypoints are skipped, the rest fitted", "[fit]") {
   CHECK(std::isfinite(r[2].pose[0]));
 }
 
-TEST_CASE("point distillation ends nearer the truth than the data term alone", "[fit][prior]") {
+TEST_CASE("point distillation ends nearer the truth than the data term alone", "[fit][prior][slow]") {
   const std::string weights = "weights/pointdit.safetensors";
   if (!nn::file_exists(weights)) {
     WARN("SKIPPED: " << weights << " is not there (train it: ./phd_train)");
