@@ -3,11 +3,13 @@
 #include <cmath>
 #include <cstdio>
 #include <map>
+#include <memory>
 #include <sstream>
 #include <stdexcept>
 
 #include "eval/metrics.h"
 #include "phd/shapify.h"
+#include "phd/smplify.h"
 #include "smpl/body_layer.h"
 #include "smpl/rotation.h"
 
@@ -58,6 +60,14 @@ const std::vector<Method>& known_methods() {
     x = add("phd-previous-init", "the full method, each frame started from the previous one");
     x->init = InitSource::Previous;
     x = add("data-zero-shape", "data term only with the zero shape");
+    x->prior = false;
+    x->shape = ShapeSource::Zero;
+    x = add("smplify", "SMPLify-style baseline: Geman-McClure data term, GMM pose prior, bending prior, per-subject mean shape");
+    x->smplify = true;
+    x->prior = false;
+    x->shape = ShapeSource::Mean;
+    x = add("smplify-zero-shape", "SMPLify-style baseline with the zero shape");
+    x->smplify = true;
     x->prior = false;
     x->shape = ShapeSource::Zero;
     return v;
@@ -173,9 +183,12 @@ Report evaluate(const Benchmark& bench, const smpl::BodyModel& model, const phd:
   bool need_mean = false;
   for (const Method& m : methods) {
     need_mean |= m.shape == ShapeSource::Mean;
-    if ((m.prior || m.init == InitSource::PriorSample || m.shape == ShapeSource::Mean) && !prior)
+    if ((((m.prior || m.init == InitSource::PriorSample) && !m.smplify) || m.shape == ShapeSource::Mean) && !prior)
       throw std::invalid_argument("method " + m.name + " needs the PointDiT weights");
   }
+  std::unique_ptr<phd::Gmm> gmm;
+  for (const Method& m : methods)
+    if (m.smplify && !gmm) gmm = std::make_unique<phd::Gmm>(phd::Gmm::load(opt.gmm));
 
   // Shapes per subject.
   phd::ShapifyOptions so;
@@ -248,9 +261,16 @@ Report evaluate(const Benchmark& bench, const smpl::BodyModel& model, const phd:
         in.push_back(fi);
       }
       // The prior sees at most its own shape dimensions; the truth's extra ones still shape the body.
-      const phd::Fitter fitter(model, prior, fit_beta, fo);
       phd::FitTiming timing;
-      const std::vector<phd::FrameFit> fits = fitter.fit(in, &timing);
+      std::vector<phd::FrameFit> fits;
+      if (m.smplify) {
+        phd::SmplifyOptions sm;  // SMPLify's schedule: the camera stage, then the body, opt.iterations each
+        sm.camera_iterations = sm.body_iterations = opt.iterations;
+        sm.batch = opt.batch;
+        fits = phd::SmplifyFitter(model, *gmm, fit_beta, sm).fit(in, &timing);
+      } else {
+        fits = phd::Fitter(model, prior, fit_beta, fo).fit(in, &timing);
+      }
       seconds += timing.total;
       network += timing.network;
       // Metrics.

@@ -32,6 +32,7 @@ struct Method {
   bool angle_term = true;
   phd::InitSource init = phd::InitSource::PriorSample;
   bool noisy_truth_init = false;  // init = the truth perturbed like a regressor (see evaluate.cpp)
+  bool smplify = false;           // fitted by phd::SmplifyFitter (phd/smplify.h) instead of phd::Fitter
 };
 
 // The named methods phd_eval knows (see Method::description).
@@ -44,6 +45,7 @@ struct EvalOptions {
   int batch = 32;        // frames per batch
   uint64_t seed = 1;
   int shape_dims = 10;
+  std::string gmm = "weights/gmm_pose.npz";  // the pose mixture of the smplify methods
 };
 
 struct MethodResult {

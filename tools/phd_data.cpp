@@ -4,6 +4,7 @@
 //   phd_data crosscheck --cmu DIR
 //   phd_data benchmark  --poses FILE --split val --subjects 8 --frames 60 --seed 1 --out DIR
 //   phd_data demo       --frames 48 --seed 7 --out examples/demo
+//   phd_data gmm        --poses FILE --components 8 --iterations 100 --seed 1 --out weights/gmm_pose.npz
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -15,6 +16,7 @@
 #include "nn/cli.h"
 #include "nn/io.h"
 #include "phd/benchmark_set.h"
+#include "phd/gmm.h"
 #include "phd/motion_data.h"
 #include "smpl/mocap.h"
 #include "smpl/retarget.h"
@@ -235,6 +237,63 @@ int cmd_demo(int argc, char** argv) {
   return 0;
 }
 
+// The SMPLify-style pose prior (phd/gmm.h): a Gaussian mixture over theta (the 69
+// axis-angle values of joints 1..23) fitted by EM on the training split only, optionally
+// with the left/right mirror image of every training pose.
+int cmd_gmm(int argc, char** argv) {
+  nn::Cli cli("phd_data gmm", "Fit the SMPLify-style Gaussian-mixture pose prior on the training poses of the pose dataset.");
+  cli.option("poses", "weights/data/cmu_poses.npz", "the pose dataset (phd_data poses)")
+      .option("components", "8", "mixture components")
+      .option("iterations", "100", "EM iterations")
+      .option("kmeans-iterations", "10", "Lloyd steps after the k-means++ seeding")
+      .option("ridge", "1e-4", "added to every covariance's diagonal")
+      .option("mirror", "1", "1: add the left/right mirror image of every training pose")
+      .option("seed", "1", "random seed of the seeding")
+      .option("out", "weights/gmm_pose.npz", "output file");
+  if (cli.parse_or_help(argc, argv, 2)) return 0;
+  const phd::PoseDataset d = phd::PoseDataset::load(cli.str("poses"));
+  const bool mirror = cli.integer("mirror") != 0;
+  auto thetas = [&](int split, bool with_mirror) {
+    std::vector<double> X;
+    for (int f : d.split_frames(split)) {
+      double p[72], m[72];
+      for (int k = 0; k < 72; ++k) p[k] = d.poses[size_t(f) * 72 + size_t(k)];
+      X.insert(X.end(), p + 3, p + 72);
+      if (with_mirror) {
+        smpl::mirror_pose(p, m);
+        X.insert(X.end(), m + 3, m + 72);
+      }
+    }
+    return X;
+  };
+  const std::vector<double> train = thetas(0, mirror), val = thetas(1, false);
+  const int n_train = int(train.size() / 69), n_val = int(val.size() / 69);
+  if (n_train == 0) throw nn::IoError(cli.str("poses") + ": no training frames");
+  phd::GmmOptions opt;
+  opt.components = int(cli.integer("components"));
+  opt.iterations = int(cli.integer("iterations"));
+  opt.kmeans_iterations = int(cli.integer("kmeans-iterations"));
+  opt.ridge = cli.num("ridge");
+  opt.seed = uint64_t(cli.integer("seed"));
+  if (opt.components < 1 || opt.iterations < 0 || opt.kmeans_iterations < 0 || !(opt.ridge > 0))
+    throw nn::UsageError("--components >= 1, --iterations >= 0, --kmeans-iterations >= 0 and --ridge > 0 are needed");
+  std::printf("fitting %d components on %d training poses%s (69 values each), %d EM iterations\n", opt.components, n_train,
+              mirror ? " (with mirror images)" : "", opt.iterations);
+  const phd::Gmm g = phd::Gmm::fit(train, n_train, 69, opt, [&](int it, double ll) {
+    if (it == 1 || it % 10 == 0 || it == opt.iterations) std::printf("  EM iteration %3d: mean log-likelihood %.3f\n", it, ll);
+    std::fflush(stdout);
+  });
+  const std::string out = cli.str("out");
+  if (out.find('/') != std::string::npos) nn::make_dirs(out.substr(0, out.rfind('/')));
+  g.save(out);
+  std::printf("%s: %d components; mean log-likelihood (nats per pose, 69 dims): train %.3f (%d poses), validation %.3f (%d poses)\n",
+              out.c_str(), g.K, g.mean_log_likelihood(train, n_train), n_train, n_val ? g.mean_log_likelihood(val, n_val) : 0.0, n_val);
+  std::printf("  weights:");
+  for (double w : g.weights) std::printf(" %.3f", w);
+  std::printf("\n");
+  return 0;
+}
+
 }  // namespace
 
-int main(int argc, char** argv) { return nn::run_commands("phd_data", {{"poses", cmd_poses}, {"crosscheck", cmd_crosscheck}, {"benchmark", cmd_benchmark}, {"demo", cmd_demo}}, argc, argv); }
+int main(int argc, char** argv) { return nn::run_commands("phd_data", {{"poses", cmd_poses}, {"crosscheck", cmd_crosscheck}, {"benchmark", cmd_benchmark}, {"demo", cmd_demo}, {"gmm", cmd_gmm}}, argc, argv); }

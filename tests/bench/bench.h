@@ -28,5 +28,6 @@ void run_nn();
 void run_body();
 void run_synth();
 void run_pointdit();
+void run_fitter();
 
 }  // namespace bench

@@ -3,7 +3,7 @@
 
 #include "bench.h"
 
-// Usage: phd_bench [nn|body|synth|pointdit ...]: the named sections, or all.
+// Usage: phd_bench [nn|body|synth|pointdit|fitter ...]: the named sections, or all.
 int main(int argc, char** argv) {
   auto want = [&](const char* name) {
     if (argc < 2) return true;
@@ -15,5 +15,6 @@ int main(int argc, char** argv) {
   if (want("body")) bench::run_body();
   if (want("synth")) bench::run_synth();
   if (want("pointdit")) bench::run_pointdit();
+  if (want("fitter")) bench::run_fitter();
   return 0;
 }
