@@ -48,6 +48,27 @@ bool scheduled(int k, int stage) {
 
 }  // namespace
 
+void finish_frame(FrameFit& r, const float* d, const smpl::Mat3& R_ref, const float* theta, const float* p, const double* J0,
+                  const float* uv, const float* obs, const float* conf, const std::vector<double>& init) {
+  r.ok = true;
+  const smpl::Vec3 phi = smpl::matrix_to_axis_angle(smpl::axis_angle_to_matrix(smpl::Vec3(d[0], d[1], d[2])) * R_ref);
+  for (int c = 0; c < 3; ++c) r.pose[c] = phi[c];
+  for (int k = 0; k < 69; ++k) r.pose[3 + k] = theta[k];
+  for (int c = 0; c < 3; ++c) {
+    r.pelvis[c] = p[c];
+    r.transl[c] = r.pelvis[c] - J0[c];
+  }
+  std::copy(init.begin(), init.end(), r.init_pose);
+  double e = 0, cs = 0;
+  for (int k = 0; k < 17; ++k) {
+    const double c = conf[k];
+    if (c <= 0) continue;
+    e += c * std::hypot(uv[k * 2] - obs[k * 2], uv[k * 2 + 1] - obs[k * 2 + 1]);
+    cs += c;
+  }
+  r.reprojection_px = cs > 0 ? e / cs : 0;
+}
+
 Fitter::Fitter(const smpl::BodyModel& model, const PointPrior* prior, std::vector<double> beta, FitOptions opt)
     : m_(&model), prior_(prior), beta_(std::move(beta)), opt_(opt), layer_(model), fitter_(model, std::min<int>(int(beta_.size()), model.B)) {
   if (beta_.empty() || int(beta_.size()) > model.B) throw std::invalid_argument("Fitter: beta must have 1 .. " + std::to_string(model.B) + " components");
@@ -305,25 +326,9 @@ void Fitter::fit_batch(const std::vector<FrameInput>& frames, const std::vector<
   }();
   for (int i = 0; i < N; ++i) {
     FrameFit& r = out[size_t(idx[size_t(i)])];
-    r.ok = true;
     const float* d = ps.get(id_delta).data + i * 3;
-    const smpl::Mat3 R = smpl::axis_angle_to_matrix(smpl::Vec3(d[0], d[1], d[2])) * Rref_m[size_t(i)];
-    const smpl::Vec3 phi = smpl::matrix_to_axis_angle(R);
-    for (int c = 0; c < 3; ++c) r.pose[c] = phi[c];
-    for (int k = 0; k < 69; ++k) r.pose[3 + k] = ps.get(id_theta).data[i * 69 + k];
-    for (int c = 0; c < 3; ++c) {
-      r.pelvis[c] = ps.get(id_p).data[i * 3 + c];
-      r.transl[c] = r.pelvis[c] - J0[size_t(c)];
-    }
-    std::copy(init[size_t(i)].begin(), init[size_t(i)].end(), r.init_pose);
-    double e = 0, cs = 0;
-    for (int k = 0; k < 17; ++k) {
-      const double c = conf[size_t(i * 17 + k)];
-      if (c <= 0) continue;
-      e += c * std::hypot(uv.data[(i * 17 + k) * 2] - obs[size_t(i * 34 + k * 2)], uv.data[(i * 17 + k) * 2 + 1] - obs[size_t(i * 34 + k * 2 + 1)]);
-      cs += c;
-    }
-    r.reprojection_px = cs > 0 ? e / cs : 0;
+    finish_frame(r, d, Rref_m[size_t(i)], ps.get(id_theta).data + i * 69, ps.get(id_p).data + i * 3, J0.data(), uv.data + i * 34,
+                 &obs[size_t(i) * 34], &conf[size_t(i) * 17], init[size_t(i)]);
     // This frame's share of each term (the tape's are sums over the batch).
     double data = 0;
     for (int k = 0; k < 34; ++k) data += wk[size_t(i * 34 + k)] * std::fabs(uv.data[i * 34 + k] - obs[size_t(i * 34 + k)]);

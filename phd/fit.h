@@ -29,6 +29,7 @@
 #include "phd/synth.h"
 #include "smpl/body_layer.h"
 #include "smpl/body_model.h"
+#include "smpl/rotation.h"
 
 namespace phd {
 
@@ -78,6 +79,13 @@ struct FrameFit {
   // the data term as optimised, and the last L_p and L_a (0 without the prior).
   double reprojection_px = 0, data = 0, point_loss = 0, angle_loss = 0;
 };
+
+// Fills a fitted frame's parameters and reprojection error from the optimiser's state of
+// frame i: the root delta [3] about R_ref, theta [69], the pelvis p [3] (J0: the shape's
+// rest pelvis), and the final pixels uv [17 * 2] against obs [17 * 2] with conf [17].
+// Shared by the prior-guided fitter and the SMPLify-style baseline.
+void finish_frame(FrameFit& r, const float* delta, const smpl::Mat3& R_ref, const float* theta, const float* p, const double* J0,
+                  const float* uv, const float* obs, const float* conf, const std::vector<double>& init);
 
 struct FitTiming {
   double total = 0, network = 0, point_fitter = 0;  // seconds

@@ -278,26 +278,10 @@ void SmplifyFitter::fit_batch(const std::vector<FrameInput>& frames, const std::
     int i = q * per;
     if (per == 2 && dterm[size_t(i + 1)] < dterm[size_t(i)]) ++i;  // SMPLify keeps the lower 2D error
     FrameFit& r = out[size_t(idx[size_t(q)])];
-    r.ok = true;
-    const float* d = ps.get(id_delta).data + i * 3;
     smpl::Mat3 R0;
     for (int k = 0; k < 9; ++k) R0(k / 3, k % 3) = Rref[size_t(i * 9 + k)];
-    const smpl::Vec3 phi = smpl::matrix_to_axis_angle(smpl::axis_angle_to_matrix(smpl::Vec3(d[0], d[1], d[2])) * R0);
-    for (int c = 0; c < 3; ++c) r.pose[c] = phi[c];
-    for (int k = 0; k < 69; ++k) r.pose[3 + k] = ps.get(id_theta).data[i * 69 + k];
-    for (int c = 0; c < 3; ++c) {
-      r.pelvis[c] = ps.get(id_p).data[i * 3 + c];
-      r.transl[c] = r.pelvis[c] - J0[size_t(c)];
-    }
-    std::copy(init[size_t(i)].begin(), init[size_t(i)].end(), r.init_pose);
-    double e = 0, cs = 0;
-    for (int k = 0; k < 17; ++k) {
-      const double c = conf[size_t(i * 17 + k)];
-      if (c <= 0) continue;
-      e += c * std::hypot(uv.data[(i * 17 + k) * 2] - obs[size_t(i * 34 + k * 2)], uv.data[(i * 17 + k) * 2 + 1] - obs[size_t(i * 34 + k * 2 + 1)]);
-      cs += c;
-    }
-    r.reprojection_px = cs > 0 ? e / cs : 0;
+    finish_frame(r, ps.get(id_delta).data + i * 3, R0, ps.get(id_theta).data + i * 69, ps.get(id_p).data + i * 3, J0.data(),
+                 uv.data + i * 34, &obs[size_t(i) * 34], &conf[size_t(i) * 17], init[size_t(i)]);
     r.data = dterm[size_t(i)];
     r.point_loss = pterm[size_t(i)];
     r.angle_loss = bterm[size_t(i)];
