@@ -30,7 +30,7 @@ endif
 BUILD ?= build/$(CONFIG)
 
 CPPFLAGS := -I. -isystem /usr/include/eigen3 -isystem /usr/include/stb -DEIGEN_DONT_PARALLELIZE -MMD -MP
-CXXFLAGS := -std=c++17 -Wall -Wextra
+CXXFLAGS := -std=c++17 -Wall -Wextra -fopenmp-simd
 LDFLAGS :=
 LDLIBS := -lm
 
@@ -79,6 +79,10 @@ all: $(LIB) $(PROGRAMS) $(TEST_BIN)
 $(BUILD)/%.o: %.cpp
 	@mkdir -p $(dir $@)
 	$(CXX) $(CPPFLAGS) $(CXXFLAGS) -c $< -o $@
+
+# The kernels' branch-free selects (clamps in exp_array) are if-converted and vectorised
+# only when the compiler may assume floating-point traps are off; it changes no result.
+$(BUILD)/nn/kernels.o: CXXFLAGS += -fno-trapping-math
 
 $(LIB): $(LIB_OBJS)
 	@mkdir -p $(dir $@)

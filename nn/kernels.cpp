@@ -2,9 +2,12 @@
 
 #include <cmath>
 #include <cstdint>
+#include <cstring>
+#include <type_traits>
 
 #include <Eigen/Core>
 
+#include "nn/simd_avx2.h"
 #include "nn/parallel.h"
 
 namespace nn {
@@ -62,12 +65,33 @@ void gemm_tile(bool ta, bool tb, int m0, int mn, int n0, int nn, int K, T alpha,
   }
 }
 
+// The float AVX2/FMA path where the CPU has it (nn/gemm_avx2.h); false: use Eigen.
+bool gemm_avx2(bool ta, bool tb, int M, int N, int K, float alpha, const float* A, int lda, const float* B, int ldb,
+               float beta, float* C, int ldc, bool parallel) {
+  if (!avx2::available()) return false;
+  avx2::gemm(ta, tb, M, N, K, alpha, A, lda, B, ldb, beta, C, ldc, parallel);
+  return true;
+}
+bool gemm_avx2(bool, bool, int, int, int, double, const double*, int, const double*, int, double, double*, int, bool) {
+  return false;
+}
+
+// The whole product on the calling thread (for use inside a parallel loop).
+template <typename T>
+void gemm_serial(bool ta, bool tb, int M, int N, int K, T alpha, const T* A, int lda, const T* B, int ldb, T beta,
+                 T* C, int ldc) {
+  if (M <= 0 || N <= 0) return;
+  if (gemm_avx2(ta, tb, M, N, K, alpha, A, lda, B, ldb, beta, C, ldc, false)) return;
+  gemm_tile(ta, tb, 0, M, 0, N, K, alpha, A, lda, B, ldb, beta, C, ldc);
+}
+
 }  // namespace
 
 template <typename T>
 void gemm(bool ta, bool tb, int M, int N, int K, T alpha, const T* A, int lda, const T* B,
           int ldb, T beta, T* C, int ldc) {
   if (M <= 0 || N <= 0) return;
+  if (gemm_avx2(ta, tb, M, N, K, alpha, A, lda, B, ldb, beta, C, ldc, true)) return;
   if (K <= 0) {
     for (int i = 0; i < M; ++i)
       for (int j = 0; j < N; ++j) C[int64_t(i) * ldc + j] = beta == T(0) ? T(0) : beta * C[int64_t(i) * ldc + j];
@@ -90,6 +114,22 @@ void gemm(bool ta, bool tb, int M, int N, int K, T alpha, const T* A, int lda, c
 }
 
 template <typename T>
+void gemm_bias(bool ta, bool tb, int M, int N, int K, const T* A, int lda, const T* B, int ldb, const T* bias,
+               T* C, int ldc) {
+  if constexpr (std::is_same<T, float>::value) {
+    if (avx2::available()) {
+      avx2::gemm(ta, tb, M, N, K, 1.0f, A, lda, B, ldb, 0.0f, C, ldc, true, bias);
+      return;
+    }
+  }
+  gemm(ta, tb, M, N, K, T(1), A, lda, B, ldb, T(0), C, ldc);
+  parallel_for(M, [&](int64_t i) {
+    T* c = C + i * ldc;
+    for (int j = 0; j < N; ++j) c[j] += bias[j];
+  }, 64);
+}
+
+template <typename T>
 void gemm_reference(bool ta, bool tb, int M, int N, int K, T alpha, const T* A, int lda,
                     const T* B, int ldb, T beta, T* C, int ldc) {
   for (int i = 0; i < M; ++i) {
@@ -107,28 +147,93 @@ void gemm_reference(bool ta, bool tb, int M, int N, int K, T alpha, const T* A, 
 }
 
 // ---------------------------------------------------------------------------
-// Attention
+// exp and softmax
 
-namespace {
-
-// Row-wise softmax in place of an [N, N] block.
-template <typename T>
-void softmax_rows(T* S, int N) {
-  for (int i = 0; i < N; ++i) {
-    T* row = S + int64_t(i) * N;
-    T m = row[0];
-    for (int j = 1; j < N; ++j) m = row[j] > m ? row[j] : m;
-    T sum = 0;
-    for (int j = 0; j < N; ++j) {
-      row[j] = std::exp(row[j] - m);
-      sum += row[j];
-    }
-    const T inv = T(1) / sum;
-    for (int j = 0; j < N; ++j) row[j] *= inv;
+void exp_array(const float* x, float* y, int64_t n) {
+  if (avx2::available()) return avx2::exp(x, y, n);
+  // exp(x) = 2^k exp(r), k = round(x / ln 2), r = x - k ln 2 in [-ln2/2, ln2/2] (ln 2 split
+  // in two so that k ln 2 is exact), exp(r) by its Taylor polynomial to degree 7 (error
+  // < 1e-9 relative on that interval, below float rounding), and 2^k applied as two
+  // factors 2^(k/2) 2^(k - k/2) so that every k in [-150, 128] stays a normal float.
+  const float kLog2e = 1.44269504088896341f, kLn2Hi = 0.693359375f, kLn2Lo = -2.12194440e-4f;
+  const float kRound = 12582912.0f;  // 1.5 * 2^23: adding it rounds to an integer
+#pragma omp simd
+  for (int64_t i = 0; i < n; ++i) {
+    const float v = x[i];
+    float c = v < -104.0f ? -104.0f : v;
+    c = c > 88.73f ? 88.73f : c;
+    const float k = (c * kLog2e + kRound) - kRound;
+    const float r = (c - k * kLn2Hi) - k * kLn2Lo;
+    float p = 1.0f / 5040;
+    p = p * r + 1.0f / 720;
+    p = p * r + 1.0f / 120;
+    p = p * r + 1.0f / 24;
+    p = p * r + 1.0f / 6;
+    p = p * r + 0.5f;
+    p = p * r + 1.0f;
+    p = p * r + 1.0f;
+    const int32_t ki = int32_t(k);
+    const int32_t k1 = ki >> 1, k2 = ki - k1;
+    const int32_t b1 = (k1 + 127) << 23, b2 = (k2 + 127) << 23;
+    float s1, s2;
+    std::memcpy(&s1, &b1, sizeof s1);
+    std::memcpy(&s2, &b2, sizeof s2);
+    const float e = (p * s1) * s2;
+    y[i] = v != v ? v : e;
   }
 }
 
-}  // namespace
+void exp_array(const double* x, double* y, int64_t n) {
+  for (int64_t i = 0; i < n; ++i) y[i] = std::exp(x[i]);
+}
+
+template <typename T>
+void exp_reference(const T* x, T* y, int64_t n) {
+  for (int64_t i = 0; i < n; ++i) y[i] = std::exp(x[i]);
+}
+
+template <typename T>
+void softmax_rows(T* S, int rows, int n) {
+  const bool simd = std::is_same<T, float>::value && avx2::available();
+  for (int i = 0; i < rows; ++i) {
+    T* row = S + int64_t(i) * n;
+    if (simd) {
+      avx2::softmax_row(reinterpret_cast<float*>(row), n);
+      continue;
+    }
+    T m = row[0];
+#pragma omp simd reduction(max : m)
+    for (int j = 1; j < n; ++j) m = row[j] > m ? row[j] : m;
+    for (int j = 0; j < n; ++j) row[j] -= m;
+    exp_array(row, row, n);
+    // Eight interleaved partial sums, added in a fixed order: vectorisable, and the same
+    // result whatever vector width the compiler picks.
+    T part[8] = {0, 0, 0, 0, 0, 0, 0, 0};
+    int j = 0;
+    for (; j + 8 <= n; j += 8)
+      for (int l = 0; l < 8; ++l) part[l] += row[j + l];
+    for (; j < n; ++j) part[j & 7] += row[j];
+    const T sum = ((part[0] + part[1]) + (part[2] + part[3])) + ((part[4] + part[5]) + (part[6] + part[7]));
+    const T inv = T(1) / sum;
+    for (j = 0; j < n; ++j) row[j] *= inv;
+  }
+}
+
+template <typename T>
+void softmax_rows_reference(T* S, int rows, int n) {
+  for (int i = 0; i < rows; ++i) {
+    T* row = S + int64_t(i) * n;
+    double m = row[0];
+    for (int j = 1; j < n; ++j) m = row[j] > m ? row[j] : m;
+    double sum = 0;
+    for (int j = 0; j < n; ++j) sum += std::exp(double(row[j]) - m);
+    for (int j = 0; j < n; ++j) row[j] = T(std::exp(double(row[j]) - m) / sum);
+  }
+}
+
+// ---------------------------------------------------------------------------
+// Attention
+
 
 template <typename T>
 void attention_forward(const T* qkv, T* out, T* P, int B, int N, int D, int H) {
@@ -137,15 +242,10 @@ void attention_forward(const T* qkv, T* out, T* P, int B, int N, int D, int H) {
   parallel_for(int64_t(B) * H, [&](int64_t bh) {
     const int b = int(bh / H), h = int(bh % H);
     const T* q = qkv + int64_t(b) * N * 3 * D + h * Dh;
-    ConstRowMap<T> Q(q, N, Dh, Stride(3 * D));
-    ConstRowMap<T> K(q + D, N, Dh, Stride(3 * D));
-    ConstRowMap<T> V(q + 2 * D, N, Dh, Stride(3 * D));
     T* p = P + bh * N * N;
-    RowMap<T> S(p, N, N, Stride(N));
-    S.noalias() = scale * (Q * K.transpose());
-    softmax_rows(p, N);
-    RowMap<T> O(out + int64_t(b) * N * D + h * Dh, N, Dh, Stride(D));
-    O.noalias() = S * V;
+    gemm_serial(false, true, N, N, Dh, scale, q, 3 * D, q + D, 3 * D, T(0), p, N);  // S = scale Q K^T
+    softmax_rows(p, N, N);
+    gemm_serial(false, false, N, Dh, N, T(1), p, N, q + 2 * D, 3 * D, T(0), out + int64_t(b) * N * D + h * Dh, D);
   });
 }
 
@@ -164,7 +264,7 @@ void attention_forward_reference(const T* qkv, T* out, T* P, int B, int N, int D
             s += double(base[int64_t(i) * 3 * D + c]) * double(base[int64_t(j) * 3 * D + D + c]);
           p[int64_t(i) * N + j] = T(s * scale);
         }
-      softmax_rows(p, N);
+      softmax_rows(p, N, N);
       for (int i = 0; i < N; ++i)
         for (int c = 0; c < Dh; ++c) {
           double s = 0;
@@ -180,31 +280,27 @@ void attention_backward(const T* qkv, const T* P, const T* dout, T* dqkv, T* scr
                         int N, int D, int H) {
   const int Dh = D / H;
   const T scale = T(1) / std::sqrt(T(Dh));
+  const int ld = 3 * D;
   parallel_for(int64_t(B) * H, [&](int64_t bh) {
     const int b = int(bh / H), h = int(bh % H);
-    const int64_t off = int64_t(b) * N * 3 * D + h * Dh;
-    ConstRowMap<T> Q(qkv + off, N, Dh, Stride(3 * D));
-    ConstRowMap<T> K(qkv + off + D, N, Dh, Stride(3 * D));
-    ConstRowMap<T> V(qkv + off + 2 * D, N, Dh, Stride(3 * D));
-    RowMap<T> dQ(dqkv + off, N, Dh, Stride(3 * D));
-    RowMap<T> dK(dqkv + off + D, N, Dh, Stride(3 * D));
-    RowMap<T> dV(dqkv + off + 2 * D, N, Dh, Stride(3 * D));
-    ConstRowMap<T> Pm(P + bh * N * N, N, N, Stride(N));
-    ConstRowMap<T> dO(dout + int64_t(b) * N * D + h * Dh, N, Dh, Stride(D));
+    const int64_t off = int64_t(b) * N * ld + h * Dh;
+    const T *Q = qkv + off, *K = Q + D, *V = Q + 2 * D;
+    T *dQ = dqkv + off, *dK = dQ + D, *dV = dQ + 2 * D;
+    const T* Pm = P + bh * N * N;
+    const T* dO = dout + int64_t(b) * N * D + h * Dh;
     T* ds = scratch + bh * N * N;
-    RowMap<T> dS(ds, N, N, Stride(N));
-    dV.noalias() += Pm.transpose() * dO;
-    dS.noalias() = dO * V.transpose();  // dP
+    gemm_serial(true, false, N, Dh, N, T(1), Pm, N, dO, D, T(1), dV, ld);   // dV += P^T dO
+    gemm_serial(false, true, N, N, Dh, T(1), dO, D, V, ld, T(0), ds, N);    // dP = dO V^T
     // Softmax backward: dS = P * (dP - rowsum(dP * P)).
     for (int i = 0; i < N; ++i) {
-      const T* prow = P + bh * N * N + int64_t(i) * N;
+      const T* prow = Pm + int64_t(i) * N;
       T* drow = ds + int64_t(i) * N;
       T dot = 0;
       for (int j = 0; j < N; ++j) dot += drow[j] * prow[j];
       for (int j = 0; j < N; ++j) drow[j] = prow[j] * (drow[j] - dot);
     }
-    dQ.noalias() += scale * (dS * K);
-    dK.noalias() += scale * (dS.transpose() * Q);
+    gemm_serial(false, false, N, Dh, N, scale, ds, N, K, ld, T(1), dQ, ld);  // dQ += scale dS K
+    gemm_serial(true, false, N, Dh, N, scale, ds, N, Q, ld, T(1), dK, ld);   // dK += scale dS^T Q
   });
 }
 
@@ -255,13 +351,17 @@ void attention_backward_reference(const T* qkv, const T* P, const T* dout, T* dq
 
 #define NN_INSTANTIATE(T)                                                                        \
   template void gemm<T>(bool, bool, int, int, int, T, const T*, int, const T*, int, T, T*, int); \
+  template void gemm_bias<T>(bool, bool, int, int, int, const T*, int, const T*, int, const T*, T*, int); \
   template void gemm_reference<T>(bool, bool, int, int, int, T, const T*, int, const T*, int, T, \
                                   T*, int);                                                      \
   template void attention_forward<T>(const T*, T*, T*, int, int, int, int);                      \
   template void attention_forward_reference<T>(const T*, T*, T*, int, int, int, int);            \
   template void attention_backward<T>(const T*, const T*, const T*, T*, T*, int, int, int, int); \
   template void attention_backward_reference<T>(const T*, const T*, const T*, T*, T*, int, int,  \
-                                                int, int);
+                                                int, int);                                      \
+  template void exp_reference<T>(const T*, T*, int64_t);                                         \
+  template void softmax_rows<T>(T*, int, int);                                                   \
+  template void softmax_rows_reference<T>(T*, int, int);
 NN_INSTANTIATE(float)
 NN_INSTANTIATE(double)
 #undef NN_INSTANTIATE

@@ -6,7 +6,24 @@
 // loops, always compiled, and the tests compare the two.
 #pragma once
 
+#include <cstdint>
+
 namespace nn {
+
+// y[i] = exp(x[i]) for i < n (y may be x). The float version is a branch-free
+// Cody-Waite reduction and a degree-7 polynomial written so that the compiler vectorises
+// it (within 2 ulp of std::exp over the whole range; exp(x) = 0 below -104, inf above
+// 88.72, NaN stays NaN); the double version calls std::exp. exp_reference: std::exp.
+void exp_array(const float* x, float* y, int64_t n);
+void exp_array(const double* x, double* y, int64_t n);
+template <typename T>
+void exp_reference(const T* x, T* y, int64_t n);
+
+// Row-wise softmax in place of an [rows, n] block (the max subtracted first).
+template <typename T>
+void softmax_rows(T* S, int rows, int n);
+template <typename T>
+void softmax_rows_reference(T* S, int rows, int n);
 
 // C[M,N] = alpha * op(A)[M,K] * op(B)[K,N] + beta * C, all row-major.
 // op(A) = A (stored [M,K], lda >= K) or A^T when ta (stored [K,M], lda >= M).
@@ -15,6 +32,11 @@ namespace nn {
 template <typename T>
 void gemm(bool ta, bool tb, int M, int N, int K, T alpha, const T* A, int lda, const T* B,
           int ldb, T beta, T* C, int ldc);
+// C[M,N] = op(A) op(B) + bias (bias [N] added to every row; C's contents ignored): the
+// bias added in the GEMM's own pass over C where the kernel allows it.
+template <typename T>
+void gemm_bias(bool ta, bool tb, int M, int N, int K, const T* A, int lda, const T* B, int ldb, const T* bias,
+               T* C, int ldc);
 template <typename T>
 void gemm_reference(bool ta, bool tb, int M, int N, int K, T alpha, const T* A, int lda,
                     const T* B, int ldb, T beta, T* C, int ldc);

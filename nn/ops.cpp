@@ -6,10 +6,12 @@
 #include <cstring>
 #include <stdexcept>
 #include <string>
+#include <type_traits>
 
 #include "nn/kernels.h"
 #include "nn/ops_internal.h"
 #include "nn/parallel.h"
+#include "nn/simd_avx2.h"
 
 namespace nn {
 
@@ -105,6 +107,10 @@ Tensor<T> linear(Tape<T>& tp, const Tensor<T>& x, const Tensor<T>& W,
   os.dim(-1) = out;
   Recorder<T> r = bias ? Recorder<T>(tp, Op::Linear, {x, W, *bias}) : Recorder<T>(tp, Op::Linear, {x, W});
   Tensor<T> y = r.output(os);
+  if (bias && !tp.reference_kernels) {
+    gemm_bias<T>(false, true, int(rows), out, in, x.data, in, W.data, in, bias->data, y.data, out);
+    return r.finish(2.0 * rows * in * out);
+  }
   gemm_any<T>(tp.reference_kernels, false, true, int(rows), out, in, x.data, in, W.data, in, T(0), y.data, out);
   if (bias) {
     const T* bv = bias->data;
@@ -347,18 +353,39 @@ template <typename T> struct SiluF {
   static T f(T x) { return x * SigmoidF<T>::f(x); }
   static T df(T x, T) { const T s = SigmoidF<T>::f(x); return s * (T(1) + x * (T(1) - s)); }
 };
-template <typename T> struct GeluF {
+// GELU, tanh form: 0.5 x (1 + tanh(u)), u = sqrt(2/pi) (x + 0.044715 x^3), with
+// tanh(u) = 1 - 2 / (exp(2u) + 1): one exp (vectorised, exp_array) instead of libm's
+// slower tanh (exact in exact arithmetic, within a few ulp of tanh in absolute terms,
+// right at +-inf). Evaluated in blocks: the exps of a block first, then the rest.
+template <typename T> struct Gelu {
   static constexpr double kC = 0.7978845608028654;  // sqrt(2 / pi)
   static constexpr double kA = 0.044715;
-  // tanh(u) = 1 - 2 / (exp(2u) + 1): one exp instead of libm's slower tanh (exact in
-  // exact arithmetic, within a few ulp of tanh in absolute terms, right at +-inf).
-  static T th(T u) { return T(1) - T(2) / (std::exp(T(2) * u) + T(1)); }
-  static T f(T x) { return T(0.5) * x * (T(1) + th(T(kC) * (x + T(kA) * x * x * x))); }
-  static T df(T x, T) {
-    const T t = th(T(kC) * (x + T(kA) * x * x * x));
+  static constexpr int64_t kBlock = 512;
+  static T arg2(T x) { return T(2 * kC) * (x + T(kA) * x * x * x); }  // 2u
+  // exp2u[] = exp(2u(x)) of each x of the block.
+  static void exps(const T* x, T* e, int64_t n) {
+    for (int64_t j = 0; j < n; ++j) e[j] = arg2(x[j]);
+    exp_array(e, e, n);
+  }
+  static T f(T x, T e) { return T(0.5) * x * (T(2) - T(2) / (e + T(1))); }
+  static T df(T x, T e) {
+    const T t = T(1) - T(2) / (e + T(1));
     return T(0.5) * (T(1) + t) + T(0.5) * x * (T(1) - t * t) * T(kC) * (T(1) + T(3 * kA) * x * x);
   }
 };
+
+template <typename T>
+void gelu_backward(const Node<T>& nd) {
+  const Tensor<T>& x = nd.in[0];
+  if (!x.grad) return;
+  const int64_t n = x.numel(), B = Gelu<T>::kBlock, blocks = (n + B - 1) / B;
+  parallel_for(blocks, [&](int64_t b) {
+    T e[Gelu<T>::kBlock] = {};  // (zeroed: only e[0, m) is used, but the compiler cannot see that)
+    const int64_t i0 = b * B, m = n - i0 < B ? n - i0 : B;
+    Gelu<T>::exps(x.data + i0, e, m);
+    for (int64_t j = 0; j < m; ++j) x.grad[i0 + j] += nd.out.grad[i0 + j] * Gelu<T>::df(x.data[i0 + j], e[j]);
+  }, kGrain / B);
+}
 
 template <typename T, template <typename> class F>
 Tensor<T> unary(Tape<T>& tp, Op op, const Tensor<T>& x, double flops_per_element) {
@@ -383,6 +410,22 @@ void unary_backward(const Node<T>& n) {
 
 }  // namespace
 
+template <typename T>
+Tensor<T> gelu(Tape<T>& tp, const Tensor<T>& x) {
+  Recorder<T> r(tp, Op::Gelu, {x});
+  Tensor<T> y = r.output(x.shape);
+  const int64_t n = x.numel(), B = Gelu<T>::kBlock, blocks = (n + B - 1) / B;
+  const bool simd = std::is_same<T, float>::value && !tp.reference_kernels && avx2::available();
+  parallel_for(blocks, [&](int64_t b) {
+    const int64_t i0 = b * B, m = n - i0 < B ? n - i0 : B;
+    if (simd) return avx2::gelu(reinterpret_cast<const float*>(x.data + i0), reinterpret_cast<float*>(y.data + i0), m);
+    T e[Gelu<T>::kBlock] = {};  // (zeroed: only e[0, m) is used, but the compiler cannot see that)
+    Gelu<T>::exps(x.data + i0, e, m);
+    for (int64_t j = 0; j < m; ++j) y.data[i0 + j] = Gelu<T>::f(x.data[i0 + j], e[j]);
+  }, kGrain / B);
+  return r.finish(8.0 * double(n));
+}
+
 template <typename T> Tensor<T> exp(Tape<T>& tp, const Tensor<T>& x) { return unary<T, ExpF>(tp, Op::Exp, x, 1); }
 template <typename T> Tensor<T> log(Tape<T>& tp, const Tensor<T>& x) { return unary<T, LogF>(tp, Op::Log, x, 1); }
 template <typename T> Tensor<T> sqrt(Tape<T>& tp, const Tensor<T>& x) { return unary<T, SqrtF>(tp, Op::Sqrt, x, 1); }
@@ -391,7 +434,6 @@ template <typename T> Tensor<T> square(Tape<T>& tp, const Tensor<T>& x) { return
 template <typename T> Tensor<T> tanh(Tape<T>& tp, const Tensor<T>& x) { return unary<T, TanhF>(tp, Op::Tanh, x, 1); }
 template <typename T> Tensor<T> sigmoid(Tape<T>& tp, const Tensor<T>& x) { return unary<T, SigmoidF>(tp, Op::Sigmoid, x, 4); }
 template <typename T> Tensor<T> silu(Tape<T>& tp, const Tensor<T>& x) { return unary<T, SiluF>(tp, Op::Silu, x, 5); }
-template <typename T> Tensor<T> gelu(Tape<T>& tp, const Tensor<T>& x) { return unary<T, GeluF>(tp, Op::Gelu, x, 8); }
 
 // ---------------------------------------------------------------------------
 // scale: alpha * x + beta; farg = {alpha, beta}
@@ -899,7 +941,7 @@ void backward_node(Tape<T>& tp, const Node<T>& n) {
     case Op::Tanh: unary_backward<T, TanhF>(n); break;
     case Op::Sigmoid: unary_backward<T, SigmoidF>(n); break;
     case Op::Silu: unary_backward<T, SiluF>(n); break;
-    case Op::Gelu: unary_backward<T, GeluF>(n); break;
+    case Op::Gelu: gelu_backward(n); break;
     case Op::Sum:
     case Op::Mean: reduce_backward(n); break;
     case Op::Softmax: softmax_backward(n); break;

@@ -5,7 +5,10 @@
 #include <vector>
 
 #include "nn/kernels.h"
+#include "nn/ops.h"
+#include "nn/parallel.h"
 #include "nn/rng.h"
+#include "nn/simd_avx2.h"
 
 using namespace nn;
 
@@ -74,14 +77,132 @@ void check_attention(double tol) {
   }
 }
 
+// Runs f with the AVX2/FMA path off, then on where the CPU has it (saying so otherwise).
+template <class F>
+void each_float_path(F&& f) {
+  avx2::set_enabled(false);
+  {
+    INFO("portable path (Eigen, portable loops)");
+    f();
+  }
+  avx2::set_enabled(true);
+  if (!avx2::available()) {
+    WARN("this CPU (or build) has no AVX2/FMA: that path is not tested here");
+    return;
+  }
+  INFO("AVX2/FMA path");
+  f();
+}
+
 }  // namespace
 
 TEST_CASE("gemm matches its reference", "[nn][kernels]") {
   check_gemm<double>(1e-12);
-  check_gemm<float>(2e-5);
+  each_float_path([] { check_gemm<float>(2e-5); });
 }
 
 TEST_CASE("attention matches its reference", "[nn][kernels]") {
   check_attention<double>(1e-12);
-  check_attention<float>(2e-5);
+  each_float_path([] { check_attention<float>(2e-5); });
+}
+
+TEST_CASE("gemm with a bias matches gemm then the bias", "[nn][kernels]") {
+  each_float_path([] {
+    Rng rng(3);
+    for (int M : {1, 5, 31, 300})
+      for (int N : {3, 16, 64, 193}) {
+        const int K = 37;
+        auto A = random_vec<float>(rng, size_t(M) * K), B = random_vec<float>(rng, size_t(N) * K), b = random_vec<float>(rng, N);
+        std::vector<float> C0(size_t(M) * N, NAN), C1(C0.size());
+        gemm_bias<float>(false, true, M, N, K, A.data(), K, B.data(), K, b.data(), C0.data(), N);
+        gemm_reference<float>(false, true, M, N, K, 1.0f, A.data(), K, B.data(), K, 0.0f, C1.data(), N);
+        for (int i = 0; i < M; ++i)
+          for (int j = 0; j < N; ++j) C1[size_t(i) * N + j] += b[size_t(j)];
+        INFO("M=" << M << " N=" << N);
+        CHECK(max_rel_diff(C0, C1) < 2e-5);
+      }
+  });
+}
+
+TEST_CASE("gemm is bit-identical with 1 and 2 threads on both paths", "[nn][kernels][determinism]") {
+  each_float_path([] {
+    Rng rng(9);
+    const int M = 301, N = 192, K = 64;
+    auto A = random_vec<float>(rng, size_t(M) * K), B = random_vec<float>(rng, size_t(N) * K);
+    std::vector<float> C1(size_t(M) * N), C2(C1.size());
+    const int before = max_threads();
+    set_threads(1);
+    gemm<float>(false, true, M, N, K, 1.0f, A.data(), K, B.data(), K, 0.0f, C1.data(), N);
+    set_threads(2);
+    gemm<float>(false, true, M, N, K, 1.0f, A.data(), K, B.data(), K, 0.0f, C2.data(), N);
+    set_threads(before);
+    CHECK(C1 == C2);
+  });
+}
+
+TEST_CASE("exp_array is within 2 ulp of std::exp, with the right limits", "[nn][kernels]") {
+  each_float_path([] {
+    std::vector<float> x;
+    for (double v = -103.9; v <= 88.7; v += 0.0137) x.push_back(float(v));
+    for (float v : {0.0f, -0.0f, 1e-30f, -1e-30f, 0.5f, -0.5f, 0.34657f, -0.34657f, 88.72f, -87.0f}) x.push_back(v);
+    std::vector<float> y(x.size()), r(x.size());
+    exp_array(x.data(), y.data(), int64_t(x.size()));
+    exp_reference(x.data(), r.data(), int64_t(x.size()));
+    double worst = 0;
+    for (size_t i = 0; i < x.size(); ++i) {
+      if (r[i] < 1.2e-38f) {  // denormal results: absolute error below the smallest normal's ulp
+        CHECK(std::fabs(y[i] - r[i]) <= 2e-45f * 4);
+        continue;
+      }
+      const double ulp = std::nextafter(r[i], INFINITY) - r[i];
+      worst = std::fmax(worst, std::fabs(double(y[i]) - double(r[i])) / ulp);
+    }
+    INFO("worst error " << worst << " ulp");
+    CHECK(worst <= 2.0);
+    const float special[] = {NAN, INFINITY, -INFINITY, 89.0f, -104.5f, -1000.0f, 1000.0f};
+    float out[7];
+    exp_array(special, out, 7);
+    CHECK(std::isnan(out[0]));
+    CHECK(out[1] == INFINITY);
+    CHECK(out[2] == 0.0f);
+    CHECK(out[3] == INFINITY);
+    CHECK(out[4] == 0.0f);
+    CHECK(out[5] == 0.0f);
+    CHECK(out[6] == INFINITY);
+  });
+}
+
+TEST_CASE("softmax rows match their reference", "[nn][kernels]") {
+  each_float_path([] {
+    Rng rng(4);
+    for (int n : {1, 7, 8, 9, 301}) {
+      auto S = random_vec<float>(rng, size_t(3) * n);
+      for (float& v : S) v *= 8;
+      auto R = S;
+      softmax_rows(S.data(), 3, n);
+      softmax_rows_reference(R.data(), 3, n);
+      INFO("n=" << n);
+      CHECK(max_rel_diff(S, R) < 1e-6);
+    }
+  });
+}
+
+TEST_CASE("the GELU op's fast path matches its portable loop", "[nn][kernels]") {
+  Rng rng(8);
+  auto x = random_vec<float>(rng, 5000);
+  for (float& v : x) v *= 4;
+  x[0] = 40;
+  x[1] = -40;
+  auto run = [&](bool reference) {
+    Tape<float> tp;
+    tp.reference_kernels = reference;
+    const Tensor<float> t = tp.constant(Shape{int(x.size())}, x.data());
+    const Tensor<float> y = gelu(tp, t);
+    return std::vector<float>(y.data, y.data + y.numel());
+  };
+  avx2::set_enabled(true);
+  const auto fast = run(false), slow = run(true);
+  CHECK(max_rel_diff(fast, slow) < 1e-6);
+  CHECK(fast[0] == 40.0f);
+  CHECK(fast[1] == 0.0f);
 }

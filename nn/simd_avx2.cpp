@@ -1,0 +1,305 @@
+#include "nn/simd_avx2.h"
+
+#include <atomic>
+#include <cstdlib>
+#include <cstring>
+#include <stdexcept>
+#include <vector>
+
+#include "nn/parallel.h"
+
+#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
+#define PHD_HAVE_AVX2_PATH 1
+#include <immintrin.h>
+#else
+#define PHD_HAVE_AVX2_PATH 0
+#endif
+
+namespace nn {
+namespace avx2 {
+
+namespace {
+
+bool cpu_has_avx2_fma() {
+#if PHD_HAVE_AVX2_PATH
+  __builtin_cpu_init();
+  return __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
+#else
+  return false;
+#endif
+}
+
+bool env_enabled() {
+  const char* v = std::getenv("PHD_SIMD");
+  return !(v && std::strcmp(v, "0") == 0);
+}
+
+std::atomic<bool>& enabled_flag() {
+  static std::atomic<bool> on(env_enabled());
+  return on;
+}
+
+}  // namespace
+
+bool available() {
+  static const bool cpu = cpu_has_avx2_fma();
+  return cpu && enabled_flag().load(std::memory_order_relaxed);
+}
+
+void set_enabled(bool on) { enabled_flag().store(on, std::memory_order_relaxed); }
+
+#if PHD_HAVE_AVX2_PATH
+
+namespace {
+
+constexpr int kMR = 6;            // micro-kernel rows
+constexpr int kNR = 16;           // micro-kernel columns (two AVX registers)
+constexpr int kRowsPerTask = 24;  // rows of op(A) per task (4 micro-kernel blocks)
+
+// One 6 x 16 block: row r of op(A) is read at a[r] + k * ks (k = 0 .. K-1; rows beyond
+// the valid ones point at the last valid row and are discarded), b[] is [K][16]. A full block (nr 6, nc 16) is written
+// straight to C as alpha acc + beta C; otherwise the accumulators go to out[6 x 16] and
+// the caller writes the valid part.
+__attribute__((target("avx2,fma"))) void micro_kernel(int K, const float* const* a, int64_t ks, const float* b, float alpha,
+                                                      float beta, float* C, int ldc, bool full, const float* bias, float* out) {
+  const float *a0 = a[0], *a1 = a[1], *a2 = a[2], *a3 = a[3], *a4 = a[4], *a5 = a[5];
+  __m256 c00 = _mm256_setzero_ps(), c01 = _mm256_setzero_ps(), c10 = _mm256_setzero_ps(), c11 = _mm256_setzero_ps();
+  __m256 c20 = _mm256_setzero_ps(), c21 = _mm256_setzero_ps(), c30 = _mm256_setzero_ps(), c31 = _mm256_setzero_ps();
+  __m256 c40 = _mm256_setzero_ps(), c41 = _mm256_setzero_ps(), c50 = _mm256_setzero_ps(), c51 = _mm256_setzero_ps();
+  for (int64_t k = 0, o = 0; k < K; ++k, o += ks, b += kNR) {
+    const __m256 b0 = _mm256_loadu_ps(b), b1 = _mm256_loadu_ps(b + 8);
+    __m256 x = _mm256_broadcast_ss(a0 + o);
+    c00 = _mm256_fmadd_ps(x, b0, c00);
+    c01 = _mm256_fmadd_ps(x, b1, c01);
+    x = _mm256_broadcast_ss(a1 + o);
+    c10 = _mm256_fmadd_ps(x, b0, c10);
+    c11 = _mm256_fmadd_ps(x, b1, c11);
+    x = _mm256_broadcast_ss(a2 + o);
+    c20 = _mm256_fmadd_ps(x, b0, c20);
+    c21 = _mm256_fmadd_ps(x, b1, c21);
+    x = _mm256_broadcast_ss(a3 + o);
+    c30 = _mm256_fmadd_ps(x, b0, c30);
+    c31 = _mm256_fmadd_ps(x, b1, c31);
+    x = _mm256_broadcast_ss(a4 + o);
+    c40 = _mm256_fmadd_ps(x, b0, c40);
+    c41 = _mm256_fmadd_ps(x, b1, c41);
+    x = _mm256_broadcast_ss(a5 + o);
+    c50 = _mm256_fmadd_ps(x, b0, c50);
+    c51 = _mm256_fmadd_ps(x, b1, c51);
+  }
+  if (full) {
+    const __m256 va = _mm256_set1_ps(alpha), vb = _mm256_set1_ps(beta);
+    const __m256 acc[kMR][2] = {{c00, c01}, {c10, c11}, {c20, c21}, {c30, c31}, {c40, c41}, {c50, c51}};
+    for (int r = 0; r < kMR; ++r) {
+      float* c = C + int64_t(r) * ldc;
+      for (int h = 0; h < 2; ++h) {
+        __m256 x = _mm256_mul_ps(va, acc[r][h]);
+        // beta 0 ignores C (NaN included); otherwise alpha acc + beta C, then + bias,
+        // unfused, as the scalar edge path computes it.
+        if (beta != 0.0f) x = _mm256_add_ps(x, _mm256_mul_ps(vb, _mm256_loadu_ps(c + 8 * h)));
+        if (bias) x = _mm256_add_ps(x, _mm256_loadu_ps(bias + 8 * h));
+        _mm256_storeu_ps(c + 8 * h, x);
+      }
+    }
+    return;
+  }
+  _mm256_storeu_ps(out + 0 * kNR, c00);
+  _mm256_storeu_ps(out + 0 * kNR + 8, c01);
+  _mm256_storeu_ps(out + 1 * kNR, c10);
+  _mm256_storeu_ps(out + 1 * kNR + 8, c11);
+  _mm256_storeu_ps(out + 2 * kNR, c20);
+  _mm256_storeu_ps(out + 2 * kNR + 8, c21);
+  _mm256_storeu_ps(out + 3 * kNR, c30);
+  _mm256_storeu_ps(out + 3 * kNR + 8, c31);
+  _mm256_storeu_ps(out + 4 * kNR, c40);
+  _mm256_storeu_ps(out + 4 * kNR + 8, c41);
+  _mm256_storeu_ps(out + 5 * kNR, c50);
+  _mm256_storeu_ps(out + 5 * kNR + 8, c51);
+}
+
+// op(B) columns [j0, j0 + 16) into bp [K][16], zero beyond N.
+void pack_b_strip(bool tb, int N, int K, const float* B, int ldb, int j0, float* bp) {
+  const int nc = N - j0 < kNR ? N - j0 : kNR;
+  for (int k = 0; k < K; ++k) {
+    float* dst = bp + int64_t(k) * kNR;
+    if (!tb) {
+      const float* src = B + int64_t(k) * ldb + j0;
+      for (int c = 0; c < nc; ++c) dst[c] = src[c];
+    } else {
+      for (int c = 0; c < nc; ++c) dst[c] = B[int64_t(j0 + c) * ldb + k];
+    }
+    for (int c = nc; c < kNR; ++c) dst[c] = 0.0f;
+  }
+}
+
+// Work space of the calling thread, grown as needed (never shrunk).
+float* scratch(std::vector<float>& v, size_t n) {
+  if (v.size() < n) v.resize(n);
+  return v.data();
+}
+
+// exp of 8 lanes: nn::exp_array's reduction and polynomial (see there), with FMA.
+__attribute__((target("avx2,fma"))) inline __m256 exp8(__m256 v) {
+  const __m256 c = _mm256_min_ps(_mm256_max_ps(v, _mm256_set1_ps(-104.0f)), _mm256_set1_ps(88.73f));
+  const __m256 k = _mm256_round_ps(_mm256_mul_ps(c, _mm256_set1_ps(1.44269504088896341f)),
+                                   _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC);
+  __m256 r = _mm256_fnmadd_ps(k, _mm256_set1_ps(0.693359375f), c);
+  r = _mm256_fnmadd_ps(k, _mm256_set1_ps(-2.12194440e-4f), r);
+  __m256 p = _mm256_set1_ps(1.0f / 5040);
+  p = _mm256_fmadd_ps(p, r, _mm256_set1_ps(1.0f / 720));
+  p = _mm256_fmadd_ps(p, r, _mm256_set1_ps(1.0f / 120));
+  p = _mm256_fmadd_ps(p, r, _mm256_set1_ps(1.0f / 24));
+  p = _mm256_fmadd_ps(p, r, _mm256_set1_ps(1.0f / 6));
+  p = _mm256_fmadd_ps(p, r, _mm256_set1_ps(0.5f));
+  p = _mm256_fmadd_ps(p, r, _mm256_set1_ps(1.0f));
+  p = _mm256_fmadd_ps(p, r, _mm256_set1_ps(1.0f));
+  const __m256i ki = _mm256_cvtps_epi32(k);
+  const __m256i k1 = _mm256_srai_epi32(ki, 1), k2 = _mm256_sub_epi32(ki, k1);
+  const __m256i bias = _mm256_set1_epi32(127);
+  const __m256 s1 = _mm256_castsi256_ps(_mm256_slli_epi32(_mm256_add_epi32(k1, bias), 23));
+  const __m256 s2 = _mm256_castsi256_ps(_mm256_slli_epi32(_mm256_add_epi32(k2, bias), 23));
+  const __m256 e = _mm256_mul_ps(_mm256_mul_ps(p, s1), s2);
+  return _mm256_blendv_ps(e, v, _mm256_cmp_ps(v, v, _CMP_UNORD_Q));  // NaN stays NaN
+}
+
+__attribute__((target("avx2,fma"))) void exp_avx2(const float* x, float* y, int64_t n) {
+  int64_t i = 0;
+  for (; i + 8 <= n; i += 8) _mm256_storeu_ps(y + i, exp8(_mm256_loadu_ps(x + i)));
+  if (i < n) {
+    alignas(32) float t[8] = {0, 0, 0, 0, 0, 0, 0, 0};
+    for (int64_t j = i; j < n; ++j) t[j - i] = x[j];
+    _mm256_store_ps(t, exp8(_mm256_load_ps(t)));
+    for (int64_t j = i; j < n; ++j) y[j] = t[j - i];
+  }
+}
+
+__attribute__((target("avx2,fma"))) void softmax_row_avx2(float* row, int n) {
+  float m = row[0];
+  int j = 0;
+  if (n >= 8) {
+    __m256 vm = _mm256_loadu_ps(row);
+    for (j = 8; j + 8 <= n; j += 8) vm = _mm256_max_ps(vm, _mm256_loadu_ps(row + j));
+    alignas(32) float t[8];
+    _mm256_store_ps(t, vm);
+    for (int l = 0; l < 8; ++l) m = t[l] > m ? t[l] : m;
+  }
+  for (; j < n; ++j) m = row[j] > m ? row[j] : m;
+  // Lane l of the accumulator sums the terms j = l (mod 8), as the portable loop's part[l].
+  const __m256 vmax = _mm256_set1_ps(m);
+  __m256 acc = _mm256_setzero_ps();
+  for (j = 0; j + 8 <= n; j += 8) {
+    const __m256 e = exp8(_mm256_sub_ps(_mm256_loadu_ps(row + j), vmax));
+    _mm256_storeu_ps(row + j, e);
+    acc = _mm256_add_ps(acc, e);
+  }
+  alignas(32) float part[8];
+  _mm256_store_ps(part, acc);
+  if (j < n) {
+    alignas(32) float t[8] = {0, 0, 0, 0, 0, 0, 0, 0};
+    for (int l = j; l < n; ++l) t[l - j] = row[l] - m;
+    _mm256_store_ps(t, exp8(_mm256_load_ps(t)));
+    for (int l = j; l < n; ++l) {
+      row[l] = t[l - j];
+      part[l & 7] += t[l - j];
+    }
+  }
+  const float sum = ((part[0] + part[1]) + (part[2] + part[3])) + ((part[4] + part[5]) + (part[6] + part[7]));
+  const __m256 inv = _mm256_set1_ps(1.0f / sum);
+  for (j = 0; j + 8 <= n; j += 8) _mm256_storeu_ps(row + j, _mm256_mul_ps(_mm256_loadu_ps(row + j), inv));
+  for (; j < n; ++j) row[j] *= 1.0f / sum;
+}
+
+// GELU of 8 lanes: 2u = 2 sqrt(2/pi) (x + 0.044715 x^3), then 0.5 x (2 - 2 / (exp(2u) + 1)),
+// unfused, in the portable loop's order.
+__attribute__((target("avx2,fma"))) inline __m256 gelu8(__m256 v) {
+  const __m256 x3 = _mm256_mul_ps(_mm256_mul_ps(_mm256_mul_ps(_mm256_set1_ps(0.044715f), v), v), v);
+  const __m256 e = exp8(_mm256_mul_ps(_mm256_set1_ps(float(2 * 0.7978845608028654)), _mm256_add_ps(v, x3)));
+  const __m256 two = _mm256_set1_ps(2.0f);
+  const __m256 t = _mm256_sub_ps(two, _mm256_div_ps(two, _mm256_add_ps(e, _mm256_set1_ps(1.0f))));
+  return _mm256_mul_ps(_mm256_mul_ps(_mm256_set1_ps(0.5f), v), t);
+}
+
+__attribute__((target("avx2,fma"))) void gelu_avx2(const float* x, float* y, int64_t n) {
+  int64_t i = 0;
+  for (; i + 8 <= n; i += 8) _mm256_storeu_ps(y + i, gelu8(_mm256_loadu_ps(x + i)));
+  if (i < n) {
+    alignas(32) float t[8] = {0, 0, 0, 0, 0, 0, 0, 0};
+    for (int64_t j = i; j < n; ++j) t[j - i] = x[j];
+    _mm256_store_ps(t, gelu8(_mm256_load_ps(t)));
+    for (int64_t j = i; j < n; ++j) y[j] = t[j - i];
+  }
+}
+
+}  // namespace
+
+void gelu(const float* x, float* y, int64_t n) { gelu_avx2(x, y, n); }
+void exp(const float* x, float* y, int64_t n) { exp_avx2(x, y, n); }
+void softmax_row(float* row, int n) { softmax_row_avx2(row, n); }
+
+void gemm(bool ta, bool tb, int M, int N, int K, float alpha, const float* A, int lda, const float* B, int ldb,
+          float beta, float* C, int ldc, bool parallel, const float* bias) {
+  if (M <= 0 || N <= 0) return;
+  if (K <= 0) {
+    for (int i = 0; i < M; ++i)
+      for (int j = 0; j < N; ++j) {
+        float& c = C[int64_t(i) * ldc + j];
+        c = beta == 0.0f ? 0.0f : beta * c;
+        if (bias) c += bias[j];
+      }
+    return;
+  }
+  const int strips = (N + kNR - 1) / kNR;
+  thread_local std::vector<float> b_space;
+  float* bp = scratch(b_space, size_t(strips) * K * kNR);
+  const bool par = parallel && !in_parallel() && double(M) * N * K >= double(1 << 17);
+  parallel_for(strips, [&](int64_t s) { pack_b_strip(tb, N, K, B, ldb, int(s) * kNR, bp + s * int64_t(K) * kNR); },
+               par && int64_t(strips) * K * kNR >= (1 << 16) ? 2 : int64_t(strips) + 1);
+  const int tasks = (M + kRowsPerTask - 1) / kRowsPerTask;
+  parallel_for(
+      tasks,
+      [&](int64_t t) {
+        const int r0 = int(t) * kRowsPerTask;
+        const int rows = M - r0 < kRowsPerTask ? M - r0 : kRowsPerTask;
+        const int blocks = (rows + kMR - 1) / kMR;
+        alignas(32) float out[kMR * kNR];
+        // op(A) is read in place: element (i, k) at A + i * rs + k * ks.
+        const int64_t rs = ta ? 1 : lda, ks = ta ? lda : 1;
+        for (int s = 0; s < strips; ++s) {
+          const int j0 = s * kNR, nc = N - j0 < kNR ? N - j0 : kNR;
+          for (int q = 0; q < blocks; ++q) {
+            const int i0 = r0 + q * kMR, nr = M - i0 < kMR ? M - i0 : kMR;
+            float* c0 = C + int64_t(i0) * ldc + j0;
+            const bool full = nr == kMR && nc == kNR;
+            const float* a[kMR];
+            for (int r = 0; r < kMR; ++r) a[r] = A + int64_t(i0 + (r < nr ? r : nr - 1)) * rs;
+            micro_kernel(K, a, ks, bp + int64_t(s) * K * kNR, alpha, beta, c0, ldc, full, bias ? bias + j0 : nullptr, out);
+            if (full) continue;
+            for (int r = 0; r < nr; ++r) {
+              float* c = C + int64_t(i0 + r) * ldc + j0;
+              const float* o = out + r * kNR;
+              for (int j = 0; j < nc; ++j) {
+                float x = alpha * o[j];
+                if (beta != 0.0f) x = x + beta * c[j];
+                if (bias) x = x + bias[j0 + j];
+                c[j] = x;
+              }
+            }
+          }
+        }
+      },
+      par ? 2 : int64_t(tasks) + 1);
+}
+
+#else
+
+void gemm(bool, bool, int, int, int, float, const float*, int, const float*, int, float, float*, int, bool, const float*) {
+  throw std::logic_error("nn::avx2::gemm called on a build without the AVX2 path");
+}
+void gelu(const float*, float*, int64_t) { throw std::logic_error("nn::avx2::gelu called on a build without the AVX2 path"); }
+void exp(const float*, float*, int64_t) { throw std::logic_error("nn::avx2::exp called on a build without the AVX2 path"); }
+void softmax_row(float*, int) { throw std::logic_error("nn::avx2::softmax_row called on a build without the AVX2 path"); }
+
+#endif
+
+}  // namespace avx2
+}  // namespace nn
