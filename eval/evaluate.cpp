@@ -249,6 +249,8 @@ Report evaluate(const Benchmark& bench, const smpl::BodyModel& model, const phd:
       fo.init = m.init;
       fo.batch = opt.batch;
       fo.seed = opt.seed;
+      fo.refresh_every = opt.refresh_every;
+      fo.guidance = opt.guidance;
       std::vector<phd::FrameInput> in;
       for (size_t f = 0; f < sub.frames.size(); ++f) {
         phd::FrameInput fi;
@@ -335,6 +337,8 @@ json::Value to_json(const Report& r) {
   v.set("weights", r.weights);
   json::Value o = json::Value::object();
   o.set("iterations", r.options.iterations);
+  o.set("refresh_every", r.options.refresh_every);
+  o.set("guidance", r.options.guidance);
   o.set("batch", r.options.batch);
   o.set("seed", double(r.options.seed));
   o.set("shape_dims", r.options.shape_dims);
@@ -377,9 +381,9 @@ std::string markdown(const Report& r, const std::string& command) {
   char line[512];
   s += "# Evaluation report\n\n";
   s += "Made by:\n\n```sh\n" + command + "\n```\n\n";
-  std::snprintf(line, sizeof line, "Benchmark `%s` (split %s, seed %d): %d subjects x %d frames. Fitting: %d iterations, batch %d, seed %llu. Weights: `%s`.\n\n",
-                r.bench_dir.c_str(), r.split.c_str(), r.bench_seed, r.subjects, r.frames_per_subject, r.options.iterations, r.options.batch,
-                (unsigned long long)r.options.seed, r.weights.c_str());
+  std::snprintf(line, sizeof line, "Benchmark `%s` (split %s, seed %d): %d subjects x %d frames. Fitting: %d iterations, a distillation round every %d, guidance %g, batch %d, seed %llu. Weights: `%s`.\n\n",
+                r.bench_dir.c_str(), r.split.c_str(), r.bench_seed, r.subjects, r.frames_per_subject, r.options.iterations,
+                r.options.refresh_every, r.options.guidance, r.options.batch, (unsigned long long)r.options.seed, r.weights.c_str());
   s += line;
   s += "All errors in millimetres on the 24 skeleton joints (MVE/PA-MVE: all mesh vertices).\n\n";
   s += "## Table 1: pelvis-aligned\n\n| method | MPJPE | PA-MPJPE | MVE | PA-MVE | 2D error (px) | accel (mm/frame²) | s/frame | PointDiT share |\n|---|---|---|---|---|---|---|---|---|\n";

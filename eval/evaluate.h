@@ -43,6 +43,8 @@ std::vector<Method> parse_methods(const std::string& list);
 struct EvalOptions {
   int iterations = 100;  // fitting iterations
   int batch = 32;        // frames per batch
+  int refresh_every = phd::FitOptions{}.refresh_every;  // iterations between distillation rounds
+  double guidance = phd::FitOptions{}.guidance;       // classifier-free guidance (1: one pass)
   uint64_t seed = 1;
   int shape_dims = 10;
   std::string gmm = "weights/gmm_pose.npz";  // the pose mixture of the smplify methods

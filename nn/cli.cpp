@@ -7,6 +7,12 @@
 
 namespace nn {
 
+std::string number_text(double v) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%g", v);
+  return buf;
+}
+
 Cli& Cli::option(const std::string& name, const std::string& default_value, const std::string& help) {
   opts_.push_back({name, default_value, help, false});
   return *this;

@@ -15,6 +15,9 @@ struct UsageError : std::runtime_error {
   using std::runtime_error::runtime_error;
 };
 
+// A number as a default value's text: the shortest of %g's forms ("1.5", "0.001").
+std::string number_text(double v);
+
 class Cli {
  public:
   Cli(std::string program, std::string summary) : program_(std::move(program)), summary_(std::move(summary)) {}

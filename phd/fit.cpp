@@ -218,6 +218,7 @@ void Fitter::fit_batch(const std::vector<FrameInput>& frames, const std::vector<
   nn::Tape<float> tp;
 
   auto forward = [&](int it, bool train) {
+    const auto t_body = clock_type::now();
     tp.reset();
     const Tensor<float> beta = tp.constant(Shape{1, nb}, beta_f.data());
     const Tensor<float> zeros = tp.zeros(Shape{N, 1, 3});
@@ -225,6 +226,8 @@ void Fitter::fit_batch(const std::vector<FrameInput>& frames, const std::vector<
     const Tensor<float> X = place_in_camera(tp, layer_.points(tp, beta, pose), kPelvis, ps.get(id_delta),
                                             tp.constant(Shape{N, 3, 3}, Rref.data()), ps.get(id_p));
     std::copy(X.data, X.data + X.numel(), current.begin());
+    const auto t_losses = clock_type::now();
+    timing.body_model += std::chrono::duration<double>(t_losses - t_body).count();
     const int stage = !opt_.keypoint_schedule || opt_.iterations == 0 ? 2 : (4 * it < opt_.iterations ? 0 : 2 * it < opt_.iterations ? 1 : 2);
     for (int i = 0; i < N; ++i)
       for (int k = 0; k < 17; ++k) {
@@ -250,10 +253,15 @@ void Fitter::fit_batch(const std::vector<FrameInput>& frames, const std::vector<
         loss = nn::add(tp, loss, la);
       }
     }
+    const auto t_backward = clock_type::now();
+    timing.losses += std::chrono::duration<double>(t_backward - t_losses).count();
     if (train) {
       adam.zero_grad();
       tp.backward(loss);
+      const auto t_step = clock_type::now();
+      timing.backward += std::chrono::duration<double>(t_step - t_backward).count();
       adam.step();
+      timing.optimiser += seconds_since(t_step);
     }
     return uv;
   };

@@ -49,14 +49,24 @@ struct FitOptions {
   bool prior = true;          // point distillation (false: the data term only)
   bool angle_term = true;     // L_a (false: L_p only)
   bool keypoint_schedule = true;
-  int refresh_every = 10;
+  // Distillation rounds and guidance: the paper refreshes every 10 iterations with
+  // guidance 1.5 (two network passes per sampler step). On the tuning set (./phd_data
+  // benchmark --seed 2, 4 subjects x 6 frames, weights at step 12,000; never the reported
+  // benchmark) MPJPE / MVE / C-MPJPE in mm and network calls per frame were:
+  //   every 10, g 1.5: 84.9 / 105.6 / 195.6, 50 calls    every 10, g 1: 84.1 / 105.1 / 199.8, 25
+  //   every 20, g 1.5: 85.1 / 105.1 / 181.7, 30 calls    every 20, g 1: 84.3 / 104.4 / 183.0, 15
+  //   every 50, g 1.5: 87.2 / 107.9 / 176.2, 14 calls    every 25, g 1: 84.9 / 104.6 / 179.0, 13
+  //                                                      every 50, g 1: 86.5 / 107.1 / 172.1, 9
+  // so guidance buys nothing here and 5 rounds lose nothing against 10: every 20 with
+  // guidance 1 is the default (3.3x fewer network calls than the paper's settings).
+  int refresh_every = 20;
   // Re-solve p by weighted least squares of the projection equations (the current
   // rotations held) at every refresh: p's Adam rate (1e-3 per step) alone moves the depth
   // at most 0.1 m in 100 iterations, far less than a poor start is off at 5-10 m.
   bool resolve_pelvis = true;
   double renoise_level = 0.75;
   int sampler_steps = 5;
-  double guidance = 1.5;
+  double guidance = 1.0;
   InitSource init = InitSource::PriorSample;
   int batch = 32;             // frames fitted together (one network call per sampler step)
   uint64_t seed = 1;
@@ -89,6 +99,10 @@ void finish_frame(FrameFit& r, const float* delta, const smpl::Mat3& R_ref, cons
 
 struct FitTiming {
   double total = 0, network = 0, point_fitter = 0;  // seconds
+  // The optimisation's own parts (seconds): the body model's forward (shape, pose, skin,
+  // placement), the losses' forward (projection, data term, L_p, L_a), the backward pass
+  // through both, and the Adam steps.
+  double body_model = 0, losses = 0, backward = 0, optimiser = 0;
   int network_calls = 0;                            // batched calls
   int frames = 0;
 };

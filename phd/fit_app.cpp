@@ -134,6 +134,9 @@ AppResult fit_app(const std::vector<std::string>& args_in, bool quiet) {
       .option("out", "out/fit", "output folder")
       .option("threads", "0", "OpenMP threads (0: the default)")
       .option("iterations", "100", "fitting iterations per frame")
+      .option("refresh-every", std::to_string(FitOptions{}.refresh_every), "iterations between point-distillation rounds")
+      .option("guidance", nn::number_text(FitOptions{}.guidance), "classifier-free guidance weight of the prior (1: one network pass per step)")
+      .option("batch", std::to_string(FitOptions{}.batch), "frames fitted together (one network call per sampler step)")
       .option("shape-dims", "10", "shape components fitted by SHAPify")
       .option("seed", "1", "random seed (prior samples and re-noising)");
   cli.flag("no-prior", "fit the 2D keypoints only (no point distillation)")
@@ -159,6 +162,11 @@ AppResult fit_app(const std::vector<std::string>& args_in, bool quiet) {
     if (threads > 0) nn::set_threads(int(threads));
     const int iterations = int(cli.integer("iterations"));
     if (iterations < 0) throw nn::UsageError("--iterations must be >= 0");
+    const int refresh_every = int(cli.integer("refresh-every")), batch = int(cli.integer("batch"));
+    const double guidance = cli.num("guidance");
+    if (refresh_every < 1) throw nn::UsageError("--refresh-every must be >= 1");
+    if (batch < 1) throw nn::UsageError("--batch must be >= 1");
+    if (!(guidance >= 0 && guidance <= 20)) throw nn::UsageError("--guidance must be in [0, 20]");
 
     // ---- read and check everything ----------------------------------------------
     Intrinsics K;
@@ -275,6 +283,9 @@ AppResult fit_app(const std::vector<std::string>& args_in, bool quiet) {
     // ---- the frames -----------------------------------------------------------------
     FitOptions fo;
     fo.iterations = iterations;
+    fo.refresh_every = refresh_every;
+    fo.guidance = guidance;
+    fo.batch = batch;
     fo.prior = !cli.on("no-prior");
     fo.angle_term = !cli.on("no-angle");
     fo.seed = uint64_t(cli.integer("seed"));
@@ -332,6 +343,9 @@ AppResult fit_app(const std::vector<std::string>& args_in, bool quiet) {
     settings.set("body_model", cli.str("body-model"));
     settings.set("weights", cli.str("weights"));
     settings.set("iterations", iterations);
+    settings.set("refresh_every", refresh_every);
+    settings.set("guidance", guidance);
+    settings.set("batch", batch);
     settings.set("prior", fo.prior);
     settings.set("angle_term", fo.angle_term);
     settings.set("init", fo.init == InitSource::Given ? "given" : fo.init == InitSource::Previous ? "previous frame" : "prior sample");
@@ -348,6 +362,11 @@ AppResult fit_app(const std::vector<std::string>& args_in, bool quiet) {
     tj.set("seconds", timing.total);
     tj.set("network_seconds", timing.network);
     tj.set("network_calls", timing.network_calls);
+    tj.set("point_fitter_seconds", timing.point_fitter);
+    tj.set("body_model_seconds", timing.body_model);
+    tj.set("losses_seconds", timing.losses);
+    tj.set("backward_seconds", timing.backward);
+    tj.set("optimiser_seconds", timing.optimiser);
     tj.set("frames", timing.frames);
     json::Value results = json::Value::object();
     results.set("settings", settings);

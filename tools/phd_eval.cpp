@@ -18,6 +18,8 @@ int main(int argc, char** argv) {
       .option("frames", "0", "use the first N frames of each subject (0: all)")
       .option("iterations", "100", "fitting iterations per frame")
       .option("batch", "32", "frames fitted together")
+      .option("refresh-every", std::to_string(phd::FitOptions{}.refresh_every), "iterations between point-distillation rounds")
+      .option("guidance", nn::number_text(phd::FitOptions{}.guidance), "classifier-free guidance weight of the prior (1: one network pass per step)")
       .option("seed", "1", "random seed of the fitting (prior samples, re-noising)")
       .option("body-model", "weights/body/phd_neutral.npz", "body model (.npz)")
       .option("weights", "weights/pointdit.safetensors", "PointDiT weights")
@@ -33,7 +35,11 @@ int main(int argc, char** argv) {
     opt.iterations = int(cli.integer("iterations"));
     opt.batch = int(cli.integer("batch"));
     opt.seed = uint64_t(cli.integer("seed"));
+    opt.refresh_every = int(cli.integer("refresh-every"));
+    opt.guidance = cli.num("guidance");
     if (opt.iterations < 0 || opt.batch < 1) throw nn::UsageError("--iterations must be >= 0 and --batch >= 1");
+    if (opt.refresh_every < 1) throw nn::UsageError("--refresh-every must be >= 1");
+    if (!(opt.guidance >= 0 && opt.guidance <= 20)) throw nn::UsageError("--guidance must be in [0, 20]");
     const std::string out = cli.str("out");
     nn::make_dirs(out);
     nn::ProgressBar bar("evaluating", long(methods.size() * bench.subjects.size()), "subject fits");

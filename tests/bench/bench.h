@@ -29,5 +29,6 @@ void run_body();
 void run_synth();
 void run_pointdit();
 void run_fitter();
+void run_summary();
 
 }  // namespace bench

@@ -3,14 +3,16 @@
 
 #include "bench.h"
 
-// Usage: phd_bench [nn|body|synth|pointdit|fitter ...]: the named sections, or all.
+// Usage: phd_bench [summary|nn|body|synth|pointdit|fitter|all ...]: the named sections;
+// without arguments the summary table (tests/bench/bench_summary.cpp).
 int main(int argc, char** argv) {
   auto want = [&](const char* name) {
-    if (argc < 2) return true;
+    if (argc < 2) return std::strcmp(name, "summary") == 0;
     for (int i = 1; i < argc; ++i)
-      if (std::strcmp(argv[i], name) == 0) return true;
+      if (std::strcmp(argv[i], name) == 0 || (std::strcmp(argv[i], "all") == 0 && std::strcmp(name, "summary") != 0)) return true;
     return false;
   };
+  if (want("summary")) bench::run_summary();
   if (want("nn")) bench::run_nn();
   if (want("body")) bench::run_body();
   if (want("synth")) bench::run_synth();
