@@ -84,6 +84,15 @@ $(BUILD)/%.o: %.cpp
 # only when the compiler may assume floating-point traps are off; it changes no result.
 $(BUILD)/nn/kernels.o: CXXFLAGS += -fno-trapping-math
 
+# stb_image 2.27 (Debian's libstb-dev) shifts by more than 31 bits and overflows an int
+# on some malformed JPEGs (fixed upstream in 2.28; tests/test_fuzz_regressions.cpp holds
+# such a file): harmless on the CPUs we build for (garbage pixels, no memory error), and not
+# ours to fix, so those two checks are off for the translation unit that compiles stb.
+STB_NO_UBSAN := -fno-sanitize=shift,signed-integer-overflow
+ifeq ($(DEBUG),1)
+$(BUILD)/nn/stb_impl.o: CXXFLAGS += $(STB_NO_UBSAN)
+endif
+
 $(LIB): $(LIB_OBJS)
 	@mkdir -p $(dir $@)
 	rm -f $@
@@ -122,7 +131,7 @@ FUZZ_TARGETS := $(patsubst tests/fuzz/fuzz_%.cpp,%,$(wildcard tests/fuzz/fuzz_*.
 FUZZ_LIB_OBJS := $(LIB_SRCS:%.cpp=$(FUZZ_BUILD)/%.o)
 $(FUZZ_BUILD)/%.o: %.cpp
 	@mkdir -p $(dir $@)
-	$(FUZZ_CXX) $(CPPFLAGS) $(FUZZ_FLAGS) -fsanitize=fuzzer-no-link -c $< -o $@
+	$(FUZZ_CXX) $(CPPFLAGS) $(FUZZ_FLAGS) -fsanitize=fuzzer-no-link $(if $(filter nn/stb_impl.cpp,$<),$(STB_NO_UBSAN)) -c $< -o $@
 $(FUZZ_BUILD)/libphd.a: $(FUZZ_LIB_OBJS)
 	rm -f $@ && $(AR) rcs $@ $^
 $(FUZZ_BUILD)/fuzz_%: tests/fuzz/fuzz_%.cpp tests/fuzz/fuzz.h $(FUZZ_BUILD)/libphd.a

@@ -1,8 +1,10 @@
 #include "nn/safetensors.h"
 
 #include <algorithm>
+#include <cmath>
 #include <cstring>
 
+#include "nn/cli.h"
 #include "nn/io.h"
 #include "nn/json.h"
 
@@ -28,6 +30,8 @@ T load_as(const char* p) {
 }  // namespace
 
 int64_t SafeTensors::Entry::numel() const {
+  for (int64_t d : shape)
+    if (d == 0) return 0;  // (before the product, which could overflow on the way)
   int64_t n = 1;
   for (int64_t d : shape) n *= d;
   return n;
@@ -115,18 +119,23 @@ SafeTensors SafeTensors::from_bytes(const std::string& bytes, const std::string&
       if (es == 0) throw bad("tensor \"" + e.name + "\" has unsupported dtype " + e.dtype);
       for (const json::Value& d : m.second.at("shape").elements()) {
         const double v = d.as_number();
-        if (v < 0 || v != double(int64_t(v)) || v > 1e12) throw bad("tensor \"" + e.name + "\" has a bad shape");
+        // The range first: converting a number beyond int64 to an integer is undefined.
+        if (!(v >= 0 && v <= 1e12) || v != std::floor(v)) throw bad("tensor \"" + e.name + "\" has a bad shape");
         e.shape.push_back(int64_t(v));
       }
       const json::Value& off = m.second.at("data_offsets");
       if (off.size() != 2) throw bad("tensor \"" + e.name + "\": data_offsets needs 2 numbers");
       const double b = off[0].as_number(), en = off[1].as_number();
-      if (b < 0 || en < b || b != double(size_t(b)) || en != double(size_t(en))) throw bad("tensor \"" + e.name + "\" has bad data_offsets");
+      if (!(b >= 0 && en >= b) || b != std::floor(b) || en != std::floor(en)) throw bad("tensor \"" + e.name + "\" has bad data_offsets");
+      if (en > double(data_size)) throw bad("tensor \"" + e.name + "\" lies beyond the end of the file (truncated?)");
       e.begin = size_t(b);
       e.end = size_t(en);
-      if (e.end > data_size) throw bad("tensor \"" + e.name + "\" lies beyond the end of the file (truncated?)");
-      if (double(e.end - e.begin) != double(e.numel()) * double(es))
-        throw bad("tensor \"" + e.name + "\" has " + std::to_string(e.end - e.begin) + " bytes, its shape needs " + std::to_string(e.numel() * int64_t(es)));
+      // The shape's byte count in double (a product of up to 1e12-sized dimensions would
+      // overflow int64); any count that matches is below data_size, so numel() is safe after.
+      double need = double(es);
+      for (int64_t d : e.shape) need *= double(d);
+      if (double(e.end - e.begin) != need)
+        throw bad("tensor \"" + e.name + "\" has " + std::to_string(e.end - e.begin) + " bytes, its shape needs " + nn::number_text(need));
       st.entries_.push_back(e);
     }
   } catch (const json::Error& e) {

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <climits>
 #include <cmath>
+#include <cstdio>
 #include <cstring>
 #include <stdexcept>
 
@@ -18,6 +19,8 @@ namespace render {
 namespace {
 
 constexpr size_t kMaxPixels = size_t(1) << 30;
+// The largest image Image::decode reads: 64 megapixels (an 8K UHD video frame is 33).
+constexpr uint64_t kMaxDecodedPixels = 64000000;
 constexpr double kPi = 3.14159265358979323846;
 
 std::string size_str(int w, int h) { return std::to_string(w) + "x" + std::to_string(h); }
@@ -105,11 +108,147 @@ Image::Image(int w, int h, Color fill) : width(w), height(h) {
 
 Image Image::load(const std::string& path) { return decode(nn::read_file(path), path); }
 
+namespace {
+
+uint32_t be32(const std::string& s, size_t at) {
+  const auto b = [&](size_t i) { return uint32_t(uint8_t(s[at + i])); };
+  return b(0) << 24 | b(1) << 16 | b(2) << 8 | b(3);
+}
+
+std::string chunk_name(const std::string& s, size_t at) {
+  std::string t = s.substr(at, 4);
+  for (char& c : t)
+    if (c < 33 || c > 126) c = '?';
+  return t;
+}
+
+bool is_png(const std::string& s) { return s.size() >= 8 && s.compare(0, 8, "\x89PNG\r\n\x1a\n") == 0; }
+
+// SOI (FF D8), after any FF fill bytes, as stb_image reads it.
+bool is_jpeg(const std::string& s) {
+  size_t i = 0;
+  if (s.empty() || uint8_t(s[0]) != 0xFF) return false;
+  while (i < s.size() && uint8_t(s[i]) == 0xFF) ++i;
+  return i < s.size() && uint8_t(s[i]) == 0xD8;
+}
+
+// stb_image (v2.27) trusts a PNG's chunk lengths: an IDAT chunk declaring ~1.6 GB makes
+// it allocate that much before it finds the data missing, and a header declaring a
+// large image with a few bytes of pixel data makes it allocate the whole inflated size
+// up front. Both are rejected here, before stb sees the file: every chunk up to IEND
+// must lie within the file, and the IDAT data must be able to inflate to the declared
+// pixels (deflate expands at most 1032:1).
+void check_png_chunks(const std::string& s, const std::string& name) {
+  uint64_t idat = 0;
+  double raw_bytes = 0;  // at least this many bytes of scanlines (from IHDR)
+  for (size_t at = 8; at + 8 <= s.size();) {
+    const uint64_t length = be32(s, at);
+    const std::string type = chunk_name(s, at + 4);
+    const uint64_t left = s.size() - at - 8;
+    if (length > left)
+      throw nn::IoError(name + ": corrupt PNG: chunk " + type + " at byte " + std::to_string(at) + " declares " +
+                        std::to_string(length) + " bytes, but only " + std::to_string(left) + " follow");
+    if (type == "IHDR" && length >= 13) {
+      static const int kChannels[7] = {1, 0, 3, 1, 2, 0, 4};  // by colour type
+      const uint8_t depth = uint8_t(s[at + 16]), colour = uint8_t(s[at + 17]);
+      const int channels = colour < 7 ? kChannels[colour] : 0;
+      raw_bytes = double(be32(s, at + 8)) * double(be32(s, at + 12)) * depth * channels / 8;
+    }
+    if (type == "IDAT") idat += length;
+    if (type == "IEND") break;
+    at += 12 + size_t(length);
+  }
+  if (idat > 0 && raw_bytes > 1032.0 * double(idat) + 1032) {
+    char declared[32];  // up to 2^74: more than 64 bits
+    std::snprintf(declared, sizeof declared, "%.0f", raw_bytes);
+    throw nn::IoError(name + ": corrupt PNG: " + std::to_string(idat) + " bytes of compressed pixel data cannot hold the " +
+                      declared + " bytes of pixels the header declares");
+  }
+}
+
+// stb_image (v2.27) writes past its 257-entry code-size table when a JPEG Huffman
+// table (DHT) declares more than 256 codes (a 9-byte file does it; fixed upstream in
+// 2.28). This walks the markers as stb does, up to EOI or wherever stb would stop with
+// an error, and rejects such a table first. Entropy-coded data is skipped to the next
+// marker stb can act on: 0xFF followed by anything but 0x00 (a stuffed byte) or a
+// restart marker.
+void check_jpeg_tables(const std::string& s, const std::string& name) {
+  const auto byte = [&](size_t k) -> unsigned { return k < s.size() ? uint8_t(s[k]) : 0u; };  // stb reads 0 past the end
+  const auto be16 = [&](size_t k) -> size_t { return byte(k) << 8 | byte(k + 1); };
+  size_t i = 0;
+  while (byte(i) == 0xFF) ++i;
+  ++i;  // SOI
+  bool frame = false;  // after SOF: stb expects a marker right after each segment
+  while (i < s.size()) {
+    if (byte(i) != 0xFF) {
+      if (frame) return;  // stb: "expected marker"
+      ++i;                // before SOF stb skips padding between segments
+      continue;
+    }
+    while (byte(i) == 0xFF) ++i;
+    const unsigned m = byte(i++);
+    const size_t length = be16(i);
+    if (m == 0xC4) {  // DHT: tables of (class/id, 16 code counts, the symbols)
+      size_t at = i + 2;
+      for (int64_t left = int64_t(length) - 2; left > 0;) {
+        if ((byte(at) >> 4) > 1 || (byte(at) & 15) > 3) return;  // stb: "bad DHT header"
+        size_t codes = 0;
+        for (int k = 1; k <= 16; ++k) codes += byte(at + size_t(k));
+        if (codes > 256)
+          throw nn::IoError(name + ": corrupt JPEG: Huffman table at byte " + std::to_string(at) + " declares " +
+                            std::to_string(codes) + " codes (at most 256)");
+        at += 17 + codes;
+        left -= int64_t(17 + codes);
+      }
+      i = at;
+    } else if (!frame && (m == 0xC0 || m == 0xC1 || m == 0xC2)) {  // SOF: baseline, extended, progressive
+      i += length;
+      frame = true;
+    } else if (frame && m == 0xDA) {  // SOS, then entropy-coded data
+      for (i += length; i < s.size(); ++i) {
+        if (byte(i) != 0xFF) continue;
+        size_t k = i + 1;
+        while (byte(k) == 0xFF && k < s.size()) ++k;
+        if (byte(k) != 0 && (byte(k) < 0xD0 || byte(k) > 0xD7) && k < s.size()) break;  // a marker
+        i = k;
+      }
+    } else if (m == 0xDB || m == 0xDD || (m >= 0xE0 && m <= 0xEF) || m == 0xFE || (frame && m == 0xDC)) {
+      if (length < 2) return;  // DQT, DRI, APPn, COM, DNL: stb skips or reads `length` bytes
+      i += length;
+    } else {
+      return;  // EOI, or a marker stb rejects
+    }
+  }
+}
+
+// A Huffman-coded JPEG (all stb_image reads) spends at least one bit on every 8 x 8
+// block of every component (the DC code), so a valid file holds at most 512 pixels per
+// byte. stb_image decodes a truncated JPEG in full from zero bits, so without this a
+// 600-byte file declaring 9000 x 7000 pixels takes seconds and 190 MB.
+constexpr uint64_t kMaxJpegPixelsPerByte = 512;
+
+}  // namespace
+
 Image Image::decode(const std::string& bytes, const std::string& name) {
   if (bytes.size() > size_t(INT_MAX)) throw nn::IoError(name + ": image file too large");
+  const bool png = is_png(bytes), jpeg = !png && is_jpeg(bytes);
+  if (!png && !jpeg) throw nn::IoError(name + ": cannot decode image: not a PNG or JPEG file");
+  if (png) check_png_chunks(bytes, name);
+  if (jpeg) check_jpeg_tables(bytes, name);
+  const auto* buffer = reinterpret_cast<const stbi_uc*>(bytes.data());
   int w = 0, h = 0, channels = 0;
-  uint8_t* data = stbi_load_from_memory(reinterpret_cast<const stbi_uc*>(bytes.data()), int(bytes.size()), &w, &h,
-                                        &channels, 3);
+  // The size first: stb allocates (and, for JPEG, decodes) whatever size the header
+  // declares, even when the data for it is missing.
+  if (!stbi_info_from_memory(buffer, int(bytes.size()), &w, &h, &channels))
+    throw nn::IoError(name + ": cannot decode image: " + stbi_failure_reason());
+  const uint64_t pixels = uint64_t(std::max(w, 0)) * uint64_t(std::max(h, 0));
+  if (pixels > kMaxDecodedPixels)
+    throw nn::IoError(name + ": image too large (" + size_str(w, h) + "; at most " +
+                      std::to_string(kMaxDecodedPixels / 1000000) + " megapixels are read)");
+  if (jpeg && pixels > kMaxJpegPixelsPerByte * bytes.size())
+    throw nn::IoError(name + ": corrupt JPEG: " + std::to_string(bytes.size()) + " bytes cannot hold a " + size_str(w, h) +
+                      " image (truncated?)");
+  uint8_t* data = stbi_load_from_memory(buffer, int(bytes.size()), &w, &h, &channels, 3);
   if (!data) throw nn::IoError(name + ": cannot decode image: " + stbi_failure_reason());
   Image im;
   try {
