@@ -73,6 +73,16 @@ class Arena {
     return static_cast<T*>(alloc_bytes(sizeof(T) * size_t(n)));
   }
   void reset();
+  // A position to come back to: rewind(m) hands the memory allocated since mark() out
+  // again (every tensor allocated since then must be dead). Where a new block was added
+  // since the mark, rewind keeps it (reclaimed at the next reset()).
+  struct Mark {
+    size_t block = 0, used = 0;
+  };
+  Mark mark() const { return {blocks_.size() - 1, blocks_.back().used}; }
+  void rewind(const Mark& m) {
+    if (m.block == blocks_.size() - 1 && m.used <= blocks_.back().used) blocks_.back().used = m.used;
+  }
   size_t used() const;      // bytes handed out since the last reset
   size_t capacity() const;  // bytes held
   size_t peak() const { return peak_; }

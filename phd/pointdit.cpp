@@ -1,5 +1,6 @@
 #include "phd/pointdit.h"
 
+#include <algorithm>
 #include <cmath>
 
 #include "nn/io.h"
@@ -168,7 +169,19 @@ Tensor<T> PointDiTT<T>::forward(nn::Tape<T>& tp, const PointDiTInputT<T>& in) co
   const Tensor<T> crop_tok = nn::add(tp, nn::reshape(tp, nn::linear(tp, in.crop, ps_.get(crop_w_), &cb), Shape{N, 1, D}), ps_.get(crop_emb_));
   const Tensor<T> pt_tok = nn::add(tp, nn::linear(tp, in.x, ps_.get(pt_w_), &pb), ps_.get(pt_emb_));
   Tensor<T> x = nn::concat(tp, {kp_tok, crop_tok, pt_tok}, 1);
-  for (int b = 0; b < cfg_.depth; ++b) x = block(tp, b, x, silu_c);
+  for (int b = 0; b < cfg_.depth; ++b) {
+    if (tp.grad_enabled()) {
+      x = block(tp, b, x, silu_c);
+      continue;
+    }
+    // Tape-free (sampling): nothing refers to a block's intermediates once it is done, so
+    // its output goes back into x and the arena is rewound. Peak memory is one block's
+    // (not the network's), and the same pages serve every block and every call.
+    const nn::Arena::Mark m = tp.arena().mark();
+    const Tensor<T> y = block(tp, b, x, silu_c);
+    std::copy(y.data, y.data + y.numel(), x.data);
+    tp.arena().rewind(m);
+  }
   // Read out the point tokens.
   const Tensor<T> mod = nn::linear(tp, silu_c, ps_.get(fin_ada_w_), &fab);
   Tensor<T> h = nn::slice(tp, x, 1, K + 1, K + 1 + P);
