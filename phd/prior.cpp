@@ -1,5 +1,6 @@
 #include "phd/prior.h"
 
+#include <algorithm>
 #include <chrono>
 
 #include "nn/io.h"
@@ -42,19 +43,28 @@ std::vector<float> PointPrior::sample(int n, const PriorCondition* cond, const s
     std::copy(cond[i].crop, cond[i].crop + 3, crop.begin() + i * 3);
     for (int b = 0; b < B && b < int(beta.size()); ++b) bc[size_t(i * B + b)] = float(beta[size_t(b)]);
   }
+  // The network runs on chunks of at most kChunk frames: per frame, a chunk of 4-16 costs
+  // about what one frame alone does, while 32 at once run ~2x slower per frame (the
+  // activations, 2.4 MB per tensor at 32 frames, no longer stay in cache). Each frame's
+  // output does not depend on the chunking.
+  constexpr int kChunk = 8;
   Velocity v = [&](const std::vector<float>& x, double s, bool conditional, std::vector<float>* out) {
     const auto t0 = std::chrono::steady_clock::now();
-    tape_.reset();
-    nn::NoGrad<float> ng(tape_);
-    const std::vector<float> sig(static_cast<size_t>(n), float(s));
-    PointDiTInput in;
-    in.x = tape_.constant(nn::Shape{n, P, 3}, x.data());
-    in.sigma = tape_.constant(nn::Shape{n, 1}, sig.data());
-    in.beta = tape_.constant(nn::Shape{n, B}, conditional ? bc.data() : bz.data());
-    in.kp = tape_.constant(nn::Shape{n, K, 3}, kp.data());
-    in.crop = tape_.constant(nn::Shape{n, 3}, crop.data());
-    const nn::Tensor<float> y = net_.forward(tape_, in);
-    out->assign(y.data, y.data + y.numel());
+    out->resize(x.size());
+    const std::vector<float> sig(static_cast<size_t>(kChunk), float(s));
+    for (int c0 = 0; c0 < n; c0 += kChunk) {
+      const int m = std::min(kChunk, n - c0);
+      tape_.reset();
+      nn::NoGrad<float> ng(tape_);
+      PointDiTInput in;
+      in.x = tape_.constant(nn::Shape{m, P, 3}, x.data() + size_t(c0) * per);
+      in.sigma = tape_.constant(nn::Shape{m, 1}, sig.data());
+      in.beta = tape_.constant(nn::Shape{m, B}, (conditional ? bc.data() : bz.data()) + size_t(c0) * size_t(B));
+      in.kp = tape_.constant(nn::Shape{m, K, 3}, kp.data() + size_t(c0) * K * 3);
+      in.crop = tape_.constant(nn::Shape{m, 3}, crop.data() + size_t(c0) * 3);
+      const nn::Tensor<float> y = net_.forward(tape_, in);
+      std::copy(y.data, y.data + y.numel(), out->begin() + std::ptrdiff_t(size_t(c0) * per));
+    }
     seconds_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   };
   // Each frame's noise from its own stream, whatever the batch.
