@@ -592,6 +592,128 @@ Tensor<T> layer_norm(Tape<T>& tp, const Tensor<T>& x, double eps) {
   return r.finish(5.0 * double(x.numel()));
 }
 
+// ---------------------------------------------------------------------------
+// modulate_ln: y = xhat * (1 + scale) + shift, xhat = layer_norm(x); saved = (mean, rstd)
+// per row; farg = {eps}. gated_add: y = x + gate * h.
+
+namespace {
+template <typename T>
+void check_modulation(const char* op, const Tensor<T>& x, const Tensor<T>& a, const Tensor<T>* b) {
+  if (x.ndim() != 3) fail(op, "x must be [N, T, D], got " + x.shape.str());
+  const Shape want{x.dim(0), x.dim(2)};
+  if (a.shape != want || (b && b->shape != want)) fail(op, "modulation must be [N, D] = " + want.str() + " for x " + x.shape.str());
+}
+}  // namespace
+
+template <typename T>
+Tensor<T> modulate_ln(Tape<T>& tp, const Tensor<T>& x, const Tensor<T>& shift, const Tensor<T>& scale, double eps) {
+  check_modulation("modulate_ln", x, shift, &scale);
+  const int64_t N = x.dim(0), Tk = x.dim(1), C = x.dim(2);
+  Recorder<T> r(tp, Op::ModulateLN, {x, shift, scale});
+  r.node().farg[0] = eps;
+  Tensor<T> y = r.output(x.shape);
+  T* stats = r.active() ? tp.arena().template alloc<T>(2 * N * Tk) : nullptr;
+  r.node().saved = stats;
+  parallel_for(N * Tk, [&](int64_t i) {
+    const T* xr = x.data + i * C;
+    const T* sh = shift.data + (i / Tk) * C;
+    const T* sc = scale.data + (i / Tk) * C;
+    double m = 0;
+    for (int64_t j = 0; j < C; ++j) m += double(xr[j]);
+    m /= double(C);
+    double v = 0;
+    for (int64_t j = 0; j < C; ++j) v += (double(xr[j]) - m) * (double(xr[j]) - m);
+    v /= double(C);
+    const double rstd = 1.0 / std::sqrt(v + eps);
+    T* yr = y.data + i * C;
+    for (int64_t j = 0; j < C; ++j) {
+      const T xh = T((double(xr[j]) - m) * rstd);
+      yr[j] = xh * (sc[j] + T(1)) + sh[j];  // the order of layer_norm, scale(1, 1), mul, add
+    }
+    if (stats) {
+      stats[2 * i] = T(m);
+      stats[2 * i + 1] = T(rstd);
+    }
+  }, 64);
+  return r.finish(8.0 * double(x.numel()));
+}
+
+template <typename T>
+static void modulate_ln_backward(const Node<T>& n) {
+  const Tensor<T>& x = n.in[0];
+  const Tensor<T>& shift = n.in[1];
+  const Tensor<T>& scale = n.in[2];
+  const int64_t N = x.dim(0), Tk = x.dim(1), C = x.dim(2);
+  const T* g = n.out.grad;
+  auto xhat = [&](int64_t row, int64_t j) {
+    return T((double(x.data[row * C + j]) - double(n.saved[2 * row])) * double(n.saved[2 * row + 1]));
+  };
+  // shift and scale: one writer per sample, the tokens summed in order.
+  if (shift.grad || scale.grad)
+    parallel_for(N, [&](int64_t s) {
+      for (int64_t t = 0; t < Tk; ++t) {
+        const int64_t row = s * Tk + t;
+        for (int64_t j = 0; j < C; ++j) {
+          const T gj = g[row * C + j];
+          if (shift.grad) shift.grad[s * C + j] += gj;
+          if (scale.grad) scale.grad[s * C + j] += gj * xhat(row, j);
+        }
+      }
+    });
+  if (!x.grad) return;
+  // dx = rstd * (gh - mean(gh) - xhat * mean(gh * xhat)), gh = g * (1 + scale).
+  parallel_for(N * Tk, [&](int64_t row) {
+    const T* sc = scale.data + (row / Tk) * C;
+    const double rstd = double(n.saved[2 * row + 1]);
+    double mg = 0, mgx = 0;
+    for (int64_t j = 0; j < C; ++j) {
+      const double gh = double(g[row * C + j]) * (double(sc[j]) + 1.0);
+      mg += gh;
+      mgx += gh * double(xhat(row, j));
+    }
+    mg /= double(C);
+    mgx /= double(C);
+    for (int64_t j = 0; j < C; ++j) {
+      const double gh = double(g[row * C + j]) * (double(sc[j]) + 1.0);
+      x.grad[row * C + j] += T(rstd * (gh - mg - double(xhat(row, j)) * mgx));
+    }
+  }, 64);
+}
+
+template <typename T>
+Tensor<T> gated_add(Tape<T>& tp, const Tensor<T>& x, const Tensor<T>& gate, const Tensor<T>& h) {
+  check_modulation<T>("gated_add", x, gate, nullptr);
+  if (h.shape != x.shape) fail("gated_add", "h " + h.shape.str() + " does not match x " + x.shape.str());
+  const int64_t Tk = x.dim(1), C = x.dim(2);
+  Recorder<T> r(tp, Op::GatedAdd, {x, gate, h});
+  Tensor<T> y = r.output(x.shape);
+  parallel_for(x.dim(0) * Tk, [&](int64_t row) {
+    const T* gr = gate.data + (row / Tk) * C;
+    for (int64_t j = 0; j < C; ++j) y.data[row * C + j] = x.data[row * C + j] + gr[j] * h.data[row * C + j];
+  }, 64);
+  return r.finish(2.0 * double(x.numel()));
+}
+
+template <typename T>
+static void gated_add_backward(const Node<T>& n) {
+  const Tensor<T>& x = n.in[0];
+  const Tensor<T>& gate = n.in[1];
+  const Tensor<T>& h = n.in[2];
+  const int64_t N = x.dim(0), Tk = x.dim(1), C = x.dim(2);
+  const T* g = n.out.grad;
+  if (x.grad) parallel_for(x.numel(), [&](int64_t i) { x.grad[i] += g[i]; }, kGrain);
+  if (h.grad)
+    parallel_for(N * Tk, [&](int64_t row) {
+      const T* gr = gate.data + (row / Tk) * C;
+      for (int64_t j = 0; j < C; ++j) h.grad[row * C + j] += gr[j] * g[row * C + j];
+    }, 64);
+  if (gate.grad)
+    parallel_for(N, [&](int64_t s) {
+      for (int64_t t = 0; t < Tk; ++t)
+        for (int64_t j = 0; j < C; ++j) gate.grad[s * C + j] += g[(s * Tk + t) * C + j] * h.data[(s * Tk + t) * C + j];
+    });
+}
+
 template <typename T>
 static void layer_norm_backward(const Node<T>& n) {
   const Tensor<T>& x = n.in[0];
@@ -946,6 +1068,8 @@ void backward_node(Tape<T>& tp, const Node<T>& n) {
     case Op::Mean: reduce_backward(n); break;
     case Op::Softmax: softmax_backward(n); break;
     case Op::LayerNorm: layer_norm_backward(n); break;
+    case Op::ModulateLN: modulate_ln_backward(n); break;
+    case Op::GatedAdd: gated_add_backward(n); break;
     case Op::Reshape: break;  // shares the gradient buffer with its input
     case Op::Permute: permute_backward(n); break;
     case Op::Slice: slice_backward(n); break;
@@ -987,6 +1111,8 @@ void backward_node(Tape<T>& tp, const Node<T>& n) {
   template Tensor<T> mean_all(Tape<T>&, const Tensor<T>&);                                          \
   template Tensor<T> softmax(Tape<T>&, const Tensor<T>&);                                           \
   template Tensor<T> layer_norm(Tape<T>&, const Tensor<T>&, double);                                \
+  template Tensor<T> modulate_ln(Tape<T>&, const Tensor<T>&, const Tensor<T>&, const Tensor<T>&, double); \
+  template Tensor<T> gated_add(Tape<T>&, const Tensor<T>&, const Tensor<T>&, const Tensor<T>&);        \
   template Tensor<T> reshape(Tape<T>&, const Tensor<T>&, const Shape&);                             \
   template Tensor<T> permute(Tape<T>&, const Tensor<T>&, std::initializer_list<int>);               \
   template Tensor<T> transpose(Tape<T>&, const Tensor<T>&, int, int);                               \

@@ -57,6 +57,16 @@ template <typename T> Tensor<T> softmax(Tape<T>& tp, const Tensor<T>& x);
 // (x - mean) / sqrt(var + eps) over the last axis, no affine parameters.
 template <typename T> Tensor<T> layer_norm(Tape<T>& tp, const Tensor<T>& x, double eps = 1e-6);
 
+// ---- fused adaLN pieces (DiT blocks) -----------------------------------------------
+// layer_norm(x) * (1 + scale) + shift with x [N, T, D] and shift, scale [N, D] (one row per
+// sample, broadcast over the tokens): the same values, bit for bit, as the five ops it
+// replaces (layer_norm, scale, reshape, mul, add), in one pass and one output.
+template <typename T>
+Tensor<T> modulate_ln(Tape<T>& tp, const Tensor<T>& x, const Tensor<T>& shift, const Tensor<T>& scale, double eps = 1e-6);
+// x + gate * h with x, h [N, T, D] and gate [N, D] broadcast over the tokens (a gated
+// residual), as add(x, mul(reshape(gate), h)) in one pass.
+template <typename T> Tensor<T> gated_add(Tape<T>& tp, const Tensor<T>& x, const Tensor<T>& gate, const Tensor<T>& h);
+
 // ---- shape -----------------------------------------------------------------------
 // A view: shares data and gradient with x (same element count).
 template <typename T> Tensor<T> reshape(Tape<T>& tp, const Tensor<T>& x, const Shape& s);

@@ -12,7 +12,7 @@ namespace nn {
 static const char* const kOpNames[] = {
     "matmul",  "linear",     "add",    "sub",     "mul",      "div",         "scale",
     "exp",     "log",        "sqrt",   "abs",     "square",   "tanh",        "sigmoid",
-    "silu",    "gelu",       "sum",    "mean",    "softmax",  "layer_norm",  "reshape",
+    "silu",    "gelu",       "sum",    "mean",    "softmax",  "layer_norm",  "modulate_ln", "gated_add", "reshape",
     "permute", "slice",      "concat", "gather_rows", "attention", "mse_loss", "l1_loss",
     "rodrigues", "kinematic_chain", "skin", "custom"};
 static_assert(sizeof(kOpNames) / sizeof(kOpNames[0]) == size_t(Op::kCount),

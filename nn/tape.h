@@ -41,6 +41,8 @@ enum class Op : uint8_t {
   Mean,
   Softmax,
   LayerNorm,
+  ModulateLN,
+  GatedAdd,
   Reshape,
   Permute,
   Slice,

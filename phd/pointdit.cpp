@@ -124,13 +124,6 @@ Tensor<T> timestep_features(nn::Tape<T>& tp, const Tensor<T>& t, const std::vect
 }
 
 namespace {
-// x (1 + scale) + shift, with scale and shift [N, D] broadcast over the tokens.
-template <typename T>
-Tensor<T> modulate(nn::Tape<T>& tp, const Tensor<T>& x, const Tensor<T>& shift, const Tensor<T>& scale) {
-  const int N = shift.dim(0), D = shift.dim(1);
-  const Tensor<T> s1 = nn::reshape(tp, nn::scale(tp, scale, 1.0, 1.0), Shape{N, 1, D});
-  return nn::add(tp, nn::mul(tp, x, s1), nn::reshape(tp, shift, Shape{N, 1, D}));
-}
 template <typename T>
 Tensor<T> chunk(nn::Tape<T>& tp, const Tensor<T>& mod, int k, int D) { return nn::slice(tp, mod, 1, k * D, (k + 1) * D); }
 }  // namespace
@@ -138,16 +131,17 @@ Tensor<T> chunk(nn::Tape<T>& tp, const Tensor<T>& mod, int k, int D) { return nn
 template <typename T>
 Tensor<T> PointDiTT<T>::block(nn::Tape<T>& tp, int b, const Tensor<T>& x, const Tensor<T>& silu_c) const {
   const Block& k = blocks_[size_t(b)];
-  const int D = cfg_.width, N = x.dim(0);
+  const int D = cfg_.width;
   const Tensor<T> ab = ps_.get(k.ada_b), qb = ps_.get(k.qkv_b), pb = ps_.get(k.proj_b), f1b = ps_.get(k.fc1_b), f2b = ps_.get(k.fc2_b);
-  const Tensor<T> mod = nn::linear(tp, silu_c, ps_.get(k.ada_w), &ab);  // [N, 6D]
-  auto gate = [&](int i) { return nn::reshape(tp, chunk(tp, mod, i, D), Shape{N, 1, D}); };
-  Tensor<T> h = modulate(tp, nn::layer_norm(tp, x), chunk(tp, mod, 0, D), chunk(tp, mod, 1, D));
+  const Tensor<T> mod = nn::linear(tp, silu_c, ps_.get(k.ada_w), &ab);  // [N, 6D]: shift, scale, gate (x2)
+  // h = LN(x) (1 + scale) + shift; x + gate h: fused ops (nn/ops.h), same values as the
+  // plain ones.
+  Tensor<T> h = nn::modulate_ln(tp, x, chunk(tp, mod, 0, D), chunk(tp, mod, 1, D));
   h = nn::linear(tp, nn::attention(tp, nn::linear(tp, h, ps_.get(k.qkv_w), &qb), cfg_.heads), ps_.get(k.proj_w), &pb);
-  const Tensor<T> x1 = nn::add(tp, x, nn::mul(tp, gate(2), h));
-  h = modulate(tp, nn::layer_norm(tp, x1), chunk(tp, mod, 3, D), chunk(tp, mod, 4, D));
+  const Tensor<T> x1 = nn::gated_add(tp, x, chunk(tp, mod, 2, D), h);
+  h = nn::modulate_ln(tp, x1, chunk(tp, mod, 3, D), chunk(tp, mod, 4, D));
   h = nn::linear(tp, nn::gelu(tp, nn::linear(tp, h, ps_.get(k.fc1_w), &f1b)), ps_.get(k.fc2_w), &f2b);
-  return nn::add(tp, x1, nn::mul(tp, gate(5), h));
+  return nn::gated_add(tp, x1, chunk(tp, mod, 5, D), h);
 }
 
 template <typename T>
@@ -185,7 +179,7 @@ Tensor<T> PointDiTT<T>::forward(nn::Tape<T>& tp, const PointDiTInputT<T>& in) co
   // Read out the point tokens.
   const Tensor<T> mod = nn::linear(tp, silu_c, ps_.get(fin_ada_w_), &fab);
   Tensor<T> h = nn::slice(tp, x, 1, K + 1, K + 1 + P);
-  h = modulate(tp, nn::layer_norm(tp, h), chunk(tp, mod, 0, D), chunk(tp, mod, 1, D));
+  h = nn::modulate_ln(tp, h, chunk(tp, mod, 0, D), chunk(tp, mod, 1, D));
   return nn::linear(tp, h, ps_.get(out_w_), &ob);
 }
 
