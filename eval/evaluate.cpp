@@ -402,6 +402,43 @@ std::string markdown(const Report& r, const std::string& command) {
     std::snprintf(line, sizeof line, "| %s | %.1f | %.1f | %.1f | %.1f |\n", x.name.c_str(), x.joint_mean, x.joint_max, x.vertex_mean, x.vertex_max);
     s += line;
   }
+  // Table 6: the ablations, each group against the full method (where both were run).
+  const MethodResult* full = nullptr;
+  for (const MethodResult& m : r.methods)
+    if (m.name == "phd") full = &m;
+  struct Group {
+    const char* title;
+    std::vector<const char*> names;
+  };
+  const Group groups[] = {
+      {"shape", {"phd-zero-shape", "phd-mean-shape", "phd-shapify-nom", "phd", "phd-true-shape"}},
+      {"point distillation", {"data", "phd-no-angle", "phd"}},
+      {"initialisation", {"phd", "phd-regressor-init", "phd-previous-init"}},
+      {"against the baselines", {"data-zero-shape", "smplify-zero-shape", "smplify", "phd"}},
+  };
+  std::string t6;
+  for (const Group& g : groups) {
+    std::string rows_md;
+    int n = 0;
+    for (const char* name : g.names)
+      for (const MethodResult& m : r.methods)
+        if (m.name == name) {
+          ++n;
+          std::snprintf(line, sizeof line, "| %s | %s | %.1f | %.1f | %.1f | %.1f | %.1f |", g.title, m.name.c_str(), m.mpjpe, m.pa_mpjpe, m.mve,
+                        m.c_mpjpe, m.pelvis);
+          rows_md += line;
+          if (full && &m != full) {
+            std::snprintf(line, sizeof line, " %+.1f / %+.1f |\n", m.mpjpe - full->mpjpe, m.c_mpjpe - full->c_mpjpe);
+            rows_md += line;
+          } else {
+            rows_md += " |\n";
+          }
+        }
+    if (n >= 2) t6 += rows_md;
+  }
+  if (!t6.empty())
+    s += "\n## Table 6: ablations\n\n| varied | method | MPJPE | PA-MPJPE | MVE | C-MPJPE | pelvis | vs phd: MPJPE / C-MPJPE |\n"
+         "|---|---|---|---|---|---|---|---|\n" + t6;
   s += "\n## Methods\n\n";
   for (const MethodResult& m : r.methods) s += "- `" + m.name + "`: " + m.description + "\n";
   return s;
