@@ -203,29 +203,40 @@ PointFit PointFitter::fit_impl(const double* Y, const float* wts, const PointFit
       Qb[j] = Qb[p] + R[p] * (jt[j] - jt[p]);
     }
     const int n = opt.fit_shape ? nb + 3 : 3;
+    // Normal equations of sum_pt w |A beta + t - r|^2 in z = (beta, t): with Z = [A  I],
+    // Z^T Z = [A^T A  A^T; A  I] and Z^T r = (A^T r, r), accumulated block by block.
     MatX H = MatX::Zero(n, n);
     VecX g = VecX::Zero(n);
-    Mat3X A(3, nb);
+    Mat3X A(3, nb), RS(3, nb);
     auto accumulate = [&](const Mat3X& Ai, const Vec3& bi, int pt) {
       const double w = weight(pt);
       if (w <= 0) return;
       const Vec3 r = target(pt) - bi;  // = A beta + t
       if (opt.fit_shape) {
-        MatX Z(3, n);
-        Z.leftCols(nb) = Ai;
-        Z.rightCols(3) = Mat3::Identity();
-        H.noalias() += w * Z.transpose() * Z;
-        g.noalias() += w * Z.transpose() * r;
+        H.topLeftCorner(nb, nb).noalias() += w * Ai.transpose() * Ai;
+        H.topRightCorner(nb, 3).noalias() += w * Ai.transpose();
+        H.bottomLeftCorner(3, nb).noalias() += w * Ai;
+        H.bottomRightCorner(3, 3) += w * Mat3::Identity();
+        g.head(nb).noalias() += w * Ai.transpose() * r;
+        g.tail<3>() += w * r;
       } else {
         H.block<3, 3>(0, 0) += w * Mat3::Identity();
         g.head<3>() += w * (r - Ai * beta);
       }
     };
     for (int j = 0; j < kJoints; ++j) accumulate(Qa[j], Qb[j], J0 + j);
+    // Per joint, the parts of a vertex's A and b that do not depend on the vertex:
+    // A_v = sum_j w_j (R_j (S_v - JS_j) + Qa_j) = (sum_j w_j R_j) S_v - sum_j w_j (R_j JS_j - Qa_j),
+    // b_v = (sum_j w_j R_j) t0_v - sum_j w_j (R_j jt_j - Qb_j).
+    Mat3X CA[kJoints];
+    Vec3 cb[kJoints];
+    for (int j = 0; j < kJoints; ++j) {
+      CA[j].noalias() = R[j] * JS[j];
+      CA[j] -= Qa[j];
+      cb[j] = R[j] * jt[j] - Qb[j];
+    }
     for (size_t i = 0; i < verts_.size(); ++i) {
       const VertexPoint& p = verts_[i];
-      A.setZero();
-      Vec3 b = Vec3::Zero();
       // The pose-blend offset enters b: rest = template + dirs beta + blend.
       Vec3 blend = vrest[i];
       for (int c = 0; c < 3; ++c) {
@@ -233,15 +244,18 @@ PointFit PointFitter::fit_impl(const double* Y, const float* wts, const PointFit
         for (int k = 0; k < nb; ++k) blend[c] -= p.dirs[size_t(c * nb + k)] * beta[k];
       }
       const Vec3 t0 = Vec3(p.rest[0], p.rest[1], p.rest[2]) + blend;
-      Mat3X S(3, nb);
-      for (int c = 0; c < 3; ++c)
-        for (int k = 0; k < nb; ++k) S(c, k) = p.dirs[size_t(c * nb + k)];
+      const Eigen::Map<const Eigen::Matrix<double, 3, Eigen::Dynamic, Eigen::RowMajor>> S(p.dirs.data(), 3, nb);
+      Mat3 Rw = Mat3::Zero();
+      A.setZero();
+      Vec3 b = Vec3::Zero();
       for (const auto& jw : p.w) {
-        const int j = jw.first;
-        const double w = jw.second;
-        A.noalias() += w * (R[j] * (S - JS[j]) + Qa[j]);
-        b += w * (R[j] * (t0 - jt[j]) + Qb[j]);
+        Rw += jw.second * R[jw.first];
+        A -= jw.second * CA[jw.first];
+        b -= jw.second * cb[jw.first];
       }
+      RS.noalias() = Rw * S;
+      A += RS;
+      b += Rw * t0;
       accumulate(A, b, p.point);
     }
     if (opt.fit_shape) {
