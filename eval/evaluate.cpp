@@ -81,6 +81,10 @@ std::vector<Method> parse_methods(const std::string& list) {
   std::string name;
   while (std::getline(ss, name, ',')) {
     if (name.empty()) continue;
+    if (name == "all") {  // every method, in the table order
+      for (const Method& m : known_methods()) out.push_back(m);
+      continue;
+    }
     bool found = false;
     for (const Method& m : known_methods())
       if (m.name == name) {

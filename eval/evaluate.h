@@ -37,7 +37,8 @@ struct Method {
 
 // The named methods phd_eval knows (see Method::description).
 const std::vector<Method>& known_methods();
-// Comma-separated names -> methods; throws std::invalid_argument naming an unknown one.
+// Comma-separated names -> methods ("all": every known method); throws
+// std::invalid_argument naming an unknown one.
 std::vector<Method> parse_methods(const std::string& list);
 
 struct EvalOptions {

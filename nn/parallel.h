@@ -20,7 +20,13 @@ template <class F>
 inline void parallel_for(int64_t n, F&& f, int64_t min_parallel = 2) {
   (void)min_parallel;  // unused without OpenMP
 #ifdef _OPENMP
-#pragma omp parallel for schedule(static) if (n >= min_parallel)
+  // Small loops, one thread, or already inside a parallel region: a plain loop (entering
+  // an OpenMP region costs microseconds even when it runs serially).
+  if (n >= min_parallel && omp_get_max_threads() > 1 && !omp_in_parallel()) {
+#pragma omp parallel for schedule(static)
+    for (int64_t i = 0; i < n; ++i) f(i);
+    return;
+  }
 #endif
   for (int64_t i = 0; i < n; ++i) f(i);
 }
@@ -41,6 +47,22 @@ inline void set_threads(int n) {
   (void)n;
 #endif
 }
+
+// Limits the thread count of the parallel loops run by this thread for its lifetime: for
+// work made of many small loops (one frame's SHAPify), where waking a second thread per
+// loop costs more than it saves.
+class ThreadLimit {
+ public:
+  explicit ThreadLimit(int n) : prev_(max_threads()) {
+    if (n < prev_) set_threads(n);
+  }
+  ~ThreadLimit() { set_threads(prev_); }
+  ThreadLimit(const ThreadLimit&) = delete;
+  ThreadLimit& operator=(const ThreadLimit&) = delete;
+
+ private:
+  int prev_;
+};
 
 inline bool in_parallel() {
 #ifdef _OPENMP

@@ -5,6 +5,7 @@
 #include <stdexcept>
 #include <string>
 
+#include "nn/parallel.h"
 #include "nn/params.h"
 #include "optim/adam.h"
 #include "phd/camera_body.h"
@@ -23,6 +24,9 @@ Shapifier::Shapifier(const smpl::BodyModel& model, const ShapifyOptions& opt)
 
 ShapifyResult Shapifier::run(const ShapifyInput& in) const {
   const auto t0 = std::chrono::steady_clock::now();
+  // One frame: every loop is small, and splitting them over threads costs more than it
+  // saves (measured: 14 ms on one thread, 38 ms or more on two). Results do not depend on it.
+  const nn::ThreadLimit one_thread(1);
   const smpl::BodyModel& model = *m_;
   const ShapifyOptions& opt = opt_;
   const int nb = vol_.nbeta();

@@ -9,7 +9,7 @@
 #include "nn/progress.h"
 
 int main(int argc, char** argv) {
-  std::string methods_help = "comma-separated methods:";
+  std::string methods_help = "comma-separated methods, or all:";
   for (const eval::Method& m : eval::known_methods()) methods_help += "\n      " + m.name + ": " + m.description;
   nn::Cli cli("phd_eval", "Evaluate fitting methods on a benchmark folder (phd_data benchmark) and write the tables of the paper.");
   cli.option("bench", "bench/cmu-val", "benchmark folder")
