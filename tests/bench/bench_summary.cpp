@@ -165,7 +165,21 @@ void bench::run_summary() {
         nn::NoGrad<float> ng(tp);
         net.forward(tp, bind(tp, cfg, N, v));
       }, 5);
-    });
+    }, N == 32 ? "one call of 32" : "");
+    if (N == 32) {
+      // As the prior runs it (phd/prior.cpp): chunks of 8 frames.
+      Inputs c8[4];
+      for (int c = 0; c < 4; ++c) c8[c] = make_inputs(cfg, 8, rng);
+      row("PointDiT denoising step, batch 32 in chunks of 8", "ms", false, [&] {
+        return 1e3 * bench::median_seconds([&] {
+          for (int c = 0; c < 4; ++c) {
+            tp.reset();
+            nn::NoGrad<float> ng(tp);
+            net.forward(tp, bind(tp, cfg, 8, c8[c]));
+          }
+        }, 5);
+      }, "as the prior runs it");
+    }
   }
   const Inputs tv = make_inputs(cfg, 32, rng);
   double train_flops = 0;
@@ -281,7 +295,7 @@ void bench::run_summary() {
   auto torch_for = [&](const Row& r, double& t) {
     for (int i = 0; i < 3; ++i) {
       static const char* names[3] = {"PointDiT denoising step, batch 1", "PointDiT denoising step, batch 32", "PointDiT forward+backward, batch 32"};
-      if (r.name == names[i] && have_torch && torch_ms_[0][i] > 0) {
+      if (r.name.rfind(names[i], 0) == 0 && have_torch && torch_ms_[0][i] > 0) {
         t = torch_ms_[0][i];
         return true;
       }
@@ -303,7 +317,7 @@ void bench::run_summary() {
               step_flops[0] * 1e-6, train_flops / 32 * 1e-6);
   std::printf("GEMM limit: %.1f GFLOP/s with 2 threads, %.1f with 1 (the better of the two matmuls above).\n", limit2, limit1);
   for (const Row& r : rows) {
-    int bi = r.name == "PointDiT denoising step, batch 1" ? 0 : r.name == "PointDiT denoising step, batch 32" ? 1 : -1;
+    int bi = r.name == "PointDiT denoising step, batch 1" ? 0 : r.name.rfind("PointDiT denoising step, batch 32", 0) == 0 ? 1 : -1;
     if (bi >= 0)
       std::printf("%s: %.1f GFLOP/s = %.0f %% of the GEMM limit (2 threads); %.1f GFLOP/s = %.0f %% (1 thread).\n", r.name.c_str(),
                   step_flops[bi] / (r.t2 * 1e-3) * 1e-9, 100 * step_flops[bi] / (r.t2 * 1e-3) * 1e-9 / limit2,
