@@ -564,6 +564,19 @@ static void softmax_backward(const Node<T>& n) {
 // ---------------------------------------------------------------------------
 // layer_norm over the last axis; farg = {eps}; saved = [rows, 2] (mean, 1/std)
 
+// Mean and 1 / sqrt(variance + eps) of one row of C values, in double (layer_norm and
+// modulate_ln share it, so their normalised values are the same to the bit).
+template <typename T>
+static void row_stats(const T* xr, int64_t C, double eps, double& m, double& rstd) {
+  m = 0;
+  for (int64_t j = 0; j < C; ++j) m += double(xr[j]);
+  m /= double(C);
+  double v = 0;
+  for (int64_t j = 0; j < C; ++j) v += (double(xr[j]) - m) * (double(xr[j]) - m);
+  v /= double(C);
+  rstd = 1.0 / std::sqrt(v + eps);
+}
+
 template <typename T>
 Tensor<T> layer_norm(Tape<T>& tp, const Tensor<T>& x, double eps) {
   if (x.ndim() < 1) fail("layer_norm", "empty shape");
@@ -575,13 +588,8 @@ Tensor<T> layer_norm(Tape<T>& tp, const Tensor<T>& x, double eps) {
   r.node().saved = stats;
   parallel_for(rows, [&](int64_t i) {
     const T* xr = x.data + i * C;
-    double m = 0;
-    for (int64_t j = 0; j < C; ++j) m += double(xr[j]);
-    m /= double(C);
-    double v = 0;
-    for (int64_t j = 0; j < C; ++j) v += (double(xr[j]) - m) * (double(xr[j]) - m);
-    v /= double(C);
-    const double rstd = 1.0 / std::sqrt(v + eps);
+    double m, rstd;
+    row_stats(xr, C, eps, m, rstd);
     T* yr = y.data + i * C;
     for (int64_t j = 0; j < C; ++j) yr[j] = T((double(xr[j]) - m) * rstd);
     if (stats) {
@@ -618,13 +626,8 @@ Tensor<T> modulate_ln(Tape<T>& tp, const Tensor<T>& x, const Tensor<T>& shift, c
     const T* xr = x.data + i * C;
     const T* sh = shift.data + (i / Tk) * C;
     const T* sc = scale.data + (i / Tk) * C;
-    double m = 0;
-    for (int64_t j = 0; j < C; ++j) m += double(xr[j]);
-    m /= double(C);
-    double v = 0;
-    for (int64_t j = 0; j < C; ++j) v += (double(xr[j]) - m) * (double(xr[j]) - m);
-    v /= double(C);
-    const double rstd = 1.0 / std::sqrt(v + eps);
+    double m, rstd;
+    row_stats(xr, C, eps, m, rstd);
     T* yr = y.data + i * C;
     for (int64_t j = 0; j < C; ++j) {
       const T xh = T((double(xr[j]) - m) * rstd);

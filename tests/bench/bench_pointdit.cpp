@@ -12,36 +12,9 @@
 #include "nn/rng.h"
 #include "phd/pointdit.h"
 #include "bench.h"
+#include "bench_inputs.h"
 
 namespace {
-
-struct Inputs {
-  std::vector<float> x, sigma, beta, kp, crop;
-};
-
-Inputs make_inputs(const phd::PointDiTConfig& c, int N, nn::Rng& rng) {
-  Inputs in;
-  auto fill = [&](std::vector<float>& v, size_t n, double lo, double hi) {
-    v.resize(n);
-    for (float& f : v) f = float(lo + (hi - lo) * rng.uniform());
-  };
-  fill(in.x, size_t(N) * c.points * 3, -2, 2);
-  fill(in.sigma, size_t(N), 0, 1);
-  fill(in.beta, size_t(N) * c.shape_dims, -1, 1);
-  fill(in.kp, size_t(N) * c.keypoints * 3, -1, 1);
-  fill(in.crop, size_t(N) * 3, -0.5, 0.5);
-  return in;
-}
-
-phd::PointDiTInput bind(nn::Tape<float>& tp, const phd::PointDiTConfig& c, int N, const Inputs& v) {
-  phd::PointDiTInput in;
-  in.x = tp.constant(nn::Shape{N, c.points, 3}, v.x.data());
-  in.sigma = tp.constant(nn::Shape{N, 1}, v.sigma.data());
-  in.beta = tp.constant(nn::Shape{N, c.shape_dims}, v.beta.data());
-  in.kp = tp.constant(nn::Shape{N, c.keypoints, 3}, v.kp.data());
-  in.crop = tp.constant(nn::Shape{N, 3}, v.crop.data());
-  return in;
-}
 
 double tape_flops(const nn::Tape<float>& tp) {
   double f = 0;
@@ -58,26 +31,26 @@ void bench_config(const phd::PointDiTConfig& c, int train_batch, bool profile) {
   nn::Tape<float> tp;
   char what[96];
   for (int N : {1, 32}) {
-    const Inputs v = make_inputs(c, N, rng);
+    const bench::PointDiTInputs v = bench::make_pointdit_inputs(c, N, rng);
     // FLOPs from one recorded forward (a tape-free forward records nothing).
     tp.reset();
     net.params().zero_grad();
-    net.forward(tp, bind(tp, c, N, v));
+    net.forward(tp, bench::bind(tp, c, N, v));
     const double flops = tape_flops(tp);
     const double s = bench::median_seconds([&] {
       tp.reset();
       nn::NoGrad<float> ng(tp);
-      net.forward(tp, bind(tp, c, N, v));
+      net.forward(tp, bench::bind(tp, c, N, v));
     }, 5);
     std::snprintf(what, sizeof what, "D=%d depth=%d heads=%d: denoising step, batch %d", c.width, c.depth, c.heads, N);
     std::printf("%-56s %10.3f ms %9.2f GFLOP/s %8.1f MFLOP/sample\n", what, s * 1e3, flops / s * 1e-9, flops / N * 1e-6);
   }
-  const Inputs v = make_inputs(c, train_batch, rng);
+  const bench::PointDiTInputs v = bench::make_pointdit_inputs(c, train_batch, rng);
   double flops = 0;
   auto step = [&] {
     tp.reset();
     net.params().zero_grad();
-    const nn::Tensor<float> out = net.forward(tp, bind(tp, c, train_batch, v));
+    const nn::Tensor<float> out = net.forward(tp, bench::bind(tp, c, train_batch, v));
     const nn::Tensor<float> loss = nn::mean_all(tp, nn::square(tp, out));
     flops = tape_flops(tp);
     tp.backward(loss);

@@ -21,6 +21,7 @@
 #include <vector>
 
 #include "bench.h"
+#include "bench_inputs.h"
 #include "nn/kernels.h"
 #include "nn/ops.h"
 #include "nn/parallel.h"
@@ -86,34 +87,6 @@ double torch_ms(const std::string& text, const std::string& label) {
   return std::sscanf(text.c_str() + at + label.size(), " %lf ms", &v) == 1 ? v : -1;
 }
 
-struct Inputs {
-  std::vector<float> x, sigma, beta, kp, crop;
-};
-
-Inputs make_inputs(const phd::PointDiTConfig& c, int N, nn::Rng& rng) {
-  Inputs in;
-  auto fill = [&](std::vector<float>& v, size_t n, double lo, double hi) {
-    v.resize(n);
-    for (float& f : v) f = float(lo + (hi - lo) * rng.uniform());
-  };
-  fill(in.x, size_t(N) * c.points * 3, -2, 2);
-  fill(in.sigma, size_t(N), 0, 1);
-  fill(in.beta, size_t(N) * c.shape_dims, -1, 1);
-  fill(in.kp, size_t(N) * c.keypoints * 3, -1, 1);
-  fill(in.crop, size_t(N) * 3, -0.5, 0.5);
-  return in;
-}
-
-phd::PointDiTInput bind(nn::Tape<float>& tp, const phd::PointDiTConfig& c, int N, const Inputs& v) {
-  phd::PointDiTInput in;
-  in.x = tp.constant(nn::Shape{N, c.points, 3}, v.x.data());
-  in.sigma = tp.constant(nn::Shape{N, 1}, v.sigma.data());
-  in.beta = tp.constant(nn::Shape{N, c.shape_dims}, v.beta.data());
-  in.kp = tp.constant(nn::Shape{N, c.keypoints, 3}, v.kp.data());
-  in.crop = tp.constant(nn::Shape{N, 3}, v.crop.data());
-  return in;
-}
-
 }  // namespace
 
 void bench::run_summary() {
@@ -155,39 +128,39 @@ void bench::run_summary() {
   const int batches[2] = {1, 32};
   for (int bi = 0; bi < 2; ++bi) {
     const int N = batches[bi];
-    const Inputs v = make_inputs(cfg, N, rng);
+    const bench::PointDiTInputs v = bench::make_pointdit_inputs(cfg, N, rng);
     tp.reset();
-    net.forward(tp, bind(tp, cfg, N, v));
+    net.forward(tp, bench::bind(tp, cfg, N, v));
     for (const auto& n : tp.nodes()) step_flops[bi] += n.flops;
     row("PointDiT denoising step, batch " + std::to_string(N), "ms", false, [&] {
       return 1e3 * bench::median_seconds([&] {
         tp.reset();
         nn::NoGrad<float> ng(tp);
-        net.forward(tp, bind(tp, cfg, N, v));
+        net.forward(tp, bench::bind(tp, cfg, N, v));
       }, 5);
     }, N == 32 ? "one call of 32" : "");
     if (N == 32) {
       // As the prior runs it (phd/prior.cpp): chunks of 8 frames.
-      Inputs c8[4];
-      for (int c = 0; c < 4; ++c) c8[c] = make_inputs(cfg, 8, rng);
+      bench::PointDiTInputs c8[4];
+      for (int c = 0; c < 4; ++c) c8[c] = bench::make_pointdit_inputs(cfg, 8, rng);
       row("PointDiT denoising step, batch 32 in chunks of 8", "ms", false, [&] {
         return 1e3 * bench::median_seconds([&] {
           for (int c = 0; c < 4; ++c) {
             tp.reset();
             nn::NoGrad<float> ng(tp);
-            net.forward(tp, bind(tp, cfg, 8, c8[c]));
+            net.forward(tp, bench::bind(tp, cfg, 8, c8[c]));
           }
         }, 5);
       }, "as the prior runs it");
     }
   }
-  const Inputs tv = make_inputs(cfg, 32, rng);
+  const bench::PointDiTInputs tv = bench::make_pointdit_inputs(cfg, 32, rng);
   double train_flops = 0;
   row("PointDiT forward+backward, batch 32", "ms", false, [&] {
     return 1e3 * bench::median_seconds([&] {
       tp.reset();
       net.params().zero_grad();
-      const nn::Tensor<float> out = net.forward(tp, bind(tp, cfg, 32, tv));
+      const nn::Tensor<float> out = net.forward(tp, bench::bind(tp, cfg, 32, tv));
       const nn::Tensor<float> loss = nn::mean_all(tp, nn::square(tp, out));
       train_flops = 0;
       for (const auto& n : tp.nodes()) train_flops += n.flops;
@@ -221,32 +194,16 @@ void bench::run_summary() {
 
   // Point fitter and SHAPify on exact points / keypoints of validation poses.
   const smpl::BodyModel model = smpl::BodyModel::load("weights/body/phd_neutral.npz");
-  const phd::PoseDataset ds = phd::PoseDataset::load("weights/data/cmu_poses.npz");
-  const std::vector<int> frames = ds.split_frames(1);
-  std::vector<phd::WorldPose> poses(64);
-  for (size_t i = 0; i < poses.size(); ++i) {
-    const int f = frames[i * 7 % frames.size()];
-    for (int k = 0; k < 72; ++k) poses[i].pose[k] = ds.poses[size_t(f) * 72 + size_t(k)];
-    for (int k = 0; k < 3; ++k) poses[i].transl[k] = ds.transl[size_t(f) * 3 + size_t(k)];
-  }
-  nn::Rng srng(3);
-  const std::vector<double> beta = phd::sample_shape(model, srng);
-  const std::vector<phd::Observation> obs = phd::Synthesizer(model).observe(poses, {beta}, 5);
-  std::vector<float> targets;
-  for (const phd::Observation& o : obs) targets.insert(targets.end(), o.points.begin(), o.points.end());
+  const bench::ValidationViews views = bench::validation_views(model);
+  const std::vector<double>& beta = views.beta;
+  const std::vector<phd::Observation>& obs = views.obs;
+  const std::vector<float>& targets = views.points;
   const phd::PointFitter fitter(model);
   for (int n : {1, 64})
     row("point fitter, batch " + std::to_string(n), "fits/s", true, [&] {
       return n / bench::median_seconds([&] { fitter.fit_batch(n, targets.data(), nullptr, {phd::PointFitOptions{}}); }, 5);
     });
-  phd::WorldPose cal{};
-  phd::t_pose(cal.pose + 3);
-  const phd::Observation co = phd::Synthesizer(model).observe({cal}, {beta}, 9)[0];
-  phd::ShapifyInput sin;
-  std::copy(co.coco, co.coco + 51, sin.coco);
-  sin.K = co.K;
-  sin.height = 1.75;
-  sin.weight = 70;
+  const phd::ShapifyInput sin = bench::calibration_input(model, beta);
   const phd::Shapifier shapifier(model);
   row("SHAPify, one calibration frame", "ms", false, [&] { return 1e3 * bench::median_seconds([&] { shapifier.run(sin); }, 3); });
 
