@@ -176,17 +176,26 @@ void bench::run_summary() {
     for (double& v : a) v = -1;
   if (file_exists("/usr/bin/python3") && file_exists("tools/bench_pointdit_torch.py")) {
     std::fprintf(stderr, "  PyTorch (tools/bench_pointdit_torch.py) ...\n");
+    // Each figure the better of two runs of the script (PyTorch's timings vary from run to
+    // run here more than ours: its thread pools), so that the comparison is fair to it.
     for (int t = 0; t < 2; ++t) {
-      const std::string out = run_command("/usr/bin/python3 tools/bench_pointdit_torch.py --width 64 --depth 4 --heads 2 --shape-dims 10 --threads " +
-                                          std::to_string(2 - t) + " 2>&1");
-      torch_ms_[t][0] = torch_ms(out, "denoising step, batch 1");
-      torch_ms_[t][1] = torch_ms(out, "denoising step, batch 32");
-      torch_ms_[t][2] = torch_ms(out, "forward+backward, batch 32");
-      if (torch_ms_[t][0] > 0) have_torch = true;
-      if (!have_torch && t == 0) {
-        std::fprintf(stderr, "  PyTorch skipped: %s\n", out.substr(0, out.find('\n')).c_str());
-        break;
+      for (int rep = 0; rep < 2; ++rep) {
+        const std::string th = std::to_string(2 - t);
+        const std::string out = run_command("OMP_NUM_THREADS=" + th + " OPENBLAS_NUM_THREADS=" + th +
+                                            " /usr/bin/python3 tools/bench_pointdit_torch.py --width 64 --depth 4 --heads 2 --shape-dims 10 --threads " +
+                                            th + " 2>&1");
+        const char* labels[3] = {"denoising step, batch 1", "denoising step, batch 32", "forward+backward, batch 32"};
+        for (int i = 0; i < 3; ++i) {
+          const double v = torch_ms(out, labels[i]);
+          if (v > 0 && (torch_ms_[t][i] < 0 || v < torch_ms_[t][i])) torch_ms_[t][i] = v;
+        }
+        if (torch_ms_[t][0] < 0) {
+          std::fprintf(stderr, "  PyTorch skipped: %s\n", out.substr(0, out.find('\n')).c_str());
+          break;
+        }
       }
+      if (torch_ms_[t][0] > 0) have_torch = true;
+      if (!have_torch) break;
     }
   } else {
     std::fprintf(stderr, "  PyTorch skipped: no /usr/bin/python3 or tools/bench_pointdit_torch.py\n");
@@ -223,12 +232,12 @@ void bench::run_summary() {
     const phd::Fitter f1(model, &prior, fb, one);
     const std::vector<phd::FrameInput> four(in.begin(), in.begin() + 4);
     row("fit, batch 1 (4 frames)", "ms/frame", false, [&] {
-      return 1e3 / 4 * bench::median_seconds([&] { f1.fit(four); }, 1, 0.0);
+      return 1e3 / 4 * bench::median_seconds([&] { f1.fit(four); }, 3, 0.0);
     });
     const phd::Fitter f32(model, &prior, fb, phd::FitOptions{});
     row("fit, 64 frames in batches of 32", "frames/s", true, [&] {
       phd::FitTiming t;
-      const double s = bench::median_seconds([&] { f32.fit(in, &t); }, 1, 0.0);
+      const double s = bench::median_seconds([&] { f32.fit(in, &t); }, 3, 0.0);
       if (nn::max_threads() == 2) split = t;
       return 64 / s;
     });
@@ -241,9 +250,12 @@ void bench::run_summary() {
   double peak_mb = -1;
   if (file_exists("/usr/bin/time") && file_exists("phd_fit") && file_exists("examples/demo")) {
     std::fprintf(stderr, "  ./phd_fit peak memory (/usr/bin/time -v) ...\n");
-    const std::string out = run_command("OMP_NUM_THREADS=2 /usr/bin/time -v ./phd_fit --out build/bench-fit --no-images 2>&1");
+    const std::string d = "examples/demo/subject_00";
+    const std::string out = run_command("OMP_NUM_THREADS=2 /usr/bin/time -v ./phd_fit --keypoints " + d + "/frames --camera " + d +
+                                        "/camera.json --calibration " + d + "/calibration.json --subject " + d +
+                                        "/subject.json --out build/bench-fit --no-images 2>&1");
     const size_t at = out.find("Maximum resident set size (kbytes):");
-    if (at != std::string::npos) peak_mb = std::atof(out.c_str() + at + 36) / 1024;
+    if (at != std::string::npos && out.find("frames fitted") != std::string::npos) peak_mb = std::atof(out.c_str() + at + 36) / 1024;
   }
 
   // The table.
