@@ -162,6 +162,7 @@ void exp_array(const float* x, float* y, int64_t n) {
     const float v = x[i];
     float c = v < -104.0f ? -104.0f : v;
     c = c > 88.73f ? 88.73f : c;
+    c = c != c ? 0.0f : c;  // NaN: computed as 0 (converting NaN to int is undefined), then put back
     const float k = (c * kLog2e + kRound) - kRound;
     const float r = (c - k * kLn2Hi) - k * kLn2Lo;
     float p = 1.0f / 5040;
@@ -174,7 +175,7 @@ void exp_array(const float* x, float* y, int64_t n) {
     p = p * r + 1.0f;
     const int32_t ki = int32_t(k);
     const int32_t k1 = ki >> 1, k2 = ki - k1;
-    const int32_t b1 = (k1 + 127) << 23, b2 = (k2 + 127) << 23;
+    const uint32_t b1 = uint32_t(k1 + 127) << 23, b2 = uint32_t(k2 + 127) << 23;  // k1, k2 in [-75, 64]
     float s1, s2;
     std::memcpy(&s1, &b1, sizeof s1);
     std::memcpy(&s2, &b2, sizeof s2);
