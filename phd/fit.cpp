@@ -29,15 +29,6 @@ uint64_t stream(uint64_t seed, int frame, int round) {
   return z ^ (z >> 32);
 }
 
-bool usable(const FrameInput& f) {
-  int seen = 0;
-  for (int k = 0; k < 17; ++k) {
-    const float* p = f.coco + k * 3;
-    if (std::isfinite(p[0]) && std::isfinite(p[1]) && std::isfinite(p[2]) && p[2] > 0) ++seen;
-  }
-  return seen >= 2;
-}
-
 // The keypoint schedule: 0 torso only, 1 + head, elbows and knees, 2 all.
 bool scheduled(int k, int stage) {
   if (stage >= 2) return true;
@@ -47,6 +38,15 @@ bool scheduled(int k, int stage) {
 }
 
 }  // namespace
+
+bool has_usable_keypoints(const FrameInput& f) {
+  int seen = 0;
+  for (int k = 0; k < 17; ++k) {
+    const float* p = f.coco + k * 3;
+    if (std::isfinite(p[0]) && std::isfinite(p[1]) && std::isfinite(p[2]) && p[2] > 0) ++seen;
+  }
+  return seen >= 2;
+}
 
 void finish_frame(FrameFit& r, const float* d, const smpl::Mat3& R_ref, const float* theta, const float* p, const double* J0,
                   const float* uv, const float* obs, const float* conf, const std::vector<double>& init) {
@@ -111,7 +111,7 @@ std::vector<FrameFit> Fitter::fit(const std::vector<FrameInput>& frames, FitTimi
   std::vector<FrameFit> out(frames.size());
   std::vector<int> good;
   for (size_t i = 0; i < frames.size(); ++i)
-    if (usable(frames[i])) good.push_back(int(i));
+    if (has_usable_keypoints(frames[i])) good.push_back(int(i));
   if (opt_.init == InitSource::Previous) {
     std::vector<double> prev;
     for (const int& f : good) {

@@ -90,6 +90,10 @@ struct FrameFit {
   double reprojection_px = 0, data = 0, point_loss = 0, angle_loss = 0;
 };
 
+// True when the frame has at least 2 keypoints with finite coordinates and a positive
+// confidence; fitters skip (return !ok) the others. Shared by every fitter.
+bool has_usable_keypoints(const FrameInput& f);
+
 // Fills a fitted frame's parameters and reprojection error from the optimiser's state of
 // frame i: the root delta [3] about R_ref, theta [69], the pelvis p [3] (J0: the shape's
 // rest pelvis), and the final pixels uv [17 * 2] against obs [17 * 2] with conf [17].

@@ -37,15 +37,6 @@ namespace {
 
 using clock_type = std::chrono::steady_clock;
 
-bool usable(const FrameInput& f) {
-  int seen = 0;
-  for (int k = 0; k < 17; ++k) {
-    const float* p = f.coco + k * 3;
-    if (std::isfinite(p[0]) && std::isfinite(p[1]) && std::isfinite(p[2]) && p[2] > 0) ++seen;
-  }
-  return seen >= 2;
-}
-
 bool torso(int k) { return k == 5 || k == 6 || k == 11 || k == 12; }  // COCO shoulders and hips
 
 }  // namespace
@@ -65,7 +56,7 @@ std::vector<FrameFit> SmplifyFitter::fit(const std::vector<FrameInput>& frames, 
   std::vector<FrameFit> out(frames.size());
   std::vector<int> good;
   for (size_t i = 0; i < frames.size(); ++i)
-    if (usable(frames[i])) good.push_back(int(i));
+    if (has_usable_keypoints(frames[i])) good.push_back(int(i));
   for (size_t b = 0; b < good.size(); b += size_t(opt_.batch)) {
     const std::vector<int> idx(good.begin() + long(b), good.begin() + long(std::min(good.size(), b + size_t(opt_.batch))));
     fit_batch(frames, idx, out);
