@@ -15,6 +15,7 @@
 #include "phd/motion_data.h"
 #include "smpl/rotation.h"
 #include "phd/synth.h"
+#include "test_fit_util.h"
 
 using namespace phd;
 
@@ -25,33 +26,11 @@ const smpl::BodyModel& model() {
   return m;
 }
 
-// Validation poses seen 3-5 m away, detector-like keypoints.
 std::vector<Observation> observations(int n, uint64_t seed, const std::vector<double>& beta) {
-  static const PoseDataset ds = PoseDataset::load("weights/data/cmu_poses.npz");
-  const std::vector<int> frames = ds.split_frames(1);
-  nn::Rng rng(seed);
-  std::vector<WorldPose> poses(static_cast<size_t>(n));
-  for (WorldPose& w : poses) {
-    const int f = frames[size_t(rng.uniform() * double(frames.size()))];
-    for (int k = 0; k < 72; ++k) w.pose[k] = ds.poses[size_t(f) * 72 + size_t(k)];
-    for (int k = 0; k < 3; ++k) w.transl[k] = ds.transl[size_t(f) * 3 + size_t(k)];
-  }
-  CameraSampling cams;
-  cams.distance_min = 3;
-  cams.distance_max = 5;
-  return Synthesizer(model(), cams).observe(poses, {beta}, seed);
+  return testutil::fitting_observations(model(), n, seed, beta);
 }
 
-std::vector<FrameInput> inputs(const std::vector<Observation>& obs) {
-  std::vector<FrameInput> in;
-  for (const Observation& o : obs) {
-    FrameInput f;
-    std::copy(o.coco, o.coco + 51, f.coco);
-    f.K = o.K;
-    in.push_back(f);
-  }
-  return in;
-}
+std::vector<FrameInput> inputs(const std::vector<Observation>& obs) { return testutil::frame_inputs(obs); }
 
 // Mean MPJPE (mm, pelvis-aligned) of fits against the truth.
 double mpjpe_mm(const std::vector<Observation>& obs, const std::vector<FrameFit>& fits, const std::vector<double>& beta) {

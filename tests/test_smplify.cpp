@@ -16,6 +16,7 @@
 #include "phd/motion_data.h"
 #include "phd/smplify.h"
 #include "phd/synth.h"
+#include "test_fit_util.h"
 #include "smpl/body_layer.h"
 #include "smpl/rotation.h"
 
@@ -62,32 +63,11 @@ Gmm random_gmm(int K, int D, uint64_t seed) {
   return g;
 }
 
-// Validation poses seen 3-5 m away with detector-like keypoints (as tests/test_fit.cpp).
 std::vector<Observation> observations(int n, uint64_t seed, const std::vector<double>& beta) {
-  const std::vector<int> frames = poses().split_frames(1);
-  nn::Rng rng(seed);
-  std::vector<WorldPose> wp(static_cast<size_t>(n));
-  for (WorldPose& w : wp) {
-    const int f = frames[size_t(rng.uniform() * double(frames.size()))];
-    for (int k = 0; k < 72; ++k) w.pose[k] = poses().poses[size_t(f) * 72 + size_t(k)];
-    for (int k = 0; k < 3; ++k) w.transl[k] = poses().transl[size_t(f) * 3 + size_t(k)];
-  }
-  CameraSampling cams;
-  cams.distance_min = 3;
-  cams.distance_max = 5;
-  return Synthesizer(model(), cams).observe(wp, {beta}, seed);
+  return testutil::fitting_observations(model(), n, seed, beta);
 }
 
-std::vector<FrameInput> inputs(const std::vector<Observation>& obs) {
-  std::vector<FrameInput> in;
-  for (const Observation& o : obs) {
-    FrameInput f;
-    std::copy(o.coco, o.coco + 51, f.coco);
-    f.K = o.K;
-    in.push_back(f);
-  }
-  return in;
-}
+std::vector<FrameInput> inputs(const std::vector<Observation>& obs) { return testutil::frame_inputs(obs); }
 
 }  // namespace
 
