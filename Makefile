@@ -56,15 +56,24 @@ ifneq ($(CI),)
 CXXFLAGS += -Werror
 endif
 
-LIB_SRCS := $(wildcard nn/*.cpp optim/*.cpp smpl/*.cpp phd/*.cpp eval/*.cpp)
+# Every .cpp below these folders, in the include order nn -> optim -> smpl -> phd -> eval
+# (a folder includes only those before it: .ci/check_layout enforces it).
+LIB_DIRS := nn optim smpl phd eval
+LIB_SRCS := $(sort $(shell find $(LIB_DIRS) -name '*.cpp'))
 LIB_OBJS := $(LIB_SRCS:%.cpp=$(BUILD)/%.o)
 LIB := $(BUILD)/libphd.a
+
+# tools/app/: the programs' logic (argument parsing, the runs, the writers), linked into the
+# programs and into the tests.
+APP_SRCS := $(sort $(wildcard tools/app/*.cpp))
+APP_OBJS := $(APP_SRCS:%.cpp=$(BUILD)/%.o)
+APP_LIB := $(BUILD)/libphd_app.a
 
 # Each tools/phd_<name>.cpp is a program, built as ./phd_<name>.
 PROGRAM_SRCS := $(wildcard tools/phd_*.cpp)
 PROGRAMS := $(patsubst tools/%.cpp,%,$(PROGRAM_SRCS))
 
-TEST_SRCS := $(wildcard tests/*.cpp)
+TEST_SRCS := $(sort $(wildcard tests/*.cpp $(addsuffix /*.cpp,$(addprefix tests/,nn optim smpl phd eval tools))))
 TEST_OBJS := $(TEST_SRCS:%.cpp=$(BUILD)/%.o)
 TEST_BIN := $(BUILD)/phd_tests
 
@@ -74,7 +83,7 @@ BENCH_BIN := $(BUILD)/phd_bench
 
 .PHONY: all test bench cross-test fuzz clean
 .SECONDARY:
-all: $(LIB) $(PROGRAMS) $(TEST_BIN)
+all: $(LIB) $(APP_LIB) $(PROGRAMS) $(TEST_BIN)
 
 $(BUILD)/%.o: %.cpp
 	@mkdir -p $(dir $@)
@@ -90,7 +99,7 @@ $(BUILD)/nn/kernels.o: CXXFLAGS += -fno-trapping-math
 # ours to fix, so those two checks are off for the translation unit that compiles stb.
 STB_NO_UBSAN := -fno-sanitize=shift,signed-integer-overflow
 ifeq ($(DEBUG),1)
-$(BUILD)/nn/stb_impl.o: CXXFLAGS += $(STB_NO_UBSAN)
+$(BUILD)/nn/io/stb_impl.o: CXXFLAGS += $(STB_NO_UBSAN)
 endif
 
 $(LIB): $(LIB_OBJS)
@@ -98,13 +107,18 @@ $(LIB): $(LIB_OBJS)
 	rm -f $@
 	$(AR) rcs $@ $^
 
-phd_%: $(BUILD)/tools/phd_%.o $(LIB)
+$(APP_LIB): $(APP_OBJS)
+	@mkdir -p $(dir $@)
+	rm -f $@
+	$(AR) rcs $@ $^
+
+phd_%: $(BUILD)/tools/phd_%.o $(APP_LIB) $(LIB)
 	$(CXX) $(LDFLAGS) $^ $(LDLIBS) -o $@
 
-$(TEST_BIN): $(TEST_OBJS) $(LIB)
+$(TEST_BIN): $(TEST_OBJS) $(APP_LIB) $(LIB)
 	$(CXX) $(LDFLAGS) $^ $(LDLIBS) -o $@
 
-$(BENCH_BIN): $(BENCH_OBJS) $(LIB)
+$(BENCH_BIN): $(BENCH_OBJS) $(APP_LIB) $(LIB)
 	$(CXX) $(LDFLAGS) $^ $(LDLIBS) -o $@
 
 # TEST_ARGS passes Catch2 options, e.g. make test TEST_ARGS='"[nn]"'.
@@ -128,10 +142,10 @@ FUZZ_SECONDS ?= 60
 FUZZ_BUILD := build/fuzz
 FUZZ_FLAGS := -std=c++17 -g -O1 -fno-omit-frame-pointer -fsanitize=address,undefined -fno-sanitize-recover=undefined -Wno-unknown-pragmas
 FUZZ_TARGETS := $(patsubst tests/fuzz/fuzz_%.cpp,%,$(wildcard tests/fuzz/fuzz_*.cpp))
-FUZZ_LIB_OBJS := $(LIB_SRCS:%.cpp=$(FUZZ_BUILD)/%.o)
+FUZZ_LIB_OBJS := $(LIB_SRCS:%.cpp=$(FUZZ_BUILD)/%.o) $(APP_SRCS:%.cpp=$(FUZZ_BUILD)/%.o)
 $(FUZZ_BUILD)/%.o: %.cpp
 	@mkdir -p $(dir $@)
-	$(FUZZ_CXX) $(CPPFLAGS) $(FUZZ_FLAGS) -fsanitize=fuzzer-no-link $(if $(filter nn/stb_impl.cpp,$<),$(STB_NO_UBSAN)) -c $< -o $@
+	$(FUZZ_CXX) $(CPPFLAGS) $(FUZZ_FLAGS) -fsanitize=fuzzer-no-link $(if $(filter nn/io/stb_impl.cpp,$<),$(STB_NO_UBSAN)) -c $< -o $@
 $(FUZZ_BUILD)/libphd.a: $(FUZZ_LIB_OBJS)
 	rm -f $@ && $(AR) rcs $@ $^
 $(FUZZ_BUILD)/fuzz_%: tests/fuzz/fuzz_%.cpp tests/fuzz/fuzz.h $(FUZZ_BUILD)/libphd.a
@@ -149,4 +163,4 @@ fuzz: $(FUZZ_TARGETS:%=$(FUZZ_BUILD)/fuzz_%)
 clean:
 	rm -rf build $(PROGRAMS)
 
--include $(LIB_OBJS:.o=.d) $(TEST_OBJS:.o=.d) $(BENCH_OBJS:.o=.d) $(PROGRAM_SRCS:%.cpp=$(BUILD)/%.d)
+-include $(LIB_OBJS:.o=.d) $(APP_OBJS:.o=.d) $(TEST_OBJS:.o=.d) $(BENCH_OBJS:.o=.d) $(PROGRAM_SRCS:%.cpp=$(BUILD)/%.d)

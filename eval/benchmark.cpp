@@ -2,8 +2,8 @@
 
 #include <algorithm>
 
-#include "nn/io.h"
-#include "nn/json.h"
+#include "nn/io/io.h"
+#include "nn/io/json.h"
 
 namespace eval {
 

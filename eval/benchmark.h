@@ -5,9 +5,9 @@
 #include <string>
 #include <vector>
 
-#include "phd/keypoints_io.h"
-#include "phd/shapify.h"
-#include "phd/synth.h"
+#include "phd/data/keypoints_io.h"
+#include "phd/fit/shapify.h"
+#include "phd/data/synth.h"
 
 namespace eval {
 
@@ -19,7 +19,7 @@ struct TruthFrame {
 
 struct BenchSubject {
   std::string name, dir, clip;
-  phd::Intrinsics K;
+  smpl::Camera K;
   phd::Subject measured;             // height, weight as "measured"
   double true_height = 0, true_weight = 0;
   std::vector<double> beta;          // the true shape

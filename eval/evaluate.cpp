@@ -8,8 +8,8 @@
 #include <stdexcept>
 
 #include "eval/metrics.h"
-#include "phd/shapify.h"
-#include "phd/smplify.h"
+#include "phd/fit/shapify.h"
+#include "eval/baselines/smplify.h"
 #include "smpl/body_layer.h"
 #include "smpl/rotation.h"
 

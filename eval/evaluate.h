@@ -14,9 +14,9 @@
 #include <vector>
 
 #include "eval/benchmark.h"
-#include "nn/json.h"
-#include "phd/fit.h"
-#include "phd/prior.h"
+#include "nn/io/json.h"
+#include "phd/fit/fit.h"
+#include "phd/model/prior.h"
 #include "smpl/body_model.h"
 
 namespace eval {
@@ -32,7 +32,7 @@ struct Method {
   bool angle_term = true;
   phd::InitSource init = phd::InitSource::PriorSample;
   bool noisy_truth_init = false;  // init = the truth perturbed like a regressor (see evaluate.cpp)
-  bool smplify = false;           // fitted by phd::SmplifyFitter (phd/smplify.h) instead of phd::Fitter
+  bool smplify = false;           // fitted by phd::SmplifyFitter (eval/baselines/smplify.h) instead of phd::Fitter
 };
 
 // The named methods phd_eval knows (see Method::description).

@@ -5,9 +5,9 @@
 #include <cstdio>
 #include <limits>
 
-#include "nn/io.h"
+#include "nn/io/io.h"
 #include "nn/parallel.h"
-#include "smpl/npz.h"
+#include "nn/io/npz.h"
 
 namespace smpl {
 

@@ -6,7 +6,7 @@
 #include <string>
 #include <vector>
 
-#include "nn/io.h"
+#include "nn/io/io.h"
 #include "nn/ops.h"
 #include "nn/params.h"
 #include "nn/rng.h"

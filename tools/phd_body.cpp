@@ -8,20 +8,20 @@
 #include <string>
 #include <vector>
 
-#include "nn/cli.h"
-#include "nn/io.h"
+#include "tools/app/cli.h"
+#include "nn/io/io.h"
 #include "nn/progress.h"
 #include "smpl/body_layer.h"
 #include "smpl/body_model.h"
-#include "smpl/makehuman.h"
-#include "smpl/render.h"
+#include "smpl/build/makehuman.h"
+#include "smpl/render/render.h"
 
 namespace {
 
 const char* kDefaultModel = "weights/body/phd_neutral.npz";
 
 int cmd_make(int argc, char** argv) {
-  nn::Cli cli("phd_body make", "Build SMPL-layout body models from MakeHuman's CC0 data.");
+  app::Cli cli("phd_body make", "Build SMPL-layout body models from MakeHuman's CC0 data.");
   cli.option("makehuman", "../shared/data/makehuman", "the MakeHuman data folder")
       .option("out", "weights/body", "output folder")
       .option("genders", "neutral,female,male", "which models to build (comma separated)")
@@ -59,7 +59,7 @@ int cmd_make(int argc, char** argv) {
 }
 
 int cmd_info(int argc, char** argv) {
-  nn::Cli cli("phd_body info FILE", "Print a body model's sizes and measurements.");
+  app::Cli cli("phd_body info FILE", "Print a body model's sizes and measurements.");
   if (cli.parse_or_help(argc, argv, 2)) return 0;
   const std::string path = cli.positional().empty() ? kDefaultModel : cli.positional()[0];
   const smpl::BodyModel m = smpl::BodyModel::load(path);
@@ -82,7 +82,7 @@ int cmd_info(int argc, char** argv) {
 
 // Front and side views of the mean shape and of beta_0, beta_1 = -2, +2, in a T-pose.
 int cmd_render(int argc, char** argv) {
-  nn::Cli cli("phd_body render [FILE]", "Render the mean shape and beta_0, beta_1 = -2, +2 in the rest (T) pose.");
+  app::Cli cli("phd_body render [FILE]", "Render the mean shape and beta_0, beta_1 = -2, +2 in the rest (T) pose.");
   cli.option("out", "out/body_shapes.png", "output PNG").option("size", "360", "height of each view in pixels");
   cli.flag("points", "draw the prior's points: 24 joints (red), 21 keypoint vertices (yellow), 238 surface vertices (blue)");
   if (cli.parse_or_help(argc, argv, 2)) return 0;
@@ -104,7 +104,7 @@ int cmd_render(int argc, char** argv) {
       std::vector<float> vf(v.begin(), v.end());
       const render::View cam_view = render::orbit(render::Vec3{0, 0, 0}, 4.0, view == 0 ? 0 : 90, 5);
       // One camera for every tile of a row, fitted to the largest shape, so sizes compare.
-      static render::Camera cam[2];
+      static smpl::Camera cam[2];
       if (s.index < 0 || !cam[view].fx) {
         std::vector<double> big(size_t(m.B), 0.0);
         if (m.B > 0) big[0] = 2.5;
@@ -144,4 +144,4 @@ int cmd_render(int argc, char** argv) {
 
 }  // namespace
 
-int main(int argc, char** argv) { return nn::run_commands("phd_body", {{"make", cmd_make}, {"info", cmd_info}, {"render", cmd_render}}, argc, argv); }
+int main(int argc, char** argv) { return app::run_commands("phd_body", {{"make", cmd_make}, {"info", cmd_info}, {"render", cmd_render}}, argc, argv); }

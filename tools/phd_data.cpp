@@ -13,13 +13,13 @@
 
 #include <Eigen/SVD>
 
-#include "nn/cli.h"
-#include "nn/io.h"
-#include "phd/benchmark_set.h"
-#include "phd/gmm.h"
-#include "phd/motion_data.h"
-#include "smpl/mocap.h"
-#include "smpl/retarget.h"
+#include "tools/app/cli.h"
+#include "nn/io/io.h"
+#include "eval/benchmark_writer.h"
+#include "eval/baselines/gmm.h"
+#include "phd/train/motion_data.h"
+#include "smpl/mocap/readers.h"
+#include "smpl/mocap/retarget.h"
 #include "smpl/rotation.h"
 
 namespace {
@@ -27,7 +27,7 @@ namespace {
 const char* kModel = "weights/body/phd_neutral.npz";
 
 int cmd_poses(int argc, char** argv) {
-  nn::Cli cli("phd_data poses", "Retarget every clip under a folder onto the body model: the pose dataset.");
+  app::Cli cli("phd_data poses", "Retarget every clip under a folder onto the body model: the pose dataset.");
   cli.option("cmu", "../shared/data/cmu", "folder of BVH and/or ASF+AMC clips (searched recursively)")
       .option("fps", "30", "frame rate of the dataset")
       .option("body-model", kModel, "body model (.npz)")
@@ -136,7 +136,7 @@ Agreement compare(const std::string& name, const smpl::BodyModel& model, const s
 }
 
 int cmd_crosscheck(int argc, char** argv) {
-  nn::Cli cli("phd_data crosscheck", "Retarget the clips that exist both as BVH and as ASF/AMC, and compare them.");
+  app::Cli cli("phd_data crosscheck", "Retarget the clips that exist both as BVH and as ASF/AMC, and compare them.");
   cli.option("cmu", "../shared/data/cmu", "the CMU folder (bvh/ and asfamc/)").option("body-model", kModel, "body model (.npz)");
   cli.flag("bones", "also print the mean angle of every bone");
   cli.flag("raw", "also compare the source skeletons' own bones (before retargeting)");
@@ -176,7 +176,7 @@ int cmd_crosscheck(int argc, char** argv) {
 }
 
 int cmd_benchmark(int argc, char** argv) {
-  nn::Cli cli("phd_data benchmark", "Write a benchmark folder: per subject a calibration frame and a sequence, with the truth.");
+  app::Cli cli("phd_data benchmark", "Write a benchmark folder: per subject a calibration frame and a sequence, with the truth.");
   cli.option("poses", "weights/data/cmu_poses.npz", "the pose dataset (phd_data poses)")
       .option("cmu", "", "instead of --poses: a folder of BVH / ASF+AMC clips, retargeted first (all of them count as the split)")
       .option("split", "val", "train or val")
@@ -189,7 +189,7 @@ int cmd_benchmark(int argc, char** argv) {
   const smpl::BodyModel model = smpl::BodyModel::load(cli.str("body-model"));
   phd::PoseDataset d;
   int split = cli.str("split") == "val" ? 1 : cli.str("split") == "train" ? 0 : -1;
-  if (split < 0) throw nn::UsageError("--split must be train or val");
+  if (split < 0) throw app::UsageError("--split must be train or val");
   if (!cli.str("cmu").empty()) {
     phd::BuildOptions opt;
     opt.folder = cli.str("cmu");
@@ -210,7 +210,7 @@ int cmd_benchmark(int argc, char** argv) {
 }
 
 int cmd_demo(int argc, char** argv) {
-  nn::Cli cli("phd_data demo", "Write the demo phd_fit runs by default: one subject of the validation split, filmed close by a "
+  app::Cli cli("phd_data demo", "Write the demo phd_fit runs by default: one subject of the validation split, filmed close by a "
               "half-resolution phone camera, with rendered video frames (subject_XX/images) besides the benchmark files.");
   cli.option("poses", "weights/data/cmu_poses.npz", "the pose dataset (phd_data poses)")
       .option("frames", "48", "frames of the sequence")
@@ -237,11 +237,11 @@ int cmd_demo(int argc, char** argv) {
   return 0;
 }
 
-// The SMPLify-style pose prior (phd/gmm.h): a Gaussian mixture over theta (the 69
+// The SMPLify-style pose prior (eval/baselines/gmm.h): a Gaussian mixture over theta (the 69
 // axis-angle values of joints 1..23) fitted by EM on the training split only, optionally
 // with the left/right mirror image of every training pose.
 int cmd_gmm(int argc, char** argv) {
-  nn::Cli cli("phd_data gmm", "Fit the SMPLify-style Gaussian-mixture pose prior on the training poses of the pose dataset.");
+  app::Cli cli("phd_data gmm", "Fit the SMPLify-style Gaussian-mixture pose prior on the training poses of the pose dataset.");
   cli.option("poses", "weights/data/cmu_poses.npz", "the pose dataset (phd_data poses)")
       .option("components", "8", "mixture components")
       .option("iterations", "100", "EM iterations")
@@ -276,7 +276,7 @@ int cmd_gmm(int argc, char** argv) {
   opt.ridge = cli.num("ridge");
   opt.seed = uint64_t(cli.integer("seed"));
   if (opt.components < 1 || opt.iterations < 0 || opt.kmeans_iterations < 0 || !(opt.ridge > 0))
-    throw nn::UsageError("--components >= 1, --iterations >= 0, --kmeans-iterations >= 0 and --ridge > 0 are needed");
+    throw app::UsageError("--components >= 1, --iterations >= 0, --kmeans-iterations >= 0 and --ridge > 0 are needed");
   std::printf("fitting %d components on %d training poses%s (69 values each), %d EM iterations\n", opt.components, n_train,
               mirror ? " (with mirror images)" : "", opt.iterations);
   const phd::Gmm g = phd::Gmm::fit(train, n_train, 69, opt, [&](int it, double ll) {
@@ -296,4 +296,4 @@ int cmd_gmm(int argc, char** argv) {
 
 }  // namespace
 
-int main(int argc, char** argv) { return nn::run_commands("phd_data", {{"poses", cmd_poses}, {"crosscheck", cmd_crosscheck}, {"benchmark", cmd_benchmark}, {"demo", cmd_demo}, {"gmm", cmd_gmm}}, argc, argv); }
+int main(int argc, char** argv) { return app::run_commands("phd_data", {{"poses", cmd_poses}, {"crosscheck", cmd_crosscheck}, {"benchmark", cmd_benchmark}, {"demo", cmd_demo}, {"gmm", cmd_gmm}}, argc, argv); }

@@ -4,14 +4,14 @@
 #include <string>
 
 #include "eval/evaluate.h"
-#include "nn/cli.h"
-#include "nn/io.h"
+#include "tools/app/cli.h"
+#include "nn/io/io.h"
 #include "nn/progress.h"
 
 int main(int argc, char** argv) {
   std::string methods_help = "comma-separated methods, or all:";
   for (const eval::Method& m : eval::known_methods()) methods_help += "\n      " + m.name + ": " + m.description;
-  nn::Cli cli("phd_eval", "Evaluate fitting methods on a benchmark folder (phd_data benchmark) and write the tables of the paper.");
+  app::Cli cli("phd_eval", "Evaluate fitting methods on a benchmark folder (phd_data benchmark) and write the tables of the paper.");
   cli.option("bench", "bench/cmu-val", "benchmark folder")
       .option("methods", "sample,data,phd-no-angle,phd", methods_help)
       .option("subjects", "0", "use the first N subjects (0: all)")
@@ -19,7 +19,7 @@ int main(int argc, char** argv) {
       .option("iterations", "100", "fitting iterations per frame")
       .option("batch", "32", "frames fitted together")
       .option("refresh-every", std::to_string(phd::FitOptions{}.refresh_every), "iterations between point-distillation rounds")
-      .option("guidance", nn::number_text(phd::FitOptions{}.guidance), "classifier-free guidance weight of the prior (1: one network pass per step)")
+      .option("guidance", app::number_text(phd::FitOptions{}.guidance), "classifier-free guidance weight of the prior (1: one network pass per step)")
       .option("seed", "1", "random seed of the fitting (prior samples, re-noising)")
       .option("body-model", "weights/body/phd_neutral.npz", "body model (.npz)")
       .option("weights", "weights/pointdit.safetensors", "PointDiT weights")
@@ -37,9 +37,9 @@ int main(int argc, char** argv) {
     opt.seed = uint64_t(cli.integer("seed"));
     opt.refresh_every = int(cli.integer("refresh-every"));
     opt.guidance = cli.num("guidance");
-    if (opt.iterations < 0 || opt.batch < 1) throw nn::UsageError("--iterations must be >= 0 and --batch >= 1");
-    if (opt.refresh_every < 1) throw nn::UsageError("--refresh-every must be >= 1");
-    if (!(opt.guidance >= 0 && opt.guidance <= 20)) throw nn::UsageError("--guidance must be in [0, 20]");
+    if (opt.iterations < 0 || opt.batch < 1) throw app::UsageError("--iterations must be >= 0 and --batch >= 1");
+    if (opt.refresh_every < 1) throw app::UsageError("--refresh-every must be >= 1");
+    if (!(opt.guidance >= 0 && opt.guidance <= 20)) throw app::UsageError("--guidance must be in [0, 20]");
     const std::string out = cli.str("out");
     nn::make_dirs(out);
     nn::ProgressBar bar("evaluating", long(methods.size() * bench.subjects.size()), "subject fits");
@@ -53,7 +53,7 @@ int main(int argc, char** argv) {
     nn::write_file_atomic(out + "/report.md", md);
     std::printf("%s\nwrote %s/results.json and %s/report.md\n", md.c_str(), out.c_str(), out.c_str());
     return 0;
-  } catch (const nn::UsageError& e) {
+  } catch (const app::UsageError& e) {
     std::fprintf(stderr, "phd_eval: %s (see --help)\n", e.what());
     return 2;
   } catch (const std::exception& e) {

@@ -1,10 +1,10 @@
-// phd_fit — a video's 2D keypoints in, a personalised 3D body per frame out (phd/fit_app.h).
+// phd_fit — a video's 2D keypoints in, a personalised 3D body per frame out (tools/app/fit_app.h).
 // Without arguments it fits the shipped demo (examples/demo).
 #include <cstdio>
 #include <string>
 #include <vector>
 
-#include "phd/fit_app.h"
+#include "tools/app/fit_app.h"
 
 int main(int argc, char** argv) {
   const std::vector<std::string> args(argv + 1, argv + argc);

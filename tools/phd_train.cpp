@@ -1,14 +1,15 @@
-// phd_train — trains the PointDiT prior (phd/trainer.h) and writes the shipped weights.
+// phd_train — trains the PointDiT prior (phd/train/trainer.h) and writes the shipped weights.
 #include <cstdio>
 #include <string>
 
-#include "nn/cli.h"
-#include "nn/io.h"
+#include "tools/app/cli.h"
+#include "nn/io/io.h"
 #include "nn/progress.h"
-#include "phd/trainer.h"
+#include "eval/validation.h"
+#include "phd/train/trainer.h"
 
 int main(int argc, char** argv) {
-  nn::Cli cli("phd_train", "Train the shape-conditioned point prior (PointDiT) with rectified flow on synthetic samples of real motion.");
+  app::Cli cli("phd_train", "Train the shape-conditioned point prior (PointDiT) with rectified flow on synthetic samples of real motion.");
   cli.option("poses", "weights/data/cmu_poses.npz", "pose dataset (phd_data poses)")
       .option("body-model", "weights/body/phd_neutral.npz", "body model (.npz)")
       .option("out", "weights/pointdit.safetensors", "the trained weights (written at the end and at every checkpoint)")
@@ -44,7 +45,7 @@ int main(int argc, char** argv) {
     o.warmup = cli.integer("warmup");
     o.stage1_steps = cli.integer("stage1-steps");
     o.seed = uint64_t(cli.integer("seed"));
-    if (o.batch < 1 || o.steps < 1 || o.model.width % o.model.heads != 0) throw nn::UsageError("need batch, steps >= 1 and width divisible by heads");
+    if (o.batch < 1 || o.steps < 1 || o.model.width % o.model.heads != 0) throw app::UsageError("need batch, steps >= 1 and width divisible by heads");
     const smpl::BodyModel model = smpl::BodyModel::load(cli.str("body-model"));
     const phd::PoseDataset data = phd::PoseDataset::load(cli.str("poses"));
     phd::Trainer t(o, data, model);
@@ -64,7 +65,7 @@ int main(int argc, char** argv) {
       bar.update(t.steps_done() - start, note);
       if (t.steps_done() % cli.integer("checkpoint-every") == 0 || t.steps_done() == o.steps) t.save_checkpoint(ckpt);
       if (t.steps_done() % cli.integer("val-every") == 0 || t.steps_done() == o.steps) {
-        const phd::Validation v = t.validate(int(cli.integer("val-frames")));
+        const eval::Validation v = eval::score_validation(t.validation_samples(int(cli.integer("val-frames"))));
         std::fprintf(stderr, "\nstep %ld: one prior sample MPJPE %.1f mm, PA-MPJPE %.1f mm (true beta); %.1f / %.1f mm (beta zero); "
                              "mean pose %.1f / %.1f mm\n",
                      t.steps_done(), v.mpjpe_mm, v.pa_mpjpe_mm, v.mpjpe_no_beta_mm, v.pa_no_beta_mm, v.mean_pose_mpjpe_mm, v.mean_pose_pa_mm);
@@ -73,7 +74,7 @@ int main(int argc, char** argv) {
     }
     bar.finish();
     return 0;
-  } catch (const nn::UsageError& e) {
+  } catch (const app::UsageError& e) {
     std::fprintf(stderr, "phd_train: %s\n", e.what());
     return 2;
   } catch (const std::exception& e) {

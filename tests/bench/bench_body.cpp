@@ -3,9 +3,9 @@
 #include <cstdio>
 #include <vector>
 
-#include "../test_util.h"
+#include "tests/test_util.h"
 #include "bench.h"
-#include "nn/io.h"
+#include "nn/io/io.h"
 #include "nn/parallel.h"
 #include "smpl/body_layer.h"
 

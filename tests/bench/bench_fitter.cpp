@@ -4,10 +4,10 @@
 #include <vector>
 
 #include "nn/parallel.h"
-#include "phd/motion_data.h"
-#include "phd/point_fitter.h"
-#include "phd/shapify.h"
-#include "phd/synth.h"
+#include "phd/train/motion_data.h"
+#include "phd/fit/point_fitter.h"
+#include "phd/fit/shapify.h"
+#include "phd/data/synth.h"
 #include "bench.h"
 #include "bench_inputs.h"
 

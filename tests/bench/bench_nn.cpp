@@ -9,7 +9,7 @@
 #include "nn/ops.h"
 #include "nn/parallel.h"
 #include "nn/params.h"
-#include "../test_util.h"
+#include "tests/test_util.h"
 #include "bench.h"
 
 using namespace nn;

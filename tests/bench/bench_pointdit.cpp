@@ -10,7 +10,7 @@
 #include "nn/ops.h"
 #include "nn/parallel.h"
 #include "nn/rng.h"
-#include "phd/pointdit.h"
+#include "phd/model/pointdit.h"
 #include "bench.h"
 #include "bench_inputs.h"
 

@@ -27,13 +27,13 @@
 #include "nn/parallel.h"
 #include "nn/rng.h"
 #include "nn/simd_avx2.h"
-#include "phd/fit.h"
-#include "phd/motion_data.h"
-#include "phd/point_fitter.h"
-#include "phd/pointdit.h"
-#include "phd/prior.h"
-#include "phd/shapify.h"
-#include "phd/synth.h"
+#include "phd/fit/fit.h"
+#include "phd/train/motion_data.h"
+#include "phd/fit/point_fitter.h"
+#include "phd/model/pointdit.h"
+#include "phd/model/prior.h"
+#include "phd/fit/shapify.h"
+#include "phd/data/synth.h"
 
 namespace {
 
@@ -140,7 +140,7 @@ void bench::run_summary() {
       }, 5);
     }, N == 32 ? "one call of 32" : "");
     if (N == 32) {
-      // As the prior runs it (phd/prior.cpp): chunks of 8 frames.
+      // As the prior runs it (phd/model/prior.cpp): chunks of 8 frames.
       bench::PointDiTInputs c8[4];
       for (int c = 0; c < 4; ++c) c8[c] = bench::make_pointdit_inputs(cfg, 8, rng);
       row("PointDiT denoising step, batch 32 in chunks of 8", "ms", false, [&] {
@@ -174,15 +174,15 @@ void bench::run_summary() {
   bool have_torch = false;
   for (auto& a : torch_ms_)
     for (double& v : a) v = -1;
-  if (file_exists("/usr/bin/python3") && file_exists("tools/bench_pointdit_torch.py")) {
-    std::fprintf(stderr, "  PyTorch (tools/bench_pointdit_torch.py) ...\n");
+  if (file_exists("/usr/bin/python3") && file_exists("tools/scripts/bench_pointdit_torch.py")) {
+    std::fprintf(stderr, "  PyTorch (tools/scripts/bench_pointdit_torch.py) ...\n");
     // Each figure the better of two runs of the script (PyTorch's timings vary from run to
     // run here more than ours: its thread pools), so that the comparison is fair to it.
     for (int t = 0; t < 2; ++t) {
       for (int rep = 0; rep < 2; ++rep) {
         const std::string th = std::to_string(2 - t);
         const std::string out = run_command("OMP_NUM_THREADS=" + th + " OPENBLAS_NUM_THREADS=" + th +
-                                            " /usr/bin/python3 tools/bench_pointdit_torch.py --width 64 --depth 4 --heads 2 --shape-dims 10 --threads " +
+                                            " /usr/bin/python3 tools/scripts/bench_pointdit_torch.py --width 64 --depth 4 --heads 2 --shape-dims 10 --threads " +
                                             th + " 2>&1");
         const char* labels[3] = {"denoising step, batch 1", "denoising step, batch 32", "forward+backward, batch 32"};
         for (int i = 0; i < 3; ++i) {
@@ -198,7 +198,7 @@ void bench::run_summary() {
       if (!have_torch) break;
     }
   } else {
-    std::fprintf(stderr, "  PyTorch skipped: no /usr/bin/python3 or tools/bench_pointdit_torch.py\n");
+    std::fprintf(stderr, "  PyTorch skipped: no /usr/bin/python3 or tools/scripts/bench_pointdit_torch.py\n");
   }
 
   // Point fitter and SHAPify on exact points / keypoints of validation poses.

@@ -3,11 +3,11 @@
 #include <chrono>
 #include <cstdio>
 
-#include "../test_util.h"
+#include "tests/test_util.h"
 #include "bench.h"
-#include "nn/io.h"
+#include "nn/io/io.h"
 #include "nn/parallel.h"
-#include "phd/synth.h"
+#include "phd/data/synth.h"
 
 void bench::run_synth() {
   const std::string path = "weights/body/phd_neutral.npz";

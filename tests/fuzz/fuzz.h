@@ -7,8 +7,8 @@
 #include <cstdint>
 #include <string>
 
-#include "nn/io.h"
-#include "nn/json.h"
+#include "nn/io/io.h"
+#include "nn/io/json.h"
 
 #define PHD_FUZZ(body)                                                              \
   extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {         \

@@ -1,6 +1,6 @@
 // AMC motion against a fixed small skeleton (the ASF is the seed corpus's skeleton).
 #include "fuzz.h"
-#include "smpl/mocap.h"
+#include "smpl/mocap/readers.h"
 namespace {
 const char* const kAsf =
     ":version 1.10\n:name fuzz\n:units\n  mass 1.0\n  length 0.45\n  angle deg\n:root\n  order TX TY TZ RX RY RZ\n"

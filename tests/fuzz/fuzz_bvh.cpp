@@ -1,3 +1,3 @@
 #include "fuzz.h"
-#include "smpl/mocap.h"
+#include "smpl/mocap/readers.h"
 PHD_FUZZ({ (void)mocap::parse_bvh(input, "<fuzz>"); })

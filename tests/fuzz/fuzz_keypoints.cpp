@@ -1,3 +1,3 @@
 #include "fuzz.h"
-#include "phd/keypoints_io.h"
+#include "phd/data/keypoints_io.h"
 PHD_FUZZ({ (void)phd::parse_keypoints(input, "<fuzz>"); })

@@ -1,3 +1,3 @@
 #include "fuzz.h"
-#include "smpl/npz.h"
+#include "nn/io/npz.h"
 PHD_FUZZ({ (void)npz::parse_npy(input, "<fuzz>"); })

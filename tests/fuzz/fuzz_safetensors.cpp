@@ -1,3 +1,3 @@
 #include "fuzz.h"
-#include "nn/safetensors.h"
+#include "nn/io/safetensors.h"
 PHD_FUZZ({ (void)nn::SafeTensors::from_bytes(input, "<fuzz>"); })

@@ -1,0 +1,118 @@
+#include "nn/io/io.h"
+
+#include "nn/io/inflate.h"
+
+#include <cerrno>
+#include <cstdio>
+#include <cstring>
+
+#include <sys/stat.h>
+#include <unistd.h>
+
+namespace nn {
+
+std::string read_file(const std::string& path) {
+  FILE* f = std::fopen(path.c_str(), "rb");
+  if (!f) throw IoError(path + ": cannot open: " + std::strerror(errno));
+  struct stat st;
+  if (fstat(fileno(f), &st) == 0 && S_ISDIR(st.st_mode)) {
+    std::fclose(f);
+    throw IoError(path + ": is a directory, expected a file");
+  }
+  std::string out;
+  char buf[1 << 16];
+  size_t n;
+  while ((n = std::fread(buf, 1, sizeof buf, f)) > 0) out.append(buf, n);
+  const bool bad = std::ferror(f) != 0;
+  std::fclose(f);
+  if (bad) throw IoError(path + ": read error");
+  return out;
+}
+
+void write_file_atomic(const std::string& path, const std::string& bytes) {
+  const std::string tmp = path + ".tmp." + std::to_string(long(getpid()));
+  FILE* f = std::fopen(tmp.c_str(), "wb");
+  if (!f) throw IoError(path + ": cannot write: " + std::strerror(errno));
+  const bool ok = std::fwrite(bytes.data(), 1, bytes.size(), f) == bytes.size();
+  const bool closed = std::fclose(f) == 0;
+  if (!ok || !closed) {
+    std::remove(tmp.c_str());
+    throw IoError(path + ": write failed (disk full?)");
+  }
+  if (std::rename(tmp.c_str(), path.c_str()) != 0) {
+    const int e = errno;
+    std::remove(tmp.c_str());
+    throw IoError(path + ": cannot replace: " + std::strerror(e));
+  }
+}
+
+void make_dirs(const std::string& path) {
+  if (path.empty()) return;
+  for (size_t at = 1; at <= path.size(); ++at) {
+    if (at != path.size() && path[at] != '/') continue;
+    const std::string part = path.substr(0, at);
+    struct stat st;
+    if (stat(part.c_str(), &st) == 0) {
+      if (!S_ISDIR(st.st_mode)) throw IoError(part + ": exists and is not a folder");
+      continue;
+    }
+    if (mkdir(part.c_str(), 0777) != 0 && errno != EEXIST) throw IoError(part + ": cannot create folder: " + std::strerror(errno));
+  }
+}
+
+bool file_exists(const std::string& path) {
+  struct stat st;
+  return stat(path.c_str(), &st) == 0;
+}
+
+std::string number_text(double v) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%g", v);
+  return buf;
+}
+
+uint32_t crc32(const void* data, size_t n, uint32_t crc) {
+  static uint32_t table[256];
+  static const bool ready = [] {
+    for (uint32_t i = 0; i < 256; ++i) {
+      uint32_t c = i;
+      for (int k = 0; k < 8; ++k) c = (c & 1) ? 0xEDB88320u ^ (c >> 1) : c >> 1;
+      table[i] = c;
+    }
+    return true;
+  }();
+  (void)ready;
+  const unsigned char* p = static_cast<const unsigned char*>(data);
+  crc = ~crc;
+  for (size_t i = 0; i < n; ++i) crc = table[(crc ^ p[i]) & 0xFF] ^ (crc >> 8);
+  return ~crc;
+}
+
+std::string gunzip(const std::string& bytes, const std::string& source) {
+  auto bad = [&](const char* what) { return IoError(source + ": not valid gzip data: " + what); };
+  const unsigned char* p = reinterpret_cast<const unsigned char*>(bytes.data());
+  const size_t n = bytes.size();
+  if (n < 18 || p[0] != 0x1f || p[1] != 0x8b) throw bad("bad magic");
+  if (p[2] != 8) throw bad("unknown compression method");
+  const unsigned flags = p[3];
+  size_t pos = 10;
+  if (flags & 4) {  // FEXTRA
+    if (pos + 2 > n) throw bad("truncated header");
+    pos += 2 + size_t(p[pos] | (p[pos + 1] << 8));
+  }
+  for (unsigned bit : {8u, 16u}) {  // FNAME, FCOMMENT: zero-terminated
+    if (flags & bit) {
+      while (pos < n && p[pos] != 0) ++pos;
+      ++pos;
+    }
+  }
+  if (flags & 2) pos += 2;  // FHCRC
+  if (pos + 8 > n) throw bad("truncated");
+  const uint32_t want_crc = uint32_t(p[n - 8]) | uint32_t(p[n - 7]) << 8 | uint32_t(p[n - 6]) << 16 | uint32_t(p[n - 5]) << 24;
+  const uint32_t want_len = uint32_t(p[n - 4]) | uint32_t(p[n - 3]) << 8 | uint32_t(p[n - 2]) << 16 | uint32_t(p[n - 1]) << 24;
+  const std::string result = inflate_raw(p + pos, n - 8 - pos, want_len, source, nullptr, size_t(want_len) + (size_t(1) << 32));
+  if (uint32_t(result.size()) != want_len || crc32(result.data(), result.size()) != want_crc) throw bad("CRC or length mismatch");
+  return result;
+}
+
+}  // namespace nn

@@ -1,0 +1,36 @@
+// nn/io/io.h — whole-file reads and atomic writes, with messages that name the file.
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+#include <stdexcept>
+#include <string>
+
+namespace nn {
+
+// An input or output problem; what() starts with the file's path.
+struct IoError : std::runtime_error {
+  using std::runtime_error::runtime_error;
+};
+
+// The file's bytes; throws IoError ("PATH: cannot open: No such file or directory").
+std::string read_file(const std::string& path);
+
+// Writes to PATH.tmp.<pid> and renames it over PATH, so a reader never sees a half
+// written file and an interrupted run leaves no partial output. Throws IoError.
+void write_file_atomic(const std::string& path, const std::string& bytes);
+
+bool file_exists(const std::string& path);
+// Creates a folder and its parents (like mkdir -p); throws IoError naming it.
+void make_dirs(const std::string& path);
+
+// The decompressed content of a gzip member (RFC 1952); source names the data in
+// messages. Throws IoError on a bad header, corrupt data or a CRC mismatch.
+std::string gunzip(const std::string& bytes, const std::string& source);
+// CRC-32 (IEEE 802.3, as zip and gzip use it).
+uint32_t crc32(const void* data, size_t n, uint32_t crc = 0);
+
+// A number as text: the shortest of %g's forms ("1.5", "0.001").
+std::string number_text(double v);
+
+}  // namespace nn

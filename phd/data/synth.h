@@ -1,0 +1,113 @@
+// phd/data/synth.h — synthetic observations of a posed body: phone-like cameras and 2D
+// keypoints with a detector-like noise model (data.md). Used by training, evaluation
+// and the demo. Seeded and deterministic: every sample draws from its own stream.
+//
+// Frames. World: Y up, the ground at y = 0, metres. Camera: OpenCV (x right, y down,
+// z forward), pixels with (0, 0) the centre of the top-left pixel. A body's pose in
+// camera coordinates is (phi, theta, p): phi the pelvis orientation, theta the 23
+// relative rotations, p the pelvis position (method.md §1).
+#pragma once
+
+#include <cstdint>
+#include <utility>
+#include <vector>
+
+#include "nn/rng.h"
+#include "smpl/body_layer.h"
+#include "smpl/body_model.h"
+#include "smpl/camera.h"
+
+namespace phd {
+
+// The body in the world: 24 axis-angle rotations (pose[0..2] the root orientation in
+// world axes) and the pelvis position in the world.
+struct WorldPose {
+  double pose[72];
+  double transl[3];
+};
+
+struct CameraSampling {
+  double focal_min = 1400, focal_max = 1600;  // pixels
+  double portrait_prob = 0.5;                  // 1440 x 1920, else 1920 x 1080
+  double distance_min = 2, distance_max = 8;   // camera to pelvis, horizontal, metres
+  double height_min = 1, height_max = 2;       // camera above the ground, metres
+  double roll_sigma_deg = 3;                   // small roll
+  double aim_jitter = 0.25;                    // aim point offset, as a share of the body's size
+  double image_scale = 1.0;                    // resolution and focal scaled (a smaller video)
+};
+
+// Per COCO keypoint, detection noise in pixels: sigma = pixel_sigma * (0.5 + 0.25 Z / 1 m)
+// * kappa_k / 0.05, with kappa the COCO keypoint constants (hips are loosest), Z the
+// pelvis depth. Confidence = 0.65 + 0.35 exp(-(e / 2 sigma)^2) - U(0, 0.1) for inliers
+// (e = the pixel error), U(0.05, 0.4) for outliers, 0 for missing points.
+struct DetectorNoise {
+  double pixel_sigma = 2.0;
+  double outlier_prob = 0.03, outlier_sigma = 40;  // pixels
+  double swap_prob = 0.01;                         // left/right swap of one limb pair
+  double missing_prob = 0.02;
+  bool enabled = true;  // false: exact projections with confidence 1
+};
+
+struct Observation {
+  // Truth.
+  std::vector<double> beta;  // [B]
+  double pose[72];           // phi (camera axes) then theta
+  double transl[3];          // pelvis position, camera coordinates
+  std::vector<float> joints45;  // [45, 3] camera coordinates
+  std::vector<float> points;    // [283, 3] camera coordinates
+  // Camera and detections.
+  smpl::Camera K;
+  float coco[17 * 3];  // x, y, confidence in image pixels, COCO-17 order
+  float bbox[4];       // x, y, w, h of the person (from the detections, 1.2x, square)
+};
+
+class Synthesizer {
+ public:
+  Synthesizer(const smpl::BodyModel& model, CameraSampling cams = {}, DetectorNoise noise = {});
+
+  // Observations of the given world poses and shapes (shapes[i] or shapes[0] for all),
+  // each seen by a freshly sampled camera. Deterministic in (seed, index): sample i uses
+  // stream seed + i, whatever the thread count.
+  std::vector<Observation> observe(const std::vector<WorldPose>& poses, const std::vector<std::vector<double>>& shapes,
+                                   uint64_t seed) const;
+  // The same with the camera given (one smpl::Camera and world-to-camera rigid transform).
+  Observation observe_with_camera(const WorldPose& pose, const std::vector<double>& beta, const smpl::Camera& K,
+                                  const double R_world_to_cam[9], const double cam_center[3], nn::Rng& rng) const;
+
+  // Detector-like 2D keypoints from exact projections (COCO order) into out[17 * 3].
+  // Points outside the image (when K is given) are missing: confidence 0.
+  void detect(const float* exact_xy, double depth, nn::Rng& rng, float* out, const smpl::Camera* K = nullptr) const;
+  // A phone-like camera that sees the given world joints ([F * 45, 3]: one or more frames).
+  void sample_camera(const std::vector<float>& world_joints, nn::Rng& rng, smpl::Camera* K, double R[9], double C[3]) const;
+
+  const DetectorNoise& noise() const { return noise_; }
+
+ private:
+  const smpl::BodyModel* model_;
+  smpl::BodyLayer<double> layer_;
+  CameraSampling cams_;
+  DetectorNoise noise_;
+  // Fills o (whose beta is set) from the pose's world points [283, 3] and the camera.
+  void finish(Observation& o, const WorldPose& wp, const double* world_points, const smpl::Camera& K, const double R[9],
+              const double C[3], nn::Rng& rng) const;
+};
+
+// Rest poses for shape calibration (theta only; the root is set by the caller):
+// the T-pose (all zero: the template's pose) and the I-pose (arms down at the sides).
+void t_pose(double theta69[69]);
+void i_pose(double theta69[69]);
+
+// Shapes drawn from the model's prior: beta ~ N(0, scale^2 I).
+std::vector<double> sample_shape(const smpl::BodyModel& model, nn::Rng& rng, double scale = 1.0);
+
+// COCO-17's skeleton, for drawing.
+extern const std::vector<std::pair<int, int>> kCocoEdges;
+
+// The person's box from keypoints above min_conf: their extent, enlarged 1.2x and made
+// square about its centre (x, y, w, h in pixels). Returns false if fewer than 2 points.
+bool keypoint_box(const float* kp, int count, float min_conf, float box[4]);
+// The person's box as training saw it: from the COCO-17 keypoints of confidence >= 0.3,
+// else from any with confidence > 0. False if fewer than 2 such points.
+bool person_box(const float coco[51], float box[4]);
+
+}  // namespace phd

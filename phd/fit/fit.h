@@ -1,0 +1,144 @@
+// phd/fit/fit.h — prior-guided fitting of every frame (method.md §6): the subject's shape
+// beta* fixed, each frame's root rotation phi, joint rotations theta and pelvis position
+// p fitted to its 2D keypoints with the point prior guiding the optimisation.
+//
+// Per frame and iteration:
+//   L = lambda_data * sum_k c_k m_k(it) (|du_k| + |dv_k|) / box side     (data term)
+//     + lambda_prior * (L_p + L_a)                                       (point distillation)
+//   L_p = lambda_p (mean_j |x0_j - P_j| + 0.1 mean_v |x0_v - P_v|)   pelvis-aligned, metres
+//         over the 24 joints j and the 259 surface/keypoint vertices v
+//   L_a = lambda_phi |phi_g - phi| + lambda_theta |theta_g - theta|
+// m_k(it) is the keypoint schedule (shoulders and hips for the first quarter, then also the
+// head, elbows and knees until half-way, then all). Every `refresh_every` iterations the
+// current 283 points are re-noised to sigma ~ 0.75 and denoised by PointDiT conditioned on
+// the keypoints and beta* into x0; (phi_g, theta_g) is the point fitter's reading of x0.
+// phi is optimised as a small rotation delta about a reference (phi = exp(delta) R_ref),
+// so the angle term compares deltas. Adam with per-group rates (theta 3e-3, phi and p 1e-3).
+//
+// Initialisation: a prior sample through the point fitter, a given pose (an external
+// regressor's output), or the previous frame's result; p by weighted linear least squares
+// of the projection equations.
+#pragma once
+
+#include <cstdint>
+#include <functional>
+#include <vector>
+
+#include "phd/fit/point_fitter.h"
+#include "phd/model/prior.h"
+#include "phd/data/synth.h"
+#include "smpl/body_layer.h"
+#include "smpl/body_model.h"
+#include "smpl/rotation.h"
+
+namespace phd {
+
+enum class InitSource { PriorSample, Given, Previous };
+
+struct FitOptions {
+  int iterations = 100;
+  double lr_theta = 3e-3, lr_phi = 1e-3, lr_p = 1e-3;
+  // The paper's constants are lambda_data 1, lambda_prior 100, (lambda_p, lambda_phi,
+  // lambda_theta) = (0.1, 0.1, 1.0), with a data term whose normalisation it does not
+  // give. Ours is in box-side units (above); with it, data 10 and theta 0.1 were the best
+  // of the few settings tried on a tuning set (./phd_data benchmark --seed 2, 4 subjects x
+  // 6 frames, never the reported benchmark): MPJPE 98.9 mm data term only, 103.4 mm with
+  // the paper's constants, 93.0 mm with these.
+  double lambda_data = 10, lambda_prior = 100;
+  double lambda_p = 0.1, lambda_phi = 0.1, lambda_theta = 0.1;
+  bool prior = true;          // point distillation (false: the data term only)
+  bool angle_term = true;     // L_a (false: L_p only)
+  bool keypoint_schedule = true;
+  // Distillation rounds and guidance: the paper refreshes every 10 iterations with
+  // guidance 1.5 (two network passes per sampler step). On the tuning set (./phd_data
+  // benchmark --seed 2, 4 subjects x 6 frames, weights at step 12,000; never the reported
+  // benchmark) MPJPE / MVE / C-MPJPE in mm and network calls per frame were:
+  //   every 10, g 1.5: 84.9 / 105.6 / 195.6, 50 calls    every 10, g 1: 84.1 / 105.1 / 199.8, 25
+  //   every 20, g 1.5: 85.1 / 105.1 / 181.7, 30 calls    every 20, g 1: 84.3 / 104.4 / 183.0, 15
+  //   every 50, g 1.5: 87.2 / 107.9 / 176.2, 14 calls    every 25, g 1: 84.9 / 104.6 / 179.0, 13
+  //                                                      every 50, g 1: 86.5 / 107.1 / 172.1, 9
+  // so guidance buys nothing here and 5 rounds lose nothing against 10: every 20 with
+  // guidance 1 is the default (3.3x fewer network calls than the paper's settings).
+  int refresh_every = 20;
+  // Re-solve p by weighted least squares of the projection equations (the current
+  // rotations held) at every refresh: p's Adam rate (1e-3 per step) alone moves the depth
+  // at most 0.1 m in 100 iterations, far less than a poor start is off at 5-10 m.
+  bool resolve_pelvis = true;
+  double renoise_level = 0.75;
+  int sampler_steps = 5;
+  double guidance = 1.0;
+  InitSource init = InitSource::PriorSample;
+  int batch = 32;             // frames fitted together (one network call per sampler step)
+  uint64_t seed = 1;
+};
+
+struct FrameInput {
+  float coco[51];             // COCO-17 pixels and confidence
+  smpl::Camera K;
+  bool has_init = false;      // for InitSource::Given
+  double init_pose[72];       // phi (camera axes) then theta
+};
+
+struct FrameFit {
+  bool ok = false;            // false: skipped (no usable keypoints); the rest is unset
+  double pose[72];            // phi (camera axes), theta
+  double transl[3];           // the body layer's translation (pelvis = J0(beta) + transl)
+  double pelvis[3];           // the pelvis in camera coordinates
+  double init_pose[72];       // where the optimisation started
+  // Final terms: the mean confidence-weighted keypoint error (pixels) over all keypoints,
+  // the data term as optimised, and the last L_p and L_a (0 without the prior).
+  double reprojection_px = 0, data = 0, point_loss = 0, angle_loss = 0;
+};
+
+// True when the frame has at least 2 keypoints with finite coordinates and a positive
+// confidence; fitters skip (return !ok) the others. Shared by every fitter.
+bool has_usable_keypoints(const FrameInput& f);
+
+// Fills a fitted frame's parameters and reprojection error from the optimiser's state of
+// frame i: the root delta [3] about R_ref, theta [69], the pelvis p [3] (J0: the shape's
+// rest pelvis), and the final pixels uv [17 * 2] against obs [17 * 2] with conf [17].
+// Shared by the prior-guided fitter and the SMPLify-style baseline.
+void finish_frame(FrameFit& r, const float* delta, const smpl::Mat3& R_ref, const float* theta, const float* p, const double* J0,
+                  const float* uv, const float* obs, const float* conf, const std::vector<double>& init);
+
+struct FitTiming {
+  double total = 0, network = 0, point_fitter = 0;  // seconds
+  // The optimisation's own parts (seconds): the body model's forward (shape, pose, skin,
+  // placement), the losses' forward (projection, data term, L_p, L_a), the backward pass
+  // through both, and the Adam steps.
+  double body_model = 0, losses = 0, backward = 0, optimiser = 0;
+  int network_calls = 0;                            // batched calls
+  int frames = 0;
+};
+
+class Fitter {
+ public:
+  // prior may be null when opt.prior is false and the init is not a prior sample.
+  Fitter(const smpl::BodyModel& model, const PointPrior* prior, std::vector<double> beta, FitOptions opt = {});
+  const FitOptions& options() const { return opt_; }
+
+  // Fits the frames: in batches of opt.batch when each frame starts on its own (prior
+  // sample or given init), one after another when each starts from the previous one.
+  // Frames without a usable keypoint (fewer than 2 with confidence) come back !ok.
+  // Deterministic for any thread count (each frame's draws from its own stream).
+  // progress(done, total) after each batch (or frame, when fitted one after another).
+  std::vector<FrameFit> fit(const std::vector<FrameInput>& frames, FitTiming* timing = nullptr,
+                            const std::function<void(int, int)>& progress = nullptr) const;
+
+ private:
+  const smpl::BodyModel* m_;
+  const PointPrior* prior_;
+  std::vector<double> beta_;
+  FitOptions opt_;
+  smpl::BodyLayer<float> layer_;
+  PointFitter fitter_;
+
+  // Fits frames [first, first + n) of `frames` with the inits given in init[] (72 each).
+  void fit_batch(const std::vector<FrameInput>& frames, const std::vector<int>& idx, std::vector<FrameFit>& out,
+                 const std::vector<std::vector<double>>& init, FitTiming& timing) const;
+  // Initial poses from prior samples (point fitter on a sample from noise).
+  std::vector<std::vector<double>> prior_init(const std::vector<FrameInput>& frames, const std::vector<int>& idx,
+                                              FitTiming& timing) const;
+};
+
+}  // namespace phd

@@ -1,0 +1,147 @@
+#include "phd/fit/losses.h"
+
+#include <Eigen/Cholesky>
+#include <cmath>
+#include <stdexcept>
+
+namespace phd {
+
+using nn::Shape;
+using nn::Tensor;
+
+smpl::Mat3 facing_camera() {
+  smpl::Mat3 R = smpl::Mat3::Identity();
+  R(1, 1) = -1;
+  R(2, 2) = -1;
+  return R;
+}
+
+template <typename T>
+Tensor<T> place_in_camera(nn::Tape<T>& tp, const Tensor<T>& X, int pelvis, const Tensor<T>& delta, const Tensor<T>& R_ref,
+                          const Tensor<T>& p) {
+  const int N = X.dim(0);
+  const Tensor<T> rel = nn::sub(tp, X, nn::slice(tp, X, 1, pelvis, pelvis + 1));
+  const Tensor<T> R = nn::matmul(tp, nn::rodrigues(tp, delta), R_ref);
+  return nn::add(tp, nn::matmul(tp, rel, R, false, true), nn::reshape(tp, p, Shape{N, 1, 3}));
+}
+
+namespace {
+
+constexpr double kMinDepth = 1e-3;
+
+template <typename T>
+void project_backward(const nn::Node<T>& n) {
+  const Tensor<T>& X = n.in[0];
+  if (!X.grad) return;
+  const Tensor<T>& K = n.in[1];
+  const int N = X.dim(0), P = X.dim(1);
+  for (int i = 0; i < N; ++i)
+    for (int k = 0; k < P; ++k) {
+      const T* x = X.data + (int64_t(i) * P + k) * 3;
+      T* g = X.grad + (int64_t(i) * P + k) * 3;
+      const T* go = n.out.grad + (int64_t(i) * P + k) * 2;
+      const T fx = K.data[i * 4], fy = K.data[i * 4 + 1];
+      const bool clamped = x[2] < T(kMinDepth);
+      const T z = clamped ? T(kMinDepth) : x[2];
+      g[0] += go[0] * fx / z;
+      g[1] += go[1] * fy / z;
+      if (!clamped) g[2] += -(go[0] * fx * x[0] + go[1] * fy * x[1]) / (z * z);
+    }
+}
+
+template <typename T>
+void height_weight_backward(const nn::Node<T>& n) {
+  const Tensor<T>& beta = n.in[0];
+  if (!beta.grad) return;
+  const Tensor<T>& J = n.in[1];  // [2, B]
+  const int B = beta.dim(1);
+  for (int b = 0; b < B; ++b) beta.grad[b] += n.out.grad[0] * J.data[b] + n.out.grad[1] * J.data[B + b];
+}
+
+}  // namespace
+
+template <typename T>
+Tensor<T> project_points(nn::Tape<T>& tp, const Tensor<T>& X, const Tensor<T>& K4) {
+  if (X.ndim() != 3 || X.dim(2) != 3 || K4.ndim() != 2 || K4.dim(0) != X.dim(0) || K4.dim(1) != 4)
+    throw std::invalid_argument("project_points: X [N, P, 3] and K4 [N, 4], got " + X.shape.str() + " and " + K4.shape.str());
+  const int N = X.dim(0), P = X.dim(1);
+  Tensor<T> out = tp.empty(Shape{N, P, 2});
+  for (int i = 0; i < N; ++i)
+    for (int k = 0; k < P; ++k) {
+      const T* x = X.data + (int64_t(i) * P + k) * 3;
+      T* o = out.data + (int64_t(i) * P + k) * 2;
+      const T z = x[2] < T(kMinDepth) ? T(kMinDepth) : x[2];
+      o[0] = K4.data[i * 4] * x[0] / z + K4.data[i * 4 + 2];
+      o[1] = K4.data[i * 4 + 1] * x[1] / z + K4.data[i * 4 + 3];
+    }
+  return nn::custom(tp, {X, nn::detach(K4)}, out, &project_backward<T>, nullptr, 6.0 * N * P);
+}
+
+template <typename T>
+Tensor<T> coco_rows(nn::Tape<T>& tp, const Tensor<T>& J45) {
+  const int N = J45.dim(0);
+  std::vector<int> idx(size_t(N) * 17);
+  for (int i = 0; i < N; ++i)
+    for (int k = 0; k < 17; ++k) idx[size_t(i * 17 + k)] = i * smpl::kJoints45 + smpl::kCocoFrom45[k];
+  const Tensor<T> rows = nn::gather_rows(tp, nn::reshape(tp, J45, Shape{N * smpl::kJoints45, 3}), idx.data(), N * 17);
+  return nn::reshape(tp, rows, Shape{N, 17, 3});
+}
+
+template <typename T>
+Tensor<T> keypoint_l1(nn::Tape<T>& tp, const Tensor<T>& uv, const Tensor<T>& obs, const Tensor<T>& w) {
+  return nn::sum_all(tp, nn::mul(tp, nn::abs(tp, nn::sub(tp, uv, obs)), w));
+}
+
+template <typename T>
+Tensor<T> height_weight(nn::Tape<T>& tp, const smpl::BodyModel& model, const smpl::VolumePolynomial& vol, const Tensor<T>& beta) {
+  const int B = beta.dim(1);
+  if (beta.ndim() != 2 || beta.dim(0) != 1 || B != vol.nbeta()) throw std::invalid_argument("height_weight: beta [1, B] with the polynomial's B");
+  std::vector<double> b(beta.data, beta.data + B), gh(size_t(B), 0.0), gw(size_t(B), 0.0);
+  const double H = smpl::body_height(model, b.data(), B, gh.data());
+  const double W = vol.weight(b.data(), gw.data());
+  Tensor<T> J = tp.empty(Shape{2, B});
+  for (int k = 0; k < B; ++k) {
+    J.data[k] = T(gh[size_t(k)]);
+    J.data[B + k] = T(gw[size_t(k)]);
+  }
+  Tensor<T> out = tp.empty(Shape{1, 2});
+  out.data[0] = T(H);
+  out.data[1] = T(W);
+  return nn::custom(tp, {beta, J}, out, &height_weight_backward<T>, nullptr, 0);
+}
+
+bool solve_pelvis(const double* rel, const float* coco, const smpl::Camera& K, double p[3]) {
+  // u = fx (X + px) / (Z + pz) + cx  ->  fx px - (u - cx) pz = (u - cx) Z - fx X  (and v).
+  Eigen::Matrix3d A = Eigen::Matrix3d::Zero();
+  Eigen::Vector3d b = Eigen::Vector3d::Zero();
+  int used = 0;
+  for (int k = 0; k < 17; ++k) {
+    const double c = coco[k * 3 + 2];
+    if (!(c > 0)) continue;
+    const double w = c;  // rows weighted by sqrt(c): normal equations carry c
+    const double* X = rel + smpl::kCocoFrom45[k] * 3;
+    const double du = coco[k * 3] - K.cx, dv = coco[k * 3 + 1] - K.cy;
+    const Eigen::Vector3d ru(K.fx, 0, -du), rv(0, K.fy, -dv);
+    A += w * (ru * ru.transpose() + rv * rv.transpose());
+    b += w * (ru * (du * X[2] - K.fx * X[0]) + rv * (dv * X[2] - K.fy * X[1]));
+    ++used;
+  }
+  if (used < 2) return false;
+  const Eigen::Vector3d s = A.ldlt().solve(b);
+  if (!s.allFinite()) return false;
+  for (int c = 0; c < 3; ++c) p[c] = s[c];
+  return true;
+}
+
+#define PHD_CAMERA_BODY(T)                                                                                             \
+  template Tensor<T> place_in_camera(nn::Tape<T>&, const Tensor<T>&, int, const Tensor<T>&, const Tensor<T>&,         \
+                                     const Tensor<T>&);                                                               \
+  template Tensor<T> project_points(nn::Tape<T>&, const Tensor<T>&, const Tensor<T>&);                                \
+  template Tensor<T> coco_rows(nn::Tape<T>&, const Tensor<T>&);                                                       \
+  template Tensor<T> keypoint_l1(nn::Tape<T>&, const Tensor<T>&, const Tensor<T>&, const Tensor<T>&);                 \
+  template Tensor<T> height_weight(nn::Tape<T>&, const smpl::BodyModel&, const smpl::VolumePolynomial&, const Tensor<T>&);
+PHD_CAMERA_BODY(float)
+PHD_CAMERA_BODY(double)
+#undef PHD_CAMERA_BODY
+
+}  // namespace phd

@@ -1,0 +1,57 @@
+// phd/fit/losses.h — the pieces SHAPify and the fitting loop share: a body placed in
+// camera space with its root rotation parametrised about a reference, the pinhole
+// projection, the COCO rows of the 45 joints, the confidence-weighted L1 keypoint term
+// and the height/weight measurements as tape ops. Batched over N frames.
+//
+// Root rotation: R = rodrigues(delta) R_ref, with R_ref a constant per frame (e.g. the
+// pose "facing the camera, upright", or the initial estimate). Optimising the small
+// delta instead of phi itself keeps away from axis-angle's wrap at pi (a body facing a
+// camera is a half turn about x from the model's rest orientation).
+#pragma once
+
+#include <vector>
+
+#include "nn/ops.h"
+#include "phd/data/synth.h"
+#include "smpl/body_model.h"
+#include "smpl/rotation.h"
+
+namespace phd {
+
+// The root rotation of a body standing upright and facing the camera (model +Y up, +Z
+// front -> camera -Y, -Z): diag(1, -1, -1).
+smpl::Mat3 facing_camera();
+
+// Camera-space points: (X - X[pelvis]) R^T + p, R = rodrigues(delta) R_ref.
+// X [N, P, 3] body-frame points (root rotation 0, any translation), delta [N, 3],
+// R_ref [N, 3, 3] (constant), p [N, 3] the pelvis in camera coordinates.
+template <typename T>
+nn::Tensor<T> place_in_camera(nn::Tape<T>& tp, const nn::Tensor<T>& X, int pelvis, const nn::Tensor<T>& delta,
+                              const nn::Tensor<T>& R_ref, const nn::Tensor<T>& p);
+
+// Pixels [N, P, 2] of camera points X [N, P, 3]; K4 [N, 4] = (fx, fy, cx, cy) constant.
+// Depths below 1 mm are clamped (no gradient through the clamp).
+template <typename T>
+nn::Tensor<T> project_points(nn::Tape<T>& tp, const nn::Tensor<T>& X, const nn::Tensor<T>& K4);
+
+// The COCO-17 rows of joints45 [N, 45, 3] -> [N, 17, 3].
+template <typename T>
+nn::Tensor<T> coco_rows(nn::Tape<T>& tp, const nn::Tensor<T>& J45);
+
+// sum_n sum_k w[n, k] (|u - u_obs| + |v - v_obs|): uv, obs [N, K, 2], w [N, K, 1] (constant:
+// confidences times any per-frame normalisation and keypoint schedule).
+template <typename T>
+nn::Tensor<T> keypoint_l1(nn::Tape<T>& tp, const nn::Tensor<T>& uv, const nn::Tensor<T>& obs, const nn::Tensor<T>& w);
+
+// (H(beta), W(beta)) [1, 2]: the zero-pose mesh's height (m) and weight (kg) of beta [1, B].
+// vol: the model's volume polynomial over beta's components.
+template <typename T>
+nn::Tensor<T> height_weight(nn::Tape<T>& tp, const smpl::BodyModel& model, const smpl::VolumePolynomial& vol,
+                            const nn::Tensor<T>& beta);
+
+// Pelvis position from the projection equations, by weighted linear least squares:
+// rel [45 * 3] the camera-rotated, pelvis-relative joints; coco [51] pixels and confidence
+// (weights sqrt(confidence)). Returns false (and leaves p) if fewer than 2 keypoints.
+bool solve_pelvis(const double* rel45, const float* coco, const smpl::Camera& K, double p[3]);
+
+}  // namespace phd

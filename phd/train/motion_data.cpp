@@ -1,0 +1,152 @@
+#include "phd/train/motion_data.h"
+
+#include <algorithm>
+#include <cstdlib>
+#include <dirent.h>
+#include <map>
+#include <sys/stat.h>
+
+#include "nn/io/io.h"
+#include "nn/progress.h"
+#include "smpl/mocap/readers.h"
+#include "nn/io/npz.h"
+#include "smpl/mocap/retarget.h"
+
+namespace phd {
+
+std::vector<int> PoseDataset::split_frames(int split) const {
+  std::vector<int> out;
+  for (int i = 0; i < frames(); ++i)
+    if (clip_split[size_t(clip[size_t(i)])] == split) out.push_back(i);
+  return out;
+}
+
+int default_split(const std::string& name) {
+  static const char* const kVal[] = {"07_12", "08_11", "09_10"};
+  if (name.rfind("16_", 0) == 0) return 1;
+  for (const char* v : kVal)
+    if (name == v) return 1;
+  return 0;
+}
+
+void PoseDataset::save(const std::string& path) const {
+  npz::NpzFile f;
+  const int64_t N = frames(), C = int64_t(clip_names.size());
+  f.set("poses", npz::Array::from_f32({N, 72}, poses));
+  f.set("transl", npz::Array::from_f32({N, 3}, transl));
+  f.set("clip", npz::Array::from_i32({N}, std::vector<int32_t>(clip.begin(), clip.end())));
+  std::string names;
+  for (const std::string& n : clip_names) names += (names.empty() ? "" : "\n") + n;
+  f.set("clip_names", npz::Array::from_u8({int64_t(names.size())}, std::vector<uint8_t>(names.begin(), names.end())));
+  f.set("clip_subject", npz::Array::from_i32({C}, std::vector<int32_t>(clip_subject.begin(), clip_subject.end())));
+  f.set("clip_split", npz::Array::from_u8({C}, std::vector<uint8_t>(clip_split.begin(), clip_split.end())));
+  f.set("fps", npz::Array::from_f64({}, {fps}));
+  f.save(path, /*compress=*/true);
+}
+
+PoseDataset PoseDataset::load(const std::string& path) {
+  const npz::NpzFile f = npz::NpzFile::load(path);
+  PoseDataset d;
+  auto need = [&](const char* key) -> const npz::Array& { return f.at(key); };
+  d.poses = need("poses").to_f32();
+  d.transl = need("transl").to_f32();
+  for (int64_t v : need("clip").to_i64()) d.clip.push_back(int(v));
+  const npz::Array& names = need("clip_names");
+  std::string s(names.data.begin(), names.data.end());
+  for (size_t at = 0; at <= s.size();) {
+    const size_t nl = s.find('\n', at);
+    d.clip_names.push_back(s.substr(at, nl == std::string::npos ? std::string::npos : nl - at));
+    if (nl == std::string::npos) break;
+    at = nl + 1;
+  }
+  for (int64_t v : need("clip_subject").to_i64()) d.clip_subject.push_back(int(v));
+  for (int64_t v : need("clip_split").to_i64()) d.clip_split.push_back(int(v));
+  d.fps = need("fps").to_f64()[0];
+  const size_t N = d.clip.size(), C = d.clip_names.size();
+  if (d.poses.size() != N * 72 || d.transl.size() != N * 3 || d.clip_subject.size() != C || d.clip_split.size() != C)
+    throw nn::IoError(path + ": pose dataset arrays disagree in length");
+  for (int c : d.clip)
+    if (c < 0 || size_t(c) >= C) throw nn::IoError(path + ": clip index out of range");
+  return d;
+}
+
+std::vector<ClipFile> find_clips(const std::string& folder) {
+  std::vector<ClipFile> out;
+  std::vector<std::string> stack = {folder};
+  while (!stack.empty()) {
+    const std::string dir = stack.back();
+    stack.pop_back();
+    DIR* d = opendir(dir.c_str());
+    if (!d) throw nn::IoError(dir + ": cannot open folder");
+    std::vector<std::string> names;
+    while (dirent* e = readdir(d)) names.push_back(e->d_name);
+    closedir(d);
+    std::sort(names.begin(), names.end());
+    std::string asf;
+    for (const std::string& n : names)
+      if (n.size() > 4 && n.compare(n.size() - 4, 4, ".asf") == 0) asf = dir + "/" + n;
+    for (const std::string& n : names) {
+      if (n == "." || n == "..") continue;
+      const std::string p = dir + "/" + n;
+      struct stat st;
+      if (stat(p.c_str(), &st) == 0 && S_ISDIR(st.st_mode)) {
+        stack.push_back(p);
+        continue;
+      }
+      const bool bvh = n.size() > 4 && n.compare(n.size() - 4, 4, ".bvh") == 0;
+      const bool amc = n.size() > 4 && n.compare(n.size() - 4, 4, ".amc") == 0;
+      if (!bvh && !amc) continue;
+      if (amc && asf.empty()) throw nn::IoError(p + ": an AMC clip needs an .asf skeleton in its folder");
+      ClipFile c;
+      c.name = n.substr(0, n.size() - 4);
+      c.path = p;
+      c.asf = amc ? asf : "";
+      c.subject = std::atoi(c.name.c_str());
+      if (c.name.find('_') == std::string::npos) c.subject = -1;
+      out.push_back(c);
+    }
+  }
+  std::sort(out.begin(), out.end(), [](const ClipFile& a, const ClipFile& b) {
+    return a.name != b.name ? a.name < b.name : a.asf.empty() > b.asf.empty();  // BVH first
+  });
+  return out;
+}
+
+PoseDataset build_pose_dataset(const BuildOptions& opt, const smpl::BodyModel& model) {
+  std::vector<ClipFile> files = find_clips(opt.folder);
+  // One source per clip name: the BVH where both formats exist.
+  files.erase(std::unique(files.begin(), files.end(), [](const ClipFile& a, const ClipFile& b) { return a.name == b.name; }), files.end());
+  if (files.empty()) throw nn::IoError(opt.folder + ": no .bvh or .amc clips found");
+  PoseDataset d;
+  d.fps = opt.fps;
+  std::vector<double> beta(size_t(model.B), 0.0);
+  std::map<std::string, mocap::Asf> skeletons;
+  nn::ProgressBar bar("retargeting", long(files.size()), "clips");
+  for (size_t i = 0; i < files.size(); ++i) {
+    const ClipFile& cf = files[i];
+    mocap::Clip clip;
+    if (cf.asf.empty()) {
+      clip = mocap::read_bvh(cf.path);
+    } else {
+      if (!skeletons.count(cf.asf)) skeletons[cf.asf] = mocap::read_asf(cf.asf);
+      clip = mocap::read_amc(skeletons[cf.asf], cf.path);
+    }
+    clip = clip.resampled(opt.fps);
+    const smpl::JointMap map = smpl::JointMap::detect(clip, opt.joint_maps);
+    const smpl::Motion m = smpl::retarget(clip, map, model, beta.data(), model.B);
+    const int c = int(d.clip_names.size());
+    d.clip_names.push_back(cf.name);
+    d.clip_subject.push_back(cf.subject);
+    d.clip_split.push_back(default_split(cf.name));
+    for (int f = 0; f < m.frames; ++f) {
+      d.poses.insert(d.poses.end(), m.pose.begin() + f * 72, m.pose.begin() + (f + 1) * 72);
+      d.transl.insert(d.transl.end(), m.transl.begin() + f * 3, m.transl.begin() + (f + 1) * 3);
+      d.clip.push_back(c);
+    }
+    bar.update(long(i + 1), cf.name);
+  }
+  bar.finish();
+  return d;
+}
+
+}  // namespace phd

@@ -1,0 +1,61 @@
+// phd/train/motion_data.h — the pose dataset: CMU (or any BVH / ASF+AMC) clips retargeted
+// onto the body model at a fixed frame rate, with clip and subject ids and a fixed
+// train/validation split.
+//
+// File (.npz, our writer):
+//   poses (N, 72) f4    phi (world axes, Y up) then theta, axis-angle, per frame
+//   transl (N, 3) f4    the body model's translation (world), for the mean shape
+//   clip (N,) i4        index of the frame's clip
+//   clip_names (C,) ... '\n'-joined clip names as u1 bytes ("02_01\n02_02...")
+//   clip_subject (C,) i4, clip_split (C,) u1 (0 train, 1 validation)
+//   fps ()  f8
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "smpl/body_model.h"
+
+namespace phd {
+
+struct PoseDataset {
+  double fps = 30;
+  std::vector<float> poses;   // [N, 72]
+  std::vector<float> transl;  // [N, 3]
+  std::vector<int> clip;      // [N]
+  std::vector<std::string> clip_names;
+  std::vector<int> clip_subject;
+  std::vector<int> clip_split;  // 0 train, 1 validation
+
+  int frames() const { return int(clip.size()); }
+  // Frame indices of one split (0 train, 1 validation).
+  std::vector<int> split_frames(int split) const;
+  int frames_in_split(int split) const { return int(split_frames(split).size()); }
+  void save(const std::string& path) const;
+  static PoseDataset load(const std::string& path);  // throws nn::IoError
+};
+
+// The fixed split: subject 16 and the last clip of subjects 07, 08 and 09 validate;
+// everything else trains.
+int default_split(const std::string& clip_name);
+
+struct BuildOptions {
+  std::string folder;                          // searched recursively for *.bvh and *.amc
+  double fps = 30;
+  std::string joint_maps = "smpl/mocap/joint_maps";  // folder of the joint maps
+};
+
+// Reads every clip (a BVH where both formats exist), resamples, retargets onto the
+// model's mean shape. Progress on stderr.
+PoseDataset build_pose_dataset(const BuildOptions& opt, const smpl::BodyModel& model);
+
+// All clip files under a folder: *.bvh, and *.amc with the .asf of their folder.
+struct ClipFile {
+  std::string name;  // file stem, e.g. "02_01"
+  std::string path;
+  std::string asf;   // for AMC clips
+  int subject = -1;  // the number before '_' in the stem, or -1
+};
+std::vector<ClipFile> find_clips(const std::string& folder);
+
+}  // namespace phd

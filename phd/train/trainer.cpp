@@ -1,0 +1,237 @@
+#include "phd/train/trainer.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include "nn/io/io.h"
+#include "nn/io/json.h"
+#include "nn/io/safetensors.h"
+#include "phd/model/flow.h"
+#include "smpl/mocap/retarget.h"
+
+namespace phd {
+
+using nn::Shape;
+using nn::Tensor;
+
+namespace {
+
+optim::AdamConfig adam_config(const TrainOptions& o) {
+  optim::AdamConfig c;
+  c.lr = o.lr;
+  c.weight_decay = o.weight_decay;
+  c.decoupled = true;
+  return c;
+}
+
+std::string options_json(const TrainOptions& o) {
+  json::Value v = json::Value::object();
+  v.set("batch", o.batch);
+  v.set("lr", o.lr);
+  v.set("weight_decay", o.weight_decay);
+  v.set("warmup", (long long)o.warmup);
+  v.set("stage1_steps", (long long)o.stage1_steps);
+  v.set("beta_drop", o.beta_drop);
+  v.set("seed", (unsigned long long)o.seed);
+  v.set("norm_samples", o.norm_samples);
+  return v.dump();
+}
+
+}  // namespace
+
+Trainer::Trainer(const TrainOptions& opt, const PoseDataset& data, const smpl::BodyModel& model)
+    : opt_(opt), data_(data), model_(model), synth_(model), net_(opt.model), adam_(net_.params(), adam_config(opt)) {
+  if (opt.model.shape_dims > model.B) throw std::invalid_argument("trainer: the model has fewer shape dimensions than the network");
+  train_frames_ = data.split_frames(0);
+  val_frames_ = data.split_frames(1);
+  if (train_frames_.empty() || val_frames_.empty()) throw std::invalid_argument("trainer: the pose dataset needs train and validation frames");
+  nn::Rng rng(opt.seed);
+  net_.init(rng);
+  // The normaliser: over training samples made exactly as the batches are.
+  norm_ = PointNormalizer{};
+  const Batch b = make_batch(opt.norm_samples, train_frames_, opt.seed * 7777 + 1, true);
+  std::vector<std::vector<float>> clouds;
+  for (const Observation& o : b.obs) clouds.push_back(o.points);
+  norm_ = PointNormalizer::fit(clouds);
+}
+
+Trainer::Batch Trainer::make_batch(int n, const std::vector<int>& frames, uint64_t stream, bool mirror) const {
+  nn::Rng rng(stream);
+  std::vector<WorldPose> poses(static_cast<size_t>(n));
+  std::vector<std::vector<double>> shapes;
+  for (int i = 0; i < n; ++i) {
+    const int f = frames[rng.below(frames.size())];
+    WorldPose& w = poses[size_t(i)];
+    for (int k = 0; k < 72; ++k) w.pose[k] = data_.poses[size_t(f) * 72 + size_t(k)];
+    for (int c = 0; c < 3; ++c) w.transl[c] = data_.transl[size_t(f) * 3 + size_t(c)];
+    if (mirror && rng.uniform() < 0.5) {
+      smpl::mirror_pose(w.pose, w.pose);
+      w.transl[0] = -w.transl[0];
+    }
+    std::vector<double> beta = sample_shape(model_, rng);
+    beta.resize(size_t(opt_.model.shape_dims));  // the network sees the leading components
+    beta.resize(size_t(model_.B), 0.0);
+    shapes.push_back(beta);
+  }
+  Batch b;
+  b.obs = synth_.observe(poses, shapes, stream * 31 + 7);
+  const int P = opt_.model.points, K = opt_.model.keypoints, B = opt_.model.shape_dims;
+  b.x0.resize(size_t(n) * P * 3);
+  b.kp.resize(size_t(n) * K * 3);
+  b.crop.resize(size_t(n) * 3);
+  b.beta.resize(size_t(n) * B);
+  for (int i = 0; i < n; ++i) {
+    const Observation& o = b.obs[size_t(i)];
+    if (!norm_.empty()) norm_.normalize(o.points.data(), &b.x0[size_t(i) * P * 3]);
+    encode_condition(o.coco, o.bbox, o.K, &b.kp[size_t(i) * K * 3], &b.crop[size_t(i) * 3]);
+    for (int k = 0; k < B; ++k) b.beta[size_t(i) * B + size_t(k)] = float(o.beta[size_t(k)]);
+  }
+  return b;
+}
+
+double Trainer::step() {
+  const int N = opt_.batch, P = opt_.model.points, K = opt_.model.keypoints, B = opt_.model.shape_dims;
+  const uint64_t stream = opt_.seed * 1000003ULL + uint64_t(step_) * 2 + 1;
+  const Batch b = make_batch(N, train_frames_, stream, true);
+  nn::Rng rng(stream ^ 0x5DEECE66DULL);
+  std::vector<float> xs(b.x0.size()), sig(static_cast<size_t>(N)), beta(b.beta);
+  for (int i = 0; i < N; ++i) {
+    const double s = sample_level(rng);
+    sig[size_t(i)] = float(s);
+    for (int k = 0; k < P * 3; ++k) {
+      const size_t j = size_t(i) * P * 3 + size_t(k);
+      xs[j] = float((1 - s) * b.x0[j] + s * rng.normal());
+    }
+    const bool drop = step_ < opt_.stage1_steps || rng.uniform() < opt_.beta_drop;
+    if (drop) std::fill(beta.begin() + i * B, beta.begin() + (i + 1) * B, 0.f);
+  }
+  nn::Tape<float>& tp = tape_;
+  tp.reset();
+  PointDiTInput in;
+  in.x = tp.constant(Shape{N, P, 3}, xs.data());
+  in.sigma = tp.constant(Shape{N, 1}, sig.data());
+  in.beta = tp.constant(Shape{N, B}, beta.data());
+  in.kp = tp.constant(Shape{N, K, 3}, b.kp.data());
+  in.crop = tp.constant(Shape{N, 3}, b.crop.data());
+  const Tensor<float> out = net_.forward(tp, in);
+  const Tensor<float> x0hat = nn::sub(tp, in.x, nn::mul(tp, nn::reshape(tp, in.sigma, Shape{N, 1, 1}), out));
+  const Tensor<float> loss = nn::mse_loss(tp, x0hat, tp.constant(Shape{N, P, 3}, b.x0.data()));
+  adam_.zero_grad();
+  tp.backward(loss);
+  optim::clip_grad_norm(net_.params(), 1.0);
+  adam_.lr_scale = opt_.warmup > 0 ? std::min(1.0, double(step_ + 1) / double(opt_.warmup)) : 1.0;
+  adam_.step();
+  ++step_;
+  return loss.item();
+}
+
+std::vector<float> Trainer::sample_points(const Batch& b, bool with_beta, int steps, double guidance, uint64_t seed) const {
+  const int N = int(b.obs.size()), P = opt_.model.points, K = opt_.model.keypoints, B = opt_.model.shape_dims;
+  const std::vector<float> zero(b.beta.size(), 0.f);
+  Velocity v = [&](const std::vector<float>& x, double s, bool conditional, std::vector<float>* out) {
+    nn::Tape<float>& tp = sample_tape_;
+    tp.reset();
+    nn::NoGrad<float> ng(tp);
+    const std::vector<float> sig(static_cast<size_t>(N), float(s));
+    PointDiTInput in;
+    in.x = tp.constant(Shape{N, P, 3}, x.data());
+    in.sigma = tp.constant(Shape{N, 1}, sig.data());
+    in.beta = tp.constant(Shape{N, B}, conditional && with_beta ? b.beta.data() : zero.data());
+    in.kp = tp.constant(Shape{N, K, 3}, b.kp.data());
+    in.crop = tp.constant(Shape{N, 3}, b.crop.data());
+    const Tensor<float> y = net_.forward(tp, in);
+    out->assign(y.data, y.data + y.numel());
+  };
+  SamplerOptions so;
+  so.schedule.steps = steps;
+  so.guidance = with_beta ? guidance : 1.0;
+  nn::Rng rng(seed);
+  return sample(v, size_t(N) * P * 3, so, rng);
+}
+
+ValidationSamples Trainer::validation_samples(int frames, int sampler_steps, double guidance) {
+  const int P = opt_.model.points;
+  const size_t J3 = size_t(smpl::kJoints) * 3;
+  const Batch b = make_batch(frames, val_frames_, 12345, false);
+  ValidationSamples r;
+  r.frames = frames;
+  r.truth.resize(size_t(frames) * J3);
+  r.mean_pose.resize(size_t(frames) * J3);
+  // The pelvis-relative joints of one frame's points [P, 3] into out [24, 3].
+  const auto joints = [](const float* points, float* out) {
+    const float* pelvis = points + size_t(kPelvisPoint) * 3;
+    for (size_t k = 0; k < size_t(smpl::kJoints) * 3; ++k) out[k] = pelvis[k] - pelvis[k % 3];
+  };
+  for (int i = 0; i < frames; ++i) {
+    joints(b.obs[size_t(i)].points.data(), &r.truth[size_t(i) * J3]);
+    std::copy_n(&norm_.mean[size_t(kPelvisPoint) * 3], J3, &r.mean_pose[size_t(i) * J3]);
+  }
+  std::vector<float> pred(size_t(P) * 3);
+  for (int pass = 0; pass < 2; ++pass) {
+    const std::vector<float> x = sample_points(b, pass == 0, sampler_steps, guidance, 99);
+    std::vector<float>& out = pass == 0 ? r.with_beta : r.no_beta;
+    out.resize(size_t(frames) * J3);
+    for (int i = 0; i < frames; ++i) {
+      norm_.denormalize(&x[size_t(i) * P * 3], pred.data());
+      std::copy_n(&pred[size_t(kPelvisPoint) * 3], J3, &out[size_t(i) * J3]);
+    }
+  }
+  return r;
+}
+
+void Trainer::save_checkpoint(const std::string& path) const {
+  nn::SafeTensors st;
+  const auto& ps = net_.params();
+  for (int i = 0; i < ps.count(); ++i) {
+    const auto& e = ps.entry(i);
+    st.add_f32("net/" + e.name, std::vector<int64_t>(e.shape.d, e.shape.d + e.shape.ndim), ps.values() + e.offset);
+  }
+  st.add_f32("adam/m", {int64_t(adam_.m().size())}, adam_.m().data());
+  st.add_f32("adam/v", {int64_t(adam_.v().size())}, adam_.v().data());
+  st.add_f32("norm/mean", {int64_t(norm_.mean.size())}, norm_.mean.data());
+  st.add_f32("norm/std", {int64_t(norm_.stddev.size())}, norm_.stddev.data());
+  st.metadata["config"] = opt_.model.to_json();
+  st.metadata["train_options"] = options_json(opt_);
+  st.metadata["step"] = std::to_string(step_);
+  st.metadata["adam_steps"] = std::to_string(adam_.steps());
+  st.save(path);
+}
+
+void Trainer::load_checkpoint(const std::string& path) {
+  const nn::SafeTensors st = nn::SafeTensors::load(path);
+  auto meta = [&](const char* k) {
+    auto it = st.metadata.find(k);
+    if (it == st.metadata.end()) throw nn::IoError(path + ": not a training checkpoint (no \"" + k + "\")");
+    return it->second;
+  };
+  if (meta("config") != opt_.model.to_json()) throw nn::IoError(path + ": the checkpoint's network config differs from this run's");
+  if (meta("train_options") != options_json(opt_)) throw nn::IoError(path + ": the checkpoint was made with other training options");
+  auto& ps = net_.params();
+  for (int i = 0; i < ps.count(); ++i) {
+    const auto& e = ps.entry(i);
+    const std::vector<float> v = st.read_f32("net/" + e.name, std::vector<int64_t>(e.shape.d, e.shape.d + e.shape.ndim));
+    std::copy(v.begin(), v.end(), ps.values() + e.offset);
+  }
+  const std::vector<float> m = st.read_f32("adam/m"), v = st.read_f32("adam/v");
+  adam_.set_state(std::stol(meta("adam_steps")), m, v, {});
+  norm_.mean = st.read_f32("norm/mean");
+  norm_.stddev = st.read_f32("norm/std");
+  step_ = std::stol(meta("step"));
+}
+
+void Trainer::save_weights(const std::string& path, const std::vector<std::pair<std::string, std::string>>& notes) const {
+  nn::SafeTensors st;
+  const auto& ps = net_.params();
+  for (int i = 0; i < ps.count(); ++i) {
+    const auto& e = ps.entry(i);
+    st.add_f32(e.name, std::vector<int64_t>(e.shape.d, e.shape.d + e.shape.ndim), ps.values() + e.offset);
+  }
+  st.add_f32("norm.mean", {smpl::kPoints, 3}, norm_.mean.data());
+  st.add_f32("norm.std", {smpl::kPoints, 3}, norm_.stddev.data());
+  st.metadata["config"] = opt_.model.to_json();
+  st.metadata["format"] = "phd-pointdit-1";
+  for (const auto& kv : notes) st.metadata[kv.first] = kv.second;
+  st.save(path);
+}
+
+}  // namespace phd

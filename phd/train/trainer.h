@@ -1,0 +1,83 @@
+// phd/train/trainer.h — trains PointDiT with rectified flow on samples made on the fly:
+// poses of the dataset's train split (mirrored half the time), shapes from the body
+// model's prior, phone cameras and detector-like keypoints (phd/data/synth.h).
+//
+// A step: N samples; s = sigmoid(N(0, 1)) each; x_s = (1 - s) x0 + s eps;
+// x0_hat = x_s - s net(x_s, s, keypoints, beta); loss MSE(x0_hat, x0); AdamW with
+// linear warm-up, grad-norm clip 1.0. beta is zero for the first `stage1_steps`
+// (curriculum: pose from the condition first), then the true beta, dropped to zero
+// with probability 0.2 (so guidance works). Everything a step draws comes from
+// (seed, step): a resumed run repeats the same losses bit for bit.
+#pragma once
+
+#include <string>
+
+#include "phd/model/condition.h"
+#include "phd/train/motion_data.h"
+#include "phd/model/pointdit.h"
+#include "phd/data/synth.h"
+#include "optim/adam.h"
+
+namespace phd {
+
+struct TrainOptions {
+  PointDiTConfig model;
+  long steps = 20000;
+  int batch = 32;
+  double lr = 3e-4, weight_decay = 0.01;
+  long warmup = 500;
+  long stage1_steps = 2000;
+  double beta_drop = 0.2;
+  uint64_t seed = 1;
+  int norm_samples = 2048;  // training samples that fix the point normaliser
+};
+
+// The validation frames' joints [frames, 24, 3] (metres): the truth (pelvis-relative), one prior
+// sample with the true beta, one with beta zeroed, and the normaliser's mean pose (as the
+// network's points are: about the pelvis). Scored by
+// eval::score_validation (eval/validation.h).
+struct ValidationSamples {
+  int frames = 0;
+  std::vector<float> truth, with_beta, no_beta, mean_pose;
+};
+
+class Trainer {
+ public:
+  Trainer(const TrainOptions& opt, const PoseDataset& data, const smpl::BodyModel& model);
+
+  double step();  // one optimisation step; returns its loss
+  long steps_done() const { return step_; }
+  // One 5-step guided sample per validation frame (fixed frames, seed 12345).
+  ValidationSamples validation_samples(int frames, int sampler_steps = 5, double guidance = 1.5);
+
+  const PointDiT& net() const { return net_; }
+  const PointNormalizer& normalizer() const { return norm_; }
+  // Everything needed to continue (weights, optimizer moments, step, normaliser) in one
+  // safetensors file; atomic. load_checkpoint refuses a file made with other options.
+  void save_checkpoint(const std::string& path) const;
+  void load_checkpoint(const std::string& path);
+  // The shipped weights: the network, the normaliser, the config and the given notes.
+  void save_weights(const std::string& path, const std::vector<std::pair<std::string, std::string>>& notes) const;
+
+ private:
+  TrainOptions opt_;
+  const PoseDataset& data_;
+  const smpl::BodyModel& model_;
+  Synthesizer synth_;
+  PointDiT net_;
+  optim::Adam<float> adam_;
+  PointNormalizer norm_;
+  std::vector<int> train_frames_, val_frames_;
+  long step_ = 0;
+  nn::Tape<float> tape_{size_t(64) << 20};  // reused by every step: no allocation in the loop
+  mutable nn::Tape<float> sample_tape_{size_t(64) << 20};
+
+  struct Batch {
+    std::vector<float> x0, kp, crop, beta;  // [N*P*3], [N*K*3], [N*3], [N*B]
+    std::vector<Observation> obs;
+  };
+  Batch make_batch(int n, const std::vector<int>& frames, uint64_t stream, bool mirror) const;
+  std::vector<float> sample_points(const Batch& b, bool with_beta, int steps, double guidance, uint64_t seed) const;
+};
+
+}  // namespace phd

@@ -1,0 +1,140 @@
+// JSON, safetensors, the RNG, the arena and the tape printer.
+#include <catch2/catch.hpp>
+
+#include <cmath>
+#include <cstdio>
+#include <sstream>
+
+#include "nn/io/io.h"
+#include "nn/io/json.h"
+#include "nn/ops.h"
+#include "nn/rng.h"
+#include "nn/io/safetensors.h"
+#include "tests/test_util.h"
+
+using namespace nn;
+
+TEST_CASE("JSON parses and round-trips", "[io][json]") {
+  const std::string text = R"({"a": [1, 2.5, -3e2, true, null], "s": "x\"y\\n\u00e9\ud83d\ude00", "o": {}, "e": []})";
+  const json::Value v = json::Value::parse(text);
+  CHECK(v.at("a").size() == 5);
+  CHECK(v.at("a")[2].as_number() == -300.0);
+  CHECK(v.at("a")[3].as_bool());
+  CHECK(v.at("a")[4].is_null());
+  CHECK(v.at("s").as_string() == "x\"y\\n\xc3\xa9\xf0\x9f\x98\x80");
+  CHECK(v.find("missing") == nullptr);
+  const json::Value again = json::Value::parse(v.dump(2));
+  CHECK(again.dump() == v.dump());
+  CHECK(json::Value(0.1).dump() == "0.1");  // shortest round trip
+  CHECK(json::Value(std::nan("")).dump() == "null");
+}
+
+TEST_CASE("malformed JSON gives a located message", "[io][json]") {
+  const char* bad[] = {"", "{", "[1,]", "{\"a\" 1}", "[1 2]", "\"abc", "tru", "01", "1.", "-", "[1]x",
+                       "{\"a\":\"\\q\"}", "\"\\ud800\"", "[\"\x01\"]", "1e999"};
+  for (const char* t : bad) {
+    INFO("input: " << t);
+    CHECK_THROWS_AS(json::Value::parse(t, "f.json"), json::Error);
+  }
+  CHECK_THROWS_WITH(json::Value::parse("{\n  \"a\": [1,\n  2 x]}", "k.json"), Catch::StartsWith("k.json:3:5:"));
+  std::string deep(2000, '[');
+  CHECK_THROWS_WITH(json::Value::parse(deep), Catch::Contains("nesting"));
+  CHECK_THROWS_WITH(json::Value::parse("[1]").at("k"), Catch::Contains("expected an object"));
+}
+
+TEST_CASE("half precision conversion", "[io][safetensors]") {
+  CHECK(float_to_half(1.0f) == 0x3C00);
+  CHECK(float_to_half(-2.0f) == 0xC000);
+  CHECK(float_to_half(65504.0f) == 0x7BFF);
+  CHECK(float_to_half(1e6f) == 0x7C00);
+  CHECK(half_to_float(0x0001) == Approx(5.960464477539063e-08));
+  CHECK(std::isnan(half_to_float(float_to_half(std::nanf("")))));
+  for (uint32_t h = 0; h < 0x7C00; ++h) CHECK(float_to_half(half_to_float(uint16_t(h))) == h);
+  CHECK(float_to_half(1.0f + 1.0f / 2048) == 0x3C00);  // a tie rounds to even
+}
+
+TEST_CASE("safetensors round trip and errors", "[io][safetensors]") {
+  SafeTensors st;
+  const float a[] = {1, 2, 3, 4, 5, 6};
+  const double b[] = {0.125, -7};
+  st.add_f32("a", {2, 3}, a);
+  st.add_f16("h", {6}, a);
+  st.add_f64("b", {2}, b);
+  st.metadata["config"] = "{\"width\": 256}";
+  const std::string bytes = st.to_bytes();
+  const SafeTensors r = SafeTensors::from_bytes(bytes, "w.safetensors");
+  CHECK(r.read_f32("a", {2, 3}) == std::vector<float>(a, a + 6));
+  CHECK(r.read_f32("h") == std::vector<float>(a, a + 6));
+  CHECK(r.read_f64("b")[0] == 0.125);
+  CHECK(r.metadata.at("config") == "{\"width\": 256}");
+  CHECK_THROWS_WITH(r.read_f32("a", {3, 2}), Catch::Contains("has shape [2, 3], expected [3, 2]"));
+  CHECK_THROWS_WITH(r.at("nope"), Catch::Contains("w.safetensors: no tensor \"nope\""));
+  // Every truncation is an error, never a crash.
+  for (size_t n = 0; n < bytes.size(); ++n) CHECK_THROWS_AS(SafeTensors::from_bytes(bytes.substr(0, n), "t"), IoError);
+  std::string wrong = bytes;
+  const size_t at = wrong.find("\"F64\"");
+  wrong.replace(at, 5, "\"F32\"");  // size no longer matches the shape
+  CHECK_THROWS_WITH(SafeTensors::from_bytes(wrong, "x"), Catch::Contains("bytes, its shape needs"));
+  CHECK_THROWS_WITH(SafeTensors::load("/nonexistent/w.safetensors"), Catch::Contains("/nonexistent/w.safetensors: cannot open"));
+}
+
+TEST_CASE("atomic writes leave no temporary file", "[io]") {
+  const std::string p = "build/test_atomic.txt";
+  write_file_atomic(p, "hello");
+  CHECK(read_file(p) == "hello");
+  CHECK_THROWS_AS(write_file_atomic("/nonexistent-dir/x.txt", "x"), IoError);
+  std::remove(p.c_str());
+}
+
+TEST_CASE("the RNG is reproducible and has the right moments", "[nn][rng]") {
+  Rng a(123), b(123);
+  for (int i = 0; i < 100; ++i) CHECK(a.next_u64() == b.next_u64());
+  Rng r(5);
+  const int n = 200000;
+  double s = 0, s2 = 0, u = 0;
+  int below = 0;
+  for (int i = 0; i < n; ++i) {
+    const double x = r.normal();
+    s += x;
+    s2 += x * x;
+    u += r.uniform();
+    below += r.below(10) < 3;
+  }
+  CHECK(std::fabs(s / n) < 0.01);
+  CHECK(std::fabs(s2 / n - 1) < 0.01);
+  CHECK(std::fabs(u / n - 0.5) < 0.005);
+  CHECK(std::fabs(double(below) / n - 0.3) < 0.005);
+  Rng c(1);
+  const Rng::State st = c.state();
+  const double x1 = c.normal();
+  c.set_state(st);
+  CHECK(c.normal() == x1);
+}
+
+TEST_CASE("the arena merges its blocks at reset", "[nn][tape]") {
+  Arena ar(1024);
+  for (int i = 0; i < 10; ++i) ar.alloc<float>(1000);
+  const size_t cap = ar.capacity();
+  CHECK(cap >= 40000);
+  ar.reset();
+  CHECK(ar.used() == 0);
+  CHECK(ar.capacity() == cap);
+  const char* p0 = static_cast<char*>(ar.alloc_bytes(40000));
+  CHECK(reinterpret_cast<uintptr_t>(p0) % 64 == 0);
+}
+
+TEST_CASE("the tape prints every op with shapes and FLOPs", "[nn][tape]") {
+  Tape<float> tp;
+  Tensor<float> x = tp.leaf(Shape{2, 8, 12}, true);
+  Tensor<float> w = tp.leaf(Shape{36, 12}, true);
+  Tensor<float> y = attention(tp, linear(tp, layer_norm(tp, x), w, nullptr), 2);
+  tp.backward(mean_all(tp, y));
+  std::ostringstream os;
+  tp.print(os);
+  const std::string s = os.str();
+  CHECK(s.find("layer_norm") != std::string::npos);
+  CHECK(s.find("[2, 8, 12] [36, 12]") != std::string::npos);
+  CHECK(s.find("attention") != std::string::npos);
+  CHECK(s.find("total") != std::string::npos);
+  CHECK(tp.nodes()[1].flops == Approx(2.0 * 16 * 12 * 36));
+}

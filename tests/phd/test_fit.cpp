@@ -1,0 +1,137 @@
+// The fitting loop (method.md §6): the data term falls from a bad start; a frame's
+// result does not depend on its batch or the thread count; frames without keypoints
+// are skipped; with the shipped prior, point distillation ends nearer the truth than
+// the data term alone on a small fixed synthetic set.
+#include <catch2/catch.hpp>
+
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+
+#include "eval/metrics.h"
+#include "nn/io/io.h"
+#include "nn/parallel.h"
+#include "phd/fit/fit.h"
+#include "phd/train/motion_data.h"
+#include "smpl/rotation.h"
+#include "phd/data/synth.h"
+#include "tests/test_fit_util.h"
+
+using namespace phd;
+
+namespace {
+
+const smpl::BodyModel& model() {
+  static const smpl::BodyModel m = smpl::BodyModel::load("weights/body/phd_neutral.npz");
+  return m;
+}
+
+std::vector<Observation> observations(int n, uint64_t seed, const std::vector<double>& beta) {
+  return testutil::fitting_observations(model(), n, seed, beta);
+}
+
+std::vector<FrameInput> inputs(const std::vector<Observation>& obs) { return testutil::frame_inputs(obs); }
+
+// Mean MPJPE (mm, pelvis-aligned) of fits against the truth.
+double mpjpe_mm(const std::vector<Observation>& obs, const std::vector<FrameFit>& fits, const std::vector<double>& beta) {
+  const PointFitter pf(model(), int(beta.size()));
+  double e = 0;
+  for (size_t i = 0; i < obs.size(); ++i) {
+    const std::vector<double> pts = pf.points(fits[i].pose, fits[i].transl, beta);
+    float j[72];
+    for (int k = 0; k < 72; ++k) j[k] = float(pts[size_t(smpl::kSurface * 3 + k)]);
+    e += 1e3 * eval::mpjpe(j, obs[i].joints45.data(), 24) / double(obs.size());
+  }
+  return e;
+}
+
+// Start: upright, facing the camera, arms and legs at rest (a poor guess for most frames).
+void rest_init(std::vector<FrameInput>& in) {
+  const smpl::Mat3 R = smpl::axis_angle_to_matrix(smpl::Vec3(M_PI, 0, 0));
+  const smpl::Vec3 a = smpl::matrix_to_axis_angle(R);
+  for (FrameInput& f : in) {
+    f.has_init = true;
+    std::fill(f.init_pose, f.init_pose + 72, 0.0);
+    for (int c = 0; c < 3; ++c) f.init_pose[c] = a[c];
+  }
+}
+
+}  // namespace
+
+TEST_CASE("fitting lowers the data term from a bad start", "[fit]") {
+  const std::vector<double> beta(10, 0.0);
+  const std::vector<Observation> obs = observations(6, 31, beta);
+  std::vector<FrameInput> in = inputs(obs);
+  rest_init(in);
+  FitOptions opt;
+  opt.prior = false;
+  opt.init = InitSource::Given;
+  opt.iterations = 0;
+  const std::vector<FrameFit> start = Fitter(model(), nullptr, beta, opt).fit(in);
+  opt.iterations = 150;
+  const std::vector<FrameFit> end = Fitter(model(), nullptr, beta, opt).fit(in);
+  for (size_t i = 0; i < in.size(); ++i) {
+    INFO("frame " << i << ": " << start[i].reprojection_px << " px -> " << end[i].reprojection_px << " px");
+    CHECK(end[i].reprojection_px < 0.6 * start[i].reprojection_px);
+    CHECK(end[i].data < start[i].data);
+  }
+  CHECK(mpjpe_mm(obs, end, beta) < mpjpe_mm(obs, start, beta));
+}
+
+TEST_CASE("a frame's fit does not depend on its batch or the thread count", "[fit][determinism]") {
+  const std::vector<double> beta(10, 0.0);
+  const std::vector<Observation> obs = observations(4, 32, beta);
+  std::vector<FrameInput> in = inputs(obs);
+  rest_init(in);
+  in[2].coco[2] = in[2].coco[5] = 0;  // a few keypoints missing
+  FitOptions opt;
+  opt.prior = false;
+  opt.init = InitSource::Given;
+  opt.iterations = 20;
+  const int saved = nn::max_threads();
+  nn::set_threads(1);
+  const std::vector<FrameFit> a = Fitter(model(), nullptr, beta, opt).fit(in);
+  nn::set_threads(2);
+  const std::vector<FrameFit> b = Fitter(model(), nullptr, beta, opt).fit(in);
+  nn::set_threads(saved);
+  for (size_t i = 0; i < in.size(); ++i) CHECK(std::memcmp(a[i].pose, b[i].pose, sizeof a[i].pose) == 0);
+}
+
+TEST_CASE("frames without keypoints are skipped, the rest fitted", "[fit]") {
+  const std::vector<double> beta(10, 0.0);
+  const std::vector<Observation> obs = observations(3, 33, beta);
+  std::vector<FrameInput> in = inputs(obs);
+  rest_init(in);
+  for (int k = 0; k < 17; ++k) in[1].coco[k * 3 + 2] = 0;
+  in[2].coco[0] = std::nanf("");
+  FitOptions opt;
+  opt.prior = false;
+  opt.init = InitSource::Given;
+  opt.iterations = 5;
+  const std::vector<FrameFit> r = Fitter(model(), nullptr, beta, opt).fit(in);
+  CHECK(r[0].ok);
+  CHECK_FALSE(r[1].ok);
+  CHECK(r[2].ok);  // one bad coordinate: that keypoint is ignored
+  CHECK(std::isfinite(r[2].pose[0]));
+}
+
+TEST_CASE("point distillation ends nearer the truth than the data term alone", "[fit][prior][slow]") {
+  const std::string weights = "weights/pointdit.safetensors";
+  if (!nn::file_exists(weights)) {
+    WARN("SKIPPED: " << weights << " is not there (train it: ./phd_train)");
+    return;
+  }
+  const PointPrior prior = PointPrior::load(weights);
+  const std::vector<double> beta(10, 0.0);
+  const std::vector<Observation> obs = observations(8, 34, beta);
+  const std::vector<FrameInput> in = inputs(obs);
+  FitOptions opt;
+  opt.iterations = 50;
+  opt.prior = false;
+  const double data_only = mpjpe_mm(obs, Fitter(model(), &prior, beta, opt).fit(in), beta);
+  opt.prior = true;
+  const double full = mpjpe_mm(obs, Fitter(model(), &prior, beta, opt).fit(in), beta);
+  std::printf("fitting, 8 synthetic frames, prior-sample init: MPJPE data term only %.1f mm, with point distillation %.1f mm\n",
+              data_only, full);
+  CHECK(full < data_only);
+}

@@ -1,0 +1,84 @@
+// Rectified flow: the schedule, and the sampler with exact velocity fields whose answer
+// is known (a point mass, and a Gaussian), from noise and re-noised.
+#include <catch2/catch.hpp>
+
+#include <cmath>
+
+#include "phd/model/flow.h"
+
+using namespace phd;
+
+TEST_CASE("the shifted schedule runs from 1 to 0 and spends its steps near the noise", "[flow]") {
+  FlowSchedule s;
+  CHECK(s.level(0) == 1.0);
+  CHECK(s.level(s.steps) == 0.0);
+  for (int i = 0; i < s.steps; ++i) CHECK(s.level(i + 1) < s.level(i));
+  // shift 3, 5 steps: the third level is about 0.75 (method.md: the distillation start)
+  CHECK(s.level(2) == Approx(0.818).margin(0.001));
+  CHECK(s.level(3) == Approx(0.667).margin(0.001));
+  CHECK(s.first_step_at_or_below(0.75) == 3);
+  nn::Rng rng(1);
+  double m = 0;
+  for (int i = 0; i < 20000; ++i) m += sample_level(rng);
+  CHECK(m / 20000 == Approx(0.5).margin(0.01));
+}
+
+TEST_CASE("Euler sampling with the exact velocity reaches the data", "[flow]") {
+  // Data = one point mass x0: the exact velocity is (x - x0) / s, and every Euler step
+  // of a straight-line flow is exact.
+  const std::vector<float> x0 = {0.5f, -1.25f, 2.0f};
+  Velocity exact = [&](const std::vector<float>& x, double s, bool, std::vector<float>* v) {
+    for (size_t k = 0; k < x.size(); ++k) (*v)[k] = float((x[k] - x0[k]) / s);
+  };
+  nn::Rng rng(2);
+  for (int steps : {1, 5, 20}) {
+    SamplerOptions o;
+    o.schedule.steps = steps;
+    o.guidance = 1.0;
+    int calls = 0;
+    const std::vector<float> y = sample(exact, 3, o, rng, nullptr, &calls);
+    CHECK(calls == steps);
+    for (int k = 0; k < 3; ++k) CHECK(y[size_t(k)] == Approx(x0[size_t(k)]).margin(1e-5));
+  }
+  // Re-noised from a nearby cloud at 0.75: joins the schedule at its 4th level.
+  SamplerOptions o;
+  o.start_level = 0.75;
+  int calls = 0;
+  const std::vector<float> init = {0.4f, -1.0f, 2.1f};
+  const std::vector<float> y = sample(exact, 3, o, rng, &init, &calls);
+  CHECK(calls == 2 * 2);  // two remaining steps, guidance doubles the calls
+  for (int k = 0; k < 3; ++k) CHECK(y[size_t(k)] == Approx(x0[size_t(k)]).margin(1e-4));
+}
+
+TEST_CASE("sampling a Gaussian: more steps, smaller error", "[flow]") {
+  // Data N(mu, tau^2) per coordinate. The exact velocity of the straight flow is
+  // v(x, s) = (x - E[x0 | x_s = x]) / s, with the Gaussian posterior mean
+  // E[x0 | x] = mu + (1 - s) tau^2 (x - (1 - s) mu) / ((1 - s)^2 tau^2 + s^2).
+  const double mu = 1.5, tau = 0.3;
+  Velocity exact = [&](const std::vector<float>& x, double s, bool, std::vector<float>* v) {
+    for (size_t k = 0; k < x.size(); ++k) {
+      const double var = (1 - s) * (1 - s) * tau * tau + s * s;
+      const double e = mu + (1 - s) * tau * tau * (x[k] - (1 - s) * mu) / var;
+      (*v)[k] = float((x[k] - e) / s);
+    }
+  };
+  double prev = 1e9;
+  for (int steps : {1, 3, 10, 40}) {
+    nn::Rng rng(3);
+    SamplerOptions o;
+    o.schedule.steps = steps;
+    o.schedule.shift = 1.0;
+    o.guidance = 1.0;
+    const std::vector<float> y = sample(exact, 20000, o, rng);
+    double m = 0, v = 0;
+    for (float a : y) m += a;
+    m /= double(y.size());
+    for (float a : y) v += (a - m) * (a - m);
+    const double sd = std::sqrt(v / double(y.size()));
+    const double err = std::abs(m - mu) + std::abs(sd - tau);
+    INFO(steps << " steps: mean " << m << " sd " << sd);
+    CHECK(err <= prev + 1e-3);
+    prev = err;
+  }
+  CHECK(prev < 0.02);
+}

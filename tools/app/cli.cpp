@@ -1,0 +1,131 @@
+#include "tools/app/cli.h"
+
+#include <cerrno>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+
+namespace app {
+
+Cli& Cli::option(const std::string& name, const std::string& default_value, const std::string& help) {
+  opts_.push_back({name, default_value, help, false});
+  return *this;
+}
+
+Cli& Cli::flag(const std::string& name, const std::string& help) {
+  opts_.push_back({name, "", help, true});
+  return *this;
+}
+
+const Cli::Opt* Cli::find(const std::string& name) const {
+  for (const Opt& o : opts_)
+    if (o.name == name) return &o;
+  return nullptr;
+}
+
+void Cli::parse(int argc, char** argv, int first) {
+  for (int i = first; i < argc; ++i) {
+    std::string a = argv[i];
+    if (a == "--help" || a == "-h") {
+      help_ = true;
+      continue;
+    }
+    if (a.rfind("--", 0) != 0) {
+      positional_.push_back(a);
+      continue;
+    }
+    std::string name = a.substr(2), value;
+    const size_t eq = name.find('=');
+    if (eq != std::string::npos) {
+      value = name.substr(eq + 1);
+      name = name.substr(0, eq);
+    }
+    const Opt* o = find(name);
+    if (!o) throw UsageError("unknown option --" + name + " (see " + program_ + " --help)");
+    if (o->is_flag) {
+      if (eq != std::string::npos) throw UsageError("--" + name + " takes no value");
+      given_[name] = "1";
+      continue;
+    }
+    if (eq == std::string::npos) {
+      if (i + 1 >= argc) throw UsageError("--" + name + " needs a value");
+      value = argv[++i];
+    }
+    given_[name] = value;
+  }
+}
+
+bool Cli::parse_or_help(int argc, char** argv, int first) {
+  parse(argc, argv, first);
+  if (help_) std::fputs(help().c_str(), stdout);
+  return help_;
+}
+
+std::string Cli::help() const {
+  std::string s = "usage: " + program_ + " [options]\n" + summary_ + "\n\noptions:\n";
+  for (const Opt& o : opts_) {
+    std::string left = "  --" + o.name + (o.is_flag ? "" : " VALUE");
+    if (left.size() < 28) left.append(28 - left.size(), ' ');
+    else left += "\n" + std::string(28, ' ');
+    s += left + o.help;
+    if (!o.is_flag && !o.default_value.empty()) s += " (default: " + o.default_value + ")";
+    s += "\n";
+  }
+  s += "  --help                    this text\n";
+  return s;
+}
+
+bool Cli::has(const std::string& name) const { return given_.count(name) > 0; }
+
+std::string Cli::str(const std::string& name) const {
+  auto it = given_.find(name);
+  if (it != given_.end()) return it->second;
+  const Opt* o = find(name);
+  if (!o) throw std::logic_error("Cli: undeclared option --" + name);
+  return o->default_value;
+}
+
+double Cli::num(const std::string& name) const {
+  const std::string s = str(name);
+  char* end = nullptr;
+  errno = 0;
+  const double v = std::strtod(s.c_str(), &end);
+  if (s.empty() || *end != 0 || errno != 0 || !std::isfinite(v)) throw UsageError("--" + name + ": \"" + s + "\" is not a number");
+  return v;
+}
+
+long Cli::integer(const std::string& name) const {
+  const std::string s = str(name);
+  char* end = nullptr;
+  errno = 0;
+  const long v = std::strtol(s.c_str(), &end, 10);
+  if (s.empty() || *end != 0 || errno != 0) throw UsageError("--" + name + ": \"" + s + "\" is not an integer");
+  return v;
+}
+
+int run_commands(const std::string& program, const std::vector<std::pair<std::string, Command>>& commands, int argc, char** argv) {
+  std::string names;
+  for (const auto& c : commands) names += (names.empty() ? "" : "|") + c.first;
+  const std::string usage = "usage: " + program + " " + names + " [options]   (" + program + " COMMAND --help for each)\n";
+  if (argc < 2 || std::string(argv[1]) == "--help" || std::string(argv[1]) == "-h") {
+    std::fputs(usage.c_str(), argc < 2 ? stderr : stdout);
+    return argc < 2 ? 2 : 0;
+  }
+  const std::string cmd = argv[1];
+  for (const auto& c : commands) {
+    if (c.first != cmd) continue;
+    try {
+      return c.second(argc, argv);
+    } catch (const UsageError& e) {
+      std::fprintf(stderr, "%s %s: %s\n", program.c_str(), cmd.c_str(), e.what());
+      return 2;
+    } catch (const std::exception& e) {
+      std::fprintf(stderr, "%s %s: %s\n", program.c_str(), cmd.c_str(), e.what());
+      return 1;
+    }
+  }
+  std::fprintf(stderr, "%s: unknown command \"%s\"\n%s", program.c_str(), cmd.c_str(), usage.c_str());
+  return 2;
+}
+
+}  // namespace app
