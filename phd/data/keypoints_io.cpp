@@ -2,16 +2,44 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <dirent.h>
+#include <map>
+#include <stdexcept>
 
 #include "nn/io/io.h"
 #include "nn/io/json.h"
 
 namespace phd {
 
-const int kBody25OfCoco[17] = {0, 16, 15, 18, 17, 5, 2, 6, 3, 7, 4, 12, 9, 13, 10, 14, 11};
+const int kBody25OfCoco[kCoco] = {0, 16, 15, 18, 17, 5, 2, 6, 3, 7, 4, 12, 9, 13, 10, 14, 11};
 
 namespace {
+
+// Where each layout keeps the COCO-17 points and the feet (-1: not in the layout).
+const int kCoco18OfCoco[kCoco] = {0, 15, 14, 17, 16, 5, 2, 6, 3, 7, 4, 11, 8, 12, 9, 13, 10};
+const int kIdentity17[kCoco] = {0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16};
+const int kOpenPoseFeet[kFeet] = {19, 20, 21, 22, 23, 24};  // BODY_25 and BODY_25B alike
+const int kHalpeFeet[kFeet] = {20, 22, 24, 21, 23, 25};
+const int kNoFeet[kFeet] = {-1, -1, -1, -1, -1, -1};
+
+struct Layout {
+  KeypointFormat format;
+  const char* name;
+  int points;
+  const int* coco;
+  const int* feet;
+};
+const Layout kLayouts[] = {
+    {KeypointFormat::Coco17, "coco17", 17, kIdentity17, kNoFeet},   {KeypointFormat::Body25, "body25", 25, kBody25OfCoco, kOpenPoseFeet},
+    {KeypointFormat::Body25B, "body25b", 25, kIdentity17, kOpenPoseFeet}, {KeypointFormat::Coco18, "coco18", 18, kCoco18OfCoco, kNoFeet},
+    {KeypointFormat::Halpe26, "halpe26", 26, kIdentity17, kHalpeFeet},
+};
+const Layout& layout(KeypointFormat f) {
+  for (const Layout& l : kLayouts)
+    if (l.format == f) return l;
+  throw std::logic_error("keypoints: no layout for the automatic format");
+}
 
 [[noreturn]] void bad(const std::string& path, const std::string& what) { throw nn::IoError(path + ": " + what); }
 
@@ -23,125 +51,452 @@ json::Value parse_text(const std::string& text, const std::string& path) {
   }
 }
 
-// Reads an array of 3 * count numbers, checking every one.
-std::vector<float> read_points(const std::string& path, const json::Value& arr, int count, const std::string& what) {
+// A person as the file holds it: points x (x, y, confidence), in the file's order.
+struct RawPerson {
+  std::vector<float> xyc;
+  float bbox[4] = {0, 0, 0, 0};
+  bool has_bbox = false;
+  double score = std::nan("");
+  int index = 0;
+};
+struct RawImage {
+  std::string name;  // the image's name without extension
+  std::string source;
+  std::vector<RawPerson> people;
+};
+
+// A finite number, or an IoError naming what it is.
+double number(const std::string& path, const json::Value& v, const std::string& what) {
+  if (!v.is_number()) bad(path, what + " is not a number");
+  const double x = v.as_number();
+  if (!std::isfinite(x)) bad(path, what + " is not finite (" + (std::isnan(x) ? "NaN" : "infinity") + ")");
+  return x;
+}
+
+// Flat [x, y, c] * n (c clamped to [0, 1]; a negative confidence is an error).
+std::vector<float> flat_points(const std::string& path, const json::Value& arr, const std::string& what) {
   if (!arr.is_array()) bad(path, what + " is not an array");
-  if (arr.size() != size_t(count) * 3)
-    bad(path, what + " has " + std::to_string(arr.size()) + " numbers, expected " + std::to_string(count * 3) + " (" +
-                  std::to_string(count) + " keypoints x [x, y, score])");
+  if (arr.size() % 3 != 0) bad(path, what + " has " + std::to_string(arr.size()) + " numbers, not a multiple of 3 ([x, y, score] per keypoint)");
   std::vector<float> out(arr.size());
   for (size_t i = 0; i < arr.size(); ++i) {
-    if (!arr[i].is_number()) bad(path, what + ": value " + std::to_string(i) + " is not a number");
-    const double v = arr[i].as_number();
-    if (!std::isfinite(v))
-      bad(path, what + ": keypoint " + std::to_string(i / 3) + " has a non-finite " + (i % 3 == 2 ? "score" : "coordinate") + " (" +
-                    (std::isnan(v) ? "NaN" : "infinity") + ")");
+    const double v = number(path, arr[i], what + ": keypoint " + std::to_string(i / 3) + (i % 3 == 2 ? " score" : " coordinate"));
     if (i % 3 == 2 && v < 0) bad(path, what + ": keypoint " + std::to_string(i / 3) + " has a negative score");
     out[i] = float(i % 3 == 2 ? std::min(v, 1.0) : v);
   }
   return out;
 }
 
-}  // namespace
-
-Keypoints2D read_keypoints_file(const std::string& path) { return parse_keypoints(nn::read_file(path), path); }
-
-Keypoints2D parse_keypoints(const std::string& text, const std::string& path) {
-  const json::Value js = parse_text(text, path);
-  Keypoints2D k;
-  k.source = path;
-  if (js.is_object() && js.find("people")) {  // OpenPose
-    k.format = KeypointFormat::Body25;
-    const json::Value& people = js.at("people");
-    if (!people.is_array()) bad(path, "\"people\" is not an array");
-    k.people = int(people.size());
-    if (k.people == 0) bad(path, "no person in the file (\"people\" is empty)");
-    double best = -1;
-    for (size_t p = 0; p < people.size(); ++p) {
-      const json::Value* arr = people[p].is_object() ? people[p].find("pose_keypoints_2d") : nullptr;
-      if (!arr) bad(path, "person " + std::to_string(p) + " has no \"pose_keypoints_2d\"");
-      std::vector<float> v = read_points(path, *arr, 25, "person " + std::to_string(p) + " pose_keypoints_2d");
-      double s = 0;
-      for (int i = 0; i < 25; ++i) s += v[size_t(i) * 3 + 2];
-      if (s > best) {
-        best = s;
-        k.kp = v;
-        k.score = float(s / 25);
-      }
-    }
-    for (int c = 0; c < 17; ++c)
-      for (int d = 0; d < 3; ++d) k.coco[3 * c + d] = k.kp[size_t(kBody25OfCoco[c]) * 3 + size_t(d)];
-    return k;
+// mmpose >= 1.0: "keypoints": [[x, y]] * n and "keypoint_scores": [n].
+std::vector<float> pair_points(const std::string& path, const json::Value& kp, const json::Value* scores, const std::string& what) {
+  if (!kp.is_array()) bad(path, what + " \"keypoints\" is not an array");
+  if (scores && (!scores->is_array() || scores->size() != kp.size()))
+    bad(path, what + " \"keypoint_scores\" must hold one score per keypoint (" + std::to_string(kp.size()) + ")");
+  std::vector<float> out(kp.size() * 3);
+  for (size_t i = 0; i < kp.size(); ++i) {
+    const json::Value& p = kp[i];
+    if (!p.is_array() || p.size() < 2) bad(path, what + " keypoint " + std::to_string(i) + " is not [x, y]");
+    out[3 * i] = float(number(path, p[0], what + " keypoint " + std::to_string(i) + " x"));
+    out[3 * i + 1] = float(number(path, p[1], what + " keypoint " + std::to_string(i) + " y"));
+    const double c = scores ? number(path, (*scores)[i], what + " keypoint " + std::to_string(i) + " score") : 1.0;
+    if (c < 0) bad(path, what + " keypoint " + std::to_string(i) + " has a negative score");
+    out[3 * i + 2] = float(std::min(c, 1.0));
   }
-  // COCO: a list of people, or one person object.
-  std::vector<const json::Value*> people;
-  if (js.is_array()) {
-    for (const json::Value& p : js.elements()) people.push_back(&p);
-  } else if (js.is_object()) {
-    people.push_back(&js);
-  } else {
-    bad(path, "neither a COCO keypoint list nor an OpenPose file");
-  }
-  k.people = int(people.size());
-  if (people.empty()) bad(path, "no person in the file (empty list)");
-  double best = -1;
-  for (size_t p = 0; p < people.size(); ++p) {
-    const json::Value& o = *people[p];
-    const json::Value* arr = o.is_object() ? o.find("keypoints") : nullptr;
-    if (!arr) bad(path, "person " + std::to_string(p) + " has no \"keypoints\"");
-    std::vector<float> v = read_points(path, *arr, 17, "person " + std::to_string(p) + " keypoints");
-    double s = 0;
-    if (const json::Value* sc = o.find("score")) {
-      if (!sc->is_number() || !std::isfinite(sc->as_number())) bad(path, "person " + std::to_string(p) + ": \"score\" is not a number");
-      s = sc->as_number();
-    } else {
-      for (int i = 0; i < 17; ++i) s += v[size_t(i) * 3 + 2] / 17;
-    }
-    if (s > best) {
-      best = s;
-      k.kp = v;
-      k.score = float(s);
-      k.has_bbox = false;
-      if (const json::Value* bb = o.find("bbox")) {
-        if (!bb->is_array() || bb->size() != 4) bad(path, "person " + std::to_string(p) + ": \"bbox\" must be [x, y, w, h]");
-        for (int i = 0; i < 4; ++i) {
-          const double x = (*bb)[size_t(i)].as_number();
-          if (!std::isfinite(x)) bad(path, "person " + std::to_string(p) + ": \"bbox\" has a non-finite value");
-          k.bbox[i] = float(x);
-        }
-        k.has_bbox = true;
-      }
-    }
-  }
-  std::copy(k.kp.begin(), k.kp.end(), k.coco);
-  return k;
-}
-
-std::vector<Keypoints2D> read_keypoints(const std::string& path) {
-  DIR* d = opendir(path.c_str());
-  if (!d) return {read_keypoints_file(path)};
-  std::vector<std::string> names;
-  while (dirent* e = readdir(d)) {
-    const std::string n = e->d_name;
-    if (n.size() > 5 && n.compare(n.size() - 5, 5, ".json") == 0) names.push_back(n);
-  }
-  closedir(d);
-  std::sort(names.begin(), names.end());
-  if (names.empty()) throw nn::IoError(path + ": no .json keypoint files in the folder");
-  std::vector<Keypoints2D> out;
-  for (const std::string& n : names) out.push_back(read_keypoints_file(path + "/" + n));
   return out;
 }
 
+// "bbox": [x, y, w, h] (xywh) or [[x0, y0, x1, y1]] / [x0, y0, x1, y1, score] (corners).
+void read_bbox(const std::string& path, const json::Value& bb, bool corners, const std::string& what, RawPerson& p) {
+  const json::Value& b = bb.is_array() && bb.size() == 1 && bb[0].is_array() ? bb[0] : bb;
+  if (!b.is_array() || b.size() < 4) bad(path, what + " \"bbox\" must be [x, y, w, h]" + (corners ? std::string(" or [[x0, y0, x1, y1]]") : ""));
+  double v[4];
+  for (int i = 0; i < 4; ++i) v[i] = number(path, b[size_t(i)], what + " \"bbox\"");
+  if (corners) {
+    v[2] -= v[0];
+    v[3] -= v[1];
+  }
+  for (int i = 0; i < 4; ++i) p.bbox[i] = float(v[i]);
+  p.has_bbox = true;
+}
+
+void read_score(const std::string& path, const json::Value& o, const char* key, const std::string& what, RawPerson& p) {
+  if (const json::Value* s = o.find(key)) p.score = number(path, *s, what + " \"" + key + "\"");
+}
+
+// An OpenPose person; false for the empty person Pose2Sim writes ({} or an empty array).
+bool openpose_person(const std::string& path, const json::Value& o, int index, RawPerson& p) {
+  const std::string what = "person " + std::to_string(index);
+  if (!o.is_object()) bad(path, what + " is not an object");
+  const json::Value* arr = o.find("pose_keypoints_2d");
+  if (!arr) {
+    if (o.size() == 0) return false;
+    bad(path, what + " has no \"pose_keypoints_2d\"");
+  }
+  if (arr->is_array() && arr->size() == 0) return false;
+  p.xyc = flat_points(path, *arr, what + " pose_keypoints_2d");
+  p.index = index;
+  return true;
+}
+
+// A COCO-style person: {"keypoints": [51 or 78 numbers] | [[x, y]] with "keypoint_scores", "bbox", "score"}.
+bool coco_person(const std::string& path, const json::Value& o, int index, bool mmpose1, RawPerson& p) {
+  const std::string what = "person " + std::to_string(index);
+  if (!o.is_object()) bad(path, what + " is not an object");
+  const json::Value* kp = o.find("keypoints");
+  if (!kp) {
+    if (o.size() == 0) return false;
+    bad(path, what + " has no \"keypoints\"");
+  }
+  if (kp->is_array() && kp->size() == 0) return false;
+  const bool pairs = kp->is_array() && (*kp)[0].is_array();
+  p.xyc = pairs ? pair_points(path, *kp, o.find("keypoint_scores"), what) : flat_points(path, *kp, what + " keypoints");
+  if (const json::Value* bb = o.find("bbox")) read_bbox(path, *bb, mmpose1, what, p);
+  read_score(path, o, "score", what, p);
+  if (std::isnan(p.score)) read_score(path, o, "bbox_score", what, p);
+  p.index = index;
+  return true;
+}
+
+std::string stem(const std::string& path) {
+  std::string n = path.substr(path.find_last_of('/') + 1);
+  const size_t dot = n.rfind('.');
+  if (dot != std::string::npos && dot > 0) n = n.substr(0, dot);
+  const std::string op = "_keypoints";  // OpenPose's <image>_keypoints.json
+  if (n.size() > op.size() && n.compare(n.size() - op.size(), op.size(), op) == 0) n.resize(n.size() - op.size());
+  return n;
+}
+
+// Digits compare as numbers ("frame2" < "frame10"), the rest as text.
+bool natural_less(const std::string& a, const std::string& b) {
+  size_t i = 0, j = 0;
+  while (i < a.size() && j < b.size()) {
+    if (std::isdigit(static_cast<unsigned char>(a[i])) && std::isdigit(static_cast<unsigned char>(b[j]))) {
+      size_t i2 = i, j2 = j;
+      while (i2 < a.size() && std::isdigit(static_cast<unsigned char>(a[i2]))) ++i2;
+      while (j2 < b.size() && std::isdigit(static_cast<unsigned char>(b[j2]))) ++j2;
+      const std::string da = a.substr(i, i2 - i), db = b.substr(j, j2 - j);
+      const std::string ta = da.substr(std::min(da.find_first_not_of('0'), da.size())), tb = db.substr(std::min(db.find_first_not_of('0'), db.size()));
+      if (ta.size() != tb.size()) return ta.size() < tb.size();
+      if (ta != tb) return ta < tb;
+      i = i2;
+      j = j2;
+    } else {
+      if (a[i] != b[j]) return a[i] < b[j];
+      ++i;
+      ++j;
+    }
+  }
+  return a.size() - i < b.size() - j;
+}
+
+std::string image_key(const std::string& path, const json::Value& id) {
+  if (id.is_string()) return stem(id.as_string());
+  const double v = number(path, id, "\"image_id\"");
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%.0f", v);
+  return buf;
+}
+
+// COCO results (Detectron2, AlphaPose): [{"image_id", "keypoints", "score"}], many images.
+std::vector<RawImage> results_images(const std::string& path, const json::Value& js) {
+  std::map<std::string, RawImage> by_image;
+  for (size_t i = 0; i < js.size(); ++i) {
+    const json::Value& o = js[i];
+    if (!o.is_object() || !o.find("image_id")) bad(path, "entry " + std::to_string(i) + " has no \"image_id\" (a COCO results file has one per entry)");
+    const std::string key = image_key(path, o.at("image_id"));
+    RawImage& im = by_image[key];
+    RawPerson p;
+    if (coco_person(path, o, int(im.people.size()), false, p)) im.people.push_back(std::move(p));
+    im.name = key;
+  }
+  std::vector<RawImage> out;
+  for (auto& kv : by_image) out.push_back(std::move(kv.second));
+  std::sort(out.begin(), out.end(), [](const RawImage& a, const RawImage& b) { return natural_less(a.name, b.name); });
+  for (RawImage& im : out) im.source = path + "#" + im.name;
+  return out;
+}
+
+// mmpose >= 1.0: {"instance_info": [instance...]} or, for a video, [{"frame_id", "instances"}].
+std::vector<RawImage> mmpose_images(const std::string& path, const json::Value& js) {
+  const json::Value& info = js.at("instance_info");
+  if (!info.is_array()) bad(path, "\"instance_info\" is not an array");
+  const bool video = info.size() > 0 && info[0].is_object() && info[0].find("frame_id");
+  std::vector<RawImage> out;
+  const auto add_people = [&](const json::Value& list, RawImage& im) {
+    if (!list.is_array()) bad(im.source, "\"instances\" is not an array");
+    for (size_t i = 0; i < list.size(); ++i) {
+      RawPerson p;
+      if (coco_person(im.source, list[i], int(i), true, p)) im.people.push_back(std::move(p));
+    }
+  };
+  if (!video) {
+    out.emplace_back();
+    out.back().name = stem(path);
+    out.back().source = path;
+    add_people(info, out.back());
+    return out;
+  }
+  for (size_t f = 0; f < info.size(); ++f) {
+    const json::Value& fr = info[f];
+    if (!fr.is_object() || !fr.find("frame_id") || !fr.find("instances")) bad(path, "instance_info entry " + std::to_string(f) + " needs \"frame_id\" and \"instances\"");
+    RawImage im;
+    im.name = image_key(path, fr.at("frame_id"));
+    im.source = path + "#" + im.name;
+    add_people(fr.at("instances"), im);
+    out.push_back(std::move(im));
+  }
+  std::sort(out.begin(), out.end(), [](const RawImage& a, const RawImage& b) { return natural_less(a.name, b.name); });
+  return out;
+}
+
+std::vector<RawImage> raw_images(const std::string& text, const std::string& path) {
+  const json::Value js = parse_text(text, path);
+  if (js.is_object() && js.find("people")) {  // OpenPose
+    const json::Value& people = js.at("people");
+    if (!people.is_array()) bad(path, "\"people\" is not an array");
+    RawImage im{stem(path), path, {}};
+    for (size_t i = 0; i < people.size(); ++i) {
+      RawPerson p;
+      if (openpose_person(path, people[i], int(i), p)) im.people.push_back(std::move(p));
+    }
+    return {im};
+  }
+  if (js.is_object() && js.find("instance_info")) return mmpose_images(path, js);
+  if (js.is_array() && js.size() > 0 && js[0].is_object() && js[0].find("image_id")) return results_images(path, js);
+  RawImage im{stem(path), path, {}};
+  if (js.is_array()) {
+    for (size_t i = 0; i < js.size(); ++i) {
+      RawPerson p;
+      if (coco_person(path, js[i], int(i), false, p)) im.people.push_back(std::move(p));
+    }
+  } else if (js.is_object()) {
+    RawPerson p;
+    if (coco_person(path, js, 0, false, p)) im.people.push_back(std::move(p));
+  } else {
+    bad(path, "neither a COCO keypoint list, an mmpose prediction, a COCO results list nor an OpenPose file");
+  }
+  return {im};
+}
+
+// The layouts a person of this many points can be in (two for 25).
+KeypointFormat format_of_count(const std::string& path, int points) {
+  switch (points) {
+    case 17: return KeypointFormat::Coco17;
+    case 18: return KeypointFormat::Coco18;
+    case 25: return KeypointFormat::Auto;  // BODY_25 or BODY_25B: the geometry tells
+    case 26: return KeypointFormat::Halpe26;
+    default:
+      bad(path, "a person has " + std::to_string(points * 3) + " numbers (" + std::to_string(points) +
+                    " keypoints); expected 51 (COCO-17), 54 (OpenPose COCO-18), 75 (OpenPose BODY_25 / BODY_25B) or 78 (Halpe-26)");
+  }
+}
+
+// +1: the person looks like BODY_25, -1: like BODY_25B, 0: cannot tell. Two cues, each
+// decisive where its points are seen: BODY_25's 15, 16 are the eyes by the nose (0), BODY_25B's
+// the ankles; BODY_25's 8 is the mid-hip between the hips 9 and 12, BODY_25B's 8 an elbow.
+int body25_vote(const RawPerson& p) {
+  const auto at = [&](int i) { return &p.xyc[size_t(i) * 3]; };
+  const auto seen = [&](int i) { return at(i)[2] > 0.3f; };
+  float lo[2] = {1e30f, 1e30f}, hi[2] = {-1e30f, -1e30f};
+  int n = 0;
+  for (int i = 0; i < 25; ++i)
+    if (seen(i))
+      for (int d = 0; d < 2; ++d) lo[d] = std::min(lo[d], at(i)[d]), hi[d] = std::max(hi[d], at(i)[d]), n += d == 0;
+  const double scale = std::max(hi[0] - lo[0], hi[1] - lo[1]);
+  if (n < 6 || !(scale > 10)) return 0;
+  const auto dist = [&](int a, const float* b) { return std::hypot(double(at(a)[0] - b[0]), double(at(a)[1] - b[1])) / scale; };
+  int vote = 0;
+  double eye = 0;
+  int eyes = 0;
+  for (int j : {15, 16})
+    if (seen(0) && seen(j)) eye += dist(j, at(0)), ++eyes;
+  if (eyes) vote += eye / eyes < 0.25 ? 1 : eye / eyes > 0.45 ? -1 : 0;
+  if (seen(8) && seen(9) && seen(12)) {
+    const float mid[2] = {0.5f * (at(9)[0] + at(12)[0]), 0.5f * (at(9)[1] + at(12)[1])};
+    const double m = dist(8, mid);
+    vote += m < 0.1 ? 1 : m > 0.2 ? -1 : 0;
+  }
+  return vote > 0 ? 1 : vote < 0 ? -1 : 0;
+}
+
+// The layout of a set of files (a folder is decided as a whole); note says how.
+KeypointFormat decide_format(const std::vector<std::vector<RawImage>>& files, KeypointFormat requested, std::string* note) {
+  KeypointFormat counted = KeypointFormat::Coco17;
+  bool any = false;
+  std::string first_source;
+  for (const auto& f : files)
+    for (const RawImage& im : f)
+      for (const RawPerson& p : im.people) {
+        const KeypointFormat c = format_of_count(im.source, int(p.xyc.size() / 3));
+        if (any && c != counted) bad(im.source, "person " + std::to_string(p.index) + " has " + std::to_string(p.xyc.size()) + " numbers where " +
+                                                     first_source + " has another layout: one layout per video");
+        if (!any) first_source = im.source;
+        counted = c;
+        any = true;
+      }
+  if (!any) {  // nobody in any frame: nothing to decide
+    *note = requested == KeypointFormat::Auto ? "no person in any frame" : format_name(requested);
+    return requested == KeypointFormat::Auto ? KeypointFormat::Coco17 : requested;
+  }
+  if (requested != KeypointFormat::Auto) {
+    const bool fits = counted == KeypointFormat::Auto ? (requested == KeypointFormat::Body25 || requested == KeypointFormat::Body25B)
+                                                      : counted == requested;
+    if (!fits) bad(first_source, std::string("--keypoint-format ") + format_name(requested) + " needs " + std::to_string(layout(requested).points * 3) +
+                                     " numbers per person");
+    *note = std::string(format_name(requested)) + " (as given)";
+    return requested;
+  }
+  if (counted != KeypointFormat::Auto) {
+    *note = std::string(format_name(counted)) + " (from the number of keypoints)";
+    return counted;
+  }
+  // BODY_25 or BODY_25B: each file votes with its people, the majority decides.
+  int v25 = 0, v25b = 0;
+  std::string first25, first25b;
+  for (const auto& f : files)
+    for (const RawImage& im : f) {
+      int v = 0;
+      for (const RawPerson& p : im.people) v += body25_vote(p);
+      if (v > 0 && v25++ == 0) first25 = im.source;
+      if (v < 0 && v25b++ == 0) first25b = im.source;
+    }
+  if (v25 == 0 && v25b == 0)
+    bad(first_source, "75 numbers per person, but no frame shows whether they are OpenPose BODY_25 or BODY_25B (nose and eyes, or hips, not seen): "
+                      "give --keypoint-format body25 or body25b");
+  const bool is25 = v25 > v25b;
+  const int minority = is25 ? v25b : v25;
+  if (minority > (v25 + v25b) / 20)  // 5 % of the files may be too odd to read
+    bad(is25 ? first25b : first25, std::string("looks like OpenPose ") + (is25 ? "BODY_25B" : "BODY_25") + " where " + std::to_string(is25 ? v25 : v25b) +
+                                       " other files look like " + (is25 ? "BODY_25" : "BODY_25B") + ": give --keypoint-format body25 or body25b");
+  char buf[160];
+  std::snprintf(buf, sizeof buf, "%s (OpenPose, 75 numbers; told from the geometry: %d of %d files with the body seen)", is25 ? "body25" : "body25b",
+                is25 ? v25 : v25b, v25 + v25b);
+  *note = buf;
+  return is25 ? KeypointFormat::Body25 : KeypointFormat::Body25B;
+}
+
+// The tight box of the points with positive confidence; false if fewer than 2.
+bool points_box(const float* xyc, int n, float box[4]) {
+  float lo[2] = {1e30f, 1e30f}, hi[2] = {-1e30f, -1e30f};
+  int count = 0;
+  for (int i = 0; i < n; ++i) {
+    if (!(xyc[3 * i + 2] > 0)) continue;
+    ++count;
+    for (int d = 0; d < 2; ++d) lo[d] = std::min(lo[d], xyc[3 * i + d]), hi[d] = std::max(hi[d], xyc[3 * i + d]);
+  }
+  if (count < 2) return false;
+  box[0] = lo[0], box[1] = lo[1], box[2] = hi[0] - lo[0], box[3] = hi[1] - lo[1];
+  return true;
+}
+
+// The frame in the common layout; people with no confident point are dropped.
+Keypoints2D convert(const RawImage& im, KeypointFormat f) {
+  const Layout& L = layout(f);
+  Keypoints2D k;
+  k.source = im.source;
+  k.image = im.name;
+  k.format = f;
+  for (const RawPerson& r : im.people) {
+    Person p;
+    for (int c = 0; c < kCoco; ++c)
+      for (int d = 0; d < 3; ++d) p.coco[3 * c + d] = r.xyc[size_t(L.coco[c]) * 3 + size_t(d)];
+    for (int c = 0; c < kFeet; ++c)
+      for (int d = 0; d < 3; ++d) p.feet[3 * c + d] = L.feet[c] < 0 ? 0.f : r.xyc[size_t(L.feet[c]) * 3 + size_t(d)];
+    float box[4];
+    if (!points_box(p.coco, kCoco, box)) continue;  // nobody usable
+    p.detector_bbox = r.has_bbox;
+    std::copy(r.has_bbox ? r.bbox : box, (r.has_bbox ? r.bbox : box) + 4, p.bbox);
+    double mean = 0;
+    for (int c = 0; c < kCoco; ++c) mean += p.coco[3 * c + 2] / kCoco;
+    p.score = float(std::isnan(r.score) ? mean : r.score);
+    p.index = r.index;
+    k.people.push_back(p);
+  }
+  int best = -1;
+  for (size_t i = 0; i < k.people.size(); ++i)
+    if (best < 0 || k.people[i].score > k.people[size_t(best)].score) best = int(i);
+  k.select(best);
+  return k;
+}
+
+}  // namespace
+
+const char* format_name(KeypointFormat f) { return f == KeypointFormat::Auto ? "auto" : layout(f).name; }
+
+KeypointFormat parse_format(const std::string& s) {
+  if (s == "auto") return KeypointFormat::Auto;
+  for (const Layout& l : kLayouts)
+    if (s == l.name) return l.format;
+  throw std::invalid_argument("unknown keypoint format \"" + s + "\" (auto, coco17, body25, body25b, coco18, halpe26)");
+}
+
+void Keypoints2D::select(int person) {
+  subject = person;
+  std::fill(coco, coco + kCoco * 3, 0.f);
+  std::fill(feet, feet + kFeet * 3, 0.f);
+  std::fill(bbox, bbox + 4, 0.f);
+  has_bbox = false;
+  score = 0;
+  if (person < 0) return;
+  const Person& p = people.at(size_t(person));
+  std::copy(p.coco, p.coco + kCoco * 3, coco);
+  std::copy(p.feet, p.feet + kFeet * 3, feet);
+  std::copy(p.bbox, p.bbox + 4, bbox);
+  has_bbox = p.detector_bbox;
+  score = p.score;
+}
+
+std::vector<Keypoints2D> parse_keypoint_frames(const std::string& text, const std::string& source, KeypointFormat format) {
+  const std::vector<std::vector<RawImage>> files = {raw_images(text, source)};
+  std::string note;
+  const KeypointFormat f = decide_format(files, format, &note);
+  std::vector<Keypoints2D> out;
+  for (const RawImage& im : files[0]) out.push_back(convert(im, f));
+  return out;
+}
+
+Keypoints2D parse_keypoints(const std::string& text, const std::string& source, KeypointFormat format) {
+  std::vector<Keypoints2D> frames = parse_keypoint_frames(text, source, format);
+  if (frames.size() != 1) bad(source, "holds " + std::to_string(frames.size()) + " images where one frame was expected");
+  return std::move(frames[0]);
+}
+
+Keypoints2D read_keypoints_file(const std::string& path, KeypointFormat format) { return parse_keypoints(nn::read_file(path), path, format); }
+
+KeypointSequence read_keypoint_sequence(const std::string& path, KeypointFormat format) {
+  std::vector<std::string> files;
+  if (DIR* d = opendir(path.c_str())) {
+    while (dirent* e = readdir(d)) {
+      const std::string n = e->d_name;
+      if (n.size() > 5 && n.compare(n.size() - 5, 5, ".json") == 0) files.push_back(path + "/" + n);
+    }
+    closedir(d);
+    std::sort(files.begin(), files.end());
+    if (files.empty()) throw nn::IoError(path + ": no .json keypoint files in the folder");
+  } else {
+    files.push_back(path);
+  }
+  std::vector<std::vector<RawImage>> raw;
+  for (const std::string& f : files) raw.push_back(raw_images(nn::read_file(f), f));
+  KeypointSequence seq;
+  seq.format = decide_format(raw, format, &seq.format_note);
+  for (const auto& f : raw)
+    for (const RawImage& im : f) seq.frames.push_back(convert(im, seq.format));
+  return seq;
+}
+
+std::vector<Keypoints2D> read_keypoints(const std::string& path, KeypointFormat format) {
+  return read_keypoint_sequence(path, format).frames;
+}
+
 bool all_zero_confidence(const Keypoints2D& k) {
-  for (int i = 0; i < 17; ++i)
+  for (int i = 0; i < kCoco; ++i)
     if (k.coco[3 * i + 2] > 0) return false;
   return true;
 }
 
-void write_coco_keypoints(const std::string& path, const float kp[51], const float bbox[4], float score) {
+void write_coco_keypoints(const std::string& path, const float kp[kCoco * 3], const float bbox[4], float score) {
   json::Value person = json::Value::object();
-  person.set("keypoints", json::Value::array(kp, kp + 51));
+  person.set("keypoints", json::Value::array(kp, kp + kCoco * 3));
   person.set("bbox", json::Value::array(bbox, bbox + 4));
   person.set("score", score);
   json::Value list = json::Value::array();

@@ -1,46 +1,101 @@
-// phd/data/keypoints_io.h — the files a user brings: per-frame 2D keypoints (COCO-17 JSON as
-// mmpose / ViTPose / Sapiens tools write it, or OpenPose JSON), a camera, a subject.
+// phd/data/keypoints_io.h — the files a user brings: 2D keypoints as real detectors write
+// them, a camera, a subject.
 //
-// COCO-17 file (one image):  [{"keypoints": [x, y, score] x 17, "bbox": [x, y, w, h],
-//                              "score": s}, ...]   (or a single such object)
-// OpenPose file (one image): {"people": [{"pose_keypoints_2d": [x, y, c] x 25}, ...]}
-// The format is detected from the content. With several people, the one with the
-// highest score (COCO "score", else the sum of confidences) is taken. Coordinates are
-// image pixels. Every problem is an IoError naming the file and what is wrong.
+// Keypoint layouts (docs/method.md §10 lists every index map):
+//   coco17   COCO-17 order: mmpose 0.x / ViTPose / Sapiens lists [{"keypoints": [x, y, s] x 17,
+//            "bbox": [x, y, w, h], "score"}] (or one such object); mmpose >= 1.0 predictions
+//            {"instance_info": [{"keypoints": [[x, y]] x 17, "keypoint_scores": [17],
+//            "bbox": [[x0, y0, x1, y1]], "bbox_score"}]} and its video form
+//            {"instance_info": [{"frame_id", "instances": [...]}]}; COCO results
+//            (Detectron2, AlphaPose --format coco): [{"image_id", "keypoints": [51], "score"}]
+//            for many images in one file.
+//   body25   OpenPose BODY_25: {"people": [{"pose_keypoints_2d": [x, y, c] x 25}]}.
+//   body25b  OpenPose BODY_25B (Pose2Sim's default): the same file, 75 numbers, but
+//            indices 0-16 in COCO order, 17 neck, 18 head top, 19-24 the feet.
+//   coco18   OpenPose COCO-18 (--model_pose COCO): 54 numbers.
+//   halpe26  AlphaPose Halpe-26: COCO-17, head, neck, hip, then the feet (78 numbers).
+// Under `auto` the layout follows from the content (the count of numbers, the keys) and,
+// for the two 75-number layouts, from the geometry: BODY_25's index 1 is the neck between
+// the shoulders (2, 5), BODY_25B's an eye by the nose; a folder is decided as a whole,
+// and files that disagree are an error naming one.
+//
+// Every person of a frame is kept (`people`); which one is the subject is decided across
+// frames (phd/data/track.h). A frame with nobody (OpenPose's "people": [], Pose2Sim's
+// [{}], an empty list, all confidences zero) is a frame without candidates, not an error.
+// Coordinates are image pixels. Every malformed file is an IoError naming the file and
+// what is wrong.
 #pragma once
 
 #include <string>
 #include <vector>
 
-#include "phd/data/synth.h"
+#include "smpl/body_model.h"
+#include "smpl/camera.h"
 
 namespace phd {
 
-enum class KeypointFormat { Coco17, Body25 };
+constexpr int kCoco = 17;      // COCO-17 keypoints
+constexpr int kFeet = 6;       // big toe, small toe, heel; left then right (smpl::kExtraNames[5..10])
+constexpr int kFirstFootExtra = 5;  // the feet's first index among the body model's 21 vertex keypoints
 
+enum class KeypointFormat { Auto, Coco17, Body25, Body25B, Coco18, Halpe26 };
+const char* format_name(KeypointFormat f);         // "coco17", "body25", ...
+KeypointFormat parse_format(const std::string& s);  // throws std::invalid_argument naming the choices
+
+// One detected person, in the common layout the fitting reads.
+struct Person {
+  float coco[kCoco * 3];       // x, y, confidence in COCO-17 order (confidence 0: absent)
+  float feet[kFeet * 3];       // the foot points, or confidence 0 when the layout has none
+  float bbox[4] = {0, 0, 0, 0};  // x, y, w, h: the detector's box, else from the keypoints
+  bool detector_bbox = false;  // bbox came from the file
+  float score = 0;             // the detector's score, else the mean keypoint confidence
+  int index = 0;               // its place in the file
+};
+
+// One frame: a file, or one image of a many-image file.
 struct Keypoints2D {
-  std::string source;           // the file
+  std::string source;          // the file (and "#image" for many-image files)
+  std::string image;           // the image's name without extension, to find it in --frames
   KeypointFormat format = KeypointFormat::Coco17;
-  std::vector<float> kp;        // as read: 17 or 25 points x (x, y, confidence)
-  float coco[17 * 3];           // always: COCO-17 order (from BODY_25 when needed)
+  std::vector<Person> people;  // every usable person, in file order
+  // The subject: after read, the highest-scoring person; after tracking, the tracked one
+  // (phd/data/track.h). subject < 0: none (coco and feet all zero).
+  int subject = -1;
+  float coco[kCoco * 3];
+  float feet[kFeet * 3];
   float bbox[4] = {0, 0, 0, 0};
   bool has_bbox = false;
   float score = 0;
-  int people = 0;               // how many were in the file
+
+  void select(int person);     // sets subject and copies that person's points (-1: none)
 };
 
-Keypoints2D read_keypoints_file(const std::string& path);
-// The same from the file's text (source names it in messages).
-Keypoints2D parse_keypoints(const std::string& text, const std::string& source);
-// A folder: every *.json in it, sorted by name; a file: that one frame.
-std::vector<Keypoints2D> read_keypoints(const std::string& path);
-// True when every confidence is zero (such a frame cannot be fitted).
+// What was read from a file or folder, frames in order (files by name; the images of a
+// many-image file by image name), and how the layout was decided.
+struct KeypointSequence {
+  std::vector<Keypoints2D> frames;
+  KeypointFormat format = KeypointFormat::Coco17;
+  std::string format_note;     // e.g. "body25b (told from the geometry: 97 of 100 files)"
+};
+
+// A folder (every *.json in it) or one file.
+KeypointSequence read_keypoint_sequence(const std::string& path, KeypointFormat format = KeypointFormat::Auto);
+// Its frames.
+std::vector<Keypoints2D> read_keypoints(const std::string& path, KeypointFormat format = KeypointFormat::Auto);
+// The frames in one file's text (source names it in messages); 75-number OpenPose files are
+// decided from this file alone under Auto.
+std::vector<Keypoints2D> parse_keypoint_frames(const std::string& text, const std::string& source,
+                                               KeypointFormat format = KeypointFormat::Auto);
+// One frame: the file must hold one image.
+Keypoints2D parse_keypoints(const std::string& text, const std::string& source, KeypointFormat format = KeypointFormat::Auto);
+Keypoints2D read_keypoints_file(const std::string& path, KeypointFormat format = KeypointFormat::Auto);
+// True when the frame has no subject or every subject confidence is zero.
 bool all_zero_confidence(const Keypoints2D& k);
 
-void write_coco_keypoints(const std::string& path, const float kp17[51], const float bbox[4], float score);
+void write_coco_keypoints(const std::string& path, const float kp17[kCoco * 3], const float bbox[4], float score);
 void write_openpose_keypoints(const std::string& path, const float kp25[75]);
 // BODY_25 index of each COCO-17 keypoint.
-extern const int kBody25OfCoco[17];
+extern const int kBody25OfCoco[kCoco];
 
 // {"width": W, "height": H, "fx": F, "fy": F, "cx": C, "cy": C} ("focal" may replace
 // fx and fy; cx, cy default to the image centre).

@@ -1,11 +1,15 @@
-// Keypoint, camera and subject files: round trips, format detection, and one row per
-// kind of bad input, each with the message it must give.
+// Keypoint, camera and subject files: every detector layout read into COCO-17 (one row per
+// format), BODY_25 told from BODY_25B by geometry, frames without a person, subject
+// tracking, round trips, and one row per kind of bad input with the message it must give.
 #include <catch2/catch.hpp>
 
 #include <cmath>
+#include <functional>
 
 #include "nn/io/io.h"
 #include "phd/data/keypoints_io.h"
+#include "phd/data/track.h"
+#include "tests/test_util.h"
 
 using namespace phd;
 
@@ -13,6 +17,7 @@ namespace {
 std::string write(const std::string& name, const std::string& text) {
   nn::make_dirs("build/test_kp");
   const std::string p = "build/test_kp/" + name;
+  nn::make_dirs(p.substr(0, p.rfind('/')));
   nn::write_file_atomic(p, text);
   return p;
 }
@@ -21,9 +26,269 @@ std::string coco_person(double score, double x0, int count = 17) {
   for (int i = 0; i < count; ++i) s += (i ? ", " : "") + std::to_string(x0 + i) + ", " + std::to_string(2 * i) + ", 0.9";
   return s + "], \"bbox\": [1, 2, 30, 40], \"score\": " + std::to_string(score) + "}";
 }
+
+// An upright person facing the camera, COCO-17 pixels (x, y, confidence), shifted by dx.
+struct Body {
+  float coco[51];
+  float feet[18];  // LBigToe, LSmallToe, LHeel, RBigToe, RSmallToe, RHeel
+  explicit Body(float dx = 0, float scale = 1) {
+    const float xy[17][2] = {{500, 200}, {510, 190}, {490, 190}, {522, 195}, {478, 195}, {560, 260}, {440, 260}, {575, 360},
+                             {425, 360}, {580, 450}, {420, 450}, {540, 460}, {460, 460}, {545, 620}, {455, 620}, {548, 780}, {452, 780}};
+    for (int k = 0; k < 17; ++k) coco[3 * k] = dx + 500 + scale * (xy[k][0] - 500), coco[3 * k + 1] = 500 + scale * (xy[k][1] - 500), coco[3 * k + 2] = 0.9f;
+    const float f[6][2] = {{560, 800}, {570, 798}, {545, 790}, {440, 800}, {430, 798}, {455, 790}};
+    for (int k = 0; k < 6; ++k) feet[3 * k] = dx + 500 + scale * (f[k][0] - 500), feet[3 * k + 1] = 500 + scale * (f[k][1] - 500), feet[3 * k + 2] = 0.8f;
+  }
+  const float* c(int k) const { return coco + 3 * k; }
+};
+
+// Points [x, y, c] of n keypoints, each the COCO point coco_of[i] (or a foot, or a midpoint).
+std::string xyc_list(const std::vector<std::array<float, 3>>& pts) {
+  std::string s;
+  for (size_t i = 0; i < pts.size(); ++i)
+    for (int d = 0; d < 3; ++d) s += (s.empty() ? "" : ", ") + std::to_string(pts[i][size_t(d)]);
+  return "[" + s + "]";
+}
+std::array<float, 3> P(const float* p) { return {p[0], p[1], p[2]}; }
+std::array<float, 3> mid(const float* a, const float* b) { return {0.5f * (a[0] + b[0]), 0.5f * (a[1] + b[1]), std::min(a[2], b[2])}; }
+
+std::string body25(const Body& b) {
+  const int coco_of[25] = {0, -1, 6, 8, 10, 5, 7, 9, -2, 12, 14, 16, 11, 13, 15, 2, 1, 4, 3, -3, -3, -3, -3, -3, -3};
+  std::vector<std::array<float, 3>> v;
+  for (int i = 0; i < 25; ++i) {
+    if (coco_of[i] >= 0) v.push_back(P(b.c(coco_of[i])));
+    else if (coco_of[i] == -1) v.push_back(mid(b.c(5), b.c(6)));
+    else if (coco_of[i] == -2) v.push_back(mid(b.c(11), b.c(12)));
+    else v.push_back(P(b.feet + 3 * (i - 19)));
+  }
+  return xyc_list(v);
+}
+std::string body25b(const Body& b) {
+  std::vector<std::array<float, 3>> v;
+  for (int i = 0; i < 17; ++i) v.push_back(P(b.c(i)));
+  v.push_back(mid(b.c(5), b.c(6)));
+  v.push_back({b.c(0)[0], b.c(0)[1] - 40, 0.9f});
+  for (int i = 0; i < 6; ++i) v.push_back(P(b.feet + 3 * i));
+  return xyc_list(v);
+}
+std::string coco18(const Body& b) {
+  const int coco_of[18] = {0, -1, 6, 8, 10, 5, 7, 9, 12, 14, 16, 11, 13, 15, 2, 1, 4, 3};
+  std::vector<std::array<float, 3>> v;
+  for (int i = 0; i < 18; ++i) v.push_back(coco_of[i] >= 0 ? P(b.c(coco_of[i])) : mid(b.c(5), b.c(6)));
+  return xyc_list(v);
+}
+std::string halpe26(const Body& b) {
+  std::vector<std::array<float, 3>> v;
+  for (int i = 0; i < 17; ++i) v.push_back(P(b.c(i)));
+  v.push_back({b.c(0)[0], b.c(0)[1] - 40, 0.9f});
+  v.push_back(mid(b.c(5), b.c(6)));
+  v.push_back(mid(b.c(11), b.c(12)));
+  const int foot[6] = {0, 3, 1, 4, 2, 5};  // LBigToe, RBigToe, LSmallToe, RSmallToe, LHeel, RHeel
+  for (int i : foot) v.push_back(P(b.feet + 3 * i));
+  return xyc_list(v);
+}
+std::string coco17(const Body& b) {
+  std::vector<std::array<float, 3>> v;
+  for (int i = 0; i < 17; ++i) v.push_back(P(b.c(i)));
+  return xyc_list(v);
+}
+std::string openpose(const std::vector<std::string>& people) {
+  std::string s = "{\"version\": 1.3, \"people\": [";
+  for (size_t i = 0; i < people.size(); ++i) s += (i ? ", " : "") + std::string("{\"pose_keypoints_2d\": ") + people[i] + "}";
+  return s + "]}";
+}
+std::string mmpose1(const Body& b, bool video) {
+  std::string kp, sc;
+  for (int k = 0; k < 17; ++k) {
+    kp += (k ? ", " : "") + std::string("[") + std::to_string(b.c(k)[0]) + ", " + std::to_string(b.c(k)[1]) + "]";
+    sc += (k ? ", " : "") + std::to_string(b.c(k)[2]);
+  }
+  const std::string inst = "{\"keypoints\": [" + kp + "], \"keypoint_scores\": [" + sc + "], \"bbox\": [[400, 150, 600, 800]], \"bbox_score\": 0.97}";
+  if (!video) return "{\"meta_info\": {\"dataset_name\": \"coco\"}, \"instance_info\": [" + inst + "]}";
+  return "{\"meta_info\": {}, \"instance_info\": [{\"frame_id\": 2, \"instances\": [" + inst + "]}, {\"frame_id\": 1, \"instances\": [" + inst + "]}]}";
+}
+std::string coco_results(const Body& b) {
+  const std::string k = coco17(b);
+  return "[{\"image_id\": \"img10.jpg\", \"category_id\": 1, \"keypoints\": " + k + ", \"score\": 0.9}, {\"image_id\": \"img9.jpg\", \"category_id\": 1, \"keypoints\": " +
+         k + ", \"score\": 0.8}, {\"image_id\": \"img9.jpg\", \"category_id\": 1, \"keypoints\": " + k + ", \"score\": 0.95}]";
+}
+
+void check_coco(const Keypoints2D& k, const Body& b) {
+  for (int i = 0; i < 51; ++i) {
+    INFO("value " << i);
+    CHECK(k.coco[i] == Approx(b.coco[i]).margin(1e-3));
+  }
+}
 }  // namespace
 
-TEST_CASE("COCO and OpenPose keypoints round-trip and are told apart by content", "[io][keypoints]") {
+TEST_CASE("every detector layout is read into COCO-17, by content", "[io][keypoints]") {
+  const Body b;
+  struct Row {
+    const char* name;
+    std::string text;
+    KeypointFormat format;
+    size_t frames;
+    bool feet;
+  };
+  const Row rows[] = {
+      {"coco17.json", "[{\"keypoints\": " + coco17(b) + ", \"score\": 0.9}]", KeypointFormat::Coco17, 1, false},
+      {"coco17_one.json", "{\"keypoints\": " + coco17(b) + "}", KeypointFormat::Coco17, 1, false},
+      {"body25.json", openpose({body25(b)}), KeypointFormat::Body25, 1, true},
+      {"body25b.json", openpose({body25b(b)}), KeypointFormat::Body25B, 1, true},
+      {"coco18.json", openpose({coco18(b)}), KeypointFormat::Coco18, 1, false},
+      {"halpe26.json", "[{\"image_id\": \"a.jpg\", \"keypoints\": " + halpe26(b) + ", \"score\": 2.5}]", KeypointFormat::Halpe26, 1, true},
+      {"mmpose1.json", mmpose1(b, false), KeypointFormat::Coco17, 1, false},
+      {"mmpose1_video.json", mmpose1(b, true), KeypointFormat::Coco17, 2, false},
+      {"results.json", coco_results(b), KeypointFormat::Coco17, 2, false},
+  };
+  for (const Row& r : rows) {
+    INFO(r.name);
+    const KeypointSequence s = read_keypoint_sequence(write(r.name, r.text));
+    CHECK(s.format == r.format);
+    REQUIRE(s.frames.size() == r.frames);
+    for (const Keypoints2D& k : s.frames) {
+      check_coco(k, b);
+      for (int i = 0; i < 6; ++i) CHECK(k.feet[3 * i + 2] == (r.feet ? Approx(0.8f) : Approx(0.f)));
+      if (r.feet) CHECK(k.feet[3 * 2] == Approx(b.feet[3 * 2]));  // left heel
+    }
+  }
+  // Many images in one file: frames by image name (natural order), the best person of each.
+  const KeypointSequence res = read_keypoint_sequence("build/test_kp/results.json");
+  CHECK(res.frames[0].image == "img9");
+  CHECK(res.frames[1].image == "img10");
+  CHECK(res.frames[0].people.size() == 2);
+  CHECK(res.frames[0].score == Approx(0.95f));
+  const KeypointSequence vid = read_keypoint_sequence("build/test_kp/mmpose1_video.json");
+  CHECK(vid.frames[0].image == "1");
+  CHECK(vid.frames[0].bbox[2] == Approx(200));  // corners -> x, y, w, h
+  // The format can be forced; a count that does not fit it is an error naming the file.
+  CHECK(read_keypoint_sequence("build/test_kp/body25.json", KeypointFormat::Body25B).format == KeypointFormat::Body25B);
+  CHECK_THROWS_WITH(read_keypoint_sequence("build/test_kp/coco18.json", KeypointFormat::Body25),
+                    Catch::Contains("coco18.json") && Catch::Contains("needs 75 numbers"));
+  CHECK(parse_format("body25b") == KeypointFormat::Body25B);
+  CHECK_THROWS_WITH(parse_format("body21"), Catch::Contains("auto, coco17, body25, body25b, coco18, halpe26"));
+}
+
+TEST_CASE("BODY_25 and BODY_25B are told apart by geometry, per folder", "[io][keypoints]") {
+  for (int variant = 0; variant < 2; ++variant) {
+    const std::string dir = std::string("build/test_kp/op") + (variant ? "25b" : "25");
+    for (int f = 0; f < 4; ++f) {
+      const Body b(float(10 * f));
+      write(dir.substr(14) + "/f" + std::to_string(f) + "_keypoints.json", openpose({variant ? body25b(b) : body25(b)}));
+    }
+    const KeypointSequence s = read_keypoint_sequence(dir);
+    INFO(s.format_note);
+    CHECK(s.format == (variant ? KeypointFormat::Body25B : KeypointFormat::Body25));
+    CHECK(s.format_note.find("geometry") != std::string::npos);
+    CHECK(s.frames[3].image == "f3");  // OpenPose's <image>_keypoints.json naming
+    check_coco(s.frames[0], Body(0));
+  }
+  // A folder that mixes them is an error naming a file, never a silent misread.
+  write("opmix/a.json", openpose({body25(Body())}));
+  write("opmix/b.json", openpose({body25(Body(5))}));
+  write("opmix/c.json", openpose({body25b(Body())}));
+  CHECK_THROWS_WITH(read_keypoint_sequence("build/test_kp/opmix"), Catch::Contains("looks like OpenPose") && Catch::Contains("--keypoint-format"));
+  // Nothing to tell from (only a head seen): an error asking for the format.
+  std::string head = "[";
+  for (int i = 0; i < 25; ++i) head += std::string(i ? ", " : "") + (i < 1 ? "500, 200, 0.9" : "0, 0, 0");
+  write("ophead/a.json", openpose({head + "]"}));
+  CHECK_THROWS_WITH(read_keypoint_sequence("build/test_kp/ophead"), Catch::Contains("give --keypoint-format body25 or body25b"));
+}
+
+TEST_CASE("frames without a person are frames without candidates, not errors", "[io][keypoints]") {
+  std::string zeros = "[";
+  for (int i = 0; i < 25; ++i) zeros += std::string(i ? ", " : "") + "0, 0, 0";
+  const char* cases[][2] = {{"none_openpose.json", "{\"version\": 1.3, \"people\": []}"},
+                            {"none_pose2sim.json", "{\"version\": 1.3, \"people\": [{}]}"},
+                            {"none_coco.json", "[]"},
+                            {"none_empty_kp.json", "{\"people\": [{\"pose_keypoints_2d\": []}]}"}};
+  for (const auto& c : cases) {
+    INFO(c[0]);
+    const Keypoints2D k = read_keypoints_file(write(c[0], c[1]));
+    CHECK(k.people.empty());
+    CHECK(k.subject == -1);
+    CHECK(all_zero_confidence(k));
+  }
+  const Keypoints2D z = read_keypoints_file(write("none_zero.json", openpose({zeros + "]"})), KeypointFormat::Body25);
+  CHECK(z.people.empty());
+  // A COCO file whose people all score -1 still gives the keypoints (never uninitialised).
+  const Keypoints2D neg = read_keypoints_file(write("neg_score.json", "[{\"keypoints\": " + coco17(Body()) + ", \"score\": -1}]"));
+  REQUIRE(neg.subject == 0);
+  check_coco(neg, Body());
+}
+
+TEST_CASE("the subject is tracked across frames and never swapped for a bystander", "[keypoints][track]") {
+  // The subject walks right; a bystander (smaller, to the left) is more confident in some
+  // frames; in frame 3 the subject is missing; in frame 5 only the bystander is there.
+  std::vector<Keypoints2D> frames;
+  for (int f = 0; f < 8; ++f) {
+    std::vector<std::string> people;
+    const Body subject(float(8 * f)), bystander(-380, 0.55f);
+    std::string bys = "{\"keypoints\": " + coco17(bystander) + ", \"score\": " + (f % 2 ? "0.99" : "0.5") + "}";
+    std::string sub = "{\"keypoints\": " + coco17(subject) + ", \"score\": 0.9}";
+    std::string text = "[" + (f == 3 || f == 5 ? bys : f % 2 ? bys + ", " + sub : sub + ", " + bys) + "]";
+    if (f == 5) text = "[" + bys + "]";
+    frames.push_back(parse_keypoints(text, "f" + std::to_string(f)));
+  }
+  CHECK(frames[1].coco[0] < 300);  // untracked: the more confident bystander
+  const TrackSummary s = track_subject(frames);
+  CHECK(s.first == 0);
+  for (int f = 0; f < 8; ++f) {
+    INFO("frame " << f);
+    if (f == 3 || f == 5) {
+      CHECK(frames[size_t(f)].subject == -1);
+      CHECK(s.lost[size_t(f)]);
+    } else {
+      REQUIRE(frames[size_t(f)].subject >= 0);
+      CHECK(frames[size_t(f)].coco[0] == Approx(500 + 8 * f));
+    }
+  }
+  CHECK(s.lost_frames == 2);
+  // --person-index picks the bystander (index 1 in frame 0) and follows it.
+  std::vector<Keypoints2D> copy = frames;
+  const TrackSummary b = track_subject(copy, [] { TrackOptions o; o.person_index = 1; return o; }());
+  CHECK(b.chosen == 1);
+  CHECK(copy[5].subject == 0);
+  CHECK(copy[5].coco[0] < 300);
+  TrackOptions box;
+  box.has_box = true;
+  box.box[0] = 0, box.box[1] = 0, box.box[2] = 300, box.box[3] = 1000;
+  copy = frames;
+  track_subject(copy, box);
+  CHECK(copy[0].coco[0] < 300);
+  TrackOptions nobody;
+  nobody.person_index = 7;
+  copy = frames;
+  CHECK_THROWS_WITH(track_subject(copy, nobody), Catch::Contains("--person-index 7"));
+}
+
+TEST_CASE("the real Pose2Sim BODY_25B folders are read and tracked to the subject", "[keypoints][track][real]") {
+  const std::string shared = testutil::shared_data();
+  if (shared.empty() || !nn::file_exists(shared + "/real/pose2sim_balancing/cam01/keypoints_body25b")) {
+    WARN("SKIPPED: no real recordings under ../shared/data (set PHD_SHARED_DATA)");
+    return;
+  }
+  for (const char* cam : {"cam01", "cam03"}) {
+    INFO(cam);
+    KeypointSequence s = read_keypoint_sequence(shared + "/real/pose2sim_balancing/" + cam + "/keypoints_body25b");
+    CHECK(s.format == KeypointFormat::Body25B);
+    REQUIRE(s.frames.size() == 100);
+    const TrackSummary t = track_subject(s.frames);
+    CHECK(t.first == 0);
+    int tracked = 0;
+    for (const Keypoints2D& k : s.frames) {
+      if (k.subject < 0) continue;
+      ++tracked;
+      // The bystander stands at the image's left edge (x < 150 px in camera 01).
+      float x = 0, n = 0;
+      for (int i = 0; i < 17; ++i)
+        if (k.coco[3 * i + 2] > 0.3f) x += k.coco[3 * i], ++n;
+      CHECK(x / n > 200);
+    }
+    CHECK(tracked == 100);
+  }
+}
+
+TEST_CASE("keypoint files round-trip", "[io][keypoints]") {
   float kp[51], bbox[4] = {10, 20, 300, 400};
   for (int i = 0; i < 51; ++i) kp[i] = i % 3 == 2 ? 0.5f : float(i) * 1.5f;
   nn::make_dirs("build/test_kp/seq");
@@ -35,17 +300,20 @@ TEST_CASE("COCO and OpenPose keypoints round-trip and are told apart by content"
   CHECK(seq[1].format == KeypointFormat::Coco17);
   for (int i = 0; i < 51; ++i) CHECK(seq[1].coco[i] == kp[i]);
   CHECK(seq[1].has_bbox);
+  // BODY_25 as the demo tools write it, read back through the geometry test.
+  const Body b;
   float op[75];
-  for (int i = 0; i < 75; ++i) op[i] = i % 3 == 2 ? 1.0f : float(i);
+  for (int i = 0; i < 25; ++i) op[3 * i] = op[3 * i + 1] = op[3 * i + 2] = 0;
+  for (int c = 0; c < 17; ++c)
+    for (int d = 0; d < 3; ++d) op[3 * kBody25OfCoco[c] + d] = b.coco[3 * c + d];
+  for (int d = 0; d < 3; ++d) op[3 + d] = 0.5f * (b.coco[15 + d] + b.coco[18 + d]), op[24 + d] = 0.5f * (b.coco[33 + d] + b.coco[36 + d]);
   write_openpose_keypoints("build/test_kp/op.json", op);
   const Keypoints2D o = read_keypoints_file("build/test_kp/op.json");
   CHECK(o.format == KeypointFormat::Body25);
-  CHECK(o.coco[3 * 5] == op[3 * 5]);      // left shoulder = BODY_25 5
-  CHECK(o.coco[3 * 6] == op[3 * 2]);      // right shoulder = BODY_25 2
-  CHECK(o.coco[3 * 15] == op[3 * 14]);    // left ankle = BODY_25 14
-  // Several people: the highest score wins.
+  check_coco(o, b);
+  // Several people: the highest score is the default subject.
   const Keypoints2D m = read_keypoints_file(write("multi.json", "[" + coco_person(0.3, 0) + ", " + coco_person(0.9, 100) + "]"));
-  CHECK(m.people == 2);
+  CHECK(m.people.size() == 2);
   CHECK(m.coco[0] == 100.0f);
 }
 
@@ -57,15 +325,17 @@ TEST_CASE("bad keypoint, camera and subject files give one clear message each", 
   };
   const Row keypoint_rows[] = {
       {"malformed.json", "[{\"keypoints\": [1, 2,", "malformed JSON"},
-      {"count.json", "[" + coco_person(1, 0, 16) + "]", "has 48 numbers, expected 51"},
-      {"nan.json", "[{\"keypoints\": [NaN" + std::string(50 * 3, ' ').replace(0, 0, "") + "]}]", "expected"},
-      {"nan2.json", "[" + coco_person(1, 0).replace(coco_person(1, 0).find("0.000000"), 8, "NaN") + "]", "non-finite coordinate (NaN)"},
-      {"inf.json", "[" + coco_person(1, 0).replace(coco_person(1, 0).find("0.9"), 3, "Infinity") + "]", "non-finite score"},
+      {"count.json", "[" + coco_person(1, 0, 16) + "]", "has 48 numbers (16 keypoints); expected 51 (COCO-17)"},
+      {"count3.json", "[{\"keypoints\": [1, 2, 0.5, 3]}]", "not a multiple of 3"},
+      {"nan2.json", "[" + coco_person(1, 0).replace(coco_person(1, 0).find("0.000000"), 8, "NaN") + "]", "coordinate is not finite (NaN)"},
+      {"inf.json", "[" + coco_person(1, 0).replace(coco_person(1, 0).find("0.9"), 3, "Infinity") + "]", "score is not finite (infinity)"},
       {"neg.json", "[" + coco_person(1, 0).replace(coco_person(1, 0).find("0.9"), 3, "-0.5") + "]", "negative score"},
-      {"empty.json", "[]", "no person"},
       {"nokey.json", "[{\"points\": []}]", "has no \"keypoints\""},
-      {"number.json", "42", "neither a COCO keypoint list nor an OpenPose file"},
-      {"nopeople.json", "{\"people\": []}", "no person"},
+      {"noposekey.json", "{\"people\": [{\"face\": []}]}", "has no \"pose_keypoints_2d\""},
+      {"number.json", "42", "neither a COCO keypoint list"},
+      {"badbox.json", "[{\"keypoints\": " + coco17(Body()) + ", \"bbox\": [1, 2]}]", "\"bbox\" must be"},
+      {"mixed.json", "[" + coco_person(1, 0) + ", {\"keypoints\": " + halpe26(Body()) + "}]", "one layout per video"},
+      {"twoimages.json", coco_results(Body()), "holds 2 images where one frame was expected"},
   };
   for (const Row& r : keypoint_rows) {
     const std::string p = write(r.name, r.text);

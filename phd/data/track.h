@@ -1,0 +1,46 @@
+// phd/data/track.h — which detected person is the subject, frame by frame.
+//
+// The subject is chosen once, in the first frame with anyone in it: the person given by
+// --person-index (its place in the file) or --person-box (the most overlapping), else the
+// most confident and largest (score x box height). In every later frame it is the
+// candidate that overlaps the last seen subject's box (IoU) or lies close to its keypoints
+// (mean distance over the points seen in both, as a share of the box diagonal), with a box
+// of similar height; the tolerance widens slowly with the frames since it was last seen.
+// When no single candidate qualifies, two candidates merged (a body the detector split in
+// two, upper and lower half) may: the merged person is appended to the frame's people.
+// A frame where no candidate qualifies has no subject (flagged subject_lost by the
+// caller): the subject is never swapped for a bystander. Deterministic, one pass.
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "phd/data/keypoints_io.h"
+
+namespace phd {
+
+struct TrackOptions {
+  int person_index = -1;           // >= 0: the subject is this person of the first frame that has it
+  bool has_box = false;            // the subject is the person overlapping box most (x0, y0, x1, y1)
+  float box[4] = {0, 0, 0, 0};
+  double min_iou = 0.3;            // overlap with the last seen box that keeps a candidate
+  double max_distance = 0.25;      // or mean keypoint distance / box diagonal at most this
+  double widen_per_frame = 0.25;   // max_distance grows by this share per frame since last seen
+  double max_height_ratio = 1.6;   // the boxes' heights differ by at most this factor
+};
+
+struct TrackSummary {
+  int first = -1;                  // the frame where the subject was chosen (-1: nobody anywhere)
+  int chosen = -1;                 // its index among that frame's people
+  std::vector<bool> lost;          // per frame: people present, none of them the subject
+  int lost_frames = 0;
+};
+
+// Selects the subject in every frame (Keypoints2D::select). Throws std::invalid_argument
+// when --person-index / --person-box name nobody in any frame.
+TrackSummary track_subject(std::vector<Keypoints2D>& frames, const TrackOptions& opt = {});
+
+// IoU of two x, y, w, h boxes.
+double box_iou(const float a[4], const float b[4]);
+
+}  // namespace phd
