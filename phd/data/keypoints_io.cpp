@@ -69,7 +69,7 @@ struct RawImage {
 double number(const std::string& path, const json::Value& v, const std::string& what) {
   if (!v.is_number()) bad(path, what + " is not a number");
   const double x = v.as_number();
-  if (!std::isfinite(x)) bad(path, what + " is not finite (" + (std::isnan(x) ? "NaN" : "infinity") + ")");
+  if (!std::isfinite(x)) bad(path, what + " is non-finite (" + (std::isnan(x) ? "NaN" : "infinity") + ")");
   return x;
 }
 
