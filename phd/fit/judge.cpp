@@ -1,0 +1,96 @@
+#include "phd/fit/judge.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include "phd/data/keypoints_io.h"
+
+namespace phd {
+
+namespace {
+
+const char* const kNames[kFrameFlagCount] = {"skipped", "subject_lost", "non_finite", "high_reprojection", "implausible_depth", "outside_view",
+                                             "interpolated"};
+
+// The keypoints' extent in pixels (the larger side of the box of points with confidence
+// > 0.3); 0 when fewer than 4 such points.
+double keypoint_extent(const float* coco) {
+  double lo[2] = {INFINITY, INFINITY}, hi[2] = {-INFINITY, -INFINITY};
+  int n = 0;
+  for (int k = 0; k < kCoco; ++k) {
+    if (!(coco[3 * k + 2] > 0.3f)) continue;
+    ++n;
+    for (int d = 0; d < 2; ++d) lo[d] = std::min(lo[d], double(coco[3 * k + d])), hi[d] = std::max(hi[d], double(coco[3 * k + d]));
+  }
+  return n >= 4 ? std::max(hi[0] - lo[0], hi[1] - lo[1]) : 0;
+}
+
+}  // namespace
+
+const char* flag_name(int bit) { return bit >= 0 && bit < kFrameFlagCount ? kNames[bit] : "unknown"; }
+
+std::vector<std::string> flag_names(uint32_t flags) {
+  std::vector<std::string> out;
+  for (int b = 0; b < kFrameFlagCount; ++b)
+    if (flags & (1u << b)) out.push_back(kNames[b]);
+  return out;
+}
+
+bool fit_is_finite(const FrameFit& f) {
+  for (double v : f.pose)
+    if (!std::isfinite(v)) return false;
+  for (int d = 0; d < 3; ++d)
+    if (!std::isfinite(f.transl[d]) || !std::isfinite(f.pelvis[d])) return false;
+  return std::isfinite(f.reprojection_px);
+}
+
+std::vector<uint32_t> judge_frames(const std::vector<FrameFit>& fits, const std::vector<FrameEvidence>& evidence, const smpl::Camera& K,
+                                   double height_m, const JudgeOptions& opt) {
+  const size_t n = fits.size();
+  std::vector<uint32_t> flags(n, 0);
+  std::vector<bool> usable(n, false);  // fitted and finite: its depth counts for the neighbours
+  for (size_t i = 0; i < n; ++i) {
+    const FrameFit& f = fits[i];
+    if (i < evidence.size() && evidence[i].subject_lost) flags[i] |= kSubjectLost;
+    if (!f.ok) {
+      flags[i] |= kSkipped;
+      continue;
+    }
+    if (!fit_is_finite(f)) {
+      flags[i] |= kNonFinite;
+      continue;
+    }
+    usable[i] = true;
+    const double z = f.pelvis[2];
+    const double extent = i < evidence.size() && evidence[i].coco ? keypoint_extent(evidence[i].coco) : 0;
+    if (f.reprojection_px > std::max(opt.reprojection_min_px, opt.reprojection_share * extent)) flags[i] |= kHighReprojection;
+    if (z < opt.min_depth_m) flags[i] |= kImplausibleDepth;
+    if (extent > 0 && height_m > 0) {
+      const double base = K.fy * height_m / extent;
+      if (z < opt.depth_low * base || z > opt.depth_high * base) flags[i] |= kImplausibleDepth;
+    }
+    if (!(z > 0)) {
+      flags[i] |= kOutsideView;
+    } else {
+      const double u = K.fx * f.pelvis[0] / z + K.cx, v = K.fy * f.pelvis[1] / z + K.cy;
+      const double mx = 0.1 * K.width, my = 0.1 * K.height;
+      if (u < -mx || u > K.width + mx || v < -my || v > K.height + my) flags[i] |= kOutsideView;
+    }
+  }
+  // Depth jumps: against the median of the usable frames within +-2 (itself included, so
+  // that one wrong frame does not make its neighbours look wrong).
+  for (size_t i = 0; i < n; ++i) {
+    if (!usable[i]) continue;
+    std::vector<double> zs;
+    for (size_t j = i >= 2 ? i - 2 : 0; j <= std::min(n - 1, i + 2); ++j)
+      if (usable[j]) zs.push_back(fits[j].pelvis[2]);
+    if (zs.size() < 3) continue;
+    std::sort(zs.begin(), zs.end());
+    const double med = zs.size() % 2 ? zs[zs.size() / 2] : 0.5 * (zs[zs.size() / 2 - 1] + zs[zs.size() / 2]);
+    const double z = fits[i].pelvis[2];
+    if (std::fabs(z - med) > std::max(opt.jump_m, opt.jump_share * z)) flags[i] |= kImplausibleDepth;
+  }
+  return flags;
+}
+
+}  // namespace phd

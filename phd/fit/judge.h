@@ -1,0 +1,62 @@
+// phd/fit/judge.h — every fitted frame judged, so that a result is never reported good when
+// it is not. Flags (a frame may carry several; none means all is well):
+//
+//   skipped            not fitted: no person, or fewer than 2 usable keypoints
+//   subject_lost       people in the frame, none of them the tracked subject (phd/data/track.h)
+//   non_finite         a parameter or joint of the fit is NaN or infinite
+//   high_reprojection  the mean confidence-weighted keypoint error exceeds
+//                      max(reprojection_min_px, reprojection_share x the keypoints' extent)
+//   implausible_depth  the pelvis depth z lies outside [depth_low, depth_high] x f H / e
+//                      (f the focal length, H the subject's height, e the keypoints' extent
+//                      in pixels: a body of height H spans between 0.25 H (folded up) and
+//                      1.3 H (arms raised) of itself in any view), or below min_depth_m,
+//                      or it jumps against the neighbouring frames: |z - median of the
+//                      fitted z within +-2 frames, itself included| > max(jump_m, jump_share x z)
+//   outside_view       the pelvis projects outside the image by more than a tenth of its size,
+//                      or lies behind the camera
+//   interpolated       filled in from neighbouring frames, not fitted (set by the sequence stage)
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "phd/fit/fit.h"
+#include "smpl/camera.h"
+
+namespace phd {
+
+enum FrameFlag : uint32_t {
+  kSkipped = 1u << 0,
+  kSubjectLost = 1u << 1,
+  kNonFinite = 1u << 2,
+  kHighReprojection = 1u << 3,
+  kImplausibleDepth = 1u << 4,
+  kOutsideView = 1u << 5,
+  kInterpolated = 1u << 6,
+};
+constexpr int kFrameFlagCount = 7;
+const char* flag_name(int bit);  // "skipped", ... for bit 0 .. kFrameFlagCount - 1
+std::vector<std::string> flag_names(uint32_t flags);
+
+struct JudgeOptions {
+  double reprojection_min_px = 15, reprojection_share = 0.06;
+  double depth_low = 0.25, depth_high = 1.3, min_depth_m = 0.3;
+  double jump_m = 0.3, jump_share = 0.1;
+};
+
+// What judging a frame needs besides its fit: the keypoints it was fitted to (COCO-17
+// pixels and confidence) and whether the subject was lost there.
+struct FrameEvidence {
+  const float* coco = nullptr;
+  bool subject_lost = false;
+};
+
+// Flags for every frame; height_m is the subject's height (the fitted body's).
+std::vector<uint32_t> judge_frames(const std::vector<FrameFit>& fits, const std::vector<FrameEvidence>& evidence, const smpl::Camera& K,
+                                   double height_m, const JudgeOptions& opt = {});
+
+// True when every parameter of the fit is finite.
+bool fit_is_finite(const FrameFit& f);
+
+}  // namespace phd

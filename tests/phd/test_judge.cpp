@@ -1,0 +1,75 @@
+// Frame judging: one row per flag, each a frame built to deserve it (a clearly wrong result
+// among them: a body 0.18 m from the camera), and a clean sequence that gets none.
+#include <catch2/catch.hpp>
+
+#include <cmath>
+#include <functional>
+
+#include "phd/fit/judge.h"
+
+using namespace phd;
+
+namespace {
+// A person 1.7 m tall at depth z seen by a 1000 px focal camera, as keypoints and a fit.
+struct Frame {
+  float coco[51];
+  FrameFit fit;
+  explicit Frame(double z) {
+    const double h_px = 1000 * 1.7 / z;  // standing: the keypoints span about the body's height
+    for (int k = 0; k < 17; ++k) {
+      coco[3 * k] = float(640 + 0.1 * h_px * ((k % 2) ? 1 : -1));
+      coco[3 * k + 1] = float(360 - 0.45 * h_px + 0.9 * h_px * k / 16);
+      coco[3 * k + 2] = 0.9f;
+    }
+    fit.ok = true;
+    for (double& v : fit.pose) v = 0;
+    for (int d = 0; d < 3; ++d) fit.transl[d] = 0;
+    fit.pelvis[0] = 0, fit.pelvis[1] = 0.05, fit.pelvis[2] = z;
+    fit.reprojection_px = 4;
+  }
+};
+}  // namespace
+
+TEST_CASE("every frame is judged: one row per flag", "[fit][judge]") {
+  smpl::Camera K;
+  K.fx = K.fy = 1000, K.cx = 640, K.cy = 360, K.width = 1280, K.height = 720;
+  struct Row {
+    const char* name;
+    std::function<void(Frame&, FrameEvidence&)> spoil;
+    uint32_t expect;
+  };
+  const Row rows[] = {
+      {"clean", [](Frame&, FrameEvidence&) {}, 0},
+      {"skipped", [](Frame& f, FrameEvidence&) { f.fit.ok = false; }, kSkipped},
+      {"subject lost", [](Frame& f, FrameEvidence& e) { f.fit.ok = false, e.subject_lost = true; }, kSkipped | kSubjectLost},
+      {"non-finite", [](Frame& f, FrameEvidence&) { f.fit.pose[7] = NAN; }, kNonFinite},
+      {"high reprojection", [](Frame& f, FrameEvidence&) { f.fit.reprojection_px = 19753; }, kHighReprojection},
+      {"too close (0.18 m, the leaning-back Human3.6M case)", [](Frame& f, FrameEvidence&) { f.fit.pelvis[2] = 0.18; }, kImplausibleDepth},
+      {"too far for its size", [](Frame& f, FrameEvidence&) { f.fit.pelvis[2] = 12; }, kImplausibleDepth},
+      {"behind the camera", [](Frame& f, FrameEvidence&) { f.fit.pelvis[2] = -3; }, kImplausibleDepth | kOutsideView},
+      {"outside the view", [](Frame& f, FrameEvidence&) { f.fit.pelvis[0] = 5; }, kOutsideView},
+  };
+  for (const Row& r : rows) {
+    INFO(r.name);
+    std::vector<Frame> frames;
+    for (int i = 0; i < 5; ++i) frames.emplace_back(4.0 + 0.01 * i);
+    std::vector<FrameEvidence> ev(5);
+    r.spoil(frames[2], ev[2]);
+    std::vector<FrameFit> fits;
+    for (int i = 0; i < 5; ++i) fits.push_back(frames[size_t(i)].fit), ev[size_t(i)].coco = frames[size_t(i)].coco;
+    const std::vector<uint32_t> flags = judge_frames(fits, ev, K, 1.7);
+    CHECK(flags[2] == r.expect);
+    for (int i : {0, 1, 3, 4}) CHECK(flags[size_t(i)] == 0);
+  }
+  // A depth jump: the keypoints agree with both depths (a body that size could be there),
+  // but the neighbours are 1 m nearer.
+  std::vector<FrameFit> fits;
+  std::vector<Frame> keep;
+  std::vector<FrameEvidence> ev(5);
+  for (int i = 0; i < 5; ++i) keep.emplace_back(i == 2 ? 5.0 : 4.0);
+  for (int i = 0; i < 5; ++i) fits.push_back(keep[size_t(i)].fit), ev[size_t(i)].coco = keep[size_t(i)].coco;
+  const std::vector<uint32_t> jump = judge_frames(fits, ev, K, 1.7);
+  CHECK(jump[2] == kImplausibleDepth);
+  CHECK(jump[1] == 0);
+  CHECK(flag_names(kSkipped | kOutsideView) == std::vector<std::string>{"skipped", "outside_view"});
+}
