@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <cstring>
 
 #include "nn/io/io.h"
@@ -88,6 +89,23 @@ float half_to_float(uint16_t h) {
 
 SafeTensors SafeTensors::load(const std::string& path) { return from_bytes(read_file(path), path); }
 
+namespace {
+// The CRC-32 of the tensor data as 8 hex digits.
+std::string crc_text(const std::string& data) {
+  char buf[16];
+  std::snprintf(buf, sizeof buf, "%08x", unsigned(crc32(data.data(), data.size())));
+  return buf;
+}
+}  // namespace
+
+bool SafeTensors::has_checksum() const { return metadata.count(kChecksumKey) != 0; }
+
+void SafeTensors::require_checksum() const {
+  if (!has_checksum())
+    throw IoError(source_ + ": no checksum (\"" + kChecksumKey + "\" in the metadata): written by another tool or by an older version; "
+                  "re-save it with this version to use it");
+}
+
 SafeTensors SafeTensors::from_bytes(const std::string& bytes, const std::string& source) {
   auto bad = [&](const std::string& what) { return IoError(source + ": not a valid safetensors file: " + what); };
   if (bytes.size() < 8) throw bad("shorter than its 8-byte header length");
@@ -140,6 +158,13 @@ SafeTensors SafeTensors::from_bytes(const std::string& bytes, const std::string&
   } catch (const json::Error& e) {
     throw bad(e.what());
   }
+  const auto crc = st.metadata.find(kChecksumKey);
+  if (crc != st.metadata.end()) {
+    const std::string actual = crc_text(st.data_);
+    if (crc->second != actual)
+      throw IoError(source + ": checksum mismatch: the tensor data's CRC-32 is " + actual + ", the file records " + crc->second +
+                    " (the file is damaged or was edited)");
+  }
   std::vector<const Entry*> sorted;
   for (const Entry& e : st.entries_) sorted.push_back(&e);
   std::sort(sorted.begin(), sorted.end(), [](const Entry* a, const Entry* b) { return a->begin < b->begin; });
@@ -150,11 +175,11 @@ SafeTensors SafeTensors::from_bytes(const std::string& bytes, const std::string&
 
 std::string SafeTensors::to_bytes() const {
   json::Value h = json::Value::object();
-  if (!metadata.empty()) {
-    json::Value md = json::Value::object();
-    for (const auto& kv : metadata) md.set(kv.first, kv.second);
-    h.set("__metadata__", md);
-  }
+  json::Value md = json::Value::object();
+  for (const auto& kv : metadata)
+    if (kv.first != kChecksumKey) md.set(kv.first, kv.second);
+  md.set(kChecksumKey, crc_text(data_));
+  h.set("__metadata__", md);
   for (const Entry& e : entries_) {
     json::Value t = json::Value::object();
     t.set("dtype", e.dtype);

@@ -7,6 +7,11 @@
 // Write: F32, F16 (round to nearest even), F64. Every inconsistency in a file
 // (truncation, offsets outside the data, a size that does not match the shape,
 // overlapping tensors, bad JSON) is an error naming the file.
+//
+// Integrity: every file written here records the CRC-32 of its tensor data in the metadata
+// ("crc32", 8 hex digits); a file that records one is checked on load, and a mismatch is an
+// error. Files from other tools have none and load unchecked; require_checksum() refuses
+// them where only our own files belong (the shipped weights, checkpoints).
 #pragma once
 
 #include <cstdint>
@@ -45,7 +50,10 @@ class SafeTensors {
   void add_f16(const std::string& name, const std::vector<int64_t>& shape, const float* data);
   void add_f64(const std::string& name, const std::vector<int64_t>& shape, const double* data);
 
-  std::map<std::string, std::string> metadata;
+  std::map<std::string, std::string> metadata;  // "crc32" is set on save, whatever it holds
+  static constexpr const char* kChecksumKey = "crc32";
+  bool has_checksum() const;  // the file recorded one (and it matched: load checks it)
+  void require_checksum() const;  // throws IoError naming the file when it has none
   const std::string& source() const { return source_; }
 
  private:

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 
 #include "nn/io/io.h"
 #include "nn/io/safetensors.h"
@@ -27,9 +28,19 @@ PointPrior PointPrior::load(const std::string& path) {
     throw nn::IoError(path + ": the network is for " + std::to_string(net.config().points) + " points and " +
                       std::to_string(net.config().keypoints) + " keypoints, fitting needs 283 and 17");
   const nn::SafeTensors st = nn::SafeTensors::load(path);
+  st.require_checksum();
+  const auto& ps = net.params();
+  for (int i = 0; i < ps.count(); ++i)
+    for (int64_t k = 0; k < ps.entry(i).shape.numel(); ++k)
+      if (!std::isfinite(ps.values()[ps.entry(i).offset + size_t(k)]))
+        throw nn::IoError(path + ": weight \"" + ps.entry(i).name + "\" value " + std::to_string(k) + " is not finite");
   PointNormalizer norm;
   norm.mean = st.read_f32("norm.mean", {smpl::kPoints, 3});
   norm.stddev = st.read_f32("norm.std", {smpl::kPoints, 3});
+  for (size_t k = 0; k < norm.mean.size(); ++k)
+    if (!std::isfinite(norm.mean[k]) || !std::isfinite(norm.stddev[k]) || !(norm.stddev[k] > 0))
+      throw nn::IoError(path + ": the point normaliser's value " + std::to_string(k) + " is " +
+                        (std::isfinite(norm.mean[k]) && std::isfinite(norm.stddev[k]) ? "a standard deviation <= 0" : "not finite"));
   return PointPrior(std::move(net), std::move(norm));
 }
 

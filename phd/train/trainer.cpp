@@ -5,6 +5,7 @@
 
 #include "nn/io/io.h"
 #include "nn/io/json.h"
+#include "nn/io/parse.h"
 #include "nn/io/safetensors.h"
 #include "phd/model/flow.h"
 #include "smpl/mocap/retarget.h"
@@ -199,6 +200,7 @@ void Trainer::save_checkpoint(const std::string& path) const {
 
 void Trainer::load_checkpoint(const std::string& path) {
   const nn::SafeTensors st = nn::SafeTensors::load(path);
+  st.require_checksum();
   auto meta = [&](const char* k) {
     auto it = st.metadata.find(k);
     if (it == st.metadata.end()) throw nn::IoError(path + ": not a training checkpoint (no \"" + k + "\")");
@@ -206,17 +208,35 @@ void Trainer::load_checkpoint(const std::string& path) {
   };
   if (meta("config") != opt_.model.to_json()) throw nn::IoError(path + ": the checkpoint's network config differs from this run's");
   if (meta("train_options") != options_json(opt_)) throw nn::IoError(path + ": the checkpoint was made with other training options");
+  // Every value checked before any is used: a damaged checkpoint must not train on.
+  auto finite = [&](const std::vector<float>& v, const std::string& name, bool non_negative) {
+    for (size_t i = 0; i < v.size(); ++i)
+      if (!std::isfinite(v[i]) || (non_negative && v[i] < 0))
+        throw nn::IoError(path + ": tensor \"" + name + "\" value " + std::to_string(i) + " is " + (std::isfinite(v[i]) ? "negative" : "not finite"));
+    return v;
+  };
+  long step = 0, adam_steps = 0;
+  try {
+    step = long(nn::parse_integer(meta("step"), 0, opt_.steps, "\"step\""));
+    adam_steps = long(nn::parse_integer(meta("adam_steps"), 0, opt_.steps, "\"adam_steps\""));
+  } catch (const std::invalid_argument& e) {
+    throw nn::IoError(path + ": " + e.what() + " (the run has " + std::to_string(opt_.steps) + " steps)");
+  }
   auto& ps = net_.params();
+  std::vector<std::vector<float>> values;
   for (int i = 0; i < ps.count(); ++i) {
     const auto& e = ps.entry(i);
-    const std::vector<float> v = st.read_f32("net/" + e.name, std::vector<int64_t>(e.shape.d, e.shape.d + e.shape.ndim));
-    std::copy(v.begin(), v.end(), ps.values() + e.offset);
+    values.push_back(finite(st.read_f32("net/" + e.name, std::vector<int64_t>(e.shape.d, e.shape.d + e.shape.ndim)), "net/" + e.name, false));
   }
-  const std::vector<float> m = st.read_f32("adam/m"), v = st.read_f32("adam/v");
-  adam_.set_state(std::stol(meta("adam_steps")), m, v, {});
-  norm_.mean = st.read_f32("norm/mean");
-  norm_.stddev = st.read_f32("norm/std");
-  step_ = std::stol(meta("step"));
+  const std::vector<float> m = finite(st.read_f32("adam/m"), "adam/m", false), v = finite(st.read_f32("adam/v"), "adam/v", true);
+  std::vector<float> mean = finite(st.read_f32("norm/mean"), "norm/mean", false), stddev = finite(st.read_f32("norm/std"), "norm/std", true);
+  for (size_t i = 0; i < stddev.size(); ++i)
+    if (!(stddev[i] > 0)) throw nn::IoError(path + ": tensor \"norm/std\" value " + std::to_string(i) + " is zero");
+  for (int i = 0; i < ps.count(); ++i) std::copy(values[size_t(i)].begin(), values[size_t(i)].end(), ps.values() + ps.entry(i).offset);
+  adam_.set_state(adam_steps, m, v, {});
+  norm_.mean = std::move(mean);
+  norm_.stddev = std::move(stddev);
+  step_ = step;
 }
 
 void Trainer::save_weights(const std::string& path, const std::vector<std::pair<std::string, std::string>>& notes) const {

@@ -2,9 +2,13 @@
 // from a checkpoint repeats the uninterrupted run's losses bit for bit.
 #include <catch2/catch.hpp>
 
+#include <cmath>
 #include <cstring>
+#include <functional>
 
 #include "eval/validation.h"
+#include "nn/io/io.h"
+#include "nn/io/safetensors.h"
 #include "phd/train/trainer.h"
 
 using namespace phd;
@@ -80,4 +84,53 @@ TEST_CASE("resuming from a checkpoint repeats the loss curve bit for bit", "[tra
   other.lr = 1e-3;
   Trainer c(other, d, model());
   CHECK_THROWS_WITH(c.load_checkpoint("build/test_trainer.ckpt"), Catch::Contains("other training options"));
+}
+
+TEST_CASE("a damaged or edited checkpoint is refused with the file and the problem", "[trainer][io]") {
+  const PoseDataset d = tiny_dataset();
+  Trainer a(tiny_options(), d, model());
+  a.step();
+  a.save_checkpoint("build/test_trainer_bad.ckpt");
+  const nn::SafeTensors good = nn::SafeTensors::load("build/test_trainer_bad.ckpt");
+  struct Row {
+    const char* name;
+    std::function<void(nn::SafeTensors&)> spoil;
+    const char* expect;
+  };
+  // Rebuilds the file from good with one tensor's values replaced.
+  const auto with_tensor = [&](const std::string& name, float value, size_t at) {
+    return [=, &good](nn::SafeTensors& st) {
+      nn::SafeTensors out;
+      for (const auto& e : good.entries()) {
+        std::vector<float> v = good.read_f32(e.name);
+        if (e.name == name) v[at] = value;
+        out.add_f32(e.name, e.shape, v.data());
+      }
+      out.metadata = good.metadata;
+      st = out;
+    };
+  };
+  const Row rows[] = {
+      {"NaN Adam moment", with_tensor("adam/m", NAN, 3), "\"adam/m\" value 3 is not finite"},
+      {"negative second moment", with_tensor("adam/v", -1.f, 0), "\"adam/v\" value 0 is negative"},
+      {"zero normaliser", with_tensor("norm/std", 0.f, 5), "\"norm/std\" value 5 is zero"},
+      {"negative step", [](nn::SafeTensors& st) { st.metadata["step"] = "-1"; }, "\"step\": -1 is below"},
+      {"fractional step", [](nn::SafeTensors& st) { st.metadata["step"] = "1.5"; }, "\"step\": expected a whole number"},
+      {"step past the end", [](nn::SafeTensors& st) { st.metadata["step"] = "999999"; }, "above the largest allowed value"},
+      {"non-numeric step", [](nn::SafeTensors& st) { st.metadata["step"] = "x"; }, "\"step\": expected a whole number, got \"x\""},
+  };
+  for (const Row& r : rows) {
+    INFO(r.name);
+    nn::SafeTensors st = good;
+    r.spoil(st);
+    st.save("build/test_trainer_bad2.ckpt");
+    Trainer b(tiny_options(), d, model());
+    CHECK_THROWS_WITH(b.load_checkpoint("build/test_trainer_bad2.ckpt"), Catch::Contains("test_trainer_bad2.ckpt") && Catch::Contains(r.expect));
+  }
+  // A flipped bit in the data: the checksum catches it.
+  std::string bytes = nn::read_file("build/test_trainer_bad.ckpt");
+  bytes[bytes.size() - 10] ^= 0x10;
+  nn::write_file_atomic("build/test_trainer_bad3.ckpt", bytes);
+  Trainer b(tiny_options(), d, model());
+  CHECK_THROWS_WITH(b.load_checkpoint("build/test_trainer_bad3.ckpt"), Catch::Contains("test_trainer_bad3.ckpt: checksum mismatch"));
 }
