@@ -168,7 +168,8 @@ void BodyModel::finalize() {
   auto check = [&](bool ok, const std::string& what) {
     if (!ok) bad(source.empty() ? "<body model>" : source, what);
   };
-  check(V > 0 && F > 0 && B >= 0, "empty mesh");
+  check(V > 0 && F > 0, "empty mesh");
+  check(B >= 1, "no shape components (shapedirs has 0 columns): fitting needs at least one");
   check(v_template.size() == size_t(V) * 3 && shapedirs.size() == size_t(V) * 3 * B, "v_template / shapedirs sizes");
   check(posedirs.empty() || posedirs.size() == size_t(V) * 3 * kPoseBlend, "posedirs size");
   check(J_regressor.size() == size_t(kJoints) * V && weights.size() == size_t(V) * kJoints, "J_regressor / weights sizes");
@@ -177,6 +178,17 @@ void BodyModel::finalize() {
   for (int v : faces) check(v >= 0 && v < V, "face index out of range");
   for (int v : extra_vertex_ids) check(v >= 0 && v < V, "keypoint vertex id out of range");
   for (int v : height_vertex_ids) check(v >= 0 && v < V, "height vertex id out of range");
+  // Every array finite: a NaN or infinity here would make every fit non-finite.
+  const std::pair<const char*, const std::vector<double>*> arrays[] = {
+      {"v_template", &v_template}, {"shapedirs", &shapedirs}, {"posedirs", &posedirs}, {"J_regressor", &J_regressor}, {"weights", &weights}};
+  for (const auto& a : arrays)
+    for (size_t i = 0; i < a.second->size(); ++i)
+      check(std::isfinite((*a.second)[i]), std::string("\"") + a.first + "\" value " + std::to_string(i) + " is not finite");
+  for (int j = 0; j < kJoints; ++j) {
+    double s = 0;
+    for (int v = 0; v < V; ++v) s += J_regressor[size_t(j) * V + v];
+    check(std::fabs(s - 1) < 0.1, "\"J_regressor\" row " + std::to_string(j) + " sums to " + std::to_string(s) + ", not 1 (a joint must be a weighted mean of vertices)");
+  }
   J_template.assign(size_t(kJoints) * 3, 0.0);
   J_shapedirs.assign(size_t(kJoints) * 3 * B, 0.0);
   for (int j = 0; j < kJoints; ++j)
