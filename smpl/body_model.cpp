@@ -32,10 +32,10 @@ const int kSmplExtraVertexIds[kExtra] = {332,  6260, 2800, 4071, 583,  3216, 322
                                          2746, 2319, 2445, 2556, 2673, 6191, 5782, 5905, 6016, 6133};
 const int kSmplHeightVertexIds[3] = {411, 3439, 6839};
 
-const int kCocoFrom45[17] = {24, 26, 25, 28, 27, 16, 17, 18, 19, 20, 21, 1, 2, 4, 5, 7, 8};
-const int kBody25From45[25] = {24, 12, 17, 19, 21, 16, 18, 20, 0, 2, 5, 8, 1,
+const int kCocoFrom45[kCocoKeypoints] = {24, 26, 25, 28, 27, 16, 17, 18, 19, 20, 21, 1, 2, 4, 5, 7, 8};
+const int kBody25From45[kBody25Keypoints] = {24, 12, 17, 19, 21, 16, 18, 20, 0, 2, 5, 8, 1,
                                4,  7,  25, 26, 27, 28, 29, 30, 31, 32, 33, 34};
-const char* const kCocoNames[17] = {"nose",       "left_eye",       "right_eye",      "left_ear",  "right_ear",
+const char* const kCocoNames[kCocoKeypoints] = {"nose",       "left_eye",       "right_eye",      "left_ear",  "right_ear",
                                     "left_shoulder", "right_shoulder", "left_elbow",  "right_elbow", "left_wrist",
                                     "right_wrist", "left_hip",       "right_hip",      "left_knee", "right_knee",
                                     "left_ankle",  "right_ankle"};

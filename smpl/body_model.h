@@ -6,11 +6,11 @@
 // pose[0] the pelvis orientation phi and pose[1..23] the relative joint rotations
 // theta. Position: the pelvis-rooted body is translated by p (camera coordinates).
 //
-// Files: an SMPL-layout .npz (method.md §1): v_template (V,3), shapedirs (V,3,B),
+// Files: an SMPL-layout .npz (docs/method.md §1): v_template (V,3), shapedirs (V,3,B),
 // posedirs (V,3,207) or absent (zero), J_regressor (24,V), weights (V,24),
 // kintree_table (2,24) (root parent 4294967295 or -1), f (F,3). Our own files add:
 //   extra_joint_vertex_ids (21,)  the vertex keypoints (nose, eyes, ears, toes, heels,
-//                                 finger tips; method.md §1 order)
+//                                 finger tips; docs/method.md §1 order)
 //   surface_vertex_ids (238,)     the prior's surface points
 //   mirror_vertex_ids (V,)        left/right mirror of each vertex
 //   height_vertex_ids (3,)        head top, left sole, right sole
@@ -30,6 +30,10 @@ constexpr int kJoints45 = 45;     // kJoints + kExtra
 constexpr int kSurface = 238;     // surface points of the prior
 constexpr int kPoints = 283;      // kSurface + kJoints45
 constexpr int kPoseBlend = 207;   // 23 * 9
+constexpr int kPoseDims = kJoints * 3;         // 72: a pose, phi then theta (axis-angle)
+constexpr int kThetaDims = (kJoints - 1) * 3;  // 69: theta, the 23 relative rotations
+constexpr int kCocoKeypoints = 17;             // COCO-17 keypoints
+constexpr int kBody25Keypoints = 25;           // OpenPose BODY_25 keypoints
 
 extern const int kParents[kJoints];
 // The left/right counterpart of each joint (the centre line maps to itself).
@@ -40,9 +44,9 @@ extern const char* const kExtraNames[kExtra];
 extern const int kSmplExtraVertexIds[kExtra];
 extern const int kSmplHeightVertexIds[3];
 // COCO-17 and OpenPose BODY_25 keypoints as indices into the 45 joints.
-extern const int kCocoFrom45[17];
-extern const int kBody25From45[25];
-extern const char* const kCocoNames[17];
+extern const int kCocoFrom45[kCocoKeypoints];
+extern const int kBody25From45[kBody25Keypoints];
+extern const char* const kCocoNames[kCocoKeypoints];
 
 struct BodyModel {
   std::string source;  // the file it came from

@@ -9,7 +9,7 @@
 
 namespace phd {
 
-const int kBody25OfCoco[17] = {0, 16, 15, 18, 17, 5, 2, 6, 3, 7, 4, 12, 9, 13, 10, 14, 11};
+const int kBody25OfCoco[smpl::kCocoKeypoints] = {0, 16, 15, 18, 17, 5, 2, 6, 3, 7, 4, 12, 9, 13, 10, 14, 11};
 
 namespace {
 
@@ -60,16 +60,16 @@ Keypoints2D parse_keypoints(const std::string& text, const std::string& path) {
     for (size_t p = 0; p < people.size(); ++p) {
       const json::Value* arr = people[p].is_object() ? people[p].find("pose_keypoints_2d") : nullptr;
       if (!arr) bad(path, "person " + std::to_string(p) + " has no \"pose_keypoints_2d\"");
-      std::vector<float> v = read_points(path, *arr, 25, "person " + std::to_string(p) + " pose_keypoints_2d");
+      std::vector<float> v = read_points(path, *arr, smpl::kBody25Keypoints, "person " + std::to_string(p) + " pose_keypoints_2d");
       double s = 0;
-      for (int i = 0; i < 25; ++i) s += v[size_t(i) * 3 + 2];
+      for (int i = 0; i < smpl::kBody25Keypoints; ++i) s += v[size_t(i) * 3 + 2];
       if (s > best) {
         best = s;
         k.kp = v;
-        k.score = float(s / 25);
+        k.score = float(s / smpl::kBody25Keypoints);
       }
     }
-    for (int c = 0; c < 17; ++c)
+    for (int c = 0; c < smpl::kCocoKeypoints; ++c)
       for (int d = 0; d < 3; ++d) k.coco[3 * c + d] = k.kp[size_t(kBody25OfCoco[c]) * 3 + size_t(d)];
     return k;
   }
@@ -89,13 +89,13 @@ Keypoints2D parse_keypoints(const std::string& text, const std::string& path) {
     const json::Value& o = *people[p];
     const json::Value* arr = o.is_object() ? o.find("keypoints") : nullptr;
     if (!arr) bad(path, "person " + std::to_string(p) + " has no \"keypoints\"");
-    std::vector<float> v = read_points(path, *arr, 17, "person " + std::to_string(p) + " keypoints");
+    std::vector<float> v = read_points(path, *arr, smpl::kCocoKeypoints, "person " + std::to_string(p) + " keypoints");
     double s = 0;
     if (const json::Value* sc = o.find("score")) {
       if (!sc->is_number() || !std::isfinite(sc->as_number())) bad(path, "person " + std::to_string(p) + ": \"score\" is not a number");
       s = sc->as_number();
     } else {
-      for (int i = 0; i < 17; ++i) s += v[size_t(i) * 3 + 2] / 17;
+      for (int i = 0; i < smpl::kCocoKeypoints; ++i) s += v[size_t(i) * 3 + 2] / smpl::kCocoKeypoints;
     }
     if (s > best) {
       best = s;
@@ -134,14 +134,14 @@ std::vector<Keypoints2D> read_keypoints(const std::string& path) {
 }
 
 bool all_zero_confidence(const Keypoints2D& k) {
-  for (int i = 0; i < 17; ++i)
+  for (int i = 0; i < smpl::kCocoKeypoints; ++i)
     if (k.coco[3 * i + 2] > 0) return false;
   return true;
 }
 
-void write_coco_keypoints(const std::string& path, const float kp[51], const float bbox[4], float score) {
+void write_coco_keypoints(const std::string& path, const float kp[smpl::kCocoKeypoints * 3], const float bbox[4], float score) {
   json::Value person = json::Value::object();
-  person.set("keypoints", json::Value::array(kp, kp + 51));
+  person.set("keypoints", json::Value::array(kp, kp + smpl::kCocoKeypoints * 3));
   person.set("bbox", json::Value::array(bbox, bbox + 4));
   person.set("score", score);
   json::Value list = json::Value::array();
@@ -149,9 +149,9 @@ void write_coco_keypoints(const std::string& path, const float kp[51], const flo
   nn::write_file_atomic(path, list.dump() + "\n");
 }
 
-void write_openpose_keypoints(const std::string& path, const float kp[75]) {
+void write_openpose_keypoints(const std::string& path, const float kp[smpl::kBody25Keypoints * 3]) {
   json::Value person = json::Value::object();
-  person.set("pose_keypoints_2d", json::Value::array(kp, kp + 75));
+  person.set("pose_keypoints_2d", json::Value::array(kp, kp + smpl::kBody25Keypoints * 3));
   json::Value people = json::Value::array();
   people.push_back(person);
   json::Value root = json::Value::object();

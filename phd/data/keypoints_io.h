@@ -22,7 +22,7 @@ struct Keypoints2D {
   std::string source;           // the file
   KeypointFormat format = KeypointFormat::Coco17;
   std::vector<float> kp;        // as read: 17 or 25 points x (x, y, confidence)
-  float coco[17 * 3];           // always: COCO-17 order (from BODY_25 when needed)
+  float coco[smpl::kCocoKeypoints * 3];  // always: COCO-17 order (from BODY_25 when needed)
   float bbox[4] = {0, 0, 0, 0};
   bool has_bbox = false;
   float score = 0;
@@ -37,10 +37,10 @@ std::vector<Keypoints2D> read_keypoints(const std::string& path);
 // True when every confidence is zero (such a frame cannot be fitted).
 bool all_zero_confidence(const Keypoints2D& k);
 
-void write_coco_keypoints(const std::string& path, const float kp17[51], const float bbox[4], float score);
-void write_openpose_keypoints(const std::string& path, const float kp25[75]);
+void write_coco_keypoints(const std::string& path, const float kp17[smpl::kCocoKeypoints * 3], const float bbox[4], float score);
+void write_openpose_keypoints(const std::string& path, const float kp25[smpl::kBody25Keypoints * 3]);
 // BODY_25 index of each COCO-17 keypoint.
-extern const int kBody25OfCoco[17];
+extern const int kBody25OfCoco[smpl::kCocoKeypoints];
 
 // {"width": W, "height": H, "fx": F, "fy": F, "cx": C, "cy": C} ("focal" may replace
 // fx and fy; cx, cy default to the image centre).

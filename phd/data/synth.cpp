@@ -14,7 +14,7 @@ using smpl::Vec3;
 namespace {
 
 // COCO's per-keypoint constants (the OKS sigmas): how loosely each is localised.
-const double kCocoKappa[17] = {0.026, 0.025, 0.025, 0.035, 0.035, 0.079, 0.079, 0.072, 0.072,
+const double kCocoKappa[smpl::kCocoKeypoints] = {0.026, 0.025, 0.025, 0.035, 0.035, 0.079, 0.079, 0.072, 0.072,
                                0.062, 0.062, 0.107, 0.107, 0.087, 0.087, 0.089, 0.089};
 // Left/right pairs in COCO order.
 const int kCocoPairs[8][2] = {{1, 2}, {3, 4}, {5, 6}, {7, 8}, {9, 10}, {11, 12}, {13, 14}, {15, 16}};
@@ -31,7 +31,7 @@ Synthesizer::Synthesizer(const smpl::BodyModel& model, CameraSampling cams, Dete
     : model_(&model), layer_(model), cams_(cams), noise_(noise) {}
 
 void Synthesizer::detect(const float* exact, double depth, nn::Rng& rng, float* out, const smpl::Camera* K) const {
-  for (int k = 0; k < 17; ++k) {
+  for (int k = 0; k < smpl::kCocoKeypoints; ++k) {
     float* o = out + 3 * k;
     o[0] = exact[2 * k];
     o[1] = exact[2 * k + 1];
@@ -58,7 +58,7 @@ void Synthesizer::detect(const float* exact, double depth, nn::Rng& rng, float* 
     for (int c = 0; c < 2; ++c) std::swap(out[3 * p[0] + c], out[3 * p[1] + c]);
   }
   if (K)
-    for (int k = 0; k < 17; ++k)
+    for (int k = 0; k < smpl::kCocoKeypoints; ++k)
       if (!(exact[2 * k] >= 0 && exact[2 * k] < K->width && exact[2 * k + 1] >= 0 && exact[2 * k + 1] < K->height))
         out[3 * k] = out[3 * k + 1] = out[3 * k + 2] = 0;
 }
@@ -82,8 +82,8 @@ bool keypoint_box(const float* kp, int count, float min_conf, float box[4]) {
   return true;
 }
 
-bool person_box(const float coco[51], float box[4]) {
-  return keypoint_box(coco, 17, 0.3f, box) || keypoint_box(coco, 17, 1e-6f, box);
+bool person_box(const float coco[smpl::kCocoKeypoints * 3], float box[4]) {
+  return keypoint_box(coco, smpl::kCocoKeypoints, 0.3f, box) || keypoint_box(coco, smpl::kCocoKeypoints, 1e-6f, box);
 }
 
 void Synthesizer::sample_camera(const std::vector<float>& J, nn::Rng& rng, smpl::Camera* K, double R[9], double C[3]) const {
@@ -104,7 +104,9 @@ void Synthesizer::sample_camera(const std::vector<float>& J, nn::Rng& rng, smpl:
   const Vec3 centre = 0.5 * (lo + hi);
   const double size = (hi - lo).norm();
   Vec3 pelvis = Vec3::Zero();  // mean pelvis over the frames
-  for (int f = 0; f < count / smpl::kJoints45; ++f) pelvis += Vec3(J[size_t(f) * 135], J[size_t(f) * 135 + 1], J[size_t(f) * 135 + 2]);
+  const size_t per_frame = size_t(smpl::kJoints45) * 3;
+  for (int f = 0; f < count / smpl::kJoints45; ++f)
+    pelvis += Vec3(J[size_t(f) * per_frame], J[size_t(f) * per_frame + 1], J[size_t(f) * per_frame + 2]);
   pelvis /= std::max(1, count / smpl::kJoints45);
   for (int attempt = 0;; ++attempt) {
     const double azimuth = rng.uniform(0, 360) * kDeg;
@@ -144,7 +146,7 @@ std::vector<double> world_points(const smpl::BodyLayer<double>& layer, const Wor
   nn::Tape<double> tp(size_t(1) << 18);
   tp.set_grad_enabled(false);
   nn::Tensor<double> b = tp.constant(nn::Shape{1, int(beta.size())}, beta.data());
-  nn::Tensor<double> p = tp.constant(nn::Shape{1, 24, 3}, wp.pose);
+  nn::Tensor<double> p = tp.constant(nn::Shape{1, smpl::kJoints, 3}, wp.pose);
   nn::Tensor<double> t = tp.constant(nn::Shape{1, 3}, wp.transl);
   nn::Tensor<double> pts = layer.points(tp, b, p, &t);
   return std::vector<double>(pts.data, pts.data + smpl::kPoints * 3);
@@ -160,7 +162,7 @@ void Synthesizer::finish(Observation& o, const WorldPose& wp, const double* worl
   // it is seen: transl_c = R (J0 + transl_w - C) - J0.
   const Mat3 root = R * smpl::axis_angle_to_matrix(Vec3(wp.pose[0], wp.pose[1], wp.pose[2]));
   const Vec3 phi = smpl::matrix_to_axis_angle(root);
-  std::copy(wp.pose, wp.pose + 72, o.pose);
+  std::copy(wp.pose, wp.pose + smpl::kPoseDims, o.pose);
   for (int c = 0; c < 3; ++c) o.pose[c] = phi(c);
   const std::vector<double> J = model_->shaped_joints(o.beta.data(), int(o.beta.size()));
   const Vec3 j0(J[0], J[1], J[2]);
@@ -173,17 +175,17 @@ void Synthesizer::finish(Observation& o, const WorldPose& wp, const double* worl
     for (int c = 0; c < 3; ++c) o.points[size_t(k) * 3 + size_t(c)] = float(q(c));
   }
   o.joints45.assign(o.points.begin() + smpl::kSurface * 3, o.points.end());
-  float exact[34];
-  for (int k = 0; k < 17; ++k) project(K, &o.joints45[size_t(smpl::kCocoFrom45[k]) * 3], exact + 2 * k);
+  float exact[smpl::kCocoKeypoints * 2];
+  for (int k = 0; k < smpl::kCocoKeypoints; ++k) project(K, &o.joints45[size_t(smpl::kCocoFrom45[k]) * 3], exact + 2 * k);
   detect(exact, o.joints45[2], rng, o.coco, &K);
-  if (!keypoint_box(o.coco, 17, 0.3f, o.bbox)) {
-    float all[51];
-    for (int k = 0; k < 17; ++k) {
+  if (!keypoint_box(o.coco, smpl::kCocoKeypoints, 0.3f, o.bbox)) {
+    float all[smpl::kCocoKeypoints * 3];
+    for (int k = 0; k < smpl::kCocoKeypoints; ++k) {
       all[3 * k] = exact[2 * k];
       all[3 * k + 1] = exact[2 * k + 1];
       all[3 * k + 2] = 1;
     }
-    keypoint_box(all, 17, 0.5f, o.bbox);
+    keypoint_box(all, smpl::kCocoKeypoints, 0.5f, o.bbox);
   }
 }
 
@@ -210,10 +212,10 @@ std::vector<Observation> Synthesizer::observe(const std::vector<WorldPose>& pose
   nn::NoGrad<double> ng(tp);
   nn::Tensor<double> b = tp.empty(nn::Shape{shapes.size() == 1 ? 1 : N, B});
   for (size_t i = 0; i < shapes.size(); ++i) std::copy(shapes[i].begin(), shapes[i].end(), b.data + i * size_t(B));
-  nn::Tensor<double> p = tp.empty(nn::Shape{N, 24, 3});
+  nn::Tensor<double> p = tp.empty(nn::Shape{N, smpl::kJoints, 3});
   nn::Tensor<double> t = tp.empty(nn::Shape{N, 3});
   for (int i = 0; i < N; ++i) {
-    std::copy(poses[size_t(i)].pose, poses[size_t(i)].pose + 72, p.data + size_t(i) * 72);
+    std::copy(poses[size_t(i)].pose, poses[size_t(i)].pose + smpl::kPoseDims, p.data + size_t(i) * smpl::kPoseDims);
     std::copy(poses[size_t(i)].transl, poses[size_t(i)].transl + 3, t.data + size_t(i) * 3);
   }
   nn::Tensor<double> P = layer_.points(tp, b, p, &t);
@@ -232,10 +234,10 @@ std::vector<Observation> Synthesizer::observe(const std::vector<WorldPose>& pose
   return out;
 }
 
-void t_pose(double theta[69]) { std::fill(theta, theta + 69, 0.0); }
+void t_pose(double theta[smpl::kThetaDims]) { std::fill(theta, theta + smpl::kThetaDims, 0.0); }
 
-void i_pose(double theta[69]) {
-  std::fill(theta, theta + 69, 0.0);
+void i_pose(double theta[smpl::kThetaDims]) {
+  std::fill(theta, theta + smpl::kThetaDims, 0.0);
   // Shoulders (joints 16, 17; theta index j - 1) lowered by 85 degrees about Z.
   theta[(16 - 1) * 3 + 2] = -85 * kDeg;
   theta[(17 - 1) * 3 + 2] = 85 * kDeg;

@@ -1,11 +1,11 @@
 // phd/data/synth.h — synthetic observations of a posed body: phone-like cameras and 2D
-// keypoints with a detector-like noise model (data.md). Used by training, evaluation
+// keypoints with a detector-like noise model (docs/method.md §10). Used by training, evaluation
 // and the demo. Seeded and deterministic: every sample draws from its own stream.
 //
 // Frames. World: Y up, the ground at y = 0, metres. Camera: OpenCV (x right, y down,
 // z forward), pixels with (0, 0) the centre of the top-left pixel. A body's pose in
 // camera coordinates is (phi, theta, p): phi the pelvis orientation, theta the 23
-// relative rotations, p the pelvis position (method.md §1).
+// relative rotations, p the pelvis position (docs/method.md §1).
 #pragma once
 
 #include <cstdint>
@@ -22,7 +22,7 @@ namespace phd {
 // The body in the world: 24 axis-angle rotations (pose[0..2] the root orientation in
 // world axes) and the pelvis position in the world.
 struct WorldPose {
-  double pose[72];
+  double pose[smpl::kPoseDims];
   double transl[3];
 };
 
@@ -51,13 +51,13 @@ struct DetectorNoise {
 struct Observation {
   // Truth.
   std::vector<double> beta;  // [B]
-  double pose[72];           // phi (camera axes) then theta
+  double pose[smpl::kPoseDims];  // phi (camera axes) then theta
   double transl[3];          // pelvis position, camera coordinates
   std::vector<float> joints45;  // [45, 3] camera coordinates
   std::vector<float> points;    // [283, 3] camera coordinates
   // Camera and detections.
   smpl::Camera K;
-  float coco[17 * 3];  // x, y, confidence in image pixels, COCO-17 order
+  float coco[smpl::kCocoKeypoints * 3];  // x, y, confidence in image pixels, COCO-17 order
   float bbox[4];       // x, y, w, h of the person (from the detections, 1.2x, square)
 };
 
@@ -94,8 +94,8 @@ class Synthesizer {
 
 // Rest poses for shape calibration (theta only; the root is set by the caller):
 // the T-pose (all zero: the template's pose) and the I-pose (arms down at the sides).
-void t_pose(double theta69[69]);
-void i_pose(double theta69[69]);
+void t_pose(double theta69[smpl::kThetaDims]);
+void i_pose(double theta69[smpl::kThetaDims]);
 
 // Shapes drawn from the model's prior: beta ~ N(0, scale^2 I).
 std::vector<double> sample_shape(const smpl::BodyModel& model, nn::Rng& rng, double scale = 1.0);
@@ -108,6 +108,6 @@ extern const std::vector<std::pair<int, int>> kCocoEdges;
 bool keypoint_box(const float* kp, int count, float min_conf, float box[4]);
 // The person's box as training saw it: from the COCO-17 keypoints of confidence >= 0.3,
 // else from any with confidence > 0. False if fewer than 2 such points.
-bool person_box(const float coco[51], float box[4]);
+bool person_box(const float coco[smpl::kCocoKeypoints * 3], float box[4]);
 
 }  // namespace phd

@@ -7,10 +7,11 @@
 
 namespace phd {
 
-void encode_condition(const float coco[51], const float bbox[4], const smpl::Camera& K, float kp[51], float crop[3]) {
+void encode_condition(const float coco[smpl::kCocoKeypoints * 3], const float bbox[4], const smpl::Camera& K,
+                      float kp[smpl::kCocoKeypoints * 3], float crop[3]) {
   const double side = std::max(1e-3, double(bbox[2]));
   const double cx = bbox[0] + 0.5 * bbox[2], cy = bbox[1] + 0.5 * bbox[3];
-  for (int k = 0; k < 17; ++k) {
+  for (int k = 0; k < smpl::kCocoKeypoints; ++k) {
     const bool seen = coco[3 * k + 2] > 0;
     kp[3 * k] = seen ? float((coco[3 * k] - cx) / side) : 0.f;
     kp[3 * k + 1] = seen ? float((coco[3 * k + 1] - cy) / side) : 0.f;

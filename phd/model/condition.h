@@ -1,6 +1,6 @@
 // phd/model/condition.h — what PointDiT sees of a frame and how its points are expressed.
 //
-// Condition (method.md §3, deviation): per COCO keypoint (x, y, confidence) in crop
+// Condition (docs/method.md §2-3, deviation): per COCO keypoint (x, y, confidence) in crop
 // coordinates — (u - box centre) / box side, so the box spans [-0.5, 0.5] — and one
 // crop token ((box centre x - W/2) / f, (box centre y - H/2) / f, box side / f) that
 // tells where the crop sits relative to the focal length.
@@ -13,10 +13,12 @@
 #include <vector>
 
 #include "phd/data/synth.h"
+#include "smpl/body_model.h"
 
 namespace phd {
 
-void encode_condition(const float coco[51], const float bbox[4], const smpl::Camera& K, float kp_out[51], float crop_out[3]);
+void encode_condition(const float coco[smpl::kCocoKeypoints * 3], const float bbox[4], const smpl::Camera& K,
+                      float kp_out[smpl::kCocoKeypoints * 3], float crop_out[3]);
 
 struct PointNormalizer {
   std::vector<float> mean, stddev;  // [283 * 3]
@@ -29,6 +31,6 @@ struct PointNormalizer {
   bool empty() const { return mean.empty(); }
 };
 
-constexpr int kPelvisPoint = 238;  // the pelvis joint's index among the 283 points
+constexpr int kPelvisPoint = smpl::kSurface;  // the pelvis joint's index among the 283 points (the joints follow the surface)
 
 }  // namespace phd

@@ -1,5 +1,5 @@
 // phd/model/pointdit.h — PointDiT: a diffusion transformer over the 283 body points,
-// conditioned on 2D keypoints and the body shape through adaLN-Zero (method.md §3).
+// conditioned on 2D keypoints and the body shape through adaLN-Zero (docs/method.md §3).
 //
 // Tokens: [condition tokens ; point tokens], self-attention only.
 //   point token      Linear(3 -> D)(normalised point) + a learned per-point embedding
@@ -21,6 +21,7 @@
 #include "nn/ops.h"
 #include "nn/params.h"
 #include "nn/rng.h"
+#include "smpl/body_model.h"
 
 namespace phd {
 
@@ -29,8 +30,8 @@ struct PointDiTConfig {
   int depth = 6;           // blocks
   int heads = 8;
   int mlp_ratio = 4;
-  int points = 283;
-  int keypoints = 17;      // condition tokens from keypoints (+ 1 crop token)
+  int points = smpl::kPoints;
+  int keypoints = smpl::kCocoKeypoints;  // condition tokens from keypoints (+ 1 crop token)
   int shape_dims = 16;     // B
   int freq_dim = 256;      // sinusoidal timestep features
   std::string to_json() const;
@@ -38,9 +39,9 @@ struct PointDiTConfig {
   int cond_tokens() const { return keypoints + 1; }
 };
 
-// The network's inputs for a batch of N.
+// The network's inputs for a batch of N (PointDiTInput: float).
 template <typename T>
-struct PointDiTInputT {
+struct PointDiTModelInput {
   nn::Tensor<T> x;      // [N, P, 3] noised, normalised points
   nn::Tensor<T> sigma;  // [N, 1] noise level in [0, 1]
   nn::Tensor<T> beta;   // [N, B] shape (zeros: unconditional)
@@ -48,11 +49,11 @@ struct PointDiTInputT {
   nn::Tensor<T> crop;   // [N, 3] where the crop sits relative to the focal length
 };
 
-// T is float for use; double for the gradient checks of the tests.
+// T is float for use (PointDiT, below); double for the gradient checks of the tests.
 template <typename T>
-class PointDiTT {
+class PointDiTModel {
  public:
-  explicit PointDiTT(const PointDiTConfig& cfg);
+  explicit PointDiTModel(const PointDiTConfig& cfg);
   const PointDiTConfig& config() const { return cfg_; }
   nn::ParamStore<T>& params() { return ps_; }
   const nn::ParamStore<T>& params() const { return ps_; }
@@ -61,30 +62,34 @@ class PointDiTT {
   // Xavier-uniform weights, zero biases, zero adaLN and output layers, small embeddings.
   void init(nn::Rng& rng);
   // The network output (the flow direction eps - x0 for x0-preconditioning) [N, P, 3].
-  nn::Tensor<T> forward(nn::Tape<T>& tp, const PointDiTInputT<T>& in) const;
+  nn::Tensor<T> forward(nn::Tape<T>& tp, const PointDiTModelInput<T>& in) const;
 
   // One DiT block on tokens x [N, T, D] with conditioning c [N, D] (exposed for tests).
   nn::Tensor<T> block(nn::Tape<T>& tp, int b, const nn::Tensor<T>& x, const nn::Tensor<T>& silu_c) const;
 
   // safetensors with the config (and any extra metadata) in __metadata__.
   void save(const std::string& path, const std::vector<std::pair<std::string, std::string>>& metadata = {}) const;
-  static PointDiTT load(const std::string& path, std::vector<std::pair<std::string, std::string>>* metadata = nullptr);
+  static PointDiTModel load(const std::string& path, std::vector<std::pair<std::string, std::string>>* metadata = nullptr);
 
  private:
+  // Parameter ids in ps_ (the safetensors names are in the constructor).
   struct Block {
-    int ada_w, ada_b, qkv_w, qkv_b, proj_w, proj_b, fc1_w, fc1_b, fc2_w, fc2_b;
+    int adaln_weight, adaln_bias, qkv_weight, qkv_bias, proj_weight, proj_bias, fc1_weight, fc1_bias, fc2_weight, fc2_bias;
   };
   PointDiTConfig cfg_;
   nn::ParamStore<T> ps_;
-  int pt_w_, pt_b_, pt_emb_, kp_w_, kp_b_, kp_emb_, crop_w_, crop_b_, crop_emb_;
-  int t1_w_, t1_b_, t2_w_, t2_b_, beta_w_, beta_b_;
-  int fin_ada_w_, fin_ada_b_, out_w_, out_b_;
+  int point_in_weight_, point_in_bias_, point_embed_;           // point tokens
+  int keypoint_in_weight_, keypoint_in_bias_, keypoint_embed_;  // keypoint tokens
+  int crop_in_weight_, crop_in_bias_, crop_embed_;              // the crop token
+  int time_mlp1_weight_, time_mlp1_bias_, time_mlp2_weight_, time_mlp2_bias_;  // TimestepMLP
+  int beta_embed_weight_, beta_embed_bias_;                     // Linear(B -> D)(beta)
+  int final_adaln_weight_, final_adaln_bias_, final_linear_weight_, final_linear_bias_;  // read-out
   std::vector<Block> blocks_;
   std::vector<T> freqs_;  // [freq_dim / 2]
 };
 
-using PointDiT = PointDiTT<float>;
-using PointDiTInput = PointDiTInputT<float>;
+using PointDiT = PointDiTModel<float>;
+using PointDiTInput = PointDiTModelInput<float>;
 
 // Sinusoidal features of t [N, 1] -> [N, F]: cos(t w_k), sin(t w_k), w_k = 10000^(-2k/F).
 template <typename T>

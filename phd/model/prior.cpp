@@ -9,7 +9,7 @@
 
 namespace phd {
 
-PriorCondition make_condition(const float coco[51], const smpl::Camera& K) {
+PriorCondition make_condition(const float coco[smpl::kCocoKeypoints * 3], const smpl::Camera& K) {
   PriorCondition c;
   float box[4];
   if (!person_box(coco, box)) {
@@ -23,9 +23,10 @@ PriorCondition make_condition(const float coco[51], const smpl::Camera& K) {
 
 PointPrior PointPrior::load(const std::string& path) {
   PointDiT net = PointDiT::load(path);
-  if (net.config().points != smpl::kPoints || net.config().keypoints != 17)
+  if (net.config().points != smpl::kPoints || net.config().keypoints != smpl::kCocoKeypoints)
     throw nn::IoError(path + ": the network is for " + std::to_string(net.config().points) + " points and " +
-                      std::to_string(net.config().keypoints) + " keypoints, fitting needs 283 and 17");
+                      std::to_string(net.config().keypoints) + " keypoints, fitting needs " + std::to_string(smpl::kPoints) + " and " +
+                      std::to_string(smpl::kCocoKeypoints));
   const nn::SafeTensors st = nn::SafeTensors::load(path);
   PointNormalizer norm;
   norm.mean = st.read_f32("norm.mean", {smpl::kPoints, 3});
@@ -35,7 +36,7 @@ PointPrior PointPrior::load(const std::string& path) {
 
 std::vector<float> PointPrior::sample(int n, const PriorCondition* cond, const std::vector<double>& beta, const SamplerOptions& opt,
                                       const uint64_t* seeds, const float* init, int* calls) const {
-  const int P = smpl::kPoints, K = 17, B = shape_dims();
+  const int P = smpl::kPoints, K = smpl::kCocoKeypoints, B = shape_dims();
   const size_t per = size_t(P) * 3;
   std::vector<float> kp(size_t(n) * K * 3), crop(size_t(n) * 3), bc(size_t(n) * size_t(B), 0.f), bz(size_t(n) * size_t(B), 0.f);
   for (int i = 0; i < n; ++i) {

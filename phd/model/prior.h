@@ -16,11 +16,11 @@
 namespace phd {
 
 struct PriorCondition {
-  float kp[51];    // encode_condition's crop-coordinate keypoints
+  float kp[smpl::kCocoKeypoints * 3];  // encode_condition's crop-coordinate keypoints
   float crop[3];
 };
 // The condition of one frame (the box from its keypoints, as in training).
-PriorCondition make_condition(const float coco[51], const smpl::Camera& K);
+PriorCondition make_condition(const float coco[smpl::kCocoKeypoints * 3], const smpl::Camera& K);
 
 class PointPrior {
  public:

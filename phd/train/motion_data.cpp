@@ -32,7 +32,7 @@ int default_split(const std::string& name) {
 void PoseDataset::save(const std::string& path) const {
   npz::NpzFile f;
   const int64_t N = frames(), C = int64_t(clip_names.size());
-  f.set("poses", npz::Array::from_f32({N, 72}, poses));
+  f.set("poses", npz::Array::from_f32({N, smpl::kPoseDims}, poses));
   f.set("transl", npz::Array::from_f32({N, 3}, transl));
   f.set("clip", npz::Array::from_i32({N}, std::vector<int32_t>(clip.begin(), clip.end())));
   std::string names;
@@ -63,7 +63,7 @@ PoseDataset PoseDataset::load(const std::string& path) {
   for (int64_t v : need("clip_split").to_i64()) d.clip_split.push_back(int(v));
   d.fps = need("fps").to_f64()[0];
   const size_t N = d.clip.size(), C = d.clip_names.size();
-  if (d.poses.size() != N * 72 || d.transl.size() != N * 3 || d.clip_subject.size() != C || d.clip_split.size() != C)
+  if (d.poses.size() != N * smpl::kPoseDims || d.transl.size() != N * 3 || d.clip_subject.size() != C || d.clip_split.size() != C)
     throw nn::IoError(path + ": pose dataset arrays disagree in length");
   for (int c : d.clip)
     if (c < 0 || size_t(c) >= C) throw nn::IoError(path + ": clip index out of range");
@@ -139,7 +139,7 @@ PoseDataset build_pose_dataset(const BuildOptions& opt, const smpl::BodyModel& m
     d.clip_subject.push_back(cf.subject);
     d.clip_split.push_back(default_split(cf.name));
     for (int f = 0; f < m.frames; ++f) {
-      d.poses.insert(d.poses.end(), m.pose.begin() + f * 72, m.pose.begin() + (f + 1) * 72);
+      d.poses.insert(d.poses.end(), m.pose.begin() + f * smpl::kPoseDims, m.pose.begin() + (f + 1) * smpl::kPoseDims);
       d.transl.insert(d.transl.end(), m.transl.begin() + f * 3, m.transl.begin() + (f + 1) * 3);
       d.clip.push_back(c);
     }

@@ -62,7 +62,7 @@ Trainer::Batch Trainer::make_batch(int n, const std::vector<int>& frames, uint64
   for (int i = 0; i < n; ++i) {
     const int f = frames[rng.below(frames.size())];
     WorldPose& w = poses[size_t(i)];
-    for (int k = 0; k < 72; ++k) w.pose[k] = data_.poses[size_t(f) * 72 + size_t(k)];
+    for (int k = 0; k < smpl::kPoseDims; ++k) w.pose[k] = data_.poses[size_t(f) * smpl::kPoseDims + size_t(k)];
     for (int c = 0; c < 3; ++c) w.transl[c] = data_.transl[size_t(f) * 3 + size_t(c)];
     if (mirror && rng.uniform() < 0.5) {
       smpl::mirror_pose(w.pose, w.pose);

@@ -120,7 +120,7 @@ Motion retarget(const mocap::Clip& clip, const JointMap& map, const BodyModel& m
   m.fps = clip.fps;
   m.frames = clip.frames;
   m.scale = leg_length(ours) / leg_length(src_rest);
-  m.pose.assign(size_t(clip.frames) * 72, 0.0);
+  m.pose.assign(size_t(clip.frames) * kPoseDims, 0.0);
   m.transl.assign(size_t(clip.frames) * 3, 0.0);
   std::vector<mocap::Mat3> G;
   std::vector<mocap::Vec3> P;
@@ -132,7 +132,7 @@ Motion retarget(const mocap::Clip& clip, const JointMap& map, const BodyModel& m
       Gs[j] = G[size_t(rot_joint[size_t(j)])] * A[j];
       const Mat3 local = j == 0 ? Gs[0] : Mat3(Gs[kParents[j]].transpose() * Gs[j]);
       const Vec3 w = matrix_to_axis_angle(local);
-      for (int c = 0; c < 3; ++c) m.pose[size_t(f) * 72 + size_t(j) * 3 + size_t(c)] = w(c);
+      for (int c = 0; c < 3; ++c) m.pose[size_t(f) * kPoseDims + size_t(j) * 3 + size_t(c)] = w(c);
     }
     Vec3 pelvis = Vec3::Zero();
     for (const std::string& n : map.sources[0]) pelvis += P[size_t(clip.find(n))];
@@ -160,7 +160,7 @@ std::vector<Vec3> motion_joints(const BodyModel& model, const double* beta, int 
   Mat3 G[kJoints];
   for (int j = 0; j < kJoints; ++j) {
     J[size_t(j)] = Vec3(Jm[size_t(j) * 3], Jm[size_t(j) * 3 + 1], Jm[size_t(j) * 3 + 2]);
-    const double* w = &m.pose[size_t(frame) * 72 + size_t(j) * 3];
+    const double* w = &m.pose[size_t(frame) * kPoseDims + size_t(j) * 3];
     const Mat3 R = axis_angle_to_matrix(Vec3(w[0], w[1], w[2]));
     if (j == 0) {
       G[0] = R;
@@ -176,15 +176,15 @@ std::vector<Vec3> motion_joints(const BodyModel& model, const double* beta, int 
   return out;
 }
 
-void mirror_pose(const double in[72], double out[72]) {
-  double tmp[72];
+void mirror_pose(const double in[kPoseDims], double out[kPoseDims]) {
+  double tmp[kPoseDims];
   for (int j = 0; j < kJoints; ++j) {
     const double* w = in + 3 * kMirrorJoints[j];
     tmp[3 * j] = w[0];
     tmp[3 * j + 1] = -w[1];
     tmp[3 * j + 2] = -w[2];
   }
-  std::copy(tmp, tmp + 72, out);
+  std::copy(tmp, tmp + kPoseDims, out);
 }
 
 }  // namespace smpl

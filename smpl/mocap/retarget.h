@@ -55,6 +55,6 @@ std::vector<Vec3> motion_joints(const BodyModel& model, const double* beta, int 
 
 // Left/right mirror of a pose [72] (x -> -x): joints swapped, each axis-angle
 // (a, b, c) -> (a, -b, -c). Applied twice it is the identity.
-void mirror_pose(const double in[72], double out[72]);
+void mirror_pose(const double in[kPoseDims], double out[kPoseDims]);
 
 }  // namespace smpl

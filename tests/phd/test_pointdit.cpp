@@ -28,17 +28,17 @@ PointDiTConfig tiny() {
   return c;
 }
 template <typename T>
-void randomize_all(PointDiTT<T>& m, nn::Rng& rng, double s) {
+void randomize_all(PointDiTModel<T>& m, nn::Rng& rng, double s) {
   for (int64_t i = 0; i < m.params().size(); ++i) m.params().values()[i] = T(rng.normal() * s);
 }
 template <typename T>
-PointDiTInputT<T> inputs(nn::Tape<T>& tp, const PointDiTConfig& c, int N, nn::Rng& rng, bool grad) {
+PointDiTModelInput<T> inputs(nn::Tape<T>& tp, const PointDiTConfig& c, int N, nn::Rng& rng, bool grad) {
   auto make = [&](const Shape& s, double lo, double hi) {
     Tensor<T> t = tp.leaf(s, grad);
     for (int64_t i = 0; i < t.numel(); ++i) t.data[i] = T(rng.uniform(lo, hi));
     return t;
   };
-  PointDiTInputT<T> in;
+  PointDiTModelInput<T> in;
   in.x = make(Shape{N, c.points, 3}, -1, 1);
   in.sigma = make(Shape{N, 1}, 0.1, 0.9);
   in.beta = make(Shape{N, c.shape_dims}, -1, 1);
@@ -66,7 +66,7 @@ TEST_CASE("a new PointDiT block is the identity and a new model outputs zero", "
 
 TEST_CASE("PointDiT gradients match finite differences with random adaLN weights", "[pointdit][gradcheck]") {
   PointDiTConfig c = tiny();
-  PointDiTT<double> m(c);
+  PointDiTModel<double> m(c);
   nn::Rng rng(2);
   randomize_all(m, rng, 0.4);  // every weight non-zero, gates included
   using In = std::vector<Tensor<double>>;
@@ -86,8 +86,8 @@ TEST_CASE("PointDiT gradients match finite differences with random adaLN weights
     for (double& v : g.values) v = rng.uniform(0.1, 0.9);
   }
   const nn::GradCheckResult rf = nn::grad_check(
-      [&](nn::Tape<double>& t, const In& x) { return m.forward(t, PointDiTInputT<double>{x[0], x[1], x[2], x[3], x[4]}); }, in, 1e-6,
-      1e-6);
+      [&](nn::Tape<double>& t, const In& x) { return m.forward(t, PointDiTModelInput<double>{x[0], x[1], x[2], x[3], x[4]}); }, in,
+      1e-6, 1e-6);
   INFO("network: " << rf.message());
   CHECK(rf.ok);
 }

@@ -70,8 +70,8 @@ std::vector<T> load_values(const std::string& name) {
 }
 
 template <typename T>
-PointDiTT<T> load_model(std::vector<std::pair<std::string, std::string>>* meta = nullptr) {
-  PointDiTT<T> m = PointDiTT<T>::load(golden_path(), meta);
+PointDiTModel<T> load_model(std::vector<std::pair<std::string, std::string>>* meta = nullptr) {
+  PointDiTModel<T> m = PointDiTModel<T>::load(golden_path(), meta);
   // A small model, but not the default sizes: the config really came from the file.
   REQUIRE(m.config().points == int(shape_of("input/x").d[1]));
   REQUIRE(m.config().keypoints == int(shape_of("input/kp").d[1]));
@@ -81,10 +81,10 @@ PointDiTT<T> load_model(std::vector<std::pair<std::string, std::string>>* meta =
 
 template <typename T>
 void network(double tol, bool reference_kernels) {
-  PointDiTT<T> m = load_model<T>();
+  PointDiTModel<T> m = load_model<T>();
   nn::Tape<T> tp;
   tp.reference_kernels = reference_kernels;
-  PointDiTInputT<T> in;
+  PointDiTModelInput<T> in;
   in.x = load_leaf<T>(tp, "input/x", true);
   in.sigma = load_leaf<T>(tp, "input/sigma", false);  // enters through fixed features: no gradient
   in.beta = load_leaf<T>(tp, "input/beta", true);
@@ -114,7 +114,7 @@ void network(double tol, bool reference_kernels) {
 template <typename T>
 void one_block(double tol, bool reference_kernels) {
   std::vector<std::pair<std::string, std::string>> meta;
-  PointDiTT<T> m = load_model<T>(&meta);
+  PointDiTModel<T> m = load_model<T>(&meta);
   int b = -1;
   for (const auto& kv : meta)
     if (kv.first == "block_index") b = std::stoi(kv.second);
