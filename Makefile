@@ -94,7 +94,7 @@ $(BUILD)/%.o: %.cpp
 $(BUILD)/nn/kernels.o: CXXFLAGS += -fno-trapping-math
 
 # stb_image 2.27 (Debian's libstb-dev) shifts by more than 31 bits and overflows an int
-# on some malformed JPEGs (fixed upstream in 2.28; tests/test_fuzz_regressions.cpp holds
+# on some malformed JPEGs (fixed upstream in 2.28; tests/nn/test_fuzz_regressions.cpp holds
 # such a file): harmless on the CPUs we build for (garbage pixels, no memory error), and not
 # ours to fix, so those two checks are off for the translation unit that compiles stb.
 STB_NO_UBSAN := -fno-sanitize=shift,signed-integer-overflow

@@ -1,5 +1,5 @@
 // eval/evaluate.h — runs fitting methods on a benchmark folder and measures them the way
-// the paper's tables do (method.md §7), in millimetres on the 24 skeleton joints.
+// the paper's tables do (docs/method.md §11), in millimetres on the 24 skeleton joints.
 //
 //   Table 1 (pelvis-aligned): MPJPE, PA-MPJPE, MVE, PA-MVE
 //   Table 2 (camera):         C-MPJPE, pelvis error

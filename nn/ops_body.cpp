@@ -1,6 +1,6 @@
 // nn/ops_body.cpp — the geometry ops a skinned body model needs: Rodrigues' formula,
 // forward kinematics down a joint tree, and linear blend skinning. Each is one
-// tensor-level node with a hand-written backward (checked in tests/test_gradcheck.cpp).
+// tensor-level node with a hand-written backward (checked in tests/nn/test_gradcheck.cpp).
 #include <cmath>
 #include <cstring>
 #include <string>

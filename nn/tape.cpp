@@ -16,7 +16,7 @@ static const char* const kOpNames[] = {
     "permute", "slice",      "concat", "gather_rows", "attention", "mse_loss", "l1_loss",
     "rodrigues", "kinematic_chain", "skin", "custom"};
 static_assert(sizeof(kOpNames) / sizeof(kOpNames[0]) == size_t(Op::kCount),
-              "every op needs a name (and a row in tests/test_gradcheck.cpp)");
+              "every op needs a name (and a row in tests/nn/test_gradcheck.cpp)");
 
 const char* op_name(Op op) { return kOpNames[int(op)]; }
 

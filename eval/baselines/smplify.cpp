@@ -28,7 +28,7 @@ using nn::Tensor;
 //    -0.89 rad), right elbow y > 0 in 100 % (the retargeted elbows also carry a smaller
 //    z component, +-0.47 rad on average, which SMPLify's prior leaves free, as here).
 // These are SMPL's own components and signs (SPIN's angle_prior: pose[55], pose[58],
-// pose[12], pose[15] of the 72-vector with signs +1, -1, -1, -1); tests/test_smplify.cpp
+// pose[12], pose[15] of the 72-vector with signs +1, -1, -1, -1); tests/eval/test_smplify.cpp
 // checks the directions on the model's joints.
 const int SmplifyFitter::kBendIndex[4] = {(18 - 1) * 3 + 1, (19 - 1) * 3 + 1, (4 - 1) * 3 + 0, (5 - 1) * 3 + 0};
 const float SmplifyFitter::kBendSign[4] = {1.f, -1.f, -1.f, -1.f};

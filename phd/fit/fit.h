@@ -1,4 +1,4 @@
-// phd/fit/fit.h — prior-guided fitting of every frame (method.md §6): the subject's shape
+// phd/fit/fit.h — prior-guided fitting of every frame (docs/method.md §7): the subject's shape
 // beta* fixed, each frame's root rotation phi, joint rotations theta and pelvis position
 // p fitted to its 2D keypoints with the point prior guiding the optimisation.
 //
@@ -133,7 +133,7 @@ class Fitter {
   smpl::BodyLayer<float> layer_;
   PointFitter fitter_;
 
-  // Fits frames [first, first + n) of `frames` with the inits given in init[] (72 each).
+  // Fits the frames idx of `frames` with the inits given in init[] (72 each, in idx order).
   void fit_batch(const std::vector<FrameInput>& frames, const std::vector<int>& idx, std::vector<FrameFit>& out,
                  const std::vector<std::vector<double>>& init, FitTiming& timing) const;
   // Initial poses from prior samples (point fitter on a sample from noise).

@@ -1,5 +1,5 @@
 // phd/fit/point_fitter.h — body parameters from the prior's 283 points in closed form
-// (method.md §5, after NLF / smplfitter): no gradient descent.
+// (docs/method.md §8, after NLF / smplfitter): no gradient descent.
 //
 //   1. Each mesh vertex belongs to the part of its largest skinning weight (toes merged
 //      into the feet). A part's points: its vertices, its own joint and its children's.

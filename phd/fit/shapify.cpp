@@ -35,7 +35,7 @@ ShapifyResult Shapifier::run(const ShapifyInput& in) const {
     throw std::invalid_argument("shapify: height and weight must be positive (or 0: unknown)");
   const float* kp = in.coco;
   auto seen = [&](int k) { return kp[k * 3 + 2] > 0; };
-  // Depth from the 2D shoulder width against the mean shape's (method.md §2); without
+  // Depth from the 2D shoulder width against the mean shape's (docs/method.md §6); without
   // both shoulders, from the hips' width the same way.
   auto joint_distance = [&](int a, int b) {
     const std::vector<double> J = model.shaped_joints(nullptr, 0);

@@ -1,4 +1,4 @@
-// phd/fit/shapify.h — SHAPify (method.md §2): a person's shape from one rest-pose frame.
+// phd/fit/shapify.h — SHAPify (docs/method.md §6): a person's shape from one rest-pose frame.
 //
 // Unknowns: the root rotation as small angles (pitch, yaw, roll) about the camera axes
 // applied to "upright, facing the camera"; the 23 joint rotations theta (starting at the
@@ -27,7 +27,7 @@ struct ShapifyOptions {
   int shape_dims = 10;          // leading shape components fitted
   // The released configuration's rates are beta 1e-2, pitch and depth 1e-3, the rest 1e-4,
   // constant. Ours start 10x higher for beta and depth and decay (cosine to 1 %): measured on
-  // noise-free frames of random shapes (tests/test_shapify.cpp), 500 constant-rate iterations
+  // noise-free frames of random shapes (tests/phd/test_shapify.cpp), 500 constant-rate iterations
   // leave beta far from converged (24.6 mm mean vertex error; 3000 iterations: 7.4 mm), the
   // decayed schedule gets 7.7 mm in 500.
   double lr_beta = 1e-1, lr_pitch = 1e-3, lr_depth = 1e-2;

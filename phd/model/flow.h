@@ -1,4 +1,4 @@
-// phd/model/flow.h — rectified flow for the point prior (method.md §4).
+// phd/model/flow.h — rectified flow for the point prior (docs/method.md §4).
 //
 // Forward process: x_s = (1 - s) x0 + s eps, eps ~ N(0, I), s in [0, 1].
 // The network predicts the flow direction v = eps - x0 (x0-preconditioned: the clean

@@ -177,7 +177,7 @@ struct Phenotype {
   double race[3];  // african, asian, caucasian; sums to 1
 };
 
-// Piecewise-linear macro weights (data.md; the breakpoints of MakeHuman's macro.json).
+// Piecewise-linear macro weights (the breakpoints of MakeHuman's targets/macrodetails/macro.json).
 void blend2(double x, double lo, double hi, const char* a, const char* b, std::map<std::string, double>& w) {
   const double t = (x - lo) / (hi - lo);
   w[a] += 1 - t;

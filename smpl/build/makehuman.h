@@ -4,7 +4,7 @@
 // The recipe (documented step by step in makehuman.cpp):
 //  1. keep the 13,380 body vertices of base.obj, triangulate the quads, close the eye
 //     holes, decimetres -> metres;
-//  2. map the rig's bones onto SMPL's 24 joints (kBoneMap) and merge their weights;
+//  2. map the rig's bones onto SMPL's 24 joints (bone_map() in makehuman.cpp) and merge their weights;
 //  3. sample adult phenotypes (gender, age, muscle, weight, height, proportions, race),
 //     build each mesh from the macro targets, place the joints at the means of the
 //     rig's joint cubes, re-pose the arms into SMPL's T-pose, and add the left/right

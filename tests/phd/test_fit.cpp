@@ -1,4 +1,4 @@
-// The fitting loop (method.md §6): the data term falls from a bad start; a frame's
+// The fitting loop (docs/method.md §7): the data term falls from a bad start; a frame's
 // result does not depend on its batch or the thread count; frames without keypoints
 // are skipped; with the shipped prior, point distillation ends nearer the truth than
 // the data term alone on a small fixed synthetic set.

@@ -13,7 +13,7 @@ TEST_CASE("the shifted schedule runs from 1 to 0 and spends its steps near the n
   CHECK(s.level(0) == 1.0);
   CHECK(s.level(s.steps) == 0.0);
   for (int i = 0; i < s.steps; ++i) CHECK(s.level(i + 1) < s.level(i));
-  // shift 3, 5 steps: the third level is about 0.75 (method.md: the distillation start)
+  // shift 3, 5 steps: a re-noising request of 0.75 joins at level 3, 0.667 (docs/method.md §4)
   CHECK(s.level(2) == Approx(0.818).margin(0.001));
   CHECK(s.level(3) == Approx(0.667).margin(0.001));
   CHECK(s.first_step_at_or_below(0.75) == 3);

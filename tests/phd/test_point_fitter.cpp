@@ -1,4 +1,4 @@
-// The closed-form point fitter (method.md §5): exact points of real poses and random
+// The closed-form point fitter (docs/method.md §8): exact points of real poses and random
 // shapes are recovered; noise and missing points degrade it gracefully; joints alone
 // work as inverse kinematics; batches are thread-count independent.
 #include <catch2/catch.hpp>

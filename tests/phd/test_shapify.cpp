@@ -1,4 +1,4 @@
-// SHAPify (method.md §2) on noise-free synthetic rest-pose frames: with the true
+// SHAPify (docs/method.md §6) on noise-free synthetic rest-pose frames: with the true
 // measurements it recovers the shape, without them it is worse but beats the zero
 // shape; the camera/body tape ops it is built from pass gradient checks.
 #include <catch2/catch.hpp>
