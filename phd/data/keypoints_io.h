@@ -34,7 +34,7 @@
 
 namespace phd {
 
-constexpr int kCoco = 17;      // COCO-17 keypoints
+constexpr int kCoco = smpl::kCocoKeypoints;  // COCO-17 keypoints
 constexpr int kFeet = 6;       // big toe, small toe, heel; left then right (smpl::kExtraNames[5..10])
 constexpr int kFirstFootExtra = 5;  // the feet's first index among the body model's 21 vertex keypoints
 
