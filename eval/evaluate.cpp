@@ -1,3 +1,4 @@
+// eval/evaluate.cpp — the evaluation (evaluate.h): shapes per subject, each method's fits and their scores, the report.
 #include "eval/evaluate.h"
 
 #include <cmath>
@@ -63,11 +64,11 @@ const std::vector<Method>& known_methods() {
     x->prior = false;
     x->shape = ShapeSource::Zero;
     x = add("smplify", "SMPLify-style baseline: Geman-McClure data term, GMM pose prior, bending prior, per-subject mean shape");
-    x->smplify = true;
+    x->fitting = Fitting::SmplifyBaseline;
     x->prior = false;
     x->shape = ShapeSource::Mean;
     x = add("smplify-zero-shape", "SMPLify-style baseline with the zero shape");
-    x->smplify = true;
+    x->fitting = Fitting::SmplifyBaseline;
     x->prior = false;
     x->shape = ShapeSource::Zero;
     return v;
@@ -163,38 +164,20 @@ std::vector<double> mean_shape(const smpl::BodyModel& model, const phd::PointPri
 
 // A regressor-like start: the truth with per-joint rotation noise (sigma 0.15 rad per
 // axis-angle component, 0.1 rad on the root).
-void noisy_truth(const TruthFrame& t, uint64_t seed, double out[72]) {
+void noisy_truth(const TruthFrame& t, uint64_t seed, double out[smpl::kPoseDims]) {
   nn::Rng rng(seed);
   const smpl::Mat3 R = smpl::axis_angle_to_matrix(smpl::Vec3(t.pose[0], t.pose[1], t.pose[2]));
   const smpl::Mat3 N = smpl::axis_angle_to_matrix(smpl::Vec3(0.1 * rng.normal(), 0.1 * rng.normal(), 0.1 * rng.normal()));
   const smpl::Vec3 a = smpl::matrix_to_axis_angle(N * R);
   for (int c = 0; c < 3; ++c) out[c] = a[c];
-  for (int k = 3; k < 72; ++k) out[k] = t.pose[k] + 0.15 * rng.normal();
+  for (int k = 3; k < smpl::kPoseDims; ++k) out[k] = t.pose[k] + 0.15 * rng.normal();
 }
 
-}  // namespace
-
-Report evaluate(const Benchmark& bench, const smpl::BodyModel& model, const phd::PointPrior* prior, const std::vector<Method>& methods,
-                const EvalOptions& opt, const std::function<void(int, int)>& progress) {
-  Report rep;
-  rep.bench_dir = bench.dir;
-  rep.split = bench.split;
-  rep.bench_seed = bench.seed;
-  rep.subjects = int(bench.subjects.size());
-  rep.frames_per_subject = bench.subjects.empty() ? 0 : int(bench.subjects[0].frames.size());
-  rep.options = opt;
+// Each subject's shapes (the zero, mean, SHAPify and true ones), and into `results` the
+// shape errors against the truth, averaged over the subjects (the mean shape's only with a prior).
+std::vector<Shapes> subject_shapes(const Benchmark& bench, const smpl::BodyModel& model, const phd::PointPrior* prior, bool need_mean,
+                                   const EvalOptions& opt, std::vector<ShapeResult>& results) {
   const int nb = std::min(opt.shape_dims, model.B);
-  bool need_mean = false;
-  for (const Method& m : methods) {
-    need_mean |= m.shape == ShapeSource::Mean;
-    if ((((m.prior || m.init == InitSource::PriorSample) && !m.smplify) || m.shape == ShapeSource::Mean) && !prior)
-      throw std::invalid_argument("method " + m.name + " needs the PointDiT weights");
-  }
-  std::unique_ptr<phd::Gmm> gmm;
-  for (const Method& m : methods)
-    if (m.smplify && !gmm) gmm = std::make_unique<phd::Gmm>(phd::Gmm::load(opt.gmm));
-
-  // Shapes per subject.
   phd::ShapifyOptions so;
   so.shape_dims = nb;
   const phd::Shapifier shapifier(model, so);
@@ -206,7 +189,7 @@ Report evaluate(const Benchmark& bench, const smpl::BodyModel& model, const phd:
     sh.zero.assign(size_t(nb), 0.0);
     sh.truth = sub.beta;
     phd::ShapifyInput in;
-    std::copy(sub.calibration, sub.calibration + 51, in.coco);
+    std::copy(sub.calibration, sub.calibration + smpl::kCoco * 3, in.coco);
     in.K = sub.K;
     in.rest = sub.rest;
     sh.shapify_nom = shapifier.run(in).beta;
@@ -228,10 +211,123 @@ Report evaluate(const Benchmark& bench, const smpl::BodyModel& model, const phd:
     acc(nom_r, sh.shapify_nom, true);
     acc(with_r, sh.shapify, true);
   }
-  rep.shapes = {zero_r};
-  if (prior) rep.shapes.push_back(mean_r);
-  rep.shapes.push_back(nom_r);
-  rep.shapes.push_back(with_r);
+  results = {zero_r};
+  if (prior) results.push_back(mean_r);
+  results.push_back(nom_r);
+  results.push_back(with_r);
+  return shapes;
+}
+
+// Method m's fits of subject s's frames with the shape fit_beta.
+std::vector<phd::FrameFit> fit_subject(const smpl::BodyModel& model, const phd::PointPrior* prior, const phd::Gmm* gmm, const Method& m,
+                                       const BenchSubject& sub, size_t s, const std::vector<double>& fit_beta, const EvalOptions& opt,
+                                       phd::FitTiming& timing) {
+  std::vector<phd::FrameInput> in;
+  for (size_t f = 0; f < sub.frames.size(); ++f) {
+    phd::FrameInput fi;
+    std::copy(sub.frames[f].coco, sub.frames[f].coco + smpl::kCoco * 3, fi.coco);
+    fi.K = sub.K;
+    if (m.noisy_truth_init) {
+      fi.has_init = true;
+      noisy_truth(sub.truth[f], mix(opt.seed, s * 100003 + f), fi.init_pose);
+    }
+    in.push_back(fi);
+  }
+  if (m.fitting == Fitting::SmplifyBaseline) {
+    phd::SmplifyOptions sm;  // SMPLify's schedule: the camera stage, then the body, opt.iterations each
+    sm.camera_iterations = sm.body_iterations = opt.iterations;
+    sm.batch = opt.batch;
+    return phd::SmplifyFitter(model, *gmm, fit_beta, sm).fit(in, &timing);
+  }
+  phd::FitOptions fo;
+  fo.iterations = m.optimise ? opt.iterations : 0;
+  fo.prior = m.optimise && m.prior;
+  fo.angle_term = m.angle_term;
+  fo.init = m.init;
+  fo.batch = opt.batch;
+  fo.seed = opt.seed;
+  fo.refresh_every = opt.refresh_every;
+  fo.guidance = opt.guidance;
+  return phd::Fitter(model, prior, fit_beta, fo).fit(in, &timing);
+}
+
+// Adds subject sub's errors (sums over its fitted frames) into mr.
+void score_subject(const smpl::BodyModel& model, const smpl::BodyLayer<double>& layer, const BenchSubject& sub,
+                   const std::vector<double>& fit_beta, const std::vector<phd::FrameFit>& fits, MethodResult& mr) {
+  constexpr int kJ = smpl::kJoints;
+  const int F = int(fits.size());
+  std::vector<float> fj(size_t(F) * kJ * 3), tj(size_t(F) * kJ * 3);
+  for (int f = 0; f < F; ++f) {
+    const phd::FrameFit& r = fits[size_t(f)];
+    if (!r.ok) continue;
+    const TruthFrame& t = sub.truth[size_t(f)];
+    nn::Tape<double> tp;
+    nn::NoGrad<double> ng(tp);
+    auto mesh = [&](const std::vector<double>& b, const double* pose, const double* tr) {
+      const nn::Tensor<double> bt = tp.constant(nn::Shape{1, int(b.size())}, b.data());
+      const nn::Tensor<double> pt = tp.constant(nn::Shape{1, kJ, 3}, pose);
+      const nn::Tensor<double> tt = tp.constant(nn::Shape{1, 3}, tr);
+      return std::make_pair(layer.vertices(tp, bt, pt, &tt), layer.joints24(tp, bt, pt, &tt));
+    };
+    const auto a = mesh(fit_beta, r.pose, r.transl);
+    const auto b = mesh(sub.beta, t.pose, t.transl);
+    std::vector<float> va(a.first.data, a.first.data + a.first.numel()), vb(b.first.data, b.first.data + b.first.numel());
+    float* ja = &fj[size_t(f) * kJ * 3];
+    float* jb = &tj[size_t(f) * kJ * 3];
+    for (int k = 0; k < kJ * 3; ++k) {
+      ja[k] = float(a.second.data[k]);
+      jb[k] = float(b.second.data[k]);
+    }
+    mr.mpjpe += 1e3 * mpjpe(ja, jb, kJ);
+    mr.pa_mpjpe += 1e3 * pa_mpjpe(ja, jb, kJ);
+    mr.c_mpjpe += 1e3 * c_mpjpe(ja, jb, kJ);
+    mr.pelvis += 1e3 * point_error(ja, jb);
+    mr.mve += 1e3 * aligned_error(va.data(), vb.data(), model.V, ja, jb);
+    mr.pa_mve += 1e3 * pa_mpjpe(va.data(), vb.data(), model.V);
+    mr.reprojection_px += r.reprojection_px;
+    ++mr.frames;
+  }
+  mr.accel += 1e3 * accel_error(fj.data(), tj.data(), F, kJ) * double(F);
+}
+
+// The sums over frames -> means over the fitted frames.
+void average(MethodResult& mr, double seconds, double network) {
+  const double n = std::max(1, mr.frames);
+  mr.mpjpe /= n;
+  mr.pa_mpjpe /= n;
+  mr.c_mpjpe /= n;
+  mr.pelvis /= n;
+  mr.mve /= n;
+  mr.pa_mve /= n;
+  mr.reprojection_px /= n;
+  mr.accel /= n;
+  mr.seconds_per_frame = seconds / n;
+  mr.network_share = seconds > 0 ? network / seconds : 0;
+}
+
+}  // namespace
+
+Report evaluate(const Benchmark& bench, const smpl::BodyModel& model, const phd::PointPrior* prior, const std::vector<Method>& methods,
+                const EvalOptions& opt, const std::function<void(int, int)>& progress) {
+  Report rep;
+  rep.bench_dir = bench.dir;
+  rep.split = bench.split;
+  rep.bench_seed = bench.seed;
+  rep.subjects = int(bench.subjects.size());
+  rep.frames_per_subject = bench.subjects.empty() ? 0 : int(bench.subjects[0].frames.size());
+  rep.options = opt;
+  const int nb = std::min(opt.shape_dims, model.B);
+  bool need_mean = false;
+  for (const Method& m : methods) {
+    need_mean |= m.shape == ShapeSource::Mean;
+    const bool prior_fit = m.fitting == Fitting::PriorGuided && (m.prior || m.init == InitSource::PriorSample);
+    if ((prior_fit || m.shape == ShapeSource::Mean) && !prior)
+      throw std::invalid_argument("method " + m.name + " needs the PointDiT weights");
+  }
+  std::unique_ptr<phd::Gmm> gmm;
+  for (const Method& m : methods)
+    if (m.fitting == Fitting::SmplifyBaseline && !gmm) gmm = std::make_unique<phd::Gmm>(phd::Gmm::load(opt.gmm));
+  const std::vector<Shapes> shapes = subject_shapes(bench, model, prior, need_mean, opt, rep.shapes);
 
   const smpl::BodyLayer<double> layer(model);
   int done = 0;
@@ -243,89 +339,17 @@ Report evaluate(const Benchmark& bench, const smpl::BodyModel& model, const phd:
     double seconds = 0, network = 0;
     for (size_t s = 0; s < bench.subjects.size(); ++s) {
       const BenchSubject& sub = bench.subjects[s];
-      const std::vector<double>& beta = shapes[s].get(m.shape);
-      std::vector<double> fit_beta = beta;
-      fit_beta.resize(size_t(m.shape == ShapeSource::Truth ? model.B : nb), 0.0);
-      phd::FitOptions fo;
-      fo.iterations = m.optimise ? opt.iterations : 0;
-      fo.prior = m.optimise && m.prior;
-      fo.angle_term = m.angle_term;
-      fo.init = m.init;
-      fo.batch = opt.batch;
-      fo.seed = opt.seed;
-      fo.refresh_every = opt.refresh_every;
-      fo.guidance = opt.guidance;
-      std::vector<phd::FrameInput> in;
-      for (size_t f = 0; f < sub.frames.size(); ++f) {
-        phd::FrameInput fi;
-        std::copy(sub.frames[f].coco, sub.frames[f].coco + 51, fi.coco);
-        fi.K = sub.K;
-        if (m.noisy_truth_init) {
-          fi.has_init = true;
-          noisy_truth(sub.truth[f], mix(opt.seed, s * 100003 + f), fi.init_pose);
-        }
-        in.push_back(fi);
-      }
       // The prior sees at most its own shape dimensions; the truth's extra ones still shape the body.
+      std::vector<double> fit_beta = shapes[s].get(m.shape);
+      fit_beta.resize(size_t(m.shape == ShapeSource::Truth ? model.B : nb), 0.0);
       phd::FitTiming timing;
-      std::vector<phd::FrameFit> fits;
-      if (m.smplify) {
-        phd::SmplifyOptions sm;  // SMPLify's schedule: the camera stage, then the body, opt.iterations each
-        sm.camera_iterations = sm.body_iterations = opt.iterations;
-        sm.batch = opt.batch;
-        fits = phd::SmplifyFitter(model, *gmm, fit_beta, sm).fit(in, &timing);
-      } else {
-        fits = phd::Fitter(model, prior, fit_beta, fo).fit(in, &timing);
-      }
+      const std::vector<phd::FrameFit> fits = fit_subject(model, prior, gmm.get(), m, sub, s, fit_beta, opt, timing);
       seconds += timing.total;
       network += timing.network;
-      // Metrics.
-      const int F = int(fits.size());
-      std::vector<float> fj(size_t(F) * 72), tj(size_t(F) * 72);
-      for (int f = 0; f < F; ++f) {
-        const phd::FrameFit& r = fits[size_t(f)];
-        if (!r.ok) continue;
-        const TruthFrame& t = sub.truth[size_t(f)];
-        nn::Tape<double> tp;
-        nn::NoGrad<double> ng(tp);
-        auto mesh = [&](const std::vector<double>& b, const double* pose, const double* tr) {
-          const nn::Tensor<double> bt = tp.constant(nn::Shape{1, int(b.size())}, b.data());
-          const nn::Tensor<double> pt = tp.constant(nn::Shape{1, 24, 3}, pose);
-          const nn::Tensor<double> tt = tp.constant(nn::Shape{1, 3}, tr);
-          return std::make_pair(layer.vertices(tp, bt, pt, &tt), layer.joints24(tp, bt, pt, &tt));
-        };
-        const auto a = mesh(fit_beta, r.pose, r.transl);
-        const auto b = mesh(sub.beta, t.pose, t.transl);
-        std::vector<float> va(a.first.data, a.first.data + a.first.numel()), vb(b.first.data, b.first.data + b.first.numel());
-        float* ja = &fj[size_t(f) * 72];
-        float* jb = &tj[size_t(f) * 72];
-        for (int k = 0; k < 72; ++k) {
-          ja[k] = float(a.second.data[k]);
-          jb[k] = float(b.second.data[k]);
-        }
-        mr.mpjpe += 1e3 * mpjpe(ja, jb, 24);
-        mr.pa_mpjpe += 1e3 * pa_mpjpe(ja, jb, 24);
-        mr.c_mpjpe += 1e3 * c_mpjpe(ja, jb, 24);
-        mr.pelvis += 1e3 * point_error(ja, jb);
-        mr.mve += 1e3 * aligned_error(va.data(), vb.data(), model.V, ja, jb);
-        mr.pa_mve += 1e3 * pa_mpjpe(va.data(), vb.data(), model.V);
-        mr.reprojection_px += r.reprojection_px;
-        ++mr.frames;
-      }
-      mr.accel += 1e3 * accel_error(fj.data(), tj.data(), F, 24) * double(F);
+      score_subject(model, layer, sub, fit_beta, fits, mr);
       if (progress) progress(++done, total);
     }
-    const double n = std::max(1, mr.frames);
-    mr.mpjpe /= n;
-    mr.pa_mpjpe /= n;
-    mr.c_mpjpe /= n;
-    mr.pelvis /= n;
-    mr.mve /= n;
-    mr.pa_mve /= n;
-    mr.reprojection_px /= n;
-    mr.accel /= n;
-    mr.seconds_per_frame = seconds / n;
-    mr.network_share = seconds > 0 ? network / seconds : 0;
+    average(mr, seconds, network);
     rep.methods.push_back(mr);
   }
   return rep;

@@ -22,6 +22,8 @@
 namespace eval {
 
 enum class ShapeSource { Zero, Mean, ShapifyNoMeasurements, Shapify, Truth };
+// Which fitter runs a method: phd::Fitter (phd/fit/fit.h) or phd::SmplifyFitter (eval/baselines/smplify.h).
+enum class Fitting { PriorGuided, SmplifyBaseline };
 const char* shape_source_name(ShapeSource s);
 
 struct Method {
@@ -32,7 +34,7 @@ struct Method {
   bool angle_term = true;
   phd::InitSource init = phd::InitSource::PriorSample;
   bool noisy_truth_init = false;  // init = the truth perturbed like a regressor (see evaluate.cpp)
-  bool smplify = false;           // fitted by phd::SmplifyFitter (eval/baselines/smplify.h) instead of phd::Fitter
+  Fitting fitting = Fitting::PriorGuided;
 };
 
 // The named methods phd_eval knows (see Method::description).

@@ -30,6 +30,8 @@ constexpr int kJoints45 = 45;     // kJoints + kExtra
 constexpr int kSurface = 238;     // surface points of the prior
 constexpr int kPoints = 283;      // kSurface + kJoints45
 constexpr int kPoseBlend = 207;   // 23 * 9
+constexpr int kPoseDims = 72, kThetaDims = 69;  // axis-angle pose: the root's 3, then theta's (kJoints - 1) * 3
+constexpr int kCoco = 17;         // COCO-17 keypoints
 
 extern const int kParents[kJoints];
 // The left/right counterpart of each joint (the centre line maps to itself).

@@ -1,4 +1,4 @@
-// Synthetic frames for the fitting tests (tests/test_fit.cpp, tests/test_smplify.cpp):
+// Synthetic frames for the fitting tests (tests/phd/test_fit.cpp, tests/eval/test_smplify.cpp):
 // validation-split poses seen 3-5 m away by the synthesizer, with detector-like keypoints,
 // and the fitters' per-frame inputs made from them.
 #pragma once

@@ -107,7 +107,8 @@ class SmplifyFitter {
 
   // The rotation that makes the body of theta (root 0) upright and facing +Z: the pose
   // dataset's poses carry a forward-pitched pelvis that the hips and spine undo.
-  smpl::Mat3 upright(const double theta69[69]) const;
+  smpl::Mat3 upright(const double theta69[smpl::kThetaDims]) const;
+  class BatchState;  // one batch's rows, stages and finish (smplify.cpp)
   void fit_batch(const std::vector<FrameInput>& frames, const std::vector<int>& idx, std::vector<FrameFit>& out) const;
 };
 

@@ -1,7 +1,10 @@
+// phd/fit/fit.cpp — prior-guided fitting (fit.h): a batch's optimisation as a FitState
+// (set-up, forward and loss terms, Adam step, distillation round, finish).
 #include "phd/fit/fit.h"
 
 #include <chrono>
 #include <cmath>
+#include <memory>
 #include <stdexcept>
 
 #include "nn/params.h"
@@ -13,11 +16,17 @@ namespace phd {
 
 using nn::Shape;
 using nn::Tensor;
+using smpl::kCoco;
+using smpl::kJoints;
+using smpl::kJoints45;
+using smpl::kPoints;
+using smpl::kPoseDims;
+using smpl::kThetaDims;
 using clock_type = std::chrono::steady_clock;
 
 namespace {
 
-constexpr int kPelvis = smpl::kSurface;  // the pelvis joint among the 283 points
+constexpr int kPelvis = kPelvisPoint;
 
 double seconds_since(clock_type::time_point t0) { return std::chrono::duration<double>(clock_type::now() - t0).count(); }
 
@@ -37,15 +46,46 @@ bool scheduled(int k, int stage) {
   return torso || (stage == 1 && middle);
 }
 
+bool usable(const float* p) { return std::isfinite(p[0]) && std::isfinite(p[1]) && std::isfinite(p[2]) && p[2] > 0; }
+
+// The pelvis from the projection equations with the points pts [283 * 3] (camera-rotated,
+// any translation) held: solve_pelvis on their pelvis-relative 45 joints.
+template <typename T>
+bool pelvis_from_points(const T* pts, const FrameInput& f, double p[3]) {
+  double rel[kJoints45 * 3];
+  for (int j = 0; j < kJoints45; ++j)
+    for (int c = 0; c < 3; ++c) rel[j * 3 + c] = double(pts[(kPelvis + j) * 3 + c]) - double(pts[kPelvis * 3 + c]);
+  return solve_pelvis(rel, f.coco, f.K, p);
+}
+
+// The point fitter's reading of clouds [n * 283 * 3] with the shape held at beta.
+std::vector<PointFit> fit_pose(const PointFitter& pf, int n, const float* clouds, const std::vector<double>& beta) {
+  PointFitOptions po;
+  po.fit_shape = false;
+  po.beta_ref = beta;
+  return pf.fit_batch(n, clouds, nullptr, {po});
+}
+
 }  // namespace
 
 bool has_usable_keypoints(const FrameInput& f) {
   int seen = 0;
-  for (int k = 0; k < 17; ++k) {
-    const float* p = f.coco + k * 3;
-    if (std::isfinite(p[0]) && std::isfinite(p[1]) && std::isfinite(p[2]) && p[2] > 0) ++seen;
-  }
+  for (int k = 0; k < kCoco; ++k) seen += usable(f.coco + k * 3);
   return seen >= 2;
+}
+
+void keypoint_rows(const FrameInput& f, float* K4, float* obs, float* conf) {
+  K4[0] = float(f.K.fx);
+  K4[1] = float(f.K.fy);
+  K4[2] = float(f.K.cx);
+  K4[3] = float(f.K.cy);
+  for (int k = 0; k < kCoco; ++k) {
+    const float* p = f.coco + k * 3;
+    const bool ok = usable(p);
+    obs[k * 2] = ok ? p[0] : 0.f;
+    obs[k * 2 + 1] = ok ? p[1] : 0.f;
+    conf[k] = ok ? p[2] : 0.f;
+  }
 }
 
 void finish_frame(FrameFit& r, const float* d, const smpl::Mat3& R_ref, const float* theta, const float* p, const double* J0,
@@ -53,14 +93,14 @@ void finish_frame(FrameFit& r, const float* d, const smpl::Mat3& R_ref, const fl
   r.ok = true;
   const smpl::Vec3 phi = smpl::matrix_to_axis_angle(smpl::axis_angle_to_matrix(smpl::Vec3(d[0], d[1], d[2])) * R_ref);
   for (int c = 0; c < 3; ++c) r.pose[c] = phi[c];
-  for (int k = 0; k < 69; ++k) r.pose[3 + k] = theta[k];
+  for (int k = 0; k < kThetaDims; ++k) r.pose[3 + k] = theta[k];
   for (int c = 0; c < 3; ++c) {
     r.pelvis[c] = p[c];
     r.transl[c] = r.pelvis[c] - J0[c];
   }
   std::copy(init.begin(), init.end(), r.init_pose);
   double e = 0, cs = 0;
-  for (int k = 0; k < 17; ++k) {
+  for (int k = 0; k < kCoco; ++k) {
     const double c = conf[k];
     if (c <= 0) continue;
     e += c * std::hypot(uv[k * 2] - obs[k * 2], uv[k * 2 + 1] - obs[k * 2 + 1]);
@@ -70,37 +110,42 @@ void finish_frame(FrameFit& r, const float* d, const smpl::Mat3& R_ref, const fl
 }
 
 Fitter::Fitter(const smpl::BodyModel& model, const PointPrior* prior, std::vector<double> beta, FitOptions opt)
-    : m_(&model), prior_(prior), beta_(std::move(beta)), opt_(opt), layer_(model), fitter_(model, std::min<int>(int(beta_.size()), model.B)) {
+    : m_(&model), prior_(prior), beta_(std::move(beta)), opt_(opt), layer_(model),
+      point_fitter_(model, std::min<int>(int(beta_.size()), model.B)) {
   if (beta_.empty() || int(beta_.size()) > model.B) throw std::invalid_argument("Fitter: beta must have 1 .. " + std::to_string(model.B) + " components");
   if ((opt_.prior || opt_.init == InitSource::PriorSample) && !prior_) throw std::invalid_argument("Fitter: the prior is needed (point distillation or prior-sample init)");
   if (opt_.iterations < 0 || opt_.refresh_every < 1 || opt_.batch < 1) throw std::invalid_argument("Fitter: bad iteration settings");
 }
 
-std::vector<std::vector<double>> Fitter::prior_init(const std::vector<FrameInput>& frames, const std::vector<int>& idx,
-                                                    FitTiming& timing) const {
+std::vector<float> Fitter::sample(const std::vector<FrameInput>& frames, const std::vector<int>& idx, int round, const float* start,
+                                  FitTiming& timing) const {
   const int n = int(idx.size());
   std::vector<PriorCondition> cond(static_cast<size_t>(n));
   std::vector<uint64_t> seeds(static_cast<size_t>(n));
   for (int i = 0; i < n; ++i) {
     cond[size_t(i)] = make_condition(frames[size_t(idx[size_t(i)])].coco, frames[size_t(idx[size_t(i)])].K);
-    seeds[size_t(i)] = stream(opt_.seed, idx[size_t(i)], -1);
+    seeds[size_t(i)] = stream(opt_.seed, idx[size_t(i)], round);
   }
   SamplerOptions so;
   so.schedule.steps = opt_.sampler_steps;
   so.guidance = opt_.guidance;
+  if (start) so.start_level = opt_.renoise_level;
   const double net0 = prior_->network_seconds();
   int calls = 0;
-  const std::vector<float> clouds = prior_->sample(n, cond.data(), beta_, so, seeds.data(), nullptr, &calls);
+  std::vector<float> clouds = prior_->sample(n, cond.data(), beta_, so, seeds.data(), start, &calls);
   timing.network += prior_->network_seconds() - net0;
   timing.network_calls += calls;
+  return clouds;
+}
+
+std::vector<std::vector<double>> Fitter::prior_init(const std::vector<FrameInput>& frames, const std::vector<int>& idx,
+                                                    FitTiming& timing) const {
+  const std::vector<float> clouds = sample(frames, idx, -1, nullptr, timing);
   const auto t0 = clock_type::now();
-  PointFitOptions po;
-  po.fit_shape = false;
-  po.beta_ref = beta_;
-  const std::vector<PointFit> fits = fitter_.fit_batch(n, clouds.data(), nullptr, {po});
+  const std::vector<PointFit> fits = fit_pose(point_fitter_, int(idx.size()), clouds.data(), beta_);
   timing.point_fitter += seconds_since(t0);
   std::vector<std::vector<double>> out;
-  for (const PointFit& f : fits) out.emplace_back(f.pose, f.pose + 72);
+  for (const PointFit& f : fits) out.emplace_back(f.pose, f.pose + kPoseDims);
   return out;
 }
 
@@ -121,7 +166,7 @@ std::vector<FrameFit> Fitter::fit(const std::vector<FrameInput>& frames, FitTimi
           init = prior_init(frames, {f}, timing);
         } else {
           // No prior: upright, facing the camera, in the model's rest pose.
-          std::vector<double> p(72, 0.0);
+          std::vector<double> p(kPoseDims, 0.0);
           const smpl::Vec3 a = smpl::matrix_to_axis_angle(facing_camera());
           for (int c = 0; c < 3; ++c) p[size_t(c)] = a[c];
           init.push_back(p);
@@ -130,7 +175,7 @@ std::vector<FrameFit> Fitter::fit(const std::vector<FrameInput>& frames, FitTimi
         init.push_back(prev);
       }
       fit_batch(frames, {f}, out, init, timing);
-      prev.assign(out[size_t(f)].pose, out[size_t(f)].pose + 72);
+      prev.assign(out[size_t(f)].pose, out[size_t(f)].pose + kPoseDims);
       if (progress) progress(int(&f - good.data()) + 1, int(good.size()));
     }
   } else {
@@ -142,7 +187,7 @@ std::vector<FrameFit> Fitter::fit(const std::vector<FrameInput>& frames, FitTimi
       } else {
         for (int f : idx) {
           if (!frames[size_t(f)].has_init) throw std::invalid_argument("Fitter: frame " + std::to_string(f) + " has no initial pose");
-          init.emplace_back(frames[size_t(f)].init_pose, frames[size_t(f)].init_pose + 72);
+          init.emplace_back(frames[size_t(f)].init_pose, frames[size_t(f)].init_pose + kPoseDims);
         }
       }
       fit_batch(frames, idx, out, init, timing);
@@ -155,212 +200,242 @@ std::vector<FrameFit> Fitter::fit(const std::vector<FrameInput>& frames, FitTimi
   return out;
 }
 
+// One batch of frames fitted together on one tape: the parameters (root delta, theta,
+// pelvis) and their optimiser, each frame's constants, and the distillation targets.
+class Fitter::FitState {
+ public:
+  // The loss of one forward pass, per frame ([N] each; point and angle undefined until
+  // the first distillation round, or without the prior / the angle term): the backward
+  // runs on the sum of `total`, the final report reads the terms frame by frame.
+  struct Terms {
+    Tensor<float> uv;  // [N, 17, 2] pixels
+    Tensor<float> data, point, angle, total;
+  };
+
+  FitState(const Fitter& fitter, const std::vector<FrameInput>& frames, const std::vector<int>& idx,
+           const std::vector<std::vector<double>>& init, FitTiming& timing);
+  // The tape for iteration it (its keypoint schedule): the body model, then the terms.
+  Terms forward(int it);
+  // One Adam step on the loss of iteration it.
+  void step(int it);
+  // The refresh before iteration it: the pelvis re-solved (after the first), then a
+  // distillation round (the points re-noised and denoised into the targets x0, which the
+  // point fitter reads as the angle term's targets).
+  void refresh(int it);
+  // The final state's parameters, reprojection error and loss terms into out.
+  void finish(std::vector<FrameFit>& out);
+
+ private:
+  const Fitter& f_;
+  const FitOptions& opt_;
+  const std::vector<FrameInput>& frames_;
+  const std::vector<int>& idx_;
+  const std::vector<std::vector<double>>& init_;
+  FitTiming& timing_;
+  const int N;
+  // Per frame constants: the reference rotation, intrinsics, observations, box side.
+  std::vector<float> Rref_, K4_, obs_, conf_, side_;
+  std::vector<smpl::Mat3> Rref_m_;
+  std::vector<float> beta_f_, wpoint_;
+  nn::ParamStore<float> ps_;
+  int id_delta_ = 0, id_theta_ = 0, id_p_ = 0;
+  std::unique_ptr<optim::Adam<float>> adam_;
+  nn::Tape<float> tp_;
+  std::vector<float> current_;            // [N, 283, 3] the last forward's points
+  std::vector<float> wk_;                 // [N, 17, 2] the last forward's data weights
+  std::vector<float> x0_;                 // [N, 283, 3] pelvis-relative targets (empty before the first round)
+  std::vector<float> delta_g_, theta_g_;  // the targets' root delta and theta
+
+  void init_frame(int i);
+  int schedule_stage(int it) const;
+  Tensor<float> point_term(const Tensor<float>& X);
+  Tensor<float> angle_term();
+  void resolve_pelvis();
+  void denoise_targets(int round);
+  void fit_targets();
+};
+
+Fitter::FitState::FitState(const Fitter& fitter, const std::vector<FrameInput>& frames, const std::vector<int>& idx,
+                           const std::vector<std::vector<double>>& init, FitTiming& timing)
+    : f_(fitter), opt_(fitter.opt_), frames_(frames), idx_(idx), init_(init), timing_(timing), N(int(idx.size())),
+      Rref_(size_t(N) * 9), K4_(size_t(N) * 4), obs_(size_t(N) * kCoco * 2), conf_(size_t(N) * kCoco), side_(static_cast<size_t>(N)),
+      Rref_m_(static_cast<size_t>(N)), beta_f_(fitter.beta_.begin(), fitter.beta_.end()), wpoint_(static_cast<size_t>(kPoints)),
+      current_(size_t(N) * kPoints * 3), wk_(size_t(N) * kCoco * 2), delta_g_(size_t(N) * 3), theta_g_(size_t(N) * kThetaDims) {
+  id_delta_ = ps_.add("delta", Shape{N, 3});
+  id_theta_ = ps_.add("theta", Shape{N, kJoints - 1, 3});
+  id_p_ = ps_.add("p", Shape{N, 3});
+  ps_.allocate();
+  for (int i = 0; i < N; ++i) init_frame(i);
+  adam_ = std::make_unique<optim::Adam<float>>(ps_, optim::AdamConfig{});
+  adam_->add_group({id_theta_}, opt_.lr_theta);
+  adam_->add_group({id_delta_}, opt_.lr_phi);
+  adam_->add_group({id_p_}, opt_.lr_p);
+  // Point weights of L_p: mean over the 24 joints + 0.1 x mean over the 259 vertices.
+  for (int k = 0; k < kPoints; ++k)
+    wpoint_[size_t(k)] = (k >= kPelvis && k < kPelvis + kJoints) ? 1.f / kJoints : 0.1f / float(kPoints - kJoints);
+}
+
+void Fitter::FitState::init_frame(int i) {
+  const FrameInput& f = frames_[size_t(idx_[size_t(i)])];
+  const std::vector<double>& pose = init_[size_t(i)];
+  Rref_m_[size_t(i)] = smpl::axis_angle_to_matrix(smpl::Vec3(pose[0], pose[1], pose[2]));
+  for (int k = 0; k < 9; ++k) Rref_[size_t(i * 9 + k)] = float(Rref_m_[size_t(i)](k / 3, k % 3));
+  for (int k = 0; k < kThetaDims; ++k) ps_.get(id_theta_).data[i * kThetaDims + k] = float(pose[size_t(3 + k)]);
+  keypoint_rows(f, &K4_[size_t(i) * 4], &obs_[size_t(i) * kCoco * 2], &conf_[size_t(i) * kCoco]);
+  float box[4];
+  side_[size_t(i)] = person_box(f.coco, box) ? std::max(box[2], 1.f) : float(std::max(f.K.width, f.K.height));
+  // p from the projection equations with the initial pose.
+  const double zero_t[3] = {0, 0, 0};
+  const std::vector<double> pts = f_.point_fitter_.points(pose.data(), zero_t, f_.beta_);
+  double p[3] = {0, 0, 5};
+  pelvis_from_points(pts.data(), f, p);
+  if (!(p[2] > 0.1)) p[2] = 5;  // behind the camera: start in front
+  for (int c = 0; c < 3; ++c) ps_.get(id_p_).data[i * 3 + c] = float(p[c]);
+}
+
+int Fitter::FitState::schedule_stage(int it) const {
+  if (!opt_.keypoint_schedule || opt_.iterations == 0) return 2;
+  return 4 * it < opt_.iterations ? 0 : 2 * it < opt_.iterations ? 1 : 2;
+}
+
+// L_p per frame: lambda_prior lambda_p sum_k w_k |rel_k - x0_k| of the pelvis-relative points.
+Tensor<float> Fitter::FitState::point_term(const Tensor<float>& X) {
+  nn::Tape<float>& tp = tp_;
+  const Tensor<float> rel = nn::sub(tp, X, nn::slice(tp, X, 1, kPelvis, kPelvis + 1));
+  const Tensor<float> d = nn::sub(tp, rel, tp.constant(Shape{N, kPoints, 3}, x0_.data()));
+  const Tensor<float> dist = nn::sqrt(tp, nn::scale(tp, nn::sum(tp, nn::square(tp, d), 2), 1.0, 1e-12));
+  const Tensor<float> weighted = nn::mul(tp, dist, tp.constant(Shape{1, kPoints}, wpoint_.data()));
+  return nn::scale(tp, nn::sum(tp, weighted, 1), opt_.lambda_prior * opt_.lambda_p);
+}
+
+// L_a per frame: lambda_prior (lambda_phi |delta_g - delta| + lambda_theta |theta_g - theta|).
+Tensor<float> Fitter::FitState::angle_term() {
+  nn::Tape<float>& tp = tp_;
+  auto norm_rows = [&](const Tensor<float>& a, const std::vector<float>& b, int cols) {
+    const Tensor<float> diff = nn::sub(tp, nn::reshape(tp, a, Shape{N, cols}), tp.constant(Shape{N, cols}, b.data()));
+    return nn::sqrt(tp, nn::scale(tp, nn::sum(tp, nn::square(tp, diff), 1), 1.0, 1e-12));
+  };
+  return nn::add(tp, nn::scale(tp, norm_rows(ps_.get(id_delta_), delta_g_, 3), opt_.lambda_prior * opt_.lambda_phi),
+                 nn::scale(tp, norm_rows(ps_.get(id_theta_), theta_g_, kThetaDims), opt_.lambda_prior * opt_.lambda_theta));
+}
+
+Fitter::FitState::Terms Fitter::FitState::forward(int it) {
+  nn::Tape<float>& tp = tp_;
+  const auto t_body = clock_type::now();
+  tp.reset();
+  const Tensor<float> beta = tp.constant(Shape{1, int(beta_f_.size())}, beta_f_.data());
+  const Tensor<float> pose = nn::concat(tp, {tp.zeros(Shape{N, 1, 3}), ps_.get(id_theta_)}, 1);
+  const Tensor<float> X = place_in_camera(tp, f_.layer_.points(tp, beta, pose), kPelvis, ps_.get(id_delta_),
+                                          tp.constant(Shape{N, 3, 3}, Rref_.data()), ps_.get(id_p_));
+  std::copy(X.data, X.data + X.numel(), current_.begin());
+  const auto t_losses = clock_type::now();
+  timing_.body_model += std::chrono::duration<double>(t_losses - t_body).count();
+  const int stage = schedule_stage(it);
+  for (int i = 0; i < N; ++i)
+    for (int k = 0; k < kCoco; ++k) {
+      const float w = scheduled(k, stage) ? float(opt_.lambda_data) * conf_[size_t(i * kCoco + k)] / side_[size_t(i)] : 0.f;
+      wk_[size_t((i * kCoco + k) * 2)] = wk_[size_t((i * kCoco + k) * 2 + 1)] = w;
+    }
+  Terms t;
+  t.uv = project_points(tp, coco_rows(tp, nn::slice(tp, X, 1, kPelvis, kPoints)), tp.constant(Shape{N, 4}, K4_.data()));
+  t.data = keypoint_l1(tp, t.uv, tp.constant(Shape{N, kCoco, 2}, obs_.data()), tp.constant(Shape{N, kCoco, 2}, wk_.data()));
+  t.total = t.data;
+  if (opt_.prior && !x0_.empty()) {
+    t.point = point_term(X);
+    t.total = nn::add(tp, t.total, t.point);
+    if (opt_.angle_term) {
+      t.angle = angle_term();
+      t.total = nn::add(tp, t.total, t.angle);
+    }
+  }
+  timing_.losses += seconds_since(t_losses);
+  return t;
+}
+
+void Fitter::FitState::step(int it) {
+  const Terms t = forward(it);
+  const auto t_backward = clock_type::now();
+  adam_->zero_grad();
+  tp_.backward(nn::sum_all(tp_, t.total));
+  const auto t_step = clock_type::now();
+  timing_.backward += std::chrono::duration<double>(t_step - t_backward).count();
+  adam_->step();
+  timing_.optimiser += seconds_since(t_step);
+}
+
+void Fitter::FitState::resolve_pelvis() {
+  for (int i = 0; i < N; ++i) {
+    double p[3];
+    if (pelvis_from_points(&current_[size_t(i) * kPoints * 3], frames_[size_t(idx_[size_t(i)])], p) && p[2] > 0.1)
+      for (int c = 0; c < 3; ++c) ps_.get(id_p_).data[i * 3 + c] = float(p[c]);
+  }
+}
+
+// The pelvis-relative current points -> re-noised, denoised targets x0 (pelvis-relative).
+void Fitter::FitState::denoise_targets(int round) {
+  std::vector<float> rel(current_.size());
+  for (int i = 0; i < N; ++i) {
+    const float* x = &current_[size_t(i) * kPoints * 3];
+    for (int k = 0; k < kPoints; ++k)
+      for (int c = 0; c < 3; ++c) rel[size_t((i * kPoints + k) * 3 + c)] = x[k * 3 + c] - x[kPelvis * 3 + c];
+  }
+  x0_ = f_.sample(frames_, idx_, round, rel.data(), timing_);
+  // Re-express x0 pelvis-relative (the sampler's pelvis is not exactly 0).
+  for (int i = 0; i < N; ++i) {
+    float* x = &x0_[size_t(i) * kPoints * 3];
+    for (int k = kPoints - 1; k >= 0; --k)
+      for (int c = 0; c < 3; ++c) x[k * 3 + c] -= k == kPelvis ? 0.f : x[kPelvis * 3 + c];
+    for (int c = 0; c < 3; ++c) x[kPelvis * 3 + c] = 0.f;
+  }
+}
+
+// The point fitter's reading of the targets: the angle term's root delta (about R_ref) and theta.
+void Fitter::FitState::fit_targets() {
+  const auto t0 = clock_type::now();
+  const std::vector<PointFit> g = fit_pose(f_.point_fitter_, N, x0_.data(), f_.beta_);
+  for (int i = 0; i < N; ++i) {
+    const smpl::Mat3 Rg = smpl::axis_angle_to_matrix(smpl::Vec3(g[size_t(i)].pose[0], g[size_t(i)].pose[1], g[size_t(i)].pose[2]));
+    const smpl::Vec3 dg = smpl::matrix_to_axis_angle(Rg * Rref_m_[size_t(i)].transpose());
+    for (int c = 0; c < 3; ++c) delta_g_[size_t(i * 3 + c)] = float(dg[c]);
+    for (int k = 0; k < kThetaDims; ++k) theta_g_[size_t(i * kThetaDims + k)] = float(g[size_t(i)].pose[3 + k]);
+  }
+  timing_.point_fitter += seconds_since(t0);
+}
+
+void Fitter::FitState::refresh(int it) {
+  {
+    nn::NoGrad<float> ng(tp_);
+    forward(it);  // the current points
+  }
+  if (opt_.resolve_pelvis && it > 0) resolve_pelvis();
+  if (!opt_.prior) return;
+  denoise_targets(it / opt_.refresh_every);
+  if (opt_.angle_term) fit_targets();
+}
+
+void Fitter::FitState::finish(std::vector<FrameFit>& out) {
+  nn::NoGrad<float> ng(tp_);
+  const Terms t = forward(opt_.iterations);
+  const std::vector<double> J0 = f_.m_->shaped_joints(f_.beta_.data(), int(f_.beta_.size()));
+  for (int i = 0; i < N; ++i) {
+    FrameFit& r = out[size_t(idx_[size_t(i)])];
+    finish_frame(r, ps_.get(id_delta_).data + i * 3, Rref_m_[size_t(i)], ps_.get(id_theta_).data + i * kThetaDims,
+                 ps_.get(id_p_).data + i * 3, J0.data(), t.uv.data + i * kCoco * 2, &obs_[size_t(i) * kCoco * 2],
+                 &conf_[size_t(i) * kCoco], init_[size_t(i)]);
+    r.data = t.data.data[i];
+    r.point_loss = t.point.data ? t.point.data[i] : 0;
+    r.angle_loss = t.angle.data ? t.angle.data[i] : 0;
+  }
+}
+
 void Fitter::fit_batch(const std::vector<FrameInput>& frames, const std::vector<int>& idx, std::vector<FrameFit>& out,
                        const std::vector<std::vector<double>>& init, FitTiming& timing) const {
-  const smpl::BodyModel& m = *m_;
-  const int N = int(idx.size()), P = smpl::kPoints, nb = int(beta_.size());
-  const std::vector<double> J0 = m.shaped_joints(beta_.data(), nb);
-
-  // Per frame constants: the reference rotation, intrinsics, observations, box side.
-  std::vector<float> Rref(size_t(N) * 9), K4(size_t(N) * 4), obs(size_t(N) * 34), conf(size_t(N) * 17), side(static_cast<size_t>(N));
-  std::vector<smpl::Mat3> Rref_m(static_cast<size_t>(N));
-  nn::ParamStore<float> ps;
-  const int id_delta = ps.add("delta", Shape{N, 3});
-  const int id_theta = ps.add("theta", Shape{N, 23, 3});
-  const int id_p = ps.add("p", Shape{N, 3});
-  ps.allocate();
-  const std::vector<double> zero_t = {0, 0, 0};
-  for (int i = 0; i < N; ++i) {
-    const FrameInput& f = frames[size_t(idx[size_t(i)])];
-    const std::vector<double>& pose = init[size_t(i)];
-    Rref_m[size_t(i)] = smpl::axis_angle_to_matrix(smpl::Vec3(pose[0], pose[1], pose[2]));
-    for (int k = 0; k < 9; ++k) Rref[size_t(i * 9 + k)] = float(Rref_m[size_t(i)](k / 3, k % 3));
-    for (int k = 0; k < 69; ++k) ps.get(id_theta).data[i * 69 + k] = float(pose[size_t(3 + k)]);
-    K4[size_t(i * 4)] = float(f.K.fx);
-    K4[size_t(i * 4 + 1)] = float(f.K.fy);
-    K4[size_t(i * 4 + 2)] = float(f.K.cx);
-    K4[size_t(i * 4 + 3)] = float(f.K.cy);
-    for (int k = 0; k < 17; ++k) {
-      const float* p = f.coco + k * 3;
-      const bool ok = std::isfinite(p[0]) && std::isfinite(p[1]) && std::isfinite(p[2]) && p[2] > 0;
-      obs[size_t(i * 34 + k * 2)] = ok ? p[0] : 0.f;
-      obs[size_t(i * 34 + k * 2 + 1)] = ok ? p[1] : 0.f;
-      conf[size_t(i * 17 + k)] = ok ? p[2] : 0.f;
-    }
-    float box[4];
-    side[size_t(i)] = person_box(f.coco, box) ? std::max(box[2], 1.f) : float(std::max(f.K.width, f.K.height));
-    // p from the projection equations with the initial pose.
-    const std::vector<double> pts = fitter_.points(pose.data(), zero_t.data(), beta_);
-    double rel[45 * 3], p[3] = {0, 0, 5};
-    for (int j = 0; j < 45; ++j)
-      for (int c = 0; c < 3; ++c) rel[j * 3 + c] = pts[size_t((kPelvis + j) * 3 + c)] - pts[size_t(kPelvis * 3 + c)];
-    solve_pelvis(rel, f.coco, f.K, p);
-    if (!(p[2] > 0.1)) p[2] = 5;  // behind the camera: start in front
-    for (int c = 0; c < 3; ++c) ps.get(id_p).data[i * 3 + c] = float(p[c]);
-  }
-  optim::AdamConfig cfg;
-  optim::Adam<float> adam(ps, cfg);
-  adam.add_group({id_theta}, opt_.lr_theta);
-  adam.add_group({id_delta}, opt_.lr_phi);
-  adam.add_group({id_p}, opt_.lr_p);
-
-  std::vector<float> beta_f(beta_.begin(), beta_.end());
-  // Point weights of L_p: mean over the 24 joints + 0.1 x mean over the 259 vertices.
-  std::vector<float> wpoint(static_cast<size_t>(P));
-  for (int k = 0; k < P; ++k) wpoint[size_t(k)] = (k >= kPelvis && k < kPelvis + 24) ? 1.f / 24 : 0.1f / float(P - 24);
-  std::vector<PriorCondition> cond;
-  if (opt_.prior)
-    for (int i = 0; i < N; ++i) cond.push_back(make_condition(frames[size_t(idx[size_t(i)])].coco, frames[size_t(idx[size_t(i)])].K));
-  std::vector<float> x0;                                           // [N, 283, 3] pelvis-relative targets
-  std::vector<float> delta_g(size_t(N) * 3), theta_g(size_t(N) * 69);
-  std::vector<float> current(size_t(N) * P * 3);                   // the last forward's points
-  std::vector<float> wk(size_t(N) * 17 * 2);
-  nn::Tape<float> tp;
-
-  auto forward = [&](int it, bool train) {
-    const auto t_body = clock_type::now();
-    tp.reset();
-    const Tensor<float> beta = tp.constant(Shape{1, nb}, beta_f.data());
-    const Tensor<float> zeros = tp.zeros(Shape{N, 1, 3});
-    const Tensor<float> pose = nn::concat(tp, {zeros, ps.get(id_theta)}, 1);
-    const Tensor<float> X = place_in_camera(tp, layer_.points(tp, beta, pose), kPelvis, ps.get(id_delta),
-                                            tp.constant(Shape{N, 3, 3}, Rref.data()), ps.get(id_p));
-    std::copy(X.data, X.data + X.numel(), current.begin());
-    const auto t_losses = clock_type::now();
-    timing.body_model += std::chrono::duration<double>(t_losses - t_body).count();
-    const int stage = !opt_.keypoint_schedule || opt_.iterations == 0 ? 2 : (4 * it < opt_.iterations ? 0 : 2 * it < opt_.iterations ? 1 : 2);
-    for (int i = 0; i < N; ++i)
-      for (int k = 0; k < 17; ++k) {
-        const float w = scheduled(k, stage) ? float(opt_.lambda_data) * conf[size_t(i * 17 + k)] / side[size_t(i)] : 0.f;
-        wk[size_t(i * 34 + k * 2)] = wk[size_t(i * 34 + k * 2 + 1)] = w;
-      }
-    const Tensor<float> uv = project_points(tp, coco_rows(tp, nn::slice(tp, X, 1, kPelvis, P)), tp.constant(Shape{N, 4}, K4.data()));
-    Tensor<float> loss = keypoint_l1(tp, uv, tp.constant(Shape{N, 17, 2}, obs.data()), tp.constant(Shape{N, 17, 2}, wk.data()));
-    if (opt_.prior && !x0.empty()) {
-      const Tensor<float> rel = nn::sub(tp, X, nn::slice(tp, X, 1, kPelvis, kPelvis + 1));
-      const Tensor<float> d = nn::sub(tp, rel, tp.constant(Shape{N, P, 3}, x0.data()));
-      const Tensor<float> dist = nn::sqrt(tp, nn::scale(tp, nn::sum(tp, nn::square(tp, d), 2), 1.0, 1e-12));
-      const Tensor<float> lp = nn::scale(tp, nn::sum_all(tp, nn::mul(tp, dist, tp.constant(Shape{1, P}, wpoint.data()))),
-                                         opt_.lambda_prior * opt_.lambda_p);
-      loss = nn::add(tp, loss, lp);
-      if (opt_.angle_term) {
-        auto norm_rows = [&](const Tensor<float>& a, const std::vector<float>& b, int cols) {
-          const Tensor<float> diff = nn::sub(tp, nn::reshape(tp, a, Shape{N, cols}), tp.constant(Shape{N, cols}, b.data()));
-          return nn::sum_all(tp, nn::sqrt(tp, nn::scale(tp, nn::sum(tp, nn::square(tp, diff), 1), 1.0, 1e-12)));
-        };
-        const Tensor<float> la = nn::add(tp, nn::scale(tp, norm_rows(ps.get(id_delta), delta_g, 3), opt_.lambda_prior * opt_.lambda_phi),
-                                         nn::scale(tp, norm_rows(ps.get(id_theta), theta_g, 69), opt_.lambda_prior * opt_.lambda_theta));
-        loss = nn::add(tp, loss, la);
-      }
-    }
-    const auto t_backward = clock_type::now();
-    timing.losses += std::chrono::duration<double>(t_backward - t_losses).count();
-    if (train) {
-      adam.zero_grad();
-      tp.backward(loss);
-      const auto t_step = clock_type::now();
-      timing.backward += std::chrono::duration<double>(t_step - t_backward).count();
-      adam.step();
-      timing.optimiser += seconds_since(t_step);
-    }
-    return uv;
-  };
-
-  auto refresh = [&](int round) {
-    // Pelvis-relative current points -> re-noised, denoised targets.
-    std::vector<float> rel(current.size());
-    for (int i = 0; i < N; ++i)
-      for (int k = 0; k < P; ++k)
-        for (int c = 0; c < 3; ++c)
-          rel[size_t((i * P + k) * 3 + c)] = current[size_t((i * P + k) * 3 + c)] - current[size_t((i * P + kPelvis) * 3 + c)];
-    std::vector<uint64_t> seeds(static_cast<size_t>(N));
-    for (int i = 0; i < N; ++i) seeds[size_t(i)] = stream(opt_.seed, idx[size_t(i)], round);
-    SamplerOptions so;
-    so.schedule.steps = opt_.sampler_steps;
-    so.guidance = opt_.guidance;
-    so.start_level = opt_.renoise_level;
-    const double net0 = prior_->network_seconds();
-    int calls = 0;
-    x0 = prior_->sample(N, cond.data(), beta_, so, seeds.data(), rel.data(), &calls);
-    timing.network += prior_->network_seconds() - net0;
-    timing.network_calls += calls;
-    // Re-express x0 pelvis-relative (the sampler's pelvis is not exactly 0).
-    for (int i = 0; i < N; ++i)
-      for (int k = P - 1; k >= 0; --k)
-        for (int c = 0; c < 3; ++c) x0[size_t((i * P + k) * 3 + c)] -= k == kPelvis ? 0.f : x0[size_t((i * P + kPelvis) * 3 + c)];
-    for (int i = 0; i < N; ++i)
-      for (int c = 0; c < 3; ++c) x0[size_t((i * P + kPelvis) * 3 + c)] = 0.f;
-    if (opt_.angle_term) {
-      const auto t0 = clock_type::now();
-      PointFitOptions po;
-      po.fit_shape = false;
-      po.beta_ref = beta_;
-      const std::vector<PointFit> g = fitter_.fit_batch(N, x0.data(), nullptr, {po});
-      for (int i = 0; i < N; ++i) {
-        const smpl::Mat3 Rg = smpl::axis_angle_to_matrix(smpl::Vec3(g[size_t(i)].pose[0], g[size_t(i)].pose[1], g[size_t(i)].pose[2]));
-        const smpl::Vec3 dg = smpl::matrix_to_axis_angle(Rg * Rref_m[size_t(i)].transpose());
-        for (int c = 0; c < 3; ++c) delta_g[size_t(i * 3 + c)] = float(dg[c]);
-        for (int k = 0; k < 69; ++k) theta_g[size_t(i * 69 + k)] = float(g[size_t(i)].pose[3 + k]);
-      }
-      timing.point_fitter += seconds_since(t0);
-    }
-  };
-
-  auto resolve = [&] {
-    for (int i = 0; i < N; ++i) {
-      const FrameInput& f = frames[size_t(idx[size_t(i)])];
-      double rel[45 * 3], p[3];
-      for (int j = 0; j < 45; ++j)
-        for (int c = 0; c < 3; ++c) rel[j * 3 + c] = double(current[size_t((i * P + kPelvis + j) * 3 + c)]) - current[size_t((i * P + kPelvis) * 3 + c)];
-      if (solve_pelvis(rel, f.coco, f.K, p) && p[2] > 0.1)
-        for (int c = 0; c < 3; ++c) ps.get(id_p).data[i * 3 + c] = float(p[c]);
-    }
-  };
+  FitState s(*this, frames, idx, init, timing);
   for (int it = 0; it < opt_.iterations; ++it) {
-    if (it % opt_.refresh_every == 0 && (opt_.prior || (opt_.resolve_pelvis && it > 0))) {
-      {
-        nn::NoGrad<float> ng(tp);
-        forward(it, false);  // the current points
-      }
-      if (opt_.resolve_pelvis && it > 0) resolve();
-      if (opt_.prior) refresh(it / opt_.refresh_every);
-    }
-    forward(it, true);
+    if (it % opt_.refresh_every == 0 && (opt_.prior || (opt_.resolve_pelvis && it > 0))) s.refresh(it);
+    s.step(it);
   }
-  // The final state (and its losses).
-  const Tensor<float> uv = [&] {
-    nn::NoGrad<float> ng(tp);
-    return forward(opt_.iterations, false);
-  }();
-  for (int i = 0; i < N; ++i) {
-    FrameFit& r = out[size_t(idx[size_t(i)])];
-    const float* d = ps.get(id_delta).data + i * 3;
-    finish_frame(r, d, Rref_m[size_t(i)], ps.get(id_theta).data + i * 69, ps.get(id_p).data + i * 3, J0.data(), uv.data + i * 34,
-                 &obs[size_t(i) * 34], &conf[size_t(i) * 17], init[size_t(i)]);
-    // This frame's share of each term (the tape's are sums over the batch).
-    double data = 0;
-    for (int k = 0; k < 34; ++k) data += wk[size_t(i * 34 + k)] * std::fabs(uv.data[i * 34 + k] - obs[size_t(i * 34 + k)]);
-    r.data = data;
-    r.point_loss = r.angle_loss = 0;
-    if (opt_.prior && !x0.empty()) {
-      double lp = 0;
-      for (int k = 0; k < P; ++k) {
-        double d2 = 0;
-        for (int c = 0; c < 3; ++c) {
-          const double rel = current[size_t((i * P + k) * 3 + c)] - current[size_t((i * P + kPelvis) * 3 + c)];
-          d2 += std::pow(rel - x0[size_t((i * P + k) * 3 + c)], 2);
-        }
-        lp += wpoint[size_t(k)] * std::sqrt(d2);
-      }
-      r.point_loss = opt_.lambda_prior * opt_.lambda_p * lp;
-      if (opt_.angle_term) {
-        double a = 0, b = 0;
-        for (int c = 0; c < 3; ++c) a += std::pow(d[c] - delta_g[size_t(i * 3 + c)], 2);
-        for (int k = 0; k < 69; ++k) b += std::pow(ps.get(id_theta).data[i * 69 + k] - theta_g[size_t(i * 69 + k)], 2);
-        r.angle_loss = opt_.lambda_prior * (opt_.lambda_phi * std::sqrt(a) + opt_.lambda_theta * std::sqrt(b));
-      }
-    }
-  }
+  s.finish(out);
 }
 
 }  // namespace phd

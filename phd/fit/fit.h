@@ -94,6 +94,11 @@ struct FrameFit {
 // confidence; fitters skip (return !ok) the others. Shared by every fitter.
 bool has_usable_keypoints(const FrameInput& f);
 
+// Frame f's rows of a batch's constants: K4 [4] = (fx, fy, cx, cy), obs [17 * 2] the
+// keypoint pixels and conf [17] their confidences (0, pixels 0, for an unusable keypoint).
+// Shared by the prior-guided fitter and the SMPLify-style baseline.
+void keypoint_rows(const FrameInput& f, float* K4, float* obs, float* conf);
+
 // Fills a fitted frame's parameters and reprojection error from the optimiser's state of
 // frame i: the root delta [3] about R_ref, theta [69], the pelvis p [3] (J0: the shape's
 // rest pelvis), and the final pixels uv [17 * 2] against obs [17 * 2] with conf [17].
@@ -131,11 +136,16 @@ class Fitter {
   std::vector<double> beta_;
   FitOptions opt_;
   smpl::BodyLayer<float> layer_;
-  PointFitter fitter_;
+  PointFitter point_fitter_;  // reads poses off point clouds (prior samples, distillation targets)
+  class FitState;             // one batch's optimisation (fit.cpp)
 
-  // Fits frames [first, first + n) of `frames` with the inits given in init[] (72 each).
+  // Fits frames idx of `frames` from the inits init[] (72 each, one per frame of idx).
   void fit_batch(const std::vector<FrameInput>& frames, const std::vector<int>& idx, std::vector<FrameFit>& out,
                  const std::vector<std::vector<double>>& init, FitTiming& timing) const;
+  // Prior samples for frames idx (their streams of `round`; -1: the initial sample) from
+  // noise, or with start [n * 283 * 3] from the pelvis-relative points re-noised.
+  std::vector<float> sample(const std::vector<FrameInput>& frames, const std::vector<int>& idx, int round, const float* start,
+                            FitTiming& timing) const;
   // Initial poses from prior samples (point fitter on a sample from noise).
   std::vector<std::vector<double>> prior_init(const std::vector<FrameInput>& frames, const std::vector<int>& idx,
                                               FitTiming& timing) const;

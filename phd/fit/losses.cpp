@@ -1,3 +1,4 @@
+// phd/fit/losses.cpp — the fitting losses' camera and body terms (losses.h).
 #include "phd/fit/losses.h"
 
 #include <Eigen/Cholesky>
@@ -80,16 +81,17 @@ Tensor<T> project_points(nn::Tape<T>& tp, const Tensor<T>& X, const Tensor<T>& K
 template <typename T>
 Tensor<T> coco_rows(nn::Tape<T>& tp, const Tensor<T>& J45) {
   const int N = J45.dim(0);
-  std::vector<int> idx(size_t(N) * 17);
+  std::vector<int> idx(size_t(N) * smpl::kCoco);
   for (int i = 0; i < N; ++i)
-    for (int k = 0; k < 17; ++k) idx[size_t(i * 17 + k)] = i * smpl::kJoints45 + smpl::kCocoFrom45[k];
-  const Tensor<T> rows = nn::gather_rows(tp, nn::reshape(tp, J45, Shape{N * smpl::kJoints45, 3}), idx.data(), N * 17);
-  return nn::reshape(tp, rows, Shape{N, 17, 3});
+    for (int k = 0; k < smpl::kCoco; ++k) idx[size_t(i * smpl::kCoco + k)] = i * smpl::kJoints45 + smpl::kCocoFrom45[k];
+  const Tensor<T> rows = nn::gather_rows(tp, nn::reshape(tp, J45, Shape{N * smpl::kJoints45, 3}), idx.data(), N * smpl::kCoco);
+  return nn::reshape(tp, rows, Shape{N, smpl::kCoco, 3});
 }
 
 template <typename T>
 Tensor<T> keypoint_l1(nn::Tape<T>& tp, const Tensor<T>& uv, const Tensor<T>& obs, const Tensor<T>& w) {
-  return nn::sum_all(tp, nn::mul(tp, nn::abs(tp, nn::sub(tp, uv, obs)), w));
+  const int N = uv.dim(0);
+  return nn::sum(tp, nn::reshape(tp, nn::mul(tp, nn::abs(tp, nn::sub(tp, uv, obs)), w), Shape{N, int(uv.numel() / N)}), 1);
 }
 
 template <typename T>
@@ -115,7 +117,7 @@ bool solve_pelvis(const double* rel, const float* coco, const smpl::Camera& K, d
   Eigen::Matrix3d A = Eigen::Matrix3d::Zero();
   Eigen::Vector3d b = Eigen::Vector3d::Zero();
   int used = 0;
-  for (int k = 0; k < 17; ++k) {
+  for (int k = 0; k < smpl::kCoco; ++k) {
     const double c = coco[k * 3 + 2];
     if (!(c > 0)) continue;
     const double w = c;  // rows weighted by sqrt(c): normal equations carry c
@@ -133,15 +135,15 @@ bool solve_pelvis(const double* rel, const float* coco, const smpl::Camera& K, d
   return true;
 }
 
-#define PHD_CAMERA_BODY(T)                                                                                             \
+#define PHD_LOSSES(T)                                                                                             \
   template Tensor<T> place_in_camera(nn::Tape<T>&, const Tensor<T>&, int, const Tensor<T>&, const Tensor<T>&,         \
                                      const Tensor<T>&);                                                               \
   template Tensor<T> project_points(nn::Tape<T>&, const Tensor<T>&, const Tensor<T>&);                                \
   template Tensor<T> coco_rows(nn::Tape<T>&, const Tensor<T>&);                                                       \
   template Tensor<T> keypoint_l1(nn::Tape<T>&, const Tensor<T>&, const Tensor<T>&, const Tensor<T>&);                 \
   template Tensor<T> height_weight(nn::Tape<T>&, const smpl::BodyModel&, const smpl::VolumePolynomial&, const Tensor<T>&);
-PHD_CAMERA_BODY(float)
-PHD_CAMERA_BODY(double)
-#undef PHD_CAMERA_BODY
+PHD_LOSSES(float)
+PHD_LOSSES(double)
+#undef PHD_LOSSES
 
 }  // namespace phd

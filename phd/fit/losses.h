@@ -1,7 +1,9 @@
-// phd/fit/losses.h — the pieces SHAPify and the fitting loop share: a body placed in
-// camera space with its root rotation parametrised about a reference, the pinhole
-// projection, the COCO rows of the 45 joints, the confidence-weighted L1 keypoint term
-// and the height/weight measurements as tape ops. Batched over N frames.
+// phd/fit/losses.h — the camera and body terms of the fitting losses, as tape ops batched
+// over N frames and shared by SHAPify, the prior-guided fitter and the SMPLify-style
+// baseline: a body placed in camera space with its root rotation parametrised about a
+// reference, the pinhole projection, the COCO rows of the 45 joints, the per-frame
+// confidence-weighted L1 keypoint term and the height/weight measurements; plus two
+// closed-form helpers (the facing-camera rotation, the pelvis by least squares).
 //
 // Root rotation: R = rodrigues(delta) R_ref, with R_ref a constant per frame (e.g. the
 // pose "facing the camera, upright", or the initial estimate). Optimising the small
@@ -38,8 +40,8 @@ nn::Tensor<T> project_points(nn::Tape<T>& tp, const nn::Tensor<T>& X, const nn::
 template <typename T>
 nn::Tensor<T> coco_rows(nn::Tape<T>& tp, const nn::Tensor<T>& J45);
 
-// sum_n sum_k w[n, k] (|u - u_obs| + |v - v_obs|): uv, obs [N, K, 2], w [N, K, 1] (constant:
-// confidences times any per-frame normalisation and keypoint schedule).
+// Per frame [N]: sum_k w[n, k] (|u - u_obs| + |v - v_obs|): uv, obs [N, K, 2], w [N, K, 1] or
+// [N, K, 2] (constant: confidences times any per-frame normalisation and keypoint schedule).
 template <typename T>
 nn::Tensor<T> keypoint_l1(nn::Tape<T>& tp, const nn::Tensor<T>& uv, const nn::Tensor<T>& obs, const nn::Tensor<T>& w);
 

@@ -1,3 +1,4 @@
+// phd/fit/point_fitter.cpp — the closed-form point fitter (point_fitter.h): its steps as a Solve.
 #include "phd/fit/point_fitter.h"
 
 #include <Eigen/Cholesky>
@@ -34,6 +35,8 @@ Mat3 with_prior(const Mat3& M, const Mat3& prior, double pull) {
   const double scale = M.norm();
   return M + (pull * scale + 1e-12) * prior.transpose();
 }
+
+constexpr int kJ0 = smpl::kSurface;  // the joints' first index among the points
 
 }  // namespace
 
@@ -92,203 +95,215 @@ std::vector<PointFit> PointFitter::fit_batch(int n, const float* targets, const 
   return out;
 }
 
-PointFit PointFitter::fit_impl(const double* Y, const float* wts, const PointFitOptions& opt) const {
-  const smpl::BodyModel& m = *m_;
-  const int nb = nb_;
-  const int J0 = smpl::kSurface;  // the joints' first index among the points
-  auto weight = [&](int point) {
-    const double w = wts ? double(wts[point]) : 1.0;
-    return point >= J0 && point < J0 + kJoints ? w * opt.joint_weight : w;
-  };
-  auto target = [&](int point) { return Vec3(Y[point * 3], Y[point * 3 + 1], Y[point * 3 + 2]); };
+// One fit's state (fit_impl): the targets, the current rotations, shape and translation,
+// and the rest-pose geometry of the current shape. The steps of point_fitter.h as methods.
+class PointFitter::Solve {
+ public:
+  Solve(const PointFitter& pf, const double* Y, const float* wts, const PointFitOptions& opt);
+  // Rest-pose geometry of the current shape (and the pose blend of the current rotations).
+  void shape_rest(bool pose_blend);
+  // Step 2: centred Kabsch per part, parents first.
+  void fit_rotations();
+  // Step 3: beta and t (or t alone) by weighted least squares with the rotations fixed.
+  void fit_shape_translation();
+  // Step 4: the tree pass, each part about its joint as placed by its fitted parent.
+  void tree_pass();
+  // Step 5: the parameters, and the weighted RMS of the model's points against the targets.
+  PointFit result() const;
 
-  VecX beta = VecX::Zero(nb), beta_ref = VecX::Zero(nb);
+ private:
+  const PointFitter& pf_;
+  const smpl::BodyModel& m;
+  const double* Y_;
+  const float* wts_;
+  const PointFitOptions& opt_;
+  const int nb;
+  VecX beta, beta_ref;
+  Mat3 R[kJoints];
+  Vec3 trans = Vec3::Zero();
+  std::vector<Vec3> vrest;  // the vertex points' rest positions
+  Vec3 jrest[kJoints];
+  Mat3X JS[kJoints];        // the joints' shape directions
+
+  double weight(int point) const {
+    const double w = wts_ ? double(wts_[point]) : 1.0;
+    return point >= kJ0 && point < kJ0 + kJoints ? w * opt_.joint_weight : w;
+  }
+  Vec3 target(int point) const { return Vec3(Y_[point * 3], Y_[point * 3 + 1], Y_[point * 3 + 2]); }
+  // The normal equations of step 3 (H z = g, z = (beta, t) or t alone).
+  void normal_equations(MatX& H, VecX& g) const;
+};
+
+PointFitter::Solve::Solve(const PointFitter& pf, const double* Y, const float* wts, const PointFitOptions& opt)
+    : pf_(pf), m(*pf.m_), Y_(Y), wts_(wts), opt_(opt), nb(pf.nb_), beta(VecX::Zero(nb)), beta_ref(VecX::Zero(nb)), vrest(pf.verts_.size()) {
   for (int b = 0; b < nb && b < int(opt.beta_ref.size()); ++b) beta_ref[b] = opt.beta_ref[size_t(b)];
   beta = beta_ref;
-  Mat3 R[kJoints];
   for (Mat3& r : R) r = Mat3::Identity();
-  Vec3 trans = Vec3::Zero();
+}
 
-  // Rest-pose geometry of the current shape (and the pose blend of the current rotations).
-  std::vector<Vec3> vrest(verts_.size());
-  Vec3 jrest[kJoints];
-  Mat3X JS[kJoints];
-  auto shape_rest = [&](bool pose_blend) {
-    for (int j = 0; j < kJoints; ++j) {
-      JS[j].resize(3, nb);
-      for (int c = 0; c < 3; ++c) {
-        double s = m.J_template[size_t(j * 3 + c)];
-        for (int b = 0; b < nb; ++b) {
-          const double d = m.J_shapedirs[(size_t(j) * 3 + size_t(c)) * size_t(m.B) + size_t(b)];
-          JS[j](c, b) = d;
-          s += d * beta[b];
-        }
-        jrest[j][c] = s;
+void PointFitter::Solve::shape_rest(bool pose_blend) {
+  for (int j = 0; j < kJoints; ++j) {
+    JS[j].resize(3, nb);
+    for (int c = 0; c < 3; ++c) {
+      double s = m.J_template[size_t(j * 3 + c)];
+      for (int b = 0; b < nb; ++b) {
+        const double d = m.J_shapedirs[(size_t(j) * 3 + size_t(c)) * size_t(m.B) + size_t(b)];
+        JS[j](c, b) = d;
+        s += d * beta[b];
       }
+      jrest[j][c] = s;
     }
-    double feat[smpl::kPoseBlend];
-    if (pose_blend && has_posedirs_)
-      for (int j = 1; j < kJoints; ++j) {
-        const Mat3 rel = R[m.parents[j]].transpose() * R[j];
-        for (int r = 0; r < 3; ++r)
-          for (int c = 0; c < 3; ++c) feat[(j - 1) * 9 + r * 3 + c] = rel(r, c) - (r == c ? 1.0 : 0.0);
-      }
-    for (size_t i = 0; i < verts_.size(); ++i) {
-      const VertexPoint& p = verts_[i];
-      for (int c = 0; c < 3; ++c) {
-        double s = p.rest[c];
-        for (int b = 0; b < nb; ++b) s += p.dirs[size_t(c * nb + b)] * beta[b];
-        if (pose_blend && has_posedirs_) {
-          const double* pd = &m.posedirs[(size_t(p.vertex) * 3 + size_t(c)) * smpl::kPoseBlend];
-          for (int f = 0; f < smpl::kPoseBlend; ++f) s += pd[f] * feat[f];
-        }
-        vrest[i][c] = s;
-      }
-    }
-  };
-
-  // Posed joints Q_j from the rotations (kinematic chain), without the translation.
-  Vec3 Q[kJoints];
-  auto chain = [&] {
-    Q[0] = jrest[0];
-    for (int j = 1; j < kJoints; ++j) Q[j] = Q[m.parents[j]] + R[m.parents[j]] * (jrest[j] - jrest[m.parents[j]]);
-  };
-
-  // Step 2: centred Kabsch per part, parents first.
-  auto fit_rotations = [&] {
-    for (int k = 0; k < kJoints; ++k) {
-      if (merged_[k] != k) {
-        R[k] = R[merged_[k]];
-        continue;
-      }
-      double wsum = 0;
-      Vec3 sc = Vec3::Zero(), yc = Vec3::Zero();
-      auto each = [&](auto&& f) {
-        for (int vi : part_verts_[size_t(k)]) f(vrest[size_t(vi)], verts_[size_t(vi)].point);
-        f(jrest[k], J0 + k);
-        for (int c : children_[size_t(k)]) f(jrest[c], J0 + c);
-      };
-      each([&](const Vec3& s, int pt) {
-        const double w = weight(pt);
-        wsum += w;
-        sc += w * s;
-        yc += w * target(pt);
-      });
-      const Mat3 prior = k == 0 ? R[0] : R[m.parents[k]];
-      if (wsum <= 0) {
-        R[k] = prior;
-        continue;
-      }
-      sc /= wsum;
-      yc /= wsum;
-      Mat3 M = Mat3::Zero();
-      each([&](const Vec3& s, int pt) { M += weight(pt) * (s - sc) * (target(pt) - yc).transpose(); });
-      R[k] = best_rotation(with_prior(M, prior, opt.parent_pull));
-    }
-  };
-
-  // Step 3: beta and t (or t alone) by weighted least squares with the rotations fixed.
-  auto fit_shape_translation = [&] {
-    // Q_j = Qa_j beta + Qb_j.
-    Mat3X Qa[kJoints];
-    Vec3 Qb[kJoints];
-    const Vec3 jt0(m.J_template[0], m.J_template[1], m.J_template[2]);
-    Qa[0] = JS[0];
-    Qb[0] = jt0;
-    Vec3 jt[kJoints];
-    for (int j = 0; j < kJoints; ++j) jt[j] = Vec3(m.J_template[size_t(j * 3)], m.J_template[size_t(j * 3 + 1)], m.J_template[size_t(j * 3 + 2)]);
+  }
+  double feat[smpl::kPoseBlend];
+  const bool blend = pose_blend && pf_.has_posedirs_;
+  if (blend)
     for (int j = 1; j < kJoints; ++j) {
-      const int p = m.parents[j];
-      Qa[j] = Qa[p] + R[p] * (JS[j] - JS[p]);
-      Qb[j] = Qb[p] + R[p] * (jt[j] - jt[p]);
+      const Mat3 rel = R[m.parents[j]].transpose() * R[j];
+      for (int r = 0; r < 3; ++r)
+        for (int c = 0; c < 3; ++c) feat[(j - 1) * 9 + r * 3 + c] = rel(r, c) - (r == c ? 1.0 : 0.0);
     }
-    const int n = opt.fit_shape ? nb + 3 : 3;
-    // Normal equations of sum_pt w |A beta + t - r|^2 in z = (beta, t): with Z = [A  I],
-    // Z^T Z = [A^T A  A^T; A  I] and Z^T r = (A^T r, r), accumulated block by block.
-    MatX H = MatX::Zero(n, n);
-    VecX g = VecX::Zero(n);
-    Mat3X A(3, nb), RS(3, nb);
-    auto accumulate = [&](const Mat3X& Ai, const Vec3& bi, int pt) {
-      const double w = weight(pt);
-      if (w <= 0) return;
-      const Vec3 r = target(pt) - bi;  // = A beta + t
-      if (opt.fit_shape) {
-        H.topLeftCorner(nb, nb).noalias() += w * Ai.transpose() * Ai;
-        H.topRightCorner(nb, 3).noalias() += w * Ai.transpose();
-        H.bottomLeftCorner(3, nb).noalias() += w * Ai;
-        H.bottomRightCorner(3, 3) += w * Mat3::Identity();
-        g.head(nb).noalias() += w * Ai.transpose() * r;
-        g.tail<3>() += w * r;
-      } else {
-        H.block<3, 3>(0, 0) += w * Mat3::Identity();
-        g.head<3>() += w * (r - Ai * beta);
+  for (size_t i = 0; i < pf_.verts_.size(); ++i) {
+    const VertexPoint& p = pf_.verts_[i];
+    for (int c = 0; c < 3; ++c) {
+      double s = p.rest[c];
+      for (int b = 0; b < nb; ++b) s += p.dirs[size_t(c * nb + b)] * beta[b];
+      if (blend) {
+        const double* pd = &m.posedirs[(size_t(p.vertex) * 3 + size_t(c)) * smpl::kPoseBlend];
+        for (int f = 0; f < smpl::kPoseBlend; ++f) s += pd[f] * feat[f];
       }
+      vrest[i][c] = s;
+    }
+  }
+}
+
+void PointFitter::Solve::fit_rotations() {
+  for (int k = 0; k < kJoints; ++k) {
+    if (pf_.merged_[k] != k) {
+      R[k] = R[pf_.merged_[k]];
+      continue;
+    }
+    double wsum = 0;
+    Vec3 sc = Vec3::Zero(), yc = Vec3::Zero();
+    auto each = [&](auto&& f) {
+      for (int vi : pf_.part_verts_[size_t(k)]) f(vrest[size_t(vi)], pf_.verts_[size_t(vi)].point);
+      f(jrest[k], kJ0 + k);
+      for (int c : pf_.children_[size_t(k)]) f(jrest[c], kJ0 + c);
     };
-    for (int j = 0; j < kJoints; ++j) accumulate(Qa[j], Qb[j], J0 + j);
-    // Per joint, the parts of a vertex's A and b that do not depend on the vertex:
-    // A_v = sum_j w_j (R_j (S_v - JS_j) + Qa_j) = (sum_j w_j R_j) S_v - sum_j w_j (R_j JS_j - Qa_j),
-    // b_v = (sum_j w_j R_j) t0_v - sum_j w_j (R_j jt_j - Qb_j).
-    Mat3X CA[kJoints];
-    Vec3 cb[kJoints];
-    for (int j = 0; j < kJoints; ++j) {
-      CA[j].noalias() = R[j] * JS[j];
-      CA[j] -= Qa[j];
-      cb[j] = R[j] * jt[j] - Qb[j];
+    each([&](const Vec3& s, int pt) {
+      const double w = weight(pt);
+      wsum += w;
+      sc += w * s;
+      yc += w * target(pt);
+    });
+    const Mat3 prior = k == 0 ? R[0] : R[m.parents[k]];
+    if (wsum <= 0) {
+      R[k] = prior;
+      continue;
     }
-    for (size_t i = 0; i < verts_.size(); ++i) {
-      const VertexPoint& p = verts_[i];
-      // The pose-blend offset enters b: rest = template + dirs beta + blend.
-      Vec3 blend = vrest[i];
-      for (int c = 0; c < 3; ++c) {
-        blend[c] -= p.rest[c];
-        for (int k = 0; k < nb; ++k) blend[c] -= p.dirs[size_t(c * nb + k)] * beta[k];
-      }
-      const Vec3 t0 = Vec3(p.rest[0], p.rest[1], p.rest[2]) + blend;
-      const Eigen::Map<const Eigen::Matrix<double, 3, Eigen::Dynamic, Eigen::RowMajor>> S(p.dirs.data(), 3, nb);
-      Mat3 Rw = Mat3::Zero();
-      A.setZero();
-      Vec3 b = Vec3::Zero();
-      for (const auto& jw : p.w) {
-        Rw += jw.second * R[jw.first];
-        A -= jw.second * CA[jw.first];
-        b -= jw.second * cb[jw.first];
-      }
-      RS.noalias() = Rw * S;
-      A += RS;
-      b += Rw * t0;
-      accumulate(A, b, p.point);
-    }
-    if (opt.fit_shape) {
-      for (int k = 0; k < nb; ++k) {
-        H(k, k) += opt.shape_ridge;
-        g[k] += opt.shape_ridge * beta_ref[k];
-      }
-      const VecX z = H.ldlt().solve(g);
-      beta = z.head(nb);
-      trans = z.tail<3>();
-    } else if (H(0, 0) > 0) {
-      trans = g.head<3>() / H(0, 0);
+    sc /= wsum;
+    yc /= wsum;
+    Mat3 M = Mat3::Zero();
+    each([&](const Vec3& s, int pt) { M += weight(pt) * (s - sc) * (target(pt) - yc).transpose(); });
+    R[k] = best_rotation(with_prior(M, prior, opt_.parent_pull));
+  }
+}
+
+void PointFitter::Solve::normal_equations(MatX& H, VecX& g) const {
+  // Q_j = Qa_j beta + Qb_j.
+  Mat3X Qa[kJoints];
+  Vec3 Qb[kJoints];
+  const Vec3 jt0(m.J_template[0], m.J_template[1], m.J_template[2]);
+  Qa[0] = JS[0];
+  Qb[0] = jt0;
+  Vec3 jt[kJoints];
+  for (int j = 0; j < kJoints; ++j)
+    jt[j] = Vec3(m.J_template[size_t(j * 3)], m.J_template[size_t(j * 3 + 1)], m.J_template[size_t(j * 3 + 2)]);
+  for (int j = 1; j < kJoints; ++j) {
+    const int p = m.parents[j];
+    Qa[j] = Qa[p] + R[p] * (JS[j] - JS[p]);
+    Qb[j] = Qb[p] + R[p] * (jt[j] - jt[p]);
+  }
+  // Normal equations of sum_pt w |A beta + t - r|^2 in z = (beta, t): with Z = [A  I],
+  // Z^T Z = [A^T A  A^T; A  I] and Z^T r = (A^T r, r), accumulated block by block.
+  Mat3X A(3, nb), RS(3, nb);
+  auto accumulate = [&](const Mat3X& Ai, const Vec3& bi, int pt) {
+    const double w = weight(pt);
+    if (w <= 0) return;
+    const Vec3 r = target(pt) - bi;  // = A beta + t
+    if (opt_.fit_shape) {
+      H.topLeftCorner(nb, nb).noalias() += w * Ai.transpose() * Ai;
+      H.topRightCorner(nb, 3).noalias() += w * Ai.transpose();
+      H.bottomLeftCorner(3, nb).noalias() += w * Ai;
+      H.bottomRightCorner(3, 3) += w * Mat3::Identity();
+      g.head(nb).noalias() += w * Ai.transpose() * r;
+      g.tail<3>() += w * r;
+    } else {
+      H.block<3, 3>(0, 0) += w * Mat3::Identity();
+      g.head<3>() += w * (r - Ai * beta);
     }
   };
-
-  for (int it = 0; it < opt.iterations; ++it) {
-    shape_rest(it > 0);
-    fit_rotations();
-    shape_rest(true);
-    fit_shape_translation();
+  for (int j = 0; j < kJoints; ++j) accumulate(Qa[j], Qb[j], kJ0 + j);
+  // Per joint, the parts of a vertex's A and b that do not depend on the vertex:
+  // A_v = sum_j w_j (R_j (S_v - JS_j) + Qa_j) = (sum_j w_j R_j) S_v - sum_j w_j (R_j JS_j - Qa_j),
+  // b_v = (sum_j w_j R_j) t0_v - sum_j w_j (R_j jt_j - Qb_j).
+  Mat3X CA[kJoints];
+  Vec3 cb[kJoints];
+  for (int j = 0; j < kJoints; ++j) {
+    CA[j].noalias() = R[j] * JS[j];
+    CA[j] -= Qa[j];
+    cb[j] = R[j] * jt[j] - Qb[j];
   }
-  shape_rest(true);
-  if (opt.iterations <= 0) {
-    fit_rotations();
-    fit_shape_translation();
+  for (size_t i = 0; i < pf_.verts_.size(); ++i) {
+    const VertexPoint& p = pf_.verts_[i];
+    // The pose-blend offset enters b: rest = template + dirs beta + blend.
+    Vec3 blend = vrest[i];
+    for (int c = 0; c < 3; ++c) {
+      blend[c] -= p.rest[c];
+      for (int k = 0; k < nb; ++k) blend[c] -= p.dirs[size_t(c * nb + k)] * beta[k];
+    }
+    const Vec3 t0 = Vec3(p.rest[0], p.rest[1], p.rest[2]) + blend;
+    const Eigen::Map<const Eigen::Matrix<double, 3, Eigen::Dynamic, Eigen::RowMajor>> S(p.dirs.data(), 3, nb);
+    Mat3 Rw = Mat3::Zero();
+    A.setZero();
+    Vec3 b = Vec3::Zero();
+    for (const auto& jw : p.w) {
+      Rw += jw.second * R[jw.first];
+      A -= jw.second * CA[jw.first];
+      b -= jw.second * cb[jw.first];
+    }
+    RS.noalias() = Rw * S;
+    A += RS;
+    b += Rw * t0;
+    accumulate(A, b, p.point);
   }
+}
 
-  // Step 4: the tree pass, each part about its joint as placed by its fitted parent.
-  chain();
+void PointFitter::Solve::fit_shape_translation() {
+  const int n = opt_.fit_shape ? nb + 3 : 3;
+  MatX H = MatX::Zero(n, n);
+  VecX g = VecX::Zero(n);
+  normal_equations(H, g);
+  if (opt_.fit_shape) {
+    for (int k = 0; k < nb; ++k) {
+      H(k, k) += opt_.shape_ridge;
+      g[k] += opt_.shape_ridge * beta_ref[k];
+    }
+    const VecX z = H.ldlt().solve(g);
+    beta = z.head(nb);
+    trans = z.tail<3>();
+  } else if (H(0, 0) > 0) {
+    trans = g.head<3>() / H(0, 0);
+  }
+}
+
+void PointFitter::Solve::tree_pass() {
+  // Posed joints Q_j (without the translation), each placed by its already re-fitted parent.
+  Vec3 Q[kJoints];
+  Q[0] = jrest[0];
   for (int k = 0; k < kJoints; ++k) {
     if (k > 0) Q[k] = Q[m.parents[k]] + R[m.parents[k]] * (jrest[k] - jrest[m.parents[k]]);
-    if (merged_[k] != k) {
-      R[k] = R[merged_[k]];
+    if (pf_.merged_[k] != k) {
+      R[k] = R[pf_.merged_[k]];
       continue;
     }
     const Vec3 anchor = Q[k] + trans;
@@ -300,17 +315,19 @@ PointFit PointFitter::fit_impl(const double* Y, const float* wts, const PointFit
       wsum += w;
       M += w * s * (target(pt) - anchor).transpose();
     };
-    for (int vi : part_verts_[size_t(k)]) add(vrest[size_t(vi)] - jrest[k], verts_[size_t(vi)].point);
-    for (int c : children_[size_t(k)]) add(jrest[c] - jrest[k], J0 + c);
+    for (int vi : pf_.part_verts_[size_t(k)]) add(vrest[size_t(vi)] - jrest[k], pf_.verts_[size_t(vi)].point);
+    for (int c : pf_.children_[size_t(k)]) add(jrest[c] - jrest[k], kJ0 + c);
     if (k == 0) {
       // The root has no parent to place it: keep step 2's centred rotation unless the
       // anchored fit has data (it always does when the pelvis region is observed).
-      if (wsum > 0) R[0] = best_rotation(with_prior(M, R[0], opt.parent_pull));
+      if (wsum > 0) R[0] = best_rotation(with_prior(M, R[0], opt_.parent_pull));
       continue;
     }
-    R[k] = wsum > 0 ? best_rotation(with_prior(M, R[m.parents[k]], opt.parent_pull)) : R[m.parents[k]];
+    R[k] = wsum > 0 ? best_rotation(with_prior(M, R[m.parents[k]], opt_.parent_pull)) : R[m.parents[k]];
   }
+}
 
+PointFit PointFitter::Solve::result() const {
   PointFit out;
   const Vec3 root = smpl::matrix_to_axis_angle(R[0]);
   for (int c = 0; c < 3; ++c) out.pose[c] = root[c];
@@ -321,20 +338,36 @@ PointFit PointFitter::fit_impl(const double* Y, const float* wts, const PointFit
   for (int c = 0; c < 3; ++c) out.transl[c] = trans[c];
   out.beta.assign(beta.data(), beta.data() + nb);
 
-  // Weighted RMS of the model's points against the targets.
-  const std::vector<double> P = points(out.pose, out.transl, out.beta);
+  const std::vector<double> P = pf_.points(out.pose, out.transl, out.beta);
   double se = 0, ws = 0;
   for (int pt = 0; pt < smpl::kPoints; ++pt) {
     const double w = weight(pt);
     if (w <= 0) continue;
-    for (int c = 0; c < 3; ++c) se += w * (P[size_t(pt * 3 + c)] - Y[pt * 3 + c]) * (P[size_t(pt * 3 + c)] - Y[pt * 3 + c]);
+    for (int c = 0; c < 3; ++c) se += w * (P[size_t(pt * 3 + c)] - Y_[pt * 3 + c]) * (P[size_t(pt * 3 + c)] - Y_[pt * 3 + c]);
     ws += w;
   }
   out.rms = ws > 0 ? std::sqrt(se / ws) : 0;
   return out;
 }
 
-std::vector<double> PointFitter::points(const double pose[72], const double transl[3], const std::vector<double>& beta) const {
+PointFit PointFitter::fit_impl(const double* Y, const float* wts, const PointFitOptions& opt) const {
+  Solve s(*this, Y, wts, opt);
+  for (int it = 0; it < opt.iterations; ++it) {
+    s.shape_rest(it > 0);
+    s.fit_rotations();
+    s.shape_rest(true);
+    s.fit_shape_translation();
+  }
+  s.shape_rest(true);
+  if (opt.iterations <= 0) {
+    s.fit_rotations();
+    s.fit_shape_translation();
+  }
+  s.tree_pass();
+  return s.result();
+}
+
+std::vector<double> PointFitter::points(const double pose[smpl::kPoseDims], const double transl[3], const std::vector<double>& beta) const {
   const smpl::BodyModel& m = *m_;
   const int nb = std::min<int>(int(beta.size()), m.B);
   Vec3 jrest[kJoints];

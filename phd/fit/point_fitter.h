@@ -60,7 +60,7 @@ class PointFitter {
                                   const std::vector<PointFitOptions>& opts) const;
 
   // The 283 points of a parameter set, by the same LBS as the body layer (double).
-  std::vector<double> points(const double pose[72], const double transl[3], const std::vector<double>& beta) const;
+  std::vector<double> points(const double pose[smpl::kPoseDims], const double transl[3], const std::vector<double>& beta) const;
 
  private:
   struct VertexPoint {
@@ -79,6 +79,7 @@ class PointFitter {
   int merged_[smpl::kJoints];                 // joint whose rotation each joint takes (itself, or its parent)
   bool has_posedirs_ = false;
 
+  class Solve;  // one fit's state and steps (point_fitter.cpp)
   PointFit fit_impl(const double* targets, const float* weights, const PointFitOptions& opt) const;
 };
 

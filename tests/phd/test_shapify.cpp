@@ -123,6 +123,25 @@ TEST_CASE("camera/body ops pass gradient checks", "[shapify][gradcheck]") {
   CHECK(r.ok);
 }
 
+TEST_CASE("the keypoint term has one value per frame: that frame's weighted L1", "[shapify]") {
+  using nn::Shape;
+  const double uv[12] = {10, 20, 30, 40, 50, 60, -1, -2, -3, -4, -5, -6};
+  const double obs[12] = {11, 18, 30, 41, 47, 60, 0, -2, -3, -1, -5, -9};
+  const double w[6] = {0.5, 1, 2, 0.25, 0, 3};
+  nn::Tape<double> tp;
+  const nn::Tensor<double> l =
+      keypoint_l1(tp, tp.constant(Shape{2, 3, 2}, uv), tp.constant(Shape{2, 3, 2}, obs), tp.constant(Shape{2, 3, 1}, w));
+  REQUIRE(l.numel() == 2);
+  for (int n = 0; n < 2; ++n) {
+    double e = 0;
+    for (int k = 0; k < 3; ++k) {
+      const int e0 = (n * 3 + k) * 2;
+      e += w[n * 3 + k] * (std::fabs(uv[e0] - obs[e0]) + std::fabs(uv[e0 + 1] - obs[e0 + 1]));
+    }
+    CHECK(l.data[n] == Approx(e));
+  }
+}
+
 TEST_CASE("the volume polynomial equals the mesh volume", "[shapify][smpl]") {
   for (int nb : {3, 10}) {
     const smpl::VolumePolynomial vol(model(), nb);
