@@ -12,13 +12,13 @@
 
 namespace phd {
 
-const int kBody25OfCoco[kCoco] = {0, 16, 15, 18, 17, 5, 2, 6, 3, 7, 4, 12, 9, 13, 10, 14, 11};
+const int kBody25OfCoco[smpl::kCocoKeypoints] = {0, 16, 15, 18, 17, 5, 2, 6, 3, 7, 4, 12, 9, 13, 10, 14, 11};
 
 namespace {
 
 // Where each layout keeps the COCO-17 points and the feet (-1: not in the layout).
-const int kCoco18OfCoco[kCoco] = {0, 15, 14, 17, 16, 5, 2, 6, 3, 7, 4, 11, 8, 12, 9, 13, 10};
-const int kIdentity17[kCoco] = {0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16};
+const int kCoco18OfCoco[smpl::kCocoKeypoints] = {0, 15, 14, 17, 16, 5, 2, 6, 3, 7, 4, 11, 8, 12, 9, 13, 10};
+const int kIdentity17[smpl::kCocoKeypoints] = {0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16};
 const int kOpenPoseFeet[kFeet] = {19, 20, 21, 22, 23, 24};  // BODY_25 and BODY_25B alike
 const int kHalpeFeet[kFeet] = {20, 22, 24, 21, 23, 25};
 const int kNoFeet[kFeet] = {-1, -1, -1, -1, -1, -1};
@@ -397,16 +397,16 @@ Keypoints2D convert(const RawImage& im, KeypointFormat f) {
   k.format = f;
   for (const RawPerson& r : im.people) {
     Person p;
-    for (int c = 0; c < kCoco; ++c)
+    for (int c = 0; c < smpl::kCocoKeypoints; ++c)
       for (int d = 0; d < 3; ++d) p.coco[3 * c + d] = r.xyc[size_t(L.coco[c]) * 3 + size_t(d)];
     for (int c = 0; c < kFeet; ++c)
       for (int d = 0; d < 3; ++d) p.feet[3 * c + d] = L.feet[c] < 0 ? 0.f : r.xyc[size_t(L.feet[c]) * 3 + size_t(d)];
     float box[4];
-    if (!points_box(p.coco, kCoco, box)) continue;  // nobody usable
+    if (!points_box(p.coco, smpl::kCocoKeypoints, box)) continue;  // nobody usable
     p.detector_bbox = r.has_bbox;
     std::copy(r.has_bbox ? r.bbox : box, (r.has_bbox ? r.bbox : box) + 4, p.bbox);
     double mean = 0;
-    for (int c = 0; c < kCoco; ++c) mean += p.coco[3 * c + 2] / kCoco;
+    for (int c = 0; c < smpl::kCocoKeypoints; ++c) mean += p.coco[3 * c + 2] / smpl::kCocoKeypoints;
     p.score = float(std::isnan(r.score) ? mean : r.score);
     p.index = r.index;
     k.people.push_back(p);
@@ -431,14 +431,14 @@ KeypointFormat parse_format(const std::string& s) {
 
 void Keypoints2D::select(int person) {
   subject = person;
-  std::fill(coco, coco + kCoco * 3, 0.f);
+  std::fill(coco, coco + smpl::kCocoKeypoints * 3, 0.f);
   std::fill(feet, feet + kFeet * 3, 0.f);
   std::fill(bbox, bbox + 4, 0.f);
   has_bbox = false;
   score = 0;
   if (person < 0) return;
   const Person& p = people.at(size_t(person));
-  std::copy(p.coco, p.coco + kCoco * 3, coco);
+  std::copy(p.coco, p.coco + smpl::kCocoKeypoints * 3, coco);
   std::copy(p.feet, p.feet + kFeet * 3, feet);
   std::copy(p.bbox, p.bbox + 4, bbox);
   has_bbox = p.detector_bbox;
@@ -489,14 +489,14 @@ std::vector<Keypoints2D> read_keypoints(const std::string& path, KeypointFormat 
 }
 
 bool all_zero_confidence(const Keypoints2D& k) {
-  for (int i = 0; i < kCoco; ++i)
+  for (int i = 0; i < smpl::kCocoKeypoints; ++i)
     if (k.coco[3 * i + 2] > 0) return false;
   return true;
 }
 
-void write_coco_keypoints(const std::string& path, const float kp[kCoco * 3], const float bbox[4], float score) {
+void write_coco_keypoints(const std::string& path, const float kp[smpl::kCocoKeypoints * 3], const float bbox[4], float score) {
   json::Value person = json::Value::object();
-  person.set("keypoints", json::Value::array(kp, kp + kCoco * 3));
+  person.set("keypoints", json::Value::array(kp, kp + smpl::kCocoKeypoints * 3));
   person.set("bbox", json::Value::array(bbox, bbox + 4));
   person.set("score", score);
   json::Value list = json::Value::array();

@@ -34,7 +34,6 @@
 
 namespace phd {
 
-constexpr int kCoco = smpl::kCocoKeypoints;  // COCO-17 keypoints
 constexpr int kFeet = 6;       // big toe, small toe, heel; left then right (smpl::kExtraNames[5..10])
 constexpr int kFirstFootExtra = 5;  // the feet's first index among the body model's 21 vertex keypoints
 
@@ -44,7 +43,7 @@ KeypointFormat parse_format(const std::string& s);  // throws std::invalid_argum
 
 // One detected person, in the common layout the fitting reads.
 struct Person {
-  float coco[kCoco * 3];       // x, y, confidence in COCO-17 order (confidence 0: absent)
+  float coco[smpl::kCocoKeypoints * 3];       // x, y, confidence in COCO-17 order (confidence 0: absent)
   float feet[kFeet * 3];       // the foot points, or confidence 0 when the layout has none
   float bbox[4] = {0, 0, 0, 0};  // x, y, w, h: the detector's box, else from the keypoints
   bool detector_bbox = false;  // bbox came from the file
@@ -61,7 +60,7 @@ struct Keypoints2D {
   // The subject: after read, the highest-scoring person; after tracking, the tracked one
   // (phd/data/track.h). subject < 0: none (coco and feet all zero).
   int subject = -1;
-  float coco[kCoco * 3];
+  float coco[smpl::kCocoKeypoints * 3];
   float feet[kFeet * 3];
   float bbox[4] = {0, 0, 0, 0};
   bool has_bbox = false;
@@ -92,10 +91,10 @@ Keypoints2D read_keypoints_file(const std::string& path, KeypointFormat format =
 // True when the frame has no subject or every subject confidence is zero.
 bool all_zero_confidence(const Keypoints2D& k);
 
-void write_coco_keypoints(const std::string& path, const float kp17[kCoco * 3], const float bbox[4], float score);
+void write_coco_keypoints(const std::string& path, const float kp17[smpl::kCocoKeypoints * 3], const float bbox[4], float score);
 void write_openpose_keypoints(const std::string& path, const float kp25[75]);
 // BODY_25 index of each COCO-17 keypoint.
-extern const int kBody25OfCoco[kCoco];
+extern const int kBody25OfCoco[smpl::kCocoKeypoints];
 
 // {"width": W, "height": H, "fx": F, "fy": F, "cx": C, "cy": C} ("focal" may replace
 // fx and fy; cx, cy default to the image centre).

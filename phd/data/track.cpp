@@ -21,7 +21,7 @@ namespace {
 double keypoint_distance(const Person& ref, const Person& c) {
   double sum = 0;
   int n = 0;
-  for (int k = 0; k < kCoco; ++k) {
+  for (int k = 0; k < smpl::kCocoKeypoints; ++k) {
     if (!(ref.coco[3 * k + 2] > 0) || !(c.coco[3 * k + 2] > 0)) continue;
     sum += std::hypot(double(ref.coco[3 * k] - c.coco[3 * k]), double(ref.coco[3 * k + 1] - c.coco[3 * k + 1]));
     ++n;
@@ -65,7 +65,7 @@ double continuation_cost(const Person& ref, const Person& c, double max_d, const
 // continues the subject.
 Person merged(const Person& a, const Person& b) {
   Person m = a;
-  for (int k = 0; k < kCoco; ++k)
+  for (int k = 0; k < smpl::kCocoKeypoints; ++k)
     if (b.coco[3 * k + 2] > m.coco[3 * k + 2]) std::copy(b.coco + 3 * k, b.coco + 3 * k + 3, m.coco + 3 * k);
   for (int k = 0; k < kFeet; ++k)
     if (b.feet[3 * k + 2] > m.feet[3 * k + 2]) std::copy(b.feet + 3 * k, b.feet + 3 * k + 3, m.feet + 3 * k);

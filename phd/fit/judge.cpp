@@ -17,7 +17,7 @@ const char* const kNames[kFrameFlagCount] = {"skipped", "subject_lost", "non_fin
 double keypoint_extent(const float* coco) {
   double lo[2] = {INFINITY, INFINITY}, hi[2] = {-INFINITY, -INFINITY};
   int n = 0;
-  for (int k = 0; k < kCoco; ++k) {
+  for (int k = 0; k < smpl::kCocoKeypoints; ++k) {
     if (!(coco[3 * k + 2] > 0.3f)) continue;
     ++n;
     for (int d = 0; d < 2; ++d) lo[d] = std::min(lo[d], double(coco[3 * k + d])), hi[d] = std::max(hi[d], double(coco[3 * k + d]));
