@@ -39,6 +39,28 @@ TruthFrame truth_frame(const json::Value& v, const std::string& path, bool joint
 
 }  // namespace
 
+SubjectTruth read_truth(const std::string& path, int max_frames) {
+  SubjectTruth t;
+  try {
+    const json::Value truth = read_json(path);
+    t.beta = numbers(truth.at("beta"), 0, "beta", path);
+    t.height = truth.at("height").as_number();
+    t.weight = truth.at("weight").as_number();
+    t.clip = truth.at("clip").as_string();
+    const json::Value& ct = truth.at("calibration");
+    t.calibration = truth_frame(ct, path, false);
+    t.rest = ct.at("rest_pose").as_string() == "I" ? phd::RestPose::IPose : phd::RestPose::TPose;
+    const json::Value& frames = truth.at("frames");
+    for (size_t f = 0; f < frames.size(); ++f) {
+      if (max_frames > 0 && int(f) >= max_frames) break;
+      t.frames.push_back(truth_frame(frames[f], path, true));
+    }
+  } catch (const json::Error& e) {
+    throw nn::IoError(std::string(e.what()));
+  }
+  return t;
+}
+
 Benchmark load_benchmark(const std::string& dir, int max_subjects, int max_frames) {
   Benchmark b;
   b.dir = dir;
@@ -58,19 +80,15 @@ Benchmark load_benchmark(const std::string& dir, int max_subjects, int max_frame
       sub.measured = phd::read_subject(sub.dir + "/subject.json");
       const phd::Keypoints2D cal = phd::read_keypoints_file(sub.dir + "/calibration.json");
       std::copy(cal.coco, cal.coco + 51, sub.calibration);
-      const std::string tpath = sub.dir + "/truth.json";
-      const json::Value truth = read_json(tpath);
-      sub.beta = numbers(truth.at("beta"), 0, "beta", tpath);
-      sub.true_height = truth.at("height").as_number();
-      sub.true_weight = truth.at("weight").as_number();
-      sub.clip = truth.at("clip").as_string();
-      const json::Value& ct = truth.at("calibration");
-      sub.calibration_truth = truth_frame(ct, tpath, false);
-      sub.rest = ct.at("rest_pose").as_string() == "I" ? phd::RestPose::IPose : phd::RestPose::TPose;
-      const json::Value& frames = truth.at("frames");
-      for (size_t f = 0; f < frames.size(); ++f) {
-        if (max_frames > 0 && int(f) >= max_frames) break;
-        sub.truth.push_back(truth_frame(frames[f], tpath, true));
+      SubjectTruth truth = read_truth(sub.dir + "/truth.json", max_frames);
+      sub.beta = std::move(truth.beta);
+      sub.true_height = truth.height;
+      sub.true_weight = truth.weight;
+      sub.clip = truth.clip;
+      sub.calibration_truth = truth.calibration;
+      sub.rest = truth.rest;
+      sub.truth = std::move(truth.frames);
+      for (size_t f = 0; f < sub.truth.size(); ++f) {
         char fn[32];
         std::snprintf(fn, sizeof fn, "/frames/%06d.json", int(f));
         sub.frames.push_back(phd::read_keypoints_file(sub.dir + fn));

@@ -17,6 +17,17 @@ struct TruthFrame {
   float joints24[72];  // camera coordinates
 };
 
+// A subject's truth.json: the true shape and measurements, and the pose of the calibration
+// frame and of every sequence frame.
+struct SubjectTruth {
+  std::vector<double> beta;
+  double height = 0, weight = 0;
+  std::string clip;
+  phd::RestPose rest = phd::RestPose::TPose;
+  TruthFrame calibration;  // without joints24
+  std::vector<TruthFrame> frames;
+};
+
 struct BenchSubject {
   std::string name, dir, clip;
   smpl::Camera K;
@@ -40,5 +51,7 @@ struct Benchmark {
 // Throws nn::IoError naming the file and the problem. max_frames > 0 keeps the first
 // frames of each subject; max_subjects > 0 the first subjects.
 Benchmark load_benchmark(const std::string& dir, int max_subjects = 0, int max_frames = 0);
+// One truth.json (the same errors); max_frames > 0 keeps the first frames.
+SubjectTruth read_truth(const std::string& path, int max_frames = 0);
 
 }  // namespace eval

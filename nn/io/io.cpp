@@ -65,6 +65,21 @@ bool file_exists(const std::string& path) {
   return stat(path.c_str(), &st) == 0;
 }
 
+std::string resource_path(const std::string& rel) {
+  if (rel.empty() || rel[0] == '/' || file_exists(rel)) return rel;
+  char exe[4096];
+  const ssize_t n = readlink("/proc/self/exe", exe, sizeof exe - 1);
+  if (n <= 0) return rel;
+  std::string dir(exe, size_t(n));
+  for (size_t slash; (slash = dir.rfind('/')) != std::string::npos;) {
+    dir.erase(slash);  // the executable's folder, then each parent ("" is the root)
+    const std::string p = dir + "/" + rel;
+    if (file_exists(p)) return p;
+    if (dir.empty() || file_exists(dir + "/.git")) break;
+  }
+  return rel;
+}
+
 std::string number_text(double v) {
   char buf[32];
   std::snprintf(buf, sizeof buf, "%g", v);

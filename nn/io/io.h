@@ -21,6 +21,12 @@ std::string read_file(const std::string& path);
 void write_file_atomic(const std::string& path, const std::string& bytes);
 
 bool file_exists(const std::string& path);
+// A shipped file or folder named relative to the repository root ("weights/...",
+// "examples/demo"), so that the programs run from any working directory: rel itself when it
+// exists from the working directory (or is absolute), else the first existing rel under the
+// running executable's folder and its parents up to the repository root (the first with a
+// .git entry), else rel unchanged, so that the error message names it.
+std::string resource_path(const std::string& rel);
 // Creates a folder and its parents (like mkdir -p); throws IoError naming it.
 void make_dirs(const std::string& path);
 

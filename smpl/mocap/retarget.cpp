@@ -42,8 +42,9 @@ JointMap JointMap::load(const std::string& path) {
 
 JointMap JointMap::detect(const mocap::Clip& clip, const std::string& folder) {
   std::string missing;
+  const std::string dir = nn::resource_path(folder);
   for (const char* file : {"cmu_daz_bvh.json", "cmu_asf.json", "cmu_names_bvh.json", "cmu_motionbuilder_bvh.json"}) {
-    const JointMap m = load(folder + "/" + file);
+    const JointMap m = load(dir + "/" + file);
     std::string absent;
     for (const auto& names : m.sources)
       for (const std::string& n : names)

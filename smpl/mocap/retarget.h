@@ -30,7 +30,8 @@ struct JointMap {
   std::vector<std::vector<std::string>> sources;  // [24]
   static JointMap load(const std::string& path);  // throws nn::IoError naming the file
   // The map that fits a clip: every name found in it (cmu_daz_bvh, cmu_asf, cmu_names_bvh
-  // or cmu_motionbuilder_bvh in `folder`). Throws if none fits, naming the missing joints.
+  // or cmu_motionbuilder_bvh in `folder`, found by nn::resource_path so that the default works
+  // from any working directory). Throws if none fits, naming the missing joints.
   static JointMap detect(const mocap::Clip& clip, const std::string& folder = "smpl/mocap/joint_maps");
 };
 

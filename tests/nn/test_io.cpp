@@ -5,6 +5,8 @@
 #include <cstdio>
 #include <sstream>
 
+#include <unistd.h>
+
 #include "nn/io/io.h"
 #include "nn/io/json.h"
 #include "nn/ops.h"
@@ -84,6 +86,20 @@ TEST_CASE("atomic writes leave no temporary file", "[io]") {
   CHECK(read_file(p) == "hello");
   CHECK_THROWS_AS(write_file_atomic("/nonexistent-dir/x.txt", "x"), IoError);
   std::remove(p.c_str());
+}
+
+TEST_CASE("shipped files are found from any working directory", "[io]") {
+  const std::string rel = "weights/pointdit.safetensors";
+  REQUIRE(file_exists(rel));  // the suite runs from the repository root
+  CHECK(resource_path(rel) == rel);
+  CHECK(resource_path("/nonexistent/x") == "/nonexistent/x");
+  char cwd[4096];
+  REQUIRE(getcwd(cwd, sizeof cwd) != nullptr);
+  REQUIRE(chdir("/") == 0);
+  const std::string found = resource_path(rel), missing = resource_path("no/such/resource");
+  REQUIRE(chdir(cwd) == 0);
+  CHECK(found == std::string(cwd) + "/" + rel);
+  CHECK(missing == "no/such/resource");  // unchanged, so that the error names it
 }
 
 TEST_CASE("the RNG is reproducible and has the right moments", "[nn][rng]") {

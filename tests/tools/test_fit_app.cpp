@@ -129,7 +129,7 @@ TEST_CASE("phd_fit reports every bad input clearly and writes nothing", "[app]")
   }
   for (const Case& c : cases) {
     SECTION(c.name) {
-      const phd::AppResult r = phd::fit_app(c.args, true);
+      const app::FitResult r = app::fit_app(c.args, true);
       INFO(c.name << ": code " << r.code << ", message: " << r.message);
       CHECK(r.code == c.code);
       CHECK(r.message.find('\n') == std::string::npos);
@@ -162,7 +162,7 @@ TEST_CASE("phd_fit skips a frame without keypoints and fits the rest", "[app]") 
   const std::string dir = frames_dir("zero_conf", text);
   std::vector<std::string> a = base_args("zero_conf", dir);
   a.push_back("--obj");
-  const phd::AppResult r = phd::fit_app(a, true);
+  const app::FitResult r = app::fit_app(a, true);
   INFO(r.message);
   REQUIRE(r.code == 0);
   REQUIRE(r.warnings.size() == 1);

@@ -1,3 +1,4 @@
+// tools/app/cli.cpp — the option parser and the programs' shared handling of errors and subcommands.
 #include "tools/app/cli.h"
 
 #include <cerrno>
@@ -103,6 +104,31 @@ long Cli::integer(const std::string& name) const {
   return v;
 }
 
+std::string Cli::input_path(const std::string& name) const { return has(name) ? str(name) : nn::resource_path(str(name)); }
+
+Failure current_failure(const std::string& usage_hint) {
+  try {
+    throw;
+  } catch (const UsageError& e) {
+    return {2, e.what() + usage_hint};
+  } catch (const std::exception& e) {
+    return {1, e.what()};
+  }
+}
+
+int report(const std::string& program, const Failure& f) {
+  std::fprintf(stderr, "%s: %s\n", program.c_str(), f.message.c_str());
+  return f.code;
+}
+
+int run_main(const std::string& program, const std::function<int()>& body, const std::string& usage_hint) {
+  try {
+    return body();
+  } catch (const std::exception&) {
+    return report(program, current_failure(usage_hint));
+  }
+}
+
 int run_commands(const std::string& program, const std::vector<std::pair<std::string, Command>>& commands, int argc, char** argv) {
   std::string names;
   for (const auto& c : commands) names += (names.empty() ? "" : "|") + c.first;
@@ -112,18 +138,8 @@ int run_commands(const std::string& program, const std::vector<std::pair<std::st
     return argc < 2 ? 2 : 0;
   }
   const std::string cmd = argv[1];
-  for (const auto& c : commands) {
-    if (c.first != cmd) continue;
-    try {
-      return c.second(argc, argv);
-    } catch (const UsageError& e) {
-      std::fprintf(stderr, "%s %s: %s\n", program.c_str(), cmd.c_str(), e.what());
-      return 2;
-    } catch (const std::exception& e) {
-      std::fprintf(stderr, "%s %s: %s\n", program.c_str(), cmd.c_str(), e.what());
-      return 1;
-    }
-  }
+  for (const auto& c : commands)
+    if (c.first == cmd) return run_main(program + " " + cmd, [&] { return c.second(argc, argv); });
   std::fprintf(stderr, "%s: unknown command \"%s\"\n%s", program.c_str(), cmd.c_str(), usage.c_str());
   return 2;
 }

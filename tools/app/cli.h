@@ -3,6 +3,7 @@
 // an unknown option is an error naming it.
 #pragma once
 
+#include <functional>
 #include <map>
 #include <stdexcept>
 #include <string>
@@ -37,6 +38,9 @@ class Cli {
   std::string str(const std::string& name) const;
   double num(const std::string& name) const;   // throws UsageError if not a number
   long integer(const std::string& name) const;  // throws UsageError if not an integer
+  // An input file or folder: the value as given, else the default (a shipped file) found by
+  // nn::resource_path, so that the program runs from any working directory.
+  std::string input_path(const std::string& name) const;
   bool on(const std::string& name) const { return has(name); }
   const std::vector<std::string>& positional() const { return positional_; }
 
@@ -52,6 +56,19 @@ class Cli {
   bool help_ = false;
   const Opt* find(const std::string& name) const;
 };
+
+// How the programs end on an exception: a UsageError is bad usage (status 2, its message
+// followed by usage_hint), any other exception a failure (status 1, its message).
+struct Failure {
+  int code;
+  std::string message;
+};
+// The Failure of the exception being handled: call it inside a catch block.
+Failure current_failure(const std::string& usage_hint = "");
+// Prints "program: message" on stderr; returns the status.
+int report(const std::string& program, const Failure& f);
+// A program's main: body's status, or an escaping exception reported as above.
+int run_main(const std::string& program, const std::function<int()>& body, const std::string& usage_hint = "");
 
 // A program made of subcommands ("phd_body make ..."): runs the one named by argv[1]
 // (each gets the whole argv; its options start at argv[2]). Prints the usage for

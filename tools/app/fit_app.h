@@ -1,14 +1,52 @@
-// tools/app/fit_app.h — the phd_fit program as a function (tools/phd_fit.cpp is its main), so
-// the tests can run it on bad inputs. Everything is read and checked, and every frame
-// fitted, before the first output is written; each output file is written atomically.
+// tools/app/fit_app.h — the phd_fit program (tools/phd_fit.cpp is its main): the options read
+// into a FitJob, the run (read and check every input, the shape, every frame's fit) and the
+// writers, together in fit_app() so that the tests can run it on bad inputs. Everything is
+// read and checked, and every frame fitted, before the first output is written; each output
+// file is written atomically.
 #pragma once
 
 #include <string>
 #include <vector>
 
-namespace phd {
+#include "phd/fit/fit.h"
+#include "phd/fit/shapify.h"
+#include "smpl/camera.h"
 
-struct AppResult {
+namespace app {
+
+// What phd_fit is asked to do: its options, read and checked.
+struct FitJob {
+  // The inputs.
+  std::string keypoints;   // a folder of per-frame files, or one file
+  smpl::Camera K;
+  std::string images;      // --frames: the video frames behind the overlays ("": none)
+  std::string init;        // initial poses ("": none)
+  std::string truth;       // a benchmark truth.json to score the fit against ("": none)
+  std::string body_model, weights;
+  // The shape: a known one from a file, else SHAPify of a rest-pose frame, with the
+  // person's height (m) and weight (kg) when height > 0.
+  std::string shape;
+  std::string calibration;
+  phd::RestPose rest = phd::RestPose::TPose;
+  int shape_dims = 10;
+  double height = 0, weight = 0;
+  // The fitting. fit.init is settled once the initial poses are read.
+  phd::FitOptions fit;
+  bool previous_init = false;
+  int threads = 0;        // OpenMP threads (0: the default)
+  // The outputs.
+  std::string out;
+  bool obj = false;       // meshes/NNNNNN.obj per frame
+  bool overlays = true;   // overlays/ and contact_sheet.png
+};
+
+// args without the program name; none of the input options: the shipped demo (examples/demo,
+// found from any working directory), with the other options as given. Returns false when
+// --help was asked for (the help is on stdout). Throws UsageError, or nn::IoError for a bad
+// camera or subject file.
+bool parse_fit_job(const std::vector<std::string>& args, FitJob& job);
+
+struct FitResult {
   int code = 0;         // 0 ok, 1 bad input or failure, 2 bad usage
   std::string message;  // the one-line error (empty when ok)
   std::vector<std::string> warnings;  // e.g. skipped frames
@@ -16,6 +54,9 @@ struct AppResult {
 };
 
 // args without the program name. Progress goes to stderr unless quiet.
-AppResult fit_app(const std::vector<std::string>& args, bool quiet = false);
+FitResult fit_app(const std::vector<std::string>& args, bool quiet = false);
 
-}  // namespace phd
+// The program: fit_app() on argv, its error as "phd_fit: message" on stderr.
+int fit_main(int argc, char** argv);
+
+}  // namespace app

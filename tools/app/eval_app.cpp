@@ -1,0 +1,70 @@
+// tools/app/eval_app.cpp — phd_eval: the options, the evaluation and its two files.
+#include "tools/app/eval_app.h"
+
+#include <cstdio>
+#include <string>
+
+#include "eval/evaluate.h"
+#include "tools/app/cli.h"
+#include "nn/io/io.h"
+#include "nn/progress.h"
+
+namespace app {
+
+namespace {
+
+int run_eval(int argc, char** argv) {
+  std::string methods_help = "comma-separated methods, or all:";
+  for (const eval::Method& m : eval::known_methods()) methods_help += "\n      " + m.name + ": " + m.description;
+  Cli cli("phd_eval", "Evaluate fitting methods on a benchmark folder (phd_data benchmark) and write the tables of the paper.");
+  cli.option("bench", "bench/cmu-val", "benchmark folder")
+      .option("methods", "sample,data,phd-no-angle,phd", methods_help)
+      .option("subjects", "0", "use the first N subjects (0: all)")
+      .option("frames", "0", "use the first N frames of each subject (0: all)")
+      .option("iterations", "100", "fitting iterations per frame")
+      .option("batch", "32", "frames fitted together")
+      .option("refresh-every", std::to_string(phd::FitOptions{}.refresh_every), "iterations between point-distillation rounds")
+      .option("guidance", number_text(phd::FitOptions{}.guidance), "classifier-free guidance weight of the prior (1: one network pass per step)")
+      .option("seed", "1", "random seed of the fitting (prior samples, re-noising)")
+      .option("body-model", "weights/body/phd_neutral.npz", "body model (.npz)")
+      .option("weights", "weights/pointdit.safetensors", "PointDiT weights")
+      .option("out", "out/eval", "output folder: results.json and report.md");
+  if (cli.parse_or_help(argc, argv)) return 0;
+  const std::vector<eval::Method> methods = eval::parse_methods(cli.str("methods"));
+  const smpl::BodyModel model = smpl::BodyModel::load(cli.input_path("body-model"));
+  const std::string bench_dir = cli.input_path("bench");
+  const eval::Benchmark bench = eval::load_benchmark(bench_dir, int(cli.integer("subjects")), int(cli.integer("frames")));
+  if (bench.subjects.empty()) throw nn::IoError(bench_dir + ": no subjects");
+  const std::string weights = cli.input_path("weights");
+  const phd::PointPrior prior = phd::PointPrior::load(weights);
+  eval::EvalOptions opt;
+  opt.iterations = int(cli.integer("iterations"));
+  opt.batch = int(cli.integer("batch"));
+  opt.seed = uint64_t(cli.integer("seed"));
+  opt.refresh_every = int(cli.integer("refresh-every"));
+  opt.guidance = cli.num("guidance");
+  if (opt.iterations < 0 || opt.batch < 1) throw UsageError("--iterations must be >= 0 and --batch >= 1");
+  if (opt.refresh_every < 1) throw UsageError("--refresh-every must be >= 1");
+  if (!(opt.guidance >= 0 && opt.guidance <= 20)) throw UsageError("--guidance must be in [0, 20]");
+  const std::string out = cli.str("out");
+  nn::make_dirs(out);
+  nn::ProgressBar bar("evaluating", long(methods.size() * bench.subjects.size()), "subject fits");
+  eval::Report rep = eval::evaluate(bench, model, &prior, methods, opt, [&](int done, int) { bar.update(done); });
+  bar.finish();
+  rep.weights = weights;
+  std::string command = "./phd_eval";
+  for (int i = 1; i < argc; ++i) command += std::string(" ") + argv[i];
+  nn::write_file_atomic(out + "/results.json", eval::to_json(rep).dump(2) + "\n");
+  const std::string md = eval::markdown(rep, command);
+  nn::write_file_atomic(out + "/report.md", md);
+  std::printf("%s\nwrote %s/results.json and %s/report.md\n", md.c_str(), out.c_str(), out.c_str());
+  return 0;
+}
+
+}  // namespace
+
+int eval_main(int argc, char** argv) {
+  return run_main("phd_eval", [&] { return run_eval(argc, argv); }, " (see --help)");
+}
+
+}  // namespace app

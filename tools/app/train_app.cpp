@@ -1,0 +1,91 @@
+// tools/app/train_app.cpp — phd_train: the options, then the training loop with its
+// progress line, checkpoints and validation rounds.
+#include "tools/app/train_app.h"
+
+#include <cstdio>
+#include <string>
+
+#include "tools/app/cli.h"
+#include "nn/io/io.h"
+#include "nn/progress.h"
+#include "eval/validation.h"
+#include "phd/train/trainer.h"
+
+namespace app {
+
+namespace {
+
+int run_train(int argc, char** argv) {
+  Cli cli("phd_train", "Train the shape-conditioned point prior (PointDiT) with rectified flow on synthetic samples of real motion.");
+  cli.option("poses", "weights/data/cmu_poses.npz", "pose dataset (phd_data poses)")
+      .option("body-model", "weights/body/phd_neutral.npz", "body model (.npz)")
+      .option("out", "weights/pointdit.safetensors", "the trained weights (written at the end and at every checkpoint)")
+      .option("checkpoint", "build/pointdit.ckpt", "checkpoint file (weights, optimizer state, step)")
+      .option("steps", "20000", "optimisation steps in all")
+      .option("batch", "32", "samples per step")
+      .option("lr", "3e-4", "AdamW learning rate")
+      .option("weight-decay", "0.01", "AdamW decoupled weight decay")
+      .option("warmup", "500", "linear learning-rate warm-up steps")
+      .option("stage1-steps", "2000", "curriculum: steps trained with beta = 0 before the true beta")
+      .option("width", "128", "transformer width D")
+      .option("depth", "4", "transformer blocks")
+      .option("heads", "4", "attention heads")
+      .option("mlp-ratio", "4", "MLP hidden width / D")
+      .option("shape-dims", "10", "shape components the network sees")
+      .option("val-every", "500", "validate every this many steps")
+      .option("val-frames", "64", "validation frames (fixed)")
+      .option("checkpoint-every", "250", "write a checkpoint every this many steps")
+      .option("seed", "1", "random seed");
+  cli.flag("resume", "continue from --checkpoint (same options: the run continues bit for bit)");
+  if (cli.parse_or_help(argc, argv)) return 0;
+  phd::TrainOptions o;
+  o.model.width = int(cli.integer("width"));
+  o.model.depth = int(cli.integer("depth"));
+  o.model.heads = int(cli.integer("heads"));
+  o.model.mlp_ratio = int(cli.integer("mlp-ratio"));
+  o.model.shape_dims = int(cli.integer("shape-dims"));
+  o.steps = cli.integer("steps");
+  o.batch = int(cli.integer("batch"));
+  o.lr = cli.num("lr");
+  o.weight_decay = cli.num("weight-decay");
+  o.warmup = cli.integer("warmup");
+  o.stage1_steps = cli.integer("stage1-steps");
+  o.seed = uint64_t(cli.integer("seed"));
+  if (o.batch < 1 || o.steps < 1 || o.model.width % o.model.heads != 0) throw UsageError("need batch, steps >= 1 and width divisible by heads");
+  const smpl::BodyModel model = smpl::BodyModel::load(cli.input_path("body-model"));
+  const phd::PoseDataset data = phd::PoseDataset::load(cli.input_path("poses"));
+  phd::Trainer t(o, data, model);
+  if (cli.on("resume")) t.load_checkpoint(cli.str("checkpoint"));
+  std::fprintf(stderr, "phd_train: %lld parameters, step %ld of %ld, batch %d\n", (long long)t.net().parameter_count(), t.steps_done(),
+               o.steps, o.batch);
+  const std::string ckpt = cli.str("checkpoint");
+  if (ckpt.find('/') != std::string::npos) nn::make_dirs(ckpt.substr(0, ckpt.rfind('/')));
+  nn::ProgressBar bar("training", o.steps - t.steps_done(), "steps");
+  const long start = t.steps_done();
+  double avg = 0;
+  while (t.steps_done() < o.steps) {
+    const double loss = t.step();
+    avg = t.steps_done() == start + 1 ? loss : 0.98 * avg + 0.02 * loss;
+    char note[96];
+    std::snprintf(note, sizeof note, "loss %.4f  %.1f samples/s", avg, (t.steps_done() - start) * o.batch / bar.elapsed());
+    bar.update(t.steps_done() - start, note);
+    if (t.steps_done() % cli.integer("checkpoint-every") == 0 || t.steps_done() == o.steps) t.save_checkpoint(ckpt);
+    if (t.steps_done() % cli.integer("val-every") == 0 || t.steps_done() == o.steps) {
+      const eval::Validation v = eval::score_validation(t.validation_samples(int(cli.integer("val-frames"))));
+      std::fprintf(stderr, "\nstep %ld: one prior sample MPJPE %.1f mm, PA-MPJPE %.1f mm (true beta); %.1f / %.1f mm (beta zero); "
+                           "mean pose %.1f / %.1f mm\n",
+                   t.steps_done(), v.mpjpe_mm, v.pa_mpjpe_mm, v.mpjpe_no_beta_mm, v.pa_no_beta_mm, v.mean_pose_mpjpe_mm, v.mean_pose_pa_mm);
+      t.save_weights(cli.str("out"), {{"steps", std::to_string(t.steps_done())}, {"val_mpjpe_mm", std::to_string(v.mpjpe_mm)}});
+    }
+  }
+  bar.finish();
+  return 0;
+}
+
+}  // namespace
+
+int train_main(int argc, char** argv) {
+  return run_main("phd_train", [&] { return run_train(argc, argv); });
+}
+
+}  // namespace app
