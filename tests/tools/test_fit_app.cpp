@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "nn/io/io.h"
+#include "tools/app/cli.h"
 #include "tools/app/fit_app.h"
 #include "nn/io/npz.h"
 #include "tests/test_util.h"
@@ -172,4 +173,18 @@ TEST_CASE("phd_fit skips a frame without keypoints and fits the rest", "[app]") 
   CHECK(nn::file_exists(r.out_dir + "/meshes/000000.obj"));
   CHECK_FALSE(nn::file_exists(r.out_dir + "/meshes/000001.obj"));
   CHECK(nn::file_exists(r.out_dir + "/subject.obj"));
+}
+
+TEST_CASE("phd_fit without input options fits the demo, with the other options as given", "[app]") {
+  app::FitJob job;
+  REQUIRE(app::parse_fit_job({"--out", kRoot + "/demo_out", "--iterations", "3"}, job));
+  CHECK(job.keypoints == kDemo + "/frames");  // the suite runs from the repository root
+  CHECK(job.truth == kDemo + "/truth.json");
+  CHECK(job.calibration == kDemo + "/calibration.json");
+  CHECK(job.out == kRoot + "/demo_out");
+  CHECK(job.fit.iterations == 3);
+  CHECK(job.height > 0);
+  // An input option means no demo: the rest must be given.
+  app::FitJob other;
+  CHECK_THROWS_AS(app::parse_fit_job({"--camera", kDemo + "/camera.json"}, other), app::UsageError);
 }

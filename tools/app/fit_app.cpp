@@ -363,7 +363,8 @@ json::Value settings_json(const FitJob& job) {
   settings.set("batch", fo.batch);
   settings.set("prior", fo.prior);
   settings.set("angle_term", fo.angle_term);
-  settings.set("init", fo.init == phd::InitSource::Given ? "given" : fo.init == phd::InitSource::Previous ? "previous frame" : "prior sample");
+  const bool given = fo.init == phd::InitSource::Given, previous = fo.init == phd::InitSource::Previous;
+  settings.set("init", given ? "given" : previous ? "previous frame" : "prior sample");
   settings.set("seed", double(fo.seed));
   json::Value camera = json::Value::object();
   camera.set("fx", job.K.fx);
@@ -406,7 +407,8 @@ json::Value results_json(const FitJob& job, const FitInputs& in, const FitShape&
 std::string score_against_truth(const std::string& path, const FitRun& run, json::Value& results) {
   const eval::SubjectTruth truth = eval::read_truth(path);
   if (truth.frames.size() != run.fits.size())
-    throw nn::IoError(path + ": " + std::to_string(truth.frames.size()) + " truth frames for " + std::to_string(run.fits.size()) + " fitted");
+    throw nn::IoError(path + ": " + std::to_string(truth.frames.size()) + " truth frames for " + std::to_string(run.fits.size()) +
+                      " fitted");
   double mp = 0, pa = 0, cm = 0, pel = 0;
   int n = 0;
   for (size_t i = 0; i < run.fits.size(); ++i) {
@@ -488,12 +490,14 @@ bool parse_fit_job(const std::vector<std::string>& args, FitJob& job) {
   for (const char* name : kInputOptions) demo = demo && !cli.has(name);
   if (demo) {  // the demo's inputs, then the options as given
     const std::string d = nn::resource_path(kDemo);
-    std::vector<std::string> with = {"--keypoints", d + "/frames", "--camera", d + "/camera.json", "--calibration", d + "/calibration.json",
-                                     "--subject", d + "/subject.json", "--frames", d + "/images", "--truth", d + "/truth.json", "--out", "out/demo"};
+    std::vector<std::string> with = {"--keypoints", d + "/frames", "--camera", d + "/camera.json",
+                                     "--calibration", d + "/calibration.json", "--subject", d + "/subject.json",
+                                     "--frames", d + "/images", "--truth", d + "/truth.json", "--out", "out/demo"};
     with.insert(with.end(), args.begin(), args.end());
     cli = fit_cli();
     parse(cli, with);
-    if (!nn::file_exists(d)) throw nn::IoError(std::string(kDemo) + ": the demo is missing (run from the repository root, or give --keypoints)");
+    if (!nn::file_exists(d))
+      throw nn::IoError(std::string(kDemo) + ": the demo is missing (run from the repository root, or give --keypoints)");
   }
   job.keypoints = cli.str("keypoints");
   if (job.keypoints.empty()) throw UsageError("--keypoints is required");
@@ -547,7 +551,8 @@ FitResult fit_app(const std::vector<std::string>& args, bool quiet) {
     const FitShape shape = make_shape(job, in, quiet);
     const FitRun run = fit_frames(job, in, shape.beta, quiet);
     for (size_t i = 0; i < run.fits.size(); ++i)
-      if (!run.fits[i].ok) res.warnings.push_back(in.kps[i].source + ": skipped (fewer than 2 keypoints with confidence and finite coordinates)");
+      if (!run.fits[i].ok)
+        res.warnings.push_back(in.kps[i].source + ": skipped (fewer than 2 keypoints with confidence and finite coordinates)");
     json::Value results = results_json(job, in, shape, run);
     const std::string metrics = job.truth.empty() ? "" : score_against_truth(job.truth, run, results);
     nn::write_file_atomic(job.out + "/results.json", results.dump(1) + "\n");
