@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "nn/io/io.h"
+#include "tools/app/cli.h"
 #include "tools/app/fit_app.h"
 #include "nn/io/npz.h"
 #include "tests/test_util.h"
@@ -129,7 +130,7 @@ TEST_CASE("phd_fit reports every bad input clearly and writes nothing", "[app]")
   }
   for (const Case& c : cases) {
     SECTION(c.name) {
-      const phd::AppResult r = phd::fit_app(c.args, true);
+      const app::FitResult r = app::fit_app(c.args, true);
       INFO(c.name << ": code " << r.code << ", message: " << r.message);
       CHECK(r.code == c.code);
       CHECK(r.message.find('\n') == std::string::npos);
@@ -162,7 +163,7 @@ TEST_CASE("phd_fit skips a frame without keypoints and fits the rest", "[app]") 
   const std::string dir = frames_dir("zero_conf", text);
   std::vector<std::string> a = base_args("zero_conf", dir);
   a.push_back("--obj");
-  const phd::AppResult r = phd::fit_app(a, true);
+  const app::FitResult r = app::fit_app(a, true);
   INFO(r.message);
   REQUIRE(r.code == 0);
   REQUIRE(r.warnings.size() == 1);
@@ -172,4 +173,18 @@ TEST_CASE("phd_fit skips a frame without keypoints and fits the rest", "[app]") 
   CHECK(nn::file_exists(r.out_dir + "/meshes/000000.obj"));
   CHECK_FALSE(nn::file_exists(r.out_dir + "/meshes/000001.obj"));
   CHECK(nn::file_exists(r.out_dir + "/subject.obj"));
+}
+
+TEST_CASE("phd_fit without input options fits the demo, with the other options as given", "[app]") {
+  app::FitJob job;
+  REQUIRE(app::parse_fit_job({"--out", kRoot + "/demo_out", "--iterations", "3"}, job));
+  CHECK(job.keypoints == kDemo + "/frames");  // the suite runs from the repository root
+  CHECK(job.truth == kDemo + "/truth.json");
+  CHECK(job.calibration == kDemo + "/calibration.json");
+  CHECK(job.out == kRoot + "/demo_out");
+  CHECK(job.fit.iterations == 3);
+  CHECK(job.height > 0);
+  // An input option means no demo: the rest must be given.
+  app::FitJob other;
+  CHECK_THROWS_AS(app::parse_fit_job({"--camera", kDemo + "/camera.json"}, other), app::UsageError);
 }
