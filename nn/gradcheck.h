@@ -28,7 +28,7 @@ struct GradCheckResult {
   int worst_input = -1;
   int64_t worst_index = -1;
   double analytic = 0, numeric = 0;  // at the worst element
-  std::vector<Op> ops;               // the ops the tape recorded
+  std::vector<const OpDef*> ops;    // the ops the tape recorded
   std::string message() const;
 };
 

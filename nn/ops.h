@@ -1,6 +1,18 @@
 // nn/ops.h — the tensor ops. Each computes its output now and, when a gradient is
-// needed, records one Node whose backward (in ops.cpp, next to the forward) adds into
-// the inputs' gradients. Shapes are written [dims]; "..." means any leading dims.
+// needed, records one Node pointing at the op's descriptor (nn/tape.h: its name and its
+// backward, which adds into the inputs' gradients). Shapes are written [dims]; "..."
+// means any leading dims.
+//
+// Adding an op takes three edits in three files, and no list, enum or switch elsewhere:
+//   1. its declaration here;
+//   2. in its family's nn/ops_<family>.cpp (linalg, elementwise, reduce, shape, attention,
+//      loss, body, custom), side by side: its backward `template <typename T> void
+//      x_backward(Tape<T>&, const Node<T>&)`; the line `NN_OP(op_x, "x", x_backward);`
+//      (nn/ops_internal.h: the descriptor, which registers the op at start-up); its
+//      forward, recording with `Recorder<T> r(tp, op_x, {inputs})`; and its line in the
+//      file's instantiation macro at the bottom;
+//   3. its row in tests/nn/test_gradcheck.cpp: the suite fails for a registered op
+//      without one.
 //
 // Broadcasting (add, sub, mul, div): shapes are right-aligned and each pair of sizes
 // must be equal or one of them 1 (NumPy's rule, up to 4 dims). A gradient flowing

@@ -1,6 +1,6 @@
 // nn/ops_body.cpp — the geometry ops a skinned body model needs: Rodrigues' formula,
 // forward kinematics down a joint tree, and linear blend skinning. Each is one
-// tensor-level node with a hand-written backward (checked in tests/test_gradcheck.cpp).
+// tensor-level node with a hand-written backward (checked in tests/nn/test_gradcheck.cpp).
 #include <cmath>
 #include <cstring>
 #include <string>
@@ -69,31 +69,7 @@ void mat3_mul(const double* a, const double* b, double* c) {
 }  // namespace
 
 template <typename T>
-Tensor<T> rodrigues(Tape<T>& tp, const Tensor<T>& w) {
-  if (w.ndim() < 1 || w.dim(-1) != 3 || w.ndim() > 3)
-    fail("rodrigues", "expects [..., 3] with at most 2 leading dims, got " + w.shape.str());
-  Shape os;
-  for (int d = 0; d < w.ndim() - 1; ++d) os.d[os.ndim++] = w.dim(d);
-  os.d[os.ndim++] = 3;
-  os.d[os.ndim++] = 3;
-  Recorder<T> r(tp, Op::Rodrigues, {w});
-  Tensor<T> R = r.output(os);
-  const int64_t n = w.numel() / 3;
-  parallel_for(n, [&](int64_t i) {
-    const T* v = w.data + 3 * i;
-    const double s = double(v[0]) * v[0] + double(v[1]) * v[1] + double(v[2]) * v[2];
-    const RodCoef c = rod_coef(s);
-    double K[9], K2[9];
-    skew(v, K);
-    mat3_mul(K, K, K2);
-    T* out = R.data + 9 * i;
-    for (int k = 0; k < 9; ++k) out[k] = T((k % 4 == 0 ? 1.0 : 0.0) + c.A * K[k] + c.B * K2[k]);
-  }, 256);
-  return r.finish(40.0 * double(n));
-}
-
-template <typename T>
-void rodrigues_backward(const Node<T>& n) {
+static void rodrigues_backward(Tape<T>&, const Node<T>& n) {
   const Tensor<T>& w = n.in[0];
   if (!w.grad) return;
   const int64_t cnt = w.numel() / 3;
@@ -125,6 +101,32 @@ void rodrigues_backward(const Node<T>& n) {
   }, 256);
 }
 
+NN_OP(op_rodrigues, "rodrigues", rodrigues_backward);
+
+template <typename T>
+Tensor<T> rodrigues(Tape<T>& tp, const Tensor<T>& w) {
+  if (w.ndim() < 1 || w.dim(-1) != 3 || w.ndim() > 3)
+    fail("rodrigues", "expects [..., 3] with at most 2 leading dims, got " + w.shape.str());
+  Shape os;
+  for (int d = 0; d < w.ndim() - 1; ++d) os.d[os.ndim++] = w.dim(d);
+  os.d[os.ndim++] = 3;
+  os.d[os.ndim++] = 3;
+  Recorder<T> r(tp, op_rodrigues, {w});
+  Tensor<T> R = r.output(os);
+  const int64_t n = w.numel() / 3;
+  parallel_for(n, [&](int64_t i) {
+    const T* v = w.data + 3 * i;
+    const double s = double(v[0]) * v[0] + double(v[1]) * v[1] + double(v[2]) * v[2];
+    const RodCoef c = rod_coef(s);
+    double K[9], K2[9];
+    skew(v, K);
+    mat3_mul(K, K, K2);
+    T* out = R.data + 9 * i;
+    for (int k = 0; k < 9; ++k) out[k] = T((k % 4 == 0 ? 1.0 : 0.0) + c.A * K[k] + c.B * K2[k]);
+  }, 256);
+  return r.finish(40.0 * double(n));
+}
+
 // ---------------------------------------------------------------------------
 // kinematic_chain: index = parents (copied)
 
@@ -141,40 +143,7 @@ void compose(const T* Gp, const T* R, const double off[3], T* G) {
 }  // namespace
 
 template <typename T>
-Tensor<T> kinematic_chain(Tape<T>& tp, const Tensor<T>& R, const Tensor<T>& joints, const int* parents) {
-  if (R.ndim() != 4 || R.dim(2) != 3 || R.dim(3) != 3) fail("kinematic_chain", "R must be [N, J, 3, 3], got " + R.shape.str());
-  const int N = R.dim(0), J = R.dim(1);
-  if (joints.ndim() != 3 || joints.dim(0) != N || joints.dim(1) != J || joints.dim(2) != 3)
-    fail("kinematic_chain", "joints must be [N, J, 3] = [" + std::to_string(N) + ", " + std::to_string(J) + ", 3], got " + joints.shape.str());
-  if (J < 1 || parents[0] != -1) fail("kinematic_chain", "parents[0] must be -1 (the root)");
-  for (int j = 1; j < J; ++j)
-    if (parents[j] < 0 || parents[j] >= j) fail("kinematic_chain", "parents[" + std::to_string(j) + "] must be in [0, " + std::to_string(j) + ")");
-  Recorder<T> r(tp, Op::KinematicChain, {R, joints});
-  Tensor<T> G = r.output(Shape{N, J, 3, 4});
-  if (r.active()) {
-    int* copy = tp.arena().template alloc<int>(J);
-    std::memcpy(copy, parents, sizeof(int) * size_t(J));
-    r.node().index = copy;
-  }
-  parallel_for(N, [&](int64_t f) {
-    const T* Rf = R.data + f * J * 9;
-    const T* jf = joints.data + f * J * 3;
-    T* Gf = G.data + f * J * 12;
-    for (int i = 0; i < 3; ++i) {
-      for (int k = 0; k < 3; ++k) Gf[4 * i + k] = Rf[3 * i + k];
-      Gf[4 * i + 3] = jf[i];
-    }
-    for (int j = 1; j < J; ++j) {
-      const int p = parents[j];
-      const double off[3] = {double(jf[3 * j]) - jf[3 * p], double(jf[3 * j + 1]) - jf[3 * p + 1], double(jf[3 * j + 2]) - jf[3 * p + 2]};
-      compose(Gf + 12 * p, Rf + 9 * j, off, Gf + 12 * j);
-    }
-  }, 2);
-  return r.finish(63.0 * N * J);
-}
-
-template <typename T>
-void kinematic_chain_backward(Tape<T>& tp, const Node<T>& n) {
+static void kinematic_chain_backward(Tape<T>& tp, const Node<T>& n) {
   const Tensor<T>& R = n.in[0];
   const Tensor<T>& joints = n.in[1];
   const int N = R.dim(0), J = R.dim(1);
@@ -227,6 +196,41 @@ void kinematic_chain_backward(Tape<T>& tp, const Node<T>& n) {
   }, 2);
 }
 
+NN_OP(op_kinematic_chain, "kinematic_chain", kinematic_chain_backward);
+
+template <typename T>
+Tensor<T> kinematic_chain(Tape<T>& tp, const Tensor<T>& R, const Tensor<T>& joints, const int* parents) {
+  if (R.ndim() != 4 || R.dim(2) != 3 || R.dim(3) != 3) fail("kinematic_chain", "R must be [N, J, 3, 3], got " + R.shape.str());
+  const int N = R.dim(0), J = R.dim(1);
+  if (joints.ndim() != 3 || joints.dim(0) != N || joints.dim(1) != J || joints.dim(2) != 3)
+    fail("kinematic_chain", "joints must be [N, J, 3] = [" + std::to_string(N) + ", " + std::to_string(J) + ", 3], got " + joints.shape.str());
+  if (J < 1 || parents[0] != -1) fail("kinematic_chain", "parents[0] must be -1 (the root)");
+  for (int j = 1; j < J; ++j)
+    if (parents[j] < 0 || parents[j] >= j) fail("kinematic_chain", "parents[" + std::to_string(j) + "] must be in [0, " + std::to_string(j) + ")");
+  Recorder<T> r(tp, op_kinematic_chain, {R, joints});
+  Tensor<T> G = r.output(Shape{N, J, 3, 4});
+  if (r.active()) {
+    int* copy = tp.arena().template alloc<int>(J);
+    std::memcpy(copy, parents, sizeof(int) * size_t(J));
+    r.node().index = copy;
+  }
+  parallel_for(N, [&](int64_t f) {
+    const T* Rf = R.data + f * J * 9;
+    const T* jf = joints.data + f * J * 3;
+    T* Gf = G.data + f * J * 12;
+    for (int i = 0; i < 3; ++i) {
+      for (int k = 0; k < 3; ++k) Gf[4 * i + k] = Rf[3 * i + k];
+      Gf[4 * i + 3] = jf[i];
+    }
+    for (int j = 1; j < J; ++j) {
+      const int p = parents[j];
+      const double off[3] = {double(jf[3 * j]) - jf[3 * p], double(jf[3 * j + 1]) - jf[3 * p + 1], double(jf[3 * j + 2]) - jf[3 * p + 2]};
+      compose(Gf + 12 * p, Rf + 9 * j, off, Gf + 12 * j);
+    }
+  }, 2);
+  return r.finish(63.0 * N * J);
+}
+
 // ---------------------------------------------------------------------------
 // skin
 
@@ -246,37 +250,7 @@ void skin_transforms(const T* Gf, const T* jf, int J, double* A) {
 }  // namespace
 
 template <typename T>
-Tensor<T> skin(Tape<T>& tp, const Tensor<T>& G, const Tensor<T>& joints, const Tensor<T>& X, const Tensor<T>& W) {
-  if (G.ndim() != 4 || G.dim(2) != 3 || G.dim(3) != 4) fail("skin", "G must be [N, J, 3, 4], got " + G.shape.str());
-  const int N = G.dim(0), J = G.dim(1);
-  if (joints.ndim() != 3 || joints.dim(0) != N || joints.dim(1) != J || joints.dim(2) != 3) fail("skin", "joints must be [N, J, 3], got " + joints.shape.str());
-  if (X.ndim() != 3 || X.dim(2) != 3 || (X.dim(0) != N && X.dim(0) != 1)) fail("skin", "X must be [N or 1, P, 3], got " + X.shape.str());
-  const int P = X.dim(1);
-  if (W.ndim() != 2 || W.dim(0) != P || W.dim(1) != J) fail("skin", "W must be [P, J] = [" + std::to_string(P) + ", " + std::to_string(J) + "], got " + W.shape.str());
-  if (W.grad) fail("skin", "blend weights are constants: W must not require a gradient");
-  Recorder<T> r(tp, Op::Skin, {G, joints, X, W});
-  Tensor<T> Y = r.output(Shape{N, P, 3});
-  const bool shared = X.dim(0) == 1 && N > 1;
-  double* A = tp.arena().template alloc<double>(int64_t(N) * J * 12);
-  for (int f = 0; f < N; ++f) skin_transforms(G.data + int64_t(f) * J * 12, joints.data + int64_t(f) * J * 3, J, A + int64_t(f) * J * 12);
-  parallel_for(int64_t(N) * P, [&](int64_t fp) {
-    const int64_t f = fp / P, p = fp % P;
-    const T* x = X.data + ((shared ? 0 : f) * P + p) * 3;
-    const T* w = W.data + p * J;
-    const double* Af = A + f * J * 12;
-    double M[12] = {0};
-    for (int j = 0; j < J; ++j) {
-      if (w[j] == T(0)) continue;
-      for (int k = 0; k < 12; ++k) M[k] += double(w[j]) * Af[12 * j + k];
-    }
-    T* y = Y.data + fp * 3;
-    for (int i = 0; i < 3; ++i) y[i] = T(M[4 * i] * x[0] + M[4 * i + 1] * x[1] + M[4 * i + 2] * x[2] + M[4 * i + 3]);
-  }, 256);
-  return r.finish(double(N) * P * (J * 24.0 + 18.0));
-}
-
-template <typename T>
-void skin_backward(Tape<T>& tp, const Node<T>& n) {
+static void skin_backward(Tape<T>& tp, const Node<T>& n) {
   const Tensor<T>& G = n.in[0];
   const Tensor<T>& joints = n.in[1];
   const Tensor<T>& X = n.in[2];
@@ -345,13 +319,42 @@ void skin_backward(Tape<T>& tp, const Node<T>& n) {
       for (int64_t k = 0; k < int64_t(P) * 3; ++k) X.grad[k] += T(dXs[f * P * 3 + k]);
 }
 
-#define NN_BODY_OPS(T)                                                                               \
-  template Tensor<T> rodrigues(Tape<T>&, const Tensor<T>&);                                          \
-  template Tensor<T> kinematic_chain(Tape<T>&, const Tensor<T>&, const Tensor<T>&, const int*);      \
-  template Tensor<T> skin(Tape<T>&, const Tensor<T>&, const Tensor<T>&, const Tensor<T>&, const Tensor<T>&); \
-  template void rodrigues_backward(const Node<T>&);                                                  \
-  template void kinematic_chain_backward(Tape<T>&, const Node<T>&);                                  \
-  template void skin_backward(Tape<T>&, const Node<T>&);
+NN_OP(op_skin, "skin", skin_backward);
+
+template <typename T>
+Tensor<T> skin(Tape<T>& tp, const Tensor<T>& G, const Tensor<T>& joints, const Tensor<T>& X, const Tensor<T>& W) {
+  if (G.ndim() != 4 || G.dim(2) != 3 || G.dim(3) != 4) fail("skin", "G must be [N, J, 3, 4], got " + G.shape.str());
+  const int N = G.dim(0), J = G.dim(1);
+  if (joints.ndim() != 3 || joints.dim(0) != N || joints.dim(1) != J || joints.dim(2) != 3) fail("skin", "joints must be [N, J, 3], got " + joints.shape.str());
+  if (X.ndim() != 3 || X.dim(2) != 3 || (X.dim(0) != N && X.dim(0) != 1)) fail("skin", "X must be [N or 1, P, 3], got " + X.shape.str());
+  const int P = X.dim(1);
+  if (W.ndim() != 2 || W.dim(0) != P || W.dim(1) != J) fail("skin", "W must be [P, J] = [" + std::to_string(P) + ", " + std::to_string(J) + "], got " + W.shape.str());
+  if (W.grad) fail("skin", "blend weights are constants: W must not require a gradient");
+  Recorder<T> r(tp, op_skin, {G, joints, X, W});
+  Tensor<T> Y = r.output(Shape{N, P, 3});
+  const bool shared = X.dim(0) == 1 && N > 1;
+  double* A = tp.arena().template alloc<double>(int64_t(N) * J * 12);
+  for (int f = 0; f < N; ++f) skin_transforms(G.data + int64_t(f) * J * 12, joints.data + int64_t(f) * J * 3, J, A + int64_t(f) * J * 12);
+  parallel_for(int64_t(N) * P, [&](int64_t fp) {
+    const int64_t f = fp / P, p = fp % P;
+    const T* x = X.data + ((shared ? 0 : f) * P + p) * 3;
+    const T* w = W.data + p * J;
+    const double* Af = A + f * J * 12;
+    double M[12] = {0};
+    for (int j = 0; j < J; ++j) {
+      if (w[j] == T(0)) continue;
+      for (int k = 0; k < 12; ++k) M[k] += double(w[j]) * Af[12 * j + k];
+    }
+    T* y = Y.data + fp * 3;
+    for (int i = 0; i < 3; ++i) y[i] = T(M[4 * i] * x[0] + M[4 * i + 1] * x[1] + M[4 * i + 2] * x[2] + M[4 * i + 3]);
+  }, 256);
+  return r.finish(double(N) * P * (J * 24.0 + 18.0));
+}
+
+#define NN_BODY_OPS(T)                                                                                       \
+  template Tensor<T> rodrigues(Tape<T>&, const Tensor<T>&);                                                  \
+  template Tensor<T> kinematic_chain(Tape<T>&, const Tensor<T>&, const Tensor<T>&, const int*);              \
+  template Tensor<T> skin(Tape<T>&, const Tensor<T>&, const Tensor<T>&, const Tensor<T>&, const Tensor<T>&);
 NN_BODY_OPS(float)
 NN_BODY_OPS(double)
 #undef NN_BODY_OPS

@@ -24,11 +24,11 @@ using Clock = std::chrono::steady_clock;
 template <typename T>
 class Recorder {
  public:
-  Recorder(Tape<T>& tp, Op op, std::initializer_list<Tensor<T>> ins) : tp_(tp) {
-    node_.op = op;
+  Recorder(Tape<T>& tp, const OpDef& op, std::initializer_list<Tensor<T>> ins) : tp_(tp) {
+    node_.op = &op;
     bool any = false;
     for (const Tensor<T>& t : ins) {
-      if (node_.n_in == kMaxInputs) fail(op_name(op), "too many inputs");
+      if (node_.n_in == kMaxInputs) fail(op.name, "too many inputs");
       node_.in[node_.n_in++] = t;
       any = any || t.grad != nullptr;
     }
@@ -70,12 +70,32 @@ inline void gemm_any(bool reference, bool ta, bool tb, int M, int N, int K, cons
 
 constexpr int64_t kGrain = 1 << 14;  // elementwise loops below this run serially
 
+// One axis of a shape seen as [outer, n, inner] (sum, mean, slice, concat).
+struct AxisSplit {
+  int64_t outer, n, inner;
+};
+inline AxisSplit split_at(const Shape& s, int axis) {
+  AxisSplit a{1, s.d[axis], 1};
+  for (int d = 0; d < axis; ++d) a.outer *= s.d[d];
+  for (int d = axis + 1; d < s.ndim; ++d) a.inner *= s.d[d];
+  return a;
+}
+// axis, or axis + ndim when negative; fails when out of range.
+inline int normalise_axis(const char* op, const Shape& s, int axis) {
+  const int a = axis < 0 ? axis + s.ndim : axis;
+  if (a < 0 || a >= s.ndim) fail(op, "axis " + std::to_string(axis) + " out of range for " + s.str());
+  return a;
+}
 
 }  // namespace internal
 
-// Backward functions of the ops defined outside ops.cpp (called by backward_node).
-template <typename T> void rodrigues_backward(const Node<T>& n);
-template <typename T> void kinematic_chain_backward(Tape<T>& tp, const Node<T>& n);
-template <typename T> void skin_backward(Tape<T>& tp, const Node<T>& n);
+// Defines `def`, the descriptor of the op called `name`, and lists it in the registry
+// (nn/tape.h). `backward` names a function template called as backward(tape, node) (T
+// deduced), e.g. matmul_backward or unary_backward<ExpF>; it must be declared before
+// this line, and the op's forward, which records `def`, must come after it.
+#define NN_OP(def, name, backward)                                                                    \
+  constexpr OpDef def{name, [](Tape<float>& tp_, const Node<float>& n_) { backward(tp_, n_); },        \
+                      [](Tape<double>& tp_, const Node<double>& n_) { backward(tp_, n_); }};           \
+  [[maybe_unused]] const bool def##_registered = register_op(def)
 
 }  // namespace nn

@@ -1,3 +1,4 @@
+// nn/tape.cpp — the tape: its arena tensors, the backward loop, the printer and the op registry.
 #include "nn/tape.h"
 
 #include <chrono>
@@ -9,16 +10,19 @@
 
 namespace nn {
 
-static const char* const kOpNames[] = {
-    "matmul",  "linear",     "add",    "sub",     "mul",      "div",         "scale",
-    "exp",     "log",        "sqrt",   "abs",     "square",   "tanh",        "sigmoid",
-    "silu",    "gelu",       "sum",    "mean",    "softmax",  "layer_norm",  "modulate_ln", "gated_add", "reshape",
-    "permute", "slice",      "concat", "gather_rows", "attention", "mse_loss", "l1_loss",
-    "rodrigues", "kinematic_chain", "skin", "custom"};
-static_assert(sizeof(kOpNames) / sizeof(kOpNames[0]) == size_t(Op::kCount),
-              "every op needs a name (and a row in tests/test_gradcheck.cpp)");
+// Filled at start-up by the ops' NN_OP lines: a function-local static, so it exists
+// before the first registration whatever the order the files are initialised in.
+static std::vector<const OpDef*>& op_registry() {
+  static std::vector<const OpDef*> ops;
+  return ops;
+}
 
-const char* op_name(Op op) { return kOpNames[int(op)]; }
+const std::vector<const OpDef*>& registered_ops() { return op_registry(); }
+
+bool register_op(const OpDef& op) {
+  op_registry().push_back(&op);
+  return true;
+}
 
 template <typename T>
 Tape<T>::Tape(size_t arena_bytes) : arena_(arena_bytes) {
@@ -78,7 +82,7 @@ void Tape<T>::backward(const Tensor<T>& out, const T* seed) {
   for (size_t i = nodes_.size(); i-- > 0;) {
     Node<T>& n = nodes_[i];
     const auto t0 = clock::now();
-    backward_node(*this, n);
+    n.op->backward(*this, n);
     n.bwd_seconds = std::chrono::duration<double>(clock::now() - t0).count();
   }
 }
@@ -104,7 +108,7 @@ void Tape<T>::print(std::ostream& os) const {
       ins += n.in[k].shape.str();
     }
     std::snprintf(line, sizeof line, "%5zu  %-12s %-44s %-16s %10.3f %9.3f %9.3f\n", i,
-                  op_name(n.op), ins.c_str(), n.out.shape.str().c_str(), n.flops * 1e-6,
+                  n.op->name, ins.c_str(), n.out.shape.str().c_str(), n.flops * 1e-6,
                   n.fwd_seconds * 1e3, n.bwd_seconds * 1e3);
     os << line;
     flops += n.flops;

@@ -1,10 +1,11 @@
 // nn/tape.h — reverse-mode autograd on a linear tape.
 //
 // Every op (nn/ops.h) computes its output immediately. If gradients are enabled and
-// at least one input requires a gradient, the op appends one Node to the tape: the
-// op code, its inputs, its output, and whatever it saved for backward. Nodes are in
-// creation order, which is already a topological order, so backward() is a single
-// reverse loop in which each node *adds* into its inputs' gradients. Nothing is
+// at least one input requires a gradient, the op appends one Node to the tape: its
+// op's descriptor (name and backward), its inputs, its output, and whatever it saved
+// for backward. Nodes are in creation order, which is already a topological order, so
+// backward() is a single reverse loop in which each node *adds* into its inputs'
+// gradients. Nothing is
 // recorded when no input needs a gradient, or inside a NoGrad scope (sampling,
 // evaluation): those passes are tape-free.
 //
@@ -20,49 +21,33 @@
 
 namespace nn {
 
-enum class Op : uint8_t {
-  Matmul,
-  Linear,
-  Add,
-  Sub,
-  Mul,
-  Div,
-  Scale,
-  Exp,
-  Log,
-  Sqrt,
-  Abs,
-  Square,
-  Tanh,
-  Sigmoid,
-  Silu,
-  Gelu,
-  Sum,
-  Mean,
-  Softmax,
-  LayerNorm,
-  ModulateLN,
-  GatedAdd,
-  Reshape,
-  Permute,
-  Slice,
-  Concat,
-  GatherRows,
-  Attention,
-  MseLoss,
-  L1Loss,
-  Rodrigues,
-  KinematicChain,
-  Skin,
-  Custom,
-  kCount
-};
-const char* op_name(Op op);
-
-constexpr int kMaxInputs = 8;
-
 template <typename T>
 struct Node;
+template <typename T>
+class Tape;
+
+// One node's backward: adds into node.in[i].grad where non-null; scratch space comes
+// from the tape's arena.
+template <typename T>
+using BackwardFn = void (*)(Tape<T>& tp, const Node<T>& node);
+
+// What the tape knows of an op: its name (for print) and its backward at each precision.
+// Each op defines its descriptor once, next to its forward and backward (NN_OP in
+// nn/ops_internal.h), and every node points at its op's descriptor.
+struct OpDef {
+  const char* name;
+  BackwardFn<float> backward_f;
+  BackwardFn<double> backward_d;
+  void backward(Tape<float>& tp, const Node<float>& n) const { backward_f(tp, n); }
+  void backward(Tape<double>& tp, const Node<double>& n) const { backward_d(tp, n); }
+};
+
+// Every op's descriptor, in registration order (unspecified across files): the ops of
+// each op file that is linked in add theirs at start-up. register_op returns true.
+const std::vector<const OpDef*>& registered_ops();
+bool register_op(const OpDef& op);
+
+constexpr int kMaxInputs = 8;
 
 // A user-defined op's backward: adds into ins[i].grad where non-null.
 template <typename T>
@@ -70,16 +55,16 @@ using CustomBackward = void (*)(const Node<T>& node);
 
 template <typename T>
 struct Node {
-  Op op = Op::Custom;
+  const OpDef* op = nullptr;
   int n_in = 0;
   Tensor<T> in[kMaxInputs];
   Tensor<T> out;
   int iarg[kMaxDims] = {0, 0, 0, 0};  // op-specific integers (axis, flags, heads, perm)
   double farg[2] = {0, 0};            // op-specific reals (scale, eps)
   T* saved = nullptr;                 // op-specific buffer (softmax output, LN stats, P)
-  const int* index = nullptr;         // GatherRows: the row indices
+  const int* index = nullptr;         // gather_rows: the row indices
   CustomBackward<T> custom = nullptr;
-  void* ctx = nullptr;                // Custom: the user's context
+  void* ctx = nullptr;                // custom: the user's context
   double flops = 0;                   // forward FLOPs (approximate for elementwise ops)
   double fwd_seconds = 0, bwd_seconds = 0;
 };
@@ -138,10 +123,5 @@ class NoGrad {
   Tape<T>& t_;
   bool prev_;
 };
-
-// Runs one node's backward (defined with the ops in nn/ops.cpp); scratch space comes
-// from the tape's arena.
-template <typename T>
-void backward_node(Tape<T>& tp, const Node<T>& node);
 
 }  // namespace nn

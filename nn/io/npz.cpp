@@ -427,13 +427,16 @@ std::string write_npy(const Array& a) {
   return out;
 }
 
-NpzFile NpzFile::load(const std::string& path) { return from_bytes(nn::read_file(path), path); }
+namespace {
 
-NpzFile NpzFile::from_bytes(const std::string& bytes, const std::string& source) {
+// The central directory's place and entry count, from the end-of-central-directory record
+// (or its ZIP64 version), checked against the file's size.
+struct Directory {
+  uint64_t count, size, offset;
+};
+
+Directory find_directory(const char* b, size_t n, const std::string& source) {
   auto fail = [&](const std::string& what) { return nn::IoError(source + ": " + what); };
-  const char* b = bytes.data();
-  const size_t n = bytes.size();
-
   // The end-of-central-directory record: the last 22 bytes, or earlier when an archive
   // comment (up to 65535 bytes) follows it; its comment length must reach the end.
   size_t end = SIZE_MAX;
@@ -472,11 +475,18 @@ NpzFile NpzFile::from_bytes(const std::string& bytes, const std::string& source)
     throw fail("the central directory lies outside the file (truncated?)");
   if (count > cd_size / kCentralSize)
     throw fail("the central directory claims " + std::to_string(count) + " entries in " + std::to_string(cd_size) + " bytes");
+  return Directory{count, cd_size, cd_offset};
+}
 
-  struct Entry {
-    std::string name;
-    uint64_t flags, method, crc, csize, usize, offset;
-  };
+// The central directory's entries, their 64-bit sizes and offsets read from ZIP64 extra fields.
+struct Entry {
+  std::string name;
+  uint64_t flags, method, crc, csize, usize, offset;
+};
+
+std::vector<Entry> read_directory(const char* b, const Directory& d, const std::string& source) {
+  auto fail = [&](const std::string& what) { return nn::IoError(source + ": " + what); };
+  const uint64_t count = d.count, cd_size = d.size, cd_offset = d.offset;
   std::vector<Entry> entries;
   size_t p = size_t(cd_offset);
   const size_t cd_end = size_t(cd_offset + cd_size);
@@ -523,6 +533,18 @@ NpzFile NpzFile::from_bytes(const std::string& bytes, const std::string& source)
     p = x_end + comment_len;
     entries.push_back(e);
   }
+  return entries;
+}
+
+}  // namespace
+
+NpzFile NpzFile::load(const std::string& path) { return from_bytes(nn::read_file(path), path); }
+
+NpzFile NpzFile::from_bytes(const std::string& bytes, const std::string& source) {
+  const char* b = bytes.data();
+  const Directory dir = find_directory(b, bytes.size(), source);
+  const uint64_t cd_offset = dir.offset;
+  const std::vector<Entry> entries = read_directory(b, dir, source);
 
   NpzFile f;
   f.source_ = source;

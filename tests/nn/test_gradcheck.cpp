@@ -1,9 +1,10 @@
 // One row per op: its gradient checked by central differences in double precision.
-// A final test asserts that the rows together exercise every op in nn::Op, so adding
-// an op without adding its row fails the suite.
+// A test asserts that the rows together exercise every registered op (nn::registered_ops),
+// so adding an op without adding its row fails the suite.
 #include <catch2/catch.hpp>
 
 #include <set>
+#include <string>
 
 #include "nn/gradcheck.h"
 #include "nn/ops.h"
@@ -128,17 +129,28 @@ TEST_CASE("every op's gradient matches central differences", "[nn][gradcheck]") 
 }
 
 TEST_CASE("the rows cover every op", "[nn][gradcheck]") {
-  std::set<int> seen;
+  std::set<std::string> seen;
   Rng rng(7);
   for (const Row& row : rows()) {
     std::vector<GradInput> inputs;
     for (const Shape& s : row.shapes) inputs.push_back({s, draw(s, row.domain, rng), true});
-    for (Op op : grad_check(row.f, inputs).ops) seen.insert(int(op));
+    for (const OpDef* op : grad_check(row.f, inputs).ops) seen.insert(op->name);
   }
-  seen.insert(int(Op::Custom));  // checked below, with a right and a wrong backward
-  for (int k = 0; k < int(Op::kCount); ++k) {
-    INFO("op without a gradient-check row: " << op_name(Op(k)));
-    CHECK(seen.count(k) == 1);
+  seen.insert("custom");  // checked below, with a right and a wrong backward
+  std::set<std::string> registered;
+  for (const OpDef* op : registered_ops()) {
+    {
+      INFO("op without a gradient-check row: " << op->name);
+      CHECK(seen.count(op->name) == 1);
+    }
+    INFO("registered twice under one name: " << op->name);
+    CHECK(registered.insert(op->name).second);
+  }
+  // The other way round: every op the rows recorded is in the registry (so it is not
+  // silently short of the ops it should enumerate).
+  for (const std::string& name : seen) {
+    INFO("op recorded but not registered: " << name);
+    CHECK(registered.count(name) == 1);
   }
 }
 
