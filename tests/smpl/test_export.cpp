@@ -78,6 +78,13 @@ std::vector<double> posed(const smpl::BodyModel& bm, const anim::Motion& m, bool
   return std::vector<double>(out.data, out.data + out.numel());
 }
 
+// build/test_export/motion[_camera].EXT, and the options for that root frame.
+std::string output_path(anim::RootFrame frame, const char* ext, anim::ExportOptions* options) {
+  nn::make_dirs(kDir);
+  options->frame = frame;
+  return kDir + (frame == anim::RootFrame::World ? "/motion." : "/motion_camera.") + ext;
+}
+
 Vec3 row(const std::vector<double>& v, size_t i) { return Vec3(v[3 * i], v[3 * i + 1], v[3 * i + 2]); }
 
 // ---- a small GLB reader ----------------------------------------------------------------
@@ -234,10 +241,8 @@ TEST_CASE("BVH export reads back through read_bvh to the body model's posed join
   const std::vector<double> J = bm.shaped_joints(m.beta.data(), int(m.beta.size()));
   for (anim::RootFrame frame : {anim::RootFrame::World, anim::RootFrame::Camera}) {
     anim::ExportOptions opt;
-    opt.frame = frame;
+    const std::string path = output_path(frame, "bvh", &opt);
     const Mat3 C = anim::output_axes(frame);
-    nn::make_dirs(kDir);
-    const std::string path = kDir + (frame == anim::RootFrame::World ? "/motion.bvh" : "/motion_camera.bvh");
     anim::write_bvh(path, bm, m, opt);
     const mocap::Clip clip = mocap::read_bvh(path);  // centimetres, the reader's default scale
     REQUIRE(clip.frames == m.frames());
@@ -277,10 +282,8 @@ TEST_CASE("GLB export: chunks, mesh, skin and animation match the body model; re
   const smpl::Camera K{1400, 1450, 950, 530, 1920, 1080};
   for (anim::RootFrame frame : {anim::RootFrame::World, anim::RootFrame::Camera}) {
     anim::ExportOptions opt;
-    opt.frame = frame;
+    const std::string path = output_path(frame, "glb", &opt);
     const Mat3 C = anim::output_axes(frame);
-    nn::make_dirs(kDir);
-    const std::string path = kDir + (frame == anim::RootFrame::World ? "/motion.glb" : "/motion_camera.glb");
     anim::write_glb(path, bm, m, opt, &K);
     const Glb g = parse_glb(nn::read_file(path));
     CHECK(g.json_text.find("e+") == std::string::npos);  // integers in plain digits
