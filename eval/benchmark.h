@@ -6,8 +6,8 @@
 #include <vector>
 
 #include "phd/data/keypoints_io.h"
-#include "phd/fit/shapify.h"
 #include "phd/data/synth.h"
+#include "phd/fit/shapify.h"
 
 namespace eval {
 
@@ -31,11 +31,11 @@ struct SubjectTruth {
 struct BenchSubject {
   std::string name, dir, clip;
   smpl::Camera K;
-  phd::Subject measured;             // height, weight as "measured"
+  phd::Subject measured;  // height, weight as "measured"
   double true_height = 0, true_weight = 0;
-  std::vector<double> beta;          // the true shape
+  std::vector<double> beta;  // the true shape
   phd::RestPose rest = phd::RestPose::TPose;
-  float calibration[51];             // COCO-17 of the rest-pose frame
+  float calibration[51];  // COCO-17 of the rest-pose frame
   TruthFrame calibration_truth;
   std::vector<phd::Keypoints2D> frames;
   std::vector<TruthFrame> truth;

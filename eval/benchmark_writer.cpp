@@ -25,13 +25,12 @@ render::Image picture(const smpl::BodyLayer<float>& layer, const Observation& o,
   nn::Tape<float> tp(size_t(8) << 20);
   tp.set_grad_enabled(false);
   std::vector<float> b(o.beta.begin(), o.beta.end()), p(o.pose, o.pose + 72), t(o.transl, o.transl + 3);
-  nn::Tensor<float> V = layer.vertices(tp, tp.constant(nn::Shape{1, m.B}, b.data()), tp.constant(nn::Shape{1, 24, 3}, p.data()),
-                                       nullptr);
+  nn::Tensor<float> V = layer.vertices(tp, tp.constant(nn::Shape{1, m.B}, b.data()), tp.constant(nn::Shape{1, 24, 3}, p.data()), nullptr);
   nn::Tensor<float> Tt = tp.constant(nn::Shape{1, 3}, t.data());
   for (int i = 0; i < m.V; ++i)
     for (int c = 0; c < 3; ++c) V.data[i * 3 + c] += Tt.data[c];
-  smpl::Camera cam{o.K.fx / factor, o.K.fy / factor, (o.K.cx + 0.5) / factor - 0.5, (o.K.cy + 0.5) / factor - 0.5,
-                     o.K.width / factor, o.K.height / factor};
+  smpl::Camera cam{o.K.fx / factor,    o.K.fy / factor,    (o.K.cx + 0.5) / factor - 0.5, (o.K.cy + 0.5) / factor - 0.5,
+                   o.K.width / factor, o.K.height / factor};
   render::Canvas canvas(cam.width, cam.height, render::Color{235, 235, 228});
   render::Mesh mesh{V.data, m.V, m.faces.data(), m.F};
   canvas.draw_mesh(cam, mesh, render::MeshStyle{});

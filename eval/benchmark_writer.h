@@ -16,8 +16,8 @@
 
 #include <string>
 
-#include "phd/train/motion_data.h"
 #include "phd/data/synth.h"
+#include "phd/train/motion_data.h"
 #include "smpl/body_model.h"
 
 namespace phd {
@@ -28,9 +28,9 @@ struct BenchmarkOptions {
   int frames = 60;
   uint64_t seed = 1;
   bool contact_sheet = true;
-  CameraSampling cameras;       // where the phones stand (and how big their videos are)
-  bool render_frames = false;   // also subject_XX/images/NNNNNN.png: the body rendered as a video frame
-  int first_subject = 0;        // subject numbering starts here (a demo picks one of a set)
+  CameraSampling cameras;      // where the phones stand (and how big their videos are)
+  bool render_frames = false;  // also subject_XX/images/NNNNNN.png: the body rendered as a video frame
+  int first_subject = 0;       // subject numbering starts here (a demo picks one of a set)
 };
 
 struct BenchmarkSummary {

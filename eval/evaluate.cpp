@@ -8,9 +8,9 @@
 #include <sstream>
 #include <stdexcept>
 
+#include "eval/baselines/smplify.h"
 #include "eval/metrics.h"
 #include "phd/fit/shapify.h"
-#include "eval/baselines/smplify.h"
 #include "smpl/body_layer.h"
 #include "smpl/rotation.h"
 
@@ -108,7 +108,8 @@ ShapeResult shape_error(const smpl::BodyModel& m, const std::vector<double>& a, 
   auto walk = [](const std::vector<double>& x, const std::vector<double>& y, double* mean, double* mx) {
     const size_t n = x.size() / 3;
     for (size_t i = 0; i < n; ++i) {
-      const double d = 1e3 * std::sqrt(std::pow(x[i * 3] - y[i * 3], 2) + std::pow(x[i * 3 + 1] - y[i * 3 + 1], 2) + std::pow(x[i * 3 + 2] - y[i * 3 + 2], 2));
+      const double d = 1e3 * std::sqrt(std::pow(x[i * 3] - y[i * 3], 2) + std::pow(x[i * 3 + 1] - y[i * 3 + 1], 2) +
+                                       std::pow(x[i * 3 + 2] - y[i * 3 + 2], 2));
       *mean += d / double(n);
       *mx = std::max(*mx, d);
     }
@@ -143,8 +144,7 @@ struct Shapes {
 
 // The per-subject mean of per-frame shape estimates: the point fitter (shape free) on one
 // shape-blind prior sample per frame.
-std::vector<double> mean_shape(const smpl::BodyModel& model, const phd::PointPrior& prior, const BenchSubject& s, int nb,
-                               uint64_t seed) {
+std::vector<double> mean_shape(const smpl::BodyModel& model, const phd::PointPrior& prior, const BenchSubject& s, int nb, uint64_t seed) {
   const int n = int(s.frames.size());
   std::vector<phd::PriorCondition> cond;
   std::vector<uint64_t> seeds;
@@ -409,15 +409,18 @@ std::string markdown(const Report& r, const std::string& command) {
   char line[512];
   s += "# Evaluation report\n\n";
   s += "Made by:\n\n```sh\n" + command + "\n```\n\n";
-  std::snprintf(line, sizeof line, "Benchmark `%s` (split %s, seed %d): %d subjects x %d frames. Fitting: %d iterations, a distillation round every %d, guidance %g, batch %d, seed %llu. Weights: `%s`.\n\n",
+  std::snprintf(line, sizeof line,
+                "Benchmark `%s` (split %s, seed %d): %d subjects x %d frames. Fitting: %d iterations, a distillation round every %d, "
+                "guidance %g, batch %d, seed %llu. Weights: `%s`.\n\n",
                 r.bench_dir.c_str(), r.split.c_str(), r.bench_seed, r.subjects, r.frames_per_subject, r.options.iterations,
                 r.options.refresh_every, r.options.guidance, r.options.batch, (unsigned long long)r.options.seed, r.weights.c_str());
   s += line;
   s += "All errors in millimetres on the 24 skeleton joints (MVE/PA-MVE: all mesh vertices).\n\n";
-  s += "## Table 1: pelvis-aligned\n\n| method | MPJPE | PA-MPJPE | MVE | PA-MVE | 2D error (px) | accel (mm/frame²) | s/frame | PointDiT share |\n|---|---|---|---|---|---|---|---|---|\n";
+  s += "## Table 1: pelvis-aligned\n\n| method | MPJPE | PA-MPJPE | MVE | PA-MVE | 2D error (px) | accel (mm/frame²) | s/frame | PointDiT "
+       "share |\n|---|---|---|---|---|---|---|---|---|\n";
   for (const MethodResult& m : r.methods) {
-    std::snprintf(line, sizeof line, "| %s | %.1f | %.1f | %.1f | %.1f | %.1f | %.1f | %.3f | %.0f %% |\n", m.name.c_str(), m.mpjpe, m.pa_mpjpe, m.mve,
-                  m.pa_mve, m.reprojection_px, m.accel, m.seconds_per_frame, 100 * m.network_share);
+    std::snprintf(line, sizeof line, "| %s | %.1f | %.1f | %.1f | %.1f | %.1f | %.1f | %.3f | %.0f %% |\n", m.name.c_str(), m.mpjpe,
+                  m.pa_mpjpe, m.mve, m.pa_mve, m.reprojection_px, m.accel, m.seconds_per_frame, 100 * m.network_share);
     s += line;
   }
   s += "\n## Table 2: camera coordinates\n\n| method | C-MPJPE | pelvis error |\n|---|---|---|\n";
@@ -425,9 +428,11 @@ std::string markdown(const Report& r, const std::string& command) {
     std::snprintf(line, sizeof line, "| %s | %.1f | %.1f |\n", m.name.c_str(), m.c_mpjpe, m.pelvis);
     s += line;
   }
-  s += "\n## Table 3: shape (zero-pose mesh against the true shape)\n\n| shape | joint mean | joint max | vertex mean | vertex max |\n|---|---|---|---|---|\n";
+  s += "\n## Table 3: shape (zero-pose mesh against the true shape)\n\n| shape | joint mean | joint max | vertex mean | vertex max "
+       "|\n|---|---|---|---|---|\n";
   for (const ShapeResult& x : r.shapes) {
-    std::snprintf(line, sizeof line, "| %s | %.1f | %.1f | %.1f | %.1f |\n", x.name.c_str(), x.joint_mean, x.joint_max, x.vertex_mean, x.vertex_max);
+    std::snprintf(line, sizeof line, "| %s | %.1f | %.1f | %.1f | %.1f |\n", x.name.c_str(), x.joint_mean, x.joint_max, x.vertex_mean,
+                  x.vertex_max);
     s += line;
   }
   // Table 6: the ablations, each group against the full method (where both were run).
@@ -452,8 +457,8 @@ std::string markdown(const Report& r, const std::string& command) {
       for (const MethodResult& m : r.methods)
         if (m.name == name) {
           ++n;
-          std::snprintf(line, sizeof line, "| %s | %s | %.1f | %.1f | %.1f | %.1f | %.1f |", g.title, m.name.c_str(), m.mpjpe, m.pa_mpjpe, m.mve,
-                        m.c_mpjpe, m.pelvis);
+          std::snprintf(line, sizeof line, "| %s | %s | %.1f | %.1f | %.1f | %.1f | %.1f |", g.title, m.name.c_str(), m.mpjpe, m.pa_mpjpe,
+                        m.mve, m.c_mpjpe, m.pelvis);
           rows_md += line;
           if (full && &m != full) {
             std::snprintf(line, sizeof line, " %+.1f / %+.1f |\n", m.mpjpe - full->mpjpe, m.c_mpjpe - full->c_mpjpe);
@@ -466,7 +471,8 @@ std::string markdown(const Report& r, const std::string& command) {
   }
   if (!t6.empty())
     s += "\n## Table 6: ablations\n\n| varied | method | MPJPE | PA-MPJPE | MVE | C-MPJPE | pelvis | vs phd: MPJPE / C-MPJPE |\n"
-         "|---|---|---|---|---|---|---|---|\n" + t6;
+         "|---|---|---|---|---|---|---|---|\n" +
+         t6;
   s += "\n## Methods\n\n";
   for (const MethodResult& m : r.methods) s += "- `" + m.name + "`: " + m.description + "\n";
   return s;

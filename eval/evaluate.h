@@ -29,8 +29,8 @@ const char* shape_source_name(ShapeSource s);
 struct Method {
   std::string name, description;
   ShapeSource shape = ShapeSource::Shapify;
-  bool optimise = true;   // false: the initialisation alone (a prior sample through the point fitter)
-  bool prior = true;      // point distillation
+  bool optimise = true;  // false: the initialisation alone (a prior sample through the point fitter)
+  bool prior = true;     // point distillation
   bool angle_term = true;
   phd::InitSource init = phd::InitSource::PriorSample;
   bool noisy_truth_init = false;  // init = the truth perturbed like a regressor (see evaluate.cpp)
@@ -44,10 +44,10 @@ const std::vector<Method>& known_methods();
 std::vector<Method> parse_methods(const std::string& list);
 
 struct EvalOptions {
-  int iterations = 100;  // fitting iterations
-  int batch = 32;        // frames per batch
+  int iterations = 100;                                 // fitting iterations
+  int batch = 32;                                       // frames per batch
   int refresh_every = phd::FitOptions{}.refresh_every;  // iterations between distillation rounds
-  double guidance = phd::FitOptions{}.guidance;       // classifier-free guidance (1: one pass)
+  double guidance = phd::FitOptions{}.guidance;         // classifier-free guidance (1: one pass)
   uint64_t seed = 1;
   int shape_dims = 10;
   std::string gmm = "weights/gmm_pose.npz";  // the pose mixture of the smplify methods
@@ -75,9 +75,8 @@ struct Report {
 };
 
 // progress(done, total) after each (method, subject).
-Report evaluate(const Benchmark& bench, const smpl::BodyModel& model, const phd::PointPrior* prior,
-                const std::vector<Method>& methods, const EvalOptions& opt,
-                const std::function<void(int, int)>& progress = nullptr);
+Report evaluate(const Benchmark& bench, const smpl::BodyModel& model, const phd::PointPrior* prior, const std::vector<Method>& methods,
+                const EvalOptions& opt, const std::function<void(int, int)>& progress = nullptr);
 
 json::Value to_json(const Report& r);
 std::string markdown(const Report& r, const std::string& command);

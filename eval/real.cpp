@@ -11,7 +11,7 @@
 
 namespace eval {
 
-const char* const kRealPointNames[kRealPoints] = {"RHip",   "LHip",   "RKnee",  "LKnee",  "RAnkle", "LAnkle", "RShoulder",
+const char* const kRealPointNames[kRealPoints] = {"RHip",      "LHip",   "RKnee",  "LKnee",  "RAnkle", "LAnkle", "RShoulder",
                                                   "LShoulder", "RElbow", "LElbow", "RWrist", "LWrist", "Nose"};
 const int kRealPointJoint[kRealPoints] = {2, 1, 5, 4, 8, 7, 17, 16, 19, 18, 21, 20, 24};
 
@@ -58,7 +58,8 @@ RealTruth load_real_truth(const std::string& path) {
     for (int k = 0; k < kRealPoints; ++k) {
       const json::Value* p = fr.find(kRealPointNames[k]);
       if (!p || p->is_null()) continue;
-      if (!p->is_array() || p->size() != 3) throw nn::IoError(path + ": frame " + std::to_string(f) + " \"" + kRealPointNames[k] + "\" is not [x, y, z]");
+      if (!p->is_array() || p->size() != 3)
+        throw nn::IoError(path + ": frame " + std::to_string(f) + " \"" + kRealPointNames[k] + "\" is not [x, y, z]");
       for (int d = 0; d < 3; ++d) {
         const json::Value& v = (*p)[size_t(d)];
         if (!v.is_number() || !std::isfinite(v.as_number()))

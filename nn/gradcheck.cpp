@@ -10,13 +10,12 @@ namespace nn {
 
 std::string GradCheckResult::message() const {
   char buf[256];
-  std::snprintf(buf, sizeof buf, "%s: max scaled error %.3g at input %d element %lld (analytic %.10g, numeric %.10g)",
-                ok ? "ok" : "FAILED", max_error, worst_input, (long long)worst_index, analytic, numeric);
+  std::snprintf(buf, sizeof buf, "%s: max scaled error %.3g at input %d element %lld (analytic %.10g, numeric %.10g)", ok ? "ok" : "FAILED",
+                max_error, worst_input, (long long)worst_index, analytic, numeric);
   return buf;
 }
 
-GradCheckResult grad_check(const GradFn& f, const std::vector<GradInput>& inputs, double h, double tol,
-                           uint64_t seed) {
+GradCheckResult grad_check(const GradFn& f, const std::vector<GradInput>& inputs, double h, double tol, uint64_t seed) {
   GradCheckResult res;
   Tape<double> tp;
   std::vector<Tensor<double>> xs;

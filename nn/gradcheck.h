@@ -28,11 +28,10 @@ struct GradCheckResult {
   int worst_input = -1;
   int64_t worst_index = -1;
   double analytic = 0, numeric = 0;  // at the worst element
-  std::vector<const OpDef*> ops;    // the ops the tape recorded
+  std::vector<const OpDef*> ops;     // the ops the tape recorded
   std::string message() const;
 };
 
-GradCheckResult grad_check(const GradFn& f, const std::vector<GradInput>& inputs, double h = 1e-6,
-                           double tol = 1e-6, uint64_t seed = 1);
+GradCheckResult grad_check(const GradFn& f, const std::vector<GradInput>& inputs, double h = 1e-6, double tol = 1e-6, uint64_t seed = 1);
 
 }  // namespace nn

@@ -7,8 +7,8 @@
 
 #include <Eigen/Core>
 
-#include "nn/simd_avx2.h"
 #include "nn/parallel.h"
+#include "nn/simd_avx2.h"
 
 namespace nn {
 
@@ -43,8 +43,8 @@ void gemm_apply(RowMap<T>& C, const MA& A, const MB& B, T alpha, T beta) {
 
 // One tile: rows [m0, m0+mn) and columns [n0, n0+nn) of C.
 template <typename T>
-void gemm_tile(bool ta, bool tb, int m0, int mn, int n0, int nn, int K, T alpha, const T* A,
-               int lda, const T* B, int ldb, T beta, T* C, int ldc) {
+void gemm_tile(bool ta, bool tb, int m0, int mn, int n0, int nn, int K, T alpha, const T* A, int lda, const T* B, int ldb, T beta, T* C,
+               int ldc) {
   RowMap<T> Ct(C + int64_t(m0) * ldc + n0, mn, nn, Stride(ldc));
   if (!ta && !tb) {
     ConstRowMap<T> a(A + int64_t(m0) * lda, mn, K, Stride(lda));
@@ -66,20 +66,17 @@ void gemm_tile(bool ta, bool tb, int m0, int mn, int n0, int nn, int K, T alpha,
 }
 
 // The float AVX2/FMA path where the CPU has it (nn/gemm_avx2.h); false: use Eigen.
-bool gemm_avx2(bool ta, bool tb, int M, int N, int K, float alpha, const float* A, int lda, const float* B, int ldb,
-               float beta, float* C, int ldc, bool parallel) {
+bool gemm_avx2(bool ta, bool tb, int M, int N, int K, float alpha, const float* A, int lda, const float* B, int ldb, float beta, float* C,
+               int ldc, bool parallel) {
   if (!avx2::available()) return false;
   avx2::gemm(ta, tb, M, N, K, alpha, A, lda, B, ldb, beta, C, ldc, parallel);
   return true;
 }
-bool gemm_avx2(bool, bool, int, int, int, double, const double*, int, const double*, int, double, double*, int, bool) {
-  return false;
-}
+bool gemm_avx2(bool, bool, int, int, int, double, const double*, int, const double*, int, double, double*, int, bool) { return false; }
 
 // The whole product on the calling thread (for use inside a parallel loop).
 template <typename T>
-void gemm_serial(bool ta, bool tb, int M, int N, int K, T alpha, const T* A, int lda, const T* B, int ldb, T beta,
-                 T* C, int ldc) {
+void gemm_serial(bool ta, bool tb, int M, int N, int K, T alpha, const T* A, int lda, const T* B, int ldb, T beta, T* C, int ldc) {
   if (M <= 0 || N <= 0) return;
   if (gemm_avx2(ta, tb, M, N, K, alpha, A, lda, B, ldb, beta, C, ldc, false)) return;
   gemm_tile(ta, tb, 0, M, 0, N, K, alpha, A, lda, B, ldb, beta, C, ldc);
@@ -88,8 +85,7 @@ void gemm_serial(bool ta, bool tb, int M, int N, int K, T alpha, const T* A, int
 }  // namespace
 
 template <typename T>
-void gemm(bool ta, bool tb, int M, int N, int K, T alpha, const T* A, int lda, const T* B,
-          int ldb, T beta, T* C, int ldc) {
+void gemm(bool ta, bool tb, int M, int N, int K, T alpha, const T* A, int lda, const T* B, int ldb, T beta, T* C, int ldc) {
   if (M <= 0 || N <= 0) return;
   if (gemm_avx2(ta, tb, M, N, K, alpha, A, lda, B, ldb, beta, C, ldc, true)) return;
   if (K <= 0) {
@@ -114,8 +110,7 @@ void gemm(bool ta, bool tb, int M, int N, int K, T alpha, const T* A, int lda, c
 }
 
 template <typename T>
-void gemm_bias(bool ta, bool tb, int M, int N, int K, const T* A, int lda, const T* B, int ldb, const T* bias,
-               T* C, int ldc) {
+void gemm_bias(bool ta, bool tb, int M, int N, int K, const T* A, int lda, const T* B, int ldb, const T* bias, T* C, int ldc) {
   if constexpr (std::is_same<T, float>::value) {
     if (avx2::available()) {
       avx2::gemm(ta, tb, M, N, K, 1.0f, A, lda, B, ldb, 0.0f, C, ldc, true, bias);
@@ -123,15 +118,17 @@ void gemm_bias(bool ta, bool tb, int M, int N, int K, const T* A, int lda, const
     }
   }
   gemm(ta, tb, M, N, K, T(1), A, lda, B, ldb, T(0), C, ldc);
-  parallel_for(M, [&](int64_t i) {
-    T* c = C + i * ldc;
-    for (int j = 0; j < N; ++j) c[j] += bias[j];
-  }, 64);
+  parallel_for(
+      M,
+      [&](int64_t i) {
+        T* c = C + i * ldc;
+        for (int j = 0; j < N; ++j) c[j] += bias[j];
+      },
+      64);
 }
 
 template <typename T>
-void gemm_reference(bool ta, bool tb, int M, int N, int K, T alpha, const T* A, int lda,
-                    const T* B, int ldb, T beta, T* C, int ldc) {
+void gemm_reference(bool ta, bool tb, int M, int N, int K, T alpha, const T* A, int lda, const T* B, int ldb, T beta, T* C, int ldc) {
   for (int i = 0; i < M; ++i) {
     for (int j = 0; j < N; ++j) {
       double s = 0;
@@ -235,7 +232,6 @@ void softmax_rows_reference(T* S, int rows, int n) {
 // ---------------------------------------------------------------------------
 // Attention
 
-
 template <typename T>
 void attention_forward(const T* qkv, T* out, T* P, int B, int N, int D, int H) {
   const int Dh = D / H;
@@ -261,24 +257,21 @@ void attention_forward_reference(const T* qkv, T* out, T* P, int B, int N, int D
       for (int i = 0; i < N; ++i)
         for (int j = 0; j < N; ++j) {
           double s = 0;
-          for (int c = 0; c < Dh; ++c)
-            s += double(base[int64_t(i) * 3 * D + c]) * double(base[int64_t(j) * 3 * D + D + c]);
+          for (int c = 0; c < Dh; ++c) s += double(base[int64_t(i) * 3 * D + c]) * double(base[int64_t(j) * 3 * D + D + c]);
           p[int64_t(i) * N + j] = T(s * scale);
         }
       softmax_rows(p, N, N);
       for (int i = 0; i < N; ++i)
         for (int c = 0; c < Dh; ++c) {
           double s = 0;
-          for (int j = 0; j < N; ++j)
-            s += double(p[int64_t(i) * N + j]) * double(base[int64_t(j) * 3 * D + 2 * D + c]);
+          for (int j = 0; j < N; ++j) s += double(p[int64_t(i) * N + j]) * double(base[int64_t(j) * 3 * D + 2 * D + c]);
           out[(int64_t(b) * N + i) * D + h * Dh + c] = T(s);
         }
     }
 }
 
 template <typename T>
-void attention_backward(const T* qkv, const T* P, const T* dout, T* dqkv, T* scratch, int B,
-                        int N, int D, int H) {
+void attention_backward(const T* qkv, const T* P, const T* dout, T* dqkv, T* scratch, int B, int N, int D, int H) {
   const int Dh = D / H;
   const T scale = T(1) / std::sqrt(T(Dh));
   const int ld = 3 * D;
@@ -290,8 +283,8 @@ void attention_backward(const T* qkv, const T* P, const T* dout, T* dqkv, T* scr
     const T* Pm = P + bh * N * N;
     const T* dO = dout + int64_t(b) * N * D + h * Dh;
     T* ds = scratch + bh * N * N;
-    gemm_serial(true, false, N, Dh, N, T(1), Pm, N, dO, D, T(1), dV, ld);   // dV += P^T dO
-    gemm_serial(false, true, N, N, Dh, T(1), dO, D, V, ld, T(0), ds, N);    // dP = dO V^T
+    gemm_serial(true, false, N, Dh, N, T(1), Pm, N, dO, D, T(1), dV, ld);  // dV += P^T dO
+    gemm_serial(false, true, N, N, Dh, T(1), dO, D, V, ld, T(0), ds, N);   // dP = dO V^T
     // Softmax backward: dS = P * (dP - rowsum(dP * P)).
     for (int i = 0; i < N; ++i) {
       const T* prow = Pm + int64_t(i) * N;
@@ -306,8 +299,7 @@ void attention_backward(const T* qkv, const T* P, const T* dout, T* dqkv, T* scr
 }
 
 template <typename T>
-void attention_backward_reference(const T* qkv, const T* P, const T* dout, T* dqkv, T* scratch,
-                                  int B, int N, int D, int H) {
+void attention_backward_reference(const T* qkv, const T* P, const T* dout, T* dqkv, T* scratch, int B, int N, int D, int H) {
   const int Dh = D / H;
   const double scale = 1.0 / std::sqrt(double(Dh));
   const int64_t ld = 3 * int64_t(D);
@@ -334,8 +326,7 @@ void attention_backward_reference(const T* qkv, const T* P, const T* dout, T* dq
           ds[int64_t(i) * N + j] = T(s);
           dot += s * double(p[int64_t(i) * N + j]);
         }
-        for (int j = 0; j < N; ++j)
-          ds[int64_t(i) * N + j] = T(double(p[int64_t(i) * N + j]) * (double(ds[int64_t(i) * N + j]) - dot));
+        for (int j = 0; j < N; ++j) ds[int64_t(i) * N + j] = T(double(p[int64_t(i) * N + j]) * (double(ds[int64_t(i) * N + j]) - dot));
       }
       for (int i = 0; i < N; ++i)  // dQ = scale dS K, dK = scale dS^T Q
         for (int c = 0; c < Dh; ++c) {
@@ -350,18 +341,16 @@ void attention_backward_reference(const T* qkv, const T* P, const T* dout, T* dq
     }
 }
 
-#define NN_INSTANTIATE(T)                                                                        \
-  template void gemm<T>(bool, bool, int, int, int, T, const T*, int, const T*, int, T, T*, int); \
-  template void gemm_bias<T>(bool, bool, int, int, int, const T*, int, const T*, int, const T*, T*, int); \
-  template void gemm_reference<T>(bool, bool, int, int, int, T, const T*, int, const T*, int, T, \
-                                  T*, int);                                                      \
-  template void attention_forward<T>(const T*, T*, T*, int, int, int, int);                      \
-  template void attention_forward_reference<T>(const T*, T*, T*, int, int, int, int);            \
-  template void attention_backward<T>(const T*, const T*, const T*, T*, T*, int, int, int, int); \
-  template void attention_backward_reference<T>(const T*, const T*, const T*, T*, T*, int, int,  \
-                                                int, int);                                      \
-  template void exp_reference<T>(const T*, T*, int64_t);                                         \
-  template void softmax_rows<T>(T*, int, int);                                                   \
+#define NN_INSTANTIATE(T)                                                                                  \
+  template void gemm<T>(bool, bool, int, int, int, T, const T*, int, const T*, int, T, T*, int);           \
+  template void gemm_bias<T>(bool, bool, int, int, int, const T*, int, const T*, int, const T*, T*, int);  \
+  template void gemm_reference<T>(bool, bool, int, int, int, T, const T*, int, const T*, int, T, T*, int); \
+  template void attention_forward<T>(const T*, T*, T*, int, int, int, int);                                \
+  template void attention_forward_reference<T>(const T*, T*, T*, int, int, int, int);                      \
+  template void attention_backward<T>(const T*, const T*, const T*, T*, T*, int, int, int, int);           \
+  template void attention_backward_reference<T>(const T*, const T*, const T*, T*, T*, int, int, int, int); \
+  template void exp_reference<T>(const T*, T*, int64_t);                                                   \
+  template void softmax_rows<T>(T*, int, int);                                                             \
   template void softmax_rows_reference<T>(T*, int, int);
 NN_INSTANTIATE(float)
 NN_INSTANTIATE(double)

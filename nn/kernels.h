@@ -30,16 +30,13 @@ void softmax_rows_reference(T* S, int rows, int n);
 // op(B) = B (stored [K,N], ldb >= N) or B^T when tb (stored [N,K], ldb >= K).
 // beta == 0 ignores the previous contents of C (NaN included).
 template <typename T>
-void gemm(bool ta, bool tb, int M, int N, int K, T alpha, const T* A, int lda, const T* B,
-          int ldb, T beta, T* C, int ldc);
+void gemm(bool ta, bool tb, int M, int N, int K, T alpha, const T* A, int lda, const T* B, int ldb, T beta, T* C, int ldc);
 // C[M,N] = op(A) op(B) + bias (bias [N] added to every row; C's contents ignored): the
 // bias added in the GEMM's own pass over C where the kernel allows it.
 template <typename T>
-void gemm_bias(bool ta, bool tb, int M, int N, int K, const T* A, int lda, const T* B, int ldb, const T* bias,
-               T* C, int ldc);
+void gemm_bias(bool ta, bool tb, int M, int N, int K, const T* A, int lda, const T* B, int ldb, const T* bias, T* C, int ldc);
 template <typename T>
-void gemm_reference(bool ta, bool tb, int M, int N, int K, T alpha, const T* A, int lda,
-                    const T* B, int ldb, T beta, T* C, int ldc);
+void gemm_reference(bool ta, bool tb, int M, int N, int K, T alpha, const T* A, int lda, const T* B, int ldb, T beta, T* C, int ldc);
 
 // Multi-head scaled-dot-product self-attention (no mask).
 //   qkv  [B, N, 3D]   q = qkv[..., 0:D], k = qkv[..., D:2D], v = qkv[..., 2D:3D];
@@ -54,10 +51,8 @@ void attention_forward_reference(const T* qkv, T* out, T* P, int B, int N, int D
 // Adds the gradient of the attention above into dqkv [B, N, 3D] given dout [B, N, D].
 // scratch: B*H*N*N elements of work space.
 template <typename T>
-void attention_backward(const T* qkv, const T* P, const T* dout, T* dqkv, T* scratch, int B,
-                        int N, int D, int H);
+void attention_backward(const T* qkv, const T* P, const T* dout, T* dqkv, T* scratch, int B, int N, int D, int H);
 template <typename T>
-void attention_backward_reference(const T* qkv, const T* P, const T* dout, T* dqkv, T* scratch,
-                                  int B, int N, int D, int H);
+void attention_backward_reference(const T* qkv, const T* P, const T* dout, T* dqkv, T* scratch, int B, int N, int D, int H);
 
 }  // namespace nn

@@ -36,38 +36,57 @@ struct NonDeduced {
   using type = T;
 };
 template <typename T>
-Tensor<T> linear(Tape<T>& tp, const Tensor<T>& x, const Tensor<T>& W,
-                 const typename NonDeduced<Tensor<T>>::type* bias = nullptr);
+Tensor<T> linear(Tape<T>& tp, const Tensor<T>& x, const Tensor<T>& W, const typename NonDeduced<Tensor<T>>::type* bias = nullptr);
 
 // ---- elementwise -----------------------------------------------------------------
-template <typename T> Tensor<T> add(Tape<T>& tp, const Tensor<T>& a, const Tensor<T>& b);
-template <typename T> Tensor<T> sub(Tape<T>& tp, const Tensor<T>& a, const Tensor<T>& b);
-template <typename T> Tensor<T> mul(Tape<T>& tp, const Tensor<T>& a, const Tensor<T>& b);
-template <typename T> Tensor<T> div(Tape<T>& tp, const Tensor<T>& a, const Tensor<T>& b);
+template <typename T>
+Tensor<T> add(Tape<T>& tp, const Tensor<T>& a, const Tensor<T>& b);
+template <typename T>
+Tensor<T> sub(Tape<T>& tp, const Tensor<T>& a, const Tensor<T>& b);
+template <typename T>
+Tensor<T> mul(Tape<T>& tp, const Tensor<T>& a, const Tensor<T>& b);
+template <typename T>
+Tensor<T> div(Tape<T>& tp, const Tensor<T>& a, const Tensor<T>& b);
 // alpha * x + beta
-template <typename T> Tensor<T> scale(Tape<T>& tp, const Tensor<T>& x, double alpha, double beta = 0);
-template <typename T> Tensor<T> exp(Tape<T>& tp, const Tensor<T>& x);
-template <typename T> Tensor<T> log(Tape<T>& tp, const Tensor<T>& x);
-template <typename T> Tensor<T> sqrt(Tape<T>& tp, const Tensor<T>& x);
-template <typename T> Tensor<T> abs(Tape<T>& tp, const Tensor<T>& x);     // d/dx = sign(x), 0 at 0
-template <typename T> Tensor<T> square(Tape<T>& tp, const Tensor<T>& x);
-template <typename T> Tensor<T> tanh(Tape<T>& tp, const Tensor<T>& x);
-template <typename T> Tensor<T> sigmoid(Tape<T>& tp, const Tensor<T>& x);
-template <typename T> Tensor<T> silu(Tape<T>& tp, const Tensor<T>& x);    // x * sigmoid(x)
+template <typename T>
+Tensor<T> scale(Tape<T>& tp, const Tensor<T>& x, double alpha, double beta = 0);
+template <typename T>
+Tensor<T> exp(Tape<T>& tp, const Tensor<T>& x);
+template <typename T>
+Tensor<T> log(Tape<T>& tp, const Tensor<T>& x);
+template <typename T>
+Tensor<T> sqrt(Tape<T>& tp, const Tensor<T>& x);
+template <typename T>
+Tensor<T> abs(Tape<T>& tp, const Tensor<T>& x);  // d/dx = sign(x), 0 at 0
+template <typename T>
+Tensor<T> square(Tape<T>& tp, const Tensor<T>& x);
+template <typename T>
+Tensor<T> tanh(Tape<T>& tp, const Tensor<T>& x);
+template <typename T>
+Tensor<T> sigmoid(Tape<T>& tp, const Tensor<T>& x);
+template <typename T>
+Tensor<T> silu(Tape<T>& tp, const Tensor<T>& x);  // x * sigmoid(x)
 // tanh approximation: 0.5 x (1 + tanh(sqrt(2/pi) (x + 0.044715 x^3)))
-template <typename T> Tensor<T> gelu(Tape<T>& tp, const Tensor<T>& x);
+template <typename T>
+Tensor<T> gelu(Tape<T>& tp, const Tensor<T>& x);
 
 // ---- reductions and normalisation ------------------------------------------------
 // Over one axis, which is removed ([..., n, ...] -> [..., ...]; a 1-D input gives [1]).
-template <typename T> Tensor<T> sum(Tape<T>& tp, const Tensor<T>& x, int axis);
-template <typename T> Tensor<T> mean(Tape<T>& tp, const Tensor<T>& x, int axis);
+template <typename T>
+Tensor<T> sum(Tape<T>& tp, const Tensor<T>& x, int axis);
+template <typename T>
+Tensor<T> mean(Tape<T>& tp, const Tensor<T>& x, int axis);
 // Over every element -> [1].
-template <typename T> Tensor<T> sum_all(Tape<T>& tp, const Tensor<T>& x);
-template <typename T> Tensor<T> mean_all(Tape<T>& tp, const Tensor<T>& x);
+template <typename T>
+Tensor<T> sum_all(Tape<T>& tp, const Tensor<T>& x);
+template <typename T>
+Tensor<T> mean_all(Tape<T>& tp, const Tensor<T>& x);
 // Over the last axis.
-template <typename T> Tensor<T> softmax(Tape<T>& tp, const Tensor<T>& x);
+template <typename T>
+Tensor<T> softmax(Tape<T>& tp, const Tensor<T>& x);
 // (x - mean) / sqrt(var + eps) over the last axis, no affine parameters.
-template <typename T> Tensor<T> layer_norm(Tape<T>& tp, const Tensor<T>& x, double eps = 1e-6);
+template <typename T>
+Tensor<T> layer_norm(Tape<T>& tp, const Tensor<T>& x, double eps = 1e-6);
 
 // ---- fused adaLN pieces (DiT blocks) -----------------------------------------------
 // layer_norm(x) * (1 + scale) + shift with x [N, T, D] and shift, scale [N, D] (one row per
@@ -77,34 +96,45 @@ template <typename T>
 Tensor<T> modulate_ln(Tape<T>& tp, const Tensor<T>& x, const Tensor<T>& shift, const Tensor<T>& scale, double eps = 1e-6);
 // x + gate * h with x, h [N, T, D] and gate [N, D] broadcast over the tokens (a gated
 // residual), as add(x, mul(reshape(gate), h)) in one pass.
-template <typename T> Tensor<T> gated_add(Tape<T>& tp, const Tensor<T>& x, const Tensor<T>& gate, const Tensor<T>& h);
+template <typename T>
+Tensor<T> gated_add(Tape<T>& tp, const Tensor<T>& x, const Tensor<T>& gate, const Tensor<T>& h);
 
 // ---- shape -----------------------------------------------------------------------
 // A view: shares data and gradient with x (same element count).
-template <typename T> Tensor<T> reshape(Tape<T>& tp, const Tensor<T>& x, const Shape& s);
+template <typename T>
+Tensor<T> reshape(Tape<T>& tp, const Tensor<T>& x, const Shape& s);
 // out.dim(i) = x.dim(perm[i]); a copy.
-template <typename T> Tensor<T> permute(Tape<T>& tp, const Tensor<T>& x, std::initializer_list<int> perm);
-template <typename T> Tensor<T> transpose(Tape<T>& tp, const Tensor<T>& x, int d0, int d1);
+template <typename T>
+Tensor<T> permute(Tape<T>& tp, const Tensor<T>& x, std::initializer_list<int> perm);
+template <typename T>
+Tensor<T> transpose(Tape<T>& tp, const Tensor<T>& x, int d0, int d1);
 // Elements start .. end-1 of one axis; a copy.
-template <typename T> Tensor<T> slice(Tape<T>& tp, const Tensor<T>& x, int axis, int start, int end);
+template <typename T>
+Tensor<T> slice(Tape<T>& tp, const Tensor<T>& x, int axis, int start, int end);
 // Up to kMaxInputs tensors equal in every dim but `axis`.
-template <typename T> Tensor<T> concat(Tape<T>& tp, std::initializer_list<Tensor<T>> xs, int axis);
+template <typename T>
+Tensor<T> concat(Tape<T>& tp, std::initializer_list<Tensor<T>> xs, int axis);
 // table [V, D], rows idx[0..n) (each in [0, V)) -> [n, D]; idx is copied.
-template <typename T> Tensor<T> gather_rows(Tape<T>& tp, const Tensor<T>& table, const int* idx, int n);
+template <typename T>
+Tensor<T> gather_rows(Tape<T>& tp, const Tensor<T>& table, const int* idx, int n);
 
 // ---- attention -------------------------------------------------------------------
 // Multi-head self-attention: qkv [B, N, 3D] (q | k | v, head h at columns h*D/H ..)
 // -> [B, N, D]; softmax(q k^T / sqrt(D/H)) v per head, no mask, no projections.
-template <typename T> Tensor<T> attention(Tape<T>& tp, const Tensor<T>& qkv, int heads);
+template <typename T>
+Tensor<T> attention(Tape<T>& tp, const Tensor<T>& qkv, int heads);
 
 // ---- losses (-> [1]) ---------------------------------------------------------------
-template <typename T> Tensor<T> mse_loss(Tape<T>& tp, const Tensor<T>& a, const Tensor<T>& b);  // mean (a-b)^2
-template <typename T> Tensor<T> l1_loss(Tape<T>& tp, const Tensor<T>& a, const Tensor<T>& b);   // mean |a-b|
+template <typename T>
+Tensor<T> mse_loss(Tape<T>& tp, const Tensor<T>& a, const Tensor<T>& b);  // mean (a-b)^2
+template <typename T>
+Tensor<T> l1_loss(Tape<T>& tp, const Tensor<T>& a, const Tensor<T>& b);  // mean |a-b|
 
 // ---- body-model geometry (nn/ops_body.cpp) ------------------------------------------
 // Axis-angle [..., 3] -> rotation matrices [..., 3, 3] (Rodrigues' formula, with a
 // series expansion near angle 0 so values and derivatives stay exact there).
-template <typename T> Tensor<T> rodrigues(Tape<T>& tp, const Tensor<T>& axis_angle);
+template <typename T>
+Tensor<T> rodrigues(Tape<T>& tp, const Tensor<T>& axis_angle);
 // Forward kinematics. R [N, J, 3, 3] local rotations, joints [N, J, 3] rest joint
 // positions, parents[j] < j (parents[0] = -1) -> G [N, J, 3, 4] global transforms:
 // G_0 = [R_0 | j_0], G_j = G_parent [R_j | j_j - j_parent]; G[..., 3] is the posed joint.
@@ -120,11 +150,12 @@ Tensor<T> skin(Tape<T>& tp, const Tensor<T>& G, const Tensor<T>& joints, const T
 // out is computed by the caller (made with tp.empty(...)); if a gradient is needed,
 // out gets a gradient buffer and a node whose backward is `backward`. Returns out.
 template <typename T>
-Tensor<T> custom(Tape<T>& tp, std::initializer_list<Tensor<T>> ins, Tensor<T> out,
-                 CustomBackward<T> backward, void* ctx = nullptr, double flops = 0);
+Tensor<T> custom(Tape<T>& tp, std::initializer_list<Tensor<T>> ins, Tensor<T> out, CustomBackward<T> backward, void* ctx = nullptr,
+                 double flops = 0);
 
 // A view without gradient (stops backpropagation).
-template <typename T> Tensor<T> detach(const Tensor<T>& x) {
+template <typename T>
+Tensor<T> detach(const Tensor<T>& x) {
   Tensor<T> y = x;
   y.grad = nullptr;
   return y;

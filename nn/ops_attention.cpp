@@ -8,8 +8,8 @@
 
 namespace nn {
 
-using internal::Recorder;
 using internal::fail;
+using internal::Recorder;
 
 // ---------------------------------------------------------------------------
 // attention: qkv [B, N, 3D] -> [B, N, D]; iarg = {heads}; saved = P [B, H, N, N]
@@ -32,7 +32,8 @@ template <typename T>
 Tensor<T> attention(Tape<T>& tp, const Tensor<T>& qkv, int heads) {
   if (qkv.ndim() != 3 || qkv.dim(2) % 3 != 0) fail("attention", "qkv must be [B, N, 3D], got " + qkv.shape.str());
   const int B = qkv.dim(0), N = qkv.dim(1), D = qkv.dim(2) / 3;
-  if (heads <= 0 || D % heads != 0) fail("attention", "width " + std::to_string(D) + " is not divisible by " + std::to_string(heads) + " heads");
+  if (heads <= 0 || D % heads != 0)
+    fail("attention", "width " + std::to_string(D) + " is not divisible by " + std::to_string(heads) + " heads");
   Recorder<T> r(tp, op_attention, {qkv});
   r.node().iarg[0] = heads;
   Tensor<T> y = r.output(Shape{B, N, D});
@@ -48,8 +49,7 @@ Tensor<T> attention(Tape<T>& tp, const Tensor<T>& qkv, int heads) {
 
 // ---------------------------------------------------------------------------
 
-#define NN_ATTENTION_OPS(T)                                      \
-  template Tensor<T> attention(Tape<T>&, const Tensor<T>&, int);
+#define NN_ATTENTION_OPS(T) template Tensor<T> attention(Tape<T>&, const Tensor<T>&, int);
 NN_ATTENTION_OPS(float)
 NN_ATTENTION_OPS(double)
 #undef NN_ATTENTION_OPS

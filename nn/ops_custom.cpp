@@ -5,8 +5,8 @@
 
 namespace nn {
 
-using internal::Recorder;
 using internal::fail;
+using internal::Recorder;
 
 // ---------------------------------------------------------------------------
 // custom
@@ -19,8 +19,7 @@ static void custom_backward(Tape<T>&, const Node<T>& n) {
 NN_OP(op_custom, "custom", custom_backward);
 
 template <typename T>
-Tensor<T> custom(Tape<T>& tp, std::initializer_list<Tensor<T>> ins, Tensor<T> out,
-                 CustomBackward<T> backward, void* ctx, double flops) {
+Tensor<T> custom(Tape<T>& tp, std::initializer_list<Tensor<T>> ins, Tensor<T> out, CustomBackward<T> backward, void* ctx, double flops) {
   Recorder<T> r(tp, op_custom, ins);
   if (r.active()) {
     if (!backward) fail("custom", "an input requires a gradient but no backward was given");
@@ -34,8 +33,7 @@ Tensor<T> custom(Tape<T>& tp, std::initializer_list<Tensor<T>> ins, Tensor<T> ou
 
 // ---------------------------------------------------------------------------
 
-#define NN_CUSTOM_OPS(T)                                                                                              \
-  template Tensor<T> custom(Tape<T>&, std::initializer_list<Tensor<T>>, Tensor<T>, CustomBackward<T>, void*, double);
+#define NN_CUSTOM_OPS(T) template Tensor<T> custom(Tape<T>&, std::initializer_list<Tensor<T>>, Tensor<T>, CustomBackward<T>, void*, double);
 NN_CUSTOM_OPS(float)
 NN_CUSTOM_OPS(double)
 #undef NN_CUSTOM_OPS

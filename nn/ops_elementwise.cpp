@@ -11,9 +11,9 @@
 
 namespace nn {
 
-using internal::Recorder;
 using internal::fail;
 using internal::kGrain;
+using internal::Recorder;
 
 // ---------------------------------------------------------------------------
 // Broadcasting binary ops: add, sub, mul, div
@@ -42,8 +42,7 @@ Bcast make_bcast(const char* op, const Shape& a, const Shape& b) {
   bc.out.ndim = a.ndim > b.ndim ? a.ndim : b.ndim;
   for (int d = 0; d < 4; ++d) {
     const int x = pa.d[d], y = pb.d[d];
-    if (x != y && x != 1 && y != 1)
-      fail(op, "shapes " + a.str() + " and " + b.str() + " do not broadcast");
+    if (x != y && x != 1 && y != 1) fail(op, "shapes " + a.str() + " and " + b.str() + " do not broadcast");
     bc.o[d] = x == 1 ? y : x;
   }
   for (int d = 0; d < bc.out.ndim; ++d) bc.out.d[d] = bc.o[4 - bc.out.ndim + d];
@@ -59,16 +58,20 @@ void bcast_for_each(const Bcast& bc, F&& f) {
   const int* o = bc.o;
   const int64_t n = int64_t(o[0]) * o[1] * o[2] * o[3];
   if (bc.same) {
-    parallel_for(n, [&](int64_t i) { f(i, i, i); }, kGrain);
+    parallel_for(
+        n, [&](int64_t i) { f(i, i, i); }, kGrain);
     return;
   }
   const int64_t rows = int64_t(o[0]) * o[1] * o[2];
-  parallel_for(rows, [&](int64_t r) {
-    const int64_t i2 = r % o[2], i1 = (r / o[2]) % o[1], i0 = r / (int64_t(o[2]) * o[1]);
-    const int64_t a0 = i0 * bc.sa[0] + i1 * bc.sa[1] + i2 * bc.sa[2];
-    const int64_t b0 = i0 * bc.sb[0] + i1 * bc.sb[1] + i2 * bc.sb[2];
-    for (int64_t i3 = 0; i3 < o[3]; ++i3) f(r * o[3] + i3, a0 + i3 * bc.sa[3], b0 + i3 * bc.sb[3]);
-  }, kGrain / (o[3] > 0 ? o[3] : 1));
+  parallel_for(
+      rows,
+      [&](int64_t r) {
+        const int64_t i2 = r % o[2], i1 = (r / o[2]) % o[1], i0 = r / (int64_t(o[2]) * o[1]);
+        const int64_t a0 = i0 * bc.sa[0] + i1 * bc.sa[1] + i2 * bc.sa[2];
+        const int64_t b0 = i0 * bc.sb[0] + i1 * bc.sb[1] + i2 * bc.sb[2];
+        for (int64_t i3 = 0; i3 < o[3]; ++i3) f(r * o[3] + i3, a0 + i3 * bc.sa[3], b0 + i3 * bc.sb[3]);
+      },
+      kGrain / (o[3] > 0 ? o[3] : 1));
 }
 
 // The result coordinates [lo[d], hi[d]) along dims d < dims that read element `index` of
@@ -89,8 +92,8 @@ void reader_range(int64_t index, int dims, const Shape& px, const int64_t* sx, c
 template <typename T, class F>
 void bcast_reduce(const Bcast& bc, const Shape& px, const int64_t* sx, T* gx, F&& contrib) {
   if (bc.same) {
-    parallel_for(int64_t(bc.o[0]) * bc.o[1] * bc.o[2] * bc.o[3],
-                 [&](int64_t i) { gx[i] += contrib(i, i, i); }, kGrain);
+    parallel_for(
+        int64_t(bc.o[0]) * bc.o[1] * bc.o[2] * bc.o[3], [&](int64_t i) { gx[i] += contrib(i, i, i); }, kGrain);
     return;
   }
   const int* o = bc.o;
@@ -110,62 +113,71 @@ void bcast_reduce(const Bcast& bc, const Shape& px, const int64_t* sx, T* gx, F&
     const int L = o[3];
     if (px.numel() == 0) return;
     const int64_t rows = px.numel() / L;
-    parallel_for(rows, [&](int64_t r) {
-      int lo[3], hi[3];
-      reader_range(r, 3, px, sx, o, lo, hi);
-      double acc[256];
-      for (int c0 = 0; c0 < L; c0 += 256) {
-        const int c1 = L - c0 < 256 ? L : c0 + 256;
-        for (int c = c0; c < c1; ++c) acc[c - c0] = 0;
-        for (int i0 = lo[0]; i0 < hi[0]; ++i0)
-          for (int i1 = lo[1]; i1 < hi[1]; ++i1)
-            for (int i2 = lo[2]; i2 < hi[2]; ++i2) {
-              const int64_t orow = i0 * ostride[0] + i1 * ostride[1] + i2 * ostride[2];
-              const int64_t arow = i0 * bc.sa[0] + i1 * bc.sa[1] + i2 * bc.sa[2];
-              const int64_t brow = i0 * bc.sb[0] + i1 * bc.sb[1] + i2 * bc.sb[2];
-              for (int c = c0; c < c1; ++c)
-                acc[c - c0] += double(contrib(orow + c, arow + c * bc.sa[3], brow + c * bc.sb[3]));
-            }
-        for (int c = c0; c < c1; ++c) gx[r * L + c] += T(acc[c - c0]);
-      }
-    }, 1 + kGrain / 16 / (int64_t(L) * (int64_t(o[0]) * o[1] * o[2] * o[3] / px.numel()) + 1));
+    parallel_for(
+        rows,
+        [&](int64_t r) {
+          int lo[3], hi[3];
+          reader_range(r, 3, px, sx, o, lo, hi);
+          double acc[256];
+          for (int c0 = 0; c0 < L; c0 += 256) {
+            const int c1 = L - c0 < 256 ? L : c0 + 256;
+            for (int c = c0; c < c1; ++c) acc[c - c0] = 0;
+            for (int i0 = lo[0]; i0 < hi[0]; ++i0)
+              for (int i1 = lo[1]; i1 < hi[1]; ++i1)
+                for (int i2 = lo[2]; i2 < hi[2]; ++i2) {
+                  const int64_t orow = i0 * ostride[0] + i1 * ostride[1] + i2 * ostride[2];
+                  const int64_t arow = i0 * bc.sa[0] + i1 * bc.sa[1] + i2 * bc.sa[2];
+                  const int64_t brow = i0 * bc.sb[0] + i1 * bc.sb[1] + i2 * bc.sb[2];
+                  for (int c = c0; c < c1; ++c) acc[c - c0] += double(contrib(orow + c, arow + c * bc.sa[3], brow + c * bc.sb[3]));
+                }
+            for (int c = c0; c < c1; ++c) gx[r * L + c] += T(acc[c - c0]);
+          }
+        },
+        1 + kGrain / 16 / (int64_t(L) * (int64_t(o[0]) * o[1] * o[2] * o[3] / px.numel()) + 1));
     return;
   }
-  parallel_for(px.numel(), [&](int64_t ix) {
-    int lo[4], hi[4];
-    reader_range(ix, 4, px, sx, o, lo, hi);
-    double s = 0;
-    for (int i0 = lo[0]; i0 < hi[0]; ++i0)
-      for (int i1 = lo[1]; i1 < hi[1]; ++i1)
-        for (int i2 = lo[2]; i2 < hi[2]; ++i2)
-          for (int i3 = lo[3]; i3 < hi[3]; ++i3) {
-            const int64_t oi = i0 * ostride[0] + i1 * ostride[1] + i2 * ostride[2] + i3;
-            const int64_t ia = i0 * bc.sa[0] + i1 * bc.sa[1] + i2 * bc.sa[2] + i3 * bc.sa[3];
-            const int64_t ib = i0 * bc.sb[0] + i1 * bc.sb[1] + i2 * bc.sb[2] + i3 * bc.sb[3];
-            s += double(contrib(oi, ia, ib));
-          }
-    gx[ix] += T(s);
-  }, kGrain / 16);
+  parallel_for(
+      px.numel(),
+      [&](int64_t ix) {
+        int lo[4], hi[4];
+        reader_range(ix, 4, px, sx, o, lo, hi);
+        double s = 0;
+        for (int i0 = lo[0]; i0 < hi[0]; ++i0)
+          for (int i1 = lo[1]; i1 < hi[1]; ++i1)
+            for (int i2 = lo[2]; i2 < hi[2]; ++i2)
+              for (int i3 = lo[3]; i3 < hi[3]; ++i3) {
+                const int64_t oi = i0 * ostride[0] + i1 * ostride[1] + i2 * ostride[2] + i3;
+                const int64_t ia = i0 * bc.sa[0] + i1 * bc.sa[1] + i2 * bc.sa[2] + i3 * bc.sa[3];
+                const int64_t ib = i0 * bc.sb[0] + i1 * bc.sb[1] + i2 * bc.sb[2] + i3 * bc.sb[3];
+                s += double(contrib(oi, ia, ib));
+              }
+        gx[ix] += T(s);
+      },
+      kGrain / 16);
 }
 
 // Each binary op is f(a, b) and the gradient's share for each operand, da and db, given
 // the output's gradient g.
-template <typename T> struct AddF {
+template <typename T>
+struct AddF {
   static T f(T a, T b) { return a + b; }
   static T da(T g, T, T) { return g; }
   static T db(T g, T, T) { return g; }
 };
-template <typename T> struct SubF {
+template <typename T>
+struct SubF {
   static T f(T a, T b) { return a - b; }
   static T da(T g, T, T) { return g; }
   static T db(T g, T, T) { return -g; }
 };
-template <typename T> struct MulF {
+template <typename T>
+struct MulF {
   static T f(T a, T b) { return a * b; }
   static T da(T g, T, T b) { return g * b; }
   static T db(T g, T a, T) { return g * a; }
 };
-template <typename T> struct DivF {
+template <typename T>
+struct DivF {
   static T f(T a, T b) { return a / b; }
   static T da(T g, T, T b) { return g / b; }
   static T db(T g, T a, T b) { return -g * a / (b * b); }
@@ -204,35 +216,77 @@ NN_OP(op_div, "div", binary_backward<DivF>);
 
 }  // namespace
 
-template <typename T> Tensor<T> add(Tape<T>& tp, const Tensor<T>& a, const Tensor<T>& b) { return binary<AddF>(tp, op_add, a, b); }
-template <typename T> Tensor<T> sub(Tape<T>& tp, const Tensor<T>& a, const Tensor<T>& b) { return binary<SubF>(tp, op_sub, a, b); }
-template <typename T> Tensor<T> mul(Tape<T>& tp, const Tensor<T>& a, const Tensor<T>& b) { return binary<MulF>(tp, op_mul, a, b); }
-template <typename T> Tensor<T> div(Tape<T>& tp, const Tensor<T>& a, const Tensor<T>& b) { return binary<DivF>(tp, op_div, a, b); }
+template <typename T>
+Tensor<T> add(Tape<T>& tp, const Tensor<T>& a, const Tensor<T>& b) {
+  return binary<AddF>(tp, op_add, a, b);
+}
+template <typename T>
+Tensor<T> sub(Tape<T>& tp, const Tensor<T>& a, const Tensor<T>& b) {
+  return binary<SubF>(tp, op_sub, a, b);
+}
+template <typename T>
+Tensor<T> mul(Tape<T>& tp, const Tensor<T>& a, const Tensor<T>& b) {
+  return binary<MulF>(tp, op_mul, a, b);
+}
+template <typename T>
+Tensor<T> div(Tape<T>& tp, const Tensor<T>& a, const Tensor<T>& b) {
+  return binary<DivF>(tp, op_div, a, b);
+}
 
 // ---------------------------------------------------------------------------
 // Elementwise unary ops. Each is a pair f(x) and f'(x) given x and y = f(x).
 
 namespace {
 
-template <typename T> struct ExpF     { static T f(T x) { return std::exp(x); }  static T df(T, T y) { return y; } };
-template <typename T> struct LogF     { static T f(T x) { return std::log(x); }  static T df(T x, T) { return T(1) / x; } };
-template <typename T> struct SqrtF    { static T f(T x) { return std::sqrt(x); } static T df(T, T y) { return T(0.5) / y; } };
-template <typename T> struct AbsF     { static T f(T x) { return std::abs(x); }  static T df(T x, T) { return T((x > 0) - (x < 0)); } };
-template <typename T> struct SquareF  { static T f(T x) { return x * x; }        static T df(T x, T) { return T(2) * x; } };
-template <typename T> struct TanhF    { static T f(T x) { return std::tanh(x); } static T df(T, T y) { return T(1) - y * y; } };
-template <typename T> struct SigmoidF {
+template <typename T>
+struct ExpF {
+  static T f(T x) { return std::exp(x); }
+  static T df(T, T y) { return y; }
+};
+template <typename T>
+struct LogF {
+  static T f(T x) { return std::log(x); }
+  static T df(T x, T) { return T(1) / x; }
+};
+template <typename T>
+struct SqrtF {
+  static T f(T x) { return std::sqrt(x); }
+  static T df(T, T y) { return T(0.5) / y; }
+};
+template <typename T>
+struct AbsF {
+  static T f(T x) { return std::abs(x); }
+  static T df(T x, T) { return T((x > 0) - (x < 0)); }
+};
+template <typename T>
+struct SquareF {
+  static T f(T x) { return x * x; }
+  static T df(T x, T) { return T(2) * x; }
+};
+template <typename T>
+struct TanhF {
+  static T f(T x) { return std::tanh(x); }
+  static T df(T, T y) { return T(1) - y * y; }
+};
+template <typename T>
+struct SigmoidF {
   static T f(T x) { return x >= 0 ? T(1) / (T(1) + std::exp(-x)) : std::exp(x) / (T(1) + std::exp(x)); }
   static T df(T, T y) { return y * (T(1) - y); }
 };
-template <typename T> struct SiluF {
+template <typename T>
+struct SiluF {
   static T f(T x) { return x * SigmoidF<T>::f(x); }
-  static T df(T x, T) { const T s = SigmoidF<T>::f(x); return s * (T(1) + x * (T(1) - s)); }
+  static T df(T x, T) {
+    const T s = SigmoidF<T>::f(x);
+    return s * (T(1) + x * (T(1) - s));
+  }
 };
 // GELU, tanh form: 0.5 x (1 + tanh(u)), u = sqrt(2/pi) (x + 0.044715 x^3), with
 // tanh(u) = 1 - 2 / (exp(2u) + 1): one exp (vectorised, exp_array) instead of libm's
 // slower tanh (exact in exact arithmetic, within a few ulp of tanh in absolute terms,
 // right at +-inf). Evaluated in blocks: the exps of a block first, then the rest.
-template <typename T> struct Gelu {
+template <typename T>
+struct Gelu {
   static constexpr double kC = 0.7978845608028654;  // sqrt(2 / pi)
   static constexpr double kA = 0.044715;
   static constexpr int64_t kBlock = 512;
@@ -254,12 +308,15 @@ void gelu_backward(Tape<T>&, const Node<T>& nd) {
   const Tensor<T>& x = nd.in[0];
   if (!x.grad) return;
   const int64_t n = x.numel(), B = Gelu<T>::kBlock, blocks = (n + B - 1) / B;
-  parallel_for(blocks, [&](int64_t b) {
-    T e[Gelu<T>::kBlock] = {};  // (zeroed: only e[0, m) is used, but the compiler cannot see that)
-    const int64_t i0 = b * B, m = n - i0 < B ? n - i0 : B;
-    Gelu<T>::exps(x.data + i0, e, m);
-    for (int64_t j = 0; j < m; ++j) x.grad[i0 + j] += nd.out.grad[i0 + j] * Gelu<T>::df(x.data[i0 + j], e[j]);
-  }, kGrain / B);
+  parallel_for(
+      blocks,
+      [&](int64_t b) {
+        T e[Gelu<T>::kBlock] = {};  // (zeroed: only e[0, m) is used, but the compiler cannot see that)
+        const int64_t i0 = b * B, m = n - i0 < B ? n - i0 : B;
+        Gelu<T>::exps(x.data + i0, e, m);
+        for (int64_t j = 0; j < m; ++j) x.grad[i0 + j] += nd.out.grad[i0 + j] * Gelu<T>::df(x.data[i0 + j], e[j]);
+      },
+      kGrain / B);
 }
 
 template <template <typename> class F, typename T>
@@ -270,7 +327,8 @@ void unary_backward(Tape<T>&, const Node<T>& n) {
   const T* Y = n.out.data;
   const T* G = n.out.grad;
   T* GX = x.grad;
-  parallel_for(x.numel(), [&](int64_t i) { GX[i] += G[i] * F<T>::df(X[i], Y[i]); }, kGrain);
+  parallel_for(
+      x.numel(), [&](int64_t i) { GX[i] += G[i] * F<T>::df(X[i], Y[i]); }, kGrain);
 }
 
 template <template <typename> class F, typename T>
@@ -279,7 +337,8 @@ Tensor<T> unary(Tape<T>& tp, const OpDef& op, const Tensor<T>& x, double flops_p
   Tensor<T> y = r.output(x.shape);
   const T* X = x.data;
   T* Y = y.data;
-  parallel_for(x.numel(), [&](int64_t i) { Y[i] = F<T>::f(X[i]); }, kGrain);
+  parallel_for(
+      x.numel(), [&](int64_t i) { Y[i] = F<T>::f(X[i]); }, kGrain);
   return r.finish(flops_per_element * double(x.numel()));
 }
 
@@ -300,24 +359,51 @@ Tensor<T> gelu(Tape<T>& tp, const Tensor<T>& x) {
   Tensor<T> y = r.output(x.shape);
   const int64_t n = x.numel(), B = Gelu<T>::kBlock, blocks = (n + B - 1) / B;
   const bool simd = std::is_same<T, float>::value && !tp.reference_kernels && avx2::available();
-  parallel_for(blocks, [&](int64_t b) {
-    const int64_t i0 = b * B, m = n - i0 < B ? n - i0 : B;
-    if (simd) return avx2::gelu(reinterpret_cast<const float*>(x.data + i0), reinterpret_cast<float*>(y.data + i0), m);
-    T e[Gelu<T>::kBlock] = {};  // (zeroed: only e[0, m) is used, but the compiler cannot see that)
-    Gelu<T>::exps(x.data + i0, e, m);
-    for (int64_t j = 0; j < m; ++j) y.data[i0 + j] = Gelu<T>::f(x.data[i0 + j], e[j]);
-  }, kGrain / B);
+  parallel_for(
+      blocks,
+      [&](int64_t b) {
+        const int64_t i0 = b * B, m = n - i0 < B ? n - i0 : B;
+        if (simd) return avx2::gelu(reinterpret_cast<const float*>(x.data + i0), reinterpret_cast<float*>(y.data + i0), m);
+        T e[Gelu<T>::kBlock] = {};  // (zeroed: only e[0, m) is used, but the compiler cannot see that)
+        Gelu<T>::exps(x.data + i0, e, m);
+        for (int64_t j = 0; j < m; ++j) y.data[i0 + j] = Gelu<T>::f(x.data[i0 + j], e[j]);
+      },
+      kGrain / B);
   return r.finish(8.0 * double(n));
 }
 
-template <typename T> Tensor<T> exp(Tape<T>& tp, const Tensor<T>& x) { return unary<ExpF>(tp, op_exp, x, 1); }
-template <typename T> Tensor<T> log(Tape<T>& tp, const Tensor<T>& x) { return unary<LogF>(tp, op_log, x, 1); }
-template <typename T> Tensor<T> sqrt(Tape<T>& tp, const Tensor<T>& x) { return unary<SqrtF>(tp, op_sqrt, x, 1); }
-template <typename T> Tensor<T> abs(Tape<T>& tp, const Tensor<T>& x) { return unary<AbsF>(tp, op_abs, x, 1); }
-template <typename T> Tensor<T> square(Tape<T>& tp, const Tensor<T>& x) { return unary<SquareF>(tp, op_square, x, 1); }
-template <typename T> Tensor<T> tanh(Tape<T>& tp, const Tensor<T>& x) { return unary<TanhF>(tp, op_tanh, x, 1); }
-template <typename T> Tensor<T> sigmoid(Tape<T>& tp, const Tensor<T>& x) { return unary<SigmoidF>(tp, op_sigmoid, x, 4); }
-template <typename T> Tensor<T> silu(Tape<T>& tp, const Tensor<T>& x) { return unary<SiluF>(tp, op_silu, x, 5); }
+template <typename T>
+Tensor<T> exp(Tape<T>& tp, const Tensor<T>& x) {
+  return unary<ExpF>(tp, op_exp, x, 1);
+}
+template <typename T>
+Tensor<T> log(Tape<T>& tp, const Tensor<T>& x) {
+  return unary<LogF>(tp, op_log, x, 1);
+}
+template <typename T>
+Tensor<T> sqrt(Tape<T>& tp, const Tensor<T>& x) {
+  return unary<SqrtF>(tp, op_sqrt, x, 1);
+}
+template <typename T>
+Tensor<T> abs(Tape<T>& tp, const Tensor<T>& x) {
+  return unary<AbsF>(tp, op_abs, x, 1);
+}
+template <typename T>
+Tensor<T> square(Tape<T>& tp, const Tensor<T>& x) {
+  return unary<SquareF>(tp, op_square, x, 1);
+}
+template <typename T>
+Tensor<T> tanh(Tape<T>& tp, const Tensor<T>& x) {
+  return unary<TanhF>(tp, op_tanh, x, 1);
+}
+template <typename T>
+Tensor<T> sigmoid(Tape<T>& tp, const Tensor<T>& x) {
+  return unary<SigmoidF>(tp, op_sigmoid, x, 4);
+}
+template <typename T>
+Tensor<T> silu(Tape<T>& tp, const Tensor<T>& x) {
+  return unary<SiluF>(tp, op_silu, x, 5);
+}
 
 // ---------------------------------------------------------------------------
 // scale: alpha * x + beta; farg = {alpha, beta}
@@ -327,7 +413,8 @@ static void scale_backward(Tape<T>&, const Node<T>& n) {
   const Tensor<T>& x = n.in[0];
   if (!x.grad) return;
   const T a = T(n.farg[0]);
-  parallel_for(x.numel(), [&](int64_t i) { x.grad[i] += a * n.out.grad[i]; }, kGrain);
+  parallel_for(
+      x.numel(), [&](int64_t i) { x.grad[i] += a * n.out.grad[i]; }, kGrain);
 }
 
 NN_OP(op_scale, "scale", scale_backward);
@@ -339,7 +426,8 @@ Tensor<T> scale(Tape<T>& tp, const Tensor<T>& x, double alpha, double beta) {
   r.node().farg[1] = beta;
   Tensor<T> y = r.output(x.shape);
   const T a = T(alpha), b = T(beta);
-  parallel_for(x.numel(), [&](int64_t i) { y.data[i] = a * x.data[i] + b; }, kGrain);
+  parallel_for(
+      x.numel(), [&](int64_t i) { y.data[i] = a * x.data[i] + b; }, kGrain);
   return r.finish(2.0 * double(x.numel()));
 }
 

@@ -15,9 +15,7 @@ namespace internal {
 
 using Clock = std::chrono::steady_clock;
 
-[[noreturn]] inline void fail(const char* op, const std::string& what) {
-  throw std::invalid_argument(std::string(op) + ": " + what);
-}
+[[noreturn]] inline void fail(const char* op, const std::string& what) { throw std::invalid_argument(std::string(op) + ": " + what); }
 
 // Builds the node of one op call: decides whether a gradient is needed, makes the
 // output (with a zeroed gradient buffer when it is), and pushes the node at the end.
@@ -60,8 +58,8 @@ class Recorder {
 };
 
 template <typename T>
-inline void gemm_any(bool reference, bool ta, bool tb, int M, int N, int K, const T* A, int lda,
-              const T* B, int ldb, T beta, T* C, int ldc) {
+inline void gemm_any(bool reference, bool ta, bool tb, int M, int N, int K, const T* A, int lda, const T* B, int ldb, T beta, T* C,
+                     int ldc) {
   if (reference)
     gemm_reference<T>(ta, tb, M, N, K, T(1), A, lda, B, ldb, beta, C, ldc);
   else
@@ -93,9 +91,9 @@ inline int normalise_axis(const char* op, const Shape& s, int axis) {
 // (nn/tape.h). `backward` names a function template called as backward(tape, node) (T
 // deduced), e.g. matmul_backward or unary_backward<ExpF>; it must be declared before
 // this line, and the op's forward, which records `def`, must come after it.
-#define NN_OP(def, name, backward)                                                                    \
-  constexpr OpDef def{name, [](Tape<float>& tp_, const Node<float>& n_) { backward(tp_, n_); },        \
-                      [](Tape<double>& tp_, const Node<double>& n_) { backward(tp_, n_); }};           \
+#define NN_OP(def, name, backward)                                                              \
+  constexpr OpDef def{name, [](Tape<float>& tp_, const Node<float>& n_) { backward(tp_, n_); }, \
+                      [](Tape<double>& tp_, const Node<double>& n_) { backward(tp_, n_); }};    \
   [[maybe_unused]] const bool def##_registered = register_op(def)
 
 }  // namespace nn

@@ -7,9 +7,9 @@
 
 namespace nn {
 
-using internal::Recorder;
 using internal::fail;
 using internal::gemm_any;
+using internal::Recorder;
 
 // ---------------------------------------------------------------------------
 // matmul: a [..., M, K] · b [..., K, N]; iarg = {ta, tb}
@@ -33,7 +33,7 @@ static void matmul_backward(Tape<T>& tp, const Node<T>& n) {
       const T* gi = g + i * M * N;
       if (!ta)  // dA [M,K] += G op(B)^T
         gemm_any<T>(ref, false, !tb, M, K, N, gi, N, bi, ldb, T(1), gai, K);
-      else      // dA [K,M] += op(B) G^T
+      else  // dA [K,M] += op(B) G^T
         gemm_any<T>(ref, tb, true, K, M, N, bi, ldb, gi, N, T(1), gai, M);
     });
   }
@@ -44,7 +44,7 @@ static void matmul_backward(Tape<T>& tp, const Node<T>& n) {
       const T* gi = g + i * M * N;
       if (!tb)  // dB [K,N] += op(A)^T G
         gemm_any<T>(ref, !ta, false, K, N, M, ai, lda, gi, N, T(1), gbi, N);
-      else      // dB [N,K] += G^T op(A)
+      else  // dB [N,K] += G^T op(A)
         gemm_any<T>(ref, true, ta, N, K, M, gi, N, ai, lda, T(1), gbi, K);
     };
     if (shared_b)  // every batch element adds into the same dB: in order, one at a time
@@ -79,8 +79,7 @@ Tensor<T> matmul(Tape<T>& tp, const Tensor<T>& a, const Tensor<T>& b, bool ta, b
   const int lda = ta ? M : K, ldb = tb ? K : N;
   const bool ref = tp.reference_kernels;
   parallel_for(batch, [&](int64_t i) {
-    gemm_any<T>(ref, ta, tb, M, N, K, a.data + i * M * K, lda, b.data + (shared_b ? 0 : i * K * N),
-                ldb, T(0), y.data + i * M * N, N);
+    gemm_any<T>(ref, ta, tb, M, N, K, a.data + i * M * K, lda, b.data + (shared_b ? 0 : i * K * N), ldb, T(0), y.data + i * M * N, N);
   });
   return r.finish(2.0 * batch * M * N * K);
 }
@@ -100,23 +99,26 @@ static void linear_backward(Tape<T>& tp, const Node<T>& n) {
   if (W.grad) gemm_any<T>(ref, true, false, out, in, rows, g, out, x.data, in, T(1), W.grad, in);
   if (n.n_in > 2 && n.in[2].grad) {
     T* gb = n.in[2].grad;
-    parallel_for(out, [&](int64_t j) {
-      double s = 0;
-      for (int i = 0; i < rows; ++i) s += g[int64_t(i) * out + j];
-      gb[j] += T(s);
-    }, 256);
+    parallel_for(
+        out,
+        [&](int64_t j) {
+          double s = 0;
+          for (int i = 0; i < rows; ++i) s += g[int64_t(i) * out + j];
+          gb[j] += T(s);
+        },
+        256);
   }
 }
 
 NN_OP(op_linear, "linear", linear_backward);
 
 template <typename T>
-Tensor<T> linear(Tape<T>& tp, const Tensor<T>& x, const Tensor<T>& W,
-                 const typename NonDeduced<Tensor<T>>::type* bias) {
+Tensor<T> linear(Tape<T>& tp, const Tensor<T>& x, const Tensor<T>& W, const typename NonDeduced<Tensor<T>>::type* bias) {
   if (W.ndim() != 2) fail("linear", "weight must be [out, in], got " + W.shape.str());
   const int in = W.dim(1), out = W.dim(0);
   if (x.ndim() < 1 || x.dim(-1) != in) fail("linear", "input " + x.shape.str() + " does not match weight " + W.shape.str());
-  if (bias && (bias->ndim() != 1 || bias->dim(0) != out)) fail("linear", "bias " + bias->shape.str() + " does not match weight " + W.shape.str());
+  if (bias && (bias->ndim() != 1 || bias->dim(0) != out))
+    fail("linear", "bias " + bias->shape.str() + " does not match weight " + W.shape.str());
   const int64_t rows = x.numel() / in;
   Shape os = x.shape;
   os.dim(-1) = out;
@@ -129,18 +131,21 @@ Tensor<T> linear(Tape<T>& tp, const Tensor<T>& x, const Tensor<T>& W,
   gemm_any<T>(tp.reference_kernels, false, true, int(rows), out, in, x.data, in, W.data, in, T(0), y.data, out);
   if (bias) {
     const T* bv = bias->data;
-    parallel_for(rows, [&](int64_t i) {
-      T* yr = y.data + i * out;
-      for (int j = 0; j < out; ++j) yr[j] += bv[j];
-    }, 64);
+    parallel_for(
+        rows,
+        [&](int64_t i) {
+          T* yr = y.data + i * out;
+          for (int j = 0; j < out; ++j) yr[j] += bv[j];
+        },
+        64);
   }
   return r.finish(2.0 * rows * in * out);
 }
 
 // ---------------------------------------------------------------------------
 
-#define NN_LINALG_OPS(T)                                                                     \
-  template Tensor<T> matmul(Tape<T>&, const Tensor<T>&, const Tensor<T>&, bool, bool);       \
+#define NN_LINALG_OPS(T)                                                               \
+  template Tensor<T> matmul(Tape<T>&, const Tensor<T>&, const Tensor<T>&, bool, bool); \
   template Tensor<T> linear(Tape<T>&, const Tensor<T>&, const Tensor<T>&, const Tensor<T>*);
 NN_LINALG_OPS(float)
 NN_LINALG_OPS(double)

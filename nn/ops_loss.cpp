@@ -9,9 +9,9 @@
 
 namespace nn {
 
-using internal::Recorder;
 using internal::fail;
 using internal::kGrain;
+using internal::Recorder;
 
 // ---------------------------------------------------------------------------
 // mse_loss, l1_loss: mean over all elements of (a-b)^2 or |a-b| -> [1]
@@ -27,8 +27,12 @@ void elementwise_loss_backward(Tape<T>&, const Node<T>& n) {
     const T d = a.data[i] - b.data[i];
     return Mse ? T(2) * g * d : g * T((d > 0) - (d < 0));
   };
-  if (a.grad) parallel_for(cnt, [&](int64_t i) { a.grad[i] += dfa(i); }, kGrain);
-  if (b.grad) parallel_for(cnt, [&](int64_t i) { b.grad[i] -= dfa(i); }, kGrain);
+  if (a.grad)
+    parallel_for(
+        cnt, [&](int64_t i) { a.grad[i] += dfa(i); }, kGrain);
+  if (b.grad)
+    parallel_for(
+        cnt, [&](int64_t i) { b.grad[i] -= dfa(i); }, kGrain);
 }
 
 NN_OP(op_mse_loss, "mse_loss", elementwise_loss_backward<true>);
@@ -42,18 +46,23 @@ Tensor<T> elementwise_loss(Tape<T>& tp, const OpDef& op, const Tensor<T>& a, con
   const T* A = a.data;
   const T* B = b.data;
   const int64_t n = a.numel();
-  const double s = Mse
-                       ? det_sum(n, [&](int64_t i) { const double d = double(A[i]) - double(B[i]); return d * d; })
+  const double s = Mse ? det_sum(n,
+                                 [&](int64_t i) {
+                                   const double d = double(A[i]) - double(B[i]);
+                                   return d * d;
+                                 })
                        : det_sum(n, [&](int64_t i) { return std::abs(double(A[i]) - double(B[i])); });
   y.data[0] = T(s / double(n));
   return r.finish(3.0 * double(n));
 }
 }  // namespace
 
-template <typename T> Tensor<T> mse_loss(Tape<T>& tp, const Tensor<T>& a, const Tensor<T>& b) {
+template <typename T>
+Tensor<T> mse_loss(Tape<T>& tp, const Tensor<T>& a, const Tensor<T>& b) {
   return elementwise_loss<true>(tp, op_mse_loss, a, b);
 }
-template <typename T> Tensor<T> l1_loss(Tape<T>& tp, const Tensor<T>& a, const Tensor<T>& b) {
+template <typename T>
+Tensor<T> l1_loss(Tape<T>& tp, const Tensor<T>& a, const Tensor<T>& b) {
   return elementwise_loss<false>(tp, op_l1_loss, a, b);
 }
 

@@ -10,10 +10,10 @@
 namespace nn {
 
 using internal::AxisSplit;
-using internal::Recorder;
 using internal::fail;
 using internal::kGrain;
 using internal::normalise_axis;
+using internal::Recorder;
 using internal::split_at;
 
 // ---------------------------------------------------------------------------
@@ -27,10 +27,13 @@ void reduce_backward(Tape<T>&, const Node<T>& n) {
   const AxisSplit sp = split_at(x.shape, n.iarg[0]);
   const T factor = T(n.farg[0]);
   const T* G = n.out.grad;
-  parallel_for(x.numel(), [&](int64_t j) {
-    const int64_t i = j % sp.inner, o = j / (sp.n * sp.inner);
-    x.grad[j] += factor * G[o * sp.inner + i];
-  }, kGrain);
+  parallel_for(
+      x.numel(),
+      [&](int64_t j) {
+        const int64_t i = j % sp.inner, o = j / (sp.n * sp.inner);
+        x.grad[j] += factor * G[o * sp.inner + i];
+      },
+      kGrain);
 }
 
 NN_OP(op_sum, "sum", reduce_backward);
@@ -49,24 +52,35 @@ Tensor<T> reduce(Tape<T>& tp, const OpDef& op, const Tensor<T>& x, int axis) {
   const double factor = &op == &op_mean ? 1.0 / double(sp.n) : 1.0;
   r.node().farg[0] = factor;
   Tensor<T> y = r.output(os);
-  parallel_for(sp.outer * sp.inner, [&](int64_t oi) {
-    const int64_t o = oi / sp.inner, i = oi % sp.inner;
-    const T* p = x.data + o * sp.n * sp.inner + i;
-    double s = 0;
-    for (int64_t k = 0; k < sp.n; ++k) s += double(p[k * sp.inner]);
-    y.data[oi] = T(s * factor);
-  }, 256);
+  parallel_for(
+      sp.outer * sp.inner,
+      [&](int64_t oi) {
+        const int64_t o = oi / sp.inner, i = oi % sp.inner;
+        const T* p = x.data + o * sp.n * sp.inner + i;
+        double s = 0;
+        for (int64_t k = 0; k < sp.n; ++k) s += double(p[k * sp.inner]);
+        y.data[oi] = T(s * factor);
+      },
+      256);
   return r.finish(double(x.numel()));
 }
 
 }  // namespace
 
-template <typename T> Tensor<T> sum(Tape<T>& tp, const Tensor<T>& x, int axis) { return reduce(tp, op_sum, x, axis); }
-template <typename T> Tensor<T> mean(Tape<T>& tp, const Tensor<T>& x, int axis) { return reduce(tp, op_mean, x, axis); }
-template <typename T> Tensor<T> sum_all(Tape<T>& tp, const Tensor<T>& x) {
+template <typename T>
+Tensor<T> sum(Tape<T>& tp, const Tensor<T>& x, int axis) {
+  return reduce(tp, op_sum, x, axis);
+}
+template <typename T>
+Tensor<T> mean(Tape<T>& tp, const Tensor<T>& x, int axis) {
+  return reduce(tp, op_mean, x, axis);
+}
+template <typename T>
+Tensor<T> sum_all(Tape<T>& tp, const Tensor<T>& x) {
   return reduce(tp, op_sum, reshape(tp, x, Shape{int(x.numel())}), 0);
 }
-template <typename T> Tensor<T> mean_all(Tape<T>& tp, const Tensor<T>& x) {
+template <typename T>
+Tensor<T> mean_all(Tape<T>& tp, const Tensor<T>& x) {
   return reduce(tp, op_mean, reshape(tp, x, Shape{int(x.numel())}), 0);
 }
 
@@ -78,13 +92,16 @@ static void softmax_backward(Tape<T>&, const Node<T>& n) {
   const Tensor<T>& x = n.in[0];
   if (!x.grad) return;
   const int64_t C = x.dim(-1), rows = x.numel() / C;
-  parallel_for(rows, [&](int64_t i) {
-    const T* y = n.out.data + i * C;
-    const T* g = n.out.grad + i * C;
-    double dot = 0;
-    for (int64_t j = 0; j < C; ++j) dot += double(g[j]) * double(y[j]);
-    for (int64_t j = 0; j < C; ++j) x.grad[i * C + j] += y[j] * (g[j] - T(dot));
-  }, 64);
+  parallel_for(
+      rows,
+      [&](int64_t i) {
+        const T* y = n.out.data + i * C;
+        const T* g = n.out.grad + i * C;
+        double dot = 0;
+        for (int64_t j = 0; j < C; ++j) dot += double(g[j]) * double(y[j]);
+        for (int64_t j = 0; j < C; ++j) x.grad[i * C + j] += y[j] * (g[j] - T(dot));
+      },
+      64);
 }
 
 NN_OP(op_softmax, "softmax", softmax_backward);
@@ -95,19 +112,22 @@ Tensor<T> softmax(Tape<T>& tp, const Tensor<T>& x) {
   const int64_t C = x.dim(-1), rows = x.numel() / C;
   Recorder<T> r(tp, op_softmax, {x});
   Tensor<T> y = r.output(x.shape);
-  parallel_for(rows, [&](int64_t i) {
-    const T* xr = x.data + i * C;
-    T* yr = y.data + i * C;
-    T m = xr[0];
-    for (int64_t j = 1; j < C; ++j) m = xr[j] > m ? xr[j] : m;
-    double s = 0;
-    for (int64_t j = 0; j < C; ++j) {
-      yr[j] = std::exp(xr[j] - m);
-      s += double(yr[j]);
-    }
-    const T inv = T(1.0 / s);
-    for (int64_t j = 0; j < C; ++j) yr[j] *= inv;
-  }, 64);
+  parallel_for(
+      rows,
+      [&](int64_t i) {
+        const T* xr = x.data + i * C;
+        T* yr = y.data + i * C;
+        T m = xr[0];
+        for (int64_t j = 1; j < C; ++j) m = xr[j] > m ? xr[j] : m;
+        double s = 0;
+        for (int64_t j = 0; j < C; ++j) {
+          yr[j] = std::exp(xr[j] - m);
+          s += double(yr[j]);
+        }
+        const T inv = T(1.0 / s);
+        for (int64_t j = 0; j < C; ++j) yr[j] *= inv;
+      },
+      64);
   return r.finish(5.0 * double(x.numel()));
 }
 
@@ -133,19 +153,22 @@ static void layer_norm_backward(Tape<T>&, const Node<T>& n) {
   if (!x.grad) return;
   const int64_t C = x.dim(-1), rows = x.numel() / C;
   // dx = rstd * (g - mean(g) - xhat * mean(g * xhat)), xhat = the output.
-  parallel_for(rows, [&](int64_t i) {
-    const T* g = n.out.grad + i * C;
-    const T* xh = n.out.data + i * C;
-    const double rstd = double(n.saved[2 * i + 1]);
-    double mg = 0, mgx = 0;
-    for (int64_t j = 0; j < C; ++j) {
-      mg += double(g[j]);
-      mgx += double(g[j]) * double(xh[j]);
-    }
-    mg /= double(C);
-    mgx /= double(C);
-    for (int64_t j = 0; j < C; ++j) x.grad[i * C + j] += T(rstd * (double(g[j]) - mg - double(xh[j]) * mgx));
-  }, 64);
+  parallel_for(
+      rows,
+      [&](int64_t i) {
+        const T* g = n.out.grad + i * C;
+        const T* xh = n.out.data + i * C;
+        const double rstd = double(n.saved[2 * i + 1]);
+        double mg = 0, mgx = 0;
+        for (int64_t j = 0; j < C; ++j) {
+          mg += double(g[j]);
+          mgx += double(g[j]) * double(xh[j]);
+        }
+        mg /= double(C);
+        mgx /= double(C);
+        for (int64_t j = 0; j < C; ++j) x.grad[i * C + j] += T(rstd * (double(g[j]) - mg - double(xh[j]) * mgx));
+      },
+      64);
 }
 
 NN_OP(op_layer_norm, "layer_norm", layer_norm_backward);
@@ -159,17 +182,20 @@ Tensor<T> layer_norm(Tape<T>& tp, const Tensor<T>& x, double eps) {
   Tensor<T> y = r.output(x.shape);
   T* stats = r.active() ? tp.arena().template alloc<T>(2 * rows) : nullptr;
   r.node().saved = stats;
-  parallel_for(rows, [&](int64_t i) {
-    const T* xr = x.data + i * C;
-    double m, rstd;
-    row_stats(xr, C, eps, m, rstd);
-    T* yr = y.data + i * C;
-    for (int64_t j = 0; j < C; ++j) yr[j] = T((double(xr[j]) - m) * rstd);
-    if (stats) {
-      stats[2 * i] = T(m);
-      stats[2 * i + 1] = T(rstd);
-    }
-  }, 64);
+  parallel_for(
+      rows,
+      [&](int64_t i) {
+        const T* xr = x.data + i * C;
+        double m, rstd;
+        row_stats(xr, C, eps, m, rstd);
+        T* yr = y.data + i * C;
+        for (int64_t j = 0; j < C; ++j) yr[j] = T((double(xr[j]) - m) * rstd);
+        if (stats) {
+          stats[2 * i] = T(m);
+          stats[2 * i + 1] = T(rstd);
+        }
+      },
+      64);
   return r.finish(5.0 * double(x.numel()));
 }
 
@@ -210,22 +236,25 @@ static void modulate_ln_backward(Tape<T>&, const Node<T>& n) {
     });
   if (!x.grad) return;
   // dx = rstd * (gh - mean(gh) - xhat * mean(gh * xhat)), gh = g * (1 + scale).
-  parallel_for(N * Tk, [&](int64_t row) {
-    const T* sc = scale.data + (row / Tk) * C;
-    const double rstd = double(n.saved[2 * row + 1]);
-    double mg = 0, mgx = 0;
-    for (int64_t j = 0; j < C; ++j) {
-      const double gh = double(g[row * C + j]) * (double(sc[j]) + 1.0);
-      mg += gh;
-      mgx += gh * double(xhat(row, j));
-    }
-    mg /= double(C);
-    mgx /= double(C);
-    for (int64_t j = 0; j < C; ++j) {
-      const double gh = double(g[row * C + j]) * (double(sc[j]) + 1.0);
-      x.grad[row * C + j] += T(rstd * (gh - mg - double(xhat(row, j)) * mgx));
-    }
-  }, 64);
+  parallel_for(
+      N * Tk,
+      [&](int64_t row) {
+        const T* sc = scale.data + (row / Tk) * C;
+        const double rstd = double(n.saved[2 * row + 1]);
+        double mg = 0, mgx = 0;
+        for (int64_t j = 0; j < C; ++j) {
+          const double gh = double(g[row * C + j]) * (double(sc[j]) + 1.0);
+          mg += gh;
+          mgx += gh * double(xhat(row, j));
+        }
+        mg /= double(C);
+        mgx /= double(C);
+        for (int64_t j = 0; j < C; ++j) {
+          const double gh = double(g[row * C + j]) * (double(sc[j]) + 1.0);
+          x.grad[row * C + j] += T(rstd * (gh - mg - double(xhat(row, j)) * mgx));
+        }
+      },
+      64);
 }
 
 NN_OP(op_modulate_ln, "modulate_ln", modulate_ln_backward);
@@ -239,22 +268,25 @@ Tensor<T> modulate_ln(Tape<T>& tp, const Tensor<T>& x, const Tensor<T>& shift, c
   Tensor<T> y = r.output(x.shape);
   T* stats = r.active() ? tp.arena().template alloc<T>(2 * N * Tk) : nullptr;
   r.node().saved = stats;
-  parallel_for(N * Tk, [&](int64_t i) {
-    const T* xr = x.data + i * C;
-    const T* sh = shift.data + (i / Tk) * C;
-    const T* sc = scale.data + (i / Tk) * C;
-    double m, rstd;
-    row_stats(xr, C, eps, m, rstd);
-    T* yr = y.data + i * C;
-    for (int64_t j = 0; j < C; ++j) {
-      const T xh = T((double(xr[j]) - m) * rstd);
-      yr[j] = xh * (sc[j] + T(1)) + sh[j];  // the order of layer_norm, scale(1, 1), mul, add
-    }
-    if (stats) {
-      stats[2 * i] = T(m);
-      stats[2 * i + 1] = T(rstd);
-    }
-  }, 64);
+  parallel_for(
+      N * Tk,
+      [&](int64_t i) {
+        const T* xr = x.data + i * C;
+        const T* sh = shift.data + (i / Tk) * C;
+        const T* sc = scale.data + (i / Tk) * C;
+        double m, rstd;
+        row_stats(xr, C, eps, m, rstd);
+        T* yr = y.data + i * C;
+        for (int64_t j = 0; j < C; ++j) {
+          const T xh = T((double(xr[j]) - m) * rstd);
+          yr[j] = xh * (sc[j] + T(1)) + sh[j];  // the order of layer_norm, scale(1, 1), mul, add
+        }
+        if (stats) {
+          stats[2 * i] = T(m);
+          stats[2 * i + 1] = T(rstd);
+        }
+      },
+      64);
   return r.finish(8.0 * double(x.numel()));
 }
 
@@ -265,12 +297,17 @@ static void gated_add_backward(Tape<T>&, const Node<T>& n) {
   const Tensor<T>& h = n.in[2];
   const int64_t N = x.dim(0), Tk = x.dim(1), C = x.dim(2);
   const T* g = n.out.grad;
-  if (x.grad) parallel_for(x.numel(), [&](int64_t i) { x.grad[i] += g[i]; }, kGrain);
+  if (x.grad)
+    parallel_for(
+        x.numel(), [&](int64_t i) { x.grad[i] += g[i]; }, kGrain);
   if (h.grad)
-    parallel_for(N * Tk, [&](int64_t row) {
-      const T* gr = gate.data + (row / Tk) * C;
-      for (int64_t j = 0; j < C; ++j) h.grad[row * C + j] += gr[j] * g[row * C + j];
-    }, 64);
+    parallel_for(
+        N * Tk,
+        [&](int64_t row) {
+          const T* gr = gate.data + (row / Tk) * C;
+          for (int64_t j = 0; j < C; ++j) h.grad[row * C + j] += gr[j] * g[row * C + j];
+        },
+        64);
   if (gate.grad)
     parallel_for(N, [&](int64_t s) {
       for (int64_t t = 0; t < Tk; ++t)
@@ -287,10 +324,13 @@ Tensor<T> gated_add(Tape<T>& tp, const Tensor<T>& x, const Tensor<T>& gate, cons
   const int64_t Tk = x.dim(1), C = x.dim(2);
   Recorder<T> r(tp, op_gated_add, {x, gate, h});
   Tensor<T> y = r.output(x.shape);
-  parallel_for(x.dim(0) * Tk, [&](int64_t row) {
-    const T* gr = gate.data + (row / Tk) * C;
-    for (int64_t j = 0; j < C; ++j) y.data[row * C + j] = x.data[row * C + j] + gr[j] * h.data[row * C + j];
-  }, 64);
+  parallel_for(
+      x.dim(0) * Tk,
+      [&](int64_t row) {
+        const T* gr = gate.data + (row / Tk) * C;
+        for (int64_t j = 0; j < C; ++j) y.data[row * C + j] = x.data[row * C + j] + gr[j] * h.data[row * C + j];
+      },
+      64);
   return r.finish(2.0 * double(x.numel()));
 }
 

@@ -11,9 +11,9 @@
 namespace nn {
 
 using internal::AxisSplit;
-using internal::Recorder;
 using internal::fail;
 using internal::normalise_axis;
+using internal::Recorder;
 using internal::split_at;
 
 // ---------------------------------------------------------------------------
@@ -68,11 +68,14 @@ Perm4 make_perm(const Shape& xs, const int* perm) {
 template <class F>
 void perm_for_each(const Perm4& q, F&& f) {
   const int64_t rows = int64_t(q.out[0]) * q.out[1] * q.out[2];
-  parallel_for(rows, [&](int64_t r) {
-    const int64_t i2 = r % q.out[2], i1 = (r / q.out[2]) % q.out[1], i0 = r / (int64_t(q.out[2]) * q.out[1]);
-    const int64_t base = i0 * q.in_stride[0] + i1 * q.in_stride[1] + i2 * q.in_stride[2];
-    for (int64_t i3 = 0; i3 < q.out[3]; ++i3) f(r * q.out[3] + i3, base + i3 * q.in_stride[3]);
-  }, 64);
+  parallel_for(
+      rows,
+      [&](int64_t r) {
+        const int64_t i2 = r % q.out[2], i1 = (r / q.out[2]) % q.out[1], i0 = r / (int64_t(q.out[2]) * q.out[1]);
+        const int64_t base = i0 * q.in_stride[0] + i1 * q.in_stride[1] + i2 * q.in_stride[2];
+        for (int64_t i3 = 0; i3 < q.out[3]; ++i3) f(r * q.out[3] + i3, base + i3 * q.in_stride[3]);
+      },
+      64);
 }
 }  // namespace
 
@@ -132,11 +135,14 @@ static void slice_backward(Tape<T>&, const Node<T>& n) {
   const AxisSplit sp = split_at(x.shape, n.iarg[0]);
   const int start = n.iarg[1];
   const int64_t len = int64_t(n.iarg[2] - start) * sp.inner;
-  parallel_for(sp.outer, [&](int64_t o) {
-    T* gx = x.grad + (o * sp.n + start) * sp.inner;
-    const T* g = n.out.grad + o * len;
-    for (int64_t j = 0; j < len; ++j) gx[j] += g[j];
-  }, 64);
+  parallel_for(
+      sp.outer,
+      [&](int64_t o) {
+        T* gx = x.grad + (o * sp.n + start) * sp.inner;
+        const T* g = n.out.grad + o * len;
+        for (int64_t j = 0; j < len; ++j) gx[j] += g[j];
+      },
+      64);
 }
 
 NN_OP(op_slice, "slice", slice_backward);
@@ -145,7 +151,8 @@ template <typename T>
 Tensor<T> slice(Tape<T>& tp, const Tensor<T>& x, int axis, int start, int end) {
   axis = normalise_axis("slice", x.shape, axis);
   if (start < 0 || end > x.shape.d[axis] || start > end)
-    fail("slice", "range " + std::to_string(start) + ".." + std::to_string(end) + " out of bounds for axis " + std::to_string(axis) + " of " + x.shape.str());
+    fail("slice", "range " + std::to_string(start) + ".." + std::to_string(end) + " out of bounds for axis " + std::to_string(axis) +
+                      " of " + x.shape.str());
   const AxisSplit sp = split_at(x.shape, axis);
   Shape os = x.shape;
   os.d[axis] = end - start;
@@ -155,9 +162,8 @@ Tensor<T> slice(Tape<T>& tp, const Tensor<T>& x, int axis, int start, int end) {
   r.node().iarg[2] = end;
   Tensor<T> y = r.output(os);
   const int64_t len = int64_t(end - start) * sp.inner;
-  parallel_for(sp.outer, [&](int64_t o) {
-    std::memcpy(y.data + o * len, x.data + (o * sp.n + start) * sp.inner, sizeof(T) * size_t(len));
-  }, 64);
+  parallel_for(
+      sp.outer, [&](int64_t o) { std::memcpy(y.data + o * len, x.data + (o * sp.n + start) * sp.inner, sizeof(T) * size_t(len)); }, 64);
   return r.finish(0);
 }
 
@@ -173,11 +179,14 @@ static void concat_backward(Tape<T>&, const Node<T>& n) {
     const Tensor<T>& t = n.in[k];
     const int64_t len = int64_t(t.shape.d[axis]) * so.inner;
     if (t.grad)
-      parallel_for(so.outer, [&](int64_t o) {
-        const T* g = n.out.grad + o * so.n * so.inner + at;
-        T* gt = t.grad + o * len;
-        for (int64_t j = 0; j < len; ++j) gt[j] += g[j];
-      }, 64);
+      parallel_for(
+          so.outer,
+          [&](int64_t o) {
+            const T* g = n.out.grad + o * so.n * so.inner + at;
+            T* gt = t.grad + o * len;
+            for (int64_t j = 0; j < len; ++j) gt[j] += g[j];
+          },
+          64);
     at += len;
   }
 }
@@ -204,9 +213,8 @@ Tensor<T> concat(Tape<T>& tp, std::initializer_list<Tensor<T>> xs, int axis) {
   int64_t at = 0;
   for (const Tensor<T>& t : xs) {
     const int64_t len = int64_t(t.shape.d[axis]) * so.inner;
-    parallel_for(so.outer, [&](int64_t o) {
-      std::memcpy(y.data + o * so.n * so.inner + at, t.data + o * len, sizeof(T) * size_t(len));
-    }, 64);
+    parallel_for(
+        so.outer, [&](int64_t o) { std::memcpy(y.data + o * so.n * so.inner + at, t.data + o * len, sizeof(T) * size_t(len)); }, 64);
     at += len;
   }
   return r.finish(0);
@@ -243,9 +251,8 @@ Tensor<T> gather_rows(Tape<T>& tp, const Tensor<T>& table, const int* idx, int n
     std::memcpy(copy, idx, sizeof(int) * size_t(n));
     r.node().index = copy;
   }
-  parallel_for(n, [&](int64_t i) {
-    std::memcpy(y.data + i * D, table.data + int64_t(idx[i]) * D, sizeof(T) * size_t(D));
-  }, 64);
+  parallel_for(
+      n, [&](int64_t i) { std::memcpy(y.data + i * D, table.data + int64_t(idx[i]) * D, sizeof(T) * size_t(D)); }, 64);
   return r.finish(0);
 }
 

@@ -15,9 +15,7 @@ ProgressBar::~ProgressBar() {
   if (!finished_ && done_ > 0 && tty_) std::fputc('\n', stderr);
 }
 
-double ProgressBar::elapsed() const {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
-}
+double ProgressBar::elapsed() const { return std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count(); }
 
 void ProgressBar::update(long done, const std::string& note) {
   done_ = done;
@@ -49,9 +47,8 @@ void ProgressBar::draw(const std::string& note, bool final) {
   const int fill = int(frac * 24 + 0.5);
   for (int i = 0; i < 24; ++i) bar[i] = i < fill ? '#' : '.';
   bar[24] = 0;
-  std::fprintf(stderr, "%s%s [%s] %3.0f%% %ld/%ld %.1f%s/s%s%s%s%s", tty_ ? "\r\033[K" : "", label_.c_str(), bar,
-               frac * 100, done_, total_, rate, unit_.empty() ? "" : (" " + unit_).c_str(), eta,
-               note.empty() ? "" : "  ", note.c_str(), (!tty_ || final) ? "\n" : "");
+  std::fprintf(stderr, "%s%s [%s] %3.0f%% %ld/%ld %.1f%s/s%s%s%s%s", tty_ ? "\r\033[K" : "", label_.c_str(), bar, frac * 100, done_, total_,
+               rate, unit_.empty() ? "" : (" " + unit_).c_str(), eta, note.empty() ? "" : "  ", note.c_str(), (!tty_ || final) ? "\n" : "");
   std::fflush(stderr);
 }
 

@@ -60,8 +60,8 @@ constexpr int kRowsPerTask = 24;  // rows of op(A) per task (4 micro-kernel bloc
 // the valid ones point at the last valid row and are discarded), b[] is [K][16]. A full block (nr 6, nc 16) is written
 // straight to C as alpha acc + beta C; otherwise the accumulators go to out[6 x 16] and
 // the caller writes the valid part.
-__attribute__((target("avx2,fma"))) void micro_kernel(int K, const float* const* a, int64_t ks, const float* b, float alpha,
-                                                      float beta, float* C, int ldc, bool full, const float* bias, float* out) {
+__attribute__((target("avx2,fma"))) void micro_kernel(int K, const float* const* a, int64_t ks, const float* b, float alpha, float beta,
+                                                      float* C, int ldc, bool full, const float* bias, float* out) {
   const float *a0 = a[0], *a1 = a[1], *a2 = a[2], *a3 = a[3], *a4 = a[4], *a5 = a[5];
   __m256 c00 = _mm256_setzero_ps(), c01 = _mm256_setzero_ps(), c10 = _mm256_setzero_ps(), c11 = _mm256_setzero_ps();
   __m256 c20 = _mm256_setzero_ps(), c21 = _mm256_setzero_ps(), c30 = _mm256_setzero_ps(), c31 = _mm256_setzero_ps();
@@ -141,8 +141,7 @@ float* scratch(std::vector<float>& v, size_t n) {
 // exp of 8 lanes: nn::exp_array's reduction and polynomial (see there), with FMA.
 __attribute__((target("avx2,fma"))) inline __m256 exp8(__m256 v) {
   const __m256 c = _mm256_min_ps(_mm256_max_ps(v, _mm256_set1_ps(-104.0f)), _mm256_set1_ps(88.73f));
-  const __m256 k = _mm256_round_ps(_mm256_mul_ps(c, _mm256_set1_ps(1.44269504088896341f)),
-                                   _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC);
+  const __m256 k = _mm256_round_ps(_mm256_mul_ps(c, _mm256_set1_ps(1.44269504088896341f)), _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC);
   __m256 r = _mm256_fnmadd_ps(k, _mm256_set1_ps(0.693359375f), c);
   r = _mm256_fnmadd_ps(k, _mm256_set1_ps(-2.12194440e-4f), r);
   __m256 p = _mm256_set1_ps(1.0f / 5040);
@@ -236,8 +235,8 @@ void gelu(const float* x, float* y, int64_t n) { gelu_avx2(x, y, n); }
 void exp(const float* x, float* y, int64_t n) { exp_avx2(x, y, n); }
 void softmax_row(float* row, int n) { softmax_row_avx2(row, n); }
 
-void gemm(bool ta, bool tb, int M, int N, int K, float alpha, const float* A, int lda, const float* B, int ldb,
-          float beta, float* C, int ldc, bool parallel, const float* bias) {
+void gemm(bool ta, bool tb, int M, int N, int K, float alpha, const float* A, int lda, const float* B, int ldb, float beta, float* C,
+          int ldc, bool parallel, const float* bias) {
   if (M <= 0 || N <= 0) return;
   if (K <= 0) {
     for (int i = 0; i < M; ++i)
@@ -252,8 +251,9 @@ void gemm(bool ta, bool tb, int M, int N, int K, float alpha, const float* A, in
   thread_local std::vector<float> b_space;
   float* bp = scratch(b_space, size_t(strips) * K * kNR);
   const bool par = parallel && !in_parallel() && double(M) * N * K >= double(1 << 17);
-  parallel_for(strips, [&](int64_t s) { pack_b_strip(tb, N, K, B, ldb, int(s) * kNR, bp + s * int64_t(K) * kNR); },
-               par && int64_t(strips) * K * kNR >= (1 << 16) ? 2 : int64_t(strips) + 1);
+  parallel_for(
+      strips, [&](int64_t s) { pack_b_strip(tb, N, K, B, ldb, int(s) * kNR, bp + s * int64_t(K) * kNR); },
+      par && int64_t(strips) * K * kNR >= (1 << 16) ? 2 : int64_t(strips) + 1);
   const int tasks = (M + kRowsPerTask - 1) / kRowsPerTask;
   parallel_for(
       tasks,

@@ -31,8 +31,8 @@ void set_enabled(bool on);
 // C[M,N] = alpha op(A) op(B) + beta C (+ bias[j] on every row when bias is not null),
 // row-major, as nn::gemm (beta 0 ignores C). Tasks over 24-row blocks run in parallel when
 // `parallel` and the product is large enough. Only call when available().
-void gemm(bool ta, bool tb, int M, int N, int K, float alpha, const float* A, int lda, const float* B, int ldb,
-          float beta, float* C, int ldc, bool parallel, const float* bias = nullptr);
+void gemm(bool ta, bool tb, int M, int N, int K, float alpha, const float* A, int lda, const float* B, int ldb, float beta, float* C,
+          int ldc, bool parallel, const float* bias = nullptr);
 
 // GELU (tanh form, as nn::gelu) of n values: y = 0.5 x (2 - 2 / (exp(2u) + 1)).
 void gelu(const float* x, float* y, int64_t n);

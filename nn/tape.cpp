@@ -97,8 +97,7 @@ template <typename T>
 void Tape<T>::print(std::ostream& os) const {
   char line[512];
   double flops = 0, fwd = 0, bwd = 0;
-  std::snprintf(line, sizeof line, "%5s  %-12s %-44s %-16s %10s %9s %9s\n", "#", "op", "inputs",
-                "output", "MFLOP", "fwd ms", "bwd ms");
+  std::snprintf(line, sizeof line, "%5s  %-12s %-44s %-16s %10s %9s %9s\n", "#", "op", "inputs", "output", "MFLOP", "fwd ms", "bwd ms");
   os << line;
   for (size_t i = 0; i < nodes_.size(); ++i) {
     const Node<T>& n = nodes_[i];
@@ -107,17 +106,15 @@ void Tape<T>::print(std::ostream& os) const {
       if (k) ins += " ";
       ins += n.in[k].shape.str();
     }
-    std::snprintf(line, sizeof line, "%5zu  %-12s %-44s %-16s %10.3f %9.3f %9.3f\n", i,
-                  n.op->name, ins.c_str(), n.out.shape.str().c_str(), n.flops * 1e-6,
-                  n.fwd_seconds * 1e3, n.bwd_seconds * 1e3);
+    std::snprintf(line, sizeof line, "%5zu  %-12s %-44s %-16s %10.3f %9.3f %9.3f\n", i, n.op->name, ins.c_str(), n.out.shape.str().c_str(),
+                  n.flops * 1e-6, n.fwd_seconds * 1e3, n.bwd_seconds * 1e3);
     os << line;
     flops += n.flops;
     fwd += n.fwd_seconds;
     bwd += n.bwd_seconds;
   }
   std::snprintf(line, sizeof line, "%5s  %-12s %-44s %-16s %10.3f %9.3f %9.3f\n", "", "total",
-                (std::to_string(nodes_.size()) + " nodes").c_str(), "", flops * 1e-6, fwd * 1e3,
-                bwd * 1e3);
+                (std::to_string(nodes_.size()) + " nodes").c_str(), "", flops * 1e-6, fwd * 1e3, bwd * 1e3);
   os << line;
 }
 

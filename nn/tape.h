@@ -64,8 +64,8 @@ struct Node {
   T* saved = nullptr;                 // op-specific buffer (softmax output, LN stats, P)
   const int* index = nullptr;         // gather_rows: the row indices
   CustomBackward<T> custom = nullptr;
-  void* ctx = nullptr;                // custom: the user's context
-  double flops = 0;                   // forward FLOPs (approximate for elementwise ops)
+  void* ctx = nullptr;  // custom: the user's context
+  double flops = 0;     // forward FLOPs (approximate for elementwise ops)
   double fwd_seconds = 0, bwd_seconds = 0;
 };
 

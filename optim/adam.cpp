@@ -46,28 +46,30 @@ void Adam<T>::step() {
     const T decay = T(1.0 - lr * g.weight_decay);
     const auto& e = params_.entry(id);
     const int64_t begin = e.offset, n = e.shape.numel();
-    nn::parallel_for(n, [&](int64_t k) {
-      const int64_t i = begin + k;
-      T gi = grad[i];
-      if (cfg_.decoupled)
-        p[i] *= decay;
-      else if (wd != T(0))
-        gi += wd * p[i];
-      m_[size_t(i)] = b1 * m_[size_t(i)] + (T(1) - b1) * gi;
-      v_[size_t(i)] = b2 * v_[size_t(i)] + (T(1) - b2) * gi * gi;
-      T vv = v_[size_t(i)];
-      if (cfg_.amsgrad) {
-        vmax_[size_t(i)] = vmax_[size_t(i)] > vv ? vmax_[size_t(i)] : vv;
-        vv = vmax_[size_t(i)];
-      }
-      p[i] -= step_size * m_[size_t(i)] / (std::sqrt(vv) / sqrt_bc2 + eps);
-    }, 1 << 14);
+    nn::parallel_for(
+        n,
+        [&](int64_t k) {
+          const int64_t i = begin + k;
+          T gi = grad[i];
+          if (cfg_.decoupled)
+            p[i] *= decay;
+          else if (wd != T(0))
+            gi += wd * p[i];
+          m_[size_t(i)] = b1 * m_[size_t(i)] + (T(1) - b1) * gi;
+          v_[size_t(i)] = b2 * v_[size_t(i)] + (T(1) - b2) * gi * gi;
+          T vv = v_[size_t(i)];
+          if (cfg_.amsgrad) {
+            vmax_[size_t(i)] = vmax_[size_t(i)] > vv ? vmax_[size_t(i)] : vv;
+            vv = vmax_[size_t(i)];
+          }
+          p[i] -= step_size * m_[size_t(i)] / (std::sqrt(vv) / sqrt_bc2 + eps);
+        },
+        1 << 14);
   }
 }
 
 template <typename T>
-void Adam<T>::set_state(long steps, const std::vector<T>& m, const std::vector<T>& v,
-                        const std::vector<T>& vmax) {
+void Adam<T>::set_state(long steps, const std::vector<T>& m, const std::vector<T>& v, const std::vector<T>& vmax) {
   if (m.size() != m_.size() || v.size() != v_.size() || vmax.size() != vmax_.size())
     throw std::invalid_argument("Adam::set_state: sizes do not match the parameters");
   t_ = steps;
@@ -94,8 +96,7 @@ void Adam<T>::load(std::istream& is) {
   int64_t header[4];
   if (!is.read(magic, sizeof magic) || std::memcmp(magic, kMagic, sizeof magic) != 0)
     throw std::runtime_error("Adam::load: not an optimizer state (bad magic)");
-  if (!is.read(reinterpret_cast<char*>(header), sizeof header))
-    throw std::runtime_error("Adam::load: truncated header");
+  if (!is.read(reinterpret_cast<char*>(header), sizeof header)) throw std::runtime_error("Adam::load: truncated header");
   if (header[0] != int64_t(sizeof(T)) || header[2] != int64_t(m_.size()) || header[3] != int64_t(vmax_.size()))
     throw std::runtime_error("Adam::load: the state was saved for other parameters or settings");
   std::vector<T> m(m_.size()), v(v_.size()), vmax(vmax_.size());
@@ -113,7 +114,8 @@ double clip_grad_norm(nn::ParamStore<T>& params, double max_norm) {
   const double coef = max_norm / (norm + 1e-6);
   if (coef < 1.0) {
     const T c = T(coef);
-    nn::parallel_for(params.size(), [&](int64_t i) { g[i] *= c; }, 1 << 14);
+    nn::parallel_for(
+        params.size(), [&](int64_t i) { g[i] *= c; }, 1 << 14);
   }
   return norm;
 }

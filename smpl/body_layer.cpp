@@ -89,8 +89,8 @@ typename BodyLayer<T>::Posed BodyLayer<T>::pose_skeleton(nn::Tape<T>& tp, const 
 }
 
 template <typename T>
-Tensor<T> BodyLayer<T>::skin_subset(nn::Tape<T>& tp, const Subset& s, const Tensor<T>& beta, const Tensor<T>& R,
-                                    const Posed& posed, const Tensor<T>* transl) const {
+Tensor<T> BodyLayer<T>::skin_subset(nn::Tape<T>& tp, const Subset& s, const Tensor<T>& beta, const Tensor<T>& R, const Posed& posed,
+                                    const Tensor<T>* transl) const {
   const int N = posed.G.dim(0), P = int(s.ids.size()), nb = beta.dim(1), B = m_->B;
   Tensor<T> dirs = constant_view(s.dirs, Shape{P * 3, B});
   if (nb < B) dirs = nn::slice(tp, dirs, 1, 0, nb);

@@ -25,11 +25,14 @@ class BodyLayer {
   explicit BodyLayer(const BodyModel& model);
   const BodyModel& model() const { return *m_; }
 
-  nn::Tensor<T> vertices(nn::Tape<T>& tp, const nn::Tensor<T>& beta, const nn::Tensor<T>& pose, const nn::Tensor<T>* transl = nullptr) const;
-  nn::Tensor<T> joints45(nn::Tape<T>& tp, const nn::Tensor<T>& beta, const nn::Tensor<T>& pose, const nn::Tensor<T>* transl = nullptr) const;
+  nn::Tensor<T> vertices(nn::Tape<T>& tp, const nn::Tensor<T>& beta, const nn::Tensor<T>& pose,
+                         const nn::Tensor<T>* transl = nullptr) const;
+  nn::Tensor<T> joints45(nn::Tape<T>& tp, const nn::Tensor<T>& beta, const nn::Tensor<T>& pose,
+                         const nn::Tensor<T>* transl = nullptr) const;
   nn::Tensor<T> points(nn::Tape<T>& tp, const nn::Tensor<T>& beta, const nn::Tensor<T>& pose, const nn::Tensor<T>* transl = nullptr) const;
   // The 24 posed skeleton joints only [N, 24, 3].
-  nn::Tensor<T> joints24(nn::Tape<T>& tp, const nn::Tensor<T>& beta, const nn::Tensor<T>& pose, const nn::Tensor<T>* transl = nullptr) const;
+  nn::Tensor<T> joints24(nn::Tape<T>& tp, const nn::Tensor<T>& beta, const nn::Tensor<T>& pose,
+                         const nn::Tensor<T>* transl = nullptr) const;
 
   // Vertex ids of the point path: the 238 surface vertices, then the 21 keypoint vertices.
   const std::vector<int>& point_vertex_ids() const { return points_.ids; }

@@ -6,8 +6,8 @@
 #include <limits>
 
 #include "nn/io/io.h"
-#include "nn/parallel.h"
 #include "nn/io/npz.h"
+#include "nn/parallel.h"
 
 namespace smpl {
 
@@ -15,36 +15,29 @@ const int kParents[kJoints] = {-1, 0, 0, 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 9, 9, 12,
 
 const int kMirrorJoints[kJoints] = {0, 2, 1, 3, 5, 4, 6, 8, 7, 9, 11, 10, 12, 14, 13, 15, 17, 16, 19, 18, 21, 20, 23, 22};
 
-const char* const kJointNames[kJoints] = {
-    "pelvis",     "left_hip",      "right_hip",      "spine1",     "left_knee",   "right_knee",
-    "spine2",     "left_ankle",    "right_ankle",    "spine3",     "left_foot",   "right_foot",
-    "neck",       "left_collar",   "right_collar",   "head",       "left_shoulder", "right_shoulder",
-    "left_elbow", "right_elbow",   "left_wrist",     "right_wrist", "left_hand",  "right_hand"};
+const char* const kJointNames[kJoints] = {"pelvis",     "left_hip",    "right_hip",    "spine1",      "left_knee",     "right_knee",
+                                          "spine2",     "left_ankle",  "right_ankle",  "spine3",      "left_foot",     "right_foot",
+                                          "neck",       "left_collar", "right_collar", "head",        "left_shoulder", "right_shoulder",
+                                          "left_elbow", "right_elbow", "left_wrist",   "right_wrist", "left_hand",     "right_hand"};
 
-const char* const kExtraNames[kExtra] = {
-    "nose",         "right_eye",      "left_eye",        "right_ear",       "left_ear",
-    "left_big_toe", "left_small_toe", "left_heel",       "right_big_toe",   "right_small_toe",
-    "right_heel",   "left_thumb",     "left_index",      "left_middle",     "left_ring",
-    "left_pinky",   "right_thumb",    "right_index",     "right_middle",    "right_ring",
-    "right_pinky"};
+const char* const kExtraNames[kExtra] = {"nose",           "right_eye",   "left_eye",      "right_ear",       "left_ear",    "left_big_toe",
+                                         "left_small_toe", "left_heel",   "right_big_toe", "right_small_toe", "right_heel",  "left_thumb",
+                                         "left_index",     "left_middle", "left_ring",     "left_pinky",      "right_thumb", "right_index",
+                                         "right_middle",   "right_ring",  "right_pinky"};
 
 const int kSmplExtraVertexIds[kExtra] = {332,  6260, 2800, 4071, 583,  3216, 3226, 3387, 6617, 6624, 6787,
                                          2746, 2319, 2445, 2556, 2673, 6191, 5782, 5905, 6016, 6133};
 const int kSmplHeightVertexIds[3] = {411, 3439, 6839};
 
 const int kCocoFrom45[kCocoKeypoints] = {24, 26, 25, 28, 27, 16, 17, 18, 19, 20, 21, 1, 2, 4, 5, 7, 8};
-const int kBody25From45[kBody25Keypoints] = {24, 12, 17, 19, 21, 16, 18, 20, 0, 2, 5, 8, 1,
-                               4,  7,  25, 26, 27, 28, 29, 30, 31, 32, 33, 34};
-const char* const kCocoNames[kCocoKeypoints] = {"nose",       "left_eye",       "right_eye",      "left_ear",  "right_ear",
-                                    "left_shoulder", "right_shoulder", "left_elbow",  "right_elbow", "left_wrist",
-                                    "right_wrist", "left_hip",       "right_hip",      "left_knee", "right_knee",
-                                    "left_ankle",  "right_ankle"};
+const int kBody25From45[kBody25Keypoints] = {24, 12, 17, 19, 21, 16, 18, 20, 0, 2, 5, 8, 1, 4, 7, 25, 26, 27, 28, 29, 30, 31, 32, 33, 34};
+const char* const kCocoNames[kCocoKeypoints] = {"nose",           "left_eye",   "right_eye",   "left_ear",   "right_ear",   "left_shoulder",
+                                                "right_shoulder", "left_elbow", "right_elbow", "left_wrist", "right_wrist", "left_hip",
+                                                "right_hip",      "left_knee",  "right_knee",  "left_ankle", "right_ankle"};
 
 namespace {
 
-[[noreturn]] void bad(const std::string& source, const std::string& what) {
-  throw nn::IoError(source + ": " + what);
-}
+[[noreturn]] void bad(const std::string& source, const std::string& what) { throw nn::IoError(source + ": " + what); }
 
 std::string shape_str(const std::vector<int64_t>& s) {
   std::string r = "(";
@@ -64,7 +57,8 @@ const npz::Array& need(const npz::NpzFile& f, const std::string& key, const std:
 std::vector<int> to_ids(const npz::Array& a, int limit, const std::string& source, const std::string& key) {
   std::vector<int> out;
   for (int64_t v : a.to_i64()) {
-    if (v < 0 || v >= limit) bad(source, "\"" + key + "\" holds index " + std::to_string(v) + ", outside [0, " + std::to_string(limit) + ")");
+    if (v < 0 || v >= limit)
+      bad(source, "\"" + key + "\" holds index " + std::to_string(v) + ", outside [0, " + std::to_string(limit) + ")");
     out.push_back(int(v));
   }
   return out;
@@ -83,7 +77,8 @@ BodyModel BodyModel::load(const std::string& path) {
   m.B = int(sd.shape[2]);
   m.shapedirs = sd.to_f64();
   if (const npz::Array* pd = f.find("posedirs")) {
-    if (pd->shape != std::vector<int64_t>{m.V, 3, kPoseBlend}) bad(path, "\"posedirs\" has shape " + shape_str(pd->shape) + ", expected (" + std::to_string(m.V) + ", 3, 207)");
+    if (pd->shape != std::vector<int64_t>{m.V, 3, kPoseBlend})
+      bad(path, "\"posedirs\" has shape " + shape_str(pd->shape) + ", expected (" + std::to_string(m.V) + ", 3, 207)");
     m.posedirs = pd->to_f64();
     if (std::all_of(m.posedirs.begin(), m.posedirs.end(), [](double x) { return x == 0; })) m.posedirs.clear();
   }
@@ -94,7 +89,8 @@ BodyModel BodyModel::load(const std::string& path) {
     double* w = m.weights.data() + size_t(v) * kJoints;
     double sum = 0;
     for (int j = 0; j < kJoints; ++j) sum += w[j];
-    if (!(sum > 0.5 && sum < 1.5)) bad(path, "\"weights\": the blend weights of vertex " + std::to_string(v) + " sum to " + std::to_string(sum) + ", not 1");
+    if (!(sum > 0.5 && sum < 1.5))
+      bad(path, "\"weights\": the blend weights of vertex " + std::to_string(v) + " sum to " + std::to_string(sum) + ", not 1");
     for (int j = 0; j < kJoints; ++j) w[j] /= sum;
   }
   const npz::Array& fa = need(f, "f", {-1, 3});
@@ -105,7 +101,8 @@ BodyModel BodyModel::load(const std::string& path) {
     const int64_t p = kt[size_t(j)];
     m.parents[j] = (j == 0 && (p < 0 || p >= (int64_t(1) << 31))) ? -1 : int(p);
     if (m.parents[j] != kParents[j])
-      bad(path, "kintree_table: parent of joint " + std::to_string(j) + " is " + std::to_string(p) + ", SMPL's is " + std::to_string(kParents[j]));
+      bad(path, "kintree_table: parent of joint " + std::to_string(j) + " is " + std::to_string(p) + ", SMPL's is " +
+                    std::to_string(kParents[j]));
   }
   const bool ours = f.find("extra_joint_vertex_ids") != nullptr;
   if (ours) {
@@ -179,15 +176,19 @@ void BodyModel::finalize() {
   for (int v : extra_vertex_ids) check(v >= 0 && v < V, "keypoint vertex id out of range");
   for (int v : height_vertex_ids) check(v >= 0 && v < V, "height vertex id out of range");
   // Every array finite: a NaN or infinity here would make every fit non-finite.
-  const std::pair<const char*, const std::vector<double>*> arrays[] = {
-      {"v_template", &v_template}, {"shapedirs", &shapedirs}, {"posedirs", &posedirs}, {"J_regressor", &J_regressor}, {"weights", &weights}};
+  const std::pair<const char*, const std::vector<double>*> arrays[] = {{"v_template", &v_template},
+                                                                       {"shapedirs", &shapedirs},
+                                                                       {"posedirs", &posedirs},
+                                                                       {"J_regressor", &J_regressor},
+                                                                       {"weights", &weights}};
   for (const auto& a : arrays)
     for (size_t i = 0; i < a.second->size(); ++i)
       check(std::isfinite((*a.second)[i]), std::string("\"") + a.first + "\" value " + std::to_string(i) + " is not finite");
   for (int j = 0; j < kJoints; ++j) {
     double s = 0;
     for (int v = 0; v < V; ++v) s += J_regressor[size_t(j) * V + v];
-    check(std::fabs(s - 1) < 0.1, "\"J_regressor\" row " + std::to_string(j) + " sums to " + std::to_string(s) + ", not 1 (a joint must be a weighted mean of vertices)");
+    check(std::fabs(s - 1) < 0.1, "\"J_regressor\" row " + std::to_string(j) + " sums to " + std::to_string(s) +
+                                      ", not 1 (a joint must be a weighted mean of vertices)");
   }
   J_template.assign(size_t(kJoints) * 3, 0.0);
   J_shapedirs.assign(size_t(kJoints) * 3 * B, 0.0);
@@ -381,7 +382,8 @@ double VolumePolynomial::volume(const double* beta, double* grad) const {
       for (int j = 0; j < nb; ++j)
         for (int k = 0; k < nb; ++k)
           g += (c3_[size_t(m) * n2 + size_t(j) * n1 + size_t(k)] + c3_[size_t(j) * n2 + size_t(m) * n1 + size_t(k)] +
-                c3_[size_t(j) * n2 + size_t(k) * n1 + size_t(m)]) * beta[j] * beta[k];
+                c3_[size_t(j) * n2 + size_t(k) * n1 + size_t(m)]) *
+               beta[j] * beta[k];
       grad[m] += g / 6;
     }
   return v / 6;
@@ -432,11 +434,14 @@ std::vector<int> choose_surface_vertices(const BodyModel& m, int count) {
   for (int k = 0; k < count && k < m.V; ++k) {
     chosen.push_back(next);
     const double* c = X + 3 * size_t(next);
-    nn::parallel_for(m.V, [&](int64_t v) {
-      const double dx = X[3 * v] - c[0], dy = X[3 * v + 1] - c[1], dz = X[3 * v + 2] - c[2];
-      const double d = std::sqrt(dx * dx + dy * dy + dz * dz) * (denser(part[size_t(v)]) ? 1.5 : 1.0);
-      if (d < dmin[size_t(v)]) dmin[size_t(v)] = d;
-    }, 4096);
+    nn::parallel_for(
+        m.V,
+        [&](int64_t v) {
+          const double dx = X[3 * v] - c[0], dy = X[3 * v + 1] - c[1], dz = X[3 * v + 2] - c[2];
+          const double d = std::sqrt(dx * dx + dy * dy + dz * dz) * (denser(part[size_t(v)]) ? 1.5 : 1.0);
+          if (d < dmin[size_t(v)]) dmin[size_t(v)] = d;
+        },
+        4096);
     next = int(std::max_element(dmin.begin(), dmin.end()) - dmin.begin());  // first maximum: deterministic
   }
   return chosen;
@@ -445,20 +450,23 @@ std::vector<int> choose_surface_vertices(const BodyModel& m, int count) {
 std::vector<int> compute_mirror_vertices(const BodyModel& m) {
   std::vector<int> mirror(size_t(m.V), 0);
   const double* X = m.v_template.data();
-  nn::parallel_for(m.V, [&](int64_t v) {
-    const double q[3] = {-X[3 * v], X[3 * v + 1], X[3 * v + 2]};
-    double best = std::numeric_limits<double>::infinity();
-    int arg = 0;
-    for (int u = 0; u < m.V; ++u) {
-      const double dx = X[3 * u] - q[0], dy = X[3 * u + 1] - q[1], dz = X[3 * u + 2] - q[2];
-      const double d = dx * dx + dy * dy + dz * dz;
-      if (d < best) {
-        best = d;
-        arg = u;
-      }
-    }
-    mirror[size_t(v)] = arg;
-  }, 64);
+  nn::parallel_for(
+      m.V,
+      [&](int64_t v) {
+        const double q[3] = {-X[3 * v], X[3 * v + 1], X[3 * v + 2]};
+        double best = std::numeric_limits<double>::infinity();
+        int arg = 0;
+        for (int u = 0; u < m.V; ++u) {
+          const double dx = X[3 * u] - q[0], dy = X[3 * u + 1] - q[1], dz = X[3 * u + 2] - q[2];
+          const double d = dx * dx + dy * dy + dz * dz;
+          if (d < best) {
+            best = d;
+            arg = u;
+          }
+        }
+        mirror[size_t(v)] = arg;
+      },
+      64);
   return mirror;
 }
 

@@ -24,12 +24,12 @@
 
 namespace smpl {
 
-constexpr int kJoints = 24;       // skeleton joints
-constexpr int kExtra = 21;        // vertex keypoints
-constexpr int kJoints45 = 45;     // kJoints + kExtra
-constexpr int kSurface = 238;     // surface points of the prior
-constexpr int kPoints = 283;      // kSurface + kJoints45
-constexpr int kPoseBlend = 207;   // 23 * 9
+constexpr int kJoints = 24;                    // skeleton joints
+constexpr int kExtra = 21;                     // vertex keypoints
+constexpr int kJoints45 = 45;                  // kJoints + kExtra
+constexpr int kSurface = 238;                  // surface points of the prior
+constexpr int kPoints = 283;                   // kSurface + kJoints45
+constexpr int kPoseBlend = 207;                // 23 * 9
 constexpr int kPoseDims = kJoints * 3;         // 72: a pose, phi then theta (axis-angle)
 constexpr int kThetaDims = (kJoints - 1) * 3;  // 69: theta, the 23 relative rotations
 constexpr int kCocoKeypoints = 17;             // COCO-17 keypoints
@@ -58,9 +58,9 @@ struct BodyModel {
   std::vector<double> weights;      // [V, 24]
   std::vector<int> faces;           // [F, 3]
   int parents[kJoints];
-  std::vector<int> extra_vertex_ids;    // [21]
-  std::vector<int> surface_vertex_ids;  // [238]
-  std::vector<int> mirror_vertex_ids;   // [V]
+  std::vector<int> extra_vertex_ids;     // [21]
+  std::vector<int> surface_vertex_ids;   // [238]
+  std::vector<int> mirror_vertex_ids;    // [V]
   int height_vertex_ids[3] = {0, 0, 0};  // head top, left sole, right sole
   double mean_height = 1.70, mean_weight = 70.0;
 
@@ -86,8 +86,8 @@ struct BodyModel {
 // ---- body measurements of the zero-pose shaped mesh (differentiable in beta) ------
 // Each returns the value and, if grad is non-null, adds d value / d beta into grad[0..nbeta).
 double body_height(const BodyModel& m, const double* beta, int nbeta, double* grad = nullptr);
-double body_volume(const BodyModel& m, const double* beta, int nbeta, double* grad = nullptr);  // m^3
-double body_weight(const BodyModel& m, const double* beta, int nbeta, double* grad = nullptr);  // kg, 985 kg/m^3
+double body_volume(const BodyModel& m, const double* beta, int nbeta, double* grad = nullptr);     // m^3
+double body_weight(const BodyModel& m, const double* beta, int nbeta, double* grad = nullptr);     // kg, 985 kg/m^3
 double shoulder_width(const BodyModel& m, const double* beta, int nbeta, double* grad = nullptr);  // |J16 - J17|
 constexpr double kBodyDensity = 985.0;
 

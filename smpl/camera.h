@@ -9,7 +9,7 @@ namespace smpl {
 
 struct Camera {
   double fx = 1500, fy = 1500, cx = 960, cy = 540;  // pixels
-  int width = 1920, height = 1080;                   // pixels
+  int width = 1920, height = 1080;                  // pixels
 };
 
 // Pixel coordinates uv[2] of the camera-space point p[3] (z > 0).

@@ -80,9 +80,12 @@ Mat3 axis_rotation(char axis, double a) {
   const double c = std::cos(a), s = std::sin(a);
   Mat3 R;
   switch (axis) {
-    case 'X': case 'x': R << 1, 0, 0, 0, c, -s, 0, s, c; break;
-    case 'Y': case 'y': R << c, 0, s, 0, 1, 0, -s, 0, c; break;
-    case 'Z': case 'z': R << c, -s, 0, s, c, 0, 0, 0, 1; break;
+    case 'X':
+    case 'x': R << 1, 0, 0, 0, c, -s, 0, s, c; break;
+    case 'Y':
+    case 'y': R << c, 0, s, 0, 1, 0, -s, 0, c; break;
+    case 'Z':
+    case 'z': R << c, -s, 0, s, c, 0, 0, 0, 1; break;
     default: throw std::invalid_argument(std::string("axis_rotation: unknown axis '") + axis + "'");
   }
   return R;
@@ -104,8 +107,6 @@ Mat3 minimal_rotation(const Vec3& from, const Vec3& to) {
   return axis_angle_to_matrix(a.cross(e).normalized() * M_PI);
 }
 
-double rotation_angle_between(const Mat3& A, const Mat3& B) {
-  return matrix_to_axis_angle(A.transpose() * B).norm();
-}
+double rotation_angle_between(const Mat3& A, const Mat3& B) { return matrix_to_axis_angle(A.transpose() * B).norm(); }
 
 }  // namespace smpl

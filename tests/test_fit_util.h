@@ -8,9 +8,9 @@
 #include <vector>
 
 #include "nn/rng.h"
+#include "phd/data/synth.h"
 #include "phd/fit/fit.h"
 #include "phd/train/motion_data.h"
-#include "phd/data/synth.h"
 #include "smpl/body_model.h"
 
 namespace testutil {

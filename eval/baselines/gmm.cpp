@@ -8,9 +8,9 @@
 #include <stdexcept>
 
 #include "nn/io/io.h"
+#include "nn/io/npz.h"
 #include "nn/parallel.h"
 #include "nn/rng.h"
-#include "nn/io/npz.h"
 
 namespace phd {
 

@@ -33,9 +33,9 @@ namespace phd {
 
 struct GmmOptions {
   int components = 8;
-  int iterations = 100;       // EM iterations (fixed: no convergence test)
+  int iterations = 100;        // EM iterations (fixed: no convergence test)
   int kmeans_iterations = 10;  // Lloyd steps after the k-means++ seeding
-  double ridge = 1e-4;        // added to every covariance's diagonal
+  double ridge = 1e-4;         // added to every covariance's diagonal
   uint64_t seed = 1;
 };
 

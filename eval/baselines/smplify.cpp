@@ -149,12 +149,27 @@ class SmplifyFitter::BatchState {
 };
 
 SmplifyFitter::BatchState::BatchState(const SmplifyFitter& fitter, const std::vector<FrameInput>& frames, const std::vector<int>& idx)
-    : f_(fitter), opt_(fitter.opt_), frames_(frames), idx_(idx),
-      per(opt_.try_both_orientations && opt_.init != SmplifyInit::Given ? 2 : 1), N(int(idx.size()) * per),
-      theta0_(size_t(kThetaDims), 0.0), Rref_(size_t(N) * 9), K4_(size_t(N) * 4), obs_(size_t(N) * smpl::kCocoKeypoints * 2), conf_(size_t(N) * smpl::kCocoKeypoints),
-      scale_(static_cast<size_t>(N)), kappa_(static_cast<size_t>(N)), z0_(static_cast<size_t>(N)), w_cam_(size_t(N) * smpl::kCocoKeypoints * 2),
-      w_body_(size_t(N) * smpl::kCocoKeypoints * 2), s_res_(size_t(N) * smpl::kCocoKeypoints * 2), sign_(size_t(N) * 4), bend_rows_(size_t(N) * 4),
-      init_(static_cast<size_t>(N), std::vector<double>(size_t(kPoseDims), 0.0)), beta_f_(fitter.beta_.begin(), fitter.beta_.end()) {
+    : f_(fitter),
+      opt_(fitter.opt_),
+      frames_(frames),
+      idx_(idx),
+      per(opt_.try_both_orientations && opt_.init != SmplifyInit::Given ? 2 : 1),
+      N(int(idx.size()) * per),
+      theta0_(size_t(kThetaDims), 0.0),
+      Rref_(size_t(N) * 9),
+      K4_(size_t(N) * 4),
+      obs_(size_t(N) * smpl::kCocoKeypoints * 2),
+      conf_(size_t(N) * smpl::kCocoKeypoints),
+      scale_(static_cast<size_t>(N)),
+      kappa_(static_cast<size_t>(N)),
+      z0_(static_cast<size_t>(N)),
+      w_cam_(size_t(N) * smpl::kCocoKeypoints * 2),
+      w_body_(size_t(N) * smpl::kCocoKeypoints * 2),
+      s_res_(size_t(N) * smpl::kCocoKeypoints * 2),
+      sign_(size_t(N) * 4),
+      bend_rows_(size_t(N) * 4),
+      init_(static_cast<size_t>(N), std::vector<double>(size_t(kPoseDims), 0.0)),
+      beta_f_(fitter.beta_.begin(), fitter.beta_.end()) {
   const Gmm& gmm = *f_.gmm_;
   if (opt_.init == SmplifyInit::GmmMean)
     for (int k = 0; k < kThetaDims; ++k) theta0_[size_t(k)] = gmm.means[size_t(gmm.heaviest() * kThetaDims + k)];
@@ -223,8 +238,8 @@ Tensor<float> SmplifyFitter::BatchState::project(const Tensor<float>& J) {
 // The robust data term of uv [N, 17, 2] (a tape expression, per coordinate).
 Tensor<float> SmplifyFitter::BatchState::robust_data(const Tensor<float>& uv) {
   nn::Tape<float>& tp = tp_;
-  const Tensor<float> d =
-      nn::mul(tp, nn::sub(tp, uv, tp.constant(Shape{N, smpl::kCocoKeypoints, 2}, obs_.data())), tp.constant(Shape{N, smpl::kCocoKeypoints, 2}, s_res_.data()));
+  const Tensor<float> d = nn::mul(tp, nn::sub(tp, uv, tp.constant(Shape{N, smpl::kCocoKeypoints, 2}, obs_.data())),
+                                  tp.constant(Shape{N, smpl::kCocoKeypoints, 2}, s_res_.data()));
   const Tensor<float> d2 = nn::square(tp, d);
   const double s2 = opt_.sigma * opt_.sigma;
   const Tensor<float> rho = nn::div(tp, nn::scale(tp, d2, s2), nn::scale(tp, d2, 1.0, s2));
@@ -284,7 +299,8 @@ void SmplifyFitter::BatchState::camera_stage() {
     tp.reset();
     const Tensor<float> J = joints(Camera);
     const Tensor<float> d = nn::sub(tp, project(J), tp.constant(Shape{N, smpl::kCocoKeypoints, 2}, obs_.data()));
-    const Tensor<float> data = nn::sum_all(tp, nn::mul(tp, nn::square(tp, d), tp.constant(Shape{N, smpl::kCocoKeypoints, 2}, w_cam_.data())));
+    const Tensor<float> data =
+        nn::sum_all(tp, nn::mul(tp, nn::square(tp, d), tp.constant(Shape{N, smpl::kCocoKeypoints, 2}, w_cam_.data())));
     const Tensor<float> z = nn::reshape(tp, nn::slice(tp, ps_.get(id_p_), 1, 2, 3), Shape{N});
     const Tensor<float> dz = nn::mul(tp, nn::sub(tp, z, tp.constant(Shape{N}, z0_.data())), tp.constant(Shape{N}, kappa_.data()));
     const Tensor<float> loss = nn::add(tp, data, nn::scale(tp, nn::sum_all(tp, nn::square(tp, dz)), opt_.w_depth));
@@ -325,7 +341,8 @@ void SmplifyFitter::BatchState::finish(std::vector<FrameFit>& out) {
     smpl::Mat3 R0;
     for (int k = 0; k < 9; ++k) R0(k / 3, k % 3) = Rref_[size_t(i * 9 + k)];
     finish_frame(r, ps_.get(id_delta_).data + i * 3, R0, ps_.get(id_theta_).data + i * kThetaDims, ps_.get(id_p_).data + i * 3, J0.data(),
-                 t.uv.data + i * smpl::kCocoKeypoints * 2, &obs_[size_t(i) * smpl::kCocoKeypoints * 2], &conf_[size_t(i) * smpl::kCocoKeypoints], init_[size_t(i)]);
+                 t.uv.data + i * smpl::kCocoKeypoints * 2, &obs_[size_t(i) * smpl::kCocoKeypoints * 2],
+                 &conf_[size_t(i) * smpl::kCocoKeypoints], init_[size_t(i)]);
     r.data = dterm[size_t(i)];
     r.point_loss = pterm[size_t(i)];
     r.angle_loss = bterm[size_t(i)];

@@ -54,8 +54,8 @@
 #include <functional>
 #include <vector>
 
-#include "phd/fit/fit.h"
 #include "eval/baselines/gmm.h"
+#include "phd/fit/fit.h"
 #include "smpl/body_layer.h"
 #include "smpl/body_model.h"
 #include "smpl/rotation.h"
@@ -65,19 +65,19 @@ namespace phd {
 enum class SmplifyInit { GmmMean, Zero, Given };
 
 struct SmplifyOptions {
-  double sigma = 100;             // Geman-McClure scale (pixels of the reference crop)
-  double w_pose = 4.78 * 4.78;    // GMM pose prior
-  double w_bend = 15.2 * 15.2;    // elbow / knee bending prior
-  double w_beta = 5.0 * 5.0;      // beta prior: unused while beta is fixed (a constant)
-  double w_depth = 100.0 * 100.0; // camera stage: pelvis depth near its initial estimate
-  double crop_px = 224;           // residuals in pixels of a crop_px person crop (0: image pixels, kappa 1)
-  double ref_focal = 5000;        // the focal length (px) of that crop's camera, for kappa
+  double sigma = 100;              // Geman-McClure scale (pixels of the reference crop)
+  double w_pose = 4.78 * 4.78;     // GMM pose prior
+  double w_bend = 15.2 * 15.2;     // elbow / knee bending prior
+  double w_beta = 5.0 * 5.0;       // beta prior: unused while beta is fixed (a constant)
+  double w_depth = 100.0 * 100.0;  // camera stage: pelvis depth near its initial estimate
+  double crop_px = 224;            // residuals in pixels of a crop_px person crop (0: image pixels, kappa 1)
+  double ref_focal = 5000;         // the focal length (px) of that crop's camera, for kappa
   int camera_iterations = 100, body_iterations = 100;
   double lr_camera = 1e-2, lr_body = 1e-2;  // Adam, every parameter of the stage
-  bool body_stage_pelvis = false; // true: p also optimised in the body stage (SMPLify keeps it)
-  bool try_both_orientations = true;  // SMPLify's second start, turned a half turn (not for Given)
+  bool body_stage_pelvis = false;           // true: p also optimised in the body stage (SMPLify keeps it)
+  bool try_both_orientations = true;        // SMPLify's second start, turned a half turn (not for Given)
   SmplifyInit init = SmplifyInit::GmmMean;  // Given: FrameInput::init_pose (has_init)
-  int batch = 32;                 // frames fitted together on one tape
+  int batch = 32;                           // frames fitted together on one tape
 };
 
 class SmplifyFitter {

@@ -68,9 +68,11 @@ struct Huffman {
   }
 };
 
-const uint16_t kLenBase[29] = {3, 4, 5, 6, 7, 8, 9, 10, 11, 13, 15, 17, 19, 23, 27, 31, 35, 43, 51, 59, 67, 83, 99, 115, 131, 163, 195, 227, 258};
+const uint16_t kLenBase[29] = {3,  4,  5,  6,  7,  8,  9,  10, 11,  13,  15,  17,  19,  23, 27,
+                               31, 35, 43, 51, 59, 67, 83, 99, 115, 131, 163, 195, 227, 258};
 const uint8_t kLenExtra[29] = {0, 0, 0, 0, 0, 0, 0, 0, 1, 1, 1, 1, 2, 2, 2, 2, 3, 3, 3, 3, 4, 4, 4, 4, 5, 5, 5, 5, 0};
-const uint16_t kDistBase[30] = {1, 2, 3, 4, 5, 7, 9, 13, 17, 25, 33, 49, 65, 97, 129, 193, 257, 385, 513, 769, 1025, 1537, 2049, 3073, 4097, 6145, 8193, 12289, 16385, 24577};
+const uint16_t kDistBase[30] = {1,   2,   3,   4,   5,   7,    9,    13,   17,   25,   33,   49,   65,    97,    129,
+                                193, 257, 385, 513, 769, 1025, 1537, 2049, 3073, 4097, 6145, 8193, 12289, 16385, 24577};
 const uint8_t kDistExtra[30] = {0, 0, 0, 0, 1, 1, 2, 2, 3, 3, 4, 4, 5, 5, 6, 6, 7, 7, 8, 8, 9, 9, 10, 10, 11, 11, 12, 12, 13, 13};
 
 void codes(Bits& b, std::string& out, const Huffman& lit, const Huffman& dist, size_t max_size) {
@@ -96,8 +98,7 @@ void codes(Bits& b, std::string& out, const Huffman& lit, const Huffman& dist, s
 
 }  // namespace
 
-std::string inflate_raw(const uint8_t* data, size_t n, size_t size_hint, const std::string& source, size_t* consumed,
-                        size_t max_size) {
+std::string inflate_raw(const uint8_t* data, size_t n, size_t size_hint, const std::string& source, size_t* consumed, size_t max_size) {
   Bits b{data, n, 0, 0, 0, &source};
   std::string out;
   out.reserve(size_hint);

@@ -14,7 +14,7 @@ namespace nn {
 // max_size: output beyond it is an error (a bomb or a corrupt size field).
 // Throws IoError("SOURCE: corrupt deflate data: ...") on any malformed input, never
 // reading outside [data, data + n). *consumed (if non-null) receives the bytes used.
-std::string inflate_raw(const uint8_t* data, size_t n, size_t size_hint, const std::string& source,
-                        size_t* consumed = nullptr, size_t max_size = size_t(1) << 34);
+std::string inflate_raw(const uint8_t* data, size_t n, size_t size_hint, const std::string& source, size_t* consumed = nullptr,
+                        size_t max_size = size_t(1) << 34);
 
 }  // namespace nn

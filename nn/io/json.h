@@ -37,8 +37,16 @@ class Value {
   Value(float x) : type_(Type::Number), num_(x) {}
   Value(const char* s) : type_(Type::String), str_(s) {}
   Value(std::string s) : type_(Type::String), str_(std::move(s)) {}
-  static Value array() { Value v; v.type_ = Type::Array; return v; }
-  static Value object() { Value v; v.type_ = Type::Object; return v; }
+  static Value array() {
+    Value v;
+    v.type_ = Type::Array;
+    return v;
+  }
+  static Value object() {
+    Value v;
+    v.type_ = Type::Object;
+    return v;
+  }
   template <typename It>
   static Value array(It first, It last) {
     Value v = array();

@@ -94,8 +94,8 @@ uint64_t bytes_needed(const std::vector<int64_t>& shape, size_t item) {
 void check_consistent(const Array& a, const std::string& who) {
   const uint64_t need = bytes_needed(a.shape, item_size(a.dtype));
   if (need != a.data.size())
-    throw std::invalid_argument(who + ": array of shape " + shape_repr(a.shape) + " and dtype " + descr(a.dtype) +
-                                " needs " + std::to_string(need) + " bytes, has " + std::to_string(a.data.size()));
+    throw std::invalid_argument(who + ": array of shape " + shape_repr(a.shape) + " and dtype " + descr(a.dtype) + " needs " +
+                                std::to_string(need) + " bytes, has " + std::to_string(a.data.size()));
 }
 
 struct DTypeName {
@@ -120,8 +120,7 @@ struct HeaderParser {
   size_t i = 0;
 
   [[noreturn]] void fail(const std::string& what) const {
-    throw nn::IoError(source + ": malformed npy header (" + what + " at character " + std::to_string(i) +
-                      "): " + printable(s));
+    throw nn::IoError(source + ": malformed npy header (" + what + " at character " + std::to_string(i) + "): " + printable(s));
   }
   void skip_ws() {
     while (i < s.size() && (s[i] == ' ' || s[i] == '\t' || s[i] == '\n' || s[i] == '\r')) ++i;
@@ -238,8 +237,7 @@ DType parse_descr(const std::string& d, const std::string& source) {
       throw nn::IoError(source + ": big-endian dtype '" + printable(d) + "' is not supported (save with a '<' dtype)");
     return t.type;
   }
-  throw nn::IoError(source + ": unsupported dtype '" + printable(d) +
-                    "' (supported: f4 f8 i1 i2 i4 i8 u1 u2 u4 u8 b1, little-endian)");
+  throw nn::IoError(source + ": unsupported dtype '" + printable(d) + "' (supported: f4 f8 i1 i2 i4 i8 u1 u2 u4 u8 b1, little-endian)");
 }
 
 Array parse_npy_bytes(const char* p, size_t n, const std::string& source) {
@@ -248,30 +246,29 @@ Array parse_npy_bytes(const char* p, size_t n, const std::string& source) {
   if (n < 8) throw fail("truncated: the file ends inside the npy version");
   const int major = static_cast<unsigned char>(p[6]), minor = static_cast<unsigned char>(p[7]);
   int len_bytes = 0;  // 1.0: 2-byte header length; 2.0 and 3.0 (UTF-8 header): 4-byte
-  if (major == 1 && minor == 0) len_bytes = 2;
-  else if ((major == 2 || major == 3) && minor == 0) len_bytes = 4;
-  else throw fail("unsupported npy format version " + std::to_string(major) + "." + std::to_string(minor));
+  if (major == 1 && minor == 0)
+    len_bytes = 2;
+  else if ((major == 2 || major == 3) && minor == 0)
+    len_bytes = 4;
+  else
+    throw fail("unsupported npy format version " + std::to_string(major) + "." + std::to_string(minor));
   const size_t prefix = 8 + size_t(len_bytes);
   if (n < prefix) throw fail("truncated: the file ends inside the npy header length");
   const uint64_t hlen = get_le(p + 8, len_bytes);
   if (hlen > n - prefix)
-    throw fail("truncated: the npy header is " + std::to_string(hlen) + " bytes, only " + std::to_string(n - prefix) +
-               " follow");
+    throw fail("truncated: the npy header is " + std::to_string(hlen) + " bytes, only " + std::to_string(n - prefix) + " follow");
   const std::string text(p + prefix, size_t(hlen));
   const Header h = HeaderParser{text, source}.parse();
   Array a;
   a.dtype = parse_descr(h.descr, source);
-  if (h.fortran_order)
-    throw fail("Fortran-order arrays are not supported (save np.ascontiguousarray(a) instead)");
+  if (h.fortran_order) throw fail("Fortran-order arrays are not supported (save np.ascontiguousarray(a) instead)");
   a.shape = h.shape;
   const uint64_t need = bytes_needed(a.shape, item_size(a.dtype));
   const size_t have = n - prefix - size_t(hlen);
   const std::string what = "shape " + shape_repr(a.shape) + " of '" + h.descr + "'";
   if (need == UINT64_MAX) throw fail(what + " is impossibly large (truncated or corrupt)");
-  if (have < need)
-    throw fail("truncated: " + what + " needs " + std::to_string(need) + " bytes of data, found " + std::to_string(have));
-  if (have > need)
-    throw fail(std::to_string(have - need) + " bytes after the data " + what + " needs (not an npy array?)");
+  if (have < need) throw fail("truncated: " + what + " needs " + std::to_string(need) + " bytes of data, found " + std::to_string(have));
+  if (have > need) throw fail(std::to_string(have - need) + " bytes after the data " + what + " needs (not an npy array?)");
   const unsigned char* data = reinterpret_cast<const unsigned char*>(p + prefix + hlen);
   a.data.assign(data, data + need);
   return a;
@@ -323,8 +320,8 @@ Array make(DType t, std::vector<int64_t> shape, const std::vector<T>& values) {
   a.shape = std::move(shape);
   const uint64_t need = bytes_needed(a.shape, sizeof(T));
   if (need != values.size() * sizeof(T))
-    throw std::invalid_argument("npz: shape " + shape_repr(a.shape) + " needs " + std::to_string(need / sizeof(T)) +
-                                " values, got " + std::to_string(values.size()));
+    throw std::invalid_argument("npz: shape " + shape_repr(a.shape) + " needs " + std::to_string(need / sizeof(T)) + " values, got " +
+                                std::to_string(values.size()));
   a.data.resize(need);
   if (need) std::memcpy(a.data.data(), values.data(), need);
   return a;
@@ -333,8 +330,7 @@ Array make(DType t, std::vector<int64_t> shape, const std::vector<T>& values) {
 // Raw deflate (no zlib header or trailer) of `in`, which must be under 2 GiB.
 std::string deflate_raw(const std::string& in) {
   int len = 0;
-  unsigned char* z = stbi_zlib_compress(reinterpret_cast<unsigned char*>(const_cast<char*>(in.data())),
-                                        int(in.size()), &len, 8);
+  unsigned char* z = stbi_zlib_compress(reinterpret_cast<unsigned char*>(const_cast<char*>(in.data())), int(in.size()), &len, 8);
   if (!z) throw std::bad_alloc();
   const std::string raw = len >= 6 ? std::string(reinterpret_cast<char*>(z) + 2, size_t(len) - 6) : std::string();
   std::free(z);
@@ -345,10 +341,17 @@ std::string deflate_raw(const std::string& in) {
 
 size_t item_size(DType t) {
   switch (t) {
-    case DType::f8: case DType::i8: case DType::u8: return 8;
-    case DType::f4: case DType::i4: case DType::u4: return 4;
-    case DType::i2: case DType::u2: return 2;
-    case DType::i1: case DType::u1: case DType::b1: return 1;
+    case DType::f8:
+    case DType::i8:
+    case DType::u8: return 8;
+    case DType::f4:
+    case DType::i4:
+    case DType::u4: return 4;
+    case DType::i2:
+    case DType::u2: return 2;
+    case DType::i1:
+    case DType::u1:
+    case DType::b1: return 1;
   }
   return 1;
 }
@@ -379,12 +382,11 @@ std::vector<int64_t> Array::to_i64() const {
     if constexpr (std::is_floating_point_v<T>) {
       // [-2^63, 2^63) holds exactly the doubles that fit in int64.
       if (!(v == std::trunc(v) && v >= -9223372036854775808.0 && v < 9223372036854775808.0))
-        throw nn::IoError("npz: element " + std::to_string(i) + " of a '" + descr(dtype) + "' array is " +
-                          std::to_string(v) + ", not an int64");
+        throw nn::IoError("npz: element " + std::to_string(i) + " of a '" + descr(dtype) + "' array is " + std::to_string(v) +
+                          ", not an int64");
     } else if constexpr (std::is_same_v<T, uint64_t>) {
       if (v > uint64_t(INT64_MAX))
-        throw nn::IoError("npz: element " + std::to_string(i) + " of a '<u8' array is " + std::to_string(v) +
-                          ", above the int64 range");
+        throw nn::IoError("npz: element " + std::to_string(i) + " of a '<u8' array is " + std::to_string(v) + ", above the int64 range");
     }
     return int64_t(v);
   });
@@ -399,9 +401,7 @@ Array Array::from_bool(std::vector<int64_t> shape, const std::vector<bool>& v) {
   return make(DType::b1, std::move(shape), std::vector<uint8_t>(v.begin(), v.end()));
 }
 
-Array parse_npy(const std::string& bytes, const std::string& source) {
-  return parse_npy_bytes(bytes.data(), bytes.size(), source);
-}
+Array parse_npy(const std::string& bytes, const std::string& source) { return parse_npy_bytes(bytes.data(), bytes.size(), source); }
 
 std::string write_npy(const Array& a) {
   check_consistent(a, "npz::write_npy");
@@ -471,8 +471,7 @@ Directory find_directory(const char* b, size_t n, const std::string& source) {
     cd_limit = size_t(z_offset);
   }
   if (disk != 0 || cd_disk != 0 || count_here != count) throw fail("multi-disk ZIP archives are not supported");
-  if (cd_offset > cd_limit || cd_size > cd_limit - cd_offset)
-    throw fail("the central directory lies outside the file (truncated?)");
+  if (cd_offset > cd_limit || cd_size > cd_limit - cd_offset) throw fail("the central directory lies outside the file (truncated?)");
   if (count > cd_size / kCentralSize)
     throw fail("the central directory claims " + std::to_string(count) + " entries in " + std::to_string(cd_size) + " bytes");
   return Directory{count, cd_size, cd_offset};
@@ -568,14 +567,15 @@ NpzFile NpzFile::from_bytes(const std::string& bytes, const std::string& source)
     const char* data = b + data_at;
     size_t size = size_t(e.csize);
     if (e.method == 0) {
-      if (e.csize != e.usize) throw bad("stored entry has compressed size " + std::to_string(e.csize) + " but size " + std::to_string(e.usize));
+      if (e.csize != e.usize)
+        throw bad("stored entry has compressed size " + std::to_string(e.csize) + " but size " + std::to_string(e.usize));
     } else if (e.method == 8) {
       // Deflate cannot expand more than 1032:1, so a bigger claim is corrupt; refuse it
       // before allocating.
-      if (e.usize / 1032 > e.csize) throw bad("claims " + std::to_string(e.usize) + " bytes from " + std::to_string(e.csize) + " deflated (corrupt)");
+      if (e.usize / 1032 > e.csize)
+        throw bad("claims " + std::to_string(e.usize) + " bytes from " + std::to_string(e.csize) + " deflated (corrupt)");
       if (e.usize > uint64_t(INT_MAX) || e.csize > uint64_t(INT_MAX) - 8) throw bad("deflated entries over 2 GiB are not supported");
-      inflated = nn::inflate_raw(reinterpret_cast<const uint8_t*>(data), size_t(e.csize), size_t(e.usize), entry, nullptr,
-                                 size_t(e.usize));
+      inflated = nn::inflate_raw(reinterpret_cast<const uint8_t*>(data), size_t(e.csize), size_t(e.usize), entry, nullptr, size_t(e.usize));
       if (uint64_t(inflated.size()) != e.usize)
         throw bad("inflates to " + std::to_string(inflated.size()) + " bytes, the directory says " + std::to_string(e.usize));
       data = inflated.data();
@@ -633,8 +633,10 @@ std::string NpzFile::to_bytes(bool compress) const {
       put_le(out, w.usize, 8);
       put_le(out, w.csize, 8);
     }
-    if (w.method == 8) out += deflated;
-    else out += npy;
+    if (w.method == 8)
+      out += deflated;
+    else
+      out += npy;
     dir.push_back(w);
   }
 
@@ -657,10 +659,10 @@ std::string NpzFile::to_bytes(bool compress) const {
     put_le(out, field32(w.usize), 4);
     put_le(out, w.name.size(), 2);
     put_le(out, zip64.empty() ? 0 : 4 + zip64.size(), 2);
-    put_le(out, 0, 2);   // comment length
-    put_le(out, 0, 2);   // disk
-    put_le(out, 0, 2);   // internal attributes
-    put_le(out, 0, 4);   // external attributes
+    put_le(out, 0, 2);  // comment length
+    put_le(out, 0, 2);  // disk
+    put_le(out, 0, 2);  // internal attributes
+    put_le(out, 0, 4);  // external attributes
     put_le(out, field32(w.offset), 4);
     out += w.name;
     if (!zip64.empty()) {

@@ -29,7 +29,7 @@ namespace npz {
 
 enum class DType { f4, f8, i1, i2, i4, i8, u1, u2, u4, u8, b1 };
 
-size_t item_size(DType t);  // bytes per element
+size_t item_size(DType t);   // bytes per element
 std::string descr(DType t);  // numpy's descr: "<f4", "|u1", "|b1", ...
 
 struct Array {

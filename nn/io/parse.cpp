@@ -35,7 +35,8 @@ long long parse_integer(const std::string& text, long long lo, long long hi, con
 double parse_number(const std::string& text, double lo, double hi, const std::string& what) {
   if (text.empty()) fail(what, "expected a number, got nothing");
   for (char c : text)
-    if (!((c >= '0' && c <= '9') || c == '.' || c == '-' || c == '+' || c == 'e' || c == 'E')) fail(what, "expected a number, got " + quoted(text));
+    if (!((c >= '0' && c <= '9') || c == '.' || c == '-' || c == '+' || c == 'e' || c == 'E'))
+      fail(what, "expected a number, got " + quoted(text));
   errno = 0;
   char* end = nullptr;
   const double v = std::strtod(text.c_str(), &end);

@@ -102,7 +102,8 @@ bool SafeTensors::has_checksum() const { return metadata.count(kChecksumKey) != 
 
 void SafeTensors::require_checksum() const {
   if (!has_checksum())
-    throw IoError(source_ + ": no checksum (\"" + kChecksumKey + "\" in the metadata): written by another tool or by an older version; "
+    throw IoError(source_ + ": no checksum (\"" + kChecksumKey +
+                  "\" in the metadata): written by another tool or by an older version; "
                   "re-save it with this version to use it");
 }
 
@@ -222,9 +223,12 @@ std::vector<T> SafeTensors::read_as(const std::string& name) const {
     for (size_t i = 0; i < n; ++i) out[i] = T(load(p + width * i));
   };
   const std::string& d = e.dtype;
-  if (d == "F32") convert(4, [](const char* q) { return load_as<float, float>(q); });
-  else if (d == "F64") convert(8, [](const char* q) { return load_as<double, double>(q); });
-  else if (d == "F16") convert(2, [](const char* q) { return half_to_float(load_as<uint16_t, uint16_t>(q)); });
+  if (d == "F32")
+    convert(4, [](const char* q) { return load_as<float, float>(q); });
+  else if (d == "F64")
+    convert(8, [](const char* q) { return load_as<double, double>(q); });
+  else if (d == "F16")
+    convert(2, [](const char* q) { return half_to_float(load_as<uint16_t, uint16_t>(q)); });
   else if (d == "BF16")
     convert(2, [](const char* q) {
       const uint32_t x = uint32_t(load_as<uint16_t, uint16_t>(q)) << 16;
@@ -232,14 +236,22 @@ std::vector<T> SafeTensors::read_as(const std::string& name) const {
       std::memcpy(&f, &x, 4);
       return f;
     });
-  else if (d == "I64") convert(8, [](const char* q) { return load_as<double, int64_t>(q); });
-  else if (d == "U64") convert(8, [](const char* q) { return load_as<double, uint64_t>(q); });
-  else if (d == "I32") convert(4, [](const char* q) { return load_as<double, int32_t>(q); });
-  else if (d == "U32") convert(4, [](const char* q) { return load_as<double, uint32_t>(q); });
-  else if (d == "I16") convert(2, [](const char* q) { return load_as<double, int16_t>(q); });
-  else if (d == "U16") convert(2, [](const char* q) { return load_as<double, uint16_t>(q); });
-  else if (d == "I8") convert(1, [](const char* q) { return load_as<double, int8_t>(q); });
-  else convert(1, [](const char* q) { return load_as<double, uint8_t>(q); });  // U8, BOOL
+  else if (d == "I64")
+    convert(8, [](const char* q) { return load_as<double, int64_t>(q); });
+  else if (d == "U64")
+    convert(8, [](const char* q) { return load_as<double, uint64_t>(q); });
+  else if (d == "I32")
+    convert(4, [](const char* q) { return load_as<double, int32_t>(q); });
+  else if (d == "U32")
+    convert(4, [](const char* q) { return load_as<double, uint32_t>(q); });
+  else if (d == "I16")
+    convert(2, [](const char* q) { return load_as<double, int16_t>(q); });
+  else if (d == "U16")
+    convert(2, [](const char* q) { return load_as<double, uint16_t>(q); });
+  else if (d == "I8")
+    convert(1, [](const char* q) { return load_as<double, int8_t>(q); });
+  else
+    convert(1, [](const char* q) { return load_as<double, uint8_t>(q); });  // U8, BOOL
   return out;
 }
 
@@ -259,8 +271,7 @@ std::vector<float> SafeTensors::read_f32(const std::string& name, const std::vec
   return read_as<float>(name);
 }
 
-void SafeTensors::add_raw(const std::string& name, const char* dtype, const std::vector<int64_t>& shape,
-                          const void* bytes, size_t n) {
+void SafeTensors::add_raw(const std::string& name, const char* dtype, const std::vector<int64_t>& shape, const void* bytes, size_t n) {
   if (find(name)) throw IoError(source_ + ": duplicate tensor \"" + name + "\"");
   Entry e;
   e.name = name;

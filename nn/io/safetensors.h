@@ -52,7 +52,7 @@ class SafeTensors {
 
   std::map<std::string, std::string> metadata;  // "crc32" is set on save, whatever it holds
   static constexpr const char* kChecksumKey = "crc32";
-  bool has_checksum() const;  // the file recorded one (and it matched: load checks it)
+  bool has_checksum() const;      // the file recorded one (and it matched: load checks it)
   void require_checksum() const;  // throws IoError naming the file when it has none
   const std::string& source() const { return source_; }
 
@@ -60,8 +60,7 @@ class SafeTensors {
   std::vector<Entry> entries_;
   std::string data_;
   std::string source_ = "<memory>";
-  void add_raw(const std::string& name, const char* dtype, const std::vector<int64_t>& shape,
-               const void* bytes, size_t n);
+  void add_raw(const std::string& name, const char* dtype, const std::vector<int64_t>& shape, const void* bytes, size_t n);
   template <typename T>
   std::vector<T> read_as(const std::string& name) const;
 };

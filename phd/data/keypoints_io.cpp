@@ -1,9 +1,9 @@
 #include "phd/data/keypoints_io.h"
 
+#include <dirent.h>
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
-#include <dirent.h>
 #include <map>
 #include <stdexcept>
 
@@ -31,8 +31,10 @@ struct Layout {
   const int* feet;
 };
 const Layout kLayouts[] = {
-    {KeypointFormat::Coco17, "coco17", 17, kIdentity17, kNoFeet},   {KeypointFormat::Body25, "body25", 25, kBody25OfCoco, kOpenPoseFeet},
-    {KeypointFormat::Body25B, "body25b", 25, kIdentity17, kOpenPoseFeet}, {KeypointFormat::Coco18, "coco18", 18, kCoco18OfCoco, kNoFeet},
+    {KeypointFormat::Coco17, "coco17", 17, kIdentity17, kNoFeet},
+    {KeypointFormat::Body25, "body25", 25, kBody25OfCoco, kOpenPoseFeet},
+    {KeypointFormat::Body25B, "body25b", 25, kIdentity17, kOpenPoseFeet},
+    {KeypointFormat::Coco18, "coco18", 18, kCoco18OfCoco, kNoFeet},
     {KeypointFormat::Halpe26, "halpe26", 26, kIdentity17, kHalpeFeet},
 };
 const Layout& layout(KeypointFormat f) {
@@ -76,7 +78,8 @@ double number(const std::string& path, const json::Value& v, const std::string& 
 // Flat [x, y, c] * n (c clamped to [0, 1]; a negative confidence is an error).
 std::vector<float> flat_points(const std::string& path, const json::Value& arr, const std::string& what) {
   if (!arr.is_array()) bad(path, what + " is not an array");
-  if (arr.size() % 3 != 0) bad(path, what + " has " + std::to_string(arr.size()) + " numbers, not a multiple of 3 ([x, y, score] per keypoint)");
+  if (arr.size() % 3 != 0)
+    bad(path, what + " has " + std::to_string(arr.size()) + " numbers, not a multiple of 3 ([x, y, score] per keypoint)");
   std::vector<float> out(arr.size());
   for (size_t i = 0; i < arr.size(); ++i) {
     const double v = number(path, arr[i], what + ": keypoint " + std::to_string(i / 3) + (i % 3 == 2 ? " score" : " coordinate"));
@@ -107,7 +110,8 @@ std::vector<float> pair_points(const std::string& path, const json::Value& kp, c
 // "bbox": [x, y, w, h] (xywh) or [[x0, y0, x1, y1]] / [x0, y0, x1, y1, score] (corners).
 void read_bbox(const std::string& path, const json::Value& bb, bool corners, const std::string& what, RawPerson& p) {
   const json::Value& b = bb.is_array() && bb.size() == 1 && bb[0].is_array() ? bb[0] : bb;
-  if (!b.is_array() || b.size() < 4) bad(path, what + " \"bbox\" must be [x, y, w, h]" + (corners ? std::string(" or [[x0, y0, x1, y1]]") : ""));
+  if (!b.is_array() || b.size() < 4)
+    bad(path, what + " \"bbox\" must be [x, y, w, h]" + (corners ? std::string(" or [[x0, y0, x1, y1]]") : ""));
   double v[4];
   for (int i = 0; i < 4; ++i) v[i] = number(path, b[size_t(i)], what + " \"bbox\"");
   if (corners) {
@@ -174,7 +178,8 @@ bool natural_less(const std::string& a, const std::string& b) {
       while (i2 < a.size() && std::isdigit(static_cast<unsigned char>(a[i2]))) ++i2;
       while (j2 < b.size() && std::isdigit(static_cast<unsigned char>(b[j2]))) ++j2;
       const std::string da = a.substr(i, i2 - i), db = b.substr(j, j2 - j);
-      const std::string ta = da.substr(std::min(da.find_first_not_of('0'), da.size())), tb = db.substr(std::min(db.find_first_not_of('0'), db.size()));
+      const std::string ta = da.substr(std::min(da.find_first_not_of('0'), da.size())),
+                        tb = db.substr(std::min(db.find_first_not_of('0'), db.size()));
       if (ta.size() != tb.size()) return ta.size() < tb.size();
       if (ta != tb) return ta < tb;
       i = i2;
@@ -201,7 +206,8 @@ std::vector<RawImage> results_images(const std::string& path, const json::Value&
   std::map<std::string, RawImage> by_image;
   for (size_t i = 0; i < js.size(); ++i) {
     const json::Value& o = js[i];
-    if (!o.is_object() || !o.find("image_id")) bad(path, "entry " + std::to_string(i) + " has no \"image_id\" (a COCO results file has one per entry)");
+    if (!o.is_object() || !o.find("image_id"))
+      bad(path, "entry " + std::to_string(i) + " has no \"image_id\" (a COCO results file has one per entry)");
     const std::string key = image_key(path, o.at("image_id"));
     RawImage& im = by_image[key];
     RawPerson p;
@@ -237,7 +243,8 @@ std::vector<RawImage> mmpose_images(const std::string& path, const json::Value& 
   }
   for (size_t f = 0; f < info.size(); ++f) {
     const json::Value& fr = info[f];
-    if (!fr.is_object() || !fr.find("frame_id") || !fr.find("instances")) bad(path, "instance_info entry " + std::to_string(f) + " needs \"frame_id\" and \"instances\"");
+    if (!fr.is_object() || !fr.find("frame_id") || !fr.find("instances"))
+      bad(path, "instance_info entry " + std::to_string(f) + " needs \"frame_id\" and \"instances\"");
     RawImage im;
     im.name = image_key(path, fr.at("frame_id"));
     im.source = path + "#" + im.name;
@@ -327,8 +334,9 @@ KeypointFormat decide_format(const std::vector<std::vector<RawImage>>& files, Ke
     for (const RawImage& im : f)
       for (const RawPerson& p : im.people) {
         const KeypointFormat c = format_of_count(im.source, int(p.xyc.size() / 3));
-        if (any && c != counted) bad(im.source, "person " + std::to_string(p.index) + " has " + std::to_string(p.xyc.size()) + " numbers where " +
-                                                     first_source + " has another layout: one layout per video");
+        if (any && c != counted)
+          bad(im.source, "person " + std::to_string(p.index) + " has " + std::to_string(p.xyc.size()) + " numbers where " + first_source +
+                             " has another layout: one layout per video");
         if (!any) first_source = im.source;
         counted = c;
         any = true;
@@ -340,8 +348,9 @@ KeypointFormat decide_format(const std::vector<std::vector<RawImage>>& files, Ke
   if (requested != KeypointFormat::Auto) {
     const bool fits = counted == KeypointFormat::Auto ? (requested == KeypointFormat::Body25 || requested == KeypointFormat::Body25B)
                                                       : counted == requested;
-    if (!fits) bad(first_source, std::string("--keypoint-format ") + format_name(requested) + " needs " + std::to_string(layout(requested).points * 3) +
-                                     " numbers per person");
+    if (!fits)
+      bad(first_source, std::string("--keypoint-format ") + format_name(requested) + " needs " +
+                            std::to_string(layout(requested).points * 3) + " numbers per person");
     *note = std::string(format_name(requested)) + " (as given)";
     return requested;
   }
@@ -360,16 +369,18 @@ KeypointFormat decide_format(const std::vector<std::vector<RawImage>>& files, Ke
       if (v < 0 && v25b++ == 0) first25b = im.source;
     }
   if (v25 == 0 && v25b == 0)
-    bad(first_source, "75 numbers per person, but no frame shows whether they are OpenPose BODY_25 or BODY_25B (nose and eyes, or hips, not seen): "
-                      "give --keypoint-format body25 or body25b");
+    bad(first_source,
+        "75 numbers per person, but no frame shows whether they are OpenPose BODY_25 or BODY_25B (nose and eyes, or hips, not seen): "
+        "give --keypoint-format body25 or body25b");
   const bool is25 = v25 > v25b;
   const int minority = is25 ? v25b : v25;
   if (minority > (v25 + v25b) / 20)  // 5 % of the files may be too odd to read
-    bad(is25 ? first25b : first25, std::string("looks like OpenPose ") + (is25 ? "BODY_25B" : "BODY_25") + " where " + std::to_string(is25 ? v25 : v25b) +
-                                       " other files look like " + (is25 ? "BODY_25" : "BODY_25B") + ": give --keypoint-format body25 or body25b");
+    bad(is25 ? first25b : first25, std::string("looks like OpenPose ") + (is25 ? "BODY_25B" : "BODY_25") + " where " +
+                                       std::to_string(is25 ? v25 : v25b) + " other files look like " + (is25 ? "BODY_25" : "BODY_25B") +
+                                       ": give --keypoint-format body25 or body25b");
   char buf[160];
-  std::snprintf(buf, sizeof buf, "%s (OpenPose, 75 numbers; told from the geometry: %d of %d files with the body seen)", is25 ? "body25" : "body25b",
-                is25 ? v25 : v25b, v25 + v25b);
+  std::snprintf(buf, sizeof buf, "%s (OpenPose, 75 numbers; told from the geometry: %d of %d files with the body seen)",
+                is25 ? "body25" : "body25b", is25 ? v25 : v25b, v25 + v25b);
   *note = buf;
   return is25 ? KeypointFormat::Body25 : KeypointFormat::Body25B;
 }
@@ -460,7 +471,9 @@ Keypoints2D parse_keypoints(const std::string& text, const std::string& source, 
   return std::move(frames[0]);
 }
 
-Keypoints2D read_keypoints_file(const std::string& path, KeypointFormat format) { return parse_keypoints(nn::read_file(path), path, format); }
+Keypoints2D read_keypoints_file(const std::string& path, KeypointFormat format) {
+  return parse_keypoints(nn::read_file(path), path, format);
+}
 
 KeypointSequence read_keypoint_sequence(const std::string& path, KeypointFormat format) {
   std::vector<std::string> files;
@@ -537,7 +550,8 @@ smpl::Camera read_camera(const std::string& path) {
   const double f = has_focal ? num("focal", 0, true) : 0;
   K.fx = num("fx", f, !has_focal);
   K.fy = num("fy", has_focal ? f : K.fx, false);
-  if (!(K.fx > 0) || !(K.fy > 0)) bad(path, "the focal length must be positive, got " + std::to_string(K.fx) + " / " + std::to_string(K.fy));
+  if (!(K.fx > 0) || !(K.fy > 0))
+    bad(path, "the focal length must be positive, got " + std::to_string(K.fx) + " / " + std::to_string(K.fy));
   K.cx = num("cx", 0.5 * (K.width - 1), false);
   K.cy = num("cy", 0.5 * (K.height - 1), false);
   return K;

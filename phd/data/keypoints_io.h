@@ -34,27 +34,27 @@
 
 namespace phd {
 
-constexpr int kFeet = 6;       // big toe, small toe, heel; left then right (smpl::kExtraNames[5..10])
+constexpr int kFeet = 6;            // big toe, small toe, heel; left then right (smpl::kExtraNames[5..10])
 constexpr int kFirstFootExtra = 5;  // the feet's first index among the body model's 21 vertex keypoints
 
 enum class KeypointFormat { Auto, Coco17, Body25, Body25B, Coco18, Halpe26 };
-const char* format_name(KeypointFormat f);         // "coco17", "body25", ...
+const char* format_name(KeypointFormat f);          // "coco17", "body25", ...
 KeypointFormat parse_format(const std::string& s);  // throws std::invalid_argument naming the choices
 
 // One detected person, in the common layout the fitting reads.
 struct Person {
-  float coco[smpl::kCocoKeypoints * 3];       // x, y, confidence in COCO-17 order (confidence 0: absent)
-  float feet[kFeet * 3];       // the foot points, or confidence 0 when the layout has none
-  float bbox[4] = {0, 0, 0, 0};  // x, y, w, h: the detector's box, else from the keypoints
-  bool detector_bbox = false;  // bbox came from the file
-  float score = 0;             // the detector's score, else the mean keypoint confidence
-  int index = 0;               // its place in the file
+  float coco[smpl::kCocoKeypoints * 3];  // x, y, confidence in COCO-17 order (confidence 0: absent)
+  float feet[kFeet * 3];                 // the foot points, or confidence 0 when the layout has none
+  float bbox[4] = {0, 0, 0, 0};          // x, y, w, h: the detector's box, else from the keypoints
+  bool detector_bbox = false;            // bbox came from the file
+  float score = 0;                       // the detector's score, else the mean keypoint confidence
+  int index = 0;                         // its place in the file
 };
 
 // One frame: a file, or one image of a many-image file.
 struct Keypoints2D {
-  std::string source;          // the file (and "#image" for many-image files)
-  std::string image;           // the image's name without extension, to find it in --frames
+  std::string source;  // the file (and "#image" for many-image files)
+  std::string image;   // the image's name without extension, to find it in --frames
   KeypointFormat format = KeypointFormat::Coco17;
   std::vector<Person> people;  // every usable person, in file order
   // The subject: after read, the highest-scoring person; after tracking, the tracked one
@@ -66,7 +66,7 @@ struct Keypoints2D {
   bool has_bbox = false;
   float score = 0;
 
-  void select(int person);     // sets subject and copies that person's points (-1: none)
+  void select(int person);  // sets subject and copies that person's points (-1: none)
 };
 
 // What was read from a file or folder, frames in order (files by name; the images of a
@@ -74,7 +74,7 @@ struct Keypoints2D {
 struct KeypointSequence {
   std::vector<Keypoints2D> frames;
   KeypointFormat format = KeypointFormat::Coco17;
-  std::string format_note;     // e.g. "body25b (told from the geometry: 97 of 100 files)"
+  std::string format_note;  // e.g. "body25b (told from the geometry: 97 of 100 files)"
 };
 
 // A folder (every *.json in it) or one file.

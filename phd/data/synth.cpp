@@ -15,7 +15,7 @@ namespace {
 
 // COCO's per-keypoint constants (the OKS sigmas): how loosely each is localised.
 const double kCocoKappa[smpl::kCocoKeypoints] = {0.026, 0.025, 0.025, 0.035, 0.035, 0.079, 0.079, 0.072, 0.072,
-                               0.062, 0.062, 0.107, 0.107, 0.087, 0.087, 0.089, 0.089};
+                                                 0.062, 0.062, 0.107, 0.107, 0.087, 0.087, 0.089, 0.089};
 // Left/right pairs in COCO order.
 const int kCocoPairs[8][2] = {{1, 2}, {3, 4}, {5, 6}, {7, 8}, {9, 10}, {11, 12}, {13, 14}, {15, 16}};
 
@@ -24,8 +24,8 @@ constexpr double kDeg = 3.14159265358979323846 / 180;
 }  // namespace
 
 const std::vector<std::pair<int, int>> kCocoEdges = {{15, 13}, {13, 11}, {16, 14}, {14, 12}, {11, 12}, {5, 11}, {6, 12},
-                                                    {5, 6},   {5, 7},   {6, 8},   {7, 9},   {8, 10},  {1, 2},  {0, 1},
-                                                    {0, 2},   {1, 3},   {2, 4},   {3, 5},   {4, 6}};
+                                                     {5, 6},   {5, 7},   {6, 8},   {7, 9},   {8, 10},  {1, 2},  {0, 1},
+                                                     {0, 2},   {1, 3},   {2, 4},   {3, 5},   {4, 6}};
 
 Synthesizer::Synthesizer(const smpl::BodyModel& model, CameraSampling cams, DetectorNoise noise)
     : model_(&model), layer_(model), cams_(cams), noise_(noise) {}
@@ -219,18 +219,21 @@ std::vector<Observation> Synthesizer::observe(const std::vector<WorldPose>& pose
     std::copy(poses[size_t(i)].transl, poses[size_t(i)].transl + 3, t.data + size_t(i) * 3);
   }
   nn::Tensor<double> P = layer_.points(tp, b, p, &t);
-  nn::parallel_for(N, [&](int64_t i) {
-    nn::Rng rng(seed * 0x9E3779B97F4A7C15ULL + uint64_t(i));
-    const double* world = P.data + i * smpl::kPoints * 3;
-    std::vector<float> wj(size_t(smpl::kJoints45) * 3);
-    for (size_t k = 0; k < wj.size(); ++k) wj[k] = float(world[smpl::kSurface * 3 + k]);
-    smpl::Camera K;
-    double R[9], C[3];
-    sample_camera(wj, rng, &K, R, C);
-    Observation& o = out[size_t(i)];
-    o.beta = shapes.size() == 1 ? shapes[0] : shapes[size_t(i)];
-    finish(o, poses[size_t(i)], world, K, R, C, rng);
-  }, 2);
+  nn::parallel_for(
+      N,
+      [&](int64_t i) {
+        nn::Rng rng(seed * 0x9E3779B97F4A7C15ULL + uint64_t(i));
+        const double* world = P.data + i * smpl::kPoints * 3;
+        std::vector<float> wj(size_t(smpl::kJoints45) * 3);
+        for (size_t k = 0; k < wj.size(); ++k) wj[k] = float(world[smpl::kSurface * 3 + k]);
+        smpl::Camera K;
+        double R[9], C[3];
+        sample_camera(wj, rng, &K, R, C);
+        Observation& o = out[size_t(i)];
+        o.beta = shapes.size() == 1 ? shapes[0] : shapes[size_t(i)];
+        finish(o, poses[size_t(i)], world, K, R, C, rng);
+      },
+      2);
   return out;
 }
 

@@ -28,12 +28,12 @@ struct WorldPose {
 
 struct CameraSampling {
   double focal_min = 1400, focal_max = 1600;  // pixels
-  double portrait_prob = 0.5;                  // 1440 x 1920, else 1920 x 1080
-  double distance_min = 2, distance_max = 8;   // camera to pelvis, horizontal, metres
-  double height_min = 1, height_max = 2;       // camera above the ground, metres
-  double roll_sigma_deg = 3;                   // small roll
-  double aim_jitter = 0.25;                    // aim point offset, as a share of the body's size
-  double image_scale = 1.0;                    // resolution and focal scaled (a smaller video)
+  double portrait_prob = 0.5;                 // 1440 x 1920, else 1920 x 1080
+  double distance_min = 2, distance_max = 8;  // camera to pelvis, horizontal, metres
+  double height_min = 1, height_max = 2;      // camera above the ground, metres
+  double roll_sigma_deg = 3;                  // small roll
+  double aim_jitter = 0.25;                   // aim point offset, as a share of the body's size
+  double image_scale = 1.0;                   // resolution and focal scaled (a smaller video)
 };
 
 // Per COCO keypoint, detection noise in pixels: sigma = pixel_sigma * (0.5 + 0.25 Z / 1 m)
@@ -50,15 +50,15 @@ struct DetectorNoise {
 
 struct Observation {
   // Truth.
-  std::vector<double> beta;  // [B]
+  std::vector<double> beta;      // [B]
   double pose[smpl::kPoseDims];  // phi (camera axes) then theta
-  double transl[3];          // pelvis position, camera coordinates
-  std::vector<float> joints45;  // [45, 3] camera coordinates
-  std::vector<float> points;    // [283, 3] camera coordinates
+  double transl[3];              // pelvis position, camera coordinates
+  std::vector<float> joints45;   // [45, 3] camera coordinates
+  std::vector<float> points;     // [283, 3] camera coordinates
   // Camera and detections.
   smpl::Camera K;
   float coco[smpl::kCocoKeypoints * 3];  // x, y, confidence in image pixels, COCO-17 order
-  float bbox[4];       // x, y, w, h of the person (from the detections, 1.2x, square)
+  float bbox[4];                         // x, y, w, h of the person (from the detections, 1.2x, square)
 };
 
 class Synthesizer {
@@ -88,8 +88,8 @@ class Synthesizer {
   CameraSampling cams_;
   DetectorNoise noise_;
   // Fills o (whose beta is set) from the pose's world points [283, 3] and the camera.
-  void finish(Observation& o, const WorldPose& wp, const double* world_points, const smpl::Camera& K, const double R[9],
-              const double C[3], nn::Rng& rng) const;
+  void finish(Observation& o, const WorldPose& wp, const double* world_points, const smpl::Camera& K, const double R[9], const double C[3],
+              nn::Rng& rng) const;
 };
 
 // Rest poses for shape calibration (theta only; the root is set by the caller):

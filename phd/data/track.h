@@ -20,19 +20,19 @@
 namespace phd {
 
 struct TrackOptions {
-  int person_index = -1;           // >= 0: the subject is this person of the first frame that has it
-  bool has_box = false;            // the subject is the person overlapping box most (x0, y0, x1, y1)
+  int person_index = -1;  // >= 0: the subject is this person of the first frame that has it
+  bool has_box = false;   // the subject is the person overlapping box most (x0, y0, x1, y1)
   float box[4] = {0, 0, 0, 0};
-  double min_iou = 0.3;            // overlap with the last seen box that keeps a candidate
-  double max_distance = 0.25;      // or mean keypoint distance / box diagonal at most this
-  double widen_per_frame = 0.25;   // max_distance grows by this share per frame since last seen
-  double max_height_ratio = 1.6;   // the boxes' heights differ by at most this factor
+  double min_iou = 0.3;           // overlap with the last seen box that keeps a candidate
+  double max_distance = 0.25;     // or mean keypoint distance / box diagonal at most this
+  double widen_per_frame = 0.25;  // max_distance grows by this share per frame since last seen
+  double max_height_ratio = 1.6;  // the boxes' heights differ by at most this factor
 };
 
 struct TrackSummary {
-  int first = -1;                  // the frame where the subject was chosen (-1: nobody anywhere)
-  int chosen = -1;                 // its index among that frame's people
-  std::vector<bool> lost;          // per frame: people present, none of them the subject
+  int first = -1;          // the frame where the subject was chosen (-1: nobody anywhere)
+  int chosen = -1;         // its index among that frame's people
+  std::vector<bool> lost;  // per frame: people present, none of them the subject
   int lost_frames = 0;
 };
 

@@ -110,10 +110,16 @@ void finish_frame(FrameFit& r, const float* d, const smpl::Mat3& R_ref, const fl
 }
 
 Fitter::Fitter(const smpl::BodyModel& model, const PointPrior* prior, std::vector<double> beta, FitOptions opt)
-    : m_(&model), prior_(prior), beta_(std::move(beta)), opt_(opt), layer_(model),
+    : m_(&model),
+      prior_(prior),
+      beta_(std::move(beta)),
+      opt_(opt),
+      layer_(model),
       point_fitter_(model, std::min<int>(int(beta_.size()), model.B)) {
-  if (beta_.empty() || int(beta_.size()) > model.B) throw std::invalid_argument("Fitter: beta must have 1 .. " + std::to_string(model.B) + " components");
-  if ((opt_.prior || opt_.init == InitSource::PriorSample) && !prior_) throw std::invalid_argument("Fitter: the prior is needed (point distillation or prior-sample init)");
+  if (beta_.empty() || int(beta_.size()) > model.B)
+    throw std::invalid_argument("Fitter: beta must have 1 .. " + std::to_string(model.B) + " components");
+  if ((opt_.prior || opt_.init == InitSource::PriorSample) && !prior_)
+    throw std::invalid_argument("Fitter: the prior is needed (point distillation or prior-sample init)");
   if (opt_.iterations < 0 || opt_.refresh_every < 1 || opt_.batch < 1) throw std::invalid_argument("Fitter: bad iteration settings");
 }
 
@@ -257,10 +263,25 @@ class Fitter::FitState {
 
 Fitter::FitState::FitState(const Fitter& fitter, const std::vector<FrameInput>& frames, const std::vector<int>& idx,
                            const std::vector<std::vector<double>>& init, FitTiming& timing)
-    : f_(fitter), opt_(fitter.opt_), frames_(frames), idx_(idx), init_(init), timing_(timing), N(int(idx.size())),
-      Rref_(size_t(N) * 9), K4_(size_t(N) * 4), obs_(size_t(N) * smpl::kCocoKeypoints * 2), conf_(size_t(N) * smpl::kCocoKeypoints), side_(static_cast<size_t>(N)),
-      Rref_m_(static_cast<size_t>(N)), beta_f_(fitter.beta_.begin(), fitter.beta_.end()), wpoint_(static_cast<size_t>(kPoints)),
-      current_(size_t(N) * kPoints * 3), wk_(size_t(N) * smpl::kCocoKeypoints * 2), delta_g_(size_t(N) * 3), theta_g_(size_t(N) * kThetaDims) {
+    : f_(fitter),
+      opt_(fitter.opt_),
+      frames_(frames),
+      idx_(idx),
+      init_(init),
+      timing_(timing),
+      N(int(idx.size())),
+      Rref_(size_t(N) * 9),
+      K4_(size_t(N) * 4),
+      obs_(size_t(N) * smpl::kCocoKeypoints * 2),
+      conf_(size_t(N) * smpl::kCocoKeypoints),
+      side_(static_cast<size_t>(N)),
+      Rref_m_(static_cast<size_t>(N)),
+      beta_f_(fitter.beta_.begin(), fitter.beta_.end()),
+      wpoint_(static_cast<size_t>(kPoints)),
+      current_(size_t(N) * kPoints * 3),
+      wk_(size_t(N) * smpl::kCocoKeypoints * 2),
+      delta_g_(size_t(N) * 3),
+      theta_g_(size_t(N) * kThetaDims) {
   id_delta_ = ps_.add("delta", Shape{N, 3});
   id_theta_ = ps_.add("theta", Shape{N, kJoints - 1, 3});
   id_p_ = ps_.add("p", Shape{N, 3});
@@ -338,7 +359,8 @@ Fitter::FitState::Terms Fitter::FitState::forward(int it) {
     }
   Terms t;
   t.uv = project_points(tp, coco_rows(tp, nn::slice(tp, X, 1, kPelvis, kPoints)), tp.constant(Shape{N, 4}, K4_.data()));
-  t.data = keypoint_l1(tp, t.uv, tp.constant(Shape{N, smpl::kCocoKeypoints, 2}, obs_.data()), tp.constant(Shape{N, smpl::kCocoKeypoints, 2}, wk_.data()));
+  t.data = keypoint_l1(tp, t.uv, tp.constant(Shape{N, smpl::kCocoKeypoints, 2}, obs_.data()),
+                       tp.constant(Shape{N, smpl::kCocoKeypoints, 2}, wk_.data()));
   t.total = t.data;
   if (opt_.prior && !x0_.empty()) {
     t.point = point_term(X);
@@ -420,8 +442,8 @@ void Fitter::FitState::finish(std::vector<FrameFit>& out) {
   for (int i = 0; i < N; ++i) {
     FrameFit& r = out[size_t(idx_[size_t(i)])];
     finish_frame(r, ps_.get(id_delta_).data + i * 3, Rref_m_[size_t(i)], ps_.get(id_theta_).data + i * kThetaDims,
-                 ps_.get(id_p_).data + i * 3, J0.data(), t.uv.data + i * smpl::kCocoKeypoints * 2, &obs_[size_t(i) * smpl::kCocoKeypoints * 2],
-                 &conf_[size_t(i) * smpl::kCocoKeypoints], init_[size_t(i)]);
+                 ps_.get(id_p_).data + i * 3, J0.data(), t.uv.data + i * smpl::kCocoKeypoints * 2,
+                 &obs_[size_t(i) * smpl::kCocoKeypoints * 2], &conf_[size_t(i) * smpl::kCocoKeypoints], init_[size_t(i)]);
     r.data = t.data.data[i];
     r.point_loss = t.point.data ? t.point.data[i] : 0;
     r.angle_loss = t.angle.data ? t.angle.data[i] : 0;

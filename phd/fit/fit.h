@@ -24,9 +24,9 @@
 #include <functional>
 #include <vector>
 
+#include "phd/data/synth.h"
 #include "phd/fit/point_fitter.h"
 #include "phd/model/prior.h"
-#include "phd/data/synth.h"
 #include "smpl/body_layer.h"
 #include "smpl/body_model.h"
 #include "smpl/rotation.h"
@@ -46,8 +46,8 @@ struct FitOptions {
   // the paper's constants, 93.0 mm with these.
   double lambda_data = 10, lambda_prior = 100;
   double lambda_p = 0.1, lambda_phi = 0.1, lambda_theta = 0.1;
-  bool prior = true;          // point distillation (false: the data term only)
-  bool angle_term = true;     // L_a (false: L_p only)
+  bool prior = true;       // point distillation (false: the data term only)
+  bool angle_term = true;  // L_a (false: L_p only)
   bool keypoint_schedule = true;
   // Distillation rounds and guidance: the paper refreshes every 10 iterations with
   // guidance 1.5 (two network passes per sampler step). On the tuning set (./phd_data
@@ -68,23 +68,23 @@ struct FitOptions {
   int sampler_steps = 5;
   double guidance = 1.0;
   InitSource init = InitSource::PriorSample;
-  int batch = 32;             // frames fitted together (one network call per sampler step)
+  int batch = 32;  // frames fitted together (one network call per sampler step)
   uint64_t seed = 1;
 };
 
 struct FrameInput {
-  float coco[51];             // COCO-17 pixels and confidence
+  float coco[51];  // COCO-17 pixels and confidence
   smpl::Camera K;
-  bool has_init = false;      // for InitSource::Given
-  double init_pose[72];       // phi (camera axes) then theta
+  bool has_init = false;  // for InitSource::Given
+  double init_pose[72];   // phi (camera axes) then theta
 };
 
 struct FrameFit {
-  bool ok = false;            // false: skipped (no usable keypoints); the rest is unset
-  double pose[72];            // phi (camera axes), theta
-  double transl[3];           // the body layer's translation (pelvis = J0(beta) + transl)
-  double pelvis[3];           // the pelvis in camera coordinates
-  double init_pose[72];       // where the optimisation started
+  bool ok = false;       // false: skipped (no usable keypoints); the rest is unset
+  double pose[72];       // phi (camera axes), theta
+  double transl[3];      // the body layer's translation (pelvis = J0(beta) + transl)
+  double pelvis[3];      // the pelvis in camera coordinates
+  double init_pose[72];  // where the optimisation started
   // Final terms: the mean confidence-weighted keypoint error (pixels) over all keypoints,
   // the data term as optimised, and the last L_p and L_a (0 without the prior).
   double reprojection_px = 0, data = 0, point_loss = 0, angle_loss = 0;
@@ -112,7 +112,7 @@ struct FitTiming {
   // placement), the losses' forward (projection, data term, L_p, L_a), the backward pass
   // through both, and the Adam steps.
   double body_model = 0, losses = 0, backward = 0, optimiser = 0;
-  int network_calls = 0;                            // batched calls
+  int network_calls = 0;  // batched calls
   int frames = 0;
 };
 
@@ -147,8 +147,7 @@ class Fitter {
   std::vector<float> sample(const std::vector<FrameInput>& frames, const std::vector<int>& idx, int round, const float* start,
                             FitTiming& timing) const;
   // Initial poses from prior samples (point fitter on a sample from noise).
-  std::vector<std::vector<double>> prior_init(const std::vector<FrameInput>& frames, const std::vector<int>& idx,
-                                              FitTiming& timing) const;
+  std::vector<std::vector<double>> prior_init(const std::vector<FrameInput>& frames, const std::vector<int>& idx, FitTiming& timing) const;
 };
 
 }  // namespace phd

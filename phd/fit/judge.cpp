@@ -9,8 +9,8 @@ namespace phd {
 
 namespace {
 
-const char* const kNames[kFrameFlagCount] = {"skipped", "subject_lost", "non_finite", "high_reprojection", "implausible_depth", "outside_view",
-                                             "interpolated"};
+const char* const kNames[kFrameFlagCount] = {"skipped",           "subject_lost", "non_finite",  "high_reprojection",
+                                             "implausible_depth", "outside_view", "interpolated"};
 
 // The keypoints' extent in pixels (the larger side of the box of points with confidence
 // > 0.3); 0 when fewer than 4 such points.

@@ -97,7 +97,8 @@ Tensor<T> keypoint_l1(nn::Tape<T>& tp, const Tensor<T>& uv, const Tensor<T>& obs
 template <typename T>
 Tensor<T> height_weight(nn::Tape<T>& tp, const smpl::BodyModel& model, const smpl::VolumePolynomial& vol, const Tensor<T>& beta) {
   const int B = beta.dim(1);
-  if (beta.ndim() != 2 || beta.dim(0) != 1 || B != vol.nbeta()) throw std::invalid_argument("height_weight: beta [1, B] with the polynomial's B");
+  if (beta.ndim() != 2 || beta.dim(0) != 1 || B != vol.nbeta())
+    throw std::invalid_argument("height_weight: beta [1, B] with the polynomial's B");
   std::vector<double> b(beta.data, beta.data + B), gh(size_t(B), 0.0), gw(size_t(B), 0.0);
   const double H = smpl::body_height(model, b.data(), B, gh.data());
   const double W = vol.weight(b.data(), gw.data());
@@ -135,12 +136,11 @@ bool solve_pelvis(const double* rel, const float* coco, const smpl::Camera& K, d
   return true;
 }
 
-#define PHD_LOSSES(T)                                                                                             \
-  template Tensor<T> place_in_camera(nn::Tape<T>&, const Tensor<T>&, int, const Tensor<T>&, const Tensor<T>&,         \
-                                     const Tensor<T>&);                                                               \
-  template Tensor<T> project_points(nn::Tape<T>&, const Tensor<T>&, const Tensor<T>&);                                \
-  template Tensor<T> coco_rows(nn::Tape<T>&, const Tensor<T>&);                                                       \
-  template Tensor<T> keypoint_l1(nn::Tape<T>&, const Tensor<T>&, const Tensor<T>&, const Tensor<T>&);                 \
+#define PHD_LOSSES(T)                                                                                                            \
+  template Tensor<T> place_in_camera(nn::Tape<T>&, const Tensor<T>&, int, const Tensor<T>&, const Tensor<T>&, const Tensor<T>&); \
+  template Tensor<T> project_points(nn::Tape<T>&, const Tensor<T>&, const Tensor<T>&);                                           \
+  template Tensor<T> coco_rows(nn::Tape<T>&, const Tensor<T>&);                                                                  \
+  template Tensor<T> keypoint_l1(nn::Tape<T>&, const Tensor<T>&, const Tensor<T>&, const Tensor<T>&);                            \
   template Tensor<T> height_weight(nn::Tape<T>&, const smpl::BodyModel&, const smpl::VolumePolynomial&, const Tensor<T>&);
 PHD_LOSSES(float)
 PHD_LOSSES(double)

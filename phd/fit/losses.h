@@ -28,8 +28,8 @@ smpl::Mat3 facing_camera();
 // X [N, P, 3] body-frame points (root rotation 0, any translation), delta [N, 3],
 // R_ref [N, 3, 3] (constant), p [N, 3] the pelvis in camera coordinates.
 template <typename T>
-nn::Tensor<T> place_in_camera(nn::Tape<T>& tp, const nn::Tensor<T>& X, int pelvis, const nn::Tensor<T>& delta,
-                              const nn::Tensor<T>& R_ref, const nn::Tensor<T>& p);
+nn::Tensor<T> place_in_camera(nn::Tape<T>& tp, const nn::Tensor<T>& X, int pelvis, const nn::Tensor<T>& delta, const nn::Tensor<T>& R_ref,
+                              const nn::Tensor<T>& p);
 
 // Pixels [N, P, 2] of camera points X [N, P, 3]; K4 [N, 4] = (fx, fy, cx, cy) constant.
 // Depths below 1 mm are clamped (no gradient through the clamp).
@@ -48,8 +48,7 @@ nn::Tensor<T> keypoint_l1(nn::Tape<T>& tp, const nn::Tensor<T>& uv, const nn::Te
 // (H(beta), W(beta)) [1, 2]: the zero-pose mesh's height (m) and weight (kg) of beta [1, B].
 // vol: the model's volume polynomial over beta's components.
 template <typename T>
-nn::Tensor<T> height_weight(nn::Tape<T>& tp, const smpl::BodyModel& model, const smpl::VolumePolynomial& vol,
-                            const nn::Tensor<T>& beta);
+nn::Tensor<T> height_weight(nn::Tape<T>& tp, const smpl::BodyModel& model, const smpl::VolumePolynomial& vol, const nn::Tensor<T>& beta);
 
 // Pelvis position from the projection equations, by weighted linear least squares:
 // rel [45 * 3] the camera-rotated, pelvis-relative joints; coco [51] pixels and confidence

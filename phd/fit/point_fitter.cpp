@@ -11,9 +11,9 @@
 
 namespace phd {
 
+using smpl::kJoints;
 using smpl::Mat3;
 using smpl::Vec3;
-using smpl::kJoints;
 using MatX = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic>;
 using VecX = Eigen::Matrix<double, Eigen::Dynamic, 1>;
 using Mat3X = Eigen::Matrix<double, 3, Eigen::Dynamic>;
@@ -42,7 +42,8 @@ constexpr int kJ0 = smpl::kSurface;  // the joints' first index among the points
 
 PointFitter::PointFitter(const smpl::BodyModel& model, int shape_dims) : m_(&model) {
   nb_ = shape_dims <= 0 ? model.B : shape_dims;
-  if (nb_ > model.B) throw std::invalid_argument("PointFitter: " + std::to_string(nb_) + " shape dims, the model has " + std::to_string(model.B));
+  if (nb_ > model.B)
+    throw std::invalid_argument("PointFitter: " + std::to_string(nb_) + " shape dims, the model has " + std::to_string(model.B));
   if (int(model.surface_vertex_ids.size()) != smpl::kSurface || int(model.extra_vertex_ids.size()) != smpl::kExtra)
     throw std::invalid_argument("PointFitter: the body model has no surface / keypoint vertex ids");
   for (int j = 0; j < kJoints; ++j) merged_[j] = j;
@@ -87,11 +88,12 @@ PointFit PointFitter::fit(const double* targets, const float* weights, const Poi
 
 std::vector<PointFit> PointFitter::fit_batch(int n, const float* targets, const float* weights,
                                              const std::vector<PointFitOptions>& opts) const {
-  if (opts.size() != 1 && int(opts.size()) != n) throw std::invalid_argument("PointFitter::fit_batch: give one option set or one per cloud");
+  if (opts.size() != 1 && int(opts.size()) != n)
+    throw std::invalid_argument("PointFitter::fit_batch: give one option set or one per cloud");
   std::vector<PointFit> out(static_cast<size_t>(n));
-  nn::parallel_for(n, [&](int64_t i) {
-    out[size_t(i)] = fit(targets + i * smpl::kPoints * 3, weights, opts.size() == 1 ? opts[0] : opts[size_t(i)]);
-  }, 2);
+  nn::parallel_for(
+      n, [&](int64_t i) { out[size_t(i)] = fit(targets + i * smpl::kPoints * 3, weights, opts.size() == 1 ? opts[0] : opts[size_t(i)]); },
+      2);
   return out;
 }
 
@@ -123,7 +125,7 @@ class PointFitter::Solve {
   Vec3 trans = Vec3::Zero();
   std::vector<Vec3> vrest;  // the vertex points' rest positions
   Vec3 jrest[kJoints];
-  Mat3X JS[kJoints];        // the joints' shape directions
+  Mat3X JS[kJoints];  // the joints' shape directions
 
   double weight(int point) const {
     const double w = wts_ ? double(wts_[point]) : 1.0;

@@ -37,10 +37,10 @@ struct PointFitOptions {
 };
 
 struct PointFit {
-  double pose[72];            // pose[0..2] the root rotation, then 23 relative rotations
-  double transl[3];           // the body layer's translation: pelvis = J0(beta) + transl
-  std::vector<double> beta;   // [shape dims]
-  double rms = 0;             // weighted RMS distance of the fitted points to the targets (m)
+  double pose[72];           // pose[0..2] the root rotation, then 23 relative rotations
+  double transl[3];          // the body layer's translation: pelvis = J0(beta) + transl
+  std::vector<double> beta;  // [shape dims]
+  double rms = 0;            // weighted RMS distance of the fitted points to the targets (m)
 };
 
 class PointFitter {
@@ -56,20 +56,19 @@ class PointFitter {
   PointFit fit(const double* targets, const float* weights, const PointFitOptions& opt = {}) const;
   // Many clouds [n * 283 * 3] in parallel (weights [283] shared, or nullptr); out[i] is
   // cloud i's fit, the same whatever the thread count. opts: one, or one per cloud.
-  std::vector<PointFit> fit_batch(int n, const float* targets, const float* weights,
-                                  const std::vector<PointFitOptions>& opts) const;
+  std::vector<PointFit> fit_batch(int n, const float* targets, const float* weights, const std::vector<PointFitOptions>& opts) const;
 
   // The 283 points of a parameter set, by the same LBS as the body layer (double).
   std::vector<double> points(const double pose[smpl::kPoseDims], const double transl[3], const std::vector<double>& beta) const;
 
  private:
   struct VertexPoint {
-    int point;                  // index among the 283
-    int part;                   // dominant joint after merging
-    double rest[3];             // v_template row
-    std::vector<double> dirs;   // [3 * nb] shapedirs rows
+    int point;                              // index among the 283
+    int part;                               // dominant joint after merging
+    double rest[3];                         // v_template row
+    std::vector<double> dirs;               // [3 * nb] shapedirs rows
     std::vector<std::pair<int, double>> w;  // non-zero skinning weights
-    int vertex;                 // mesh vertex id
+    int vertex;                             // mesh vertex id
   };
   const smpl::BodyModel* m_;
   int nb_;

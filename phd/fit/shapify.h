@@ -24,7 +24,7 @@ enum class RestPose { TPose, IPose };
 
 struct ShapifyOptions {
   int iterations = 500;
-  int shape_dims = 10;          // leading shape components fitted
+  int shape_dims = 10;  // leading shape components fitted
   // The released configuration's rates are beta 1e-2, pitch and depth 1e-3, the rest 1e-4,
   // constant. Ours start 10x higher for beta and depth and decay (cosine to 1 %): measured on
   // noise-free frames of random shapes (tests/phd/test_shapify.cpp), 500 constant-rate iterations
@@ -40,17 +40,17 @@ struct ShapifyOptions {
 };
 
 struct ShapifyInput {
-  float coco[51];            // the rest-pose frame's keypoints (pixels, confidence)
+  float coco[51];  // the rest-pose frame's keypoints (pixels, confidence)
   smpl::Camera K;
   RestPose rest = RestPose::TPose;
-  double height = 0;         // metres; 0 = unknown
-  double weight = 0;         // kg; 0 = unknown
+  double height = 0;  // metres; 0 = unknown
+  double weight = 0;  // kg; 0 = unknown
 };
 
 struct ShapifyResult {
-  std::vector<double> beta;  // [shape_dims]
-  double pose[72];           // the calibration frame: phi (camera axes), theta
-  double transl[3];          // the body layer's translation (pelvis = J0(beta) + transl)
+  std::vector<double> beta;       // [shape_dims]
+  double pose[72];                // the calibration frame: phi (camera axes), theta
+  double transl[3];               // the body layer's translation (pelvis = J0(beta) + transl)
   double height = 0, weight = 0;  // H(beta), W(beta)
   // Final loss terms: reprojection (px), lambda_beta |beta|^2, lambda_h |H - h|, lambda_w |W - w|.
   double loss_rep = 0, loss_beta = 0, loss_height = 0, loss_weight = 0;

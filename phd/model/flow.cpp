@@ -18,8 +18,8 @@ int FlowSchedule::first_step_at_or_below(double s) const {
 
 double sample_level(nn::Rng& rng) { return 1.0 / (1.0 + std::exp(-rng.normal())); }
 
-std::vector<float> sample(const Velocity& velocity, size_t n, const SamplerOptions& opt, nn::Rng& rng,
-                          const std::vector<float>* init, int* network_calls, const std::vector<float>* noise) {
+std::vector<float> sample(const Velocity& velocity, size_t n, const SamplerOptions& opt, nn::Rng& rng, const std::vector<float>* init,
+                          int* network_calls, const std::vector<float>* noise) {
   if (opt.schedule.steps < 1) throw std::invalid_argument("sampler: at least one step");
   if (noise && noise->size() != n) throw std::invalid_argument("sampler: the given noise has the wrong size");
   auto eps = [&](size_t k) { return noise ? double((*noise)[k]) : rng.normal(); };

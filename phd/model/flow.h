@@ -32,8 +32,8 @@ using Velocity = std::function<void(const std::vector<float>& x, double s, bool 
 
 struct SamplerOptions {
   FlowSchedule schedule;
-  double guidance = 1.5;      // g; 1 = no guidance (one network call per step)
-  double start_level = 1.0;   // 1: from noise; < 1: re-noise `init` to this level
+  double guidance = 1.5;     // g; 1 = no guidance (one network call per step)
+  double start_level = 1.0;  // 1: from noise; < 1: re-noise `init` to this level
 };
 
 // Runs the sampler. init: the clean cloud to re-noise (ignored when start_level >= 1).

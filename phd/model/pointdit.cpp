@@ -126,7 +126,9 @@ Tensor<T> timestep_features(nn::Tape<T>& tp, const Tensor<T>& t, const std::vect
 
 namespace {
 template <typename T>
-Tensor<T> chunk(nn::Tape<T>& tp, const Tensor<T>& mod, int k, int D) { return nn::slice(tp, mod, 1, k * D, (k + 1) * D); }
+Tensor<T> chunk(nn::Tape<T>& tp, const Tensor<T>& mod, int k, int D) {
+  return nn::slice(tp, mod, 1, k * D, (k + 1) * D);
+}
 
 // nn::linear with its weight and bias given by their parameter ids.
 template <typename T>

@@ -26,14 +26,14 @@
 namespace phd {
 
 struct PointDiTConfig {
-  int width = 256;         // D
-  int depth = 6;           // blocks
+  int width = 256;  // D
+  int depth = 6;    // blocks
   int heads = 8;
   int mlp_ratio = 4;
   int points = smpl::kPoints;
   int keypoints = smpl::kCocoKeypoints;  // condition tokens from keypoints (+ 1 crop token)
-  int shape_dims = 16;     // B
-  int freq_dim = 256;      // sinusoidal timestep features
+  int shape_dims = 16;                   // B
+  int freq_dim = 256;                    // sinusoidal timestep features
   std::string to_json() const;
   static PointDiTConfig from_json(const std::string& text, const std::string& source);
   int cond_tokens() const { return keypoints + 1; }
@@ -78,11 +78,11 @@ class PointDiTModel {
   };
   PointDiTConfig cfg_;
   nn::ParamStore<T> ps_;
-  int point_in_weight_, point_in_bias_, point_embed_;           // point tokens
-  int keypoint_in_weight_, keypoint_in_bias_, keypoint_embed_;  // keypoint tokens
-  int crop_in_weight_, crop_in_bias_, crop_embed_;              // the crop token
-  int time_mlp1_weight_, time_mlp1_bias_, time_mlp2_weight_, time_mlp2_bias_;  // TimestepMLP
-  int beta_embed_weight_, beta_embed_bias_;                     // Linear(B -> D)(beta)
+  int point_in_weight_, point_in_bias_, point_embed_;                                    // point tokens
+  int keypoint_in_weight_, keypoint_in_bias_, keypoint_embed_;                           // keypoint tokens
+  int crop_in_weight_, crop_in_bias_, crop_embed_;                                       // the crop token
+  int time_mlp1_weight_, time_mlp1_bias_, time_mlp2_weight_, time_mlp2_bias_;            // TimestepMLP
+  int beta_embed_weight_, beta_embed_bias_;                                              // Linear(B -> D)(beta)
   int final_adaln_weight_, final_adaln_bias_, final_linear_weight_, final_linear_bias_;  // read-out
   std::vector<Block> blocks_;
   std::vector<T> freqs_;  // [freq_dim / 2]

@@ -1,15 +1,15 @@
 #include "phd/train/motion_data.h"
 
+#include <dirent.h>
+#include <sys/stat.h>
 #include <algorithm>
 #include <cstdlib>
-#include <dirent.h>
 #include <map>
-#include <sys/stat.h>
 
 #include "nn/io/io.h"
+#include "nn/io/npz.h"
 #include "nn/progress.h"
 #include "smpl/mocap/readers.h"
-#include "nn/io/npz.h"
 #include "smpl/mocap/retarget.h"
 
 namespace phd {

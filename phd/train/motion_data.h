@@ -40,7 +40,7 @@ struct PoseDataset {
 int default_split(const std::string& clip_name);
 
 struct BuildOptions {
-  std::string folder;                          // searched recursively for *.bvh and *.amc
+  std::string folder;  // searched recursively for *.bvh and *.amc
   double fps = 30;
   std::string joint_maps = "smpl/mocap/joint_maps";  // folder of the joint maps (smpl::JointMap::detect finds it)
 };

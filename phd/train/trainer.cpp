@@ -45,7 +45,8 @@ Trainer::Trainer(const TrainOptions& opt, const PoseDataset& data, const smpl::B
   if (opt.model.shape_dims > model.B) throw std::invalid_argument("trainer: the model has fewer shape dimensions than the network");
   train_frames_ = data.split_frames(0);
   val_frames_ = data.split_frames(1);
-  if (train_frames_.empty() || val_frames_.empty()) throw std::invalid_argument("trainer: the pose dataset needs train and validation frames");
+  if (train_frames_.empty() || val_frames_.empty())
+    throw std::invalid_argument("trainer: the pose dataset needs train and validation frames");
   nn::Rng rng(opt.seed);
   net_.init(rng);
   // The normaliser: over training samples made exactly as the batches are.
@@ -212,7 +213,8 @@ void Trainer::load_checkpoint(const std::string& path) {
   auto finite = [&](const std::vector<float>& v, const std::string& name, bool non_negative) {
     for (size_t i = 0; i < v.size(); ++i)
       if (!std::isfinite(v[i]) || (non_negative && v[i] < 0))
-        throw nn::IoError(path + ": tensor \"" + name + "\" value " + std::to_string(i) + " is " + (std::isfinite(v[i]) ? "negative" : "not finite"));
+        throw nn::IoError(path + ": tensor \"" + name + "\" value " + std::to_string(i) + " is " +
+                          (std::isfinite(v[i]) ? "negative" : "not finite"));
     return v;
   };
   long step = 0, adam_steps = 0;
@@ -226,10 +228,12 @@ void Trainer::load_checkpoint(const std::string& path) {
   std::vector<std::vector<float>> values;
   for (int i = 0; i < ps.count(); ++i) {
     const auto& e = ps.entry(i);
-    values.push_back(finite(st.read_f32("net/" + e.name, std::vector<int64_t>(e.shape.d, e.shape.d + e.shape.ndim)), "net/" + e.name, false));
+    values.push_back(
+        finite(st.read_f32("net/" + e.name, std::vector<int64_t>(e.shape.d, e.shape.d + e.shape.ndim)), "net/" + e.name, false));
   }
   const std::vector<float> m = finite(st.read_f32("adam/m"), "adam/m", false), v = finite(st.read_f32("adam/v"), "adam/v", true);
-  std::vector<float> mean = finite(st.read_f32("norm/mean"), "norm/mean", false), stddev = finite(st.read_f32("norm/std"), "norm/std", true);
+  std::vector<float> mean = finite(st.read_f32("norm/mean"), "norm/mean", false),
+                     stddev = finite(st.read_f32("norm/std"), "norm/std", true);
   for (size_t i = 0; i < stddev.size(); ++i)
     if (!(stddev[i] > 0)) throw nn::IoError(path + ": tensor \"norm/std\" value " + std::to_string(i) + " is zero");
   for (int i = 0; i < ps.count(); ++i) std::copy(values[size_t(i)].begin(), values[size_t(i)].end(), ps.values() + ps.entry(i).offset);

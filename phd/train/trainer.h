@@ -12,11 +12,11 @@
 
 #include <string>
 
-#include "phd/model/condition.h"
-#include "phd/train/motion_data.h"
-#include "phd/model/pointdit.h"
-#include "phd/data/synth.h"
 #include "optim/adam.h"
+#include "phd/data/synth.h"
+#include "phd/model/condition.h"
+#include "phd/model/pointdit.h"
+#include "phd/train/motion_data.h"
 
 namespace phd {
 

@@ -65,17 +65,16 @@ const std::vector<BoneMap>& bone_map() {
       {"left_wrist", {"hand_l"}, {"hand_l"}},
       {"right_wrist", {"hand_r"}, {"hand_r"}},
       {"left_hand",
-       {"thumb_01_l", "thumb_02_l", "thumb_03_l", "index_01_l", "index_02_l", "index_03_l", "middle_01_l", "middle_02_l",
-        "middle_03_l", "ring_01_l", "ring_02_l", "ring_03_l", "pinky_01_l", "pinky_02_l", "pinky_03_l"},
+       {"thumb_01_l", "thumb_02_l", "thumb_03_l", "index_01_l", "index_02_l", "index_03_l", "middle_01_l", "middle_02_l", "middle_03_l",
+        "ring_01_l", "ring_02_l", "ring_03_l", "pinky_01_l", "pinky_02_l", "pinky_03_l"},
        {"index_01_l", "middle_01_l", "ring_01_l", "pinky_01_l"}},  // SMPL's hand joint: at the knuckles
       {"right_hand",
-       {"thumb_01_r", "thumb_02_r", "thumb_03_r", "index_01_r", "index_02_r", "index_03_r", "middle_01_r", "middle_02_r",
-        "middle_03_r", "ring_01_r", "ring_02_r", "ring_03_r", "pinky_01_r", "pinky_02_r", "pinky_03_r"},
+       {"thumb_01_r", "thumb_02_r", "thumb_03_r", "index_01_r", "index_02_r", "index_03_r", "middle_01_r", "middle_02_r", "middle_03_r",
+        "ring_01_r", "ring_02_r", "ring_03_r", "pinky_01_r", "pinky_02_r", "pinky_03_r"},
        {"index_01_r", "middle_01_r", "ring_01_r", "pinky_01_r"}},
   };
   return m;
 }
-
 
 // ---------------------------------------------------------------------------
 // Files
@@ -118,7 +117,8 @@ Mesh read_obj(const std::string& path) {
     }
   }
   if (int(m.v.size() / 3) != kAllVerts)
-    throw nn::IoError(path + ": expected " + std::to_string(kAllVerts) + " vertices (MakeHuman hm08), found " + std::to_string(m.v.size() / 3));
+    throw nn::IoError(path + ": expected " + std::to_string(kAllVerts) + " vertices (MakeHuman hm08), found " +
+                      std::to_string(m.v.size() / 3));
   return m;
 }
 
@@ -189,22 +189,31 @@ std::map<std::string, double> macro_weights(const char* var, double x) {
   const std::string v = var;
   if (v == "gender") blend2(x, 0, 1, "female", "male", w);
   if (v == "age") {
-    if (x < 0.1875) blend2(x, 0, 0.1875, "baby", "child", w);
-    else if (x < 0.5) blend2(x, 0.1875, 0.5, "child", "young", w);
-    else blend2(x, 0.5, 1, "young", "old", w);
+    if (x < 0.1875)
+      blend2(x, 0, 0.1875, "baby", "child", w);
+    else if (x < 0.5)
+      blend2(x, 0.1875, 0.5, "child", "young", w);
+    else
+      blend2(x, 0.5, 1, "young", "old", w);
   }
   if (v == "muscle" || v == "weight") {
     const std::string mn = "min" + v, av = "average" + v, mx = "max" + v;
-    if (x < 0.5) blend2(x, 0, 0.5, mn.c_str(), av.c_str(), w);
-    else blend2(x, 0.5, 1, av.c_str(), mx.c_str(), w);
+    if (x < 0.5)
+      blend2(x, 0, 0.5, mn.c_str(), av.c_str(), w);
+    else
+      blend2(x, 0.5, 1, av.c_str(), mx.c_str(), w);
   }
   if (v == "height") {
-    if (x < 0.5) w["minheight"] = 1 - x / 0.5;
-    else w["maxheight"] = (x - 0.5) / 0.5;
+    if (x < 0.5)
+      w["minheight"] = 1 - x / 0.5;
+    else
+      w["maxheight"] = (x - 0.5) / 0.5;
   }
   if (v == "proportions") {
-    if (x < 0.5) w["uncommonproportions"] = 1 - x / 0.5;
-    else w["idealproportions"] = (x - 0.5) / 0.5;
+    if (x < 0.5)
+      w["uncommonproportions"] = 1 - x / 0.5;
+    else
+      w["idealproportions"] = (x - 0.5) / 0.5;
   }
   return w;
 }
@@ -216,9 +225,9 @@ class TargetLibrary {
   // The mesh of a phenotype, all vertices, metres.
   std::vector<double> mesh(const std::vector<double>& base, const Phenotype& ph) {
     std::vector<double> v = base;
-    const auto G = macro_weights("gender", ph.gender), A = macro_weights("age", ph.age),
-               M = macro_weights("muscle", ph.muscle), W = macro_weights("weight", ph.weight),
-               H = macro_weights("height", ph.height), P = macro_weights("proportions", ph.proportions);
+    const auto G = macro_weights("gender", ph.gender), A = macro_weights("age", ph.age), M = macro_weights("muscle", ph.muscle),
+               W = macro_weights("weight", ph.weight), H = macro_weights("height", ph.height),
+               P = macro_weights("proportions", ph.proportions);
     const char* races[3] = {"african", "asian", "caucasian"};
     for (const auto& g : G)
       for (const auto& a : A) {
@@ -261,8 +270,10 @@ Phenotype sample_phenotype(nn::Rng& rng, const std::string& gender) {
     return u[1];
   };
   Phenotype p;
-  if (gender == "female") p.gender = rng.uniform(0.0, 0.1);
-  else if (gender == "male") p.gender = rng.uniform(0.9, 1.0);
+  if (gender == "female")
+    p.gender = rng.uniform(0.0, 0.1);
+  else if (gender == "male")
+    p.gender = rng.uniform(0.9, 1.0);
   else {  // arcsine, Beta(1/2, 1/2): mostly clearly female or male
     const double s = std::sin(1.5707963267948966 * rng.uniform());
     p.gender = s * s;
@@ -375,7 +386,7 @@ void t_pose(std::vector<double>& v, std::vector<double>& J, const std::vector<do
   for (int side = 0; side < 2; ++side) {
     const Vec3 target(side == 0 ? 1.0 : -1.0, 0, 0);
     const int chain[4] = {16 + side, 18 + side, 20 + side, 22 + side};  // shoulder, elbow, wrist, hand
-    Mat3 global = Mat3::Identity();  // the chain's parents stay unrotated
+    Mat3 global = Mat3::Identity();                                     // the chain's parents stay unrotated
     for (int k = 0; k < 3; ++k) {
       const Vec3 bone = global * (joint(chain[k + 1]) - joint(chain[k]));
       const Mat3 align = minimal_rotation(bone, target);
@@ -496,14 +507,13 @@ std::vector<int> keypoint_vertices(const std::vector<double>& v, const std::map<
   const double eye_r = 0.12 * (le - re).norm() / 0.5;  // ~ eyeball radius, from the eye spacing
   std::vector<int> ids(kExtra);
   // nose: the most forward vertex near the midline below the eyes
-  ids[0] = best([&](int i) { return part[size_t(i)] == 15 && std::abs(P(i).x()) < 0.01 && P(i).y() < eye_y; },
-                [&](int i) { return P(i).z(); });
+  ids[0] =
+      best([&](int i) { return part[size_t(i)] == 15 && std::abs(P(i).x()) < 0.01 && P(i).y() < eye_y; }, [&](int i) { return P(i).z(); });
   ids[1] = nearest_body_vertex(v, re + Vec3(0, 0, eye_r));  // right eye: the cornea
   ids[2] = nearest_body_vertex(v, le + Vec3(0, 0, eye_r));
   // ears: the most lateral head vertex at eye height
   auto ear = [&](double sign) {
-    return best([&](int i) { return part[size_t(i)] == 15 && std::abs(P(i).y() - eye_y) < 0.03; },
-                [&](int i) { return sign * P(i).x(); });
+    return best([&](int i) { return part[size_t(i)] == 15 && std::abs(P(i).y() - eye_y) < 0.03; }, [&](int i) { return sign * P(i).x(); });
   };
   ids[3] = ear(-1);
   ids[4] = ear(+1);
@@ -516,10 +526,12 @@ std::vector<int> keypoint_vertices(const std::vector<double>& v, const std::map<
     double ground = 1e300;
     for (int i = 0; i < kBodyVerts; ++i)
       if (sign * P(i).x() > 0) ground = std::min(ground, P(i).y());
-    return best([&](int i) {
-      const int j = part[size_t(i)];
-      return sign * P(i).x() > 0 && (j == 7 || j == 8 || j == 10 || j == 11) && P(i).y() < ground + 0.03;
-    }, [&](int i) { return -P(i).z(); });
+    return best(
+        [&](int i) {
+          const int j = part[size_t(i)];
+          return sign * P(i).x() > 0 && (j == 7 || j == 8 || j == 10 || j == 11) && P(i).y() < ground + 0.03;
+        },
+        [&](int i) { return -P(i).z(); });
   };
   ids[5] = tip("joint-l-toe-1-2", "joint-l-toe-1-3");
   ids[6] = tip("joint-l-toe-5-3", "joint-l-toe-5-4");

@@ -24,11 +24,11 @@
 namespace smpl {
 
 struct MakeHumanOptions {
-  std::string data_dir;      // the makehuman/ folder
+  std::string data_dir;            // the makehuman/ folder
   std::string gender = "neutral";  // "neutral", "female" or "male"
-  int samples = 1000;        // phenotypes for the shape space (each also mirrored)
-  int holdout = 100;         // phenotypes kept out, for the reported errors
-  int components = 16;       // shape components kept
+  int samples = 1000;              // phenotypes for the shape space (each also mirrored)
+  int holdout = 100;               // phenotypes kept out, for the reported errors
+  int components = 16;             // shape components kept
   uint64_t seed = 1;
 };
 
@@ -36,7 +36,7 @@ struct MakeHumanReport {
   double pca_error_mm_10 = 0, pca_error_mm_all = 0;  // mean vertex error on held-out phenotypes
   double regressor_error_mm = 0;                     // mean joint error on held-out phenotypes (rig vs regressor)
   double regressor_error_p95_mm = 0, regressor_error_max_mm = 0;
-  double explained_variance_10 = 0;                  // share of the variance in the first 10 components
+  double explained_variance_10 = 0;  // share of the variance in the first 10 components
   double seconds = 0;
 };
 

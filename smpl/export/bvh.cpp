@@ -57,7 +57,8 @@ void write_joint(std::string& out, int j, int depth, const std::vector<double>& 
   const Vec3 off = p < 0 ? Vec3::Zero() : Vec3(J[3 * j] - J[3 * p], J[3 * j + 1] - J[3 * p + 1], J[3 * j + 2] - J[3 * p + 2]);
   appendf(out, "%s%s %s\n%s{\n", pad.c_str(), p < 0 ? "ROOT" : "JOINT", kSmplJointNames[j], pad.c_str());
   appendf(out, "%s  OFFSET %.6f %.6f %.6f\n", pad.c_str(), off.x() * s, off.y() * s, off.z() * s);
-  appendf(out, "%s  CHANNELS %s\n", pad.c_str(), p < 0 ? "6 Xposition Yposition Zposition Zrotation Yrotation Xrotation" : "3 Zrotation Yrotation Xrotation");
+  appendf(out, "%s  CHANNELS %s\n", pad.c_str(),
+          p < 0 ? "6 Xposition Yposition Zposition Zrotation Yrotation Xrotation" : "3 Zrotation Yrotation Xrotation");
   bool leaf = true;
   for (int c = j + 1; c < kJoints; ++c)
     if (smpl::kParents[c] == j) {

@@ -7,9 +7,8 @@
 namespace anim {
 
 const char* const kSmplJointNames[smpl::kJoints] = {
-    "Pelvis", "L_Hip",    "R_Hip",    "Spine1", "L_Knee",     "R_Knee",     "Spine2",  "L_Ankle",
-    "R_Ankle", "Spine3",  "L_Foot",   "R_Foot", "Neck",       "L_Collar",   "R_Collar", "Head",
-    "L_Shoulder", "R_Shoulder", "L_Elbow", "R_Elbow", "L_Wrist", "R_Wrist", "L_Hand", "R_Hand"};
+    "Pelvis", "L_Hip",    "R_Hip",    "Spine1", "L_Knee",     "R_Knee",     "Spine2",  "L_Ankle", "R_Ankle", "Spine3",  "L_Foot", "R_Foot",
+    "Neck",   "L_Collar", "R_Collar", "Head",   "L_Shoulder", "R_Shoulder", "L_Elbow", "R_Elbow", "L_Wrist", "R_Wrist", "L_Hand", "R_Hand"};
 
 namespace {
 
@@ -27,8 +26,7 @@ void check_motion(const smpl::BodyModel& model, const Motion& motion, const std:
   if (int(motion.beta.size()) > model.B)
     bad("beta has " + std::to_string(motion.beta.size()) + " components, the model " + std::to_string(model.B));
   if (!all_finite(motion.beta.data(), int(motion.beta.size()))) bad("beta is not finite");
-  if (int(motion.pelvis.size()) != N)
-    bad(std::to_string(N) + " poses but " + std::to_string(motion.pelvis.size()) + " pelvis positions");
+  if (int(motion.pelvis.size()) != N) bad(std::to_string(N) + " poses but " + std::to_string(motion.pelvis.size()) + " pelvis positions");
   if (!motion.valid.empty() && int(motion.valid.size()) != N)
     bad(std::to_string(N) + " poses but " + std::to_string(motion.valid.size()) + " valid flags");
   if (!(motion.fps > 0) || !std::isfinite(motion.fps)) bad("fps must be positive");

@@ -34,10 +34,10 @@
 namespace anim {
 
 struct Motion {
-  std::vector<double> beta;                  // [<= model.B] shape
-  std::vector<std::array<double, 72>> pose;  // [frames] 24 axis-angle rotations, root in camera axes
+  std::vector<double> beta;                   // [<= model.B] shape
+  std::vector<std::array<double, 72>> pose;   // [frames] 24 axis-angle rotations, root in camera axes
   std::vector<std::array<double, 3>> pelvis;  // [frames] pelvis position, camera coordinates, metres
-  std::vector<bool> valid;                   // [frames], or empty: every frame valid
+  std::vector<bool> valid;                    // [frames], or empty: every frame valid
   double fps = 30;
 
   int frames() const { return int(pose.size()); }

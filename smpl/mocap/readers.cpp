@@ -123,8 +123,8 @@ std::string unique_name(const std::string& base, std::unordered_set<std::string>
 void check_size(const std::string& source, int line, double frames, double joints) {
   if (frames * std::max(1.0, joints) > kMaxJointFrames)
     fail_at(source, line,
-            "too large: " + std::to_string((long long)frames) + " frames of " + std::to_string((long long)joints) +
-                " joints (more than " + std::to_string((long long)kMaxJointFrames) + " joint-frames)");
+            "too large: " + std::to_string((long long)frames) + " frames of " + std::to_string((long long)joints) + " joints (more than " +
+                std::to_string((long long)kMaxJointFrames) + " joint-frames)");
 }
 
 // ---------------------------------------------------------------------------
@@ -133,8 +133,7 @@ void check_size(const std::string& source, int line, double frames, double joint
 // Whitespace-separated tokens with line numbers; '#' and "//" start comments. The
 // MOTION data is read straight from p_ / end_ / line_.
 struct Tokens {
-  Tokens(const std::string& text, const std::string& source)
-      : p_(text.data()), end_(text.data() + text.size()), source_(source) {}
+  Tokens(const std::string& text, const std::string& source) : p_(text.data()), end_(text.data() + text.size()), source_(source) {}
 
   [[noreturn]] void fail(const std::string& what) const { fail_at(source_, line_, what); }
   int line() const { return line_; }
@@ -175,7 +174,8 @@ struct Tokens {
   // Moves to the start of the next line; anything but blanks or a comment before it is an error.
   void end_line(const char* after) {
     while (p_ < end_ && blank(*p_)) ++p_;
-    if (p_ < end_ && *p_ == '#') while (p_ < end_ && *p_ != '\n') ++p_;
+    if (p_ < end_ && *p_ == '#')
+      while (p_ < end_ && *p_ != '\n') ++p_;
     if (p_ < end_ && *p_ != '\n') {
       const char* b = p_;
       while (p_ < end_ && !space(*p_)) ++p_;
@@ -219,7 +219,7 @@ Clip parse_bvh(const std::string& text, const std::string& source, double scale)
   if (!iequals(t, "HIERARCHY")) tk.fail("expected HIERARCHY, found '" + printable(t) + "' (not a BVH file?)");
 
   std::vector<BvhJoint> js;
-  int C = 0;  // channels, all joints
+  int C = 0;               // channels, all joints
   std::vector<int> stack;  // open blocks
   std::unordered_set<std::string> names;
   auto open = [&](const std::string& name, bool end_site) {
@@ -229,7 +229,9 @@ Clip parse_bvh(const std::string& text, const std::string& source, double scale)
     j.end_site = end_site;
     j.line = tk.line();
     const std::string_view b = tk.next();
-    if (b != "{") tk.fail("expected '{' after " + (end_site ? std::string("End Site") : "joint '" + printable(name) + "'") + ", found '" + printable(b) + "'");
+    if (b != "{")
+      tk.fail("expected '{' after " + (end_site ? std::string("End Site") : "joint '" + printable(name) + "'") + ", found '" +
+              printable(b) + "'");
     stack.push_back(int(js.size()));
     js.push_back(std::move(j));
   };
@@ -280,7 +282,8 @@ Clip parse_bvh(const std::string& text, const std::string& source, double scale)
       if (!iequals(s, "Site")) tk.fail("expected 'Site' after 'End', found '" + printable(s) + "'");
       open(std::string(), true);
     } else if (t == "}") {
-      if (!cur.has_offset) tk.fail("'" + printable(cur.end_site ? "End Site" : cur.name) + "' (line " + std::to_string(cur.line) + ") has no OFFSET");
+      if (!cur.has_offset)
+        tk.fail("'" + printable(cur.end_site ? "End Site" : cur.name) + "' (line " + std::to_string(cur.line) + ") has no OFFSET");
       stack.pop_back();
     } else if (t == "{") {
       tk.fail("unexpected '{' (a JOINT or End Site keyword missing?)");
@@ -368,7 +371,8 @@ Clip parse_bvh(const std::string& text, const std::string& source, double scale)
       while (true) {
         while (p < end && blank(*p)) ++p;
         if (p >= end)
-          fail_at(source, line, "truncated: 'Frames: " + std::to_string(frames) + "' but the data ends after " + std::to_string(f) + " frames");
+          fail_at(source, line,
+                  "truncated: 'Frames: " + std::to_string(frames) + "' but the data ends after " + std::to_string(f) + " frames");
         if (*p == '#') {
           while (p < end && *p != '\n') ++p;
         }
@@ -383,20 +387,25 @@ Clip parse_bvh(const std::string& text, const std::string& source, double scale)
       while (true) {
         while (p < end && blank(*p)) ++p;
         if (p >= end || *p == '\n' || *p == '#') break;
-        if (k == C) fail_at(source, line, "frame " + std::to_string(f + 1) + " has more than " + std::to_string(C) + " values (the channel count)");
+        if (k == C)
+          fail_at(source, line, "frame " + std::to_string(f + 1) + " has more than " + std::to_string(C) + " values (the channel count)");
         double v;
         const char* q = scan_number(p, end, &v);
         if (!q || (q < end && !space(*q) && *q != '#')) {
           const char* b = p;
           while (p < end && !space(*p)) ++p;
-          fail_at(source, line, "frame " + std::to_string(f + 1) + ": value " + std::to_string(k + 1) + " is not a number: '" + printable(std::string_view(b, size_t(p - b))) + "'");
+          fail_at(source, line,
+                  "frame " + std::to_string(f + 1) + ": value " + std::to_string(k + 1) + " is not a number: '" +
+                      printable(std::string_view(b, size_t(p - b))) + "'");
         }
         row[size_t(k)] = v;
         ++k;
         p = q;
       }
       if (k < C)
-        fail_at(source, line, "frame " + std::to_string(f + 1) + " has " + std::to_string(k) + " values, expected " + std::to_string(C) + " (the channel count)");
+        fail_at(source, line,
+                "frame " + std::to_string(f + 1) + " has " + std::to_string(k) + " values, expected " + std::to_string(C) +
+                    " (the channel count)");
       emit(row.data());
       while (p < end && *p != '\n') ++p;
       if (p < end) {
@@ -487,7 +496,8 @@ Clip Clip::resampled(double new_fps) const {
       const size_t k = size_t(r);
       out.root_position[oi] = root_position[k];
       std::copy_n(rotations.begin() + std::ptrdiff_t(k * J), J, out.rotations.begin() + std::ptrdiff_t(oi * J));
-      if (!translations.empty()) std::copy_n(translations.begin() + std::ptrdiff_t(k * J), J, out.translations.begin() + std::ptrdiff_t(oi * J));
+      if (!translations.empty())
+        std::copy_n(translations.begin() + std::ptrdiff_t(k * J), J, out.translations.begin() + std::ptrdiff_t(oi * J));
       continue;
     }
     const size_t a = std::min(size_t(std::floor(s)), size_t(frames - 1));
@@ -578,9 +588,9 @@ Mat3 dof_rotation(const std::vector<Dof>& dofs, const double* v, double angle_un
 
 // How each joint of an ASF clip gets its rotation and extra translation.
 struct AsfLayout {
-  std::vector<int> rot_bone;     // per joint: the bone whose R is its G (-1: the root's)
-  std::vector<int> end_joint;    // per bone: its joint
-  std::vector<Mat3> C;           // per bone: the axis rotation
+  std::vector<int> rot_bone;   // per joint: the bone whose R is its G (-1: the root's)
+  std::vector<int> end_joint;  // per bone: its joint
+  std::vector<Mat3> C;         // per bone: the axis rotation
   Mat3 C_root = Mat3::Identity();
   Clip skeleton;
 };
@@ -659,7 +669,8 @@ Asf parse_asf(const std::string& text, const std::string& source) {
   while (lines.next(&tk)) {
     if (tk.empty()) continue;
     if (tk[0][0] == ':') {
-      if (in_bone) fail("'" + printable(tk[0]) + "' inside a bone (missing 'end' for the bone begun on line " + std::to_string(raw.back().line) + ")");
+      if (in_bone)
+        fail("'" + printable(tk[0]) + "' inside a bone (missing 'end' for the bone begun on line " + std::to_string(raw.back().line) + ")");
       if (in_hierarchy) fail("'" + printable(tk[0]) + "' inside :hierarchy (missing 'end')");
       section = std::string(tk[0]);
       for (char& c : section) c = char(std::tolower(static_cast<unsigned char>(c)));
@@ -864,7 +875,8 @@ Clip parse_amc(const Asf& asf, const std::string& text, const std::string& sourc
       while (r < e && blank(*r)) ++r;
       if (r < e) fail_at(source, line, "unexpected text after the frame number");
       if (frames > 0 && number != last_number + 1)
-        fail_at(source, line, "frame number " + std::to_string(number) + " follows " + std::to_string(last_number) + " (expected consecutive frames)");
+        fail_at(source, line,
+                "frame number " + std::to_string(number) + " follows " + std::to_string(last_number) + " (expected consecutive frames)");
       last_number = number;
       ++frames;
       check_size(source, line, double(frames), double(clip.joints.size()));
@@ -884,7 +896,8 @@ Clip parse_amc(const Asf& asf, const std::string& text, const std::string& sourc
     if (!line_numbers(t, e, &nums, &bad)) fail_at(source, line, "bone '" + printable(name) + "': not a number: '" + printable(bad) + "'");
     const size_t want = slot == 0 ? asf.root_order.size() : asf.bones[size_t(slot - 1)].dofs.size();
     if (nums.size() != want)
-      fail_at(source, line, "bone '" + printable(name) + "' has " + std::to_string(nums.size()) + " values, its dof list has " + std::to_string(want));
+      fail_at(source, line,
+              "bone '" + printable(name) + "' has " + std::to_string(nums.size()) + " values, its dof list has " + std::to_string(want));
     std::copy(nums.begin(), nums.end(), values.end() - V + first[size_t(slot)]);
     p = next;
   }
@@ -933,8 +946,6 @@ Clip parse_amc(const Asf& asf, const std::string& text, const std::string& sourc
   return clip;
 }
 
-Clip read_amc(const Asf& asf, const std::string& amc_path, double fps) {
-  return parse_amc(asf, nn::read_file(amc_path), amc_path, fps);
-}
+Clip read_amc(const Asf& asf, const std::string& amc_path, double fps) { return parse_amc(asf, nn::read_file(amc_path), amc_path, fps); }
 
 }  // namespace mocap

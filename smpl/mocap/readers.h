@@ -82,8 +82,8 @@ struct Joint {
 };
 
 struct Clip {
-  std::string source;       // the file(s) it came from
-  double fps = 0;           // frames per second
+  std::string source;         // the file(s) it came from
+  double fps = 0;             // frames per second
   std::vector<Joint> joints;  // joints[0] is the root; parents come before children
   int frames = 0;
   std::vector<Vec3> root_position;  // [frames] metres, world
@@ -115,12 +115,12 @@ Clip parse_bvh(const std::string& text, const std::string& source, double scale 
 enum class Dof { RX, RY, RZ, TX, TY, TZ, L };
 struct AsfBone {
   std::string name;
-  int parent = -1;               // index into Asf::bones, -1 for the root
+  int parent = -1;                // index into Asf::bones, -1 for the root
   Vec3 direction = Vec3::Zero();  // unit, rest world axes
   double length = 0;
-  Vec3 axis = Vec3::Zero();       // the `axis` angles (radians) about x, y, z
+  Vec3 axis = Vec3::Zero();  // the `axis` angles (radians) about x, y, z
   char axis_order[3] = {'X', 'Y', 'Z'};
-  std::vector<Dof> dofs;          // in AMC value order
+  std::vector<Dof> dofs;  // in AMC value order
 };
 struct Asf {
   std::string source;
@@ -128,9 +128,9 @@ struct Asf {
   bool degrees = true;              // :units angle
   std::vector<Dof> root_order;      // AMC value order of the root ("order TX TY TZ RX RY RZ")
   char root_axis[3] = {'X', 'Y', 'Z'};
-  Vec3 root_position = Vec3::Zero();     // ASF units
-  Vec3 root_orientation = Vec3::Zero();  // radians about x, y, z
-  std::vector<AsfBone> bones;  // parents before children (hierarchy order)
+  Vec3 root_position = Vec3::Zero();        // ASF units
+  Vec3 root_orientation = Vec3::Zero();     // radians about x, y, z
+  std::vector<AsfBone> bones;               // parents before children (hierarchy order)
   int find(const std::string& name) const;  // -1 if absent
 };
 

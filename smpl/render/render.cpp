@@ -146,8 +146,8 @@ void check_png_chunks(const std::string& s, const std::string& name) {
     const std::string type = chunk_name(s, at + 4);
     const uint64_t left = s.size() - at - 8;
     if (length > left)
-      throw nn::IoError(name + ": corrupt PNG: chunk " + type + " at byte " + std::to_string(at) + " declares " +
-                        std::to_string(length) + " bytes, but only " + std::to_string(left) + " follow");
+      throw nn::IoError(name + ": corrupt PNG: chunk " + type + " at byte " + std::to_string(at) + " declares " + std::to_string(length) +
+                        " bytes, but only " + std::to_string(left) + " follow");
     if (type == "IHDR" && length >= 13) {
       static const int kChannels[7] = {1, 0, 3, 1, 2, 0, 4};  // by colour type
       const uint8_t depth = uint8_t(s[at + 16]), colour = uint8_t(s[at + 17]);
@@ -161,8 +161,8 @@ void check_png_chunks(const std::string& s, const std::string& name) {
   if (idat > 0 && raw_bytes > 1032.0 * double(idat) + 1032) {
     char declared[32];  // up to 2^74: more than 64 bits
     std::snprintf(declared, sizeof declared, "%.0f", raw_bytes);
-    throw nn::IoError(name + ": corrupt PNG: " + std::to_string(idat) + " bytes of compressed pixel data cannot hold the " +
-                      declared + " bytes of pixels the header declares");
+    throw nn::IoError(name + ": corrupt PNG: " + std::to_string(idat) + " bytes of compressed pixel data cannot hold the " + declared +
+                      " bytes of pixels the header declares");
   }
 }
 
@@ -177,7 +177,7 @@ void check_jpeg_tables(const std::string& s, const std::string& name) {
   const auto be16 = [&](size_t k) -> size_t { return byte(k) << 8 | byte(k + 1); };
   size_t i = 0;
   while (byte(i) == 0xFF) ++i;
-  ++i;  // SOI
+  ++i;                 // SOI
   bool frame = false;  // after SOF: stb expects a marker right after each segment
   while (i < s.size()) {
     if (byte(i) != 0xFF) {
@@ -195,8 +195,8 @@ void check_jpeg_tables(const std::string& s, const std::string& name) {
         size_t codes = 0;
         for (int k = 1; k <= 16; ++k) codes += byte(at + size_t(k));
         if (codes > 256)
-          throw nn::IoError(name + ": corrupt JPEG: Huffman table at byte " + std::to_string(at) + " declares " +
-                            std::to_string(codes) + " codes (at most 256)");
+          throw nn::IoError(name + ": corrupt JPEG: Huffman table at byte " + std::to_string(at) + " declares " + std::to_string(codes) +
+                            " codes (at most 256)");
         at += 17 + codes;
         left -= int64_t(17 + codes);
       }
@@ -243,8 +243,8 @@ Image Image::decode(const std::string& bytes, const std::string& name) {
     throw nn::IoError(name + ": cannot decode image: " + stbi_failure_reason());
   const uint64_t pixels = uint64_t(std::max(w, 0)) * uint64_t(std::max(h, 0));
   if (pixels > kMaxDecodedPixels)
-    throw nn::IoError(name + ": image too large (" + size_str(w, h) + "; at most " +
-                      std::to_string(kMaxDecodedPixels / 1000000) + " megapixels are read)");
+    throw nn::IoError(name + ": image too large (" + size_str(w, h) + "; at most " + std::to_string(kMaxDecodedPixels / 1000000) +
+                      " megapixels are read)");
   if (jpeg && pixels > kMaxJpegPixelsPerByte * bytes.size())
     throw nn::IoError(name + ": corrupt JPEG: " + std::to_string(bytes.size()) + " bytes cannot hold a " + size_str(w, h) +
                       " image (truncated?)");
@@ -284,8 +284,8 @@ void Image::save_png(const std::string& path) const {
 
 Color Image::at(int x, int y) const {
   if (!contains(x, y))
-    throw std::out_of_range("render::Image::at: (" + std::to_string(x) + ", " + std::to_string(y) +
-                            ") is outside a " + size_str(width, height) + " image");
+    throw std::out_of_range("render::Image::at: (" + std::to_string(x) + ", " + std::to_string(y) + ") is outside a " +
+                            size_str(width, height) + " image");
   const uint8_t* p = pixels.data() + (size_t(y) * size_t(width) + size_t(x)) * 3;
   return {p[0], p[1], p[2]};
 }
@@ -433,8 +433,8 @@ Camera fit_camera(int width, int height, const View& view, const float* points, 
 
 namespace {
 
-constexpr int64_t kSub = 256;      // fixed-point steps per pixel
-constexpr double kGuard = 8192;    // pixels beyond the image that clipped triangles may reach
+constexpr int64_t kSub = 256;            // fixed-point steps per pixel
+constexpr double kGuard = 8192;          // pixels beyond the image that clipped triangles may reach
 constexpr int kMaxCanvasSide = 1 << 16;  // keeps every edge function far inside int64
 constexpr int kBandRows = 32;
 
@@ -509,13 +509,13 @@ struct Projector {
 // e = ex x + ey y + ec (at the centre of pixel (x, y)) are >= 0.
 struct Triangle {
   int64_t ex[3], ey[3], ec[3];
-  double neg_inv_ex[3];       // -1 / ex (0 when ex is 0), to estimate where an edge crosses a row
-  double u0, v0;              // the first vertex, pixels
-  double w0, wx, wy;          // 1/z = w0 + wx (x - u0) + wy (y - v0)
-  double wmin, wmax;          // the range of 1/z over the vertices
-  double q0, qx, qy;          // shade / z, the same way (smooth shading)
-  Color flat;                 // the colour when shading is flat
-  int x0, x1, y0, y1;         // pixel bounds inside the image, inclusive
+  double neg_inv_ex[3];  // -1 / ex (0 when ex is 0), to estimate where an edge crosses a row
+  double u0, v0;         // the first vertex, pixels
+  double w0, wx, wy;     // 1/z = w0 + wx (x - u0) + wy (y - v0)
+  double wmin, wmax;     // the range of 1/z over the vertices
+  double q0, qx, qy;     // shade / z, the same way (smooth shading)
+  Color flat;            // the colour when shading is flat
+  int x0, x1, y0, y1;    // pixel bounds inside the image, inclusive
 };
 
 // A plane f = f0 + fu (u - u0) + fv (v - v0) through three (u, v, f).
@@ -580,8 +580,8 @@ struct Setup {
 struct Target {
   int width;
   float* depth;
-  uint8_t* rgb;        // the image, when the mesh is opaque
-  Color* fragment;     // otherwise the shaded colours, marked in stamp
+  uint8_t* rgb;     // the image, when the mesh is opaque
+  Color* fragment;  // otherwise the shaded colours, marked in stamp
   uint32_t* stamp;
   uint32_t id;
 };
@@ -658,23 +658,19 @@ float lambert(double nz, double n_len, float ambient) {
 
 }  // namespace
 
-Canvas::Canvas(Image background) : image_(std::move(background)) {
-  depth_.assign(size_t(image_.width) * size_t(image_.height), INFINITY);
-}
+Canvas::Canvas(Image background) : image_(std::move(background)) { depth_.assign(size_t(image_.width) * size_t(image_.height), INFINITY); }
 
 float Canvas::depth(int x, int y) const {
   if (!image_.contains(x, y))
-    throw std::out_of_range("render::Canvas::depth: (" + std::to_string(x) + ", " + std::to_string(y) +
-                            ") is outside a " + size_str(image_.width, image_.height) + " canvas");
+    throw std::out_of_range("render::Canvas::depth: (" + std::to_string(x) + ", " + std::to_string(y) + ") is outside a " +
+                            size_str(image_.width, image_.height) + " canvas");
   const size_t p = size_t(y) * size_t(image_.width) + size_t(x);
   return p < depth_.size() ? depth_[p] : INFINITY;
 }
 
 void Canvas::clear_depth() { depth_.assign(size_t(image_.width) * size_t(image_.height), INFINITY); }
 
-DrawStats Canvas::draw_mesh(const Camera& camera, const Mesh& mesh, const MeshStyle& style) {
-  return draw(camera, nullptr, mesh, style);
-}
+DrawStats Canvas::draw_mesh(const Camera& camera, const Mesh& mesh, const MeshStyle& style) { return draw(camera, nullptr, mesh, style); }
 
 DrawStats Canvas::draw_mesh(const Camera& camera, const View& view, const Mesh& world_mesh, const MeshStyle& style) {
   return draw(camera, &view, world_mesh, style);
@@ -685,20 +681,19 @@ DrawStats Canvas::draw(const Camera& camera, const View* view, const Mesh& mesh,
   if (!(camera.fx > 0 && camera.fy > 0 && finite(camera.fx) && finite(camera.fy) && finite(camera.cx) && finite(camera.cy)))
     throw std::invalid_argument("render::Canvas::draw_mesh: the camera needs finite fx, fy > 0 and a finite centre");
   if (camera.width != W || camera.height != H)
-    throw std::invalid_argument("render::Canvas::draw_mesh: camera is " + size_str(camera.width, camera.height) +
-                                ", canvas is " + size_str(W, H));
+    throw std::invalid_argument("render::Canvas::draw_mesh: camera is " + size_str(camera.width, camera.height) + ", canvas is " +
+                                size_str(W, H));
   if (W > kMaxCanvasSide || H > kMaxCanvasSide)
     throw std::invalid_argument("render::Canvas::draw_mesh: canvas " + size_str(W, H) + " is too large");
-  if (mesh.num_vertices < 0 || mesh.num_faces < 0 || (mesh.num_vertices > 0 && !mesh.vertices) ||
-      (mesh.num_faces > 0 && !mesh.faces))
+  if (mesh.num_vertices < 0 || mesh.num_faces < 0 || (mesh.num_vertices > 0 && !mesh.vertices) || (mesh.num_faces > 0 && !mesh.faces))
     throw std::invalid_argument("render::Canvas::draw_mesh: bad mesh arrays");
   const int NV = mesh.num_vertices, NF = mesh.num_faces;
   for (int f = 0; f < NF; ++f)
     for (int k = 0; k < 3; ++k) {
       const int i = mesh.faces[3 * f + k];
       if (i < 0 || i >= NV)
-        throw std::invalid_argument("render::Canvas::draw_mesh: face " + std::to_string(f) + " has vertex index " +
-                                    std::to_string(i) + ", the mesh has " + std::to_string(NV) + " vertices");
+        throw std::invalid_argument("render::Canvas::draw_mesh: face " + std::to_string(f) + " has vertex index " + std::to_string(i) +
+                                    ", the mesh has " + std::to_string(NV) + " vertices");
     }
   DrawStats stats;
   if (W == 0 || H == 0 || NF == 0) return stats;
@@ -780,8 +775,7 @@ DrawStats Canvas::draw(const Camera& camera, const View* view, const Mesh& mesh,
     }
     if (n_poly < 3) continue;
     ScreenPoint sp[8];
-    for (int i = 0; i < n_poly; ++i)
-      sp[i] = poly[i].source >= 0 ? screen[size_t(poly[i].source)] : project_point(poly[i]);
+    for (int i = 0; i < n_poly; ++i) sp[i] = poly[i].source >= 0 ? screen[size_t(poly[i].source)] : project_point(poly[i]);
     for (int i = 1; i + 1 < n_poly; ++i) setup.add(sp[0], sp[i], sp[i + 1], flat);
   }
   stats.triangles = int64_t(setup.triangles.size());
@@ -800,8 +794,8 @@ DrawStats Canvas::draw(const Camera& camera, const View* view, const Mesh& mesh,
       draw_id_ = 1;
     }
   }
-  const Target target{W, depth_.data(), image_.pixels.data(), opaque ? nullptr : fragment_.data(),
-                      opaque ? nullptr : stamp_.data(), draw_id_};
+  const Target target{W,       depth_.data(), image_.pixels.data(), opaque ? nullptr : fragment_.data(), opaque ? nullptr : stamp_.data(),
+                      draw_id_};
   // Each band's triangles, in triangle order (bins in one array: band b's run is
   // [start[b], start[b + 1])).
   const int bands = (H + kBandRows - 1) / kBandRows;
@@ -887,8 +881,10 @@ bool clip_segment(Vec2* a, Vec2* b, double xmin, double ymin, double xmax, doubl
       continue;
     }
     const double t = q[i] / p[i];
-    if (p[i] < 0) t0 = std::max(t0, t);
-    else t1 = std::min(t1, t);
+    if (p[i] < 0)
+      t0 = std::max(t0, t);
+    else
+      t1 = std::min(t1, t);
     if (t0 > t1) return false;
   }
   const Vec2 a0 = *a;
@@ -932,8 +928,8 @@ void fill_rect(Image& im, int x, int y, int w, int h, Color color, float opacity
   fill_rect64(im, x, y, int64_t(x) + std::max(0, w), int64_t(y) + std::max(0, h), color, clamp01(opacity));
 }
 
-void draw_keypoints(Image& im, const float* points, const float* confidence, int count,
-                    const std::vector<std::pair<int, int>>& edges, const KeypointStyle& style) {
+void draw_keypoints(Image& im, const float* points, const float* confidence, int count, const std::vector<std::pair<int, int>>& edges,
+                    const KeypointStyle& style) {
   if (count < 0 || (count > 0 && !points)) throw std::invalid_argument("render::draw_keypoints: bad point array");
   for (size_t e = 0; e < edges.size(); ++e) {
     const auto [i, j] = edges[e];
@@ -991,8 +987,7 @@ void draw_text(Image& im, int x, int y, const std::string& text, Color color, in
     float v0[2], v2[2];  // the quad's first and third corners: top-left and bottom-right
     std::memcpy(v0, buffer.data() + size_t(q) * 64, sizeof v0);
     std::memcpy(v2, buffer.data() + size_t(q) * 64 + 32, sizeof v2);
-    fill_rect64(im, x + k * int64_t(v0[0]), y + k * int64_t(v0[1]), x + k * int64_t(v2[0]), y + k * int64_t(v2[1]),
-                color, 1);
+    fill_rect64(im, x + k * int64_t(v0[0]), y + k * int64_t(v0[1]), x + k * int64_t(v2[0]), y + k * int64_t(v2[1]), color, 1);
   }
 }
 

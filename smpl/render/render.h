@@ -72,7 +72,7 @@ struct Image {
 
   bool empty() const { return width == 0 || height == 0; }
   bool contains(int x, int y) const { return x >= 0 && y >= 0 && x < width && y < height; }
-  Color at(int x, int y) const;  // throws std::out_of_range outside the image
+  Color at(int x, int y) const;     // throws std::out_of_range outside the image
   void set(int x, int y, Color c);  // does nothing outside the image
   // Draws c with opacity alpha (clamped to [0, 1]) over the pixel; nothing outside.
   void blend(int x, int y, Color c, float alpha);
@@ -102,9 +102,7 @@ struct View {
 };
 
 Vec3 to_camera(const View& view, const Vec3& world);
-inline Vec2 project(const Camera& camera, const View& view, const Vec3& world) {
-  return project(camera, to_camera(view, world));
-}
+inline Vec2 project(const Camera& camera, const View& view, const Vec3& world) { return project(camera, to_camera(view, world)); }
 
 // A camera at `eye` looking at `target`, with `up` appearing up in the image. Throws
 // std::invalid_argument when eye == target or up is parallel to the viewing direction.
@@ -202,8 +200,8 @@ struct KeypointStyle {
 // confidence: count values, or null for all confident. A point is skipped when its
 // confidence is below min_conf (or NaN) or a coordinate is not finite. Throws
 // std::invalid_argument for an edge index out of range.
-void draw_keypoints(Image& image, const float* points, const float* confidence, int count,
-                    const std::vector<std::pair<int, int>>& edges, const KeypointStyle& style = {});
+void draw_keypoints(Image& image, const float* points, const float* confidence, int count, const std::vector<std::pair<int, int>>& edges,
+                    const KeypointStyle& style = {});
 
 // stb_easy_font text with its top-left corner at (x, y), each font pixel drawn as a
 // scale x scale block (scale < 1 is drawn as 1). Lines break at '\n'; characters

@@ -3,11 +3,11 @@
 #include <cstdio>
 #include <vector>
 
-#include "tests/test_util.h"
 #include "bench.h"
 #include "nn/io/io.h"
 #include "nn/parallel.h"
 #include "smpl/body_layer.h"
+#include "tests/test_util.h"
 
 using namespace nn;
 

@@ -3,13 +3,13 @@
 #include <cstdio>
 #include <vector>
 
-#include "nn/parallel.h"
-#include "phd/train/motion_data.h"
-#include "phd/fit/point_fitter.h"
-#include "phd/fit/shapify.h"
-#include "phd/data/synth.h"
 #include "bench.h"
 #include "bench_inputs.h"
+#include "nn/parallel.h"
+#include "phd/data/synth.h"
+#include "phd/fit/point_fitter.h"
+#include "phd/fit/shapify.h"
+#include "phd/train/motion_data.h"
 
 void bench::run_fitter() {
   std::printf("\nfitter: %d OpenMP thread(s); median over repeated runs\n", nn::max_threads());
@@ -20,7 +20,8 @@ void bench::run_fitter() {
   const phd::PointFitter fitter(model);
   for (int n : {1, 64}) {
     const double s = bench::median_seconds([&] { fitter.fit_batch(n, targets.data(), nullptr, {phd::PointFitOptions{}}); }, 5);
-    std::printf("%-56s %10.3f ms %9.0f fits/s\n", (std::string("point fitter, shape free, batch ") + std::to_string(n)).c_str(), s * 1e3, n / s);
+    std::printf("%-56s %10.3f ms %9.0f fits/s\n", (std::string("point fitter, shape free, batch ") + std::to_string(n)).c_str(), s * 1e3,
+                n / s);
   }
   phd::PointFitOptions held;
   held.fit_shape = false;

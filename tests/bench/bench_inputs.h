@@ -7,10 +7,10 @@
 
 #include "nn/rng.h"
 #include "nn/tape.h"
-#include "phd/train/motion_data.h"
-#include "phd/model/pointdit.h"
-#include "phd/fit/shapify.h"
 #include "phd/data/synth.h"
+#include "phd/fit/shapify.h"
+#include "phd/model/pointdit.h"
+#include "phd/train/motion_data.h"
 #include "smpl/body_model.h"
 
 namespace bench {

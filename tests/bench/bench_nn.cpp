@@ -5,12 +5,12 @@
 #include <cstdio>
 #include <vector>
 
+#include "bench.h"
 #include "nn/kernels.h"
 #include "nn/ops.h"
 #include "nn/parallel.h"
 #include "nn/params.h"
 #include "tests/test_util.h"
-#include "bench.h"
 
 using namespace nn;
 
@@ -30,9 +30,12 @@ void bench_gemm(int M, int N, int K, bool with_reference) {
   const double flops = 2.0 * M * N * K;
   char what[96];
   std::snprintf(what, sizeof what, "matmul %dx%d . %dx%d (float)", M, K, K, N);
-  row(what, "fast", median_seconds([&] { gemm<float>(false, false, M, N, K, 1.f, A.data(), K, B.data(), N, 0.f, C.data(), N); }, 10), flops);
+  row(what, "fast", median_seconds([&] { gemm<float>(false, false, M, N, K, 1.f, A.data(), K, B.data(), N, 0.f, C.data(), N); }, 10),
+      flops);
   if (with_reference)
-    row(what, "reference", median_seconds([&] { gemm_reference<float>(false, false, M, N, K, 1.f, A.data(), K, B.data(), N, 0.f, C.data(), N); }, 2, 0), flops);
+    row(what, "reference",
+        median_seconds([&] { gemm_reference<float>(false, false, M, N, K, 1.f, A.data(), K, B.data(), N, 0.f, C.data(), N); }, 2, 0),
+        flops);
 }
 
 void bench_block(int B, int N, int D, int H, bool reference) {

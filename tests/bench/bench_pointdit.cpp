@@ -7,12 +7,12 @@
 #include <iostream>
 #include <vector>
 
+#include "bench.h"
+#include "bench_inputs.h"
 #include "nn/ops.h"
 #include "nn/parallel.h"
 #include "nn/rng.h"
 #include "phd/model/pointdit.h"
-#include "bench.h"
-#include "bench_inputs.h"
 
 namespace {
 
@@ -37,11 +37,13 @@ void bench_config(const phd::PointDiTConfig& c, int train_batch, bool profile) {
     net.params().zero_grad();
     net.forward(tp, bench::bind(tp, c, N, v));
     const double flops = tape_flops(tp);
-    const double s = bench::median_seconds([&] {
-      tp.reset();
-      nn::NoGrad<float> ng(tp);
-      net.forward(tp, bench::bind(tp, c, N, v));
-    }, 5);
+    const double s = bench::median_seconds(
+        [&] {
+          tp.reset();
+          nn::NoGrad<float> ng(tp);
+          net.forward(tp, bench::bind(tp, c, N, v));
+        },
+        5);
     std::snprintf(what, sizeof what, "D=%d depth=%d heads=%d: denoising step, batch %d", c.width, c.depth, c.heads, N);
     std::printf("%-56s %10.3f ms %9.2f GFLOP/s %8.1f MFLOP/sample\n", what, s * 1e3, flops / s * 1e-9, flops / N * 1e-6);
   }
@@ -69,7 +71,9 @@ void bench_config(const phd::PointDiTConfig& c, int train_batch, bool profile) {
 void bench::run_pointdit() {
   std::printf("\npointdit: %d OpenMP thread(s); median over repeated runs\n", nn::max_threads());
   const bool profile = std::getenv("PHD_BENCH_PROFILE") != nullptr;
-  struct Size { int width, depth, heads; };
+  struct Size {
+    int width, depth, heads;
+  };
   for (const Size& z : {Size{64, 4, 2}, Size{96, 4, 3}, Size{128, 4, 4}}) {
     phd::PointDiTConfig c;
     c.width = z.width;

@@ -27,20 +27,20 @@
 #include "nn/parallel.h"
 #include "nn/rng.h"
 #include "nn/simd_avx2.h"
+#include "phd/data/synth.h"
 #include "phd/fit/fit.h"
-#include "phd/train/motion_data.h"
 #include "phd/fit/point_fitter.h"
+#include "phd/fit/shapify.h"
 #include "phd/model/pointdit.h"
 #include "phd/model/prior.h"
-#include "phd/fit/shapify.h"
-#include "phd/data/synth.h"
+#include "phd/train/motion_data.h"
 
 namespace {
 
 struct Row {
   std::string name, unit;
-  double t2 = 0, t1 = 0;        // the figure with 2 threads and with 1
-  bool higher_better = false;   // fits/s, frames/s, GFLOP/s
+  double t2 = 0, t1 = 0;       // the figure with 2 threads and with 1
+  bool higher_better = false;  // fits/s, frames/s, GFLOP/s
   std::string note;
 };
 
@@ -100,17 +100,20 @@ void bench::run_summary() {
   for (float& v : A) v = float(rng.uniform() - 0.5);
   for (float& v : B) v = float(rng.uniform() - 0.5);
   const double gflop = 2.0 * G * G * G * 1e-9;
-  row("GEMM limit: 1024^3 matmul, ours (nn::gemm)", "GFLOP/s", true, [&] {
-    return gflop / bench::median_seconds([&] { nn::gemm<float>(false, false, G, G, G, 1.f, A.data(), G, B.data(), G, 0.f, C.data(), G); }, 3);
-  }, nn::avx2::available() ? "AVX2/FMA path" : "Eigen path (no AVX2/FMA)");
+  row(
+      "GEMM limit: 1024^3 matmul, ours (nn::gemm)", "GFLOP/s", true,
+      [&] {
+        return gflop /
+               bench::median_seconds([&] { nn::gemm<float>(false, false, G, G, G, 1.f, A.data(), G, B.data(), G, 0.f, C.data(), G); }, 3);
+      },
+      nn::avx2::available() ? "AVX2/FMA path" : "Eigen path (no AVX2/FMA)");
   row("GEMM limit: 1024^3 matmul, Eigen (one thread per tile)", "GFLOP/s", true, [&] {
     Eigen::Map<const Eigen::MatrixXf> a(A.data(), G, G), b(B.data(), G, G);
     Eigen::Map<Eigen::MatrixXf> c(C.data(), G, G);
     // Eigen's own product, column blocks spread over the threads (EIGEN_DONT_PARALLELIZE).
     const int nb = 8, w = G / nb;
-    return gflop / bench::median_seconds([&] {
-      nn::parallel_for(nb, [&](int64_t j) { c.middleCols(j * w, w).noalias() = a * b.middleCols(j * w, w); });
-    }, 3);
+    return gflop / bench::median_seconds(
+                       [&] { nn::parallel_for(nb, [&](int64_t j) { c.middleCols(j * w, w).noalias() = a * b.middleCols(j * w, w); }); }, 3);
   });
   const double limit2 = std::max(rows[0].t2, rows[1].t2), limit1 = std::max(rows[0].t1, rows[1].t1);
 
@@ -132,40 +135,52 @@ void bench::run_summary() {
     tp.reset();
     net.forward(tp, bench::bind(tp, cfg, N, v));
     for (const auto& n : tp.nodes()) step_flops[bi] += n.flops;
-    row("PointDiT denoising step, batch " + std::to_string(N), "ms", false, [&] {
-      return 1e3 * bench::median_seconds([&] {
-        tp.reset();
-        nn::NoGrad<float> ng(tp);
-        net.forward(tp, bench::bind(tp, cfg, N, v));
-      }, 5);
-    }, N == 32 ? "one call of 32" : "");
+    row(
+        "PointDiT denoising step, batch " + std::to_string(N), "ms", false,
+        [&] {
+          return 1e3 * bench::median_seconds(
+                           [&] {
+                             tp.reset();
+                             nn::NoGrad<float> ng(tp);
+                             net.forward(tp, bench::bind(tp, cfg, N, v));
+                           },
+                           5);
+        },
+        N == 32 ? "one call of 32" : "");
     if (N == 32) {
       // As the prior runs it (phd/model/prior.cpp): chunks of 8 frames.
       bench::PointDiTInputs c8[4];
       for (int c = 0; c < 4; ++c) c8[c] = bench::make_pointdit_inputs(cfg, 8, rng);
-      row("PointDiT denoising step, batch 32 in chunks of 8", "ms", false, [&] {
-        return 1e3 * bench::median_seconds([&] {
-          for (int c = 0; c < 4; ++c) {
-            tp.reset();
-            nn::NoGrad<float> ng(tp);
-            net.forward(tp, bench::bind(tp, cfg, 8, c8[c]));
-          }
-        }, 5);
-      }, "as the prior runs it");
+      row(
+          "PointDiT denoising step, batch 32 in chunks of 8", "ms", false,
+          [&] {
+            return 1e3 * bench::median_seconds(
+                             [&] {
+                               for (int c = 0; c < 4; ++c) {
+                                 tp.reset();
+                                 nn::NoGrad<float> ng(tp);
+                                 net.forward(tp, bench::bind(tp, cfg, 8, c8[c]));
+                               }
+                             },
+                             5);
+          },
+          "as the prior runs it");
     }
   }
   const bench::PointDiTInputs tv = bench::make_pointdit_inputs(cfg, 32, rng);
   double train_flops = 0;
   row("PointDiT forward+backward, batch 32", "ms", false, [&] {
-    return 1e3 * bench::median_seconds([&] {
-      tp.reset();
-      net.params().zero_grad();
-      const nn::Tensor<float> out = net.forward(tp, bench::bind(tp, cfg, 32, tv));
-      const nn::Tensor<float> loss = nn::mean_all(tp, nn::square(tp, out));
-      train_flops = 0;
-      for (const auto& n : tp.nodes()) train_flops += n.flops;
-      tp.backward(loss);
-    }, 3, 1.0);
+    return 1e3 * bench::median_seconds(
+                     [&] {
+                       tp.reset();
+                       net.params().zero_grad();
+                       const nn::Tensor<float> out = net.forward(tp, bench::bind(tp, cfg, 32, tv));
+                       const nn::Tensor<float> loss = nn::mean_all(tp, nn::square(tp, out));
+                       train_flops = 0;
+                       for (const auto& n : tp.nodes()) train_flops += n.flops;
+                       tp.backward(loss);
+                     },
+                     3, 1.0);
   });
   train_flops *= 3;  // backward counted as twice the forward
 
@@ -181,9 +196,10 @@ void bench::run_summary() {
     for (int t = 0; t < 2; ++t) {
       for (int rep = 0; rep < 2; ++rep) {
         const std::string th = std::to_string(2 - t);
-        const std::string out = run_command("OMP_NUM_THREADS=" + th + " OPENBLAS_NUM_THREADS=" + th +
-                                            " /usr/bin/python3 tools/scripts/bench_pointdit_torch.py --width 64 --depth 4 --heads 2 --shape-dims 10 --threads " +
-                                            th + " 2>&1");
+        const std::string out = run_command(
+            "OMP_NUM_THREADS=" + th + " OPENBLAS_NUM_THREADS=" + th +
+            " /usr/bin/python3 tools/scripts/bench_pointdit_torch.py --width 64 --depth 4 --heads 2 --shape-dims 10 --threads " + th +
+            " 2>&1");
         const char* labels[3] = {"denoising step, batch 1", "denoising step, batch 32", "forward+backward, batch 32"};
         for (int i = 0; i < 3; ++i) {
           const double v = torch_ms(out, labels[i]);
@@ -209,9 +225,8 @@ void bench::run_summary() {
   const std::vector<float>& targets = views.points;
   const phd::PointFitter fitter(model);
   for (int n : {1, 64})
-    row("point fitter, batch " + std::to_string(n), "fits/s", true, [&] {
-      return n / bench::median_seconds([&] { fitter.fit_batch(n, targets.data(), nullptr, {phd::PointFitOptions{}}); }, 5);
-    });
+    row("point fitter, batch " + std::to_string(n), "fits/s", true,
+        [&] { return n / bench::median_seconds([&] { fitter.fit_batch(n, targets.data(), nullptr, {phd::PointFitOptions{}}); }, 5); });
   const phd::ShapifyInput sin = bench::calibration_input(model, beta);
   const phd::Shapifier shapifier(model);
   row("SHAPify, one calibration frame", "ms", false, [&] { return 1e3 * bench::median_seconds([&] { shapifier.run(sin); }, 3); });
@@ -231,9 +246,7 @@ void bench::run_summary() {
     one.batch = 1;
     const phd::Fitter f1(model, &prior, fb, one);
     const std::vector<phd::FrameInput> four(in.begin(), in.begin() + 4);
-    row("fit, batch 1 (4 frames)", "ms/frame", false, [&] {
-      return 1e3 / 4 * bench::median_seconds([&] { f1.fit(four); }, 3, 0.0);
-    });
+    row("fit, batch 1 (4 frames)", "ms/frame", false, [&] { return 1e3 / 4 * bench::median_seconds([&] { f1.fit(four); }, 3, 0.0); });
     const phd::Fitter f32(model, &prior, fb, phd::FitOptions{});
     row("fit, 64 frames in batches of 32", "frames/s", true, [&] {
       phd::FitTiming t;
@@ -263,7 +276,8 @@ void bench::run_summary() {
   std::printf("| figure | 2 threads | 1 thread | speed-up 1->2 | PyTorch (2 thr) | PyTorch / ours |\n|---|---|---|---|---|---|\n");
   auto torch_for = [&](const Row& r, double& t) {
     for (int i = 0; i < 3; ++i) {
-      static const char* names[3] = {"PointDiT denoising step, batch 1", "PointDiT denoising step, batch 32", "PointDiT forward+backward, batch 32"};
+      static const char* names[3] = {"PointDiT denoising step, batch 1", "PointDiT denoising step, batch 32",
+                                     "PointDiT forward+backward, batch 32"};
       if (r.name.rfind(names[i], 0) == 0 && have_torch && torch_ms_[0][i] > 0) {
         t = torch_ms_[0][i];
         return true;
@@ -292,17 +306,20 @@ void bench::run_summary() {
                   step_flops[bi] / (r.t2 * 1e-3) * 1e-9, 100 * step_flops[bi] / (r.t2 * 1e-3) * 1e-9 / limit2,
                   step_flops[bi] / (r.t1 * 1e-3) * 1e-9, 100 * step_flops[bi] / (r.t1 * 1e-3) * 1e-9 / limit1);
     if (r.name == "PointDiT forward+backward, batch 32")
-      std::printf("%s: %.1f GFLOP/s (2 threads), %.0f samples/s.\n", r.name.c_str(), train_flops / (r.t2 * 1e-3) * 1e-9, 32 / (r.t2 * 1e-3));
+      std::printf("%s: %.1f GFLOP/s (2 threads), %.0f samples/s.\n", r.name.c_str(), train_flops / (r.t2 * 1e-3) * 1e-9,
+                  32 / (r.t2 * 1e-3));
   }
   if (split.total > 0) {
     const double T = split.total;
-    std::printf("Fitting split (64 frames, 2 threads, %.2f s): PointDiT %.0f %% (%d batched calls), point fitter %.0f %%, body model %.0f %%, "
-                "losses %.0f %%, backward %.0f %%, optimiser %.0f %%, other %.0f %%.\n",
-                T, 100 * split.network / T, split.network_calls, 100 * split.point_fitter / T, 100 * split.body_model / T,
-                100 * split.losses / T, 100 * split.backward / T, 100 * split.optimiser / T,
-                100 * (T - split.network - split.point_fitter - split.body_model - split.losses - split.backward - split.optimiser) / T);
-    std::printf("Network bound: %.0f MFLOP of PointDiT per fitted frame; at the GEMM limit (%.1f GFLOP/s) that alone allows %.0f frames/s.\n",
-                fit_flops_per_frame * 1e-6, limit2, limit2 * 1e9 / fit_flops_per_frame);
+    std::printf(
+        "Fitting split (64 frames, 2 threads, %.2f s): PointDiT %.0f %% (%d batched calls), point fitter %.0f %%, body model %.0f %%, "
+        "losses %.0f %%, backward %.0f %%, optimiser %.0f %%, other %.0f %%.\n",
+        T, 100 * split.network / T, split.network_calls, 100 * split.point_fitter / T, 100 * split.body_model / T, 100 * split.losses / T,
+        100 * split.backward / T, 100 * split.optimiser / T,
+        100 * (T - split.network - split.point_fitter - split.body_model - split.losses - split.backward - split.optimiser) / T);
+    std::printf(
+        "Network bound: %.0f MFLOP of PointDiT per fitted frame; at the GEMM limit (%.1f GFLOP/s) that alone allows %.0f frames/s.\n",
+        fit_flops_per_frame * 1e-6, limit2, limit2 * 1e9 / fit_flops_per_frame);
   }
   if (peak_mb > 0)
     std::printf("./phd_fit on the demo: peak resident memory %.0f MB (/usr/bin/time -v, 2 threads).\n", peak_mb);

@@ -3,11 +3,11 @@
 #include <chrono>
 #include <cstdio>
 
-#include "tests/test_util.h"
 #include "bench.h"
 #include "nn/io/io.h"
 #include "nn/parallel.h"
 #include "phd/data/synth.h"
+#include "tests/test_util.h"
 
 void bench::run_synth() {
   const std::string path = "weights/body/phd_neutral.npz";
@@ -29,7 +29,7 @@ void bench::run_synth() {
     for (int i = 0; i < batch; ++i) shapes.push_back(phd::sample_shape(model, rng));
     uint64_t seed = 1;
     const double s = bench::median_seconds([&] { syn.observe(poses, shapes, seed++); }, 5, 0.5);
-    std::printf("\nsynth: %d OpenMP thread(s), batch %d: %.0f samples/s (%.1f us per sample)\n", nn::max_threads(), batch,
-                batch / s, 1e6 * s / batch);
+    std::printf("\nsynth: %d OpenMP thread(s), batch %d: %.0f samples/s (%.1f us per sample)\n", nn::max_threads(), batch, batch / s,
+                1e6 * s / batch);
   }
 }

@@ -13,8 +13,8 @@ using namespace eval;
 namespace {
 // A standing body's 13 points (metres, camera frame), z = depth.
 std::vector<double> body(double z, double yaw_deg = 0) {
-  const double xyz[kRealPoints][3] = {{-0.1, 0, 0},    {0.1, 0, 0},     {-0.1, 0.45, 0}, {0.1, 0.45, 0},  {-0.1, 0.9, 0},
-                                      {0.1, 0.9, 0},   {-0.2, -0.5, 0}, {0.2, -0.5, 0},  {-0.25, -0.2, 0}, {0.25, -0.2, 0},
+  const double xyz[kRealPoints][3] = {{-0.1, 0, 0},     {0.1, 0, 0},     {-0.1, 0.45, 0}, {0.1, 0.45, 0},   {-0.1, 0.9, 0},
+                                      {0.1, 0.9, 0},    {-0.2, -0.5, 0}, {0.2, -0.5, 0},  {-0.25, -0.2, 0}, {0.25, -0.2, 0},
                                       {-0.27, 0.05, 0}, {0.27, 0.05, 0}, {0, -0.7, -0.1}};
   const double c = std::cos(yaw_deg * M_PI / 180), s = std::sin(yaw_deg * M_PI / 180);
   std::vector<double> p;
@@ -54,7 +54,7 @@ TEST_CASE("real-recording scores on known answers", "[eval][real]") {
   CHECK(b.scored == 4);
   CHECK(b.depth_over_500mm == 2);
   CHECK(b.depth_mean_mm == Approx(300).margin(1e-2));
-  CHECK(b.pa_mpjpe_mm == Approx(0).margin(0.1));  // similarity-aligned: depth and yaw undone
+  CHECK(b.pa_mpjpe_mm == Approx(0).margin(0.1));       // similarity-aligned: depth and yaw undone
   CHECK(b.facing_mean_deg == Approx(10).margin(0.1));  // 0, 0, 40, 0
   CHECK(b.facing_median_deg == Approx(0).margin(0.1));
   CHECK(b.jump_max_mm == Approx(610).margin(0.1));

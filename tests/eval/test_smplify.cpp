@@ -8,17 +8,17 @@
 #include <cmath>
 #include <cstring>
 
+#include "eval/baselines/gmm.h"
+#include "eval/baselines/smplify.h"
 #include "nn/gradcheck.h"
 #include "nn/parallel.h"
 #include "nn/params.h"
 #include "optim/adam.h"
-#include "eval/baselines/gmm.h"
-#include "phd/train/motion_data.h"
-#include "eval/baselines/smplify.h"
 #include "phd/data/synth.h"
-#include "tests/test_fit_util.h"
+#include "phd/train/motion_data.h"
 #include "smpl/body_layer.h"
 #include "smpl/rotation.h"
+#include "tests/test_fit_util.h"
 
 using namespace phd;
 
@@ -84,7 +84,8 @@ TEST_CASE("the max-mixture energy's gradient matches finite differences", "[smpl
   for (int i = 0; i < 3; ++i) {
     double best = 1e300;
     for (int k = 0; k < g.K; ++k) {
-      const Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>> S(g.covars.data() + k * 69 * 69, 69, 69);
+      const Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>> S(g.covars.data() + k * 69 * 69, 69,
+                                                                                                       69);
       Eigen::VectorXd d(69);
       for (int j = 0; j < 69; ++j) d[j] = x[size_t(i * 69 + j)] - g.means[size_t(k * 69 + j)];
       const Eigen::LLT<Eigen::MatrixXd> llt{Eigen::MatrixXd(S)};
@@ -153,12 +154,15 @@ TEST_CASE("the bending prior penalises over-extension of our model's elbows and 
     pose[size_t(3 + k)] = -0.5 * SmplifyFitter::kBendSign[b];
     nn::Tape<double> tp;
     nn::NoGrad<double> ng(tp);
-    const nn::Tensor<double> J = layer.joints24(tp, tp.constant(nn::Shape{1, 10}, beta.data()), tp.constant(nn::Shape{1, 24, 3}, pose.data()));
+    const nn::Tensor<double> J =
+        layer.joints24(tp, tp.constant(nn::Shape{1, 10}, beta.data()), tp.constant(nn::Shape{1, 24, 3}, pose.data()));
     const int joint = k / 3 + 1, child = joint == 4 ? 7 : joint == 5 ? 8 : joint == 18 ? 20 : 21;
     const double dz = J.data[child * 3 + 2] - J.data[joint * 3 + 2];  // +Z is the body's front
     INFO(smpl::kJointNames[joint] << ": child moved " << dz << " m along +Z");
-    if (joint == 4 || joint == 5) CHECK(dz < -0.1);  // the foot goes backwards
-    else CHECK(dz > 0.1);                            // the hand goes forwards
+    if (joint == 4 || joint == 5)
+      CHECK(dz < -0.1);  // the foot goes backwards
+    else
+      CHECK(dz > 0.1);  // the hand goes forwards
   }
   // And the dataset flexes them that way.
   const std::vector<int> tr = poses().split_frames(0);
@@ -186,8 +190,8 @@ TEST_CASE("SMPLify lowers the data term from its initial pose, whatever the thre
   const std::vector<FrameFit> again = SmplifyFitter(model(), shipped(), beta, opt).fit(in);
   nn::set_threads(saved);
   for (size_t i = 0; i < in.size(); ++i) {
-    INFO("frame " << i << ": " << start[i].reprojection_px << " px -> " << end[i].reprojection_px << " px, data " << start[i].data
-                  << " -> " << end[i].data << ", prior " << end[i].point_loss << ", bending " << end[i].angle_loss);
+    INFO("frame " << i << ": " << start[i].reprojection_px << " px -> " << end[i].reprojection_px << " px, data " << start[i].data << " -> "
+                  << end[i].data << ", prior " << end[i].point_loss << ", bending " << end[i].angle_loss);
     REQUIRE(end[i].ok);
     CHECK(end[i].data < 0.5 * start[i].data);
     CHECK(end[i].reprojection_px < start[i].reprojection_px);
@@ -199,10 +203,11 @@ TEST_CASE("SMPLify lowers the data term from its initial pose, whatever the thre
     const smpl::BodyLayer<double> layer(model());
     nn::Tape<double> tp;
     nn::NoGrad<double> ng(tp);
-    const nn::Tensor<double> J = layer.joints24(tp, tp.constant(nn::Shape{1, 10}, beta.data()), tp.constant(nn::Shape{1, 24, 3}, start[i].init_pose));
+    const nn::Tensor<double> J =
+        layer.joints24(tp, tp.constant(nn::Shape{1, 10}, beta.data()), tp.constant(nn::Shape{1, 24, 3}, start[i].init_pose));
     auto at = [&](int j) { return smpl::Vec3(J.data[j * 3], J.data[j * 3 + 1], J.data[j * 3 + 2]); };
     const smpl::Vec3 up = (at(16) + at(17) - at(1) - at(2)).normalized(), left = (at(16) - at(17)).normalized();
-    CHECK(up.dot(smpl::Vec3(0, -1, 0)) > 0.999);        // camera y points down
+    CHECK(up.dot(smpl::Vec3(0, -1, 0)) > 0.999);      // camera y points down
     CHECK(std::fabs(std::fabs(left[0]) - 1) < 0.01);  // facing the camera (+x) or away (-x)
   }
   // The half-turned start is taken where it fits better: frames seen from behind exist here.

@@ -10,13 +10,12 @@
 #include "nn/io/io.h"
 #include "nn/io/json.h"
 
-#define PHD_FUZZ(body)                                                              \
-  extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {         \
-    const std::string input(reinterpret_cast<const char*>(data), size);             \
-    try {                                                                           \
-      body;                                                                         \
-    } catch (const nn::IoError&) {                                                  \
-    } catch (const json::Error&) {                                                  \
-    }                                                                               \
-    return 0;                                                                       \
+#define PHD_FUZZ(body)                                                      \
+  extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) { \
+    const std::string input(reinterpret_cast<const char*>(data), size);     \
+    try {                                                                   \
+      body;                                                                 \
+    } catch (const nn::IoError&) {                                          \
+    } catch (const json::Error&) {}                                         \
+    return 0;                                                               \
   }

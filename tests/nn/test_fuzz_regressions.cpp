@@ -58,8 +58,8 @@ TEST_CASE("PNG declaring more pixels than its data can hold is rejected", "[rend
   CHECK(Image::decode(png, "ok.png").pixels == im.pixels);
   put_be32(png, 16, 4000);  // width (stb does not check the CRC)
   put_be32(png, 20, 4000);  // height
-  CHECK_THROWS_WITH(Image::decode(png, "big.png"), Catch::StartsWith("big.png: corrupt PNG: ") &&
-                                                       Catch::Contains("cannot hold the 48000000 bytes of pixels"));
+  CHECK_THROWS_WITH(Image::decode(png, "big.png"),
+                    Catch::StartsWith("big.png: corrupt PNG: ") && Catch::Contains("cannot hold the 48000000 bytes of pixels"));
   // Truncated inside a chunk.
   const std::string good = im.encode_png();
   CHECK_THROWS_WITH(Image::decode(good.substr(0, 50), "cut.png"), Catch::StartsWith("cut.png: corrupt PNG: chunk IDAT at byte 33"));
@@ -115,7 +115,8 @@ TEST_CASE("JPEG Huffman table with more than 256 codes is rejected", "[render][f
   const std::string dht("\xFF\xC4\x00\x13\x00\xFF\x4E\0\0\0\0\0\0\0\0\0\0\0\0\0\0", 21);
   CHECK_NOTHROW(Image::decode(jpeg + dht, "after_eoi.jpg"));  // stb stops at EOI
   const std::string bad = jpeg.substr(0, jpeg.size() - 2) + dht + "\xFF\xD9";
-  CHECK_THROWS_WITH(Image::decode(bad, "mid.jpg"), Catch::StartsWith("mid.jpg: corrupt JPEG: Huffman table at byte 615 declares 333 codes"));
+  CHECK_THROWS_WITH(Image::decode(bad, "mid.jpg"),
+                    Catch::StartsWith("mid.jpg: corrupt JPEG: Huffman table at byte 615 declares 333 codes"));
 }
 
 TEST_CASE("Image::decode reads only PNG and JPEG", "[render][fuzz]") {

@@ -6,9 +6,9 @@
 #include <cmath>
 #include <cstring>
 
+#include "nn/io/safetensors.h"
 #include "nn/ops.h"
 #include "nn/params.h"
-#include "nn/io/safetensors.h"
 #include "optim/adam.h"
 #include "tests/test_util.h"
 
@@ -57,8 +57,7 @@ void composite(double tol) {
 
 void optimizer(const char* name, optim::AdamConfig cfg) {
   const SafeTensors& g = golden();
-  const std::vector<double> p0 = g.read_f64("adam/p0"), grads = g.read_f64("adam/g"),
-                            want = g.read_f64(std::string("adam/") + name);
+  const std::vector<double> p0 = g.read_f64("adam/p0"), grads = g.read_f64("adam/g"), want = g.read_f64(std::string("adam/") + name);
   ParamStore<float> ps;
   ps.add("p", Shape{5});
   ps.allocate();

@@ -37,7 +37,7 @@ std::vector<double> draw(const Shape& s, Domain d, Rng& rng) {
   return v;
 }
 
-const int kIdx[] = {2, 0, 3, 2, 1};  // gather_rows: repeated rows on purpose
+const int kIdx[] = {2, 0, 3, 2, 1};       // gather_rows: repeated rows on purpose
 const int kParents[] = {-1, 0, 1, 0, 3};  // a small tree: two chains off the root
 
 // [4 points, 5 joints], rows sum to 1, some zeros (as real blend weights).
@@ -79,38 +79,66 @@ std::vector<Row> rows() {
       {"mean_all", {{2, 3}}, Domain::Any, [](Tape<T>& t, const In& x) { return mean_all(t, x[0]); }},
       {"softmax", {{3, 5}}, Domain::Any, [](Tape<T>& t, const In& x) { return softmax(t, x[0]); }},
       {"layer_norm", {{3, 6}}, Domain::Any, [](Tape<T>& t, const In& x) { return layer_norm(t, x[0], 1e-5); }},
-      {"modulate_ln", {{2, 3, 5}, {2, 5}, {2, 5}}, Domain::Any,
+      {"modulate_ln",
+       {{2, 3, 5}, {2, 5}, {2, 5}},
+       Domain::Any,
        [](Tape<T>& t, const In& x) { return modulate_ln(t, x[0], x[1], x[2], 1e-5); }},
       {"gated_add", {{2, 3, 5}, {2, 5}, {2, 3, 5}}, Domain::Any, [](Tape<T>& t, const In& x) { return gated_add(t, x[0], x[1], x[2]); }},
-      {"reshape", {{2, 6}}, Domain::Any,
-       [](Tape<T>& t, const In& x) { return square(t, reshape(t, x[0], Shape{3, 4})); }},
-      {"permute", {{2, 3, 4}}, Domain::Any, [](Tape<T>& t, const In& x) { return permute(t, x[0], {2, 0, 1}); }},
+      {"reshape",
+       {{2, 6}},
+       Domain::Any,
+       [](Tape<T>& t, const In& x) {
+         return square(t, reshape(t, x[0], Shape{3, 4}));
+       }},
+      {"permute",
+       {{2, 3, 4}},
+       Domain::Any,
+       [](Tape<T>& t, const In& x) {
+         return permute(t, x[0], {2, 0, 1});
+       }},
       {"transpose 4d", {{2, 3, 2, 2}}, Domain::Any, [](Tape<T>& t, const In& x) { return transpose(t, x[0], 1, 3); }},
       {"slice", {{2, 5, 3}}, Domain::Any, [](Tape<T>& t, const In& x) { return slice(t, x[0], 1, 1, 4); }},
-      {"concat", {{2, 2, 3}, {2, 4, 3}, {2, 1, 3}}, Domain::Any,
-       [](Tape<T>& t, const In& x) { return concat(t, {x[0], x[1], x[2]}, 1); }},
+      {"concat",
+       {{2, 2, 3}, {2, 4, 3}, {2, 1, 3}},
+       Domain::Any,
+       [](Tape<T>& t, const In& x) {
+         return concat(t, {x[0], x[1], x[2]}, 1);
+       }},
       {"gather_rows", {{4, 3}}, Domain::Any, [](Tape<T>& t, const In& x) { return gather_rows(t, x[0], kIdx, 5); }},
       {"attention", {{2, 5, 24}}, Domain::Any, [](Tape<T>& t, const In& x) { return attention(t, x[0], 2); }},
       {"mse_loss", {{3, 4}, {3, 4}}, Domain::Any, [](Tape<T>& t, const In& x) { return mse_loss(t, x[0], x[1]); }},
-      {"l1_loss", {{3, 4}, {3, 4}}, Domain::Any,
+      {"l1_loss",
+       {{3, 4}, {3, 4}},
+       Domain::Any,
        // a - b is kept away from the kink at 0 by shifting b
        [](Tape<T>& t, const In& x) { return l1_loss(t, x[0], scale(t, abs(t, x[1]), 1.0, 3.0)); }},
-      {"l1_loss swapped", {{3, 4}, {3, 4}}, Domain::Positive,
+      {"l1_loss swapped",
+       {{3, 4}, {3, 4}},
+       Domain::Positive,
        [](Tape<T>& t, const In& x) { return l1_loss(t, scale(t, x[0], 1.0, 5.0), x[1]); }},
       {"rodrigues", {{4, 3}}, Domain::Any, [](Tape<T>& t, const In& x) { return rodrigues(t, x[0]); }},
-      {"rodrigues near zero", {{2, 2, 3}}, Domain::Any,
-       [](Tape<T>& t, const In& x) { return rodrigues(t, scale(t, x[0], 1e-3)); }},
-      {"rodrigues at pi", {{2, 3}}, Domain::Any,
+      {"rodrigues near zero", {{2, 2, 3}}, Domain::Any, [](Tape<T>& t, const In& x) { return rodrigues(t, scale(t, x[0], 1e-3)); }},
+      {"rodrigues at pi",
+       {{2, 3}},
+       Domain::Any,
        [](Tape<T>& t, const In& x) {  // |w| about 3 (angles near pi)
          return rodrigues(t, scale(t, x[0], 0.3, 1.5));
        }},
-      {"kinematic_chain", {{2, 5, 3, 3}, {2, 5, 3}}, Domain::Any,
+      {"kinematic_chain",
+       {{2, 5, 3, 3}, {2, 5, 3}},
+       Domain::Any,
        [](Tape<T>& t, const In& x) { return kinematic_chain(t, x[0], x[1], kParents); }},
-      {"kinematic_chain of rotations", {{1, 5, 3}, {1, 5, 3}}, Domain::Any,
+      {"kinematic_chain of rotations",
+       {{1, 5, 3}, {1, 5, 3}},
+       Domain::Any,
        [](Tape<T>& t, const In& x) { return kinematic_chain(t, rodrigues(t, x[0]), x[1], kParents); }},
-      {"skin", {{2, 5, 3, 4}, {2, 5, 3}, {2, 4, 3}}, Domain::Any,
+      {"skin",
+       {{2, 5, 3, 4}, {2, 5, 3}, {2, 4, 3}},
+       Domain::Any,
        [](Tape<T>& t, const In& x) { return skin(t, x[0], x[1], x[2], skin_weights(t)); }},
-      {"skin shared points", {{3, 5, 3, 4}, {3, 5, 3}, {1, 4, 3}}, Domain::Any,
+      {"skin shared points",
+       {{3, 5, 3, 4}, {3, 5, 3}, {1, 4, 3}},
+       Domain::Any,
        [](Tape<T>& t, const In& x) { return skin(t, x[0], x[1], x[2], skin_weights(t)); }},
   };
 }

@@ -9,9 +9,9 @@
 
 #include "nn/io/io.h"
 #include "nn/io/json.h"
+#include "nn/io/safetensors.h"
 #include "nn/ops.h"
 #include "nn/rng.h"
-#include "nn/io/safetensors.h"
 #include "tests/test_util.h"
 
 using namespace nn;
@@ -32,8 +32,8 @@ TEST_CASE("JSON parses and round-trips", "[io][json]") {
 }
 
 TEST_CASE("malformed JSON gives a located message", "[io][json]") {
-  const char* bad[] = {"", "{", "[1,]", "{\"a\" 1}", "[1 2]", "\"abc", "tru", "01", "1.", "-", "[1]x",
-                       "{\"a\":\"\\q\"}", "\"\\ud800\"", "[\"\x01\"]", "1e999"};
+  const char* bad[] = {"",   "{", "[1,]", "{\"a\" 1}",       "[1 2]",       "\"abc",      "tru",  "01",
+                       "1.", "-", "[1]x", "{\"a\":\"\\q\"}", "\"\\ud800\"", "[\"\x01\"]", "1e999"};
   for (const char* t : bad) {
     INFO("input: " << t);
     CHECK_THROWS_AS(json::Value::parse(t, "f.json"), json::Error);

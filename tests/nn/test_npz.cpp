@@ -7,8 +7,8 @@
 #include <stdexcept>
 
 #include "nn/io/io.h"
-#include "nn/rng.h"
 #include "nn/io/npz.h"
+#include "nn/rng.h"
 #include "tests/test_util.h"
 
 using npz::Array;
@@ -109,8 +109,7 @@ TEST_CASE("npz: numpy's savez and savez_compressed files load to the exact value
     INFO(name);
     const NpzFile f = NpzFile::load(fixture(name));
     CHECK(f.source() == fixture(name));
-    const std::vector<std::string> keys = {"f4", "f8", "i1", "i2", "i4", "i8", "u1",
-                                           "u2", "u4", "u8", "b1", "scalar", "empty", "faces"};
+    const std::vector<std::string> keys = {"f4", "f8", "i1", "i2", "i4", "i8", "u1", "u2", "u4", "u8", "b1", "scalar", "empty", "faces"};
     CHECK(f.keys() == keys);  // archive order
     check_expected(f, keys);
     const Array& u8 = f.at("u8");
@@ -165,8 +164,7 @@ TEST_CASE("npy: header dicts in any key order and spacing", "[npz]") {
   CHECK(npz::parse_npy(npy_with_header("{'descr': '<u2', 'fortran_order': False, 'shape': (3L, 4L)}", 24), "s").shape ==
         std::vector<int64_t>{3, 4});  // Python 2's longs
   CHECK(npz::parse_npy(npy_with_header("{'descr': '|b1', 'fortran_order': False, 'shape': (7, 0), }", 0), "s").numel() == 0);
-  CHECK(npz::parse_npy(npy_with_header("{'descr': '<f4', 'fortran_order': False, 'shape': (1,), }", 4, 2), "s").dtype ==
-        DType::f4);
+  CHECK(npz::parse_npy(npy_with_header("{'descr': '<f4', 'fortran_order': False, 'shape': (1,), }", 4, 2), "s").dtype == DType::f4);
 }
 
 TEST_CASE("npy: refused files name the problem", "[npz]") {
@@ -211,15 +209,15 @@ TEST_CASE("npy: refused files name the problem", "[npz]") {
   };
   for (const auto& m : malformed) {
     INFO(m.first);
-    CHECK_THROWS_WITH(npz::parse_npy(npy_with_header(m.first, 16), "h.npy"),
-                      Contains("h.npy: malformed npy header") && Contains(m.second));
+    CHECK_THROWS_WITH(npz::parse_npy(npy_with_header(m.first, 16), "h.npy"), Contains("h.npy: malformed npy header") && Contains(m.second));
   }
   CHECK_THROWS_WITH(npz::parse_npy(npy_with_header("{'descr': [('a', '<f4')], 'fortran_order': False, 'shape': (1,)}", 4), "h"),
                     Contains("structured dtypes"));
   CHECK_THROWS_WITH(npz::parse_npy(npy_with_header("{'descr': '<U3', 'fortran_order': False, 'shape': (1,)}", 12), "h"),
                     Contains("unsupported dtype '<U3'"));
-  CHECK_THROWS_WITH(npz::parse_npy(npy_with_header("{'descr': '<f8', 'fortran_order': False, 'shape': (99999999999, 99999999999, 99999999999)}", 0), "h"),
-                    Contains("impossibly large"));
+  CHECK_THROWS_WITH(
+      npz::parse_npy(npy_with_header("{'descr': '<f8', 'fortran_order': False, 'shape': (99999999999, 99999999999, 99999999999)}", 0), "h"),
+      Contains("impossibly large"));
 }
 
 TEST_CASE("npz: every truncation is an error, never a crash", "[npz]") {
@@ -249,11 +247,11 @@ TEST_CASE("npz: our writer round-trips, stored and deflated", "[npz]") {
 
   const std::string stored = f.to_bytes(), deflated = f.to_bytes(true);
   CHECK(deflated.size() < stored.size() / 4);
-  CHECK(f.to_bytes() == stored);  // reproducible (fixed timestamps)
+  CHECK(f.to_bytes() == stored);        // reproducible (fixed timestamps)
   f.save("build/npz_test_stored.npz");  // numpy loads both (checked by hand)
   f.save("build/npz_test_deflated.npz", true);
-  for (const std::string& bytes : {stored, deflated, nn::read_file("build/npz_test_stored.npz"),
-                                   nn::read_file("build/npz_test_deflated.npz")}) {
+  for (const std::string& bytes :
+       {stored, deflated, nn::read_file("build/npz_test_stored.npz"), nn::read_file("build/npz_test_deflated.npz")}) {
     const NpzFile r = NpzFile::from_bytes(bytes, "w.npz");
     CHECK(r.keys() == keys);
     for (const std::string& k : keys) {
@@ -347,8 +345,8 @@ TEST_CASE("npz: corruption is detected", "[npz]") {
 }
 
 TEST_CASE("npz: random byte damage gives IoError or a valid archive, never a crash", "[npz]") {
-  const std::string files[] = {small_archive().to_bytes(), small_archive().to_bytes(true),
-                               nn::read_file(fixture("zip64.npz")), nn::read_file(fixture("descriptor.npz"))};
+  const std::string files[] = {small_archive().to_bytes(), small_archive().to_bytes(true), nn::read_file(fixture("zip64.npz")),
+                               nn::read_file(fixture("descriptor.npz"))};
   nn::Rng rng(2024);
   int refused = 0, trials = 0;
   for (const std::string& bytes : files) {

@@ -33,8 +33,10 @@ TEST_CASE("numbers from the user are parsed strictly, with the range in the mess
   };
   for (const Row& r : rows) {
     INFO(r.text);
-    if (r.integer) CHECK_THROWS_WITH(nn::parse_integer(r.text, 0, 1000000, "--n"), Catch::StartsWith("--n: ") && Catch::Contains(r.expect));
-    else CHECK_THROWS_WITH(nn::parse_number(r.text, 0, 1e6, "--x"), Catch::StartsWith("--x: ") && Catch::Contains(r.expect));
+    if (r.integer)
+      CHECK_THROWS_WITH(nn::parse_integer(r.text, 0, 1000000, "--n"), Catch::StartsWith("--n: ") && Catch::Contains(r.expect));
+    else
+      CHECK_THROWS_WITH(nn::parse_number(r.text, 0, 1e6, "--x"), Catch::StartsWith("--x: ") && Catch::Contains(r.expect));
   }
 }
 

@@ -11,10 +11,10 @@
 #include "eval/metrics.h"
 #include "nn/io/io.h"
 #include "nn/parallel.h"
+#include "phd/data/synth.h"
 #include "phd/fit/fit.h"
 #include "phd/train/motion_data.h"
 #include "smpl/rotation.h"
-#include "phd/data/synth.h"
 #include "tests/test_fit_util.h"
 
 using namespace phd;
@@ -131,7 +131,7 @@ TEST_CASE("point distillation ends nearer the truth than the data term alone", "
   const double data_only = mpjpe_mm(obs, Fitter(model(), &prior, beta, opt).fit(in), beta);
   opt.prior = true;
   const double full = mpjpe_mm(obs, Fitter(model(), &prior, beta, opt).fit(in), beta);
-  std::printf("fitting, 8 synthetic frames, prior-sample init: MPJPE data term only %.1f mm, with point distillation %.1f mm\n",
-              data_only, full);
+  std::printf("fitting, 8 synthetic frames, prior-sample init: MPJPE data term only %.1f mm, with point distillation %.1f mm\n", data_only,
+              full);
   CHECK(full < data_only);
 }

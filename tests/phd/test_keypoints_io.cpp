@@ -32,11 +32,13 @@ struct Body {
   float coco[51];
   float feet[18];  // LBigToe, LSmallToe, LHeel, RBigToe, RSmallToe, RHeel
   explicit Body(float dx = 0, float scale = 1) {
-    const float xy[17][2] = {{500, 200}, {510, 190}, {490, 190}, {522, 195}, {478, 195}, {560, 260}, {440, 260}, {575, 360},
-                             {425, 360}, {580, 450}, {420, 450}, {540, 460}, {460, 460}, {545, 620}, {455, 620}, {548, 780}, {452, 780}};
-    for (int k = 0; k < 17; ++k) coco[3 * k] = dx + 500 + scale * (xy[k][0] - 500), coco[3 * k + 1] = 500 + scale * (xy[k][1] - 500), coco[3 * k + 2] = 0.9f;
+    const float xy[17][2] = {{500, 200}, {510, 190}, {490, 190}, {522, 195}, {478, 195}, {560, 260}, {440, 260}, {575, 360}, {425, 360},
+                             {580, 450}, {420, 450}, {540, 460}, {460, 460}, {545, 620}, {455, 620}, {548, 780}, {452, 780}};
+    for (int k = 0; k < 17; ++k)
+      coco[3 * k] = dx + 500 + scale * (xy[k][0] - 500), coco[3 * k + 1] = 500 + scale * (xy[k][1] - 500), coco[3 * k + 2] = 0.9f;
     const float f[6][2] = {{560, 800}, {570, 798}, {545, 790}, {440, 800}, {430, 798}, {455, 790}};
-    for (int k = 0; k < 6; ++k) feet[3 * k] = dx + 500 + scale * (f[k][0] - 500), feet[3 * k + 1] = 500 + scale * (f[k][1] - 500), feet[3 * k + 2] = 0.8f;
+    for (int k = 0; k < 6; ++k)
+      feet[3 * k] = dx + 500 + scale * (f[k][0] - 500), feet[3 * k + 1] = 500 + scale * (f[k][1] - 500), feet[3 * k + 2] = 0.8f;
   }
   const float* c(int k) const { return coco + 3 * k; }
 };
@@ -55,10 +57,14 @@ std::string body25(const Body& b) {
   const int coco_of[25] = {0, -1, 6, 8, 10, 5, 7, 9, -2, 12, 14, 16, 11, 13, 15, 2, 1, 4, 3, -3, -3, -3, -3, -3, -3};
   std::vector<std::array<float, 3>> v;
   for (int i = 0; i < 25; ++i) {
-    if (coco_of[i] >= 0) v.push_back(P(b.c(coco_of[i])));
-    else if (coco_of[i] == -1) v.push_back(mid(b.c(5), b.c(6)));
-    else if (coco_of[i] == -2) v.push_back(mid(b.c(11), b.c(12)));
-    else v.push_back(P(b.feet + 3 * (i - 19)));
+    if (coco_of[i] >= 0)
+      v.push_back(P(b.c(coco_of[i])));
+    else if (coco_of[i] == -1)
+      v.push_back(mid(b.c(5), b.c(6)));
+    else if (coco_of[i] == -2)
+      v.push_back(mid(b.c(11), b.c(12)));
+    else
+      v.push_back(P(b.feet + 3 * (i - 19)));
   }
   return xyc_list(v);
 }
@@ -102,14 +108,17 @@ std::string mmpose1(const Body& b, bool video) {
     kp += (k ? ", " : "") + std::string("[") + std::to_string(b.c(k)[0]) + ", " + std::to_string(b.c(k)[1]) + "]";
     sc += (k ? ", " : "") + std::to_string(b.c(k)[2]);
   }
-  const std::string inst = "{\"keypoints\": [" + kp + "], \"keypoint_scores\": [" + sc + "], \"bbox\": [[400, 150, 600, 800]], \"bbox_score\": 0.97}";
+  const std::string inst =
+      "{\"keypoints\": [" + kp + "], \"keypoint_scores\": [" + sc + "], \"bbox\": [[400, 150, 600, 800]], \"bbox_score\": 0.97}";
   if (!video) return "{\"meta_info\": {\"dataset_name\": \"coco\"}, \"instance_info\": [" + inst + "]}";
-  return "{\"meta_info\": {}, \"instance_info\": [{\"frame_id\": 2, \"instances\": [" + inst + "]}, {\"frame_id\": 1, \"instances\": [" + inst + "]}]}";
+  return "{\"meta_info\": {}, \"instance_info\": [{\"frame_id\": 2, \"instances\": [" + inst + "]}, {\"frame_id\": 1, \"instances\": [" +
+         inst + "]}]}";
 }
 std::string coco_results(const Body& b) {
   const std::string k = coco17(b);
-  return "[{\"image_id\": \"img10.jpg\", \"category_id\": 1, \"keypoints\": " + k + ", \"score\": 0.9}, {\"image_id\": \"img9.jpg\", \"category_id\": 1, \"keypoints\": " +
-         k + ", \"score\": 0.8}, {\"image_id\": \"img9.jpg\", \"category_id\": 1, \"keypoints\": " + k + ", \"score\": 0.95}]";
+  return "[{\"image_id\": \"img10.jpg\", \"category_id\": 1, \"keypoints\": " + k +
+         ", \"score\": 0.9}, {\"image_id\": \"img9.jpg\", \"category_id\": 1, \"keypoints\": " + k +
+         ", \"score\": 0.8}, {\"image_id\": \"img9.jpg\", \"category_id\": 1, \"keypoints\": " + k + ", \"score\": 0.95}]";
 }
 
 void check_coco(const Keypoints2D& k, const Body& b) {
@@ -186,7 +195,8 @@ TEST_CASE("BODY_25 and BODY_25B are told apart by geometry, per folder", "[io][k
   write("opmix/a.json", openpose({body25(Body())}));
   write("opmix/b.json", openpose({body25(Body(5))}));
   write("opmix/c.json", openpose({body25b(Body())}));
-  CHECK_THROWS_WITH(read_keypoint_sequence("build/test_kp/opmix"), Catch::Contains("looks like OpenPose") && Catch::Contains("--keypoint-format"));
+  CHECK_THROWS_WITH(read_keypoint_sequence("build/test_kp/opmix"),
+                    Catch::Contains("looks like OpenPose") && Catch::Contains("--keypoint-format"));
   // Nothing to tell from (only a head seen): an error asking for the format.
   std::string head = "[";
   for (int i = 0; i < 25; ++i) head += std::string(i ? ", " : "") + (i < 1 ? "500, 200, 0.9" : "0, 0, 0");
@@ -245,7 +255,11 @@ TEST_CASE("the subject is tracked across frames and never swapped for a bystande
   CHECK(s.lost_frames == 2);
   // --person-index picks the bystander (index 1 in frame 0) and follows it.
   std::vector<Keypoints2D> copy = frames;
-  const TrackSummary b = track_subject(copy, [] { TrackOptions o; o.person_index = 1; return o; }());
+  const TrackSummary b = track_subject(copy, [] {
+    TrackOptions o;
+    o.person_index = 1;
+    return o;
+  }());
   CHECK(b.chosen == 1);
   CHECK(copy[5].subject == 0);
   CHECK(copy[5].coco[0] < 300);

@@ -8,9 +8,9 @@
 #include <cstring>
 
 #include "nn/parallel.h"
-#include "phd/train/motion_data.h"
-#include "phd/fit/point_fitter.h"
 #include "phd/data/synth.h"
+#include "phd/fit/point_fitter.h"
+#include "phd/train/motion_data.h"
 #include "smpl/body_layer.h"
 
 using namespace phd;
@@ -78,8 +78,8 @@ Errors errors(const std::vector<Observation>& obs, const std::vector<PointFit>& 
   return e;
 }
 
-std::vector<PointFit> fit_all(const std::vector<Observation>& obs, const float* weights, const PointFitOptions& opt,
-                              double noise_m = 0, uint64_t seed = 5) {
+std::vector<PointFit> fit_all(const std::vector<Observation>& obs, const float* weights, const PointFitOptions& opt, double noise_m = 0,
+                              uint64_t seed = 5) {
   const PointFitter fitter(model());
   std::vector<float> targets;
   nn::Rng rng(seed);
@@ -93,8 +93,8 @@ std::vector<PointFit> fit_all(const std::vector<Observation>& obs, const float* 
 TEST_CASE("point fitter recovers pose and shape from exact points", "[fitter]") {
   const std::vector<Observation> obs = observations(24, 11);
   const Errors e = errors(obs, fit_all(obs, nullptr, {}));
-  std::printf("point fitter, exact points (24 val poses, random shapes): MPJPE %.2f mm (max %.2f), MVE %.2f mm\n",
-              e.mpjpe_mm, e.max_joint_mm, e.mve_mm);
+  std::printf("point fitter, exact points (24 val poses, random shapes): MPJPE %.2f mm (max %.2f), MVE %.2f mm\n", e.mpjpe_mm,
+              e.max_joint_mm, e.mve_mm);
   CHECK(e.mpjpe_mm < 5);
   CHECK(e.mve_mm < 10);
 }
@@ -107,7 +107,8 @@ TEST_CASE("point fitter degrades gracefully with noise and missing points", "[fi
   double prev = exact.mpjpe_mm;
   for (double share : {0.75, 0.5}) {
     nn::Rng rng(3);
-    for (int i = 0; i < smpl::kPoints; ++i) keep[size_t(i)] = (i >= smpl::kSurface && i < smpl::kSurface + 24) || rng.uniform() < share ? 1.f : 0.f;
+    for (int i = 0; i < smpl::kPoints; ++i)
+      keep[size_t(i)] = (i >= smpl::kSurface && i < smpl::kSurface + 24) || rng.uniform() < share ? 1.f : 0.f;
     const Errors sub = errors(obs, fit_all(obs, keep.data(), {}));
     std::printf("point fitter, %.0f %% of the surface points: MPJPE %.2f mm, MVE %.2f mm\n", share * 100, sub.mpjpe_mm, sub.mve_mm);
     CHECK(sub.mpjpe_mm < 10);

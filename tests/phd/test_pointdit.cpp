@@ -75,19 +75,25 @@ TEST_CASE("PointDiT gradients match finite differences with random adaLN weights
   std::vector<nn::GradInput> b2 = bin;
   for (auto& g : b2)
     for (double& v : g.values) v = rng.normal();
-  const nn::GradCheckResult rb = nn::grad_check([&](nn::Tape<double>& t, const In& x) { return m.block(t, 1, x[0], x[1]); }, b2, 1e-6, 1e-6);
+  const nn::GradCheckResult rb =
+      nn::grad_check([&](nn::Tape<double>& t, const In& x) { return m.block(t, 1, x[0], x[1]); }, b2, 1e-6, 1e-6);
   INFO("block: " << rb.message());
   CHECK(rb.ok);
   // The whole network: d/dx, d/dbeta, d/dkp, d/dcrop (sigma enters through fixed features).
-  std::vector<nn::GradInput> in = {{Shape{2, c.points, 3}, {}, true}, {Shape{2, 1}, {}, false}, {Shape{2, c.shape_dims}, {}, true},
-                                   {Shape{2, c.keypoints, 3}, {}, true}, {Shape{2, 3}, {}, true}};
+  std::vector<nn::GradInput> in = {{Shape{2, c.points, 3}, {}, true},
+                                   {Shape{2, 1}, {}, false},
+                                   {Shape{2, c.shape_dims}, {}, true},
+                                   {Shape{2, c.keypoints, 3}, {}, true},
+                                   {Shape{2, 3}, {}, true}};
   for (auto& g : in) {
     g.values.resize(size_t(g.shape.numel()));
     for (double& v : g.values) v = rng.uniform(0.1, 0.9);
   }
   const nn::GradCheckResult rf = nn::grad_check(
-      [&](nn::Tape<double>& t, const In& x) { return m.forward(t, PointDiTModelInput<double>{x[0], x[1], x[2], x[3], x[4]}); }, in,
-      1e-6, 1e-6);
+      [&](nn::Tape<double>& t, const In& x) {
+        return m.forward(t, PointDiTModelInput<double>{x[0], x[1], x[2], x[3], x[4]});
+      },
+      in, 1e-6, 1e-6);
   INFO("network: " << rf.message());
   CHECK(rf.ok);
 }
@@ -118,5 +124,6 @@ TEST_CASE("PointDiT weights round-trip through safetensors with their config", "
   nn::SafeTensors st = nn::SafeTensors::load("build/test_pointdit_big.safetensors");
   st.metadata["config"] = c.to_json();
   st.save("build/test_pointdit_bad.safetensors");
-  CHECK_THROWS_WITH(PointDiT::load("build/test_pointdit_bad.safetensors"), Catch::Contains("test_pointdit_bad.safetensors") && Catch::Contains("has shape"));
+  CHECK_THROWS_WITH(PointDiT::load("build/test_pointdit_bad.safetensors"),
+                    Catch::Contains("test_pointdit_bad.safetensors") && Catch::Contains("has shape"));
 }

@@ -7,9 +7,9 @@
 #include <cstdio>
 
 #include "nn/gradcheck.h"
+#include "phd/data/synth.h"
 #include "phd/fit/losses.h"
 #include "phd/fit/shapify.h"
-#include "phd/data/synth.h"
 #include "smpl/rotation.h"
 
 using namespace phd;
@@ -51,14 +51,16 @@ ShapeError shape_error(const std::vector<double>& a, const std::vector<double>& 
     e.scaled_vertex_mean += 1e3 * std::sqrt(d2) / m.V;
   }
   for (int v = 0; v < m.V; ++v) {
-    const double d = 1e3 * std::sqrt(std::pow(va[size_t(v * 3)] - vb[size_t(v * 3)], 2) + std::pow(va[size_t(v * 3 + 1)] - vb[size_t(v * 3 + 1)], 2) +
-                                     std::pow(va[size_t(v * 3 + 2)] - vb[size_t(v * 3 + 2)], 2));
+    const double d =
+        1e3 * std::sqrt(std::pow(va[size_t(v * 3)] - vb[size_t(v * 3)], 2) + std::pow(va[size_t(v * 3 + 1)] - vb[size_t(v * 3 + 1)], 2) +
+                        std::pow(va[size_t(v * 3 + 2)] - vb[size_t(v * 3 + 2)], 2));
     e.vertex_mean += d / m.V;
     e.vertex_max = std::max(e.vertex_max, d);
   }
   for (int j = 0; j < 24; ++j) {
-    const double d = 1e3 * std::sqrt(std::pow(ja[size_t(j * 3)] - jb[size_t(j * 3)], 2) + std::pow(ja[size_t(j * 3 + 1)] - jb[size_t(j * 3 + 1)], 2) +
-                                     std::pow(ja[size_t(j * 3 + 2)] - jb[size_t(j * 3 + 2)], 2));
+    const double d =
+        1e3 * std::sqrt(std::pow(ja[size_t(j * 3)] - jb[size_t(j * 3)], 2) + std::pow(ja[size_t(j * 3 + 1)] - jb[size_t(j * 3 + 1)], 2) +
+                        std::pow(ja[size_t(j * 3 + 2)] - jb[size_t(j * 3 + 2)], 2));
     e.joint_mean += d / 24;
     e.joint_max = std::max(e.joint_max, d);
   }
@@ -184,20 +186,23 @@ TEST_CASE("SHAPify recovers the shape from a rest-pose frame", "[shapify]") {
     in.height = smpl::body_height(model(), beta.data(), 10);
     in.weight = smpl::body_weight(model(), beta.data(), 10);
     const ShapifyResult meas = shapify(model(), in);
-    const ShapeError em = shape_error(meas.beta, beta), ef = shape_error(free.beta, beta), ez = shape_error(std::vector<double>(10, 0.0), beta);
-    std::printf("SHAPify subject %d (%s): vertex error with measurements %.1f mm (max %.1f), without %.1f, zero shape %.1f; "
-                "height %.3f / %.3f m, rep %.2f px, %.0f ms\n",
-                s, s % 2 ? "I-pose" : "T-pose", em.vertex_mean, em.vertex_max, ef.vertex_mean, ez.vertex_mean, meas.height, in.height,
-                meas.loss_rep, meas.seconds * 1e3);
+    const ShapeError em = shape_error(meas.beta, beta), ef = shape_error(free.beta, beta),
+                     ez = shape_error(std::vector<double>(10, 0.0), beta);
+    std::printf(
+        "SHAPify subject %d (%s): vertex error with measurements %.1f mm (max %.1f), without %.1f, zero shape %.1f; "
+        "height %.3f / %.3f m, rep %.2f px, %.0f ms\n",
+        s, s % 2 ? "I-pose" : "T-pose", em.vertex_mean, em.vertex_max, ef.vertex_mean, ez.vertex_mean, meas.height, in.height,
+        meas.loss_rep, meas.seconds * 1e3);
     with_m += em.vertex_mean / subjects;
     without_scaled += ef.scaled_vertex_mean / subjects;
     zero_scaled += ez.scaled_vertex_mean / subjects;
     without_m += ef.vertex_mean / subjects;
     zero += ez.vertex_mean / subjects;
   }
-  std::printf("SHAPify mean vertex error: with measurements %.1f mm, without %.1f mm, zero shape %.1f mm; "
-              "after a uniform scale: without %.1f mm, zero shape %.1f mm\n",
-              with_m, without_m, zero, without_scaled, zero_scaled);
+  std::printf(
+      "SHAPify mean vertex error: with measurements %.1f mm, without %.1f mm, zero shape %.1f mm; "
+      "after a uniform scale: without %.1f mm, zero shape %.1f mm\n",
+      with_m, without_m, zero, without_scaled, zero_scaled);
   CHECK(with_m < 10);
   CHECK(without_m > with_m);
   // Without measurements the scale is the population mean's (2D keypoints cannot tell a

@@ -125,7 +125,8 @@ TEST_CASE("a damaged or edited checkpoint is refused with the file and the probl
     r.spoil(st);
     st.save("build/test_trainer_bad2.ckpt");
     Trainer b(tiny_options(), d, model());
-    CHECK_THROWS_WITH(b.load_checkpoint("build/test_trainer_bad2.ckpt"), Catch::Contains("test_trainer_bad2.ckpt") && Catch::Contains(r.expect));
+    CHECK_THROWS_WITH(b.load_checkpoint("build/test_trainer_bad2.ckpt"),
+                      Catch::Contains("test_trainer_bad2.ckpt") && Catch::Contains(r.expect));
   }
   // A flipped bit in the data: the checksum catches it.
   std::string bytes = nn::read_file("build/test_trainer_bad.ckpt");

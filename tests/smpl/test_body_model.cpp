@@ -10,9 +10,9 @@
 
 #include "nn/gradcheck.h"
 #include "nn/io/io.h"
+#include "nn/io/npz.h"
 #include "smpl/body_layer.h"
 #include "smpl/body_model.h"
-#include "nn/io/npz.h"
 #include "smpl/rotation.h"
 #include "tests/test_util.h"
 
@@ -111,7 +111,8 @@ TEST_CASE("the three forward paths agree", "[smpl]") {
       }
     for (int k = 0; k < kSurface; ++k)
       for (int c = 0; c < 3; ++c)
-        e = std::max(e, std::abs(P.data[(f * kPoints + k) * 3 + c] - V.data[(size_t(f) * m.V + size_t(m.surface_vertex_ids[size_t(k)])) * 3 + size_t(c)]));
+        e = std::max(e, std::abs(P.data[(f * kPoints + k) * 3 + c] -
+                                 V.data[(size_t(f) * m.V + size_t(m.surface_vertex_ids[size_t(k)])) * 3 + size_t(c)]));
     for (int k = 0; k < kJoints45; ++k)
       for (int c = 0; c < 3; ++c) e = std::max(e, std::abs(P.data[(f * kPoints + kSurface + k) * 3 + c] - J45.data[(f * 45 + k) * 3 + c]));
   }
@@ -182,7 +183,8 @@ TEST_CASE("shape components are orthogonal and ordered by variance", "[smpl]") {
   auto dot = [&](int a, int b) {
     double s = 0;
     for (int i = 0; i < m.V * 3; ++i) s += m.shapedirs[size_t(i) * m.B + size_t(a)] * m.shapedirs[size_t(i) * m.B + size_t(b)];
-    for (int i = 0; i < kJoints * 3; ++i) s += 100 * m.J_shapedirs[size_t(i) * m.B + size_t(a)] * m.J_shapedirs[size_t(i) * m.B + size_t(b)];
+    for (int i = 0; i < kJoints * 3; ++i)
+      s += 100 * m.J_shapedirs[size_t(i) * m.B + size_t(a)] * m.J_shapedirs[size_t(i) * m.B + size_t(b)];
     return s;
   };
   std::vector<double> norm(size_t(m.B));
@@ -214,19 +216,16 @@ TEST_CASE("body model gradients match finite differences on all paths", "[smpl][
   const BodyModel& m = model();
   const BodyLayer<double> layer(m);
   nn::Rng rng(5);
-  for (double pose_scale : {0.0, 0.5}) {  // at zero rotation and away from it
-    const std::vector<nn::GradInput> in = {
-        {Shape{1, 4}, random_vec(rng, 4, 1.0), true},  // the first 4 shape components
-        {Shape{2, 24, 3}, random_vec(rng, 144, pose_scale), true},
-        {Shape{2, 3}, random_vec(rng, 6, 1.0), true}};
+  for (double pose_scale : {0.0, 0.5}) {                                                  // at zero rotation and away from it
+    const std::vector<nn::GradInput> in = {{Shape{1, 4}, random_vec(rng, 4, 1.0), true},  // the first 4 shape components
+                                           {Shape{2, 24, 3}, random_vec(rng, 144, pose_scale), true},
+                                           {Shape{2, 3}, random_vec(rng, 6, 1.0), true}};
     using In = std::vector<Tensor<double>>;
     const nn::GradFn paths[] = {
         [&](nn::Tape<double>& t, const In& x) { return layer.points(t, x[0], x[1], &x[2]); },
         [&](nn::Tape<double>& t, const In& x) { return layer.joints45(t, x[0], x[1], &x[2]); },
         // the full mesh, through a few of its vertices (the check is per input element)
-        [&](nn::Tape<double>& t, const In& x) {
-          return nn::slice(t, layer.vertices(t, x[0], x[1], &x[2]), 1, 5000, 5100);
-        }};
+        [&](nn::Tape<double>& t, const In& x) { return nn::slice(t, layer.vertices(t, x[0], x[1], &x[2]), 1, 5000, 5100); }};
     for (const auto& f : paths) {
       const nn::GradCheckResult r = nn::grad_check(f, in, 1e-6, 1e-6);
       INFO("pose scale " << pose_scale << ": " << r.message());
@@ -239,8 +238,8 @@ TEST_CASE("rotation conversions round-trip", "[smpl][rotation]") {
   nn::Rng rng(6);
   for (int k = 0; k < 200; ++k) {
     Vec3 w(rng.normal(), rng.normal(), rng.normal());
-    if (k % 4 == 0) w *= 1e-7;                                   // near zero
-    if (k % 4 == 1) w = w.normalized() * (M_PI - 1e-7 * k);      // near pi
+    if (k % 4 == 0) w *= 1e-7;                               // near zero
+    if (k % 4 == 1) w = w.normalized() * (M_PI - 1e-7 * k);  // near pi
     const Mat3 R = axis_angle_to_matrix(w);
     CHECK((R * R.transpose() - Mat3::Identity()).norm() < 1e-12);
     CHECK(R.determinant() == Approx(1.0));
@@ -304,7 +303,8 @@ TEST_CASE("a file without our keys loads as SMPL (ids computed)", "[smpl]") {
   for (int i = 0; i < V; ++i) {
     for (int c = 0; c < 3; ++c) {
       vt[size_t(i) * 3 + size_t(c)] = float(src.v_template[size_t(i) * 3 + size_t(c)]);
-      for (int b = 0; b < 10; ++b) sd[(size_t(i) * 3 + size_t(c)) * 10 + size_t(b)] = float(src.shapedirs[(size_t(i) * 3 + size_t(c)) * src.B + size_t(b)]);
+      for (int b = 0; b < 10; ++b)
+        sd[(size_t(i) * 3 + size_t(c)) * 10 + size_t(b)] = float(src.shapedirs[(size_t(i) * 3 + size_t(c)) * src.B + size_t(b)]);
     }
     for (int j = 0; j < 24; ++j) w[size_t(i) * 24 + size_t(j)] = float(src.weights[size_t(i) * 24 + size_t(j)]);
   }

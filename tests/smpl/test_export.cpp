@@ -173,7 +173,8 @@ std::vector<double> skin_frame(const Glb& g, int k) {
   const json::Value& nodes = g.doc.at("nodes");
   std::vector<Eigen::Affine3d> local(nodes.size(), Eigen::Affine3d::Identity());
   for (size_t n = 0; n < nodes.size(); ++n)
-    if (const json::Value* t = nodes[n].find("translation")) local[n].translation() = Vec3((*t)[0].as_number(), (*t)[1].as_number(), (*t)[2].as_number());
+    if (const json::Value* t = nodes[n].find("translation"))
+      local[n].translation() = Vec3((*t)[0].as_number(), (*t)[1].as_number(), (*t)[2].as_number());
   const json::Value& a = g.doc.at("animations")[0];
   for (const json::Value& c : a.at("channels").elements()) {
     const json::Value& s = a.at("samplers")[size_t(c.at("sampler").as_number())];
@@ -196,7 +197,8 @@ std::vector<double> skin_frame(const Glb& g, int k) {
   std::vector<Eigen::Matrix4d> M;
   for (size_t j = 0; j < skin.at("joints").size(); ++j)
     M.push_back(global[size_t(skin.at("joints")[j].as_number())].matrix() * Eigen::Map<const Eigen::Matrix4d>(ibm.data() + 16 * j));
-  const std::vector<double> X = g.read(attribute(g, "POSITION")), J = g.read(attribute(g, "JOINTS_0")), W = g.read(attribute(g, "WEIGHTS_0"));
+  const std::vector<double> X = g.read(attribute(g, "POSITION")), J = g.read(attribute(g, "JOINTS_0")),
+                            W = g.read(attribute(g, "WEIGHTS_0"));
   std::vector<double> out(X.size());
   for (size_t v = 0; v < X.size() / 3; ++v) {
     Eigen::Matrix4d A = Eigen::Matrix4d::Zero();
@@ -376,7 +378,8 @@ TEST_CASE("GLB export: chunks, mesh, skin and animation match the body model; re
         Mat3 R = smpl::axis_angle_to_matrix(Vec3(p[3 * j], p[3 * j + 1], p[3 * j + 2]));
         if (j == 0) R = C * R;
         const Eigen::Quaterniond q(R);
-        const Eigen::Vector4d e(q.x(), q.y(), q.z(), q.w()), got(v[4 * size_t(i)], v[4 * size_t(i) + 1], v[4 * size_t(i) + 2], v[4 * size_t(i) + 3]);
+        const Eigen::Vector4d e(q.x(), q.y(), q.z(), q.w()),
+            got(v[4 * size_t(i)], v[4 * size_t(i) + 1], v[4 * size_t(i) + 2], v[4 * size_t(i) + 3]);
         CHECK(std::min((got - e).norm(), (got + e).norm()) < 1e-6);  // up to sign
       }
     }

@@ -530,8 +530,7 @@ TEST_CASE("mocap readers never crash on damaged input", "[mocap]") {
         const Clip c = mocap::parse_amc(asf, text, "f.amc");
         for (int f = 0; f < c.frames; ++f) c.positions(f);
       }
-    } catch (const nn::IoError&) {
-    }
+    } catch (const nn::IoError&) {}
   };
   const std::string* texts[3] = {&bvh, &asf_text, &amc};
   for (int w = 0; w < 3; ++w)
@@ -714,10 +713,11 @@ TEST_CASE("BVH and ASF/AMC of the same CMU clips agree", "[mocap]") {
     }
     const Stats s_raw = stats(raw_all), s_torso = stats(raw_torso), s_al = stats(aligned);
     if (report)
-      std::printf("mocap %s: BVH frames %d, AMC frames %d, offset %d (root %.5f deg); raw bones mean %.2f p95 %.2f; "
-                  "torso mean %.2f p95 %.2f; limbs rest-aligned mean %.2f p95 %.2f;%s\n",
-                  name, b.frames, a.frames, offset, best * 180 / M_PI, s_raw.mean, s_raw.p95, s_torso.mean, s_torso.p95,
-                  s_al.mean, s_al.p95, per_bone.c_str());
+      std::printf(
+          "mocap %s: BVH frames %d, AMC frames %d, offset %d (root %.5f deg); raw bones mean %.2f p95 %.2f; "
+          "torso mean %.2f p95 %.2f; limbs rest-aligned mean %.2f p95 %.2f;%s\n",
+          name, b.frames, a.frames, offset, best * 180 / M_PI, s_raw.mean, s_raw.p95, s_torso.mean, s_torso.p95, s_al.mean, s_al.p95,
+          per_bone.c_str());
     INFO("raw mean " << s_raw.mean << " p95 " << s_raw.p95 << "; torso mean " << s_torso.mean << " p95 " << s_torso.p95
                      << "; rest-aligned limbs mean " << s_al.mean << " p95 " << s_al.p95 << ";" << per_bone);
     // Bounds, over the six clips measured (worst clip in brackets) plus a margin:

@@ -87,23 +87,23 @@ TEST_CASE("a square facing the camera covers the expected pixels at full intensi
   TestMesh reversed = m;
   reversed.faces = {0, 2, 1, 0, 3, 2};  // two-sided: the back face is lit the same
   for (const TestMesh* mesh : {&m, &reversed})
-  for (bool smooth : {true, false}) {
-    Canvas cv(200, 160, kBlack);
-    MeshStyle st;
-    st.color = {200, 120, 40};
-    st.smooth = smooth;
-    const DrawStats s = cv.draw_mesh(kCam, mesh->mesh(), st);
-    CHECK(s.triangles == 2);
-    CHECK(s.fragments == 75 * 75);
-    CHECK(std::abs(count_not(cv.image(), kBlack) - 75 * 75) <= 2 * 75);  // the analytic area, whatever the fill rule
-    CHECK(count_not(cv.image(), kBlack) == 75 * 75);
-    for (int y = 43; y <= 117; ++y)
-      for (int x = 63; x <= 137; x += 37) REQUIRE(cv.image().at(x, y) == st.color);  // faces the light: full colour
-    CHECK(cv.image().at(62, 80) == kBlack);
-    CHECK(cv.image().at(138, 80) == kBlack);
-    CHECK(cv.depth(100, 80) == Approx(2.0).epsilon(1e-6));
-    CHECK(std::isinf(cv.depth(10, 10)));
-  }
+    for (bool smooth : {true, false}) {
+      Canvas cv(200, 160, kBlack);
+      MeshStyle st;
+      st.color = {200, 120, 40};
+      st.smooth = smooth;
+      const DrawStats s = cv.draw_mesh(kCam, mesh->mesh(), st);
+      CHECK(s.triangles == 2);
+      CHECK(s.fragments == 75 * 75);
+      CHECK(std::abs(count_not(cv.image(), kBlack) - 75 * 75) <= 2 * 75);  // the analytic area, whatever the fill rule
+      CHECK(count_not(cv.image(), kBlack) == 75 * 75);
+      for (int y = 43; y <= 117; ++y)
+        for (int x = 63; x <= 137; x += 37) REQUIRE(cv.image().at(x, y) == st.color);  // faces the light: full colour
+      CHECK(cv.image().at(62, 80) == kBlack);
+      CHECK(cv.image().at(138, 80) == kBlack);
+      CHECK(cv.depth(100, 80) == Approx(2.0).epsilon(1e-6));
+      CHECK(std::isinf(cv.depth(10, 10)));
+    }
   // Edges exactly through pixel centres: the top-left rule keeps the left and top
   // ones, so [10, 20) x [30, 40) is exactly 100 pixels.
   Canvas cv(200, 160, kBlack);
@@ -164,7 +164,8 @@ TEST_CASE("triangles sharing edges leave no gap and cover no pixel twice", "[ren
     for (int j = 0; j <= ny; ++j)
       for (int i = 0; i <= nx; ++i) {
         double u = u0 + i * cw, v = v0 + j * chh;
-        if (!on_centres && i > 0 && i < nx && j > 0 && j < ny) u += rng.uniform(-3, 3), v += rng.uniform(-3, 3);  // never folds a triangle over
+        if (!on_centres && i > 0 && i < nx && j > 0 && j < ny)
+          u += rng.uniform(-3, 3), v += rng.uniform(-3, 3);  // never folds a triangle over
         const Vec3 p = unproject(kCam, u, v, 2.5);
         m.add_vertex(p.x, p.y, p.z);
       }
@@ -372,8 +373,14 @@ TEST_CASE("bad mesh input is an error, not a crash", "[render]") {
   // Non-finite and huge vertices are skipped or clipped, never written outside.
   TestMesh wild;
   const double inf = std::numeric_limits<double>::infinity();
-  for (const Vec3& p : std::vector<Vec3>{{0, 0, 2}, {1e30, 0, 2}, {0, 1e30, 1e-30}, {std::nan(""), 0, 2}, {-1e30, -1e30, 3},
-                                         {inf, 0, 1}, {0.1, 0.1, 1e30}, {-3e38, 3e38, -3e38}})
+  for (const Vec3& p : std::vector<Vec3>{{0, 0, 2},
+                                         {1e30, 0, 2},
+                                         {0, 1e30, 1e-30},
+                                         {std::nan(""), 0, 2},
+                                         {-1e30, -1e30, 3},
+                                         {inf, 0, 1},
+                                         {0.1, 0.1, 1e30},
+                                         {-3e38, 3e38, -3e38}})
     wild.add_vertex(p.x, p.y, p.z);
   for (int a = 0; a < 8; ++a)
     for (int b = 0; b < 8; ++b)
@@ -454,8 +461,8 @@ TEST_CASE("lines, circles and keypoints stay inside the image", "[render]") {
   for (int x = 0; x < 50; ++x) row20 += im.at(x, 20) == w;
   CHECK(row20 == 50);
   CHECK(count_not(im, kBlack) == 50);
-  const Vec2 wild[] = {{nan, 3}, {3, nan}, {inf, 0}, {-inf, -inf}, {1e300, -1e300}, {-1e300, 1e300}, {1e18, 1e18}, {-5, -5},
-                       {25, 20}, {1.7e308, -1.7e308}};
+  const Vec2 wild[] = {{nan, 3},        {3, nan},     {inf, 0}, {-inf, -inf}, {1e300, -1e300},
+                       {-1e300, 1e300}, {1e18, 1e18}, {-5, -5}, {25, 20},     {1.7e308, -1.7e308}};
   for (const Vec2& a : wild)
     for (const Vec2& b : wild) {
       draw_line(im, a, b, 3, w, 0.5f);
@@ -493,7 +500,7 @@ TEST_CASE("lines, circles and keypoints stay inside the image", "[render]") {
   ks.min_conf = 0.5f;
   draw_keypoints(kp, pts, conf, 6, {{0, 1}, {1, 2}, {2, 4}, {0, 3}, {0, 5}, {4, 0}}, ks);
   CHECK(kp.at(10, 10) == w);
-  CHECK(kp.at(25, 10) == w);      // the edge 0-1
+  CHECK(kp.at(25, 10) == w);       // the edge 0-1
   CHECK(kp.at(40, 30) == kBlack);  // point 2: confidence 0.1
   CHECK(kp.at(40, 20) == kBlack);  // its edge
   CHECK(kp.at(10, 30) == kBlack);  // point 4: NaN confidence

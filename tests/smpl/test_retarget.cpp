@@ -7,8 +7,8 @@
 #include <cstdio>
 #include <functional>
 
-#include "nn/io/io.h"
 #include "eval/benchmark_writer.h"
+#include "nn/io/io.h"
 #include "phd/train/motion_data.h"
 #include "smpl/mocap/readers.h"
 #include "smpl/mocap/retarget.h"
@@ -101,7 +101,7 @@ TEST_CASE("mirroring a pose twice is the identity, once swaps sides", "[retarget
   mirror_pose(p, q);
   mirror_pose(q, r);
   for (int k = 0; k < 72; ++k) CHECK(r[k] == p[k]);
-  CHECK(q[3 * 16] == p[3 * 17]);       // left shoulder <- right shoulder
+  CHECK(q[3 * 16] == p[3 * 17]);  // left shoulder <- right shoulder
   CHECK(q[3 * 16 + 1] == -p[3 * 17 + 1]);
   // The mirrored pose's joints are the mirror image of the original's.
   Motion a, b;

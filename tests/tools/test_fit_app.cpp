@@ -8,10 +8,10 @@
 #include <vector>
 
 #include "nn/io/io.h"
-#include "tools/app/cli.h"
-#include "tools/app/fit_app.h"
 #include "nn/io/npz.h"
 #include "tests/test_util.h"
+#include "tools/app/cli.h"
+#include "tools/app/fit_app.h"
 
 namespace {
 
@@ -34,8 +34,13 @@ std::string frames_dir(const std::string& name, const std::string& second = "") 
 }
 
 std::vector<std::string> base_args(const std::string& name, const std::string& keypoints) {
-  return {"--keypoints", keypoints, "--camera", kDemo + "/camera.json", "--calibration", kDemo + "/calibration.json",
-          "--subject", kDemo + "/subject.json", "--out", kRoot + "/" + name + "_out", "--iterations", "2", "--no-images"};
+  return {"--keypoints",   keypoints,
+          "--camera",      kDemo + "/camera.json",
+          "--calibration", kDemo + "/calibration.json",
+          "--subject",     kDemo + "/subject.json",
+          "--out",         kRoot + "/" + name + "_out",
+          "--iterations",  "2",
+          "--no-images"};
 }
 
 void set_arg(std::vector<std::string>& a, const std::string& key, const std::string& value) {
@@ -65,7 +70,8 @@ TEST_CASE("phd_fit reports every bad input clearly and writes nothing", "[app]")
     Case c{"missing keypoints", base_args("missing", kRoot + "/no_such_dir"), 1, {"no_such_dir"}};
     cases.push_back(c);
   }
-  cases.push_back({"malformed JSON", base_args("malformed", frames_dir("malformed", "{\"keypoints\": [1, 2,")), 1, {"000001.json", "JSON"}});
+  cases.push_back(
+      {"malformed JSON", base_args("malformed", frames_dir("malformed", "{\"keypoints\": [1, 2,")), 1, {"000001.json", "JSON"}});
   {
     std::string ten = "[{\"keypoints\": [";
     for (int i = 0; i < 30; ++i) ten += std::to_string(i + 1) + (i + 1 < 30 ? "," : "");

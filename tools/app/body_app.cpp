@@ -6,13 +6,13 @@
 #include <string>
 #include <vector>
 
-#include "tools/app/cli.h"
 #include "nn/io/io.h"
 #include "nn/progress.h"
 #include "smpl/body_layer.h"
 #include "smpl/body_model.h"
 #include "smpl/build/makehuman.h"
 #include "smpl/render/render.h"
+#include "tools/app/cli.h"
 
 namespace app {
 
@@ -41,16 +41,14 @@ int cmd_make(int argc, char** argv) {
     opt.seed = uint64_t(cli.integer("seed"));
     nn::ProgressBar bar("phd_" + g, 1000);
     smpl::MakeHumanReport rep;
-    smpl::BodyModel m = smpl::build_from_makehuman(opt, &rep, [&](const std::string& step, double f) {
-      bar.update(long(f * 1000), step);
-    });
+    smpl::BodyModel m = smpl::build_from_makehuman(opt, &rep, [&](const std::string& step, double f) { bar.update(long(f * 1000), step); });
     bar.finish();
     nn::make_dirs(cli.str("out"));
     const std::string path = cli.str("out") + "/phd_" + g + ".npz";
     m.save(path);
     std::printf("%s: %d vertices, %d faces, %d shape components, built in %.1f s\n", path.c_str(), m.V, m.F, m.B, rep.seconds);
-    std::printf("  held-out PCA reconstruction error: %.2f mm mean vertex (10 components), %.2f mm (all %d)\n",
-                rep.pca_error_mm_10, rep.pca_error_mm_all, m.B);
+    std::printf("  held-out PCA reconstruction error: %.2f mm mean vertex (10 components), %.2f mm (all %d)\n", rep.pca_error_mm_10,
+                rep.pca_error_mm_all, m.B);
     std::printf("  variance explained by 10 components: %.3f %%\n", 100 * rep.explained_variance_10);
     std::printf("  joint regressor vs the rig's joints on held-out phenotypes: %.2f mm mean, %.2f mm 95th percentile, %.2f mm max\n",
                 rep.regressor_error_mm, rep.regressor_error_p95_mm, rep.regressor_error_max_mm);

@@ -66,8 +66,10 @@ std::string Cli::help() const {
   std::string s = "usage: " + program_ + " [options]\n" + summary_ + "\n\noptions:\n";
   for (const Opt& o : opts_) {
     std::string left = "  --" + o.name + (o.is_flag ? "" : " VALUE");
-    if (left.size() < 28) left.append(28 - left.size(), ' ');
-    else left += "\n" + std::string(28, ' ');
+    if (left.size() < 28)
+      left.append(28 - left.size(), ' ');
+    else
+      left += "\n" + std::string(28, ' ');
     s += left + o.help;
     if (!o.is_flag && !o.default_value.empty()) s += " (default: " + o.default_value + ")";
     s += "\n";

@@ -36,7 +36,7 @@ class Cli {
 
   bool has(const std::string& name) const;  // given on the command line (or a flag set)
   std::string str(const std::string& name) const;
-  double num(const std::string& name) const;   // throws UsageError if not a number
+  double num(const std::string& name) const;    // throws UsageError if not a number
   long integer(const std::string& name) const;  // throws UsageError if not an integer
   // An input file or folder: the value as given, else the default (a shipped file) found by
   // nn::resource_path, so that the program runs from any working directory.

@@ -10,14 +10,14 @@
 
 #include <Eigen/SVD>
 
-#include "tools/app/cli.h"
-#include "nn/io/io.h"
-#include "eval/benchmark_writer.h"
 #include "eval/baselines/gmm.h"
+#include "eval/benchmark_writer.h"
+#include "nn/io/io.h"
 #include "phd/train/motion_data.h"
 #include "smpl/mocap/readers.h"
 #include "smpl/mocap/retarget.h"
 #include "smpl/rotation.h"
+#include "tools/app/cli.h"
 
 namespace app {
 
@@ -165,7 +165,8 @@ int cmd_crosscheck(int argc, char** argv) {
         }
         ++n;
       }
-      for (int j = 1; j < smpl::kJoints; ++j) std::printf("    raw source bone to %-15s %6.2f deg\n", smpl::kJointNames[j], per[j] / std::max(n, 1));
+      for (int j = 1; j < smpl::kJoints; ++j)
+        std::printf("    raw source bone to %-15s %6.2f deg\n", smpl::kJointNames[j], per[j] / std::max(n, 1));
     }
     std::printf("%-8s %7d %7d %10.2f %10.2f %12.1f\n", r.clip.c_str(), r.frames, r.offset, r.mean_deg, r.p95_deg, r.joint_mm);
     if (cli.on("bones"))
@@ -209,8 +210,9 @@ int cmd_benchmark(int argc, char** argv) {
 }
 
 int cmd_demo(int argc, char** argv) {
-  Cli cli("phd_data demo", "Write the demo phd_fit runs by default: one subject of the validation split, filmed close by a "
-              "half-resolution phone camera, with rendered video frames (subject_XX/images) besides the benchmark files.");
+  Cli cli("phd_data demo",
+          "Write the demo phd_fit runs by default: one subject of the validation split, filmed close by a "
+          "half-resolution phone camera, with rendered video frames (subject_XX/images) besides the benchmark files.");
   cli.option("poses", "weights/data/cmu_poses.npz", "the pose dataset (phd_data poses)")
       .option("frames", "48", "frames of the sequence")
       .option("seed", "7", "random seed")
@@ -296,7 +298,10 @@ int cmd_gmm(int argc, char** argv) {
 }  // namespace
 
 int data_main(int argc, char** argv) {
-  return run_commands("phd_data", {{"poses", cmd_poses}, {"crosscheck", cmd_crosscheck}, {"benchmark", cmd_benchmark}, {"demo", cmd_demo}, {"gmm", cmd_gmm}}, argc, argv);
+  return run_commands(
+      "phd_data",
+      {{"poses", cmd_poses}, {"crosscheck", cmd_crosscheck}, {"benchmark", cmd_benchmark}, {"demo", cmd_demo}, {"gmm", cmd_gmm}}, argc,
+      argv);
 }
 
 }  // namespace app

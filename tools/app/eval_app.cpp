@@ -5,9 +5,9 @@
 #include <string>
 
 #include "eval/evaluate.h"
-#include "tools/app/cli.h"
 #include "nn/io/io.h"
 #include "nn/progress.h"
+#include "tools/app/cli.h"
 
 namespace app {
 
@@ -24,7 +24,8 @@ int run_eval(int argc, char** argv) {
       .option("iterations", "100", "fitting iterations per frame")
       .option("batch", "32", "frames fitted together")
       .option("refresh-every", std::to_string(phd::FitOptions{}.refresh_every), "iterations between point-distillation rounds")
-      .option("guidance", number_text(phd::FitOptions{}.guidance), "classifier-free guidance weight of the prior (1: one network pass per step)")
+      .option("guidance", number_text(phd::FitOptions{}.guidance),
+              "classifier-free guidance weight of the prior (1: one network pass per step)")
       .option("seed", "1", "random seed of the fitting (prior samples, re-noising)")
       .option("body-model", "weights/body/phd_neutral.npz", "body model (.npz)")
       .option("weights", "weights/pointdit.safetensors", "PointDiT weights")
@@ -64,7 +65,8 @@ int run_eval(int argc, char** argv) {
 }  // namespace
 
 int eval_main(int argc, char** argv) {
-  return run_main("phd_eval", [&] { return run_eval(argc, argv); }, " (see --help)");
+  return run_main(
+      "phd_eval", [&] { return run_eval(argc, argv); }, " (see --help)");
 }
 
 }  // namespace app

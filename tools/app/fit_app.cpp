@@ -9,7 +9,6 @@
 
 #include "eval/benchmark.h"
 #include "eval/metrics.h"
-#include "tools/app/cli.h"
 #include "nn/io/io.h"
 #include "nn/io/json.h"
 #include "nn/parallel.h"
@@ -17,6 +16,7 @@
 #include "phd/data/keypoints_io.h"
 #include "smpl/body_layer.h"
 #include "smpl/render/render.h"
+#include "tools/app/cli.h"
 
 namespace app {
 
@@ -25,8 +25,8 @@ namespace {
 const char* const kDemo = "examples/demo/subject_00";
 
 // The options that name or describe an input: given none of them, phd_fit fits the demo.
-const char* const kInputOptions[] = {"keypoints", "camera", "focal", "width", "height-px", "calibration", "rest",
-                                     "shape", "subject", "height", "weight", "frames", "init", "truth"};
+const char* const kInputOptions[] = {"keypoints", "camera",  "focal",  "width",  "height-px", "calibration", "rest",
+                                     "shape",     "subject", "height", "weight", "frames",    "init",        "truth"};
 
 std::string stem(const std::string& path) {
   const size_t slash = path.find_last_of('/');
@@ -65,7 +65,8 @@ std::vector<std::vector<double>> read_init_file(const std::string& path, size_t 
     const json::Value& f = list[i];
     std::vector<double> pose;
     auto append = [&](const json::Value& a, size_t n, const char* what) {
-      if (!a.is_array() || a.size() != n) throw nn::IoError(path + ": frame " + std::to_string(i) + ": " + what + " must have " + std::to_string(n) + " numbers");
+      if (!a.is_array() || a.size() != n)
+        throw nn::IoError(path + ": frame " + std::to_string(i) + ": " + what + " must have " + std::to_string(n) + " numbers");
       for (const json::Value& x : a.elements()) {
         if (!std::isfinite(x.as_number())) throw nn::IoError(path + ": frame " + std::to_string(i) + ": non-finite " + what);
         pose.push_back(x.as_number());
@@ -92,11 +93,13 @@ render::Image overlay(const smpl::BodyLayer<float>& layer, const std::vector<dou
     tp.set_grad_enabled(false);
     std::vector<float> b(beta.begin(), beta.end()), p(fit.pose, fit.pose + 72), t(fit.transl, fit.transl + 3);
     const nn::Tensor<float> tt = tp.constant(nn::Shape{1, 3}, t.data());
-    const nn::Tensor<float> V = layer.vertices(tp, tp.constant(nn::Shape{1, int(b.size())}, b.data()), tp.constant(nn::Shape{1, 24, 3}, p.data()), &tt);
+    const nn::Tensor<float> V =
+        layer.vertices(tp, tp.constant(nn::Shape{1, int(b.size())}, b.data()), tp.constant(nn::Shape{1, 24, 3}, p.data()), &tt);
     render::MeshStyle style;
     style.color = render::Color{90, 150, 230};
     style.opacity = 0.6f;
-    canvas.draw_mesh(smpl::Camera{K.fx, K.fy, K.cx, K.cy, canvas.width(), canvas.height()}, render::Mesh{V.data, m.V, m.faces.data(), m.F}, style);
+    canvas.draw_mesh(smpl::Camera{K.fx, K.fy, K.cx, K.cy, canvas.width(), canvas.height()}, render::Mesh{V.data, m.V, m.faces.data(), m.F},
+                     style);
   }
   float xy[34], conf[17];
   for (int k = 0; k < 17; ++k) {
@@ -139,7 +142,8 @@ Cli fit_cli() {
       .option("threads", "0", "OpenMP threads (0: the default)")
       .option("iterations", "100", "fitting iterations per frame")
       .option("refresh-every", std::to_string(phd::FitOptions{}.refresh_every), "iterations between point-distillation rounds")
-      .option("guidance", nn::number_text(phd::FitOptions{}.guidance), "classifier-free guidance weight of the prior (1: one network pass per step)")
+      .option("guidance", nn::number_text(phd::FitOptions{}.guidance),
+              "classifier-free guidance weight of the prior (1: one network pass per step)")
       .option("batch", std::to_string(phd::FitOptions{}.batch), "frames fitted together (one network call per sampler step)")
       .option("shape-dims", "10", "shape components fitted by SHAPify")
       .option("seed", "1", "random seed (prior samples and re-noising)");
@@ -173,7 +177,9 @@ smpl::Camera read_job_camera(const Cli& cli) {
   }
   if (!(K.fx > 0) || !(K.fy > 0) || !std::isfinite(K.fx) || !std::isfinite(K.fy))
     throw nn::IoError((cli.str("camera").empty() ? std::string("--focal") : cli.str("camera")) + ": the focal length must be positive");
-  if (K.width <= 0 || K.height <= 0) throw nn::IoError((cli.str("camera").empty() ? std::string("--width/--height-px") : cli.str("camera")) + ": the image size must be positive");
+  if (K.width <= 0 || K.height <= 0)
+    throw nn::IoError((cli.str("camera").empty() ? std::string("--width/--height-px") : cli.str("camera")) +
+                      ": the image size must be positive");
   return K;
 }
 
@@ -189,8 +195,10 @@ void read_job_measurements(const Cli& cli, FitJob& job) {
   }
   if (!cli.str("height").empty()) height = cli.num("height");
   if (!cli.str("weight").empty()) weight = cli.num("weight");
-  if (!(height >= 0) || !std::isfinite(height) || (cli.has("height") && height <= 0)) throw UsageError("--height must be a positive number of metres");
-  if (!(weight >= 0) || !std::isfinite(weight) || (cli.has("weight") && weight <= 0)) throw UsageError("--weight must be a positive number of kg");
+  if (!(height >= 0) || !std::isfinite(height) || (cli.has("height") && height <= 0))
+    throw UsageError("--height must be a positive number of metres");
+  if (!(weight >= 0) || !std::isfinite(weight) || (cli.has("weight") && weight <= 0))
+    throw UsageError("--weight must be a positive number of kg");
   if (height > 3) throw UsageError("--height is in metres (got " + cli.str("height") + ")");
   if ((height > 0) != (weight > 0)) throw UsageError("give both --height and --weight, or neither");
 }
@@ -282,7 +290,9 @@ FitShape make_shape(const FitJob& job, const FitInputs& in, bool quiet) {
     c.set("weight_term", sr.loss_weight);
     c.set("seconds", sr.seconds);
     s.subject.set("calibration", c);
-    if (!quiet) std::fprintf(stderr, "phd_fit: SHAPify %.2f s: height %.3f m, weight %.1f kg, keypoint error %.1f px\n", sr.seconds, sr.height, sr.weight, sr.loss_rep);
+    if (!quiet)
+      std::fprintf(stderr, "phd_fit: SHAPify %.2f s: height %.3f m, weight %.1f kg, keypoint error %.1f px\n", sr.seconds, sr.height,
+                   sr.weight, sr.loss_rep);
   }
   const smpl::VolumePolynomial vol(model, int(s.beta.size()));
   s.subject.set("beta", numbers(s.beta.data(), int(s.beta.size())));
@@ -423,8 +433,8 @@ std::string score_against_truth(const std::string& path, const FitRun& run, json
     ++n;
   }
   char line[256];
-  std::snprintf(line, sizeof line, "against %s (%d frames): MPJPE %.1f mm, PA-MPJPE %.1f mm, C-MPJPE %.1f mm, pelvis %.1f mm", path.c_str(), n,
-                1e3 * mp / std::max(n, 1), 1e3 * pa / std::max(n, 1), 1e3 * cm / std::max(n, 1), 1e3 * pel / std::max(n, 1));
+  std::snprintf(line, sizeof line, "against %s (%d frames): MPJPE %.1f mm, PA-MPJPE %.1f mm, C-MPJPE %.1f mm, pelvis %.1f mm", path.c_str(),
+                n, 1e3 * mp / std::max(n, 1), 1e3 * pa / std::max(n, 1), 1e3 * cm / std::max(n, 1), 1e3 * pel / std::max(n, 1));
   json::Value m = json::Value::object();
   m.set("mpjpe_mm", 1e3 * mp / std::max(n, 1));
   m.set("pa_mpjpe_mm", 1e3 * pa / std::max(n, 1));
@@ -443,8 +453,10 @@ void write_meshes(const FitJob& job, const FitInputs& in, const std::vector<doub
     nn::Tape<double> tp;
     nn::NoGrad<double> ng(tp);
     const nn::Tensor<double> tt = tp.constant(nn::Shape{1, 3}, run.fits[i].transl);
-    const nn::Tensor<double> V = dl.vertices(tp, tp.constant(nn::Shape{1, int(beta.size())}, beta.data()), tp.constant(nn::Shape{1, 24, 3}, run.fits[i].pose), &tt);
-    smpl::write_obj(job.out + "/meshes/" + stem(in.kps[i].source) + ".obj", std::vector<double>(V.data, V.data + V.numel()), in.model.faces);
+    const nn::Tensor<double> V =
+        dl.vertices(tp, tp.constant(nn::Shape{1, int(beta.size())}, beta.data()), tp.constant(nn::Shape{1, 24, 3}, run.fits[i].pose), &tt);
+    smpl::write_obj(job.out + "/meshes/" + stem(in.kps[i].source) + ".obj", std::vector<double>(V.data, V.data + V.numel()),
+                    in.model.faces);
   }
 }
 
@@ -471,8 +483,9 @@ void print_summary(const FitJob& job, const FitResult& res, const FitRun& run, c
   const phd::FitTiming& timing = run.timing;
   const int ok = timing.frames;
   const std::string& out = job.out;
-  std::printf("phd_fit: %d of %zu frames fitted in %.1f s (%.0f ms per frame, PointDiT %.0f %%); results in %s/results.json%s\n", ok, run.fits.size(),
-              timing.total, ok ? 1e3 * timing.total / ok : 0.0, timing.total > 0 ? 100 * timing.network / timing.total : 0.0, out.c_str(),
+  std::printf("phd_fit: %d of %zu frames fitted in %.1f s (%.0f ms per frame, PointDiT %.0f %%); results in %s/results.json%s\n", ok,
+              run.fits.size(), timing.total, ok ? 1e3 * timing.total / ok : 0.0,
+              timing.total > 0 ? 100 * timing.network / timing.total : 0.0, out.c_str(),
               job.overlays ? (", pictures in " + out + "/overlays and " + out + "/contact_sheet.png").c_str() : "");
   if (!metrics.empty()) std::printf("phd_fit: %s\n", metrics.c_str());
 }
@@ -490,9 +503,10 @@ bool parse_fit_job(const std::vector<std::string>& args, FitJob& job) {
   for (const char* name : kInputOptions) demo = demo && !cli.has(name);
   if (demo) {  // the demo's inputs, then the options as given
     const std::string d = nn::resource_path(kDemo);
-    std::vector<std::string> with = {"--keypoints", d + "/frames", "--camera", d + "/camera.json",
-                                     "--calibration", d + "/calibration.json", "--subject", d + "/subject.json",
-                                     "--frames", d + "/images", "--truth", d + "/truth.json", "--out", "out/demo"};
+    std::vector<std::string> with = {
+        "--keypoints", d + "/frames",       "--camera", d + "/camera.json", "--calibration", d + "/calibration.json",
+        "--subject",   d + "/subject.json", "--frames", d + "/images",      "--truth",       d + "/truth.json",
+        "--out",       "out/demo"};
     with.insert(with.end(), args.begin(), args.end());
     cli = fit_cli();
     parse(cli, with);

@@ -17,11 +17,11 @@ namespace app {
 // What phd_fit is asked to do: its options, read and checked.
 struct FitJob {
   // The inputs.
-  std::string keypoints;   // a folder of per-frame files, or one file
+  std::string keypoints;  // a folder of per-frame files, or one file
   smpl::Camera K;
-  std::string images;      // --frames: the video frames behind the overlays ("": none)
-  std::string init;        // initial poses ("": none)
-  std::string truth;       // a benchmark truth.json to score the fit against ("": none)
+  std::string images;  // --frames: the video frames behind the overlays ("": none)
+  std::string init;    // initial poses ("": none)
+  std::string truth;   // a benchmark truth.json to score the fit against ("": none)
   std::string body_model, weights;
   // The shape: a known one from a file, else SHAPify of a rest-pose frame, with the
   // person's height (m) and weight (kg) when height > 0.
@@ -33,11 +33,11 @@ struct FitJob {
   // The fitting. fit.init is settled once the initial poses are read.
   phd::FitOptions fit;
   bool previous_init = false;
-  int threads = 0;        // OpenMP threads (0: the default)
+  int threads = 0;  // OpenMP threads (0: the default)
   // The outputs.
   std::string out;
-  bool obj = false;       // meshes/NNNNNN.obj per frame
-  bool overlays = true;   // overlays/ and contact_sheet.png
+  bool obj = false;      // meshes/NNNNNN.obj per frame
+  bool overlays = true;  // overlays/ and contact_sheet.png
 };
 
 // args without the program name; none of the input options: the shipped demo (examples/demo,
@@ -47,8 +47,8 @@ struct FitJob {
 bool parse_fit_job(const std::vector<std::string>& args, FitJob& job);
 
 struct FitResult {
-  int code = 0;         // 0 ok, 1 bad input or failure, 2 bad usage
-  std::string message;  // the one-line error (empty when ok)
+  int code = 0;                       // 0 ok, 1 bad input or failure, 2 bad usage
+  std::string message;                // the one-line error (empty when ok)
   std::vector<std::string> warnings;  // e.g. skipped frames
   std::string out_dir;
 };

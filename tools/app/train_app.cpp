@@ -5,11 +5,11 @@
 #include <cstdio>
 #include <string>
 
-#include "tools/app/cli.h"
+#include "eval/validation.h"
 #include "nn/io/io.h"
 #include "nn/progress.h"
-#include "eval/validation.h"
 #include "phd/train/trainer.h"
+#include "tools/app/cli.h"
 
 namespace app {
 
@@ -51,7 +51,8 @@ int run_train(int argc, char** argv) {
   o.warmup = cli.integer("warmup");
   o.stage1_steps = cli.integer("stage1-steps");
   o.seed = uint64_t(cli.integer("seed"));
-  if (o.batch < 1 || o.steps < 1 || o.model.width % o.model.heads != 0) throw UsageError("need batch, steps >= 1 and width divisible by heads");
+  if (o.batch < 1 || o.steps < 1 || o.model.width % o.model.heads != 0)
+    throw UsageError("need batch, steps >= 1 and width divisible by heads");
   const smpl::BodyModel model = smpl::BodyModel::load(cli.input_path("body-model"));
   const phd::PoseDataset data = phd::PoseDataset::load(cli.input_path("poses"));
   phd::Trainer t(o, data, model);
@@ -72,8 +73,9 @@ int run_train(int argc, char** argv) {
     if (t.steps_done() % cli.integer("checkpoint-every") == 0 || t.steps_done() == o.steps) t.save_checkpoint(ckpt);
     if (t.steps_done() % cli.integer("val-every") == 0 || t.steps_done() == o.steps) {
       const eval::Validation v = eval::score_validation(t.validation_samples(int(cli.integer("val-frames"))));
-      std::fprintf(stderr, "\nstep %ld: one prior sample MPJPE %.1f mm, PA-MPJPE %.1f mm (true beta); %.1f / %.1f mm (beta zero); "
-                           "mean pose %.1f / %.1f mm\n",
+      std::fprintf(stderr,
+                   "\nstep %ld: one prior sample MPJPE %.1f mm, PA-MPJPE %.1f mm (true beta); %.1f / %.1f mm (beta zero); "
+                   "mean pose %.1f / %.1f mm\n",
                    t.steps_done(), v.mpjpe_mm, v.pa_mpjpe_mm, v.mpjpe_no_beta_mm, v.pa_no_beta_mm, v.mean_pose_mpjpe_mm, v.mean_pose_pa_mm);
       t.save_weights(cli.str("out"), {{"steps", std::to_string(t.steps_done())}, {"val_mpjpe_mm", std::to_string(v.mpjpe_mm)}});
     }
