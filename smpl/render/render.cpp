@@ -229,25 +229,38 @@ constexpr uint64_t kMaxJpegPixelsPerByte = 512;
 
 }  // namespace
 
-Image Image::decode(const std::string& bytes, const std::string& name) {
+namespace {
+
+// Every check Image::decode makes before stb decodes pixels; the declared size into w, h.
+void probe(const std::string& bytes, const std::string& name, int* w, int* h) {
   if (bytes.size() > size_t(INT_MAX)) throw nn::IoError(name + ": image file too large");
   const bool png = is_png(bytes), jpeg = !png && is_jpeg(bytes);
   if (!png && !jpeg) throw nn::IoError(name + ": cannot decode image: not a PNG or JPEG file");
   if (png) check_png_chunks(bytes, name);
   if (jpeg) check_jpeg_tables(bytes, name);
   const auto* buffer = reinterpret_cast<const stbi_uc*>(bytes.data());
-  int w = 0, h = 0, channels = 0;
+  int channels = 0;
   // The size first: stb allocates (and, for JPEG, decodes) whatever size the header
   // declares, even when the data for it is missing.
-  if (!stbi_info_from_memory(buffer, int(bytes.size()), &w, &h, &channels))
+  if (!stbi_info_from_memory(buffer, int(bytes.size()), w, h, &channels))
     throw nn::IoError(name + ": cannot decode image: " + stbi_failure_reason());
-  const uint64_t pixels = uint64_t(std::max(w, 0)) * uint64_t(std::max(h, 0));
+  const uint64_t pixels = uint64_t(std::max(*w, 0)) * uint64_t(std::max(*h, 0));
   if (pixels > kMaxDecodedPixels)
-    throw nn::IoError(name + ": image too large (" + size_str(w, h) + "; at most " + std::to_string(kMaxDecodedPixels / 1000000) +
+    throw nn::IoError(name + ": image too large (" + size_str(*w, *h) + "; at most " + std::to_string(kMaxDecodedPixels / 1000000) +
                       " megapixels are read)");
   if (jpeg && pixels > kMaxJpegPixelsPerByte * bytes.size())
-    throw nn::IoError(name + ": corrupt JPEG: " + std::to_string(bytes.size()) + " bytes cannot hold a " + size_str(w, h) +
+    throw nn::IoError(name + ": corrupt JPEG: " + std::to_string(bytes.size()) + " bytes cannot hold a " + size_str(*w, *h) +
                       " image (truncated?)");
+}
+
+}  // namespace
+
+void Image::info(const std::string& path, int* width, int* height) { probe(nn::read_file(path), path, width, height); }
+
+Image Image::decode(const std::string& bytes, const std::string& name) {
+  int w = 0, h = 0, channels = 0;
+  probe(bytes, name, &w, &h);
+  const auto* buffer = reinterpret_cast<const stbi_uc*>(bytes.data());
   uint8_t* data = stbi_load_from_memory(buffer, int(bytes.size()), &w, &h, &channels, 3);
   if (!data) throw nn::IoError(name + ": cannot decode image: " + stbi_failure_reason());
   Image im;

@@ -63,6 +63,9 @@ struct Image {
   // table of more than 256 codes; such files are rejected before stb_image allocates
   // or decodes anything.
   static Image load(const std::string& path);
+  // The size a PNG or JPEG file declares, after the same checks as load, without decoding
+  // its pixels (so that a video's frames can be checked before any is decoded).
+  static void info(const std::string& path, int* width, int* height);
   // The same from bytes in memory; `name` is used in the messages.
   static Image decode(const std::string& bytes, const std::string& name);
   std::string encode_png() const;  // throws std::runtime_error for an empty image

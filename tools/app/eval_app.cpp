@@ -1,6 +1,7 @@
 // tools/app/eval_app.cpp — phd_eval: the options, the evaluation and its two files.
 #include "tools/app/eval_app.h"
 
+#include <algorithm>
 #include <cstdio>
 #include <string>
 
@@ -8,10 +9,31 @@
 #include "nn/io/io.h"
 #include "nn/progress.h"
 #include "tools/app/cli.h"
+#include "tools/app/real_app.h"
 
 namespace app {
 
 namespace {
+
+// --real: the folders, and phd_fit's options from ours.
+int run_real(const Cli& cli) {
+  RealEvalJob job;
+  const std::string list = cli.str("real");
+  for (size_t at = 0; at <= list.size();) {
+    const size_t comma = std::min(list.find(',', at), list.size());
+    if (comma > at) job.dirs.push_back(list.substr(at, comma - at));
+    at = comma + 1;
+  }
+  if (job.dirs.empty()) throw UsageError("--real needs a folder");
+  job.out = cli.str("out");
+  if (cli.has("height") != cli.has("weight")) throw UsageError("give both --height and --weight, or neither");
+  if (cli.has("height")) job.height = cli.num("height"), job.weight = cli.num("weight");
+  job.rest = cli.str("rest");
+  job.overlays = cli.on("overlays");
+  for (const char* o : {"iterations", "batch", "refresh-every", "guidance", "seed", "body-model", "weights"})
+    if (cli.has(o)) job.fit_args.insert(job.fit_args.end(), {std::string("--") + o, cli.str(o)});
+  return run_real_eval(job);
+}
 
 int run_eval(int argc, char** argv) {
   std::string methods_help = "comma-separated methods, or all:";
@@ -29,8 +51,16 @@ int run_eval(int argc, char** argv) {
       .option("seed", "1", "random seed of the fitting (prior samples, re-noising)")
       .option("body-model", "weights/body/phd_neutral.npz", "body model (.npz)")
       .option("weights", "weights/pointdit.safetensors", "PointDiT weights")
-      .option("out", "out/eval", "output folder: results.json and report.md");
+      .option("out", "out/eval", "output folder: results.json and report.md")
+      .option("real", "",
+              "instead of --bench: real recordings DIR[,DIR...] (keypoints*/, camera.json, truth_markers_camera.json; "
+              "optional calibration*.json, subject.json, frames/): phd_fit on each, scored against the 3D pseudo-truth")
+      .option("height", "", "with --real: the person's height in metres")
+      .option("weight", "", "with --real: the person's weight in kg")
+      .option("rest", "I", "with --real: the calibration frame's pose (T or I)");
+  cli.flag("overlays", "with --real: also draw phd_fit's overlays");
   if (cli.parse_or_help(argc, argv)) return 0;
+  if (cli.has("real")) return run_real(cli);
   const std::vector<eval::Method> methods = eval::parse_methods(cli.str("methods"));
   const smpl::BodyModel model = smpl::BodyModel::load(cli.input_path("body-model"));
   const std::string bench_dir = cli.input_path("bench");

@@ -3,6 +3,7 @@
 #include "tools/app/fit_app.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstdio>
 #include <memory>
@@ -11,10 +12,14 @@
 #include "eval/metrics.h"
 #include "nn/io/io.h"
 #include "nn/io/json.h"
+#include "nn/io/parse.h"
 #include "nn/parallel.h"
 #include "nn/progress.h"
 #include "phd/data/keypoints_io.h"
+#include "phd/fit/judge.h"
 #include "smpl/body_layer.h"
+#include "smpl/export/bvh.h"
+#include "smpl/export/gltf.h"
 #include "smpl/render/render.h"
 #include "tools/app/cli.h"
 
@@ -27,13 +32,6 @@ const char* const kDemo = "examples/demo/subject_00";
 // The options that name or describe an input: given none of them, phd_fit fits the demo.
 const char* const kInputOptions[] = {"keypoints", "camera",  "focal",  "width",  "height-px", "calibration", "rest",
                                      "shape",     "subject", "height", "weight", "frames",    "init",        "truth"};
-
-std::string stem(const std::string& path) {
-  const size_t slash = path.find_last_of('/');
-  std::string name = slash == std::string::npos ? path : path.substr(slash + 1);
-  const size_t dot = name.rfind('.');
-  return dot == std::string::npos ? name : name.substr(0, dot);
-}
 
 json::Value numbers(const double* x, int n) {
   json::Value a = json::Value::array();
@@ -84,7 +82,7 @@ std::vector<std::vector<double>> read_init_file(const std::string& path, size_t 
 }
 
 render::Image overlay(const smpl::BodyLayer<float>& layer, const std::vector<double>& beta, const phd::FrameFit& fit, const smpl::Camera& K,
-                      const float* coco, const render::Image* frame) {
+                      const float* coco, const render::Image* frame, const std::string& note) {
   const smpl::BodyModel& m = layer.model();
   render::Image bg = frame && !frame->empty() ? *frame : render::Image(K.width, K.height, render::Color{236, 236, 230});
   render::Canvas canvas(bg);
@@ -111,7 +109,7 @@ render::Image overlay(const smpl::BodyLayer<float>& layer, const std::vector<dou
   ks.radius = std::max(2.0, K.width / 400.0);
   ks.thickness = std::max(1.0, K.width / 800.0);
   render::draw_keypoints(canvas.image(), xy, conf, 17, phd::kCocoEdges, ks);
-  if (!fit.ok) render::draw_text(canvas.image(), 8, 8, "skipped: no usable keypoints", render::Color{200, 30, 30}, 2);
+  if (!note.empty()) render::draw_text(canvas.image(), 8, 8, note, render::Color{200, 30, 30}, 2);
   return canvas.image();
 }
 
@@ -122,7 +120,15 @@ Cli fit_cli() {
           "Fit a personalised 3D body to every frame of a video's 2D keypoints: the shape once from a rest-pose frame "
           "(SHAPify, with the person's height and weight if known), then each frame's pose and position in camera "
           "space guided by the PointDiT point prior. Without arguments: the shipped demo (examples/demo).");
-  cli.option("keypoints", "", "a folder of per-frame keypoint JSON files (COCO-17 or OpenPose BODY_25, told apart by content), or one file")
+  cli.option("keypoints", "",
+             "a folder of per-frame keypoint JSON files, or one file (one image, or many: COCO results, AlphaPose, mmpose video): "
+             "COCO-17 (mmpose, ViTPose), OpenPose BODY_25 / BODY_25B / COCO-18, Halpe-26")
+      .option("keypoint-format", "auto",
+              "auto (from the content; BODY_25 vs BODY_25B from the geometry), coco17, body25, body25b, coco18 or halpe26")
+      .option("person-index", "",
+              "the subject is this person (its place in the file) of the first frame that has it; default: the most "
+              "confident and largest, then followed from frame to frame")
+      .option("person-box", "", "the subject is the person overlapping this box x0,y0,x1,y1 (pixels) in the first frame")
       .option("camera", "", "camera JSON: width, height, fx, fy, cx, cy (pixels)")
       .option("focal", "", "instead of --camera: the focal length in pixels (needs --width and --height; the centre is the image centre)")
       .option("width", "", "image width in pixels (with --focal)")
@@ -146,12 +152,16 @@ Cli fit_cli() {
               "classifier-free guidance weight of the prior (1: one network pass per step)")
       .option("batch", std::to_string(phd::FitOptions{}.batch), "frames fitted together (one network call per sampler step)")
       .option("shape-dims", "10", "shape components fitted by SHAPify")
-      .option("seed", "1", "random seed (prior samples and re-noising)");
+      .option("seed", "1", "random seed (prior samples and re-noising)")
+      .option("bvh", "", "also write the motion as BVH (the subject's skeleton, Y-up world, centimetres)")
+      .option("gltf", "", "also write the mesh, its skin and the motion as binary glTF 2.0 (.glb), with the video camera")
+      .option("fps", "30", "the video's frame rate: the animations' frame time");
   cli.flag("no-prior", "fit the 2D keypoints only (no point distillation)")
       .flag("no-angle", "point distillation with the point term only (no angle term)")
       .flag("previous-init", "start each frame from the previous frame's result")
       .flag("obj", "also write meshes/NNNNNN.obj per frame")
-      .flag("no-images", "skip the overlay pictures and the contact sheet");
+      .flag("no-images", "skip the overlay pictures and the contact sheet")
+      .flag("strict", "fail (exit 1, nothing written) when any frame is flagged (skipped, subject_lost, high_reprojection, ...)");
   return cli;
 }
 
@@ -207,43 +217,75 @@ void read_job_measurements(const Cli& cli, FitJob& job) {
 
 // Everything read and checked before the work starts.
 struct FitInputs {
-  std::vector<phd::Keypoints2D> kps;
+  std::vector<phd::Keypoints2D> kps;  // every frame, the subject selected (phd/data/track.h)
+  std::string format_note;            // how the keypoint layout was decided
+  phd::TrackSummary track;
   smpl::BodyModel model;
   std::unique_ptr<phd::PointPrior> prior;
   std::vector<std::vector<double>> init;  // empty: none given
   phd::Keypoints2D cal;                   // the calibration frame (without --shape)
-  std::vector<render::Image> images;      // per frame; empty where there is none
+  std::vector<std::string> images;        // per frame the video frame's file; "" where there is none
+  int missing_images = 0;
 };
 
-// The video frame named like each keypoint file, when a frames folder is given.
-std::vector<render::Image> read_images(const FitJob& job, const std::vector<phd::Keypoints2D>& kps) {
-  std::vector<render::Image> images(kps.size());
+// The video frame named like each keypoint frame (OpenPose's <image>_keypoints.json is
+// <image>), checked for its size without decoding it: the overlays decode one at a time.
+std::vector<std::string> find_images(const FitJob& job, const std::vector<phd::Keypoints2D>& kps, int* missing) {
+  std::vector<std::string> images(kps.size());
+  *missing = 0;
   if (job.images.empty() || !job.overlays) return images;
   const std::string& dir = job.images;
   if (!nn::file_exists(dir)) throw nn::IoError(dir + ": no such folder");
-  for (size_t i = 0; i < kps.size(); ++i)
-    for (const char* ext : {".png", ".jpg", ".jpeg"}) {
-      const std::string p = dir + "/" + stem(kps[i].source) + ext;
-      if (nn::file_exists(p)) {
-        images[i] = render::Image::load(p);
-        if (images[i].width != job.K.width || images[i].height != job.K.height)
-          throw nn::IoError(p + ": the image is " + std::to_string(images[i].width) + "x" + std::to_string(images[i].height) +
-                            ", the camera says " + std::to_string(job.K.width) + "x" + std::to_string(job.K.height));
-        break;
-      }
+  for (size_t i = 0; i < kps.size(); ++i) {
+    for (const char* ext : {".png", ".jpg", ".jpeg", ".PNG", ".JPG", ".JPEG"}) {
+      const std::string p = dir + "/" + kps[i].image + ext;
+      if (!nn::file_exists(p)) continue;
+      int w = 0, h = 0;
+      render::Image::info(p, &w, &h);
+      if (w != job.K.width || h != job.K.height)
+        throw nn::IoError(p + ": the image is " + std::to_string(w) + "x" + std::to_string(h) + ", the camera says " +
+                          std::to_string(job.K.width) + "x" + std::to_string(job.K.height));
+      images[i] = p;
+      break;
     }
+    *missing += images[i].empty();
+  }
+  if (*missing == int(kps.size()))
+    throw nn::IoError(dir + ": no image named like the keypoint frames (looked for " + dir + "/" + kps[0].image + ".png or .jpg)");
   return images;
 }
 
-FitInputs load_inputs(const FitJob& job) {
+// The calibration frame, in the video's layout when the video's was told from geometry
+// (both come from the same detector).
+phd::Keypoints2D read_calibration(const FitJob& job, phd::KeypointFormat video) {
+  const bool openpose75 = video == phd::KeypointFormat::Body25 || video == phd::KeypointFormat::Body25B;
+  const phd::KeypointFormat f = job.format != phd::KeypointFormat::Auto ? job.format : openpose75 ? video : phd::KeypointFormat::Auto;
+  try {
+    return phd::read_keypoints_file(job.calibration, f);
+  } catch (const nn::IoError&) {
+    if (f == phd::KeypointFormat::Auto) throw;
+    return phd::read_keypoints_file(job.calibration);  // another layout after all: its own
+  }
+}
+
+FitInputs load_inputs(const FitJob& job, bool quiet) {
   FitInputs in;
-  in.kps = phd::read_keypoints(job.keypoints);
+  phd::KeypointSequence seq = phd::read_keypoint_sequence(job.keypoints, job.format);
+  in.kps = std::move(seq.frames);
+  in.format_note = seq.format_note;
+  if (!quiet) std::fprintf(stderr, "phd_fit: %zu frames of keypoints: %s\n", in.kps.size(), in.format_note.c_str());
+  try {
+    in.track = phd::track_subject(in.kps, job.track);
+  } catch (const std::invalid_argument& e) {
+    throw UsageError(e.what());
+  }
+  if (in.track.first < 0) throw nn::IoError(job.keypoints + ": no person in any frame");
   in.model = smpl::BodyModel::load(job.body_model);
   const bool prior_needed = job.fit.prior || (job.init.empty() && !job.previous_init);
   if (prior_needed) in.prior.reset(new phd::PointPrior(phd::PointPrior::load(job.weights)));
   if (!job.init.empty()) in.init = read_init_file(job.init, in.kps.size());
-  if (job.shape.empty()) in.cal = phd::read_keypoints_file(job.calibration);
-  in.images = read_images(job, in.kps);
+  if (job.shape.empty()) in.cal = read_calibration(job, seq.format);
+  in.images = find_images(job, in.kps, &in.missing_images);
   // The output folder must be writable before any work is done.
   nn::make_dirs(job.out);
   nn::write_file_atomic(job.out + "/.phd_fit_probe", "");
@@ -307,6 +349,7 @@ FitShape make_shape(const FitJob& job, const FitInputs& in, bool quiet) {
 
 struct FitRun {
   std::vector<phd::FrameFit> fits;
+  std::vector<uint32_t> flags;  // per frame (phd/fit/judge.h)
   phd::FitTiming timing;
   std::vector<std::vector<double>> points;  // per fitted frame: the prior's points (surface, then the 45 joints)
 };
@@ -333,17 +376,41 @@ FitRun fit_frames(const FitJob& job, const FitInputs& in, const std::vector<doub
   run.points.resize(run.fits.size());
   for (size_t i = 0; i < run.fits.size(); ++i)
     if (run.fits[i].ok) run.points[i] = pf.points(run.fits[i].pose, run.fits[i].transl, beta);
+  std::vector<phd::FrameEvidence> evidence(run.fits.size());
+  for (size_t i = 0; i < run.fits.size(); ++i) evidence[i] = {in.kps[i].coco, bool(in.track.lost[i])};
+  run.flags = phd::judge_frames(run.fits, evidence, job.K, smpl::body_height(in.model, beta.data(), int(beta.size())));
+  for (size_t i = 0; i < run.fits.size(); ++i) {
+    const auto finite = [](const std::vector<double>& v) {
+      for (double x : v)
+        if (!std::isfinite(x)) return false;
+      return true;
+    };
+    if (run.fits[i].ok && !finite(run.points[i])) run.flags[i] |= phd::kNonFinite;
+    if (run.flags[i] & phd::kNonFinite) run.fits[i].ok = false;  // a non-finite result is a failure, never ok
+  }
   return run;
 }
 
 // ---- the writers ------------------------------------------------------------------
 
-json::Value frame_json(const phd::Keypoints2D& kp, const phd::FrameFit& r, const std::vector<double>& points) {
+// Why a frame was not fitted, for results.json and the warnings.
+std::string skip_reason(const phd::Keypoints2D& kp, uint32_t flags) {
+  if (flags & phd::kNonFinite) return "the fit is not finite";
+  if (flags & phd::kSubjectLost) return "the subject is not among the people detected";
+  if (kp.people.empty()) return "no person in the frame";
+  return "fewer than 2 keypoints with confidence and finite coordinates";
+}
+
+json::Value frame_json(const phd::Keypoints2D& kp, const phd::FrameFit& r, uint32_t flags, const std::vector<double>& points) {
   json::Value f = json::Value::object();
   f.set("file", kp.source);
   f.set("ok", r.ok);
+  json::Value fl = json::Value::array();
+  for (const std::string& n : phd::flag_names(flags)) fl.push_back(n);
+  f.set("flags", fl);
+  f.set("people", int(kp.people.size()));
   if (!r.ok) {
-    f.set("skipped", "fewer than 2 keypoints with confidence and finite coordinates");
+    f.set("skipped", skip_reason(kp, flags));
     return f;
   }
   f.set("phi", numbers(r.pose, 3));
@@ -359,6 +426,23 @@ json::Value frame_json(const phd::Keypoints2D& kp, const phd::FrameFit& r, const
   l.set("angle", r.angle_loss);
   f.set("losses", l);
   return f;
+}
+
+// How many frames carry each flag.
+std::vector<int> flag_counts(const std::vector<uint32_t>& flags) {
+  std::vector<int> n(phd::kFrameFlagCount, 0);
+  for (uint32_t f : flags)
+    for (int b = 0; b < phd::kFrameFlagCount; ++b) n[size_t(b)] += (f >> b) & 1u;
+  return n;
+}
+
+// "2 skipped, 1 subject_lost" ("" when no frame is flagged).
+std::string flag_summary(const std::vector<uint32_t>& flags) {
+  const std::vector<int> n = flag_counts(flags);
+  std::string s;
+  for (int b = 0; b < phd::kFrameFlagCount; ++b)
+    if (n[size_t(b)]) s += (s.empty() ? "" : ", ") + std::to_string(n[size_t(b)]) + " " + phd::flag_name(b);
+  return s;
 }
 
 json::Value settings_json(const FitJob& job) {
@@ -403,9 +487,18 @@ json::Value timing_json(const phd::FitTiming& timing) {
 
 json::Value results_json(const FitJob& job, const FitInputs& in, const FitShape& shape, const FitRun& run) {
   json::Value jframes = json::Value::array();
-  for (size_t i = 0; i < run.fits.size(); ++i) jframes.push_back(frame_json(in.kps[i], run.fits[i], run.points[i]));
+  for (size_t i = 0; i < run.fits.size(); ++i) jframes.push_back(frame_json(in.kps[i], run.fits[i], run.flags[i], run.points[i]));
   json::Value results = json::Value::object();
   results.set("settings", settings_json(job));
+  json::Value kp = json::Value::object();
+  kp.set("layout", in.format_note);
+  kp.set("subject_chosen_in_frame", in.track.first);
+  kp.set("subject_lost_frames", in.track.lost_frames);
+  results.set("keypoints", kp);
+  json::Value counts = json::Value::object();
+  const std::vector<int> n = flag_counts(run.flags);
+  for (int b = 0; b < phd::kFrameFlagCount; ++b) counts.set(phd::flag_name(b), n[size_t(b)]);
+  results.set("flag_counts", counts);
   results.set("subject", shape.subject);
   results.set("timing", timing_json(run.timing));
   results.set("frames", jframes);
@@ -455,8 +548,7 @@ void write_meshes(const FitJob& job, const FitInputs& in, const std::vector<doub
     const nn::Tensor<double> tt = tp.constant(nn::Shape{1, 3}, run.fits[i].transl);
     const nn::Tensor<double> V =
         dl.vertices(tp, tp.constant(nn::Shape{1, int(beta.size())}, beta.data()), tp.constant(nn::Shape{1, 24, 3}, run.fits[i].pose), &tt);
-    smpl::write_obj(job.out + "/meshes/" + stem(in.kps[i].source) + ".obj", std::vector<double>(V.data, V.data + V.numel()),
-                    in.model.faces);
+    smpl::write_obj(job.out + "/meshes/" + in.kps[i].image + ".obj", std::vector<double>(V.data, V.data + V.numel()), in.model.faces);
   }
 }
 
@@ -467,15 +559,70 @@ void write_overlays(const FitJob& job, const FitInputs& in, const std::vector<do
   std::vector<render::Image> tiles;
   const size_t step = std::max<size_t>(1, run.fits.size() / 12);
   for (size_t i = 0; i < run.fits.size(); ++i) {
-    const render::Image im = overlay(layer, beta, run.fits[i], job.K, in.kps[i].coco, in.images[i].empty() ? nullptr : &in.images[i]);
-    im.save_png(job.out + "/overlays/" + stem(in.kps[i].source) + ".png");
+    // One video frame decoded at a time: memory stays flat in the video's length.
+    const render::Image frame = in.images[i].empty() ? render::Image() : render::Image::load(in.images[i]);
+    std::string note = run.fits[i].ok ? "" : "skipped: " + skip_reason(in.kps[i], run.flags[i]);
+    if (run.fits[i].ok && run.flags[i])
+      for (const std::string& n : phd::flag_names(run.flags[i])) note += (note.empty() ? "" : ", ") + n;
+    const render::Image im = overlay(layer, beta, run.fits[i], job.K, in.kps[i].coco, frame.empty() ? nullptr : &frame, note);
+    im.save_png(job.out + "/overlays/" + in.kps[i].image + ".png");
     if (i % step == 0 && tiles.size() < 12) {
       render::Image t = im.resized(std::min(480, im.width));
-      render::draw_text(t, 4, 4, stem(in.kps[i].source), render::Color{20, 20, 20}, 1);
+      render::draw_text(t, 4, 4, in.kps[i].image, render::Color{20, 20, 20}, 1);
       tiles.push_back(t);
     }
   }
   render::contact_sheet(tiles, 4, render::Color{255, 255, 255}, 4).save_png(job.out + "/contact_sheet.png");
+}
+
+// The frames that need the user's attention, one line each (the first 5, then a count).
+void collect_warnings(const FitInputs& in, const FitRun& run, std::vector<std::string>& out) {
+  int listed = 0, more = 0;
+  for (size_t i = 0; i < run.fits.size(); ++i) {
+    if (!run.flags[i]) continue;
+    if (listed == 5) {
+      ++more;
+      continue;
+    }
+    std::string names;
+    for (const std::string& n : phd::flag_names(run.flags[i])) names += (names.empty() ? "" : ", ") + n;
+    out.push_back(in.kps[i].source + ": " + names + (run.fits[i].ok ? "" : " (" + skip_reason(in.kps[i], run.flags[i]) + ")"));
+    ++listed;
+  }
+  if (more) out.push_back("... and " + std::to_string(more) + " more flagged frames (results.json lists every frame's flags)");
+  if (in.missing_images) out.push_back(std::to_string(in.missing_images) + " frames have no image in the --frames folder (drawn on grey)");
+}
+
+// The run fails when no frame could be fitted, or with --strict when any frame is flagged.
+void check_run(const FitJob& job, const FitInputs& in, const FitRun& run) {
+  int ok = 0;
+  for (const phd::FrameFit& f : run.fits) ok += f.ok;
+  if (ok == 0) throw nn::IoError(job.keypoints + ": no frame could be fitted (" + flag_summary(run.flags) + ")");
+  const std::string flagged = flag_summary(run.flags);
+  if (job.strict && !flagged.empty())
+    throw nn::IoError(job.keypoints + ": --strict: frames flagged: " + flagged + " (first: " + [&] {
+      for (size_t i = 0; i < run.flags.size(); ++i)
+        if (run.flags[i]) return in.kps[i].source;
+      return std::string();
+    }() + ")");
+}
+
+// --bvh and --gltf: the fitted frames as an animation (skipped frames hold the last pose).
+void write_animation(const FitJob& job, const FitInputs& in, const std::vector<double>& beta, const FitRun& run) {
+  if (job.bvh.empty() && job.gltf.empty()) return;
+  anim::Motion m;
+  m.beta = beta;
+  m.fps = job.fps;
+  for (const phd::FrameFit& f : run.fits) {
+    std::array<double, 72> pose{};
+    std::array<double, 3> pelvis{};
+    if (f.ok) std::copy(f.pose, f.pose + 72, pose.begin()), std::copy(f.pelvis, f.pelvis + 3, pelvis.begin());
+    m.pose.push_back(pose);
+    m.pelvis.push_back(pelvis);
+    m.valid.push_back(f.ok);
+  }
+  if (!job.bvh.empty()) anim::write_bvh(job.bvh, in.model, m);
+  if (!job.gltf.empty()) anim::write_glb(job.gltf, in.model, m, {}, &job.K);
 }
 
 void print_summary(const FitJob& job, const FitResult& res, const FitRun& run, const std::string& metrics) {
@@ -487,7 +634,28 @@ void print_summary(const FitJob& job, const FitResult& res, const FitRun& run, c
               run.fits.size(), timing.total, ok ? 1e3 * timing.total / ok : 0.0,
               timing.total > 0 ? 100 * timing.network / timing.total : 0.0, out.c_str(),
               job.overlays ? (", pictures in " + out + "/overlays and " + out + "/contact_sheet.png").c_str() : "");
+  const std::string flagged = flag_summary(run.flags);
+  std::printf("phd_fit: frames flagged: %s\n", flagged.empty() ? "none" : flagged.c_str());
+  if (!job.bvh.empty()) std::printf("phd_fit: motion as BVH in %s\n", job.bvh.c_str());
+  if (!job.gltf.empty()) std::printf("phd_fit: mesh, skin and motion as glTF in %s\n", job.gltf.c_str());
   if (!metrics.empty()) std::printf("phd_fit: %s\n", metrics.c_str());
+}
+
+// "x0,y0,x1,y1" in pixels, x1 > x0 and y1 > y0.
+bool parse_box(const std::string& text, float box[4]) {
+  size_t at = 0;
+  for (int i = 0; i < 4; ++i) {
+    const size_t comma = i < 3 ? text.find(',', at) : text.size();
+    if (comma == std::string::npos) throw UsageError("--person-box needs four numbers x0,y0,x1,y1, got \"" + text + "\"");
+    try {
+      box[i] = float(nn::parse_number(text.substr(at, comma - at), -1e6, 1e6, "--person-box"));
+    } catch (const std::invalid_argument& e) {
+      throw UsageError(e.what());
+    }
+    at = comma + 1;
+  }
+  if (!(box[2] > box[0] && box[3] > box[1])) throw UsageError("--person-box: x1 must exceed x0 and y1 exceed y0");
+  return true;
 }
 
 }  // namespace
@@ -549,6 +717,21 @@ bool parse_fit_job(const std::vector<std::string>& args, FitJob& job) {
   job.body_model = cli.input_path("body-model");
   job.weights = cli.input_path("weights");
   job.out = cli.str("out");
+  if (job.out.empty()) throw UsageError("--out must name a folder");
+  try {
+    job.format = phd::parse_format(cli.str("keypoint-format"));
+  } catch (const std::invalid_argument& e) {
+    throw UsageError(std::string("--keypoint-format: ") + e.what());
+  }
+  if (cli.has("person-index")) job.track.person_index = int(cli.integer("person-index"));
+  if (job.track.person_index < -1 || (cli.has("person-index") && job.track.person_index < 0))
+    throw UsageError("--person-index must be >= 0");
+  if (cli.has("person-box")) job.track.has_box = parse_box(cli.str("person-box"), job.track.box);
+  job.bvh = cli.str("bvh");
+  job.gltf = cli.str("gltf");
+  job.fps = cli.num("fps");
+  if (!(job.fps > 0 && job.fps <= 1000)) throw UsageError("--fps must be in (0, 1000]");
+  job.strict = cli.on("strict");
   job.obj = cli.on("obj");
   job.overlays = !cli.on("no-images");
   return true;
@@ -560,19 +743,19 @@ FitResult fit_app(const std::vector<std::string>& args, bool quiet) {
     FitJob job;
     if (!parse_fit_job(args, job)) return res;
     if (job.threads > 0) nn::set_threads(job.threads);
-    const FitInputs in = load_inputs(job);
+    const FitInputs in = load_inputs(job, quiet);
     job.fit.init = !in.init.empty() ? phd::InitSource::Given : job.previous_init ? phd::InitSource::Previous : phd::InitSource::PriorSample;
     const FitShape shape = make_shape(job, in, quiet);
-    const FitRun run = fit_frames(job, in, shape.beta, quiet);
-    for (size_t i = 0; i < run.fits.size(); ++i)
-      if (!run.fits[i].ok)
-        res.warnings.push_back(in.kps[i].source + ": skipped (fewer than 2 keypoints with confidence and finite coordinates)");
+    FitRun run = fit_frames(job, in, shape.beta, quiet);
+    collect_warnings(in, run, res.warnings);
+    check_run(job, in, run);
     json::Value results = results_json(job, in, shape, run);
     const std::string metrics = job.truth.empty() ? "" : score_against_truth(job.truth, run, results);
     nn::write_file_atomic(job.out + "/results.json", results.dump(1) + "\n");
     smpl::write_obj(job.out + "/subject.obj", in.model.shaped_vertices(shape.beta.data(), int(shape.beta.size())), in.model.faces);
     if (job.obj) write_meshes(job, in, shape.beta, run);
     if (job.overlays) write_overlays(job, in, shape.beta, run);
+    write_animation(job, in, shape.beta, run);
     res.out_dir = job.out;
     if (!quiet) print_summary(job, res, run, metrics);
   } catch (const std::exception&) {

@@ -8,6 +8,8 @@
 #include <string>
 #include <vector>
 
+#include "phd/data/keypoints_io.h"
+#include "phd/data/track.h"
 #include "phd/fit/fit.h"
 #include "phd/fit/shapify.h"
 #include "smpl/camera.h"
@@ -18,6 +20,8 @@ namespace app {
 struct FitJob {
   // The inputs.
   std::string keypoints;  // a folder of per-frame files, or one file
+  phd::KeypointFormat format = phd::KeypointFormat::Auto;
+  phd::TrackOptions track;  // which person is the subject
   smpl::Camera K;
   std::string images;  // --frames: the video frames behind the overlays ("": none)
   std::string init;    // initial poses ("": none)
@@ -36,8 +40,11 @@ struct FitJob {
   int threads = 0;  // OpenMP threads (0: the default)
   // The outputs.
   std::string out;
-  bool obj = false;      // meshes/NNNNNN.obj per frame
-  bool overlays = true;  // overlays/ and contact_sheet.png
+  bool obj = false;       // meshes/NNNNNN.obj per frame
+  bool overlays = true;   // overlays/ and contact_sheet.png
+  std::string bvh, gltf;  // the motion as BVH / binary glTF ("": not written)
+  double fps = 30;        // the video's frame rate (the animations' frame time)
+  bool strict = false;    // a flagged frame is an error
 };
 
 // args without the program name; none of the input options: the shipped demo (examples/demo,

@@ -1,0 +1,113 @@
+// tools/app/real_app.cpp — phd_eval --real: phd_fit on each folder, then eval::score_real.
+#include "tools/app/real_app.h"
+
+#include <dirent.h>
+#include <algorithm>
+#include <cstdio>
+
+#include "eval/real.h"
+#include "nn/io/io.h"
+#include "nn/io/json.h"
+#include "tools/app/fit_app.h"
+
+namespace app {
+
+namespace {
+
+// The entries of dir whose names start with prefix, sorted.
+std::vector<std::string> entries(const std::string& dir, const std::string& prefix) {
+  std::vector<std::string> out;
+  if (DIR* d = opendir(dir.c_str())) {
+    while (dirent* e = readdir(d)) {
+      const std::string n = e->d_name;
+      if (n.compare(0, prefix.size(), prefix) == 0) out.push_back(dir + "/" + n);
+    }
+    closedir(d);
+  }
+  std::sort(out.begin(), out.end());
+  return out;
+}
+
+std::string base_name(const std::string& path) {
+  std::string p = path;
+  while (p.size() > 1 && p.back() == '/') p.pop_back();
+  return p.substr(p.find_last_of('/') + 1);
+}
+
+// phd_fit's arguments for one folder.
+std::vector<std::string> fit_args(const RealEvalJob& job, const std::string& dir, const std::string& out) {
+  const std::vector<std::string> kp = entries(dir, "keypoints");
+  if (kp.empty()) throw nn::IoError(dir + ": no keypoints* folder (the detector's per-frame files)");
+  if (!nn::file_exists(dir + "/camera.json")) throw nn::IoError(dir + ": no camera.json");
+  std::vector<std::string> a = {"--keypoints", kp[0], "--camera", dir + "/camera.json", "--out", out};
+  const std::vector<std::string> cal = entries(dir, "calibration");
+  if (!cal.empty()) {
+    a.insert(a.end(), {"--calibration", cal[0], "--rest", job.rest});
+  } else {
+    nn::write_file_atomic(out + ".zero_shape.json", "[0]\n");
+    a.insert(a.end(), {"--shape", out + ".zero_shape.json"});
+  }
+  if (job.height > 0) {
+    a.insert(a.end(), {"--height", nn::number_text(job.height), "--weight", nn::number_text(job.weight)});
+  } else if (nn::file_exists(dir + "/subject.json")) {
+    a.insert(a.end(), {"--subject", dir + "/subject.json"});
+  }
+  if (job.overlays && nn::file_exists(dir + "/frames")) a.insert(a.end(), {"--frames", dir + "/frames"});
+  if (!job.overlays) a.push_back("--no-images");
+  a.insert(a.end(), job.fit_args.begin(), job.fit_args.end());
+  return a;
+}
+
+// The fitted frames of a results.json, for scoring.
+std::vector<eval::RealFit> read_fits(const std::string& path) {
+  const json::Value js = json::Value::parse(nn::read_file(path), path);
+  std::vector<eval::RealFit> fits;
+  for (const json::Value& f : js.at("frames").elements()) {
+    eval::RealFit r;
+    r.ok = f.at("ok").as_bool();
+    if (r.ok)
+      for (const json::Value& v : f.at("joints45").elements()) r.joints45.push_back(float(v.as_number()));
+    fits.push_back(std::move(r));
+  }
+  return fits;
+}
+
+std::string row(const std::string& name, const eval::RealScores& s, int flagged) {
+  char b[512];
+  std::snprintf(b, sizeof b, "| %s | %d / %d | %d | %.1f | %.1f | %+.0f | %.0f | %d | %.1f / %.1f | %.0f / %.0f (truth %.0f) |",
+                name.c_str(), s.scored, s.frames, flagged, s.pa_mpjpe_mm, s.root_aligned_mm, s.depth_mean_mm, s.depth_median_abs_mm,
+                s.depth_over_500mm, s.facing_mean_deg, s.facing_median_deg, s.jump_median_mm, s.jump_max_mm, s.truth_jump_median_mm);
+  return b;
+}
+
+}  // namespace
+
+int run_real_eval(const RealEvalJob& job) {
+  std::string md =
+      "| recording | frames scored | frames flagged | PA-MPJPE (mm) | root-aligned (mm) | mid-hip depth error, mean (mm) | median abs (mm) "
+      "| "
+      "frames > 0.5 m | facing error mean / median (deg) | depth jump median / max (mm) |\n|---|---|---|---|---|---|---|---|---|---|\n";
+  for (const std::string& dir : job.dirs) {
+    const std::string name = base_name(dir);
+    const eval::RealTruth truth = eval::load_real_truth(dir + "/truth_markers_camera.json");
+    const std::string out = job.out + "/real/" + name;
+    nn::make_dirs(job.out + "/real");
+    std::fprintf(stderr, "phd_eval: fitting %s\n", dir.c_str());
+    const FitResult r = fit_app(fit_args(job, dir, out));
+    if (r.code != 0) throw nn::IoError(dir + ": phd_fit failed: " + r.message);
+    const json::Value results = json::Value::parse(nn::read_file(out + "/results.json"), out + "/results.json");
+    int flagged = 0;
+    for (const json::Value& f : results.at("frames").elements()) flagged += f.at("flags").size() > 0;
+    const eval::RealScores s = eval::score_real(read_fits(out + "/results.json"), truth);
+    md += row(name, s, flagged) + "\n";
+  }
+  std::string report =
+      "# Real recordings\n\nphd_fit on each folder as a user runs it (raw detector files), scored against the folder's "
+      "3D pseudo-truth (eval/real.h: 13 points, hips, knees, ankles, shoulders, elbows, wrists, nose).\n\n" +
+      md;
+  nn::write_file_atomic(job.out + "/real_report.md", report);
+  std::printf("%s\nwrote %s/real_report.md\n", report.c_str(), job.out.c_str());
+  return 0;
+}
+
+}  // namespace app

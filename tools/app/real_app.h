@@ -1,0 +1,30 @@
+// tools/app/real_app.h — `phd_eval --real DIR[,DIR...]`: phd_fit run on a real recording's
+// folder as a user would run it, then scored against the folder's 3D pseudo-truth
+// (eval/real.h). A folder holds:
+//   keypoints*/                 the detector's per-frame files, unchanged (any layout phd_fit reads)
+//   camera.json                 the intrinsics
+//   calibration*.json           optional: a rest-pose frame for SHAPify (else the mean shape)
+//   subject.json                optional: height (m) and weight (kg) (else --height / --weight)
+//   frames/                     optional: the video frames, for the overlays
+//   truth_markers_camera.json   the pseudo-truth: named 3D points per frame in the camera frame
+#pragma once
+
+#include <string>
+#include <vector>
+
+namespace app {
+
+struct RealEvalJob {
+  std::vector<std::string> dirs;
+  std::string out = "out/eval";
+  std::vector<std::string> fit_args;  // passed to phd_fit (iterations, seed, ...)
+  double height = 0, weight = 0;      // 0: from the folder's subject.json, if any
+  std::string rest = "I";
+  bool overlays = false;
+};
+
+// Fits and scores every folder; writes OUT/real/<name>/ (phd_fit's outputs) and
+// OUT/real_report.md; prints the table. Throws nn::IoError naming a folder that lacks a file.
+int run_real_eval(const RealEvalJob& job);
+
+}  // namespace app
