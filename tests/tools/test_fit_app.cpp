@@ -3,6 +3,7 @@
 // leaves a results file behind. And one good run on two demo frames.
 #include <catch2/catch.hpp>
 
+#include <algorithm>
 #include <cstdio>
 #include <string>
 #include <vector>
@@ -193,4 +194,93 @@ TEST_CASE("phd_fit without input options fits the demo, with the other options a
   // An input option means no demo: the rest must be given.
   app::FitJob other;
   CHECK_THROWS_AS(app::parse_fit_job({"--camera", kDemo + "/camera.json"}, other), app::UsageError);
+}
+
+TEST_CASE("phd_fit on real-video faults: empty frames skipped, --strict, nobody at all, flags and animations", "[app]") {
+  nn::make_dirs(kRoot);
+  // Frame 1 with nobody in it, as OpenPose and Pose2Sim write it.
+  for (const char* empty : {"{\"version\": 1.3, \"people\": []}", "{\"version\": 1.3, \"people\": [{}]}", "[]"}) {
+    INFO(empty);
+    const std::string dir = frames_dir("empty", empty);
+    std::vector<std::string> a = base_args("empty", dir);
+    a.insert(a.end(), {"--bvh", kRoot + "/empty_out/motion.bvh", "--gltf", kRoot + "/empty_out/motion.glb"});
+    const app::FitResult r = app::fit_app(a, true);
+    INFO(r.message);
+    REQUIRE(r.code == 0);
+    const std::string res = nn::read_file(r.out_dir + "/results.json");
+    CHECK(res.find("\"no person in the frame\"") != std::string::npos);
+    CHECK(res.find("\"skipped\": 1") != std::string::npos);  // flag_counts
+    CHECK(nn::file_exists(kRoot + "/empty_out/motion.bvh"));
+    CHECK(nn::file_exists(kRoot + "/empty_out/motion.glb"));
+  }
+  // --strict: the flagged frame is an error, and nothing is written.
+  const std::string dir = frames_dir("strict", "{\"people\": []}");
+  std::vector<std::string> a = base_args("strict", dir);
+  a.push_back("--strict");
+  const app::FitResult s = app::fit_app(a, true);
+  CHECK(s.code == 1);
+  CHECK(s.message.find("--strict") != std::string::npos);
+  CHECK(s.message.find("1 skipped") != std::string::npos);
+  CHECK_FALSE(nn::file_exists(kRoot + "/strict_out/results.json"));
+  // Nobody in any frame: an error naming the folder.
+  const std::string none = kRoot + "/none_frames";
+  nn::make_dirs(none);
+  nn::write_file_atomic(none + "/000000.json", "{\"people\": []}");
+  const app::FitResult n = app::fit_app(base_args("none", none), true);
+  CHECK(n.code == 1);
+  CHECK(n.message.find("none_frames: no person in any frame") != std::string::npos);
+  // Bad values of the new options are usage errors.
+  std::vector<std::string> b = base_args("badfmt", frames_dir("badfmt"));
+  set_arg(b, "--keypoint-format", "body21");
+  CHECK(app::fit_app(b, true).code == 2);
+  set_arg(b, "--keypoint-format", "auto");
+  set_arg(b, "--person-box", "1,2,3");
+  CHECK(app::fit_app(b, true).code == 2);
+  std::vector<std::string> o = base_args("emptyout", frames_dir("emptyout"));
+  set_arg(o, "--out", "");
+  const app::FitResult e = app::fit_app(o, true);
+  CHECK(e.code == 2);
+  CHECK(e.message.find("--out") != std::string::npos);
+}
+
+TEST_CASE("phd_fit fits every shared real detector file as a user would", "[app][real]") {
+  const std::string shared = testutil::shared_data();
+  const std::string f = shared + "/real/format_cases";
+  if (shared.empty() || !nn::file_exists(f)) {
+    WARN("SKIPPED: no real detector files under ../shared/data (set PHD_SHARED_DATA)");
+    return;
+  }
+  const std::string small[] = {"--focal", "230", "--width", "153", "--height-px", "192", "--shape", f + "/zero_shape.json"};
+  struct Row {
+    const char* name;
+    std::vector<std::string> args;
+    int skipped;
+  };
+  const Row rows[] = {
+      {"Pose2Sim BODY_25B with an empty person",
+       {"--keypoints", f + "/p2s_associated_cam03", "--camera", shared + "/real/pose2sim_balancing/cam03/camera.json", "--shape",
+        f + "/zero_shape.json"},
+       1},
+      {"OpenPose BODY_25 with an empty frame", {"--keypoints", f + "/openpose_empty_frame"}, 1},
+      {"OpenPose COCO-18", {"--keypoints", f + "/openpose_coco18"}, 0},
+      {"mmpose >= 1.0",
+       {"--keypoints", f + "/mmpose1x_layout/S1_Directions_1.54138969_000001.json", "--camera", f + "/mmpose1x_layout/camera.json",
+        "--shape", f + "/zero_shape.json"},
+       0},
+      {"OpenPose naming with frames", {"--keypoints", f + "/openpose_naming/keypoints", "--frames", f + "/openpose_naming/frames"}, 0},
+  };
+  for (const Row& r : rows) {
+    INFO(r.name);
+    std::vector<std::string> a = r.args;
+    if (std::find(a.begin(), a.end(), "--camera") == a.end()) a.insert(a.end(), std::begin(small), std::end(small));
+    a.insert(a.end(), {"--out", kRoot + "/real_case", "--iterations", "3"});
+    if (std::find(a.begin(), a.end(), "--frames") == a.end()) a.push_back("--no-images");
+    const app::FitResult res = app::fit_app(a, true);
+    INFO(res.message);
+    REQUIRE(res.code == 0);
+    const std::string js = nn::read_file(kRoot + "/real_case/results.json");
+    CHECK(js.find("\"skipped\": " + std::to_string(r.skipped)) != std::string::npos);
+  }
+  // The overlay was drawn on the real frame (OpenPose's <image>_keypoints.json naming).
+  CHECK(nn::file_exists(kRoot + "/real_case/overlays/im1010.png"));
 }
