@@ -12,6 +12,7 @@
 #include "nn/io/npz.h"
 #include "tests/test_util.h"
 #include "tools/app/cli.h"
+#include "tools/app/export_app.h"
 #include "tools/app/fit_app.h"
 
 namespace {
@@ -212,6 +213,12 @@ TEST_CASE("phd_fit on real-video faults: empty frames skipped, --strict, nobody 
     CHECK(res.find("\"skipped\": 1") != std::string::npos);  // flag_counts
     CHECK(nn::file_exists(kRoot + "/empty_out/motion.bvh"));
     CHECK(nn::file_exists(kRoot + "/empty_out/motion.glb"));
+    // The same motion from results.json afterwards (phd_body export), byte for byte.
+    std::vector<std::string> ea = {"phd_body", "export", r.out_dir + "/results.json", "--bvh", kRoot + "/empty_out/again.bvh"};
+    std::vector<char*> argv;
+    for (std::string& x : ea) argv.push_back(&x[0]);
+    REQUIRE(app::export_command(int(argv.size()), argv.data()) == 0);
+    CHECK(nn::read_file(kRoot + "/empty_out/again.bvh") == nn::read_file(kRoot + "/empty_out/motion.bvh"));
   }
   // --strict: the flagged frame is an error, and nothing is written.
   const std::string dir = frames_dir("strict", "{\"people\": []}");

@@ -13,6 +13,7 @@
 #include "smpl/build/makehuman.h"
 #include "smpl/render/render.h"
 #include "tools/app/cli.h"
+#include "tools/app/export_app.h"
 
 namespace app {
 
@@ -143,7 +144,7 @@ int cmd_render(int argc, char** argv) {
 }  // namespace
 
 int body_main(int argc, char** argv) {
-  return run_commands("phd_body", {{"make", cmd_make}, {"info", cmd_info}, {"render", cmd_render}}, argc, argv);
+  return run_commands("phd_body", {{"make", cmd_make}, {"info", cmd_info}, {"render", cmd_render}, {"export", export_command}}, argc, argv);
 }
 
 }  // namespace app

@@ -1,0 +1,98 @@
+// tools/app/export_app.cpp — phd_body export: results.json -> anim::Motion -> BVH / glTF.
+#include "tools/app/export_app.h"
+
+#include <cstdio>
+#include <string>
+
+#include "nn/io/io.h"
+#include "nn/io/json.h"
+#include "smpl/export/bvh.h"
+#include "smpl/export/gltf.h"
+#include "tools/app/cli.h"
+
+namespace app {
+
+namespace {
+
+// n finite numbers of a JSON array into out; an IoError naming the file otherwise.
+void read_numbers(const json::Value& a, size_t n, double* out, const std::string& path, const std::string& what) {
+  if (!a.is_array() || a.size() != n) throw nn::IoError(path + ": " + what + " must hold " + std::to_string(n) + " numbers");
+  for (size_t i = 0; i < n; ++i) {
+    if (!a[i].is_number() || !std::isfinite(a[i].as_number())) throw nn::IoError(path + ": " + what + " has a non-finite value");
+    out[i] = a[i].as_number();
+  }
+}
+
+// The motion of a phd_fit results.json (skipped frames invalid: the exporters hold the last pose).
+anim::Motion read_motion(const std::string& path, const json::Value& js, double fps) {
+  anim::Motion m;
+  m.fps = fps;
+  const json::Value& beta = js.at("subject").at("beta");
+  m.beta.resize(beta.size());
+  read_numbers(beta, beta.size(), m.beta.data(), path, "subject.beta");
+  const json::Value& frames = js.at("frames");
+  for (size_t i = 0; i < frames.size(); ++i) {
+    const json::Value& f = frames[i];
+    std::array<double, 72> pose{};
+    std::array<double, 3> pelvis{};
+    const bool ok = f.at("ok").as_bool();
+    if (ok) {
+      const std::string w = "frame " + std::to_string(i);
+      read_numbers(f.at("phi"), 3, pose.data(), path, w + " phi");
+      read_numbers(f.at("theta"), 69, pose.data() + 3, path, w + " theta");
+      read_numbers(f.at("pelvis"), 3, pelvis.data(), path, w + " pelvis");
+    }
+    m.pose.push_back(pose);
+    m.pelvis.push_back(pelvis);
+    m.valid.push_back(ok);
+  }
+  return m;
+}
+
+smpl::Camera read_camera(const json::Value& js) {
+  const json::Value& c = js.at("settings").at("camera");
+  smpl::Camera K;
+  K.fx = c.at("fx").as_number(), K.fy = c.at("fy").as_number(), K.cx = c.at("cx").as_number(), K.cy = c.at("cy").as_number();
+  K.width = int(c.at("width").as_number()), K.height = int(c.at("height").as_number());
+  return K;
+}
+
+}  // namespace
+
+int export_command(int argc, char** argv) {
+  Cli cli("phd_body export RESULTS.json", "Write a phd_fit run's motion (its results.json) as BVH and / or binary glTF.");
+  cli.option("bvh", "", "the motion as BVH (the subject's skeleton, centimetres)")
+      .option("gltf", "", "the mesh, its skin, the motion and the video camera as binary glTF 2.0 (.glb)")
+      .option("fps", "30", "the video's frame rate")
+      .option("body-model", "", "body model .npz (default: the one the fit used)");
+  cli.flag("camera-frame", "root motion in the camera frame (x right, y down, z forward) instead of the Y-up world");
+  if (cli.parse_or_help(argc, argv, 2)) return 0;
+  if (cli.positional().size() != 1) throw UsageError("give one results.json");
+  if (cli.str("bvh").empty() && cli.str("gltf").empty()) throw UsageError("give --bvh FILE and / or --gltf FILE");
+  const double fps = cli.num("fps");
+  if (!(fps > 0 && fps <= 1000)) throw UsageError("--fps must be in (0, 1000]");
+  const std::string path = cli.positional()[0];
+  json::Value js;
+  anim::Motion m;
+  smpl::Camera K;
+  std::string model_path = cli.str("body-model");
+  try {
+    js = json::Value::parse(nn::read_file(path), path);
+    m = read_motion(path, js, fps);
+    K = read_camera(js);
+    if (model_path.empty()) model_path = js.at("settings").at("body_model").as_string();
+  } catch (const json::Error& e) {
+    throw nn::IoError(path + ": not a phd_fit results.json (" + e.what() + ")");
+  }
+  const smpl::BodyModel model = smpl::BodyModel::load(model_path);
+  anim::ExportOptions o;
+  if (cli.on("camera-frame")) o.frame = anim::RootFrame::Camera;
+  if (!cli.str("bvh").empty()) anim::write_bvh(cli.str("bvh"), model, m, o);
+  if (!cli.str("gltf").empty()) anim::write_glb(cli.str("gltf"), model, m, o, &K);
+  std::printf("phd_body export: %d frames of %s%s%s\n", m.frames(), path.c_str(),
+              cli.str("bvh").empty() ? "" : (" -> " + cli.str("bvh")).c_str(),
+              cli.str("gltf").empty() ? "" : (" -> " + cli.str("gltf")).c_str());
+  return 0;
+}
+
+}  // namespace app
