@@ -30,5 +30,6 @@ void run_synth();
 void run_pointdit();
 void run_fitter();
 void run_summary();
+void run_video();  // not in "all": minutes of work and gigabytes of overlays
 
 }  // namespace bench
