@@ -1,7 +1,7 @@
 // phd/data/keypoints_io.h — the files a user brings: 2D keypoints as real detectors write
 // them, a camera, a subject.
 //
-// Keypoint layouts (docs/method.md §10 lists every index map):
+// Keypoint layouts (docs/method.md §13 lists every index map):
 //   coco17   COCO-17 order: mmpose 0.x / ViTPose / Sapiens lists [{"keypoints": [x, y, s] x 17,
 //            "bbox": [x, y, w, h], "score"}] (or one such object); mmpose >= 1.0 predictions
 //            {"instance_info": [{"keypoints": [[x, y]] x 17, "keypoint_scores": [17],
