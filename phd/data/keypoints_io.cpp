@@ -557,7 +557,7 @@ smpl::Camera read_camera(const std::string& path) {
   return K;
 }
 
-void write_camera(const std::string& path, const smpl::Camera& K) {
+json::Value camera_json(const smpl::Camera& K) {
   json::Value js = json::Value::object();
   js.set("width", K.width);
   js.set("height", K.height);
@@ -565,8 +565,10 @@ void write_camera(const std::string& path, const smpl::Camera& K) {
   js.set("fy", K.fy);
   js.set("cx", K.cx);
   js.set("cy", K.cy);
-  nn::write_file_atomic(path, js.dump(2) + "\n");
+  return js;
 }
+
+void write_camera(const std::string& path, const smpl::Camera& K) { nn::write_file_atomic(path, camera_json(K).dump(2) + "\n"); }
 
 Subject read_subject(const std::string& path) {
   const json::Value js = parse_text(nn::read_file(path), path);

@@ -29,6 +29,7 @@
 #include <string>
 #include <vector>
 
+#include "nn/io/json.h"
 #include "smpl/body_model.h"
 #include "smpl/camera.h"
 
@@ -100,6 +101,8 @@ extern const int kBody25OfCoco[smpl::kCocoKeypoints];
 // fx and fy; cx, cy default to the image centre).
 smpl::Camera read_camera(const std::string& path);
 void write_camera(const std::string& path, const smpl::Camera& K);
+// The camera file's object (results files embed it).
+json::Value camera_json(const smpl::Camera& K);
 
 // {"height": metres, "weight": kilograms}; either may be absent (NaN here).
 struct Subject {

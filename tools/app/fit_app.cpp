@@ -460,14 +460,7 @@ json::Value settings_json(const FitJob& job) {
   const bool given = fo.init == phd::InitSource::Given, previous = fo.init == phd::InitSource::Previous;
   settings.set("init", given ? "given" : previous ? "previous frame" : "prior sample");
   settings.set("seed", double(fo.seed));
-  json::Value camera = json::Value::object();
-  camera.set("fx", job.K.fx);
-  camera.set("fy", job.K.fy);
-  camera.set("cx", job.K.cx);
-  camera.set("cy", job.K.cy);
-  camera.set("width", job.K.width);
-  camera.set("height", job.K.height);
-  settings.set("camera", camera);
+  settings.set("camera", phd::camera_json(job.K));
   return settings;
 }
 
