@@ -547,69 +547,77 @@ std::vector<int> keypoint_vertices(const std::vector<double>& v, const std::map<
   return ids;
 }
 
-}  // namespace
-
 // ---------------------------------------------------------------------------
+// The build's steps
 
-BodyModel build_from_makehuman(const MakeHumanOptions& opt, MakeHumanReport* report, const Progress& progress) {
-  const auto t0 = std::chrono::steady_clock::now();
-  const std::string& dir = opt.data_dir;
-  auto say = [&](const std::string& what, double f) {
-    if (progress) progress(what, f);
-  };
-  if (opt.gender != "neutral" && opt.gender != "female" && opt.gender != "male")
-    throw std::invalid_argument("gender must be neutral, female or male, not \"" + opt.gender + "\"");
-  if (opt.samples < opt.components || opt.components < 10)
-    throw std::invalid_argument("need at least 10 components and more samples than components");
+void tell(const Progress& progress, const std::string& what, double f) {
+  if (progress) progress(what, f);
+}
 
-  say("reading the base mesh and rig", 0);
-  const Mesh mesh = read_obj(dir + "/3dobjs/base.obj");
-  const auto groups = read_groups(dir + "/mesh_metadata/basemesh_vertex_groups.json");
-  {
-    const auto b = groups.find("body");
-    if (b == groups.end() || b->second.size() != size_t(kBodyVerts) || b->second.front() != 0)
-      throw nn::IoError(dir + ": the \"body\" vertex group is not vertices 0.." + std::to_string(kBodyVerts - 1));
-  }
-  const Rig rig = read_rig(dir, groups);
-  int caps = 0;
-  const std::vector<int> tri = body_triangles(mesh, &caps);
-
-  // The left/right map of the body vertices.
+// The left/right map of the body vertices.
+std::vector<int> read_mirror(const std::string& dir) {
   std::vector<int> mirror(size_t(kBodyVerts), -1);
-  {
-    const std::string path = dir + "/mesh_metadata/hm08.mirror";
-    const std::string text = nn::read_file(path);
-    const char* p = text.c_str();
-    char* e;
-    while (*p) {
-      const long a = std::strtol(p, &e, 10);
-      if (e == p) break;
-      const long b = std::strtol(e, &e, 10);
-      p = e;
-      while (*p && *p != '\n') ++p;
-      if (a >= 0 && a < kBodyVerts) {
-        if (b < 0 || b >= kBodyVerts) throw nn::IoError(path + ": body vertex " + std::to_string(a) + " mirrors outside the body");
-        mirror[size_t(a)] = int(b);
-      }
+  const std::string path = dir + "/mesh_metadata/hm08.mirror";
+  const std::string text = nn::read_file(path);
+  const char* p = text.c_str();
+  char* e;
+  while (*p) {
+    const long a = std::strtol(p, &e, 10);
+    if (e == p) break;
+    const long b = std::strtol(e, &e, 10);
+    p = e;
+    while (*p && *p != '\n') ++p;
+    if (a >= 0 && a < kBodyVerts) {
+      if (b < 0 || b >= kBodyVerts) throw nn::IoError(path + ": body vertex " + std::to_string(a) + " mirrors outside the body");
+      mirror[size_t(a)] = int(b);
     }
-    for (int i = 0; i < kBodyVerts; ++i)
-      if (mirror[size_t(i)] < 0 || mirror[size_t(mirror[size_t(i)])] != i)
-        throw nn::IoError(path + ": the mirror map is not an involution at vertex " + std::to_string(i));
   }
+  for (int i = 0; i < kBodyVerts; ++i)
+    if (mirror[size_t(i)] < 0 || mirror[size_t(mirror[size_t(i)])] != i)
+      throw nn::IoError(path + ": the mirror map is not an involution at vertex " + std::to_string(i));
+  return mirror;
+}
 
-  // Samples: [vertices; joints] per row, T-posed, with mirror images.
-  TargetLibrary targets(dir);
-  nn::Rng rng(opt.seed);
-  const int D = kBodyVerts * 3 + kJoints * 3;
-  const int N = 2 * opt.samples;
-  Eigen::MatrixXd X(N, D);  // row-major use: X.row(i)
-  std::vector<double> heights, weights_kg;
-  auto make_sample = [&](const Phenotype& ph, std::vector<double>& verts, std::vector<double>& J) {
+// What a build reads from the MakeHuman folder.
+struct Sources {
+  explicit Sources(const std::string& dir) : dir(dir), targets(dir) {}
+
+  std::string dir;
+  Mesh mesh;
+  std::map<std::string, std::vector<int>> groups;
+  Rig rig;
+  std::vector<int> tri;     // the body's triangles, holes capped
+  std::vector<int> mirror;  // per body vertex: its mirror image
+  TargetLibrary targets;
+
+  // A phenotype's body vertices and joints, T-posed.
+  void make_sample(const Phenotype& ph, std::vector<double>& verts, std::vector<double>& J) {
     const std::vector<double> full = targets.mesh(mesh.v, ph);
     J = joint_positions(rig, full);
     verts.assign(full.begin(), full.begin() + kBodyVerts * 3);
     t_pose(verts, J, rig.weights);
-  };
+  }
+};
+
+void read_sources(Sources& src) {
+  const std::string& dir = src.dir;
+  src.mesh = read_obj(dir + "/3dobjs/base.obj");
+  src.groups = read_groups(dir + "/mesh_metadata/basemesh_vertex_groups.json");
+  {
+    const auto b = src.groups.find("body");
+    if (b == src.groups.end() || b->second.size() != size_t(kBodyVerts) || b->second.front() != 0)
+      throw nn::IoError(dir + ": the \"body\" vertex group is not vertices 0.." + std::to_string(kBodyVerts - 1));
+  }
+  src.rig = read_rig(dir, src.groups);
+  int caps = 0;
+  src.tri = body_triangles(src.mesh, &caps);
+  src.mirror = read_mirror(dir);
+}
+
+// Samples: per phenotype a row [vertices; joints] of X, T-posed, and its mirror image
+// below it. Returns the held-out phenotypes, drawn after the samples.
+std::vector<Phenotype> sample_rows(Sources& src, const MakeHumanOptions& opt, const Progress& progress, Eigen::MatrixXd& X) {
+  nn::Rng rng(opt.seed);
   std::vector<Phenotype> holdout_ph;
   for (int s = 0; s < opt.samples + opt.holdout; ++s) {
     const Phenotype ph = sample_phenotype(rng, opt.gender);
@@ -618,7 +626,8 @@ BodyModel build_from_makehuman(const MakeHumanOptions& opt, MakeHumanReport* rep
       continue;
     }
     std::vector<double> v, J;
-    make_sample(ph, v, J);
+    src.make_sample(ph, v, J);
+    const std::vector<int>& mirror = src.mirror;
     for (int i = 0; i < kBodyVerts * 3; ++i) X(2 * s, i) = v[size_t(i)];
     for (int i = 0; i < kJoints * 3; ++i) X(2 * s, kBodyVerts * 3 + i) = kJointScale * J[size_t(i)];
     for (int i = 0; i < kBodyVerts; ++i)
@@ -626,53 +635,56 @@ BodyModel build_from_makehuman(const MakeHumanOptions& opt, MakeHumanReport* rep
     for (int j = 0; j < kJoints; ++j)
       for (int c = 0; c < 3; ++c)
         X(2 * s + 1, kBodyVerts * 3 + j * 3 + c) = kJointScale * (c == 0 ? -1 : 1) * J[size_t(kMirrorJoints[j]) * 3 + size_t(c)];
-    if (s % 20 == 0) say("building phenotype meshes", 0.05 + 0.55 * s / opt.samples);
+    if (s % 20 == 0) tell(progress, "building phenotype meshes", 0.05 + 0.55 * s / opt.samples);
   }
+  return holdout_ph;
+}
 
-  say("principal components", 0.6);
-  const Eigen::RowVectorXd mean = X.colwise().mean();
-  X.rowwise() -= mean;
+struct Pca {
+  Eigen::RowVectorXd mean;
+  Eigen::MatrixXd comps;  // [D, K] unit-norm principal directions
+  std::vector<double> stddev;
+  double total_var = 0, var10 = 0;  // all the variance, that of the first 10 components
+};
+
+// The first K principal components of the rows of X (X is centred in place).
+Pca principal_components(Eigen::MatrixXd& X, int K) {
+  const int N = int(X.rows()), D = int(X.cols());
+  Pca pc;
+  pc.mean = X.colwise().mean();
+  X.rowwise() -= pc.mean;
   // Gram matrix X X^T [N, N] (X is column-major in Eigen: pass it as X^T row-major).
   Eigen::MatrixXd gram(N, N);
   nn::gemm<double>(true, false, N, N, D, 1.0, X.data(), N, X.data(), N, 0.0, gram.data(), N);
   Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(gram);
-  const int K = opt.components;
-  Eigen::MatrixXd comps(D, K);  // unit-norm principal directions
-  std::vector<double> stddev(static_cast<size_t>(K));
-  double total_var = eig.eigenvalues().sum(), var10 = 0;
+  pc.comps.resize(D, K);
+  pc.stddev.resize(static_cast<size_t>(K));
+  pc.total_var = eig.eigenvalues().sum();
   for (int k = 0; k < K; ++k) {
     const int idx = N - 1 - k;  // eigenvalues ascend
     const double lam = std::max(eig.eigenvalues()(idx), 0.0);
-    comps.col(k) = X.transpose() * eig.eigenvectors().col(idx) / std::sqrt(lam);
+    pc.comps.col(k) = X.transpose() * eig.eigenvectors().col(idx) / std::sqrt(lam);
     // Sign convention: the largest entry of each component is positive (reproducible files).
     Eigen::Index at;
-    comps.col(k).cwiseAbs().maxCoeff(&at);
-    if (comps(at, k) < 0) comps.col(k) *= -1;
-    stddev[size_t(k)] = std::sqrt(lam / (N - 1));
-    if (k < 10) var10 += lam;
+    pc.comps.col(k).cwiseAbs().maxCoeff(&at);
+    if (pc.comps(at, k) < 0) pc.comps.col(k) *= -1;
+    pc.stddev[size_t(k)] = std::sqrt(lam / (N - 1));
+    if (k < 10) pc.var10 += lam;
   }
+  return pc;
+}
 
-  BodyModel m;
-  m.source = dir;
-  m.V = kBodyVerts;
-  m.B = K;
-  m.F = int(tri.size() / 3);
-  m.faces = tri;
-  m.v_template.assign(mean.data(), mean.data() + kBodyVerts * 3);
-  m.shapedirs.assign(size_t(kBodyVerts) * 3 * K, 0.0);
-  for (int i = 0; i < kBodyVerts * 3; ++i)
-    for (int k = 0; k < K; ++k) m.shapedirs[size_t(i) * K + size_t(k)] = comps(i, k) * stddev[size_t(k)];
-  std::copy(kParents, kParents + kJoints, m.parents);
-  m.weights = rig.weights;
-  m.mirror_vertex_ids = mirror;
-
-  // Joint regressor: per joint, weights w over the kCand template vertices nearest to
-  // it that reproduce the joint exactly over the whole shape space (the mean and every
-  // component: 3 (1 + K) equations) and sum to one, with the smallest locality-weighted
-  // norm  sum_k (1 + (d_k / d_0)^2) w_k^2  (d_k: distance to the joint): the
-  // minimum-norm solution w = L^-1 C^T (C L^-1 C^T)^-1 e of C w = e.
-  say("joint regressor", 0.75);
-  m.J_regressor.assign(size_t(kJoints) * kBodyVerts, 0.0);
+// Joint regressor: per joint, weights w over the kCand template vertices nearest to
+// it that reproduce the joint exactly over the whole shape space (the mean and every
+// component: 3 (1 + K) equations) and sum to one, with the smallest locality-weighted
+// norm  sum_k (1 + (d_k / d_0)^2) w_k^2  (d_k: distance to the joint): the
+// minimum-norm solution w = L^-1 C^T (C L^-1 C^T)^-1 e of C w = e.
+std::vector<double> joint_regressor(const Pca& pc) {
+  const Eigen::RowVectorXd& mean = pc.mean;
+  const Eigen::MatrixXd& comps = pc.comps;
+  const std::vector<double>& stddev = pc.stddev;
+  const int K = int(comps.cols());
+  std::vector<double> reg(size_t(kJoints) * kBodyVerts, 0.0);
   const int kCand = 3000;  // held-out error falls with the count: 2.2 mm at 300, 1.2 mm at 3000
   const int rows = 3 * (1 + K) + 1;
   for (int j = 0; j < kJoints; ++j) {
@@ -703,34 +715,144 @@ BodyModel build_from_makehuman(const MakeHumanOptions& opt, MakeHumanReport* rep
     Eigen::MatrixXd S = C * inv_l.asDiagonal() * C.transpose();
     S.diagonal().array() += 1e-12 * S.diagonal().maxCoeff();
     const Eigen::VectorXd w = inv_l.asDiagonal() * C.transpose() * S.ldlt().solve(e);
-    for (int q = 0; q < kCand; ++q) m.J_regressor[size_t(j) * kBodyVerts + size_t(d[size_t(q)].second)] = w(q);
+    for (int q = 0; q < kCand; ++q) reg[size_t(j) * kBodyVerts + size_t(d[size_t(q)].second)] = w(q);
   }
+  return reg;
+}
 
-  // Keypoint vertices, from the base mesh with its joint cubes (ids are topological).
-  say("keypoint, surface and height vertices", 0.85);
-  {
-    std::vector<double> base_m = mesh.v;
-    for (double& x : base_m) x *= kDecimetre;
-    std::vector<int> part(static_cast<size_t>(kBodyVerts));
-    for (int i = 0; i < kBodyVerts; ++i) {
-      const double* w = rig.weights.data() + size_t(i) * kJoints;
-      part[size_t(i)] = int(std::max_element(w, w + kJoints) - w);
-    }
-    m.extra_vertex_ids = keypoint_vertices(base_m, groups, part, dir);
+// The model's template, faces, shape space, skinning and mirror map.
+BodyModel assemble(const Sources& src, const Pca& pc) {
+  const int K = int(pc.comps.cols());
+  BodyModel m;
+  m.source = src.dir;
+  m.V = kBodyVerts;
+  m.B = K;
+  m.F = int(src.tri.size() / 3);
+  m.faces = src.tri;
+  m.v_template.assign(pc.mean.data(), pc.mean.data() + kBodyVerts * 3);
+  m.shapedirs.assign(size_t(kBodyVerts) * 3 * K, 0.0);
+  for (int i = 0; i < kBodyVerts * 3; ++i)
+    for (int k = 0; k < K; ++k) m.shapedirs[size_t(i) * K + size_t(k)] = pc.comps(i, k) * pc.stddev[size_t(k)];
+  std::copy(kParents, kParents + kJoints, m.parents);
+  m.weights = src.rig.weights;
+  m.mirror_vertex_ids = src.mirror;
+  return m;
+}
+
+// Keypoint vertices, from the base mesh with its joint cubes (ids are topological).
+std::vector<int> base_keypoint_vertices(const Sources& src) {
+  std::vector<double> base_m = src.mesh.v;
+  for (double& x : base_m) x *= kDecimetre;
+  std::vector<int> part(static_cast<size_t>(kBodyVerts));
+  for (int i = 0; i < kBodyVerts; ++i) {
+    const double* w = src.rig.weights.data() + size_t(i) * kJoints;
+    part[size_t(i)] = int(std::max_element(w, w + kJoints) - w);
   }
-  // Height: the top of the head and the lowest vertex under each foot.
-  {
-    const double* v = m.v_template.data();
-    int top = 0, ls = -1, rs = -1;
-    for (int i = 0; i < kBodyVerts; ++i) {
-      if (std::abs(v[3 * i]) < 0.02 && v[3 * i + 1] > v[3 * top + 1]) top = i;
-      if (v[3 * i] > 0 && (ls < 0 || v[3 * i + 1] < v[3 * ls + 1])) ls = i;
-      if (v[3 * i] < 0 && (rs < 0 || v[3 * i + 1] < v[3 * rs + 1])) rs = i;
-    }
-    m.height_vertex_ids[0] = top;
-    m.height_vertex_ids[1] = ls;
-    m.height_vertex_ids[2] = rs;
+  return keypoint_vertices(base_m, src.groups, part, src.dir);
+}
+
+// Height: the top of the head and the lowest vertex under each foot.
+void choose_height_vertices(BodyModel& m) {
+  const double* v = m.v_template.data();
+  int top = 0, ls = -1, rs = -1;
+  for (int i = 0; i < kBodyVerts; ++i) {
+    if (std::abs(v[3 * i]) < 0.02 && v[3 * i + 1] > v[3 * top + 1]) top = i;
+    if (v[3 * i] > 0 && (ls < 0 || v[3 * i + 1] < v[3 * ls + 1])) ls = i;
+    if (v[3 * i] < 0 && (rs < 0 || v[3 * i + 1] < v[3 * rs + 1])) rs = i;
   }
+  m.height_vertex_ids[0] = top;
+  m.height_vertex_ids[1] = ls;
+  m.height_vertex_ids[2] = rs;
+}
+
+// Population means of height and weight over the training phenotypes (not mirrored:
+// a mirror image has the same measurements); X: the centred samples.
+void measure_population(BodyModel& m, const Eigen::MatrixXd& X, const Pca& pc, int samples) {
+  double hs = 0, ws = 0;
+  BodyModel probe = m;  // the same ids, one sample's mesh as its template
+  probe.B = 0;
+  probe.shapedirs.clear();
+  for (int s = 0; s < int(X.rows()); s += 2) {
+    for (int i = 0; i < kBodyVerts * 3; ++i) probe.v_template[size_t(i)] = X(s, i) + pc.mean(i);
+    const double none[1] = {0};
+    hs += body_height(probe, none, 0);
+    ws += body_weight(probe, none, 0);
+  }
+  m.mean_height = hs / samples;
+  m.mean_weight = ws / samples;
+}
+
+// The held-out phenotypes' errors: of the shape space (10 and all components) and of the
+// joint regressor against the rig.
+void holdout_errors(Sources& src, const std::vector<Phenotype>& holdout_ph, const Pca& pc, const BodyModel& m, MakeHumanReport* report) {
+  const Eigen::MatrixXd& comps = pc.comps;
+  const int D = int(comps.rows()), K = int(comps.cols());
+  double e10 = 0, eall = 0, ej = 0, ejmax = 0;
+  std::vector<double> joint_errors;
+  for (const Phenotype& ph : holdout_ph) {
+    std::vector<double> v, J;
+    src.make_sample(ph, v, J);
+    Eigen::VectorXd x(D);
+    for (int i = 0; i < kBodyVerts * 3; ++i) x(i) = v[size_t(i)];
+    for (int i = 0; i < kJoints * 3; ++i) x(kBodyVerts * 3 + i) = kJointScale * J[size_t(i)];
+    const Eigen::VectorXd xc = x - pc.mean.transpose();
+    const Eigen::VectorXd coef = comps.transpose() * xc;
+    for (int which = 0; which < 2; ++which) {
+      const int kk = which == 0 ? 10 : K;
+      const Eigen::VectorXd rec = comps.leftCols(kk) * coef.head(kk);
+      double e = 0;
+      for (int i = 0; i < kBodyVerts; ++i) e += (xc.segment(i * 3, 3) - rec.segment(i * 3, 3)).norm();
+      (which == 0 ? e10 : eall) += e / kBodyVerts;
+    }
+    for (int j = 0; j < kJoints; ++j) {
+      Vec3 r = Vec3::Zero();
+      for (int i = 0; i < kBodyVerts; ++i) {
+        const double w = m.J_regressor[size_t(j) * kBodyVerts + size_t(i)];
+        if (w != 0) r += w * Vec3(v[size_t(i) * 3], v[size_t(i) * 3 + 1], v[size_t(i) * 3 + 2]);
+      }
+      const double e = (r - Vec3(J[size_t(j) * 3], J[size_t(j) * 3 + 1], J[size_t(j) * 3 + 2])).norm();
+      ej += e;
+      ejmax = std::max(ejmax, e);
+      joint_errors.push_back(e);
+    }
+  }
+  const double nh = std::max<size_t>(holdout_ph.size(), 1);
+  report->pca_error_mm_10 = 1e3 * e10 / nh;
+  report->pca_error_mm_all = 1e3 * eall / nh;
+  report->regressor_error_mm = 1e3 * ej / (nh * kJoints);
+  report->regressor_error_max_mm = 1e3 * ejmax;
+  std::sort(joint_errors.begin(), joint_errors.end());
+  if (!joint_errors.empty()) report->regressor_error_p95_mm = 1e3 * joint_errors[joint_errors.size() * 95 / 100];
+}
+
+}  // namespace
+
+// ---------------------------------------------------------------------------
+
+BodyModel build_from_makehuman(const MakeHumanOptions& opt, MakeHumanReport* report, const Progress& progress) {
+  const auto t0 = std::chrono::steady_clock::now();
+  if (opt.gender != "neutral" && opt.gender != "female" && opt.gender != "male")
+    throw std::invalid_argument("gender must be neutral, female or male, not \"" + opt.gender + "\"");
+  if (opt.samples < opt.components || opt.components < 10)
+    throw std::invalid_argument("need at least 10 components and more samples than components");
+
+  tell(progress, "reading the base mesh and rig", 0);
+  Sources src(opt.data_dir);
+  read_sources(src);
+
+  Eigen::MatrixXd X(2 * opt.samples, kBodyVerts * 3 + kJoints * 3);  // row-major use: X.row(i)
+  const std::vector<Phenotype> holdout_ph = sample_rows(src, opt, progress, X);
+
+  tell(progress, "principal components", 0.6);
+  const Pca pc = principal_components(X, opt.components);
+  BodyModel m = assemble(src, pc);
+
+  tell(progress, "joint regressor", 0.75);
+  m.J_regressor = joint_regressor(pc);
+
+  tell(progress, "keypoint, surface and height vertices", 0.85);
+  m.extra_vertex_ids = base_keypoint_vertices(src);
+  choose_height_vertices(m);
   m.finalize();
   // Outward faces: a positive volume.
   {
@@ -740,65 +862,14 @@ BodyModel build_from_makehuman(const MakeHumanOptions& opt, MakeHumanReport* rep
   }
   m.surface_vertex_ids = choose_surface_vertices(m);
 
-  // Population means of height and weight over the training phenotypes (not mirrored:
-  // a mirror image has the same measurements).
-  say("measurements and held-out errors", 0.9);
-  {
-    double hs = 0, ws = 0;
-    BodyModel probe = m;  // the same ids, one sample's mesh as its template
-    probe.B = 0;
-    probe.shapedirs.clear();
-    for (int s = 0; s < N; s += 2) {
-      for (int i = 0; i < kBodyVerts * 3; ++i) probe.v_template[size_t(i)] = X(s, i) + mean(i);
-      const double none[1] = {0};
-      hs += body_height(probe, none, 0);
-      ws += body_weight(probe, none, 0);
-    }
-    m.mean_height = hs / opt.samples;
-    m.mean_weight = ws / opt.samples;
-  }
+  tell(progress, "measurements and held-out errors", 0.9);
+  measure_population(m, X, pc, opt.samples);
   if (report) {
-    double e10 = 0, eall = 0, ej = 0, ejmax = 0;
-    std::vector<double> joint_errors;
-    for (const Phenotype& ph : holdout_ph) {
-      std::vector<double> v, J;
-      make_sample(ph, v, J);
-      Eigen::VectorXd x(D);
-      for (int i = 0; i < kBodyVerts * 3; ++i) x(i) = v[size_t(i)];
-      for (int i = 0; i < kJoints * 3; ++i) x(kBodyVerts * 3 + i) = kJointScale * J[size_t(i)];
-      const Eigen::VectorXd xc = x - mean.transpose();
-      const Eigen::VectorXd coef = comps.transpose() * xc;
-      for (int which = 0; which < 2; ++which) {
-        const int kk = which == 0 ? 10 : K;
-        const Eigen::VectorXd rec = comps.leftCols(kk) * coef.head(kk);
-        double e = 0;
-        for (int i = 0; i < kBodyVerts; ++i) e += (xc.segment(i * 3, 3) - rec.segment(i * 3, 3)).norm();
-        (which == 0 ? e10 : eall) += e / kBodyVerts;
-      }
-      for (int j = 0; j < kJoints; ++j) {
-        Vec3 r = Vec3::Zero();
-        for (int i = 0; i < kBodyVerts; ++i) {
-          const double w = m.J_regressor[size_t(j) * kBodyVerts + size_t(i)];
-          if (w != 0) r += w * Vec3(v[size_t(i) * 3], v[size_t(i) * 3 + 1], v[size_t(i) * 3 + 2]);
-        }
-        const double e = (r - Vec3(J[size_t(j) * 3], J[size_t(j) * 3 + 1], J[size_t(j) * 3 + 2])).norm();
-        ej += e;
-        ejmax = std::max(ejmax, e);
-        joint_errors.push_back(e);
-      }
-    }
-    const double nh = std::max<size_t>(holdout_ph.size(), 1);
-    report->pca_error_mm_10 = 1e3 * e10 / nh;
-    report->pca_error_mm_all = 1e3 * eall / nh;
-    report->regressor_error_mm = 1e3 * ej / (nh * kJoints);
-    report->regressor_error_max_mm = 1e3 * ejmax;
-    std::sort(joint_errors.begin(), joint_errors.end());
-    if (!joint_errors.empty()) report->regressor_error_p95_mm = 1e3 * joint_errors[joint_errors.size() * 95 / 100];
-    report->explained_variance_10 = var10 / total_var;
+    holdout_errors(src, holdout_ph, pc, m, report);
+    report->explained_variance_10 = pc.var10 / pc.total_var;
     report->seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    (void)caps;
   }
-  say("done", 1);
+  tell(progress, "done", 1);
   return m;
 }
 

@@ -211,18 +211,22 @@ struct BvhJoint {
   int line = 0;
 };
 
-}  // namespace
+// The BVH reader: the hierarchy's joints as they are read, then the clip they fill.
+struct BvhReader {
+  BvhReader(const std::string& text, const std::string& source, double scale) : tk(text, source), source(source), scale(scale) {}
 
-Clip parse_bvh(const std::string& text, const std::string& source, double scale) {
-  Tokens tk(text, source);
-  std::string_view t = tk.next();
-  if (!iequals(t, "HIERARCHY")) tk.fail("expected HIERARCHY, found '" + printable(t) + "' (not a BVH file?)");
-
+  Tokens tk;
+  const std::string& source;
+  const double scale;
   std::vector<BvhJoint> js;
   int C = 0;               // channels, all joints
   std::vector<int> stack;  // open blocks
   std::unordered_set<std::string> names;
-  auto open = [&](const std::string& name, bool end_site) {
+  Clip clip;
+  bool joint_translations = false;
+
+  // A joint (or End Site) whose '{' comes next.
+  void open(const std::string& name, bool end_site) {
     BvhJoint j;
     j.name = name;
     j.parent = stack.empty() ? -1 : stack.back();
@@ -234,18 +238,30 @@ Clip parse_bvh(const std::string& text, const std::string& source, double scale)
               printable(b) + "'");
     stack.push_back(int(js.size()));
     js.push_back(std::move(j));
-  };
-
-  t = tk.next();
-  if (!iequals(t, "ROOT")) tk.fail("expected ROOT, found '" + printable(t) + "'");
-  {
-    const std::string_view n = tk.expect("the root's name");
-    if (n == "{") tk.fail("ROOT without a name");
-    names.insert(std::string(n));
-    open(std::string(n), false);
   }
-  while (!stack.empty()) {
-    t = tk.next();
+
+  // The count and names after CHANNELS.
+  void channels(BvhJoint& cur) {
+    if (cur.end_site) tk.fail("an End Site has no CHANNELS");
+    if (cur.has_channels) tk.fail("second CHANNELS in '" + printable(cur.name) + "'");
+    long long n;
+    const std::string_view c = tk.expect("the channel count");
+    if (!to_count(c, 1000, &n)) tk.fail("bad channel count '" + printable(c) + "'");
+    for (long long k = 0; k < n; ++k) {
+      const std::string_view ch = tk.expect("a channel name");
+      const int code = channel_code(ch);
+      if (code < 0)
+        tk.fail("unknown channel '" + printable(ch) + "' (expected " + std::to_string(n) +
+                " of Xposition Yposition Zposition Xrotation Yrotation Zrotation)");
+      cur.channels.push_back(code);
+    }
+    cur.has_channels = true;
+    cur.first_channel = C;  // frame values follow the order of the CHANNELS lines
+    C += int(n);
+  }
+
+  // One keyword inside the block of the innermost open joint.
+  void block_entry(std::string_view t) {
     BvhJoint& cur = js[size_t(stack.back())];
     if (t.empty()) {
       tk.fail("unexpected end of file inside '" + printable(cur.name) + "' (opened on line " + std::to_string(cur.line) + "): missing '}'");
@@ -254,22 +270,7 @@ Clip parse_bvh(const std::string& text, const std::string& source, double scale)
       for (int k = 0; k < 3; ++k) cur.offset(k) = tk.number("an OFFSET value");
       cur.has_offset = true;
     } else if (iequals(t, "CHANNELS")) {
-      if (cur.end_site) tk.fail("an End Site has no CHANNELS");
-      if (cur.has_channels) tk.fail("second CHANNELS in '" + printable(cur.name) + "'");
-      long long n;
-      const std::string_view c = tk.expect("the channel count");
-      if (!to_count(c, 1000, &n)) tk.fail("bad channel count '" + printable(c) + "'");
-      for (long long k = 0; k < n; ++k) {
-        const std::string_view ch = tk.expect("a channel name");
-        const int code = channel_code(ch);
-        if (code < 0)
-          tk.fail("unknown channel '" + printable(ch) + "' (expected " + std::to_string(n) +
-                  " of Xposition Yposition Zposition Xrotation Yrotation Zrotation)");
-        cur.channels.push_back(code);
-      }
-      cur.has_channels = true;
-      cur.first_channel = C;  // frame values follow the order of the CHANNELS lines
-      C += int(n);
+      channels(cur);
     } else if (iequals(t, "JOINT")) {
       if (cur.end_site) tk.fail("a JOINT inside an End Site");
       const std::string_view n = tk.expect("a joint name");
@@ -296,20 +297,33 @@ Clip parse_bvh(const std::string& text, const std::string& source, double scale)
     }
   }
 
-  // Names of the End Sites: "<parent>_end", numbered when taken.
-  for (BvhJoint& j : js)
-    if (j.end_site) j.name = unique_name(js[size_t(j.parent)].name + "_end", &names);
+  // HIERARCHY up to the root's closing '}'; then the clip's joints.
+  void hierarchy() {
+    std::string_view t = tk.next();
+    if (!iequals(t, "HIERARCHY")) tk.fail("expected HIERARCHY, found '" + printable(t) + "' (not a BVH file?)");
+    t = tk.next();
+    if (!iequals(t, "ROOT")) tk.fail("expected ROOT, found '" + printable(t) + "'");
+    {
+      const std::string_view n = tk.expect("the root's name");
+      if (n == "{") tk.fail("ROOT without a name");
+      names.insert(std::string(n));
+      open(std::string(n), false);
+    }
+    while (!stack.empty()) block_entry(tk.next());
 
-  Clip clip;
-  clip.source = source;
-  for (const BvhJoint& j : js) clip.joints.push_back(Joint{j.name, j.parent, j.offset * scale});
-  const int J = int(js.size());
+    // Names of the End Sites: "<parent>_end", numbered when taken.
+    for (BvhJoint& j : js)
+      if (j.end_site) j.name = unique_name(js[size_t(j.parent)].name + "_end", &names);
+
+    clip.source = source;
+    for (const BvhJoint& j : js) clip.joints.push_back(Joint{j.name, j.parent, j.offset * scale});
+    for (size_t j = 1; j < js.size(); ++j)
+      for (int c : js[j].channels) joint_translations |= c < 3;
+  }
 
   // Each frame is converted as soon as it is read: G_j = G_parent Rl_j.
-  bool joint_translations = false;
-  for (int j = 1; j < J; ++j)
-    for (int c : js[size_t(j)].channels) joint_translations |= c < 3;
-  auto emit = [&](const double* v) {
+  void emit(const double* v) {
+    const int J = int(js.size());
     const size_t base = clip.rotations.size();
     clip.rotations.resize(base + size_t(J));
     if (joint_translations) clip.translations.resize(base + size_t(J), Vec3::Zero());
@@ -334,96 +348,118 @@ Clip parse_bvh(const std::string& text, const std::string& source, double scale)
         if (joint_translations) clip.translations[base + size_t(j)] = tr * scale;
       }
     }
-  };
+  }
 
-  // MOTION
-  std::vector<double> row(static_cast<size_t>(C));
-  long long frames = 0;
-  double frame_time = 0;
-  t = tk.next();
-  if (!t.empty()) {
+  // MOTION up to the frame time (t: its first token); returns the frame count.
+  long long motion_header(std::string_view t, double* frame_time) {
     if (iequals(t, "ROOT")) tk.fail("a second ROOT is not supported");
     if (!iequals(t, "MOTION")) tk.fail("expected MOTION after the hierarchy, found '" + printable(t) + "'");
     t = tk.next();
     if (!iequals(t, "Frames:")) tk.fail("expected 'Frames:', found '" + printable(t) + "'");
+    long long frames;
     const std::string_view n = tk.expect("the frame count");
     if (!to_count(n, 1000000000, &frames)) tk.fail("bad frame count '" + printable(n) + "'");
     t = tk.next();
     const std::string_view t2 = tk.next();
     if (!iequals(t, "Frame") || !iequals(t2, "Time:")) tk.fail("expected 'Frame Time:', found '" + printable(t) + "'");
-    frame_time = tk.number("the frame time (seconds)");
-    if (!(frame_time > 0)) tk.fail("the frame time must be positive");
+    *frame_time = tk.number("the frame time (seconds)");
+    if (!(*frame_time > 0)) tk.fail("the frame time must be positive");
     tk.end_line("the frame time");
-    check_size(source, tk.line(), double(frames), J);
+    check_size(source, tk.line(), double(frames), double(js.size()));
+    return frames;
+  }
 
+  // Frame f (from 0) of `frames` into row: its line, past blank and comment lines.
+  void read_frame(long long f, long long frames, std::vector<double>* row) {
     const char*& p = tk.p_;
     const char* const end = tk.end_;
     int& line = tk.line_;
-    // A frame takes at least 2 bytes a value: no more room than the text can fill.
-    const double room = C > 0 ? std::min<double>(double(frames), double(end - p) / (2.0 * C) + 1) : double(frames);
-    clip.rotations.reserve(size_t(room) * size_t(J));
-    clip.root_position.reserve(size_t(room));
-    if (joint_translations) clip.translations.reserve(size_t(room) * size_t(J));
-    if (C == 0)
-      for (long long f = 0; f < frames; ++f) emit(nullptr);
-    for (long long f = 0; f < frames && C > 0; ++f) {
-      // Skip blank and comment lines.
-      while (true) {
-        while (p < end && blank(*p)) ++p;
-        if (p >= end)
-          fail_at(source, line,
-                  "truncated: 'Frames: " + std::to_string(frames) + "' but the data ends after " + std::to_string(f) + " frames");
-        if (*p == '#') {
-          while (p < end && *p != '\n') ++p;
-        }
-        if (p < end && *p == '\n') {
-          ++p;
-          ++line;
-          continue;
-        }
-        break;
-      }
-      int k = 0;
-      while (true) {
-        while (p < end && blank(*p)) ++p;
-        if (p >= end || *p == '\n' || *p == '#') break;
-        if (k == C)
-          fail_at(source, line, "frame " + std::to_string(f + 1) + " has more than " + std::to_string(C) + " values (the channel count)");
-        double v;
-        const char* q = scan_number(p, end, &v);
-        if (!q || (q < end && !space(*q) && *q != '#')) {
-          const char* b = p;
-          while (p < end && !space(*p)) ++p;
-          fail_at(source, line,
-                  "frame " + std::to_string(f + 1) + ": value " + std::to_string(k + 1) + " is not a number: '" +
-                      printable(std::string_view(b, size_t(p - b))) + "'");
-        }
-        row[size_t(k)] = v;
-        ++k;
-        p = q;
-      }
-      if (k < C)
+    // Skip blank and comment lines.
+    while (true) {
+      while (p < end && blank(*p)) ++p;
+      if (p >= end)
         fail_at(source, line,
-                "frame " + std::to_string(f + 1) + " has " + std::to_string(k) + " values, expected " + std::to_string(C) +
-                    " (the channel count)");
-      emit(row.data());
-      while (p < end && *p != '\n') ++p;
-      if (p < end) {
+                "truncated: 'Frames: " + std::to_string(frames) + "' but the data ends after " + std::to_string(f) + " frames");
+      if (*p == '#') {
+        while (p < end && *p != '\n') ++p;
+      }
+      if (p < end && *p == '\n') {
         ++p;
         ++line;
+        continue;
       }
+      break;
     }
-    t = tk.next();
-    if (!t.empty()) tk.fail("more data after the " + std::to_string(frames) + " frames that 'Frames:' announces: '" + printable(t) + "'");
+    int k = 0;
+    while (true) {
+      while (p < end && blank(*p)) ++p;
+      if (p >= end || *p == '\n' || *p == '#') break;
+      if (k == C)
+        fail_at(source, line, "frame " + std::to_string(f + 1) + " has more than " + std::to_string(C) + " values (the channel count)");
+      double v;
+      const char* q = scan_number(p, end, &v);
+      if (!q || (q < end && !space(*q) && *q != '#')) {
+        const char* b = p;
+        while (p < end && !space(*p)) ++p;
+        fail_at(source, line,
+                "frame " + std::to_string(f + 1) + ": value " + std::to_string(k + 1) + " is not a number: '" +
+                    printable(std::string_view(b, size_t(p - b))) + "'");
+      }
+      (*row)[size_t(k)] = v;
+      ++k;
+      p = q;
+    }
+    if (k < C)
+      fail_at(source, line,
+              "frame " + std::to_string(f + 1) + " has " + std::to_string(k) + " values, expected " + std::to_string(C) +
+                  " (the channel count)");
+    while (p < end && *p != '\n') ++p;
+    if (p < end) {
+      ++p;
+      ++line;
+    }
   }
 
-  clip.frames = int(frames);
-  if (frame_time > 0) {
-    clip.fps = 1 / frame_time;
-    const double r = std::round(clip.fps);
-    if (r >= 1 && std::fabs(clip.fps - r) <= 1e-4 * clip.fps) clip.fps = r;  // 0.00833333 s is 120 Hz
+  // MOTION, if the text goes on: the header and the frames.
+  void motion() {
+    std::vector<double> row(static_cast<size_t>(C));
+    long long frames = 0;
+    double frame_time = 0;
+    std::string_view t = tk.next();
+    if (!t.empty()) {
+      frames = motion_header(t, &frame_time);
+      const size_t J = js.size();
+      // A frame takes at least 2 bytes a value: no more room than the text can fill.
+      const double room = C > 0 ? std::min<double>(double(frames), double(tk.end_ - tk.p_) / (2.0 * C) + 1) : double(frames);
+      clip.rotations.reserve(size_t(room) * J);
+      clip.root_position.reserve(size_t(room));
+      if (joint_translations) clip.translations.reserve(size_t(room) * J);
+      if (C == 0)
+        for (long long f = 0; f < frames; ++f) emit(nullptr);
+      for (long long f = 0; f < frames && C > 0; ++f) {
+        read_frame(f, frames, &row);
+        emit(row.data());
+      }
+      t = tk.next();
+      if (!t.empty()) tk.fail("more data after the " + std::to_string(frames) + " frames that 'Frames:' announces: '" + printable(t) + "'");
+    }
+
+    clip.frames = int(frames);
+    if (frame_time > 0) {
+      clip.fps = 1 / frame_time;
+      const double r = std::round(clip.fps);
+      if (r >= 1 && std::fabs(clip.fps - r) <= 1e-4 * clip.fps) clip.fps = r;  // 0.00833333 s is 120 Hz
+    }
   }
-  return clip;
+};
+
+}  // namespace
+
+Clip parse_bvh(const std::string& text, const std::string& source, double scale) {
+  BvhReader r(text, source, scale);
+  r.hierarchy();
+  r.motion();
+  return std::move(r.clip);
 }
 
 Clip read_bvh(const std::string& path, double scale) { return parse_bvh(nn::read_file(path), path, scale); }
@@ -634,214 +670,259 @@ AsfLayout layout(const Asf& asf) {
   return L;
 }
 
-}  // namespace
+// The ASF reader: line by line, section by section; the bones as they are listed, then
+// ordered depth-first from the root by :hierarchy.
+class AsfReader {
+ public:
+  AsfReader(const std::string& text, const std::string& source) : source_(source), lines_(text) {
+    asf_.source = source;
+    asf_.root_order = {Dof::TX, Dof::TY, Dof::TZ, Dof::RX, Dof::RY, Dof::RZ};
+  }
 
-Asf parse_asf(const std::string& text, const std::string& source) {
-  Asf asf;
-  asf.source = source;
-  asf.root_order = {Dof::TX, Dof::TY, Dof::TZ, Dof::RX, Dof::RY, Dof::RZ};
-  Lines lines(text);
-  std::vector<std::string_view> tk;
-  auto fail = [&](const std::string& what) { fail_at(source, std::max(1, lines.line()), what); };
-  auto num = [&](size_t i, const char* what) {
-    if (i >= tk.size()) fail(std::string("missing ") + what);
-    double v;
-    if (!to_number(tk[i], &v)) fail(std::string("expected ") + what + ", found '" + printable(tk[i]) + "'");
-    return v;
-  };
-  auto vec3 = [&](size_t i, const char* what) { return Vec3(num(i, what), num(i + 1, what), num(i + 2, what)); };
+  Asf read() {
+    while (lines_.next(&tk_)) {
+      if (tk_.empty()) continue;
+      if (tk_[0][0] == ':' && !section_line()) continue;
+      const std::string_view k = tk_[0];
+      if (section_ == ":units") {
+        units_line(k);
+      } else if (section_ == ":root") {
+        root_line(k);
+      } else if (section_ == ":bonedata") {
+        bone_line(k);
+      } else if (section_ == ":hierarchy") {
+        hierarchy_line(k);
+      }
+    }
+    if (in_bone_) fail("end of file inside the bone begun on line " + std::to_string(raw_.back().line) + " (missing 'end')");
+    if (in_hierarchy_) fail("end of file inside :hierarchy (missing 'end')");
+    if (!bonedata_ && raw_.empty() && links_.empty() && section_.empty()) fail("no ASF sections (not an ASF file?)");
+    order_bones();
+    return std::move(asf_);
+  }
 
-  std::string section;
+ private:
   struct Raw {
     AsfBone bone;
     Vec3 axis_deg = Vec3::Zero();  // in the file's angle unit
     int line = 0;
     bool has_name = false;
   };
-  std::vector<Raw> raw;
-  bool in_bone = false, in_hierarchy = false, hierarchy_done = false, bonedata = false;
-  std::unordered_map<std::string, int> index;  // bone name -> raw index
-  std::vector<int> parent_line;
-  Vec3 root_orientation = Vec3::Zero();
-  std::vector<std::pair<std::string, std::vector<std::string>>> links;
-  std::vector<int> link_lines;
 
-  while (lines.next(&tk)) {
-    if (tk.empty()) continue;
-    if (tk[0][0] == ':') {
-      if (in_bone)
-        fail("'" + printable(tk[0]) + "' inside a bone (missing 'end' for the bone begun on line " + std::to_string(raw.back().line) + ")");
-      if (in_hierarchy) fail("'" + printable(tk[0]) + "' inside :hierarchy (missing 'end')");
-      section = std::string(tk[0]);
-      for (char& c : section) c = char(std::tolower(static_cast<unsigned char>(c)));
-      if (section == ":bonedata") bonedata = true;
-      if (section == ":units" && tk.size() >= 3) {  // ":units length 0.45" on one line
-        tk.erase(tk.begin());
-      } else {
-        continue;
-      }
+  [[noreturn]] void fail(const std::string& what) const { fail_at(source_, std::max(1, lines_.line()), what); }
+  double num(size_t i, const char* what) const {
+    if (i >= tk_.size()) fail(std::string("missing ") + what);
+    double v;
+    if (!to_number(tk_[i], &v)) fail(std::string("expected ") + what + ", found '" + printable(tk_[i]) + "'");
+    return v;
+  }
+  Vec3 vec3(size_t i, const char* what) const { return Vec3(num(i, what), num(i + 1, what), num(i + 2, what)); }
+
+  // A line that starts with ':' opens a section; false when nothing else is on it.
+  bool section_line() {
+    if (in_bone_)
+      fail("'" + printable(tk_[0]) + "' inside a bone (missing 'end' for the bone begun on line " + std::to_string(raw_.back().line) + ")");
+    if (in_hierarchy_) fail("'" + printable(tk_[0]) + "' inside :hierarchy (missing 'end')");
+    section_ = std::string(tk_[0]);
+    for (char& c : section_) c = char(std::tolower(static_cast<unsigned char>(c)));
+    if (section_ == ":bonedata") bonedata_ = true;
+    if (section_ == ":units" && tk_.size() >= 3) {  // ":units length 0.45" on one line
+      tk_.erase(tk_.begin());
+      return true;
     }
-    const std::string_view k = tk[0];
-    if (section == ":units") {
-      if (iequals(k, "length")) {
-        const double u = num(1, "the length unit");
-        if (!(u > 0)) fail("the length unit must be positive");
-        asf.metres_per_unit = 0.0254 / u;
-      } else if (iequals(k, "angle")) {
-        if (tk.size() < 2) fail("missing the angle unit");
-        if (iequals(tk[1], "deg") || iequals(tk[1], "degrees")) {
-          asf.degrees = true;
-        } else if (iequals(tk[1], "rad") || iequals(tk[1], "radians")) {
-          asf.degrees = false;
-        } else {
-          fail("unknown angle unit '" + printable(tk[1]) + "' (deg or rad)");
-        }
+    return false;
+  }
+
+  void units_line(std::string_view k) {
+    if (iequals(k, "length")) {
+      const double u = num(1, "the length unit");
+      if (!(u > 0)) fail("the length unit must be positive");
+      asf_.metres_per_unit = 0.0254 / u;
+    } else if (iequals(k, "angle")) {
+      if (tk_.size() < 2) fail("missing the angle unit");
+      if (iequals(tk_[1], "deg") || iequals(tk_[1], "degrees")) {
+        asf_.degrees = true;
+      } else if (iequals(tk_[1], "rad") || iequals(tk_[1], "radians")) {
+        asf_.degrees = false;
+      } else {
+        fail("unknown angle unit '" + printable(tk_[1]) + "' (deg or rad)");
       }
-    } else if (section == ":root") {
-      if (iequals(k, "order")) {
-        asf.root_order.clear();
-        for (size_t i = 1; i < tk.size(); ++i) {
-          Dof d;
-          if (!parse_dof(tk[i], &d) || d == Dof::L) fail("unknown root order entry '" + printable(tk[i]) + "' (TX TY TZ RX RY RZ)");
-          asf.root_order.push_back(d);
-        }
-      } else if (iequals(k, "axis")) {
-        if (tk.size() < 2 || !parse_order(tk[1], asf.root_axis)) fail("expected a root axis order such as XYZ");
-      } else if (iequals(k, "position")) {
-        asf.root_position = vec3(1, "a root position value");
-      } else if (iequals(k, "orientation")) {
-        root_orientation = vec3(1, "a root orientation value");
-      }
-    } else if (section == ":bonedata") {
-      if (!in_bone) {
-        if (!iequals(k, "begin")) fail("expected 'begin' of a bone, found '" + printable(k) + "'");
-        in_bone = true;
-        raw.emplace_back();
-        raw.back().line = lines.line();
-        continue;
-      }
-      Raw& r = raw.back();
-      if (iequals(k, "end")) {
-        if (!r.has_name) fail("the bone begun on line " + std::to_string(r.line) + " has no name");
-        in_bone = false;
-      } else if (iequals(k, "begin")) {
-        fail("'begin' inside a bone (missing 'end' for the bone begun on line " + std::to_string(r.line) + ")");
-      } else if (iequals(k, "name")) {
-        if (tk.size() < 2) fail("missing the bone name");
-        r.bone.name = std::string(tk[1]);
-        if (iequals(r.bone.name, "root")) fail("a bone may not be called 'root'");
-        if (!index.emplace(r.bone.name, int(raw.size()) - 1).second) fail("duplicate bone '" + printable(r.bone.name) + "'");
-        r.has_name = true;
-      } else if (iequals(k, "direction")) {
-        r.bone.direction = vec3(1, "a direction value");
-        const double n = r.bone.direction.norm();
-        if (n > 0) r.bone.direction /= n;
-      } else if (iequals(k, "length")) {
-        r.bone.length = num(1, "the bone length");
-        if (r.bone.length < 0) fail("negative bone length");
-      } else if (iequals(k, "axis")) {
-        r.axis_deg = vec3(1, "an axis angle");
-        if (tk.size() >= 5 && !parse_order(tk[4], r.bone.axis_order)) fail("bad axis order '" + printable(tk[4]) + "' (such as XYZ)");
-      } else if (iequals(k, "dof")) {
-        r.bone.dofs.clear();
-        for (size_t i = 1; i < tk.size(); ++i) {
-          Dof d;
-          if (!parse_dof(tk[i], &d)) fail("unknown dof '" + printable(tk[i]) + "' (rx ry rz tx ty tz l)");
-          r.bone.dofs.push_back(d);
-        }
-      }  // id, limits and their continuation lines, bodymass, cofmass: not needed
-    } else if (section == ":hierarchy") {
-      if (!in_hierarchy) {
-        if (!iequals(k, "begin")) fail("expected 'begin' of the hierarchy, found '" + printable(k) + "'");
-        if (hierarchy_done) fail("a second hierarchy");
-        in_hierarchy = true;
-        continue;
-      }
-      if (iequals(k, "end")) {
-        in_hierarchy = false;
-        hierarchy_done = true;
-        continue;
-      }
-      std::vector<std::string> kids;
-      for (size_t i = 1; i < tk.size(); ++i) kids.emplace_back(tk[i]);
-      links.emplace_back(std::string(k), std::move(kids));
-      link_lines.push_back(lines.line());
     }
   }
-  if (in_bone) fail("end of file inside the bone begun on line " + std::to_string(raw.back().line) + " (missing 'end')");
-  if (in_hierarchy) fail("end of file inside :hierarchy (missing 'end')");
-  if (!bonedata && raw.empty() && links.empty() && section.empty()) fail("no ASF sections (not an ASF file?)");
+
+  void root_line(std::string_view k) {
+    if (iequals(k, "order")) {
+      asf_.root_order.clear();
+      for (size_t i = 1; i < tk_.size(); ++i) {
+        Dof d;
+        if (!parse_dof(tk_[i], &d) || d == Dof::L) fail("unknown root order entry '" + printable(tk_[i]) + "' (TX TY TZ RX RY RZ)");
+        asf_.root_order.push_back(d);
+      }
+    } else if (iequals(k, "axis")) {
+      if (tk_.size() < 2 || !parse_order(tk_[1], asf_.root_axis)) fail("expected a root axis order such as XYZ");
+    } else if (iequals(k, "position")) {
+      asf_.root_position = vec3(1, "a root position value");
+    } else if (iequals(k, "orientation")) {
+      root_orientation_ = vec3(1, "a root orientation value");
+    }
+  }
+
+  void bone_line(std::string_view k) {
+    if (!in_bone_) {
+      if (!iequals(k, "begin")) fail("expected 'begin' of a bone, found '" + printable(k) + "'");
+      in_bone_ = true;
+      raw_.emplace_back();
+      raw_.back().line = lines_.line();
+      return;
+    }
+    Raw& r = raw_.back();
+    if (iequals(k, "end")) {
+      if (!r.has_name) fail("the bone begun on line " + std::to_string(r.line) + " has no name");
+      in_bone_ = false;
+    } else if (iequals(k, "begin")) {
+      fail("'begin' inside a bone (missing 'end' for the bone begun on line " + std::to_string(r.line) + ")");
+    } else if (iequals(k, "name")) {
+      if (tk_.size() < 2) fail("missing the bone name");
+      r.bone.name = std::string(tk_[1]);
+      if (iequals(r.bone.name, "root")) fail("a bone may not be called 'root'");
+      if (!index_.emplace(r.bone.name, int(raw_.size()) - 1).second) fail("duplicate bone '" + printable(r.bone.name) + "'");
+      r.has_name = true;
+    } else if (iequals(k, "direction")) {
+      r.bone.direction = vec3(1, "a direction value");
+      const double n = r.bone.direction.norm();
+      if (n > 0) r.bone.direction /= n;
+    } else if (iequals(k, "length")) {
+      r.bone.length = num(1, "the bone length");
+      if (r.bone.length < 0) fail("negative bone length");
+    } else if (iequals(k, "axis")) {
+      r.axis_deg = vec3(1, "an axis angle");
+      if (tk_.size() >= 5 && !parse_order(tk_[4], r.bone.axis_order)) fail("bad axis order '" + printable(tk_[4]) + "' (such as XYZ)");
+    } else if (iequals(k, "dof")) {
+      r.bone.dofs.clear();
+      for (size_t i = 1; i < tk_.size(); ++i) {
+        Dof d;
+        if (!parse_dof(tk_[i], &d)) fail("unknown dof '" + printable(tk_[i]) + "' (rx ry rz tx ty tz l)");
+        r.bone.dofs.push_back(d);
+      }
+    }  // id, limits and their continuation lines, bodymass, cofmass: not needed
+  }
+
+  void hierarchy_line(std::string_view k) {
+    if (!in_hierarchy_) {
+      if (!iequals(k, "begin")) fail("expected 'begin' of the hierarchy, found '" + printable(k) + "'");
+      if (hierarchy_done_) fail("a second hierarchy");
+      in_hierarchy_ = true;
+      return;
+    }
+    if (iequals(k, "end")) {
+      in_hierarchy_ = false;
+      hierarchy_done_ = true;
+      return;
+    }
+    std::vector<std::string> kids;
+    for (size_t i = 1; i < tk_.size(); ++i) kids.emplace_back(tk_[i]);
+    links_.emplace_back(std::string(k), std::move(kids));
+    link_lines_.push_back(lines_.line());
+  }
 
   // The hierarchy: parents, then a depth-first order from the root.
-  const double au = asf.degrees ? kDeg : 1.0;
-  asf.root_orientation = root_orientation * au;
-  const int R = int(raw.size());
-  std::vector<int> parent(size_t(R), -2);  // -2: none yet, -1: the root
-  std::vector<std::vector<int>> kids(size_t(R) + 1);
-  for (size_t l = 0; l < links.size(); ++l) {
-    const std::string& pn = links[l].first;
-    int p = -1;
-    if (!iequals(pn, "root")) {
-      const auto it = index.find(pn);
-      if (it == index.end()) fail_at(source, link_lines[l], "the hierarchy names an unknown bone '" + printable(pn) + "'");
-      p = it->second;
+  void order_bones() {
+    const double au = asf_.degrees ? kDeg : 1.0;
+    asf_.root_orientation = root_orientation_ * au;
+    const int R = int(raw_.size());
+    std::vector<int> parent(size_t(R), -2);  // -2: none yet, -1: the root
+    std::vector<std::vector<int>> kids(size_t(R) + 1);
+    for (size_t l = 0; l < links_.size(); ++l) {
+      const std::string& pn = links_[l].first;
+      int p = -1;
+      if (!iequals(pn, "root")) {
+        const auto it = index_.find(pn);
+        if (it == index_.end()) fail_at(source_, link_lines_[l], "the hierarchy names an unknown bone '" + printable(pn) + "'");
+        p = it->second;
+      }
+      for (const std::string& cn : links_[l].second) {
+        const auto it = index_.find(cn);
+        if (it == index_.end()) fail_at(source_, link_lines_[l], "the hierarchy names an unknown bone '" + printable(cn) + "'");
+        const int c = it->second;
+        if (parent[size_t(c)] != -2) fail_at(source_, link_lines_[l], "bone '" + printable(cn) + "' has a second parent in the hierarchy");
+        parent[size_t(c)] = p;
+        kids[size_t(p + 1)].push_back(c);
+      }
     }
-    for (const std::string& cn : links[l].second) {
-      const auto it = index.find(cn);
-      if (it == index.end()) fail_at(source, link_lines[l], "the hierarchy names an unknown bone '" + printable(cn) + "'");
-      const int c = it->second;
-      if (parent[size_t(c)] != -2) fail_at(source, link_lines[l], "bone '" + printable(cn) + "' has a second parent in the hierarchy");
-      parent[size_t(c)] = p;
-      kids[size_t(p + 1)].push_back(c);
+    std::vector<int> order, stack(kids[0].rbegin(), kids[0].rend());
+    std::vector<int> new_index(size_t(R), -1);
+    while (!stack.empty()) {
+      const int b = stack.back();
+      stack.pop_back();
+      new_index[size_t(b)] = int(order.size());
+      order.push_back(b);
+      for (auto it = kids[size_t(b + 1)].rbegin(); it != kids[size_t(b + 1)].rend(); ++it) stack.push_back(*it);
+    }
+    for (int b = 0; b < R; ++b)
+      if (new_index[size_t(b)] < 0)
+        fail_at(source_, raw_[size_t(b)].line,
+                "bone '" + printable(raw_[size_t(b)].bone.name) + "' is not connected to the root in :hierarchy");
+    for (int b : order) {
+      AsfBone bone = raw_[size_t(b)].bone;
+      bone.axis = raw_[size_t(b)].axis_deg * au;
+      bone.parent = parent[size_t(b)] < 0 ? -1 : new_index[size_t(parent[size_t(b)])];
+      asf_.bones.push_back(std::move(bone));
     }
   }
-  std::vector<int> order, stack(kids[0].rbegin(), kids[0].rend());
-  std::vector<int> new_index(size_t(R), -1);
-  while (!stack.empty()) {
-    const int b = stack.back();
-    stack.pop_back();
-    new_index[size_t(b)] = int(order.size());
-    order.push_back(b);
-    for (auto it = kids[size_t(b + 1)].rbegin(); it != kids[size_t(b + 1)].rend(); ++it) stack.push_back(*it);
-  }
-  for (int b = 0; b < R; ++b)
-    if (new_index[size_t(b)] < 0)
-      fail_at(source, raw[size_t(b)].line, "bone '" + printable(raw[size_t(b)].bone.name) + "' is not connected to the root in :hierarchy");
-  for (int b : order) {
-    AsfBone bone = raw[size_t(b)].bone;
-    bone.axis = raw[size_t(b)].axis_deg * au;
-    bone.parent = parent[size_t(b)] < 0 ? -1 : new_index[size_t(parent[size_t(b)])];
-    asf.bones.push_back(std::move(bone));
-  }
-  return asf;
-}
+
+  const std::string& source_;
+  Asf asf_;
+  Lines lines_;
+  std::vector<std::string_view> tk_;
+  std::string section_;
+  std::vector<Raw> raw_;
+  bool in_bone_ = false, in_hierarchy_ = false, hierarchy_done_ = false, bonedata_ = false;
+  std::unordered_map<std::string, int> index_;  // bone name -> raw index
+  Vec3 root_orientation_ = Vec3::Zero();
+  std::vector<std::pair<std::string, std::vector<std::string>>> links_;
+  std::vector<int> link_lines_;
+};
+
+}  // namespace
+
+Asf parse_asf(const std::string& text, const std::string& source) { return AsfReader(text, source).read(); }
 
 Asf read_asf(const std::string& path) { return parse_asf(nn::read_file(path), path); }
 
 Clip asf_skeleton(const Asf& asf) { return layout(asf).skeleton; }
 
-Clip parse_amc(const Asf& asf, const std::string& text, const std::string& source, double fps) {
-  AsfLayout L = layout(asf);
-  Clip clip = std::move(L.skeleton);
-  clip.source = source;
-  clip.fps = fps;
+namespace {
+
+// An AMC file's values: per frame, the root's in asf.root_order, then each bone's in its
+// dof order (slot 0: the root, b + 1: bone b; first[slot]: where its values start).
+struct AmcValues {
+  std::vector<int> first;
+  int V = 0;                   // values a frame
+  std::vector<double> values;  // [frames, V]
+  long long frames = 0;
+  bool degrees = false;
+};
+
+// Reads the frames of an AMC text (joints: the clip's joint count, for the size limit).
+AmcValues read_amc_values(const Asf& asf, const std::string& text, const std::string& source, size_t joints) {
+  AmcValues a;
   const int B = int(asf.bones.size());
-  // Value slots: the root's first, then each bone's.
-  std::vector<int> first(size_t(B) + 1);
-  int V = int(asf.root_order.size());
-  first[0] = 0;
+  a.first.resize(size_t(B) + 1);
+  a.V = int(asf.root_order.size());
+  a.first[0] = 0;
   for (int b = 0; b < B; ++b) {
-    first[size_t(b) + 1] = V;
-    V += int(asf.bones[size_t(b)].dofs.size());
+    a.first[size_t(b) + 1] = a.V;
+    a.V += int(asf.bones[size_t(b)].dofs.size());
   }
+  const int V = a.V;
   std::unordered_map<std::string_view, int> index;  // name -> slot (0: root, b + 1: bone b)
   index.emplace("root", 0);
   for (int b = 0; b < B; ++b) index.emplace(asf.bones[size_t(b)].name, b + 1);
 
-  bool degrees = asf.degrees;
-  std::vector<double> values;  // [frames, V]
+  a.degrees = asf.degrees;
   std::vector<char> seen(size_t(B) + 1);
-  long long frames = 0, last_number = 0;
+  long long& frames = a.frames;
+  long long last_number = 0;
   std::vector<double> nums;
   const char* p = text.data();
   const char* const end = text.data() + text.size();
@@ -863,8 +944,8 @@ Clip parse_amc(const Asf& asf, const std::string& text, const std::string& sourc
     const std::string_view name(p, size_t(t - p));
     if (name[0] == ':') {
       if (frames > 0) fail_at(source, line, "'" + printable(name) + "' after the first frame");
-      if (iequals(name, ":DEGREES")) degrees = true;
-      if (iequals(name, ":RADIANS")) degrees = false;
+      if (iequals(name, ":DEGREES")) a.degrees = true;
+      if (iequals(name, ":RADIANS")) a.degrees = false;
       p = next;
       continue;
     }
@@ -879,8 +960,8 @@ Clip parse_amc(const Asf& asf, const std::string& text, const std::string& sourc
                 "frame number " + std::to_string(number) + " follows " + std::to_string(last_number) + " (expected consecutive frames)");
       last_number = number;
       ++frames;
-      check_size(source, line, double(frames), double(clip.joints.size()));
-      values.resize(values.size() + size_t(V), 0.0);
+      check_size(source, line, double(frames), double(joints));
+      a.values.resize(a.values.size() + size_t(V), 0.0);
       std::fill(seen.begin(), seen.end(), 0);
       p = next;
       continue;
@@ -898,12 +979,26 @@ Clip parse_amc(const Asf& asf, const std::string& text, const std::string& sourc
     if (nums.size() != want)
       fail_at(source, line,
               "bone '" + printable(name) + "' has " + std::to_string(nums.size()) + " values, its dof list has " + std::to_string(want));
-    std::copy(nums.begin(), nums.end(), values.end() - V + first[size_t(slot)]);
+    std::copy(nums.begin(), nums.end(), a.values.end() - V + a.first[size_t(slot)]);
     p = next;
   }
+  return a;
+}
+
+}  // namespace
+
+Clip parse_amc(const Asf& asf, const std::string& text, const std::string& source, double fps) {
+  AsfLayout L = layout(asf);
+  Clip clip = std::move(L.skeleton);
+  clip.source = source;
+  clip.fps = fps;
+  const int B = int(asf.bones.size());
+  const AmcValues a = read_amc_values(asf, text, source, clip.joints.size());
+  const std::vector<int>& first = a.first;
+  const long long frames = a.frames;
 
   // Bone rotations and translations per frame.
-  const double au = degrees ? kDeg : 1.0, m = asf.metres_per_unit;
+  const double au = a.degrees ? kDeg : 1.0, m = asf.metres_per_unit;
   const size_t J = clip.joints.size();
   clip.frames = int(frames);
   clip.root_position.resize(size_t(frames));
@@ -914,7 +1009,7 @@ Clip parse_amc(const Asf& asf, const std::string& text, const std::string& sourc
   if (moves) clip.translations.assign(size_t(frames) * J, Vec3::Zero());
   std::vector<Mat3> R(static_cast<size_t>(B));
   for (long long f = 0; f < frames; ++f) {
-    const double* v = values.data() + size_t(f) * size_t(V);
+    const double* v = a.values.data() + size_t(f) * size_t(a.V);
     Vec3 tr = Vec3::Zero();
     for (size_t k = 0; k < asf.root_order.size(); ++k)
       if (!is_rotation(asf.root_order[k])) tr(int(asf.root_order[k]) - int(Dof::TX)) += v[k];

@@ -580,7 +580,7 @@ struct Setup {
 struct Target {
   int width;
   float* depth;
-  uint8_t* rgb;     // the image, when the mesh is opaque
+  uint8_t* rgb;     // the image: drawn into when the mesh is opaque, blended into otherwise
   Color* fragment;  // otherwise the shaded colours, marked in stamp
   uint32_t* stamp;
   uint32_t id;
@@ -656,6 +656,177 @@ float lambert(double nz, double n_len, float ambient) {
   return clamp01(float(ambient + (1 - ambient) * cos));
 }
 
+// The checks of draw_mesh's arguments (W x H: the canvas's size).
+void check_draw(const Camera& camera, int W, int H, const Mesh& mesh) {
+  if (!(camera.fx > 0 && camera.fy > 0 && finite(camera.fx) && finite(camera.fy) && finite(camera.cx) && finite(camera.cy)))
+    throw std::invalid_argument("render::Canvas::draw_mesh: the camera needs finite fx, fy > 0 and a finite centre");
+  if (camera.width != W || camera.height != H)
+    throw std::invalid_argument("render::Canvas::draw_mesh: camera is " + size_str(camera.width, camera.height) + ", canvas is " +
+                                size_str(W, H));
+  if (W > kMaxCanvasSide || H > kMaxCanvasSide)
+    throw std::invalid_argument("render::Canvas::draw_mesh: canvas " + size_str(W, H) + " is too large");
+  if (mesh.num_vertices < 0 || mesh.num_faces < 0 || (mesh.num_vertices > 0 && !mesh.vertices) || (mesh.num_faces > 0 && !mesh.faces))
+    throw std::invalid_argument("render::Canvas::draw_mesh: bad mesh arrays");
+  const int NV = mesh.num_vertices, NF = mesh.num_faces;
+  for (int f = 0; f < NF; ++f)
+    for (int k = 0; k < 3; ++k) {
+      const int i = mesh.faces[3 * f + k];
+      if (i < 0 || i >= NV)
+        throw std::invalid_argument("render::Canvas::draw_mesh: face " + std::to_string(f) + " has vertex index " + std::to_string(i) +
+                                    ", the mesh has " + std::to_string(NV) + " vertices");
+    }
+}
+
+// A mesh's vertices in camera space, whether each is finite and (for smooth shading)
+// their shades.
+struct CameraMesh {
+  const Mesh& mesh;
+  std::vector<ClipPoint> pts;
+  std::vector<char> ok;
+
+  CameraMesh(const View* view, const Mesh& m, bool smooth, float ambient)
+      : mesh(m), pts(static_cast<size_t>(m.num_vertices)), ok(static_cast<size_t>(m.num_vertices)) {
+    const int NV = mesh.num_vertices, NF = mesh.num_faces;
+    for (int i = 0; i < NV; ++i) {
+      const float* s = mesh.vertices + 3 * size_t(i);
+      const Vec3 p = view ? to_camera(*view, {s[0], s[1], s[2]}) : Vec3{s[0], s[1], s[2]};
+      pts[size_t(i)] = {p.x, p.y, p.z, 1.0, i};
+      ok[size_t(i)] = finite(p.x) && finite(p.y) && finite(p.z);
+    }
+    if (!smooth) return;
+    std::vector<Vec3> normals(size_t(NV), Vec3{0, 0, 0});
+    for (int f = 0; f < NF; ++f) {
+      if (!face_ok(f)) continue;
+      const Vec3 n = face_normal(f);  // length = twice the area: area-weighted sum
+      for (int k = 0; k < 3; ++k) {
+        Vec3& s = normals[size_t(mesh.faces[3 * f + k])];
+        s.x += n.x, s.y += n.y, s.z += n.z;
+      }
+    }
+    for (int i = 0; i < NV; ++i) pts[size_t(i)].shade = lambert(normals[size_t(i)].z, norm(normals[size_t(i)]), ambient);
+  }
+  Vec3 face_normal(int f) const {
+    const int* v = mesh.faces + 3 * size_t(f);
+    const ClipPoint &a = pts[size_t(v[0])], &b = pts[size_t(v[1])], &c = pts[size_t(v[2])];
+    return cross({b.x - a.x, b.y - a.y, b.z - a.z}, {c.x - a.x, c.y - a.y, c.z - a.z});
+  }
+  bool face_ok(int f) const {
+    const int* v = mesh.faces + 3 * size_t(f);
+    return ok[size_t(v[0])] && ok[size_t(v[1])] && ok[size_t(v[2])];
+  }
+};
+
+// The screen triangles of a face outside some frustum planes (`outside`: their bits):
+// Sutherland–Hodgman against each of them, at most 3 + 5 points, then a fan.
+void add_clipped(const CameraMesh& cm, const int* v, unsigned outside, const Frustum& frustum, const Projector& project_point,
+                 const std::vector<ScreenPoint>& screen, float flat, Setup* setup) {
+  ClipPoint poly[8], next[8];
+  int n_poly = 3;
+  for (int k = 0; k < 3; ++k) poly[k] = cm.pts[size_t(v[k])];
+  for (int k = 0; k < 5 && n_poly > 0; ++k) {
+    if (!((outside >> k) & 1)) continue;
+    const Plane& pl = frustum.planes[k];
+    int n_next = 0;
+    for (int i = 0; i < n_poly; ++i) {
+      const ClipPoint& p = poly[i];
+      const ClipPoint& q = poly[(i + 1) % n_poly];
+      const bool p_in = pl.at(p) >= 0, q_in = pl.at(q) >= 0;
+      if (p_in) next[n_next++] = p;
+      if (p_in != q_in) next[n_next++] = intersect(p, q, pl);
+    }
+    std::copy(next, next + n_next, poly);
+    n_poly = n_next;
+  }
+  if (n_poly < 3) return;
+  ScreenPoint sp[8];
+  for (int i = 0; i < n_poly; ++i) sp[i] = poly[i].source >= 0 ? screen[size_t(poly[i].source)] : project_point(poly[i]);
+  for (int i = 1; i + 1 < n_poly; ++i) setup->add(sp[0], sp[i], sp[i + 1], flat);
+}
+
+// The mesh's triangles on a W x H screen, clipped, in face order.
+Setup screen_triangles(const CameraMesh& cm, const Camera& camera, const MeshStyle& style, double near, float ambient, int W, int H) {
+  const Mesh& mesh = cm.mesh;
+  const int NV = mesh.num_vertices, NF = mesh.num_faces;
+  const Frustum frustum(camera, near, W, H);
+  const Projector project_point(camera, W, H);
+  std::vector<unsigned> code(static_cast<size_t>(NV));
+  std::vector<ScreenPoint> screen(static_cast<size_t>(NV));
+  for (int i = 0; i < NV; ++i) {
+    if (!cm.ok[size_t(i)]) continue;
+    code[size_t(i)] = frustum.outcode(cm.pts[size_t(i)]);
+    if (code[size_t(i)] == 0) screen[size_t(i)] = project_point(cm.pts[size_t(i)]);
+  }
+
+  Setup setup{W, H, style.color, {}};
+  setup.triangles.reserve(size_t(NF));
+  for (int f = 0; f < NF; ++f) {
+    if (!cm.face_ok(f)) continue;
+    const int* v = mesh.faces + 3 * size_t(f);
+    const Vec3 n = cm.face_normal(f);
+    const float flat = style.smooth ? 1.0f : lambert(n.z, norm(n), ambient);
+    const unsigned c0 = code[size_t(v[0])], c1 = code[size_t(v[1])], c2 = code[size_t(v[2])];
+    if ((c0 | c1 | c2) == 0) {
+      setup.add(screen[size_t(v[0])], screen[size_t(v[1])], screen[size_t(v[2])], flat);
+      continue;
+    }
+    if (c0 & c1 & c2) continue;  // wholly outside one plane
+    add_clipped(cm, v, c0 | c1 | c2, frustum, project_point, screen, flat, &setup);
+  }
+  return setup;
+}
+
+// Each band's triangles, in triangle order (bins in one array: band b's run is
+// [start[b], start[b + 1])).
+struct Bands {
+  int count;
+  std::vector<int> start, binned;
+
+  Bands(const std::vector<Triangle>& tris, int H) : count((H + kBandRows - 1) / kBandRows), start(size_t(count) + 1, 0) {
+    for (const Triangle& t : tris)
+      for (int b = t.y0 / kBandRows; b <= t.y1 / kBandRows; ++b) ++start[size_t(b) + 1];
+    for (int b = 0; b < count; ++b) start[size_t(b) + 1] += start[size_t(b)];
+    binned.resize(static_cast<size_t>(start[size_t(count)]));
+    std::vector<int> fill(start.begin(), start.end() - 1);
+    for (size_t i = 0; i < tris.size(); ++i)
+      for (int b = tris[i].y0 / kBandRows; b <= tris[i].y1 / kBandRows; ++b) binned[size_t(fill[size_t(b)]++)] = int(i);
+  }
+};
+
+// Rasters the bands in parallel (one writer per pixel row); for opacity < 1 each band then
+// blends the draw's nearest surface once per pixel. Returns the fragment count.
+int64_t raster_bands(const std::vector<Triangle>& tris, const Bands& bands, int W, int H, const MeshStyle& style, float opacity,
+                     const Target& target) {
+  const bool opaque = opacity >= 1;
+  std::vector<int64_t> band_fragments(size_t(bands.count), 0);
+  const Color base = style.color;
+  nn::parallel_for(bands.count, [&](int64_t b) {
+    const int ya = int(b) * kBandRows, yb = std::min(H, ya + kBandRows) - 1;
+    const int* first = bands.binned.data() + bands.start[size_t(b)];
+    const int* last = bands.binned.data() + bands.start[size_t(b) + 1];
+    int64_t n;
+    if (opaque)
+      n = style.smooth ? raster_band<true, true>(tris, first, last, ya, yb, base, target)
+                       : raster_band<true, false>(tris, first, last, ya, yb, base, target);
+    else
+      n = style.smooth ? raster_band<false, true>(tris, first, last, ya, yb, base, target)
+                       : raster_band<false, false>(tris, first, last, ya, yb, base, target);
+    band_fragments[size_t(b)] = n;
+    if (opaque || n == 0) return;
+    // Blend this draw's nearest surface once per pixel.
+    for (int y = ya; y <= yb; ++y)
+      for (int x = 0; x < W; ++x) {
+        const size_t p = size_t(y) * size_t(W) + size_t(x);
+        if (target.stamp[p] != target.id) continue;
+        uint8_t* px = target.rgb + 3 * p;
+        const Color c = target.fragment[p];
+        px[0] = mix(px[0], c.r, opacity), px[1] = mix(px[1], c.g, opacity), px[2] = mix(px[2], c.b, opacity);
+      }
+  });
+  int64_t fragments = 0;
+  for (int64_t n : band_fragments) fragments += n;
+  return fragments;
+}
+
 }  // namespace
 
 Canvas::Canvas(Image background) : image_(std::move(background)) { depth_.assign(size_t(image_.width) * size_t(image_.height), INFINITY); }
@@ -678,106 +849,16 @@ DrawStats Canvas::draw_mesh(const Camera& camera, const View& view, const Mesh& 
 
 DrawStats Canvas::draw(const Camera& camera, const View* view, const Mesh& mesh, const MeshStyle& style) {
   const int W = image_.width, H = image_.height;
-  if (!(camera.fx > 0 && camera.fy > 0 && finite(camera.fx) && finite(camera.fy) && finite(camera.cx) && finite(camera.cy)))
-    throw std::invalid_argument("render::Canvas::draw_mesh: the camera needs finite fx, fy > 0 and a finite centre");
-  if (camera.width != W || camera.height != H)
-    throw std::invalid_argument("render::Canvas::draw_mesh: camera is " + size_str(camera.width, camera.height) + ", canvas is " +
-                                size_str(W, H));
-  if (W > kMaxCanvasSide || H > kMaxCanvasSide)
-    throw std::invalid_argument("render::Canvas::draw_mesh: canvas " + size_str(W, H) + " is too large");
-  if (mesh.num_vertices < 0 || mesh.num_faces < 0 || (mesh.num_vertices > 0 && !mesh.vertices) || (mesh.num_faces > 0 && !mesh.faces))
-    throw std::invalid_argument("render::Canvas::draw_mesh: bad mesh arrays");
-  const int NV = mesh.num_vertices, NF = mesh.num_faces;
-  for (int f = 0; f < NF; ++f)
-    for (int k = 0; k < 3; ++k) {
-      const int i = mesh.faces[3 * f + k];
-      if (i < 0 || i >= NV)
-        throw std::invalid_argument("render::Canvas::draw_mesh: face " + std::to_string(f) + " has vertex index " + std::to_string(i) +
-                                    ", the mesh has " + std::to_string(NV) + " vertices");
-    }
+  check_draw(camera, W, H, mesh);
   DrawStats stats;
-  if (W == 0 || H == 0 || NF == 0) return stats;
+  if (W == 0 || H == 0 || mesh.num_faces == 0) return stats;
   if (depth_.size() != size_t(W) * size_t(H)) clear_depth();
   const double near = std::max(1e-6, finite(style.near_clip) ? style.near_clip : 0.0);
   const float ambient = clamp01(style.ambient);
   const float opacity = clamp01(style.opacity);
 
-  // Vertices in camera space, their clip codes and (for smooth shading) shades.
-  std::vector<ClipPoint> pts(static_cast<size_t>(NV));
-  std::vector<char> ok(static_cast<size_t>(NV));
-  for (int i = 0; i < NV; ++i) {
-    const float* s = mesh.vertices + 3 * size_t(i);
-    const Vec3 p = view ? to_camera(*view, {s[0], s[1], s[2]}) : Vec3{s[0], s[1], s[2]};
-    pts[size_t(i)] = {p.x, p.y, p.z, 1.0, i};
-    ok[size_t(i)] = finite(p.x) && finite(p.y) && finite(p.z);
-  }
-  auto face_normal = [&](int f) {
-    const int* v = mesh.faces + 3 * size_t(f);
-    const ClipPoint &a = pts[size_t(v[0])], &b = pts[size_t(v[1])], &c = pts[size_t(v[2])];
-    return cross({b.x - a.x, b.y - a.y, b.z - a.z}, {c.x - a.x, c.y - a.y, c.z - a.z});
-  };
-  auto face_ok = [&](int f) {
-    const int* v = mesh.faces + 3 * size_t(f);
-    return ok[size_t(v[0])] && ok[size_t(v[1])] && ok[size_t(v[2])];
-  };
-  if (style.smooth) {
-    std::vector<Vec3> normals(size_t(NV), Vec3{0, 0, 0});
-    for (int f = 0; f < NF; ++f) {
-      if (!face_ok(f)) continue;
-      const Vec3 n = face_normal(f);  // length = twice the area: area-weighted sum
-      for (int k = 0; k < 3; ++k) {
-        Vec3& s = normals[size_t(mesh.faces[3 * f + k])];
-        s.x += n.x, s.y += n.y, s.z += n.z;
-      }
-    }
-    for (int i = 0; i < NV; ++i) pts[size_t(i)].shade = lambert(normals[size_t(i)].z, norm(normals[size_t(i)]), ambient);
-  }
-  const Frustum frustum(camera, near, W, H);
-  const Projector project_point(camera, W, H);
-  std::vector<unsigned> code(static_cast<size_t>(NV));
-  std::vector<ScreenPoint> screen(static_cast<size_t>(NV));
-  for (int i = 0; i < NV; ++i) {
-    if (!ok[size_t(i)]) continue;
-    code[size_t(i)] = frustum.outcode(pts[size_t(i)]);
-    if (code[size_t(i)] == 0) screen[size_t(i)] = project_point(pts[size_t(i)]);
-  }
-
-  Setup setup{W, H, style.color, {}};
-  setup.triangles.reserve(size_t(NF));
-  for (int f = 0; f < NF; ++f) {
-    if (!face_ok(f)) continue;
-    const int* v = mesh.faces + 3 * size_t(f);
-    const Vec3 n = face_normal(f);
-    const float flat = style.smooth ? 1.0f : lambert(n.z, norm(n), ambient);
-    const unsigned c0 = code[size_t(v[0])], c1 = code[size_t(v[1])], c2 = code[size_t(v[2])];
-    if ((c0 | c1 | c2) == 0) {
-      setup.add(screen[size_t(v[0])], screen[size_t(v[1])], screen[size_t(v[2])], flat);
-      continue;
-    }
-    if (c0 & c1 & c2) continue;  // wholly outside one plane
-    // Sutherland–Hodgman against each plane a vertex is outside of: at most 3 + 5 points.
-    ClipPoint poly[8], next[8];
-    int n_poly = 3;
-    for (int k = 0; k < 3; ++k) poly[k] = pts[size_t(v[k])];
-    for (int k = 0; k < 5 && n_poly > 0; ++k) {
-      if (!(((c0 | c1 | c2) >> k) & 1)) continue;
-      const Plane& pl = frustum.planes[k];
-      int n_next = 0;
-      for (int i = 0; i < n_poly; ++i) {
-        const ClipPoint& p = poly[i];
-        const ClipPoint& q = poly[(i + 1) % n_poly];
-        const bool p_in = pl.at(p) >= 0, q_in = pl.at(q) >= 0;
-        if (p_in) next[n_next++] = p;
-        if (p_in != q_in) next[n_next++] = intersect(p, q, pl);
-      }
-      std::copy(next, next + n_next, poly);
-      n_poly = n_next;
-    }
-    if (n_poly < 3) continue;
-    ScreenPoint sp[8];
-    for (int i = 0; i < n_poly; ++i) sp[i] = poly[i].source >= 0 ? screen[size_t(poly[i].source)] : project_point(poly[i]);
-    for (int i = 1; i + 1 < n_poly; ++i) setup.add(sp[0], sp[i], sp[i + 1], flat);
-  }
+  const CameraMesh cm(view, mesh, style.smooth, ambient);
+  const Setup setup = screen_triangles(cm, camera, style, near, ambient, W, H);
   stats.triangles = int64_t(setup.triangles.size());
   if (setup.triangles.empty()) return stats;
 
@@ -796,46 +877,7 @@ DrawStats Canvas::draw(const Camera& camera, const View* view, const Mesh& mesh,
   }
   const Target target{W,       depth_.data(), image_.pixels.data(), opaque ? nullptr : fragment_.data(), opaque ? nullptr : stamp_.data(),
                       draw_id_};
-  // Each band's triangles, in triangle order (bins in one array: band b's run is
-  // [start[b], start[b + 1])).
-  const int bands = (H + kBandRows - 1) / kBandRows;
-  const std::vector<Triangle>& tris = setup.triangles;
-  std::vector<int> start(size_t(bands) + 1, 0);
-  for (const Triangle& t : tris)
-    for (int b = t.y0 / kBandRows; b <= t.y1 / kBandRows; ++b) ++start[size_t(b) + 1];
-  for (int b = 0; b < bands; ++b) start[size_t(b) + 1] += start[size_t(b)];
-  std::vector<int> binned(static_cast<size_t>(start[size_t(bands)]));
-  {
-    std::vector<int> fill(start.begin(), start.end() - 1);
-    for (size_t i = 0; i < tris.size(); ++i)
-      for (int b = tris[i].y0 / kBandRows; b <= tris[i].y1 / kBandRows; ++b) binned[size_t(fill[size_t(b)]++)] = int(i);
-  }
-  std::vector<int64_t> band_fragments(size_t(bands), 0);
-  const Color base = style.color;
-  nn::parallel_for(bands, [&](int64_t b) {
-    const int ya = int(b) * kBandRows, yb = std::min(H, ya + kBandRows) - 1;
-    const int* first = binned.data() + start[size_t(b)];
-    const int* last = binned.data() + start[size_t(b) + 1];
-    int64_t n;
-    if (opaque)
-      n = style.smooth ? raster_band<true, true>(tris, first, last, ya, yb, base, target)
-                       : raster_band<true, false>(tris, first, last, ya, yb, base, target);
-    else
-      n = style.smooth ? raster_band<false, true>(tris, first, last, ya, yb, base, target)
-                       : raster_band<false, false>(tris, first, last, ya, yb, base, target);
-    band_fragments[size_t(b)] = n;
-    if (opaque || n == 0) return;
-    // Blend this draw's nearest surface once per pixel.
-    for (int y = ya; y <= yb; ++y)
-      for (int x = 0; x < W; ++x) {
-        const size_t p = size_t(y) * size_t(W) + size_t(x);
-        if (stamp_[p] != draw_id_) continue;
-        uint8_t* px = image_.pixels.data() + 3 * p;
-        const Color c = fragment_[p];
-        px[0] = mix(px[0], c.r, opacity), px[1] = mix(px[1], c.g, opacity), px[2] = mix(px[2], c.b, opacity);
-      }
-  });
-  for (int64_t n : band_fragments) stats.fragments += n;
+  stats.fragments += raster_bands(setup.triangles, Bands(setup.triangles, H), W, H, style, opacity, target);
   return stats;
 }
 
