@@ -49,13 +49,14 @@ bool scheduled(int k, int stage) {
 bool usable(const float* p) { return std::isfinite(p[0]) && std::isfinite(p[1]) && std::isfinite(p[2]) && p[2] > 0; }
 
 // The pelvis from the projection equations with the points pts [283 * 3] (camera-rotated,
-// any translation) held: solve_pelvis on their pelvis-relative 45 joints.
+// any translation) held: solve_pelvis on their pelvis-relative 45 joints (re-weighted
+// against outliers when sigma_px > 0).
 template <typename T>
-bool pelvis_from_points(const T* pts, const FrameInput& f, double p[3]) {
+bool pelvis_from_points(const T* pts, const FrameInput& f, double p[3], double sigma_px) {
   double rel[kJoints45 * 3];
   for (int j = 0; j < kJoints45; ++j)
     for (int c = 0; c < 3; ++c) rel[j * 3 + c] = double(pts[(kPelvis + j) * 3 + c]) - double(pts[kPelvis * 3 + c]);
-  return solve_pelvis(rel, f.coco, f.K, p);
+  return solve_pelvis(rel, f.coco, f.K, p, sigma_px);
 }
 
 // The point fitter's reading of clouds [n * 283 * 3] with the shape held at beta.
@@ -239,8 +240,9 @@ class Fitter::FitState {
   const std::vector<std::vector<double>>& init_;
   FitTiming& timing_;
   const int N;
-  // Per frame constants: the reference rotation, intrinsics, observations, box side.
-  std::vector<float> Rref_, K4_, obs_, conf_, side_;
+  // Per frame constants: the reference rotation, intrinsics, observations, box side, and
+  // the robust term's 1 / sigma (pixels; FitOptions::robust_sigma).
+  std::vector<float> Rref_, K4_, obs_, conf_, side_, inv_sigma_;
   std::vector<smpl::Mat3> Rref_m_;
   std::vector<float> beta_f_, wpoint_;
   nn::ParamStore<float> ps_;
@@ -249,10 +251,13 @@ class Fitter::FitState {
   nn::Tape<float> tp_;
   std::vector<float> current_;            // [N, 283, 3] the last forward's points
   std::vector<float> wk_;                 // [N, 17, 2] the last forward's data weights
+  std::vector<float> wr_;                 // [N, 17] the same per keypoint, for the robust term
   std::vector<float> x0_;                 // [N, 283, 3] pelvis-relative targets (empty before the first round)
   std::vector<float> delta_g_, theta_g_;  // the targets' root delta and theta
 
   void init_frame(int i);
+  // Frame i's robust scale in pixels (0: the robust term off).
+  double sigma_px(int i) const { return inv_sigma_[size_t(i)] > 0 ? 1.0 / double(inv_sigma_[size_t(i)]) : 0.0; }
   int schedule_stage(int it) const;
   Tensor<float> point_term(const Tensor<float>& X);
   Tensor<float> angle_term();
@@ -275,11 +280,13 @@ Fitter::FitState::FitState(const Fitter& fitter, const std::vector<FrameInput>& 
       obs_(size_t(N) * smpl::kCocoKeypoints * 2),
       conf_(size_t(N) * smpl::kCocoKeypoints),
       side_(static_cast<size_t>(N)),
+      inv_sigma_(static_cast<size_t>(N)),
       Rref_m_(static_cast<size_t>(N)),
       beta_f_(fitter.beta_.begin(), fitter.beta_.end()),
       wpoint_(static_cast<size_t>(kPoints)),
       current_(size_t(N) * kPoints * 3),
       wk_(size_t(N) * smpl::kCocoKeypoints * 2),
+      wr_(size_t(N) * smpl::kCocoKeypoints),
       delta_g_(size_t(N) * 3),
       theta_g_(size_t(N) * kThetaDims) {
   id_delta_ = ps_.add("delta", Shape{N, 3});
@@ -305,11 +312,12 @@ void Fitter::FitState::init_frame(int i) {
   keypoint_rows(f, &K4_[size_t(i) * 4], &obs_[size_t(i) * smpl::kCocoKeypoints * 2], &conf_[size_t(i) * smpl::kCocoKeypoints]);
   float box[4];
   side_[size_t(i)] = person_box(f.coco, box) ? std::max(box[2], 1.f) : float(std::max(f.K.width, f.K.height));
+  inv_sigma_[size_t(i)] = opt_.robust_sigma > 0 ? float(1 / robust_sigma_px(f.coco, f.K, opt_.robust_sigma)) : 0.f;
   // p from the projection equations with the initial pose.
   const double zero_t[3] = {0, 0, 0};
   const std::vector<double> pts = f_.point_fitter_.points(pose.data(), zero_t, f_.beta_);
   double p[3] = {0, 0, 5};
-  pelvis_from_points(pts.data(), f, p);
+  pelvis_from_points(pts.data(), f, p, sigma_px(i));
   if (!(p[2] > 0.1)) p[2] = 5;  // behind the camera: start in front
   for (int c = 0; c < 3; ++c) ps_.get(id_p_).data[i * 3 + c] = float(p[c]);
 }
@@ -356,11 +364,14 @@ Fitter::FitState::Terms Fitter::FitState::forward(int it) {
     for (int k = 0; k < smpl::kCocoKeypoints; ++k) {
       const float w = scheduled(k, stage) ? float(opt_.lambda_data) * conf_[size_t(i * smpl::kCocoKeypoints + k)] / side_[size_t(i)] : 0.f;
       wk_[size_t((i * smpl::kCocoKeypoints + k) * 2)] = wk_[size_t((i * smpl::kCocoKeypoints + k) * 2 + 1)] = w;
+      wr_[size_t(i * smpl::kCocoKeypoints + k)] = w;
     }
   Terms t;
   t.uv = project_points(tp, coco_rows(tp, nn::slice(tp, X, 1, kPelvis, kPoints)), tp.constant(Shape{N, 4}, K4_.data()));
-  t.data = keypoint_l1(tp, t.uv, tp.constant(Shape{N, smpl::kCocoKeypoints, 2}, obs_.data()),
-                       tp.constant(Shape{N, smpl::kCocoKeypoints, 2}, wk_.data()));
+  const Tensor<float> obs = tp.constant(Shape{N, smpl::kCocoKeypoints, 2}, obs_.data());
+  t.data = opt_.robust_sigma > 0 ? keypoint_robust(tp, t.uv, obs, tp.constant(Shape{N, smpl::kCocoKeypoints}, wr_.data()),
+                                                   tp.constant(Shape{N, 1}, inv_sigma_.data()))
+                                 : keypoint_l1(tp, t.uv, obs, tp.constant(Shape{N, smpl::kCocoKeypoints, 2}, wk_.data()));
   t.total = t.data;
   if (opt_.prior && !x0_.empty()) {
     t.point = point_term(X);
@@ -388,7 +399,7 @@ void Fitter::FitState::step(int it) {
 void Fitter::FitState::resolve_pelvis() {
   for (int i = 0; i < N; ++i) {
     double p[3];
-    if (pelvis_from_points(&current_[size_t(i) * kPoints * 3], frames_[size_t(idx_[size_t(i)])], p) && p[2] > 0.1)
+    if (pelvis_from_points(&current_[size_t(i) * kPoints * 3], frames_[size_t(idx_[size_t(i)])], p, sigma_px(i)) && p[2] > 0.1)
       for (int c = 0; c < 3; ++c) ps_.get(id_p_).data[i * 3 + c] = float(p[c]);
   }
 }

@@ -64,6 +64,16 @@ struct FitOptions {
   // rotations held) at every refresh: p's Adam rate (1e-3 per step) alone moves the depth
   // at most 0.1 m in 100 iterations, far less than a poor start is off at 5-10 m.
   bool resolve_pelvis = true;
+  // The robust data term and pelvis solve (docs/method.md §7): sigma = robust_sigma x the
+  // person box's side (pixels) in the saturating L1 rho(e) = sigma e / (sigma + e) of each
+  // keypoint's L1 residual e (losses.h keypoint_robust), and in the re-weighting of the
+  // pelvis least squares (solve_pelvis). 0: the plain L1 term and solve. On the validation
+  // benchmark (./phd_eval --bench bench/cmu-val --subjects 4 --frames 20 --methods phd; its
+  // keypoints carry 3 % outliers) MPJPE / PA-MPJPE / C-MPJPE in mm: off 92.7 / 72.9 / 465.9
+  // (before SHAPify's free yaw), 0.1: 91.7 / 75.1 / 352.1, 0.05: 91.9 / 75.6 / 327.8; with one
+  // keypoint 500 px off (tests/phd/test_fit.cpp) the pelvis moves up to 0.11 m at 0.1 and
+  // 0.024 m at 0.05 (1.9 m off): 0.05 it is.
+  double robust_sigma = 0.05;
   double renoise_level = 0.75;
   int sampler_steps = 5;
   double guidance = 1.0;

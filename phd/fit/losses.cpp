@@ -95,6 +95,18 @@ Tensor<T> keypoint_l1(nn::Tape<T>& tp, const Tensor<T>& uv, const Tensor<T>& obs
 }
 
 template <typename T>
+Tensor<T> keypoint_robust(nn::Tape<T>& tp, const Tensor<T>& uv, const Tensor<T>& obs, const Tensor<T>& w, const Tensor<T>& inv_sigma) {
+  const Tensor<T> e = nn::sum(tp, nn::abs(tp, nn::sub(tp, uv, obs)), 2);  // [N, K]
+  const Tensor<T> rho = nn::div(tp, e, nn::scale(tp, nn::mul(tp, e, inv_sigma), 1.0, 1.0));
+  return nn::sum(tp, nn::mul(tp, rho, w), 1);
+}
+
+double robust_sigma_px(const float* coco, const smpl::Camera& K, double share) {
+  float box[4];
+  return share * (person_box(coco, box) ? std::max(double(box[2]), 1.0) : double(std::max(K.width, K.height)));
+}
+
+template <typename T>
 Tensor<T> height_weight(nn::Tape<T>& tp, const smpl::BodyModel& model, const smpl::VolumePolynomial& vol, const Tensor<T>& beta) {
   const int B = beta.dim(1);
   if (beta.ndim() != 2 || beta.dim(0) != 1 || B != vol.nbeta())
@@ -113,20 +125,22 @@ Tensor<T> height_weight(nn::Tape<T>& tp, const smpl::BodyModel& model, const smp
   return nn::custom(tp, {beta, J}, out, &height_weight_backward<T>, nullptr, 0);
 }
 
-bool solve_pelvis(const double* rel, const float* coco, const smpl::Camera& K, double p[3]) {
+namespace {
+
+// One weighted solve of the projection equations: keypoint k's rows weighted by w[k] (0:
+// unused; the rows are sqrt(w)-weighted, so the normal equations carry w).
+bool solve_weighted(const double* rel, const float* coco, const smpl::Camera& K, const double* w, double p[3]) {
   // u = fx (X + px) / (Z + pz) + cx  ->  fx px - (u - cx) pz = (u - cx) Z - fx X  (and v).
   Eigen::Matrix3d A = Eigen::Matrix3d::Zero();
   Eigen::Vector3d b = Eigen::Vector3d::Zero();
   int used = 0;
   for (int k = 0; k < smpl::kCocoKeypoints; ++k) {
-    const double c = coco[k * 3 + 2];
-    if (!(c > 0)) continue;
-    const double w = c;  // rows weighted by sqrt(c): normal equations carry c
+    if (!(w[k] > 0)) continue;
     const double* X = rel + smpl::kCocoFrom45[k] * 3;
     const double du = coco[k * 3] - K.cx, dv = coco[k * 3 + 1] - K.cy;
     const Eigen::Vector3d ru(K.fx, 0, -du), rv(0, K.fy, -dv);
-    A += w * (ru * ru.transpose() + rv * rv.transpose());
-    b += w * (ru * (du * X[2] - K.fx * X[0]) + rv * (dv * X[2] - K.fy * X[1]));
+    A += w[k] * (ru * ru.transpose() + rv * rv.transpose());
+    b += w[k] * (ru * (du * X[2] - K.fx * X[0]) + rv * (dv * X[2] - K.fy * X[1]));
     ++used;
   }
   if (used < 2) return false;
@@ -136,11 +150,43 @@ bool solve_pelvis(const double* rel, const float* coco, const smpl::Camera& K, d
   return true;
 }
 
+// The IRLS rounds' scales, in units of sigma_px (solve_pelvis).
+constexpr double kIrlsScales[] = {8, 4, 2, 1, 1, 1};
+
+}  // namespace
+
+bool solve_pelvis(const double* rel, const float* coco, const smpl::Camera& K, double p[3], double sigma_px) {
+  double c[smpl::kCocoKeypoints], w[smpl::kCocoKeypoints], s[3];
+  for (int k = 0; k < smpl::kCocoKeypoints; ++k) c[k] = w[k] = coco[k * 3 + 2] > 0 ? double(coco[k * 3 + 2]) : 0.0;
+  if (!solve_weighted(rel, coco, K, w, s)) return false;
+  if (sigma_px > 0) {
+    for (const double scale : kIrlsScales) {
+      const double s2 = std::pow(scale * sigma_px, 2);
+      for (int k = 0; k < smpl::kCocoKeypoints; ++k) {
+        if (!(c[k] > 0)) continue;
+        const double* X = rel + smpl::kCocoFrom45[k] * 3;
+        const double z = X[2] + s[2];
+        // A keypoint behind the camera at this solution counts as far off.
+        const double r2 = z > kMinDepth ? std::pow(K.fx * (X[0] + s[0]) / z + K.cx - coco[k * 3], 2) +
+                                              std::pow(K.fy * (X[1] + s[1]) / z + K.cy - coco[k * 3 + 1], 2)
+                                        : 1e6 * s2;
+        w[k] = c[k] * s2 / (s2 + r2);
+      }
+      double next[3];
+      if (!solve_weighted(rel, coco, K, w, next)) break;
+      std::copy(next, next + 3, s);
+    }
+  }
+  std::copy(s, s + 3, p);
+  return true;
+}
+
 #define PHD_LOSSES(T)                                                                                                            \
   template Tensor<T> place_in_camera(nn::Tape<T>&, const Tensor<T>&, int, const Tensor<T>&, const Tensor<T>&, const Tensor<T>&); \
   template Tensor<T> project_points(nn::Tape<T>&, const Tensor<T>&, const Tensor<T>&);                                           \
   template Tensor<T> coco_rows(nn::Tape<T>&, const Tensor<T>&);                                                                  \
   template Tensor<T> keypoint_l1(nn::Tape<T>&, const Tensor<T>&, const Tensor<T>&, const Tensor<T>&);                            \
+  template Tensor<T> keypoint_robust(nn::Tape<T>&, const Tensor<T>&, const Tensor<T>&, const Tensor<T>&, const Tensor<T>&);      \
   template Tensor<T> height_weight(nn::Tape<T>&, const smpl::BodyModel&, const smpl::VolumePolynomial&, const Tensor<T>&);
 PHD_LOSSES(float)
 PHD_LOSSES(double)

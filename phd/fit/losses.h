@@ -2,8 +2,9 @@
 // over N frames and shared by SHAPify, the prior-guided fitter and the SMPLify-style
 // baseline: a body placed in camera space with its root rotation parametrised about a
 // reference, the pinhole projection, the COCO rows of the 45 joints, the per-frame
-// confidence-weighted L1 keypoint term and the height/weight measurements; plus two
-// closed-form helpers (the facing-camera rotation, the pelvis by least squares).
+// confidence-weighted L1 keypoint term, its robust form, and the height/weight measurements;
+// plus two closed-form helpers (the facing-camera rotation, the pelvis by least squares,
+// optionally re-weighted against outliers).
 //
 // Root rotation: R = rodrigues(delta) R_ref, with R_ref a constant per frame (e.g. the
 // pose "facing the camera, upright", or the initial estimate). Optimising the small
@@ -45,6 +46,21 @@ nn::Tensor<T> coco_rows(nn::Tape<T>& tp, const nn::Tensor<T>& J45);
 template <typename T>
 nn::Tensor<T> keypoint_l1(nn::Tape<T>& tp, const nn::Tensor<T>& uv, const nn::Tensor<T>& obs, const nn::Tensor<T>& w);
 
+// The robust keypoint term (docs/method.md §7), per frame [N]: sum_k w[n, k] rho_n(e_k) with
+// e_k = |du_k| + |dv_k| the keypoint's L1 residual and the saturating L1
+//   rho_n(e) = e / (1 + e inv_sigma[n]) = sigma e / (sigma + e),
+// which is the L1 for e << sigma (slope 1 at 0), is bounded by sigma, and whose influence
+// sigma^2 / (sigma + e)^2 falls as 1 / e^2 (as Geman-McClure's): a keypoint 10 sigma off
+// pulls 1/121 as hard as under the L1. uv, obs [N, K, 2]; w [N, K] and inv_sigma [N, 1]
+// constant (inv_sigma = 1 / sigma in pixels).
+template <typename T>
+nn::Tensor<T> keypoint_robust(nn::Tape<T>& tp, const nn::Tensor<T>& uv, const nn::Tensor<T>& obs, const nn::Tensor<T>& w,
+                              const nn::Tensor<T>& inv_sigma);
+
+// The robust term's scale in pixels: share x the side of the person box (phd::person_box)
+// of coco [51], or of the image's larger side when there is no box.
+double robust_sigma_px(const float* coco, const smpl::Camera& K, double share);
+
 // (H(beta), W(beta)) [1, 2]: the zero-pose mesh's height (m) and weight (kg) of beta [1, B].
 // vol: the model's volume polynomial over beta's components.
 template <typename T>
@@ -53,6 +69,11 @@ nn::Tensor<T> height_weight(nn::Tape<T>& tp, const smpl::BodyModel& model, const
 // Pelvis position from the projection equations, by weighted linear least squares:
 // rel [45 * 3] the camera-rotated, pelvis-relative joints; coco [51] pixels and confidence
 // (weights sqrt(confidence)). Returns false (and leaves p) if fewer than 2 keypoints.
-bool solve_pelvis(const double* rel45, const float* coco, const smpl::Camera& K, double p[3]);
+// sigma_px > 0: iteratively re-weighted least squares against outliers (docs/method.md §7):
+// after the plain solve, each round re-weights keypoint k by c_k s^2 / (s^2 + r_k^2), r_k its
+// reprojection residual (pixels) at the last solution (Geman-McClure's IRLS weight), with s
+// 8, 4, 2 then 1 x sigma_px for the last rounds (graduated: the first solution may sit
+// where the outlier dragged it, and a wide s first pulls it back toward the majority).
+bool solve_pelvis(const double* rel45, const float* coco, const smpl::Camera& K, double p[3], double sigma_px = 0);
 
 }  // namespace phd

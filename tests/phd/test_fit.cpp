@@ -135,3 +135,36 @@ TEST_CASE("point distillation ends nearer the truth than the data term alone", "
               full);
   CHECK(full < data_only);
 }
+
+TEST_CASE("one keypoint 500 px off moves the pelvis far with the plain term, not with the robust one", "[fit][robust]") {
+  const std::vector<double> beta(10, 0.0);
+  const std::vector<Observation> obs = observations(4, 34, beta);
+  std::vector<FrameInput> clean = inputs(obs);
+  for (size_t i = 0; i < clean.size(); ++i) {
+    clean[i].has_init = true;
+    std::copy(obs[i].pose, obs[i].pose + 72, clean[i].init_pose);
+  }
+  std::vector<FrameInput> bad = clean;
+  for (FrameInput& f : bad) {  // the nose, as the Pose2Sim detection of a bystander's (issue 15)
+    f.coco[0] += 500;
+    f.coco[2] = 0.65f;
+  }
+  FitOptions opt;
+  opt.prior = false;
+  opt.init = InitSource::Given;
+  const std::vector<FrameFit> ref = Fitter(model(), nullptr, beta, opt).fit(clean);
+  const std::vector<FrameFit> on = Fitter(model(), nullptr, beta, opt).fit(bad);
+  opt.robust_sigma = 0;
+  const std::vector<FrameFit> off = Fitter(model(), nullptr, beta, opt).fit(bad);
+  auto moved = [&](const FrameFit& a, const FrameFit& b) {
+    return std::hypot(a.pelvis[0] - b.pelvis[0], a.pelvis[1] - b.pelvis[1], a.pelvis[2] - b.pelvis[2]);
+  };
+  double mean_off = 0;
+  for (size_t i = 0; i < clean.size(); ++i) {
+    std::printf("outlier frame %zu: pelvis moved %.3f m robust, %.3f m plain (clean fit %.1f px)\n", i, moved(on[i], ref[i]),
+                moved(off[i], ref[i]), ref[i].reprojection_px);
+    CHECK(moved(on[i], ref[i]) < 0.1);
+    mean_off += moved(off[i], ref[i]) / double(clean.size());
+  }
+  CHECK(mean_off > 0.3);
+}

@@ -7,10 +7,12 @@
 #include <cstdio>
 
 #include "nn/gradcheck.h"
+#include "phd/data/keypoints_io.h"
 #include "phd/data/synth.h"
 #include "phd/fit/losses.h"
 #include "phd/fit/shapify.h"
 #include "smpl/rotation.h"
+#include "tests/test_util.h"
 
 using namespace phd;
 
@@ -208,4 +210,36 @@ TEST_CASE("SHAPify recovers the shape from a rest-pose frame", "[shapify]") {
   // Without measurements the scale is the population mean's (2D keypoints cannot tell a
   // small near person from a tall far one); the proportions must still beat the zero shape.
   CHECK(without_scaled < zero_scaled);
+}
+
+TEST_CASE("SHAPify on the real Pose2Sim rest frames: keypoint error within the verdict or a fall-back", "[shapify][real]") {
+  const std::string root = testutil::shared_data();
+  if (root.empty()) {
+    WARN("SKIPPED: ../shared/data is absent");
+    return;
+  }
+  for (const char* cam : {"cam01", "cam03"}) {
+    const std::string dir = root + "/real/pose2sim_balancing/" + cam;
+    const Keypoints2D cal = read_keypoints_file(dir + "/calibration_body25b.json");
+    ShapifyInput in;
+    std::copy(cal.coco, cal.coco + 51, in.coco);
+    in.K = read_camera(dir + "/camera.json");
+    in.rest = RestPose::Auto;
+    in.height = 1.72;
+    in.weight = 70;
+    const ShapifyResult r = shapify(model(), in);
+    ShapifyOptions facing;
+    facing.yaw_hypotheses = 1;
+    facing.robust_sigma = 0;
+    in.rest = RestPose::IPose;
+    const ShapifyResult old = shapify(model(), in, facing);
+    std::printf(
+        "SHAPify %s: keypoint error %.1f px (threshold %.1f px: %s), start yaw %.0f deg, %s, height %.3f m, weight %.1f kg, %.0f ms; "
+        "facing-only, plain L1: %.1f px\n",
+        cam, r.loss_rep, r.poor_threshold_px, r.poor ? "poor, fall-back" : "ok", r.start_yaw * 180 / M_PI,
+        r.rest == RestPose::IPose ? "I-pose" : "T-pose", r.height, r.weight, r.seconds * 1e3, old.loss_rep);
+    CHECK((r.loss_rep <= 15 || r.poor));
+    CHECK(r.loss_rep < old.loss_rep);
+    CHECK(smpl::body_height(model(), r.shape().data(), int(r.shape().size())) == Approx(1.72).margin(0.03));
+  }
 }
