@@ -3,12 +3,13 @@
 // p fitted to its 2D keypoints with the point prior guiding the optimisation.
 //
 // Per frame and iteration:
-//   L = lambda_data * sum_k c_k m_k(it) (|du_k| + |dv_k|) / box side     (data term)
+//   L = lambda_data * sum_k c_k m_k(it) rho(|du_k| + |dv_k|) / box side (data term)
 //     + lambda_prior * (L_p + L_a)                                       (point distillation)
 //   L_p = lambda_p (mean_j |x0_j - P_j| + 0.1 mean_v |x0_v - P_v|)   pelvis-aligned, metres
 //         over the 24 joints j and the 259 surface/keypoint vertices v
 //   L_a = lambda_phi |phi_g - phi| + lambda_theta |theta_g - theta|
-// m_k(it) is the keypoint schedule (shoulders and hips for the first quarter, then also the
+// rho is the saturating L1 sigma e / (sigma + e) (robust_sigma; the plain L1 when 0) and
+// m_k(it) the keypoint schedule (shoulders and hips for the first quarter, then also the
 // head, elbows and knees until half-way, then all). Every `refresh_every` iterations the
 // current 283 points are re-noised to sigma ~ 0.75 and denoised by PointDiT conditioned on
 // the keypoints and beta* into x0; (phi_g, theta_g) is the point fitter's reading of x0.
@@ -69,8 +70,8 @@ struct FitOptions {
   // keypoint's L1 residual e (losses.h keypoint_robust), and in the re-weighting of the
   // pelvis least squares (solve_pelvis). 0: the plain L1 term and solve. On the validation
   // benchmark (./phd_eval --bench bench/cmu-val --subjects 4 --frames 20 --methods phd; its
-  // keypoints carry 3 % outliers) MPJPE / PA-MPJPE / C-MPJPE in mm: off 92.7 / 72.9 / 465.9
-  // (before SHAPify's free yaw), 0.1: 91.7 / 75.1 / 352.1, 0.05: 91.9 / 75.6 / 327.8; with one
+  // keypoints carry 3 % outliers) MPJPE / PA-MPJPE / C-MPJPE in mm: off 92.3 / 72.7 / 464.9,
+  // 0.1: 91.7 / 75.1 / 352.1, 0.05: 91.9 / 75.6 / 327.8; with one
   // keypoint 500 px off (tests/phd/test_fit.cpp) the pelvis moves up to 0.11 m at 0.1 and
   // 0.024 m at 0.05 (1.9 m off): 0.05 it is.
   double robust_sigma = 0.05;

@@ -36,6 +36,9 @@ struct ShapifyOptions {
   // leave beta far from converged (24.6 mm mean vertex error; 3000 iterations: 7.4 mm), the
   // decayed schedule gets 7.7 mm in 500.
   double lr_beta = 1e-1, lr_pitch = 1e-3, lr_depth = 1e-2;
+  // theta's rate is 1e-2 (released: 1e-4) because a real rest pose is not the template's:
+  // on the real Pose2Sim rest frames (docs/method.md §6) 1e-4 left 90 and 29 px, 1e-2 10.6
+  // and 5.5 px; the noise-free shape test moves from 6.3 to 7.6 mm.
   double lr_roll = 1e-4, lr_pose = 1e-2, lr_xy = 1e-4;
   // The root's yaw is free: the fit starts from yaw_hypotheses yaws 360 / n degrees apart
   // (1: facing the camera only, the released method's assumption), and the yaw's own rate

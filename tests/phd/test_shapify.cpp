@@ -1,6 +1,7 @@
 // SHAPify (docs/method.md §6) on noise-free synthetic rest-pose frames: with the true
 // measurements it recovers the shape, without them it is worse but beats the zero
-// shape; the camera/body tape ops it is built from pass gradient checks.
+// shape; the camera/body tape ops it is built from pass gradient checks; on the real Pose2Sim
+// rest frames (when ../shared/data is present) it ends within its verdict or says poor.
 #include <catch2/catch.hpp>
 
 #include <cmath>
