@@ -1,8 +1,8 @@
 // The fitting loop (docs/method.md §7): the data term falls from a bad start; a frame's
 // result does not depend on its batch or the thread count; frames without keypoints
 // are skipped; one keypoint 500 px off moves the pelvis metres with the plain data term
-// and centimetres with the robust one; with the shipped prior, point distillation ends nearer the truth than
-// the data term alone on a small fixed synthetic set.
+// and centimetres with the robust one; with the shipped prior, point distillation ends
+// nearer the truth than the data term alone on a small fixed synthetic set.
 #include <catch2/catch.hpp>
 
 #include <cmath>
