@@ -244,3 +244,26 @@ TEST_CASE("SHAPify on the real Pose2Sim rest frames: keypoint error within the v
     CHECK(smpl::body_height(model(), r.shape().data(), int(r.shape().size())) == Approx(1.72).margin(0.03));
   }
 }
+
+TEST_CASE("the rest frame is picked by the 2D criterion; the fall-back shape has the height", "[shapify]") {
+  const std::vector<double> beta(10, 0.0);
+  std::vector<Keypoints2D> frames(3);
+  for (Keypoints2D& f : frames) {
+    const Observation o = calibration_frame(beta, RestPose::IPose, 1.2);
+    std::copy(o.coco, o.coco + 51, f.coco);
+    f.subject = 0;
+  }
+  frames[0].coco[13 * 3] += 150;  // a knee out to the side: a leg off the vertical
+  frames[2].subject = -1;         // nobody
+  CHECK(rest_pose_score(frames[1].coco) < 10);
+  CHECK(rest_pose_score(frames[0].coco) > rest_pose_score(frames[1].coco) + 5);
+  CHECK(pick_rest_frame(frames) == 1);
+  frames[1].coco[16 * 3 + 2] = 0;  // an ankle missing: no candidate
+  CHECK(std::isinf(rest_pose_score(frames[1].coco)));
+  CHECK(pick_rest_frame(frames) == 0);
+  for (double h : {1.5, 1.72, 1.95}) {
+    const std::vector<double> b = height_shape(model(), h, 10);
+    CHECK(smpl::body_height(model(), b.data(), 10) == Approx(h).margin(1e-5));
+  }
+  CHECK(height_shape(model(), 0, 10) == std::vector<double>(10, 0.0));
+}
