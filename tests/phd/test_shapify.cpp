@@ -1,16 +1,19 @@
 // SHAPify (docs/method.md §6) on noise-free synthetic rest-pose frames: with the true
 // measurements it recovers the shape, without them it is worse but beats the zero
-// shape; the camera/body tape ops it is built from pass gradient checks.
+// shape; the camera/body tape ops it is built from pass gradient checks; on the real Pose2Sim
+// rest frames (when ../shared/data is present) it ends within its verdict or says poor.
 #include <catch2/catch.hpp>
 
 #include <cmath>
 #include <cstdio>
 
 #include "nn/gradcheck.h"
+#include "phd/data/keypoints_io.h"
 #include "phd/data/synth.h"
 #include "phd/fit/losses.h"
 #include "phd/fit/shapify.h"
 #include "smpl/rotation.h"
+#include "tests/test_util.h"
 
 using namespace phd;
 
@@ -208,4 +211,59 @@ TEST_CASE("SHAPify recovers the shape from a rest-pose frame", "[shapify]") {
   // Without measurements the scale is the population mean's (2D keypoints cannot tell a
   // small near person from a tall far one); the proportions must still beat the zero shape.
   CHECK(without_scaled < zero_scaled);
+}
+
+TEST_CASE("SHAPify on the real Pose2Sim rest frames: keypoint error within the verdict or a fall-back", "[shapify][real]") {
+  const std::string root = testutil::shared_data();
+  if (root.empty()) {
+    WARN("SKIPPED: ../shared/data is absent");
+    return;
+  }
+  for (const char* cam : {"cam01", "cam03"}) {
+    const std::string dir = root + "/real/pose2sim_balancing/" + cam;
+    const Keypoints2D cal = read_keypoints_file(dir + "/calibration_body25b.json");
+    ShapifyInput in;
+    std::copy(cal.coco, cal.coco + 51, in.coco);
+    in.K = read_camera(dir + "/camera.json");
+    in.rest = RestPose::Auto;
+    in.height = 1.72;
+    in.weight = 70;
+    const ShapifyResult r = shapify(model(), in);
+    ShapifyOptions facing;
+    facing.yaw_hypotheses = 1;
+    facing.robust_sigma = 0;
+    in.rest = RestPose::IPose;
+    const ShapifyResult old = shapify(model(), in, facing);
+    std::printf(
+        "SHAPify %s: keypoint error %.1f px (threshold %.1f px: %s), start yaw %.0f deg, %s, height %.3f m, weight %.1f kg, %.0f ms; "
+        "facing-only, plain L1: %.1f px\n",
+        cam, r.loss_rep, r.poor_threshold_px, r.poor ? "poor, fall-back" : "ok", r.start_yaw * 180 / M_PI,
+        r.rest == RestPose::IPose ? "I-pose" : "T-pose", r.height, r.weight, r.seconds * 1e3, old.loss_rep);
+    CHECK((r.loss_rep <= 15 || r.poor));
+    CHECK(r.loss_rep < old.loss_rep);
+    CHECK(smpl::body_height(model(), r.shape().data(), int(r.shape().size())) == Approx(1.72).margin(0.03));
+  }
+}
+
+TEST_CASE("the rest frame is picked by the 2D criterion; the fall-back shape has the height", "[shapify]") {
+  const std::vector<double> beta(10, 0.0);
+  std::vector<Keypoints2D> frames(3);
+  for (Keypoints2D& f : frames) {
+    const Observation o = calibration_frame(beta, RestPose::IPose, 1.2);
+    std::copy(o.coco, o.coco + 51, f.coco);
+    f.subject = 0;
+  }
+  frames[0].coco[13 * 3] += 150;  // a knee out to the side: a leg off the vertical
+  frames[2].subject = -1;         // nobody
+  CHECK(rest_pose_score(frames[1].coco) < 10);
+  CHECK(rest_pose_score(frames[0].coco) > rest_pose_score(frames[1].coco) + 5);
+  CHECK(pick_rest_frame(frames) == 1);
+  frames[1].coco[16 * 3 + 2] = 0;  // an ankle missing: no candidate
+  CHECK(std::isinf(rest_pose_score(frames[1].coco)));
+  CHECK(pick_rest_frame(frames) == 0);
+  for (double h : {1.5, 1.72, 1.95}) {
+    const std::vector<double> b = height_shape(model(), h, 10);
+    CHECK(smpl::body_height(model(), b.data(), 10) == Approx(h).margin(1e-5));
+  }
+  CHECK(height_shape(model(), 0, 10) == std::vector<double>(10, 0.0));
 }
