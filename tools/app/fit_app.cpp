@@ -133,8 +133,8 @@ Cli fit_cli() {
       .option("focal", "", "instead of --camera: the focal length in pixels (needs --width and --height; the centre is the image centre)")
       .option("width", "", "image width in pixels (with --focal)")
       .option("height-px", "", "image height in pixels (with --focal)")
-      .option("calibration", "", "the rest-pose frame's keypoint file for SHAPify")
-      .option("rest", "T", "the calibration frame's pose: T (T-pose) or I (arms down)")
+      .option("calibration", "auto", "the rest-pose frame's keypoint file for SHAPify, or auto: the video's frame closest to a rest pose")
+      .option("rest", "auto", "the calibration frame's pose: T (T-pose), I (arms down) or auto (both tried)")
       .option("shape", "", "instead of --calibration: a known shape, JSON [beta...] or {\"beta\": [...]}")
       .option("subject", "", "subject JSON with height (m) and weight (kg), instead of --height / --weight")
       .option("height", "", "the person's height in metres (optional; improves the shape)")
@@ -284,7 +284,15 @@ FitInputs load_inputs(const FitJob& job, bool quiet) {
   const bool prior_needed = job.fit.prior || (job.init.empty() && !job.previous_init);
   if (prior_needed) in.prior.reset(new phd::PointPrior(phd::PointPrior::load(job.weights)));
   if (!job.init.empty()) in.init = read_init_file(job.init, in.kps.size());
-  if (job.shape.empty()) in.cal = read_calibration(job, seq.format);
+  if (job.shape.empty() && job.calibration != "auto") in.cal = read_calibration(job, seq.format);
+  if (job.shape.empty() && job.calibration == "auto") {  // the video's frame closest to a rest pose
+    const int f = phd::pick_rest_frame(in.kps);
+    if (f < 0)
+      throw nn::IoError(job.keypoints +
+                        ": --calibration auto: no frame shows the whole body (every limb's keypoints); give --calibration FILE "
+                        "or --shape FILE");
+    in.cal = in.kps[size_t(f)];
+  }
   in.images = find_images(job, in.kps, &in.missing_images);
   // The output folder must be writable before any work is done.
   nn::make_dirs(job.out);
@@ -295,6 +303,7 @@ FitInputs load_inputs(const FitJob& job, bool quiet) {
 
 struct FitShape {
   std::vector<double> beta;
+  std::vector<std::string> warnings;
   json::Value subject = json::Value::object();  // results.json's "subject"
 };
 
@@ -323,18 +332,30 @@ FitShape make_shape(const FitJob& job, const FitInputs& in, bool quiet) {
     } catch (const std::invalid_argument& e) {
       throw nn::IoError(cal.source + ": " + std::string(e.what()).substr(std::string("shapify: ").size()));
     }
-    s.beta = sr.beta;
-    s.subject.set("source", "SHAPify of " + cal.source + (job.height > 0 ? " with height and weight" : " without measurements"));
+    s.beta = sr.shape();
+    s.subject.set("source", "SHAPify of " + cal.source + (job.height > 0 ? " with height and weight" : " without measurements") +
+                                (sr.poor ? "; the fit was poor: the mean shape scaled to the height instead" : ""));
     json::Value c = json::Value::object();
     c.set("reprojection_px", sr.loss_rep);
+    c.set("poor", sr.poor);
+    c.set("poor_threshold_px", sr.poor_threshold_px);
+    c.set("rest", sr.rest == phd::RestPose::IPose ? "I" : "T");
+    c.set("start_yaw_deg", sr.start_yaw * 180 / M_PI);
     c.set("beta_term", sr.loss_beta);
     c.set("height_term", sr.loss_height);
     c.set("weight_term", sr.loss_weight);
     c.set("seconds", sr.seconds);
     s.subject.set("calibration", c);
     if (!quiet)
-      std::fprintf(stderr, "phd_fit: SHAPify %.2f s: height %.3f m, weight %.1f kg, keypoint error %.1f px\n", sr.seconds, sr.height,
-                   sr.weight, sr.loss_rep);
+      std::fprintf(stderr, "phd_fit: SHAPify of %s %.2f s: height %.3f m, weight %.1f kg, keypoint error %.1f px%s\n", cal.source.c_str(),
+                   sr.seconds, sr.height, sr.weight, sr.loss_rep,
+                   sr.poor ? (" above the poor-fit threshold " + nn::number_text(sr.poor_threshold_px) +
+                              " px: using the mean shape scaled to the given height instead")
+                                 .c_str()
+                           : "");
+    if (sr.poor)
+      s.warnings.push_back(cal.source + ": the calibration fit is poor (keypoint error " + nn::number_text(sr.loss_rep) +
+                           " px); the shape is the mean shape scaled to the height");
   }
   const smpl::VolumePolynomial vol(model, int(s.beta.size()));
   s.subject.set("beta", numbers(s.beta.data(), int(s.beta.size())));
@@ -691,12 +712,12 @@ bool parse_fit_job(const std::vector<std::string>& args, FitJob& job) {
   job.K = read_job_camera(cli);
   read_job_measurements(cli, job);
   const std::string rest = cli.str("rest");
-  if (rest != "T" && rest != "I") throw UsageError("--rest must be T or I");
-  job.rest = rest == "I" ? phd::RestPose::IPose : phd::RestPose::TPose;
+  if (rest != "T" && rest != "I" && rest != "auto") throw UsageError("--rest must be T, I or auto");
+  job.rest = rest == "I" ? phd::RestPose::IPose : rest == "T" ? phd::RestPose::TPose : phd::RestPose::Auto;
   job.shape = cli.str("shape");
   job.calibration = cli.str("calibration");
   if (job.shape.empty()) {
-    if (job.calibration.empty()) throw UsageError("give --calibration FILE (a rest-pose frame) or --shape FILE");
+    if (job.calibration.empty()) throw UsageError("give --calibration FILE (a rest-pose frame), --calibration auto or --shape FILE");
     job.shape_dims = int(cli.integer("shape-dims"));
     if (job.shape_dims < 1) throw UsageError("--shape-dims must be >= 1");
   }
@@ -739,6 +760,7 @@ FitResult fit_app(const std::vector<std::string>& args, bool quiet) {
     const FitInputs in = load_inputs(job, quiet);
     job.fit.init = !in.init.empty() ? phd::InitSource::Given : job.previous_init ? phd::InitSource::Previous : phd::InitSource::PriorSample;
     const FitShape shape = make_shape(job, in, quiet);
+    res.warnings.insert(res.warnings.end(), shape.warnings.begin(), shape.warnings.end());
     FitRun run = fit_frames(job, in, shape.beta, quiet);
     collect_warnings(in, run, res.warnings);
     check_run(job, in, run);
@@ -746,6 +768,7 @@ FitResult fit_app(const std::vector<std::string>& args, bool quiet) {
     const std::string metrics = job.truth.empty() ? "" : score_against_truth(job.truth, run, results);
     nn::write_file_atomic(job.out + "/results.json", results.dump(1) + "\n");
     smpl::write_obj(job.out + "/subject.obj", in.model.shaped_vertices(shape.beta.data(), int(shape.beta.size())), in.model.faces);
+    nn::write_file_atomic(job.out + "/subject.json", shape.subject.dump(1) + "\n");  // --shape reads it back
     if (job.obj) write_meshes(job, in, shape.beta, run);
     if (job.overlays) write_overlays(job, in, shape.beta, run);
     write_animation(job, in, shape.beta, run);
