@@ -60,6 +60,14 @@ const std::vector<Method>& known_methods() {
     x->noisy_truth_init = true;
     x = add("phd-previous-init", "the full method, each frame started from the previous one");
     x->init = InitSource::Previous;
+    x = add("phd-seq", "the full method, then the sequence stage over each subject's frames (phd/fit/sequence.h)");
+    x->sequence = true;
+    x = add("phd-seq-no-smooth", "the sequence stage without the joints' acceleration term");
+    x->sequence = true;
+    x->sequence_smooth = false;
+    x = add("phd-seq-no-depth", "the sequence stage without the pelvis depth's acceleration term");
+    x->sequence = true;
+    x->sequence_depth = false;
     x = add("data-zero-shape", "data term only with the zero shape");
     x->prior = false;
     x->shape = ShapeSource::Zero;
@@ -248,12 +256,17 @@ std::vector<phd::FrameFit> fit_subject(const smpl::BodyModel& model, const phd::
   fo.seed = opt.seed;
   fo.refresh_every = opt.refresh_every;
   fo.guidance = opt.guidance;
-  return phd::Fitter(model, prior, fit_beta, fo).fit(in, &timing);
+  if (!m.sequence) return phd::Fitter(model, prior, fit_beta, fo).fit(in, &timing);
+  phd::SequenceOptions so;
+  so.smooth = m.sequence_smooth;
+  so.depth = m.sequence_depth;
+  return phd::SequenceFitter(model, prior, fit_beta, fo, so).fit(in, &timing).frames;
 }
 
-// Adds subject sub's errors (sums over its fitted frames) into mr.
+// Adds subject sub's errors (sums over its fitted frames) into mr, and the truth's own mean
+// accelerations (aligned, camera; times the fitted frames) into truth_accel[2].
 void score_subject(const smpl::BodyModel& model, const smpl::BodyLayer<double>& layer, const BenchSubject& sub,
-                   const std::vector<double>& fit_beta, const std::vector<phd::FrameFit>& fits, MethodResult& mr) {
+                   const std::vector<double>& fit_beta, const std::vector<phd::FrameFit>& fits, MethodResult& mr, double truth_accel[2]) {
   constexpr int kJ = smpl::kJoints;
   const int F = int(fits.size());
   std::vector<float> fj(size_t(F) * kJ * 3), tj(size_t(F) * kJ * 3);
@@ -287,7 +300,10 @@ void score_subject(const smpl::BodyModel& model, const smpl::BodyLayer<double>& 
     mr.reprojection_px += r.reprojection_px;
     ++mr.frames;
   }
-  mr.accel += 1e3 * accel_error(fj.data(), tj.data(), F, kJ) * double(F);
+  mr.accel += 1e3 * accel_error_aligned(fj.data(), tj.data(), F, kJ) * double(F);
+  mr.accel_cam += 1e3 * accel_error(fj.data(), tj.data(), F, kJ) * double(F);
+  truth_accel[0] += 1e3 * mean_accel(tj.data(), F, kJ, true) * double(F);
+  truth_accel[1] += 1e3 * mean_accel(tj.data(), F, kJ, false) * double(F);
 }
 
 // The sums over frames -> means over the fitted frames.
@@ -301,6 +317,7 @@ void average(MethodResult& mr, double seconds, double network) {
   mr.pa_mve /= n;
   mr.reprojection_px /= n;
   mr.accel /= n;
+  mr.accel_cam /= n;
   mr.seconds_per_frame = seconds / n;
   mr.network_share = seconds > 0 ? network / seconds : 0;
 }
@@ -336,7 +353,7 @@ Report evaluate(const Benchmark& bench, const smpl::BodyModel& model, const phd:
     MethodResult mr;
     mr.name = m.name;
     mr.description = m.description;
-    double seconds = 0, network = 0;
+    double seconds = 0, network = 0, truth_accel[2] = {0, 0};
     for (size_t s = 0; s < bench.subjects.size(); ++s) {
       const BenchSubject& sub = bench.subjects[s];
       // The prior sees at most its own shape dimensions; the truth's extra ones still shape the body.
@@ -346,10 +363,14 @@ Report evaluate(const Benchmark& bench, const smpl::BodyModel& model, const phd:
       const std::vector<phd::FrameFit> fits = fit_subject(model, prior, gmm.get(), m, sub, s, fit_beta, opt, timing);
       seconds += timing.total;
       network += timing.network;
-      score_subject(model, layer, sub, fit_beta, fits, mr);
+      score_subject(model, layer, sub, fit_beta, fits, mr, truth_accel);
       if (progress) progress(++done, total);
     }
     average(mr, seconds, network);
+    if (rep.methods.empty()) {  // the same for every method whose fits cover every frame
+      rep.truth_accel = truth_accel[0] / std::max(1, mr.frames);
+      rep.truth_accel_cam = truth_accel[1] / std::max(1, mr.frames);
+    }
     rep.methods.push_back(mr);
   }
   return rep;
@@ -396,13 +417,41 @@ json::Value to_json(const Report& r) {
     x.set("pelvis_mm", m.pelvis);
     x.set("reprojection_px", m.reprojection_px);
     x.set("accel_mm_per_frame2", m.accel);
+    x.set("accel_cam_mm_per_frame2", m.accel_cam);
     x.set("seconds_per_frame", m.seconds_per_frame);
     x.set("network_share", m.network_share);
     ms.push_back(x);
   }
   v.set("methods", ms);
+  v.set("truth_accel_mm_per_frame2", r.truth_accel);
+  v.set("truth_accel_cam_mm_per_frame2", r.truth_accel_cam);
   return v;
 }
+
+namespace {
+
+// Table 7: per-frame fitting, previous-frame init and the sequence stage (where at least two were run).
+std::string temporal_table(const Report& r) {
+  std::string rows;
+  int n = 0;
+  char line[256];
+  for (const char* name : {"phd", "phd-previous-init", "phd-seq", "phd-seq-no-smooth", "phd-seq-no-depth"})
+    for (const MethodResult& m : r.methods)
+      if (m.name == name) {
+        ++n;
+        std::snprintf(line, sizeof line, "| %s | %.1f | %.1f | %.1f | %.1f | %.1f | %.3f |\n", m.name.c_str(), m.mpjpe, m.pa_mpjpe,
+                      m.c_mpjpe, m.accel, m.accel_cam, m.seconds_per_frame);
+        rows += line;
+      }
+  if (n < 2) return "";
+  std::snprintf(line, sizeof line, "| truth (its own acceleration) | | | | %.1f | %.1f | |\n", r.truth_accel, r.truth_accel_cam);
+  return "\n## Table 7: temporal (mm; accelerations in mm/frame²)\n\n| method | MPJPE | PA-MPJPE | C-MPJPE | accel | accel_cam | s/frame "
+         "|\n"
+         "|---|---|---|---|---|---|---|\n" +
+         rows + line;
+}
+
+}  // namespace
 
 std::string markdown(const Report& r, const std::string& command) {
   std::string s;
@@ -416,13 +465,17 @@ std::string markdown(const Report& r, const std::string& command) {
                 r.options.refresh_every, r.options.guidance, r.options.batch, (unsigned long long)r.options.seed, r.weights.c_str());
   s += line;
   s += "All errors in millimetres on the 24 skeleton joints (MVE/PA-MVE: all mesh vertices).\n\n";
-  s += "## Table 1: pelvis-aligned\n\n| method | MPJPE | PA-MPJPE | MVE | PA-MVE | 2D error (px) | accel (mm/frame²) | s/frame | PointDiT "
-       "share |\n|---|---|---|---|---|---|---|---|---|\n";
+  s += "## Table 1: pelvis-aligned\n\nAccelerations in mm/frame²: accel on the pelvis-aligned joints (the definition of VIBE, TCMR and "
+       "WHAM), accel_cam on the camera-space joints; the last row is the truth's own mean acceleration.\n\n| method | MPJPE | "
+       "PA-MPJPE | MVE | PA-MVE | 2D error (px) | accel | accel_cam | s/frame | PointDiT share "
+       "|\n|---|---|---|---|---|---|---|---|---|---|\n";
   for (const MethodResult& m : r.methods) {
-    std::snprintf(line, sizeof line, "| %s | %.1f | %.1f | %.1f | %.1f | %.1f | %.1f | %.3f | %.0f %% |\n", m.name.c_str(), m.mpjpe,
-                  m.pa_mpjpe, m.mve, m.pa_mve, m.reprojection_px, m.accel, m.seconds_per_frame, 100 * m.network_share);
+    std::snprintf(line, sizeof line, "| %s | %.1f | %.1f | %.1f | %.1f | %.1f | %.1f | %.1f | %.3f | %.0f %% |\n", m.name.c_str(), m.mpjpe,
+                  m.pa_mpjpe, m.mve, m.pa_mve, m.reprojection_px, m.accel, m.accel_cam, m.seconds_per_frame, 100 * m.network_share);
     s += line;
   }
+  std::snprintf(line, sizeof line, "| truth (its own acceleration) | | | | | | %.1f | %.1f | | |\n", r.truth_accel, r.truth_accel_cam);
+  s += line;
   s += "\n## Table 2: camera coordinates\n\n| method | C-MPJPE | pelvis error |\n|---|---|---|\n";
   for (const MethodResult& m : r.methods) {
     std::snprintf(line, sizeof line, "| %s | %.1f | %.1f |\n", m.name.c_str(), m.c_mpjpe, m.pelvis);
@@ -473,6 +526,7 @@ std::string markdown(const Report& r, const std::string& command) {
     s += "\n## Table 6: ablations\n\n| varied | method | MPJPE | PA-MPJPE | MVE | C-MPJPE | pelvis | vs phd: MPJPE / C-MPJPE |\n"
          "|---|---|---|---|---|---|---|---|\n" +
          t6;
+  s += temporal_table(r);
   s += "\n## Methods\n\n";
   for (const MethodResult& m : r.methods) s += "- `" + m.name + "`: " + m.description + "\n";
   return s;

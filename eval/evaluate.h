@@ -6,7 +6,10 @@
 //   Table 3 (shape):          mean / max joint and vertex error of the zero-pose mesh
 //   Table 6 (ablations):      shape source, point distillation, initialisation
 // plus the 2D reprojection error (pixels, against the input keypoints), the acceleration
-// error (mm / frame^2) and seconds per frame.
+// errors (mm / frame^2: accel on pelvis-aligned joints, the literature's; accel_cam on
+// camera-space joints; the truth's own as a reference row), seconds per frame, and
+//   Table 7 (temporal):       per-frame fitting, previous-frame init, the sequence stage
+// (phd/fit/sequence.h) and its ablations.
 #pragma once
 
 #include <functional>
@@ -16,6 +19,7 @@
 #include "eval/benchmark.h"
 #include "nn/io/json.h"
 #include "phd/fit/fit.h"
+#include "phd/fit/sequence.h"
 #include "phd/model/prior.h"
 #include "smpl/body_model.h"
 
@@ -35,6 +39,8 @@ struct Method {
   phd::InitSource init = phd::InitSource::PriorSample;
   bool noisy_truth_init = false;  // init = the truth perturbed like a regressor (see evaluate.cpp)
   Fitting fitting = Fitting::PriorGuided;
+  bool sequence = false;  // the per-frame fits then the sequence stage (phd::SequenceFitter) over each subject's frames
+  bool sequence_smooth = true, sequence_depth = true;  // its acceleration terms (SequenceOptions::smooth, depth)
 };
 
 // The named methods phd_eval knows (see Method::description).
@@ -57,7 +63,8 @@ struct MethodResult {
   std::string name, description;
   int frames = 0;
   double mpjpe = 0, pa_mpjpe = 0, mve = 0, pa_mve = 0, c_mpjpe = 0, pelvis = 0;  // mm
-  double reprojection_px = 0, accel = 0;
+  double reprojection_px = 0;
+  double accel = 0, accel_cam = 0;  // mm / frame^2: pelvis-aligned joints (VIBE / TCMR / WHAM), camera-space joints
   double seconds_per_frame = 0, network_share = 0;
 };
 
@@ -72,6 +79,7 @@ struct Report {
   EvalOptions options;
   std::vector<ShapeResult> shapes;
   std::vector<MethodResult> methods;
+  double truth_accel = 0, truth_accel_cam = 0;  // the truth's own mean acceleration (mm / frame^2), the same two ways
 };
 
 // progress(done, total) after each (method, subject).

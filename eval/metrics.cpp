@@ -1,6 +1,8 @@
+// eval/metrics.cpp — pose errors (metrics.h): per-frame joint errors, Procrustes, acceleration errors.
 #include "eval/metrics.h"
 
 #include <Eigen/Dense>
+#include <cmath>
 
 namespace eval {
 
@@ -64,22 +66,36 @@ double aligned_error(const float* a, const float* b, int n, const float* ra, con
 
 double point_error(const float* a, const float* b) { return c_mpjpe(a, b, 1); }
 
-double accel_error(const float* a, const float* b, int frames, int n) {
+namespace {
+
+// The mean norm of the second difference of a (minus b's, when given) over the inner frames
+// and points; aligned: every point relative to point 0 of its frame.
+double accel_mean(const float* a, const float* b, int frames, int n, bool aligned) {
   if (frames < 3) return 0;
+  auto at = [&](const float* x, int t, int j, int c) {
+    const double v = x[(size_t(t) * n + j) * 3 + c];
+    return aligned ? v - x[size_t(t) * n * 3 + c] : v;
+  };
   double s = 0;
   for (int t = 1; t + 1 < frames; ++t)
     for (int j = 0; j < n; ++j) {
       double d = 0;
       for (int c = 0; c < 3; ++c) {
-        auto acc = [&](const float* x) {
-          return double(x[(size_t(t + 1) * n + j) * 3 + c]) - 2.0 * x[(size_t(t) * n + j) * 3 + c] + x[(size_t(t - 1) * n + j) * 3 + c];
-        };
-        const double e = acc(a) - acc(b);
+        auto acc = [&](const float* x) { return at(x, t + 1, j, c) - 2.0 * at(x, t, j, c) + at(x, t - 1, j, c); };
+        const double e = b ? acc(a) - acc(b) : acc(a);
         d += e * e;
       }
       s += std::sqrt(d);
     }
   return s / (double(frames - 2) * n);
 }
+
+}  // namespace
+
+double accel_error(const float* a, const float* b, int frames, int n) { return accel_mean(a, b, frames, n, false); }
+
+double accel_error_aligned(const float* a, const float* b, int frames, int n) { return accel_mean(a, b, frames, n, true); }
+
+double mean_accel(const float* a, int frames, int n, bool aligned) { return accel_mean(a, nullptr, frames, n, aligned); }
 
 }  // namespace eval

@@ -19,7 +19,14 @@ double aligned_error(const float* a, const float* b, int n, const float* ra, con
 double point_error(const float* a, const float* b);
 // Acceleration error over a sequence: frames x n points [frames, n, 3] each; the mean over
 // the inner frames and points of |(a[t+1] - 2 a[t] + a[t-1]) - (same for b)|. Per frame^2
-// (multiply by fps^2 for m/s^2); 0 for fewer than 3 frames.
+// (multiply by fps^2 for m/s^2); 0 for fewer than 3 frames. On camera-space joints this is
+// the report's accel_cam.
 double accel_error(const float* a, const float* b, int frames, int n);
+// The same on pelvis-aligned points (point 0 subtracted from every point of its frame):
+// the acceleration error that VIBE, TCMR and WHAM report (the report's accel).
+double accel_error_aligned(const float* a, const float* b, int frames, int n);
+// The mean over the inner frames and points of |a[t+1] - 2 a[t] + a[t-1]|: a sequence's own
+// acceleration (the truth's, as the reference for the two errors), pelvis-aligned or not.
+double mean_accel(const float* a, int frames, int n, bool aligned);
 
 }  // namespace eval

@@ -1,0 +1,331 @@
+// phd/fit/sequence.cpp — the sequence stage (sequence.h): segments and cuts, the filling
+// of skipped frames, and the windowed joint optimisation (a Window per window).
+#include "phd/fit/sequence.h"
+
+#include <Eigen/Geometry>
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <memory>
+#include <stdexcept>
+
+#include "nn/parallel.h"
+#include "nn/params.h"
+#include "optim/adam.h"
+#include "phd/fit/losses.h"
+#include "smpl/rotation.h"
+
+namespace phd {
+
+using nn::Shape;
+using nn::Tensor;
+using smpl::kCocoKeypoints;
+using smpl::kJoints;
+using smpl::kJoints45;
+using smpl::kPoseDims;
+using smpl::kThetaDims;
+
+namespace {
+
+bool usable(const float* p) { return std::isfinite(p[0]) && std::isfinite(p[1]) && std::isfinite(p[2]) && p[2] > 0; }
+
+// The person box side of a frame (pixels), or 0 without a box.
+float box_side(const FrameInput& f) {
+  float box[4];
+  return person_box(f.coco, box) ? box[2] : 0.f;
+}
+
+smpl::Mat3 joint_matrix(const double* pose, int j) {
+  return smpl::axis_angle_to_matrix(smpl::Vec3(pose[j * 3], pose[j * 3 + 1], pose[j * 3 + 2]));
+}
+
+// Frame r as the interpolation of fitted frames a and b at t in [0, 1]: every joint
+// rotation by slerp (the shorter way), the pelvis linearly.
+void interpolate(const FrameFit& a, const FrameFit& b, double t, const double* J0, FrameFit& r) {
+  r = a;
+  for (int j = 0; j < kJoints; ++j) {
+    const Eigen::Quaterniond qa(joint_matrix(a.pose, j)), qb(joint_matrix(b.pose, j));
+    const smpl::Vec3 w = smpl::matrix_to_axis_angle(qa.slerp(t, qb).toRotationMatrix());
+    for (int c = 0; c < 3; ++c) r.pose[j * 3 + c] = w[c];
+  }
+  for (int c = 0; c < 3; ++c) {
+    r.pelvis[c] = (1 - t) * a.pelvis[c] + t * b.pelvis[c];
+    r.transl[c] = r.pelvis[c] - J0[c];
+  }
+  std::copy(r.pose, r.pose + kPoseDims, r.init_pose);
+  r.reprojection_px = r.data = r.point_loss = r.angle_loss = 0;
+}
+
+// Charbonnier penalties per row of a [rows, 3] (or [rows, 1]) acceleration: sqrt(|a|^2 + eps^2) - eps.
+Tensor<float> charbonnier(nn::Tape<float>& tp, const Tensor<float>& a, int axis, double eps) {
+  return nn::scale(tp, nn::sqrt(tp, nn::scale(tp, nn::sum(tp, nn::square(tp, a), axis), 1.0, eps * eps)), 1.0, -eps);
+}
+
+// The second difference along axis 0 of x [W, ...] -> [W - 2, ...].
+Tensor<float> second_difference(nn::Tape<float>& tp, const Tensor<float>& x) {
+  const int W = x.dim(0);
+  const Tensor<float> mid = nn::scale(tp, nn::slice(tp, x, 0, 1, W - 1), -2.0);
+  return nn::add(tp, nn::add(tp, nn::slice(tp, x, 0, 2, W), mid), nn::slice(tp, x, 0, 0, W - 2));
+}
+
+}  // namespace
+
+bool is_cut(const FrameInput& a, const FrameInput& b, double fraction) {
+  const double limit = fraction * std::max(box_side(a), box_side(b));
+  int common = 0;
+  for (int k = 0; k < kCocoKeypoints; ++k) {
+    const float* p = a.coco + k * 3;
+    const float* q = b.coco + k * 3;
+    if (!usable(p) || !usable(q)) continue;
+    if (std::hypot(double(p[0]) - q[0], double(p[1]) - q[1]) <= limit) return false;
+    ++common;
+  }
+  return common >= 2;
+}
+
+// One window's optimisation: frames [begin, end) of the sequence, the first `held` fixed;
+// parameters as the per-frame fitter's (a root delta about the start's rotation, theta, p).
+class SequenceFitter::Window {
+ public:
+  Window(const SequenceFitter& s, const std::vector<FrameInput>& frames, const std::vector<FrameFit>& targets,
+         const std::vector<uint8_t>& interpolated, int begin, int end, int held, const std::vector<FrameFit>& cur);
+  // Adam step it on the window's loss (the held frames put back after it).
+  void step(int it);
+  // The optimised frames into cur (the held ones unchanged).
+  void finish(std::vector<FrameFit>& cur);
+
+ private:
+  const SequenceFitter& s_;
+  const SequenceOptions& opt_;
+  const int begin_, held_, W;
+  std::vector<float> Rref_, K4_, obs_, conf_, wk_, rel_target_, theta_target_, p_target_, beta_f_;
+  std::vector<smpl::Mat3> Rref_m_;
+  std::vector<float> held_theta_, held_p_;  // the held frames' parameters
+  std::vector<std::vector<double>> start_;  // each frame's starting pose (FrameFit::init_pose)
+  nn::ParamStore<float> ps_;
+  int id_delta_ = 0, id_theta_ = 0, id_p_ = 0;
+  std::unique_ptr<optim::Adam<float>> adam_;
+  nn::Tape<float> tp_;
+  Tensor<float> uv_, data_;  // the last forward's pixels [W, 17, 2] and data terms [W]
+
+  void init_frame(int i, const FrameInput& f, const FrameFit& target, bool interpolated, const FrameFit& start);
+  Tensor<float> forward();
+};
+
+SequenceFitter::Window::Window(const SequenceFitter& s, const std::vector<FrameInput>& frames, const std::vector<FrameFit>& targets,
+                               const std::vector<uint8_t>& interpolated, int begin, int end, int held, const std::vector<FrameFit>& cur)
+    : s_(s),
+      opt_(s.opt_),
+      begin_(begin),
+      held_(held),
+      W(end - begin),
+      Rref_(size_t(W) * 9),
+      K4_(size_t(W) * 4),
+      obs_(size_t(W) * kCocoKeypoints * 2),
+      conf_(size_t(W) * kCocoKeypoints),
+      wk_(size_t(W) * kCocoKeypoints * 2),
+      rel_target_(size_t(W) * kJoints * 3),
+      theta_target_(size_t(W) * kThetaDims),
+      p_target_(size_t(W) * 3),
+      beta_f_(s.beta_.begin(), s.beta_.end()),
+      Rref_m_(size_t(W)),
+      start_(size_t(W)) {
+  id_delta_ = ps_.add("delta", Shape{W, 3});
+  id_theta_ = ps_.add("theta", Shape{W, kJoints - 1, 3});
+  id_p_ = ps_.add("p", Shape{W, 3});
+  ps_.allocate();
+  for (int i = 0; i < W; ++i)
+    init_frame(i, frames[size_t(begin + i)], targets[size_t(begin + i)], interpolated[size_t(begin + i)], cur[size_t(begin + i)]);
+  const Tensor<float> theta = ps_.get(id_theta_), p = ps_.get(id_p_);
+  held_theta_.assign(theta.data, theta.data + held * kThetaDims);
+  held_p_.assign(p.data, p.data + held * 3);
+  // The pull's joint targets: the per-frame fits' pelvis-relative camera-space joints.
+  {
+    nn::NoGrad<float> ng(tp_);
+    std::vector<float> pose(size_t(W) * kPoseDims, 0.f), zero(size_t(W) * 3, 0.f);
+    for (int i = 0; i < W; ++i)
+      std::copy(targets[size_t(begin + i)].pose, targets[size_t(begin + i)].pose + kPoseDims, &pose[size_t(i) * kPoseDims]);
+    const Tensor<float> J = s.layer_.joints24(tp_, tp_.constant(Shape{1, int(beta_f_.size())}, beta_f_.data()),
+                                              tp_.constant(Shape{W, kJoints, 3}, pose.data()));
+    for (int i = 0; i < W; ++i)
+      for (int j = 0; j < kJoints; ++j)
+        for (int c = 0; c < 3; ++c)
+          rel_target_[size_t((i * kJoints + j) * 3 + c)] = J.data[(i * kJoints + j) * 3 + c] - J.data[i * kJoints * 3 + c];
+  }
+  adam_ = std::make_unique<optim::Adam<float>>(ps_, optim::AdamConfig{});
+  adam_->add_group({id_theta_}, opt_.lr_theta);
+  adam_->add_group({id_delta_}, opt_.lr_phi);
+  adam_->add_group({id_p_}, opt_.lr_p);
+}
+
+// Frame i's constants and start: the rotation reference is the start's root, so delta starts at 0.
+void SequenceFitter::Window::init_frame(int i, const FrameInput& f, const FrameFit& target, bool interpolated, const FrameFit& start) {
+  Rref_m_[size_t(i)] = joint_matrix(start.pose, 0);
+  for (int k = 0; k < 9; ++k) Rref_[size_t(i * 9 + k)] = float(Rref_m_[size_t(i)](k / 3, k % 3));
+  for (int k = 0; k < kThetaDims; ++k) ps_.get(id_theta_).data[i * kThetaDims + k] = float(start.pose[3 + k]);
+  for (int c = 0; c < 3; ++c) ps_.get(id_p_).data[i * 3 + c] = float(start.pelvis[c]);
+  start_[size_t(i)].assign(start.pose, start.pose + kPoseDims);
+  keypoint_rows(f, &K4_[size_t(i) * 4], &obs_[size_t(i) * kCocoKeypoints * 2], &conf_[size_t(i) * kCocoKeypoints]);
+  const float side = std::max(box_side(f), 1.f);
+  for (int k = 0; k < kCocoKeypoints; ++k) {
+    const float w = interpolated ? 0.f : float(opt_.lambda_data) * conf_[size_t(i * kCocoKeypoints + k)] / side;
+    wk_[size_t((i * kCocoKeypoints + k) * 2)] = wk_[size_t((i * kCocoKeypoints + k) * 2 + 1)] = w;
+  }
+  for (int k = 0; k < kThetaDims; ++k) theta_target_[size_t(i * kThetaDims + k)] = float(target.pose[3 + k]);
+  for (int c = 0; c < 3; ++c) p_target_[size_t(i * 3 + c)] = float(target.pelvis[c]);
+}
+
+// The window's loss (sequence.h) as one scalar; keeps the pixels and data terms for finish().
+Tensor<float> SequenceFitter::Window::forward() {
+  nn::Tape<float>& tp = tp_;
+  tp.reset();
+  auto rows_norm = [&](const Tensor<float>& a, const std::vector<float>& b, int cols) {  // [W]: |a_i - b_i| per frame
+    const Tensor<float> d = nn::sub(tp, nn::reshape(tp, a, Shape{W, cols}), tp.constant(Shape{W, cols}, b.data()));
+    return nn::sqrt(tp, nn::scale(tp, nn::sum(tp, nn::square(tp, d), 1), 1.0, 1e-12));
+  };
+  const Tensor<float> beta = tp.constant(Shape{1, int(beta_f_.size())}, beta_f_.data());
+  const Tensor<float> pose = nn::concat(tp, {tp.zeros(Shape{W, 1, 3}), ps_.get(id_theta_)}, 1);
+  const Tensor<float> X = place_in_camera(tp, s_.layer_.joints45(tp, beta, pose), 0, ps_.get(id_delta_),
+                                          tp.constant(Shape{W, 3, 3}, Rref_.data()), ps_.get(id_p_));
+  uv_ = project_points(tp, coco_rows(tp, X), tp.constant(Shape{W, 4}, K4_.data()));
+  data_ = keypoint_l1(tp, uv_, tp.constant(Shape{W, kCocoKeypoints, 2}, obs_.data()), tp.constant(Shape{W, kCocoKeypoints, 2}, wk_.data()));
+  Tensor<float> total = nn::sum_all(tp, data_);
+  // The pull toward the per-frame fits: pelvis-relative joints, theta, pelvis.
+  const Tensor<float> J = nn::slice(tp, X, 1, 0, kJoints);
+  const Tensor<float> rel = nn::sub(tp, J, nn::slice(tp, X, 1, 0, 1));
+  const Tensor<float> jd = nn::sub(tp, rel, tp.constant(Shape{W, kJoints, 3}, rel_target_.data()));
+  const Tensor<float> jdist = nn::sqrt(tp, nn::scale(tp, nn::sum(tp, nn::square(tp, jd), 2), 1.0, 1e-12));
+  total = nn::add(tp, total, nn::scale(tp, nn::sum_all(tp, jdist), opt_.lambda_joints / kJoints));
+  total = nn::add(tp, total, nn::scale(tp, nn::sum_all(tp, rows_norm(ps_.get(id_theta_), theta_target_, kThetaDims)), opt_.lambda_theta));
+  total = nn::add(tp, total, nn::scale(tp, nn::sum_all(tp, rows_norm(ps_.get(id_p_), p_target_, 3)), opt_.lambda_pelvis));
+  if (W >= 3 && opt_.smooth)
+    total = nn::add(
+        tp, total,
+        nn::scale(tp, nn::sum_all(tp, charbonnier(tp, second_difference(tp, J), 2, opt_.eps_smooth)), opt_.lambda_smooth / kJoints));
+  if (W >= 3 && opt_.depth) {
+    const Tensor<float> z = nn::slice(tp, ps_.get(id_p_), 1, 2, 3);
+    total =
+        nn::add(tp, total, nn::scale(tp, nn::sum_all(tp, charbonnier(tp, second_difference(tp, z), 1, opt_.eps_depth)), opt_.lambda_depth));
+  }
+  return total;
+}
+
+void SequenceFitter::Window::step(int it) {
+  // The rates follow a cosine down to lr_final: Adam's steps keep their size near the optimum, and at
+  // full rate their jitter alone would be an acceleration.
+  const double t = opt_.iterations > 1 ? double(it) / (opt_.iterations - 1) : 1.0;
+  adam_->lr_scale = opt_.lr_final + (1 - opt_.lr_final) * 0.5 * (1 + std::cos(M_PI * t));
+  const Tensor<float> loss = forward();
+  adam_->zero_grad();
+  tp_.backward(loss);
+  adam_->step();
+  // The held frames stay at the previous window's result.
+  std::fill(ps_.get(id_delta_).data, ps_.get(id_delta_).data + held_ * 3, 0.f);
+  std::copy(held_theta_.begin(), held_theta_.end(), ps_.get(id_theta_).data);
+  std::copy(held_p_.begin(), held_p_.end(), ps_.get(id_p_).data);
+}
+
+void SequenceFitter::Window::finish(std::vector<FrameFit>& cur) {
+  {
+    nn::NoGrad<float> ng(tp_);
+    forward();
+  }
+  const std::vector<double> J0 = s_.m_->shaped_joints(s_.beta_.data(), int(s_.beta_.size()));
+  for (int i = held_; i < W; ++i) {
+    FrameFit& r = cur[size_t(begin_ + i)];
+    const FrameFit before = r;
+    finish_frame(r, ps_.get(id_delta_).data + i * 3, Rref_m_[size_t(i)], ps_.get(id_theta_).data + i * kThetaDims,
+                 ps_.get(id_p_).data + i * 3, J0.data(), uv_.data + i * kCocoKeypoints * 2, &obs_[size_t(i) * kCocoKeypoints * 2],
+                 &conf_[size_t(i) * kCocoKeypoints], start_[size_t(i)]);
+    std::copy(before.init_pose, before.init_pose + kPoseDims, r.init_pose);  // where the per-frame fit started
+    r.data = data_.data[i];
+    r.point_loss = before.point_loss;
+    r.angle_loss = before.angle_loss;
+  }
+}
+
+SequenceFitter::SequenceFitter(const smpl::BodyModel& model, const PointPrior* prior, std::vector<double> beta, FitOptions fit,
+                               SequenceOptions opt)
+    : m_(&model), beta_(beta), fitter_(model, prior, std::move(beta), fit), opt_(opt), layer_(model) {
+  if (opt_.window < 4 || opt_.overlap < 0 || opt_.window - opt_.overlap < 3 || opt_.iterations < 0)
+    throw std::invalid_argument("SequenceFitter: need window >= 4, overlap >= 0, window - overlap >= 3, iterations >= 0");
+}
+
+void SequenceFitter::optimise(const std::vector<FrameInput>& frames, const std::vector<FrameFit>& targets,
+                              const std::vector<uint8_t>& interpolated, int begin, int end, int held, std::vector<FrameFit>& cur) const {
+  // One thread: a window's loops are small (32 frames x 45 joints), and on the shared 2 cores two threads
+  // made the stage 35x slower (3.5 ms against 124 ms per frame on the tuning set).
+  nn::ThreadLimit one(1);
+  Window w(*this, frames, targets, interpolated, begin, end, held, cur);
+  for (int it = 0; it < opt_.iterations; ++it) w.step(it);
+  w.finish(cur);
+}
+
+SequenceFit SequenceFitter::fit(const std::vector<FrameInput>& frames, FitTiming* timing,
+                                const std::function<void(int, int)>& progress) const {
+  FitTiming t;
+  const std::vector<FrameFit> per_frame = fitter_.fit(frames, &t, progress);
+  SequenceFit r = refine(frames, per_frame);
+  t.total += r.seconds;
+  if (timing) *timing = t;
+  return r;
+}
+
+SequenceFit SequenceFitter::refine(const std::vector<FrameInput>& frames, const std::vector<FrameFit>& per_frame) const {
+  if (per_frame.size() != frames.size()) throw std::invalid_argument("SequenceFitter::refine: one per-frame fit per frame");
+  const auto t0 = std::chrono::steady_clock::now();
+  const int n = int(frames.size());
+  SequenceFit out;
+  out.frames = per_frame;
+  out.interpolated.assign(size_t(n), 0);
+  out.segment.assign(size_t(n), -1);
+  // The segments [first, last] of fitted frames, split at cuts.
+  std::vector<std::pair<int, int>> segs;
+  int prev = -1;
+  for (int i = 0; i < n; ++i) {
+    if (!per_frame[size_t(i)].ok) continue;
+    if (prev < 0 || is_cut(frames[size_t(prev)], frames[size_t(i)], opt_.cut_fraction)) segs.push_back({i, i});
+    segs.back().second = i;
+    prev = i;
+  }
+  const std::vector<double> J0 = m_->shaped_joints(beta_.data(), int(beta_.size()));
+  for (size_t s = 0; s < segs.size(); ++s) {
+    const int a = segs[s].first, b = segs[s].second;
+    // Skipped frames inside: interpolated; outside (before the first segment, between segments, after the last): the nearest held.
+    int last = a;
+    for (int i = a; i <= b; ++i) {
+      out.segment[size_t(i)] = int(s);
+      if (!per_frame[size_t(i)].ok) continue;
+      for (int k = last + 1; k < i; ++k) {
+        interpolate(per_frame[size_t(last)], per_frame[size_t(i)], double(k - last) / (i - last), J0.data(), out.frames[size_t(k)]);
+        out.interpolated[size_t(k)] = 1;
+      }
+      last = i;
+    }
+    const int lo = s == 0 ? 0 : (segs[s - 1].second + a) / 2 + 1, hi = s + 1 == segs.size() ? n - 1 : (b + segs[s + 1].first) / 2;
+    for (int k = lo; k <= hi; ++k)
+      if (k < a || k > b) {
+        interpolate(per_frame[size_t(k < a ? a : b)], per_frame[size_t(k < a ? a : b)], 0.0, J0.data(), out.frames[size_t(k)]);
+        out.interpolated[size_t(k)] = 1;
+        out.segment[size_t(k)] = int(s);
+      }
+  }
+  // The windows of each segment, one after another.
+  const std::vector<FrameFit> targets = out.frames;
+  for (const auto& seg : segs) {
+    const int a = seg.first, end = seg.second + 1;
+    if (end - a < 3) continue;
+    int s = a, held = 0;
+    while (true) {
+      const int e = std::min(s + opt_.window, end);
+      optimise(frames, targets, out.interpolated, s, e, held, out.frames);
+      if (e == end) break;
+      s = e - opt_.overlap - 2;
+      held = 2;
+    }
+  }
+  out.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  return out;
+}
+
+}  // namespace phd

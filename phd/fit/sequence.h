@@ -1,0 +1,92 @@
+// phd/fit/sequence.h — the sequence stage for video (docs/method.md §13): after the
+// per-frame fits (phd/fit/fit.h, parallel and batched), a joint optimisation over a
+// sliding window of frames that removes their jitter and depth jumps.
+//
+// Per window of frames t (the per-frame fits' poses as the start and as the prior):
+//   L = sum_t data_t                                                   (the fitter's keypoint L1)
+//     + lambda_joints sum_t mean_j |rel_tj - rel*_tj|                  (pull toward the per-frame fit:
+//     + lambda_theta sum_t |theta_t - theta*_t| + lambda_pelvis sum_t |p_t - p*_t|   pelvis-relative joints, pose, pelvis)
+//     + lambda_smooth sum_t mean_j rho(J_{t+1,j} - 2 J_tj + J_{t-1,j}; eps_smooth)   (camera-space joints)
+//     + lambda_depth sum_t rho(p_{t+1,z} - 2 p_tz + p_{t-1,z}; eps_depth)             (pelvis depth)
+// rho(a; eps) = sqrt(|a|^2 + eps^2) - eps (Charbonnier: quadratic below eps, linear above, so
+// a real fast movement costs in proportion to its size, not its square). Windows of
+// `window` frames; each later window holds the two frames before its start fixed at the
+// previous window's result (the acceleration across the boundary stays penalised) and
+// re-optimises the previous window's last `overlap` frames, so memory is bounded for any
+// length of video and windows run one after another.
+//
+// Segments: the usable frames (phd::has_usable_keypoints) in order; a cut (every keypoint
+// seen in two consecutive usable frames moved by more than cut_fraction of the person box
+// side) starts a new segment, and no smoothing crosses it. Skipped frames inside a
+// segment are filled by interpolation (slerp of every joint rotation, the pelvis linearly),
+// then smoothed with the others without a data term; before the first or after the last
+// fitted frame of a segment (and between segments) the nearest fitted frame is held.
+// Such frames come back ok and marked interpolated.
+#pragma once
+
+#include <cstdint>
+#include <functional>
+#include <vector>
+
+#include "phd/fit/fit.h"
+#include "smpl/body_layer.h"
+#include "smpl/body_model.h"
+
+namespace phd {
+
+struct SequenceOptions {
+  int window = 32;  // frames optimised together
+  int overlap = 8;  // frames of a window re-optimised by the next one
+  int iterations = 100;
+  double lr_theta = 3e-3, lr_phi = 3e-3, lr_p = 1e-2;
+  double lr_final = 0.01;  // the rates' cosine decay ends at this fraction
+  double lambda_data = FitOptions{}.lambda_data;  // as the per-frame fit (box-side units)
+  double lambda_joints = 1, lambda_theta = 0.1, lambda_pelvis = 0.1;
+  double lambda_smooth = 10, eps_smooth = 0.002;  // metres / frame^2
+  double lambda_depth = 10, eps_depth = 0.002;
+  bool smooth = true;  // the camera-space joints' acceleration term
+  bool depth = true;   // the pelvis depth's acceleration term
+  double cut_fraction = 0.5;
+};
+
+struct SequenceFit {
+  std::vector<FrameFit> frames;       // one per input frame; ok for every frame of a segment
+  std::vector<uint8_t> interpolated;  // 1: no usable keypoints, filled from its neighbours
+  std::vector<int> segment;           // the frame's segment (0, 1, ... in order; -1: no fitted frame at all)
+  double seconds = 0;                 // the sequence stage alone (the per-frame fits not included)
+};
+
+// True when b looks like a different shot from a: every keypoint usable in both moved by
+// more than `fraction` of the larger person box side (and at least 2 were seen in both).
+bool is_cut(const FrameInput& a, const FrameInput& b, double fraction);
+
+class SequenceFitter {
+ public:
+  // The per-frame fitter's arguments (fit.h), plus the sequence stage's options.
+  SequenceFitter(const smpl::BodyModel& model, const PointPrior* prior, std::vector<double> beta, FitOptions fit = {},
+                 SequenceOptions opt = {});
+  const Fitter& per_frame() const { return fitter_; }
+  const SequenceOptions& options() const { return opt_; }
+
+  // The frames of one video in order: the per-frame fits (timing and progress as
+  // Fitter::fit; timing->total then includes the sequence stage), then refine().
+  SequenceFit fit(const std::vector<FrameInput>& frames, FitTiming* timing = nullptr,
+                  const std::function<void(int, int)>& progress = nullptr) const;
+  // The sequence stage alone, from given per-frame fits (one per frame, !ok for skipped).
+  // Deterministic for any thread count.
+  SequenceFit refine(const std::vector<FrameInput>& frames, const std::vector<FrameFit>& per_frame) const;
+
+ private:
+  const smpl::BodyModel* m_;
+  std::vector<double> beta_;
+  Fitter fitter_;
+  SequenceOptions opt_;
+  smpl::BodyLayer<float> layer_;
+  class Window;  // one window's optimisation (sequence.cpp)
+
+  // Frames [begin, end) of cur optimised (the first `held` fixed), targets the per-frame fits.
+  void optimise(const std::vector<FrameInput>& frames, const std::vector<FrameFit>& targets, const std::vector<uint8_t>& interpolated,
+                int begin, int end, int held, std::vector<FrameFit>& cur) const;
+};
+
+}  // namespace phd
