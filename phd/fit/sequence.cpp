@@ -40,10 +40,10 @@ smpl::Mat3 joint_matrix(const double* pose, int j) {
 }
 
 // Frame r as the interpolation of fitted frames a and b at t in [0, 1]: every joint
-// rotation by slerp (the shorter way), the pelvis linearly.
+// rotation by slerp (the shorter way), the pelvis linearly; at t = 0 exactly a (a held frame).
 void interpolate(const FrameFit& a, const FrameFit& b, double t, const double* J0, FrameFit& r) {
   r = a;
-  for (int j = 0; j < kJoints; ++j) {
+  for (int j = 0; j < kJoints && t > 0; ++j) {
     const Eigen::Quaterniond qa(joint_matrix(a.pose, j)), qb(joint_matrix(b.pose, j));
     const smpl::Vec3 w = smpl::matrix_to_axis_angle(qa.slerp(t, qb).toRotationMatrix());
     for (int c = 0; c < 3; ++c) r.pose[j * 3 + c] = w[c];
@@ -291,7 +291,7 @@ SequenceFit SequenceFitter::refine(const std::vector<FrameInput>& frames, const 
   const std::vector<double> J0 = m_->shaped_joints(beta_.data(), int(beta_.size()));
   for (size_t s = 0; s < segs.size(); ++s) {
     const int a = segs[s].first, b = segs[s].second;
-    // Skipped frames inside: interpolated; outside (before the first segment, between segments, after the last): the nearest held.
+    // Skipped frames inside: interpolated from the per-frame fits, then smoothed with the others.
     int last = a;
     for (int i = a; i <= b; ++i) {
       out.segment[size_t(i)] = int(s);
@@ -302,13 +302,6 @@ SequenceFit SequenceFitter::refine(const std::vector<FrameInput>& frames, const 
       }
       last = i;
     }
-    const int lo = s == 0 ? 0 : (segs[s - 1].second + a) / 2 + 1, hi = s + 1 == segs.size() ? n - 1 : (b + segs[s + 1].first) / 2;
-    for (int k = lo; k <= hi; ++k)
-      if (k < a || k > b) {
-        interpolate(per_frame[size_t(k < a ? a : b)], per_frame[size_t(k < a ? a : b)], 0.0, J0.data(), out.frames[size_t(k)]);
-        out.interpolated[size_t(k)] = 1;
-        out.segment[size_t(k)] = int(s);
-      }
   }
   // The windows of each segment, one after another.
   const std::vector<FrameFit> targets = out.frames;
@@ -323,6 +316,18 @@ SequenceFit SequenceFitter::refine(const std::vector<FrameInput>& frames, const 
       s = e - opt_.overlap - 2;
       held = 2;
     }
+  }
+  // Before the first segment, between segments and after the last: the nearest result held.
+  for (size_t s = 0; s < segs.size(); ++s) {
+    const int a = segs[s].first, b = segs[s].second;
+    const int lo = s == 0 ? 0 : (segs[s - 1].second + a) / 2 + 1, hi = s + 1 == segs.size() ? n - 1 : (b + segs[s + 1].first) / 2;
+    for (int k = lo; k <= hi; ++k)
+      if (k < a || k > b) {
+        const FrameFit& near = out.frames[size_t(k < a ? a : b)];
+        interpolate(near, near, 0.0, J0.data(), out.frames[size_t(k)]);
+        out.interpolated[size_t(k)] = 1;
+        out.segment[size_t(k)] = int(s);
+      }
   }
   out.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return out;

@@ -37,12 +37,22 @@ namespace phd {
 struct SequenceOptions {
   int window = 32;  // frames optimised together
   int overlap = 8;  // frames of a window re-optimised by the next one
-  int iterations = 100;
-  double lr_theta = 3e-3, lr_phi = 3e-3, lr_p = 1e-2;
-  double lr_final = 0.01;  // the rates' cosine decay ends at this fraction
+  // The constants were chosen on a tuning set (./phd_data benchmark --split val --subjects 4
+  // --frames 30 --seed 2, never the reported benchmark), from the default per-frame fits
+  // (MPJPE 80.8, C-MPJPE 190.9 mm, accel 112.6, accel_cam 281.6 mm/frame^2). With the rates
+  // of the per-frame fit (3e-3, 1e-3, 1e-3 constant) and 100 iterations the optimisation
+  // stopped far from its optimum (accel 36.7 at any lambda_smooth from 100 to 300); at these
+  // rates and 200 iterations: MPJPE / C-MPJPE mm, accel / accel_cam mm/frame^2
+  //   lambda_smooth 30:  65.0 / 138.7, 27.7 / 27.4      lr_p 3e-2: 66.4 / 149.2, 16.8 / 18.3
+  //   lambda_smooth 100: 66.3 / 126.9, 17.1 / 18.5      lr_p 2e-1: 66.6 / 109.1, 18.4 / 19.9
+  //                                                     lr_p 3e-1: 67.6 / 99.9, 19.6 / 22.1
+  // (right column at lambda_smooth 100); lambda_depth 1 instead of 10: 66.2 / 124.2, 17.4 / 18.5.
+  int iterations = 200;
+  double lr_theta = 3e-2, lr_phi = 3e-2, lr_p = 1e-1;
+  double lr_final = 0.1;                          // the rates' cosine decay ends at this fraction
   double lambda_data = FitOptions{}.lambda_data;  // as the per-frame fit (box-side units)
   double lambda_joints = 1, lambda_theta = 0.1, lambda_pelvis = 0.1;
-  double lambda_smooth = 10, eps_smooth = 0.002;  // metres / frame^2
+  double lambda_smooth = 100, eps_smooth = 0.002;  // metres / frame^2
   double lambda_depth = 10, eps_depth = 0.002;
   bool smooth = true;  // the camera-space joints' acceleration term
   bool depth = true;   // the pelvis depth's acceleration term

@@ -64,3 +64,19 @@ TEST_CASE("acceleration error: zero for a constant-velocity offset, the bump oth
   CHECK(eval::accel_error(bumped.data(), base.data(), frames, n) == Approx(expect).epsilon(1e-4));
   CHECK(eval::accel_error(base.data(), base.data(), 2, n) == 0);
 }
+
+TEST_CASE("acceleration, pelvis-aligned: a moving pelvis cancels; the mean acceleration of a parabola", "[eval]") {
+  const int frames = 8, n = 4;
+  const std::vector<float> base = random_joints(frames * n, 3);
+  std::vector<float> carried(base), parabola(base.size(), 0.f);
+  for (int f = 0; f < frames; ++f)
+    for (int j = 0; j < n; ++j) {
+      carried[size_t((f * n + j) * 3)] += 0.02f * float(f * f);             // every joint carried along x, accelerating
+      parabola[size_t((f * n + j) * 3 + 1)] = 0.5f * 0.04f * float(f * f);  // second difference 0.04 along y
+    }
+  CHECK(eval::accel_error(carried.data(), base.data(), frames, n) == Approx(0.04).epsilon(1e-4));
+  CHECK(eval::accel_error_aligned(carried.data(), base.data(), frames, n) == Approx(0).margin(1e-5));
+  CHECK(eval::mean_accel(parabola.data(), frames, n, false) == Approx(0.04).epsilon(1e-4));
+  CHECK(eval::mean_accel(parabola.data(), frames, n, true) == Approx(0).margin(1e-6));
+  CHECK(eval::mean_accel(parabola.data(), 2, n, false) == 0);
+}

@@ -1,0 +1,194 @@
+// The sequence stage (phd/fit/sequence.h, docs/method.md §13): on a synthetic sequence of a
+// known smooth motion seen with noisy keypoints, its output is smoother (both accelerations)
+// and nearer the truth than the per-frame fits; a skipped frame is interpolated and marked;
+// a cut starts a new segment; the result is bit-identical with 1 and 2 threads.
+#include <catch2/catch.hpp>
+
+#include <Eigen/Geometry>
+#include <cmath>
+#include <cstring>
+
+#include "eval/metrics.h"
+#include "nn/parallel.h"
+#include "nn/rng.h"
+#include "phd/data/synth.h"
+#include "phd/fit/sequence.h"
+#include "phd/train/motion_data.h"
+#include "smpl/body_layer.h"
+#include "smpl/rotation.h"
+
+using namespace phd;
+
+namespace {
+
+const smpl::BodyModel& model() {
+  static const smpl::BodyModel m = smpl::BodyModel::load("weights/body/phd_neutral.npz");
+  return m;
+}
+
+constexpr int kFrames = 24;
+
+// A smooth motion: every joint rotation eased (cosine) from one validation pose to another,
+// the body turning by 0.3 rad and walking 0.6 m sideways, 4 m in front of a fixed camera.
+std::vector<Observation> smooth_sequence(const std::vector<double>& beta) {
+  static const PoseDataset ds = PoseDataset::load("weights/data/cmu_poses.npz");
+  const std::vector<int> val = ds.split_frames(1);
+  const float* a = &ds.poses[size_t(val[10]) * 72];
+  const float* b = &ds.poses[size_t(val[200]) * 72];
+  const Synthesizer synth(model());
+  smpl::Camera K;
+  const double R[9] = {1, 0, 0, 0, -1, 0, 0, 0, -1}, C[3] = {0, 1.2, 4};
+  nn::Rng rng(7);
+  std::vector<Observation> out;
+  for (int t = 0; t < kFrames; ++t) {
+    const double u = double(t) / (kFrames - 1), s = 0.5 - 0.5 * std::cos(M_PI * u);
+    WorldPose w;
+    for (int j = 1; j < smpl::kJoints; ++j) {
+      auto q = [&](const float* p) {
+        return Eigen::Quaterniond(smpl::axis_angle_to_matrix(smpl::Vec3(p[j * 3], p[j * 3 + 1], p[j * 3 + 2])));
+      };
+      const smpl::Vec3 r = smpl::matrix_to_axis_angle(q(a).slerp(s, q(b)).toRotationMatrix());
+      for (int c = 0; c < 3; ++c) w.pose[j * 3 + c] = r[c];
+    }
+    w.pose[0] = w.pose[2] = 0;
+    w.pose[1] = 0.3 * s;
+    w.transl[0] = -0.3 + 0.6 * u;
+    w.transl[1] = 0.9;
+    w.transl[2] = 0;
+    out.push_back(synth.observe_with_camera(w, beta, K, R, C, rng));
+  }
+  return out;
+}
+
+// The inputs, each with a regressor-like start: the truth with 0.1 rad noise on every component.
+std::vector<FrameInput> inputs(const std::vector<Observation>& obs) {
+  nn::Rng rng(11);
+  std::vector<FrameInput> in;
+  for (const Observation& o : obs) {
+    FrameInput f;
+    std::copy(o.coco, o.coco + 51, f.coco);
+    f.K = o.K;
+    f.has_init = true;
+    for (int k = 0; k < 72; ++k) f.init_pose[k] = o.pose[k] + 0.1 * rng.normal();
+    in.push_back(f);
+  }
+  return in;
+}
+
+FitOptions per_frame_options() {
+  FitOptions o;
+  o.prior = false;
+  o.init = InitSource::Given;
+  o.iterations = 60;
+  return o;
+}
+
+// The per-frame fits on one thread (their thread independence is tests/phd/test_fit.cpp's; on
+// a busy machine two threads' waits made these 24 frames take 15 s instead of 1).
+std::vector<FrameFit> fit_one_thread(const SequenceFitter& sf, const std::vector<FrameInput>& in) {
+  nn::ThreadLimit one(1);
+  return sf.per_frame().fit(in);
+}
+
+// Camera-space joints [F, 24, 3] of fits (metres).
+std::vector<float> joints(const std::vector<FrameFit>& fits, const std::vector<double>& beta) {
+  const smpl::BodyLayer<double> layer(model());
+  std::vector<float> out;
+  for (const FrameFit& f : fits) {
+    nn::Tape<double> tp;
+    nn::NoGrad<double> ng(tp);
+    const nn::Tensor<double> tr = tp.constant(nn::Shape{1, 3}, f.transl);
+    const nn::Tensor<double> J =
+        layer.joints24(tp, tp.constant(nn::Shape{1, int(beta.size())}, beta.data()), tp.constant(nn::Shape{1, 24, 3}, f.pose), &tr);
+    out.insert(out.end(), J.data, J.data + 72);
+  }
+  return out;
+}
+
+std::vector<float> truth_joints(const std::vector<Observation>& obs) {
+  std::vector<float> out;
+  for (const Observation& o : obs) out.insert(out.end(), o.joints45.begin(), o.joints45.begin() + 72);
+  return out;
+}
+
+double mean_mpjpe(const std::vector<float>& a, const std::vector<float>& b) {
+  double e = 0;
+  for (int f = 0; f < kFrames; ++f) e += eval::mpjpe(&a[size_t(f) * 72], &b[size_t(f) * 72], 24) / kFrames;
+  return e;
+}
+
+}  // namespace
+
+TEST_CASE("the sequence stage is smoother and nearer the truth than per-frame fits", "[sequence]") {
+  const std::vector<double> beta(10, 0.0);
+  const std::vector<Observation> obs = smooth_sequence(beta);
+  const std::vector<FrameInput> in = inputs(obs);
+  const SequenceFitter sf(model(), nullptr, beta, per_frame_options());
+  const std::vector<FrameFit> per_frame = fit_one_thread(sf, in);
+  const SequenceFit seq = sf.refine(in, per_frame);
+  const std::vector<float> truth = truth_joints(obs), a = joints(per_frame, beta), b = joints(seq.frames, beta);
+  const double acc_a = eval::accel_error_aligned(a.data(), truth.data(), kFrames, 24);
+  const double acc_b = eval::accel_error_aligned(b.data(), truth.data(), kFrames, 24);
+  const double cam_a = eval::accel_error(a.data(), truth.data(), kFrames, 24),
+               cam_b = eval::accel_error(b.data(), truth.data(), kFrames, 24);
+  INFO("accel " << 1e3 * acc_a << " -> " << 1e3 * acc_b << ", accel_cam " << 1e3 * cam_a << " -> " << 1e3 * cam_b << " mm/frame^2; MPJPE "
+                << 1e3 * mean_mpjpe(a, truth) << " -> " << 1e3 * mean_mpjpe(b, truth) << " mm");
+  CHECK(acc_b < 0.5 * acc_a);
+  CHECK(cam_b < 0.5 * cam_a);
+  CHECK(mean_mpjpe(b, truth) < mean_mpjpe(a, truth));
+  for (int f = 0; f < kFrames; ++f) {
+    CHECK(seq.frames[size_t(f)].ok);
+    CHECK(seq.interpolated[size_t(f)] == 0);
+    CHECK(seq.segment[size_t(f)] == 0);
+  }
+}
+
+TEST_CASE("a skipped frame is interpolated and marked; the stage is bit-identical with 1 and 2 threads", "[sequence][determinism]") {
+  const std::vector<double> beta(10, 0.0);
+  const std::vector<Observation> obs = smooth_sequence(beta);
+  std::vector<FrameInput> in = inputs(obs);
+  for (int k = 0; k < 17; ++k) in[9].coco[k * 3 + 2] = 0;  // no usable keypoint
+  const SequenceFitter sf(model(), nullptr, beta, per_frame_options());
+  const std::vector<FrameFit> per_frame = fit_one_thread(sf, in);
+  REQUIRE_FALSE(per_frame[9].ok);
+  const int saved = nn::max_threads();
+  nn::set_threads(1);
+  const SequenceFit one = sf.refine(in, per_frame);
+  nn::set_threads(2);
+  const SequenceFit two = sf.refine(in, per_frame);
+  nn::set_threads(saved);
+  CHECK(one.frames[9].ok);
+  for (int f = 0; f < kFrames; ++f) CHECK(int(one.interpolated[size_t(f)]) == (f == 9 ? 1 : 0));
+  // Filled between its neighbours: as near the truth as they are.
+  const std::vector<float> truth = truth_joints(obs), b = joints(one.frames, beta);
+  const double e9 = eval::c_mpjpe(&b[9 * 72], &truth[9 * 72], 24), e8 = eval::c_mpjpe(&b[8 * 72], &truth[8 * 72], 24);
+  INFO("C-MPJPE frame 9 " << 1e3 * e9 << " mm, frame 8 " << 1e3 * e8 << " mm");
+  CHECK(e9 < 2 * e8 + 0.02);
+  for (int f = 0; f < kFrames; ++f) {
+    CHECK(std::memcmp(one.frames[size_t(f)].pose, two.frames[size_t(f)].pose, sizeof one.frames[0].pose) == 0);
+    CHECK(std::memcmp(one.frames[size_t(f)].pelvis, two.frames[size_t(f)].pelvis, sizeof one.frames[0].pelvis) == 0);
+  }
+}
+
+TEST_CASE("a cut starts a new segment; frames outside any fitted frame hold the nearest", "[sequence]") {
+  const std::vector<double> beta(10, 0.0);
+  const std::vector<Observation> obs = smooth_sequence(beta);
+  std::vector<FrameInput> in = inputs(obs);
+  std::vector<FrameInput> two(in.begin(), in.begin() + 8);
+  for (int f = 8; f < 16; ++f) {  // a different shot: every keypoint 600 px to the left
+    FrameInput x = in[size_t(f)];
+    for (int k = 0; k < 17; ++k) x.coco[k * 3] -= 600;
+    two.push_back(x);
+  }
+  CHECK_FALSE(is_cut(two[6], two[7], 0.5));
+  CHECK(is_cut(two[7], two[8], 0.5));
+  for (int k = 0; k < 17; ++k) two[0].coco[k * 3 + 2] = 0;  // the first frame skipped
+  SequenceOptions so;
+  so.iterations = 5;
+  const SequenceFitter sf(model(), nullptr, beta, per_frame_options(), so);
+  nn::ThreadLimit one(1);
+  const SequenceFit r = sf.fit(two);
+  for (int f = 0; f < 16; ++f) CHECK(r.segment[size_t(f)] == (f < 8 ? 0 : 1));
+  CHECK(r.interpolated[0] == 1);
+  CHECK(std::memcmp(r.frames[0].pose, r.frames[1].pose, sizeof r.frames[0].pose) == 0);  // held, not smoothed
+}
