@@ -29,6 +29,7 @@ void run_body();
 void run_synth();
 void run_pointdit();
 void run_fitter();
+void run_sequence();
 void run_summary();
 
 }  // namespace bench

@@ -3,7 +3,7 @@
 
 #include "bench.h"
 
-// Usage: phd_bench [summary|nn|body|synth|pointdit|fitter|all ...]: the named sections;
+// Usage: phd_bench [summary|nn|body|synth|pointdit|fitter|sequence|all ...]: the named sections;
 // without arguments the summary table (tests/bench/bench_summary.cpp).
 int main(int argc, char** argv) {
   auto want = [&](const char* name) {
@@ -18,5 +18,6 @@ int main(int argc, char** argv) {
   if (want("synth")) bench::run_synth();
   if (want("pointdit")) bench::run_pointdit();
   if (want("fitter")) bench::run_fitter();
+  if (want("sequence")) bench::run_sequence();
   return 0;
 }
