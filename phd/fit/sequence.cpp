@@ -21,7 +21,6 @@ using nn::Shape;
 using nn::Tensor;
 using smpl::kCocoKeypoints;
 using smpl::kJoints;
-using smpl::kJoints45;
 using smpl::kPoseDims;
 using smpl::kThetaDims;
 
