@@ -29,6 +29,7 @@ void run_body();
 void run_synth();
 void run_pointdit();
 void run_fitter();
+void run_sequence();
 void run_summary();
 void run_video();  // not in "all": minutes of work and gigabytes of overlays
 
