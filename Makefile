@@ -137,6 +137,9 @@ cross-test:
 
 # Fuzzing: clang with libFuzzer, ASan and UBSan; the library without OpenMP. Each target
 # runs FUZZ_SECONDS on a working corpus under build/fuzz/corpus, seeded from tests/fuzz/corpus.
+# The make fails when any target finds something: a non-zero exit of the fuzzer or a new
+# crash / leak / timeout / oom artifact (build/fuzz/crash-TARGET-*); each target's full
+# output is kept in build/fuzz/fuzz-TARGET.log.
 FUZZ_CXX ?= clang++
 FUZZ_SECONDS ?= 60
 FUZZ_BUILD := build/fuzz
@@ -152,13 +155,20 @@ $(FUZZ_BUILD)/fuzz_%: tests/fuzz/fuzz_%.cpp tests/fuzz/fuzz.h $(FUZZ_BUILD)/libp
 	$(FUZZ_CXX) $(CPPFLAGS) $(FUZZ_FLAGS) -fsanitize=fuzzer $< $(FUZZ_BUILD)/libphd.a -o $@
 fuzz: $(FUZZ_TARGETS:%=$(FUZZ_BUILD)/fuzz_%)
 	@command -v $(FUZZ_CXX) >/dev/null 2>&1 || { echo "fuzz needs clang: apt-get install clang"; exit 1; }
-	@for t in $(FUZZ_TARGETS); do \
+	@failed=""; for t in $(FUZZ_TARGETS); do \
 	  mkdir -p $(FUZZ_BUILD)/corpus/$$t tests/fuzz/corpus/$$t; \
 	  echo "=== fuzz $$t ($(FUZZ_SECONDS) s)"; \
+	  touch $(FUZZ_BUILD)/start-$$t; \
 	  $(FUZZ_BUILD)/fuzz_$$t -max_total_time=$(FUZZ_SECONDS) -timeout=10 -rss_limit_mb=2048 -print_final_stats=1 \
-	    -artifact_prefix=$(FUZZ_BUILD)/crash-$$t- $(FUZZ_BUILD)/corpus/$$t tests/fuzz/corpus/$$t 2>&1 \
-	    | grep -E "stat::number_of_executed_units|stat::new_units_added|ERROR|SUMMARY|Done" || true; \
-	done
+	    -artifact_prefix=$(FUZZ_BUILD)/crash-$$t- $(FUZZ_BUILD)/corpus/$$t tests/fuzz/corpus/$$t > $(FUZZ_BUILD)/fuzz-$$t.log 2>&1; \
+	  status=$$?; \
+	  grep -E "stat::number_of_executed_units|stat::new_units_added|ERROR|SUMMARY|Done" $(FUZZ_BUILD)/fuzz-$$t.log; \
+	  found=$$(find $(FUZZ_BUILD) -maxdepth 1 -name "crash-$$t-*" ! -name "*slow-unit-*" -newer $(FUZZ_BUILD)/start-$$t); \
+	  if [ $$status -ne 0 ] || [ -n "$$found" ]; then \
+	    echo "*** fuzz $$t: finding (exit status $$status) $$found; log: $(FUZZ_BUILD)/fuzz-$$t.log"; failed="$$failed $$t"; \
+	  fi; \
+	done; \
+	if [ -n "$$failed" ]; then echo "fuzz: findings in:$$failed"; exit 1; fi
 
 clean:
 	rm -rf build $(PROGRAMS)

@@ -56,7 +56,7 @@ SubjectTruth read_truth(const std::string& path, int max_frames) {
       t.frames.push_back(truth_frame(frames[f], path, true));
     }
   } catch (const json::Error& e) {
-    throw nn::IoError(std::string(e.what()));
+    throw nn::IoError(json::in_source(path, e));
   }
   return t;
 }
@@ -96,7 +96,7 @@ Benchmark load_benchmark(const std::string& dir, int max_subjects, int max_frame
       b.subjects.push_back(std::move(sub));
     }
   } catch (const json::Error& e) {
-    throw nn::IoError(std::string(e.what()));
+    throw nn::IoError(json::in_source(bpath, e));
   }
   return b;
 }

@@ -17,6 +17,8 @@ class Parser {
   Parser(const std::string& text, const std::string& source, bool nonfinite) : s_(text), src_(source), nonfinite_(nonfinite) {}
 
   Value document() {
+    // A UTF-8 byte-order mark (Windows editors write one) is not part of the text.
+    if (s_.compare(0, 3, "\xEF\xBB\xBF") == 0) pos_ = 3;
     skip_ws();
     Value v = value(0);
     skip_ws();
@@ -281,6 +283,12 @@ void escape_to(std::string& out, const std::string& s) {
 
 Value Value::parse(const std::string& text, const std::string& source, bool allow_nonfinite) {
   return Parser(text, source, allow_nonfinite).document();
+}
+
+std::string in_source(const std::string& source, const std::exception& e) {
+  const std::string m = e.what();
+  if (m.compare(0, source.size(), source) == 0) return m;
+  return source + ": " + (m.compare(0, 6, "JSON: ") == 0 ? m.substr(6) : m);
 }
 
 const char* Value::type_name(Type t) {

@@ -98,4 +98,9 @@ class Value {
   void dump_to(std::string& out, int indent, int level) const;
 };
 
+// e's message naming source: a typed-access error ("JSON: missing key \"beta\"") does not
+// know its document, so readers catch it and report "PATH: missing key \"beta\""; a parse
+// error, which names source already, is returned as it is.
+std::string in_source(const std::string& source, const std::exception& e);
+
 }  // namespace json

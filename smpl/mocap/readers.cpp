@@ -24,6 +24,8 @@ constexpr double kDeg = M_PI / 180;
 // file must not exhaust memory. Real clips are far below (10 min at 120 fps with 60
 // joints is 4.3e6).
 constexpr double kMaxJointFrames = 2e7;
+// The longest BVH frame time read (seconds).
+constexpr double kMaxFrameTime = 60;
 
 // A token for an error message: non-printable bytes escaped, long text cut.
 std::string printable(std::string_view s) {
@@ -353,6 +355,10 @@ Clip parse_bvh(const std::string& text, const std::string& source, double scale)
     if (!iequals(t, "Frame") || !iequals(t2, "Time:")) tk.fail("expected 'Frame Time:', found '" + printable(t) + "'");
     frame_time = tk.number("the frame time (seconds)");
     if (!(frame_time > 0)) tk.fail("the frame time must be positive");
+    // A clip is sampled at least once a minute; longer frame times are corrupt numbers, and
+    // resampling them would ask for absurd frame counts.
+    if (frame_time > kMaxFrameTime)
+      tk.fail("the frame time " + nn::number_text(frame_time) + " s is above " + nn::number_text(kMaxFrameTime) + " s");
     tk.end_line("the frame time");
     check_size(source, tk.line(), double(frames), J);
 
@@ -473,7 +479,8 @@ int Clip::find(const std::string& name) const {
 }
 
 Clip Clip::resampled(double new_fps) const {
-  if (!(new_fps > 0) || !std::isfinite(new_fps)) throw std::invalid_argument("Clip::resampled: bad frame rate " + std::to_string(new_fps));
+  if (!(new_fps > 0) || !std::isfinite(new_fps))
+    throw std::invalid_argument(source + ": resampled: bad frame rate " + nn::number_text(new_fps) + " (must be positive)");
   if (!(fps > 0)) throw std::invalid_argument(source + ": resampled: the clip has no frame rate");
   Clip out;
   out.source = source;
@@ -482,7 +489,8 @@ Clip Clip::resampled(double new_fps) const {
   if (frames == 0) return out;
   const double n = std::floor(double(frames - 1) * new_fps / fps + 1e-9) + 1;
   if (n * std::max<double>(1, joints.size()) > kMaxJointFrames)
-    throw std::invalid_argument(source + ": resampled: " + std::to_string(n) + " frames would be too many");
+    throw std::invalid_argument(source + ": resampled at " + nn::number_text(new_fps) + " fps: " + nn::number_text(n) +
+                                " frames would be too many");
   out.frames = int(n);
   const size_t J = joints.size();
   out.root_position.resize(size_t(out.frames));

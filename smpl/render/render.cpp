@@ -26,8 +26,10 @@ constexpr double kPi = 3.14159265358979323846;
 std::string size_str(int w, int h) { return std::to_string(w) + "x" + std::to_string(h); }
 
 size_t checked_pixel_count(int w, int h, const char* who) {
-  if (w < 0 || h < 0 || (w > 0 && size_t(h) > kMaxPixels / size_t(w)))
-    throw std::invalid_argument(std::string(who) + ": bad image size " + size_str(w, h));
+  if (w < 0 || h < 0) throw std::invalid_argument(std::string(who) + ": negative image size " + size_str(w, h));
+  if (w > 0 && size_t(h) > kMaxPixels / size_t(w))
+    throw std::invalid_argument(std::string(who) + ": image size " + size_str(w, h) + " is too large (at most " +
+                                std::to_string(kMaxPixels) + " pixels)");
   return size_t(w) * size_t(h);
 }
 
@@ -166,60 +168,159 @@ void check_png_chunks(const std::string& s, const std::string& name) {
   }
 }
 
-// stb_image (v2.27) writes past its 257-entry code-size table when a JPEG Huffman
-// table (DHT) declares more than 256 codes (a 9-byte file does it; fixed upstream in
-// 2.28). This walks the markers as stb does, up to EOI or wherever stb would stop with
-// an error, and rejects such a table first. Entropy-coded data is skipped to the next
+// stb_image (v2.27) is not safe on every malformed JPEG, so its input is checked first
+// (docs/robustness.md). It writes past its 257-entry code-size table when a Huffman table
+// (DHT) declares more than 256 codes (a 9-byte file does it; fixed upstream in 2.28), and
+// it decodes a scan with whatever Huffman or quantisation table its uninitialised state
+// holds when no DHT / DQT defined the one the scan names (an index of -124 into that
+// table). JpegCheck walks the markers as stb does, up to EOI or wherever stb would stop
+// with an error of its own, and rejects: more than 256 codes or more codes of a length
+// than fit (stb's "bad code lengths"), a frame (SOF) of zero size, an unsupported
+// component count or a bad sampling factor, and a scan (SOS) naming a component the frame
+// lacks or a table not defined before it. Entropy-coded data is skipped to the next
 // marker stb can act on: 0xFF followed by anything but 0x00 (a stuffed byte) or a
 // restart marker.
-void check_jpeg_tables(const std::string& s, const std::string& name) {
-  const auto byte = [&](size_t k) -> unsigned { return k < s.size() ? uint8_t(s[k]) : 0u; };  // stb reads 0 past the end
-  const auto be16 = [&](size_t k) -> size_t { return byte(k) << 8 | byte(k + 1); };
-  size_t i = 0;
-  while (byte(i) == 0xFF) ++i;
-  ++i;                 // SOI
-  bool frame = false;  // after SOF: stb expects a marker right after each segment
-  while (i < s.size()) {
-    if (byte(i) != 0xFF) {
-      if (frame) return;  // stb: "expected marker"
-      ++i;                // before SOF stb skips padding between segments
-      continue;
-    }
+class JpegCheck {
+ public:
+  JpegCheck(const std::string& s, const std::string& name) : s_(s), name_(name) {}
+
+  void run() {
+    size_t i = 0;
     while (byte(i) == 0xFF) ++i;
-    const unsigned m = byte(i++);
-    const size_t length = be16(i);
-    if (m == 0xC4) {  // DHT: tables of (class/id, 16 code counts, the symbols)
-      size_t at = i + 2;
-      for (int64_t left = int64_t(length) - 2; left > 0;) {
-        if ((byte(at) >> 4) > 1 || (byte(at) & 15) > 3) return;  // stb: "bad DHT header"
-        size_t codes = 0;
-        for (int k = 1; k <= 16; ++k) codes += byte(at + size_t(k));
-        if (codes > 256)
-          throw nn::IoError(name + ": corrupt JPEG: Huffman table at byte " + std::to_string(at) + " declares " + std::to_string(codes) +
-                            " codes (at most 256)");
-        at += 17 + codes;
-        left -= int64_t(17 + codes);
+    ++i;  // SOI
+    while (i < s_.size()) {
+      if (byte(i) != 0xFF) {
+        if (frame_) return;  // stb: "expected marker"
+        ++i;                 // before SOF stb skips padding between segments
+        continue;
       }
-      i = at;
-    } else if (!frame && (m == 0xC0 || m == 0xC1 || m == 0xC2)) {  // SOF: baseline, extended, progressive
-      i += length;
-      frame = true;
-    } else if (frame && m == 0xDA) {  // SOS, then entropy-coded data
-      for (i += length; i < s.size(); ++i) {
-        if (byte(i) != 0xFF) continue;
-        size_t k = i + 1;
-        while (byte(k) == 0xFF && k < s.size()) ++k;
-        if (byte(k) != 0 && (byte(k) < 0xD0 || byte(k) > 0xD7) && k < s.size()) break;  // a marker
-        i = k;
+      while (byte(i) == 0xFF) ++i;
+      const unsigned m = byte(i++);
+      const size_t length = be16(i);
+      if (m == 0xC4) {
+        if (!huffman(i, length)) return;
+        i += length;
+      } else if (m == 0xDB) {
+        if (length < 2 || !quantisation(i, length)) return;
+        i += length;
+      } else if (!frame_ && (m == 0xC0 || m == 0xC1 || m == 0xC2)) {  // SOF: baseline, extended, progressive
+        if (!sof(i, length, m == 0xC2)) return;
+        i += length;
+      } else if (frame_ && m == 0xDA) {  // SOS, then entropy-coded data
+        if (!sos(i, length)) return;
+        i = skip_entropy_coded(i + length);
+      } else if (m == 0xDD || (m >= 0xE0 && m <= 0xEF) || m == 0xFE || (frame_ && m == 0xDC)) {
+        if (length < 2) return;  // DRI, APPn, COM, DNL: stb skips or reads `length` bytes
+        i += length;
+      } else {
+        return;  // EOI, or a marker stb rejects
       }
-    } else if (m == 0xDB || m == 0xDD || (m >= 0xE0 && m <= 0xEF) || m == 0xFE || (frame && m == 0xDC)) {
-      if (length < 2) return;  // DQT, DRI, APPn, COM, DNL: stb skips or reads `length` bytes
-      i += length;
-    } else {
-      return;  // EOI, or a marker stb rejects
     }
   }
-}
+
+ private:
+  const std::string& s_;
+  const std::string& name_;
+  bool frame_ = false, progressive_ = false;
+  bool huff_[2][4] = {}, quant_[4] = {};  // defined so far: Huffman DC/AC, quantisation
+  int components_ = 0, comp_id_[4] = {}, comp_tq_[4] = {};
+
+  unsigned byte(size_t k) const { return k < s_.size() ? uint8_t(s_[k]) : 0u; }  // stb reads 0 past the end
+  size_t be16(size_t k) const { return byte(k) << 8 | byte(k + 1); }
+  [[noreturn]] void corrupt(const std::string& what) const { throw nn::IoError(name_ + ": corrupt JPEG: " + what); }
+
+  // DHT: tables of (class/id, 16 code counts, the symbols). False where stb stops itself.
+  bool huffman(size_t i, size_t length) {
+    size_t at = i + 2;
+    for (int64_t left = int64_t(length) - 2; left > 0;) {
+      const unsigned tc = byte(at) >> 4, th = byte(at) & 15;
+      if (tc > 1 || th > 3) return false;  // stb: "bad DHT header"
+      size_t codes = 0;
+      for (int k = 1; k <= 16; ++k) codes += byte(at + size_t(k));
+      if (codes > 256)
+        corrupt("Huffman table at byte " + std::to_string(at) + " declares " + std::to_string(codes) + " codes (at most 256)");
+      for (size_t k = 1, code = 0; k <= 16; ++k, code <<= 1)  // canonical codes: k bits hold at most 2^k of them
+        if ((code += byte(at + k)) > (size_t(1) << k))
+          corrupt("Huffman table at byte " + std::to_string(at) + " has more codes of " + std::to_string(k) + " bits than fit");
+      huff_[tc][th] = true;
+      at += 17 + codes;
+      left -= int64_t(17 + codes);
+      if (left < 0) return false;  // stb: the segment's length does not match its tables
+    }
+    return true;
+  }
+
+  // DQT: tables of (precision/id, 64 entries of 8 or 16 bits).
+  bool quantisation(size_t i, size_t length) {
+    size_t at = i + 2;
+    for (int64_t left = int64_t(length) - 2; left > 0;) {
+      const unsigned pq = byte(at) >> 4, tq = byte(at) & 15;
+      if (pq > 1 || tq > 3) return false;  // stb: "bad DQT type" / "bad DQT table"
+      quant_[tq] = true;
+      at += 1 + 64 * (pq + 1);
+      left -= int64_t(1 + 64 * (pq + 1));
+      if (left < 0) return false;
+    }
+    return true;
+  }
+
+  bool sof(size_t i, size_t length, bool progressive) {
+    const size_t height = be16(i + 3), width = be16(i + 5);
+    const int n = int(byte(i + 7));
+    if (width == 0 || height == 0) corrupt("frame of " + std::to_string(width) + "x" + std::to_string(height) + " pixels");
+    if (n != 1 && n != 3 && n != 4) corrupt(std::to_string(n) + " components (1, 3 or 4 are read)");
+    if (length != size_t(8 + 3 * n))
+      corrupt("frame header of " + std::to_string(length) + " bytes for " + std::to_string(n) + " components");
+    for (int c = 0; c < n; ++c) {
+      const unsigned hv = byte(i + 9 + size_t(3 * c)), tq = byte(i + 10 + size_t(3 * c));
+      if ((hv >> 4) < 1 || (hv >> 4) > 4 || (hv & 15) < 1 || (hv & 15) > 4)
+        corrupt("bad sampling factor of component " + std::to_string(c + 1));
+      if (tq > 3) corrupt("component " + std::to_string(c + 1) + " names quantisation table " + std::to_string(tq) + " (0 to 3)");
+      comp_id_[c] = int(byte(i + 8 + size_t(3 * c)));
+      comp_tq_[c] = int(tq);
+    }
+    components_ = n;
+    frame_ = true;
+    progressive_ = progressive;
+    return true;
+  }
+
+  // Every table the scan decodes with must be defined: a baseline scan uses its
+  // components' DC and AC tables; a progressive first DC scan (Ss = 0, Ah = 0) the DC
+  // table, a DC refinement none, an AC scan (Ss > 0) the AC table.
+  bool sos(size_t i, size_t length) {
+    const int n = int(byte(i + 2));
+    if (n < 1 || n > components_ || length != size_t(6 + 2 * n)) return false;  // stb: "bad SOS component count" / "bad SOS len"
+    const size_t tail = i + 3 + size_t(2 * n);
+    const unsigned ss = byte(tail), ah = byte(tail + 2) >> 4;
+    const bool dc = !progressive_ || (ss == 0 && ah == 0), ac = !progressive_ || ss > 0;
+    for (int k = 0; k < n; ++k) {
+      const int id = int(byte(i + 3 + size_t(2 * k)));
+      const unsigned td = byte(i + 4 + size_t(2 * k)) >> 4, ta = byte(i + 4 + size_t(2 * k)) & 15;
+      int c = 0;
+      while (c < components_ && comp_id_[c] != id) ++c;
+      if (c == components_)
+        corrupt("scan at byte " + std::to_string(i) + " names component " + std::to_string(id) + ", which the frame lacks");
+      if (td > 3 || ta > 3) return false;  // stb: "bad SOS"
+      const std::string at = "scan at byte " + std::to_string(i) + " uses ";
+      if (dc && !huff_[0][td]) corrupt(at + "DC Huffman table " + std::to_string(td) + ", which no DHT before it defines");
+      if (ac && !huff_[1][ta]) corrupt(at + "AC Huffman table " + std::to_string(ta) + ", which no DHT before it defines");
+      if (!quant_[comp_tq_[c]]) corrupt(at + "quantisation table " + std::to_string(comp_tq_[c]) + ", which no DQT before it defines");
+    }
+    return true;
+  }
+
+  size_t skip_entropy_coded(size_t i) const {
+    for (; i < s_.size(); ++i) {
+      if (byte(i) != 0xFF) continue;
+      size_t k = i + 1;
+      while (byte(k) == 0xFF && k < s_.size()) ++k;
+      if (byte(k) != 0 && (byte(k) < 0xD0 || byte(k) > 0xD7) && k < s_.size()) break;  // a marker
+      i = k;
+    }
+    return i;
+  }
+};
 
 // A Huffman-coded JPEG (all stb_image reads) spends at least one bit on every 8 x 8
 // block of every component (the DC code), so a valid file holds at most 512 pixels per
@@ -234,7 +335,7 @@ Image Image::decode(const std::string& bytes, const std::string& name) {
   const bool png = is_png(bytes), jpeg = !png && is_jpeg(bytes);
   if (!png && !jpeg) throw nn::IoError(name + ": cannot decode image: not a PNG or JPEG file");
   if (png) check_png_chunks(bytes, name);
-  if (jpeg) check_jpeg_tables(bytes, name);
+  if (jpeg) JpegCheck(bytes, name).run();
   const auto* buffer = reinterpret_cast<const stbi_uc*>(bytes.data());
   int w = 0, h = 0, channels = 0;
   // The size first: stb allocates (and, for JPEG, decodes) whatever size the header

@@ -59,9 +59,10 @@ struct Image {
   // PNG or JPEG (read by stb_image), converted to RGB. Throws nn::IoError naming the
   // file when it cannot be read or decoded, is another format, is larger than 64
   // megapixels, or is too short for the size its header declares (a PNG chunk running
-  // past the end, or fewer pixel-data bytes than the pixels need) or has a JPEG Huffman
-  // table of more than 256 codes; such files are rejected before stb_image allocates
-  // or decodes anything.
+  // past the end, or fewer pixel-data bytes than the pixels need) or has a malformed JPEG
+  // structure stb_image 2.27 does not survive (a Huffman table of more than 256 codes, a
+  // scan using a table no DHT / DQT defined, a bad frame header); such files are
+  // rejected before stb_image allocates or decodes anything.
   static Image load(const std::string& path);
   // The same from bytes in memory; `name` is used in the messages.
   static Image decode(const std::string& bytes, const std::string& name);

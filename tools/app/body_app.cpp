@@ -1,6 +1,7 @@
 // tools/app/body_app.cpp — phd_body's commands: build, inspect and picture body models.
 #include "tools/app/body_app.h"
 
+#include <climits>
 #include <cmath>
 #include <cstdio>
 #include <string>
@@ -29,6 +30,9 @@ int cmd_make(int argc, char** argv) {
       .option("components", "16", "shape components kept")
       .option("seed", "1", "random seed");
   if (cli.parse_or_help(argc, argv, 2)) return 0;
+  const int samples = int(cli.integer("samples", 1, 1000000)), components = int(cli.integer("components", 1, 300));
+  const uint64_t seed = uint64_t(cli.integer("seed", 0, LONG_MAX));
+  const std::string out = cli.output_path("out");
   std::string genders = cli.str("genders") + ",";
   for (size_t at; (at = genders.find(',')) != std::string::npos; genders.erase(0, at + 1)) {
     const std::string g = genders.substr(0, at);
@@ -36,15 +40,15 @@ int cmd_make(int argc, char** argv) {
     smpl::MakeHumanOptions opt;
     opt.data_dir = cli.input_path("makehuman");
     opt.gender = g;
-    opt.samples = int(cli.integer("samples"));
-    opt.components = int(cli.integer("components"));
-    opt.seed = uint64_t(cli.integer("seed"));
+    opt.samples = samples;
+    opt.components = components;
+    opt.seed = seed;
     nn::ProgressBar bar("phd_" + g, 1000);
     smpl::MakeHumanReport rep;
     smpl::BodyModel m = smpl::build_from_makehuman(opt, &rep, [&](const std::string& step, double f) { bar.update(long(f * 1000), step); });
     bar.finish();
-    nn::make_dirs(cli.str("out"));
-    const std::string path = cli.str("out") + "/phd_" + g + ".npz";
+    nn::make_dirs(out);
+    const std::string path = out + "/phd_" + g + ".npz";
     m.save(path);
     std::printf("%s: %d vertices, %d faces, %d shape components, built in %.1f s\n", path.c_str(), m.V, m.F, m.B, rep.seconds);
     std::printf("  held-out PCA reconstruction error: %.2f mm mean vertex (10 components), %.2f mm (all %d)\n", rep.pca_error_mm_10,
@@ -84,9 +88,10 @@ int cmd_render(int argc, char** argv) {
   cli.option("out", "out/body_shapes.png", "output PNG").option("size", "360", "height of each view in pixels");
   cli.flag("points", "draw the prior's points: 24 joints (red), 21 keypoint vertices (yellow), 238 surface vertices (blue)");
   if (cli.parse_or_help(argc, argv, 2)) return 0;
+  const int H = int(cli.integer("size", 16, 4096)), W = H * 3 / 4;
+  const std::string out = cli.output_path("out");
   const std::string path = cli.positional().empty() ? nn::resource_path(kDefaultModel) : cli.positional()[0];
   const smpl::BodyModel m = smpl::BodyModel::load(path);
-  const int H = int(cli.integer("size")), W = H * 3 / 4;
   struct Shape {
     const char* label;
     int index;
@@ -133,10 +138,9 @@ int cmd_render(int argc, char** argv) {
       tiles.push_back(canvas.image());
     }
   const render::Image sheet = render::contact_sheet(tiles, 5, render::Color{255, 255, 255}, 4);
-  const std::string out = cli.str("out");
   if (out.find('/') != std::string::npos) nn::make_dirs(out.substr(0, out.rfind('/')));
-  sheet.save_png(cli.str("out"));
-  std::printf("wrote %s (%dx%d)\n", cli.str("out").c_str(), sheet.width, sheet.height);
+  sheet.save_png(out);
+  std::printf("wrote %s (%dx%d)\n", out.c_str(), sheet.width, sheet.height);
   return 0;
 }
 

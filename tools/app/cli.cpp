@@ -1,10 +1,11 @@
 // tools/app/cli.cpp — the option parser and the programs' shared handling of errors and subcommands.
 #include "tools/app/cli.h"
 
-#include <cerrno>
-#include <cmath>
+#include <cfloat>
+#include <climits>
 #include <cstdio>
-#include <cstdlib>
+
+#include "nn/io/parse.h"
 
 namespace app {
 
@@ -88,22 +89,31 @@ std::string Cli::str(const std::string& name) const {
   return o->default_value;
 }
 
-double Cli::num(const std::string& name) const {
-  const std::string s = str(name);
-  char* end = nullptr;
-  errno = 0;
-  const double v = std::strtod(s.c_str(), &end);
-  if (s.empty() || *end != 0 || errno != 0 || !std::isfinite(v)) throw UsageError("--" + name + ": \"" + s + "\" is not a number");
-  return v;
+double Cli::num(const std::string& name, double lo, double hi) const {
+  try {
+    return nn::parse_number(str(name), lo, hi, "--" + name);
+  } catch (const std::invalid_argument& e) {
+    throw UsageError(e.what());
+  }
 }
 
-long Cli::integer(const std::string& name) const {
+double Cli::num(const std::string& name) const { return num(name, -DBL_MAX, DBL_MAX); }
+
+long Cli::integer(const std::string& name, long lo, long hi) const {
+  try {
+    return long(nn::parse_integer(str(name), lo, hi, "--" + name));
+  } catch (const std::invalid_argument& e) {
+    throw UsageError(e.what());
+  }
+}
+
+// The callers store an int: a value that does not fit one is an error, never truncated.
+long Cli::integer(const std::string& name) const { return integer(name, INT_MIN, INT_MAX); }
+
+std::string Cli::output_path(const std::string& name) const {
   const std::string s = str(name);
-  char* end = nullptr;
-  errno = 0;
-  const long v = std::strtol(s.c_str(), &end, 10);
-  if (s.empty() || *end != 0 || errno != 0) throw UsageError("--" + name + ": \"" + s + "\" is not an integer");
-  return v;
+  if (s.empty()) throw UsageError("--" + name + ": needs a path, got nothing");
+  return s;
 }
 
 std::string Cli::input_path(const std::string& name) const { return has(name) ? str(name) : nn::resource_path(str(name)); }

@@ -36,8 +36,17 @@ class Cli {
 
   bool has(const std::string& name) const;  // given on the command line (or a flag set)
   std::string str(const std::string& name) const;
-  double num(const std::string& name) const;    // throws UsageError if not a number
-  long integer(const std::string& name) const;  // throws UsageError if not an integer
+  // Numbers are parsed strictly by nn::parse_number / nn::parse_integer (nn/io/parse.h):
+  // the whole value, finite, an integer whole and within [lo, hi]; anything else is a
+  // UsageError naming the option and the problem ("--iterations: 4294967296 is above the
+  // largest allowed value, 1000000"). Without a range: any finite number, any int.
+  double num(const std::string& name, double lo, double hi) const;
+  double num(const std::string& name) const;
+  long integer(const std::string& name, long lo, long hi) const;
+  long integer(const std::string& name) const;
+  // An output file or folder: the value, which must not be empty (a UsageError: "--out ''"
+  // would otherwise write to the root folder).
+  std::string output_path(const std::string& name) const;
   // An input file or folder: the value as given, else the default (a shipped file) found by
   // nn::resource_path, so that the program runs from any working directory.
   std::string input_path(const std::string& name) const;

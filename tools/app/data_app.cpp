@@ -3,6 +3,7 @@
 #include "tools/app/data_app.h"
 
 #include <algorithm>
+#include <climits>
 #include <cmath>
 #include <cstdio>
 #include <string>
@@ -13,6 +14,7 @@
 #include "eval/baselines/gmm.h"
 #include "eval/benchmark_writer.h"
 #include "nn/io/io.h"
+#include "nn/io/staged.h"
 #include "phd/train/motion_data.h"
 #include "smpl/mocap/readers.h"
 #include "smpl/mocap/retarget.h"
@@ -24,6 +26,7 @@ namespace app {
 namespace {
 
 const char* kModel = "weights/body/phd_neutral.npz";
+constexpr long kMaxFrames = 1000000;  // frames per benchmark sequence
 
 int cmd_poses(int argc, char** argv) {
   Cli cli("phd_data poses", "Retarget every clip under a folder onto the body model: the pose dataset.");
@@ -32,12 +35,12 @@ int cmd_poses(int argc, char** argv) {
       .option("body-model", kModel, "body model (.npz)")
       .option("out", "weights/data/cmu_poses.npz", "output file");
   if (cli.parse_or_help(argc, argv, 2)) return 0;
-  const smpl::BodyModel model = smpl::BodyModel::load(cli.input_path("body-model"));
   phd::BuildOptions opt;
+  opt.fps = cli.num("fps", 1, 1000);
+  const std::string out = cli.output_path("out");
+  const smpl::BodyModel model = smpl::BodyModel::load(cli.input_path("body-model"));
   opt.folder = cli.input_path("cmu");
-  opt.fps = cli.num("fps");
   const phd::PoseDataset d = phd::build_pose_dataset(opt, model);
-  const std::string out = cli.str("out");
   if (out.find('/') != std::string::npos) nn::make_dirs(out.substr(0, out.rfind('/')));
   d.save(out);
   int clips[2] = {0, 0};
@@ -186,10 +189,16 @@ int cmd_benchmark(int argc, char** argv) {
       .option("body-model", kModel, "body model (.npz)")
       .option("out", "bench/cmu-val", "output folder");
   if (cli.parse_or_help(argc, argv, 2)) return 0;
-  const smpl::BodyModel model = smpl::BodyModel::load(cli.input_path("body-model"));
   phd::PoseDataset d;
   int split = cli.str("split") == "val" ? 1 : cli.str("split") == "train" ? 0 : -1;
   if (split < 0) throw UsageError("--split must be train or val");
+  phd::BenchmarkOptions bo;
+  bo.split = split;
+  bo.subjects = int(cli.integer("subjects", 1, 10000));
+  bo.frames = int(cli.integer("frames", 1, kMaxFrames));
+  bo.seed = uint64_t(cli.integer("seed", 0, LONG_MAX));
+  nn::StagedFolder out(cli.output_path("out"));
+  const smpl::BodyModel model = smpl::BodyModel::load(cli.input_path("body-model"));
   if (!cli.str("cmu").empty()) {
     phd::BuildOptions opt;
     opt.folder = cli.input_path("cmu");
@@ -198,13 +207,9 @@ int cmd_benchmark(int argc, char** argv) {
   } else {
     d = phd::PoseDataset::load(cli.input_path("poses"));
   }
-  phd::BenchmarkOptions bo;
-  bo.split = split;
-  bo.subjects = int(cli.integer("subjects"));
-  bo.frames = int(cli.integer("frames"));
-  bo.seed = uint64_t(cli.integer("seed"));
-  const phd::BenchmarkSummary s = phd::write_benchmark(cli.str("out"), d, model, bo);
-  std::printf("%s: %d subjects, %d frames in all (%s split, seed %llu)\n", cli.str("out").c_str(), s.subjects, s.frames,
+  const phd::BenchmarkSummary s = phd::write_benchmark(out.path(), d, model, bo);
+  out.commit();
+  std::printf("%s: %d subjects, %d frames in all (%s split, seed %llu)\n", out.target().c_str(), s.subjects, s.frames,
               cli.str("split").c_str(), (unsigned long long)bo.seed);
   return 0;
 }
@@ -220,21 +225,23 @@ int cmd_demo(int argc, char** argv) {
       .option("body-model", kModel, "body model (.npz)")
       .option("out", "examples/demo", "output folder");
   if (cli.parse_or_help(argc, argv, 2)) return 0;
-  const smpl::BodyModel model = smpl::BodyModel::load(cli.input_path("body-model"));
-  const phd::PoseDataset d = phd::PoseDataset::load(cli.input_path("poses"));
   phd::BenchmarkOptions bo;
   bo.split = 1;
   bo.subjects = 1;
-  bo.first_subject = int(cli.integer("subject"));
-  bo.frames = int(cli.integer("frames"));
-  bo.seed = uint64_t(cli.integer("seed"));
+  bo.first_subject = int(cli.integer("subject", 0, 10000));
+  bo.frames = int(cli.integer("frames", 1, kMaxFrames));
+  bo.seed = uint64_t(cli.integer("seed", 0, LONG_MAX));
+  nn::StagedFolder out(cli.output_path("out"));
+  const smpl::BodyModel model = smpl::BodyModel::load(cli.input_path("body-model"));
+  const phd::PoseDataset d = phd::PoseDataset::load(cli.input_path("poses"));
   bo.contact_sheet = false;
   bo.render_frames = true;
   bo.cameras.distance_min = 2.5;
   bo.cameras.distance_max = 3.5;
   bo.cameras.image_scale = 0.5;
-  const phd::BenchmarkSummary s = phd::write_benchmark(cli.str("out"), d, model, bo);
-  std::printf("%s: %d frames with video frames (seed %llu)\n", cli.str("out").c_str(), s.frames, (unsigned long long)bo.seed);
+  const phd::BenchmarkSummary s = phd::write_benchmark(out.path(), d, model, bo);
+  out.commit();
+  std::printf("%s: %d frames with video frames (seed %llu)\n", out.target().c_str(), s.frames, (unsigned long long)bo.seed);
   return 0;
 }
 
@@ -252,8 +259,16 @@ int cmd_gmm(int argc, char** argv) {
       .option("seed", "1", "random seed of the seeding")
       .option("out", "weights/gmm_pose.npz", "output file");
   if (cli.parse_or_help(argc, argv, 2)) return 0;
+  phd::GmmOptions opt;
+  opt.components = int(cli.integer("components", 1, 1000));
+  opt.iterations = int(cli.integer("iterations", 0, 1000000));
+  opt.kmeans_iterations = int(cli.integer("kmeans-iterations", 0, 1000000));
+  opt.ridge = cli.num("ridge", 0, 1e6);
+  opt.seed = uint64_t(cli.integer("seed", 0, LONG_MAX));
+  if (!(opt.ridge > 0)) throw UsageError("--ridge must be above 0");
+  const bool mirror = cli.integer("mirror", 0, 1) != 0;
+  const std::string out = cli.output_path("out");
   const phd::PoseDataset d = phd::PoseDataset::load(cli.input_path("poses"));
-  const bool mirror = cli.integer("mirror") != 0;
   auto thetas = [&](int split, bool with_mirror) {
     std::vector<double> X;
     for (int f : d.split_frames(split)) {
@@ -270,21 +285,12 @@ int cmd_gmm(int argc, char** argv) {
   const std::vector<double> train = thetas(0, mirror), val = thetas(1, false);
   const int n_train = int(train.size() / 69), n_val = int(val.size() / 69);
   if (n_train == 0) throw nn::IoError(cli.input_path("poses") + ": no training frames");
-  phd::GmmOptions opt;
-  opt.components = int(cli.integer("components"));
-  opt.iterations = int(cli.integer("iterations"));
-  opt.kmeans_iterations = int(cli.integer("kmeans-iterations"));
-  opt.ridge = cli.num("ridge");
-  opt.seed = uint64_t(cli.integer("seed"));
-  if (opt.components < 1 || opt.iterations < 0 || opt.kmeans_iterations < 0 || !(opt.ridge > 0))
-    throw UsageError("--components >= 1, --iterations >= 0, --kmeans-iterations >= 0 and --ridge > 0 are needed");
   std::printf("fitting %d components on %d training poses%s (69 values each), %d EM iterations\n", opt.components, n_train,
               mirror ? " (with mirror images)" : "", opt.iterations);
   const phd::Gmm g = phd::Gmm::fit(train, n_train, 69, opt, [&](int it, double ll) {
     if (it == 1 || it % 10 == 0 || it == opt.iterations) std::printf("  EM iteration %3d: mean log-likelihood %.3f\n", it, ll);
     std::fflush(stdout);
   });
-  const std::string out = cli.str("out");
   if (out.find('/') != std::string::npos) nn::make_dirs(out.substr(0, out.rfind('/')));
   g.save(out);
   std::printf("%s: %d components; mean log-likelihood (nats per pose, 69 dims): train %.3f (%d poses), validation %.3f (%d poses)\n",

@@ -1,11 +1,13 @@
 // tools/app/eval_app.cpp — phd_eval: the options, the evaluation and its two files.
 #include "tools/app/eval_app.h"
 
+#include <climits>
 #include <cstdio>
 #include <string>
 
 #include "eval/evaluate.h"
 #include "nn/io/io.h"
+#include "nn/io/staged.h"
 #include "nn/progress.h"
 #include "tools/app/cli.h"
 
@@ -32,32 +34,37 @@ int run_eval(int argc, char** argv) {
       .option("out", "out/eval", "output folder: results.json and report.md");
   if (cli.parse_or_help(argc, argv)) return 0;
   const std::vector<eval::Method> methods = eval::parse_methods(cli.str("methods"));
+  eval::EvalOptions opt;
+  opt.iterations = int(cli.integer("iterations", 0, 1000000));
+  opt.batch = int(cli.integer("batch", 1, 4096));
+  opt.seed = uint64_t(cli.integer("seed", 0, LONG_MAX));
+  opt.refresh_every = int(cli.integer("refresh-every", 1, 1000000));
+  opt.guidance = cli.num("guidance", 0, 20);
+  const int subjects = int(cli.integer("subjects", 0, 1000000)), frames = int(cli.integer("frames", 0, 1000000));
+  const std::string out = cli.output_path("out");
   const smpl::BodyModel model = smpl::BodyModel::load(cli.input_path("body-model"));
   const std::string bench_dir = cli.input_path("bench");
-  const eval::Benchmark bench = eval::load_benchmark(bench_dir, int(cli.integer("subjects")), int(cli.integer("frames")));
+  const eval::Benchmark bench = eval::load_benchmark(bench_dir, subjects, frames);
   if (bench.subjects.empty()) throw nn::IoError(bench_dir + ": no subjects");
+  // --frames is a cap, so a benchmark whose sequences differ in length stays usable; a
+  // subject shorter than asked for is evaluated whole, and said so.
+  for (const eval::BenchSubject& s : bench.subjects)
+    if (frames > 0 && int(s.truth.size()) < frames)
+      std::fprintf(stderr, "phd_eval: warning: --frames %d, but %s/truth.json has only %zu frames: evaluating %zu\n", frames, s.dir.c_str(),
+                   s.truth.size(), s.truth.size());
   const std::string weights = cli.input_path("weights");
   const phd::PointPrior prior = phd::PointPrior::load(weights);
-  eval::EvalOptions opt;
-  opt.iterations = int(cli.integer("iterations"));
-  opt.batch = int(cli.integer("batch"));
-  opt.seed = uint64_t(cli.integer("seed"));
-  opt.refresh_every = int(cli.integer("refresh-every"));
-  opt.guidance = cli.num("guidance");
-  if (opt.iterations < 0 || opt.batch < 1) throw UsageError("--iterations must be >= 0 and --batch >= 1");
-  if (opt.refresh_every < 1) throw UsageError("--refresh-every must be >= 1");
-  if (!(opt.guidance >= 0 && opt.guidance <= 20)) throw UsageError("--guidance must be in [0, 20]");
-  const std::string out = cli.str("out");
-  nn::make_dirs(out);
+  nn::StagedFolder staged(out);  // results.json and report.md appear together, or the old ones stay
   nn::ProgressBar bar("evaluating", long(methods.size() * bench.subjects.size()), "subject fits");
   eval::Report rep = eval::evaluate(bench, model, &prior, methods, opt, [&](int done, int) { bar.update(done); });
   bar.finish();
   rep.weights = weights;
   std::string command = "./phd_eval";
   for (int i = 1; i < argc; ++i) command += std::string(" ") + argv[i];
-  nn::write_file_atomic(out + "/results.json", eval::to_json(rep).dump(2) + "\n");
+  nn::write_file_atomic(staged.path() + "/results.json", eval::to_json(rep).dump(2) + "\n");
   const std::string md = eval::markdown(rep, command);
-  nn::write_file_atomic(out + "/report.md", md);
+  nn::write_file_atomic(staged.path() + "/report.md", md);
+  staged.commit();
   std::printf("%s\nwrote %s/results.json and %s/report.md\n", md.c_str(), out.c_str(), out.c_str());
   return 0;
 }

@@ -2,6 +2,7 @@
 // progress line, checkpoints and validation rounds.
 #include "tools/app/train_app.h"
 
+#include <climits>
 #include <cstdio>
 #include <string>
 
@@ -14,6 +15,9 @@
 namespace app {
 
 namespace {
+
+constexpr long kMaxSteps = 1000000000;
+constexpr long kMaxShapeDims = 300;  // SMPL's full shape space; the body model's own count is checked once it is loaded
 
 int run_train(int argc, char** argv) {
   Cli cli("phd_train", "Train the shape-conditioned point prior (PointDiT) with rectified flow on synthetic samples of real motion.");
@@ -39,27 +43,32 @@ int run_train(int argc, char** argv) {
   cli.flag("resume", "continue from --checkpoint (same options: the run continues bit for bit)");
   if (cli.parse_or_help(argc, argv)) return 0;
   phd::TrainOptions o;
-  o.model.width = int(cli.integer("width"));
-  o.model.depth = int(cli.integer("depth"));
-  o.model.heads = int(cli.integer("heads"));
-  o.model.mlp_ratio = int(cli.integer("mlp-ratio"));
-  o.model.shape_dims = int(cli.integer("shape-dims"));
-  o.steps = cli.integer("steps");
-  o.batch = int(cli.integer("batch"));
-  o.lr = cli.num("lr");
-  o.weight_decay = cli.num("weight-decay");
-  o.warmup = cli.integer("warmup");
-  o.stage1_steps = cli.integer("stage1-steps");
-  o.seed = uint64_t(cli.integer("seed"));
-  if (o.batch < 1 || o.steps < 1 || o.model.width % o.model.heads != 0)
-    throw UsageError("need batch, steps >= 1 and width divisible by heads");
+  o.model.width = int(cli.integer("width", 1, 4096));
+  o.model.depth = int(cli.integer("depth", 1, 64));
+  o.model.heads = int(cli.integer("heads", 1, 256));
+  o.model.mlp_ratio = int(cli.integer("mlp-ratio", 1, 64));
+  o.model.shape_dims = int(cli.integer("shape-dims", 1, kMaxShapeDims));
+  o.steps = cli.integer("steps", 1, kMaxSteps);
+  o.batch = int(cli.integer("batch", 1, 65536));
+  o.lr = cli.num("lr", 0, 1);
+  o.weight_decay = cli.num("weight-decay", 0, 1);
+  o.warmup = cli.integer("warmup", 0, kMaxSteps);
+  o.stage1_steps = cli.integer("stage1-steps", 0, kMaxSteps);
+  o.seed = uint64_t(cli.integer("seed", 0, LONG_MAX));
+  const long checkpoint_every = cli.integer("checkpoint-every", 1, kMaxSteps), val_every = cli.integer("val-every", 1, kMaxSteps);
+  const int val_frames = int(cli.integer("val-frames", 1, 100000));
+  const std::string out = cli.output_path("out"), ckpt = cli.output_path("checkpoint");
+  if (o.model.width % o.model.heads != 0)
+    throw UsageError("--width " + std::to_string(o.model.width) + " is not divisible by --heads " + std::to_string(o.model.heads));
   const smpl::BodyModel model = smpl::BodyModel::load(cli.input_path("body-model"));
+  if (o.model.shape_dims > model.B)
+    throw UsageError("--shape-dims " + std::to_string(o.model.shape_dims) + " is more than the " + std::to_string(model.B) +
+                     " shape components of " + cli.input_path("body-model"));
   const phd::PoseDataset data = phd::PoseDataset::load(cli.input_path("poses"));
   phd::Trainer t(o, data, model);
-  if (cli.on("resume")) t.load_checkpoint(cli.str("checkpoint"));
+  if (cli.on("resume")) t.load_checkpoint(ckpt);
   std::fprintf(stderr, "phd_train: %lld parameters, step %ld of %ld, batch %d\n", (long long)t.net().parameter_count(), t.steps_done(),
                o.steps, o.batch);
-  const std::string ckpt = cli.str("checkpoint");
   if (ckpt.find('/') != std::string::npos) nn::make_dirs(ckpt.substr(0, ckpt.rfind('/')));
   nn::ProgressBar bar("training", o.steps - t.steps_done(), "steps");
   const long start = t.steps_done();
@@ -70,14 +79,14 @@ int run_train(int argc, char** argv) {
     char note[96];
     std::snprintf(note, sizeof note, "loss %.4f  %.1f samples/s", avg, (t.steps_done() - start) * o.batch / bar.elapsed());
     bar.update(t.steps_done() - start, note);
-    if (t.steps_done() % cli.integer("checkpoint-every") == 0 || t.steps_done() == o.steps) t.save_checkpoint(ckpt);
-    if (t.steps_done() % cli.integer("val-every") == 0 || t.steps_done() == o.steps) {
-      const eval::Validation v = eval::score_validation(t.validation_samples(int(cli.integer("val-frames"))));
+    if (t.steps_done() % checkpoint_every == 0 || t.steps_done() == o.steps) t.save_checkpoint(ckpt);
+    if (t.steps_done() % val_every == 0 || t.steps_done() == o.steps) {
+      const eval::Validation v = eval::score_validation(t.validation_samples(val_frames));
       std::fprintf(stderr,
                    "\nstep %ld: one prior sample MPJPE %.1f mm, PA-MPJPE %.1f mm (true beta); %.1f / %.1f mm (beta zero); "
                    "mean pose %.1f / %.1f mm\n",
                    t.steps_done(), v.mpjpe_mm, v.pa_mpjpe_mm, v.mpjpe_no_beta_mm, v.pa_no_beta_mm, v.mean_pose_mpjpe_mm, v.mean_pose_pa_mm);
-      t.save_weights(cli.str("out"), {{"steps", std::to_string(t.steps_done())}, {"val_mpjpe_mm", std::to_string(v.mpjpe_mm)}});
+      t.save_weights(out, {{"steps", std::to_string(t.steps_done())}, {"val_mpjpe_mm", std::to_string(v.mpjpe_mm)}});
     }
   }
   bar.finish();
