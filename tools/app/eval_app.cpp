@@ -33,7 +33,12 @@ int run_eval(int argc, char** argv) {
       .option("weights", "weights/pointdit.safetensors", "PointDiT weights")
       .option("out", "out/eval", "output folder: results.json and report.md");
   if (cli.parse_or_help(argc, argv)) return 0;
-  const std::vector<eval::Method> methods = eval::parse_methods(cli.str("methods"));
+  std::vector<eval::Method> methods;
+  try {
+    methods = eval::parse_methods(cli.str("methods"));
+  } catch (const std::invalid_argument& e) {
+    throw UsageError(std::string("--methods: ") + e.what());
+  }
   eval::EvalOptions opt;
   opt.iterations = int(cli.integer("iterations", 0, 1000000));
   opt.batch = int(cli.integer("batch", 1, 4096));

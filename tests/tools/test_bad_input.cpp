@@ -1,0 +1,305 @@
+// phd_train, phd_data, phd_eval and phd_body on bad input (issue 19; phd_fit's table is
+// tests/tools/test_fit_app.cpp): one row per case, each run through the program's main
+// with stderr captured. Every row must end with the status it names (2 for usage, else
+// 1), a message naming the option or file and the problem, and none of its outputs left
+// behind. docs/robustness.md states the rules these check.
+#include <catch2/catch.hpp>
+
+#include <cstdio>
+#include <string>
+#include <vector>
+
+#include <unistd.h>
+
+#include "nn/io/io.h"
+#include "nn/io/json.h"
+#include "nn/io/npz.h"
+#include "nn/io/staged.h"
+#include "tools/app/body_app.h"
+#include "tools/app/data_app.h"
+#include "tools/app/eval_app.h"
+#include "tools/app/train_app.h"
+
+namespace {
+
+const std::string kRoot = "build/test_bad_input";
+const std::string kBench = "bench/cmu-val";
+
+using Main = int (*)(int, char**);
+
+struct Run {
+  int code;
+  std::string err;
+};
+
+// Runs a program's main on args (args[0] is the program name) with stdout and stderr
+// going to files, and returns its status and what it wrote on stderr.
+Run run(Main main, std::vector<std::string> args) {
+  std::vector<char*> argv;
+  for (std::string& a : args) argv.push_back(&a[0]);
+  argv.push_back(nullptr);
+  const std::string out_path = kRoot + "/stdout.txt", err_path = kRoot + "/stderr.txt";
+  std::fflush(stdout);
+  std::fflush(stderr);
+  FILE* out = std::fopen(out_path.c_str(), "w");
+  FILE* err = std::fopen(err_path.c_str(), "w");
+  REQUIRE(out);
+  REQUIRE(err);
+  const int saved_out = dup(1), saved_err = dup(2);
+  dup2(fileno(out), 1);
+  dup2(fileno(err), 2);
+  const int code = main(int(argv.size() - 1), argv.data());
+  std::fflush(stdout);
+  std::fflush(stderr);
+  dup2(saved_out, 1);
+  dup2(saved_err, 2);
+  close(saved_out);
+  close(saved_err);
+  std::fclose(out);
+  std::fclose(err);
+  return {code, nn::read_file(err_path)};
+}
+
+struct Case {
+  std::string name;
+  Main main;
+  std::vector<std::string> args;
+  int code;
+  std::vector<std::string> says;      // substrings of the message
+  std::vector<std::string> no_files;  // outputs that must not exist afterwards
+};
+
+void check_cases(const std::vector<Case>& cases) {
+  for (const Case& c : cases) {
+    SECTION(c.name) {
+      for (const std::string& f : c.no_files) nn::remove_tree(f);
+      const Run r = run(c.main, c.args);
+      INFO(c.name << ": status " << r.code << ", stderr: " << r.err);
+      CHECK(r.code == c.code);
+      CHECK(r.err.find(c.args[0]) != std::string::npos);  // "phd_x [command]: message"
+      for (const std::string& s : c.says) CHECK(r.err.find(s) != std::string::npos);
+      for (const std::string& f : c.no_files) CHECK_FALSE(nn::file_exists(f));
+    }
+  }
+}
+
+// A copy of the body model with the first value of `key` replaced by NaN.
+std::string model_with_nan(const std::string& key) {
+  const npz::NpzFile m = npz::NpzFile::load("weights/body/phd_neutral.npz");
+  npz::NpzFile out;
+  for (const std::string& k : m.keys()) {
+    if (k != key) {
+      out.set(k, m.at(k));
+      continue;
+    }
+    std::vector<float> v = m.at(k).to_f32();
+    v[0] = std::nanf("");
+    out.set(k, npz::Array::from_f32(m.at(k).shape, v));
+  }
+  const std::string path = kRoot + "/nan_" + key + ".npz";
+  out.save(path);
+  return path;
+}
+
+// A one-subject benchmark of the first `frames` frames of the shipped one, its
+// benchmark.json saved with a UTF-8 byte-order mark, and truth.json edited by `edit`.
+std::string small_bench(const std::string& name, int frames, void (*edit)(json::Value&) = nullptr) {
+  const std::string dir = kRoot + "/" + name, src = kBench + "/subject_00", dst = dir + "/subject_00";
+  nn::remove_tree(dir);
+  nn::make_dirs(dst + "/frames");
+  json::Value meta = json::Value::parse(nn::read_file(kBench + "/benchmark.json"));
+  json::Value subjects = json::Value::array();
+  subjects.push_back(meta.at("subjects")[0]);
+  meta.set("subjects", subjects);
+  nn::write_file_atomic(dir + "/benchmark.json", "\xEF\xBB\xBF" + meta.dump(2));
+  for (const char* f : {"camera.json", "subject.json", "calibration.json"})
+    nn::write_file_atomic(dst + "/" + f, nn::read_file(src + "/" + f));
+  json::Value truth = json::Value::parse(nn::read_file(src + "/truth.json"));
+  json::Value kept = json::Value::array();
+  for (int f = 0; f < frames; ++f) {
+    kept.push_back(truth.at("frames")[size_t(f)]);
+    char fn[32];
+    std::snprintf(fn, sizeof fn, "/frames/%06d.json", f);
+    nn::write_file_atomic(dst + fn, nn::read_file(src + fn));
+  }
+  truth.set("frames", kept);
+  if (edit) edit(truth);
+  nn::write_file_atomic(dst + "/truth.json", truth.dump());
+  return dir;
+}
+
+void drop_beta(json::Value& truth) {
+  json::Value t = json::Value::object();
+  for (const json::Value::Member& m : truth.members())
+    if (m.first != "beta") t.set(m.first, m.second);
+  truth = t;
+}
+
+}  // namespace
+
+TEST_CASE("phd_train refuses bad options before it trains", "[app]") {
+  nn::make_dirs(kRoot);
+  const std::string out = kRoot + "/train.safetensors", ckpt = kRoot + "/train.ckpt";
+  auto args = [&](std::vector<std::string> extra) {
+    std::vector<std::string> a = {"phd_train", "--out", out, "--checkpoint", ckpt, "--steps", "1"};
+    a.insert(a.end(), extra.begin(), extra.end());
+    return a;
+  };
+  const std::vector<std::string> none = {out, ckpt};
+  std::vector<Case> cases;
+  for (const char* opt : {"checkpoint-every", "val-every", "heads", "width", "mlp-ratio", "shape-dims", "depth", "batch", "val-frames"})
+    cases.push_back({std::string("--") + opt + " 0",
+                     app::train_main,
+                     args({std::string("--") + opt, "0"}),
+                     2,
+                     {std::string("--") + opt, "below the smallest allowed value"},
+                     none});
+  cases.push_back({"--batch 4294967297", app::train_main, args({"--batch", "4294967297"}), 2, {"--batch", "4294967297", "above"}, none});
+  cases.push_back({"--width 4294968256", app::train_main, args({"--width", "4294968256"}), 2, {"--width", "4294968256", "above"}, none});
+  cases.push_back({"--steps 1e3", app::train_main, args({"--steps", "1e3"}), 2, {"--steps", "whole number"}, none});
+  cases.push_back({"--lr nan", app::train_main, args({"--lr", "nan"}), 2, {"--lr", "expected a number"}, none});
+  cases.push_back(
+      {"width not divisible by heads", app::train_main, args({"--width", "100", "--heads", "3"}), 2, {"--width", "--heads"}, none});
+  cases.push_back({"--out empty", app::train_main, {"phd_train", "--out", "", "--checkpoint", ckpt}, 2, {"--out", "nothing"}, {ckpt}});
+  cases.push_back(
+      {"--shape-dims above the model's", app::train_main, args({"--shape-dims", "17"}), 2, {"--shape-dims 17", "phd_neutral.npz"}, none});
+  const std::string nan_model = model_with_nan("v_template");
+  cases.push_back({"NaN in the body model", app::train_main, args({"--body-model", nan_model}), 1, {"nan_v_template.npz"}, none});
+  check_cases(cases);
+}
+
+TEST_CASE("phd_data refuses bad options and bad clips, and leaves no folder behind", "[app]") {
+  nn::make_dirs(kRoot + "/clips");
+  nn::write_file_atomic(
+      kRoot + "/clips/slow.bvh",
+      "HIERARCHY\nROOT Hips\n{\n  OFFSET 0 0 0\n  CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation\n"
+      "  End Site\n  {\n    OFFSET 0 1 0\n  }\n}\nMOTION\nFrames: 1\nFrame Time: 1e300\n0 0 0 0 0 0\n");
+  const std::string bench = kRoot + "/data_bench", poses = kRoot + "/data_poses.npz";
+  const std::string tmp = bench + ".tmp-" + std::to_string(long(getpid()));
+  const std::vector<std::string> none = {bench, tmp};
+  const std::string nan_model = model_with_nan("shapedirs");
+  std::vector<Case> cases = {
+      {"poses --fps 0", app::data_main, {"phd_data", "poses", "--fps", "0", "--out", poses}, 2, {"--fps", "0", "below"}, {poses}},
+      {"poses --out empty", app::data_main, {"phd_data", "poses", "--out", ""}, 2, {"--out", "nothing"}, {}},
+      {"BVH frame time 1e300",
+       app::data_main,
+       {"phd_data", "poses", "--cmu", kRoot + "/clips", "--out", poses},
+       1,
+       {"slow.bvh", "frame time 1e+300 s is above 60 s"},
+       {poses}},
+      {"benchmark --out empty", app::data_main, {"phd_data", "benchmark", "--out", ""}, 2, {"--out", "nothing"}, {}},
+      {"benchmark --frames 4294967296",
+       app::data_main,
+       {"phd_data", "benchmark", "--frames", "4294967296", "--out", bench},
+       2,
+       {"--frames", "above"},
+       none},
+      {"benchmark --subjects 0", app::data_main, {"phd_data", "benchmark", "--subjects", "0", "--out", bench}, 2, {"--subjects"}, none},
+      {"benchmark --seed -1", app::data_main, {"phd_data", "benchmark", "--seed", "-1", "--out", bench}, 2, {"--seed"}, none},
+      {"benchmark with a NaN body model",
+       app::data_main,
+       {"phd_data", "benchmark", "--body-model", nan_model, "--out", bench},
+       1,
+       {"nan_shapedirs.npz"},
+       none},
+      {"benchmark with missing poses",
+       app::data_main,
+       {"phd_data", "benchmark", "--poses", kRoot + "/no_poses.npz", "--out", bench},
+       1,
+       {"no_poses.npz"},
+       none},
+      {"demo --frames 0", app::data_main, {"phd_data", "demo", "--frames", "0", "--out", bench}, 2, {"--frames"}, none},
+      {"demo --out empty", app::data_main, {"phd_data", "demo", "--out", ""}, 2, {"--out", "nothing"}, {}},
+      {"gmm --components 0", app::data_main, {"phd_data", "gmm", "--components", "0", "--out", poses}, 2, {"--components"}, {poses}},
+      {"gmm --ridge 0", app::data_main, {"phd_data", "gmm", "--ridge", "0", "--out", poses}, 2, {"--ridge"}, {poses}},
+      {"gmm --mirror 2", app::data_main, {"phd_data", "gmm", "--mirror", "2", "--out", poses}, 2, {"--mirror"}, {poses}},
+  };
+  check_cases(cases);
+}
+
+TEST_CASE("phd_data benchmark keeps the old folder when it fails", "[app]") {
+  const std::string bench = kRoot + "/kept_bench";
+  nn::remove_tree(bench);
+  nn::make_dirs(bench);
+  nn::write_file_atomic(bench + "/benchmark.json", "{}");
+  const Run r = run(app::data_main, {"phd_data", "benchmark", "--poses", kRoot + "/no_poses.npz", "--out", bench});
+  CHECK(r.code == 1);
+  CHECK(nn::read_file(bench + "/benchmark.json") == "{}");
+  CHECK_FALSE(nn::file_exists(bench + ".tmp-" + std::to_string(long(getpid()))));
+}
+
+TEST_CASE("phd_eval refuses bad options and bad benchmarks", "[app]") {
+  const std::string out = kRoot + "/eval_out";
+  const std::vector<std::string> none = {out + "/results.json", out + "/report.md"};
+  const std::string no_beta = small_bench("no_beta", 2, drop_beta);
+  auto args = [&](std::vector<std::string> extra) {
+    std::vector<std::string> a = {"phd_eval", "--out", out, "--iterations", "1", "--methods", "data"};
+    a.insert(a.end(), extra.begin(), extra.end());
+    return a;
+  };
+  std::vector<Case> cases = {
+      {"--frames -3", app::eval_main, args({"--frames", "-3"}), 2, {"--frames", "-3", "below"}, none},
+      {"--iterations 4294967296", app::eval_main, args({"--iterations", "4294967296"}), 2, {"--iterations", "above"}, none},
+      {"--batch 4294967297", app::eval_main, args({"--batch", "4294967297"}), 2, {"--batch", "above"}, none},
+      {"--guidance 1e400", app::eval_main, args({"--guidance", "1e400"}), 2, {"--guidance", "out of range"}, none},
+      {"--subjects x", app::eval_main, args({"--subjects", "x"}), 2, {"--subjects", "whole number"}, none},
+      {"--out empty", app::eval_main, {"phd_eval", "--out", ""}, 2, {"--out", "nothing"}, {}},
+      {"truth.json without beta", app::eval_main, args({"--bench", no_beta}), 1, {"subject_00/truth.json", "missing key \"beta\""}, none},
+      {"unknown method", app::eval_main, args({"--methods", "bogus"}), 2, {"--methods", "bogus"}, none},
+  };
+  check_cases(cases);
+}
+
+TEST_CASE("phd_eval says when --frames asks for more frames than a subject has", "[app]") {
+  // The warning comes as soon as the benchmark is read; the missing weights then end the run.
+  const std::string bench = small_bench("short", 3), out = kRoot + "/short_out";
+  const Run r =
+      run(app::eval_main, {"phd_eval", "--bench", bench, "--frames", "10", "--weights", kRoot + "/none.safetensors", "--out", out});
+  CHECK(r.code == 1);
+  CHECK(r.err.find("warning: --frames 10, but " + bench + "/subject_00/truth.json has only 3 frames: evaluating 3") != std::string::npos);
+  CHECK(r.err.find("none.safetensors") != std::string::npos);
+  CHECK_FALSE(nn::file_exists(out + "/results.json"));
+}
+
+TEST_CASE("phd_eval writes a complete folder, replacing its own earlier one", "[app][slow]") {
+  const std::string bench = small_bench("short", 3), out = kRoot + "/short_out";
+  nn::remove_tree(out);
+  nn::make_dirs(out);
+  nn::write_file_atomic(out + "/results.json", "from an earlier run");
+  const Run r = run(app::eval_main, {"phd_eval", "--bench", bench, "--iterations", "1", "--methods", "sample", "--out", out});
+  INFO(r.err);
+  CHECK(r.code == 0);
+  CHECK(nn::read_file(out + "/results.json") != "from an earlier run");
+  CHECK(nn::file_exists(out + "/report.md"));
+  CHECK(nn::file_exists(out + "/" + nn::StagedFolder::kMarker));
+}
+
+TEST_CASE("phd_body refuses bad options and bad body models", "[app]") {
+  const std::string png = kRoot + "/body.png";
+  const std::string nan_model = model_with_nan("J_regressor");
+  std::vector<Case> cases = {
+      {"render --size 0", app::body_main, {"phd_body", "render", "--size", "0", "--out", png}, 2, {"--size", "below"}, {png}},
+      {"render --size 4294967296",
+       app::body_main,
+       {"phd_body", "render", "--size", "4294967296", "--out", png},
+       2,
+       {"--size", "above"},
+       {png}},
+      {"render --out empty", app::body_main, {"phd_body", "render", "--out", ""}, 2, {"--out", "nothing"}, {}},
+      {"render a NaN model", app::body_main, {"phd_body", "render", nan_model, "--out", png}, 1, {"nan_J_regressor.npz"}, {png}},
+      {"info on a missing file", app::body_main, {"phd_body", "info", kRoot + "/no_model.npz"}, 1, {"no_model.npz"}, {}},
+      {"make --samples 0",
+       app::body_main,
+       {"phd_body", "make", "--samples", "0", "--out", kRoot + "/made"},
+       2,
+       {"--samples"},
+       {kRoot + "/made"}},
+      {"make --components 99999999999",
+       app::body_main,
+       {"phd_body", "make", "--components", "99999999999", "--out", kRoot + "/made"},
+       2,
+       {"--components"},
+       {kRoot + "/made"}},
+  };
+  check_cases(cases);
+}
