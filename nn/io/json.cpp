@@ -285,6 +285,27 @@ Value Value::parse(const std::string& text, const std::string& source, bool allo
   return Parser(text, source, allow_nonfinite).document();
 }
 
+bool find_nonfinite(const Value& v, std::string* where) {
+  if (v.is_number()) {
+    if (std::isfinite(v.as_number())) return false;
+    where->clear();
+    return true;
+  }
+  if (v.is_array())
+    for (size_t i = 0; i < v.size(); ++i)
+      if (find_nonfinite(v[i], where)) {
+        *where = "[" + std::to_string(i) + "]" + *where;
+        return true;
+      }
+  if (v.is_object())
+    for (const Value::Member& m : v.members())
+      if (find_nonfinite(m.second, where)) {
+        *where = "." + m.first + *where;
+        return true;
+      }
+  return false;
+}
+
 std::string in_source(const std::string& source, const std::exception& e) {
   const std::string m = e.what();
   if (m.compare(0, source.size(), source) == 0) return m;

@@ -102,5 +102,9 @@ class Value {
 // know its document, so readers catch it and report "PATH: missing key \"beta\""; a parse
 // error, which names source already, is returned as it is.
 std::string in_source(const std::string& source, const std::exception& e);
+// True when v holds a NaN or an infinite number; *where is then the first one's place, in
+// jq's notation (".frames[3].pose[5]"; "" for v itself). Results are checked with it
+// before they are written, since dump() would turn such a number into null without a word.
+bool find_nonfinite(const Value& v, std::string* where);
 
 }  // namespace json

@@ -134,10 +134,12 @@ TEST_CASE("Image::decode reads only PNG and JPEG", "[render][fuzz]") {
 // whose scan reaches EOI before its last block. stbi__jpeg_decode_block's fast-AC path
 // takes more bits than are buffered (code_bits goes negative), and the next
 // stbi__grow_buffer_unsafe shifts by 33 (UBSan: "shift exponent 33 is too large").
-// stb_image 2.28 returns "Combined length longer than code bits available" there. In a
-// release build the image decodes (to garbage); this checks only that it is read or
-// rejected with IoError. (The sanitizer builds leave stb's shift and overflow checks off:
-// see STB_NO_UBSAN in the Makefile.)
+// stb_image 2.28 returns "Combined length longer than code bits available" there. This
+// file also has no DQT, so the structure check in render::Image::decode now rejects it
+// before stb (its scan would use an undefined quantisation table); a scan ending early in
+// a file with all its tables still reaches stb, so this checks only that the file is read
+// or rejected with IoError. (The sanitizer builds leave stb's shift and overflow checks
+// off: see STB_NO_UBSAN in the Makefile.)
 TEST_CASE("JPEG scan ending inside a block is read or rejected", "[render][fuzz]") {
   const std::string path = kDir + "jpeg_fast_ac_past_marker.jpg";
   try {

@@ -3,7 +3,9 @@
 // check that fences off stb_image 2.27 (issue 19).
 #include <catch2/catch.hpp>
 
+#include <cmath>
 #include <string>
+#include <vector>
 
 #include <unistd.h>
 
@@ -95,6 +97,25 @@ TEST_CASE("JSON: a byte-order mark is skipped, typed-access errors name the file
   } catch (const json::Error& e) {
     CHECK(json::in_source("x.json", e) == e.what());  // names its file already
   }
+}
+
+TEST_CASE("JSON: the first non-finite number is found by its path", "[io][json]") {
+  json::Value v = json::Value::object();
+  v.set("ok", 1.5);
+  json::Value frames = json::Value::array();
+  frames.push_back(json::Value::object()).set("pose", json::Value::array());
+  json::Value second = json::Value::object();
+  const std::vector<double> pose = {0.0, std::nan("")};
+  second.set("pose", json::Value::array(pose.begin(), pose.end()));
+  std::string where;
+  v.set("frames", frames);
+  CHECK_FALSE(json::find_nonfinite(v, &where));
+  frames.push_back(second);
+  v.set("frames", frames);
+  REQUIRE(json::find_nonfinite(v, &where));
+  CHECK(where == ".frames[1].pose[1]");
+  CHECK(json::find_nonfinite(json::Value(HUGE_VAL), &where));
+  CHECK(where.empty());
 }
 
 TEST_CASE("BVH: an absurd frame time is refused and printed as a number", "[mocap]") {

@@ -252,7 +252,8 @@ TEST_CASE("phd_eval refuses bad options and bad benchmarks", "[app]") {
 
 TEST_CASE("phd_eval says when --frames asks for more frames than a subject has", "[app]") {
   // The warning comes as soon as the benchmark is read; the missing weights then end the run.
-  const std::string bench = small_bench("short", 3), out = kRoot + "/short_out";
+  const std::string bench = small_bench("short", 3), out = kRoot + "/short_failed_out";
+  nn::remove_tree(out);
   const Run r =
       run(app::eval_main, {"phd_eval", "--bench", bench, "--frames", "10", "--weights", kRoot + "/none.safetensors", "--out", out});
   CHECK(r.code == 1);

@@ -7,6 +7,7 @@
 
 #include "eval/evaluate.h"
 #include "nn/io/io.h"
+#include "nn/io/json.h"
 #include "nn/io/staged.h"
 #include "nn/progress.h"
 #include "tools/app/cli.h"
@@ -66,7 +67,11 @@ int run_eval(int argc, char** argv) {
   rep.weights = weights;
   std::string command = "./phd_eval";
   for (int i = 1; i < argc; ++i) command += std::string(" ") + argv[i];
-  nn::write_file_atomic(staged.path() + "/results.json", eval::to_json(rep).dump(2) + "\n");
+  const json::Value results = eval::to_json(rep);
+  std::string where;
+  if (json::find_nonfinite(results, &where))  // a fit went non-finite: no report that looks complete
+    throw nn::IoError(staged.target() + "/results.json: not written: " + where + " is not finite");
+  nn::write_file_atomic(staged.path() + "/results.json", results.dump(2) + "\n");
   const std::string md = eval::markdown(rep, command);
   nn::write_file_atomic(staged.path() + "/report.md", md);
   staged.commit();
