@@ -156,6 +156,10 @@ void check_png_chunks(const std::string& s, const std::string& name) {
       const int channels = colour < 7 ? kChannels[colour] : 0;
       raw_bytes = double(be32(s, at + 8)) * double(be32(s, at + 12)) * depth * channels / 8;
     }
+    // stb copies an IDAT chunk into its buffer with memcpy, which for an empty first chunk
+    // is still a null pointer (harmless, but undefined behaviour: UBSan stops there).
+    if (type == "IDAT" && length == 0 && idat == 0)
+      throw nn::IoError(name + ": corrupt PNG: empty IDAT chunk at byte " + std::to_string(at) + " before any pixel data");
     if (type == "IDAT") idat += length;
     if (type == "IEND") break;
     at += 12 + size_t(length);

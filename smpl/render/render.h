@@ -59,7 +59,8 @@ struct Image {
   // PNG or JPEG (read by stb_image), converted to RGB. Throws nn::IoError naming the
   // file when it cannot be read or decoded, is another format, is larger than 64
   // megapixels, or is too short for the size its header declares (a PNG chunk running
-  // past the end, or fewer pixel-data bytes than the pixels need) or has a malformed JPEG
+  // past the end, an empty first IDAT chunk, or fewer pixel-data bytes than the pixels
+  // need) or has a malformed JPEG
   // structure stb_image 2.27 does not survive (a Huffman table of more than 256 codes, a
   // scan using a table no DHT / DQT defined, a bad frame header); such files are
   // rejected before stb_image allocates or decodes anything.

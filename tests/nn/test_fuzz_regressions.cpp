@@ -119,6 +119,14 @@ TEST_CASE("JPEG Huffman table with more than 256 codes is rejected", "[render][f
                     Catch::StartsWith("mid.jpg: corrupt JPEG: Huffman table at byte 615 declares 333 codes"));
 }
 
+// fuzz_png finding (stb_image 2.27): a 4 x 1 PNG whose first IDAT chunk is empty, after a
+// chunk of unknown type. stbi__getn copied its 0 bytes to the still-null image-data buffer
+// (UBSan: "null pointer passed as argument 1" of memcpy). check_png_chunks rejects it.
+TEST_CASE("PNG with an empty first IDAT chunk is rejected", "[render][fuzz]") {
+  const std::string path = kDir + "png_empty_first_idat.png";
+  CHECK_THROWS_WITH(Image::load(path), path + ": corrupt PNG: empty IDAT chunk at byte 86 before any pixel data");
+}
+
 TEST_CASE("Image::decode reads only PNG and JPEG", "[render][fuzz]") {
   // A valid 1 x 1 24-bit BMP, which stb_image would read.
   std::string bmp("BM", 2);
