@@ -300,10 +300,16 @@ void score_subject(const smpl::BodyModel& model, const smpl::BodyLayer<double>& 
     mr.reprojection_px += r.reprojection_px;
     ++mr.frames;
   }
-  mr.accel += 1e3 * accel_error_aligned(fj.data(), tj.data(), F, kJ) * double(F);
-  mr.accel_cam += 1e3 * accel_error(fj.data(), tj.data(), F, kJ) * double(F);
-  truth_accel[0] += 1e3 * mean_accel(tj.data(), F, kJ, true) * double(F);
-  truth_accel[1] += 1e3 * mean_accel(tj.data(), F, kJ, false) * double(F);
+  // Accelerations over the frames whose neighbours were fitted too (a skipped frame's zeros never count).
+  std::vector<uint8_t> valid(static_cast<size_t>(F));
+  for (int f = 0; f < F; ++f) valid[size_t(f)] = fits[size_t(f)].ok;
+  int counted = 0;
+  const double aligned = accel_error_aligned(fj.data(), tj.data(), F, kJ, valid.data(), &counted);
+  mr.accel += 1e3 * aligned * counted;
+  mr.accel_cam += 1e3 * accel_error(fj.data(), tj.data(), F, kJ, valid.data()) * counted;
+  truth_accel[0] += 1e3 * mean_accel(tj.data(), F, kJ, true, valid.data()) * counted;
+  truth_accel[1] += 1e3 * mean_accel(tj.data(), F, kJ, false, valid.data()) * counted;
+  mr.accel_frames += counted;
 }
 
 // The sums over frames -> means over the fitted frames.
@@ -316,8 +322,8 @@ void average(MethodResult& mr, double seconds, double network) {
   mr.mve /= n;
   mr.pa_mve /= n;
   mr.reprojection_px /= n;
-  mr.accel /= n;
-  mr.accel_cam /= n;
+  mr.accel /= std::max(1, mr.accel_frames);
+  mr.accel_cam /= std::max(1, mr.accel_frames);
   mr.seconds_per_frame = seconds / n;
   mr.network_share = seconds > 0 ? network / seconds : 0;
 }
@@ -368,8 +374,8 @@ Report evaluate(const Benchmark& bench, const smpl::BodyModel& model, const phd:
     }
     average(mr, seconds, network);
     if (rep.methods.empty()) {  // the same for every method whose fits cover every frame
-      rep.truth_accel = truth_accel[0] / std::max(1, mr.frames);
-      rep.truth_accel_cam = truth_accel[1] / std::max(1, mr.frames);
+      rep.truth_accel = truth_accel[0] / std::max(1, mr.accel_frames);
+      rep.truth_accel_cam = truth_accel[1] / std::max(1, mr.accel_frames);
     }
     rep.methods.push_back(mr);
   }

@@ -65,6 +65,7 @@ struct MethodResult {
   double mpjpe = 0, pa_mpjpe = 0, mve = 0, pa_mve = 0, c_mpjpe = 0, pelvis = 0;  // mm
   double reprojection_px = 0;
   double accel = 0, accel_cam = 0;  // mm / frame^2: pelvis-aligned joints (VIBE / TCMR / WHAM), camera-space joints
+  int accel_frames = 0;             // the frames the accelerations average over (both neighbours fitted too)
   double seconds_per_frame = 0, network_share = 0;
 };
 

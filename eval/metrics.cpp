@@ -69,15 +69,18 @@ double point_error(const float* a, const float* b) { return c_mpjpe(a, b, 1); }
 namespace {
 
 // The mean norm of the second difference of a (minus b's, when given) over the inner frames
-// and points; aligned: every point relative to point 0 of its frame.
-double accel_mean(const float* a, const float* b, int frames, int n, bool aligned) {
-  if (frames < 3) return 0;
+// (those with both neighbours valid, when valid is given) and points; aligned: every point
+// relative to point 0 of its frame.
+double accel_mean(const float* a, const float* b, int frames, int n, bool aligned, const uint8_t* valid, int* counted) {
   auto at = [&](const float* x, int t, int j, int c) {
     const double v = x[(size_t(t) * n + j) * 3 + c];
     return aligned ? v - x[size_t(t) * n * 3 + c] : v;
   };
   double s = 0;
-  for (int t = 1; t + 1 < frames; ++t)
+  int used = 0;
+  for (int t = 1; t + 1 < frames; ++t) {
+    if (valid && !(valid[t - 1] && valid[t] && valid[t + 1])) continue;
+    ++used;
     for (int j = 0; j < n; ++j) {
       double d = 0;
       for (int c = 0; c < 3; ++c) {
@@ -87,15 +90,23 @@ double accel_mean(const float* a, const float* b, int frames, int n, bool aligne
       }
       s += std::sqrt(d);
     }
-  return s / (double(frames - 2) * n);
+  }
+  if (counted) *counted = used;
+  return used > 0 && n > 0 ? s / (double(used) * n) : 0;
 }
 
 }  // namespace
 
-double accel_error(const float* a, const float* b, int frames, int n) { return accel_mean(a, b, frames, n, false); }
+double accel_error(const float* a, const float* b, int frames, int n, const uint8_t* valid, int* counted) {
+  return accel_mean(a, b, frames, n, false, valid, counted);
+}
 
-double accel_error_aligned(const float* a, const float* b, int frames, int n) { return accel_mean(a, b, frames, n, true); }
+double accel_error_aligned(const float* a, const float* b, int frames, int n, const uint8_t* valid, int* counted) {
+  return accel_mean(a, b, frames, n, true, valid, counted);
+}
 
-double mean_accel(const float* a, int frames, int n, bool aligned) { return accel_mean(a, nullptr, frames, n, aligned); }
+double mean_accel(const float* a, int frames, int n, bool aligned, const uint8_t* valid, int* counted) {
+  return accel_mean(a, nullptr, frames, n, aligned, valid, counted);
+}
 
 }  // namespace eval

@@ -2,6 +2,8 @@
 // and report millimetres). Joints are [n, 3] arrays; joint 0 is the pelvis.
 #pragma once
 
+#include <cstdint>
+
 namespace eval {
 
 // Mean per-joint position error after aligning the pelvis (joint 0) of a onto b's.
@@ -20,13 +22,15 @@ double point_error(const float* a, const float* b);
 // Acceleration error over a sequence: frames x n points [frames, n, 3] each; the mean over
 // the inner frames and points of |(a[t+1] - 2 a[t] + a[t-1]) - (same for b)|. Per frame^2
 // (multiply by fps^2 for m/s^2); 0 for fewer than 3 frames. On camera-space joints this is
-// the report's accel_cam.
-double accel_error(const float* a, const float* b, int frames, int n);
+// the report's accel_cam. With `valid` (one per frame, nonzero: the frame has a result) only
+// the frames t whose three frames t-1, t, t+1 are all valid count (a skipped frame's
+// zeros never enter); *counted, when given, is set to the number of frames that counted.
+double accel_error(const float* a, const float* b, int frames, int n, const uint8_t* valid = nullptr, int* counted = nullptr);
 // The same on pelvis-aligned points (point 0 subtracted from every point of its frame):
 // the acceleration error that VIBE, TCMR and WHAM report (the report's accel).
-double accel_error_aligned(const float* a, const float* b, int frames, int n);
+double accel_error_aligned(const float* a, const float* b, int frames, int n, const uint8_t* valid = nullptr, int* counted = nullptr);
 // The mean over the inner frames and points of |a[t+1] - 2 a[t] + a[t-1]|: a sequence's own
 // acceleration (the truth's, as the reference for the two errors), pelvis-aligned or not.
-double mean_accel(const float* a, int frames, int n, bool aligned);
+double mean_accel(const float* a, int frames, int n, bool aligned, const uint8_t* valid = nullptr, int* counted = nullptr);
 
 }  // namespace eval

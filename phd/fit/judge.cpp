@@ -60,8 +60,13 @@ std::vector<uint32_t> judge_frames(const std::vector<FrameFit>& fits, const std:
       flags[i] |= kNonFinite;
       continue;
     }
-    usable[i] = true;
     const double z = f.pelvis[2];
+    if (i < evidence.size() && evidence[i].interpolated) {  // no keypoints of its own: only where it lies
+      flags[i] |= kInterpolated;
+      if (!(z > 0)) flags[i] |= kOutsideView;
+      continue;
+    }
+    usable[i] = true;
     const double extent = i < evidence.size() && evidence[i].coco ? keypoint_extent(evidence[i].coco) : 0;
     if (f.reprojection_px > std::max(opt.reprojection_min_px, opt.reprojection_share * extent)) flags[i] |= kHighReprojection;
     if (z < opt.min_depth_m) flags[i] |= kImplausibleDepth;

@@ -46,10 +46,12 @@ struct JudgeOptions {
 };
 
 // What judging a frame needs besides its fit: the keypoints it was fitted to (COCO-17
-// pixels and confidence) and whether the subject was lost there.
+// pixels and confidence), whether the subject was lost there and whether the frame was
+// interpolated rather than fitted.
 struct FrameEvidence {
   const float* coco = nullptr;
   bool subject_lost = false;
+  bool interpolated = false;  // filled in by the sequence stage: flagged, its own keypoints not judged
 };
 
 // Flags for every frame; height_m is the subject's height (the fitted body's).

@@ -97,7 +97,7 @@ class SequenceFitter::Window {
   const SequenceFitter& s_;
   const SequenceOptions& opt_;
   const int begin_, held_, W;
-  std::vector<float> Rref_, K4_, obs_, conf_, wk_, rel_target_, theta_target_, p_target_, beta_f_;
+  std::vector<float> Rref_, K4_, obs_, conf_, wk_, wr_, inv_sigma_, rel_target_, theta_target_, p_target_, beta_f_;
   std::vector<smpl::Mat3> Rref_m_;
   std::vector<float> held_theta_, held_p_;  // the held frames' parameters
   std::vector<std::vector<double>> start_;  // each frame's starting pose (FrameFit::init_pose)
@@ -123,6 +123,8 @@ SequenceFitter::Window::Window(const SequenceFitter& s, const std::vector<FrameI
       obs_(size_t(W) * kCocoKeypoints * 2),
       conf_(size_t(W) * kCocoKeypoints),
       wk_(size_t(W) * kCocoKeypoints * 2),
+      wr_(size_t(W) * kCocoKeypoints),
+      inv_sigma_(size_t(W), 0.f),
       rel_target_(size_t(W) * kJoints * 3),
       theta_target_(size_t(W) * kThetaDims),
       p_target_(size_t(W) * 3),
@@ -169,7 +171,10 @@ void SequenceFitter::Window::init_frame(int i, const FrameInput& f, const FrameF
   for (int k = 0; k < kCocoKeypoints; ++k) {
     const float w = interpolated ? 0.f : float(opt_.lambda_data) * conf_[size_t(i * kCocoKeypoints + k)] / side;
     wk_[size_t((i * kCocoKeypoints + k) * 2)] = wk_[size_t((i * kCocoKeypoints + k) * 2 + 1)] = w;
+    wr_[size_t(i * kCocoKeypoints + k)] = w;
   }
+  // The robust term's scale, as the per-frame fit's (so that a keypoint it discounted stays discounted).
+  if (opt_.robust_sigma > 0 && !interpolated) inv_sigma_[size_t(i)] = float(1 / robust_sigma_px(f.coco, f.K, opt_.robust_sigma));
   for (int k = 0; k < kThetaDims; ++k) theta_target_[size_t(i * kThetaDims + k)] = float(target.pose[3 + k]);
   for (int c = 0; c < 3; ++c) p_target_[size_t(i * 3 + c)] = float(target.pelvis[c]);
 }
@@ -187,7 +192,10 @@ Tensor<float> SequenceFitter::Window::forward() {
   const Tensor<float> X = place_in_camera(tp, s_.layer_.joints45(tp, beta, pose), 0, ps_.get(id_delta_),
                                           tp.constant(Shape{W, 3, 3}, Rref_.data()), ps_.get(id_p_));
   uv_ = project_points(tp, coco_rows(tp, X), tp.constant(Shape{W, 4}, K4_.data()));
-  data_ = keypoint_l1(tp, uv_, tp.constant(Shape{W, kCocoKeypoints, 2}, obs_.data()), tp.constant(Shape{W, kCocoKeypoints, 2}, wk_.data()));
+  const Tensor<float> obs = tp.constant(Shape{W, kCocoKeypoints, 2}, obs_.data());
+  data_ = opt_.robust_sigma > 0 ? keypoint_robust(tp, uv_, obs, tp.constant(Shape{W, kCocoKeypoints}, wr_.data()),
+                                                  tp.constant(Shape{W, 1}, inv_sigma_.data()))
+                                : keypoint_l1(tp, uv_, obs, tp.constant(Shape{W, kCocoKeypoints, 2}, wk_.data()));
   Tensor<float> total = nn::sum_all(tp, data_);
   // The pull toward the per-frame fits: pelvis-relative joints, theta, pelvis.
   const Tensor<float> J = nn::slice(tp, X, 1, 0, kJoints);

@@ -3,7 +3,7 @@
 // sliding window of frames that removes their jitter and depth jumps.
 //
 // Per window of frames t (the per-frame fits' poses as the start and as the prior):
-//   L = sum_t data_t                                                   (the fitter's keypoint L1)
+//   L = sum_t data_t                                  (the fitter's keypoint term, robust as its own)
 //     + lambda_joints sum_t mean_j |rel_tj - rel*_tj|                  (pull toward the per-frame fit:
 //     + lambda_theta sum_t |theta_t - theta*_t| + lambda_pelvis sum_t |p_t - p*_t|   pelvis-relative joints, pose, pelvis)
 //     + lambda_smooth sum_t mean_j rho(J_{t+1,j} - 2 J_tj + J_{t-1,j}; eps_smooth)   (camera-space joints)
@@ -49,8 +49,9 @@ struct SequenceOptions {
   // (right column at lambda_smooth 100); lambda_depth 1 instead of 10: 66.2 / 124.2, 17.4 / 18.5.
   int iterations = 200;
   double lr_theta = 3e-2, lr_phi = 3e-2, lr_p = 1e-1;
-  double lr_final = 0.1;                          // the rates' cosine decay ends at this fraction
-  double lambda_data = FitOptions{}.lambda_data;  // as the per-frame fit (box-side units)
+  double lr_final = 0.1;                            // the rates' cosine decay ends at this fraction
+  double lambda_data = FitOptions{}.lambda_data;    // as the per-frame fit (box-side units)
+  double robust_sigma = FitOptions{}.robust_sigma;  // the per-frame fit's robust data term (0: the plain L1)
   double lambda_joints = 1, lambda_theta = 0.1, lambda_pelvis = 0.1;
   double lambda_smooth = 100, eps_smooth = 0.002;  // metres / frame^2
   double lambda_depth = 10, eps_depth = 0.002;

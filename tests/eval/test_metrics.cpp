@@ -65,6 +65,26 @@ TEST_CASE("acceleration error: zero for a constant-velocity offset, the bump oth
   CHECK(eval::accel_error(base.data(), base.data(), 2, n) == 0);
 }
 
+TEST_CASE("acceleration error with a validity mask: a skipped frame's zeros never count", "[eval]") {
+  const int frames = 10, n = 3;
+  const std::vector<float> base = random_joints(frames * n, 4);
+  std::vector<float> fit(base);
+  const float d = 0.05f;
+  fit[size_t((2 * n + 1) * 3)] += d;                               // a bump at frame 2 (counted)
+  for (int k = 0; k < n * 3; ++k) fit[size_t(6 * n * 3 + k)] = 0;  // frame 6 skipped: zeros
+  std::vector<uint8_t> valid(size_t(frames), 1);
+  valid[6] = 0;
+  int counted = -1;
+  // Frames 5, 6, 7 need frame 6: 8 inner frames less 3 = 5 counted; the bump adds d, 2d, d at frames 1, 2, 3.
+  const double masked = eval::accel_error(fit.data(), base.data(), frames, n, valid.data(), &counted);
+  CHECK(counted == 5);
+  CHECK(masked == Approx(4 * d / double(5 * n)).epsilon(1e-4));
+  CHECK(eval::accel_error(fit.data(), base.data(), frames, n) > 10 * masked);  // unmasked, the zeros dominate
+  std::vector<uint8_t> none(size_t(frames), 0);
+  CHECK(eval::accel_error(fit.data(), base.data(), frames, n, none.data(), &counted) == 0);
+  CHECK(counted == 0);
+}
+
 TEST_CASE("acceleration, pelvis-aligned: a moving pelvis cancels; the mean acceleration of a parabola", "[eval]") {
   const int frames = 8, n = 4;
   const std::vector<float> base = random_joints(frames * n, 3);

@@ -48,6 +48,11 @@ TEST_CASE("every frame is judged: one row per flag", "[fit][judge]") {
       {"too far for its size", [](Frame& f, FrameEvidence&) { f.fit.pelvis[2] = 12; }, kImplausibleDepth},
       {"behind the camera", [](Frame& f, FrameEvidence&) { f.fit.pelvis[2] = -3; }, kImplausibleDepth | kOutsideView},
       {"outside the view", [](Frame& f, FrameEvidence&) { f.fit.pelvis[0] = 5; }, kOutsideView},
+      // Interpolated by the sequence stage: flagged so, its (absent) keypoints not judged.
+      {"interpolated, no keypoints",
+       [](Frame& f, FrameEvidence& e) { f.fit.reprojection_px = 500, e.coco = nullptr, e.interpolated = true; }, kInterpolated},
+      {"interpolated, subject lost", [](Frame&, FrameEvidence& e) { e.subject_lost = e.interpolated = true; },
+       kInterpolated | kSubjectLost},
   };
   for (const Row& r : rows) {
     INFO(r.name);

@@ -9,7 +9,9 @@
 #include <vector>
 
 #include "nn/io/io.h"
+#include "nn/io/json.h"
 #include "nn/io/npz.h"
+#include "nn/io/staged.h"
 #include "tests/test_util.h"
 #include "tools/app/cli.h"
 #include "tools/app/export_app.h"
@@ -136,6 +138,42 @@ TEST_CASE("phd_fit reports every bad input clearly and writes nothing", "[app]")
     set_arg(a, "--calibration", kRoot + "/missing_calibration.json");
     cases.push_back({"missing calibration", a, 1, {"missing_calibration.json"}});
   }
+  // Every number option has a range: each row is a usage error naming the option.
+  const std::vector<std::pair<std::string, std::string>> out_of_range = {
+      {"--iterations", "4294967296"}, {"--iterations", "-1"}, {"--batch", "0"},    {"--batch", "100000"}, {"--refresh-every", "0"},
+      {"--guidance", "21"},           {"--guidance", "nan"},  {"--seed", "-3"},    {"--threads", "5000"}, {"--shape-dims", "0"},
+      {"--person-index", "-2"},       {"--fps", "0"},         {"--height", "170"}, {"--weight", "1e9"},   {"--iterations", "10abc"}};
+  for (const auto& o : out_of_range) {
+    std::vector<std::string> a = base_args("range", good);
+    set_arg(a, o.first, o.second);
+    if (o.first == "--height") set_arg(a, "--weight", "70");
+    if (o.first == "--weight") set_arg(a, "--height", "1.7");
+    cases.push_back({o.first + " " + o.second, a, 2, {o.first}});
+  }
+  {
+    std::vector<std::string> a = base_args("focalrange", good);
+    a.erase(a.begin() + 2, a.begin() + 4);  // no --camera
+    a.insert(a.end(), {"--focal", "1000", "--width", "100000", "--height-px", "540"});
+    cases.push_back({"--width 100000", a, 2, {"--width"}});
+  }
+  {
+    std::vector<std::string> a = base_args("dims", good);
+    set_arg(a, "--shape-dims", "200");
+    cases.push_back({"--shape-dims above the model's", a, 2, {"--shape-dims", "components"}});
+  }
+  {
+    std::string many = "0.1";
+    for (int i = 1; i < 400; ++i) many += ", 0.1";
+    nn::write_file_atomic(kRoot + "/long_shape.json", "{\"beta\": [" + many + "]}");  // more components than the model has
+    nn::write_file_atomic(kRoot + "/broken_shape.json", "{\"beta\": [0.1, ");
+    nn::write_file_atomic(kRoot + "/text_shape.json", "{\"beta\": [\"a\"]}");
+    for (const char* f : {"long_shape.json", "broken_shape.json", "text_shape.json"}) {
+      std::vector<std::string> a = base_args("shapefile", good);
+      a.erase(a.begin() + 4, a.begin() + 6);  // no --calibration
+      set_arg(a, "--shape", kRoot + "/" + f);
+      cases.push_back({std::string("bad --shape ") + f, a, 1, {f}});
+    }
+  }
   for (const Case& c : cases) {
     SECTION(c.name) {
       const app::FitResult r = app::fit_app(c.args, true);
@@ -199,26 +237,41 @@ TEST_CASE("phd_fit without input options fits the demo, with the other options a
 
 TEST_CASE("phd_fit on real-video faults: empty frames skipped, --strict, nobody at all, flags and animations", "[app]") {
   nn::make_dirs(kRoot);
-  // Frame 1 with nobody in it, as OpenPose and Pose2Sim write it.
-  for (const char* empty : {"{\"version\": 1.3, \"people\": []}", "{\"version\": 1.3, \"people\": [{}]}", "[]"}) {
-    INFO(empty);
-    const std::string dir = frames_dir("empty", empty);
-    std::vector<std::string> a = base_args("empty", dir);
-    a.insert(a.end(), {"--bvh", kRoot + "/empty_out/motion.bvh", "--gltf", kRoot + "/empty_out/motion.glb"});
-    const app::FitResult r = app::fit_app(a, true);
-    INFO(r.message);
-    REQUIRE(r.code == 0);
-    const std::string res = nn::read_file(r.out_dir + "/results.json");
-    CHECK(res.find("\"no person in the frame\"") != std::string::npos);
-    CHECK(res.find("\"skipped\": 1") != std::string::npos);  // flag_counts
+  nn::remove_tree(kRoot + "/empty_out");  // an older run's folder
+  // Frame 1 with nobody in it, as OpenPose and Pose2Sim write it: skipped when each frame is
+  // fitted alone, interpolated from its neighbours by the sequence stage (the default).
+  for (const bool per_frame : {true, false})
+    for (const char* empty : {"{\"version\": 1.3, \"people\": []}", "{\"version\": 1.3, \"people\": [{}]}", "[]"}) {
+      INFO(empty << (per_frame ? " --per-frame" : " with the sequence stage"));
+      const std::string dir = frames_dir("empty", empty);
+      nn::write_file_atomic(dir + "/000002.json", nn::read_file(demo_frame(2)));  // the empty frame between two
+      std::vector<std::string> a = base_args("empty", dir);
+      a.insert(a.end(), {"--bvh", kRoot + "/empty_out/motion.bvh", "--gltf", kRoot + "/empty_out/motion.glb"});
+      if (per_frame) a.push_back("--per-frame");
+      const app::FitResult r = app::fit_app(a, true);
+      INFO(r.message);
+      REQUIRE(r.code == 0);
+      const std::string res = nn::read_file(r.out_dir + "/results.json");
+      CHECK(res.find("\"no person in the frame\"") != std::string::npos);
+      CHECK(res.find(per_frame ? "\"skipped\": 1" : "\"interpolated\": 1") != std::string::npos);  // flag_counts
+      CHECK(res.find(per_frame ? "\"interpolated\": 1" : "\"skipped\": 1") == std::string::npos);
+      CHECK(nn::file_exists(kRoot + "/empty_out/motion.bvh"));  // inside the output folder: staged with it
+      CHECK(nn::file_exists(kRoot + "/empty_out/motion.glb"));
+      // The same motion from results.json afterwards (phd_body export), byte for byte.
+      std::vector<std::string> ea = {"phd_body", "export", r.out_dir + "/results.json", "--bvh", kRoot + "/empty_again.bvh"};
+      std::vector<char*> argv;
+      for (std::string& x : ea) argv.push_back(&x[0]);
+      REQUIRE(app::export_command(int(argv.size()), argv.data()) == 0);
+      CHECK(nn::read_file(kRoot + "/empty_again.bvh") == nn::read_file(kRoot + "/empty_out/motion.bvh"));
+    }
+  // A run that fails leaves the earlier run's folder as it was (the outputs are staged).
+  {
+    const std::string before = nn::read_file(kRoot + "/empty_out/results.json");
+    std::vector<std::string> a = base_args("empty", kRoot + "/empty_frames");
+    a.push_back("--strict");
+    CHECK(app::fit_app(a, true).code == 1);
+    CHECK(nn::read_file(kRoot + "/empty_out/results.json") == before);
     CHECK(nn::file_exists(kRoot + "/empty_out/motion.bvh"));
-    CHECK(nn::file_exists(kRoot + "/empty_out/motion.glb"));
-    // The same motion from results.json afterwards (phd_body export), byte for byte.
-    std::vector<std::string> ea = {"phd_body", "export", r.out_dir + "/results.json", "--bvh", kRoot + "/empty_out/again.bvh"};
-    std::vector<char*> argv;
-    for (std::string& x : ea) argv.push_back(&x[0]);
-    REQUIRE(app::export_command(int(argv.size()), argv.data()) == 0);
-    CHECK(nn::read_file(kRoot + "/empty_out/again.bvh") == nn::read_file(kRoot + "/empty_out/motion.bvh"));
   }
   // --strict: the flagged frame is an error, and nothing is written.
   const std::string dir = frames_dir("strict", "{\"people\": []}");
@@ -276,6 +329,7 @@ TEST_CASE("phd_fit fits every shared real detector file as a user would", "[app]
        0},
       {"OpenPose naming with frames", {"--keypoints", f + "/openpose_naming/keypoints", "--frames", f + "/openpose_naming/frames"}, 0},
   };
+  nn::remove_tree(kRoot + "/real_case");  // an older run's folder
   for (const Row& r : rows) {
     INFO(r.name);
     std::vector<std::string> a = r.args;
@@ -285,8 +339,10 @@ TEST_CASE("phd_fit fits every shared real detector file as a user would", "[app]
     const app::FitResult res = app::fit_app(a, true);
     INFO(res.message);
     REQUIRE(res.code == 0);
-    const std::string js = nn::read_file(kRoot + "/real_case/results.json");
-    CHECK(js.find("\"skipped\": " + std::to_string(r.skipped)) != std::string::npos);
+    // A frame without the subject: skipped, or interpolated by the sequence stage (a video of 3 or more frames).
+    const json::Value js = json::Value::parse(nn::read_file(kRoot + "/real_case/results.json"));
+    const json::Value& counts = js.at("flag_counts");
+    CHECK(counts.at("skipped").as_number() + counts.at("interpolated").as_number() == r.skipped);
   }
   // The overlay was drawn on the real frame (OpenPose's <image>_keypoints.json naming).
   CHECK(nn::file_exists(kRoot + "/real_case/overlays/im1010.png"));

@@ -30,11 +30,13 @@ int run_real(const Cli& cli) {
   if (job.dirs.empty()) throw UsageError("--real needs a folder");
   job.out = cli.str("out");
   if (cli.has("height") != cli.has("weight")) throw UsageError("give both --height and --weight, or neither");
-  if (cli.has("height")) job.height = cli.num("height"), job.weight = cli.num("weight");
+  if (cli.has("height")) job.height = cli.num("height", 0.5, 2.6), job.weight = cli.num("weight", 10, 400);
   job.rest = cli.str("rest");
   job.overlays = cli.on("overlays");
   for (const char* o : {"iterations", "batch", "refresh-every", "guidance", "seed", "body-model", "weights"})
     if (cli.has(o)) job.fit_args.insert(job.fit_args.end(), {std::string("--") + o, cli.str(o)});
+  for (const char* f : {"per-frame", "previous-init"})
+    if (cli.on(f)) job.fit_args.push_back(std::string("--") + f);
   return run_real_eval(job);
 }
 
@@ -61,7 +63,9 @@ int run_eval(int argc, char** argv) {
       .option("height", "", "with --real: the person's height in metres")
       .option("weight", "", "with --real: the person's weight in kg")
       .option("rest", "I", "with --real: the calibration frame's pose (T or I)");
-  cli.flag("overlays", "with --real: also draw phd_fit's overlays");
+  cli.flag("overlays", "with --real: also draw phd_fit's overlays")
+      .flag("per-frame", "with --real: phd_fit --per-frame (every frame on its own, no sequence stage)")
+      .flag("previous-init", "with --real: phd_fit --previous-init");
   if (cli.parse_or_help(argc, argv)) return 0;
   if (cli.has("real")) return run_real(cli);
   std::vector<eval::Method> methods;

@@ -6,6 +6,7 @@
 #include <array>
 #include <cmath>
 #include <cstdio>
+#include <limits>
 #include <memory>
 
 #include "eval/benchmark.h"
@@ -13,10 +14,12 @@
 #include "nn/io/io.h"
 #include "nn/io/json.h"
 #include "nn/io/parse.h"
+#include "nn/io/staged.h"
 #include "nn/parallel.h"
 #include "nn/progress.h"
 #include "phd/data/keypoints_io.h"
 #include "phd/fit/judge.h"
+#include "phd/fit/sequence.h"
 #include "smpl/body_layer.h"
 #include "smpl/export/bvh.h"
 #include "smpl/export/gltf.h"
@@ -39,15 +42,25 @@ json::Value numbers(const double* x, int n) {
   return a;
 }
 
-std::vector<double> read_shape_file(const std::string& path) {
-  const json::Value v = json::Value::parse(nn::read_file(path), path);
-  const json::Value& b = v.is_array() ? v : v.at("beta");
+// --shape: [beta...] or {"beta": [...]} (subject.json of an earlier run), at most the body
+// model's B components (fewer are padded with zeros by the body model).
+std::vector<double> read_shape_file(const std::string& path, int model_b) {
   std::vector<double> beta;
-  for (const json::Value& x : b.elements()) {
-    if (!std::isfinite(x.as_number())) throw nn::IoError(path + ": beta has a non-finite value");
-    beta.push_back(x.as_number());
+  try {
+    const json::Value v = json::Value::parse(nn::read_file(path), path);
+    const json::Value& b = v.is_array() ? v : v.at("beta");
+    for (const json::Value& x : b.elements()) {
+      if (!x.is_number() || !std::isfinite(x.as_number())) throw nn::IoError(path + ": beta must hold finite numbers");
+      if (std::fabs(x.as_number()) > 10)
+        throw nn::IoError(path + ": beta component " + nn::number_text(x.as_number()) + " is outside [-10, 10]");
+      beta.push_back(x.as_number());
+    }
+  } catch (const json::Error& e) {
+    throw nn::IoError(json::in_source(path, e));
   }
   if (beta.empty()) throw nn::IoError(path + ": beta is empty");
+  if (int(beta.size()) > model_b)
+    throw nn::IoError(path + ": " + std::to_string(beta.size()) + " shape components, the body model has " + std::to_string(model_b));
   return beta;
 }
 
@@ -156,7 +169,8 @@ Cli fit_cli() {
       .option("bvh", "", "also write the motion as BVH (the subject's skeleton, Y-up world, centimetres)")
       .option("gltf", "", "also write the mesh, its skin and the motion as binary glTF 2.0 (.glb), with the video camera")
       .option("fps", "30", "the video's frame rate: the animations' frame time");
-  cli.flag("no-prior", "fit the 2D keypoints only (no point distillation)")
+  cli.flag("per-frame", "fit every frame on its own (no sequence stage; the default for 3 or more frames smooths them over time)")
+      .flag("no-prior", "fit the 2D keypoints only (no point distillation)")
       .flag("no-angle", "point distillation with the point term only (no angle term)")
       .flag("previous-init", "start each frame from the previous frame's result")
       .flag("obj", "also write meshes/NNNNNN.obj per frame")
@@ -177,9 +191,10 @@ smpl::Camera read_job_camera(const Cli& cli) {
     K = phd::read_camera(cli.str("camera"));
   } else if (!cli.str("focal").empty()) {
     if (cli.str("width").empty() || cli.str("height-px").empty()) throw UsageError("--focal needs --width and --height-px");
-    K.fx = K.fy = cli.num("focal");
-    K.width = int(cli.integer("width"));
-    K.height = int(cli.integer("height-px"));
+    K.fx = K.fy = cli.num("focal", 1e-3, 1e6);
+    K.width = int(cli.integer("width", 1, 16384));
+    K.height = int(cli.integer("height-px", 1, 16384));
+    if (double(K.width) * K.height > double(1 << 30)) throw UsageError("--width x --height-px is above 2^30 pixels");
     K.cx = 0.5 * (K.width - 1);
     K.cy = 0.5 * (K.height - 1);
   } else {
@@ -203,13 +218,9 @@ void read_job_measurements(const Cli& cli, FitJob& job) {
     weight = s.weight;
     if (!(height > 0) || !(weight > 0)) throw nn::IoError(cli.str("subject") + ": height and weight must be positive");
   }
-  if (!cli.str("height").empty()) height = cli.num("height");
-  if (!cli.str("weight").empty()) weight = cli.num("weight");
-  if (!(height >= 0) || !std::isfinite(height) || (cli.has("height") && height <= 0))
-    throw UsageError("--height must be a positive number of metres");
-  if (!(weight >= 0) || !std::isfinite(weight) || (cli.has("weight") && weight <= 0))
-    throw UsageError("--weight must be a positive number of kg");
-  if (height > 3) throw UsageError("--height is in metres (got " + cli.str("height") + ")");
+  // The ranges of a subject file (phd::read_subject): metres and kilograms.
+  if (!cli.str("height").empty()) height = cli.num("height", 0.5, 2.6);
+  if (!cli.str("weight").empty()) weight = cli.num("weight", 10, 400);
   if ((height > 0) != (weight > 0)) throw UsageError("give both --height and --weight, or neither");
 }
 
@@ -294,10 +305,6 @@ FitInputs load_inputs(const FitJob& job, bool quiet) {
     in.cal = in.kps[size_t(f)];
   }
   in.images = find_images(job, in.kps, &in.missing_images);
-  // The output folder must be writable before any work is done.
-  nn::make_dirs(job.out);
-  nn::write_file_atomic(job.out + "/.phd_fit_probe", "");
-  std::remove((job.out + "/.phd_fit_probe").c_str());
   return in;
 }
 
@@ -312,10 +319,12 @@ FitShape make_shape(const FitJob& job, const FitInputs& in, bool quiet) {
   FitShape s;
   const smpl::BodyModel& model = in.model;
   if (!job.shape.empty()) {
-    s.beta = read_shape_file(job.shape);
-    if (int(s.beta.size()) > model.B) s.beta.resize(size_t(model.B));
+    s.beta = read_shape_file(job.shape, model.B);
     s.subject.set("source", job.shape);
   } else {
+    if (job.shape_dims > model.B)
+      throw UsageError("--shape-dims " + std::to_string(job.shape_dims) + ": the body model has " + std::to_string(model.B) +
+                       " components");
     const phd::Keypoints2D& cal = in.cal;
     if (phd::all_zero_confidence(cal)) throw nn::IoError(cal.source + ": the calibration frame has no keypoint with confidence");
     phd::ShapifyOptions so;
@@ -370,7 +379,9 @@ FitShape make_shape(const FitJob& job, const FitInputs& in, bool quiet) {
 
 struct FitRun {
   std::vector<phd::FrameFit> fits;
-  std::vector<uint32_t> flags;  // per frame (phd/fit/judge.h)
+  std::vector<uint8_t> interpolated;  // per frame: filled in by the sequence stage, not fitted
+  std::vector<uint32_t> flags;        // per frame (phd/fit/judge.h)
+  double sequence_seconds = -1;       // the sequence stage's time (-1: per-frame fitting)
   phd::FitTiming timing;
   std::vector<std::vector<double>> points;  // per fitted frame: the prior's points (surface, then the 45 joints)
 };
@@ -385,20 +396,30 @@ FitRun fit_frames(const FitJob& job, const FitInputs& in, const std::vector<doub
       std::copy(in.init[i].begin(), in.init[i].end(), frames[i].init_pose);
     }
   }
-  const phd::Fitter fitter(in.model, in.prior.get(), beta, job.fit);
   FitRun run;
   std::unique_ptr<nn::ProgressBar> bar;
   if (!quiet) bar.reset(new nn::ProgressBar("fitting", long(frames.size()), "frames"));
-  run.fits = fitter.fit(frames, &run.timing, [&](int done, int) {
+  const auto progress = [&](int done, int) {
     if (bar) bar->update(done);
-  });
-  if (bar) bar->finish();
+  };
+  if (job.sequence && frames.size() >= 3) {  // a video: the per-frame fits, then the sequence stage over them
+    const phd::SequenceFitter sf(in.model, in.prior.get(), beta, job.fit, job.seq);
+    phd::SequenceFit sq = sf.fit(frames, &run.timing, progress);
+    if (bar) bar->finish();
+    run.fits = std::move(sq.frames);
+    run.interpolated = std::move(sq.interpolated);
+    run.sequence_seconds = sq.seconds;
+  } else {
+    run.fits = phd::Fitter(in.model, in.prior.get(), beta, job.fit).fit(frames, &run.timing, progress);
+    if (bar) bar->finish();
+  }
+  run.interpolated.resize(run.fits.size(), 0);
   const phd::PointFitter pf(in.model, int(beta.size()));
   run.points.resize(run.fits.size());
   for (size_t i = 0; i < run.fits.size(); ++i)
     if (run.fits[i].ok) run.points[i] = pf.points(run.fits[i].pose, run.fits[i].transl, beta);
   std::vector<phd::FrameEvidence> evidence(run.fits.size());
-  for (size_t i = 0; i < run.fits.size(); ++i) evidence[i] = {in.kps[i].coco, bool(in.track.lost[i])};
+  for (size_t i = 0; i < run.fits.size(); ++i) evidence[i] = {in.kps[i].coco, bool(in.track.lost[i]), bool(run.interpolated[i])};
   run.flags = phd::judge_frames(run.fits, evidence, job.K, smpl::body_height(in.model, beta.data(), int(beta.size())));
   for (size_t i = 0; i < run.fits.size(); ++i) {
     const auto finite = [](const std::vector<double>& v) {
@@ -440,6 +461,10 @@ json::Value frame_json(const phd::Keypoints2D& kp, const phd::FrameFit& r, uint3
   f.set("transl", numbers(r.transl, 3));
   f.set("joints24", numbers(&points[size_t(smpl::kSurface) * 3], 72));
   f.set("joints45", numbers(&points[size_t(smpl::kSurface) * 3], 135));
+  if (flags & phd::kInterpolated) {  // no keypoints were fitted: no losses, and why
+    f.set("interpolated", skip_reason(kp, flags));
+    return f;
+  }
   json::Value l = json::Value::object();
   l.set("reprojection_px", r.reprojection_px);
   l.set("data", r.data);
@@ -481,6 +506,14 @@ json::Value settings_json(const FitJob& job) {
   const bool given = fo.init == phd::InitSource::Given, previous = fo.init == phd::InitSource::Previous;
   settings.set("init", given ? "given" : previous ? "previous frame" : "prior sample");
   settings.set("seed", double(fo.seed));
+  json::Value seq = json::Value::object();
+  seq.set("on", job.sequence);
+  seq.set("window", job.seq.window);
+  seq.set("overlap", job.seq.overlap);
+  seq.set("iterations", job.seq.iterations);
+  seq.set("lambda_smooth", job.seq.lambda_smooth);
+  seq.set("lambda_depth", job.seq.lambda_depth);
+  settings.set("sequence_stage", seq);
   settings.set("camera", phd::camera_json(job.K));
   return settings;
 }
@@ -552,8 +585,8 @@ std::string score_against_truth(const std::string& path, const FitRun& run, json
 }
 
 // meshes/NNNNNN.obj of every fitted frame (in double precision).
-void write_meshes(const FitJob& job, const FitInputs& in, const std::vector<double>& beta, const FitRun& run) {
-  nn::make_dirs(job.out + "/meshes");
+void write_meshes(const std::string& dir, const FitInputs& in, const std::vector<double>& beta, const FitRun& run) {
+  nn::make_dirs(dir + "/meshes");
   const smpl::BodyLayer<double> dl(in.model);
   for (size_t i = 0; i < run.fits.size(); ++i) {
     if (!run.fits[i].ok) continue;
@@ -562,13 +595,16 @@ void write_meshes(const FitJob& job, const FitInputs& in, const std::vector<doub
     const nn::Tensor<double> tt = tp.constant(nn::Shape{1, 3}, run.fits[i].transl);
     const nn::Tensor<double> V =
         dl.vertices(tp, tp.constant(nn::Shape{1, int(beta.size())}, beta.data()), tp.constant(nn::Shape{1, 24, 3}, run.fits[i].pose), &tt);
-    smpl::write_obj(job.out + "/meshes/" + in.kps[i].image + ".obj", std::vector<double>(V.data, V.data + V.numel()), in.model.faces);
+    const std::vector<double> v(V.data, V.data + V.numel());
+    for (double x : v)
+      if (!std::isfinite(x)) throw nn::IoError(in.kps[i].source + ": the fitted mesh is not finite (nothing written)");
+    smpl::write_obj(dir + "/meshes/" + in.kps[i].image + ".obj", v, in.model.faces);
   }
 }
 
 // overlays/NNNNNN.png of every frame and a contact sheet of up to 12 of them.
-void write_overlays(const FitJob& job, const FitInputs& in, const std::vector<double>& beta, const FitRun& run) {
-  nn::make_dirs(job.out + "/overlays");
+void write_overlays(const FitJob& job, const std::string& dir, const FitInputs& in, const std::vector<double>& beta, const FitRun& run) {
+  nn::make_dirs(dir + "/overlays");
   const smpl::BodyLayer<float> layer(in.model);
   std::vector<render::Image> tiles;
   const size_t step = std::max<size_t>(1, run.fits.size() / 12);
@@ -579,14 +615,14 @@ void write_overlays(const FitJob& job, const FitInputs& in, const std::vector<do
     if (run.fits[i].ok && run.flags[i])
       for (const std::string& n : phd::flag_names(run.flags[i])) note += (note.empty() ? "" : ", ") + n;
     const render::Image im = overlay(layer, beta, run.fits[i], job.K, in.kps[i].coco, frame.empty() ? nullptr : &frame, note);
-    im.save_png(job.out + "/overlays/" + in.kps[i].image + ".png");
+    im.save_png(dir + "/overlays/" + in.kps[i].image + ".png");
     if (i % step == 0 && tiles.size() < 12) {
       render::Image t = im.resized(std::min(480, im.width));
       render::draw_text(t, 4, 4, in.kps[i].image, render::Color{20, 20, 20}, 1);
       tiles.push_back(t);
     }
   }
-  render::contact_sheet(tiles, 4, render::Color{255, 255, 255}, 4).save_png(job.out + "/contact_sheet.png");
+  render::contact_sheet(tiles, 4, render::Color{255, 255, 255}, 4).save_png(dir + "/contact_sheet.png");
 }
 
 // The frames that need the user's attention, one line each (the first 5, then a count).
@@ -622,7 +658,15 @@ void check_run(const FitJob& job, const FitInputs& in, const FitRun& run) {
 }
 
 // --bvh and --gltf: the fitted frames as an animation (skipped frames hold the last pose).
-void write_animation(const FitJob& job, const FitInputs& in, const std::vector<double>& beta, const FitRun& run) {
+// path, or where it is until commit() when it lies inside the output folder.
+std::string staged_file(const nn::StagedFolder& staged, const std::string& path) {
+  const std::string& out = staged.target();
+  const std::string prefix = out.back() == '/' ? out : out + "/";
+  return path.compare(0, prefix.size(), prefix) == 0 ? staged.path() + "/" + path.substr(prefix.size()) : path;
+}
+
+void write_animation(const FitJob& job, const nn::StagedFolder& staged, const FitInputs& in, const std::vector<double>& beta,
+                     const FitRun& run) {
   if (job.bvh.empty() && job.gltf.empty()) return;
   anim::Motion m;
   m.beta = beta;
@@ -635,8 +679,8 @@ void write_animation(const FitJob& job, const FitInputs& in, const std::vector<d
     m.pelvis.push_back(pelvis);
     m.valid.push_back(f.ok);
   }
-  if (!job.bvh.empty()) anim::write_bvh(job.bvh, in.model, m);
-  if (!job.gltf.empty()) anim::write_glb(job.gltf, in.model, m, {}, &job.K);
+  if (!job.bvh.empty()) anim::write_bvh(staged_file(staged, job.bvh), in.model, m);
+  if (!job.gltf.empty()) anim::write_glb(staged_file(staged, job.gltf), in.model, m, {}, &job.K);
 }
 
 void print_summary(const FitJob& job, const FitResult& res, const FitRun& run, const std::string& metrics) {
@@ -648,6 +692,12 @@ void print_summary(const FitJob& job, const FitResult& res, const FitRun& run, c
               run.fits.size(), timing.total, ok ? 1e3 * timing.total / ok : 0.0,
               timing.total > 0 ? 100 * timing.network / timing.total : 0.0, out.c_str(),
               job.overlays ? (", pictures in " + out + "/overlays and " + out + "/contact_sheet.png").c_str() : "");
+  if (run.sequence_seconds >= 0) {
+    int filled = 0;
+    for (uint8_t x : run.interpolated) filled += x;
+    std::printf("phd_fit: sequence stage %.1f s (smoothed over time; %d frames interpolated; --per-frame to fit each frame alone)\n",
+                run.sequence_seconds, filled);
+  }
   const std::string flagged = flag_summary(run.flags);
   std::printf("phd_fit: frames flagged: %s\n", flagged.empty() ? "none" : flagged.c_str());
   if (!job.bvh.empty()) std::printf("phd_fit: motion as BVH in %s\n", job.bvh.c_str());
@@ -697,18 +747,12 @@ bool parse_fit_job(const std::vector<std::string>& args, FitJob& job) {
   }
   job.keypoints = cli.str("keypoints");
   if (job.keypoints.empty()) throw UsageError("--keypoints is required");
-  const long threads = cli.integer("threads");
-  if (threads < 0) throw UsageError("--threads must be >= 0");
-  job.threads = int(threads);
+  job.threads = int(cli.integer("threads", 0, 1024));
   phd::FitOptions& fo = job.fit;
-  fo.iterations = int(cli.integer("iterations"));
-  if (fo.iterations < 0) throw UsageError("--iterations must be >= 0");
-  fo.refresh_every = int(cli.integer("refresh-every"));
-  fo.batch = int(cli.integer("batch"));
-  fo.guidance = cli.num("guidance");
-  if (fo.refresh_every < 1) throw UsageError("--refresh-every must be >= 1");
-  if (fo.batch < 1) throw UsageError("--batch must be >= 1");
-  if (!(fo.guidance >= 0 && fo.guidance <= 20)) throw UsageError("--guidance must be in [0, 20]");
+  fo.iterations = int(cli.integer("iterations", 0, 1000000));
+  fo.refresh_every = int(cli.integer("refresh-every", 1, 1000000));
+  fo.batch = int(cli.integer("batch", 1, 4096));
+  fo.guidance = cli.num("guidance", 0, 20);
   job.K = read_job_camera(cli);
   read_job_measurements(cli, job);
   const std::string rest = cli.str("rest");
@@ -718,33 +762,29 @@ bool parse_fit_job(const std::vector<std::string>& args, FitJob& job) {
   job.calibration = cli.str("calibration");
   if (job.shape.empty()) {
     if (job.calibration.empty()) throw UsageError("give --calibration FILE (a rest-pose frame), --calibration auto or --shape FILE");
-    job.shape_dims = int(cli.integer("shape-dims"));
-    if (job.shape_dims < 1) throw UsageError("--shape-dims must be >= 1");
+    job.shape_dims = int(cli.integer("shape-dims", 1, 300));  // and at most the body model's B (checked once it is read)
   }
   fo.prior = !cli.on("no-prior");
   fo.angle_term = !cli.on("no-angle");
-  fo.seed = uint64_t(cli.integer("seed"));
+  fo.seed = uint64_t(cli.integer("seed", 0, std::numeric_limits<long>::max()));
   job.previous_init = cli.on("previous-init");
+  job.sequence = !cli.on("per-frame");
   job.images = cli.str("frames");
   job.init = cli.str("init");
   job.truth = cli.str("truth");
   job.body_model = cli.input_path("body-model");
   job.weights = cli.input_path("weights");
-  job.out = cli.str("out");
-  if (job.out.empty()) throw UsageError("--out must name a folder");
+  job.out = cli.output_path("out");
   try {
     job.format = phd::parse_format(cli.str("keypoint-format"));
   } catch (const std::invalid_argument& e) {
     throw UsageError(std::string("--keypoint-format: ") + e.what());
   }
-  if (cli.has("person-index")) job.track.person_index = int(cli.integer("person-index"));
-  if (job.track.person_index < -1 || (cli.has("person-index") && job.track.person_index < 0))
-    throw UsageError("--person-index must be >= 0");
+  if (cli.has("person-index")) job.track.person_index = int(cli.integer("person-index", 0, 100000));
   if (cli.has("person-box")) job.track.has_box = parse_box(cli.str("person-box"), job.track.box);
   job.bvh = cli.str("bvh");
   job.gltf = cli.str("gltf");
-  job.fps = cli.num("fps");
-  if (!(job.fps > 0 && job.fps <= 1000)) throw UsageError("--fps must be in (0, 1000]");
+  job.fps = cli.num("fps", 1e-3, 1000);
   job.strict = cli.on("strict");
   job.obj = cli.on("obj");
   job.overlays = !cli.on("no-images");
@@ -758,6 +798,8 @@ FitResult fit_app(const std::vector<std::string>& args, bool quiet) {
     if (!parse_fit_job(args, job)) return res;
     if (job.threads > 0) nn::set_threads(job.threads);
     const FitInputs in = load_inputs(job, quiet);
+    nn::StagedFolder staged(job.out);  // writable before any work; the outputs appear together at commit(), or the old ones stay
+    const std::string& dir = staged.path();
     job.fit.init = !in.init.empty() ? phd::InitSource::Given : job.previous_init ? phd::InitSource::Previous : phd::InitSource::PriorSample;
     const FitShape shape = make_shape(job, in, quiet);
     res.warnings.insert(res.warnings.end(), shape.warnings.begin(), shape.warnings.end());
@@ -766,12 +808,16 @@ FitResult fit_app(const std::vector<std::string>& args, bool quiet) {
     check_run(job, in, run);
     json::Value results = results_json(job, in, shape, run);
     const std::string metrics = job.truth.empty() ? "" : score_against_truth(job.truth, run, results);
-    nn::write_file_atomic(job.out + "/results.json", results.dump(1) + "\n");
-    smpl::write_obj(job.out + "/subject.obj", in.model.shaped_vertices(shape.beta.data(), int(shape.beta.size())), in.model.faces);
-    nn::write_file_atomic(job.out + "/subject.json", shape.subject.dump(1) + "\n");  // --shape reads it back
-    if (job.obj) write_meshes(job, in, shape.beta, run);
-    if (job.overlays) write_overlays(job, in, shape.beta, run);
-    write_animation(job, in, shape.beta, run);
+    std::string where;
+    if (json::find_nonfinite(results, &where))  // dump() would write null without a word
+      throw nn::IoError(job.out + "/results.json: not written: " + where + " is not finite");
+    nn::write_file_atomic(dir + "/results.json", results.dump(1) + "\n");
+    smpl::write_obj(dir + "/subject.obj", in.model.shaped_vertices(shape.beta.data(), int(shape.beta.size())), in.model.faces);
+    nn::write_file_atomic(dir + "/subject.json", shape.subject.dump(1) + "\n");  // --shape reads it back
+    if (job.obj) write_meshes(dir, in, shape.beta, run);
+    if (job.overlays) write_overlays(job, dir, in, shape.beta, run);
+    write_animation(job, staged, in, shape.beta, run);
+    staged.commit();
     res.out_dir = job.out;
     if (!quiet) print_summary(job, res, run, metrics);
   } catch (const std::exception&) {

@@ -11,6 +11,7 @@
 #include "phd/data/keypoints_io.h"
 #include "phd/data/track.h"
 #include "phd/fit/fit.h"
+#include "phd/fit/sequence.h"
 #include "phd/fit/shapify.h"
 #include "smpl/camera.h"
 
@@ -37,6 +38,10 @@ struct FitJob {
   // The fitting. fit.init is settled once the initial poses are read.
   phd::FitOptions fit;
   bool previous_init = false;
+  // A video (3 or more frames): the sequence stage after the per-frame fits
+  // (phd/fit/sequence.h), unless --per-frame.
+  bool sequence = true;
+  phd::SequenceOptions seq;
   int threads = 0;  // OpenMP threads (0: the default)
   // The outputs.
   std::string out;
