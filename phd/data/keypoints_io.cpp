@@ -544,16 +544,20 @@ smpl::Camera read_camera(const std::string& path) {
   const double w = num("width", 0, true), h = num("height", 0, true);
   if (w < 1 || h < 1 || w > 65536 || h > 65536 || w != std::floor(w) || h != std::floor(h))
     bad(path, "\"width\" and \"height\" must be whole numbers of pixels in [1, 65536]");
+  if (w * h > double(1 << 30)) bad(path, "the image is above 2^30 pixels (" + nn::number_text(w) + " x " + nn::number_text(h) + ")");
   K.width = int(w);
   K.height = int(h);
   const bool has_focal = js.find("focal") != nullptr;
   const double f = has_focal ? num("focal", 0, true) : 0;
   K.fx = num("fx", f, !has_focal);
   K.fy = num("fy", has_focal ? f : K.fx, false);
-  if (!(K.fx > 0) || !(K.fy > 0))
-    bad(path, "the focal length must be positive, got " + std::to_string(K.fx) + " / " + std::to_string(K.fy));
+  if (!(K.fx >= 1e-3 && K.fx <= 1e6) || !(K.fy >= 1e-3 && K.fy <= 1e6))
+    bad(path, "the focal length must be in [0.001, 1e6] pixels, got " + nn::number_text(K.fx) + " / " + nn::number_text(K.fy));
   K.cx = num("cx", 0.5 * (K.width - 1), false);
   K.cy = num("cy", 0.5 * (K.height - 1), false);
+  // The principal point within ten image sizes of the image (beyond, a projection overflows nothing but means nothing).
+  if (std::fabs(K.cx) > 10.0 * K.width || std::fabs(K.cy) > 10.0 * K.height)
+    bad(path, "the principal point (" + nn::number_text(K.cx) + ", " + nn::number_text(K.cy) + ") lies far outside the image");
   return K;
 }
 

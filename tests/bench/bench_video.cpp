@@ -9,6 +9,7 @@
 
 #include "bench.h"
 #include "nn/io/io.h"
+#include "nn/io/staged.h"
 #include "phd/data/keypoints_io.h"
 #include "smpl/render/render.h"
 
@@ -86,6 +87,7 @@ void run_video() {
   }
   std::fprintf(stderr, "video memory: making a %d-frame 1920x1080 video from the demo ...\n", frames);
   const std::string dir = make_video(frames);
+  nn::remove_tree(dir + "/out");  // an older run's (phd_fit replaces only a folder it wrote)
   std::fprintf(stderr, "video memory: ./phd_fit with overlays (1 iteration per frame: memory, not accuracy) ...\n");
   const std::string out =
       run("OMP_NUM_THREADS=2 /usr/bin/time -v ./phd_fit --keypoints " + dir + "/keypoints --camera " + dir + "/camera.json --shape " + dir +

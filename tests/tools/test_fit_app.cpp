@@ -138,6 +138,29 @@ TEST_CASE("phd_fit reports every bad input clearly and writes nothing", "[app]")
     set_arg(a, "--calibration", kRoot + "/missing_calibration.json");
     cases.push_back({"missing calibration", a, 1, {"missing_calibration.json"}});
   }
+  // Cameras out of range: named, before any work (issue 19: these ran, or failed after results.json).
+  for (const char* cam :
+       {"{\"width\": 960, \"height\": 540, \"fx\": 1e300}", "{\"width\": 960, \"height\": 540, \"fx\": 1e-300}",
+        "{\"width\": 960, \"height\": 540, \"fx\": 800, \"cx\": 1e300}", "{\"width\": 65536, \"height\": 65536, \"fx\": 800}"}) {
+    const std::string name = kRoot + "/bad_camera_" + std::to_string(cases.size()) + ".json";
+    nn::write_file_atomic(name, cam);
+    std::vector<std::string> a = base_args("camrange", good);
+    set_arg(a, "--camera", name);
+    cases.push_back({std::string("camera ") + cam, a, 1, {name}});
+  }
+  {
+    std::string pose = "1e300";
+    for (int k = 1; k < 72; ++k) pose += ", 0";
+    nn::write_file_atomic(kRoot + "/huge_init.json", "[{\"pose\": [" + pose + "]}, {\"pose\": [" + pose + "]}]");
+    std::vector<std::string> a = base_args("init", good);
+    set_arg(a, "--init", kRoot + "/huge_init.json");
+    cases.push_back({"--init of 1e300", a, 1, {"huge_init.json", "[-100, 100]"}});
+  }
+  {
+    std::vector<std::string> a = base_args("truth", good);  // 2 keypoint frames, the demo's truth has 48
+    set_arg(a, "--truth", kDemo + "/truth.json");
+    cases.push_back({"--truth of another length", a, 1, {"truth.json", "48 truth frames for 2"}});
+  }
   // Every number option has a range: each row is a usage error naming the option.
   const std::vector<std::pair<std::string, std::string>> out_of_range = {
       {"--iterations", "4294967296"}, {"--iterations", "-1"}, {"--batch", "0"},    {"--batch", "100000"}, {"--refresh-every", "0"},

@@ -79,7 +79,9 @@ std::vector<std::vector<double>> read_init_file(const std::string& path, size_t 
       if (!a.is_array() || a.size() != n)
         throw nn::IoError(path + ": frame " + std::to_string(i) + ": " + what + " must have " + std::to_string(n) + " numbers");
       for (const json::Value& x : a.elements()) {
-        if (!std::isfinite(x.as_number())) throw nn::IoError(path + ": frame " + std::to_string(i) + ": non-finite " + what);
+        // Axis-angle radians: anything beyond +-100 is no rotation anyone meant (and 1e300 is inf as a float).
+        if (!x.is_number() || !(std::fabs(x.as_number()) <= 100))
+          throw nn::IoError(path + ": frame " + std::to_string(i) + ": " + what + " must hold finite numbers in [-100, 100]");
         pose.push_back(x.as_number());
       }
     };
@@ -237,6 +239,7 @@ struct FitInputs {
   phd::Keypoints2D cal;                   // the calibration frame (without --shape)
   std::vector<std::string> images;        // per frame the video frame's file; "" where there is none
   int missing_images = 0;
+  eval::SubjectTruth truth;  // --truth, read and checked before the fit
 };
 
 // The video frame named like each keypoint frame (OpenPose's <image>_keypoints.json is
@@ -305,6 +308,12 @@ FitInputs load_inputs(const FitJob& job, bool quiet) {
     in.cal = in.kps[size_t(f)];
   }
   in.images = find_images(job, in.kps, &in.missing_images);
+  if (!job.truth.empty()) {
+    in.truth = eval::read_truth(job.truth);
+    if (in.truth.frames.size() != in.kps.size())
+      throw nn::IoError(job.truth + ": " + std::to_string(in.truth.frames.size()) + " truth frames for " + std::to_string(in.kps.size()) +
+                        " keypoint frames");
+  }
   return in;
 }
 
@@ -554,11 +563,7 @@ json::Value results_json(const FitJob& job, const FitInputs& in, const FitShape&
 
 // MPJPE, PA-MPJPE, C-MPJPE and the pelvis error of the fitted frames against a benchmark
 // truth.json: the line phd_fit prints; the figures go to results["metrics"].
-std::string score_against_truth(const std::string& path, const FitRun& run, json::Value& results) {
-  const eval::SubjectTruth truth = eval::read_truth(path);
-  if (truth.frames.size() != run.fits.size())
-    throw nn::IoError(path + ": " + std::to_string(truth.frames.size()) + " truth frames for " + std::to_string(run.fits.size()) +
-                      " fitted");
+std::string score_against_truth(const std::string& path, const eval::SubjectTruth& truth, const FitRun& run, json::Value& results) {
   double mp = 0, pa = 0, cm = 0, pel = 0;
   int n = 0;
   for (size_t i = 0; i < run.fits.size(); ++i) {
@@ -807,7 +812,7 @@ FitResult fit_app(const std::vector<std::string>& args, bool quiet) {
     collect_warnings(in, run, res.warnings);
     check_run(job, in, run);
     json::Value results = results_json(job, in, shape, run);
-    const std::string metrics = job.truth.empty() ? "" : score_against_truth(job.truth, run, results);
+    const std::string metrics = job.truth.empty() ? "" : score_against_truth(job.truth, in.truth, run, results);
     std::string where;
     if (json::find_nonfinite(results, &where))  // dump() would write null without a word
       throw nn::IoError(job.out + "/results.json: not written: " + where + " is not finite");
