@@ -358,8 +358,11 @@ TEST_CASE("bad keypoint, camera and subject files give one clear message each", 
   }
   CHECK_THROWS_WITH(read_keypoints_file("build/test_kp/absent.json"), Catch::Contains("absent.json: cannot open"));
   const Row camera_rows[] = {
-      {"cam_zero.json", "{\"width\": 100, \"height\": 100, \"focal\": 0}", "must be positive"},
-      {"cam_neg.json", "{\"width\": 100, \"height\": 100, \"fx\": -5}", "must be positive"},
+      {"cam_zero.json", "{\"width\": 100, \"height\": 100, \"focal\": 0}", "focal length must be in"},
+      {"cam_neg.json", "{\"width\": 100, \"height\": 100, \"fx\": -5}", "focal length must be in"},
+      {"cam_huge_focal.json", "{\"width\": 100, \"height\": 100, \"fx\": 1e300}", "focal length must be in"},
+      {"cam_far_centre.json", "{\"width\": 100, \"height\": 100, \"fx\": 90, \"cx\": 1e300}", "principal point"},
+      {"cam_too_big.json", "{\"width\": 65536, \"height\": 65536, \"fx\": 90}", "2^30 pixels"},
       {"cam_size.json", "{\"height\": 100, \"fx\": 5}", "missing \"width\""},
       {"cam_frac.json", "{\"width\": 10.5, \"height\": 100, \"fx\": 5}", "whole numbers"},
   };
