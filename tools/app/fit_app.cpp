@@ -541,9 +541,8 @@ json::Value timing_json(const phd::FitTiming& timing) {
   return tj;
 }
 
+// results.json without its "frames" (write_results streams them after it).
 json::Value results_json(const FitJob& job, const FitInputs& in, const FitShape& shape, const FitRun& run) {
-  json::Value jframes = json::Value::array();
-  for (size_t i = 0; i < run.fits.size(); ++i) jframes.push_back(frame_json(in.kps[i], run.fits[i], run.flags[i], run.points[i]));
   json::Value results = json::Value::object();
   results.set("settings", settings_json(job));
   json::Value kp = json::Value::object();
@@ -557,8 +556,45 @@ json::Value results_json(const FitJob& job, const FitInputs& in, const FitShape&
   results.set("flag_counts", counts);
   results.set("subject", shape.subject);
   results.set("timing", timing_json(run.timing));
-  results.set("frames", jframes);
   return results;
+}
+
+// text with every line but the first indented by n more spaces.
+std::string indented(const std::string& text, int n) {
+  std::string out;
+  out.reserve(text.size() + text.size() / 8);
+  for (char c : text) {
+    out += c;
+    if (c == '\n') out.append(size_t(n), ' ');
+  }
+  return out;
+}
+
+// results.json: head's members, then "frames", one frame's JSON made, checked and written at
+// a time (a DOM of every frame would cost about 90 KB of memory per frame). path lies in the
+// staged output folder, so a failure part way leaves nothing that looks complete.
+void write_results(const std::string& path, const std::string& shown, const json::Value& head, const FitInputs& in, const FitRun& run) {
+  std::string where;
+  if (json::find_nonfinite(head, &where)) throw nn::IoError(shown + ": not written: " + where + " is not finite");
+  std::string text = head.dump(1);
+  text.erase(text.find_last_of('}'));  // "{ ... members\n" open for one more
+  while (!text.empty() && (text.back() == '\n' || text.back() == ' ')) text.pop_back();
+  text += ",\n \"frames\": [";
+  FILE* f = std::fopen(path.c_str(), "wb");
+  if (!f) throw nn::IoError(path + ": cannot open for writing");
+  bool ok = std::fwrite(text.data(), 1, text.size(), f) == text.size();
+  for (size_t i = 0; i < run.fits.size() && ok; ++i) {
+    const json::Value fr = frame_json(in.kps[i], run.fits[i], run.flags[i], run.points[i]);
+    if (json::find_nonfinite(fr, &where)) {
+      std::fclose(f);
+      throw nn::IoError(shown + ": not written: .frames[" + std::to_string(i) + "]" + where + " is not finite");
+    }
+    text = (i ? ",\n  " : "\n  ") + indented(fr.dump(1), 2);
+    ok = std::fwrite(text.data(), 1, text.size(), f) == text.size();
+  }
+  ok = ok && std::fputs("\n ]\n}\n", f) >= 0;
+  ok = std::fclose(f) == 0 && ok;
+  if (!ok) throw nn::IoError(path + ": cannot write (disk full?)");
 }
 
 // MPJPE, PA-MPJPE, C-MPJPE and the pelvis error of the fitted frames against a benchmark
@@ -813,10 +849,7 @@ FitResult fit_app(const std::vector<std::string>& args, bool quiet) {
     check_run(job, in, run);
     json::Value results = results_json(job, in, shape, run);
     const std::string metrics = job.truth.empty() ? "" : score_against_truth(job.truth, in.truth, run, results);
-    std::string where;
-    if (json::find_nonfinite(results, &where))  // dump() would write null without a word
-      throw nn::IoError(job.out + "/results.json: not written: " + where + " is not finite");
-    nn::write_file_atomic(dir + "/results.json", results.dump(1) + "\n");
+    write_results(dir + "/results.json", job.out + "/results.json", results, in, run);  // every number checked finite
     smpl::write_obj(dir + "/subject.obj", in.model.shaped_vertices(shape.beta.data(), int(shape.beta.size())), in.model.faces);
     nn::write_file_atomic(dir + "/subject.json", shape.subject.dump(1) + "\n");  // --shape reads it back
     if (job.obj) write_meshes(dir, in, shape.beta, run);
