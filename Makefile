@@ -7,11 +7,14 @@
 #   make NATIVE=1     -march=native (opt-in; default binaries run on any x86-64)
 #   make cross-test   the suite cross-built for aarch64, run under qemu-aarch64
 #   make fuzz         libFuzzer targets for every reader (clang), each run FUZZ_SECONDS
+#   make MPI=1        phd_train over MPI (Debian: libopenmpi-dev openmpi-bin) in build/<config>-mpi/
+#                     (build/release-mpi/phd_train; run it with mpirun); the default build has no MPI
 #   CI=1 (or CI=true) turns warnings into errors.
 #
 # Objects go to build/<config>/, so configurations never mix.
 
 OMP ?= 1
+MPI ?= 0
 DEBUG ?= 0
 NATIVE ?= 0
 STATIC ?= 0
@@ -26,6 +29,9 @@ CONFIG := $(CONFIG)-noomp
 endif
 ifeq ($(NATIVE),1)
 CONFIG := $(CONFIG)-native
+endif
+ifeq ($(MPI),1)
+CONFIG := $(CONFIG)-mpi
 endif
 BUILD ?= build/$(CONFIG)
 
@@ -55,6 +61,18 @@ endif
 ifneq ($(CI),)
 CXXFLAGS += -Werror
 endif
+# MPI=1: OpenMPI's flags (as its mpicxx wrapper would add them; its headers as system
+# headers) and PHD_MPI for phd/train/distributed.cpp alone (the one file that includes mpi.h);
+# only phd_train is built, into the build folder.
+MPICXX ?= mpicxx
+ifeq ($(MPI),1)
+MPI_COMPILE := $(shell $(MPICXX) --showme:compile 2>/dev/null)
+ifeq ($(MPI_COMPILE),)
+$(error MPI=1 needs OpenMPI's $(MPICXX): apt-get install libopenmpi-dev openmpi-bin)
+endif
+$(BUILD)/phd/train/distributed.o: CPPFLAGS += -DPHD_MPI $(patsubst -I%,-isystem %,$(MPI_COMPILE))
+LDLIBS += $(shell $(MPICXX) --showme:link)
+endif
 
 # Every .cpp below these folders, in the include order nn -> optim -> smpl -> phd -> eval
 # (a folder includes only those before it: .ci/check_layout enforces it).
@@ -83,7 +101,11 @@ BENCH_BIN := $(BUILD)/phd_bench
 
 .PHONY: all test bench cross-test fuzz clean
 .SECONDARY:
+ifeq ($(MPI),1)
+all: $(BUILD)/phd_train
+else
 all: $(LIB) $(APP_LIB) $(PROGRAMS) $(TEST_BIN)
+endif
 
 $(BUILD)/%.o: %.cpp
 	@mkdir -p $(dir $@)
@@ -113,6 +135,9 @@ $(APP_LIB): $(APP_OBJS)
 	$(AR) rcs $@ $^
 
 phd_%: $(BUILD)/tools/phd_%.o $(APP_LIB) $(LIB)
+	$(CXX) $(LDFLAGS) $^ $(LDLIBS) -o $@
+
+$(BUILD)/phd_train: $(BUILD)/tools/phd_train.o $(APP_LIB) $(LIB)
 	$(CXX) $(LDFLAGS) $^ $(LDLIBS) -o $@
 
 $(TEST_BIN): $(TEST_OBJS) $(APP_LIB) $(LIB)

@@ -35,6 +35,7 @@ std::string options_json(const TrainOptions& o) {
   v.set("beta_drop", o.beta_drop);
   v.set("seed", (unsigned long long)o.seed);
   v.set("norm_samples", o.norm_samples);
+  if (o.micro_batches != 1) v.set("micro_batches", o.micro_batches);  // absent: the checkpoints from before micro-batches
   return v.dump();
 }
 
@@ -45,6 +46,9 @@ Trainer::Trainer(const TrainOptions& opt, const PoseDataset& data, const smpl::B
   if (opt.model.shape_dims > model.B) throw std::invalid_argument("trainer: the model has fewer shape dimensions than the network");
   train_frames_ = data.split_frames(0);
   val_frames_ = data.split_frames(1);
+  if (opt.micro_batches < 1 || opt.batch % opt.micro_batches != 0)
+    throw std::invalid_argument("trainer: micro_batches (" + std::to_string(opt.micro_batches) + ") must divide the batch (" +
+                                std::to_string(opt.batch) + ")");
   if (train_frames_.empty() || val_frames_.empty())
     throw std::invalid_argument("trainer: the pose dataset needs train and validation frames");
   nn::Rng rng(opt.seed);
@@ -91,9 +95,41 @@ Trainer::Batch Trainer::make_batch(int n, const std::vector<int>& frames, uint64
   return b;
 }
 
+uint64_t Trainer::micro_stream(uint64_t seed, long step, int m) {
+  const uint64_t s = seed * 1000003ULL + uint64_t(step) * 2 + 1;
+  if (m == 0) return s;
+  uint64_t z = s + uint64_t(m) * 0x9E3779B97F4A7C15ULL;  // splitmix64 of (stream, m)
+  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ULL;
+  z = (z ^ (z >> 27)) * 0x94D049BB133111EBULL;
+  return z ^ (z >> 31);
+}
+
 double Trainer::step() {
-  const int N = opt_.batch, P = opt_.model.points, K = opt_.model.keypoints, B = opt_.model.shape_dims;
-  const uint64_t stream = opt_.seed * 1000003ULL + uint64_t(step_) * 2 + 1;
+  const int M = opt_.micro_batches;
+  const std::pair<int, int> share = reducer_->share(M);
+  auto& ps = net_.params();
+  const size_t n = size_t(ps.size());
+  micro_grads_.resize(size_t(share.second - share.first));
+  for (int m = share.first; m < share.second; ++m) {
+    std::vector<float>& g = micro_grads_[size_t(m - share.first)];
+    g.resize(n + 1);
+    const double loss = micro_step(m);
+    std::copy_n(ps.grads(), n, g.data());
+    g[n] = float(loss);
+  }
+  reduced_.resize(n + 1);
+  reducer_->reduce(M, micro_grads_, n + 1, float(1.0 / M), reduced_.data());
+  std::copy_n(reduced_.data(), n, ps.grads());
+  optim::clip_grad_norm(net_.params(), 1.0);
+  adam_.lr_scale = opt_.warmup > 0 ? std::min(1.0, double(step_ + 1) / double(opt_.warmup)) : 1.0;
+  adam_.step();
+  ++step_;
+  return double(reduced_[n]);
+}
+
+double Trainer::micro_step(int m) {
+  const int N = opt_.batch / opt_.micro_batches, P = opt_.model.points, K = opt_.model.keypoints, B = opt_.model.shape_dims;
+  const uint64_t stream = micro_stream(opt_.seed, step_, m);
   const Batch b = make_batch(N, train_frames_, stream, true);
   nn::Rng rng(stream ^ 0x5DEECE66DULL);
   std::vector<float> xs(b.x0.size()), sig(static_cast<size_t>(N)), beta(b.beta);
@@ -120,10 +156,6 @@ double Trainer::step() {
   const Tensor<float> loss = nn::mse_loss(tp, x0hat, tp.constant(Shape{N, P, 3}, b.x0.data()));
   adam_.zero_grad();
   tp.backward(loss);
-  optim::clip_grad_norm(net_.params(), 1.0);
-  adam_.lr_scale = opt_.warmup > 0 ? std::min(1.0, double(step_ + 1) / double(opt_.warmup)) : 1.0;
-  adam_.step();
-  ++step_;
   return loss.item();
 }
 

@@ -8,6 +8,12 @@
 // (curriculum: pose from the condition first), then the true beta, dropped to zero
 // with probability 0.2 (so guidance works). Everything a step draws comes from
 // (seed, step): a resumed run repeats the same losses bit for bit.
+//
+// Data parallel (phd/train/distributed.h): the batch is `micro_batches` micro-batches of
+// batch / micro_batches samples, micro-batch m drawn from micro_stream(seed, step, m) (for
+// m = 0 the stream of the whole batch before micro-batches existed, so micro_batches = 1 is
+// the earlier training bit for bit); their gradients are summed in index order by the
+// reducer, so a run on any number of processes gives the same weights as one.
 #pragma once
 
 #include <string>
@@ -16,6 +22,7 @@
 #include "phd/data/synth.h"
 #include "phd/model/condition.h"
 #include "phd/model/pointdit.h"
+#include "phd/train/distributed.h"
 #include "phd/train/motion_data.h"
 
 namespace phd {
@@ -30,6 +37,7 @@ struct TrainOptions {
   double beta_drop = 0.2;
   uint64_t seed = 1;
   int norm_samples = 2048;  // training samples that fix the point normaliser
+  int micro_batches = 1;    // the batch's micro-batches (divides batch): the unit of data parallelism
 };
 
 // The validation frames' joints [frames, 24, 3] (metres): the truth (pelvis-relative), one prior
@@ -46,6 +54,11 @@ class Trainer {
   Trainer(const TrainOptions& opt, const PoseDataset& data, const smpl::BodyModel& model);
 
   double step();  // one optimisation step; returns its loss
+  // The process group the micro-batches are shared over (default: this process alone); not
+  // owned, must outlive the trainer.
+  void set_reducer(GradientReducer* reducer) { reducer_ = reducer; }
+  // The sample stream of micro-batch m of a step (m = 0: seed * 1000003 + 2 step + 1).
+  static uint64_t micro_stream(uint64_t seed, long step, int m);
   long steps_done() const { return step_; }
   // One 5-step guided sample per validation frame (fixed frames, seed 12345).
   ValidationSamples validation_samples(int frames, int sampler_steps = 5, double guidance = 1.5);
@@ -69,6 +82,10 @@ class Trainer {
   PointNormalizer norm_;
   std::vector<int> train_frames_, val_frames_;
   long step_ = 0;
+  GradientReducer local_reducer_;
+  GradientReducer* reducer_ = &local_reducer_;
+  std::vector<std::vector<float>> micro_grads_;  // this rank's micro-batch gradients (+ loss)
+  std::vector<float> reduced_;
   nn::Tape<float> tape_{size_t(64) << 20};  // reused by every step: no allocation in the loop
   mutable nn::Tape<float> sample_tape_{size_t(64) << 20};
 
@@ -76,6 +93,7 @@ class Trainer {
     std::vector<float> x0, kp, crop, beta;  // [N*P*3], [N*K*3], [N*3], [N*B]
     std::vector<Observation> obs;
   };
+  double micro_step(int m);  // micro-batch m's loss; its gradient left in the parameters' grads
   Batch make_batch(int n, const std::vector<int>& frames, uint64_t stream, bool mirror) const;
   std::vector<float> sample_points(const Batch& b, bool with_beta, int steps, double guidance, uint64_t seed) const;
 };

@@ -1,7 +1,10 @@
 // tools/app/train_app.cpp — phd_train: the options, then the training loop with its
-// progress line, checkpoints and validation rounds.
+// progress line, checkpoints and validation rounds. Built with `make MPI=1` and run under
+// mpirun, the ranks share each step's micro-batches (phd/train/distributed.h): rank 0
+// prints, validates and writes; every rank reads the checkpoint on --resume.
 #include "tools/app/train_app.h"
 
+#include <chrono>
 #include <climits>
 #include <cstdio>
 #include <string>
@@ -9,6 +12,7 @@
 #include "eval/validation.h"
 #include "nn/io/io.h"
 #include "nn/progress.h"
+#include "phd/train/distributed.h"
 #include "phd/train/trainer.h"
 #include "tools/app/cli.h"
 
@@ -19,7 +23,7 @@ namespace {
 constexpr long kMaxSteps = 1000000000;
 constexpr long kMaxShapeDims = 300;  // SMPL's full shape space; the body model's own count is checked once it is loaded
 
-int run_train(int argc, char** argv) {
+int run_train(int argc, char** argv, phd::ProcessGroup& group) {
   Cli cli("phd_train", "Train the shape-conditioned point prior (PointDiT) with rectified flow on synthetic samples of real motion.");
   cli.option("poses", "weights/data/cmu_poses.npz", "pose dataset (phd_data poses)")
       .option("body-model", "weights/body/phd_neutral.npz", "body model (.npz)")
@@ -27,6 +31,10 @@ int run_train(int argc, char** argv) {
       .option("checkpoint", "build/pointdit.ckpt", "checkpoint file (weights, optimizer state, step)")
       .option("steps", "20000", "optimisation steps in all")
       .option("batch", "32", "samples per step")
+      .option("micro-batches", "1",
+              "the batch in this many equal micro-batches, each from its own sample stream, gradients summed in index order: "
+              "the unit of data parallelism (under mpirun, rank r of R computes micro-batches [r M / R, (r + 1) M / R); "
+              "any number of ranks gives the weights of one process)")
       .option("lr", "3e-4", "AdamW learning rate")
       .option("weight-decay", "0.01", "AdamW decoupled weight decay")
       .option("warmup", "500", "linear learning-rate warm-up steps")
@@ -50,6 +58,9 @@ int run_train(int argc, char** argv) {
   o.model.shape_dims = int(cli.integer("shape-dims", 1, kMaxShapeDims));
   o.steps = cli.integer("steps", 1, kMaxSteps);
   o.batch = int(cli.integer("batch", 1, 65536));
+  o.micro_batches = int(cli.integer("micro-batches", 1, 65536));
+  if (o.batch % o.micro_batches != 0)
+    throw UsageError("--micro-batches " + std::to_string(o.micro_batches) + " does not divide --batch " + std::to_string(o.batch));
   o.lr = cli.num("lr", 0, 1);
   o.weight_decay = cli.num("weight-decay", 0, 1);
   o.warmup = cli.integer("warmup", 0, kMaxSteps);
@@ -66,15 +77,25 @@ int run_train(int argc, char** argv) {
                      " shape components of " + cli.input_path("body-model"));
   const phd::PoseDataset data = phd::PoseDataset::load(cli.input_path("poses"));
   phd::Trainer t(o, data, model);
+  t.set_reducer(&group.reducer());
   if (cli.on("resume")) t.load_checkpoint(ckpt);
-  std::fprintf(stderr, "phd_train: %lld parameters, step %ld of %ld, batch %d\n", (long long)t.net().parameter_count(), t.steps_done(),
-               o.steps, o.batch);
-  if (ckpt.find('/') != std::string::npos) nn::make_dirs(ckpt.substr(0, ckpt.rfind('/')));
+  const bool lead = group.rank() == 0;  // prints, validates and writes
+  if (lead) {
+    std::fprintf(stderr, "phd_train: %lld parameters, step %ld of %ld, batch %d in %d micro-batches\n", (long long)t.net().parameter_count(),
+                 t.steps_done(), o.steps, o.batch, o.micro_batches);
+    if (group.ranks() > 1)
+      std::fprintf(stderr, "phd_train: %d ranks%s\n", group.ranks(),
+                   o.micro_batches % group.ranks() != 0 ? " (the micro-batches do not divide evenly: some ranks wait)" : "");
+  }
+  if (lead && ckpt.find('/') != std::string::npos) nn::make_dirs(ckpt.substr(0, ckpt.rfind('/')));
   nn::ProgressBar bar("training", o.steps - t.steps_done(), "steps");
   const long start = t.steps_done();
-  double avg = 0;
+  double avg = 0, seconds = 0;  // seconds: in the steps alone (the throughput make bench quotes)
   while (t.steps_done() < o.steps) {
+    const auto t0 = std::chrono::steady_clock::now();
     const double loss = t.step();
+    seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    if (!lead) continue;
     avg = t.steps_done() == start + 1 ? loss : 0.98 * avg + 0.02 * loss;
     char note[96];
     std::snprintf(note, sizeof note, "loss %.4f  %.1f samples/s", avg, (t.steps_done() - start) * o.batch / bar.elapsed());
@@ -89,14 +110,20 @@ int run_train(int argc, char** argv) {
       t.save_weights(out, {{"steps", std::to_string(t.steps_done())}, {"val_mpjpe_mm", std::to_string(v.mpjpe_mm)}});
     }
   }
+  if (!lead) return 0;
   bar.finish();
+  std::fprintf(stderr, "phd_train: %ld steps in %.2f s: %.2f samples/s on %d rank%s\n", t.steps_done() - start, seconds,
+               double(t.steps_done() - start) * o.batch / seconds, group.ranks(), group.ranks() > 1 ? "s" : "");
   return 0;
 }
 
 }  // namespace
 
 int train_main(int argc, char** argv) {
-  return run_main("phd_train", [&] { return run_train(argc, argv); });
+  phd::ProcessGroup group(&argc, &argv);
+  const int status = run_main("phd_train", [&] { return run_train(argc, argv, group); });
+  group.abort_if_failed(status);
+  return status;
 }
 
 }  // namespace app
