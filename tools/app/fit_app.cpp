@@ -22,6 +22,7 @@
 #include "smpl/export/gltf.h"
 #include "smpl/render/render.h"
 #include "tools/app/cli.h"
+#include "tools/app/jobs_app.h"
 
 namespace app {
 
@@ -119,7 +120,8 @@ Cli fit_cli() {
   Cli cli("phd_fit",
           "Fit a personalised 3D body to every frame of a video's 2D keypoints: the shape once from a rest-pose frame "
           "(SHAPify, with the person's height and weight if known), then each frame's pose and position in camera "
-          "space guided by the PointDiT point prior. Without arguments: the shipped demo (examples/demo).");
+          "space guided by the PointDiT point prior. Without arguments: the shipped demo (examples/demo). Many videos: "
+          "phd_fit --jobs FILE [--shard I/N] [options for every job] (phd_fit --jobs FILE --help; tools/app/jobs_app.h).");
   cli.option("keypoints", "",
              "a folder of per-frame keypoint JSON files, or one file (one image, or many: COCO results, AlphaPose, mmpose video): "
              "COCO-17 (mmpose, ViTPose), OpenPose BODY_25 / BODY_25B / COCO-18, Halpe-26")
@@ -783,6 +785,7 @@ FitResult fit_app(const std::vector<std::string>& args, bool quiet) {
 }
 
 int fit_main(int argc, char** argv) {
+  if (is_jobs_run(std::vector<std::string>(argv + 1, argv + argc))) return jobs_main(std::vector<std::string>(argv + 1, argv + argc));
   const FitResult r = fit_app(std::vector<std::string>(argv + 1, argv + argc));
   return r.code == 0 ? 0 : report("phd_fit", {r.code, r.message});
 }

@@ -81,8 +81,8 @@ int run_train(int argc, char** argv, phd::ProcessGroup& group) {
   if (cli.on("resume")) t.load_checkpoint(ckpt);
   const bool lead = group.rank() == 0;  // prints, validates and writes
   if (lead) {
-    std::fprintf(stderr, "phd_train: %lld parameters, step %ld of %ld, batch %d in %d micro-batches\n", (long long)t.net().parameter_count(),
-                 t.steps_done(), o.steps, o.batch, o.micro_batches);
+    std::fprintf(stderr, "phd_train: %lld parameters, step %ld of %ld, batch %d in %d micro-batches\n",
+                 (long long)t.net().parameter_count(), t.steps_done(), o.steps, o.batch, o.micro_batches);
     if (group.ranks() > 1)
       std::fprintf(stderr, "phd_train: %d ranks%s\n", group.ranks(),
                    o.micro_batches % group.ranks() != 0 ? " (the micro-batches do not divide evenly: some ranks wait)" : "");
