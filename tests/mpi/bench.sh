@@ -1,0 +1,40 @@
+#!/usr/bin/env bash
+# tests/mpi/bench.sh — training throughput (samples/s) of the shipped PointDiT configuration
+# (width 128, depth 4, batch 32 in 2 micro-batches): 1 rank with one OpenMP thread, 2 ranks
+# with one thread each, and 1 process with 2 threads; plus 1 process with 2 threads and
+# --micro-batches 1 (the default). Each run is phd_train's own figure over its steps alone
+# (no start-up, checkpoint or validation). `make bench` runs it (skipped without OpenMPI).
+# BENCH_STEPS (default 30) steps per run.
+set -uo pipefail
+cd "$(dirname "$0")/../.."
+echo "== training throughput over MPI (tests/mpi/bench.sh)"
+if ! command -v mpirun > /dev/null || ! command -v mpicxx > /dev/null; then
+  echo "skipped: no mpirun / mpicxx (apt-get install libopenmpi-dev openmpi-bin)"
+  exit 0
+fi
+BIN=build/release-mpi/phd_train
+make MPI=1 "$BIN" > build/mpi-build.log 2>&1 || {
+  echo "make MPI=1 failed (build/mpi-build.log)"
+  exit 1
+}
+if [ "$(id -u)" = 0 ]; then export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1; fi
+D=build/mpi-bench
+mkdir -p "$D"
+STEPS=${BENCH_STEPS:-30}
+ARGS=(--steps "$STEPS" --batch 32 --val-every 1000000 --val-frames 1 --checkpoint-every 1000000 --out "$D/w.safetensors"
+  --checkpoint "$D/c.ckpt")
+echo "machine: $(nproc) cores; load before: $(cut -d' ' -f1-3 /proc/loadavg)"
+# run LABEL NP THREADS MICRO: one run, its samples/s line.
+run() {
+  local log="$D/run.log"
+  if OMP_NUM_THREADS=$3 mpirun --oversubscribe --bind-to none -np "$2" "$BIN" "${ARGS[@]}" --micro-batches "$4" > "$log" 2>&1; then
+    printf '%-52s %s\n' "$1" "$(grep -oE '[0-9.]+ samples/s' "$log" | tail -1)"
+  else
+    echo "$1: failed ($log)"
+  fi
+}
+run "1 rank x 1 thread, 2 micro-batches" 1 1 2
+run "2 ranks x 1 thread, 2 micro-batches" 2 1 2
+run "1 process x 2 threads, 2 micro-batches" 1 2 2
+run "1 process x 2 threads, 1 micro-batch (the default)" 1 2 1
+echo "load after: $(cut -d' ' -f1-3 /proc/loadavg)"
