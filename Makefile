@@ -2,7 +2,7 @@
 #
 #   make              build the library and every program (into the repository root)
 #   make test         build and run the Catch2 suite
-#   make bench        build and run the benchmarks (figures on stdout)
+#   make bench        build and run the benchmarks (figures on stdout; with OpenMPI also training over MPI)
 #   make OMP=0        without OpenMP            make DEBUG=1   -O0 -g, ASan + UBSan
 #   make NATIVE=1     -march=native (opt-in; default binaries run on any x86-64)
 #   make cross-test   the suite cross-built for aarch64, run under qemu-aarch64
@@ -150,8 +150,11 @@ $(BENCH_BIN): $(BENCH_OBJS) $(APP_LIB) $(LIB)
 test: $(TEST_BIN)
 	$(TEST_BIN) $(TEST_ARGS)
 
+# BENCH_ARGS=mpi: only the training throughput over MPI (tests/mpi/bench.sh, which builds
+# MPI=1 and skips with a message without OpenMPI); it also runs without BENCH_ARGS and with all.
 bench: $(BENCH_BIN)
-	$(BENCH_BIN) $(BENCH_ARGS)
+	@if [ "$(BENCH_ARGS)" != mpi ]; then $(BENCH_BIN) $(BENCH_ARGS); fi
+	@case " $(BENCH_ARGS) " in "  "|*" mpi "*|*" all "*) tests/mpi/bench.sh;; esac
 
 CROSS_CXX := aarch64-linux-gnu-g++
 cross-test:

@@ -4,7 +4,7 @@
 # with one thread each, and 1 process with 2 threads; plus 1 process with 2 threads and
 # --micro-batches 1 (the default). Each run is phd_train's own figure over its steps alone
 # (no start-up, checkpoint or validation). `make bench` runs it (skipped without OpenMPI).
-# BENCH_STEPS (default 30) steps per run.
+# BENCH_STEPS (default 20) steps per run.
 set -uo pipefail
 cd "$(dirname "$0")/../.."
 echo "== training throughput over MPI (tests/mpi/bench.sh)"
@@ -20,7 +20,7 @@ make MPI=1 "$BIN" > build/mpi-build.log 2>&1 || {
 if [ "$(id -u)" = 0 ]; then export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1; fi
 D=build/mpi-bench
 mkdir -p "$D"
-STEPS=${BENCH_STEPS:-30}
+STEPS=${BENCH_STEPS:-20}
 ARGS=(--steps "$STEPS" --batch 32 --val-every 1000000 --val-frames 1 --checkpoint-every 1000000 --out "$D/w.safetensors"
   --checkpoint "$D/c.ckpt")
 echo "machine: $(nproc) cores; load before: $(cut -d' ' -f1-3 /proc/loadavg)"
