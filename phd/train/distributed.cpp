@@ -1,5 +1,6 @@
 #include "phd/train/distributed.h"
 
+#include <chrono>
 #include <climits>
 #include <stdexcept>
 #include <string>
@@ -32,9 +33,11 @@ void fold_in_order(const std::vector<const float*>& parts, size_t begin, size_t 
 
 void GradientReducer::reduce(int micro_batches, const std::vector<std::vector<float>>& local, size_t n, float scale, float* out) {
   if (int(local.size()) != micro_batches) throw std::invalid_argument("GradientReducer: one process computes every micro-batch");
+  const auto t0 = std::chrono::steady_clock::now();
   std::vector<const float*> parts;
   for (const std::vector<float>& v : local) parts.push_back(v.data());
   fold_in_order(parts, 0, n, scale, out);
+  seconds_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 }
 
 #ifdef PHD_MPI
@@ -54,6 +57,7 @@ class MpiReducer : public GradientReducer {
   int ranks() const override { return ranks_; }
 
   void reduce(int micro_batches, const std::vector<std::vector<float>>& local, size_t n, float scale, float* out) override {
+    const auto t0 = std::chrono::steady_clock::now();
     const int R = ranks_;
     const size_t nr = size_t(R);
     const auto slice_begin = [&](int q) { return size_t((unsigned long long)q * n / (unsigned long long)R); };
@@ -95,6 +99,14 @@ class MpiReducer : public GradientReducer {
     }
     check(MPI_Allgatherv(summed.data(), int(mine), MPI_FLOAT, out, gcount.data(), gdispl.data(), MPI_FLOAT, MPI_COMM_WORLD),
           "MPI_Allgatherv");
+    seconds_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    bytes_sent_ += 4.0 * double(at_sent(scount) - size_t(scount[size_t(rank_)]) + size_t(R - 1) * mine);
+  }
+
+  static size_t at_sent(const std::vector<int>& counts) {
+    size_t s = 0;
+    for (int c : counts) s += size_t(c);
+    return s;
   }
 
  private:

@@ -38,6 +38,13 @@ class GradientReducer {
   // Writes the n floats of (sum over all M micro-batches in index order) * scale to out, on
   // every rank.
   virtual void reduce(int micro_batches, const std::vector<std::vector<float>>& local, size_t n, float scale, float* out);
+  // Seconds spent in reduce() so far (over MPI: waiting for the other ranks, the exchange
+  // and the sum), and the bytes this rank sent in it.
+  double reduce_seconds() const { return seconds_; }
+  double reduce_bytes_sent() const { return bytes_sent_; }
+
+ protected:
+  double seconds_ = 0, bytes_sent_ = 0;
 };
 
 // out[i] = (parts[0][i] + parts[1][i] + ... ) * scale for i in [begin, end), added in the

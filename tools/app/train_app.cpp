@@ -4,6 +4,7 @@
 // prints, validates and writes; every rank reads the checkpoint on --resume.
 #include "tools/app/train_app.h"
 
+#include <algorithm>
 #include <chrono>
 #include <climits>
 #include <cstdio>
@@ -112,8 +113,11 @@ int run_train(int argc, char** argv, phd::ProcessGroup& group) {
   }
   if (!lead) return 0;
   bar.finish();
-  std::fprintf(stderr, "phd_train: %ld steps in %.2f s: %.2f samples/s on %d rank%s\n", t.steps_done() - start, seconds,
-               double(t.steps_done() - start) * o.batch / seconds, group.ranks(), group.ranks() > 1 ? "s" : "");
+  const long done = t.steps_done() - start;
+  std::fprintf(stderr, "phd_train: %ld steps in %.2f s: %.2f samples/s on %d rank%s; the gradient sum %.1f ms/step, %.2f MB/step sent\n",
+               done, seconds, double(done) * o.batch / seconds, group.ranks(), group.ranks() > 1 ? "s" : "",
+               1e3 * group.reducer().reduce_seconds() / double(std::max(1L, done)),
+               1e-6 * group.reducer().reduce_bytes_sent() / double(std::max(1L, done)));
   return 0;
 }
 
