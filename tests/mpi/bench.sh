@@ -28,7 +28,7 @@ echo "machine: $(nproc) cores; load before: $(cut -d' ' -f1-3 /proc/loadavg)"
 run() {
   local log="$D/run.log"
   if OMP_NUM_THREADS=$3 mpirun --oversubscribe --bind-to none -np "$2" "$BIN" "${ARGS[@]}" --micro-batches "$4" > "$log" 2>&1; then
-    printf '%-52s %s\n' "$1" "$(grep -oE '[0-9.]+ samples/s' "$log" | tail -1)"
+    printf '%-52s %s\n' "$1" "$(grep -E 'samples/s on' "$log" | tail -1 | sed -E 's/.*: ([0-9.]+ samples\/s).*; (the gradient sum .*)/\1 (\2)/')"
   else
     echo "$1: failed ($log)"
   fi

@@ -123,6 +123,9 @@ TEST_CASE("phd_fit --jobs: a bad jobs file is refused with the file, the line an
   CHECK(jobs_main({"--jobs", kRoot + "/jobs_ok.txt", "--shard", "2/2"}) == 2);
   CHECK(jobs_main({"--jobs", kRoot + "/jobs_ok.txt", "--out", "x"}) == 2);
   CHECK(jobs_main({"--shard", "0/2"}) == 2);
+  CHECK(jobs_main({"--jobs=" + kRoot + "/jobs_ok.txt", "--shard=0/0"}) == 2);
+  CHECK(is_jobs_run({"--shard=1/2"}));
+  CHECK_FALSE(is_jobs_run({"--keypoints", "k"}));
   CHECK(jobs_main({"--jobs", kRoot + "/no_such_jobs.txt"}) == 1);
 }
 

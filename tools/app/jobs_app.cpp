@@ -225,7 +225,8 @@ const char* kJobsHelp =
     "  keypoints=vids/a/kp camera=vids/a/camera.json calibration=vids/a/rest.json height=1.80 out=fits/a\n"
     "  keypoints=vids/b/kp focal=1450 width=1920 height-px=1080 shape=people/b.json strict out=fits/b\n"
     "A line holds phd_fit's options as key=value (a switch: its name alone; a value with spaces in double\n"
-    "quotes); keypoints= and out= are required; blank lines and lines starting with # are skipped. Jobs are\n"
+    "quotes); keypoints= and out= are required; blank lines and lines starting with # are skipped. Options\n"
+    "given beside --jobs go to every job, before its own (a job's own wins). Jobs are\n"
     "numbered 0, 1, ... in file order; --shard I/N (default 0/1) runs those whose number is I modulo N\n"
     "(Slurm: --shard $SLURM_ARRAY_TASK_ID/$SLURM_ARRAY_TASK_COUNT). Each job writes OUT.log and\n"
     "OUT.status.json (state done / failed, exit code, the message naming the problem, timings) beside its\n"
@@ -237,14 +238,15 @@ JobsOptions parse_jobs_args(const std::vector<std::string>& args, bool* help) {
   JobsOptions o;
   bool has_shard = false;
   for (size_t i = 0; i < args.size(); ++i) {
-    const std::string& a = args[i];
+    const std::string a = args[i].substr(0, args[i].find('='));  // --name=value as phd_fit takes it too
+    const bool inline_value = a.size() < args[i].size();
     if (a == "--help" || a == "-h") {
       *help = true;
       return o;
     }
     if (a == "--jobs" || a == "--shard") {
-      if (i + 1 >= args.size()) throw UsageError(a + " needs a value");
-      const std::string v = args[++i];
+      if (!inline_value && i + 1 >= args.size()) throw UsageError(a + " needs a value");
+      const std::string v = inline_value ? args[i].substr(a.size() + 1) : args[++i];
       if (a == "--jobs") {
         o.file = v;
         continue;
@@ -310,8 +312,10 @@ std::vector<JobOutcome> run_jobs(const JobsOptions& opt) {
 }
 
 bool is_jobs_run(const std::vector<std::string>& args) {
-  for (const std::string& a : args)
-    if (a == "--jobs" || a == "--shard") return true;
+  for (const std::string& a : args) {
+    const std::string name = a.substr(0, a.find('='));
+    if (name == "--jobs" || name == "--shard") return true;
+  }
   return false;
 }
 

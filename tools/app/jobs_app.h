@@ -9,7 +9,7 @@
 // order (comments not counted), and --shard I/N runs the jobs whose number is I modulo N (for
 // a Slurm array: --shard $SLURM_ARRAY_TASK_ID/$SLURM_ARRAY_TASK_COUNT). Paths are as on the
 // command line (relative to the working folder). Options given beside --jobs go to every job,
-// before the job's own.
+// before the job's own (so a job's own value wins: phd_fit keeps an option's last value).
 //
 // Each job runs as a child process (the same program with the job's options), one after the
 // other, so that a crash of one cannot stop the others. Beside the job's output folder OUT:
