@@ -5,9 +5,10 @@
 #   keypoints=vids/a/kp camera=vids/a/camera.json calibration=vids/a/rest.json height=1.80 out=fits/a
 # Each job leaves fits/a.status.json and fits/a.log; resubmitting the same array redoes only
 # the jobs that are not done. A task's exit status is non-zero when one of its jobs failed.
+# One core per task: many single-threaded shards fill a cluster best (docs/scaling.md §5).
 #SBATCH --job-name=phd-fit
 #SBATCH --array=0-99
-#SBATCH --cpus-per-task=2
+#SBATCH --cpus-per-task=1
 #SBATCH --mem=1G
 #SBATCH --time=04:00:00
 #SBATCH --output=logs/phd-fit-%A_%a.out
