@@ -16,7 +16,10 @@ int FlowSchedule::first_step_at_or_below(double s) const {
   return steps;
 }
 
-double sample_level(nn::Rng& rng) { return 1.0 / (1.0 + std::exp(-rng.normal())); }
+double sample_level(nn::Rng& rng, double shift) {
+  const double u = 1.0 / (1.0 + std::exp(-rng.normal()));
+  return shift == 1.0 ? u : shift * u / (1 + (shift - 1) * u);
+}
 
 std::vector<float> sample(const Velocity& velocity, size_t n, const SamplerOptions& opt, nn::Rng& rng, const std::vector<float>* init,
                           int* network_calls, const std::vector<float>* noise) {

@@ -44,7 +44,9 @@ std::vector<float> sample(const Velocity& velocity, size_t n, const SamplerOptio
                           const std::vector<float>* init = nullptr, int* network_calls = nullptr,
                           const std::vector<float>* noise = nullptr);
 
-// Training draws: s = sigmoid(N(0, 1)) (logit-normal).
-double sample_level(nn::Rng& rng);
+// Training draws: u = sigmoid(N(0, 1)) (logit-normal), then s = k u / (1 + (k - 1) u), the
+// sampler's shift (k = 1: the plain logit-normal; k = 3: the levels the shifted schedule
+// visits, as the authors train).
+double sample_level(nn::Rng& rng, double shift = 1.0);
 
 }  // namespace phd

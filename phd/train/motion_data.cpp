@@ -3,8 +3,10 @@
 #include <dirent.h>
 #include <sys/stat.h>
 #include <algorithm>
+#include <cstdio>
 #include <cstdlib>
 #include <map>
+#include <set>
 
 #include "nn/io/io.h"
 #include "nn/io/npz.h"
@@ -23,10 +25,24 @@ std::vector<int> PoseDataset::split_frames(int split) const {
 
 int default_split(const std::string& name) {
   static const char* const kVal[] = {"07_12", "08_11", "09_10"};
+  static const char* const kHeldOut[] = {"005_16", "005_17", "006_14", "006_15"};
   if (name.rfind("16_", 0) == 0) return 1;
   for (const char* v : kVal)
     if (name == v) return 1;
+  for (const char* v : kHeldOut)
+    if (name == v) return 2;
   return 0;
+}
+
+std::string canonical_clip_name(const std::string& name) {
+  const size_t u = name.find('_');
+  if (u == std::string::npos || u == 0 || u + 1 == name.size()) return name;
+  for (size_t i = 0; i < name.size(); ++i)
+    if (i != u && (name[i] < '0' || name[i] > '9')) return name;
+  if (u > 6 || name.size() - u - 1 > 6) return name;
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%02d_%02d", std::atoi(name.c_str()), std::atoi(name.c_str() + u + 1));
+  return buf;
 }
 
 void PoseDataset::save(const std::string& path) const {
@@ -67,6 +83,8 @@ PoseDataset PoseDataset::load(const std::string& path) {
     throw nn::IoError(path + ": pose dataset arrays disagree in length");
   for (int c : d.clip)
     if (c < 0 || size_t(c) >= C) throw nn::IoError(path + ": clip index out of range");
+  for (int s : d.clip_split)
+    if (s < 0 || s > 2) throw nn::IoError(path + ": clip_split value " + std::to_string(s) + " (must be 0, 1 or 2)");
   return d;
 }
 
@@ -117,6 +135,18 @@ PoseDataset build_pose_dataset(const BuildOptions& opt, const smpl::BodyModel& m
   // One source per clip name: the BVH where both formats exist.
   files.erase(std::unique(files.begin(), files.end(), [](const ClipFile& a, const ClipFile& b) { return a.name == b.name; }), files.end());
   if (files.empty()) throw nn::IoError(opt.folder + ": no .bvh or .amc clips found");
+  std::set<std::string> names;
+  for (const ClipFile& f : files) names.insert(f.name);
+  std::vector<ClipFile> kept;
+  for (const ClipFile& f : files) {
+    const std::string c = canonical_clip_name(f.name);
+    if (c != f.name && names.count(c)) {
+      std::fprintf(stderr, "phd_data: %s left out: the same CMU trial as %s\n", f.path.c_str(), c.c_str());
+      continue;
+    }
+    kept.push_back(f);
+  }
+  files = kept;
   PoseDataset d;
   d.fps = opt.fps;
   std::vector<double> beta(size_t(model.B), 0.0);
@@ -131,8 +161,8 @@ PoseDataset build_pose_dataset(const BuildOptions& opt, const smpl::BodyModel& m
       if (!skeletons.count(cf.asf)) skeletons[cf.asf] = mocap::read_asf(cf.asf);
       clip = mocap::read_amc(skeletons[cf.asf], cf.path);
     }
-    clip = clip.resampled(opt.fps);
     const smpl::JointMap map = smpl::JointMap::detect(clip, opt.joint_maps);
+    clip = smpl::drop_first_frames(clip, map.drop_first_frames).resampled(opt.fps);
     const smpl::Motion m = smpl::retarget(clip, map, model, beta.data(), model.B);
     const int c = int(d.clip_names.size());
     d.clip_names.push_back(cf.name);

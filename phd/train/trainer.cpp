@@ -1,6 +1,7 @@
 #include "phd/train/trainer.h"
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 
 #include "nn/io/io.h"
@@ -8,6 +9,7 @@
 #include "nn/io/parse.h"
 #include "nn/io/safetensors.h"
 #include "phd/model/flow.h"
+#include "phd/model/prior.h"
 #include "smpl/mocap/retarget.h"
 
 namespace phd {
@@ -35,6 +37,8 @@ std::string options_json(const TrainOptions& o) {
   v.set("beta_drop", o.beta_drop);
   v.set("seed", (unsigned long long)o.seed);
   v.set("norm_samples", o.norm_samples);
+  if (o.sigma_shift != 1.0) v.set("sigma_shift", o.sigma_shift);  // absent: 1 (the runs before the option)
+  if (!o.init.empty()) v.set("init", o.init);
   return v.dump();
 }
 
@@ -49,6 +53,14 @@ Trainer::Trainer(const TrainOptions& opt, const PoseDataset& data, const smpl::B
     throw std::invalid_argument("trainer: the pose dataset needs train and validation frames");
   nn::Rng rng(opt.seed);
   net_.init(rng);
+  if (!opt.init.empty()) {  // warm start: the given weights and their normaliser (the network's input space)
+    const PointPrior p = PointPrior::load(opt.init);
+    if (p.network().config().to_json() != opt.model.to_json())
+      throw nn::IoError(opt.init + ": the weights' network config differs from this run's (" + p.network().config().to_json() + ")");
+    std::copy_n(p.network().params().values(), net_.params().size(), net_.params().values());
+    norm_ = p.normalizer();
+    return;
+  }
   // The normaliser: over training samples made exactly as the batches are.
   norm_ = PointNormalizer{};
   const Batch b = make_batch(opt.norm_samples, train_frames_, opt.seed * 7777 + 1, true);
@@ -94,11 +106,19 @@ Trainer::Batch Trainer::make_batch(int n, const std::vector<int>& frames, uint64
 double Trainer::step() {
   const int N = opt_.batch, P = opt_.model.points, K = opt_.model.keypoints, B = opt_.model.shape_dims;
   const uint64_t stream = opt_.seed * 1000003ULL + uint64_t(step_) * 2 + 1;
+  using Clock = std::chrono::steady_clock;
+  Clock::time_point t0 = Clock::now();
+  const auto lap = [&t0](double& part) {
+    const Clock::time_point t = Clock::now();
+    part += std::chrono::duration<double>(t - t0).count();
+    t0 = t;
+  };
   const Batch b = make_batch(N, train_frames_, stream, true);
+  lap(profile_.synthesis);
   nn::Rng rng(stream ^ 0x5DEECE66DULL);
   std::vector<float> xs(b.x0.size()), sig(static_cast<size_t>(N)), beta(b.beta);
   for (int i = 0; i < N; ++i) {
-    const double s = sample_level(rng);
+    const double s = sample_level(rng, opt_.sigma_shift);
     sig[size_t(i)] = float(s);
     for (int k = 0; k < P * 3; ++k) {
       const size_t j = size_t(i) * P * 3 + size_t(k);
@@ -107,6 +127,7 @@ double Trainer::step() {
     const bool drop = step_ < opt_.stage1_steps || rng.uniform() < opt_.beta_drop;
     if (drop) std::fill(beta.begin() + i * B, beta.begin() + (i + 1) * B, 0.f);
   }
+  lap(profile_.noise);
   nn::Tape<float>& tp = tape_;
   tp.reset();
   PointDiTInput in;
@@ -118,11 +139,15 @@ double Trainer::step() {
   const Tensor<float> out = net_.forward(tp, in);
   const Tensor<float> x0hat = nn::sub(tp, in.x, nn::mul(tp, nn::reshape(tp, in.sigma, Shape{N, 1, 1}), out));
   const Tensor<float> loss = nn::mse_loss(tp, x0hat, tp.constant(Shape{N, P, 3}, b.x0.data()));
+  lap(profile_.forward);
   adam_.zero_grad();
   tp.backward(loss);
+  lap(profile_.backward);
   optim::clip_grad_norm(net_.params(), 1.0);
   adam_.lr_scale = opt_.warmup > 0 ? std::min(1.0, double(step_ + 1) / double(opt_.warmup)) : 1.0;
   adam_.step();
+  lap(profile_.optimizer);
+  ++profile_.steps;
   ++step_;
   return loss.item();
 }
@@ -151,10 +176,12 @@ std::vector<float> Trainer::sample_points(const Batch& b, bool with_beta, int st
   return sample(v, size_t(N) * P * 3, so, rng);
 }
 
-ValidationSamples Trainer::validation_samples(int frames, int sampler_steps, double guidance) {
+ValidationSamples Trainer::validation_samples(int frames, int sampler_steps, double guidance, int split) {
   const int P = opt_.model.points;
   const size_t J3 = size_t(smpl::kJoints) * 3;
-  const Batch b = make_batch(frames, val_frames_, 12345, false);
+  const std::vector<int> pool = split == 1 ? val_frames_ : data_.split_frames(split);
+  if (pool.empty()) throw std::invalid_argument("trainer: the pose dataset has no frame in split " + std::to_string(split));
+  const Batch b = make_batch(frames, pool, 12345, false);
   ValidationSamples r;
   r.frames = frames;
   r.truth.resize(size_t(frames) * J3);

@@ -2,7 +2,8 @@
 // poses of the dataset's train split (mirrored half the time), shapes from the body
 // model's prior, phone cameras and detector-like keypoints (phd/data/synth.h).
 //
-// A step: N samples; s = sigmoid(N(0, 1)) each; x_s = (1 - s) x0 + s eps;
+// A step: N samples; s = shift(sigmoid(N(0, 1))) each (the sampler's shift k:
+// s = k u / (1 + (k - 1) u), TrainOptions::sigma_shift); x_s = (1 - s) x0 + s eps;
 // x0_hat = x_s - s net(x_s, s, keypoints, beta); loss MSE(x0_hat, x0); AdamW with
 // linear warm-up, grad-norm clip 1.0. beta is zero for the first `stage1_steps`
 // (curriculum: pose from the condition first), then the true beta, dropped to zero
@@ -30,6 +31,17 @@ struct TrainOptions {
   double beta_drop = 0.2;
   uint64_t seed = 1;
   int norm_samples = 2048;  // training samples that fix the point normaliser
+  double sigma_shift = 1.0;  // training levels drawn shifted like the sampler's schedule (phd::sample_level)
+  std::string init;          // weights (phd_train's output) to start from: network and normaliser; empty: fresh
+};
+
+// Wall-clock seconds of each part of the steps run so far (phd_train --profile).
+struct StepProfile {
+  long steps = 0;
+  double synthesis = 0;  // poses, shapes, cameras, keypoints, normalised clouds (make_batch)
+  double noise = 0;      // levels and noised clouds
+  double forward = 0, backward = 0;
+  double optimizer = 0;  // clip and AdamW
 };
 
 // The validation frames' joints [frames, 24, 3] (metres): the truth (pelvis-relative), one prior
@@ -47,8 +59,11 @@ class Trainer {
 
   double step();  // one optimisation step; returns its loss
   long steps_done() const { return step_; }
-  // One 5-step guided sample per validation frame (fixed frames, seed 12345).
-  ValidationSamples validation_samples(int frames, int sampler_steps = 5, double guidance = 1.5);
+  // One 5-step guided sample per validation frame (fixed frames of the split: 1 validation,
+  // 2 held-out motion kinds; seed 12345).
+  ValidationSamples validation_samples(int frames, int sampler_steps = 5, double guidance = 1.5, int split = 1);
+  bool has_split(int split) const { return !data_.split_frames(split).empty(); }
+  const StepProfile& profile() const { return profile_; }
 
   const PointDiT& net() const { return net_; }
   const PointNormalizer& normalizer() const { return norm_; }
@@ -69,6 +84,7 @@ class Trainer {
   PointNormalizer norm_;
   std::vector<int> train_frames_, val_frames_;
   long step_ = 0;
+  StepProfile profile_;
   nn::Tape<float> tape_{size_t(64) << 20};  // reused by every step: no allocation in the loop
   mutable nn::Tape<float> sample_tape_{size_t(64) << 20};
 

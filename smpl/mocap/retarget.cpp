@@ -29,6 +29,12 @@ JointMap JointMap::load(const std::string& path) {
       for (const json::Value& n : v->elements()) m.sources[size_t(j)].push_back(n.as_string());
       if (m.sources[size_t(j)].empty()) throw nn::IoError(path + ": joint \"" + std::string(kJointNames[j]) + "\" maps to nothing");
     }
+    if (const json::Value* d = js.find("drop_first_frames")) {
+      const double k = d->as_number();
+      if (!(k >= 0 && k <= 1000 && k == std::floor(k)))
+        throw nn::IoError(path + ": \"drop_first_frames\" must be an integer in [0, 1000]");
+      m.drop_first_frames = int(k);
+    }
     for (const auto& kv : joints.members()) {
       bool known = false;
       for (const char* n : kJointNames) known = known || kv.first == n;
@@ -43,7 +49,7 @@ JointMap JointMap::load(const std::string& path) {
 JointMap JointMap::detect(const mocap::Clip& clip, const std::string& folder) {
   std::string missing;
   const std::string dir = nn::resource_path(folder);
-  for (const char* file : {"cmu_daz_bvh.json", "cmu_asf.json", "cmu_names_bvh.json", "cmu_motionbuilder_bvh.json"}) {
+  for (const char* file : {"cmu_daz_bvh.json", "cmu_asf.json", "cmu_names_bvh.json", "cmu_motionbuilder_bvh.json", "cc_base_bvh.json"}) {
     const JointMap m = load(dir + "/" + file);
     std::string absent;
     for (const auto& names : m.sources)
@@ -53,6 +59,17 @@ JointMap JointMap::detect(const mocap::Clip& clip, const std::string& folder) {
     missing += std::string("\n  ") + file + ": no " + absent;
   }
   throw nn::IoError(clip.source + ": no joint map fits this skeleton:" + missing);
+}
+
+mocap::Clip drop_first_frames(const mocap::Clip& clip, int k) {
+  mocap::Clip out = clip;
+  k = std::max(0, std::min(k, clip.frames));
+  const size_t J = clip.joints.size();
+  out.frames = clip.frames - k;
+  out.root_position.erase(out.root_position.begin(), out.root_position.begin() + k);
+  out.rotations.erase(out.rotations.begin(), out.rotations.begin() + std::ptrdiff_t(size_t(k) * J));
+  if (!out.translations.empty()) out.translations.erase(out.translations.begin(), out.translations.begin() + std::ptrdiff_t(size_t(k) * J));
+  return out;
 }
 
 std::vector<Vec3> landmarks(const mocap::Clip& clip, const JointMap& map, int frame, bool rest) {

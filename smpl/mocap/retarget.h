@@ -28,9 +28,10 @@ namespace smpl {
 struct JointMap {
   std::string name;
   std::vector<std::vector<std::string>> sources;  // [24]
+  int drop_first_frames = 0;                      // leading frames that are not motion (a converter's T-pose)
   static JointMap load(const std::string& path);  // throws nn::IoError naming the file
-  // The map that fits a clip: every name found in it (cmu_daz_bvh, cmu_asf, cmu_names_bvh
-  // or cmu_motionbuilder_bvh in `folder`, found by nn::resource_path so that the default works
+  // The map that fits a clip: every name found in it (cmu_daz_bvh, cmu_asf, cmu_names_bvh,
+  // cmu_motionbuilder_bvh or cc_base_bvh in `folder`, found by nn::resource_path so that the default works
   // from any working directory). Throws if none fits, naming the missing joints.
   static JointMap detect(const mocap::Clip& clip, const std::string& folder = "smpl/mocap/joint_maps");
 };
@@ -43,6 +44,10 @@ struct Motion {
   std::vector<double> transl;  // [frames, 3]: the body model's translation (pelvis = J0 + transl), world, Y up
   double scale = 1;            // model leg length / source leg length
 };
+
+// The clip without its first k frames (k >= frames: no frames left); the map's
+// drop_first_frames is applied by the caller, before resampling.
+mocap::Clip drop_first_frames(const mocap::Clip& clip, int k);
 
 // Source landmark positions per SMPL joint for one frame [24] (metres, source world).
 std::vector<Vec3> landmarks(const mocap::Clip& clip, const JointMap& map, int frame, bool rest = false);

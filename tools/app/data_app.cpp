@@ -43,10 +43,17 @@ int cmd_poses(int argc, char** argv) {
   const phd::PoseDataset d = phd::build_pose_dataset(opt, model);
   if (out.find('/') != std::string::npos) nn::make_dirs(out.substr(0, out.rfind('/')));
   d.save(out);
-  int clips[2] = {0, 0};
+  int clips[3] = {0, 0, 0};
   for (int s : d.clip_split) ++clips[s];
-  std::printf("%s: %d frames at %g fps from %zu clips: train %d frames (%d clips), validation %d frames (%d clips)\n", out.c_str(),
-              d.frames(), d.fps, d.clip_names.size(), d.frames_in_split(0), clips[0], d.frames_in_split(1), clips[1]);
+  std::printf(
+      "%s: %d frames at %g fps from %zu clips: train %d frames (%d clips), validation %d frames (%d clips), held-out motion kinds %d "
+      "frames (%d clips)\n",
+      out.c_str(), d.frames(), d.fps, d.clip_names.size(), d.frames_in_split(0), clips[0], d.frames_in_split(1), clips[1],
+      d.frames_in_split(2), clips[2]);
+  std::vector<int> count(d.clip_names.size(), 0);
+  for (int c : d.clip) ++count[size_t(c)];
+  for (size_t c = 0; c < d.clip_names.size(); ++c)
+    std::printf("  %-8s %5d frames  %s\n", d.clip_names[c].c_str(), count[c], d.clip_split[c] == 0 ? "train" : d.clip_split[c] == 1 ? "validation" : "held-out");
   return 0;
 }
 
@@ -137,6 +144,30 @@ Agreement compare(const std::string& name, const smpl::BodyModel& model, const s
   return r;
 }
 
+// Clips another converter made of a trial the folder also has as ASF/AMC (iclone/002_05 and
+// asfamc/02/02_05.amc): the new skeleton's joint map against the original.
+void crosscheck_converted(const std::vector<phd::ClipFile>& files, const smpl::BodyModel& model, bool bones) {
+  std::vector<double> beta(size_t(model.B), 0.0);
+  for (const phd::ClipFile& f : files) {
+    const std::string c = phd::canonical_clip_name(f.name);
+    if (c == f.name || !f.asf.empty()) continue;
+    for (const phd::ClipFile& g : files) {
+      if (g.name != c || g.asf.empty()) continue;
+      const mocap::Clip raw = mocap::read_bvh(f.path);
+      const smpl::JointMap map = smpl::JointMap::detect(raw);
+      const mocap::Clip bvh = smpl::drop_first_frames(raw, map.drop_first_frames).resampled(30);
+      const mocap::Clip amc = mocap::read_amc(mocap::read_asf(g.asf), g.path).resampled(30);
+      const smpl::Motion a = smpl::retarget(bvh, map, model, beta.data(), model.B);
+      const smpl::Motion b = smpl::retarget(amc, smpl::JointMap::detect(amc), model, beta.data(), model.B);
+      const Agreement r = compare(f.name, model, a, b);
+      std::printf("%-8s %7d %7d %10.2f %10.2f %12.1f  (%s against %s)\n", r.clip.c_str(), r.frames, r.offset, r.mean_deg, r.p95_deg,
+                  r.joint_mm, map.name.substr(0, map.name.find(' ')).c_str(), g.name.c_str());
+      if (bones)
+        for (int j = 1; j < smpl::kJoints; ++j) std::printf("    bone to %-15s %6.2f deg\n", smpl::kJointNames[j], r.bone_deg[j]);
+    }
+  }
+}
+
 int cmd_crosscheck(int argc, char** argv) {
   Cli cli("phd_data crosscheck", "Retarget the clips that exist both as BVH and as ASF/AMC, and compare them.");
   cli.option("cmu", "../shared/data/cmu", "the CMU folder (bvh/ and asfamc/)").option("body-model", kModel, "body model (.npz)");
@@ -175,6 +206,7 @@ int cmd_crosscheck(int argc, char** argv) {
     if (cli.on("bones"))
       for (int j = 1; j < smpl::kJoints; ++j) std::printf("    bone to %-15s %6.2f deg\n", smpl::kJointNames[j], r.bone_deg[j]);
   }
+  crosscheck_converted(files, model, cli.on("bones"));
   return 0;
 }
 

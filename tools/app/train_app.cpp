@@ -2,6 +2,8 @@
 // progress line, checkpoints and validation rounds.
 #include "tools/app/train_app.h"
 
+#include <algorithm>
+#include <chrono>
 #include <climits>
 #include <cstdio>
 #include <string>
@@ -18,6 +20,19 @@ namespace {
 
 constexpr long kMaxSteps = 1000000000;
 constexpr long kMaxShapeDims = 300;  // SMPL's full shape space; the body model's own count is checked once it is loaded
+
+// The per-part timing of the steps so far (and the validation rounds'), per step and as a share.
+void print_profile(const phd::StepProfile& p, int batch, double validation) {
+  const double steps = double(std::max(1L, p.steps));
+  const double sum = p.synthesis + p.noise + p.forward + p.backward + p.optimizer;
+  const double all = sum + validation;
+  std::fprintf(stderr, "profile over %ld steps (%.1f samples/s in the steps, %.1f with validation), ms per step:\n", p.steps,
+               sum > 0 ? double(p.steps) * batch / sum : 0.0, all > 0 ? double(p.steps) * batch / all : 0.0);
+  const std::pair<const char*, double> parts[] = {{"synthesis", p.synthesis}, {"noise", p.noise},         {"forward", p.forward},
+                                                  {"backward", p.backward},   {"optimiser", p.optimizer}, {"validation", validation}};
+  for (const auto& kv : parts)
+    std::fprintf(stderr, "  %-10s %9.2f ms %5.1f %%\n", kv.first, 1e3 * kv.second / steps, all > 0 ? 100 * kv.second / all : 0.0);
+}
 
 int run_train(int argc, char** argv) {
   Cli cli("phd_train", "Train the shape-conditioned point prior (PointDiT) with rectified flow on synthetic samples of real motion.");
@@ -39,8 +54,13 @@ int run_train(int argc, char** argv) {
       .option("val-every", "500", "validate every this many steps")
       .option("val-frames", "64", "validation frames (fixed)")
       .option("checkpoint-every", "250", "write a checkpoint every this many steps")
-      .option("seed", "1", "random seed");
+      .option("seed", "1", "random seed")
+      .option("sigma-shift", "1", "training noise levels shifted like the sampler's schedule (3: the sampler's; 1: plain logit-normal)")
+      .option("init", "", "start from these weights (network and normaliser; phd_train's output) instead of a fresh network")
+      .option("heldout-frames", "64", "frames of the held-out motion kinds (split 2) validated beside the validation frames (0: none)");
   cli.flag("resume", "continue from --checkpoint (same options: the run continues bit for bit)");
+  cli.flag("profile", "print the per-part timing of the steps (synthesis, noise, forward, backward, optimiser, validation)");
+  cli.flag("evaluate", "only validate the network the run starts from (--init, or --checkpoint with --resume) and exit");
   if (cli.parse_or_help(argc, argv)) return 0;
   phd::TrainOptions o;
   o.model.width = int(cli.integer("width", 1, 4096));
@@ -55,6 +75,9 @@ int run_train(int argc, char** argv) {
   o.warmup = cli.integer("warmup", 0, kMaxSteps);
   o.stage1_steps = cli.integer("stage1-steps", 0, kMaxSteps);
   o.seed = uint64_t(cli.integer("seed", 0, LONG_MAX));
+  o.sigma_shift = cli.num("sigma-shift", 0.01, 100);
+  o.init = cli.str("init").empty() ? "" : cli.input_path("init");
+  const int heldout_frames = int(cli.integer("heldout-frames", 0, 100000));
   const long checkpoint_every = cli.integer("checkpoint-every", 1, kMaxSteps), val_every = cli.integer("val-every", 1, kMaxSteps);
   const int val_frames = int(cli.integer("val-frames", 1, 100000));
   const std::string out = cli.output_path("out"), ckpt = cli.output_path("checkpoint");
@@ -69,6 +92,27 @@ int run_train(int argc, char** argv) {
   if (cli.on("resume")) t.load_checkpoint(ckpt);
   std::fprintf(stderr, "phd_train: %lld parameters, step %ld of %ld, batch %d\n", (long long)t.net().parameter_count(), t.steps_done(),
                o.steps, o.batch);
+  const int heldout = t.has_split(2) ? heldout_frames : 0;
+  double val_seconds = 0;
+  const auto validate = [&]() {
+    const auto t0 = std::chrono::steady_clock::now();
+    const eval::Validation v = eval::score_validation(t.validation_samples(val_frames));
+    std::fprintf(stderr,
+                 "\nstep %ld: one prior sample MPJPE %.1f mm, PA-MPJPE %.1f mm (true beta); %.1f / %.1f mm (beta zero); "
+                 "mean pose %.1f / %.1f mm\n",
+                 t.steps_done(), v.mpjpe_mm, v.pa_mpjpe_mm, v.mpjpe_no_beta_mm, v.pa_no_beta_mm, v.mean_pose_mpjpe_mm, v.mean_pose_pa_mm);
+    if (heldout > 0) {
+      const eval::Validation h = eval::score_validation(t.validation_samples(heldout, 5, 1.5, 2));
+      std::fprintf(stderr, "step %ld: held-out motion kinds (%d frames): MPJPE %.1f mm, PA-MPJPE %.1f mm (true beta); %.1f / %.1f mm (beta zero)\n",
+                   t.steps_done(), heldout, h.mpjpe_mm, h.pa_mpjpe_mm, h.mpjpe_no_beta_mm, h.pa_no_beta_mm);
+    }
+    val_seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    return v;
+  };
+  if (cli.on("evaluate")) {
+    validate();
+    return 0;
+  }
   if (ckpt.find('/') != std::string::npos) nn::make_dirs(ckpt.substr(0, ckpt.rfind('/')));
   nn::ProgressBar bar("training", o.steps - t.steps_done(), "steps");
   const long start = t.steps_done();
@@ -81,15 +125,13 @@ int run_train(int argc, char** argv) {
     bar.update(t.steps_done() - start, note);
     if (t.steps_done() % checkpoint_every == 0 || t.steps_done() == o.steps) t.save_checkpoint(ckpt);
     if (t.steps_done() % val_every == 0 || t.steps_done() == o.steps) {
-      const eval::Validation v = eval::score_validation(t.validation_samples(val_frames));
-      std::fprintf(stderr,
-                   "\nstep %ld: one prior sample MPJPE %.1f mm, PA-MPJPE %.1f mm (true beta); %.1f / %.1f mm (beta zero); "
-                   "mean pose %.1f / %.1f mm\n",
-                   t.steps_done(), v.mpjpe_mm, v.pa_mpjpe_mm, v.mpjpe_no_beta_mm, v.pa_no_beta_mm, v.mean_pose_mpjpe_mm, v.mean_pose_pa_mm);
+      const eval::Validation v = validate();
       t.save_weights(out, {{"steps", std::to_string(t.steps_done())}, {"val_mpjpe_mm", std::to_string(v.mpjpe_mm)}});
+      if (cli.on("profile")) print_profile(t.profile(), o.batch, val_seconds);
     }
   }
   bar.finish();
+  if (cli.on("profile")) print_profile(t.profile(), o.batch, val_seconds);
   return 0;
 }
 
