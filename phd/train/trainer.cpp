@@ -8,6 +8,7 @@
 #include "nn/io/json.h"
 #include "nn/io/parse.h"
 #include "nn/io/safetensors.h"
+#include "nn/parallel.h"
 #include "phd/model/flow.h"
 #include "phd/model/prior.h"
 #include "smpl/mocap/retarget.h"
@@ -39,6 +40,7 @@ std::string options_json(const TrainOptions& o) {
   v.set("norm_samples", o.norm_samples);
   if (o.sigma_shift != 1.0) v.set("sigma_shift", o.sigma_shift);  // absent: 1 (the runs before the option)
   if (!o.init.empty()) v.set("init", o.init);
+  if (o.micro_batches != 1) v.set("micro_batches", o.micro_batches);
   return v.dump();
 }
 
@@ -51,6 +53,12 @@ Trainer::Trainer(const TrainOptions& opt, const PoseDataset& data, const smpl::B
   val_frames_ = data.split_frames(1);
   if (train_frames_.empty() || val_frames_.empty())
     throw std::invalid_argument("trainer: the pose dataset needs train and validation frames");
+  if (opt.micro_batches < 1 || opt.micro_batches > opt.batch)
+    throw std::invalid_argument("trainer: micro-batches must be between 1 and the batch size");
+  for (int c = 0; opt.micro_batches > 1 && c < opt.micro_batches; ++c) {
+    replicas_.push_back(std::make_unique<PointDiT>(opt.model));
+    part_tapes_.push_back(std::make_unique<nn::Tape<float>>(size_t(64) << 20));
+  }
   nn::Rng rng(opt.seed);
   net_.init(rng);
   if (!opt.init.empty()) {  // warm start: the given weights and their normaliser (the network's input space)
@@ -104,7 +112,7 @@ Trainer::Batch Trainer::make_batch(int n, const std::vector<int>& frames, uint64
 }
 
 double Trainer::step() {
-  const int N = opt_.batch, P = opt_.model.points, K = opt_.model.keypoints, B = opt_.model.shape_dims;
+  const int N = opt_.batch, P = opt_.model.points, B = opt_.model.shape_dims;
   const uint64_t stream = opt_.seed * 1000003ULL + uint64_t(step_) * 2 + 1;
   using Clock = std::chrono::steady_clock;
   Clock::time_point t0 = Clock::now();
@@ -128,27 +136,77 @@ double Trainer::step() {
     if (drop) std::fill(beta.begin() + i * B, beta.begin() + (i + 1) * B, 0.f);
   }
   lap(profile_.noise);
-  nn::Tape<float>& tp = tape_;
-  tp.reset();
-  PointDiTInput in;
-  in.x = tp.constant(Shape{N, P, 3}, xs.data());
-  in.sigma = tp.constant(Shape{N, 1}, sig.data());
-  in.beta = tp.constant(Shape{N, B}, beta.data());
-  in.kp = tp.constant(Shape{N, K, 3}, b.kp.data());
-  in.crop = tp.constant(Shape{N, 3}, b.crop.data());
-  const Tensor<float> out = net_.forward(tp, in);
-  const Tensor<float> x0hat = nn::sub(tp, in.x, nn::mul(tp, nn::reshape(tp, in.sigma, Shape{N, 1, 1}), out));
-  const Tensor<float> loss = nn::mse_loss(tp, x0hat, tp.constant(Shape{N, P, 3}, b.x0.data()));
-  lap(profile_.forward);
-  adam_.zero_grad();
-  tp.backward(loss);
-  lap(profile_.backward);
+  double loss = 0;
+  const int M = opt_.micro_batches;
+  if (M == 1) {
+    adam_.zero_grad();
+    double fwd = 0, bwd = 0;
+    loss = part_step(net_, tape_, b, xs, sig, beta, 0, N, &fwd, &bwd);
+    profile_.forward += fwd;
+    profile_.backward += bwd;
+    lap(fwd);  // only moves the lap's start past the part (its times are counted above)
+  } else {
+    std::vector<double> part_loss(size_t(M), 0.0), fwd(size_t(M), 0.0), bwd(size_t(M), 0.0);
+    nn::parallel_for(M, [&](int64_t c) {
+      PointDiT& r = *replicas_[size_t(c)];
+      std::copy_n(net_.params().values(), net_.params().size(), r.params().values());
+      r.params().zero_grad();
+      part_loss[size_t(c)] =
+          part_step(r, *part_tapes_[size_t(c)], b, xs, sig, beta, int(c * N / M), int((c + 1) * N / M), &fwd[size_t(c)], &bwd[size_t(c)]);
+    });
+    double f = 0, g = 0, wall = 0;
+    for (int c = 0; c < M; ++c) {
+      f += fwd[size_t(c)];
+      g += bwd[size_t(c)];
+      loss += part_loss[size_t(c)];
+    }
+    lap(wall);
+    profile_.forward += f + g > 0 ? wall * f / (f + g) : 0;
+    profile_.backward += f + g > 0 ? wall * g / (f + g) : 0;
+    // The gradient: the parts' in part order, one writer per element.
+    float* grad = net_.params().grads();
+    constexpr int64_t kChunk = 8192;
+    const int64_t n = net_.params().size();
+    nn::parallel_for((n + kChunk - 1) / kChunk, [&](int64_t q) {
+      const int64_t e = std::min(n, (q + 1) * kChunk);
+      for (int64_t i = q * kChunk; i < e; ++i) {
+        float s = replicas_[0]->params().grads()[i];
+        for (int c = 1; c < M; ++c) s += replicas_[size_t(c)]->params().grads()[i];
+        grad[i] = s;
+      }
+    });
+    lap(profile_.gradient_sum);
+  }
   optim::clip_grad_norm(net_.params(), 1.0);
   adam_.lr_scale = opt_.warmup > 0 ? std::min(1.0, double(step_ + 1) / double(opt_.warmup)) : 1.0;
   adam_.step();
   lap(profile_.optimizer);
   ++profile_.steps;
   ++step_;
+  return loss;
+}
+
+double Trainer::part_step(PointDiT& net, nn::Tape<float>& tp, const Batch& b, const std::vector<float>& xs, const std::vector<float>& sig,
+                          const std::vector<float>& beta, int n0, int n1, double* fwd, double* bwd) {
+  using Clock = std::chrono::steady_clock;
+  const Clock::time_point t0 = Clock::now();
+  const int N = opt_.batch, n = n1 - n0, P = opt_.model.points, K = opt_.model.keypoints, B = opt_.model.shape_dims;
+  const size_t p3 = size_t(P) * 3;
+  tp.reset();
+  PointDiTInput in;
+  in.x = tp.constant(Shape{n, P, 3}, &xs[size_t(n0) * p3]);
+  in.sigma = tp.constant(Shape{n, 1}, &sig[size_t(n0)]);
+  in.beta = tp.constant(Shape{n, B}, &beta[size_t(n0) * size_t(B)]);
+  in.kp = tp.constant(Shape{n, K, 3}, &b.kp[size_t(n0) * size_t(K) * 3]);
+  in.crop = tp.constant(Shape{n, 3}, &b.crop[size_t(n0) * 3]);
+  const Tensor<float> out = net.forward(tp, in);
+  const Tensor<float> x0hat = nn::sub(tp, in.x, nn::mul(tp, nn::reshape(tp, in.sigma, Shape{n, 1, 1}), out));
+  Tensor<float> loss = nn::mse_loss(tp, x0hat, tp.constant(Shape{n, P, 3}, &b.x0[size_t(n0) * p3]));
+  if (n != N) loss = nn::scale(tp, loss, double(n) / double(N));
+  const Clock::time_point t1 = Clock::now();
+  tp.backward(loss);
+  *fwd = std::chrono::duration<double>(t1 - t0).count();
+  *bwd = std::chrono::duration<double>(Clock::now() - t1).count();
   return loss.item();
 }
 

@@ -11,6 +11,7 @@
 // (seed, step): a resumed run repeats the same losses bit for bit.
 #pragma once
 
+#include <memory>
 #include <string>
 
 #include "optim/adam.h"
@@ -30,18 +31,25 @@ struct TrainOptions {
   long stage1_steps = 2000;
   double beta_drop = 0.2;
   uint64_t seed = 1;
-  int norm_samples = 2048;  // training samples that fix the point normaliser
+  int norm_samples = 2048;   // training samples that fix the point normaliser
   double sigma_shift = 1.0;  // training levels drawn shifted like the sampler's schedule (phd::sample_level)
   std::string init;          // weights (phd_train's output) to start from: network and normaliser; empty: fresh
+  // The batch cut into this many parts of consecutive samples, each run forward and backward
+  // on its own copy of the network and tape in one parallel loop (one thread per part: no
+  // fine-grained parallel regions, so no waiting on a descheduled thread at every op); the
+  // parts' gradients summed in part order. The results depend on this number, never on the
+  // thread count. 1: the whole batch on one tape, the ops parallel inside.
+  int micro_batches = 1;
 };
 
 // Wall-clock seconds of each part of the steps run so far (phd_train --profile).
 struct StepProfile {
   long steps = 0;
-  double synthesis = 0;  // poses, shapes, cameras, keypoints, normalised clouds (make_batch)
-  double noise = 0;      // levels and noised clouds
-  double forward = 0, backward = 0;
-  double optimizer = 0;  // clip and AdamW
+  double synthesis = 0;              // poses, shapes, cameras, keypoints, normalised clouds (make_batch)
+  double noise = 0;                  // levels and noised clouds
+  double forward = 0, backward = 0;  // with micro-batches: the parallel loop's wall time, split as the parts' own times
+  double gradient_sum = 0;           // micro-batches: the parts' gradients into the network's
+  double optimizer = 0;              // clip and AdamW
 };
 
 // The validation frames' joints [frames, 24, 3] (metres): the truth (pelvis-relative), one prior
@@ -87,12 +95,20 @@ class Trainer {
   StepProfile profile_;
   nn::Tape<float> tape_{size_t(64) << 20};  // reused by every step: no allocation in the loop
   mutable nn::Tape<float> sample_tape_{size_t(64) << 20};
+  // micro_batches > 1: per part a copy of the network (its gradients) and a tape.
+  std::vector<std::unique_ptr<PointDiT>> replicas_;
+  std::vector<std::unique_ptr<nn::Tape<float>>> part_tapes_;
 
   struct Batch {
     std::vector<float> x0, kp, crop, beta;  // [N*P*3], [N*K*3], [N*3], [N*B]
     std::vector<Observation> obs;
   };
   Batch make_batch(int n, const std::vector<int>& frames, uint64_t stream, bool mirror) const;
+  // Forward and backward of samples [n0, n1) of the step on `net` and `tp` with the loss
+  // scaled by (n1 - n0) / N (the parts' losses and gradients add up to the batch mean's);
+  // returns the part's loss; fwd/bwd: its seconds.
+  double part_step(PointDiT& net, nn::Tape<float>& tp, const Batch& b, const std::vector<float>& xs, const std::vector<float>& sig,
+                   const std::vector<float>& beta, int n0, int n1, double* fwd, double* bwd);
   std::vector<float> sample_points(const Batch& b, bool with_beta, int steps, double guidance, uint64_t seed) const;
 };
 

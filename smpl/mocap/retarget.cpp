@@ -31,8 +31,7 @@ JointMap JointMap::load(const std::string& path) {
     }
     if (const json::Value* d = js.find("drop_first_frames")) {
       const double k = d->as_number();
-      if (!(k >= 0 && k <= 1000 && k == std::floor(k)))
-        throw nn::IoError(path + ": \"drop_first_frames\" must be an integer in [0, 1000]");
+      if (!(k >= 0 && k <= 1000 && k == std::floor(k))) throw nn::IoError(path + ": \"drop_first_frames\" must be an integer in [0, 1000]");
       m.drop_first_frames = int(k);
     }
     for (const auto& kv : joints.members()) {

@@ -21,6 +21,15 @@ TEST_CASE("the shifted schedule runs from 1 to 0 and spends its steps near the n
   double m = 0;
   for (int i = 0; i < 20000; ++i) m += sample_level(rng);
   CHECK(m / 20000 == Approx(0.5).margin(0.01));
+  // Shifted like the sampler (k = 3): P(s > 0.9) = P(u > 0.75) = P(N > ln 3) = 13.6 %,
+  // against 1.4 % unshifted (docs/method.md §4).
+  int high[2] = {0, 0};
+  for (int i = 0; i < 20000; ++i) {
+    high[0] += sample_level(rng) > 0.9;
+    high[1] += sample_level(rng, 3.0) > 0.9;
+  }
+  CHECK(high[0] / 20000.0 == Approx(0.014).margin(0.004));
+  CHECK(high[1] / 20000.0 == Approx(0.136).margin(0.01));
 }
 
 TEST_CASE("Euler sampling with the exact velocity reaches the data", "[flow]") {

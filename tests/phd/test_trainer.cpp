@@ -9,6 +9,7 @@
 #include "eval/validation.h"
 #include "nn/io/io.h"
 #include "nn/io/safetensors.h"
+#include "nn/parallel.h"
 #include "phd/train/trainer.h"
 
 using namespace phd;
@@ -134,4 +135,62 @@ TEST_CASE("a damaged or edited checkpoint is refused with the file and the probl
   nn::write_file_atomic("build/test_trainer_bad3.ckpt", bytes);
   Trainer b(tiny_options(), d, model());
   CHECK_THROWS_WITH(b.load_checkpoint("build/test_trainer_bad3.ckpt"), Catch::Contains("test_trainer_bad3.ckpt: checksum mismatch"));
+}
+
+TEST_CASE("micro-batches: the same run with 1 and 2 threads, and the same step as one tape up to rounding", "[trainer][determinism]") {
+  const PoseDataset d = tiny_dataset();
+  TrainOptions o = tiny_options();
+  o.micro_batches = 3;  // parts of 2, 3 and 3 samples
+  o.sigma_shift = 3;
+  std::vector<std::vector<float>> weights;
+  std::vector<double> first_loss;
+  for (int threads : {1, 2}) {
+    nn::ThreadLimit limit(threads);
+    nn::set_threads(threads);
+    Trainer t(o, d, model());
+    first_loss.push_back(t.step());
+    for (int s = 0; s < 3; ++s) t.step();
+    const auto& ps = t.net().params();
+    weights.emplace_back(ps.values(), ps.values() + ps.size());
+  }
+  CHECK(std::memcmp(&first_loss[0], &first_loss[1], sizeof(double)) == 0);
+  CHECK(weights[0] == weights[1]);
+  // One tape over the whole batch: the same loss up to float rounding, and after one step
+  // the same weights to a few parts per million of their scale.
+  TrainOptions one = o;
+  one.micro_batches = 1;
+  Trainer a(one, d, model()), b(o, d, model());
+  const double la = a.step(), lb = b.step();
+  CHECK(la == Approx(lb).epsilon(1e-5));
+  double diff = 0, scale = 0;
+  for (int64_t i = 0; i < a.net().params().size(); ++i) {
+    diff = std::max(diff, double(std::fabs(a.net().params().values()[i] - b.net().params().values()[i])));
+    scale = std::max(scale, double(std::fabs(a.net().params().values()[i])));
+  }
+  CHECK(diff < 1e-4 * scale);
+  // The checkpoint records the part count: a run with another count refuses it.
+  b.save_checkpoint("build/test_trainer_mb.ckpt");
+  Trainer c(one, d, model());
+  CHECK_THROWS_WITH(c.load_checkpoint("build/test_trainer_mb.ckpt"), Catch::Contains("other training options"));
+  TrainOptions bad = o;
+  bad.micro_batches = 9;
+  CHECK_THROWS(Trainer(bad, d, model()));
+}
+
+TEST_CASE("a warm start takes the given weights and their normaliser", "[trainer][io]") {
+  const PoseDataset d = tiny_dataset();
+  Trainer a(tiny_options(), d, model());
+  a.step();
+  a.save_weights("build/test_trainer_init.safetensors", {});
+  TrainOptions o = tiny_options();
+  o.init = "build/test_trainer_init.safetensors";
+  Trainer b(o, d, model());
+  const auto& pa = a.net().params();
+  const auto& pb = b.net().params();
+  CHECK(std::vector<float>(pa.values(), pa.values() + pa.size()) == std::vector<float>(pb.values(), pb.values() + pb.size()));
+  CHECK(a.normalizer().mean == b.normalizer().mean);
+  CHECK(b.steps_done() == 0);
+  TrainOptions wider = o;
+  wider.model.width = 32;
+  CHECK_THROWS_WITH(Trainer(wider, d, model()), Catch::Contains("test_trainer_init.safetensors") && Catch::Contains("config differs"));
 }

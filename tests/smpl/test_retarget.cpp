@@ -210,3 +210,43 @@ TEST_CASE("benchmark folders are deterministic for a seed", "[retarget][synth]")
   phd::write_benchmark("build/test_retarget/b3", d, model(), o);
   CHECK(nn::read_file("build/test_retarget/b1/subject_00/truth.json") != nn::read_file("build/test_retarget/b3/subject_00/truth.json"));
 }
+
+TEST_CASE("the iClone clips: the CC_Base joint map fits them, drops the prepended T-pose, and their duplicates are named", "[retarget]") {
+  const JointMap m = JointMap::load("smpl/mocap/joint_maps/cc_base_bvh.json");
+  CHECK(m.drop_first_frames == 1);
+  CHECK(JointMap::load("smpl/mocap/joint_maps/cmu_daz_bvh.json").drop_first_frames == 0);
+  CHECK(phd::canonical_clip_name("002_05") == "02_05");
+  CHECK(phd::canonical_clip_name("02_05") == "02_05");
+  CHECK(phd::canonical_clip_name("walk") == "walk");
+  CHECK(phd::canonical_clip_name("a_05") == "a_05");
+  CHECK(phd::default_split("006_15") == 2);
+  CHECK(phd::default_split("005_16") == 2);
+  CHECK(phd::default_split("005_15") == 0);
+  // drop_first_frames on a two-frame clip: the second frame is left.
+  mocap::Clip c;
+  c.fps = 60;
+  c.frames = 2;
+  c.joints.resize(1);
+  c.root_position = {mocap::Vec3(0, 0, 0), mocap::Vec3(1, 2, 3)};
+  c.rotations = {mocap::Mat3::Identity(), 2 * mocap::Mat3::Identity()};
+  const mocap::Clip d = drop_first_frames(c, 1);
+  CHECK(d.frames == 1);
+  CHECK(d.root_position[0] == mocap::Vec3(1, 2, 3));
+  CHECK(d.rotations[0] == 2 * mocap::Mat3::Identity());
+  CHECK(drop_first_frames(c, 5).frames == 0);
+  const std::string shared = testutil::shared_data();
+  if (shared.empty()) {
+    WARN("SKIPPED: ../shared/data is absent (the iClone clip check needs the clips)");
+    return;
+  }
+  const mocap::Clip raw = mocap::read_bvh(shared + "/cmu/iclone/006_15.bvh");
+  const JointMap found = JointMap::detect(raw);
+  CHECK(found.drop_first_frames == 1);
+  CHECK(found.name.rfind("CMU clips retargeted to the Reallusion", 0) == 0);
+  std::vector<double> beta(size_t(model().B), 0.0);
+  const Motion mo = retarget(drop_first_frames(raw, 1).resampled(30), found, model(), beta.data(), model().B);
+  CHECK(mo.frames == (raw.frames - 2) / 2 + 1);
+  // A standing-height body: the head joint ~ 1.3-1.9 m above the lowest foot joint.
+  const auto j = motion_joints(model(), beta.data(), model().B, mo, 0);
+  CHECK(j[15].y() - std::min(j[10].y(), j[11].y()) > 1.2);
+}

@@ -53,7 +53,10 @@ int cmd_poses(int argc, char** argv) {
   std::vector<int> count(d.clip_names.size(), 0);
   for (int c : d.clip) ++count[size_t(c)];
   for (size_t c = 0; c < d.clip_names.size(); ++c)
-    std::printf("  %-8s %5d frames  %s\n", d.clip_names[c].c_str(), count[c], d.clip_split[c] == 0 ? "train" : d.clip_split[c] == 1 ? "validation" : "held-out");
+    std::printf("  %-8s %5d frames  %s\n", d.clip_names[c].c_str(), count[c],
+                d.clip_split[c] == 0   ? "train"
+                : d.clip_split[c] == 1 ? "validation"
+                                       : "held-out");
   return 0;
 }
 

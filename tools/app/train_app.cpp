@@ -24,12 +24,13 @@ constexpr long kMaxShapeDims = 300;  // SMPL's full shape space; the body model'
 // The per-part timing of the steps so far (and the validation rounds'), per step and as a share.
 void print_profile(const phd::StepProfile& p, int batch, double validation) {
   const double steps = double(std::max(1L, p.steps));
-  const double sum = p.synthesis + p.noise + p.forward + p.backward + p.optimizer;
+  const double sum = p.synthesis + p.noise + p.forward + p.backward + p.gradient_sum + p.optimizer;
   const double all = sum + validation;
   std::fprintf(stderr, "profile over %ld steps (%.1f samples/s in the steps, %.1f with validation), ms per step:\n", p.steps,
                sum > 0 ? double(p.steps) * batch / sum : 0.0, all > 0 ? double(p.steps) * batch / all : 0.0);
-  const std::pair<const char*, double> parts[] = {{"synthesis", p.synthesis}, {"noise", p.noise},         {"forward", p.forward},
-                                                  {"backward", p.backward},   {"optimiser", p.optimizer}, {"validation", validation}};
+  const std::pair<const char*, double> parts[] = {{"synthesis", p.synthesis}, {"noise", p.noise},           {"forward", p.forward},
+                                                  {"backward", p.backward},   {"grad sum", p.gradient_sum}, {"optimiser", p.optimizer},
+                                                  {"validation", validation}};
   for (const auto& kv : parts)
     std::fprintf(stderr, "  %-10s %9.2f ms %5.1f %%\n", kv.first, 1e3 * kv.second / steps, all > 0 ? 100 * kv.second / all : 0.0);
 }
@@ -57,6 +58,7 @@ int run_train(int argc, char** argv) {
       .option("seed", "1", "random seed")
       .option("sigma-shift", "1", "training noise levels shifted like the sampler's schedule (3: the sampler's; 1: plain logit-normal)")
       .option("init", "", "start from these weights (network and normaliser; phd_train's output) instead of a fresh network")
+      .option("micro-batches", "2", "the batch cut into this many parts trained in parallel on copies of the network (1: one tape)")
       .option("heldout-frames", "64", "frames of the held-out motion kinds (split 2) validated beside the validation frames (0: none)");
   cli.flag("resume", "continue from --checkpoint (same options: the run continues bit for bit)");
   cli.flag("profile", "print the per-part timing of the steps (synthesis, noise, forward, backward, optimiser, validation)");
@@ -78,6 +80,9 @@ int run_train(int argc, char** argv) {
   o.sigma_shift = cli.num("sigma-shift", 0.01, 100);
   o.init = cli.str("init").empty() ? "" : cli.input_path("init");
   const int heldout_frames = int(cli.integer("heldout-frames", 0, 100000));
+  o.micro_batches = int(cli.integer("micro-batches", 1, 65536));
+  if (o.micro_batches > o.batch)
+    throw UsageError("--micro-batches " + std::to_string(o.micro_batches) + " is more than --batch " + std::to_string(o.batch));
   const long checkpoint_every = cli.integer("checkpoint-every", 1, kMaxSteps), val_every = cli.integer("val-every", 1, kMaxSteps);
   const int val_frames = int(cli.integer("val-frames", 1, 100000));
   const std::string out = cli.output_path("out"), ckpt = cli.output_path("checkpoint");
@@ -103,7 +108,8 @@ int run_train(int argc, char** argv) {
                  t.steps_done(), v.mpjpe_mm, v.pa_mpjpe_mm, v.mpjpe_no_beta_mm, v.pa_no_beta_mm, v.mean_pose_mpjpe_mm, v.mean_pose_pa_mm);
     if (heldout > 0) {
       const eval::Validation h = eval::score_validation(t.validation_samples(heldout, 5, 1.5, 2));
-      std::fprintf(stderr, "step %ld: held-out motion kinds (%d frames): MPJPE %.1f mm, PA-MPJPE %.1f mm (true beta); %.1f / %.1f mm (beta zero)\n",
+      std::fprintf(stderr,
+                   "step %ld: held-out motion kinds (%d frames): MPJPE %.1f mm, PA-MPJPE %.1f mm (true beta); %.1f / %.1f mm (beta zero)\n",
                    t.steps_done(), heldout, h.mpjpe_mm, h.pa_mpjpe_mm, h.mpjpe_no_beta_mm, h.pa_no_beta_mm);
     }
     val_seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
