@@ -121,7 +121,10 @@ double Trainer::step() {
     part += std::chrono::duration<double>(t - t0).count();
     t0 = t;
   };
-  const Batch b = make_batch(N, train_frames_, stream, true);
+  const Batch b = [&] {
+    const nn::ThreadLimit one_thread(1);  // many small loops (see the optimiser below)
+    return make_batch(N, train_frames_, stream, true);
+  }();
   lap(profile_.synthesis);
   nn::Rng rng(stream ^ 0x5DEECE66DULL);
   std::vector<float> xs(b.x0.size()), sig(static_cast<size_t>(N)), beta(b.beta);
@@ -177,6 +180,9 @@ double Trainer::step() {
     });
     lap(profile_.gradient_sum);
   }
+  // Element-wise over 350k values, about a millisecond on one thread: one parallel region
+  // per parameter tensor would cost more than it saves when the other core is busy.
+  const nn::ThreadLimit one_thread(1);
   optim::clip_grad_norm(net_.params(), 1.0);
   adam_.lr_scale = opt_.warmup > 0 ? std::min(1.0, double(step_ + 1) / double(opt_.warmup)) : 1.0;
   adam_.step();
@@ -212,26 +218,43 @@ double Trainer::part_step(PointDiT& net, nn::Tape<float>& tp, const Batch& b, co
 
 std::vector<float> Trainer::sample_points(const Batch& b, bool with_beta, int steps, double guidance, uint64_t seed) const {
   const int N = int(b.obs.size()), P = opt_.model.points, K = opt_.model.keypoints, B = opt_.model.shape_dims;
+  const size_t p3 = size_t(P) * 3;
   const std::vector<float> zero(b.beta.size(), 0.f);
-  Velocity v = [&](const std::vector<float>& x, double s, bool conditional, std::vector<float>* out) {
-    nn::Tape<float>& tp = sample_tape_;
-    tp.reset();
-    nn::NoGrad<float> ng(tp);
-    const std::vector<float> sig(static_cast<size_t>(N), float(s));
-    PointDiTInput in;
-    in.x = tp.constant(Shape{N, P, 3}, x.data());
-    in.sigma = tp.constant(Shape{N, 1}, sig.data());
-    in.beta = tp.constant(Shape{N, B}, conditional && with_beta ? b.beta.data() : zero.data());
-    in.kp = tp.constant(Shape{N, K, 3}, b.kp.data());
-    in.crop = tp.constant(Shape{N, 3}, b.crop.data());
-    const Tensor<float> y = net_.forward(tp, in);
-    out->assign(y.data, y.data + y.numel());
-  };
-  SamplerOptions so;
-  so.schedule.steps = steps;
-  so.guidance = with_beta ? guidance : 1.0;
+  // The frames in parts sampled in one parallel loop, each on its own tape (a sample does
+  // not depend on the others in its batch, so the result is the same for any cut); the
+  // starting noise drawn first, in the order the sampler would draw it.
   nn::Rng rng(seed);
-  return sample(v, size_t(N) * P * 3, so, rng);
+  std::vector<float> noise(size_t(N) * p3), x(noise.size());
+  for (float& e : noise) e = float(rng.normal());
+  const int parts = std::max(1, std::min(N, nn::max_threads()));
+  std::vector<std::unique_ptr<nn::Tape<float>>> tapes;
+  for (int c = 1; c < parts; ++c) tapes.push_back(std::make_unique<nn::Tape<float>>(size_t(64) << 20));
+  nn::parallel_for(parts, [&](int64_t c) {
+    const int n0 = int(c * N / parts), n = int((c + 1) * N / parts) - n0;
+    nn::Tape<float>& tp = c == 0 ? sample_tape_ : *tapes[size_t(c - 1)];
+    Velocity v = [&](const std::vector<float>& xs, double s, bool conditional, std::vector<float>* out) {
+      tp.reset();
+      nn::NoGrad<float> ng(tp);
+      const std::vector<float> sig(static_cast<size_t>(n), float(s));
+      PointDiTInput in;
+      in.x = tp.constant(Shape{n, P, 3}, xs.data());
+      in.sigma = tp.constant(Shape{n, 1}, sig.data());
+      in.beta = tp.constant(Shape{n, B}, (conditional && with_beta ? b.beta.data() : zero.data()) + size_t(n0) * size_t(B));
+      in.kp = tp.constant(Shape{n, K, 3}, &b.kp[size_t(n0) * size_t(K) * 3]);
+      in.crop = tp.constant(Shape{n, 3}, &b.crop[size_t(n0) * 3]);
+      const Tensor<float> y = net_.forward(tp, in);
+      out->assign(y.data, y.data + y.numel());
+    };
+    SamplerOptions so;
+    so.schedule.steps = steps;
+    so.guidance = with_beta ? guidance : 1.0;
+    const std::vector<float> part_noise(noise.begin() + std::ptrdiff_t(size_t(n0) * p3),
+                                        noise.begin() + std::ptrdiff_t(size_t(n0 + n) * p3));
+    nn::Rng unused(0);
+    const std::vector<float> y = sample(v, size_t(n) * p3, so, unused, nullptr, nullptr, &part_noise);
+    std::copy(y.begin(), y.end(), x.begin() + std::ptrdiff_t(size_t(n0) * p3));
+  });
+  return x;
 }
 
 ValidationSamples Trainer::validation_samples(int frames, int sampler_steps, double guidance, int split) {

@@ -28,6 +28,10 @@ void run_nn();
 void run_body();
 void run_synth();
 void run_pointdit();
+void run_train();
+// Seconds per phd_train step at the shipped configuration (bench_train.cpp); -1 without the
+// shipped pose dataset. validation_seconds: one validation round's, when not null.
+double train_step_seconds(int micro_batches, int steps, double* validation_seconds = nullptr, bool print = false);
 void run_fitter();
 void run_sequence();
 void run_summary();

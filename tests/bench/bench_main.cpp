@@ -3,7 +3,7 @@
 
 #include "bench.h"
 
-// Usage: phd_bench [summary|nn|body|synth|pointdit|fitter|sequence|all|video ...]: the named sections;
+// Usage: phd_bench [summary|nn|body|synth|pointdit|train|fitter|sequence|all|video ...]: the named sections;
 // without arguments the summary table (tests/bench/bench_summary.cpp).
 int main(int argc, char** argv) {
   auto want = [&](const char* name) {
@@ -17,6 +17,7 @@ int main(int argc, char** argv) {
   if (want("body")) bench::run_body();
   if (want("synth")) bench::run_synth();
   if (want("pointdit")) bench::run_pointdit();
+  if (want("train")) bench::run_train();
   if (want("fitter")) bench::run_fitter();
   if (want("sequence")) bench::run_sequence();
   for (int i = 1; i < argc; ++i)

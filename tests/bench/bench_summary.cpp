@@ -183,6 +183,10 @@ void bench::run_summary() {
                      3, 1.0);
   });
   train_flops *= 3;  // backward counted as twice the forward
+  if (bench::train_step_seconds(2, 1) > 0)
+    row(
+        "phd_train, batch 32 in 2 micro-batches", "samples/s", true, [&] { return 32 / bench::train_step_seconds(2, 5); },
+        "the whole step: synthesis, forward, backward, optimiser");
 
   // PyTorch on the same configuration and threads.
   double torch_ms_[2][3];
