@@ -304,6 +304,7 @@ void Trainer::save_checkpoint(const std::string& path) const {
   st.metadata["train_options"] = options_json(opt_);
   st.metadata["step"] = std::to_string(step_);
   st.metadata["adam_steps"] = std::to_string(adam_.steps());
+  if (!history_.empty()) st.metadata["history"] = history_;
   st.save(path);
 }
 
@@ -349,6 +350,8 @@ void Trainer::load_checkpoint(const std::string& path) {
   norm_.mean = std::move(mean);
   norm_.stddev = std::move(stddev);
   step_ = step;
+  const auto h = st.metadata.find("history");
+  history_ = h == st.metadata.end() ? "" : h->second;
 }
 
 void Trainer::save_weights(const std::string& path, const std::vector<std::pair<std::string, std::string>>& notes) const {

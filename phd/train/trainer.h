@@ -72,6 +72,9 @@ class Trainer {
   ValidationSamples validation_samples(int frames, int sampler_steps = 5, double guidance = 1.5, int split = 1);
   bool has_split(int split) const { return !data_.split_frames(split).empty(); }
   const StepProfile& profile() const { return profile_; }
+  // The run's validation history as its caller keeps it (text; phd_train: one line per
+  // round), carried in the checkpoint so that a resumed run's curve goes back to its start.
+  std::string& history() { return history_; }
 
   const PointDiT& net() const { return net_; }
   const PointNormalizer& normalizer() const { return norm_; }
@@ -93,6 +96,7 @@ class Trainer {
   std::vector<int> train_frames_, val_frames_;
   long step_ = 0;
   StepProfile profile_;
+  std::string history_;
   nn::Tape<float> tape_{size_t(64) << 20};  // reused by every step: no allocation in the loop
   mutable nn::Tape<float> sample_tape_{size_t(64) << 20};
   // micro_batches > 1: per part a copy of the network (its gradients) and a tape.

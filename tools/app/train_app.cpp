@@ -5,13 +5,17 @@
 #include <algorithm>
 #include <chrono>
 #include <climits>
+#include <cmath>
 #include <cstdio>
+#include <sstream>
 #include <string>
+#include <vector>
 
 #include "eval/validation.h"
 #include "nn/io/io.h"
 #include "nn/progress.h"
 #include "phd/train/trainer.h"
+#include "smpl/render/render.h"
 #include "tools/app/cli.h"
 
 namespace app {
@@ -20,6 +24,56 @@ namespace {
 
 constexpr long kMaxSteps = 1000000000;
 constexpr long kMaxShapeDims = 300;  // SMPL's full shape space; the body model's own count is checked once it is loaded
+
+// The validation curve of a run's history (lines "step val_mpjpe val_pa heldout_mpjpe
+// heldout_pa", -1 where absent) as a PNG drawn by the project's renderer: one prior
+// sample's MPJPE on the validation frames (blue) and on the held-out motion kinds (orange).
+void draw_curve(const std::string& history, const std::string& path) {
+  struct Point {
+    double step, val, heldout;
+  };
+  std::vector<Point> pts;
+  std::istringstream in(history);
+  for (std::string line; std::getline(in, line);) {
+    Point p{0, -1, -1};
+    double pa = 0, hpa = 0;
+    if (std::sscanf(line.c_str(), "%lf %lf %lf %lf %lf", &p.step, &p.val, &pa, &p.heldout, &hpa) >= 2) pts.push_back(p);
+  }
+  if (pts.empty()) return;
+  const int W = 720, H = 420, L = 70, R = 20, T = 40, B = 50;
+  render::Image img(W, H, render::Color{255, 255, 255});
+  double xmax = 1, ymax = 0;
+  for (const Point& p : pts) {
+    xmax = std::max(xmax, p.step);
+    ymax = std::max({ymax, p.val, p.heldout});
+  }
+  ymax = 20 * std::ceil(ymax / 20 + 0.25);
+  const auto X = [&](double s) { return L + (W - L - R) * s / xmax; };
+  const auto Y = [&](double mm) { return H - B - (H - T - B) * mm / ymax; };
+  const render::Color grid{225, 225, 225}, ink{40, 40, 40}, blue{40, 90, 200}, orange{230, 120, 20};
+  for (double mm = 0; mm <= ymax + 1e-9; mm += 20) {
+    draw_line(img, {double(L), Y(mm)}, {double(W - R), Y(mm)}, 1, grid);
+    render::draw_text(img, 8, int(Y(mm)) - 4, std::to_string(int(mm)) + " mm", ink);
+  }
+  for (int k = 0; k <= 4; ++k) {
+    const double s = xmax * k / 4;
+    draw_line(img, {X(s), double(T)}, {X(s), double(H - B)}, 1, grid);
+    render::draw_text(img, int(X(s)) - 12, H - B + 8, std::to_string(long(std::lround(s))), ink);
+  }
+  render::draw_text(img, W / 2 - 20, H - 22, "step", ink);
+  render::draw_text(img, L, 10, "one prior sample, MPJPE: validation (blue), held-out motion kinds (orange)", ink, 1);
+  for (int series = 0; series < 2; ++series) {
+    const render::Color c = series == 0 ? blue : orange;
+    for (size_t i = 0; i < pts.size(); ++i) {
+      const double y = series == 0 ? pts[i].val : pts[i].heldout;
+      if (y < 0) continue;
+      render::fill_circle(img, {X(pts[i].step), Y(y)}, 3, c);
+      const double yp = i > 0 ? (series == 0 ? pts[i - 1].val : pts[i - 1].heldout) : -1;
+      if (yp >= 0) draw_line(img, {X(pts[i - 1].step), Y(yp)}, {X(pts[i].step), Y(y)}, 2, c);
+    }
+  }
+  img.save_png(path);
+}
 
 // The per-part timing of the steps so far (and the validation rounds'), per step and as a share.
 void print_profile(const phd::StepProfile& p, int batch, double validation) {
@@ -98,6 +152,7 @@ int run_train(int argc, char** argv) {
   std::fprintf(stderr, "phd_train: %lld parameters, step %ld of %ld, batch %d\n", (long long)t.net().parameter_count(), t.steps_done(),
                o.steps, o.batch);
   const int heldout = t.has_split(2) ? heldout_frames : 0;
+  const std::string curve = (out.find('/') == std::string::npos ? std::string(".") : out.substr(0, out.rfind('/'))) + "/curve.png";
   double val_seconds = 0;
   const auto validate = [&]() {
     const auto t0 = std::chrono::steady_clock::now();
@@ -106,19 +161,26 @@ int run_train(int argc, char** argv) {
                  "\nstep %ld: one prior sample MPJPE %.1f mm, PA-MPJPE %.1f mm (true beta); %.1f / %.1f mm (beta zero); "
                  "mean pose %.1f / %.1f mm\n",
                  t.steps_done(), v.mpjpe_mm, v.pa_mpjpe_mm, v.mpjpe_no_beta_mm, v.pa_no_beta_mm, v.mean_pose_mpjpe_mm, v.mean_pose_pa_mm);
+    std::pair<double, double> hv(-1, -1);
     if (heldout > 0) {
       const eval::Validation h = eval::score_validation(t.validation_samples(heldout, 5, 1.5, 2));
+      hv = {h.mpjpe_mm, h.pa_mpjpe_mm};
       std::fprintf(stderr,
                    "step %ld: held-out motion kinds (%d frames): MPJPE %.1f mm, PA-MPJPE %.1f mm (true beta); %.1f / %.1f mm (beta zero)\n",
                    t.steps_done(), heldout, h.mpjpe_mm, h.pa_mpjpe_mm, h.mpjpe_no_beta_mm, h.pa_no_beta_mm);
     }
     val_seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    char line[128];
+    std::snprintf(line, sizeof line, "%ld %.2f %.2f %.2f %.2f\n", t.steps_done(), v.mpjpe_mm, v.pa_mpjpe_mm, hv.first, hv.second);
+    t.history() += line;
+    draw_curve(t.history(), curve);
     return v;
   };
   if (cli.on("evaluate")) {
     validate();
     return 0;
   }
+  if (!o.init.empty() && t.steps_done() == 0 && t.history().empty()) validate();  // the curve starts at the given weights
   if (ckpt.find('/') != std::string::npos) nn::make_dirs(ckpt.substr(0, ckpt.rfind('/')));
   nn::ProgressBar bar("training", o.steps - t.steps_done(), "steps");
   const long start = t.steps_done();
