@@ -220,13 +220,15 @@ std::vector<float> Trainer::sample_points(const Batch& b, bool with_beta, int st
   const int N = int(b.obs.size()), P = opt_.model.points, K = opt_.model.keypoints, B = opt_.model.shape_dims;
   const size_t p3 = size_t(P) * 3;
   const std::vector<float> zero(b.beta.size(), 0.f);
-  // The frames in parts sampled in one parallel loop, each on its own tape (a sample does
-  // not depend on the others in its batch, so the result is the same for any cut); the
-  // starting noise drawn first, in the order the sampler would draw it.
+  // The frames in two parts sampled in one parallel loop, each on its own tape; the
+  // starting noise drawn first, in the order the sampler would draw it. With the AVX2 GEMM
+  // a sample does not depend on the rest of its batch, so the samples are those of one
+  // batch; the part count is fixed (not the thread count) because Eigen's blocking, the
+  // fallback elsewhere, may depend on the product's size.
   nn::Rng rng(seed);
   std::vector<float> noise(size_t(N) * p3), x(noise.size());
   for (float& e : noise) e = float(rng.normal());
-  const int parts = std::max(1, std::min(N, nn::max_threads()));
+  const int parts = std::min(N, 2);
   std::vector<std::unique_ptr<nn::Tape<float>>> tapes;
   for (int c = 1; c < parts; ++c) tapes.push_back(std::make_unique<nn::Tape<float>>(size_t(64) << 20));
   nn::parallel_for(parts, [&](int64_t c) {
