@@ -223,7 +223,14 @@ TEST_CASE("the shipped pose mixture prefers real poses and pulls a noisy one dow
   const Gmm& g = shipped();
   REQUIRE(g.K == 8);
   REQUIRE(g.D == 69);
-  const std::vector<int> tr = poses().split_frames(0);
+  // The training frames the mixture was fitted on: those of the CMU-named clips (it was
+  // fitted before the iClone clips joined the dataset, weights/README.md).
+  std::vector<int> tr;
+  for (int f : poses().split_frames(0)) {
+    const std::string& name = poses().clip_names[size_t(poses().clip[size_t(f)])];
+    if (phd::canonical_clip_name(name) == name) tr.push_back(f);
+  }
+  REQUIRE(tr.size() == 11250);
   nn::Rng rng(9);
   const int N = 8;
   std::vector<float> noisy(size_t(N) * 69);
