@@ -191,12 +191,13 @@ int run_train(int argc, char** argv) {
     char note[96];
     std::snprintf(note, sizeof note, "loss %.4f  %.1f samples/s", avg, (t.steps_done() - start) * o.batch / bar.elapsed());
     bar.update(t.steps_done() - start, note);
-    if (t.steps_done() % checkpoint_every == 0 || t.steps_done() == o.steps) t.save_checkpoint(ckpt);
+    // Validation first: a checkpoint of the same step then carries that round in its history.
     if (t.steps_done() % val_every == 0 || t.steps_done() == o.steps) {
       const eval::Validation v = validate();
       t.save_weights(out, {{"steps", std::to_string(t.steps_done())}, {"val_mpjpe_mm", std::to_string(v.mpjpe_mm)}});
       if (cli.on("profile")) print_profile(t.profile(), o.batch, val_seconds);
     }
+    if (t.steps_done() % checkpoint_every == 0 || t.steps_done() == o.steps) t.save_checkpoint(ckpt);
   }
   bar.finish();
   if (cli.on("profile")) print_profile(t.profile(), o.batch, val_seconds);
