@@ -165,6 +165,14 @@ TEST_CASE("phd_train refuses bad options before it trains", "[app]") {
       {"--shape-dims above the model's", app::train_main, args({"--shape-dims", "17"}), 2, {"--shape-dims 17", "phd_neutral.npz"}, none});
   const std::string nan_model = model_with_nan("v_template");
   cases.push_back({"NaN in the body model", app::train_main, args({"--body-model", nan_model}), 1, {"nan_v_template.npz"}, none});
+  cases.push_back({"--micro-batches above --batch",
+                   app::train_main,
+                   args({"--batch", "8", "--micro-batches", "9"}),
+                   2,
+                   {"--micro-batches 9", "--batch 8"},
+                   none});
+  cases.push_back({"--sigma-shift 0", app::train_main, args({"--sigma-shift", "0"}), 2, {"--sigma-shift", "below"}, none});
+  cases.push_back({"--init missing", app::train_main, args({"--init", kRoot + "/none.safetensors"}), 1, {"none.safetensors"}, none});
   check_cases(cases);
 }
 
