@@ -2,13 +2,14 @@
 // and how the micro-batch gradients are summed, so that any number of processes gives the
 // weights of one process bit for bit.
 //
-// A step's global batch is TrainOptions::micro_batches micro-batches of batch / M samples;
-// micro-batch m of step s is drawn from its own stream (Trainer::micro_stream: seed, s, m),
-// so it is the same whichever process draws it. Process (rank) r of R computes micro-batches
-// [r M / R, (r + 1) M / R) (contiguous blocks in index order; with M < R some ranks compute
-// none). The gradient (and the loss) of the step is
-//     g = (g_0 + g_1 + ... + g_{M-1}) * (1 / M),   added element by element in index order,
-// the same additions in the same order in one process and in R: the result does not depend
+// A step's batch is TrainOptions::micro_batches parts of consecutive samples of the one
+// batch every process draws from (seed, step), so a part is the same whichever process
+// computes it. Process (rank) r of R computes parts [r M / R, (r + 1) M / R) (contiguous
+// blocks in index order; with M < R some ranks compute none). The gradient (and the loss)
+// of the step is
+//     g = g_0 + g_1 + ... + g_{M-1}   (each part's loss scaled by its share of the batch),
+// added element by element in index order, the same additions in the same order in one
+// process and in R: the result does not depend
 // on R, on the reduction algorithm of the MPI library or on timing.
 //
 // Over MPI (built with `make MPI=1`, PHD_MPI defined) the sum is a reduce-scatter by hand

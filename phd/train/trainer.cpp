@@ -1,13 +1,16 @@
 #include "phd/train/trainer.h"
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 
 #include "nn/io/io.h"
 #include "nn/io/json.h"
 #include "nn/io/parse.h"
 #include "nn/io/safetensors.h"
+#include "nn/parallel.h"
 #include "phd/model/flow.h"
+#include "phd/model/prior.h"
 #include "smpl/mocap/retarget.h"
 
 namespace phd {
@@ -35,7 +38,9 @@ std::string options_json(const TrainOptions& o) {
   v.set("beta_drop", o.beta_drop);
   v.set("seed", (unsigned long long)o.seed);
   v.set("norm_samples", o.norm_samples);
-  if (o.micro_batches != 1) v.set("micro_batches", o.micro_batches);  // absent: the checkpoints from before micro-batches
+  if (o.sigma_shift != 1.0) v.set("sigma_shift", o.sigma_shift);  // absent: 1 (the runs before the option)
+  if (!o.init.empty()) v.set("init", o.init);
+  if (o.micro_batches != 1) v.set("micro_batches", o.micro_batches);
   return v.dump();
 }
 
@@ -46,13 +51,24 @@ Trainer::Trainer(const TrainOptions& opt, const PoseDataset& data, const smpl::B
   if (opt.model.shape_dims > model.B) throw std::invalid_argument("trainer: the model has fewer shape dimensions than the network");
   train_frames_ = data.split_frames(0);
   val_frames_ = data.split_frames(1);
-  if (opt.micro_batches < 1 || opt.batch % opt.micro_batches != 0)
-    throw std::invalid_argument("trainer: micro_batches (" + std::to_string(opt.micro_batches) + ") must divide the batch (" +
-                                std::to_string(opt.batch) + ")");
   if (train_frames_.empty() || val_frames_.empty())
     throw std::invalid_argument("trainer: the pose dataset needs train and validation frames");
+  if (opt.micro_batches < 1 || opt.micro_batches > opt.batch)
+    throw std::invalid_argument("trainer: micro-batches must be between 1 and the batch size");
+  for (int c = 0; opt.micro_batches > 1 && c < opt.micro_batches; ++c) {
+    replicas_.push_back(std::make_unique<PointDiT>(opt.model));
+    part_tapes_.push_back(std::make_unique<nn::Tape<float>>(size_t(64) << 20));
+  }
   nn::Rng rng(opt.seed);
   net_.init(rng);
+  if (!opt.init.empty()) {  // warm start: the given weights and their normaliser (the network's input space)
+    const PointPrior p = PointPrior::load(opt.init);
+    if (p.network().config().to_json() != opt.model.to_json())
+      throw nn::IoError(opt.init + ": the weights' network config differs from this run's (" + p.network().config().to_json() + ")");
+    std::copy_n(p.network().params().values(), net_.params().size(), net_.params().values());
+    norm_ = p.normalizer();
+    return;
+  }
   // The normaliser: over training samples made exactly as the batches are.
   norm_ = PointNormalizer{};
   const Batch b = make_batch(opt.norm_samples, train_frames_, opt.seed * 7777 + 1, true);
@@ -95,46 +111,25 @@ Trainer::Batch Trainer::make_batch(int n, const std::vector<int>& frames, uint64
   return b;
 }
 
-uint64_t Trainer::micro_stream(uint64_t seed, long step, int m) {
-  const uint64_t s = seed * 1000003ULL + uint64_t(step) * 2 + 1;
-  if (m == 0) return s;
-  uint64_t z = s + uint64_t(m) * 0x9E3779B97F4A7C15ULL;  // splitmix64 of (stream, m)
-  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ULL;
-  z = (z ^ (z >> 27)) * 0x94D049BB133111EBULL;
-  return z ^ (z >> 31);
-}
-
 double Trainer::step() {
-  const int M = opt_.micro_batches;
-  const std::pair<int, int> share = reducer_->share(M);
-  auto& ps = net_.params();
-  const size_t n = size_t(ps.size());
-  micro_grads_.resize(size_t(share.second - share.first));
-  for (int m = share.first; m < share.second; ++m) {
-    std::vector<float>& g = micro_grads_[size_t(m - share.first)];
-    g.resize(n + 1);
-    const double loss = micro_step(m);
-    std::copy_n(ps.grads(), n, g.data());
-    g[n] = float(loss);
-  }
-  reduced_.resize(n + 1);
-  reducer_->reduce(M, micro_grads_, n + 1, float(1.0 / M), reduced_.data());
-  std::copy_n(reduced_.data(), n, ps.grads());
-  optim::clip_grad_norm(net_.params(), 1.0);
-  adam_.lr_scale = opt_.warmup > 0 ? std::min(1.0, double(step_ + 1) / double(opt_.warmup)) : 1.0;
-  adam_.step();
-  ++step_;
-  return double(reduced_[n]);
-}
-
-double Trainer::micro_step(int m) {
-  const int N = opt_.batch / opt_.micro_batches, P = opt_.model.points, K = opt_.model.keypoints, B = opt_.model.shape_dims;
-  const uint64_t stream = micro_stream(opt_.seed, step_, m);
-  const Batch b = make_batch(N, train_frames_, stream, true);
+  const int N = opt_.batch, P = opt_.model.points, B = opt_.model.shape_dims;
+  const uint64_t stream = opt_.seed * 1000003ULL + uint64_t(step_) * 2 + 1;
+  using Clock = std::chrono::steady_clock;
+  Clock::time_point t0 = Clock::now();
+  const auto lap = [&t0](double& part) {
+    const Clock::time_point t = Clock::now();
+    part += std::chrono::duration<double>(t - t0).count();
+    t0 = t;
+  };
+  const Batch b = [&] {
+    const nn::ThreadLimit one_thread(1);  // many small loops (see the optimiser below)
+    return make_batch(N, train_frames_, stream, true);
+  }();
+  lap(profile_.synthesis);
   nn::Rng rng(stream ^ 0x5DEECE66DULL);
   std::vector<float> xs(b.x0.size()), sig(static_cast<size_t>(N)), beta(b.beta);
   for (int i = 0; i < N; ++i) {
-    const double s = sample_level(rng);
+    const double s = sample_level(rng, opt_.sigma_shift);
     sig[size_t(i)] = float(s);
     for (int k = 0; k < P * 3; ++k) {
       const size_t j = size_t(i) * P * 3 + size_t(k);
@@ -143,50 +138,151 @@ double Trainer::micro_step(int m) {
     const bool drop = step_ < opt_.stage1_steps || rng.uniform() < opt_.beta_drop;
     if (drop) std::fill(beta.begin() + i * B, beta.begin() + (i + 1) * B, 0.f);
   }
-  nn::Tape<float>& tp = tape_;
+  lap(profile_.noise);
+  double loss = 0;
+  const int M = opt_.micro_batches;
+  if (M == 1) {
+    adam_.zero_grad();
+    double fwd = 0, bwd = 0;
+    loss = part_step(net_, tape_, b, xs, sig, beta, 0, N, &fwd, &bwd);
+    profile_.forward += fwd;
+    profile_.backward += bwd;
+    lap(fwd);  // only moves the lap's start past the part (its times are counted above)
+  } else {
+    // This process's parts: all M alone, a contiguous block of them in a process group.
+    const bool group = reducer_->ranks() > 1;
+    const std::pair<int, int> share = group ? reducer_->share(M) : std::make_pair(0, M);
+    const int L = share.second - share.first;
+    std::vector<double> part_loss(size_t(M), 0.0), fwd(size_t(M), 0.0), bwd(size_t(M), 0.0);
+    nn::parallel_for(L, [&](int64_t k) {
+      const int64_t c = share.first + k;
+      PointDiT& r = *replicas_[size_t(c)];
+      std::copy_n(net_.params().values(), net_.params().size(), r.params().values());
+      r.params().zero_grad();
+      part_loss[size_t(c)] =
+          part_step(r, *part_tapes_[size_t(c)], b, xs, sig, beta, int(c * N / M), int((c + 1) * N / M), &fwd[size_t(c)], &bwd[size_t(c)]);
+    });
+    double f = 0, g = 0, wall = 0;
+    for (int c = 0; c < M; ++c) {
+      f += fwd[size_t(c)];
+      g += bwd[size_t(c)];
+      loss += part_loss[size_t(c)];
+    }
+    lap(wall);
+    profile_.forward += f + g > 0 ? wall * f / (f + g) : 0;
+    profile_.backward += f + g > 0 ? wall * g / (f + g) : 0;
+    // The gradient: the parts' in part order, one writer per element.
+    float* grad = net_.params().grads();
+    const int64_t n = net_.params().size();
+    if (group) {  // the reducer adds all M in part order (distributed.h): the same additions as below
+      part_grads_.resize(size_t(L));
+      for (int k = 0; k < L; ++k) {
+        std::vector<float>& v = part_grads_[size_t(k)];
+        v.assign(replicas_[size_t(share.first + k)]->params().grads(), replicas_[size_t(share.first + k)]->params().grads() + n);
+        v.push_back(float(part_loss[size_t(share.first + k)]));
+      }
+      reduced_.resize(size_t(n) + 1);
+      reducer_->reduce(M, part_grads_, size_t(n) + 1, 1.0f, reduced_.data());
+      std::copy_n(reduced_.data(), n, grad);
+      loss = double(reduced_[size_t(n)]);
+    } else {
+      constexpr int64_t kChunk = 8192;
+      nn::parallel_for((n + kChunk - 1) / kChunk, [&](int64_t q) {
+        const int64_t e = std::min(n, (q + 1) * kChunk);
+        for (int64_t i = q * kChunk; i < e; ++i) {
+          float s = replicas_[0]->params().grads()[i];
+          for (int c = 1; c < M; ++c) s += replicas_[size_t(c)]->params().grads()[i];
+          grad[i] = s;
+        }
+      });
+    }
+    lap(profile_.gradient_sum);
+  }
+  // Element-wise over 350k values, about a millisecond on one thread: one parallel region
+  // per parameter tensor would cost more than it saves when the other core is busy.
+  const nn::ThreadLimit one_thread(1);
+  optim::clip_grad_norm(net_.params(), 1.0);
+  adam_.lr_scale = opt_.warmup > 0 ? std::min(1.0, double(step_ + 1) / double(opt_.warmup)) : 1.0;
+  adam_.step();
+  lap(profile_.optimizer);
+  ++profile_.steps;
+  ++step_;
+  return loss;
+}
+
+double Trainer::part_step(PointDiT& net, nn::Tape<float>& tp, const Batch& b, const std::vector<float>& xs, const std::vector<float>& sig,
+                          const std::vector<float>& beta, int n0, int n1, double* fwd, double* bwd) {
+  using Clock = std::chrono::steady_clock;
+  const Clock::time_point t0 = Clock::now();
+  const int N = opt_.batch, n = n1 - n0, P = opt_.model.points, K = opt_.model.keypoints, B = opt_.model.shape_dims;
+  const size_t p3 = size_t(P) * 3;
   tp.reset();
   PointDiTInput in;
-  in.x = tp.constant(Shape{N, P, 3}, xs.data());
-  in.sigma = tp.constant(Shape{N, 1}, sig.data());
-  in.beta = tp.constant(Shape{N, B}, beta.data());
-  in.kp = tp.constant(Shape{N, K, 3}, b.kp.data());
-  in.crop = tp.constant(Shape{N, 3}, b.crop.data());
-  const Tensor<float> out = net_.forward(tp, in);
-  const Tensor<float> x0hat = nn::sub(tp, in.x, nn::mul(tp, nn::reshape(tp, in.sigma, Shape{N, 1, 1}), out));
-  const Tensor<float> loss = nn::mse_loss(tp, x0hat, tp.constant(Shape{N, P, 3}, b.x0.data()));
-  adam_.zero_grad();
+  in.x = tp.constant(Shape{n, P, 3}, &xs[size_t(n0) * p3]);
+  in.sigma = tp.constant(Shape{n, 1}, &sig[size_t(n0)]);
+  in.beta = tp.constant(Shape{n, B}, &beta[size_t(n0) * size_t(B)]);
+  in.kp = tp.constant(Shape{n, K, 3}, &b.kp[size_t(n0) * size_t(K) * 3]);
+  in.crop = tp.constant(Shape{n, 3}, &b.crop[size_t(n0) * 3]);
+  const Tensor<float> out = net.forward(tp, in);
+  const Tensor<float> x0hat = nn::sub(tp, in.x, nn::mul(tp, nn::reshape(tp, in.sigma, Shape{n, 1, 1}), out));
+  Tensor<float> loss = nn::mse_loss(tp, x0hat, tp.constant(Shape{n, P, 3}, &b.x0[size_t(n0) * p3]));
+  if (n != N) loss = nn::scale(tp, loss, double(n) / double(N));
+  const Clock::time_point t1 = Clock::now();
   tp.backward(loss);
+  *fwd = std::chrono::duration<double>(t1 - t0).count();
+  *bwd = std::chrono::duration<double>(Clock::now() - t1).count();
   return loss.item();
 }
 
 std::vector<float> Trainer::sample_points(const Batch& b, bool with_beta, int steps, double guidance, uint64_t seed) const {
   const int N = int(b.obs.size()), P = opt_.model.points, K = opt_.model.keypoints, B = opt_.model.shape_dims;
+  const size_t p3 = size_t(P) * 3;
   const std::vector<float> zero(b.beta.size(), 0.f);
-  Velocity v = [&](const std::vector<float>& x, double s, bool conditional, std::vector<float>* out) {
-    nn::Tape<float>& tp = sample_tape_;
-    tp.reset();
-    nn::NoGrad<float> ng(tp);
-    const std::vector<float> sig(static_cast<size_t>(N), float(s));
-    PointDiTInput in;
-    in.x = tp.constant(Shape{N, P, 3}, x.data());
-    in.sigma = tp.constant(Shape{N, 1}, sig.data());
-    in.beta = tp.constant(Shape{N, B}, conditional && with_beta ? b.beta.data() : zero.data());
-    in.kp = tp.constant(Shape{N, K, 3}, b.kp.data());
-    in.crop = tp.constant(Shape{N, 3}, b.crop.data());
-    const Tensor<float> y = net_.forward(tp, in);
-    out->assign(y.data, y.data + y.numel());
-  };
-  SamplerOptions so;
-  so.schedule.steps = steps;
-  so.guidance = with_beta ? guidance : 1.0;
+  // The frames in two parts sampled in one parallel loop, each on its own tape; the
+  // starting noise drawn first, in the order the sampler would draw it. With the AVX2 GEMM
+  // a sample does not depend on the rest of its batch, so the samples are those of one
+  // batch; the part count is fixed (not the thread count) because Eigen's blocking, the
+  // fallback elsewhere, may depend on the product's size.
   nn::Rng rng(seed);
-  return sample(v, size_t(N) * P * 3, so, rng);
+  std::vector<float> noise(size_t(N) * p3), x(noise.size());
+  for (float& e : noise) e = float(rng.normal());
+  const int parts = std::min(N, 2);
+  std::vector<std::unique_ptr<nn::Tape<float>>> tapes;
+  for (int c = 1; c < parts; ++c) tapes.push_back(std::make_unique<nn::Tape<float>>(size_t(64) << 20));
+  nn::parallel_for(parts, [&](int64_t c) {
+    const int n0 = int(c * N / parts), n = int((c + 1) * N / parts) - n0;
+    nn::Tape<float>& tp = c == 0 ? sample_tape_ : *tapes[size_t(c - 1)];
+    Velocity v = [&](const std::vector<float>& xs, double s, bool conditional, std::vector<float>* out) {
+      tp.reset();
+      nn::NoGrad<float> ng(tp);
+      const std::vector<float> sig(static_cast<size_t>(n), float(s));
+      PointDiTInput in;
+      in.x = tp.constant(Shape{n, P, 3}, xs.data());
+      in.sigma = tp.constant(Shape{n, 1}, sig.data());
+      in.beta = tp.constant(Shape{n, B}, (conditional && with_beta ? b.beta.data() : zero.data()) + size_t(n0) * size_t(B));
+      in.kp = tp.constant(Shape{n, K, 3}, &b.kp[size_t(n0) * size_t(K) * 3]);
+      in.crop = tp.constant(Shape{n, 3}, &b.crop[size_t(n0) * 3]);
+      const Tensor<float> y = net_.forward(tp, in);
+      out->assign(y.data, y.data + y.numel());
+    };
+    SamplerOptions so;
+    so.schedule.steps = steps;
+    so.guidance = with_beta ? guidance : 1.0;
+    const std::vector<float> part_noise(noise.begin() + std::ptrdiff_t(size_t(n0) * p3),
+                                        noise.begin() + std::ptrdiff_t(size_t(n0 + n) * p3));
+    nn::Rng unused(0);
+    const std::vector<float> y = sample(v, size_t(n) * p3, so, unused, nullptr, nullptr, &part_noise);
+    std::copy(y.begin(), y.end(), x.begin() + std::ptrdiff_t(size_t(n0) * p3));
+  });
+  return x;
 }
 
-ValidationSamples Trainer::validation_samples(int frames, int sampler_steps, double guidance) {
+ValidationSamples Trainer::validation_samples(int frames, int sampler_steps, double guidance, int split) {
   const int P = opt_.model.points;
   const size_t J3 = size_t(smpl::kJoints) * 3;
-  const Batch b = make_batch(frames, val_frames_, 12345, false);
+  const std::vector<int> pool = split == 1 ? val_frames_ : data_.split_frames(split);
+  if (pool.empty()) throw std::invalid_argument("trainer: the pose dataset has no frame in split " + std::to_string(split));
+  const Batch b = make_batch(frames, pool, 12345, false);
   ValidationSamples r;
   r.frames = frames;
   r.truth.resize(size_t(frames) * J3);
@@ -228,6 +324,7 @@ void Trainer::save_checkpoint(const std::string& path) const {
   st.metadata["train_options"] = options_json(opt_);
   st.metadata["step"] = std::to_string(step_);
   st.metadata["adam_steps"] = std::to_string(adam_.steps());
+  if (!history_.empty()) st.metadata["history"] = history_;
   st.save(path);
 }
 
@@ -273,6 +370,8 @@ void Trainer::load_checkpoint(const std::string& path) {
   norm_.mean = std::move(mean);
   norm_.stddev = std::move(stddev);
   step_ = step;
+  const auto h = st.metadata.find("history");
+  history_ = h == st.metadata.end() ? "" : h->second;
 }
 
 void Trainer::save_weights(const std::string& path, const std::vector<std::pair<std::string, std::string>>& notes) const {

@@ -2,20 +2,23 @@
 // poses of the dataset's train split (mirrored half the time), shapes from the body
 // model's prior, phone cameras and detector-like keypoints (phd/data/synth.h).
 //
-// A step: N samples; s = sigmoid(N(0, 1)) each; x_s = (1 - s) x0 + s eps;
+// A step: N samples; s = shift(sigmoid(N(0, 1))) each (the sampler's shift k:
+// s = k u / (1 + (k - 1) u), TrainOptions::sigma_shift); x_s = (1 - s) x0 + s eps;
 // x0_hat = x_s - s net(x_s, s, keypoints, beta); loss MSE(x0_hat, x0); AdamW with
 // linear warm-up, grad-norm clip 1.0. beta is zero for the first `stage1_steps`
 // (curriculum: pose from the condition first), then the true beta, dropped to zero
 // with probability 0.2 (so guidance works). Everything a step draws comes from
 // (seed, step): a resumed run repeats the same losses bit for bit.
 //
-// Data parallel (phd/train/distributed.h): the batch is `micro_batches` micro-batches of
-// batch / micro_batches samples, micro-batch m drawn from micro_stream(seed, step, m) (for
-// m = 0 the stream of the whole batch before micro-batches existed, so micro_batches = 1 is
-// the earlier training bit for bit); their gradients are summed in index order by the
-// reducer, so a run on any number of processes gives the same weights as one.
+// Data parallel (phd/train/distributed.h): the batch's `micro_batches` parts (consecutive
+// samples of the one batch drawn from (seed, step)) are shared over the process group's
+// ranks in contiguous blocks; each rank computes its parts' gradients and the reducer sums
+// all M in part order, the same additions as one process makes, so a run on any number of
+// processes gives the same weights as one (every rank draws the whole batch: synthesis is
+// repeated, the network's work is shared).
 #pragma once
 
+#include <memory>
 #include <string>
 
 #include "optim/adam.h"
@@ -36,8 +39,25 @@ struct TrainOptions {
   long stage1_steps = 2000;
   double beta_drop = 0.2;
   uint64_t seed = 1;
-  int norm_samples = 2048;  // training samples that fix the point normaliser
-  int micro_batches = 1;    // the batch's micro-batches (divides batch): the unit of data parallelism
+  int norm_samples = 2048;   // training samples that fix the point normaliser
+  double sigma_shift = 1.0;  // training levels drawn shifted like the sampler's schedule (phd::sample_level)
+  std::string init;          // weights (phd_train's output) to start from: network and normaliser; empty: fresh
+  // The batch cut into this many parts of consecutive samples, each run forward and backward
+  // on its own copy of the network and tape in one parallel loop (one thread per part: no
+  // fine-grained parallel regions, so no waiting on a descheduled thread at every op); the
+  // parts' gradients summed in part order. The results depend on this number, never on the
+  // thread count. 1: the whole batch on one tape, the ops parallel inside.
+  int micro_batches = 1;
+};
+
+// Wall-clock seconds of each part of the steps run so far (phd_train --profile).
+struct StepProfile {
+  long steps = 0;
+  double synthesis = 0;              // poses, shapes, cameras, keypoints, normalised clouds (make_batch)
+  double noise = 0;                  // levels and noised clouds
+  double forward = 0, backward = 0;  // with micro-batches: the parallel loop's wall time, split as the parts' own times
+  double gradient_sum = 0;           // micro-batches: the parts' gradients into the network's
+  double optimizer = 0;              // clip and AdamW
 };
 
 // The validation frames' joints [frames, 24, 3] (metres): the truth (pelvis-relative), one prior
@@ -57,11 +77,15 @@ class Trainer {
   // The process group the micro-batches are shared over (default: this process alone); not
   // owned, must outlive the trainer.
   void set_reducer(GradientReducer* reducer) { reducer_ = reducer; }
-  // The sample stream of micro-batch m of a step (m = 0: seed * 1000003 + 2 step + 1).
-  static uint64_t micro_stream(uint64_t seed, long step, int m);
   long steps_done() const { return step_; }
-  // One 5-step guided sample per validation frame (fixed frames, seed 12345).
-  ValidationSamples validation_samples(int frames, int sampler_steps = 5, double guidance = 1.5);
+  // One 5-step guided sample per validation frame (fixed frames of the split: 1 validation,
+  // 2 held-out motion kinds; seed 12345).
+  ValidationSamples validation_samples(int frames, int sampler_steps = 5, double guidance = 1.5, int split = 1);
+  bool has_split(int split) const { return !data_.split_frames(split).empty(); }
+  const StepProfile& profile() const { return profile_; }
+  // The run's validation history as its caller keeps it (text; phd_train: one line per
+  // round), carried in the checkpoint so that a resumed run's curve goes back to its start.
+  std::string& history() { return history_; }
 
   const PointDiT& net() const { return net_; }
   const PointNormalizer& normalizer() const { return norm_; }
@@ -82,19 +106,28 @@ class Trainer {
   PointNormalizer norm_;
   std::vector<int> train_frames_, val_frames_;
   long step_ = 0;
-  GradientReducer local_reducer_;
-  GradientReducer* reducer_ = &local_reducer_;
-  std::vector<std::vector<float>> micro_grads_;  // this rank's micro-batch gradients (+ loss)
-  std::vector<float> reduced_;
+  StepProfile profile_;
+  std::string history_;
   nn::Tape<float> tape_{size_t(64) << 20};  // reused by every step: no allocation in the loop
   mutable nn::Tape<float> sample_tape_{size_t(64) << 20};
+  // micro_batches > 1: per part a copy of the network (its gradients) and a tape.
+  std::vector<std::unique_ptr<PointDiT>> replicas_;
+  std::vector<std::unique_ptr<nn::Tape<float>>> part_tapes_;
+  GradientReducer local_reducer_;
+  GradientReducer* reducer_ = &local_reducer_;
+  std::vector<std::vector<float>> part_grads_;  // this rank's parts' gradients (+ the part's loss)
+  std::vector<float> reduced_;
 
   struct Batch {
     std::vector<float> x0, kp, crop, beta;  // [N*P*3], [N*K*3], [N*3], [N*B]
     std::vector<Observation> obs;
   };
-  double micro_step(int m);  // micro-batch m's loss; its gradient left in the parameters' grads
   Batch make_batch(int n, const std::vector<int>& frames, uint64_t stream, bool mirror) const;
+  // Forward and backward of samples [n0, n1) of the step on `net` and `tp` with the loss
+  // scaled by (n1 - n0) / N (the parts' losses and gradients add up to the batch mean's);
+  // returns the part's loss; fwd/bwd: its seconds.
+  double part_step(PointDiT& net, nn::Tape<float>& tp, const Batch& b, const std::vector<float>& xs, const std::vector<float>& sig,
+                   const std::vector<float>& beta, int n0, int n1, double* fwd, double* bwd);
   std::vector<float> sample_points(const Batch& b, bool with_beta, int steps, double guidance, uint64_t seed) const;
 };
 

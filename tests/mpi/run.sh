@@ -79,7 +79,7 @@ if [ -x ./phd_train ]; then
 else
   echo "mpi: SKIPPED: no ./phd_train of the default build to compare with"
 fi
-# The comparison is not vacuous: other micro-batches (other sample streams) give other weights.
+# The comparison is not vacuous: other micro-batches (other additions) give other weights.
 if train other 2 40 --micro-batches 2 && ! cmp -s "$D/np1.safetensors" "$D/other.safetensors"; then
   echo "mpi: PASSED: --micro-batches 2 gives other weights (the check can fail)"
   passed=$((passed + 1))

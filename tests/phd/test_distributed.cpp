@@ -89,9 +89,7 @@ TrainOptions tiny_options(int micro_batches) {
 
 TEST_CASE("a micro-batched trainer resumes bit for bit and refuses a checkpoint of another split", "[distributed][trainer]") {
   const PoseDataset d = tiny_dataset();
-  CHECK_THROWS_WITH(Trainer(tiny_options(3), d, model()), Catch::Contains("must divide the batch"));
-  CHECK(Trainer::micro_stream(1, 5, 0) == 1 * 1000003ULL + 11);  // micro-batch 0: the stream of the whole batch before
-  CHECK(Trainer::micro_stream(1, 5, 1) != Trainer::micro_stream(1, 5, 2));
+  CHECK_THROWS_WITH(Trainer(tiny_options(9), d, model()), Catch::Contains("micro-batches must be between 1 and the batch size"));
   Trainer a(tiny_options(4), d, model());
   std::vector<double> la;
   for (int s = 0; s < 6; ++s) {
