@@ -30,8 +30,10 @@ constexpr int kPelvis = kPelvisPoint;
 
 double seconds_since(clock_type::time_point t0) { return std::chrono::duration<double>(clock_type::now() - t0).count(); }
 
-// One stream per (seed, frame, round), whatever the batch a frame is in.
-uint64_t stream(uint64_t seed, int frame, int round) {
+// One stream per (seed, frame, round, hypothesis), whatever the batch a frame is in;
+// hypothesis 0 has the streams of the single-start fit.
+uint64_t stream(uint64_t seed, int frame, int round, int hyp = 0) {
+  if (hyp > 0) seed += 0x632BE59BD9B4E019ULL * uint64_t(hyp);
   uint64_t z = seed * 0x9E3779B97F4A7C15ULL + uint64_t(frame) * 0xBF58476D1CE4E5B9ULL + uint64_t(round + 1) * 0x94D049BB133111EBULL;
   z ^= z >> 31;
   z *= 0xD6E8FEB86659FD93ULL;
@@ -124,14 +126,14 @@ Fitter::Fitter(const smpl::BodyModel& model, const PointPrior* prior, std::vecto
   if (opt_.iterations < 0 || opt_.refresh_every < 1 || opt_.batch < 1) throw std::invalid_argument("Fitter: bad iteration settings");
 }
 
-std::vector<float> Fitter::sample(const std::vector<FrameInput>& frames, const std::vector<int>& idx, int round, const float* start,
-                                  FitTiming& timing) const {
+std::vector<float> Fitter::sample(const std::vector<FrameInput>& frames, const std::vector<int>& idx, const std::vector<int>& hyp,
+                                  int round, const float* start, FitTiming& timing) const {
   const int n = int(idx.size());
   std::vector<PriorCondition> cond(static_cast<size_t>(n));
   std::vector<uint64_t> seeds(static_cast<size_t>(n));
   for (int i = 0; i < n; ++i) {
     cond[size_t(i)] = make_condition(frames[size_t(idx[size_t(i)])].coco, frames[size_t(idx[size_t(i)])].K);
-    seeds[size_t(i)] = stream(opt_.seed, idx[size_t(i)], round);
+    seeds[size_t(i)] = stream(opt_.seed, idx[size_t(i)], round, hyp.empty() ? 0 : hyp[size_t(i)]);
   }
   SamplerOptions so;
   so.schedule.steps = opt_.sampler_steps;
@@ -146,8 +148,8 @@ std::vector<float> Fitter::sample(const std::vector<FrameInput>& frames, const s
 }
 
 std::vector<std::vector<double>> Fitter::prior_init(const std::vector<FrameInput>& frames, const std::vector<int>& idx,
-                                                    FitTiming& timing) const {
-  const std::vector<float> clouds = sample(frames, idx, -1, nullptr, timing);
+                                                    const std::vector<int>& hyp, FitTiming& timing) const {
+  const std::vector<float> clouds = sample(frames, idx, hyp, -1, nullptr, timing);
   const auto t0 = clock_type::now();
   const std::vector<PointFit> fits = fit_pose(point_fitter_, int(idx.size()), clouds.data(), beta_);
   timing.point_fitter += seconds_since(t0);
@@ -170,7 +172,7 @@ std::vector<FrameFit> Fitter::fit(const std::vector<FrameInput>& frames, FitTimi
       std::vector<std::vector<double>> init;
       if (prev.empty()) {
         if (prior_) {
-          init = prior_init(frames, {f}, timing);
+          init = prior_init(frames, {f}, {}, timing);
         } else {
           // No prior: upright, facing the camera, in the model's rest pose.
           std::vector<double> p(kPoseDims, 0.0);
@@ -189,8 +191,13 @@ std::vector<FrameFit> Fitter::fit(const std::vector<FrameInput>& frames, FitTimi
     for (size_t b = 0; b < good.size(); b += size_t(opt_.batch)) {
       const std::vector<int> idx(good.begin() + long(b), good.begin() + long(std::min(good.size(), b + size_t(opt_.batch))));
       std::vector<std::vector<double>> init;
+      if (opt_.init == InitSource::PriorSample && opt_.hypotheses > 1) {
+        fit_hypotheses(frames, idx, out, timing);
+        if (progress) progress(int(b + idx.size()), int(good.size()));
+        continue;
+      }
       if (opt_.init == InitSource::PriorSample) {
-        init = prior_init(frames, idx, timing);
+        init = prior_init(frames, idx, {}, timing);
       } else {
         for (int f : idx) {
           if (!frames[size_t(f)].has_init) throw std::invalid_argument("Fitter: frame " + std::to_string(f) + " has no initial pose");
@@ -219,10 +226,17 @@ class Fitter::FitState {
     Tensor<float> data, point, angle, total;
   };
 
-  FitState(const Fitter& fitter, const std::vector<FrameInput>& frames, const std::vector<int>& idx,
-           const std::vector<std::vector<double>>& init, FitTiming& timing);
-  // The tape for iteration it (its keypoint schedule): the body model, then the terms.
-  Terms forward(int it);
+  // hyp[i]: row i's hypothesis (its streams; empty: all 0).
+  FitState(const Fitter& fitter, const std::vector<FrameInput>& frames, std::vector<int> idx, std::vector<int> hyp,
+           std::vector<std::vector<double>> init, FitTiming& timing);
+  // The rows `rows` of `from` going on alone: parameters, optimiser state, constants and
+  // targets copied.
+  FitState(const FitState& from, const std::vector<int>& rows);
+  // The fitting objective per row at iteration it (all keypoints: data + L_p + L_a).
+  std::vector<double> objective(int it);
+  // The tape for iteration it (its keypoint schedule, or stage >= 0: that stage): the body
+  // model, then the terms.
+  Terms forward(int it, int stage = -1);
   // One Adam step on the loss of iteration it.
   void step(int it);
   // The refresh before iteration it: the pelvis re-solved (after the first), then a
@@ -236,8 +250,8 @@ class Fitter::FitState {
   const Fitter& f_;
   const FitOptions& opt_;
   const std::vector<FrameInput>& frames_;
-  const std::vector<int>& idx_;
-  const std::vector<std::vector<double>>& init_;
+  const std::vector<int> idx_, hyp_;
+  const std::vector<std::vector<double>> init_;
   FitTiming& timing_;
   const int N;
   // Per frame constants: the reference rotation, intrinsics, observations, box side, and
@@ -256,6 +270,7 @@ class Fitter::FitState {
   std::vector<float> delta_g_, theta_g_;  // the targets' root delta and theta
 
   void init_frame(int i);
+  void setup_optimiser();
   // Frame i's robust scale in pixels (0: the robust term off).
   double sigma_px(int i) const { return inv_sigma_[size_t(i)] > 0 ? 1.0 / double(inv_sigma_[size_t(i)]) : 0.0; }
   int schedule_stage(int it) const;
@@ -266,15 +281,16 @@ class Fitter::FitState {
   void fit_targets();
 };
 
-Fitter::FitState::FitState(const Fitter& fitter, const std::vector<FrameInput>& frames, const std::vector<int>& idx,
-                           const std::vector<std::vector<double>>& init, FitTiming& timing)
+Fitter::FitState::FitState(const Fitter& fitter, const std::vector<FrameInput>& frames, std::vector<int> idx, std::vector<int> hyp,
+                           std::vector<std::vector<double>> init, FitTiming& timing)
     : f_(fitter),
       opt_(fitter.opt_),
       frames_(frames),
-      idx_(idx),
-      init_(init),
+      idx_(std::move(idx)),
+      hyp_(std::move(hyp)),
+      init_(std::move(init)),
       timing_(timing),
-      N(int(idx.size())),
+      N(int(idx_.size())),
       Rref_(size_t(N) * 9),
       K4_(size_t(N) * 4),
       obs_(size_t(N) * smpl::kCocoKeypoints * 2),
@@ -289,11 +305,15 @@ Fitter::FitState::FitState(const Fitter& fitter, const std::vector<FrameInput>& 
       wr_(size_t(N) * smpl::kCocoKeypoints),
       delta_g_(size_t(N) * 3),
       theta_g_(size_t(N) * kThetaDims) {
+  setup_optimiser();
+  for (int i = 0; i < N; ++i) init_frame(i);
+}
+
+void Fitter::FitState::setup_optimiser() {
   id_delta_ = ps_.add("delta", Shape{N, 3});
   id_theta_ = ps_.add("theta", Shape{N, kJoints - 1, 3});
   id_p_ = ps_.add("p", Shape{N, 3});
   ps_.allocate();
-  for (int i = 0; i < N; ++i) init_frame(i);
   adam_ = std::make_unique<optim::Adam<float>>(ps_, optim::AdamConfig{});
   adam_->add_group({id_theta_}, opt_.lr_theta);
   adam_->add_group({id_delta_}, opt_.lr_phi);
@@ -301,6 +321,70 @@ Fitter::FitState::FitState(const Fitter& fitter, const std::vector<FrameInput>& 
   // Point weights of L_p: mean over the 24 joints + 0.1 x mean over the 259 vertices.
   for (int k = 0; k < kPoints; ++k)
     wpoint_[size_t(k)] = (k >= kPelvis && k < kPelvis + kJoints) ? 1.f / kJoints : 0.1f / float(kPoints - kJoints);
+}
+
+namespace {
+
+// Rows `rows` of a per-row array of `width` values per row.
+template <typename V>
+V pick_rows(const V& a, const std::vector<int>& rows, size_t width) {
+  V out;
+  if (a.empty()) return out;
+  out.reserve(rows.size() * width);
+  for (int r : rows)
+    out.insert(out.end(), a.begin() + std::ptrdiff_t(size_t(r) * width), a.begin() + std::ptrdiff_t(size_t(r + 1) * width));
+  return out;
+}
+
+}  // namespace
+
+Fitter::FitState::FitState(const FitState& from, const std::vector<int>& rows)
+    : f_(from.f_),
+      opt_(from.opt_),
+      frames_(from.frames_),
+      idx_(pick_rows(from.idx_, rows, 1)),
+      hyp_(pick_rows(from.hyp_, rows, 1)),
+      init_(pick_rows(from.init_, rows, 1)),
+      timing_(from.timing_),
+      N(int(rows.size())),
+      Rref_(pick_rows(from.Rref_, rows, 9)),
+      K4_(pick_rows(from.K4_, rows, 4)),
+      obs_(pick_rows(from.obs_, rows, smpl::kCocoKeypoints * 2)),
+      conf_(pick_rows(from.conf_, rows, smpl::kCocoKeypoints)),
+      side_(pick_rows(from.side_, rows, 1)),
+      inv_sigma_(pick_rows(from.inv_sigma_, rows, 1)),
+      Rref_m_(pick_rows(from.Rref_m_, rows, 1)),
+      beta_f_(from.beta_f_),
+      wpoint_(static_cast<size_t>(kPoints)),
+      current_(pick_rows(from.current_, rows, kPoints * 3)),
+      wk_(size_t(N) * smpl::kCocoKeypoints * 2),
+      wr_(size_t(N) * smpl::kCocoKeypoints),
+      x0_(pick_rows(from.x0_, rows, kPoints * 3)),
+      delta_g_(pick_rows(from.delta_g_, rows, 3)),
+      theta_g_(pick_rows(from.theta_g_, rows, kThetaDims)) {
+  setup_optimiser();
+  // The parameters and Adam's moments, row by row (each parameter is [rows, ...]).
+  std::vector<float> m(size_t(ps_.size())), v(size_t(ps_.size()));
+  for (int id : {id_delta_, id_theta_, id_p_}) {
+    const auto& dst = ps_.entry(id);
+    const auto& src = from.ps_.entry(id);
+    const int64_t w = dst.shape.numel() / N;
+    for (int i = 0; i < N; ++i) {
+      const int64_t a = src.offset + int64_t(rows[size_t(i)]) * w, b = dst.offset + int64_t(i) * w;
+      std::copy(from.ps_.values() + a, from.ps_.values() + a + w, ps_.values() + b);
+      std::copy(from.adam_->m().begin() + a, from.adam_->m().begin() + a + w, m.begin() + b);
+      std::copy(from.adam_->v().begin() + a, from.adam_->v().begin() + a + w, v.begin() + b);
+    }
+  }
+  adam_->set_state(from.adam_->steps(), m, v, adam_->vmax());
+}
+
+std::vector<double> Fitter::FitState::objective(int it) {
+  nn::NoGrad<float> ng(tp_);
+  const Terms t = forward(it, 2);
+  std::vector<double> o(static_cast<size_t>(N));
+  for (int i = 0; i < N; ++i) o[size_t(i)] = t.total.data[i];
+  return o;
 }
 
 void Fitter::FitState::init_frame(int i) {
@@ -348,7 +432,7 @@ Tensor<float> Fitter::FitState::angle_term() {
                  nn::scale(tp, norm_rows(ps_.get(id_theta_), theta_g_, kThetaDims), opt_.lambda_prior * opt_.lambda_theta));
 }
 
-Fitter::FitState::Terms Fitter::FitState::forward(int it) {
+Fitter::FitState::Terms Fitter::FitState::forward(int it, int stage_override) {
   nn::Tape<float>& tp = tp_;
   const auto t_body = clock_type::now();
   tp.reset();
@@ -359,7 +443,7 @@ Fitter::FitState::Terms Fitter::FitState::forward(int it) {
   std::copy(X.data, X.data + X.numel(), current_.begin());
   const auto t_losses = clock_type::now();
   timing_.body_model += std::chrono::duration<double>(t_losses - t_body).count();
-  const int stage = schedule_stage(it);
+  const int stage = stage_override >= 0 ? stage_override : schedule_stage(it);
   for (int i = 0; i < N; ++i)
     for (int k = 0; k < smpl::kCocoKeypoints; ++k) {
       const float w = scheduled(k, stage) ? float(opt_.lambda_data) * conf_[size_t(i * smpl::kCocoKeypoints + k)] / side_[size_t(i)] : 0.f;
@@ -412,7 +496,7 @@ void Fitter::FitState::denoise_targets(int round) {
     for (int k = 0; k < kPoints; ++k)
       for (int c = 0; c < 3; ++c) rel[size_t((i * kPoints + k) * 3 + c)] = x[k * 3 + c] - x[kPelvis * 3 + c];
   }
-  x0_ = f_.sample(frames_, idx_, round, rel.data(), timing_);
+  x0_ = f_.sample(frames_, idx_, hyp_, round, rel.data(), timing_);
   // Re-express x0 pelvis-relative (the sampler's pelvis is not exactly 0).
   for (int i = 0; i < N; ++i) {
     float* x = &x0_[size_t(i) * kPoints * 3];
@@ -461,13 +545,43 @@ void Fitter::FitState::finish(std::vector<FrameFit>& out) {
   }
 }
 
-void Fitter::fit_batch(const std::vector<FrameInput>& frames, const std::vector<int>& idx, std::vector<FrameFit>& out,
-                       const std::vector<std::vector<double>>& init, FitTiming& timing) const {
-  FitState s(*this, frames, idx, init, timing);
-  for (int it = 0; it < opt_.iterations; ++it) {
+void Fitter::run(FitState& s, int from, int to) const {
+  for (int it = from; it < to; ++it) {
     if (it % opt_.refresh_every == 0 && (opt_.prior || (opt_.resolve_pelvis && it > 0))) s.refresh(it);
     s.step(it);
   }
+}
+
+void Fitter::fit_batch(const std::vector<FrameInput>& frames, const std::vector<int>& idx, std::vector<FrameFit>& out,
+                       const std::vector<std::vector<double>>& init, FitTiming& timing) const {
+  FitState s(*this, frames, idx, {}, init, timing);
+  run(s, 0, opt_.iterations);
+  s.finish(out);
+}
+
+void Fitter::fit_hypotheses(const std::vector<FrameInput>& frames, const std::vector<int>& idx, std::vector<FrameFit>& out,
+                            FitTiming& timing) const {
+  const int K = opt_.hypotheses, n = int(idx.size());
+  std::vector<int> rows_idx, rows_hyp;  // row i * K + h: frame idx[i], hypothesis h
+  for (int i = 0; i < n; ++i)
+    for (int h = 0; h < K; ++h) {
+      rows_idx.push_back(idx[size_t(i)]);
+      rows_hyp.push_back(h);
+    }
+  std::vector<std::vector<double>> init = prior_init(frames, rows_idx, rows_hyp, timing);
+  FitState all(*this, frames, rows_idx, rows_hyp, std::move(init), timing);
+  const int warm = std::max(0, std::min(opt_.hypothesis_warmup, opt_.iterations));
+  run(all, 0, warm);
+  const std::vector<double> o = all.objective(warm);
+  std::vector<int> best(static_cast<size_t>(n));
+  for (int i = 0; i < n; ++i) {
+    int b = i * K;
+    for (int r = i * K + 1; r < (i + 1) * K; ++r)  // the lowest; a non-finite objective never wins
+      if (std::isfinite(o[size_t(r)]) && (!std::isfinite(o[size_t(b)]) || o[size_t(r)] < o[size_t(b)])) b = r;
+    best[size_t(i)] = b;
+  }
+  FitState s(all, best);
+  run(s, warm, opt_.iterations);
   s.finish(out);
 }
 

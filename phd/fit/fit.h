@@ -79,6 +79,14 @@ struct FitOptions {
   int sampler_steps = 5;
   double guidance = 1.0;
   InitSource init = InitSource::PriorSample;
+  // Several hypotheses per frame (InitSource::PriorSample only; ignored for the others):
+  // K prior samples per frame, batched through the network as K rows of the batch, each
+  // fitted for the first hypothesis_warmup iterations; then per frame the row with the
+  // lowest fitting objective (data term over all keypoints + L_p + L_a, as optimised) is
+  // kept and goes on alone, its optimiser state and targets with it. Hypothesis 0 draws
+  // today's streams, so K = 1 is the single-start fit bit for bit.
+  int hypotheses = 1;
+  int hypothesis_warmup = 0;
   int batch = 32;  // frames fitted together (one network call per sampler step)
   uint64_t seed = 1;
 };
@@ -153,12 +161,19 @@ class Fitter {
   // Fits the frames idx of `frames` with the inits given in init[] (72 each, in idx order).
   void fit_batch(const std::vector<FrameInput>& frames, const std::vector<int>& idx, std::vector<FrameFit>& out,
                  const std::vector<std::vector<double>>& init, FitTiming& timing) const;
-  // Prior samples for frames idx (their streams of `round`; -1: the initial sample) from
-  // noise, or with start [n * 283 * 3] from the pelvis-relative points re-noised.
-  std::vector<float> sample(const std::vector<FrameInput>& frames, const std::vector<int>& idx, int round, const float* start,
-                            FitTiming& timing) const;
+  // The same from opt.hypotheses prior samples per frame, the best kept after the warm-up.
+  void fit_hypotheses(const std::vector<FrameInput>& frames, const std::vector<int>& idx, std::vector<FrameFit>& out,
+                      FitTiming& timing) const;
+  // Iterations [from, to) of a batch's optimisation.
+  void run(FitState& s, int from, int to) const;
+  // Prior samples for frames idx (their streams of `round`; -1: the initial sample;
+  // hyp[i]: row i's hypothesis, none: all 0) from noise, or with start [n * 283 * 3] from
+  // the pelvis-relative points re-noised.
+  std::vector<float> sample(const std::vector<FrameInput>& frames, const std::vector<int>& idx, const std::vector<int>& hyp, int round,
+                            const float* start, FitTiming& timing) const;
   // Initial poses from prior samples (point fitter on a sample from noise).
-  std::vector<std::vector<double>> prior_init(const std::vector<FrameInput>& frames, const std::vector<int>& idx, FitTiming& timing) const;
+  std::vector<std::vector<double>> prior_init(const std::vector<FrameInput>& frames, const std::vector<int>& idx,
+                                              const std::vector<int>& hyp, FitTiming& timing) const;
 };
 
 }  // namespace phd

@@ -1,5 +1,6 @@
 #include "phd/model/flow.h"
 
+#include <algorithm>
 #include <cmath>
 #include <stdexcept>
 
@@ -10,10 +11,18 @@ double FlowSchedule::level(int i) const {
   return shift * s / (1 + (shift - 1) * s);
 }
 
-int FlowSchedule::first_step_at_or_below(double s) const {
-  for (int i = 0; i <= steps; ++i)
-    if (level(i) <= s + 1e-12) return i;
-  return steps;
+double FlowSchedule::unshifted(double s) const { return s / (shift - (shift - 1) * s); }
+
+int FlowSchedule::renoise_steps(double s) const {
+  const int n = int(std::floor(steps * unshifted(s) + 0.5 + 1e-9));
+  return std::max(1, std::min(steps, n));
+}
+
+double FlowSchedule::level_from(double s, int n, int i) const {
+  if (i <= 0) return s;
+  if (i >= n) return 0.0;
+  const double u = unshifted(s) * (1.0 - double(i) / n);
+  return shift * u / (1 + (shift - 1) * u);
 }
 
 double sample_level(nn::Rng& rng) { return 1.0 / (1.0 + std::exp(-rng.normal())); }
@@ -24,20 +33,23 @@ std::vector<float> sample(const Velocity& velocity, size_t n, const SamplerOptio
   if (noise && noise->size() != n) throw std::invalid_argument("sampler: the given noise has the wrong size");
   auto eps = [&](size_t k) { return noise ? double((*noise)[k]) : rng.normal(); };
   std::vector<float> x(n), v(n), vu(n);
-  int first = 0;
-  double s = 1.0;
-  if (opt.start_level < 1.0) {
+  // From noise: the T levels of the schedule. Re-noised: exactly start_level, then the
+  // steps it leaves (FlowSchedule::renoise_steps) on their own grid.
+  const bool renoise = opt.start_level < 1.0;
+  const int steps = renoise ? opt.schedule.renoise_steps(opt.start_level) : opt.schedule.steps;
+  auto level = [&](int i) { return renoise ? opt.schedule.level_from(opt.start_level, steps, i) : opt.schedule.level(i); };
+  if (renoise) {
     if (!init || init->size() != n) throw std::invalid_argument("sampler: re-noising needs a clean cloud of the same size");
-    first = opt.schedule.first_step_at_or_below(opt.start_level);
-    s = opt.schedule.level(first);
+    if (!(opt.start_level > 0)) throw std::invalid_argument("sampler: the re-noise level must be in (0, 1]");
+    const double s = level(0);
     for (size_t k = 0; k < n; ++k) x[k] = float(s * eps(k) + (1 - s) * (*init)[k]);
   } else {
     for (size_t k = 0; k < n; ++k) x[k] = float(eps(k));
   }
   int calls = 0;
-  for (int i = first; i < opt.schedule.steps; ++i) {
-    s = opt.schedule.level(i);
-    const double next = opt.schedule.level(i + 1);
+  for (int i = 0; i < steps; ++i) {
+    const double s = level(i);
+    const double next = level(i + 1);
     velocity(x, s, true, &v);
     ++calls;
     if (opt.guidance != 1.0) {

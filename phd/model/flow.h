@@ -6,8 +6,9 @@
 // Sampling: Euler steps x <- x + (s_next - s) v over the shifted schedule
 // s' = k s / (1 + (k - 1) s) of T uniform steps from 1 to 0 (k = the shift), with
 // classifier-free guidance v = v_u + g (v_c - v_u) (v_u: shape zeroed). Re-noising for
-// distillation starts from a clean cloud x at s_start: x_s = s eps + (1 - s) x, then
-// runs the remaining steps of the schedule.
+// distillation starts from a clean cloud x at exactly s_start: x_s = s eps + (1 - s) x,
+// then runs the steps that s_start leaves of the T-step schedule (renoise_steps), evenly
+// spaced in unshifted time from s_start's down to 0 (docs/method.md §4).
 #pragma once
 
 #include <functional>
@@ -22,8 +23,15 @@ struct FlowSchedule {
   double shift = 3.0;
   // Level i of the T + 1 levels, from 1 (noise) to 0 (clean).
   double level(int i) const;
-  // The first level <= s (where a re-noised start joins the schedule).
-  int first_step_at_or_below(double s) const;
+  // The unshifted time u of level s (the shift's inverse: s = k u / (1 + (k - 1) u)).
+  double unshifted(double s) const;
+  // The steps a re-noised start at s runs: T u(s) rounded to the nearest (halves up), at
+  // least 1. The shift 3, 5 steps and s = 0.75 (u = 0.5) give 3, as in the released code
+  // (begin index 2 of 5); a level of the grid gives the steps the grid has left below it.
+  int renoise_steps(double s) const;
+  // Level i of the n-step grid from s: exactly s at i = 0, 0 at i = n, between them the
+  // shifted u(s) (1 - i / n). From s = 1 with n = T it is level(i).
+  double level_from(double s, int n, int i) const;
 };
 
 // v = velocity(x, s, conditional): the network's output for the points x [n values] at
