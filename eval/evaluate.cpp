@@ -3,6 +3,7 @@
 
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <map>
 #include <memory>
 #include <sstream>
@@ -58,6 +59,10 @@ const std::vector<Method>& known_methods() {
     x = add("phd-regressor-init", "the full method started from the truth perturbed like a regressor");
     x->init = InitSource::Given;
     x->noisy_truth_init = true;
+    x = add("phd-structured-init",
+            "the full method started from the truth with a regressor's structured errors (parts turned 10-20 deg, yaw, swapped limbs)");
+    x->init = InitSource::Given;
+    x->structured_init = true;
     x = add("phd-previous-init", "the full method, each frame started from the previous one");
     x->init = InitSource::Previous;
     x = add("phd-seq", "the full method, then the sequence stage over each subject's frames (phd/fit/sequence.h)");
@@ -181,6 +186,40 @@ void noisy_truth(const TruthFrame& t, uint64_t seed, double out[smpl::kPoseDims]
   for (int k = 3; k < smpl::kPoseDims; ++k) out[k] = t.pose[k] + 0.15 * rng.normal();
 }
 
+}  // namespace
+
+void structured_truth(const double truth[smpl::kPoseDims], uint64_t seed, double out[smpl::kPoseDims]) {
+  nn::Rng rng(seed);
+  std::copy(truth, truth + smpl::kPoseDims, out);
+  constexpr double kDeg = M_PI / 180;
+  // A left/right swap of one limb pair (mirrored rotations: (a, b, c) -> (a, -b, -c)).
+  if (rng.uniform() < 0.1) {
+    static const int arms[][2] = {{13, 14}, {16, 17}, {18, 19}, {20, 21}}, legs[][2] = {{1, 2}, {4, 5}, {7, 8}, {10, 11}};
+    const auto& pairs = rng.uniform() < 0.5 ? arms : legs;
+    for (const auto& lr : pairs)
+      for (int c = 0; c < 3; ++c) {
+        const double sgn = c == 0 ? 1 : -1;
+        out[lr[0] * 3 + c] = sgn * truth[lr[1] * 3 + c];
+        out[lr[1] * 3 + c] = sgn * truth[lr[0] * 3 + c];
+      }
+  }
+  // Each part turned 10-20 degrees about a random axis, in its joint's frame.
+  for (int j : {1, 2, 4, 5, 3, 12, 16, 17, 18, 19}) {
+    smpl::Vec3 axis(rng.normal(), rng.normal(), rng.normal());
+    axis /= std::max(axis.norm(), 1e-12);
+    const double angle = (10 + 10 * rng.uniform()) * kDeg;
+    const smpl::Mat3 R = smpl::axis_angle_to_matrix(smpl::Vec3(out[j * 3], out[j * 3 + 1], out[j * 3 + 2]));
+    const smpl::Vec3 a = smpl::matrix_to_axis_angle(R * smpl::axis_angle_to_matrix(angle * axis));
+    for (int c = 0; c < 3; ++c) out[j * 3 + c] = a[c];
+  }
+  // The yaw: about the camera's vertical (y).
+  const smpl::Mat3 R = smpl::axis_angle_to_matrix(smpl::Vec3(truth[0], truth[1], truth[2]));
+  const smpl::Vec3 a = smpl::matrix_to_axis_angle(smpl::axis_angle_to_matrix(smpl::Vec3(0, 10 * kDeg * rng.normal(), 0)) * R);
+  for (int c = 0; c < 3; ++c) out[c] = a[c];
+}
+
+namespace {
+
 // Each subject's shapes (the zero, mean, SHAPify and true ones), and into `results` the
 // shape errors against the truth, averaged over the subjects (the mean shape's only with a prior).
 std::vector<Shapes> subject_shapes(const Benchmark& bench, const smpl::BodyModel& model, const phd::PointPrior* prior, bool need_mean,
@@ -239,6 +278,10 @@ std::vector<phd::FrameFit> fit_subject(const smpl::BodyModel& model, const phd::
       fi.has_init = true;
       noisy_truth(sub.truth[f], mix(opt.seed, s * 100003 + f), fi.init_pose);
     }
+    if (m.structured_init) {
+      fi.has_init = true;
+      structured_truth(sub.truth[f].pose, mix(opt.seed, s * 100003 + f), fi.init_pose);
+    }
     in.push_back(fi);
   }
   if (m.fitting == Fitting::SmplifyBaseline) {
@@ -247,10 +290,11 @@ std::vector<phd::FrameFit> fit_subject(const smpl::BodyModel& model, const phd::
     sm.batch = opt.batch;
     return phd::SmplifyFitter(model, *gmm, fit_beta, sm).fit(in, &timing);
   }
-  phd::FitOptions fo;
+  phd::FitOptions fo = opt.fit;
   fo.iterations = m.optimise ? opt.iterations : 0;
   fo.prior = m.optimise && m.prior;
-  fo.angle_term = m.angle_term;
+  fo.angle_term = m.angle_term && opt.fit.angle_term;
+  if (!m.optimise) fo.hypotheses = 1;  // one prior sample
   fo.init = m.init;
   fo.batch = opt.batch;
   fo.seed = opt.seed;
@@ -391,6 +435,8 @@ json::Value to_json(const Report& r) {
   o.set("batch", r.options.batch);
   o.set("seed", double(r.options.seed));
   o.set("shape_dims", r.options.shape_dims);
+  o.set("hypotheses", r.options.fit.hypotheses);
+  o.set("fit_changes", fit_option_changes(r.options.fit));
   v.set("options", o);
   json::Value shapes = json::Value::array();
   for (const ShapeResult& s : r.shapes) {
@@ -460,10 +506,13 @@ std::string markdown(const Report& r, const std::string& command) {
   s += "Made by:\n\n```sh\n" + command + "\n```\n\n";
   std::snprintf(line, sizeof line,
                 "Benchmark `%s` (split %s, seed %d): %d subjects x %d frames. Fitting: %d iterations, a distillation round every %d, "
-                "guidance %g, batch %d, seed %llu. Weights: `%s`.\n\n",
+                "guidance %g, batch %d, seed %llu, %d hypotheses per frame. Weights: `%s`.\n\n",
                 r.bench_dir.c_str(), r.split.c_str(), r.bench_seed, r.subjects, r.frames_per_subject, r.options.iterations,
-                r.options.refresh_every, r.options.guidance, r.options.batch, (unsigned long long)r.options.seed, r.weights.c_str());
+                r.options.refresh_every, r.options.guidance, r.options.batch, (unsigned long long)r.options.seed, r.options.fit.hypotheses,
+                r.weights.c_str());
   s += line;
+  const std::string changes = fit_option_changes(r.options.fit);
+  if (!changes.empty()) s += "Other fitting settings changed from the defaults: " + changes + ".\n\n";
   s += "All errors in millimetres on the 24 skeleton joints (MVE/PA-MVE: all mesh vertices).\n\n";
   s += "## Table 1: pelvis-aligned\n\nAccelerations in mm/frame²: accel on the pelvis-aligned joints (the definition of VIBE, TCMR and "
        "WHAM), accel_cam on the camera-space joints; the last row is the truth's own mean acceleration.\n\n| method | MPJPE | "
@@ -530,6 +579,88 @@ std::string markdown(const Report& r, const std::string& command) {
   s += "\n## Methods\n\n";
   for (const MethodResult& m : r.methods) s += "- `" + m.name + "`: " + m.description + "\n";
   return s;
+}
+
+namespace {
+
+// The settings phd_eval --fit-set may change, by name.
+struct FitField {
+  const char* name;
+  double phd::FitOptions::*d;
+  int phd::FitOptions::*i;
+  bool phd::FitOptions::*b;
+};
+const std::vector<FitField>& fit_fields() {
+  using F = phd::FitOptions;
+  static const std::vector<FitField> f = {
+      {"lambda_data", &F::lambda_data, nullptr, nullptr},
+      {"lambda_prior", &F::lambda_prior, nullptr, nullptr},
+      {"lambda_p", &F::lambda_p, nullptr, nullptr},
+      {"lambda_phi", &F::lambda_phi, nullptr, nullptr},
+      {"lambda_theta", &F::lambda_theta, nullptr, nullptr},
+      {"lr_theta", &F::lr_theta, nullptr, nullptr},
+      {"lr_phi", &F::lr_phi, nullptr, nullptr},
+      {"lr_p", &F::lr_p, nullptr, nullptr},
+      {"renoise_level", &F::renoise_level, nullptr, nullptr},
+      {"robust_sigma", &F::robust_sigma, nullptr, nullptr},
+      {"hypotheses", nullptr, &F::hypotheses, nullptr},
+      {"hypothesis_warmup", nullptr, &F::hypothesis_warmup, nullptr},
+      {"angle_term", nullptr, nullptr, &F::angle_term},
+      {"keypoint_schedule", nullptr, nullptr, &F::keypoint_schedule},
+      {"resolve_pelvis", nullptr, nullptr, &F::resolve_pelvis},
+  };
+  return f;
+}
+
+}  // namespace
+
+void set_fit_option(phd::FitOptions& fo, const std::string& assignment) {
+  const size_t eq = assignment.find('=');
+  const std::string name = assignment.substr(0, eq);
+  for (const FitField& f : fit_fields()) {
+    if (name != f.name) continue;
+    if (eq == std::string::npos) throw std::invalid_argument("'" + assignment + "': expected name=value");
+    const std::string text = assignment.substr(eq + 1);
+    char* end = nullptr;
+    const double v = std::strtod(text.c_str(), &end);
+    if (text.empty() || *end != 0 || !std::isfinite(v)) throw std::invalid_argument("'" + assignment + "': the value is not a number");
+    if (f.d) {
+      if (v < 0) throw std::invalid_argument("'" + assignment + "': the value must be >= 0");
+      fo.*f.d = v;
+    } else if (f.i) {
+      if (v != std::floor(v) || v < 0 || v > 1e6)
+        throw std::invalid_argument("'" + assignment + "': the value must be a whole number >= 0");
+      if (std::string(f.name) == "hypotheses" && v < 1) throw std::invalid_argument("'" + assignment + "': at least 1 hypothesis");
+      fo.*f.i = int(v);
+    } else {
+      if (v != 0 && v != 1) throw std::invalid_argument("'" + assignment + "': the value must be 0 or 1");
+      fo.*f.b = v != 0;
+    }
+    if (std::string(f.name) == "renoise_level" && !(v > 0 && v < 1))
+      throw std::invalid_argument("'" + assignment + "': the re-noise level must be in (0, 1)");
+    return;
+  }
+  std::string names;
+  for (const FitField& f : fit_fields()) names += (names.empty() ? "" : ", ") + std::string(f.name);
+  throw std::invalid_argument("unknown fitting setting '" + name + "' (known: " + names + ")");
+}
+
+std::string fit_option_changes(const phd::FitOptions& fo) {
+  const phd::FitOptions d;
+  std::string out;
+  char buf[64];
+  for (const FitField& f : fit_fields()) {
+    if (f.d && fo.*f.d != d.*f.d)
+      std::snprintf(buf, sizeof buf, "%s=%g", f.name, fo.*f.d);
+    else if (f.i && f.i != &phd::FitOptions::hypotheses && fo.*f.i != d.*f.i)
+      std::snprintf(buf, sizeof buf, "%s=%d", f.name, fo.*f.i);
+    else if (f.b && fo.*f.b != d.*f.b)
+      std::snprintf(buf, sizeof buf, "%s=%d", f.name, int(fo.*f.b));
+    else
+      continue;
+    out += (out.empty() ? "" : ", ") + std::string(buf);
+  }
+  return out;
 }
 
 }  // namespace eval

@@ -37,7 +37,8 @@ struct Method {
   bool prior = true;     // point distillation
   bool angle_term = true;
   phd::InitSource init = phd::InitSource::PriorSample;
-  bool noisy_truth_init = false;  // init = the truth perturbed like a regressor (see evaluate.cpp)
+  bool noisy_truth_init = false;  // init = the truth with independent Gaussian rotation noise (see evaluate.cpp)
+  bool structured_init = false;   // init = the truth with a regressor's structured errors (structured_truth)
   Fitting fitting = Fitting::PriorGuided;
   bool sequence = false;  // the per-frame fits then the sequence stage (phd::SequenceFitter) over each subject's frames
   bool sequence_smooth = true, sequence_depth = true;  // its acceleration terms (SequenceOptions::smooth, depth)
@@ -57,7 +58,27 @@ struct EvalOptions {
   uint64_t seed = 1;
   int shape_dims = 10;
   std::string gmm = "weights/gmm_pose.npz";  // the pose mixture of the smplify methods
+  // The prior-guided methods' other settings (weights, rates, hypotheses, ...): each
+  // method starts from these, then sets its own (prior, angle term, init) and the fields
+  // above. A method without optimisation (`sample`) keeps one hypothesis.
+  phd::FitOptions fit;
 };
+
+// name=value into the fitting settings (phd_eval --fit-set): lambda_data, lambda_prior,
+// lambda_p, lambda_phi, lambda_theta, lr_theta, lr_phi, lr_p, angle_term (0/1; 0 turns
+// L_a off for every method), renoise_level, robust_sigma, hypotheses,
+// hypothesis_warmup, keypoint_schedule (0/1), resolve_pelvis (0/1). Throws
+// std::invalid_argument naming an unknown name or a bad value.
+void set_fit_option(phd::FitOptions& fo, const std::string& assignment);
+// The settings that differ from the defaults, as "name=value, ..." (empty: none).
+std::string fit_option_changes(const phd::FitOptions& fo);
+
+// A regressor-like start with structured errors (docs/method.md §11), from the true pose
+// [72] (camera axes): 10 body parts (hips, knees, spine, neck, shoulders, elbows) each
+// turned 10-20 degrees about a random axis, the root turned about the camera's vertical by
+// N(0, 10 deg), and with probability 0.1 one limb pair's rotations (arms or legs) swapped
+// left for right (mirrored). Deterministic in seed.
+void structured_truth(const double truth[72], uint64_t seed, double out[72]);
 
 struct MethodResult {
   std::string name, description;

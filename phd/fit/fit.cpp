@@ -24,6 +24,8 @@ using smpl::kPoseDims;
 using smpl::kThetaDims;
 using clock_type = std::chrono::steady_clock;
 
+uint64_t hypothesis_seed(uint64_t seed, int h) { return h > 0 ? seed + 0x632BE59BD9B4E019ULL * uint64_t(h) : seed; }
+
 namespace {
 
 constexpr int kPelvis = kPelvisPoint;
@@ -33,7 +35,7 @@ double seconds_since(clock_type::time_point t0) { return std::chrono::duration<d
 // One stream per (seed, frame, round, hypothesis), whatever the batch a frame is in;
 // hypothesis 0 has the streams of the single-start fit.
 uint64_t stream(uint64_t seed, int frame, int round, int hyp = 0) {
-  if (hyp > 0) seed += 0x632BE59BD9B4E019ULL * uint64_t(hyp);
+  seed = hypothesis_seed(seed, hyp);
   uint64_t z = seed * 0x9E3779B97F4A7C15ULL + uint64_t(frame) * 0xBF58476D1CE4E5B9ULL + uint64_t(round + 1) * 0x94D049BB133111EBULL;
   z ^= z >> 31;
   z *= 0xD6E8FEB86659FD93ULL;
@@ -191,7 +193,7 @@ std::vector<FrameFit> Fitter::fit(const std::vector<FrameInput>& frames, FitTimi
     for (size_t b = 0; b < good.size(); b += size_t(opt_.batch)) {
       const std::vector<int> idx(good.begin() + long(b), good.begin() + long(std::min(good.size(), b + size_t(opt_.batch))));
       std::vector<std::vector<double>> init;
-      if (opt_.init == InitSource::PriorSample && opt_.hypotheses > 1) {
+      if (opt_.init == InitSource::PriorSample && (opt_.hypotheses > 1 || opt_.hypothesis_warmup > 0)) {
         fit_hypotheses(frames, idx, out, timing);
         if (progress) progress(int(b + idx.size()), int(good.size()));
         continue;
@@ -540,6 +542,7 @@ void Fitter::FitState::finish(std::vector<FrameFit>& out) {
                  ps_.get(id_p_).data + i * 3, J0.data(), t.uv.data + i * smpl::kCocoKeypoints * 2,
                  &obs_[size_t(i) * smpl::kCocoKeypoints * 2], &conf_[size_t(i) * smpl::kCocoKeypoints], init_[size_t(i)]);
     r.data = t.data.data[i];
+    r.hypothesis = hyp_.empty() ? 0 : hyp_[size_t(i)];
     r.point_loss = t.point.data ? t.point.data[i] : 0;
     r.angle_loss = t.angle.data ? t.angle.data[i] : 0;
   }

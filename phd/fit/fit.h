@@ -84,7 +84,8 @@ struct FitOptions {
   // fitted for the first hypothesis_warmup iterations; then per frame the row with the
   // lowest fitting objective (data term over all keypoints + L_p + L_a, as optimised) is
   // kept and goes on alone, its optimiser state and targets with it. Hypothesis 0 draws
-  // today's streams, so K = 1 is the single-start fit bit for bit.
+  // the single-start fit's streams, so K = 1 is the single-start fit bit for bit (with a
+  // warm-up too: the state carries over exactly).
   int hypotheses = 1;
   int hypothesis_warmup = 0;
   int batch = 32;  // frames fitted together (one network call per sampler step)
@@ -107,7 +108,12 @@ struct FrameFit {
   // Final terms: the mean confidence-weighted keypoint error (pixels) over all keypoints,
   // the data term as optimised, and the last L_p and L_a (0 without the prior).
   double reprojection_px = 0, data = 0, point_loss = 0, angle_loss = 0;
+  int hypothesis = 0;  // the hypothesis kept (FitOptions::hypotheses)
 };
+
+// Hypothesis h of a fit with seed `seed` draws the streams of a single-start fit with seed
+// hypothesis_seed(seed, h) (h = 0: seed itself).
+uint64_t hypothesis_seed(uint64_t seed, int h);
 
 // True when the frame has at least 2 keypoints with finite coordinates and a positive
 // confidence; fitters skip (return !ok) the others. Shared by every fitter.

@@ -169,3 +169,87 @@ TEST_CASE("one keypoint 500 px off moves the pelvis far with the plain term, not
   }
   CHECK(mean_off > 0.3);
 }
+
+namespace {
+
+const PointPrior* shipped_prior() {
+  if (!nn::file_exists("weights/pointdit.safetensors")) return nullptr;
+  static const PointPrior p = PointPrior::load("weights/pointdit.safetensors");
+  return &p;
+}
+
+bool same_fit(const FrameFit& a, const FrameFit& b) {
+  return std::memcmp(a.pose, b.pose, sizeof a.pose) == 0 && std::memcmp(a.pelvis, b.pelvis, sizeof a.pelvis) == 0 && a.data == b.data &&
+         a.point_loss == b.point_loss && a.angle_loss == b.angle_loss;
+}
+
+}  // namespace
+
+TEST_CASE("one hypothesis is the single-start fit bit for bit, with or without a warm-up", "[fit][hypotheses]") {
+  const PointPrior* prior = shipped_prior();
+  if (!prior) {
+    WARN("SKIPPED: weights/pointdit.safetensors is not there (train it: ./phd_train)");
+    return;
+  }
+  const std::vector<double> beta(10, 0.0);
+  const std::vector<FrameInput> in = inputs(observations(3, 35, beta));
+  FitOptions opt;
+  opt.iterations = 30;
+  opt.refresh_every = 10;
+  const std::vector<FrameFit> plain = Fitter(model(), prior, beta, opt).fit(in);
+  opt.hypotheses = 1;
+  opt.hypothesis_warmup = 12;  // the state carried over mid-way, between two rounds
+  const std::vector<FrameFit> warm = Fitter(model(), prior, beta, opt).fit(in);
+  for (size_t i = 0; i < in.size(); ++i) {
+    CHECK(same_fit(plain[i], warm[i]));
+    CHECK(warm[i].hypothesis == 0);
+  }
+}
+
+TEST_CASE("several hypotheses: the lowest objective after the warm-up is kept, for any thread count", "[fit][hypotheses]") {
+  const PointPrior* prior = shipped_prior();
+  if (!prior) {
+    WARN("SKIPPED: weights/pointdit.safetensors is not there (train it: ./phd_train)");
+    return;
+  }
+  const std::vector<double> beta(10, 0.0);
+  const std::vector<FrameInput> in = inputs(observations(4, 36, beta));
+  // Warm-up = all the iterations: the kept row's end is the single-start fit of its seed.
+  FitOptions opt;
+  opt.iterations = opt.hypothesis_warmup = 12;
+  opt.refresh_every = 6;
+  opt.seed = 5;
+  const int K = 3;
+  std::vector<std::vector<FrameFit>> single;
+  for (int h = 0; h < K; ++h) {
+    FitOptions o = opt;
+    o.hypothesis_warmup = 0;
+    o.seed = hypothesis_seed(opt.seed, h);
+    single.push_back(Fitter(model(), prior, beta, o).fit(in));
+  }
+  opt.hypotheses = K;
+  const int saved = nn::max_threads();
+  nn::set_threads(1);
+  const std::vector<FrameFit> one = Fitter(model(), prior, beta, opt).fit(in);
+  nn::set_threads(2);
+  const std::vector<FrameFit> two = Fitter(model(), prior, beta, opt).fit(in);
+  nn::set_threads(saved);
+  int differ = 0;
+  for (size_t i = 0; i < in.size(); ++i) {
+    int best = 0;
+    double lowest = 1e300;
+    for (int h = 0; h < K; ++h) {
+      const FrameFit& f = single[size_t(h)][i];
+      const double o = f.data + f.point_loss + f.angle_loss;
+      if (o < lowest) lowest = o, best = h;
+    }
+    INFO("frame " << i << ": kept " << one[i].hypothesis << ", lowest objective " << best);
+    CHECK(one[i].hypothesis == best);
+    CHECK(same_fit(one[i], single[size_t(best)][i]));
+    CHECK(same_fit(one[i], two[i]));
+    differ += best != 0;
+  }
+  // and the hypotheses do differ: not every frame keeps the first
+  std::printf("hypotheses: %d of %zu frames kept another than the first\n", differ, in.size());
+  CHECK(!same_fit(single[0][0], single[1][0]));
+}

@@ -52,6 +52,11 @@ int run_eval(int argc, char** argv) {
       .option("guidance", number_text(phd::FitOptions{}.guidance),
               "classifier-free guidance weight of the prior (1: one network pass per step)")
       .option("seed", "1", "random seed of the fitting (prior samples, re-noising)")
+      .option("hypotheses", std::to_string(phd::FitOptions{}.hypotheses),
+              "prior samples per frame, the best by the fitting objective kept after the warm-up (1: one start)")
+      .option("fit-set", "",
+              "other fitting settings, name=value[,name=value...] (lambda_data, lambda_prior, lambda_p, lambda_phi, lambda_theta, "
+              "lr_theta, lr_phi, lr_p, angle_term, renoise_level, robust_sigma, hypothesis_warmup, keypoint_schedule, resolve_pelvis)")
       .option("body-model", "weights/body/phd_neutral.npz", "body model (.npz)")
       .option("weights", "weights/pointdit.safetensors", "PointDiT weights")
       .option("out", "out/eval", "output folder: results.json and report.md")
@@ -76,6 +81,17 @@ int run_eval(int argc, char** argv) {
   opt.seed = uint64_t(cli.integer("seed", 0, LONG_MAX));
   opt.refresh_every = int(cli.integer("refresh-every", 1, 1000000));
   opt.guidance = cli.num("guidance", 0, 20);
+  const std::string sets = cli.str("fit-set");
+  for (size_t at = 0; at < sets.size();) {
+    const size_t comma = std::min(sets.find(',', at), sets.size());
+    try {
+      if (comma > at) eval::set_fit_option(opt.fit, sets.substr(at, comma - at));
+    } catch (const std::invalid_argument& e) {
+      throw UsageError(std::string("--fit-set: ") + e.what());
+    }
+    at = comma + 1;
+  }
+  opt.fit.hypotheses = int(cli.integer("hypotheses", 1, 64));
   const int subjects = int(cli.integer("subjects", 0, 1000000)), frames = int(cli.integer("frames", 0, 1000000));
   const std::string out = cli.output_path("out");
   const smpl::BodyModel model = smpl::BodyModel::load(cli.input_path("body-model"));
