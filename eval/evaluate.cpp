@@ -605,6 +605,7 @@ const std::vector<FitField>& fit_fields() {
       {"robust_sigma", &F::robust_sigma, nullptr, nullptr},
       {"hypotheses", nullptr, &F::hypotheses, nullptr},
       {"hypothesis_warmup", nullptr, &F::hypothesis_warmup, nullptr},
+      {"hypothesis_average", nullptr, nullptr, &F::hypothesis_average},
       {"angle_term", nullptr, nullptr, &F::angle_term},
       {"keypoint_schedule", nullptr, nullptr, &F::keypoint_schedule},
       {"resolve_pelvis", nullptr, nullptr, &F::resolve_pelvis},

@@ -571,6 +571,24 @@ void Fitter::fit_hypotheses(const std::vector<FrameInput>& frames, const std::ve
       rows_idx.push_back(idx[size_t(i)]);
       rows_hyp.push_back(h);
     }
+  if (opt_.hypothesis_average) {
+    // The mean of each frame's K sampled clouds (pelvis-relative), read by the point fitter.
+    const std::vector<float> clouds = sample(frames, rows_idx, rows_hyp, -1, nullptr, timing);
+    const size_t per = size_t(kPoints) * 3;
+    std::vector<float> mean(size_t(n) * per, 0.f);
+    for (int i = 0; i < n; ++i)
+      for (int h = 0; h < K; ++h) {
+        const float* c = &clouds[size_t(i * K + h) * per];
+        for (size_t k = 0; k < per; ++k) mean[size_t(i) * per + k] += (c[k] - c[kPelvis * 3 + k % 3]) / float(K);
+      }
+    const auto t0 = clock_type::now();
+    const std::vector<PointFit> fits = fit_pose(point_fitter_, n, mean.data(), beta_);
+    timing.point_fitter += seconds_since(t0);
+    std::vector<std::vector<double>> init;
+    for (const PointFit& f : fits) init.emplace_back(f.pose, f.pose + kPoseDims);
+    fit_batch(frames, idx, out, init, timing);
+    return;
+  }
   std::vector<std::vector<double>> init = prior_init(frames, rows_idx, rows_hyp, timing);
   FitState all(*this, frames, rows_idx, rows_hyp, std::move(init), timing);
   const int warm = std::max(0, std::min(opt_.hypothesis_warmup, opt_.iterations));

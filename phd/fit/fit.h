@@ -88,6 +88,9 @@ struct FitOptions {
   // warm-up too: the state carries over exactly).
   int hypotheses = 1;
   int hypothesis_warmup = 0;
+  // Instead of keeping the best: start from the mean of the K sampled clouds (each
+  // pelvis-relative), read by the point fitter (the warm-up is then unused).
+  bool hypothesis_average = false;
   int batch = 32;  // frames fitted together (one network call per sampler step)
   uint64_t seed = 1;
 };

@@ -38,19 +38,15 @@ one() {  # name iterations seed args...
   done
   printf '%s\n' "$line" >>"$OUT/summary.tsv"
 }
-running=0
+# One job a line, $JOBS at a time (the script calls itself for each).
+if [ "${SWEEP_ONE:-}" = 1 ]; then
+  one "$3" "$4" "$5" $6
+  exit 0
+fi
 grep -v '^#' "$CONFIGS" | grep -v '^$' | while IFS='|' read -r name its seeds args; do
   for it in $its; do
     for seed in $seeds; do
-      # shellcheck disable=SC2086
-      one "$name" "$it" "$seed" $args &
-      running=$((running + 1))
-      if [ "$running" -ge "$JOBS" ]; then
-        wait
-        running=0
-      fi
+      printf '%s\n%s\n%s\n%s\n' "$name" "$it" "$seed" "$args"
     done
   done
-  wait
-done
-wait
+done | tr '\n' '\0' | SWEEP_ONE=1 xargs -0 -n 4 -P "$JOBS" "$0" "$CONFIGS" "$OUT"
