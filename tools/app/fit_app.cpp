@@ -153,6 +153,8 @@ Cli fit_cli() {
       .option("batch", std::to_string(phd::FitOptions{}.batch), "frames fitted together (one network call per sampler step)")
       .option("shape-dims", "10", "shape components fitted by SHAPify")
       .option("seed", "1", "random seed (prior samples and re-noising)")
+      .option("hypotheses", std::to_string(phd::FitOptions{}.hypotheses),
+              "prior samples per frame, the best by the fitting objective kept (1: one start)")
       .option("bvh", "", "also write the motion as BVH (the subject's skeleton, Y-up world, centimetres)")
       .option("gltf", "", "also write the mesh, its skin and the motion as binary glTF 2.0 (.glb), with the video camera")
       .option("fps", "30", "the video's frame rate: the animations' frame time");
@@ -724,6 +726,8 @@ bool parse_fit_job(const std::vector<std::string>& args, FitJob& job) {
   fo.prior = !cli.on("no-prior");
   fo.angle_term = !cli.on("no-angle");
   fo.seed = uint64_t(cli.integer("seed"));
+  fo.hypotheses = int(cli.integer("hypotheses"));
+  if (fo.hypotheses < 1 || fo.hypotheses > 64) throw UsageError("--hypotheses must be in [1, 64]");
   job.previous_init = cli.on("previous-init");
   job.images = cli.str("frames");
   job.init = cli.str("init");
