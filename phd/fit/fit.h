@@ -41,26 +41,41 @@ struct FitOptions {
   double lr_theta = 3e-3, lr_phi = 1e-3, lr_p = 1e-3;
   // The paper's constants are lambda_data 1, lambda_prior 100, (lambda_p, lambda_phi,
   // lambda_theta) = (0.1, 0.1, 1.0), with a data term whose normalisation it does not
-  // give. Ours is in box-side units (above); with it, data 10 and theta 0.1 were the best
-  // of the few settings tried on a tuning set (./phd_data benchmark --seed 2, 4 subjects x
-  // 6 frames, never the reported benchmark): MPJPE 98.9 mm data term only, 103.4 mm with
-  // the paper's constants, 93.0 mm with these.
+  // give. Ours is in box-side units (above). Measured on the tuning set (issue 17;
+  // ./phd_data benchmark --split val --subjects 8 --frames 30 --seed 2, never the reported
+  // benchmark; tools/scripts/sweep_fit.sh, docs/RESULTS.md), MPJPE / PA-MPJPE / C-MPJPE
+  // in mm of phd at 100 iterations, fitting seed 1 (seeds 1-3 of these defaults with a round
+  // every 20: 80.9 / 80.3 / 79.2 MPJPE, a 1.7 mm spread):
+  //   these (lambda_p 0.1 inside and out)            80.9 / 63.6 / 162.9 (300 its: 77.8 / 62.2 / 164.3)
+  //   the released code's L_p (lambda_p 1)           86.4 / 66.8 / 174.0 (300 its: 85.3 / 66.3 / 185.1)
+  //   lambda_data 1                                  85.7 / 66.1 / 168.6
+  //   lambda_theta 1 (the paper's)                   84.3 / 64.8 / 165.8
+  //   L_a off (phd-no-angle; the released default)   80.5 / 63.8 / 168.3 (300 its: 80.7 / 65.9 / 186.4)
+  //   rates x3 / x0.3                                82.4 / 65.2 / 162.5, 81.6 / 63.7 / 169.1
+  // Adam is invariant to the loss's scale, so lambda_data 1 and lambda_p 1 are the same
+  // balance for L_p (phd-no-angle gives the same figures for both): the prior 10x stronger
+  // against the keypoints. It loses here, at 100 iterations and at 300.
   double lambda_data = 10, lambda_prior = 100;
   double lambda_p = 0.1, lambda_phi = 0.1, lambda_theta = 0.1;
   bool prior = true;       // point distillation (false: the data term only)
   bool angle_term = true;  // L_a (false: L_p only)
   bool keypoint_schedule = true;
   // Distillation rounds and guidance: the paper refreshes every 10 iterations with
-  // guidance 1.5 (two network passes per sampler step). On the tuning set (./phd_data
-  // benchmark --seed 2, 4 subjects x 6 frames, weights at step 12,000; never the reported
-  // benchmark) MPJPE / MVE / C-MPJPE in mm and network calls per frame were:
+  // guidance 1.5 (two network passes per sampler step). On an earlier tuning set
+  // (./phd_data benchmark --seed 2, 4 subjects x 6 frames, weights at step 12,000; the old
+  // 2-step re-noising) MPJPE / MVE / C-MPJPE in mm and network calls per frame were:
   //   every 10, g 1.5: 84.9 / 105.6 / 195.6, 50 calls    every 10, g 1: 84.1 / 105.1 / 199.8, 25
   //   every 20, g 1.5: 85.1 / 105.1 / 181.7, 30 calls    every 20, g 1: 84.3 / 104.4 / 183.0, 15
   //   every 50, g 1.5: 87.2 / 107.9 / 176.2, 14 calls    every 25, g 1: 84.9 / 104.6 / 179.0, 13
   //                                                      every 50, g 1: 86.5 / 107.1 / 172.1, 9
-  // so guidance buys nothing here and 5 rounds lose nothing against 10: every 20 with
-  // guidance 1 is the default (3.3x fewer network calls than the paper's settings).
-  int refresh_every = 20;
+  // so guidance buys nothing. With the 3-step re-noising (issue 17; the tuning set above,
+  // seed 1, MPJPE / PA-MPJPE / C-MPJPE, calls per frame = 5 for the start + 3 per round):
+  //   every 10: 78.8 / 62.1 / 163.8, 35 calls   every 20: 80.9 / 63.6 / 162.9, 20
+  //   every 25: 81.5 / 63.9 / 163.5, 17 calls
+  // every 10 gains 2 mm, inside 1.3x the seed spread, for 2x the network; every 25 is within
+  // the spread of every 20 and keeps phd_fit above 20 frames/s (20 calls would not), so it
+  // is the default.
+  int refresh_every = 25;
   // Re-solve p by weighted least squares of the projection equations (the current
   // rotations held) at every refresh: p's Adam rate (1e-3 per step) alone moves the depth
   // at most 0.1 m in 100 iterations, far less than a poor start is off at 5-10 m.
@@ -85,7 +100,13 @@ struct FitOptions {
   // lowest fitting objective (data term over all keypoints + L_p + L_a, as optimised) is
   // kept and goes on alone, its optimiser state and targets with it. Hypothesis 0 draws
   // the single-start fit's streams, so K = 1 is the single-start fit bit for bit (with a
-  // warm-up too: the state carries over exactly).
+  // warm-up too: the state carries over exactly). On the tuning set (above; seed 1, a round
+  // every 20), MPJPE / PA-MPJPE / C-MPJPE in mm and network calls per frame:
+  //   K 1: 80.9 / 63.6 / 162.9, 20      K 2, no warm-up: 80.1 / 63.2 / 167.1, 25
+  //   K 4, no warm-up: 78.6 / 61.9 / 164.8, 35     K 4, warm-up 20: 79.5 / 62.6 / 167.6, 47
+  //   K 4, the mean of the samples: 78.7 / 62.2 / 160.4, 35     K 8, the mean: 78.6 / 62.4 / 158.5, 55
+  // K 4 gains 1.5-2.3 mm (the seed spread is 1.7 mm) for 1.75x the network, which would
+  // put phd_fit well under 20 frames/s; the default stays 1.
   int hypotheses = 1;
   int hypothesis_warmup = 0;
   // Instead of keeping the best: start from the mean of the K sampled clouds (each
