@@ -103,7 +103,7 @@ struct FitOptions {
   // warm-up too: the state carries over exactly). On the tuning set (above; seed 1, a round
   // every 20), MPJPE / PA-MPJPE / C-MPJPE in mm and network calls per frame:
   //   K 1: 80.9 / 63.6 / 162.9, 20      K 2, no warm-up: 80.1 / 63.2 / 167.1, 25
-  //   K 4, no warm-up: 78.6 / 61.9 / 164.8, 35     K 4, warm-up 20: 79.5 / 62.6 / 167.6, 47
+  //   K 4, no warm-up: 78.6 / 61.9 / 164.8, 35     K 4, warm-up 20: 79.5 / 62.6 / 167.6, 44
   //   K 4, the mean of the samples: 78.7 / 62.2 / 160.4, 35     K 8, the mean: 78.6 / 62.4 / 158.5, 55
   // K 4 gains 1.5-2.3 mm (the seed spread is 1.7 mm) for 1.75x the network, which would
   // put phd_fit well under 20 frames/s; the default stays 1.
