@@ -506,10 +506,10 @@ std::string markdown(const Report& r, const std::string& command) {
   s += "Made by:\n\n```sh\n" + command + "\n```\n\n";
   std::snprintf(line, sizeof line,
                 "Benchmark `%s` (split %s, seed %d): %d subjects x %d frames. Fitting: %d iterations, a distillation round every %d, "
-                "guidance %g, batch %d, seed %llu, %d hypotheses per frame. Weights: `%s`.\n\n",
+                "guidance %g, batch %d, seed %llu, %d %s per frame. Weights: `%s`.\n\n",
                 r.bench_dir.c_str(), r.split.c_str(), r.bench_seed, r.subjects, r.frames_per_subject, r.options.iterations,
                 r.options.refresh_every, r.options.guidance, r.options.batch, (unsigned long long)r.options.seed, r.options.fit.hypotheses,
-                r.weights.c_str());
+                r.options.fit.hypotheses == 1 ? "hypothesis" : "hypotheses", r.weights.c_str());
   s += line;
   const std::string changes = fit_option_changes(r.options.fit);
   if (!changes.empty()) s += "Other fitting settings changed from the defaults: " + changes + ".\n\n";

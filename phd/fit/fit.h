@@ -72,9 +72,10 @@ struct FitOptions {
   // seed 1, MPJPE / PA-MPJPE / C-MPJPE, calls per frame = 5 for the start + 3 per round):
   //   every 10: 78.8 / 62.1 / 163.8, 35 calls   every 20: 80.9 / 63.6 / 162.9, 20
   //   every 25: 81.5 / 63.9 / 163.5, 17 calls
-  // every 10 gains 2 mm, inside 1.3x the seed spread, for 2x the network; every 25 is within
-  // the spread of every 20 and keeps phd_fit above 20 frames/s (20 calls would not), so it
-  // is the default.
+  // every 10 gains 2 mm (1.2x the seed spread) for 1.75x the network; every 25 is within
+  // the spread of every 20 and keeps phd_fit at about 21 frames/s (estimated from the
+  // calls: the last quiet make bench gave 24 frames/s at 15; 20 calls would give about
+  // 19), so it is the default.
   int refresh_every = 25;
   // Re-solve p by weighted least squares of the projection equations (the current
   // rotations held) at every refresh: p's Adam rate (1e-3 per step) alone moves the depth
