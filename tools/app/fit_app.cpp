@@ -519,6 +519,7 @@ json::Value settings_json(const FitJob& job) {
   const bool given = fo.init == phd::InitSource::Given, previous = fo.init == phd::InitSource::Previous;
   settings.set("init", given ? "given" : previous ? "previous frame" : "prior sample");
   settings.set("seed", double(fo.seed));
+  settings.set("hypotheses", fo.hypotheses);
   json::Value seq = json::Value::object();
   seq.set("on", job.sequence);
   seq.set("window", job.seq.window);
