@@ -92,7 +92,8 @@ void print_profile(const phd::StepProfile& p, int batch, double validation) {
     std::fprintf(stderr, "  %-10s %9.2f ms %5.1f %%\n", kv.first, 1e3 * kv.second / steps, all > 0 ? 100 * kv.second / all : 0.0);
 }
 
-int run_train(int argc, char** argv, phd::ProcessGroup& group) {
+// phd_train's options.
+Cli train_cli() {
   Cli cli("phd_train", "Train the shape-conditioned point prior (PointDiT) with rectified flow on synthetic samples of real motion.");
   cli.option("poses", "weights/data/cmu_poses.npz", "pose dataset (phd_data poses)")
       .option("body-model", "weights/body/phd_neutral.npz", "body model (.npz)")
@@ -122,6 +123,11 @@ int run_train(int argc, char** argv, phd::ProcessGroup& group) {
   cli.flag("resume", "continue from --checkpoint (same options: the run continues bit for bit)");
   cli.flag("profile", "print the per-part timing of the steps (synthesis, noise, forward, backward, optimiser, validation)");
   cli.flag("evaluate", "only validate the network the run starts from (--init, or --checkpoint with --resume) and exit");
+  return cli;
+}
+
+int run_train(int argc, char** argv, phd::ProcessGroup& group) {
+  Cli cli = train_cli();
   if (cli.parse_or_help(argc, argv)) return 0;
   phd::TrainOptions o;
   o.model.width = int(cli.integer("width", 1, 4096));
