@@ -7,6 +7,7 @@
 
 #include "phd/train/distributed.h"
 #include "phd/train/trainer.h"
+#include "tests/phd/train_fixtures.h"
 
 using namespace phd;
 
@@ -53,23 +54,8 @@ TEST_CASE("fold_in_order adds the parts in their order, then scales", "[distribu
 }
 
 namespace {
-const smpl::BodyModel& model() {
-  static const smpl::BodyModel m = smpl::BodyModel::load("weights/body/phd_neutral.npz");
-  return m;
-}
-PoseDataset tiny_dataset() {
-  PoseDataset d;
-  d.clip_names = {"01_01", "16_01"};
-  d.clip_subject = {1, 16};
-  d.clip_split = {0, 1};
-  nn::Rng rng(4);
-  for (int i = 0; i < 40; ++i) {
-    d.clip.push_back(i < 30 ? 0 : 1);
-    for (int k = 0; k < 72; ++k) d.poses.push_back(k < 3 ? 0.f : float(0.15 * rng.normal()));
-    d.transl.insert(d.transl.end(), {0.f, 0.f, 0.f});
-  }
-  return d;
-}
+const smpl::BodyModel& model() { return testutil::neutral_model(); }
+using testutil::tiny_dataset;
 TrainOptions tiny_options(int micro_batches) {
   TrainOptions o;
   o.model.width = 16;

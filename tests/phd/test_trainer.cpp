@@ -11,27 +11,13 @@
 #include "nn/io/safetensors.h"
 #include "nn/parallel.h"
 #include "phd/train/trainer.h"
+#include "tests/phd/train_fixtures.h"
 
 using namespace phd;
 
 namespace {
-const smpl::BodyModel& model() {
-  static const smpl::BodyModel m = smpl::BodyModel::load("weights/body/phd_neutral.npz");
-  return m;
-}
-PoseDataset tiny_dataset() {
-  PoseDataset d;
-  d.clip_names = {"01_01", "16_01"};
-  d.clip_subject = {1, 16};
-  d.clip_split = {0, 1};
-  nn::Rng rng(4);
-  for (int i = 0; i < 40; ++i) {
-    d.clip.push_back(i < 30 ? 0 : 1);
-    for (int k = 0; k < 72; ++k) d.poses.push_back(k < 3 ? 0.f : float(0.15 * rng.normal()));
-    d.transl.insert(d.transl.end(), {0.f, 0.f, 0.f});
-  }
-  return d;
-}
+const smpl::BodyModel& model() { return testutil::neutral_model(); }
+using testutil::tiny_dataset;
 TrainOptions tiny_options() {
   TrainOptions o;
   o.model.width = 16;
