@@ -8,6 +8,8 @@
 #include <memory>
 #include <sstream>
 #include <stdexcept>
+#include <string>
+#include <utility>
 
 #include "eval/baselines/smplify.h"
 #include "eval/metrics.h"
@@ -265,10 +267,16 @@ std::vector<Shapes> subject_shapes(const Benchmark& bench, const smpl::BodyModel
   return shapes;
 }
 
-// Method m's fits of subject s's frames with the shape fit_beta.
-std::vector<phd::FrameFit> fit_subject(const smpl::BodyModel& model, const phd::PointPrior* prior, const phd::Gmm* gmm, const Method& m,
-                                       const BenchSubject& sub, size_t s, const std::vector<double>& fit_beta, const EvalOptions& opt,
-                                       phd::FitTiming& timing) {
+// The per-frame fits made so far in one evaluation, by (subject, per_frame_key): the
+// sequence methods refine the same fits as phd (same options, same seed), made once.
+struct PerFrame {
+  std::vector<phd::FrameFit> fits;
+  phd::FitTiming timing;
+};
+using PerFrameMemo = std::map<std::pair<size_t, std::string>, PerFrame>;
+
+// The benchmark subject's frames as the fitters' inputs, with the method's start when it has one.
+std::vector<phd::FrameInput> frame_inputs(const Method& m, const BenchSubject& sub, size_t s, const EvalOptions& opt) {
   std::vector<phd::FrameInput> in;
   for (size_t f = 0; f < sub.frames.size(); ++f) {
     phd::FrameInput fi;
@@ -284,6 +292,23 @@ std::vector<phd::FrameFit> fit_subject(const smpl::BodyModel& model, const phd::
     }
     in.push_back(fi);
   }
+  return in;
+}
+
+// What decides a prior-guided method's per-frame fits (beside the shared options): methods
+// with the same key fit the same frames to the same results.
+std::string per_frame_key(const Method& m) {
+  char k[96];
+  std::snprintf(k, sizeof k, "%s/%d%d%d%d%d%d", shape_source_name(m.shape), int(m.optimise), int(m.prior), int(m.angle_term), int(m.init),
+                int(m.noisy_truth_init), int(m.structured_init));
+  return k;
+}
+
+// Method m's fits of subject s's frames with the shape fit_beta (per-frame fits through memo).
+std::vector<phd::FrameFit> fit_subject(const smpl::BodyModel& model, const phd::PointPrior* prior, const phd::Gmm* gmm, const Method& m,
+                                       const BenchSubject& sub, size_t s, const std::vector<double>& fit_beta, const EvalOptions& opt,
+                                       PerFrameMemo& memo, phd::FitTiming& timing) {
+  const std::vector<phd::FrameInput> in = frame_inputs(m, sub, s, opt);
   if (m.fitting == Fitting::SmplifyBaseline) {
     phd::SmplifyOptions sm;  // SMPLify's schedule: the camera stage, then the body, opt.iterations each
     sm.camera_iterations = sm.body_iterations = opt.iterations;
@@ -300,11 +325,20 @@ std::vector<phd::FrameFit> fit_subject(const smpl::BodyModel& model, const phd::
   fo.seed = opt.seed;
   fo.refresh_every = opt.refresh_every;
   fo.guidance = opt.guidance;
-  if (!m.sequence) return phd::Fitter(model, prior, fit_beta, fo).fit(in, &timing);
-  phd::SequenceOptions so;
+  auto it = memo.find({s, per_frame_key(m)});
+  if (it == memo.end()) {
+    PerFrame pf;
+    pf.fits = phd::Fitter(model, prior, fit_beta, fo).fit(in, &pf.timing);
+    it = memo.emplace(std::make_pair(s, per_frame_key(m)), std::move(pf)).first;
+  }
+  timing = it->second.timing;  // a reused fit counts its own time again: s/frame stays the method's own cost
+  if (!m.sequence) return it->second.fits;
+  phd::SequenceOptions so = opt.sequence;
   so.smooth = m.sequence_smooth;
   so.depth = m.sequence_depth;
-  return phd::SequenceFitter(model, prior, fit_beta, fo, so).fit(in, &timing).frames;
+  const phd::SequenceFit r = phd::SequenceFitter(model, prior, fit_beta, fo, so).refine(in, it->second.fits);
+  timing.total += r.seconds;
+  return r.frames;
 }
 
 // Adds subject sub's errors (sums over its fitted frames) into mr, and the truth's own mean
@@ -397,6 +431,7 @@ Report evaluate(const Benchmark& bench, const smpl::BodyModel& model, const phd:
   const std::vector<Shapes> shapes = subject_shapes(bench, model, prior, need_mean, opt, rep.shapes);
 
   const smpl::BodyLayer<double> layer(model);
+  PerFrameMemo memo;
   int done = 0;
   const int total = int(methods.size() * bench.subjects.size());
   for (const Method& m : methods) {
@@ -410,7 +445,7 @@ Report evaluate(const Benchmark& bench, const smpl::BodyModel& model, const phd:
       std::vector<double> fit_beta = shapes[s].get(m.shape);
       fit_beta.resize(size_t(m.shape == ShapeSource::Truth ? model.B : nb), 0.0);
       phd::FitTiming timing;
-      const std::vector<phd::FrameFit> fits = fit_subject(model, prior, gmm.get(), m, sub, s, fit_beta, opt, timing);
+      const std::vector<phd::FrameFit> fits = fit_subject(model, prior, gmm.get(), m, sub, s, fit_beta, opt, memo, timing);
       seconds += timing.total;
       network += timing.network;
       score_subject(model, layer, sub, fit_beta, fits, mr, truth_accel);
@@ -443,6 +478,7 @@ json::Value to_json(const Report& r) {
   o.set("shape_dims", r.options.shape_dims);
   o.set("hypotheses", r.options.fit.hypotheses);
   o.set("fit_changes", fit_option_changes(r.options.fit));
+  o.set("sequence_changes", sequence_option_changes(r.options.sequence));
   v.set("options", o);
   json::Value shapes = json::Value::array();
   for (const ShapeResult& s : r.shapes) {
@@ -519,6 +555,8 @@ std::string markdown(const Report& r, const std::string& command) {
   s += line;
   const std::string changes = fit_option_changes(r.options.fit);
   if (!changes.empty()) s += "Other fitting settings changed from the defaults: " + changes + ".\n\n";
+  const std::string seq_changes = sequence_option_changes(r.options.sequence);
+  if (!seq_changes.empty()) s += "Sequence-stage settings changed from the defaults: " + seq_changes + ".\n\n";
   s += "All errors in millimetres on the 24 skeleton joints (MVE/PA-MVE: all mesh vertices).\n\n";
   s += "## Table 1: pelvis-aligned\n\nAccelerations in mm/frame²: accel on the pelvis-aligned joints (the definition of VIBE, TCMR and "
        "WHAM), accel_cam on the camera-space joints; the last row is the truth's own mean acceleration.\n\n| method | MPJPE | "
@@ -589,16 +627,20 @@ std::string markdown(const Report& r, const std::string& command) {
 
 namespace {
 
-// The settings phd_eval --fit-set may change, by name.
-struct FitField {
+// A setting phd_eval --fit-set / --seq-set may change, by name: exactly one of d, i, b.
+template <class Options>
+struct Field {
   const char* name;
-  double phd::FitOptions::*d;
-  int phd::FitOptions::*i;
-  bool phd::FitOptions::*b;
+  double Options::*d;
+  int Options::*i;
+  bool Options::*b;
+  double lo = 0, hi = 1e300;  // the accepted range of a number; whole numbers for i
+  bool open = false;          // the range without its ends (a level in (0, 1), a width > 0)
 };
-const std::vector<FitField>& fit_fields() {
+
+const std::vector<Field<phd::FitOptions>>& fit_fields() {
   using F = phd::FitOptions;
-  static const std::vector<FitField> f = {
+  static const std::vector<Field<F>> f = {
       {"lambda_data", &F::lambda_data, nullptr, nullptr},
       {"lambda_prior", &F::lambda_prior, nullptr, nullptr},
       {"lambda_p", &F::lambda_p, nullptr, nullptr},
@@ -607,10 +649,10 @@ const std::vector<FitField>& fit_fields() {
       {"lr_theta", &F::lr_theta, nullptr, nullptr},
       {"lr_phi", &F::lr_phi, nullptr, nullptr},
       {"lr_p", &F::lr_p, nullptr, nullptr},
-      {"renoise_level", &F::renoise_level, nullptr, nullptr},
+      {"renoise_level", &F::renoise_level, nullptr, nullptr, 0, 1, true},
       {"robust_sigma", &F::robust_sigma, nullptr, nullptr},
-      {"hypotheses", nullptr, &F::hypotheses, nullptr},
-      {"hypothesis_warmup", nullptr, &F::hypothesis_warmup, nullptr},
+      {"hypotheses", nullptr, &F::hypotheses, nullptr, 1, 64},
+      {"hypothesis_warmup", nullptr, &F::hypothesis_warmup, nullptr, 0, 1e6},
       {"hypothesis_average", nullptr, nullptr, &F::hypothesis_average},
       {"angle_term", nullptr, nullptr, &F::angle_term},
       {"keypoint_schedule", nullptr, nullptr, &F::keypoint_schedule},
@@ -619,55 +661,96 @@ const std::vector<FitField>& fit_fields() {
   return f;
 }
 
-}  // namespace
+const std::vector<Field<phd::SequenceOptions>>& sequence_fields() {
+  using S = phd::SequenceOptions;
+  static const std::vector<Field<S>> f = {
+      {"window", nullptr, &S::window, nullptr, 4, 4096},
+      {"overlap", nullptr, &S::overlap, nullptr, 0, 4093},
+      {"iterations", nullptr, &S::iterations, nullptr, 0, 1e6},
+      {"lr_theta", &S::lr_theta, nullptr, nullptr},
+      {"lr_phi", &S::lr_phi, nullptr, nullptr},
+      {"lr_p", &S::lr_p, nullptr, nullptr},
+      {"lr_final", &S::lr_final, nullptr, nullptr, 0, 1},
+      {"lambda_data", &S::lambda_data, nullptr, nullptr},
+      {"robust_sigma", &S::robust_sigma, nullptr, nullptr},
+      {"lambda_joints", &S::lambda_joints, nullptr, nullptr},
+      {"lambda_theta", &S::lambda_theta, nullptr, nullptr},
+      {"lambda_pelvis", &S::lambda_pelvis, nullptr, nullptr},
+      {"lambda_smooth", &S::lambda_smooth, nullptr, nullptr},
+      {"eps_smooth", &S::eps_smooth, nullptr, nullptr, 0, 1e300, true},
+      {"lambda_depth", &S::lambda_depth, nullptr, nullptr},
+      {"eps_depth", &S::eps_depth, nullptr, nullptr, 0, 1e300, true},
+      {"cut_fraction", &S::cut_fraction, nullptr, nullptr, 0, 1e300, true},
+  };
+  return f;
+}
 
-void set_fit_option(phd::FitOptions& fo, const std::string& assignment) {
+template <class Options>
+void set_option(const std::vector<Field<Options>>& fields, const char* what, Options& o, const std::string& assignment) {
   const size_t eq = assignment.find('=');
   const std::string name = assignment.substr(0, eq);
-  for (const FitField& f : fit_fields()) {
+  for (const Field<Options>& f : fields) {
     if (name != f.name) continue;
     if (eq == std::string::npos) throw std::invalid_argument("'" + assignment + "': expected name=value");
     const std::string text = assignment.substr(eq + 1);
     char* end = nullptr;
     const double v = std::strtod(text.c_str(), &end);
     if (text.empty() || *end != 0 || !std::isfinite(v)) throw std::invalid_argument("'" + assignment + "': the value is not a number");
-    if (f.d) {
-      if (v < 0) throw std::invalid_argument("'" + assignment + "': the value must be >= 0");
-      fo.*f.d = v;
-    } else if (f.i) {
-      if (v != std::floor(v) || v < 0 || v > 1e6)
-        throw std::invalid_argument("'" + assignment + "': the value must be a whole number >= 0");
-      if (std::string(f.name) == "hypotheses" && v < 1) throw std::invalid_argument("'" + assignment + "': at least 1 hypothesis");
-      fo.*f.i = int(v);
-    } else {
+    char range[96];
+    if (f.b) {
       if (v != 0 && v != 1) throw std::invalid_argument("'" + assignment + "': the value must be 0 or 1");
-      fo.*f.b = v != 0;
+      o.*f.b = v != 0;
+      return;
     }
-    if (std::string(f.name) == "renoise_level" && !(v > 0 && v < 1))
-      throw std::invalid_argument("'" + assignment + "': the re-noise level must be in (0, 1)");
+    if (v < f.lo || v > f.hi || (f.open && (v == f.lo || v == f.hi)) || (f.i && v != std::floor(v))) {
+      const char* kind = f.i ? "a whole number" : "a number";
+      if (f.hi < 1e300)
+        std::snprintf(range, sizeof range, "%s in %c%g, %g%c", kind, f.open ? '(' : '[', f.lo, f.hi, f.open ? ')' : ']');
+      else
+        std::snprintf(range, sizeof range, "%s %s %g", kind, f.open ? ">" : ">=", f.lo);
+      throw std::invalid_argument("'" + assignment + "': the value must be " + range);
+    }
+    if (f.d)
+      o.*f.d = v;
+    else
+      o.*f.i = int(v);
     return;
   }
   std::string names;
-  for (const FitField& f : fit_fields()) names += (names.empty() ? "" : ", ") + std::string(f.name);
-  throw std::invalid_argument("unknown fitting setting '" + name + "' (known: " + names + ")");
+  for (const Field<Options>& f : fields) names += (names.empty() ? "" : ", ") + std::string(f.name);
+  throw std::invalid_argument("unknown " + std::string(what) + " setting '" + name + "' (known: " + names + ")");
 }
 
-std::string fit_option_changes(const phd::FitOptions& fo) {
-  const phd::FitOptions d;
+template <class Options>
+std::string option_changes(const std::vector<Field<Options>>& fields, const Options& o, const int Options::*skip = nullptr) {
+  const Options d{};
   std::string out;
   char buf[64];
-  for (const FitField& f : fit_fields()) {
-    if (f.d && fo.*f.d != d.*f.d)
-      std::snprintf(buf, sizeof buf, "%s=%g", f.name, fo.*f.d);
-    else if (f.i && f.i != &phd::FitOptions::hypotheses && fo.*f.i != d.*f.i)
-      std::snprintf(buf, sizeof buf, "%s=%d", f.name, fo.*f.i);
-    else if (f.b && fo.*f.b != d.*f.b)
-      std::snprintf(buf, sizeof buf, "%s=%d", f.name, int(fo.*f.b));
+  for (const Field<Options>& f : fields) {
+    if (f.d && o.*f.d != d.*f.d)
+      std::snprintf(buf, sizeof buf, "%s=%g", f.name, o.*f.d);
+    else if (f.i && f.i != skip && o.*f.i != d.*f.i)
+      std::snprintf(buf, sizeof buf, "%s=%d", f.name, o.*f.i);
+    else if (f.b && o.*f.b != d.*f.b)
+      std::snprintf(buf, sizeof buf, "%s=%d", f.name, int(o.*f.b));
     else
       continue;
     out += (out.empty() ? "" : ", ") + std::string(buf);
   }
   return out;
 }
+
+}  // namespace
+
+void set_fit_option(phd::FitOptions& fo, const std::string& assignment) { set_option(fit_fields(), "fitting", fo, assignment); }
+
+// hypotheses has its own line in the reports.
+std::string fit_option_changes(const phd::FitOptions& fo) { return option_changes(fit_fields(), fo, &phd::FitOptions::hypotheses); }
+
+void set_sequence_option(phd::SequenceOptions& so, const std::string& assignment) {
+  set_option(sequence_fields(), "sequence-stage", so, assignment);
+}
+
+std::string sequence_option_changes(const phd::SequenceOptions& so) { return option_changes(sequence_fields(), so); }
 
 }  // namespace eval

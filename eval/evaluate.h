@@ -62,6 +62,8 @@ struct EvalOptions {
   // method starts from these, then sets its own (prior, angle term, init) and the fields
   // above. A method without optimisation (`sample`) keeps one hypothesis.
   phd::FitOptions fit;
+  // The sequence methods' stage (phd-seq*): these, then each method's own smooth / depth.
+  phd::SequenceOptions sequence;
 };
 
 // name=value into the fitting settings (phd_eval --fit-set): lambda_data, lambda_prior,
@@ -72,6 +74,13 @@ struct EvalOptions {
 void set_fit_option(phd::FitOptions& fo, const std::string& assignment);
 // The settings that differ from the defaults, as "name=value, ..." (empty: none).
 std::string fit_option_changes(const phd::FitOptions& fo);
+// name=value into the sequence stage's settings (phd_eval --seq-set): window, overlap,
+// iterations, lr_theta, lr_phi, lr_p, lr_final, lambda_data, robust_sigma, lambda_joints,
+// lambda_theta, lambda_pelvis, lambda_smooth, eps_smooth, lambda_depth, eps_depth,
+// cut_fraction (phd/fit/sequence.h). Throws std::invalid_argument as set_fit_option (window -
+// overlap >= 3 is the caller's to check once all are set).
+void set_sequence_option(phd::SequenceOptions& so, const std::string& assignment);
+std::string sequence_option_changes(const phd::SequenceOptions& so);
 
 // A regressor-like start with structured errors (docs/method.md §11), from the true pose
 // [72] (camera axes): 10 body parts (hips, knees, spine, neck, shoulders, elbows) each

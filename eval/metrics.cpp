@@ -29,7 +29,7 @@ double c_mpjpe(const float* a, const float* b, int n) {
   return s / n;
 }
 
-double pa_mpjpe(const float* a, const float* b, int n) {
+double pa_mpjpe(const float* a, const float* b, int n, double* per_point) {
   Eigen::MatrixXd A(3, n), B(3, n);
   for (int j = 0; j < n; ++j)
     for (int c = 0; c < 3; ++c) {
@@ -47,7 +47,11 @@ double pa_mpjpe(const float* a, const float* b, int n) {
   const double var = A.squaredNorm();
   const double s = var > 0 ? (svd.singularValues().asDiagonal() * D).trace() / var : 1.0;
   double e = 0;
-  for (int j = 0; j < n; ++j) e += (s * R * A.col(j) - B.col(j)).norm();
+  for (int j = 0; j < n; ++j) {
+    const double d = (s * R * A.col(j) - B.col(j)).norm();
+    if (per_point) per_point[j] = d;
+    e += d;
+  }
   return e / n;
 }
 

@@ -9,8 +9,8 @@ namespace eval {
 // Mean per-joint position error after aligning the pelvis (joint 0) of a onto b's.
 double mpjpe(const float* a, const float* b, int n);
 // The same after the similarity transform (rotation, translation, scale) that best
-// maps a onto b (Umeyama / Procrustes).
-double pa_mpjpe(const float* a, const float* b, int n);
+// maps a onto b (Umeyama / Procrustes); per_point[n], when given, gets each point's error.
+double pa_mpjpe(const float* a, const float* b, int n, double* per_point = nullptr);
 // Without any alignment (camera coordinates).
 double c_mpjpe(const float* a, const float* b, int n);
 

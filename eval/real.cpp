@@ -97,7 +97,9 @@ RealScores score_real(const std::vector<RealFit>& fits, const RealTruth& truth) 
         tf[3 * k + d] = float(t[size_t(3 * k + d)]);
       }
     ++s.scored;
-    pa.push_back(1e3 * pa_mpjpe(pf, tf, kRealPoints));
+    double by_point[kRealPoints];
+    pa.push_back(1e3 * pa_mpjpe(pf, tf, kRealPoints, by_point));
+    for (int k = 0; k < kRealPoints; ++k) s.point_pa_mm[k] += 1e3 * by_point[k];
     const float rp[3] = {0.5f * (pf[0] + pf[3]), 0.5f * (pf[1] + pf[4]), 0.5f * (pf[2] + pf[5])};
     const float rt[3] = {0.5f * (tf[0] + tf[3]), 0.5f * (tf[1] + tf[4]), 0.5f * (tf[2] + tf[5])};
     root.push_back(1e3 * aligned_error(pf, tf, kRealPoints, rp, rt));
@@ -111,6 +113,7 @@ RealScores score_real(const std::vector<RealFit>& fits, const RealTruth& truth) 
     prev_truth_z = tz;
   }
   s.pa_mpjpe_mm = mean(pa);
+  for (double& e : s.point_pa_mm) e /= std::max(s.scored, 1);
   s.root_aligned_mm = mean(root);
   s.depth_mean_mm = mean(depth);
   std::vector<double> abs_depth;

@@ -9,7 +9,7 @@
 // (from which the pseudo-truth is triangulated) sit to within a few centimetres.
 //
 // Figures (frames where the fit and all matched points exist):
-//   PA-MPJPE      after the best similarity transform, over the matched points
+//   PA-MPJPE      after the best similarity transform, over the matched points (and by point)
 //   root-aligned  mean point error after moving the fit's mid-hip onto the truth's
 //   depth         mid-hip z of the fit minus the truth's: mean (signed), median |.|, frames > 0.5 m off
 //   facing        angle between the fit's and the truth's left-right axis (hips + shoulders), degrees
@@ -47,6 +47,7 @@ struct RealScores {
   int depth_over_500mm = 0;
   double facing_mean_deg = 0, facing_median_deg = 0;
   double jump_median_mm = 0, jump_max_mm = 0, truth_jump_median_mm = 0;
+  double point_pa_mm[kRealPoints] = {};  // each point's mean error after the frame's similarity alignment (PA-MPJPE by point)
 };
 // fits[i] is truth frame i (fits may be shorter: the rest count as not fitted).
 RealScores score_real(const std::vector<RealFit>& fits, const RealTruth& truth);

@@ -3,7 +3,9 @@
 // depth-jump figures; and the truth file's reader rejects what it cannot use.
 #include <catch2/catch.hpp>
 
+#include <algorithm>
 #include <cmath>
+#include <string>
 
 #include "eval/real.h"
 #include "nn/io/io.h"
@@ -58,6 +60,19 @@ TEST_CASE("real-recording scores on known answers", "[eval][real]") {
   CHECK(b.facing_mean_deg == Approx(10).margin(0.1));  // 0, 0, 40, 0
   CHECK(b.facing_median_deg == Approx(0).margin(0.1));
   CHECK(b.jump_max_mm == Approx(610).margin(0.1));
+  // One point (the left wrist) 0.13 m off in every frame: the by-point figures find it.
+  std::vector<RealFit> wrist = perfect;
+  for (RealFit& r : wrist) r.joints45[size_t(3 * eval::kRealPointJoint[11])] += 0.13f;
+  const RealScores c = score_real(wrist, t);
+  double others = 0;
+  for (int k = 0; k < eval::kRealPoints; ++k)
+    if (k != 11) others = std::max(others, c.point_pa_mm[k]);
+  CHECK(std::string(eval::kRealPointNames[11]) == "LWrist");
+  CHECK(c.point_pa_mm[11] > 5 * others);  // the alignment spreads a little of it over the rest
+  CHECK(c.pa_mpjpe_mm > 0);
+  double mean = 0;
+  for (double e : c.point_pa_mm) mean += e / eval::kRealPoints;
+  CHECK(mean == Approx(c.pa_mpjpe_mm).epsilon(1e-9));
 }
 
 TEST_CASE("the real-recording truth reader names the file and the problem", "[eval][real][io]") {

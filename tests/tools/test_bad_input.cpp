@@ -254,6 +254,16 @@ TEST_CASE("phd_eval refuses bad options and bad benchmarks", "[app]") {
       {"--out empty", app::eval_main, {"phd_eval", "--out", ""}, 2, {"--out", "nothing"}, {}},
       {"truth.json without beta", app::eval_main, args({"--bench", no_beta}), 1, {"subject_00/truth.json", "missing key \"beta\""}, none},
       {"unknown method", app::eval_main, args({"--methods", "bogus"}), 2, {"--methods", "bogus"}, none},
+      {"--seq-set unknown", app::eval_main, args({"--seq-set", "lambda_bogus=1"}), 2, {"--seq-set", "lambda_bogus", "known: window"}, none},
+      {"--seq-set negative", app::eval_main, args({"--seq-set", "lambda_smooth=-1"}), 2, {"--seq-set", "lambda_smooth=-1", ">= 0"}, none},
+      {"--seq-set eps 0", app::eval_main, args({"--seq-set", "eps_smooth=0"}), 2, {"--seq-set", "eps_smooth=0", "> 0"}, none},
+      {"--seq-set window - overlap < 3",
+       app::eval_main,
+       args({"--seq-set", "window=10,overlap=8"}),
+       2,
+       {"--seq-set", "window 10, overlap 8"},
+       none},
+      {"--fit-set renoise 1", app::eval_main, args({"--fit-set", "renoise_level=1"}), 2, {"--fit-set", "(0, 1)"}, none},
   };
   check_cases(cases);
 }

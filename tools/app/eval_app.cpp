@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <climits>
 #include <cstdio>
+#include <functional>
 #include <string>
 
 #include "eval/evaluate.h"
@@ -17,6 +18,20 @@
 namespace app {
 
 namespace {
+
+// Each name=value of a comma-separated list into set; its std::invalid_argument becomes a
+// UsageError naming the option.
+void for_each_assignment(const std::string& list, const char* option, const std::function<void(const std::string&)>& set) {
+  for (size_t at = 0; at < list.size();) {
+    const size_t comma = std::min(list.find(',', at), list.size());
+    try {
+      if (comma > at) set(list.substr(at, comma - at));
+    } catch (const std::invalid_argument& e) {
+      throw UsageError(std::string(option) + ": " + e.what());
+    }
+    at = comma + 1;
+  }
+}
 
 // --real: the folders, and phd_fit's options from ours.
 int run_real(const Cli& cli) {
@@ -59,6 +74,10 @@ int run_eval(int argc, char** argv) {
       .option("fit-set", "",
               "other fitting settings, name=value[,name=value...] (lambda_data, lambda_prior, lambda_p, lambda_phi, lambda_theta, "
               "lr_theta, lr_phi, lr_p, angle_term, renoise_level, robust_sigma, hypothesis_warmup, keypoint_schedule, resolve_pelvis)")
+      .option("seq-set", "",
+              "the sequence stage's settings (methods phd-seq*), name=value[,name=value...] (window, overlap, iterations, lr_theta, "
+              "lr_phi, lr_p, lr_final, lambda_data, robust_sigma, lambda_joints, lambda_theta, lambda_pelvis, lambda_smooth, "
+              "eps_smooth, lambda_depth, eps_depth, cut_fraction)")
       .option("body-model", "weights/body/phd_neutral.npz", "body model (.npz)")
       .option("weights", "weights/pointdit.safetensors", "PointDiT weights")
       .option("out", "out/eval", "output folder: results.json and report.md")
@@ -85,16 +104,11 @@ int run_eval(int argc, char** argv) {
   opt.seed = uint64_t(cli.integer("seed", 0, LONG_MAX));
   opt.refresh_every = int(cli.integer("refresh-every", 1, 1000000));
   opt.guidance = cli.num("guidance", 0, 20);
-  const std::string sets = cli.str("fit-set");
-  for (size_t at = 0; at < sets.size();) {
-    const size_t comma = std::min(sets.find(',', at), sets.size());
-    try {
-      if (comma > at) eval::set_fit_option(opt.fit, sets.substr(at, comma - at));
-    } catch (const std::invalid_argument& e) {
-      throw UsageError(std::string("--fit-set: ") + e.what());
-    }
-    at = comma + 1;
-  }
+  for_each_assignment(cli.str("fit-set"), "--fit-set", [&](const std::string& a) { eval::set_fit_option(opt.fit, a); });
+  for_each_assignment(cli.str("seq-set"), "--seq-set", [&](const std::string& a) { eval::set_sequence_option(opt.sequence, a); });
+  if (opt.sequence.window - opt.sequence.overlap < 3)
+    throw UsageError("--seq-set: window - overlap must be at least 3 (window " + std::to_string(opt.sequence.window) + ", overlap " +
+                     std::to_string(opt.sequence.overlap) + ")");
   opt.fit.hypotheses = int(cli.integer("hypotheses", 1, 64));
   const int subjects = int(cli.integer("subjects", 0, 1000000)), frames = int(cli.integer("frames", 0, 1000000));
   const std::string out = cli.output_path("out");

@@ -87,6 +87,11 @@ int run_real_eval(const RealEvalJob& job) {
       "| recording | frames scored | frames flagged | PA-MPJPE (mm) | root-aligned (mm) | mid-hip depth error, mean (mm) | median abs (mm) "
       "| "
       "frames > 0.5 m | facing error mean / median (deg) | depth jump median / max (mm) |\n|---|---|---|---|---|---|---|---|---|---|\n";
+  std::string by_point = "| recording |";
+  for (const char* n : eval::kRealPointNames) by_point += std::string(" ") + n + " |";
+  by_point += "\n|---|";
+  for (int k = 0; k < eval::kRealPoints; ++k) by_point += "---|";
+  by_point += "\n";
   for (const std::string& dir : job.dirs) {
     const std::string name = base_name(dir);
     const eval::RealTruth truth = eval::load_real_truth(dir + "/truth_markers_camera.json");
@@ -100,11 +105,14 @@ int run_real_eval(const RealEvalJob& job) {
     for (const json::Value& f : results.at("frames").elements()) flagged += f.at("flags").size() > 0;
     const eval::RealScores s = eval::score_real(read_fits(out + "/results.json"), truth);
     md += row(name, s, flagged) + "\n";
+    by_point += "| " + name + " |";
+    for (double e : s.point_pa_mm) by_point += " " + std::to_string(int(std::lround(e))) + " |";
+    by_point += "\n";
   }
   std::string report =
       "# Real recordings\n\nphd_fit on each folder as a user runs it (raw detector files), scored against the folder's "
       "3D pseudo-truth (eval/real.h: 13 points, hips, knees, ankles, shoulders, elbows, wrists, nose).\n\n" +
-      md;
+      md + "\nPA-MPJPE by point (mm, the mean over the scored frames of each point's error after the frame's alignment):\n\n" + by_point;
   nn::write_file_atomic(job.out + "/real_report.md", report);
   std::printf("%s\nwrote %s/real_report.md\n", report.c_str(), job.out.c_str());
   return 0;

@@ -11,9 +11,10 @@
 # Each (configuration, iterations, seed) runs
 #   ./phd_eval --bench $BENCH --methods $METHODS --iterations N --seed S ARGS --out OUT/name-itN-sS
 # with OMP_NUM_THREADS=1 under nice, $JOBS at a time (default 2), and appends a line to
-# OUT/summary.tsv: name, iterations, seed, then per method MPJPE, PA-MPJPE, C-MPJPE (mm) and
-# s/frame. Defaults: BENCH=out/tune-s2 (made by ./phd_data benchmark --split val --subjects
-# 8 --frames 30 --seed 2 --out out/tune-s2), METHODS=phd,phd-no-angle.
+# OUT/summary.tsv: name, iterations, seed, then per method MPJPE, PA-MPJPE, C-MPJPE (mm),
+# s/frame, accel and accel_cam (mm/frame^2; the sequence stage's settings: --seq-set).
+# Defaults: BENCH=out/tune-s2 (made by ./phd_data benchmark --split val --subjects 8
+# --frames 30 --seed 2 --out out/tune-s2), METHODS=phd,phd-no-angle.
 set -eu
 CONFIGS=$1
 OUT=${2:-out/sweep}
@@ -32,9 +33,9 @@ one() {  # name iterations seed args...
   fi
   line=$(printf '%s\t%s\t%s' "$name" "$it" "$seed")
   for m in $(echo "$METHODS" | tr ',' ' '); do
-    t1=$(awk -F'|' -v m=" $m " '/^## Table 1/{t=1} /^## Table 2/{t=0} t && $2==m {gsub(/ /,""); print $3 "\t" $4 "\t" $10; exit}' "$dir/report.md")
+    t1=$(awk -F'|' -v m=" $m " '/^## Table 1/{t=1} /^## Table 2/{t=0} t && $2==m {gsub(/ /,""); print $3 "\t" $4 "\t" $10 "\t" $8 "\t" $9; exit}' "$dir/report.md")
     t2=$(awk -F'|' -v m=" $m " '/^## Table 2/{t=1} /^## Table 3/{t=0} t && $2==m {gsub(/ /,""); print $3; exit}' "$dir/report.md")
-    line=$(printf '%s\t%s\t%s' "$line" "$m" "$(echo "$t1" | cut -f1,2)	$t2	$(echo "$t1" | cut -f3)")
+    line=$(printf '%s\t%s\t%s' "$line" "$m" "$(echo "$t1" | cut -f1,2)	$t2	$(echo "$t1" | cut -f3-5)")
   done
   printf '%s\n' "$line" >>"$OUT/summary.tsv"
 }
