@@ -65,7 +65,7 @@ const std::vector<Method>& known_methods() {
             "the full method started from the truth with a regressor's structured errors (parts turned 10-20 deg, yaw, swapped limbs)");
     x->init = InitSource::Given;
     x->structured_init = true;
-    x = add("phd-previous-init", "the full method, each frame started from the previous one");
+    x = add("phd-previous-init", "the full method, each frame started from the previous one (chains side by side, FitOptions::min_chain)");
     x->init = InitSource::Previous;
     x = add("phd-seq", "the full method, then the sequence stage over each subject's frames (phd/fit/sequence.h)");
     x->sequence = true;
@@ -75,6 +75,9 @@ const std::vector<Method>& known_methods() {
     x = add("phd-seq-no-depth", "the sequence stage without the pelvis depth's acceleration term");
     x->sequence = true;
     x->sequence_depth = false;
+    x = add("phd-seq-previous-init", "phd-previous-init's fits, then the sequence stage");
+    x->sequence = true;
+    x->init = InitSource::Previous;
     x = add("data-zero-shape", "data term only with the zero shape");
     x->prior = false;
     x->shape = ShapeSource::Zero;
@@ -523,7 +526,7 @@ std::string temporal_table(const Report& r) {
   std::string rows;
   int n = 0;
   char line[256];
-  for (const char* name : {"phd", "phd-previous-init", "phd-seq", "phd-seq-no-smooth", "phd-seq-no-depth"})
+  for (const char* name : {"phd", "phd-previous-init", "phd-seq", "phd-seq-no-smooth", "phd-seq-no-depth", "phd-seq-previous-init"})
     for (const MethodResult& m : r.methods)
       if (m.name == name) {
         ++n;
@@ -653,6 +656,7 @@ const std::vector<Field<phd::FitOptions>>& fit_fields() {
       {"robust_sigma", &F::robust_sigma, nullptr, nullptr},
       {"hypotheses", nullptr, &F::hypotheses, nullptr, 1, 64},
       {"hypothesis_warmup", nullptr, &F::hypothesis_warmup, nullptr, 0, 1e6},
+      {"min_chain", nullptr, &F::min_chain, nullptr, 1, 1e6},
       {"hypothesis_average", nullptr, nullptr, &F::hypothesis_average},
       {"angle_term", nullptr, nullptr, &F::angle_term},
       {"keypoint_schedule", nullptr, nullptr, &F::keypoint_schedule},

@@ -160,6 +160,43 @@ std::vector<std::vector<double>> Fitter::prior_init(const std::vector<FrameInput
   return out;
 }
 
+std::vector<double> Fitter::rest_start() const {
+  // No prior: upright, facing the camera, in the model's rest pose.
+  std::vector<double> p(kPoseDims, 0.0);
+  const smpl::Vec3 a = smpl::matrix_to_axis_angle(facing_camera());
+  for (int c = 0; c < 3; ++c) p[size_t(c)] = a[c];
+  return p;
+}
+
+void Fitter::fit_chains(const std::vector<FrameInput>& frames, const std::vector<int>& good, std::vector<FrameFit>& out, FitTiming& timing,
+                        const std::function<void(int, int)>& progress) const {
+  const int n = int(good.size());
+  const int chains = std::max(1, std::min(opt_.batch, n / std::max(1, opt_.min_chain)));
+  // Chain c holds good[first[c], first[c + 1]); step i fits the i-th frame of every chain.
+  std::vector<int> first(size_t(chains) + 1);
+  for (int c = 0; c <= chains; ++c) first[size_t(c)] = int(int64_t(c) * n / chains);
+  std::vector<std::vector<double>> prev(static_cast<size_t>(chains));
+  int done = 0;
+  for (int i = 0; done < n; ++i) {
+    std::vector<int> idx, fresh, chain;
+    for (int c = 0; c < chains; ++c)
+      if (first[size_t(c)] + i < first[size_t(c) + 1]) {
+        idx.push_back(good[size_t(first[size_t(c)] + i)]);
+        chain.push_back(c);
+        if (i == 0) fresh.push_back(idx.back());
+      }
+    std::vector<std::vector<double>> init;
+    if (i == 0)
+      init = prior_ ? prior_init(frames, fresh, {}, timing) : std::vector<std::vector<double>>(fresh.size(), rest_start());
+    else
+      for (int c : chain) init.push_back(prev[size_t(c)]);
+    fit_batch(frames, idx, out, init, timing);
+    for (size_t r = 0; r < idx.size(); ++r) prev[size_t(chain[r])].assign(out[size_t(idx[r])].pose, out[size_t(idx[r])].pose + kPoseDims);
+    done += int(idx.size());
+    if (progress) progress(done, n);
+  }
+}
+
 std::vector<FrameFit> Fitter::fit(const std::vector<FrameInput>& frames, FitTiming* timing_out,
                                   const std::function<void(int, int)>& progress) const {
   const auto t0 = clock_type::now();
@@ -169,26 +206,7 @@ std::vector<FrameFit> Fitter::fit(const std::vector<FrameInput>& frames, FitTimi
   for (size_t i = 0; i < frames.size(); ++i)
     if (has_usable_keypoints(frames[i])) good.push_back(int(i));
   if (opt_.init == InitSource::Previous) {
-    std::vector<double> prev;
-    for (const int& f : good) {
-      std::vector<std::vector<double>> init;
-      if (prev.empty()) {
-        if (prior_) {
-          init = prior_init(frames, {f}, {}, timing);
-        } else {
-          // No prior: upright, facing the camera, in the model's rest pose.
-          std::vector<double> p(kPoseDims, 0.0);
-          const smpl::Vec3 a = smpl::matrix_to_axis_angle(facing_camera());
-          for (int c = 0; c < 3; ++c) p[size_t(c)] = a[c];
-          init.push_back(p);
-        }
-      } else {
-        init.push_back(prev);
-      }
-      fit_batch(frames, {f}, out, init, timing);
-      prev.assign(out[size_t(f)].pose, out[size_t(f)].pose + kPoseDims);
-      if (progress) progress(int(&f - good.data()) + 1, int(good.size()));
-    }
+    fit_chains(frames, good, out, timing, progress);
   } else {
     for (size_t b = 0; b < good.size(); b += size_t(opt_.batch)) {
       const std::vector<int> idx(good.begin() + long(b), good.begin() + long(std::min(good.size(), b + size_t(opt_.batch))));

@@ -114,6 +114,11 @@ struct FitOptions {
   // pelvis-relative), read by the point fitter (the warm-up is then unused).
   bool hypothesis_average = false;
   int batch = 32;  // frames fitted together (one network call per sampler step)
+  // InitSource::Previous: the frames are cut into up to `batch` contiguous chains of at
+  // least min_chain frames (fewer, longer chains for a short video), fitted side by side:
+  // a chain's first frame starts from a prior sample, each later one from the frame before
+  // it. batch 1 (or fewer than 2 * min_chain frames) is one chain, frame after frame.
+  int min_chain = 8;
   uint64_t seed = 1;
 };
 
@@ -173,7 +178,8 @@ class Fitter {
   const FitOptions& options() const { return opt_; }
 
   // Fits the frames: in batches of opt.batch when each frame starts on its own (prior
-  // sample or given init), one after another when each starts from the previous one.
+  // sample or given init), in side-by-side chains when each starts from the previous one
+  // (FitOptions::min_chain).
   // Frames without a usable keypoint (fewer than 2 with confidence) come back !ok.
   // Deterministic for any thread count (each frame's draws from its own stream).
   // progress(done, total) after each batch (or frame, when fitted one after another).
@@ -195,6 +201,11 @@ class Fitter {
   // The same from opt.hypotheses prior samples per frame, the best kept after the warm-up.
   void fit_hypotheses(const std::vector<FrameInput>& frames, const std::vector<int>& idx, std::vector<FrameFit>& out,
                       FitTiming& timing) const;
+  // InitSource::Previous: the usable frames `good` as chains (FitOptions::min_chain).
+  void fit_chains(const std::vector<FrameInput>& frames, const std::vector<int>& good, std::vector<FrameFit>& out, FitTiming& timing,
+                  const std::function<void(int, int)>& progress) const;
+  // The start without a prior: upright, facing the camera, the rest pose.
+  std::vector<double> rest_start() const;
   // Iterations [from, to) of a batch's optimisation.
   void run(FitState& s, int from, int to) const;
   // Prior samples for frames idx (their streams of `round`; -1: the initial sample;

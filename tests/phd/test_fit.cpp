@@ -1,6 +1,6 @@
 // The fitting loop (docs/method.md §7): the data term falls from a bad start; a frame's
 // result does not depend on its batch or the thread count; frames without keypoints
-// are skipped; one keypoint 500 px off moves the pelvis metres with the plain data term
+// are skipped; previous-frame starts chain as documented; one keypoint 500 px off moves the pelvis metres with the plain data term
 // and centimetres with the robust one; with the shipped prior, point distillation ends
 // nearer the truth than the data term alone on a small fixed synthetic set.
 #include <catch2/catch.hpp>
@@ -96,6 +96,39 @@ TEST_CASE("a frame's fit does not depend on its batch or the thread count", "[fi
   const std::vector<FrameFit> b = Fitter(model(), nullptr, beta, opt).fit(in);
   nn::set_threads(saved);
   for (size_t i = 0; i < in.size(); ++i) CHECK(std::memcmp(a[i].pose, b[i].pose, sizeof a[i].pose) == 0);
+}
+
+TEST_CASE("previous-frame starts: chains side by side, each frame from the one before it in its chain", "[fit][previous]") {
+  const std::vector<double> beta(10, 0.0);
+  const std::vector<Observation> obs = observations(9, 34, beta);
+  std::vector<FrameInput> in = inputs(obs);
+  for (int k = 0; k < 17; ++k) in[5].coco[k * 3 + 2] = 0;  // skipped: its chain goes on from frame 4
+  FitOptions opt;
+  opt.prior = false;  // no prior: a chain starts upright, facing the camera
+  opt.init = InitSource::Previous;
+  opt.iterations = 4;
+  opt.min_chain = 4;  // 8 usable frames: the chains {0, 1, 2, 3} and {4, 6, 7, 8}
+  auto same = [](const double* a, const double* b) { return std::memcmp(a, b, 72 * sizeof(double)) == 0; };
+  const int saved = nn::max_threads();
+  nn::set_threads(1);
+  const std::vector<FrameFit> a = Fitter(model(), nullptr, beta, opt).fit(in);
+  nn::set_threads(2);
+  const std::vector<FrameFit> b = Fitter(model(), nullptr, beta, opt).fit(in);
+  nn::set_threads(saved);
+  CHECK_FALSE(a[5].ok);
+  for (int f : {0, 1, 2, 3, 4, 6, 7, 8}) {
+    REQUIRE(a[size_t(f)].ok);
+    CHECK(same(a[size_t(f)].pose, b[size_t(f)].pose));  // bit-identical with 1 and 2 threads
+  }
+  for (int f : {1, 2, 3, 7, 8}) CHECK(same(a[size_t(f)].init_pose, a[size_t(f - 1)].pose));
+  CHECK(same(a[6].init_pose, a[4].pose));
+  CHECK(same(a[4].init_pose, a[0].init_pose));  // the second chain's own start
+  CHECK_FALSE(same(a[4].init_pose, a[3].pose));
+  // Batch 1: one chain, frame after frame.
+  opt.batch = 1;
+  const std::vector<FrameFit> c = Fitter(model(), nullptr, beta, opt).fit(in);
+  CHECK(same(c[4].init_pose, c[3].pose));
+  for (int f : {0, 1, 2, 3}) CHECK(same(c[size_t(f)].pose, a[size_t(f)].pose));  // the first chain is the same either way
 }
 
 TEST_CASE("frames without keypoints are skipped, the rest fitted", "[fit]") {
