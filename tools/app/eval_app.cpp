@@ -73,7 +73,8 @@ int run_eval(int argc, char** argv) {
               "prior samples per frame, the best by the fitting objective kept after the warm-up (1: one start)")
       .option("fit-set", "",
               "other fitting settings, name=value[,name=value...] (lambda_data, lambda_prior, lambda_p, lambda_phi, lambda_theta, "
-              "lr_theta, lr_phi, lr_p, angle_term, renoise_level, robust_sigma, hypothesis_warmup, min_chain, keypoint_schedule, resolve_pelvis)")
+              "lr_theta, lr_phi, lr_p, angle_term, renoise_level, robust_sigma, hypothesis_warmup, min_chain, keypoint_schedule, "
+              "resolve_pelvis)")
       .option("seq-set", "",
               "the sequence stage's settings (methods phd-seq*), name=value[,name=value...] (window, overlap, iterations, lr_theta, "
               "lr_phi, lr_p, lr_final, lambda_data, robust_sigma, lambda_joints, lambda_theta, lambda_pelvis, lambda_smooth, "
