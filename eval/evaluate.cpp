@@ -387,6 +387,7 @@ void score_subject(const smpl::BodyModel& model, const smpl::BodyLayer<double>& 
   int counted = 0;
   const double aligned = accel_error_aligned(fj.data(), tj.data(), F, kJ, valid.data(), &counted);
   mr.accel += 1e3 * aligned * counted;
+  mr.subject_accel.push_back(1e3 * aligned);
   mr.accel_cam += 1e3 * accel_error(fj.data(), tj.data(), F, kJ, valid.data()) * counted;
   truth_accel[0] += 1e3 * mean_accel(tj.data(), F, kJ, true, valid.data()) * counted;
   truth_accel[1] += 1e3 * mean_accel(tj.data(), F, kJ, false, valid.data()) * counted;
@@ -458,6 +459,14 @@ Report evaluate(const Benchmark& bench, const smpl::BodyModel& model, const phd:
     if (rep.methods.empty()) {  // the same for every method whose fits cover every frame
       rep.truth_accel = truth_accel[0] / std::max(1, mr.accel_frames);
       rep.truth_accel_cam = truth_accel[1] / std::max(1, mr.accel_frames);
+      for (const BenchSubject& sub : bench.subjects) {
+        rep.subject_clips.push_back(sub.clip);
+        const int F = int(sub.truth.size());
+        std::vector<float> tj(size_t(F) * smpl::kJoints * 3);
+        for (int f = 0; f < F; ++f)
+          for (int k = 0; k < smpl::kJoints * 3; ++k) tj[size_t(f * smpl::kJoints * 3 + k)] = float(sub.truth[size_t(f)].joints24[k]);
+        rep.subject_truth_accel.push_back(1e3 * mean_accel(tj.data(), F, smpl::kJoints, true));
+      }
     }
     rep.methods.push_back(mr);
   }
@@ -509,6 +518,9 @@ json::Value to_json(const Report& r) {
     x.set("reprojection_px", m.reprojection_px);
     x.set("accel_mm_per_frame2", m.accel);
     x.set("accel_cam_mm_per_frame2", m.accel_cam);
+    json::Value by_subject = json::Value::array();
+    for (double a : m.subject_accel) by_subject.push_back(a);
+    x.set("subject_accel_mm_per_frame2", by_subject);
     x.set("seconds_per_frame", m.seconds_per_frame);
     x.set("network_share", m.network_share);
     ms.push_back(x);
@@ -516,17 +528,46 @@ json::Value to_json(const Report& r) {
   v.set("methods", ms);
   v.set("truth_accel_mm_per_frame2", r.truth_accel);
   v.set("truth_accel_cam_mm_per_frame2", r.truth_accel_cam);
+  json::Value clips = json::Value::array(), truth_by_subject = json::Value::array();
+  for (const std::string& c : r.subject_clips) clips.push_back(c);
+  for (double a : r.subject_truth_accel) truth_by_subject.push_back(a);
+  v.set("subject_clips", clips);
+  v.set("subject_truth_accel_mm_per_frame2", truth_by_subject);
   return v;
 }
 
 namespace {
 
+// accel by subject: where the mean comes from (a fast clip's own acceleration bounds how
+// low a smoothed result's error can go).
+std::string subject_accel_table(const Report& r, const std::vector<const char*>& names) {
+  if (r.subject_clips.empty()) return "";
+  std::string s = "\naccel by subject (clip; mm/frame²):\n\n| method |";
+  for (size_t i = 0; i < r.subject_clips.size(); ++i) s += " " + std::to_string(i) + " (" + r.subject_clips[i] + ") |";
+  s += "\n|---|";
+  for (size_t i = 0; i < r.subject_clips.size(); ++i) s += "---|";
+  s += "\n";
+  char v[32];
+  for (const char* name : names)
+    for (const MethodResult& m : r.methods) {
+      if (m.name != name || m.subject_accel.size() != r.subject_clips.size()) continue;
+      s += "| " + m.name + " |";
+      for (double a : m.subject_accel) std::snprintf(v, sizeof v, " %.1f |", a), s += v;
+      s += "\n";
+    }
+  s += "| truth (its own acceleration) |";
+  for (double a : r.subject_truth_accel) std::snprintf(v, sizeof v, " %.1f |", a), s += v;
+  return s + "\n";
+}
+
 // Table 7: per-frame fitting, previous-frame init and the sequence stage (where at least two were run).
 std::string temporal_table(const Report& r) {
+  static const std::vector<const char*> names = {
+      "phd", "phd-previous-init", "phd-seq", "phd-seq-no-smooth", "phd-seq-no-depth", "phd-seq-previous-init"};
   std::string rows;
   int n = 0;
   char line[256];
-  for (const char* name : {"phd", "phd-previous-init", "phd-seq", "phd-seq-no-smooth", "phd-seq-no-depth", "phd-seq-previous-init"})
+  for (const char* name : names)
     for (const MethodResult& m : r.methods)
       if (m.name == name) {
         ++n;
@@ -539,7 +580,7 @@ std::string temporal_table(const Report& r) {
   return "\n## Table 7: temporal (mm; accelerations in mm/frame²)\n\n| method | MPJPE | PA-MPJPE | C-MPJPE | accel | accel_cam | s/frame "
          "|\n"
          "|---|---|---|---|---|---|---|\n" +
-         rows + line;
+         rows + line + subject_accel_table(r, names);
 }
 
 }  // namespace

@@ -9,7 +9,7 @@
 // errors (mm / frame^2: accel on pelvis-aligned joints, the literature's; accel_cam on
 // camera-space joints; the truth's own as a reference row), seconds per frame, and
 //   Table 7 (temporal):       per-frame fitting, previous-frame init, the sequence stage
-// (phd/fit/sequence.h) and its ablations.
+// (phd/fit/sequence.h) and its ablations; and accel by subject (clip), beside the truth's own.
 #pragma once
 
 #include <functional>
@@ -94,8 +94,9 @@ struct MethodResult {
   int frames = 0;
   double mpjpe = 0, pa_mpjpe = 0, mve = 0, pa_mve = 0, c_mpjpe = 0, pelvis = 0;  // mm
   double reprojection_px = 0;
-  double accel = 0, accel_cam = 0;  // mm / frame^2: pelvis-aligned joints (VIBE / TCMR / WHAM), camera-space joints
-  int accel_frames = 0;             // the frames the accelerations average over (both neighbours fitted too)
+  double accel = 0, accel_cam = 0;    // mm / frame^2: pelvis-aligned joints (VIBE / TCMR / WHAM), camera-space joints
+  int accel_frames = 0;               // the frames the accelerations average over (both neighbours fitted too)
+  std::vector<double> subject_accel;  // accel of each subject's sequence (mm / frame^2), in benchmark order
   double seconds_per_frame = 0, network_share = 0;
 };
 
@@ -111,6 +112,8 @@ struct Report {
   std::vector<ShapeResult> shapes;
   std::vector<MethodResult> methods;
   double truth_accel = 0, truth_accel_cam = 0;  // the truth's own mean acceleration (mm / frame^2), the same two ways
+  std::vector<std::string> subject_clips;       // each subject's motion clip
+  std::vector<double> subject_truth_accel;      // each subject's own pelvis-aligned mean acceleration (mm / frame^2)
 };
 
 // progress(done, total) after each (method, subject).
