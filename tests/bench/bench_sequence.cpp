@@ -1,6 +1,7 @@
 // make bench (sequence) — video fitting over a 64-frame sequence of consecutive validation
 // poses seen by one fixed camera: the per-frame fits (default settings, batches of 32), the
-// sequence stage alone on them (phd/fit/sequence.h), and both together (frames/s).
+// sequence stage alone on them (phd/fit/sequence.h), and both together (frames/s); then the
+// same from previous-frame starts (chains side by side, phd_fit --previous-init).
 #include <cstdio>
 #include <vector>
 
@@ -48,4 +49,13 @@ void bench::run_sequence() {
   const double seq = bench::median_seconds([&] { segments = sf.refine(in, per_frame).segment.back() + 1; }, 3, 0.0);
   std::printf("%-56s %10.3f s %9.1f frames/s (%d segment(s))\n", "sequence stage alone", seq, 64 / seq, segments);
   std::printf("%-56s %10.3f s %9.1f frames/s\n", "video fitting: per-frame fits + sequence stage", fit + seq, 64 / (fit + seq));
+  // phd_fit --previous-init: the previous-frame starts as chains side by side (8 of 8 frames here).
+  phd::FitOptions chained;
+  chained.init = phd::InitSource::Previous;
+  const phd::SequenceFitter cf(model, &prior, beta, chained);
+  std::vector<phd::FrameFit> chain_fits;
+  const double cfit = bench::median_seconds([&] { chain_fits = cf.per_frame().fit(in); }, 3, 0.0);
+  std::printf("%-56s %10.3f s %9.1f frames/s\n", "previous-frame chains (8 x 8 frames)", cfit, 64 / cfit);
+  const double cseq = bench::median_seconds([&] { cf.refine(in, chain_fits); }, 3, 0.0);
+  std::printf("%-56s %10.3f s %9.1f frames/s\n", "video fitting: chains + sequence stage", cfit + cseq, 64 / (cfit + cseq));
 }
