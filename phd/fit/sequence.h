@@ -37,23 +37,29 @@ namespace phd {
 struct SequenceOptions {
   int window = 32;  // frames optimised together
   int overlap = 8;  // frames of a window re-optimised by the next one
-  // The constants were chosen on a tuning set (./phd_data benchmark --split val --subjects 4
-  // --frames 30 --seed 2, never the reported benchmark), from the default per-frame fits
-  // (MPJPE 80.8, C-MPJPE 190.9 mm, accel 112.6, accel_cam 281.6 mm/frame^2). With the rates
-  // of the per-frame fit (3e-3, 1e-3, 1e-3 constant) and 100 iterations the optimisation
-  // stopped far from its optimum (accel 36.7 at any lambda_smooth from 100 to 300); at these
-  // rates and 200 iterations: MPJPE / C-MPJPE mm, accel / accel_cam mm/frame^2
+  // The constants were chosen on tuning sets (./phd_data benchmark --split val --frames 30
+  // --seed 2, never the reported benchmark). On 4 subjects, from per-frame fits of MPJPE
+  // 80.8, C-MPJPE 190.9 mm, accel 112.6, accel_cam 281.6 mm/frame^2: at the rates of the
+  // per-frame fit (3e-3, 1e-3, 1e-3 constant) and 100 iterations the optimisation stopped
+  // far from its optimum (accel 36.7 at any lambda_smooth from 100 to 300); at these rates
+  // and 200 iterations: MPJPE / C-MPJPE mm, accel / accel_cam mm/frame^2
   //   lambda_smooth 30:  65.0 / 138.7, 27.7 / 27.4      lr_p 3e-2: 66.4 / 149.2, 16.8 / 18.3
   //   lambda_smooth 100: 66.3 / 126.9, 17.1 / 18.5      lr_p 2e-1: 66.6 / 109.1, 18.4 / 19.9
   //                                                     lr_p 3e-1: 67.6 / 99.9, 19.6 / 22.1
   // (right column at lambda_smooth 100); lambda_depth 1 instead of 10: 66.2 / 124.2, 17.4 / 18.5.
+  // Then on 8 subjects (--subjects 8, seeds 1 and 2 averaged; per-frame 81.4 / 162.8, 121 /
+  // 281; docs/RESULTS.md, Table 7): only the ratio lambda_data / lambda_smooth matters much
+  //   lambda_smooth 30:  65.6 / 108.3, 20.0 / 23.2      lambda_smooth 100: 74.8 / 123.0, 16.7 / 21.7
+  //   lambda_smooth 50:  68.8 / 113.0, 17.6 / 21.5      lambda_smooth 300: 78.7 / 133.4, 16.2 / 22.2
+  // (lambda_data 30 at lambda_smooth 100 is lambda_smooth 33's result): 50 takes 6 mm off
+  // MPJPE and 10 off C-MPJPE for 1 mm/frame^2 of accel, accel_cam unchanged.
   int iterations = 200;
   double lr_theta = 3e-2, lr_phi = 3e-2, lr_p = 1e-1;
   double lr_final = 0.1;                            // the rates' cosine decay ends at this fraction
   double lambda_data = FitOptions{}.lambda_data;    // as the per-frame fit (box-side units)
   double robust_sigma = FitOptions{}.robust_sigma;  // the per-frame fit's robust data term (0: the plain L1)
   double lambda_joints = 1, lambda_theta = 0.1, lambda_pelvis = 0.1;
-  double lambda_smooth = 100, eps_smooth = 0.002;  // metres / frame^2
+  double lambda_smooth = 50, eps_smooth = 0.002;  // metres / frame^2
   double lambda_depth = 10, eps_depth = 0.002;
   bool smooth = true;  // the camera-space joints' acceleration term
   bool depth = true;   // the pelvis depth's acceleration term
