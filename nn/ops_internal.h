@@ -31,7 +31,7 @@ class Recorder {
       any = any || t.grad != nullptr;
     }
     active_ = tp.grad_enabled() && any;
-    if (active_) t0_ = Clock::now();
+    if (active_ && tp.profile()) t0_ = Clock::now();
   }
   bool active() const { return active_; }
   Node<T>& node() { return node_; }
@@ -44,7 +44,10 @@ class Recorder {
   Tensor<T> finish(double flops) {
     if (active_) {
       node_.flops = flops;
-      node_.fwd_seconds = std::chrono::duration<double>(Clock::now() - t0_).count();
+      if (TapeProfile* p = tp_.profile()) {
+        node_.fwd_seconds = std::chrono::duration<double>(Clock::now() - t0_).count();
+        p->add_forward(*node_.op, node_.fwd_seconds);
+      }
       tp_.push(node_);
     }
     return node_.out;

@@ -36,6 +36,7 @@ Tensor<T> reshape(Tape<T>& tp, const Tensor<T>& x, const Shape& s) {
     n.n_in = 1;
     n.in[0] = x;
     n.out = y;
+    if (tp.profile()) tp.profile()->add_forward(op_reshape, 0);  // counted; no work to time
     tp.push(n);
   }
   return y;

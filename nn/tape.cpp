@@ -1,6 +1,7 @@
 // nn/tape.cpp — the tape: its arena tensors, the backward loop, the printer and the op registry.
 #include "nn/tape.h"
 
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <cstring>
@@ -78,12 +79,17 @@ template <typename T>
 void Tape<T>::backward(const Tensor<T>& out, const T* seed) {
   if (!out.grad) throw std::invalid_argument("backward: the output does not depend on anything that requires a gradient");
   for (int64_t i = 0; i < out.numel(); ++i) out.grad[i] += seed[i];
+  if (!profile_) {
+    for (size_t i = nodes_.size(); i-- > 0;) nodes_[i].op->backward(*this, nodes_[i]);
+    return;
+  }
   using clock = std::chrono::steady_clock;
   for (size_t i = nodes_.size(); i-- > 0;) {
     Node<T>& n = nodes_[i];
     const auto t0 = clock::now();
     n.op->backward(*this, n);
     n.bwd_seconds = std::chrono::duration<double>(clock::now() - t0).count();
+    profile_->add_backward(*n.op, n.bwd_seconds);
   }
 }
 
@@ -116,6 +122,75 @@ void Tape<T>::print(std::ostream& os) const {
   std::snprintf(line, sizeof line, "%5s  %-12s %-44s %-16s %10.3f %9.3f %9.3f\n", "", "total",
                 (std::to_string(nodes_.size()) + " nodes").c_str(), "", flops * 1e-6, fwd * 1e3, bwd * 1e3);
   os << line;
+}
+
+// ---------------------------------------------------------------------------
+// TapeProfile
+
+OpTime& TapeProfile::entry(const OpDef& op) {
+  for (OpTime& t : ops_)
+    if (t.op == &op) return t;
+  ops_.push_back(OpTime{&op, 0, 0, 0, 0});
+  return ops_.back();
+}
+
+void TapeProfile::add_forward(const OpDef& op, double seconds) {
+  OpTime& t = entry(op);
+  ++t.forward_calls;
+  t.forward_seconds += seconds;
+}
+
+void TapeProfile::add_backward(const OpDef& op, double seconds) {
+  OpTime& t = entry(op);
+  ++t.backward_calls;
+  t.backward_seconds += seconds;
+}
+
+void TapeProfile::merge(const TapeProfile& other) {
+  for (const OpTime& o : other.ops_) {
+    OpTime& t = entry(*o.op);
+    t.forward_calls += o.forward_calls;
+    t.backward_calls += o.backward_calls;
+    t.forward_seconds += o.forward_seconds;
+    t.backward_seconds += o.backward_seconds;
+  }
+}
+
+std::vector<OpTime> TapeProfile::sorted(bool by_backward) const {
+  std::vector<OpTime> v = ops_;
+  std::stable_sort(v.begin(), v.end(), [by_backward](const OpTime& a, const OpTime& b) {
+    return by_backward ? a.backward_seconds > b.backward_seconds : a.forward_seconds > b.forward_seconds;
+  });
+  return v;
+}
+
+double TapeProfile::forward_seconds() const {
+  double s = 0;
+  for (const OpTime& t : ops_) s += t.forward_seconds;
+  return s;
+}
+
+double TapeProfile::backward_seconds() const {
+  double s = 0;
+  for (const OpTime& t : ops_) s += t.backward_seconds;
+  return s;
+}
+
+void TapeProfile::print(std::ostream& os, int top, double per) const {
+  char line[160];
+  for (const bool backward : {true, false}) {
+    const double total = backward ? backward_seconds() : forward_seconds();
+    std::snprintf(line, sizeof line, "  %s by op kind: %.2f ms in all\n", backward ? "backward" : "forward", 1e3 * total / per);
+    os << line;
+    const std::vector<OpTime> v = sorted(backward);
+    for (size_t i = 0; i < v.size() && int(i) < top; ++i) {
+      const double s = backward ? v[i].backward_seconds : v[i].forward_seconds;
+      const double calls = double(backward ? v[i].backward_calls : v[i].forward_calls);
+      std::snprintf(line, sizeof line, "    %-14s %8.1f calls %9.2f ms %5.1f %%\n", v[i].op->name, calls / per, 1e3 * s / per,
+                    total > 0 ? 100 * s / total : 0.0);
+      os << line;
+    }
+  }
 }
 
 template class Tape<float>;

@@ -11,6 +11,10 @@
 //
 // Tensors made by a tape live in its arena; reset() rewinds both, once per training
 // step or sampler call, so hot loops make no heap allocations.
+//
+// Where the time goes: attach a TapeProfile (set_profile) and every recorded op's forward
+// and every node's backward is timed and added to its op kind's totals. Without one the
+// tape reads no clock at all.
 #pragma once
 
 #include <cstdint>
@@ -64,9 +68,40 @@ struct Node {
   T* saved = nullptr;                 // op-specific buffer (softmax output, LN stats, P)
   const int* index = nullptr;         // gather_rows: the row indices
   CustomBackward<T> custom = nullptr;
-  void* ctx = nullptr;  // custom: the user's context
-  double flops = 0;     // forward FLOPs (approximate for elementwise ops)
-  double fwd_seconds = 0, bwd_seconds = 0;
+  void* ctx = nullptr;                      // custom: the user's context
+  double flops = 0;                         // forward FLOPs (approximate for elementwise ops)
+  double fwd_seconds = 0, bwd_seconds = 0;  // measured only while a TapeProfile is attached
+};
+
+// Wall-clock seconds and calls per op kind, forward and backward, summed over every tape
+// step it was attached to. The forward time of an op runs from its Recorder's start to
+// the push of its node (output allocation and the zeroing of its gradient included); the
+// backward time is the node's backward call. Ops recorded without a gradient (NoGrad,
+// constant inputs) make no node and are not timed. One profile per tape: a profile is not
+// safe to share between tapes that run at the same time (merge them afterwards).
+struct OpTime {
+  const OpDef* op = nullptr;
+  long forward_calls = 0, backward_calls = 0;
+  double forward_seconds = 0, backward_seconds = 0;
+};
+
+class TapeProfile {
+ public:
+  void add_forward(const OpDef& op, double seconds);
+  void add_backward(const OpDef& op, double seconds);
+  void merge(const TapeProfile& other);  // adds other's totals into this one
+  void clear() { ops_.clear(); }
+  // The op kinds seen, most time first: the backward's when by_backward, else the forward's.
+  std::vector<OpTime> sorted(bool by_backward) const;
+  double forward_seconds() const;
+  double backward_seconds() const;
+  // The `top` op kinds of the backward, then of the forward: calls, milliseconds (divided
+  // by `per`, e.g. the number of training steps) and share of that pass's total.
+  void print(std::ostream& os, int top, double per = 1) const;
+
+ private:
+  OpTime& entry(const OpDef& op);
+  std::vector<OpTime> ops_;  // in order of first appearance (a few dozen kinds: a linear search)
 };
 
 template <typename T>
@@ -86,6 +121,9 @@ class Tape {
   void set_grad_enabled(bool on) { grad_enabled_ = on; }
   // When set, ops call the naive reference kernels instead of the fast ones.
   bool reference_kernels = false;
+  // Per-op-kind timing into `p` (not owned; nullptr, the default: no timing).
+  void set_profile(TapeProfile* p) { profile_ = p; }
+  TapeProfile* profile() const { return profile_; }
 
   // Seeds d(loss)/d(loss) = 1 (loss must have one element) and runs the tape backward.
   void backward(const Tensor<T>& loss);
@@ -98,7 +136,7 @@ class Tape {
   const std::vector<Node<T>>& nodes() const { return nodes_; }
   Arena& arena() { return arena_; }
   // One line per node: index, op, input shapes -> output shape, MFLOP, forward and
-  // backward milliseconds; then totals.
+  // backward milliseconds (zero unless a profile was attached); then totals.
   void print(std::ostream& os) const;
 
   // Used by the ops.
@@ -108,6 +146,7 @@ class Tape {
   Arena arena_;
   std::vector<Node<T>> nodes_;
   bool grad_enabled_ = true;
+  TapeProfile* profile_ = nullptr;
 };
 
 // Disables recording for its lifetime.

@@ -77,6 +77,19 @@ Trainer::Trainer(const TrainOptions& opt, const PoseDataset& data, const smpl::B
   norm_ = PointNormalizer::fit(clouds);
 }
 
+void Trainer::enable_op_profile() {
+  if (!op_profiles_.empty()) return;
+  op_profiles_.resize(1 + part_tapes_.size());  // never resized again: the tapes keep pointers into it
+  tape_.set_profile(&op_profiles_[0]);
+  for (size_t c = 0; c < part_tapes_.size(); ++c) part_tapes_[c]->set_profile(&op_profiles_[c + 1]);
+}
+
+nn::TapeProfile Trainer::op_profile() const {
+  nn::TapeProfile all;
+  for (const nn::TapeProfile& p : op_profiles_) all.merge(p);
+  return all;
+}
+
 Trainer::Batch Trainer::make_batch(int n, const std::vector<int>& frames, uint64_t stream, bool mirror) const {
   nn::Rng rng(stream);
   std::vector<WorldPose> poses(static_cast<size_t>(n));

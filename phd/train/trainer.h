@@ -83,6 +83,11 @@ class Trainer {
   ValidationSamples validation_samples(int frames, int sampler_steps = 5, double guidance = 1.5, int split = 1);
   bool has_split(int split) const { return !data_.split_frames(split).empty(); }
   const StepProfile& profile() const { return profile_; }
+  // From now on, time the steps' tapes per op kind (phd_train --profile; off by default: the
+  // tapes then read no clock). op_profile(): the totals so far, summed over the parts' tapes
+  // (with micro-batches, the seconds of the parts' threads added up, not wall time).
+  void enable_op_profile();
+  nn::TapeProfile op_profile() const;
   // The run's validation history as its caller keeps it (text; phd_train: one line per
   // round), carried in the checkpoint so that a resumed run's curve goes back to its start.
   std::string& history() { return history_; }
@@ -107,6 +112,7 @@ class Trainer {
   std::vector<int> train_frames_, val_frames_;
   long step_ = 0;
   StepProfile profile_;
+  std::vector<nn::TapeProfile> op_profiles_;  // enable_op_profile(): one per tape (tape_, then the parts')
   std::string history_;
   nn::Tape<float> tape_{size_t(64) << 20};  // reused by every step: no allocation in the loop
   mutable nn::Tape<float> sample_tape_{size_t(64) << 20};

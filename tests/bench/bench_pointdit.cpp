@@ -60,9 +60,13 @@ void bench_config(const phd::PointDiTConfig& c, int train_batch, bool profile) {
   const double s = bench::median_seconds(step, 3, 1.0);
   std::snprintf(what, sizeof what, "D=%d depth=%d heads=%d: forward+backward, batch %d", c.width, c.depth, c.heads, train_batch);
   std::printf("%-56s %10.3f ms %9.2f GFLOP/s %8.1f samples/s\n", what, s * 1e3, 3 * flops / s * 1e-9, train_batch / s);
-  if (profile) {
+  if (profile) {  // one more step, timed per node and per op kind
+    nn::TapeProfile prof;
+    tp.set_profile(&prof);
     step();
+    tp.set_profile(nullptr);
     tp.print(std::cout);
+    prof.print(std::cout, 12);
   }
 }
 

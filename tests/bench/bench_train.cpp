@@ -1,12 +1,14 @@
 // make bench (train) — phd_train's step at the shipped configuration (width 64, depth 4,
 // heads 2, batch 32) on the shipped pose dataset and body model: samples per second and
 // the per-part split (synthesis, noise, forward, backward, gradient sum, optimiser), with
-// the batch on one tape and in 2 micro-batches, at 2 threads and 1. The validation round
+// the batch on one tape and in 2 micro-batches, at 2 threads and 1, and the op kinds that
+// take the most of the forward and the backward (nn::TapeProfile). The validation round
 // (64 + 64 frames, 5 guided steps) is timed once per configuration.
 #include <sys/stat.h>
 
 #include <chrono>
 #include <cstdio>
+#include <sstream>
 
 #include "bench.h"
 #include "eval/validation.h"
@@ -54,6 +56,7 @@ double bench::train_step_seconds(int micro_batches, int steps, double* validatio
   phd::Trainer t(o, data, model);
   t.step();
   t.step();
+  if (print) t.enable_op_profile();  // the timed steps alone
   const phd::StepProfile before = t.profile();
   const double s = bench::median_seconds([&] { t.step(); }, steps, 2.0);
   if (validation_seconds) {
@@ -62,7 +65,12 @@ double bench::train_step_seconds(int micro_batches, int steps, double* validatio
     if (t.has_split(2)) eval::score_validation(t.validation_samples(64, 5, 1.5, 2));
     *validation_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   }
-  if (print) print_parts(before, t.profile(), validation_seconds ? *validation_seconds : 0);
+  if (print) {
+    print_parts(before, t.profile(), validation_seconds ? *validation_seconds : 0);
+    std::ostringstream os;
+    t.op_profile().print(os, 8, double(t.profile().steps - before.steps));
+    std::printf("    per op kind (the parts' threads added up), per step:\n%s", os.str().c_str());
+  }
   return s;
 }
 

@@ -154,3 +154,49 @@ TEST_CASE("the tape prints every op with shapes and FLOPs", "[nn][tape]") {
   CHECK(s.find("total") != std::string::npos);
   CHECK(tp.nodes()[1].flops == Approx(2.0 * 16 * 12 * 36));
 }
+
+TEST_CASE("a tape profile counts each op kind's forward and backward calls; without one nothing is timed", "[nn][tape]") {
+  Tape<float> tp;
+  Tensor<float> x = tp.leaf(Shape{2, 8, 12}, true);
+  Tensor<float> w = tp.leaf(Shape{12, 12}, true);
+  auto run = [&] {
+    tp.reset();
+    Tensor<float> h = linear(tp, layer_norm(tp, x), w, nullptr);
+    h = linear(tp, gelu(tp, h), w, nullptr);
+    tp.backward(mean_all(tp, h));
+  };
+  run();
+  for (const auto& n : tp.nodes()) CHECK((n.fwd_seconds == 0 && n.bwd_seconds == 0));
+  TapeProfile prof;
+  tp.set_profile(&prof);
+  run();
+  run();
+  tp.set_profile(nullptr);
+  run();  // not counted
+  const std::vector<OpTime> v = prof.sorted(true);
+  auto find = [&](const char* name) {
+    for (const OpTime& t : v)
+      if (std::string(t.op->name) == name) return t;
+    return OpTime{};
+  };
+  CHECK(find("linear").forward_calls == 4);
+  CHECK(find("linear").backward_calls == 4);
+  CHECK(find("layer_norm").backward_calls == 2);
+  CHECK(find("gelu").forward_calls == 2);
+  CHECK(find("reshape").forward_calls == 2);  // mean_all's view
+  CHECK(find("mean").backward_calls == 2);
+  CHECK(find("softmax").op == nullptr);
+  CHECK(v.size() == 5);
+  for (size_t i = 1; i < v.size(); ++i) CHECK(v[i - 1].backward_seconds >= v[i].backward_seconds);
+  TapeProfile twice;
+  twice.merge(prof);
+  twice.merge(prof);
+  CHECK(twice.sorted(false).size() == 5);
+  CHECK(twice.backward_seconds() == Approx(2 * prof.backward_seconds()));
+  std::ostringstream os;
+  prof.print(os, 3, 2);
+  const std::string s = os.str();
+  CHECK(s.find("backward by op kind") != std::string::npos);
+  CHECK(s.find("forward by op kind") < s.size());
+  CHECK(s.find("linear") != std::string::npos);
+}

@@ -163,6 +163,33 @@ TEST_CASE("micro-batches: the same run with 1 and 2 threads, and the same step a
   CHECK_THROWS(Trainer(bad, d, model()));
 }
 
+TEST_CASE("the per-op-kind profile counts every part's ops and changes no result", "[trainer][determinism]") {
+  const PoseDataset d = tiny_dataset();
+  TrainOptions o = tiny_options();
+  o.micro_batches = 2;
+  Trainer plain(o, d, model()), timed(o, d, model());
+  timed.enable_op_profile();
+  CHECK(plain.op_profile().sorted(true).empty());
+  for (int s = 0; s < 3; ++s) {
+    const double a = plain.step(), b = timed.step();
+    CHECK(std::memcmp(&a, &b, sizeof a) == 0);
+  }
+  const auto& pa = plain.net().params();
+  const auto& pb = timed.net().params();
+  CHECK(std::memcmp(pa.values(), pb.values(), sizeof(float) * size_t(pa.size())) == 0);
+  // Per forward of the tiny network (depth 1): 6 linears of the conditioning and tokens, 5 in
+  // the block (adaLN, qkv, proj, fc1, fc2), 2 in the read-out; 3 steps of 2 parts.
+  long linear_fwd = -1, linear_bwd = -1, attention_bwd = -1;
+  for (const nn::OpTime& t : timed.op_profile().sorted(true)) {
+    if (std::string(t.op->name) == "linear") linear_fwd = t.forward_calls, linear_bwd = t.backward_calls;
+    if (std::string(t.op->name) == "attention") attention_bwd = t.backward_calls;
+  }
+  CHECK(linear_fwd == 3 * 2 * 13);
+  CHECK(linear_bwd == linear_fwd);
+  CHECK(attention_bwd == 3 * 2);
+  CHECK(timed.op_profile().backward_seconds() > 0);
+}
+
 TEST_CASE("a warm start takes the given weights and their normaliser", "[trainer][io]") {
   const PoseDataset d = tiny_dataset();
   Trainer a(tiny_options(), d, model());

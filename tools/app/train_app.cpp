@@ -78,8 +78,9 @@ void draw_curve(const std::string& history, const std::string& path) {
   img.save_png(path);
 }
 
-// The per-part timing of the steps so far (and the validation rounds'), per step and as a share.
-void print_profile(const phd::StepProfile& p, int batch, double validation) {
+// The per-part timing of the steps so far (and the validation rounds'), per step and as a
+// share; then the op kinds that take the most of the tapes' backward and forward.
+void print_profile(const phd::StepProfile& p, const nn::TapeProfile& ops, int batch, double validation) {
   const double steps = double(std::max(1L, p.steps));
   const double sum = p.synthesis + p.noise + p.forward + p.backward + p.gradient_sum + p.optimizer;
   const double all = sum + validation;
@@ -90,6 +91,9 @@ void print_profile(const phd::StepProfile& p, int batch, double validation) {
                                                   {"validation", validation}};
   for (const auto& kv : parts)
     std::fprintf(stderr, "  %-10s %9.2f ms %5.1f %%\n", kv.first, 1e3 * kv.second / steps, all > 0 ? 100 * kv.second / all : 0.0);
+  std::ostringstream os;
+  ops.print(os, 10, steps);
+  std::fprintf(stderr, "per op kind, per step (with micro-batches: the parts' threads added up):\n%s", os.str().c_str());
 }
 
 // phd_train's options.
@@ -121,7 +125,9 @@ Cli train_cli() {
               "gradients summed in part order (1: one tape); under mpirun rank r of R takes parts [r M / R, (r + 1) M / R)")
       .option("heldout-frames", "64", "frames of the held-out motion kinds (split 2) validated beside the validation frames (0: none)");
   cli.flag("resume", "continue from --checkpoint (same options: the run continues bit for bit)");
-  cli.flag("profile", "print the per-part timing of the steps (synthesis, noise, forward, backward, optimiser, validation)");
+  cli.flag("profile",
+           "print the per-part timing of the steps (synthesis, noise, forward, backward, optimiser, validation) and the op kinds "
+           "that take the most of the forward and the backward");
   cli.flag("evaluate", "only validate the network the run starts from (--init, or --checkpoint with --resume) and exit");
   return cli;
 }
@@ -161,6 +167,7 @@ int run_train(int argc, char** argv, phd::ProcessGroup& group) {
   phd::Trainer t(o, data, model);
   t.set_reducer(&group.reducer());
   if (cli.on("resume")) t.load_checkpoint(ckpt);
+  if (cli.on("profile")) t.enable_op_profile();
   const bool lead = group.rank() == 0;  // prints, validates and writes
   if (lead) {
     std::fprintf(stderr, "phd_train: %lld parameters, step %ld of %ld, batch %d in %d micro-batches\n",
@@ -216,7 +223,7 @@ int run_train(int argc, char** argv, phd::ProcessGroup& group) {
     if (t.steps_done() % val_every == 0 || t.steps_done() == o.steps) {
       const eval::Validation v = validate();
       t.save_weights(out, {{"steps", std::to_string(t.steps_done())}, {"val_mpjpe_mm", std::to_string(v.mpjpe_mm)}});
-      if (cli.on("profile")) print_profile(t.profile(), o.batch, val_seconds);
+      if (cli.on("profile")) print_profile(t.profile(), t.op_profile(), o.batch, val_seconds);
     }
     if (t.steps_done() % checkpoint_every == 0 || t.steps_done() == o.steps) t.save_checkpoint(ckpt);
   }
@@ -227,7 +234,7 @@ int run_train(int argc, char** argv, phd::ProcessGroup& group) {
                done, seconds, double(done) * o.batch / seconds, group.ranks(), group.ranks() > 1 ? "s" : "",
                1e3 * group.reducer().reduce_seconds() / double(std::max(1L, done)),
                1e-6 * group.reducer().reduce_bytes_sent() / double(std::max(1L, done)));
-  if (cli.on("profile")) print_profile(t.profile(), o.batch, val_seconds);
+  if (cli.on("profile")) print_profile(t.profile(), t.op_profile(), o.batch, val_seconds);
   return 0;
 }
 
