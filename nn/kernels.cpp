@@ -218,6 +218,39 @@ void softmax_rows(T* S, int rows, int n) {
 }
 
 template <typename T>
+void softmax_backward_rows(const T* P, T* dS, int rows, int n) {
+  const bool simd = std::is_same<T, float>::value && avx2::available();
+  for (int i = 0; i < rows; ++i) {
+    const T* p = P + int64_t(i) * n;
+    T* d = dS + int64_t(i) * n;
+    if (simd) {
+      avx2::softmax_backward_row(reinterpret_cast<const float*>(p), reinterpret_cast<float*>(d), n);
+      continue;
+    }
+    // The dot product in eight interleaved partial sums added in a fixed order, as the
+    // AVX2 row (and softmax_rows) does.
+    T part[8] = {0, 0, 0, 0, 0, 0, 0, 0};
+    int j = 0;
+    for (; j + 8 <= n; j += 8)
+      for (int l = 0; l < 8; ++l) part[l] += d[j + l] * p[j + l];
+    for (; j < n; ++j) part[j & 7] += d[j] * p[j];
+    const T dot = ((part[0] + part[1]) + (part[2] + part[3])) + ((part[4] + part[5]) + (part[6] + part[7]));
+    for (j = 0; j < n; ++j) d[j] = p[j] * (d[j] - dot);
+  }
+}
+
+template <typename T>
+void softmax_backward_rows_reference(const T* P, T* dS, int rows, int n) {
+  for (int i = 0; i < rows; ++i) {
+    const T* p = P + int64_t(i) * n;
+    T* d = dS + int64_t(i) * n;
+    double dot = 0;
+    for (int j = 0; j < n; ++j) dot += double(d[j]) * double(p[j]);
+    for (int j = 0; j < n; ++j) d[j] = T(double(p[j]) * (double(d[j]) - dot));
+  }
+}
+
+template <typename T>
 void softmax_rows_reference(T* S, int rows, int n) {
   for (int i = 0; i < rows; ++i) {
     T* row = S + int64_t(i) * n;
@@ -283,16 +316,9 @@ void attention_backward(const T* qkv, const T* P, const T* dout, T* dqkv, T* scr
     const T* Pm = P + bh * N * N;
     const T* dO = dout + int64_t(b) * N * D + h * Dh;
     T* ds = scratch + bh * N * N;
-    gemm_serial(true, false, N, Dh, N, T(1), Pm, N, dO, D, T(1), dV, ld);  // dV += P^T dO
-    gemm_serial(false, true, N, N, Dh, T(1), dO, D, V, ld, T(0), ds, N);   // dP = dO V^T
-    // Softmax backward: dS = P * (dP - rowsum(dP * P)).
-    for (int i = 0; i < N; ++i) {
-      const T* prow = Pm + int64_t(i) * N;
-      T* drow = ds + int64_t(i) * N;
-      T dot = 0;
-      for (int j = 0; j < N; ++j) dot += drow[j] * prow[j];
-      for (int j = 0; j < N; ++j) drow[j] = prow[j] * (drow[j] - dot);
-    }
+    gemm_serial(true, false, N, Dh, N, T(1), Pm, N, dO, D, T(1), dV, ld);    // dV += P^T dO
+    gemm_serial(false, true, N, N, Dh, T(1), dO, D, V, ld, T(0), ds, N);     // dP = dO V^T
+    softmax_backward_rows(Pm, ds, N, N);                                     // dS = P * (dP - rowsum(dP * P))
     gemm_serial(false, false, N, Dh, N, scale, ds, N, K, ld, T(1), dQ, ld);  // dQ += scale dS K
     gemm_serial(true, false, N, Dh, N, scale, ds, N, Q, ld, T(1), dK, ld);   // dK += scale dS^T Q
   });
@@ -351,7 +377,9 @@ void attention_backward_reference(const T* qkv, const T* P, const T* dout, T* dq
   template void attention_backward_reference<T>(const T*, const T*, const T*, T*, T*, int, int, int, int); \
   template void exp_reference<T>(const T*, T*, int64_t);                                                   \
   template void softmax_rows<T>(T*, int, int);                                                             \
-  template void softmax_rows_reference<T>(T*, int, int);
+  template void softmax_rows_reference<T>(T*, int, int);                                                   \
+  template void softmax_backward_rows<T>(const T*, T*, int, int);                                          \
+  template void softmax_backward_rows_reference<T>(const T*, T*, int, int);
 NN_INSTANTIATE(float)
 NN_INSTANTIATE(double)
 #undef NN_INSTANTIATE

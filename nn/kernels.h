@@ -25,6 +25,14 @@ void softmax_rows(T* S, int rows, int n);
 template <typename T>
 void softmax_rows_reference(T* S, int rows, int n);
 
+// The softmax's backward in place, row by row: dS = P * (dP - rowsum(dP * P)), dS given as
+// dP ([rows, n] blocks, P the softmax output). The row sums in eight interleaved partial
+// sums added in a fixed order (vectorisable; the AVX2 path fuses the products into FMAs).
+template <typename T>
+void softmax_backward_rows(const T* P, T* dS, int rows, int n);
+template <typename T>
+void softmax_backward_rows_reference(const T* P, T* dS, int rows, int n);
+
 // C[M,N] = alpha * op(A)[M,K] * op(B)[K,N] + beta * C, all row-major.
 // op(A) = A (stored [M,K], lda >= K) or A^T when ta (stored [K,M], lda >= M).
 // op(B) = B (stored [K,N], ldb >= N) or B^T when tb (stored [N,K], ldb >= K).

@@ -304,15 +304,19 @@ struct Gelu {
 };
 
 template <typename T>
-void gelu_backward(Tape<T>&, const Node<T>& nd) {
+void gelu_backward(Tape<T>& tp, const Node<T>& nd) {
   const Tensor<T>& x = nd.in[0];
   if (!x.grad) return;
   const int64_t n = x.numel(), B = Gelu<T>::kBlock, blocks = (n + B - 1) / B;
+  const bool simd = std::is_same<T, float>::value && !tp.reference_kernels && avx2::available();
   parallel_for(
       blocks,
       [&](int64_t b) {
-        T e[Gelu<T>::kBlock] = {};  // (zeroed: only e[0, m) is used, but the compiler cannot see that)
         const int64_t i0 = b * B, m = n - i0 < B ? n - i0 : B;
+        if (simd)
+          return avx2::gelu_backward(reinterpret_cast<const float*>(x.data + i0), reinterpret_cast<const float*>(nd.out.grad + i0),
+                                     reinterpret_cast<float*>(x.grad + i0), m);
+        T e[Gelu<T>::kBlock] = {};  // (zeroed: only e[0, m) is used, but the compiler cannot see that)
         Gelu<T>::exps(x.data + i0, e, m);
         for (int64_t j = 0; j < m; ++j) x.grad[i0 + j] += nd.out.grad[i0 + j] * Gelu<T>::df(x.data[i0 + j], e[j]);
       },

@@ -1,6 +1,8 @@
 // nn/ops_linalg.cpp — matmul and linear, the GEMM ops.
 #include "nn/ops.h"
 
+#include <algorithm>
+
 #include "nn/kernels.h"
 #include "nn/ops_internal.h"
 #include "nn/parallel.h"
@@ -87,6 +89,31 @@ Tensor<T> matmul(Tape<T>& tp, const Tensor<T>& a, const Tensor<T>& b, bool ta, b
 // ---------------------------------------------------------------------------
 // linear: x [..., in] · W[out, in]^T + bias[out]
 
+// gb[j] += the sum over the rows of g [rows, out] of column j, in double, the rows in order.
+// The rows are read in order and a block of columns summed at once (a column at a time
+// would read every row's cache line once per column); each column's sum is the same
+// sequence of additions either way.
+template <typename T>
+static void bias_backward(Tape<T>& tp, const T* g, int rows, int out, T* gb) {
+  constexpr int kCols = 64;
+  const Arena::Mark m = tp.arena().mark();
+  double* acc = tp.arena().template alloc<double>(out);
+  parallel_for((out + kCols - 1) / kCols,
+               [&](int64_t b) {
+                 const int j0 = int(b) * kCols, j1 = std::min(out, j0 + kCols);
+                 double* a = acc + j0;
+                 for (int j = 0; j < j1 - j0; ++j) a[j] = 0;
+                 for (int i = 0; i < rows; ++i) {
+                   const T* gr = g + int64_t(i) * out + j0;
+#pragma omp simd
+                   for (int j = 0; j < j1 - j0; ++j) a[j] += double(gr[j]);
+                 }
+                 for (int j = j0; j < j1; ++j) gb[j] += T(acc[j]);
+               },
+               int64_t(rows) * out >= (1 << 16) ? 2 : out);
+  tp.arena().rewind(m);
+}
+
 template <typename T>
 static void linear_backward(Tape<T>& tp, const Node<T>& n) {
   const Tensor<T>& x = n.in[0];
@@ -97,17 +124,7 @@ static void linear_backward(Tape<T>& tp, const Node<T>& n) {
   const bool ref = tp.reference_kernels;
   if (x.grad) gemm_any<T>(ref, false, false, rows, in, out, g, out, W.data, in, T(1), x.grad, in);
   if (W.grad) gemm_any<T>(ref, true, false, out, in, rows, g, out, x.data, in, T(1), W.grad, in);
-  if (n.n_in > 2 && n.in[2].grad) {
-    T* gb = n.in[2].grad;
-    parallel_for(
-        out,
-        [&](int64_t j) {
-          double s = 0;
-          for (int i = 0; i < rows; ++i) s += g[int64_t(i) * out + j];
-          gb[j] += T(s);
-        },
-        256);
-  }
+  if (n.n_in > 2 && n.in[2].grad) bias_backward(tp, g, rows, out, n.in[2].grad);
 }
 
 NN_OP(op_linear, "linear", linear_backward);

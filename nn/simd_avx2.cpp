@@ -1,5 +1,6 @@
 #include "nn/simd_avx2.h"
 
+#include <algorithm>
 #include <atomic>
 #include <cstdlib>
 #include <cstring>
@@ -56,16 +57,28 @@ constexpr int kMR = 6;            // micro-kernel rows
 constexpr int kNR = 16;           // micro-kernel columns (two AVX registers)
 constexpr int kRowsPerTask = 24;  // rows of op(A) per task (4 micro-kernel blocks)
 
-// One 6 x 16 block: row r of op(A) is read at a[r] + k * ks (k = 0 .. K-1; rows beyond
-// the valid ones point at the last valid row and are discarded), b[] is [K][16]. A full block (nr 6, nc 16) is written
-// straight to C as alpha acc + beta C; otherwise the accumulators go to out[6 x 16] and
-// the caller writes the valid part.
+// One 6 x 16 block over k = 0 .. K-1 of a chunk of k: row r of op(A) is read at a[r] + k * ks
+// (rows beyond the valid ones point at the last valid row and are discarded), b[] is
+// [K][16]. The 12 accumulators start from init (the 6 x 16 sums of the previous chunks,
+// exact floats, so the chain of FMAs continues as if unbroken) or from zero. At the last
+// chunk a full block (nr 6, nc 16) is written straight to C as alpha acc + beta C;
+// otherwise the accumulators go to out[6 x 16] (the caller writes the valid part of the
+// last chunk; earlier chunks' sums wait there for the next).
 __attribute__((target("avx2,fma"))) void micro_kernel(int K, const float* const* a, int64_t ks, const float* b, float alpha, float beta,
-                                                      float* C, int ldc, bool full, const float* bias, float* out) {
+                                                      float* C, int ldc, bool full, const float* bias, const float* init, bool last,
+                                                      float* out) {
   const float *a0 = a[0], *a1 = a[1], *a2 = a[2], *a3 = a[3], *a4 = a[4], *a5 = a[5];
-  __m256 c00 = _mm256_setzero_ps(), c01 = _mm256_setzero_ps(), c10 = _mm256_setzero_ps(), c11 = _mm256_setzero_ps();
-  __m256 c20 = _mm256_setzero_ps(), c21 = _mm256_setzero_ps(), c30 = _mm256_setzero_ps(), c31 = _mm256_setzero_ps();
-  __m256 c40 = _mm256_setzero_ps(), c41 = _mm256_setzero_ps(), c50 = _mm256_setzero_ps(), c51 = _mm256_setzero_ps();
+  __m256 c00, c01, c10, c11, c20, c21, c30, c31, c40, c41, c50, c51;
+  if (init) {
+    c00 = _mm256_loadu_ps(init + 0 * kNR), c01 = _mm256_loadu_ps(init + 0 * kNR + 8);
+    c10 = _mm256_loadu_ps(init + 1 * kNR), c11 = _mm256_loadu_ps(init + 1 * kNR + 8);
+    c20 = _mm256_loadu_ps(init + 2 * kNR), c21 = _mm256_loadu_ps(init + 2 * kNR + 8);
+    c30 = _mm256_loadu_ps(init + 3 * kNR), c31 = _mm256_loadu_ps(init + 3 * kNR + 8);
+    c40 = _mm256_loadu_ps(init + 4 * kNR), c41 = _mm256_loadu_ps(init + 4 * kNR + 8);
+    c50 = _mm256_loadu_ps(init + 5 * kNR), c51 = _mm256_loadu_ps(init + 5 * kNR + 8);
+  } else {
+    c00 = c01 = c10 = c11 = c20 = c21 = c30 = c31 = c40 = c41 = c50 = c51 = _mm256_setzero_ps();
+  }
   for (int64_t k = 0, o = 0; k < K; ++k, o += ks, b += kNR) {
     const __m256 b0 = _mm256_loadu_ps(b), b1 = _mm256_loadu_ps(b + 8);
     __m256 x = _mm256_broadcast_ss(a0 + o);
@@ -87,7 +100,7 @@ __attribute__((target("avx2,fma"))) void micro_kernel(int K, const float* const*
     c50 = _mm256_fmadd_ps(x, b0, c50);
     c51 = _mm256_fmadd_ps(x, b1, c51);
   }
-  if (full) {
+  if (last && full) {
     const __m256 va = _mm256_set1_ps(alpha), vb = _mm256_set1_ps(beta);
     const __m256 acc[kMR][2] = {{c00, c01}, {c10, c11}, {c20, c21}, {c30, c31}, {c40, c41}, {c50, c51}};
     for (int r = 0; r < kMR; ++r) {
@@ -117,18 +130,31 @@ __attribute__((target("avx2,fma"))) void micro_kernel(int K, const float* const*
   _mm256_storeu_ps(out + 5 * kNR + 8, c51);
 }
 
-// op(B) columns [j0, j0 + 16) into bp [K][16], zero beyond N.
-void pack_b_strip(bool tb, int N, int K, const float* B, int ldb, int j0, float* bp) {
+// op(B) columns [j0, j0 + 16) into bp [K][16], zero beyond N, for B stored transposed
+// ([N][K]): each of the strip's 16 rows of B read in order.
+void pack_bt_strip(int N, int K, const float* B, int ldb, int j0, float* bp) {
   const int nc = N - j0 < kNR ? N - j0 : kNR;
-  for (int k = 0; k < K; ++k) {
+  for (int c = 0; c < kNR; ++c) {
+    const float* src = B + int64_t(j0 + c) * ldb;
+    if (c >= nc)
+      for (int k = 0; k < K; ++k) bp[int64_t(k) * kNR + c] = 0.0f;
+    else
+      for (int k = 0; k < K; ++k) bp[int64_t(k) * kNR + c] = src[k];
+  }
+}
+
+// Rows [k0, k1) of B (stored [K][N], not transposed) into the strips bp [strips][K][16],
+// zero beyond N: each row read once, in order (a strip at a time would read every row's
+// cache lines once per strip, across the whole of B).
+void pack_b_rows(int N, int K, const float* B, int ldb, int k0, int k1, float* bp) {
+  const int full = N / kNR, rest = N - full * kNR;
+  for (int k = k0; k < k1; ++k) {
+    const float* src = B + int64_t(k) * ldb;
     float* dst = bp + int64_t(k) * kNR;
-    if (!tb) {
-      const float* src = B + int64_t(k) * ldb + j0;
-      for (int c = 0; c < nc; ++c) dst[c] = src[c];
-    } else {
-      for (int c = 0; c < nc; ++c) dst[c] = B[int64_t(j0 + c) * ldb + k];
-    }
-    for (int c = nc; c < kNR; ++c) dst[c] = 0.0f;
+    for (int s = 0; s < full; ++s) std::memcpy(dst + int64_t(s) * K * kNR, src + s * kNR, sizeof(float) * kNR);
+    if (rest == 0) continue;
+    float* d = dst + int64_t(full) * K * kNR;
+    for (int c = 0; c < kNR; ++c) d[c] = c < rest ? src[full * kNR + c] : 0.0f;
   }
 }
 
@@ -208,6 +234,20 @@ __attribute__((target("avx2,fma"))) void softmax_row_avx2(float* row, int n) {
   for (; j < n; ++j) row[j] *= 1.0f / sum;
 }
 
+__attribute__((target("avx2,fma"))) void softmax_backward_row_avx2(const float* p, float* d, int n) {
+  __m256 acc = _mm256_setzero_ps();
+  int j = 0;
+  for (; j + 8 <= n; j += 8) acc = _mm256_fmadd_ps(_mm256_loadu_ps(d + j), _mm256_loadu_ps(p + j), acc);
+  alignas(32) float part[8];
+  _mm256_store_ps(part, acc);
+  for (; j < n; ++j) part[j & 7] += d[j] * p[j];
+  const float dot = ((part[0] + part[1]) + (part[2] + part[3])) + ((part[4] + part[5]) + (part[6] + part[7]));
+  const __m256 vdot = _mm256_set1_ps(dot);
+  for (j = 0; j + 8 <= n; j += 8)
+    _mm256_storeu_ps(d + j, _mm256_mul_ps(_mm256_loadu_ps(p + j), _mm256_sub_ps(_mm256_loadu_ps(d + j), vdot)));
+  for (; j < n; ++j) d[j] = p[j] * (d[j] - dot);
+}
+
 // GELU of 8 lanes: 2u = 2 sqrt(2/pi) (x + 0.044715 x^3), then 0.5 x (2 - 2 / (exp(2u) + 1)),
 // unfused, in the portable loop's order.
 __attribute__((target("avx2,fma"))) inline __m256 gelu8(__m256 v) {
@@ -229,11 +269,102 @@ __attribute__((target("avx2,fma"))) void gelu_avx2(const float* x, float* y, int
   }
 }
 
+// What the row tasks of one product share.
+struct GemmTask {
+  bool ta;
+  int M, N, K;
+  float alpha;
+  const float* A;
+  int lda;
+  const float* bp;  // op(B) packed: [strips][K][16]
+  float beta;
+  float* C;
+  int ldc;
+  const float* bias;
+  int strips;
+};
+
+// k per chunk at most. A long k (the weight gradients': k runs over every token of the
+// batch) is cut into equal chunks, and each chunk runs over all the strips and blocks of
+// the task while its part of op(A) and each strip's part of op(B) stay in cache; the
+// accumulators carry over from chunk to chunk (micro_kernel), so the result is the same
+// bits as one pass over k.
+constexpr int kChunkK = 384;
+
+// Rows [r0, r0 + 24) of C: every strip and micro-kernel block, a chunk of k at a time.
+void gemm_rows(const GemmTask& g, int r0) {
+  const int rows = g.M - r0 < kRowsPerTask ? g.M - r0 : kRowsPerTask;
+  const int blocks = (rows + kMR - 1) / kMR;
+  const int chunks = (g.K + kChunkK - 1) / kChunkK, kc = (g.K + chunks - 1) / chunks;
+  thread_local std::vector<float> acc_space;  // per block and strip: its accumulators between chunks
+  float* acc = scratch(acc_space, size_t(blocks) * g.strips * kMR * kNR);
+  // op(A) is read in place: element (i, k) at A + i * rs + k * ks.
+  const int64_t rs = g.ta ? 1 : g.lda, ks = g.ta ? g.lda : 1;
+  for (int c = 0; c < chunks; ++c) {
+    const int k0 = c * kc, kn = g.K - k0 < kc ? g.K - k0 : kc;
+    const bool last = c == chunks - 1;
+    for (int s = 0; s < g.strips; ++s) {
+      const int j0 = s * kNR, nc = g.N - j0 < kNR ? g.N - j0 : kNR;
+      for (int q = 0; q < blocks; ++q) {
+        const int i0 = r0 + q * kMR, nr = g.M - i0 < kMR ? g.M - i0 : kMR;
+        float* slot = acc + (int64_t(s) * blocks + q) * kMR * kNR;
+        const bool full = nr == kMR && nc == kNR;
+        const float* a[kMR];
+        for (int r = 0; r < kMR; ++r) a[r] = g.A + int64_t(i0 + (r < nr ? r : nr - 1)) * rs + int64_t(k0) * ks;
+        micro_kernel(kn, a, ks, g.bp + (int64_t(s) * g.K + k0) * kNR, g.alpha, g.beta, g.C + int64_t(i0) * g.ldc + j0, g.ldc, full,
+                     g.bias ? g.bias + j0 : nullptr, c > 0 ? slot : nullptr, last, slot);
+        if (!last || full) continue;
+        for (int r = 0; r < nr; ++r) {
+          float* cr = g.C + int64_t(i0 + r) * g.ldc + j0;
+          const float* o = slot + r * kNR;
+          for (int j = 0; j < nc; ++j) {
+            float x = g.alpha * o[j];
+            if (g.beta != 0.0f) x = x + g.beta * cr[j];
+            if (g.bias) x = x + g.bias[j0 + j];
+            cr[j] = x;
+          }
+        }
+      }
+    }
+  }
+}
+
+// GELU's derivative of 8 lanes: with e = exp(2u) and t = 1 - 2 / (e + 1) (= tanh u),
+// 0.5 (1 + t) + 0.5 x (1 - t^2) sqrt(2/pi) (1 + 3 0.044715 x^2), unfused, in the portable
+// loop's order.
+__attribute__((target("avx2,fma"))) inline __m256 gelu_grad8(__m256 v) {
+  const __m256 x3 = _mm256_mul_ps(_mm256_mul_ps(_mm256_mul_ps(_mm256_set1_ps(0.044715f), v), v), v);
+  const __m256 e = exp8(_mm256_mul_ps(_mm256_set1_ps(float(2 * 0.7978845608028654)), _mm256_add_ps(v, x3)));
+  const __m256 one = _mm256_set1_ps(1.0f), half = _mm256_set1_ps(0.5f);
+  const __m256 t = _mm256_sub_ps(one, _mm256_div_ps(_mm256_set1_ps(2.0f), _mm256_add_ps(e, one)));
+  const __m256 left = _mm256_mul_ps(half, _mm256_add_ps(one, t));
+  __m256 right = _mm256_mul_ps(_mm256_mul_ps(half, v), _mm256_sub_ps(one, _mm256_mul_ps(t, t)));
+  right = _mm256_mul_ps(right, _mm256_set1_ps(float(0.7978845608028654)));
+  right = _mm256_mul_ps(right, _mm256_add_ps(one, _mm256_mul_ps(_mm256_mul_ps(_mm256_set1_ps(float(3 * 0.044715)), v), v)));
+  return _mm256_add_ps(left, right);
+}
+
+__attribute__((target("avx2,fma"))) void gelu_backward_avx2(const float* x, const float* g, float* gx, int64_t n) {
+  int64_t i = 0;
+  for (; i + 8 <= n; i += 8) {
+    const __m256 d = _mm256_mul_ps(_mm256_loadu_ps(g + i), gelu_grad8(_mm256_loadu_ps(x + i)));
+    _mm256_storeu_ps(gx + i, _mm256_add_ps(_mm256_loadu_ps(gx + i), d));
+  }
+  if (i < n) {
+    alignas(32) float t[8] = {0, 0, 0, 0, 0, 0, 0, 0};
+    for (int64_t j = i; j < n; ++j) t[j - i] = x[j];
+    _mm256_store_ps(t, gelu_grad8(_mm256_load_ps(t)));
+    for (int64_t j = i; j < n; ++j) gx[j] += g[j] * t[j - i];
+  }
+}
+
 }  // namespace
 
 void gelu(const float* x, float* y, int64_t n) { gelu_avx2(x, y, n); }
+void gelu_backward(const float* x, const float* g, float* gx, int64_t n) { gelu_backward_avx2(x, g, gx, n); }
 void exp(const float* x, float* y, int64_t n) { exp_avx2(x, y, n); }
 void softmax_row(float* row, int n) { softmax_row_avx2(row, n); }
+void softmax_backward_row(const float* p, float* d, int n) { softmax_backward_row_avx2(p, d, n); }
 
 void gemm(bool ta, bool tb, int M, int N, int K, float alpha, const float* A, int lda, const float* B, int ldb, float beta, float* C,
           int ldc, bool parallel, const float* bias) {
@@ -251,43 +382,21 @@ void gemm(bool ta, bool tb, int M, int N, int K, float alpha, const float* A, in
   thread_local std::vector<float> b_space;
   float* bp = scratch(b_space, size_t(strips) * K * kNR);
   const bool par = parallel && !in_parallel() && double(M) * N * K >= double(1 << 17);
-  parallel_for(
-      strips, [&](int64_t s) { pack_b_strip(tb, N, K, B, ldb, int(s) * kNR, bp + s * int64_t(K) * kNR); },
-      par && int64_t(strips) * K * kNR >= (1 << 16) ? 2 : int64_t(strips) + 1);
+  const bool par_pack = par && int64_t(strips) * K * kNR >= (1 << 16);
+  if (tb) {
+    parallel_for(
+        strips, [&](int64_t s) { pack_bt_strip(N, K, B, ldb, int(s) * kNR, bp + s * int64_t(K) * kNR); }, par_pack ? 2 : strips + 1);
+  } else {
+    constexpr int kRows = 256;  // rows of B per packing task (a copy: any split gives the same bytes)
+    const int chunks = (K + kRows - 1) / kRows;
+    parallel_for(
+        chunks, [&](int64_t q) { pack_b_rows(N, K, B, ldb, int(q) * kRows, std::min(K, int(q + 1) * kRows), bp); },
+        par_pack ? 2 : chunks + 1);
+  }
+  const GemmTask g{ta, M, N, K, alpha, A, lda, bp, beta, C, ldc, bias, strips};
   const int tasks = (M + kRowsPerTask - 1) / kRowsPerTask;
   parallel_for(
-      tasks,
-      [&](int64_t t) {
-        const int r0 = int(t) * kRowsPerTask;
-        const int rows = M - r0 < kRowsPerTask ? M - r0 : kRowsPerTask;
-        const int blocks = (rows + kMR - 1) / kMR;
-        alignas(32) float out[kMR * kNR];
-        // op(A) is read in place: element (i, k) at A + i * rs + k * ks.
-        const int64_t rs = ta ? 1 : lda, ks = ta ? lda : 1;
-        for (int s = 0; s < strips; ++s) {
-          const int j0 = s * kNR, nc = N - j0 < kNR ? N - j0 : kNR;
-          for (int q = 0; q < blocks; ++q) {
-            const int i0 = r0 + q * kMR, nr = M - i0 < kMR ? M - i0 : kMR;
-            float* c0 = C + int64_t(i0) * ldc + j0;
-            const bool full = nr == kMR && nc == kNR;
-            const float* a[kMR];
-            for (int r = 0; r < kMR; ++r) a[r] = A + int64_t(i0 + (r < nr ? r : nr - 1)) * rs;
-            micro_kernel(K, a, ks, bp + int64_t(s) * K * kNR, alpha, beta, c0, ldc, full, bias ? bias + j0 : nullptr, out);
-            if (full) continue;
-            for (int r = 0; r < nr; ++r) {
-              float* c = C + int64_t(i0 + r) * ldc + j0;
-              const float* o = out + r * kNR;
-              for (int j = 0; j < nc; ++j) {
-                float x = alpha * o[j];
-                if (beta != 0.0f) x = x + beta * c[j];
-                if (bias) x = x + bias[j0 + j];
-                c[j] = x;
-              }
-            }
-          }
-        }
-      },
-      par ? 2 : int64_t(tasks) + 1);
+      tasks, [&](int64_t t) { gemm_rows(g, int(t) * kRowsPerTask); }, par ? 2 : int64_t(tasks) + 1);
 }
 
 #else
@@ -296,8 +405,14 @@ void gemm(bool, bool, int, int, int, float, const float*, int, const float*, int
   throw std::logic_error("nn::avx2::gemm called on a build without the AVX2 path");
 }
 void gelu(const float*, float*, int64_t) { throw std::logic_error("nn::avx2::gelu called on a build without the AVX2 path"); }
+void gelu_backward(const float*, const float*, float*, int64_t) {
+  throw std::logic_error("nn::avx2::gelu_backward called on a build without the AVX2 path");
+}
 void exp(const float*, float*, int64_t) { throw std::logic_error("nn::avx2::exp called on a build without the AVX2 path"); }
 void softmax_row(float*, int) { throw std::logic_error("nn::avx2::softmax_row called on a build without the AVX2 path"); }
+void softmax_backward_row(const float*, float*, int) {
+  throw std::logic_error("nn::avx2::softmax_backward_row called on a build without the AVX2 path");
+}
 
 #endif
 

@@ -1,5 +1,5 @@
 // nn/simd_avx2.h — float kernels for x86-64 CPUs with AVX2 and FMA, chosen at run time:
-// the GEMM, exp and the softmax rows of attention (the rest of the library is built for
+// the GEMM, exp, GELU and its backward, and the softmax rows of attention (the rest of the library is built for
 // baseline x86-64, so one binary runs on any x86-64 CPU; on others, and where the CPU
 // lacks AVX2/FMA, nn::gemm uses Eigen and exp/softmax their portable loops).
 //
@@ -36,6 +36,8 @@ void gemm(bool ta, bool tb, int M, int N, int K, float alpha, const float* A, in
 
 // GELU (tanh form, as nn::gelu) of n values: y = 0.5 x (2 - 2 / (exp(2u) + 1)).
 void gelu(const float* x, float* y, int64_t n);
+// Its backward: gx[i] += g[i] * GELU'(x[i]) (the formula of nn::gelu's portable backward).
+void gelu_backward(const float* x, const float* g, float* gx, int64_t n);
 
 // y[i] = exp(x[i]), the algorithm of nn::exp_array's portable loop, 8 lanes with FMA.
 void exp(const float* x, float* y, int64_t n);
@@ -43,6 +45,11 @@ void exp(const float* x, float* y, int64_t n);
 // One softmax row in place, as nn::softmax_rows: max, exp(x - max), the sum in 8
 // interleaved partial sums added in the same fixed order, scale.
 void softmax_row(float* row, int n);
+
+// One softmax backward row in place, as nn::softmax_backward_rows: d = p * (d - dot(d, p)),
+// the dot in 8 lanes (lane l: the terms j = l mod 8, with FMA) added in the portable loop's
+// fixed order.
+void softmax_backward_row(const float* p, float* d, int n);
 
 }  // namespace avx2
 }  // namespace nn

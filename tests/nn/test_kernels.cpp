@@ -1,6 +1,7 @@
 // Fast kernels against their naive references.
 #include <catch2/catch.hpp>
 
+#include <algorithm>
 #include <cmath>
 #include <vector>
 
@@ -34,8 +35,9 @@ double max_rel_diff(const std::vector<T>& a, const std::vector<T>& b) {
 template <typename T>
 void check_gemm(double tol) {
   Rng rng(11);
-  // Sizes straddle the 64 x 256 output tiles; strides wider than the matrices.
-  const int sizes[][3] = {{1, 1, 1}, {7, 5, 3}, {67, 300, 45}, {130, 257, 129}, {300, 64, 256}};
+  // Sizes straddle the 64 x 256 output tiles, and the AVX2 path's chunks of k (a long k: the
+  // weight gradients'); strides wider than the matrices.
+  const int sizes[][3] = {{1, 1, 1}, {7, 5, 3}, {67, 300, 45}, {130, 257, 129}, {300, 64, 256}, {29, 37, 1000}};
   for (const auto& sz : sizes) {
     const int M = sz[0], N = sz[1], K = sz[2];
     for (int ta = 0; ta < 2; ++ta)
@@ -49,7 +51,7 @@ void check_gemm(double tol) {
           gemm<T>(ta, tb, M, N, K, T(0.7), A.data(), lda, B.data(), ldb, beta, C0.data(), ldc);
           gemm_reference<T>(ta, tb, M, N, K, T(0.7), A.data(), lda, B.data(), ldb, beta, C1.data(), ldc);
           INFO("M=" << M << " N=" << N << " K=" << K << " ta=" << ta << " tb=" << tb << " beta=" << beta);
-          CHECK(max_rel_diff(C0, C1) < tol);
+          CHECK(max_rel_diff(C0, C1) < tol * std::max(1.0, K / 256.0));  // rounding grows with the length of the sums
         }
   }
 }
@@ -140,6 +142,34 @@ TEST_CASE("gemm is bit-identical with 1 and 2 threads on both paths", "[nn][kern
   });
 }
 
+TEST_CASE("the AVX2 GEMM computes each element as one FMA chain over k, whatever its chunks of k", "[nn][kernels][determinism]") {
+  if (!avx2::available()) {
+    WARN("this CPU (or build) has no AVX2/FMA: that path is not tested here");
+    return;
+  }
+  Rng rng(21);
+  for (int K : {1, 383, 384, 385, 1000, 4816})
+    for (int ta = 0; ta < 2; ++ta)
+      for (int tb = 0; tb < 2; ++tb) {
+        const int M = 13, N = 21, lda = ta ? M : K, ldb = tb ? K : N;
+        auto A = random_vec<float>(rng, size_t(M) * K), B = random_vec<float>(rng, size_t(N) * K);
+        std::vector<float> C(size_t(M) * N), chain(C.size());
+        gemm<float>(ta, tb, M, N, K, 1.0f, A.data(), lda, B.data(), ldb, 0.0f, C.data(), N);
+        for (int i = 0; i < M; ++i)
+          for (int j = 0; j < N; ++j) {
+            float acc = 0;
+            for (int k = 0; k < K; ++k) {
+              const float a = ta ? A[size_t(k) * lda + i] : A[size_t(i) * lda + k];
+              const float b = tb ? B[size_t(j) * ldb + k] : B[size_t(k) * ldb + j];
+              acc = std::fma(a, b, acc);
+            }
+            chain[size_t(i) * N + j] = acc;
+          }
+        INFO("K=" << K << " ta=" << ta << " tb=" << tb);
+        CHECK(C == chain);
+      }
+}
+
 TEST_CASE("exp_array is within 2 ulp of std::exp, with the right limits", "[nn][kernels]") {
   each_float_path([] {
     std::vector<float> x;
@@ -170,6 +200,33 @@ TEST_CASE("exp_array is within 2 ulp of std::exp, with the right limits", "[nn][
     CHECK(out[5] == 0.0f);
     CHECK(out[6] == INFINITY);
   });
+}
+
+TEST_CASE("softmax backward rows match their reference and the AVX2 rows the portable ones", "[nn][kernels]") {
+  const int sizes[] = {1, 7, 8, 9, 301};
+  std::vector<float> portable[5];
+  for (const bool simd : {false, true}) {
+    avx2::set_enabled(simd);
+    Rng rng(14);  // the same inputs on both paths
+    for (int k = 0; k < 5; ++k) {
+      const int n = sizes[k];
+      auto P = random_vec<float>(rng, size_t(3) * n);
+      softmax_rows_reference(P.data(), 3, n);
+      auto D = random_vec<float>(rng, P.size());
+      auto R = D;
+      softmax_backward_rows(P.data(), D.data(), 3, n);
+      softmax_backward_rows_reference(P.data(), R.data(), 3, n);
+      INFO("n=" << n << (simd ? " AVX2" : " portable"));
+      CHECK(max_rel_diff(D, R) < 1e-6);
+      if (!simd) portable[k] = D;
+      if (simd && avx2::available()) CHECK(max_rel_diff(D, portable[k]) < 1e-6);
+    }
+  }
+  avx2::set_enabled(true);
+  std::vector<double> P = {0.25, 0.75}, D = {1.0, 3.0};  // dot 2.5: d = (0.25 * -1.5, 0.75 * 0.5)
+  softmax_backward_rows(P.data(), D.data(), 1, 2);
+  CHECK(D[0] == -0.375);
+  CHECK(D[1] == 0.375);
 }
 
 TEST_CASE("softmax rows match their reference", "[nn][kernels]") {
@@ -205,4 +262,27 @@ TEST_CASE("the GELU op's fast path matches its portable loop", "[nn][kernels]") 
   CHECK(max_rel_diff(fast, slow) < 1e-6);
   CHECK(fast[0] == 40.0f);
   CHECK(fast[1] == 0.0f);
+}
+
+TEST_CASE("the GELU op's fast backward matches its portable loop", "[nn][kernels]") {
+  Rng rng(18);
+  auto x = random_vec<float>(rng, 5003);  // not a multiple of 8: the tail too
+  for (float& v : x) v *= 4;
+  x[0] = 40;
+  x[1] = -40;
+  const auto seed = random_vec<float>(rng, x.size());
+  auto run = [&](bool reference) {
+    Tape<float> tp;
+    tp.reference_kernels = reference;
+    const Tensor<float> t = tp.leaf(Shape{int(x.size())});
+    std::copy(x.begin(), x.end(), t.data);
+    std::fill(t.grad, t.grad + t.numel(), 0.5f);  // backward adds into what is there
+    tp.backward(gelu(tp, t), seed.data());
+    return std::vector<float>(t.grad, t.grad + t.numel());
+  };
+  avx2::set_enabled(true);
+  const auto fast = run(false), slow = run(true);
+  CHECK(max_rel_diff(fast, slow) < 1e-6);
+  CHECK(fast[0] == 0.5f + seed[0]);
+  CHECK(fast[1] == 0.5f);
 }
