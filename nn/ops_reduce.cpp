@@ -212,49 +212,52 @@ void check_modulation(const char* op, const Tensor<T>& x, const Tensor<T>& a, co
 }
 }  // namespace
 
+// One row of modulate_ln's backward (token `row` of sample s): xhat and gh = g (1 + scale)
+// computed once; shift and scale gradients added (the caller runs a sample's tokens in
+// order); then dx = rstd * (gh - mean(gh) - xhat * mean(gh * xhat)). xh: C scratch values.
 template <typename T>
-static void modulate_ln_backward(Tape<T>&, const Node<T>& n) {
+static void modulate_ln_row(const Node<T>& n, int64_t s, int64_t row, int64_t C, T* xh) {
   const Tensor<T>& x = n.in[0];
   const Tensor<T>& shift = n.in[1];
   const Tensor<T>& scale = n.in[2];
-  const int64_t N = x.dim(0), Tk = x.dim(1), C = x.dim(2);
-  const T* g = n.out.grad;
-  auto xhat = [&](int64_t row, int64_t j) {
-    return T((double(x.data[row * C + j]) - double(n.saved[2 * row])) * double(n.saved[2 * row + 1]));
-  };
-  // shift and scale: one writer per sample, the tokens summed in order.
-  if (shift.grad || scale.grad)
-    parallel_for(N, [&](int64_t s) {
-      for (int64_t t = 0; t < Tk; ++t) {
-        const int64_t row = s * Tk + t;
-        for (int64_t j = 0; j < C; ++j) {
-          const T gj = g[row * C + j];
-          if (shift.grad) shift.grad[s * C + j] += gj;
-          if (scale.grad) scale.grad[s * C + j] += gj * xhat(row, j);
-        }
-      }
-    });
+  const T* g = n.out.grad + row * C;
+  const T* xr = x.data + row * C;
+  const T* sc = scale.data + s * C;
+  const double mean = double(n.saved[2 * row]), rstd = double(n.saved[2 * row + 1]);
+  for (int64_t j = 0; j < C; ++j) xh[j] = T((double(xr[j]) - mean) * rstd);
+  if (shift.grad)
+    for (int64_t j = 0; j < C; ++j) shift.grad[s * C + j] += g[j];
+  if (scale.grad)
+    for (int64_t j = 0; j < C; ++j) scale.grad[s * C + j] += g[j] * xh[j];
   if (!x.grad) return;
-  // dx = rstd * (gh - mean(gh) - xhat * mean(gh * xhat)), gh = g * (1 + scale).
-  parallel_for(
-      N * Tk,
-      [&](int64_t row) {
-        const T* sc = scale.data + (row / Tk) * C;
-        const double rstd = double(n.saved[2 * row + 1]);
-        double mg = 0, mgx = 0;
-        for (int64_t j = 0; j < C; ++j) {
-          const double gh = double(g[row * C + j]) * (double(sc[j]) + 1.0);
-          mg += gh;
-          mgx += gh * double(xhat(row, j));
-        }
-        mg /= double(C);
-        mgx /= double(C);
-        for (int64_t j = 0; j < C; ++j) {
-          const double gh = double(g[row * C + j]) * (double(sc[j]) + 1.0);
-          x.grad[row * C + j] += T(rstd * (gh - mg - double(xhat(row, j)) * mgx));
-        }
-      },
-      64);
+  double mg = 0, mgx = 0;
+  for (int64_t j = 0; j < C; ++j) {
+    const double gh = double(g[j]) * (double(sc[j]) + 1.0);
+    mg += gh;
+    mgx += gh * double(xh[j]);
+  }
+  mg /= double(C);
+  mgx /= double(C);
+  T* dx = x.grad + row * C;
+  for (int64_t j = 0; j < C; ++j) {
+    const double gh = double(g[j]) * (double(sc[j]) + 1.0);
+    dx[j] += T(rstd * (gh - mg - double(xh[j]) * mgx));
+  }
+}
+
+// One task per sample (the one writer of its shift and scale gradients), its tokens in
+// order: each row's values read once for all three gradients.
+template <typename T>
+static void modulate_ln_backward(Tape<T>& tp, const Node<T>& n) {
+  const Tensor<T>& x = n.in[0];
+  const int64_t N = x.dim(0), Tk = x.dim(1), C = x.dim(2);
+  if (!x.grad && !n.in[1].grad && !n.in[2].grad) return;
+  const Arena::Mark m = tp.arena().mark();
+  T* xh = tp.arena().template alloc<T>(N * C);  // per sample: one row's xhat
+  parallel_for(N, [&](int64_t s) {
+    for (int64_t t = 0; t < Tk; ++t) modulate_ln_row(n, s, s * Tk + t, C, xh + s * C);
+  });
+  tp.arena().rewind(m);
 }
 
 NN_OP(op_modulate_ln, "modulate_ln", modulate_ln_backward);
@@ -290,29 +293,27 @@ Tensor<T> modulate_ln(Tape<T>& tp, const Tensor<T>& x, const Tensor<T>& shift, c
   return r.finish(8.0 * double(x.numel()));
 }
 
+// One task per sample (the one writer of its gate's gradient), its tokens in order: each
+// row of the output's gradient read once for all three gradients.
 template <typename T>
 static void gated_add_backward(Tape<T>&, const Node<T>& n) {
   const Tensor<T>& x = n.in[0];
   const Tensor<T>& gate = n.in[1];
   const Tensor<T>& h = n.in[2];
   const int64_t N = x.dim(0), Tk = x.dim(1), C = x.dim(2);
-  const T* g = n.out.grad;
-  if (x.grad)
-    parallel_for(
-        x.numel(), [&](int64_t i) { x.grad[i] += g[i]; }, kGrain);
-  if (h.grad)
-    parallel_for(
-        N * Tk,
-        [&](int64_t row) {
-          const T* gr = gate.data + (row / Tk) * C;
-          for (int64_t j = 0; j < C; ++j) h.grad[row * C + j] += gr[j] * g[row * C + j];
-        },
-        64);
-  if (gate.grad)
-    parallel_for(N, [&](int64_t s) {
-      for (int64_t t = 0; t < Tk; ++t)
-        for (int64_t j = 0; j < C; ++j) gate.grad[s * C + j] += g[(s * Tk + t) * C + j] * h.data[(s * Tk + t) * C + j];
-    });
+  parallel_for(N, [&](int64_t s) {
+    const T* gt = gate.data + s * C;
+    for (int64_t t = 0; t < Tk; ++t) {
+      const int64_t o = (s * Tk + t) * C;
+      const T* g = n.out.grad + o;
+      if (x.grad)
+        for (int64_t j = 0; j < C; ++j) x.grad[o + j] += g[j];
+      if (h.grad)
+        for (int64_t j = 0; j < C; ++j) h.grad[o + j] += gt[j] * g[j];
+      if (gate.grad)
+        for (int64_t j = 0; j < C; ++j) gate.grad[s * C + j] += g[j] * h.data[o + j];
+    }
+  });
 }
 
 NN_OP(op_gated_add, "gated_add", gated_add_backward);
