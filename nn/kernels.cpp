@@ -4,6 +4,7 @@
 #include <cstdint>
 #include <cstring>
 #include <type_traits>
+#include <vector>
 
 #include <Eigen/Core>
 
@@ -304,7 +305,7 @@ void attention_forward_reference(const T* qkv, T* out, T* P, int B, int N, int D
 }
 
 template <typename T>
-void attention_backward(const T* qkv, const T* P, const T* dout, T* dqkv, T* scratch, int B, int N, int D, int H) {
+void attention_backward(const T* qkv, const T* P, const T* dout, T* dqkv, int B, int N, int D, int H) {
   const int Dh = D / H;
   const T scale = T(1) / std::sqrt(T(Dh));
   const int ld = 3 * D;
@@ -315,7 +316,11 @@ void attention_backward(const T* qkv, const T* P, const T* dout, T* dqkv, T* scr
     T *dQ = dqkv + off, *dK = dQ + D, *dV = dQ + 2 * D;
     const T* Pm = P + bh * N * N;
     const T* dO = dout + int64_t(b) * N * D + h * Dh;
-    T* ds = scratch + bh * N * N;
+    // dP and dS in a buffer of the thread's, reused from task to task: it stays in cache
+    // (a [B, H, N, N] scratch would stream every task's through memory).
+    thread_local std::vector<T> ds_space;
+    if (ds_space.size() < size_t(N) * N) ds_space.resize(size_t(N) * N);
+    T* ds = ds_space.data();
     gemm_serial(true, false, N, Dh, N, T(1), Pm, N, dO, D, T(1), dV, ld);    // dV += P^T dO
     gemm_serial(false, true, N, N, Dh, T(1), dO, D, V, ld, T(0), ds, N);     // dP = dO V^T
     softmax_backward_rows(Pm, ds, N, N);                                     // dS = P * (dP - rowsum(dP * P))
@@ -373,7 +378,7 @@ void attention_backward_reference(const T* qkv, const T* P, const T* dout, T* dq
   template void gemm_reference<T>(bool, bool, int, int, int, T, const T*, int, const T*, int, T, T*, int); \
   template void attention_forward<T>(const T*, T*, T*, int, int, int, int);                                \
   template void attention_forward_reference<T>(const T*, T*, T*, int, int, int, int);                      \
-  template void attention_backward<T>(const T*, const T*, const T*, T*, T*, int, int, int, int);           \
+  template void attention_backward<T>(const T*, const T*, const T*, T*, int, int, int, int);               \
   template void attention_backward_reference<T>(const T*, const T*, const T*, T*, T*, int, int, int, int); \
   template void exp_reference<T>(const T*, T*, int64_t);                                                   \
   template void softmax_rows<T>(T*, int, int);                                                             \

@@ -57,9 +57,10 @@ template <typename T>
 void attention_forward_reference(const T* qkv, T* out, T* P, int B, int N, int D, int H);
 
 // Adds the gradient of the attention above into dqkv [B, N, 3D] given dout [B, N, D].
-// scratch: B*H*N*N elements of work space.
+// The reference's scratch: B*H*N*N elements of work space (the fast one keeps an N*N buffer
+// per thread).
 template <typename T>
-void attention_backward(const T* qkv, const T* P, const T* dout, T* dqkv, T* scratch, int B, int N, int D, int H);
+void attention_backward(const T* qkv, const T* P, const T* dout, T* dqkv, int B, int N, int D, int H);
 template <typename T>
 void attention_backward_reference(const T* qkv, const T* P, const T* dout, T* dqkv, T* scratch, int B, int N, int D, int H);
 

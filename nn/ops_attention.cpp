@@ -19,11 +19,10 @@ static void attention_backward_node(Tape<T>& tp, const Node<T>& n) {
   const Tensor<T>& qkv = n.in[0];
   if (!qkv.grad) return;
   const int B = qkv.dim(0), N = qkv.dim(1), D = qkv.dim(2) / 3, H = n.iarg[0];
-  T* scratch = tp.arena().template alloc<T>(int64_t(B) * H * N * N);
   if (tp.reference_kernels)
-    attention_backward_reference(qkv.data, n.saved, n.out.grad, qkv.grad, scratch, B, N, D, H);
+    attention_backward_reference(qkv.data, n.saved, n.out.grad, qkv.grad, tp.arena().template alloc<T>(int64_t(B) * H * N * N), B, N, D, H);
   else
-    attention_backward(qkv.data, n.saved, n.out.grad, qkv.grad, scratch, B, N, D, H);
+    attention_backward(qkv.data, n.saved, n.out.grad, qkv.grad, B, N, D, H);
 }
 
 NN_OP(op_attention, "attention", attention_backward_node);

@@ -136,15 +136,19 @@ Tensor<T> softmax(Tape<T>& tp, const Tensor<T>& x) {
 
 // Mean and 1 / sqrt(variance + eps) of one row of C values, in double (layer_norm and
 // modulate_ln share it, so their normalised values are the same to the bit).
+// The sums are vectorised (omp simd: a few partial sums, in an order fixed at compile time,
+// so the same on any thread count).
 template <typename T>
 static void row_stats(const T* xr, int64_t C, double eps, double& m, double& rstd) {
-  m = 0;
-  for (int64_t j = 0; j < C; ++j) m += double(xr[j]);
-  m /= double(C);
+  double sum = 0;
+#pragma omp simd reduction(+ : sum)
+  for (int64_t j = 0; j < C; ++j) sum += double(xr[j]);
+  const double mean = sum / double(C);
   double v = 0;
-  for (int64_t j = 0; j < C; ++j) v += (double(xr[j]) - m) * (double(xr[j]) - m);
-  v /= double(C);
-  rstd = 1.0 / std::sqrt(v + eps);
+#pragma omp simd reduction(+ : v)
+  for (int64_t j = 0; j < C; ++j) v += (double(xr[j]) - mean) * (double(xr[j]) - mean);
+  m = mean;
+  rstd = 1.0 / std::sqrt(v / double(C) + eps);
 }
 
 template <typename T>
@@ -189,6 +193,7 @@ Tensor<T> layer_norm(Tape<T>& tp, const Tensor<T>& x, double eps) {
         double m, rstd;
         row_stats(xr, C, eps, m, rstd);
         T* yr = y.data + i * C;
+#pragma omp simd
         for (int64_t j = 0; j < C; ++j) yr[j] = T((double(xr[j]) - m) * rstd);
         if (stats) {
           stats[2 * i] = T(m);
@@ -214,7 +219,8 @@ void check_modulation(const char* op, const Tensor<T>& x, const Tensor<T>& a, co
 
 // One row of modulate_ln's backward (token `row` of sample s): xhat and gh = g (1 + scale)
 // computed once; shift and scale gradients added (the caller runs a sample's tokens in
-// order); then dx = rstd * (gh - mean(gh) - xhat * mean(gh * xhat)). xh: C scratch values.
+// order); then dx = rstd * (gh - mean(gh) - xhat * mean(gh * xhat)), the two means
+// vectorised as row_stats' sums. xh: C scratch values.
 template <typename T>
 static void modulate_ln_row(const Node<T>& n, int64_t s, int64_t row, int64_t C, T* xh) {
   const Tensor<T>& x = n.in[0];
@@ -224,13 +230,17 @@ static void modulate_ln_row(const Node<T>& n, int64_t s, int64_t row, int64_t C,
   const T* xr = x.data + row * C;
   const T* sc = scale.data + s * C;
   const double mean = double(n.saved[2 * row]), rstd = double(n.saved[2 * row + 1]);
+#pragma omp simd
   for (int64_t j = 0; j < C; ++j) xh[j] = T((double(xr[j]) - mean) * rstd);
-  if (shift.grad)
-    for (int64_t j = 0; j < C; ++j) shift.grad[s * C + j] += g[j];
-  if (scale.grad)
-    for (int64_t j = 0; j < C; ++j) scale.grad[s * C + j] += g[j] * xh[j];
+  if (T* gs = shift.grad)
+#pragma omp simd
+    for (int64_t j = 0; j < C; ++j) gs[s * C + j] += g[j];
+  if (T* gs = scale.grad)
+#pragma omp simd
+    for (int64_t j = 0; j < C; ++j) gs[s * C + j] += g[j] * xh[j];
   if (!x.grad) return;
   double mg = 0, mgx = 0;
+#pragma omp simd reduction(+ : mg, mgx)
   for (int64_t j = 0; j < C; ++j) {
     const double gh = double(g[j]) * (double(sc[j]) + 1.0);
     mg += gh;
@@ -239,6 +249,7 @@ static void modulate_ln_row(const Node<T>& n, int64_t s, int64_t row, int64_t C,
   mg /= double(C);
   mgx /= double(C);
   T* dx = x.grad + row * C;
+#pragma omp simd
   for (int64_t j = 0; j < C; ++j) {
     const double gh = double(g[j]) * (double(sc[j]) + 1.0);
     dx[j] += T(rstd * (gh - mg - double(xh[j]) * mgx));
@@ -280,6 +291,7 @@ Tensor<T> modulate_ln(Tape<T>& tp, const Tensor<T>& x, const Tensor<T>& shift, c
         double m, rstd;
         row_stats(xr, C, eps, m, rstd);
         T* yr = y.data + i * C;
+#pragma omp simd
         for (int64_t j = 0; j < C; ++j) {
           const T xh = T((double(xr[j]) - m) * rstd);
           yr[j] = xh * (sc[j] + T(1)) + sh[j];  // the order of layer_norm, scale(1, 1), mul, add
@@ -306,12 +318,15 @@ static void gated_add_backward(Tape<T>&, const Node<T>& n) {
     for (int64_t t = 0; t < Tk; ++t) {
       const int64_t o = (s * Tk + t) * C;
       const T* g = n.out.grad + o;
-      if (x.grad)
-        for (int64_t j = 0; j < C; ++j) x.grad[o + j] += g[j];
-      if (h.grad)
-        for (int64_t j = 0; j < C; ++j) h.grad[o + j] += gt[j] * g[j];
-      if (gate.grad)
-        for (int64_t j = 0; j < C; ++j) gate.grad[s * C + j] += g[j] * h.data[o + j];
+      if (T* gx = x.grad)
+#pragma omp simd
+        for (int64_t j = 0; j < C; ++j) gx[o + j] += g[j];
+      if (T* gh = h.grad)
+#pragma omp simd
+        for (int64_t j = 0; j < C; ++j) gh[o + j] += gt[j] * g[j];
+      if (T* gg = gate.grad)
+#pragma omp simd
+        for (int64_t j = 0; j < C; ++j) gg[s * C + j] += g[j] * h.data[o + j];
     }
   });
 }
@@ -329,6 +344,7 @@ Tensor<T> gated_add(Tape<T>& tp, const Tensor<T>& x, const Tensor<T>& gate, cons
       x.dim(0) * Tk,
       [&](int64_t row) {
         const T* gr = gate.data + (row / Tk) * C;
+#pragma omp simd
         for (int64_t j = 0; j < C; ++j) y.data[row * C + j] = x.data[row * C + j] + gr[j] * h.data[row * C + j];
       },
       64);

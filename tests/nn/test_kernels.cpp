@@ -73,7 +73,7 @@ void check_attention(double tol) {
     auto g0 = random_vec<T>(rng, qkv.size());  // backward adds: start from the same non-zero
     auto g1 = g0;
     std::vector<T> scratch(P0.size());
-    attention_backward<T>(qkv.data(), P1.data(), dout.data(), g0.data(), scratch.data(), B, N, D, H);
+    attention_backward<T>(qkv.data(), P1.data(), dout.data(), g0.data(), B, N, D, H);
     attention_backward_reference<T>(qkv.data(), P1.data(), dout.data(), g1.data(), scratch.data(), B, N, D, H);
     CHECK(max_rel_diff(g0, g1) < tol);
   }
