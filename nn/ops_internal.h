@@ -18,7 +18,8 @@ using Clock = std::chrono::steady_clock;
 [[noreturn]] inline void fail(const char* op, const std::string& what) { throw std::invalid_argument(std::string(op) + ": " + what); }
 
 // Builds the node of one op call: decides whether a gradient is needed, makes the
-// output (with a zeroed gradient buffer when it is), and pushes the node at the end.
+// output (with a gradient buffer when it is, zeroed late: nn/tape.h), and pushes the node
+// at the end.
 template <typename T>
 class Recorder {
  public:
@@ -37,7 +38,7 @@ class Recorder {
   Node<T>& node() { return node_; }
   Tensor<T> output(const Shape& s) {
     Tensor<T> t = tp_.empty(s);
-    if (active_) t.grad = tp_.alloc_zeroed(s.numel());
+    if (active_) t.grad = tp_.grad_buffer(s.numel());
     node_.out = t;
     return t;
   }

@@ -8,6 +8,7 @@
 #include <ostream>
 #include <stdexcept>
 #include <string>
+#include <utility>
 
 namespace nn {
 
@@ -46,6 +47,13 @@ T* Tape<T>::alloc_zeroed(int64_t n) {
 }
 
 template <typename T>
+T* Tape<T>::grad_buffer(int64_t n) {
+  T* p = arena_.alloc<T>(n);
+  unzeroed_.push_back(Buffer{p, n, -1});
+  return p;
+}
+
+template <typename T>
 Tensor<T> Tape<T>::zeros(const Shape& s) {
   Tensor<T> t;
   t.shape = s;
@@ -76,19 +84,51 @@ void Tape<T>::backward(const Tensor<T>& loss) {
 }
 
 template <typename T>
+void Tape<T>::schedule_zeroing(const T* out_grad) {
+  // The buffers by address (a view, reshape, shares its input's buffer: the same entry).
+  by_address_.clear();
+  for (size_t b = 0; b < unzeroed_.size(); ++b) by_address_.emplace_back(unzeroed_[b].p, b);
+  std::sort(by_address_.begin(), by_address_.end());
+  for (size_t i = 0; i < nodes_.size(); ++i)
+    for (int k = 0; k < nodes_[i].n_in; ++k) {
+      const T* g = nodes_[i].in[k].grad;
+      const auto it = std::lower_bound(by_address_.begin(), by_address_.end(), std::make_pair(g, size_t(0)));
+      if (it != by_address_.end() && it->first == g) unzeroed_[it->second].last_reader = int64_t(i);
+    }
+  zeroing_.clear();
+  for (const Buffer& b : unzeroed_) {
+    if (b.last_reader < 0 || b.p == out_grad)
+      std::memset(b.p, 0, sizeof(T) * size_t(b.n));
+    else
+      zeroing_.push_back(b);
+  }
+  unzeroed_.clear();
+  std::stable_sort(zeroing_.begin(), zeroing_.end(), [](const Buffer& a, const Buffer& b) { return a.last_reader > b.last_reader; });
+}
+
+// Stands for the late zeroing of gradient buffers in a TapeProfile.
+static const OpDef kZeroing{"(grad zeroing)", nullptr, nullptr};
+
+template <typename T>
 void Tape<T>::backward(const Tensor<T>& out, const T* seed) {
   if (!out.grad) throw std::invalid_argument("backward: the output does not depend on anything that requires a gradient");
+  schedule_zeroing(out.grad);
+  const std::vector<Buffer>& zeroing = zeroing_;
   for (int64_t i = 0; i < out.numel(); ++i) out.grad[i] += seed[i];
-  if (!profile_) {
-    for (size_t i = nodes_.size(); i-- > 0;) nodes_[i].op->backward(*this, nodes_[i]);
-    return;
-  }
   using clock = std::chrono::steady_clock;
+  size_t z = 0;
   for (size_t i = nodes_.size(); i-- > 0;) {
     Node<T>& n = nodes_[i];
-    const auto t0 = clock::now();
+    const auto t0 = profile_ ? clock::now() : clock::time_point();
+    for (; z < zeroing.size() && zeroing[z].last_reader == int64_t(i); ++z) std::memset(zeroing[z].p, 0, sizeof(T) * size_t(zeroing[z].n));
+    if (!profile_) {
+      n.op->backward(*this, n);
+      continue;
+    }
+    const auto t1 = clock::now();
     n.op->backward(*this, n);
-    n.bwd_seconds = std::chrono::duration<double>(clock::now() - t0).count();
+    n.bwd_seconds = std::chrono::duration<double>(clock::now() - t1).count();
+    profile_->add_backward(kZeroing, std::chrono::duration<double>(t1 - t0).count());
     profile_->add_backward(*n.op, n.bwd_seconds);
   }
 }
@@ -96,6 +136,7 @@ void Tape<T>::backward(const Tensor<T>& out, const T* seed) {
 template <typename T>
 void Tape<T>::reset() {
   nodes_.clear();
+  unzeroed_.clear();
   arena_.reset();
 }
 

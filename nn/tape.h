@@ -12,6 +12,13 @@
 // Tensors made by a tape live in its arena; reset() rewinds both, once per training
 // step or sampler call, so hot loops make no heap allocations.
 //
+// The gradient buffers of op outputs (grad_buffer) are zeroed late: backward() zeroes each
+// right before the first node of the reverse loop that adds into it (its last reader in
+// forward order), or at the start when nothing reads it. Zeroed in the forward pass, a
+// buffer would be written to memory then, and read back from memory in the backward
+// pass; zeroed just before use it is still in cache when the first addition reads it.
+// Until backward() runs, such a buffer holds whatever the arena held.
+//
 // Where the time goes: attach a TapeProfile (set_profile) and every recorded op's forward
 // and every node's backward is timed and added to its op kind's totals. Without one the
 // tape reads no clock at all.
@@ -116,6 +123,9 @@ class Tape {
   Tensor<T> leaf(const Shape& s, bool requires_grad = true);
   Tensor<T> constant(const Shape& s, const T* src);  // copy of src, no gradient
   T* alloc_zeroed(int64_t n);
+  // An op output's gradient buffer: n values, zero by the time backward() reads or adds
+  // into it (see above).
+  T* grad_buffer(int64_t n);
 
   bool grad_enabled() const { return grad_enabled_; }
   void set_grad_enabled(bool on) { grad_enabled_ = on; }
@@ -147,6 +157,17 @@ class Tape {
   std::vector<Node<T>> nodes_;
   bool grad_enabled_ = true;
   TapeProfile* profile_ = nullptr;
+  struct Buffer {
+    T* p;
+    int64_t n;
+    int64_t last_reader;  // backward(): the node that zeroes it (-1: at the start)
+  };
+  std::vector<Buffer> unzeroed_;  // grad_buffer()s not zeroed yet
+  // backward(): finds each unzeroed buffer's last reader, zeroes those without one (and
+  // out's), and leaves the rest in zeroing_, sorted by last reader, latest first.
+  void schedule_zeroing(const T* out_grad);
+  std::vector<Buffer> zeroing_;
+  std::vector<std::pair<const T*, size_t>> by_address_;  // (kept to reuse their memory)
 };
 
 // Disables recording for its lifetime.

@@ -1,6 +1,7 @@
 // JSON, safetensors, the RNG, the arena and the tape printer.
 #include <catch2/catch.hpp>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <sstream>
@@ -155,6 +156,42 @@ TEST_CASE("the tape prints every op with shapes and FLOPs", "[nn][tape]") {
   CHECK(tp.nodes()[1].flops == Approx(2.0 * 16 * 12 * 36));
 }
 
+TEST_CASE("gradient buffers are zeroed late: every gradient is right after backward, read or not", "[nn][tape]") {
+  Tape<double> tp;
+  for (int pass = 0; pass < 2; ++pass) {  // the second pass reuses the arena's dirty memory
+    tp.reset();
+    Tensor<double> x = tp.leaf(Shape{3});
+    for (int i = 0; i < 3; ++i) x.data[i] = i + 1.0;
+    const Tensor<double> y = scale(tp, x, 2.0);
+    const Tensor<double> z = mul(tp, y, y);
+    const Tensor<double> unread = exp(tp, y);
+    const Tensor<double> w = sum_all(tp, z);
+    tp.backward(w);
+    for (int i = 0; i < 3; ++i) {
+      CHECK(z.grad[i] == 1.0);
+      CHECK(y.grad[i] == 2 * y.data[i]);
+      CHECK(x.grad[i] == 4 * y.data[i]);
+      CHECK(unread.grad[i] == 0.0);
+    }
+    // A second backward zeroes nothing: it adds to every gradient the first left (w's 1
+    // becomes 2, z's 1 + 2, y's 4 + 2 * 2 * 3, x's 8 + 2 * 16).
+    tp.backward(w);
+    CHECK(x.grad[0] == 40.0);
+    for (int i = 0; i < 3; ++i) y.grad[i] = unread.grad[i] = -7;  // dirty the arena for the next pass
+  }
+  // Seeded at an intermediate output that a later node reads: the seed is kept.
+  tp.reset();
+  Tensor<double> x = tp.leaf(Shape{3});
+  for (int i = 0; i < 3; ++i) x.data[i] = i + 1.0;
+  const Tensor<double> y = scale(tp, x, 2.0);
+  const Tensor<double> z = mul(tp, y, y);
+  (void)z;
+  const double seed[3] = {1, 0, 0};
+  tp.backward(y, seed);
+  CHECK(x.grad[0] == 2.0);
+  CHECK(x.grad[1] == 0.0);
+}
+
 TEST_CASE("a tape profile counts each op kind's forward and backward calls; without one nothing is timed", "[nn][tape]") {
   Tape<float> tp;
   Tensor<float> x = tp.leaf(Shape{2, 8, 12}, true);
@@ -186,12 +223,13 @@ TEST_CASE("a tape profile counts each op kind's forward and backward calls; with
   CHECK(find("reshape").forward_calls == 2);  // mean_all's view
   CHECK(find("mean").backward_calls == 2);
   CHECK(find("softmax").op == nullptr);
-  CHECK(v.size() == 5);
+  CHECK(find("(grad zeroing)").backward_calls > 0);  // the late zeroing of gradient buffers (nn/tape.h)
+  CHECK(v.size() == 6);
   for (size_t i = 1; i < v.size(); ++i) CHECK(v[i - 1].backward_seconds >= v[i].backward_seconds);
   TapeProfile twice;
   twice.merge(prof);
   twice.merge(prof);
-  CHECK(twice.sorted(false).size() == 5);
+  CHECK(twice.sorted(false).size() == 6);
   CHECK(twice.backward_seconds() == Approx(2 * prof.backward_seconds()));
   std::ostringstream os;
   prof.print(os, 3, 2);
