@@ -61,11 +61,11 @@ constexpr int kRowsPerTask = 24;  // rows of op(A) per task (4 micro-kernel bloc
 // (rows beyond the valid ones point at the last valid row and are discarded), b[] is
 // [K][16]. The 12 accumulators start from init (the 6 x 16 sums of the previous chunks,
 // exact floats, so the chain of FMAs continues as if unbroken) or from zero. At the last
-// chunk a full block (nr 6, nc 16) is written straight to C as alpha acc + beta C;
-// otherwise the accumulators go to out[6 x 16] (the caller writes the valid part of the
-// last chunk; earlier chunks' sums wait there for the next).
+// chunk the valid nr x nc part of the block is written to C as alpha acc + beta C (+ bias;
+// masked loads and stores at an edge); at the others the accumulators go to out[6 x 16],
+// where the next chunk takes them up.
 __attribute__((target("avx2,fma"))) void micro_kernel(int K, const float* const* a, int64_t ks, const float* b, float alpha, float beta,
-                                                      float* C, int ldc, bool full, const float* bias, const float* init, bool last,
+                                                      float* C, int ldc, int nr, int nc, const float* bias, const float* init, bool last,
                                                       float* out) {
   const float *a0 = a[0], *a1 = a[1], *a2 = a[2], *a3 = a[3], *a4 = a[4], *a5 = a[5];
   __m256 c00, c01, c10, c11, c20, c21, c30, c31, c40, c41, c50, c51;
@@ -100,18 +100,26 @@ __attribute__((target("avx2,fma"))) void micro_kernel(int K, const float* const*
     c50 = _mm256_fmadd_ps(x, b0, c50);
     c51 = _mm256_fmadd_ps(x, b1, c51);
   }
-  if (last && full) {
+  if (last) {
     const __m256 va = _mm256_set1_ps(alpha), vb = _mm256_set1_ps(beta);
     const __m256 acc[kMR][2] = {{c00, c01}, {c10, c11}, {c20, c21}, {c30, c31}, {c40, c41}, {c50, c51}};
-    for (int r = 0; r < kMR; ++r) {
+    const __m256i lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+    const __m256i mask[2] = {_mm256_cmpgt_epi32(_mm256_set1_epi32(nc), lane), _mm256_cmpgt_epi32(_mm256_set1_epi32(nc - 8), lane)};
+    const bool whole = nc == kNR;
+    for (int r = 0; r < nr; ++r) {
       float* c = C + int64_t(r) * ldc;
       for (int h = 0; h < 2; ++h) {
         __m256 x = _mm256_mul_ps(va, acc[r][h]);
-        // beta 0 ignores C (NaN included); otherwise alpha acc + beta C, then + bias,
-        // unfused, as the scalar edge path computes it.
-        if (beta != 0.0f) x = _mm256_add_ps(x, _mm256_mul_ps(vb, _mm256_loadu_ps(c + 8 * h)));
-        if (bias) x = _mm256_add_ps(x, _mm256_loadu_ps(bias + 8 * h));
-        _mm256_storeu_ps(c + 8 * h, x);
+        // beta 0 ignores C (NaN included); otherwise alpha acc + beta C, then + bias.
+        if (beta != 0.0f) {
+          const __m256 cv = whole ? _mm256_loadu_ps(c + 8 * h) : _mm256_maskload_ps(c + 8 * h, mask[h]);
+          x = _mm256_add_ps(x, _mm256_mul_ps(vb, cv));
+        }
+        if (bias) x = _mm256_add_ps(x, whole ? _mm256_loadu_ps(bias + 8 * h) : _mm256_maskload_ps(bias + 8 * h, mask[h]));
+        if (whole)
+          _mm256_storeu_ps(c + 8 * h, x);
+        else
+          _mm256_maskstore_ps(c + 8 * h, mask[h], x);
       }
     }
     return;
@@ -308,22 +316,10 @@ void gemm_rows(const GemmTask& g, int r0) {
       for (int q = 0; q < blocks; ++q) {
         const int i0 = r0 + q * kMR, nr = g.M - i0 < kMR ? g.M - i0 : kMR;
         float* slot = acc + (int64_t(s) * blocks + q) * kMR * kNR;
-        const bool full = nr == kMR && nc == kNR;
         const float* a[kMR];
         for (int r = 0; r < kMR; ++r) a[r] = g.A + int64_t(i0 + (r < nr ? r : nr - 1)) * rs + int64_t(k0) * ks;
-        micro_kernel(kn, a, ks, g.bp + (int64_t(s) * g.K + k0) * kNR, g.alpha, g.beta, g.C + int64_t(i0) * g.ldc + j0, g.ldc, full,
+        micro_kernel(kn, a, ks, g.bp + (int64_t(s) * g.K + k0) * kNR, g.alpha, g.beta, g.C + int64_t(i0) * g.ldc + j0, g.ldc, nr, nc,
                      g.bias ? g.bias + j0 : nullptr, c > 0 ? slot : nullptr, last, slot);
-        if (!last || full) continue;
-        for (int r = 0; r < nr; ++r) {
-          float* cr = g.C + int64_t(i0 + r) * g.ldc + j0;
-          const float* o = slot + r * kNR;
-          for (int j = 0; j < nc; ++j) {
-            float x = g.alpha * o[j];
-            if (g.beta != 0.0f) x = x + g.beta * cr[j];
-            if (g.bias) x = x + g.bias[j0 + j];
-            cr[j] = x;
-          }
-        }
       }
     }
   }
