@@ -305,10 +305,11 @@ void attention_forward_reference(const T* qkv, T* out, T* P, int B, int N, int D
 }
 
 template <typename T>
-void attention_backward(const T* qkv, const T* P, const T* dout, T* dqkv, int B, int N, int D, int H) {
+void attention_backward(const T* qkv, const T* P, const T* dout, T* dqkv, int B, int N, int D, int H, bool accumulate) {
   const int Dh = D / H;
   const T scale = T(1) / std::sqrt(T(Dh));
   const int ld = 3 * D;
+  const T add = accumulate ? T(1) : T(0);  // beta of the products into dqkv
   parallel_for(int64_t(B) * H, [&](int64_t bh) {
     const int b = int(bh / H), h = int(bh % H);
     const int64_t off = int64_t(b) * N * ld + h * Dh;
@@ -321,11 +322,11 @@ void attention_backward(const T* qkv, const T* P, const T* dout, T* dqkv, int B,
     thread_local std::vector<T> ds_space;
     if (ds_space.size() < size_t(N) * N) ds_space.resize(size_t(N) * N);
     T* ds = ds_space.data();
-    gemm_serial(true, false, N, Dh, N, T(1), Pm, N, dO, D, T(1), dV, ld);    // dV += P^T dO
-    gemm_serial(false, true, N, N, Dh, T(1), dO, D, V, ld, T(0), ds, N);     // dP = dO V^T
-    softmax_backward_rows(Pm, ds, N, N);                                     // dS = P * (dP - rowsum(dP * P))
-    gemm_serial(false, false, N, Dh, N, scale, ds, N, K, ld, T(1), dQ, ld);  // dQ += scale dS K
-    gemm_serial(true, false, N, Dh, N, scale, ds, N, Q, ld, T(1), dK, ld);   // dK += scale dS^T Q
+    gemm_serial(true, false, N, Dh, N, T(1), Pm, N, dO, D, add, dV, ld);    // dV += P^T dO
+    gemm_serial(false, true, N, N, Dh, T(1), dO, D, V, ld, T(0), ds, N);    // dP = dO V^T
+    softmax_backward_rows(Pm, ds, N, N);                                    // dS = P * (dP - rowsum(dP * P))
+    gemm_serial(false, false, N, Dh, N, scale, ds, N, K, ld, add, dQ, ld);  // dQ += scale dS K
+    gemm_serial(true, false, N, Dh, N, scale, ds, N, Q, ld, add, dK, ld);   // dK += scale dS^T Q
   });
 }
 
@@ -378,7 +379,7 @@ void attention_backward_reference(const T* qkv, const T* P, const T* dout, T* dq
   template void gemm_reference<T>(bool, bool, int, int, int, T, const T*, int, const T*, int, T, T*, int); \
   template void attention_forward<T>(const T*, T*, T*, int, int, int, int);                                \
   template void attention_forward_reference<T>(const T*, T*, T*, int, int, int, int);                      \
-  template void attention_backward<T>(const T*, const T*, const T*, T*, int, int, int, int);               \
+  template void attention_backward<T>(const T*, const T*, const T*, T*, int, int, int, int, bool);         \
   template void attention_backward_reference<T>(const T*, const T*, const T*, T*, T*, int, int, int, int); \
   template void exp_reference<T>(const T*, T*, int64_t);                                                   \
   template void softmax_rows<T>(T*, int, int);                                                             \

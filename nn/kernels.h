@@ -58,9 +58,9 @@ void attention_forward_reference(const T* qkv, T* out, T* P, int B, int N, int D
 
 // Adds the gradient of the attention above into dqkv [B, N, 3D] given dout [B, N, D].
 // The reference's scratch: B*H*N*N elements of work space (the fast one keeps an N*N buffer
-// per thread).
+// per thread). The fast one assigns dqkv instead of adding into it when not accumulate.
 template <typename T>
-void attention_backward(const T* qkv, const T* P, const T* dout, T* dqkv, int B, int N, int D, int H);
+void attention_backward(const T* qkv, const T* P, const T* dout, T* dqkv, int B, int N, int D, int H, bool accumulate = true);
 template <typename T>
 void attention_backward_reference(const T* qkv, const T* P, const T* dout, T* dqkv, T* scratch, int B, int N, int D, int H);
 

@@ -1,6 +1,7 @@
 // nn/ops_attention.cpp — multi-head self-attention as one op (the kernels are in nn/kernels.h).
 #include "nn/ops.h"
 
+#include <algorithm>
 #include <string>
 
 #include "nn/kernels.h"
@@ -19,13 +20,13 @@ static void attention_backward_node(Tape<T>& tp, const Node<T>& n) {
   const Tensor<T>& qkv = n.in[0];
   if (!qkv.grad) return;
   const int B = qkv.dim(0), N = qkv.dim(1), D = qkv.dim(2) / 3, H = n.iarg[0];
-  if (tp.reference_kernels)
-    attention_backward_reference(qkv.data, n.saved, n.out.grad, qkv.grad, tp.arena().template alloc<T>(int64_t(B) * H * N * N), B, N, D, H);
-  else
-    attention_backward(qkv.data, n.saved, n.out.grad, qkv.grad, B, N, D, H);
+  const bool fresh = n.fresh & 1u;  // qkv's gradient assigned, not added to (nn/tape.h)
+  if (!tp.reference_kernels) return attention_backward(qkv.data, n.saved, n.out.grad, qkv.grad, B, N, D, H, !fresh);
+  if (fresh) std::fill(qkv.grad, qkv.grad + qkv.numel(), T(0));
+  attention_backward_reference(qkv.data, n.saved, n.out.grad, qkv.grad, tp.arena().template alloc<T>(int64_t(B) * H * N * N), B, N, D, H);
 }
 
-NN_OP(op_attention, "attention", attention_backward_node);
+NN_OP_ASSIGNING(op_attention, "attention", attention_backward_node, 1u);  // every element of dqkv
 
 template <typename T>
 Tensor<T> attention(Tape<T>& tp, const Tensor<T>& qkv, int heads) {

@@ -309,16 +309,20 @@ void gelu_backward(Tape<T>& tp, const Node<T>& nd) {
   if (!x.grad) return;
   const int64_t n = x.numel(), B = Gelu<T>::kBlock, blocks = (n + B - 1) / B;
   const bool simd = std::is_same<T, float>::value && !tp.reference_kernels && avx2::available();
+  const bool fresh = nd.fresh & 1u;  // x's gradient assigned, not added to (nn/tape.h)
   parallel_for(
       blocks,
       [&](int64_t b) {
         const int64_t i0 = b * B, m = n - i0 < B ? n - i0 : B;
         if (simd)
           return avx2::gelu_backward(reinterpret_cast<const float*>(x.data + i0), reinterpret_cast<const float*>(nd.out.grad + i0),
-                                     reinterpret_cast<float*>(x.grad + i0), m);
+                                     reinterpret_cast<float*>(x.grad + i0), m, !fresh);
         T e[Gelu<T>::kBlock] = {};  // (zeroed: only e[0, m) is used, but the compiler cannot see that)
         Gelu<T>::exps(x.data + i0, e, m);
-        for (int64_t j = 0; j < m; ++j) x.grad[i0 + j] += nd.out.grad[i0 + j] * Gelu<T>::df(x.data[i0 + j], e[j]);
+        for (int64_t j = 0; j < m; ++j) {
+          const T d = nd.out.grad[i0 + j] * Gelu<T>::df(x.data[i0 + j], e[j]);
+          x.grad[i0 + j] = fresh ? d : x.grad[i0 + j] + d;
+        }
       },
       kGrain / B);
 }
@@ -354,7 +358,7 @@ NN_OP(op_square, "square", unary_backward<SquareF>);
 NN_OP(op_tanh, "tanh", unary_backward<TanhF>);
 NN_OP(op_sigmoid, "sigmoid", unary_backward<SigmoidF>);
 NN_OP(op_silu, "silu", unary_backward<SiluF>);
-NN_OP(op_gelu, "gelu", gelu_backward);
+NN_OP_ASSIGNING(op_gelu, "gelu", gelu_backward, 1u);
 
 }  // namespace
 template <typename T>

@@ -95,9 +95,12 @@ inline int normalise_axis(const char* op, const Shape& s, int axis) {
 // (nn/tape.h). `backward` names a function template called as backward(tape, node) (T
 // deduced), e.g. matmul_backward or unary_backward<ExpF>; it must be declared before
 // this line, and the op's forward, which records `def`, must come after it.
-#define NN_OP(def, name, backward)                                                              \
-  constexpr OpDef def{name, [](Tape<float>& tp_, const Node<float>& n_) { backward(tp_, n_); }, \
-                      [](Tape<double>& tp_, const Node<double>& n_) { backward(tp_, n_); }};    \
+#define NN_OP(def, name, backward) NN_OP_ASSIGNING(def, name, backward, 0u)
+// The same, for an op whose backward writes every element of the input gradients of the
+// bits of `assigns` (OpDef::assigns) and assigns them when the node says they are fresh.
+#define NN_OP_ASSIGNING(def, name, backward, assigns)                                                 \
+  constexpr OpDef def{name, [](Tape<float>& tp_, const Node<float>& n_) { backward(tp_, n_); },       \
+                      [](Tape<double>& tp_, const Node<double>& n_) { backward(tp_, n_); }, assigns}; \
   [[maybe_unused]] const bool def##_registered = register_op(def)
 
 }  // namespace nn

@@ -122,12 +122,12 @@ static void linear_backward(Tape<T>& tp, const Node<T>& n) {
   const int rows = int(x.numel() / in);
   const T* g = n.out.grad;
   const bool ref = tp.reference_kernels;
-  if (x.grad) gemm_any<T>(ref, false, false, rows, in, out, g, out, W.data, in, T(1), x.grad, in);
+  if (x.grad) gemm_any<T>(ref, false, false, rows, in, out, g, out, W.data, in, (n.fresh & 1u) ? T(0) : T(1), x.grad, in);
   if (W.grad) gemm_any<T>(ref, true, false, out, in, rows, g, out, x.data, in, T(1), W.grad, in);
   if (n.n_in > 2 && n.in[2].grad) bias_backward(tp, g, rows, out, n.in[2].grad);
 }
 
-NN_OP(op_linear, "linear", linear_backward);
+NN_OP_ASSIGNING(op_linear, "linear", linear_backward, 1u);  // dX: the whole of x's gradient
 
 template <typename T>
 Tensor<T> linear(Tape<T>& tp, const Tensor<T>& x, const Tensor<T>& W, const typename NonDeduced<Tensor<T>>::type* bias) {

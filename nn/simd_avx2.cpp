@@ -340,24 +340,24 @@ __attribute__((target("avx2,fma"))) inline __m256 gelu_grad8(__m256 v) {
   return _mm256_add_ps(left, right);
 }
 
-__attribute__((target("avx2,fma"))) void gelu_backward_avx2(const float* x, const float* g, float* gx, int64_t n) {
+__attribute__((target("avx2,fma"))) void gelu_backward_avx2(const float* x, const float* g, float* gx, int64_t n, bool add) {
   int64_t i = 0;
   for (; i + 8 <= n; i += 8) {
     const __m256 d = _mm256_mul_ps(_mm256_loadu_ps(g + i), gelu_grad8(_mm256_loadu_ps(x + i)));
-    _mm256_storeu_ps(gx + i, _mm256_add_ps(_mm256_loadu_ps(gx + i), d));
+    _mm256_storeu_ps(gx + i, add ? _mm256_add_ps(_mm256_loadu_ps(gx + i), d) : d);
   }
   if (i < n) {
     alignas(32) float t[8] = {0, 0, 0, 0, 0, 0, 0, 0};
     for (int64_t j = i; j < n; ++j) t[j - i] = x[j];
     _mm256_store_ps(t, gelu_grad8(_mm256_load_ps(t)));
-    for (int64_t j = i; j < n; ++j) gx[j] += g[j] * t[j - i];
+    for (int64_t j = i; j < n; ++j) gx[j] = add ? gx[j] + g[j] * t[j - i] : g[j] * t[j - i];
   }
 }
 
 }  // namespace
 
 void gelu(const float* x, float* y, int64_t n) { gelu_avx2(x, y, n); }
-void gelu_backward(const float* x, const float* g, float* gx, int64_t n) { gelu_backward_avx2(x, g, gx, n); }
+void gelu_backward(const float* x, const float* g, float* gx, int64_t n, bool add) { gelu_backward_avx2(x, g, gx, n, add); }
 void exp(const float* x, float* y, int64_t n) { exp_avx2(x, y, n); }
 void softmax_row(float* row, int n) { softmax_row_avx2(row, n); }
 void softmax_backward_row(const float* p, float* d, int n) { softmax_backward_row_avx2(p, d, n); }
@@ -401,7 +401,7 @@ void gemm(bool, bool, int, int, int, float, const float*, int, const float*, int
   throw std::logic_error("nn::avx2::gemm called on a build without the AVX2 path");
 }
 void gelu(const float*, float*, int64_t) { throw std::logic_error("nn::avx2::gelu called on a build without the AVX2 path"); }
-void gelu_backward(const float*, const float*, float*, int64_t) {
+void gelu_backward(const float*, const float*, float*, int64_t, bool) {
   throw std::logic_error("nn::avx2::gelu_backward called on a build without the AVX2 path");
 }
 void exp(const float*, float*, int64_t) { throw std::logic_error("nn::avx2::exp called on a build without the AVX2 path"); }

@@ -36,8 +36,9 @@ void gemm(bool ta, bool tb, int M, int N, int K, float alpha, const float* A, in
 
 // GELU (tanh form, as nn::gelu) of n values: y = 0.5 x (2 - 2 / (exp(2u) + 1)).
 void gelu(const float* x, float* y, int64_t n);
-// Its backward: gx[i] += g[i] * GELU'(x[i]) (the formula of nn::gelu's portable backward).
-void gelu_backward(const float* x, const float* g, float* gx, int64_t n);
+// Its backward: gx[i] += g[i] * GELU'(x[i]) (the formula of nn::gelu's portable backward);
+// gx[i] = g[i] * GELU'(x[i]) when not add.
+void gelu_backward(const float* x, const float* g, float* gx, int64_t n, bool add);
 
 // y[i] = exp(x[i]), the algorithm of nn::exp_array's portable loop, 8 lanes with FMA.
 void exp(const float* x, float* y, int64_t n);

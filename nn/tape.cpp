@@ -106,6 +106,23 @@ void Tape<T>::schedule_zeroing(const T* out_grad) {
   std::stable_sort(zeroing_.begin(), zeroing_.end(), [](const Buffer& a, const Buffer& b) { return a.last_reader > b.last_reader; });
 }
 
+// Readies buffer b for node n, its first writer in the reverse loop: marked fresh when n's op
+// assigns the input it is the gradient of (and no other input of n shares it), else zeroed.
+template <typename T>
+void Tape<T>::start_buffer(Node<T>& n, const Buffer& b) {
+  int only = -1, uses = 0;
+  for (int k = 0; k < n.n_in; ++k)
+    if (n.in[k].grad == b.p) {
+      only = k;
+      ++uses;
+    }
+  if (uses == 1 && (n.op->assigns >> only & 1u) && n.in[only].numel() == b.n) {
+    n.fresh |= 1u << only;
+    return;
+  }
+  std::memset(b.p, 0, sizeof(T) * size_t(b.n));
+}
+
 // Stands for the late zeroing of gradient buffers in a TapeProfile.
 static const OpDef kZeroing{"(grad zeroing)", nullptr, nullptr};
 
@@ -120,13 +137,15 @@ void Tape<T>::backward(const Tensor<T>& out, const T* seed) {
   for (size_t i = nodes_.size(); i-- > 0;) {
     Node<T>& n = nodes_[i];
     const auto t0 = profile_ ? clock::now() : clock::time_point();
-    for (; z < zeroing.size() && zeroing[z].last_reader == int64_t(i); ++z) std::memset(zeroing[z].p, 0, sizeof(T) * size_t(zeroing[z].n));
+    for (; z < zeroing.size() && zeroing[z].last_reader == int64_t(i); ++z) start_buffer(n, zeroing[z]);
     if (!profile_) {
       n.op->backward(*this, n);
+      n.fresh = 0;
       continue;
     }
     const auto t1 = clock::now();
     n.op->backward(*this, n);
+    n.fresh = 0;
     n.bwd_seconds = std::chrono::duration<double>(clock::now() - t1).count();
     profile_->add_backward(kZeroing, std::chrono::duration<double>(t1 - t0).count());
     profile_->add_backward(*n.op, n.bwd_seconds);

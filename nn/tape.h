@@ -14,7 +14,8 @@
 //
 // The gradient buffers of op outputs (grad_buffer) are zeroed late: backward() zeroes each
 // right before the first node of the reverse loop that adds into it (its last reader in
-// forward order), or at the start when nothing reads it. Zeroed in the forward pass, a
+// forward order), or at the start when nothing reads it; not at all when that node's op
+// writes the whole buffer (OpDef::assigns: a linear's input gradient, GELU's, attention's). Zeroed in the forward pass, a
 // buffer would be written to memory then, and read back from memory in the backward
 // pass; zeroed just before use it is still in cache when the first addition reads it.
 // Until backward() runs, such a buffer holds whatever the arena held.
@@ -49,6 +50,9 @@ struct OpDef {
   const char* name;
   BackwardFn<float> backward_f;
   BackwardFn<double> backward_d;
+  // Bit k: the backward writes every element of in[k].grad, and may assign it instead of
+  // adding when the node's `fresh` bit k says nothing has added into it yet.
+  unsigned assigns = 0;
   void backward(Tape<float>& tp, const Node<float>& n) const { backward_f(tp, n); }
   void backward(Tape<double>& tp, const Node<double>& n) const { backward_d(tp, n); }
 };
@@ -75,7 +79,11 @@ struct Node {
   T* saved = nullptr;                 // op-specific buffer (softmax output, LN stats, P)
   const int* index = nullptr;         // gather_rows: the row indices
   CustomBackward<T> custom = nullptr;
-  void* ctx = nullptr;                      // custom: the user's context
+  void* ctx = nullptr;  // custom: the user's context
+  // Set by backward() for this node's backward call only: bit k when in[k].grad is a buffer
+  // nothing has added into yet and the op assigns it (OpDef::assigns; the tape then skips
+  // zeroing it).
+  unsigned fresh = 0;
   double flops = 0;                         // forward FLOPs (approximate for elementwise ops)
   double fwd_seconds = 0, bwd_seconds = 0;  // measured only while a TapeProfile is attached
 };
@@ -166,6 +174,7 @@ class Tape {
   // backward(): finds each unzeroed buffer's last reader, zeroes those without one (and
   // out's), and leaves the rest in zeroing_, sorted by last reader, latest first.
   void schedule_zeroing(const T* out_grad);
+  void start_buffer(Node<T>& n, const Buffer& b);
   std::vector<Buffer> zeroing_;
   std::vector<std::pair<const T*, size_t>> by_address_;  // (kept to reuse their memory)
 };

@@ -7,6 +7,7 @@
 #include <sstream>
 
 #include <unistd.h>
+#include <vector>
 
 #include "nn/io/io.h"
 #include "nn/io/json.h"
@@ -190,6 +191,42 @@ TEST_CASE("gradient buffers are zeroed late: every gradient is right after backw
   tp.backward(y, seed);
   CHECK(x.grad[0] == 2.0);
   CHECK(x.grad[1] == 0.0);
+}
+
+TEST_CASE("ops that assign a fresh input gradient give the gradients of adding into zeros", "[nn][tape]") {
+  // h1 -> attention, h2 -> linear, h3 -> gelu, h4 -> linear: each intermediate's last reader
+  // assigns its gradient. With `extra`, a weight-zero reader after each takes that role:
+  // the buffers are zeroed and added into.
+  Rng rng(31);
+  std::vector<float> xv(2 * 5 * 12), w1(36 * 12), w2(12 * 12), w3(12 * 12);
+  for (auto* v : {&xv, &w1, &w2, &w3})
+    for (float& e : *v) e = float(rng.normal() * 0.3);
+  for (const bool reference : {false, true}) {
+    std::vector<float> grads[2];
+    for (const bool extra : {false, true}) {
+      Tape<float> tp;
+      tp.reference_kernels = reference;
+      const Tensor<float> dirt = tp.empty(Shape{1 << 16});  // the arena's memory not zero, as in a reused tape
+      std::fill(dirt.data, dirt.data + dirt.numel(), NAN);
+      tp.reset();
+      Tensor<float> x = tp.leaf(Shape{2, 5, 12}), W1 = tp.leaf(Shape{36, 12}), W2 = tp.leaf(Shape{12, 12}), W3 = tp.leaf(Shape{12, 12});
+      std::copy(xv.begin(), xv.end(), x.data);
+      std::copy(w1.begin(), w1.end(), W1.data);
+      std::copy(w2.begin(), w2.end(), W2.data);
+      std::copy(w3.begin(), w3.end(), W3.data);
+      const Tensor<float> h1 = linear(tp, x, W1, nullptr);
+      const Tensor<float> h2 = attention(tp, h1, 2);
+      const Tensor<float> h3 = linear(tp, h2, W2, nullptr);
+      const Tensor<float> h4 = gelu(tp, h3);
+      Tensor<float> loss = mean_all(tp, square(tp, linear(tp, h4, W3, nullptr)));
+      if (extra)
+        for (const Tensor<float>* h : {&h1, &h2, &h3, &h4}) loss = add(tp, loss, scale(tp, sum_all(tp, *h), 0.0));
+      tp.backward(loss);
+      for (const Tensor<float>& t : {x, W1, W2, W3}) grads[extra].insert(grads[extra].end(), t.grad, t.grad + t.numel());
+    }
+    INFO((reference ? "reference kernels" : "fast kernels"));
+    CHECK(grads[0] == grads[1]);
+  }
 }
 
 TEST_CASE("a tape profile counts each op kind's forward and backward calls; without one nothing is timed", "[nn][tape]") {
