@@ -137,6 +137,7 @@ void Tape<T>::backward(const Tensor<T>& out, const T* seed) {
   for (size_t i = nodes_.size(); i-- > 0;) {
     Node<T>& n = nodes_[i];
     const auto t0 = profile_ ? clock::now() : clock::time_point();
+    const size_t z0 = z;
     for (; z < zeroing.size() && zeroing[z].last_reader == int64_t(i); ++z) start_buffer(n, zeroing[z]);
     if (!profile_) {
       n.op->backward(*this, n);
@@ -147,7 +148,7 @@ void Tape<T>::backward(const Tensor<T>& out, const T* seed) {
     n.op->backward(*this, n);
     n.fresh = 0;
     n.bwd_seconds = std::chrono::duration<double>(clock::now() - t1).count();
-    profile_->add_backward(kZeroing, std::chrono::duration<double>(t1 - t0).count());
+    if (z > z0) profile_->add_backward(kZeroing, std::chrono::duration<double>(t1 - t0).count());  // a call: a node's buffers
     profile_->add_backward(*n.op, n.bwd_seconds);
   }
 }
