@@ -4,6 +4,7 @@
 #include <cstdint>
 #include <cstring>
 #include <type_traits>
+#include <vector>
 
 #include <Eigen/Core>
 
@@ -218,6 +219,39 @@ void softmax_rows(T* S, int rows, int n) {
 }
 
 template <typename T>
+void softmax_backward_rows(const T* P, T* dS, int rows, int n) {
+  const bool simd = std::is_same<T, float>::value && avx2::available();
+  for (int i = 0; i < rows; ++i) {
+    const T* p = P + int64_t(i) * n;
+    T* d = dS + int64_t(i) * n;
+    if (simd) {
+      avx2::softmax_backward_row(reinterpret_cast<const float*>(p), reinterpret_cast<float*>(d), n);
+      continue;
+    }
+    // The dot product in eight interleaved partial sums added in a fixed order, as the
+    // AVX2 row (and softmax_rows) does.
+    T part[8] = {0, 0, 0, 0, 0, 0, 0, 0};
+    int j = 0;
+    for (; j + 8 <= n; j += 8)
+      for (int l = 0; l < 8; ++l) part[l] += d[j + l] * p[j + l];
+    for (; j < n; ++j) part[j & 7] += d[j] * p[j];
+    const T dot = ((part[0] + part[1]) + (part[2] + part[3])) + ((part[4] + part[5]) + (part[6] + part[7]));
+    for (j = 0; j < n; ++j) d[j] = p[j] * (d[j] - dot);
+  }
+}
+
+template <typename T>
+void softmax_backward_rows_reference(const T* P, T* dS, int rows, int n) {
+  for (int i = 0; i < rows; ++i) {
+    const T* p = P + int64_t(i) * n;
+    T* d = dS + int64_t(i) * n;
+    double dot = 0;
+    for (int j = 0; j < n; ++j) dot += double(d[j]) * double(p[j]);
+    for (int j = 0; j < n; ++j) d[j] = T(double(p[j]) * (double(d[j]) - dot));
+  }
+}
+
+template <typename T>
 void softmax_rows_reference(T* S, int rows, int n) {
   for (int i = 0; i < rows; ++i) {
     T* row = S + int64_t(i) * n;
@@ -271,10 +305,11 @@ void attention_forward_reference(const T* qkv, T* out, T* P, int B, int N, int D
 }
 
 template <typename T>
-void attention_backward(const T* qkv, const T* P, const T* dout, T* dqkv, T* scratch, int B, int N, int D, int H) {
+void attention_backward(const T* qkv, const T* P, const T* dout, T* dqkv, int B, int N, int D, int H, bool accumulate) {
   const int Dh = D / H;
   const T scale = T(1) / std::sqrt(T(Dh));
   const int ld = 3 * D;
+  const T add = accumulate ? T(1) : T(0);  // beta of the products into dqkv
   parallel_for(int64_t(B) * H, [&](int64_t bh) {
     const int b = int(bh / H), h = int(bh % H);
     const int64_t off = int64_t(b) * N * ld + h * Dh;
@@ -282,19 +317,16 @@ void attention_backward(const T* qkv, const T* P, const T* dout, T* dqkv, T* scr
     T *dQ = dqkv + off, *dK = dQ + D, *dV = dQ + 2 * D;
     const T* Pm = P + bh * N * N;
     const T* dO = dout + int64_t(b) * N * D + h * Dh;
-    T* ds = scratch + bh * N * N;
-    gemm_serial(true, false, N, Dh, N, T(1), Pm, N, dO, D, T(1), dV, ld);  // dV += P^T dO
-    gemm_serial(false, true, N, N, Dh, T(1), dO, D, V, ld, T(0), ds, N);   // dP = dO V^T
-    // Softmax backward: dS = P * (dP - rowsum(dP * P)).
-    for (int i = 0; i < N; ++i) {
-      const T* prow = Pm + int64_t(i) * N;
-      T* drow = ds + int64_t(i) * N;
-      T dot = 0;
-      for (int j = 0; j < N; ++j) dot += drow[j] * prow[j];
-      for (int j = 0; j < N; ++j) drow[j] = prow[j] * (drow[j] - dot);
-    }
-    gemm_serial(false, false, N, Dh, N, scale, ds, N, K, ld, T(1), dQ, ld);  // dQ += scale dS K
-    gemm_serial(true, false, N, Dh, N, scale, ds, N, Q, ld, T(1), dK, ld);   // dK += scale dS^T Q
+    // dP and dS in a buffer of the thread's, reused from task to task: it stays in cache
+    // (a [B, H, N, N] scratch would stream every task's through memory).
+    thread_local std::vector<T> ds_space;
+    if (ds_space.size() < size_t(N) * N) ds_space.resize(size_t(N) * N);
+    T* ds = ds_space.data();
+    gemm_serial(true, false, N, Dh, N, T(1), Pm, N, dO, D, add, dV, ld);    // dV += P^T dO
+    gemm_serial(false, true, N, N, Dh, T(1), dO, D, V, ld, T(0), ds, N);    // dP = dO V^T
+    softmax_backward_rows(Pm, ds, N, N);                                    // dS = P * (dP - rowsum(dP * P))
+    gemm_serial(false, false, N, Dh, N, scale, ds, N, K, ld, add, dQ, ld);  // dQ += scale dS K
+    gemm_serial(true, false, N, Dh, N, scale, ds, N, Q, ld, add, dK, ld);   // dK += scale dS^T Q
   });
 }
 
@@ -347,11 +379,13 @@ void attention_backward_reference(const T* qkv, const T* P, const T* dout, T* dq
   template void gemm_reference<T>(bool, bool, int, int, int, T, const T*, int, const T*, int, T, T*, int); \
   template void attention_forward<T>(const T*, T*, T*, int, int, int, int);                                \
   template void attention_forward_reference<T>(const T*, T*, T*, int, int, int, int);                      \
-  template void attention_backward<T>(const T*, const T*, const T*, T*, T*, int, int, int, int);           \
+  template void attention_backward<T>(const T*, const T*, const T*, T*, int, int, int, int, bool);         \
   template void attention_backward_reference<T>(const T*, const T*, const T*, T*, T*, int, int, int, int); \
   template void exp_reference<T>(const T*, T*, int64_t);                                                   \
   template void softmax_rows<T>(T*, int, int);                                                             \
-  template void softmax_rows_reference<T>(T*, int, int);
+  template void softmax_rows_reference<T>(T*, int, int);                                                   \
+  template void softmax_backward_rows<T>(const T*, T*, int, int);                                          \
+  template void softmax_backward_rows_reference<T>(const T*, T*, int, int);
 NN_INSTANTIATE(float)
 NN_INSTANTIATE(double)
 #undef NN_INSTANTIATE

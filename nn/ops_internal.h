@@ -18,7 +18,8 @@ using Clock = std::chrono::steady_clock;
 [[noreturn]] inline void fail(const char* op, const std::string& what) { throw std::invalid_argument(std::string(op) + ": " + what); }
 
 // Builds the node of one op call: decides whether a gradient is needed, makes the
-// output (with a zeroed gradient buffer when it is), and pushes the node at the end.
+// output (with a gradient buffer when it is, zeroed late: nn/tape.h), and pushes the node
+// at the end.
 template <typename T>
 class Recorder {
  public:
@@ -31,20 +32,23 @@ class Recorder {
       any = any || t.grad != nullptr;
     }
     active_ = tp.grad_enabled() && any;
-    if (active_) t0_ = Clock::now();
+    if (active_ && tp.profile()) t0_ = Clock::now();
   }
   bool active() const { return active_; }
   Node<T>& node() { return node_; }
   Tensor<T> output(const Shape& s) {
     Tensor<T> t = tp_.empty(s);
-    if (active_) t.grad = tp_.alloc_zeroed(s.numel());
+    if (active_) t.grad = tp_.grad_buffer(s.numel());
     node_.out = t;
     return t;
   }
   Tensor<T> finish(double flops) {
     if (active_) {
       node_.flops = flops;
-      node_.fwd_seconds = std::chrono::duration<double>(Clock::now() - t0_).count();
+      if (TapeProfile* p = tp_.profile()) {
+        node_.fwd_seconds = std::chrono::duration<double>(Clock::now() - t0_).count();
+        p->add_forward(*node_.op, node_.fwd_seconds);
+      }
       tp_.push(node_);
     }
     return node_.out;
@@ -91,9 +95,12 @@ inline int normalise_axis(const char* op, const Shape& s, int axis) {
 // (nn/tape.h). `backward` names a function template called as backward(tape, node) (T
 // deduced), e.g. matmul_backward or unary_backward<ExpF>; it must be declared before
 // this line, and the op's forward, which records `def`, must come after it.
-#define NN_OP(def, name, backward)                                                              \
-  constexpr OpDef def{name, [](Tape<float>& tp_, const Node<float>& n_) { backward(tp_, n_); }, \
-                      [](Tape<double>& tp_, const Node<double>& n_) { backward(tp_, n_); }};    \
+#define NN_OP(def, name, backward) NN_OP_ASSIGNING(def, name, backward, 0u)
+// The same, for an op whose backward writes every element of the input gradients of the
+// bits of `assigns` (OpDef::assigns) and assigns them when the node says they are fresh.
+#define NN_OP_ASSIGNING(def, name, backward, assigns)                                                 \
+  constexpr OpDef def{name, [](Tape<float>& tp_, const Node<float>& n_) { backward(tp_, n_); },       \
+                      [](Tape<double>& tp_, const Node<double>& n_) { backward(tp_, n_); }, assigns}; \
   [[maybe_unused]] const bool def##_registered = register_op(def)
 
 }  // namespace nn

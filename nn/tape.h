@@ -11,6 +11,18 @@
 //
 // Tensors made by a tape live in its arena; reset() rewinds both, once per training
 // step or sampler call, so hot loops make no heap allocations.
+//
+// The gradient buffers of op outputs (grad_buffer) are zeroed late: backward() zeroes each
+// right before the first node of the reverse loop that adds into it (its last reader in
+// forward order), or at the start when nothing reads it; not at all when that node's op
+// writes the whole buffer (OpDef::assigns: a linear's input gradient, GELU's, attention's). Zeroed in the forward pass, a
+// buffer would be written to memory then, and read back from memory in the backward
+// pass; zeroed just before use it is still in cache when the first addition reads it.
+// Until backward() runs, such a buffer holds whatever the arena held.
+//
+// Where the time goes: attach a TapeProfile (set_profile) and every recorded op's forward
+// and every node's backward is timed and added to its op kind's totals. Without one the
+// tape reads no clock at all.
 #pragma once
 
 #include <cstdint>
@@ -38,6 +50,9 @@ struct OpDef {
   const char* name;
   BackwardFn<float> backward_f;
   BackwardFn<double> backward_d;
+  // Bit k: the backward writes every element of in[k].grad, and may assign it instead of
+  // adding when the node's `fresh` bit k says nothing has added into it yet.
+  unsigned assigns = 0;
   void backward(Tape<float>& tp, const Node<float>& n) const { backward_f(tp, n); }
   void backward(Tape<double>& tp, const Node<double>& n) const { backward_d(tp, n); }
 };
@@ -65,8 +80,43 @@ struct Node {
   const int* index = nullptr;         // gather_rows: the row indices
   CustomBackward<T> custom = nullptr;
   void* ctx = nullptr;  // custom: the user's context
-  double flops = 0;     // forward FLOPs (approximate for elementwise ops)
-  double fwd_seconds = 0, bwd_seconds = 0;
+  // Set by backward() for this node's backward call only: bit k when in[k].grad is a buffer
+  // nothing has added into yet and the op assigns it (OpDef::assigns; the tape then skips
+  // zeroing it).
+  unsigned fresh = 0;
+  double flops = 0;                         // forward FLOPs (approximate for elementwise ops)
+  double fwd_seconds = 0, bwd_seconds = 0;  // measured only while a TapeProfile is attached
+};
+
+// Wall-clock seconds and calls per op kind, forward and backward, summed over every tape
+// step it was attached to. The forward time of an op runs from its Recorder's start to
+// the push of its node (output allocation and the zeroing of its gradient included); the
+// backward time is the node's backward call. Ops recorded without a gradient (NoGrad,
+// constant inputs) make no node and are not timed. One profile per tape: a profile is not
+// safe to share between tapes that run at the same time (merge them afterwards).
+struct OpTime {
+  const OpDef* op = nullptr;
+  long forward_calls = 0, backward_calls = 0;
+  double forward_seconds = 0, backward_seconds = 0;
+};
+
+class TapeProfile {
+ public:
+  void add_forward(const OpDef& op, double seconds);
+  void add_backward(const OpDef& op, double seconds);
+  void merge(const TapeProfile& other);  // adds other's totals into this one
+  void clear() { ops_.clear(); }
+  // The op kinds seen, most time first: the backward's when by_backward, else the forward's.
+  std::vector<OpTime> sorted(bool by_backward) const;
+  double forward_seconds() const;
+  double backward_seconds() const;
+  // The `top` op kinds of the backward, then of the forward: calls, milliseconds (divided
+  // by `per`, e.g. the number of training steps) and share of that pass's total.
+  void print(std::ostream& os, int top, double per = 1) const;
+
+ private:
+  OpTime& entry(const OpDef& op);
+  std::vector<OpTime> ops_;  // in order of first appearance (a few dozen kinds: a linear search)
 };
 
 template <typename T>
@@ -81,11 +131,17 @@ class Tape {
   Tensor<T> leaf(const Shape& s, bool requires_grad = true);
   Tensor<T> constant(const Shape& s, const T* src);  // copy of src, no gradient
   T* alloc_zeroed(int64_t n);
+  // An op output's gradient buffer: n values, zero by the time backward() reads or adds
+  // into it (see above).
+  T* grad_buffer(int64_t n);
 
   bool grad_enabled() const { return grad_enabled_; }
   void set_grad_enabled(bool on) { grad_enabled_ = on; }
   // When set, ops call the naive reference kernels instead of the fast ones.
   bool reference_kernels = false;
+  // Per-op-kind timing into `p` (not owned; nullptr, the default: no timing).
+  void set_profile(TapeProfile* p) { profile_ = p; }
+  TapeProfile* profile() const { return profile_; }
 
   // Seeds d(loss)/d(loss) = 1 (loss must have one element) and runs the tape backward.
   void backward(const Tensor<T>& loss);
@@ -98,7 +154,7 @@ class Tape {
   const std::vector<Node<T>>& nodes() const { return nodes_; }
   Arena& arena() { return arena_; }
   // One line per node: index, op, input shapes -> output shape, MFLOP, forward and
-  // backward milliseconds; then totals.
+  // backward milliseconds (zero unless a profile was attached); then totals.
   void print(std::ostream& os) const;
 
   // Used by the ops.
@@ -108,6 +164,19 @@ class Tape {
   Arena arena_;
   std::vector<Node<T>> nodes_;
   bool grad_enabled_ = true;
+  TapeProfile* profile_ = nullptr;
+  struct Buffer {
+    T* p;
+    int64_t n;
+    int64_t last_reader;  // backward(): the node that zeroes it (-1: at the start)
+  };
+  std::vector<Buffer> unzeroed_;  // grad_buffer()s not zeroed yet
+  // backward(): finds each unzeroed buffer's last reader, zeroes those without one (and
+  // out's), and leaves the rest in zeroing_, sorted by last reader, latest first.
+  void schedule_zeroing(const T* out_grad);
+  void start_buffer(Node<T>& n, const Buffer& b);
+  std::vector<Buffer> zeroing_;
+  std::vector<std::pair<const T*, size_t>> by_address_;  // (kept to reuse their memory)
 };
 
 // Disables recording for its lifetime.

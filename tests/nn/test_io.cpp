@@ -1,11 +1,13 @@
 // JSON, safetensors, the RNG, the arena and the tape printer.
 #include <catch2/catch.hpp>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <sstream>
 
 #include <unistd.h>
+#include <vector>
 
 #include "nn/io/io.h"
 #include "nn/io/json.h"
@@ -153,4 +155,123 @@ TEST_CASE("the tape prints every op with shapes and FLOPs", "[nn][tape]") {
   CHECK(s.find("attention") != std::string::npos);
   CHECK(s.find("total") != std::string::npos);
   CHECK(tp.nodes()[1].flops == Approx(2.0 * 16 * 12 * 36));
+}
+
+TEST_CASE("gradient buffers are zeroed late: every gradient is right after backward, read or not", "[nn][tape]") {
+  Tape<double> tp;
+  for (int pass = 0; pass < 2; ++pass) {  // the second pass reuses the arena's dirty memory
+    tp.reset();
+    Tensor<double> x = tp.leaf(Shape{3});
+    for (int i = 0; i < 3; ++i) x.data[i] = i + 1.0;
+    const Tensor<double> y = scale(tp, x, 2.0);
+    const Tensor<double> z = mul(tp, y, y);
+    const Tensor<double> unread = exp(tp, y);
+    const Tensor<double> w = sum_all(tp, z);
+    tp.backward(w);
+    for (int i = 0; i < 3; ++i) {
+      CHECK(z.grad[i] == 1.0);
+      CHECK(y.grad[i] == 2 * y.data[i]);
+      CHECK(x.grad[i] == 4 * y.data[i]);
+      CHECK(unread.grad[i] == 0.0);
+    }
+    // A second backward zeroes nothing: it adds to every gradient the first left (w's 1
+    // becomes 2, z's 1 + 2, y's 4 + 2 * 2 * 3, x's 8 + 2 * 16).
+    tp.backward(w);
+    CHECK(x.grad[0] == 40.0);
+    for (int i = 0; i < 3; ++i) y.grad[i] = unread.grad[i] = -7;  // dirty the arena for the next pass
+  }
+  // Seeded at an intermediate output that a later node reads: the seed is kept.
+  tp.reset();
+  Tensor<double> x = tp.leaf(Shape{3});
+  for (int i = 0; i < 3; ++i) x.data[i] = i + 1.0;
+  const Tensor<double> y = scale(tp, x, 2.0);
+  const Tensor<double> z = mul(tp, y, y);
+  (void)z;
+  const double seed[3] = {1, 0, 0};
+  tp.backward(y, seed);
+  CHECK(x.grad[0] == 2.0);
+  CHECK(x.grad[1] == 0.0);
+}
+
+TEST_CASE("ops that assign a fresh input gradient give the gradients of adding into zeros", "[nn][tape]") {
+  // h1 -> attention, h2 -> linear, h3 -> gelu, h4 -> linear: each intermediate's last reader
+  // assigns its gradient. With `extra`, a weight-zero reader after each takes that role:
+  // the buffers are zeroed and added into.
+  Rng rng(31);
+  std::vector<float> xv(2 * 5 * 12), w1(36 * 12), w2(12 * 12), w3(12 * 12);
+  for (auto* v : {&xv, &w1, &w2, &w3})
+    for (float& e : *v) e = float(rng.normal() * 0.3);
+  for (const bool reference : {false, true}) {
+    std::vector<float> grads[2];
+    for (const bool extra : {false, true}) {
+      Tape<float> tp;
+      tp.reference_kernels = reference;
+      const Tensor<float> dirt = tp.empty(Shape{1 << 16});  // the arena's memory not zero, as in a reused tape
+      std::fill(dirt.data, dirt.data + dirt.numel(), NAN);
+      tp.reset();
+      Tensor<float> x = tp.leaf(Shape{2, 5, 12}), W1 = tp.leaf(Shape{36, 12}), W2 = tp.leaf(Shape{12, 12}), W3 = tp.leaf(Shape{12, 12});
+      std::copy(xv.begin(), xv.end(), x.data);
+      std::copy(w1.begin(), w1.end(), W1.data);
+      std::copy(w2.begin(), w2.end(), W2.data);
+      std::copy(w3.begin(), w3.end(), W3.data);
+      const Tensor<float> h1 = linear(tp, x, W1, nullptr);
+      const Tensor<float> h2 = attention(tp, h1, 2);
+      const Tensor<float> h3 = linear(tp, h2, W2, nullptr);
+      const Tensor<float> h4 = gelu(tp, h3);
+      Tensor<float> loss = mean_all(tp, square(tp, linear(tp, h4, W3, nullptr)));
+      if (extra)
+        for (const Tensor<float>* h : {&h1, &h2, &h3, &h4}) loss = add(tp, loss, scale(tp, sum_all(tp, *h), 0.0));
+      tp.backward(loss);
+      for (const Tensor<float>& t : {x, W1, W2, W3}) grads[extra].insert(grads[extra].end(), t.grad, t.grad + t.numel());
+    }
+    INFO((reference ? "reference kernels" : "fast kernels"));
+    CHECK(grads[0] == grads[1]);
+  }
+}
+
+TEST_CASE("a tape profile counts each op kind's forward and backward calls; without one nothing is timed", "[nn][tape]") {
+  Tape<float> tp;
+  Tensor<float> x = tp.leaf(Shape{2, 8, 12}, true);
+  Tensor<float> w = tp.leaf(Shape{12, 12}, true);
+  auto run = [&] {
+    tp.reset();
+    Tensor<float> h = linear(tp, layer_norm(tp, x), w, nullptr);
+    h = linear(tp, gelu(tp, h), w, nullptr);
+    tp.backward(mean_all(tp, h));
+  };
+  run();
+  for (const auto& n : tp.nodes()) CHECK((n.fwd_seconds == 0 && n.bwd_seconds == 0));
+  TapeProfile prof;
+  tp.set_profile(&prof);
+  run();
+  run();
+  tp.set_profile(nullptr);
+  run();  // not counted
+  const std::vector<OpTime> v = prof.sorted(true);
+  auto find = [&](const char* name) {
+    for (const OpTime& t : v)
+      if (std::string(t.op->name) == name) return t;
+    return OpTime{};
+  };
+  CHECK(find("linear").forward_calls == 4);
+  CHECK(find("linear").backward_calls == 4);
+  CHECK(find("layer_norm").backward_calls == 2);
+  CHECK(find("gelu").forward_calls == 2);
+  CHECK(find("reshape").forward_calls == 2);  // mean_all's view
+  CHECK(find("mean").backward_calls == 2);
+  CHECK(find("softmax").op == nullptr);
+  CHECK(find("(grad zeroing)").backward_calls > 0);  // the late zeroing of gradient buffers (nn/tape.h)
+  CHECK(v.size() == 6);
+  for (size_t i = 1; i < v.size(); ++i) CHECK(v[i - 1].backward_seconds >= v[i].backward_seconds);
+  TapeProfile twice;
+  twice.merge(prof);
+  twice.merge(prof);
+  CHECK(twice.sorted(false).size() == 6);
+  CHECK(twice.backward_seconds() == Approx(2 * prof.backward_seconds()));
+  std::ostringstream os;
+  prof.print(os, 3, 2);
+  const std::string s = os.str();
+  CHECK(s.find("backward by op kind") != std::string::npos);
+  CHECK(s.find("forward by op kind") < s.size());
+  CHECK(s.find("linear") != std::string::npos);
 }
