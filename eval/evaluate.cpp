@@ -328,11 +328,12 @@ std::vector<phd::FrameFit> fit_subject(const smpl::BodyModel& model, const phd::
   fo.seed = opt.seed;
   fo.refresh_every = opt.refresh_every;
   fo.guidance = opt.guidance;
-  auto it = memo.find({s, per_frame_key(m)});
+  const std::pair<size_t, std::string> key(s, per_frame_key(m));
+  auto it = memo.find(key);
   if (it == memo.end()) {
     PerFrame pf;
     pf.fits = phd::Fitter(model, prior, fit_beta, fo).fit(in, &pf.timing);
-    it = memo.emplace(std::make_pair(s, per_frame_key(m)), std::move(pf)).first;
+    it = memo.emplace(key, std::move(pf)).first;
   }
   timing = it->second.timing;  // a reused fit counts its own time again: s/frame stays the method's own cost
   if (!m.sequence) return it->second.fits;
@@ -345,9 +346,11 @@ std::vector<phd::FrameFit> fit_subject(const smpl::BodyModel& model, const phd::
 }
 
 // Adds subject sub's errors (sums over its fitted frames) into mr, and the truth's own mean
-// accelerations (aligned, camera; times the fitted frames) into truth_accel[2].
+// accelerations (aligned, camera; times the fitted frames) into truth_accel[2]; the truth's
+// own aligned acceleration of this subject onto subject_truth.
 void score_subject(const smpl::BodyModel& model, const smpl::BodyLayer<double>& layer, const BenchSubject& sub,
-                   const std::vector<double>& fit_beta, const std::vector<phd::FrameFit>& fits, MethodResult& mr, double truth_accel[2]) {
+                   const std::vector<double>& fit_beta, const std::vector<phd::FrameFit>& fits, MethodResult& mr, double truth_accel[2],
+                   std::vector<double>& subject_truth) {
   constexpr int kJ = smpl::kJoints;
   const int F = int(fits.size());
   std::vector<float> fj(size_t(F) * kJ * 3), tj(size_t(F) * kJ * 3);
@@ -389,7 +392,9 @@ void score_subject(const smpl::BodyModel& model, const smpl::BodyLayer<double>& 
   mr.accel += 1e3 * aligned * counted;
   mr.subject_accel.push_back(1e3 * aligned);
   mr.accel_cam += 1e3 * accel_error(fj.data(), tj.data(), F, kJ, valid.data()) * counted;
-  truth_accel[0] += 1e3 * mean_accel(tj.data(), F, kJ, true, valid.data()) * counted;
+  const double truth_aligned = 1e3 * mean_accel(tj.data(), F, kJ, true, valid.data());
+  truth_accel[0] += truth_aligned * counted;
+  subject_truth.push_back(truth_aligned);
   truth_accel[1] += 1e3 * mean_accel(tj.data(), F, kJ, false, valid.data()) * counted;
   mr.accel_frames += counted;
 }
@@ -443,6 +448,7 @@ Report evaluate(const Benchmark& bench, const smpl::BodyModel& model, const phd:
     mr.name = m.name;
     mr.description = m.description;
     double seconds = 0, network = 0, truth_accel[2] = {0, 0};
+    std::vector<double> subject_truth;
     for (size_t s = 0; s < bench.subjects.size(); ++s) {
       const BenchSubject& sub = bench.subjects[s];
       // The prior sees at most its own shape dimensions; the truth's extra ones still shape the body.
@@ -452,21 +458,15 @@ Report evaluate(const Benchmark& bench, const smpl::BodyModel& model, const phd:
       const std::vector<phd::FrameFit> fits = fit_subject(model, prior, gmm.get(), m, sub, s, fit_beta, opt, memo, timing);
       seconds += timing.total;
       network += timing.network;
-      score_subject(model, layer, sub, fit_beta, fits, mr, truth_accel);
+      score_subject(model, layer, sub, fit_beta, fits, mr, truth_accel, subject_truth);
       if (progress) progress(++done, total);
     }
     average(mr, seconds, network);
     if (rep.methods.empty()) {  // the same for every method whose fits cover every frame
       rep.truth_accel = truth_accel[0] / std::max(1, mr.accel_frames);
       rep.truth_accel_cam = truth_accel[1] / std::max(1, mr.accel_frames);
-      for (const BenchSubject& sub : bench.subjects) {
-        rep.subject_clips.push_back(sub.clip);
-        const int F = int(sub.truth.size());
-        std::vector<float> tj(size_t(F) * smpl::kJoints * 3);
-        for (int f = 0; f < F; ++f)
-          for (int k = 0; k < smpl::kJoints * 3; ++k) tj[size_t(f * smpl::kJoints * 3 + k)] = float(sub.truth[size_t(f)].joints24[k]);
-        rep.subject_truth_accel.push_back(1e3 * mean_accel(tj.data(), F, smpl::kJoints, true));
-      }
+      for (const BenchSubject& sub : bench.subjects) rep.subject_clips.push_back(sub.clip);
+      rep.subject_truth_accel = subject_truth;
     }
     rep.methods.push_back(mr);
   }

@@ -8,6 +8,8 @@
 #include <cmath>
 #include <cstdio>
 #include <cstring>
+#include <utility>
+#include <vector>
 
 #include "eval/metrics.h"
 #include "nn/io/io.h"
@@ -57,6 +59,18 @@ void rest_init(std::vector<FrameInput>& in) {
   }
 }
 
+// The fits of `in` with 1 and with 2 threads (the thread count put back after).
+std::pair<std::vector<FrameFit>, std::vector<FrameFit>> fit_with_1_and_2_threads(const PointPrior* prior, const std::vector<double>& beta,
+                                                                                 const FitOptions& opt, const std::vector<FrameInput>& in) {
+  const int saved = nn::max_threads();
+  nn::set_threads(1);
+  std::vector<FrameFit> one = Fitter(model(), prior, beta, opt).fit(in);
+  nn::set_threads(2);
+  std::vector<FrameFit> two = Fitter(model(), prior, beta, opt).fit(in);
+  nn::set_threads(saved);
+  return {std::move(one), std::move(two)};
+}
+
 }  // namespace
 
 TEST_CASE("fitting lowers the data term from a bad start", "[fit]") {
@@ -89,12 +103,7 @@ TEST_CASE("a frame's fit does not depend on its batch or the thread count", "[fi
   opt.prior = false;
   opt.init = InitSource::Given;
   opt.iterations = 20;
-  const int saved = nn::max_threads();
-  nn::set_threads(1);
-  const std::vector<FrameFit> a = Fitter(model(), nullptr, beta, opt).fit(in);
-  nn::set_threads(2);
-  const std::vector<FrameFit> b = Fitter(model(), nullptr, beta, opt).fit(in);
-  nn::set_threads(saved);
+  const auto [a, b] = fit_with_1_and_2_threads(nullptr, beta, opt, in);
   for (size_t i = 0; i < in.size(); ++i) CHECK(std::memcmp(a[i].pose, b[i].pose, sizeof a[i].pose) == 0);
 }
 
@@ -109,12 +118,7 @@ TEST_CASE("previous-frame starts: chains side by side, each frame from the one b
   opt.iterations = 4;
   opt.min_chain = 4;  // 8 usable frames: the chains {0, 1, 2, 3} and {4, 6, 7, 8}
   auto same = [](const double* a, const double* b) { return std::memcmp(a, b, 72 * sizeof(double)) == 0; };
-  const int saved = nn::max_threads();
-  nn::set_threads(1);
-  const std::vector<FrameFit> a = Fitter(model(), nullptr, beta, opt).fit(in);
-  nn::set_threads(2);
-  const std::vector<FrameFit> b = Fitter(model(), nullptr, beta, opt).fit(in);
-  nn::set_threads(saved);
+  const auto [a, b] = fit_with_1_and_2_threads(nullptr, beta, opt, in);
   CHECK_FALSE(a[5].ok);
   for (int f : {0, 1, 2, 3, 4, 6, 7, 8}) {
     REQUIRE(a[size_t(f)].ok);
@@ -261,12 +265,7 @@ TEST_CASE("several hypotheses: the lowest objective after the warm-up is kept, f
     single.push_back(Fitter(model(), prior, beta, o).fit(in));
   }
   opt.hypotheses = K;
-  const int saved = nn::max_threads();
-  nn::set_threads(1);
-  const std::vector<FrameFit> one = Fitter(model(), prior, beta, opt).fit(in);
-  nn::set_threads(2);
-  const std::vector<FrameFit> two = Fitter(model(), prior, beta, opt).fit(in);
-  nn::set_threads(saved);
+  const auto [one, two] = fit_with_1_and_2_threads(prior, beta, opt, in);
   int differ = 0;
   for (size_t i = 0; i < in.size(); ++i) {
     int best = 0;
