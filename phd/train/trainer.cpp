@@ -41,10 +41,25 @@ std::string options_json(const TrainOptions& o) {
   if (o.sigma_shift != 1.0) v.set("sigma_shift", o.sigma_shift);  // absent: 1 (the runs before the option)
   if (!o.init.empty()) v.set("init", o.init);
   if (o.micro_batches != 1) v.set("micro_batches", o.micro_batches);
+  if (o.decay_steps != 0) {  // absent: 0 (the runs before the option); the decay's place depends on the run's length
+    v.set("decay_steps", (long long)o.decay_steps);
+    v.set("steps", (long long)o.steps);
+  }
   return v.dump();
 }
 
 }  // namespace
+
+double lr_factor(const TrainOptions& opt, long step) {
+  double f = opt.warmup > 0 ? std::min(1.0, double(step + 1) / double(opt.warmup)) : 1.0;
+  const long decay_from = opt.steps - opt.decay_steps;
+  if (opt.decay_steps > 0 && step >= decay_from) {
+    // Steps decay_from .. steps - 1 at (i + 1) / decay_steps of the half wave: the last step at 0.
+    const double x = double(step - decay_from + 1) / double(opt.decay_steps);
+    f *= 0.5 * (1.0 + std::cos(M_PI * std::min(1.0, x)));
+  }
+  return f;
+}
 
 Trainer::Trainer(const TrainOptions& opt, const PoseDataset& data, const smpl::BodyModel& model)
     : opt_(opt), data_(data), model_(model), synth_(model), net_(opt.model), adam_(net_.params(), adam_config(opt)) {
@@ -215,7 +230,7 @@ double Trainer::step() {
   // per parameter tensor would cost more than it saves when the other core is busy.
   const nn::ThreadLimit one_thread(1);
   optim::clip_grad_norm(net_.params(), 1.0);
-  adam_.lr_scale = opt_.warmup > 0 ? std::min(1.0, double(step_ + 1) / double(opt_.warmup)) : 1.0;
+  adam_.lr_scale = lr_factor(opt_, step_);
   adam_.step();
   lap(profile_.optimizer);
   ++profile_.steps;

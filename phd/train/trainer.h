@@ -36,6 +36,10 @@ struct TrainOptions {
   int batch = 32;
   double lr = 3e-4, weight_decay = 0.01;
   long warmup = 500;
+  // The last decay_steps steps of the run take the learning rate from lr down to 0 along a
+  // half cosine (warm-up, constant, decay); 0: constant after the warm-up. With a decay the
+  // run's length is part of the checkpoint's options (a resume must keep it).
+  long decay_steps = 0;
   long stage1_steps = 2000;
   double beta_drop = 0.2;
   uint64_t seed = 1;
@@ -49,6 +53,11 @@ struct TrainOptions {
   // thread count. 1: the whole batch on one tape, the ops parallel inside.
   int micro_batches = 1;
 };
+
+// The learning rate's factor at 0-based step `step` of a run of opt.steps steps: a linear
+// warm-up over opt.warmup steps, then 1, then a half cosine to 0 over the last
+// opt.decay_steps steps (the warm-up's factor taken too where the two overlap).
+double lr_factor(const TrainOptions& opt, long step);
 
 // Wall-clock seconds of each part of the steps run so far (phd_train --profile).
 struct StepProfile {

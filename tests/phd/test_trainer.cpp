@@ -207,3 +207,45 @@ TEST_CASE("a warm start takes the given weights and their normaliser", "[trainer
   wider.model.width = 32;
   CHECK_THROWS_WITH(Trainer(wider, d, model()), Catch::Contains("test_trainer_init.safetensors") && Catch::Contains("config differs"));
 }
+
+TEST_CASE("the learning-rate factor: linear warm-up, constant, half-cosine decay to 0 at the last step", "[trainer]") {
+  TrainOptions o;
+  o.steps = 100;
+  o.warmup = 10;
+  CHECK(lr_factor(o, 0) == Approx(0.1));
+  CHECK(lr_factor(o, 9) == 1.0);
+  CHECK(lr_factor(o, 99) == 1.0);  // no decay asked: constant to the end
+  o.decay_steps = 40;
+  CHECK(lr_factor(o, 59) == 1.0);  // the last step before the decay
+  CHECK(lr_factor(o, 60) == Approx(0.5 * (1 + std::cos(M_PI / 40))));
+  CHECK(lr_factor(o, 79) == Approx(0.5));  // half way down
+  CHECK(lr_factor(o, 99) == Approx(0.0).margin(1e-12));
+  for (long s = 60; s < 99; ++s) CHECK(lr_factor(o, s + 1) < lr_factor(o, s));
+  o.decay_steps = 100;  // the decay over the whole run, the warm-up's factor taken too
+  CHECK(lr_factor(o, 0) == Approx(0.1 * 0.5 * (1 + std::cos(M_PI / 100))));
+}
+
+TEST_CASE("a decaying run resumes bit for bit inside the decay, and its checkpoint keeps its length", "[trainer][determinism]") {
+  const PoseDataset d = tiny_dataset();
+  TrainOptions o = tiny_options();
+  o.steps = 12;
+  o.decay_steps = 6;
+  const char* path = "build/test_trainer_decay.ckpt";
+  Trainer a(o, d, model());
+  std::vector<double> la;
+  for (int s = 0; s < 12; ++s) {
+    la.push_back(a.step());
+    if (s == 7) a.save_checkpoint(path);  // two steps into the decay
+  }
+  Trainer b(o, d, model());
+  b.load_checkpoint(path);
+  CHECK(b.steps_done() == 8);
+  for (int s = 8; s < 12; ++s) {
+    const double l = b.step();
+    CHECK(std::memcmp(&l, &la[size_t(s)], sizeof l) == 0);
+  }
+  TrainOptions longer = o;
+  longer.steps = 20;  // the decay would start elsewhere: refused
+  Trainer c(longer, d, model());
+  CHECK_THROWS_WITH(c.load_checkpoint(path), Catch::Contains("other training options"));
+}

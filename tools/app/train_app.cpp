@@ -108,6 +108,8 @@ Cli train_cli() {
       .option("lr", "3e-4", "AdamW learning rate")
       .option("weight-decay", "0.01", "AdamW decoupled weight decay")
       .option("warmup", "500", "linear learning-rate warm-up steps")
+      .option("decay-steps", "0",
+              "the last this many steps take the learning rate to 0 along a half cosine (0: constant after the warm-up)")
       .option("stage1-steps", "2000", "curriculum: steps trained with beta = 0 before the true beta")
       .option("width", "128", "transformer width D")
       .option("depth", "4", "transformer blocks")
@@ -147,6 +149,7 @@ int run_train(int argc, char** argv, phd::ProcessGroup& group) {
   o.weight_decay = cli.num("weight-decay", 0, 1);
   o.warmup = cli.integer("warmup", 0, kMaxSteps);
   o.stage1_steps = cli.integer("stage1-steps", 0, kMaxSteps);
+  o.decay_steps = cli.integer("decay-steps", 0, o.steps);
   o.seed = uint64_t(cli.integer("seed", 0, LONG_MAX));
   o.sigma_shift = cli.num("sigma-shift", 0.01, 100);
   o.init = cli.str("init").empty() ? "" : cli.input_path("init");
