@@ -209,6 +209,12 @@ TEST_CASE("benchmark folders are deterministic for a seed", "[retarget][synth]")
   o.seed = 2;
   phd::write_benchmark("build/test_retarget/b3", d, model(), o);
   CHECK(nn::read_file("build/test_retarget/b1/subject_00/truth.json") != nn::read_file("build/test_retarget/b3/subject_00/truth.json"));
+  o.split = 2;  // the held-out motion kinds: this dataset has none
+  CHECK_THROWS_WITH(phd::write_benchmark("build/test_retarget/b4", d, model(), o), Catch::Contains("no clip in the requested split"));
+  d.clip_split = {2};
+  phd::write_benchmark("build/test_retarget/b4", d, model(), o);
+  CHECK(nn::read_file("build/test_retarget/b4/subject_00/truth.json") == nn::read_file("build/test_retarget/b3/subject_00/truth.json"));
+  CHECK(nn::read_file("build/test_retarget/b4/benchmark.json").find("\"split\": \"heldout\"") != std::string::npos);
 }
 
 TEST_CASE("the iClone clips: the CC_Base joint map fits them, drops the prepended T-pose, and their duplicates are named", "[retarget]") {

@@ -217,7 +217,7 @@ int cmd_benchmark(int argc, char** argv) {
   Cli cli("phd_data benchmark", "Write a benchmark folder: per subject a calibration frame and a sequence, with the truth.");
   cli.option("poses", "weights/data/cmu_poses.npz", "the pose dataset (phd_data poses)")
       .option("cmu", "", "instead of --poses: a folder of BVH / ASF+AMC clips, retargeted first (all of them count as the split)")
-      .option("split", "val", "train or val")
+      .option("split", "val", "train, val or heldout (the motion kinds no training clip has: weights/README.md)")
       .option("subjects", "8", "number of subjects (shape, camera, clip)")
       .option("frames", "60", "frames per sequence")
       .option("seed", "1", "random seed")
@@ -225,8 +225,9 @@ int cmd_benchmark(int argc, char** argv) {
       .option("out", "bench/cmu-val", "output folder");
   if (cli.parse_or_help(argc, argv, 2)) return 0;
   phd::PoseDataset d;
-  int split = cli.str("split") == "val" ? 1 : cli.str("split") == "train" ? 0 : -1;
-  if (split < 0) throw UsageError("--split must be train or val");
+  const std::string split_name = cli.str("split");
+  const int split = split_name == "train" ? 0 : split_name == "val" ? 1 : split_name == "heldout" ? 2 : -1;
+  if (split < 0) throw UsageError("--split must be train, val or heldout, not \"" + split_name + "\"");
   phd::BenchmarkOptions bo;
   bo.split = split;
   bo.subjects = int(cli.integer("subjects", 1, 10000));
