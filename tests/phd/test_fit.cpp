@@ -161,15 +161,14 @@ TEST_CASE("point distillation ends nearer the truth than the data term alone", "
   }
   const PointPrior prior = PointPrior::load(weights);
   const std::vector<double> beta(10, 0.0);
-  const std::vector<Observation> obs = observations(8, 34, beta);
+  const std::vector<Observation> obs = observations(16, 34, beta);
   const std::vector<FrameInput> in = inputs(obs);
-  FitOptions opt;
-  opt.iterations = 50;
+  FitOptions opt;  // the default 100 iterations, where the data term alone has started to over-fit the keypoints
   opt.prior = false;
   const double data_only = mpjpe_mm(obs, Fitter(model(), &prior, beta, opt).fit(in), beta);
   opt.prior = true;
   const double full = mpjpe_mm(obs, Fitter(model(), &prior, beta, opt).fit(in), beta);
-  std::printf("fitting, 8 synthetic frames, prior-sample init: MPJPE data term only %.1f mm, with point distillation %.1f mm\n", data_only,
+  std::printf("fitting, 16 synthetic frames, prior-sample init: MPJPE data term only %.1f mm, with point distillation %.1f mm\n", data_only,
               full);
   CHECK(full < data_only);
 }
