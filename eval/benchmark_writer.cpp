@@ -251,7 +251,7 @@ BenchmarkSummary write_benchmark(const std::string& dir, const PoseDataset& data
   BenchmarkSummary sum;
   json::Value meta = json::Value::object();
   meta.set("seed", (unsigned long long)opt.seed);
-  meta.set("split", opt.split == 2 ? "heldout" : opt.split == 1 ? "val" : "train");
+  meta.set("split", split_name(opt.split));
   meta.set("frames_per_subject", opt.frames);
   meta.set("fps", data.fps);
   json::Value subjects = json::Value::array();

@@ -7,6 +7,7 @@
 #include <cstdlib>
 #include <map>
 #include <set>
+#include <stdexcept>
 
 #include "nn/io/io.h"
 #include "nn/io/npz.h"
@@ -32,6 +33,21 @@ int default_split(const std::string& name) {
   for (const char* v : kHeldOut)
     if (name == v) return 2;
   return 0;
+}
+
+namespace {
+const char* const kSplitNames[] = {"train", "val", "heldout"};
+}  // namespace
+
+const char* split_name(int split) {
+  if (split < 0 || split > 2) throw std::invalid_argument("split " + std::to_string(split) + " is not 0, 1 or 2");
+  return kSplitNames[split];
+}
+
+int split_index(const std::string& name) {
+  for (int i = 0; i < 3; ++i)
+    if (name == kSplitNames[i]) return i;
+  return -1;
 }
 
 std::string canonical_clip_name(const std::string& name) {

@@ -41,6 +41,11 @@ struct PoseDataset {
 // 005_17), are held out (2); everything else trains.
 int default_split(const std::string& clip_name);
 
+// The splits' names, "train", "val", "heldout" for 0, 1, 2 (the benchmark files' and
+// phd_data's); split_index gives -1 for another name.
+const char* split_name(int split);
+int split_index(const std::string& name);
+
 // "SS_TT" with two-digit subject and trial numbers ("002_05" -> "02_05"); the name itself
 // when it is not of the form number_number.
 std::string canonical_clip_name(const std::string& clip_name);

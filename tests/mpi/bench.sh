@@ -2,8 +2,8 @@
 # tests/mpi/bench.sh — training throughput (samples/s) of the shipped PointDiT configuration
 # (width 64, depth 4, 2 heads, batch 32 in 2 micro-batches): 1 rank with one OpenMP thread, 2
 # ranks with one thread each, and 1 process with 2 threads (phd_train's default); plus 1
-# process with 2 threads and --micro-batches 1 (one tape, the ops parallel inside). Each run is phd_train's own figure over its steps alone
-# (no start-up, checkpoint or validation). `make bench` runs it (skipped without OpenMPI).
+# process with 2 threads and --micro-batches 1 (one tape, the ops parallel inside). Each run
+# is phd_train's own figure over its steps alone (no start-up, checkpoint or validation). `make bench` runs it (skipped without OpenMPI).
 # BENCH_STEPS (default 20) steps per run.
 set -uo pipefail
 cd "$(dirname "$0")/../.."

@@ -185,6 +185,10 @@ TEST_CASE("the pose dataset file round-trips", "[retarget][io]") {
   CHECK(e.frames_in_split(1) == 2);
   CHECK(phd::default_split("16_02") == 1);
   CHECK(phd::default_split("02_01") == 0);
+  for (int k = 0; k < 3; ++k) CHECK(phd::split_index(phd::split_name(k)) == k);
+  CHECK(std::string(phd::split_name(2)) == "heldout");
+  CHECK(phd::split_index("test") == -1);
+  CHECK_THROWS(phd::split_name(3));
 }
 
 TEST_CASE("benchmark folders are deterministic for a seed", "[retarget][synth]") {

@@ -225,9 +225,9 @@ int cmd_benchmark(int argc, char** argv) {
       .option("out", "bench/cmu-val", "output folder");
   if (cli.parse_or_help(argc, argv, 2)) return 0;
   phd::PoseDataset d;
-  const std::string split_name = cli.str("split");
-  const int split = split_name == "train" ? 0 : split_name == "val" ? 1 : split_name == "heldout" ? 2 : -1;
-  if (split < 0) throw UsageError("--split must be train, val or heldout, not \"" + split_name + "\"");
+  const std::string split_arg = cli.str("split");
+  const int split = phd::split_index(split_arg);
+  if (split < 0) throw UsageError("--split must be train, val or heldout, not \"" + split_arg + "\"");
   phd::BenchmarkOptions bo;
   bo.split = split;
   bo.subjects = int(cli.integer("subjects", 1, 10000));
