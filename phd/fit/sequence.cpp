@@ -251,11 +251,18 @@ void SequenceFitter::Window::finish(std::vector<FrameFit>& cur) {
   }
 }
 
+void SequenceOptions::check() const {
+  const std::string wo = " (window " + std::to_string(window) + ", overlap " + std::to_string(overlap) + ")";
+  if (window < 4) throw std::invalid_argument("sequence stage: window must be at least 4" + wo);
+  if (overlap < 0) throw std::invalid_argument("sequence stage: overlap must not be negative" + wo);
+  if (window - overlap < 3) throw std::invalid_argument("sequence stage: window - overlap must be at least 3" + wo);
+  if (iterations < 0) throw std::invalid_argument("sequence stage: iterations must not be negative (" + std::to_string(iterations) + ")");
+}
+
 SequenceFitter::SequenceFitter(const smpl::BodyModel& model, const PointPrior* prior, std::vector<double> beta, FitOptions fit,
                                SequenceOptions opt)
     : m_(&model), beta_(beta), fitter_(model, prior, std::move(beta), fit), opt_(opt), layer_(model) {
-  if (opt_.window < 4 || opt_.overlap < 0 || opt_.window - opt_.overlap < 3 || opt_.iterations < 0)
-    throw std::invalid_argument("SequenceFitter: need window >= 4, overlap >= 0, window - overlap >= 3, iterations >= 0");
+  opt_.check();
 }
 
 void SequenceFitter::optimise(const std::vector<FrameInput>& frames, const std::vector<FrameFit>& targets,

@@ -64,6 +64,9 @@ struct SequenceOptions {
   bool smooth = true;  // the camera-space joints' acceleration term
   bool depth = true;   // the pelvis depth's acceleration term
   double cut_fraction = 0.5;
+  // Throws std::invalid_argument naming the first setting out of range (window >= 4,
+  // overlap >= 0, window - overlap >= 3, iterations >= 0); SequenceFitter checks with it.
+  void check() const;
 };
 
 struct SequenceFit {

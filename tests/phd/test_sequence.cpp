@@ -1,7 +1,8 @@
 // The sequence stage (phd/fit/sequence.h, docs/method.md §14): on a synthetic sequence of a
 // known smooth motion seen with noisy keypoints, its output is smoother (both accelerations)
 // and nearer the truth than the per-frame fits; a skipped frame is interpolated and marked;
-// a cut starts a new segment; the result is bit-identical with 1 and 2 threads.
+// a cut starts a new segment; the result is bit-identical with 1 and 2 threads; bad
+// settings are refused by SequenceOptions::check.
 #include <catch2/catch.hpp>
 
 #include <Eigen/Geometry>
@@ -191,4 +192,31 @@ TEST_CASE("a cut starts a new segment; frames outside any fitted frame hold the 
   for (int f = 0; f < 16; ++f) CHECK(r.segment[size_t(f)] == (f < 8 ? 0 : 1));
   CHECK(r.interpolated[0] == 1);
   CHECK(std::memcmp(r.frames[0].pose, r.frames[1].pose, sizeof r.frames[0].pose) == 0);  // held, not smoothed
+}
+
+TEST_CASE("the sequence options are checked in one place, naming the setting", "[sequence]") {
+  auto message = [](SequenceOptions so) -> std::string {
+    try {
+      so.check();
+    } catch (const std::invalid_argument& e) {
+      return e.what();
+    }
+    return "";
+  };
+  CHECK(message({}).empty());
+  SequenceOptions so;
+  so.window = 3;
+  CHECK_THAT(message(so), Catch::Contains("window must be at least 4"));
+  so = {};
+  so.overlap = -1;
+  CHECK_THAT(message(so), Catch::Contains("overlap must not be negative"));
+  so = {};
+  so.window = 10;
+  so.overlap = 8;
+  CHECK_THAT(message(so), Catch::Contains("window - overlap must be at least 3 (window 10, overlap 8)"));
+  so.overlap = 7;
+  CHECK(message(so).empty());
+  so.iterations = -1;
+  CHECK_THAT(message(so), Catch::Contains("iterations"));
+  CHECK_THROWS_AS(SequenceFitter(model(), nullptr, std::vector<double>(10, 0.0), per_frame_options(), so), std::invalid_argument);
 }

@@ -107,9 +107,11 @@ int run_eval(int argc, char** argv) {
   opt.guidance = cli.num("guidance", 0, 20);
   for_each_assignment(cli.str("fit-set"), "--fit-set", [&](const std::string& a) { eval::set_fit_option(opt.fit, a); });
   for_each_assignment(cli.str("seq-set"), "--seq-set", [&](const std::string& a) { eval::set_sequence_option(opt.sequence, a); });
-  if (opt.sequence.window - opt.sequence.overlap < 3)
-    throw UsageError("--seq-set: window - overlap must be at least 3 (window " + std::to_string(opt.sequence.window) + ", overlap " +
-                     std::to_string(opt.sequence.overlap) + ")");
+  try {
+    opt.sequence.check();
+  } catch (const std::invalid_argument& e) {
+    throw UsageError(std::string("--seq-set: ") + e.what());
+  }
   opt.fit.hypotheses = int(cli.integer("hypotheses", 1, 64));
   const int subjects = int(cli.integer("subjects", 0, 1000000)), frames = int(cli.integer("frames", 0, 1000000));
   const std::string out = cli.output_path("out");
