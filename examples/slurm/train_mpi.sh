@@ -13,4 +13,4 @@
 set -euo pipefail
 cd "${SLURM_SUBMIT_DIR:-.}"
 export OMP_NUM_THREADS=${SLURM_CPUS_PER_TASK:-1}
-exec mpirun build/release-mpi/phd_train --micro-batches 8 --checkpoint build/pointdit.ckpt --out weights/pointdit.safetensors "$@"
+exec mpirun build/release-mpi/phd_train --micro-batches 8 --checkpoint out/train/pointdit.ckpt --out out/train/pointdit.safetensors "$@"

@@ -78,7 +78,7 @@ void bench::run_pointdit() {
   struct Size {
     int width, depth, heads;
   };
-  for (const Size& z : {Size{64, 4, 2}, Size{96, 4, 3}, Size{128, 4, 4}}) {
+  for (const Size& z : {Size{64, 4, 2}, Size{64, 6, 2}, Size{96, 4, 3}, Size{128, 4, 4}}) {
     phd::PointDiTConfig c;
     c.width = z.width;
     c.depth = z.depth;

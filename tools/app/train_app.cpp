@@ -101,26 +101,26 @@ Cli train_cli() {
   Cli cli("phd_train", "Train the shape-conditioned point prior (PointDiT) with rectified flow on synthetic samples of real motion.");
   cli.option("poses", "weights/data/cmu_poses.npz", "pose dataset (phd_data poses)")
       .option("body-model", "weights/body/phd_neutral.npz", "body model (.npz)")
-      .option("out", "weights/pointdit.safetensors", "the trained weights (written at the end and at every checkpoint)")
-      .option("checkpoint", "build/pointdit.ckpt", "checkpoint file (weights, optimizer state, step)")
+      .option("out", "out/train/pointdit.safetensors", "the trained weights (written at the end and at every checkpoint)")
+      .option("checkpoint", "out/train/pointdit.ckpt", "checkpoint file (weights, optimizer state, step)")
       .option("steps", "20000", "optimisation steps in all")
       .option("batch", "32", "samples per step")
-      .option("lr", "3e-4", "AdamW learning rate")
+      .option("lr", "5e-4", "AdamW learning rate")
       .option("weight-decay", "0.01", "AdamW decoupled weight decay")
       .option("warmup", "500", "linear learning-rate warm-up steps")
       .option("decay-steps", "0",
               "the last this many steps take the learning rate to 0 along a half cosine (0: constant after the warm-up)")
       .option("stage1-steps", "2000", "curriculum: steps trained with beta = 0 before the true beta")
-      .option("width", "128", "transformer width D")
+      .option("width", "64", "transformer width D (the shipped weights' configuration: width 64, depth 4, heads 2)")
       .option("depth", "4", "transformer blocks")
-      .option("heads", "4", "attention heads")
+      .option("heads", "2", "attention heads")
       .option("mlp-ratio", "4", "MLP hidden width / D")
       .option("shape-dims", "10", "shape components the network sees")
       .option("val-every", "500", "validate every this many steps")
       .option("val-frames", "64", "validation frames (fixed)")
       .option("checkpoint-every", "250", "write a checkpoint every this many steps")
       .option("seed", "1", "random seed")
-      .option("sigma-shift", "1", "training noise levels shifted like the sampler's schedule (3: the sampler's; 1: plain logit-normal)")
+      .option("sigma-shift", "3", "training noise levels shifted like the sampler's schedule (3: the sampler's; 1: plain logit-normal)")
       .option("init", "", "start from these weights (network and normaliser; phd_train's output) instead of a fresh network")
       .option("micro-batches", "2",
               "the batch cut into this many parts of consecutive samples, trained in parallel on copies of the network, "
@@ -204,12 +204,13 @@ int run_train(int argc, char** argv, phd::ProcessGroup& group) {
     draw_curve(t.history(), curve);
     return v;
   };
+  for (const std::string& f : {ckpt, out})
+    if (lead && f.find('/') != std::string::npos) nn::make_dirs(f.substr(0, f.rfind('/')));
   if (cli.on("evaluate")) {
     if (lead) validate();
     return 0;
   }
   if (lead && !o.init.empty() && t.steps_done() == 0 && t.history().empty()) validate();  // the curve starts at the given weights
-  if (lead && ckpt.find('/') != std::string::npos) nn::make_dirs(ckpt.substr(0, ckpt.rfind('/')));
   nn::ProgressBar bar("training", o.steps - t.steps_done(), "steps");
   const long start = t.steps_done();
   double avg = 0, seconds = 0;  // seconds: in the steps alone (the throughput make bench quotes)
