@@ -54,7 +54,10 @@ struct FitOptions {
   //   rates x3 / x0.3                                82.4 / 65.2 / 162.5, 81.6 / 63.7 / 169.1
   // Adam is invariant to the loss's scale, so lambda_data 1 and lambda_p 1 are the same
   // balance for L_p (phd-no-angle gives the same figures for both): the prior 10x stronger
-  // against the keypoints. It loses here, at 100 iterations and at 300.
+  // against the keypoints. It loses here, at 100 iterations and at 300. Re-checked with
+  // the third run's weights (round 4; defaults 68.0 / 54.0 / 149.4, mean of seeds 1-3,
+  // spread 1.7 mm): lambda_p 1 +3.9 mm, lambda_theta 1 +2.8, lambda_p 0.3 / 0.05 and rates
+  // x0.3 within the spread; 4 hypotheses +0.0; a round every 10 -2.0 at 2x the network.
   double lambda_data = 10, lambda_prior = 100;
   double lambda_p = 0.1, lambda_phi = 0.1, lambda_theta = 0.1;
   bool prior = true;       // point distillation (false: the data term only)
