@@ -2,7 +2,8 @@
 // tests/tools/test_fit_app.cpp): one row per case, each run through the program's main
 // with stderr captured. Every row must end with the status it names (2 for usage, else
 // 1), a message naming the option or file and the problem, and none of its outputs left
-// behind. docs/robustness.md states the rules these check.
+// behind. docs/robustness.md states the rules these check. Beside them, phd_train's
+// output folders are made.
 #include <catch2/catch.hpp>
 
 #include <cstdio>
@@ -174,6 +175,33 @@ TEST_CASE("phd_train refuses bad options before it trains", "[app]") {
   cases.push_back({"--sigma-shift 0", app::train_main, args({"--sigma-shift", "0"}), 2, {"--sigma-shift", "below"}, none});
   cases.push_back({"--init missing", app::train_main, args({"--init", kRoot + "/none.safetensors"}), 1, {"none.safetensors"}, none});
   check_cases(cases);
+}
+
+// Not bad input, but the same program and harness: the folders of --out and --checkpoint
+// are made (phd_train's defaults write to out/train/, which a fresh clone does not have).
+TEST_CASE("phd_train makes the folders of its outputs", "[app]") {
+  const std::string dir = kRoot + "/new_train";
+  nn::remove_tree(dir);
+  const std::string out = dir + "/w/pointdit.safetensors", ckpt = dir + "/c/pointdit.ckpt";
+  const Run r = run(app::train_main, {"phd_train", "--out",
+                                      out,         "--checkpoint",
+                                      ckpt,        "--steps",
+                                      "2",         "--width",
+                                      "16",        "--depth",
+                                      "1",         "--heads",
+                                      "2",         "--mlp-ratio",
+                                      "1",         "--batch",
+                                      "4",         "--micro-batches",
+                                      "1",         "--val-every",
+                                      "2",         "--val-frames",
+                                      "1",         "--heldout-frames",
+                                      "0",         "--checkpoint-every",
+                                      "2"});
+  INFO(r.err);
+  CHECK(r.code == 0);
+  CHECK(nn::file_exists(out));
+  CHECK(nn::file_exists(ckpt));
+  CHECK(nn::file_exists(dir + "/w/curve.png"));
 }
 
 TEST_CASE("phd_data refuses bad options and bad clips, and leaves no folder behind", "[app]") {
