@@ -60,6 +60,11 @@ void make_dirs(const std::string& path) {
   }
 }
 
+void make_parent_dirs(const std::string& file) {
+  const size_t slash = file.rfind('/');
+  if (slash != std::string::npos) make_dirs(file.substr(0, slash));
+}
+
 bool file_exists(const std::string& path) {
   struct stat st;
   return stat(path.c_str(), &st) == 0;

@@ -139,7 +139,7 @@ int cmd_render(int argc, char** argv) {
       tiles.push_back(canvas.image());
     }
   const render::Image sheet = render::contact_sheet(tiles, 5, render::Color{255, 255, 255}, 4);
-  if (out.find('/') != std::string::npos) nn::make_dirs(out.substr(0, out.rfind('/')));
+  nn::make_parent_dirs(out);
   sheet.save_png(out);
   std::printf("wrote %s (%dx%d)\n", out.c_str(), sheet.width, sheet.height);
   return 0;

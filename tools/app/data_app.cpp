@@ -41,7 +41,7 @@ int cmd_poses(int argc, char** argv) {
   const smpl::BodyModel model = smpl::BodyModel::load(cli.input_path("body-model"));
   opt.folder = cli.input_path("cmu");
   const phd::PoseDataset d = phd::build_pose_dataset(opt, model);
-  if (out.find('/') != std::string::npos) nn::make_dirs(out.substr(0, out.rfind('/')));
+  nn::make_parent_dirs(out);
   d.save(out);
   int clips[3] = {0, 0, 0};
   for (int s : d.clip_split) ++clips[s];
@@ -327,7 +327,7 @@ int cmd_gmm(int argc, char** argv) {
     if (it == 1 || it % 10 == 0 || it == opt.iterations) std::printf("  EM iteration %3d: mean log-likelihood %.3f\n", it, ll);
     std::fflush(stdout);
   });
-  if (out.find('/') != std::string::npos) nn::make_dirs(out.substr(0, out.rfind('/')));
+  nn::make_parent_dirs(out);
   g.save(out);
   std::printf("%s: %d components; mean log-likelihood (nats per pose, 69 dims): train %.3f (%d poses), validation %.3f (%d poses)\n",
               out.c_str(), g.K, g.mean_log_likelihood(train, n_train), n_train, n_val ? g.mean_log_likelihood(val, n_val) : 0.0, n_val);

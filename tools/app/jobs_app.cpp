@@ -198,8 +198,7 @@ JobOutcome run_one(const JobsOptions& opt, const JobLine& j) {
     o.state = "skipped";
     return o;
   }
-  const size_t slash = j.out.rfind('/');
-  if (slash != std::string::npos && slash > 0) nn::make_dirs(j.out.substr(0, slash));
+  nn::make_parent_dirs(j.out);
   const std::string started = utc_now();
   write_status(j, args, "running", 0, "", started, 0);
   std::vector<std::string> argv = opt.command;

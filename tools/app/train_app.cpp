@@ -204,8 +204,10 @@ int run_train(int argc, char** argv, phd::ProcessGroup& group) {
     draw_curve(t.history(), curve);
     return v;
   };
-  for (const std::string& f : {ckpt, out})
-    if (lead && f.find('/') != std::string::npos) nn::make_dirs(f.substr(0, f.rfind('/')));
+  if (lead) {
+    nn::make_parent_dirs(ckpt);
+    nn::make_parent_dirs(out);
+  }
   if (cli.on("evaluate")) {
     if (lead) validate();
     return 0;
