@@ -695,6 +695,7 @@ const std::vector<Field<phd::FitOptions>>& fit_fields() {
       {"lr_p", &F::lr_p, nullptr, nullptr},
       {"renoise_level", &F::renoise_level, nullptr, nullptr, 0, 1, true},
       {"robust_sigma", &F::robust_sigma, nullptr, nullptr},
+      {"sampler_steps", nullptr, &F::sampler_steps, nullptr, 1, 1000},
       {"hypotheses", nullptr, &F::hypotheses, nullptr, 1, 64},
       {"hypothesis_warmup", nullptr, &F::hypothesis_warmup, nullptr, 0, 1e6},
       {"min_chain", nullptr, &F::min_chain, nullptr, 1, 1e6},

@@ -95,7 +95,7 @@ struct FitOptions {
   // 0.024 m at 0.05 (1.9 m off): 0.05 it is.
   double robust_sigma = 0.05;
   double renoise_level = 0.75;
-  int sampler_steps = 5;
+  int sampler_steps = 1;
   double guidance = 1.0;
   InitSource init = InitSource::PriorSample;
   // Several hypotheses per frame (InitSource::PriorSample only; ignored for the others):

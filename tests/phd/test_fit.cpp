@@ -16,6 +16,7 @@
 #include "nn/parallel.h"
 #include "phd/data/synth.h"
 #include "phd/fit/fit.h"
+#include "phd/model/flow.h"
 #include "phd/train/motion_data.h"
 #include "smpl/rotation.h"
 #include "tests/test_fit_util.h"
@@ -283,4 +284,31 @@ TEST_CASE("several hypotheses: the lowest objective after the warm-up is kept, f
   // and the hypotheses do differ: not every frame keeps the first
   std::printf("hypotheses: %d of %zu frames kept another than the first\n", differ, in.size());
   CHECK(!same_fit(single[0][0], single[1][0]));
+}
+
+TEST_CASE("the sampler's steps: one network pass for the start and one per round by default, the grid's share of T otherwise",
+          "[fit][sampler]") {
+  const PointPrior* prior = shipped_prior();
+  if (!prior) {
+    WARN("SKIPPED: weights/pointdit.safetensors is not there (train it: ./phd_train)");
+    return;
+  }
+  const std::vector<double> beta(10, 0.0);
+  const std::vector<FrameInput> in = inputs(observations(3, 37, beta));
+  FitOptions opt;
+  opt.iterations = 20;
+  opt.refresh_every = 5;  // rounds at 0, 5, 10, 15
+  FitTiming t1;
+  const std::vector<FrameFit> one = Fitter(model(), prior, beta, opt).fit(in, &t1);
+  CHECK(opt.sampler_steps == 1);
+  CHECK(t1.network_calls == 1 + 4);  // one batch: the start, then one pass per round
+  opt.sampler_steps = 5;
+  FitTiming t5;
+  const std::vector<FrameFit> five = Fitter(model(), prior, beta, opt).fit(in, &t5);
+  const int per_round = FlowSchedule{5, 3.0}.renoise_steps(opt.renoise_level);
+  CHECK(per_round == 3);
+  CHECK(t5.network_calls == 5 + 4 * per_round);
+  CHECK(!same_fit(one[0], five[0]));
+  opt.sampler_steps = 0;
+  CHECK_THROWS_AS(Fitter(model(), prior, beta, opt), std::invalid_argument);
 }

@@ -48,7 +48,7 @@ int run_real(const Cli& cli) {
   if (cli.has("height")) job.height = cli.num("height", 0.5, 2.6), job.weight = cli.num("weight", 10, 400);
   job.rest = cli.str("rest");
   job.overlays = cli.on("overlays");
-  for (const char* o : {"iterations", "batch", "refresh-every", "guidance", "seed", "body-model", "weights"})
+  for (const char* o : {"iterations", "batch", "refresh-every", "guidance", "sampler-steps", "seed", "body-model", "weights"})
     if (cli.has(o)) job.fit_args.insert(job.fit_args.end(), {std::string("--") + o, cli.str(o)});
   for (const char* f : {"per-frame", "previous-init"})
     if (cli.on(f)) job.fit_args.push_back(std::string("--") + f);
@@ -68,6 +68,8 @@ int run_eval(int argc, char** argv) {
       .option("refresh-every", std::to_string(phd::FitOptions{}.refresh_every), "iterations between point-distillation rounds")
       .option("guidance", number_text(phd::FitOptions{}.guidance),
               "classifier-free guidance weight of the prior (1: one network pass per step)")
+      .option("sampler-steps", std::to_string(phd::FitOptions{}.sampler_steps),
+              "steps of the prior's sampler from noise; a re-noised round runs the share its level leaves")
       .option("seed", "1", "random seed of the fitting (prior samples, re-noising)")
       .option("hypotheses", std::to_string(phd::FitOptions{}.hypotheses),
               "prior samples per frame, the best by the fitting objective kept after the warm-up (1: one start)")
@@ -105,6 +107,7 @@ int run_eval(int argc, char** argv) {
   opt.seed = uint64_t(cli.integer("seed", 0, LONG_MAX));
   opt.refresh_every = int(cli.integer("refresh-every", 1, 1000000));
   opt.guidance = cli.num("guidance", 0, 20);
+  opt.fit.sampler_steps = int(cli.integer("sampler-steps", 1, 1000));
   for_each_assignment(cli.str("fit-set"), "--fit-set", [&](const std::string& a) { eval::set_fit_option(opt.fit, a); });
   for_each_assignment(cli.str("seq-set"), "--seq-set", [&](const std::string& a) { eval::set_sequence_option(opt.sequence, a); });
   try {

@@ -167,6 +167,8 @@ Cli fit_cli() {
       .option("refresh-every", std::to_string(phd::FitOptions{}.refresh_every), "iterations between point-distillation rounds")
       .option("guidance", nn::number_text(phd::FitOptions{}.guidance),
               "classifier-free guidance weight of the prior (1: one network pass per step)")
+      .option("sampler-steps", std::to_string(phd::FitOptions{}.sampler_steps),
+              "steps of the prior's sampler from noise; a re-noised round runs the share its level leaves (docs/method.md §4)")
       .option("batch", std::to_string(phd::FitOptions{}.batch), "frames fitted together (one network call per sampler step)")
       .option("shape-dims", "10", "shape components fitted by SHAPify")
       .option("seed", "1", "random seed (prior samples and re-noising)")
@@ -513,6 +515,7 @@ json::Value settings_json(const FitJob& job) {
   settings.set("iterations", fo.iterations);
   settings.set("refresh_every", fo.refresh_every);
   settings.set("guidance", fo.guidance);
+  settings.set("sampler_steps", fo.sampler_steps);
   settings.set("batch", fo.batch);
   settings.set("prior", fo.prior);
   settings.set("angle_term", fo.angle_term);
@@ -799,6 +802,7 @@ bool parse_fit_job(const std::vector<std::string>& args, FitJob& job) {
   fo.refresh_every = int(cli.integer("refresh-every", 1, 1000000));
   fo.batch = int(cli.integer("batch", 1, 4096));
   fo.guidance = cli.num("guidance", 0, 20);
+  fo.sampler_steps = int(cli.integer("sampler-steps", 1, 1000));
   job.K = read_job_camera(cli);
   read_job_measurements(cli, job);
   const std::string rest = cli.str("rest");
