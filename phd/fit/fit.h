@@ -95,6 +95,19 @@ struct FitOptions {
   // 0.024 m at 0.05 (1.9 m off): 0.05 it is.
   double robust_sigma = 0.05;
   double renoise_level = 0.75;
+  // T of the sampler's grid (docs/method.md §4): a start from noise runs T steps, a round
+  // re-noised at renoise_level the share of them its level leaves (3 of 5, 1 of 1). With
+  // x0-predicting weights, one step is the network's clean estimate x0_hat = x_s - s v
+  // itself: from noise the condition's mean pose, from a re-noised fit the nearest plausible
+  // pose; more steps go on to a sharper sample, farther from the truth on average. On the
+  // tuning set (8 subjects x 30 frames, seeds 1-3, 100 iterations; MPJPE / PA-MPJPE /
+  // C-MPJPE mm, network passes per frame; docs/RESULTS.md, round 5):
+  //   T 5 (the authors'):                  68.0 / 54.0 / 149.4, 17    one sample alone 74.2
+  //   start 1 step, rounds 3 (T 5):        65.8 / 51.9 / 144.7, 13
+  //   start 1 step, rounds 2 (T 3):        64.8 / 51.2 / 144.0,  9
+  //   T 1 (start 1 step, rounds 1 step):   63.0 / 49.6 / 143.5,  5    one sample alone 66.2
+  // every seed better by 4.8-5.2 mm (the seed spread 1.7-1.9); 200 iterations 62.4. Several
+  // hypotheses want T 5: one-step starts from different noise are nearly the same pose.
   int sampler_steps = 1;
   double guidance = 1.0;
   InitSource init = InitSource::PriorSample;
