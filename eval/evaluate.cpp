@@ -42,7 +42,8 @@ const std::vector<Method>& known_methods() {
       v.push_back(x);
       return &v.back();
     };
-    Method* x = add("sample", "one prior sample through the point fitter, no optimisation");
+    Method* x =
+        add("sample", "the fitter's start alone: one prior sample (--sampler-steps; 1: the one-step estimate) through the point fitter");
     x->optimise = false;
     x->prior = false;
     x = add("data", "data term only (prior-sample init, SHAPify shape)");
@@ -485,6 +486,7 @@ json::Value to_json(const Report& r) {
   o.set("iterations", r.options.iterations);
   o.set("refresh_every", r.options.refresh_every);
   o.set("guidance", r.options.guidance);
+  o.set("sampler_steps", r.options.fit.sampler_steps);
   o.set("batch", r.options.batch);
   o.set("seed", double(r.options.seed));
   o.set("shape_dims", r.options.shape_dims);
@@ -592,10 +594,11 @@ std::string markdown(const Report& r, const std::string& command) {
   s += "Made by:\n\n```sh\n" + command + "\n```\n\n";
   std::snprintf(line, sizeof line,
                 "Benchmark `%s` (split %s, seed %d): %d subjects x %d frames. Fitting: %d iterations, a distillation round every %d, "
-                "guidance %g, batch %d, seed %llu, %d %s per frame. Weights: `%s`.\n\n",
+                "guidance %g, sampler steps %d, batch %d, seed %llu, %d %s per frame. Weights: `%s`.\n\n",
                 r.bench_dir.c_str(), r.split.c_str(), r.bench_seed, r.subjects, r.frames_per_subject, r.options.iterations,
-                r.options.refresh_every, r.options.guidance, r.options.batch, (unsigned long long)r.options.seed, r.options.fit.hypotheses,
-                r.options.fit.hypotheses == 1 ? "hypothesis" : "hypotheses", r.weights.c_str());
+                r.options.refresh_every, r.options.guidance, r.options.fit.sampler_steps, r.options.batch,
+                (unsigned long long)r.options.seed, r.options.fit.hypotheses, r.options.fit.hypotheses == 1 ? "hypothesis" : "hypotheses",
+                r.weights.c_str());
   s += line;
   const std::string changes = fit_option_changes(r.options.fit);
   if (!changes.empty()) s += "Other fitting settings changed from the defaults: " + changes + ".\n\n";

@@ -60,9 +60,13 @@ void make_dirs(const std::string& path) {
   }
 }
 
+std::string parent_dir(const std::string& path) {
+  const size_t slash = path.rfind('/');
+  return slash == std::string::npos ? "." : slash == 0 ? "/" : path.substr(0, slash);
+}
+
 void make_parent_dirs(const std::string& file) {
-  const size_t slash = file.rfind('/');
-  if (slash != std::string::npos) make_dirs(file.substr(0, slash));
+  if (file.find('/') != std::string::npos) make_dirs(parent_dir(file));
 }
 
 bool file_exists(const std::string& path) {

@@ -29,6 +29,8 @@ bool file_exists(const std::string& path);
 std::string resource_path(const std::string& rel);
 // Creates a folder and its parents (like mkdir -p); throws IoError naming it.
 void make_dirs(const std::string& path);
+// The folder that holds path: "a/b/c.json" -> "a/b", "c.json" -> ".", "/c" -> "/".
+std::string parent_dir(const std::string& path);
 // make_dirs of the folder that holds file ("a/b/c.json" -> "a/b"); nothing for a bare name.
 void make_parent_dirs(const std::string& file);
 

@@ -59,7 +59,7 @@ StagedFolder::StagedFolder(const std::string& out) : target_(out) {
   while (target_.size() > 1 && target_.back() == '/') target_.pop_back();
   const size_t slash = target_.rfind('/');
   const std::string base = slash == std::string::npos ? target_ : target_.substr(slash + 1);
-  const std::string parent = slash == std::string::npos ? "." : slash == 0 ? "/" : target_.substr(0, slash);
+  const std::string parent = parent_dir(target_);
   if (target_.empty()) throw IoError("output folder: empty path");
   if (base.empty() || base == "." || base == "..") throw IoError(out + ": not a usable output folder name");
   struct stat st;

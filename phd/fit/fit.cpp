@@ -125,7 +125,8 @@ Fitter::Fitter(const smpl::BodyModel& model, const PointPrior* prior, std::vecto
     throw std::invalid_argument("Fitter: beta must have 1 .. " + std::to_string(model.B) + " components");
   if ((opt_.prior || opt_.init == InitSource::PriorSample) && !prior_)
     throw std::invalid_argument("Fitter: the prior is needed (point distillation or prior-sample init)");
-  if (opt_.iterations < 0 || opt_.refresh_every < 1 || opt_.batch < 1 || opt_.sampler_steps < 1) throw std::invalid_argument("Fitter: bad iteration settings");
+  if (opt_.iterations < 0 || opt_.refresh_every < 1 || opt_.batch < 1 || opt_.sampler_steps < 1)
+    throw std::invalid_argument("Fitter: bad iteration settings");
 }
 
 std::vector<float> Fitter::sample(const std::vector<FrameInput>& frames, const std::vector<int>& idx, const std::vector<int>& hyp,

@@ -1,6 +1,6 @@
 // Output folders staged in a temporary sibling and renamed into place (nn/io/staged.h),
 // the JSON reader's byte-order mark and file-naming messages, and the JPEG structure
-// check that fences off stb_image 2.27 (issue 19); make_parent_dirs.
+// check that fences off stb_image 2.27 (issue 19); parent_dir and make_parent_dirs.
 #include <catch2/catch.hpp>
 
 #include <cmath>
@@ -153,6 +153,13 @@ TEST_CASE("JPEG: scans using undefined tables and bad frame headers are refused 
   const std::string dht("\xFF\xC4\x00\x16\x00\x03\0\0\0\0\0\0\0\0\0\0\0\0\0\0\0\x01\x02\x03", 24);
   CHECK_THROWS_WITH(render::Image::decode(jpeg.substr(0, 2) + dht + jpeg.substr(2), "kraft.jpg"),
                     "kraft.jpg: corrupt JPEG: Huffman table at byte 6 has more codes of 1 bits than fit");
+}
+
+TEST_CASE("parent_dir names the folder holding a path", "[io]") {
+  CHECK(nn::parent_dir("a/b/c.json") == "a/b");
+  CHECK(nn::parent_dir("c.json") == ".");
+  CHECK(nn::parent_dir("/c.json") == "/");
+  CHECK(nn::parent_dir("out/") == "out");
 }
 
 TEST_CASE("make_parent_dirs makes the folder holding a file, and nothing for a bare name", "[io]") {

@@ -17,7 +17,7 @@ namespace {
 std::string write(const std::string& name, const std::string& text) {
   nn::make_dirs("build/test_kp");
   const std::string p = "build/test_kp/" + name;
-  nn::make_dirs(p.substr(0, p.rfind('/')));
+  nn::make_parent_dirs(p);
   nn::write_file_atomic(p, text);
   return p;
 }

@@ -180,7 +180,7 @@ int run_train(int argc, char** argv, phd::ProcessGroup& group) {
                    o.micro_batches % group.ranks() != 0 ? " (the micro-batches do not divide evenly: some ranks wait)" : "");
   }
   const int heldout = t.has_split(2) ? heldout_frames : 0;
-  const std::string curve = (out.find('/') == std::string::npos ? std::string(".") : out.substr(0, out.rfind('/'))) + "/curve.png";
+  const std::string curve = nn::parent_dir(out) + "/curve.png";
   double val_seconds = 0;
   const auto validate = [&]() {
     const auto t0 = std::chrono::steady_clock::now();
