@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <stdexcept>
 
 #include "nn/io/io.h"
 #include "nn/io/json.h"
@@ -109,6 +110,19 @@ void PointDiTModel<T>::init(nn::Rng& rng) {
   for (const Block& k : blocks_)
     for (int id : {k.qkv_weight, k.proj_weight, k.fc1_weight, k.fc2_weight}) xavier(id);
   // adaLN and the output layer stay zero: each block starts as the identity.
+}
+
+template <typename T>
+void PointDiTModel<T>::grow_from(const PointDiTModel& smaller) {
+  PointDiTConfig c = smaller.cfg_;
+  c.depth = cfg_.depth;
+  if (smaller.cfg_.depth > cfg_.depth || c.to_json() != cfg_.to_json())
+    throw std::invalid_argument("PointDiT: cannot grow " + smaller.cfg_.to_json() + " into " + cfg_.to_json());
+  for (int id = 0; id < smaller.ps_.count(); ++id) {
+    const typename nn::ParamStore<T>::Entry& e = smaller.ps_.entry(id);
+    const Tensor<T> to = ps_.get(e.name);  // the same name and shape: the configurations match
+    std::copy_n(smaller.ps_.values() + e.offset, to.numel(), to.data);
+  }
 }
 
 template <typename T>

@@ -61,6 +61,12 @@ class PointDiTModel {
 
   // Xavier-uniform weights, zero biases, zero adaLN and output layers, small embeddings.
   void init(nn::Rng& rng);
+  // Takes every parameter of `smaller`, a network of this configuration with fewer blocks
+  // (or as many); the blocks it lacks, appended after its own, keep this network's init,
+  // under which a block is the identity (zero adaLN), so the output is smaller's exactly:
+  // a deeper network warm-started from trained weights. Throws std::invalid_argument when
+  // the configurations differ in anything but a smaller depth.
+  void grow_from(const PointDiTModel& smaller);
   // The network output (the flow direction eps - x0 for x0-preconditioning) [N, P, 3].
   nn::Tensor<T> forward(nn::Tape<T>& tp, const PointDiTModelInput<T>& in) const;
 

@@ -78,9 +78,12 @@ Trainer::Trainer(const TrainOptions& opt, const PoseDataset& data, const smpl::B
   net_.init(rng);
   if (!opt.init.empty()) {  // warm start: the given weights and their normaliser (the network's input space)
     const PointPrior p = PointPrior::load(opt.init);
-    if (p.network().config().to_json() != opt.model.to_json())
-      throw nn::IoError(opt.init + ": the weights' network config differs from this run's (" + p.network().config().to_json() + ")");
-    std::copy_n(p.network().params().values(), net_.params().size(), net_.params().values());
+    try {
+      net_.grow_from(p.network());  // the same config, or fewer blocks: the rest start as the identity
+    } catch (const std::invalid_argument&) {
+      throw nn::IoError(opt.init + ": the weights' network config (" + p.network().config().to_json() + ") is neither this run's (" +
+                        opt.model.to_json() + ") nor the same with fewer blocks");
+    }
     norm_ = p.normalizer();
     return;
   }

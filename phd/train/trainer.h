@@ -45,7 +45,8 @@ struct TrainOptions {
   uint64_t seed = 1;
   int norm_samples = 2048;   // training samples that fix the point normaliser
   double sigma_shift = 1.0;  // training levels drawn shifted like the sampler's schedule (phd::sample_level)
-  std::string init;          // weights (phd_train's output) to start from: network and normaliser; empty: fresh
+  std::string init;          // weights (phd_train's output) to start from: network and normaliser; empty: fresh.
+                             // Of this config, or of fewer blocks (PointDiT::grow_from: the rest start as the identity)
   // The batch cut into this many parts of consecutive samples, each run forward and backward
   // on its own copy of the network and tape in one parallel loop (one thread per part: no
   // fine-grained parallel regions, so no waiting on a descheduled thread at every op); the

@@ -127,3 +127,32 @@ TEST_CASE("PointDiT weights round-trip through safetensors with their config", "
   CHECK_THROWS_WITH(PointDiT::load("build/test_pointdit_bad.safetensors"),
                     Catch::Contains("test_pointdit_bad.safetensors") && Catch::Contains("has shape"));
 }
+
+TEST_CASE("a PointDiT grown from fewer blocks computes the smaller network's output exactly", "[pointdit]") {
+  const PointDiTConfig c = tiny();
+  PointDiT small(c);
+  nn::Rng rng(4);
+  randomize_all(small, rng, 0.4);  // trained-like: every weight non-zero
+  PointDiTConfig deeper = c;
+  deeper.depth = c.depth + 2;
+  PointDiT big(deeper);
+  big.init(rng);
+  big.grow_from(small);
+  nn::Tape<float> tp;
+  const PointDiTInput in = inputs(tp, c, 2, rng, false);
+  const Tensor<float> a = small.forward(tp, in), b = big.forward(tp, in);
+  REQUIRE(a.numel() == b.numel());
+  int nonzero = 0;
+  for (int64_t i = 0; i < a.numel(); ++i) {
+    CHECK(a.data[i] == b.data[i]);
+    nonzero += a.data[i] != 0.0f;
+  }
+  CHECK(nonzero > 0);
+  CHECK(big.parameter_count() > small.parameter_count());
+  // not the other way round, nor across another dimension
+  CHECK_THROWS_AS(small.grow_from(big), std::invalid_argument);
+  PointDiTConfig wider = c;
+  wider.width = 2 * c.width;
+  PointDiT w(wider);
+  CHECK_THROWS_AS(w.grow_from(small), std::invalid_argument);
+}

@@ -205,7 +205,17 @@ TEST_CASE("a warm start takes the given weights and their normaliser", "[trainer
   CHECK(b.steps_done() == 0);
   TrainOptions wider = o;
   wider.model.width = 32;
-  CHECK_THROWS_WITH(Trainer(wider, d, model()), Catch::Contains("test_trainer_init.safetensors") && Catch::Contains("config differs"));
+  CHECK_THROWS_WITH(Trainer(wider, d, model()),
+                    Catch::Contains("test_trainer_init.safetensors") && Catch::Contains("nor the same with fewer blocks"));
+  TrainOptions deeper = o;  // more blocks: grown (PointDiT::grow_from), the normaliser taken
+  deeper.model.depth = o.model.depth + 1;
+  Trainer c(deeper, d, model());
+  CHECK(c.net().parameter_count() > a.net().parameter_count());
+  CHECK(a.normalizer().mean == c.normalizer().mean);
+  c.save_weights("build/test_trainer_init_deeper.safetensors", {});  // and never the other way round
+  TrainOptions shallower = o;
+  shallower.init = "build/test_trainer_init_deeper.safetensors";
+  CHECK_THROWS_AS(Trainer(shallower, d, model()), nn::IoError);
 }
 
 TEST_CASE("the learning-rate factor: linear warm-up, constant, half-cosine decay to 0 at the last step", "[trainer]") {

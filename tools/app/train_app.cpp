@@ -121,7 +121,9 @@ Cli train_cli() {
       .option("checkpoint-every", "250", "write a checkpoint every this many steps")
       .option("seed", "1", "random seed")
       .option("sigma-shift", "3", "training noise levels shifted like the sampler's schedule (3: the sampler's; 1: plain logit-normal)")
-      .option("init", "", "start from these weights (network and normaliser; phd_train's output) instead of a fresh network")
+      .option("init", "",
+              "start from these weights (network and normaliser; phd_train's output) instead of a fresh network; "
+              "weights of fewer blocks (--depth) grow: the new blocks start as the identity")
       .option("micro-batches", "2",
               "the batch cut into this many parts of consecutive samples, trained in parallel on copies of the network, "
               "gradients summed in part order (1: one tape); under mpirun rank r of R takes parts [r M / R, (r + 1) M / R)")
