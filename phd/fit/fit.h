@@ -106,8 +106,10 @@ struct FitOptions {
   //   start 1 step, rounds 3 (T 5):        65.8 / 51.9 / 144.7, 13
   //   start 1 step, rounds 2 (T 3):        64.8 / 51.2 / 144.0,  9
   //   T 1 (start 1 step, rounds 1 step):   63.0 / 49.6 / 143.5,  5    one sample alone 66.2
-  // every seed better by 4.8-5.2 mm (the seed spread 1.7-1.9); 200 iterations 62.4. Several
-  // hypotheses want T 5: one-step starts from different noise are nearly the same pose.
+  // every seed better by 4.8-5.2 mm (the seed spread 1.7-1.9); 200 iterations 62.4. At T 1
+  // the other settings stay (round 6: guidance 1.5 +0.5, lambda_p 0.3 / 1 +0.8 / +2.1,
+  // lambda_theta 0.3 +0.1, lambda_data 20 / 5 +0.7 / +0.3); 4 hypotheses +0.7 (one-step
+  // starts from four noises lie close together), and 4 of T 5 +4.3.
   int sampler_steps = 1;
   double guidance = 1.0;
   InitSource init = InitSource::PriorSample;
