@@ -120,7 +120,7 @@ void bench::run_summary() {
   // PointDiT, the shipped configuration (read from the shipped weights where present).
   phd::PointDiTConfig cfg;
   cfg.width = 64;
-  cfg.depth = 4;
+  cfg.depth = 6;
   cfg.heads = 2;
   cfg.shape_dims = 10;
   phd::PointDiT net(cfg);
@@ -202,7 +202,7 @@ void bench::run_summary() {
         const std::string th = std::to_string(2 - t);
         const std::string out = run_command(
             "OMP_NUM_THREADS=" + th + " OPENBLAS_NUM_THREADS=" + th +
-            " /usr/bin/python3 tools/scripts/bench_pointdit_torch.py --width 64 --depth 4 --heads 2 --shape-dims 10 --threads " + th +
+            " /usr/bin/python3 tools/scripts/bench_pointdit_torch.py --width 64 --depth 6 --heads 2 --shape-dims 10 --threads " + th +
             " 2>&1");
         const char* labels[3] = {"denoising step, batch 1", "denoising step, batch 32", "forward+backward, batch 32"};
         for (int i = 0; i < 3; ++i) {

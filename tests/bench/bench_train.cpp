@@ -1,4 +1,4 @@
-// make bench (train) — phd_train's step at the shipped configuration (width 64, depth 4,
+// make bench (train) — phd_train's step at the shipped configuration (width 64, depth 6,
 // heads 2, batch 32) on the shipped pose dataset and body model: samples per second and
 // the per-part split (synthesis, noise, forward, backward, gradient sum, optimiser), with
 // the batch on one tape and in 2 micro-batches, at 2 threads and 1, and the op kinds that
@@ -44,7 +44,7 @@ double bench::train_step_seconds(int micro_batches, int steps, double* validatio
   static const phd::PoseDataset data = phd::PoseDataset::load("weights/data/cmu_poses.npz");
   phd::TrainOptions o;
   o.model.width = 64;
-  o.model.depth = 4;
+  o.model.depth = 6;
   o.model.heads = 2;
   o.model.mlp_ratio = 4;
   o.model.shape_dims = 10;
@@ -75,7 +75,7 @@ double bench::train_step_seconds(int micro_batches, int steps, double* validatio
 }
 
 void bench::run_train() {
-  std::printf("\ntrain: phd_train's step, width 64 depth 4 heads 2, batch 32 (median over repeated steps)\n");
+  std::printf("\ntrain: phd_train's step, width 64 depth 6 heads 2, batch 32 (median over repeated steps)\n");
   if (!have("weights/data/cmu_poses.npz")) {
     std::printf("  skipped: no weights/data/cmu_poses.npz\n");
     return;

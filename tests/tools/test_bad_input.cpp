@@ -183,20 +183,15 @@ TEST_CASE("phd_train makes the folders of its outputs", "[app]") {
   const std::string dir = kRoot + "/new_train";
   nn::remove_tree(dir);
   const std::string out = dir + "/w/pointdit.safetensors", ckpt = dir + "/c/pointdit.ckpt";
-  const Run r = run(app::train_main, {"phd_train", "--out",
-                                      out,         "--checkpoint",
-                                      ckpt,        "--steps",
-                                      "2",         "--width",
-                                      "16",        "--depth",
-                                      "1",         "--heads",
-                                      "2",         "--mlp-ratio",
-                                      "1",         "--batch",
-                                      "4",         "--micro-batches",
-                                      "1",         "--val-every",
-                                      "2",         "--val-frames",
-                                      "1",         "--heldout-frames",
-                                      "0",         "--checkpoint-every",
-                                      "2"});
+  // a tiny run: 2 steps of a 16-wide, one-block network, validated and checkpointed once
+  std::vector<std::string> argv = {"phd_train", "--out", out, "--checkpoint", ckpt};
+  for (const char* o : {"--steps=2", "--width=16", "--depth=1", "--heads=2", "--mlp-ratio=1", "--batch=4", "--micro-batches=1",
+                        "--val-every=2", "--val-frames=1", "--heldout-frames=0", "--checkpoint-every=2"}) {
+    const std::string opt = o;
+    argv.push_back(opt.substr(0, opt.find('=')));
+    argv.push_back(opt.substr(opt.find('=') + 1));
+  }
+  const Run r = run(app::train_main, argv);
   INFO(r.err);
   CHECK(r.code == 0);
   CHECK(nn::file_exists(out));

@@ -111,8 +111,8 @@ Cli train_cli() {
       .option("decay-steps", "0",
               "the last this many steps take the learning rate to 0 along a half cosine (0: constant after the warm-up)")
       .option("stage1-steps", "2000", "curriculum: steps trained with beta = 0 before the true beta")
-      .option("width", "64", "transformer width D (the shipped weights' configuration: width 64, depth 4, heads 2)")
-      .option("depth", "4", "transformer blocks")
+      .option("width", "64", "transformer width D (the shipped weights' configuration: width 64, depth 6, heads 2)")
+      .option("depth", "6", "transformer blocks")
       .option("heads", "2", "attention heads")
       .option("mlp-ratio", "4", "MLP hidden width / D")
       .option("shape-dims", "10", "shape components the network sees")
