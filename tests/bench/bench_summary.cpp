@@ -117,7 +117,7 @@ void bench::run_summary() {
   });
   const double limit2 = std::max(rows[0].t2, rows[1].t2), limit1 = std::max(rows[0].t1, rows[1].t1);
 
-  // PointDiT, the shipped configuration (read from the shipped weights where present).
+  // PointDiT at the shipped weights' configuration, written out here (random weights).
   phd::PointDiTConfig cfg;
   cfg.width = 64;
   cfg.depth = 6;

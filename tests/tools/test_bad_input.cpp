@@ -8,6 +8,7 @@
 
 #include <cstdio>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <unistd.h>
@@ -185,12 +186,11 @@ TEST_CASE("phd_train makes the folders of its outputs", "[app]") {
   const std::string out = dir + "/w/pointdit.safetensors", ckpt = dir + "/c/pointdit.ckpt";
   // a tiny run: 2 steps of a 16-wide, one-block network, validated and checkpointed once
   std::vector<std::string> argv = {"phd_train", "--out", out, "--checkpoint", ckpt};
-  for (const char* o : {"--steps=2", "--width=16", "--depth=1", "--heads=2", "--mlp-ratio=1", "--batch=4", "--micro-batches=1",
-                        "--val-every=2", "--val-frames=1", "--heldout-frames=0", "--checkpoint-every=2"}) {
-    const std::string opt = o;
-    argv.push_back(opt.substr(0, opt.find('=')));
-    argv.push_back(opt.substr(opt.find('=') + 1));
-  }
+  const std::vector<std::pair<const char*, const char*>> options = {
+      {"--steps", "2"},      {"--width", "16"},         {"--depth", "1"},           {"--heads", "2"},
+      {"--mlp-ratio", "1"},  {"--batch", "4"},          {"--micro-batches", "1"},   {"--val-every", "2"},
+      {"--val-frames", "1"}, {"--heldout-frames", "0"}, {"--checkpoint-every", "2"}};
+  for (const auto& [name, value] : options) argv.insert(argv.end(), {name, value});
   const Run r = run(app::train_main, argv);
   INFO(r.err);
   CHECK(r.code == 0);
