@@ -726,6 +726,7 @@ const std::vector<Field<phd::SequenceOptions>>& sequence_fields() {
       {"lambda_theta", &S::lambda_theta, nullptr, nullptr},
       {"lambda_pelvis", &S::lambda_pelvis, nullptr, nullptr},
       {"lambda_smooth", &S::lambda_smooth, nullptr, nullptr},
+      {"smooth_limbs", &S::smooth_limbs, nullptr, nullptr},
       {"eps_smooth", &S::eps_smooth, nullptr, nullptr, 0, 1e300, true},
       {"lambda_depth", &S::lambda_depth, nullptr, nullptr},
       {"eps_depth", &S::eps_depth, nullptr, nullptr, 0, 1e300, true},

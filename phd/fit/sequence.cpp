@@ -98,6 +98,7 @@ class SequenceFitter::Window {
   const SequenceOptions& opt_;
   const int begin_, held_, W;
   std::vector<float> Rref_, K4_, obs_, conf_, wk_, wr_, inv_sigma_, rel_target_, theta_target_, p_target_, beta_f_;
+  std::vector<float> smooth_w_;  // [W - 2, 24]: each joint's acceleration weight (lambda_smooth / 24, limbs scaled)
   std::vector<smpl::Mat3> Rref_m_;
   std::vector<float> held_theta_, held_p_;  // the held frames' parameters
   std::vector<std::vector<double>> start_;  // each frame's starting pose (FrameFit::init_pose)
@@ -135,6 +136,11 @@ SequenceFitter::Window::Window(const SequenceFitter& s, const std::vector<FrameI
   id_theta_ = ps_.add("theta", Shape{W, kJoints - 1, 3});
   id_p_ = ps_.add("p", Shape{W, 3});
   ps_.allocate();
+  // The limbs' joints (knees, ankles, feet, elbows, wrists, hands) move fastest in real motion.
+  static const int kLimbs[] = {4, 5, 7, 8, 10, 11, 18, 19, 20, 21, 22, 23};
+  std::vector<float> w(kJoints, float(opt_.lambda_smooth / kJoints));
+  for (int j : kLimbs) w[size_t(j)] *= float(opt_.smooth_limbs);
+  for (int i = 0; i + 2 < W; ++i) smooth_w_.insert(smooth_w_.end(), w.begin(), w.end());
   for (int i = 0; i < W; ++i)
     init_frame(i, frames[size_t(begin + i)], targets[size_t(begin + i)], interpolated[size_t(begin + i)], cur[size_t(begin + i)]);
   const Tensor<float> theta = ps_.get(id_theta_), p = ps_.get(id_p_);
@@ -206,9 +212,9 @@ Tensor<float> SequenceFitter::Window::forward() {
   total = nn::add(tp, total, nn::scale(tp, nn::sum_all(tp, rows_norm(ps_.get(id_theta_), theta_target_, kThetaDims)), opt_.lambda_theta));
   total = nn::add(tp, total, nn::scale(tp, nn::sum_all(tp, rows_norm(ps_.get(id_p_), p_target_, 3)), opt_.lambda_pelvis));
   if (W >= 3 && opt_.smooth)
-    total = nn::add(
-        tp, total,
-        nn::scale(tp, nn::sum_all(tp, charbonnier(tp, second_difference(tp, J), 2, opt_.eps_smooth)), opt_.lambda_smooth / kJoints));
+    total = nn::add(tp, total,
+                    nn::sum_all(tp, nn::mul(tp, charbonnier(tp, second_difference(tp, J), 2, opt_.eps_smooth),
+                                            tp.constant(Shape{W - 2, kJoints}, smooth_w_.data()))));
   if (W >= 3 && opt_.depth) {
     const Tensor<float> z = nn::slice(tp, ps_.get(id_p_), 1, 2, 3);
     total =
@@ -257,6 +263,8 @@ void SequenceOptions::check() const {
   if (overlap < 0) throw std::invalid_argument("sequence stage: overlap must not be negative" + wo);
   if (window - overlap < 3) throw std::invalid_argument("sequence stage: window - overlap must be at least 3" + wo);
   if (iterations < 0) throw std::invalid_argument("sequence stage: iterations must not be negative (" + std::to_string(iterations) + ")");
+  if (!(smooth_limbs >= 0))
+    throw std::invalid_argument("sequence stage: smooth_limbs must not be negative (" + std::to_string(smooth_limbs) + ")");
 }
 
 SequenceFitter::SequenceFitter(const smpl::BodyModel& model, const PointPrior* prior, std::vector<double> beta, FitOptions fit,

@@ -60,6 +60,16 @@ struct SequenceOptions {
   double robust_sigma = FitOptions{}.robust_sigma;  // the per-frame fit's robust data term (0: the plain L1)
   double lambda_joints = 1, lambda_theta = 0.1, lambda_pelvis = 0.1;
   double lambda_smooth = 50, eps_smooth = 0.002;  // metres / frame^2
+  // lambda_smooth's factor on the limbs' joints (knees, ankles, feet, elbows, wrists, hands),
+  // which move fastest in real motion. On the tuning set (8 subjects, fitting seeds 1-2,
+  // 100 iterations; MPJPE / C-MPJPE mm, accel / accel_cam mm/frame^2, docs/RESULTS.md Table 7):
+  //   0.25: 51.7 / 104.6, 25.6 / 28.8     1: 52.6 / 105.5, 16.9 / 20.7     4: 59.7 / 119.5, 18.4 / 22.4
+  //   0.5:  51.0 / 104.2, 19.1 / 22.5     2: 56.8 / 112.9, 17.2 / 21.4
+  // Less smoothing of the limbs lets their per-frame noise through faster than the real
+  // motion (on the fast clip 07_12 the stage's accel, 43-48, is near the truth's own
+  // acceleration, 45-52: the per-frame fits do not see the feet's real accelerations
+  // through their noise); more costs MPJPE. 1 it is.
+  double smooth_limbs = 1;
   double lambda_depth = 10, eps_depth = 0.002;
   bool smooth = true;  // the camera-space joints' acceleration term
   bool depth = true;   // the pelvis depth's acceleration term

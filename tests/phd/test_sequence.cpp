@@ -144,6 +144,36 @@ TEST_CASE("the sequence stage is smoother and nearer the truth than per-frame fi
   }
 }
 
+TEST_CASE("smooth_limbs scales the limbs' acceleration term alone", "[sequence]") {
+  const std::vector<double> beta(10, 0.0);
+  const std::vector<Observation> obs = smooth_sequence(beta);
+  const std::vector<FrameInput> in = inputs(obs);
+  const std::vector<FrameFit> per_frame = fit_one_thread(SequenceFitter(model(), nullptr, beta, per_frame_options()), in);
+  const std::vector<float> truth = truth_joints(obs);
+  // The camera-space acceleration error of joints js of a refine() with this smooth_limbs.
+  auto accel = [&](double limbs, const std::vector<int>& js) {
+    SequenceOptions so;
+    so.smooth_limbs = limbs;
+    const std::vector<float> b = joints(SequenceFitter(model(), nullptr, beta, per_frame_options(), so).refine(in, per_frame).frames, beta);
+    std::vector<float> pb, pt;
+    for (int f = 0; f < kFrames; ++f)
+      for (int j : js)
+        for (int c = 0; c < 3; ++c) {
+          pb.push_back(b[size_t((f * 24 + j) * 3 + c)]);
+          pt.push_back(truth[size_t((f * 24 + j) * 3 + c)]);
+        }
+    return eval::accel_error(pb.data(), pt.data(), kFrames, int(js.size()));
+  };
+  const std::vector<int> limbs = {7, 8, 20, 21}, torso = {0, 3, 6, 9, 12};
+  const double l1 = accel(1, limbs), l0 = accel(0, limbs), t1 = accel(1, torso), t0 = accel(0, torso);
+  INFO("limbs " << 1e3 * l1 << " -> " << 1e3 * l0 << ", torso " << 1e3 * t1 << " -> " << 1e3 * t0 << " mm/frame^2 (smooth_limbs 1 -> 0)");
+  CHECK(l0 > 1.5 * l1);
+  CHECK(t0 < 1.5 * t1);
+  SequenceOptions bad;
+  bad.smooth_limbs = -1;
+  CHECK_THROWS_WITH(bad.check(), Catch::Contains("smooth_limbs"));
+}
+
 TEST_CASE("a skipped frame is interpolated and marked; the stage is bit-identical with 1 and 2 threads", "[sequence][determinism]") {
   const std::vector<double> beta(10, 0.0);
   const std::vector<Observation> obs = smooth_sequence(beta);
