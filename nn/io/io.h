@@ -5,6 +5,7 @@
 #include <cstdint>
 #include <stdexcept>
 #include <string>
+#include <vector>
 
 namespace nn {
 
@@ -21,6 +22,10 @@ std::string read_file(const std::string& path);
 void write_file_atomic(const std::string& path, const std::string& bytes);
 
 bool file_exists(const std::string& path);
+bool is_dir(const std::string& path);
+// The names of a folder's entries ("." and ".." left out), sorted; throws IoError
+// ("DIR: cannot open folder: ...") when it cannot be read.
+std::vector<std::string> list_dir(const std::string& dir);
 // A shipped file or folder named relative to the repository root ("weights/...",
 // "examples/demo"), so that the programs run from any working directory: rel itself when it
 // exists from the working directory (or is absolute), else the first existing rel under the

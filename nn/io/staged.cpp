@@ -8,7 +8,6 @@
 #include <set>
 #include <vector>
 
-#include <dirent.h>
 #include <ftw.h>
 #include <sys/stat.h>
 #include <unistd.h>
@@ -19,16 +18,13 @@ namespace nn {
 
 namespace {
 
+// The folder's entries; none when it cannot be read (nothing to clean up there).
 std::vector<std::string> entries(const std::string& dir) {
-  std::vector<std::string> out;
-  DIR* d = opendir(dir.c_str());
-  if (!d) return out;
-  while (dirent* e = readdir(d)) {
-    const std::string n = e->d_name;
-    if (n != "." && n != "..") out.push_back(n);
+  try {
+    return list_dir(dir);
+  } catch (const IoError&) {
+    return {};
   }
-  closedir(d);
-  return out;
 }
 
 int remove_entry(const char* path, const struct stat*, int, struct FTW*) { return std::remove(path) == 0 ? 0 : -1; }

@@ -1,6 +1,5 @@
 #include "phd/data/keypoints_io.h"
 
-#include <dirent.h>
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -477,13 +476,9 @@ Keypoints2D read_keypoints_file(const std::string& path, KeypointFormat format) 
 
 KeypointSequence read_keypoint_sequence(const std::string& path, KeypointFormat format) {
   std::vector<std::string> files;
-  if (DIR* d = opendir(path.c_str())) {
-    while (dirent* e = readdir(d)) {
-      const std::string n = e->d_name;
+  if (nn::is_dir(path)) {
+    for (const std::string& n : nn::list_dir(path))
       if (n.size() > 5 && n.compare(n.size() - 5, 5, ".json") == 0) files.push_back(path + "/" + n);
-    }
-    closedir(d);
-    std::sort(files.begin(), files.end());
     if (files.empty()) throw nn::IoError(path + ": no .json keypoint files in the folder");
   } else {
     files.push_back(path);

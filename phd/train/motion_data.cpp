@@ -1,7 +1,5 @@
 #include "phd/train/motion_data.h"
 
-#include <dirent.h>
-#include <sys/stat.h>
 #include <algorithm>
 #include <cstdio>
 #include <cstdlib>
@@ -110,20 +108,13 @@ std::vector<ClipFile> find_clips(const std::string& folder) {
   while (!stack.empty()) {
     const std::string dir = stack.back();
     stack.pop_back();
-    DIR* d = opendir(dir.c_str());
-    if (!d) throw nn::IoError(dir + ": cannot open folder");
-    std::vector<std::string> names;
-    while (dirent* e = readdir(d)) names.push_back(e->d_name);
-    closedir(d);
-    std::sort(names.begin(), names.end());
+    const std::vector<std::string> names = nn::list_dir(dir);
     std::string asf;
     for (const std::string& n : names)
       if (n.size() > 4 && n.compare(n.size() - 4, 4, ".asf") == 0) asf = dir + "/" + n;
     for (const std::string& n : names) {
-      if (n == "." || n == "..") continue;
       const std::string p = dir + "/" + n;
-      struct stat st;
-      if (stat(p.c_str(), &st) == 0 && S_ISDIR(st.st_mode)) {
+      if (nn::is_dir(p)) {
         stack.push_back(p);
         continue;
       }

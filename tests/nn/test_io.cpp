@@ -90,6 +90,21 @@ TEST_CASE("atomic writes leave no temporary file", "[io]") {
   std::remove(p.c_str());
 }
 
+TEST_CASE("list_dir names a folder's entries sorted; is_dir tells folders from files", "[io]") {
+  const std::string d = "build/test_list_dir";
+  make_dirs(d + "/sub");
+  for (const char* n : {"b.json", "a.json", "c.png"}) write_file_atomic(d + "/" + n, "x");
+  CHECK(list_dir(d) == std::vector<std::string>{"a.json", "b.json", "c.png", "sub"});
+  CHECK(is_dir(d + "/sub"));
+  CHECK_FALSE(is_dir(d + "/a.json"));
+  CHECK_FALSE(is_dir(d + "/none"));
+  CHECK_THROWS_WITH(list_dir(d + "/none"), Catch::Contains(d + "/none: cannot open folder"));
+  CHECK_THROWS_AS(list_dir(d + "/a.json"), IoError);
+  for (const char* n : {"a.json", "b.json", "c.png"}) std::remove((d + "/" + n).c_str());
+  rmdir((d + "/sub").c_str());
+  rmdir(d.c_str());
+}
+
 TEST_CASE("shipped files are found from any working directory", "[io]") {
   const std::string rel = "weights/pointdit.safetensors";
   REQUIRE(file_exists(rel));  // the suite runs from the repository root

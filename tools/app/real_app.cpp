@@ -1,7 +1,6 @@
 // tools/app/real_app.cpp — phd_eval --real: phd_fit on each folder, then eval::score_real.
 #include "tools/app/real_app.h"
 
-#include <dirent.h>
 #include <algorithm>
 #include <cstdio>
 
@@ -17,14 +16,9 @@ namespace {
 // The entries of dir whose names start with prefix, sorted.
 std::vector<std::string> entries(const std::string& dir, const std::string& prefix) {
   std::vector<std::string> out;
-  if (DIR* d = opendir(dir.c_str())) {
-    while (dirent* e = readdir(d)) {
-      const std::string n = e->d_name;
-      if (n.compare(0, prefix.size(), prefix) == 0) out.push_back(dir + "/" + n);
-    }
-    closedir(d);
-  }
-  std::sort(out.begin(), out.end());
+  if (!nn::is_dir(dir)) return out;
+  for (const std::string& n : nn::list_dir(dir))
+    if (n.compare(0, prefix.size(), prefix) == 0) out.push_back(dir + "/" + n);
   return out;
 }
 
