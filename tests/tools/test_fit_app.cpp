@@ -4,6 +4,7 @@
 #include <catch2/catch.hpp>
 
 #include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <string>
 #include <vector>
@@ -12,6 +13,7 @@
 #include "nn/io/json.h"
 #include "nn/io/npz.h"
 #include "nn/io/staged.h"
+#include "smpl/render/render.h"
 #include "tests/test_util.h"
 #include "tools/app/cli.h"
 #include "tools/app/export_app.h"
@@ -256,6 +258,37 @@ TEST_CASE("phd_fit without input options fits the demo, with the other options a
   // An input option means no demo: the rest must be given.
   app::FitJob other;
   CHECK_THROWS_AS(app::parse_fit_job({"--camera", kDemo + "/camera.json"}, other), app::UsageError);
+}
+
+TEST_CASE("phd_fit without a camera assumes the focal length from the image size, and says so", "[app]") {
+  nn::make_dirs(kRoot + "/nocam_frames");
+  render::Image(320, 240, render::Color{0, 0, 0}).save_png(kRoot + "/nocam_frames/000000.png");
+  const std::vector<std::string> rest = {"--keypoints", kDemo + "/frames", "--shape", kDemo + "/truth.json", "--out", kRoot + "/nocam"};
+  auto job_with = [&](std::vector<std::string> a) {
+    a.insert(a.end(), rest.begin(), rest.end());
+    app::FitJob job;
+    REQUIRE(app::parse_fit_job(a, job));
+    return job;
+  };
+  const app::FitJob sized = job_with({"--width", "960", "--height-px", "540"});
+  CHECK(sized.focal_assumed);
+  CHECK(sized.K.fx == Approx(app::kAssumedFocalPerDiagonal * std::hypot(960.0, 540.0)));
+  CHECK(sized.K.fy == sized.K.fx);
+  CHECK(sized.K.cx == 479.5);
+  CHECK(sized.K.cy == 269.5);
+  const app::FitJob framed = job_with({"--frames", kRoot + "/nocam_frames"});  // the size of the video's frames
+  CHECK(framed.focal_assumed);
+  CHECK(framed.K.width == 320);
+  CHECK(framed.K.height == 240);
+  CHECK(framed.K.fx == Approx(0.75 * 400));
+  const app::FitJob given = job_with({"--focal", "800", "--width", "960", "--height-px", "540"});
+  CHECK_FALSE(given.focal_assumed);
+  CHECK(given.K.fx == 800);
+  app::FitJob none;
+  std::vector<std::string> a = rest;
+  CHECK_THROWS_WITH(app::parse_fit_job(a, none), Catch::Contains("the image size alone"));
+  a.insert(a.end(), {"--frames", kRoot + "/no_such_frames"});
+  CHECK_THROWS_WITH(app::parse_fit_job(a, none), Catch::Contains("no_such_frames: no such folder"));
 }
 
 TEST_CASE("phd_fit on real-video faults: empty frames skipped, --strict, nobody at all, flags and animations", "[app]") {

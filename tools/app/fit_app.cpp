@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <array>
+#include <cctype>
 #include <cmath>
 #include <cstdio>
 #include <limits>
@@ -147,9 +148,11 @@ Cli fit_cli() {
               "confident and largest, then followed from frame to frame")
       .option("person-box", "", "the subject is the person overlapping this box x0,y0,x1,y1 (pixels) in the first frame")
       .option("camera", "", "camera JSON: width, height, fx, fy, cx, cy (pixels)")
-      .option("focal", "", "instead of --camera: the focal length in pixels (needs --width and --height; the centre is the image centre)")
-      .option("width", "", "image width in pixels (with --focal)")
-      .option("height-px", "", "image height in pixels (with --focal)")
+      .option("focal", "",
+              "instead of --camera: the focal length in pixels (needs --width and --height-px; the centre is the image centre); "
+              "without either, it is assumed from the image size (0.75 x its diagonal), which --width / --height-px or --frames give")
+      .option("width", "", "image width in pixels (with --focal, or alone for an assumed focal length)")
+      .option("height-px", "", "image height in pixels (with --focal, or alone for an assumed focal length)")
       .option("calibration", "auto", "the rest-pose frame's keypoint file for SHAPify, or auto: the video's frame closest to a rest pose")
       .option("rest", "auto", "the calibration frame's pose: T (T-pose), I (arms down) or auto (both tried)")
       .option("shape", "", "instead of --calibration: a known shape, JSON [beta...] or {\"beta\": [...]}")
@@ -193,20 +196,50 @@ void parse(Cli& cli, std::vector<std::string> args) {
   cli.parse(int(argv.size()), argv.data());
 }
 
-smpl::Camera read_job_camera(const Cli& cli) {
+// The size of the first PNG or JPEG in a folder of video frames (they all have one size:
+// find_images checks each against the camera); false when there is none.
+bool first_image_size(const std::string& dir, int* width, int* height) {
+  if (!nn::is_dir(dir)) throw nn::IoError(dir + ": no such folder");
+  for (const std::string& n : nn::list_dir(dir)) {
+    const size_t dot = n.rfind('.');
+    std::string ext = dot == std::string::npos ? "" : n.substr(dot + 1);
+    for (char& c : ext) c = char(std::tolower(static_cast<unsigned char>(c)));
+    if (ext != "png" && ext != "jpg" && ext != "jpeg") continue;
+    render::Image::info(dir + "/" + n, width, height);
+    return true;
+  }
+  return false;
+}
+
+smpl::Camera read_job_camera(const Cli& cli, bool* focal_assumed) {
   smpl::Camera K;
+  *focal_assumed = false;
+  auto size_options = [&] {
+    K.width = int(cli.integer("width", 1, 16384));
+    K.height = int(cli.integer("height-px", 1, 16384));
+    if (double(K.width) * K.height > double(1 << 30)) throw UsageError("--width x --height-px is above 2^30 pixels");
+  };
   if (!cli.str("camera").empty()) {
     K = phd::read_camera(cli.str("camera"));
   } else if (!cli.str("focal").empty()) {
     if (cli.str("width").empty() || cli.str("height-px").empty()) throw UsageError("--focal needs --width and --height-px");
     K.fx = K.fy = cli.num("focal", 1e-3, 1e6);
-    K.width = int(cli.integer("width", 1, 16384));
-    K.height = int(cli.integer("height-px", 1, 16384));
-    if (double(K.width) * K.height > double(1 << 30)) throw UsageError("--width x --height-px is above 2^30 pixels");
+    size_options();
+  } else {
+    // No camera: the image size from --width / --height-px or the video frames, the focal
+    // length assumed from it (kAssumedFocalPerDiagonal, fit_app.h).
+    if (!cli.str("width").empty() && !cli.str("height-px").empty())
+      size_options();
+    else if (cli.str("frames").empty() || !first_image_size(cli.str("frames"), &K.width, &K.height))
+      throw UsageError(
+          "give --camera FILE, --focal F --width W --height-px H, or the image size alone (--width W --height-px H, or --frames "
+          "DIR) for an assumed focal length");
+    K.fx = K.fy = kAssumedFocalPerDiagonal * std::hypot(double(K.width), double(K.height));
+    *focal_assumed = true;
+  }
+  if (cli.str("camera").empty()) {
     K.cx = 0.5 * (K.width - 1);
     K.cy = 0.5 * (K.height - 1);
-  } else {
-    throw UsageError("give --camera FILE or --focal F --width W --height-px H");
   }
   if (!(K.fx > 0) || !(K.fy > 0) || !std::isfinite(K.fx) || !std::isfinite(K.fy))
     throw nn::IoError((cli.str("camera").empty() ? std::string("--focal") : cli.str("camera")) + ": the focal length must be positive");
@@ -294,6 +327,11 @@ FitInputs load_inputs(const FitJob& job, bool quiet) {
   in.kps = std::move(seq.frames);
   in.format_note = seq.format_note;
   if (!quiet) std::fprintf(stderr, "phd_fit: %zu frames of keypoints: %s\n", in.kps.size(), in.format_note.c_str());
+  if (!quiet && job.focal_assumed)
+    std::fprintf(stderr,
+                 "phd_fit: no camera given: focal length assumed %.0f px (%.2f x the %dx%d image's diagonal); the depths are only as "
+                 "right as that (give --camera or --focal)\n",
+                 job.K.fx, kAssumedFocalPerDiagonal, job.K.width, job.K.height);
   try {
     in.track = phd::track_subject(in.kps, job.track);
   } catch (const std::invalid_argument& e) {
@@ -531,7 +569,9 @@ json::Value settings_json(const FitJob& job) {
   seq.set("lambda_smooth", job.seq.lambda_smooth);
   seq.set("lambda_depth", job.seq.lambda_depth);
   settings.set("sequence_stage", seq);
-  settings.set("camera", phd::camera_json(job.K));
+  json::Value camera = phd::camera_json(job.K);
+  camera.set("focal_assumed", job.focal_assumed);
+  settings.set("camera", camera);
   return settings;
 }
 
@@ -803,7 +843,7 @@ bool parse_fit_job(const std::vector<std::string>& args, FitJob& job) {
   fo.batch = int(cli.integer("batch", 1, 4096));
   fo.guidance = cli.num("guidance", 0, 20);
   fo.sampler_steps = int(cli.integer("sampler-steps", 1, 1000));
-  job.K = read_job_camera(cli);
+  job.K = read_job_camera(cli, &job.focal_assumed);
   read_job_measurements(cli, job);
   const std::string rest = cli.str("rest");
   if (rest != "T" && rest != "I" && rest != "auto") throw UsageError("--rest must be T, I or auto");

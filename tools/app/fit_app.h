@@ -24,9 +24,10 @@ struct FitJob {
   phd::KeypointFormat format = phd::KeypointFormat::Auto;
   phd::TrackOptions track;  // which person is the subject
   smpl::Camera K;
-  std::string images;  // --frames: the video frames behind the overlays ("": none)
-  std::string init;    // initial poses ("": none)
-  std::string truth;   // a benchmark truth.json to score the fit against ("": none)
+  bool focal_assumed = false;  // no camera given: K's focal length is kAssumedFocalPerDiagonal's
+  std::string images;          // --frames: the video frames behind the overlays ("": none)
+  std::string init;            // initial poses ("": none)
+  std::string truth;           // a benchmark truth.json to score the fit against ("": none)
   std::string body_model, weights;
   // The shape: a known one from a file, else SHAPify of a rest-pose frame, with the
   // person's height (m) and weight (kg) when height > 0.
@@ -51,6 +52,14 @@ struct FitJob {
   double fps = 30;        // the video's frame rate (the animations' frame time)
   bool strict = false;    // a flagged frame is an error
 };
+
+// Without --camera or --focal, the focal length in pixels is assumed to be this share of
+// the image's diagonal (a 67-degree diagonal field of view, a 32 mm lens on full frame): the
+// lab cameras of the real recordings here are at 0.76 (Pose2Sim, 1080x1920) and 0.81
+// (Human3.6M), phones' main cameras at 0.60-0.65 (26-28 mm equivalent) before a video's
+// crop, webcams near 0.62. The depth scales with the focal length's error; the pose much less
+// (docs/RESULTS.md, "No camera").
+constexpr double kAssumedFocalPerDiagonal = 0.75;
 
 // args without the program name; none of the input options: the shipped demo (examples/demo,
 // found from any working directory), with the other options as given. Returns false when
