@@ -6,6 +6,8 @@
 #include <functional>
 #include <vector>
 
+#include "phd/model/pointdit.h"
+
 namespace bench {
 
 // Median wall time of f over at least `reps` runs and at least min_total seconds.
@@ -23,6 +25,10 @@ inline double median_seconds(const std::function<void()>& f, int reps, double mi
   std::sort(t.begin(), t.end());
   return t[t.size() / 2];
 }
+
+// The shipped weights' network configuration (weights/pointdit.safetensors' metadata), which
+// the benches of PointDiT, phd_train's step and the PyTorch baseline measure.
+phd::PointDiTConfig shipped_config();
 
 void run_nn();
 void run_body();

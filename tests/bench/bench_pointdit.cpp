@@ -9,6 +9,7 @@
 
 #include "bench.h"
 #include "bench_inputs.h"
+#include "nn/io/io.h"
 #include "nn/ops.h"
 #include "nn/parallel.h"
 #include "nn/rng.h"
@@ -71,6 +72,11 @@ void bench_config(const phd::PointDiTConfig& c, int train_batch, bool profile) {
 }
 
 }  // namespace
+
+phd::PointDiTConfig bench::shipped_config() {
+  static const phd::PointDiTConfig c = phd::PointDiT::load(nn::resource_path("weights/pointdit.safetensors")).config();
+  return c;
+}
 
 void bench::run_pointdit() {
   std::printf("\npointdit: %d OpenMP thread(s); median over repeated runs\n", nn::max_threads());

@@ -117,12 +117,8 @@ void bench::run_summary() {
   });
   const double limit2 = std::max(rows[0].t2, rows[1].t2), limit1 = std::max(rows[0].t1, rows[1].t1);
 
-  // PointDiT at the shipped weights' configuration, written out here (random weights).
-  phd::PointDiTConfig cfg;
-  cfg.width = 64;
-  cfg.depth = 6;
-  cfg.heads = 2;
-  cfg.shape_dims = 10;
+  // PointDiT at the shipped weights' configuration (random weights).
+  const phd::PointDiTConfig cfg = bench::shipped_config();
   phd::PointDiT net(cfg);
   net.init(rng);
   for (int64_t i = 0; i < net.params().size(); ++i) net.params().values()[i] = float(0.02 * rng.normal());
@@ -200,10 +196,10 @@ void bench::run_summary() {
     for (int t = 0; t < 2; ++t) {
       for (int rep = 0; rep < 2; ++rep) {
         const std::string th = std::to_string(2 - t);
-        const std::string out = run_command(
-            "OMP_NUM_THREADS=" + th + " OPENBLAS_NUM_THREADS=" + th +
-            " /usr/bin/python3 tools/scripts/bench_pointdit_torch.py --width 64 --depth 6 --heads 2 --shape-dims 10 --threads " + th +
-            " 2>&1");
+        const std::string out = run_command("OMP_NUM_THREADS=" + th + " OPENBLAS_NUM_THREADS=" + th +
+                                            " /usr/bin/python3 tools/scripts/bench_pointdit_torch.py --width " + std::to_string(cfg.width) +
+                                            " --depth " + std::to_string(cfg.depth) + " --heads " + std::to_string(cfg.heads) +
+                                            " --shape-dims " + std::to_string(cfg.shape_dims) + " --threads " + th + " 2>&1");
         const char* labels[3] = {"denoising step, batch 1", "denoising step, batch 32", "forward+backward, batch 32"};
         for (int i = 0; i < 3; ++i) {
           const double v = torch_ms(out, labels[i]);

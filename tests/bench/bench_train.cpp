@@ -1,5 +1,5 @@
-// make bench (train) — phd_train's step at the shipped configuration (width 64, depth 6,
-// heads 2, batch 32) on the shipped pose dataset and body model: samples per second and
+// make bench (train) — phd_train's step at the shipped weights' configuration (bench::shipped_config;
+// batch 32) on the shipped pose dataset and body model: samples per second and
 // the per-part split (synthesis, noise, forward, backward, gradient sum, optimiser), with
 // the batch on one tape and in 2 micro-batches, at 2 threads and 1, and the op kinds that
 // take the most of the forward and the backward (nn::TapeProfile). The validation round
@@ -43,11 +43,7 @@ double bench::train_step_seconds(int micro_batches, int steps, double* validatio
   static const smpl::BodyModel model = smpl::BodyModel::load("weights/body/phd_neutral.npz");
   static const phd::PoseDataset data = phd::PoseDataset::load("weights/data/cmu_poses.npz");
   phd::TrainOptions o;
-  o.model.width = 64;
-  o.model.depth = 6;
-  o.model.heads = 2;
-  o.model.mlp_ratio = 4;
-  o.model.shape_dims = 10;
+  o.model = bench::shipped_config();
   o.batch = 32;
   o.lr = 5e-4;
   o.sigma_shift = 3;
@@ -75,7 +71,9 @@ double bench::train_step_seconds(int micro_batches, int steps, double* validatio
 }
 
 void bench::run_train() {
-  std::printf("\ntrain: phd_train's step, width 64 depth 6 heads 2, batch 32 (median over repeated steps)\n");
+  const phd::PointDiTConfig c = bench::shipped_config();
+  std::printf("\ntrain: phd_train's step, width %d depth %d heads %d (the shipped weights'), batch 32 (median over repeated steps)\n",
+              c.width, c.depth, c.heads);
   if (!have("weights/data/cmu_poses.npz")) {
     std::printf("  skipped: no weights/data/cmu_poses.npz\n");
     return;

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # tests/mpi/bench.sh — training throughput (samples/s) of the shipped PointDiT configuration
-# (width 64, depth 6, 2 heads, batch 32 in 2 micro-batches): 1 rank with one OpenMP thread, 2
+# (read from weights/pointdit.safetensors; batch 32 in 2 micro-batches): 1 rank with one OpenMP thread, 2
 # ranks with one thread each, and 1 process with 2 threads (phd_train's default); plus 1
 # process with 2 threads and --micro-batches 1 (one tape, the ops parallel inside). Each run
 # is phd_train's own figure over its steps alone (no start-up, checkpoint or validation). `make bench` runs it (skipped without OpenMPI).
@@ -21,7 +21,15 @@ if [ "$(id -u)" = 0 ]; then export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_RO
 D=build/mpi-bench
 mkdir -p "$D"
 STEPS=${BENCH_STEPS:-20}
-ARGS=(--width 64 --depth 6 --heads 2 --mlp-ratio 4 --steps "$STEPS" --batch 32 --val-every 1000000 --val-frames 1 --checkpoint-every 1000000 --out "$D/w.safetensors"
+# The shipped weights' configuration, read from their safetensors header's metadata.
+CONFIG=$(head -c 4096 weights/pointdit.safetensors | tr -d '\\' | grep -ao '"config":"{[^}]*}' || true)
+cfg() { echo "$CONFIG" | grep -o "\"$1\":[0-9]*" | cut -d: -f2; }
+if [ -z "$(cfg width)" ] || [ -z "$(cfg depth)" ] || [ -z "$(cfg heads)" ] || [ -z "$(cfg mlp_ratio)" ]; then
+  echo "tests/mpi/bench.sh: cannot read the network configuration from weights/pointdit.safetensors" >&2
+  exit 1
+fi
+echo "configuration (weights/pointdit.safetensors): width $(cfg width), depth $(cfg depth), heads $(cfg heads), mlp ratio $(cfg mlp_ratio)"
+ARGS=(--width "$(cfg width)" --depth "$(cfg depth)" --heads "$(cfg heads)" --mlp-ratio "$(cfg mlp_ratio)" --shape-dims "$(cfg shape_dims)" --steps "$STEPS" --batch 32 --val-every 1000000 --val-frames 1 --checkpoint-every 1000000 --out "$D/w.safetensors"
   --checkpoint "$D/c.ckpt")
 echo "machine: $(nproc) cores; load before: $(cut -d' ' -f1-3 /proc/loadavg)"
 # run LABEL NP THREADS MICRO: one run, its samples/s line.
