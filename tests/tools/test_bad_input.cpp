@@ -17,6 +17,7 @@
 #include "nn/io/json.h"
 #include "nn/io/npz.h"
 #include "nn/io/staged.h"
+#include "phd/model/pointdit.h"
 #include "tools/app/body_app.h"
 #include "tools/app/data_app.h"
 #include "tools/app/eval_app.h"
@@ -176,6 +177,27 @@ TEST_CASE("phd_train refuses bad options before it trains", "[app]") {
   cases.push_back({"--sigma-shift 0", app::train_main, args({"--sigma-shift", "0"}), 2, {"--sigma-shift", "below"}, none});
   cases.push_back({"--init missing", app::train_main, args({"--init", kRoot + "/none.safetensors"}), 1, {"none.safetensors"}, none});
   check_cases(cases);
+}
+
+// phd_train's defaults train the shipped weights' network (so that its documented command
+// reproduces them): its --help against the weights' metadata.
+TEST_CASE("phd_train's default network is the shipped weights' configuration", "[app]") {
+  nn::make_dirs(kRoot);
+  REQUIRE(run(app::train_main, {"phd_train", "--help"}).code == 0);
+  const std::string help = nn::read_file(kRoot + "/stdout.txt");
+  auto default_of = [&](const std::string& option) {
+    const size_t at = help.find("--" + option + " ");
+    REQUIRE(at != std::string::npos);
+    const size_t d = help.find("(default: ", at);
+    REQUIRE(d != std::string::npos);
+    return std::stoi(help.substr(d + 10));
+  };
+  const phd::PointDiTConfig c = phd::PointDiT::load("weights/pointdit.safetensors").config();
+  CHECK(default_of("width") == c.width);
+  CHECK(default_of("depth") == c.depth);
+  CHECK(default_of("heads") == c.heads);
+  CHECK(default_of("mlp-ratio") == c.mlp_ratio);
+  CHECK(default_of("shape-dims") == c.shape_dims);
 }
 
 // Not bad input, but the same program and harness: the folders of --out and --checkpoint
