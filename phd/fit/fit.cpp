@@ -50,8 +50,6 @@ bool scheduled(int k, int stage) {
   return torso || (stage == 1 && middle);
 }
 
-bool usable(const float* p) { return std::isfinite(p[0]) && std::isfinite(p[1]) && std::isfinite(p[2]) && p[2] > 0; }
-
 // The pelvis from the projection equations with the points pts [283 * 3] (camera-rotated,
 // any translation) held: solve_pelvis on their pelvis-relative 45 joints (re-weighted
 // against outliers when sigma_px > 0).
@@ -73,9 +71,11 @@ std::vector<PointFit> fit_pose(const PointFitter& pf, int n, const float* clouds
 
 }  // namespace
 
+bool usable_keypoint(const float* p) { return std::isfinite(p[0]) && std::isfinite(p[1]) && std::isfinite(p[2]) && p[2] > 0; }
+
 bool has_usable_keypoints(const FrameInput& f) {
   int seen = 0;
-  for (int k = 0; k < smpl::kCocoKeypoints; ++k) seen += usable(f.coco + k * 3);
+  for (int k = 0; k < smpl::kCocoKeypoints; ++k) seen += usable_keypoint(f.coco + k * 3);
   return seen >= 2;
 }
 
@@ -86,7 +86,7 @@ void keypoint_rows(const FrameInput& f, float* K4, float* obs, float* conf) {
   K4[3] = float(f.K.cy);
   for (int k = 0; k < smpl::kCocoKeypoints; ++k) {
     const float* p = f.coco + k * 3;
-    const bool ok = usable(p);
+    const bool ok = usable_keypoint(p);
     obs[k * 2] = ok ? p[0] : 0.f;
     obs[k * 2 + 1] = ok ? p[1] : 0.f;
     conf[k] = ok ? p[2] : 0.f;

@@ -163,8 +163,10 @@ struct FrameFit {
 // hypothesis_seed(seed, h) (h = 0: seed itself).
 uint64_t hypothesis_seed(uint64_t seed, int h);
 
-// True when the frame has at least 2 keypoints with finite coordinates and a positive
-// confidence; fitters skip (return !ok) the others. Shared by every fitter.
+// True when a keypoint (x, y, confidence) has finite coordinates and a positive confidence.
+bool usable_keypoint(const float* p);
+// True when the frame has at least 2 usable keypoints; fitters skip (return !ok) the
+// others. Shared by every fitter.
 bool has_usable_keypoints(const FrameInput& f);
 
 // Frame f's rows of a batch's constants: K4 [4] = (fx, fy, cx, cy), obs [17 * 2] the

@@ -26,8 +26,6 @@ using smpl::kThetaDims;
 
 namespace {
 
-bool usable(const float* p) { return std::isfinite(p[0]) && std::isfinite(p[1]) && std::isfinite(p[2]) && p[2] > 0; }
-
 // The person box side of a frame (pixels), or 0 without a box.
 float box_side(const FrameInput& f) {
   float box[4];
@@ -75,7 +73,7 @@ bool is_cut(const FrameInput& a, const FrameInput& b, double fraction) {
   for (int k = 0; k < kCocoKeypoints; ++k) {
     const float* p = a.coco + k * 3;
     const float* q = b.coco + k * 3;
-    if (!usable(p) || !usable(q)) continue;
+    if (!usable_keypoint(p) || !usable_keypoint(q)) continue;
     if (std::hypot(double(p[0]) - q[0], double(p[1]) - q[1]) <= limit) return false;
     ++common;
   }
