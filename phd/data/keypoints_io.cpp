@@ -439,6 +439,46 @@ KeypointFormat parse_format(const std::string& s) {
   throw std::invalid_argument("unknown keypoint format \"" + s + "\" (auto, coco17, body25, body25b, coco18, halpe26)");
 }
 
+bool normalised_coordinates(const std::vector<Keypoints2D>& frames) {
+  int seen = 0;
+  auto inside = [&](const float* pts, int n) {
+    for (int k = 0; k < n; ++k) {
+      const float* p = pts + k * 3;
+      if (!(p[2] > 0)) continue;
+      if (!(p[0] >= 0 && p[0] <= 1 && p[1] >= 0 && p[1] <= 1)) return false;
+      ++seen;
+    }
+    return true;
+  };
+  for (const Keypoints2D& f : frames)
+    for (const Person& p : f.people)
+      if (!inside(p.coco, smpl::kCocoKeypoints) || !inside(p.feet, kFeet)) return false;
+  return seen > 0;
+}
+
+void scale_coordinates(std::vector<Keypoints2D>& frames, double sx, double sy) {
+  auto scale = [&](float* pts, int n) {
+    for (int k = 0; k < n; ++k) {
+      pts[k * 3] = float(pts[k * 3] * sx);
+      pts[k * 3 + 1] = float(pts[k * 3 + 1] * sy);
+    }
+  };
+  auto scale_box = [&](float* b) {
+    b[0] = float(b[0] * sx), b[2] = float(b[2] * sx);
+    b[1] = float(b[1] * sy), b[3] = float(b[3] * sy);
+  };
+  for (Keypoints2D& f : frames) {
+    for (Person& p : f.people) {
+      scale(p.coco, smpl::kCocoKeypoints);
+      scale(p.feet, kFeet);
+      scale_box(p.bbox);
+    }
+    scale(f.coco, smpl::kCocoKeypoints);
+    scale(f.feet, kFeet);
+    scale_box(f.bbox);
+  }
+}
+
 void Keypoints2D::select(int person) {
   subject = person;
   std::fill(coco, coco + smpl::kCocoKeypoints * 3, 0.f);

@@ -70,6 +70,7 @@ std::vector<uint32_t> judge_frames(const std::vector<FrameFit>& fits, const std:
     const double extent = i < evidence.size() && evidence[i].coco ? keypoint_extent(evidence[i].coco) : 0;
     if (f.reprojection_px > std::max(opt.reprojection_min_px, opt.reprojection_share * extent)) flags[i] |= kHighReprojection;
     if (z < opt.min_depth_m) flags[i] |= kImplausibleDepth;
+    if (extent > 0 && extent < opt.min_extent_px) flags[i] |= kImplausibleDepth;
     if (extent > 0 && height_m > 0) {
       const double base = K.fy * height_m / extent;
       if (z < opt.depth_low * base || z > opt.depth_high * base) flags[i] |= kImplausibleDepth;

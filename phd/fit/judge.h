@@ -10,6 +10,9 @@
 //                      (f the focal length, H the subject's height, e the keypoints' extent
 //                      in pixels: a body of height H spans between 0.25 H (folded up) and
 //                      1.3 H (arms raised) of itself in any view), or below min_depth_m,
+//                      or the keypoints span less than min_extent_px (no detector sees a
+//                      whole body that small: the keypoints are not pixels, and the depth
+//                      that fits them, f H / e, is hundreds of metres),
 //                      or it jumps against the neighbouring frames: |z - median of the
 //                      fitted z within +-2 frames, itself included| > max(jump_m, jump_share x z)
 //   outside_view       the pelvis projects outside the image by more than a tenth of its size,
@@ -41,7 +44,7 @@ std::vector<std::string> flag_names(uint32_t flags);
 
 struct JudgeOptions {
   double reprojection_min_px = 15, reprojection_share = 0.06;
-  double depth_low = 0.25, depth_high = 1.3, min_depth_m = 0.3;
+  double depth_low = 0.25, depth_high = 1.3, min_depth_m = 0.3, min_extent_px = 8;
   double jump_m = 0.3, jump_share = 0.1;
 };
 

@@ -76,5 +76,13 @@ TEST_CASE("every frame is judged: one row per flag", "[fit][judge]") {
   const std::vector<uint32_t> jump = judge_frames(fits, ev, K, 1.7);
   CHECK(jump[2] == kImplausibleDepth);
   CHECK(jump[1] == 0);
+  // Keypoints not in pixels (a share of the image read as pixels, or garbage): a whole body
+  // inside 2 px, fitted consistently 850 m away, in every frame. No detector sees a body
+  // that small; every frame is flagged.
+  std::vector<Frame> tiny;
+  fits.clear();
+  for (int i = 0; i < 5; ++i) tiny.emplace_back(850.0 + i);
+  for (int i = 0; i < 5; ++i) fits.push_back(tiny[size_t(i)].fit), ev[size_t(i)].coco = tiny[size_t(i)].coco;
+  for (uint32_t f : judge_frames(fits, ev, K, 1.7)) CHECK(f == kImplausibleDepth);
   CHECK(flag_names(kSkipped | kOutsideView) == std::vector<std::string>{"skipped", "outside_view"});
 }

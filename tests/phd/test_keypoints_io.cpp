@@ -226,6 +226,30 @@ TEST_CASE("frames without a person are frames without candidates, not errors", "
   check_coco(neg, Body());
 }
 
+TEST_CASE("coordinates normalised to [0, 1] are told from pixels and scaled", "[io][keypoints]") {
+  // The upright body in shares of a 1000 x 1000 image (x / 1000, y / 1000).
+  const Body b;
+  std::string unit = "[{\"keypoints\": [";
+  for (int k = 0; k < 17; ++k)
+    unit += (k ? ", " : "") + std::to_string(b.c(k)[0] / 1000) + ", " + std::to_string(b.c(k)[1] / 1000) + ", 0.9";
+  unit += "], \"bbox\": [0.4, 0.1, 0.2, 0.7], \"score\": 0.9}]";
+  std::vector<Keypoints2D> frames = {parse_keypoints(unit, "unit.json"), parse_keypoints(unit, "unit2.json")};
+  CHECK(normalised_coordinates(frames));
+  scale_coordinates(frames, 1000, 1000);
+  for (const Keypoints2D& k : frames) {
+    check_coco(k, b);
+    CHECK(k.people[0].coco[0] == Approx(b.c(0)[0]).margin(1e-3));
+    CHECK(k.bbox[2] == Approx(200).margin(1e-3));
+    CHECK(k.people[0].bbox[3] == Approx(700).margin(1e-3));
+  }
+  CHECK_FALSE(normalised_coordinates(frames));  // pixels now
+  // One frame in pixels among normalised ones: not normalised (the file is what it is).
+  std::vector<Keypoints2D> mixed = {parse_keypoints(unit, "unit.json"), parse_keypoints("[{\"keypoints\": " + coco17(b) + "}]", "px.json")};
+  CHECK_FALSE(normalised_coordinates(mixed));
+  // Nobody seen at all: nothing to tell.
+  CHECK_FALSE(normalised_coordinates({parse_keypoints("[]", "none.json")}));
+}
+
 TEST_CASE("the subject is tracked across frames and never swapped for a bystander", "[keypoints][track]") {
   // The subject walks right; a bystander (smaller, to the left) is more confident in some
   // frames; in frame 3 the subject is missing; in frame 5 only the bystander is there.

@@ -13,6 +13,7 @@
 #include "nn/io/json.h"
 #include "nn/io/npz.h"
 #include "nn/io/staged.h"
+#include "phd/data/keypoints_io.h"
 #include "smpl/render/render.h"
 #include "tests/test_util.h"
 #include "tools/app/cli.h"
@@ -289,6 +290,31 @@ TEST_CASE("phd_fit without a camera assumes the focal length from the image size
   CHECK_THROWS_WITH(app::parse_fit_job(a, none), Catch::Contains("the image size alone"));
   a.insert(a.end(), {"--frames", kRoot + "/no_such_frames"});
   CHECK_THROWS_WITH(app::parse_fit_job(a, none), Catch::Contains("no_such_frames: no such folder"));
+}
+
+TEST_CASE("phd_fit reads keypoints normalised to the image size as such", "[app]") {
+  const std::string dir = kRoot + "/normalised_frames";
+  nn::make_dirs(dir);
+  for (int i = 0; i < 2; ++i) {  // the demo's first two frames in shares of its 960 x 540 image
+    const phd::Keypoints2D k = phd::read_keypoints_file(demo_frame(i));
+    float kp[51], box[4] = {k.bbox[0] / 960, k.bbox[1] / 540, k.bbox[2] / 960, k.bbox[3] / 540};
+    for (int j = 0; j < 17; ++j)
+      kp[j * 3] = k.coco[j * 3] / 960, kp[j * 3 + 1] = k.coco[j * 3 + 1] / 540, kp[j * 3 + 2] = k.coco[j * 3 + 2];
+    phd::write_coco_keypoints(dir + "/" + std::to_string(i) + ".json", kp, box, k.score);
+  }
+  std::vector<std::string> a = base_args("normalised", dir), b = base_args("pixels", frames_dir("pixels"));
+  for (auto* v : {&a, &b}) set_arg(*v, "--iterations", "10");
+  REQUIRE(app::fit_app(a, true).code == 0);
+  REQUIRE(app::fit_app(b, true).code == 0);
+  const json::Value ra = json::Value::parse(nn::read_file(kRoot + "/normalised_out/results.json"));
+  const json::Value rb = json::Value::parse(nn::read_file(kRoot + "/pixels_out/results.json"));
+  CHECK(ra.at("keypoints").at("normalised_coordinates").as_bool());
+  CHECK_FALSE(rb.at("keypoints").at("normalised_coordinates").as_bool());
+  for (size_t f = 0; f < 2; ++f)
+    for (size_t c = 0; c < 3; ++c) {
+      const double pa = ra.at("frames")[f].at("pelvis")[c].as_number(), pb = rb.at("frames")[f].at("pelvis")[c].as_number();
+      CHECK(std::abs(pa - pb) < 0.01);  // the same fit but for the coordinates' float rounding
+    }
 }
 
 TEST_CASE("phd_fit on real-video faults: empty frames skipped, --strict, nobody at all, flags and animations", "[app]") {

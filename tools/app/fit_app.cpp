@@ -271,6 +271,7 @@ void read_job_measurements(const Cli& cli, FitJob& job) {
 struct FitInputs {
   std::vector<phd::Keypoints2D> kps;  // every frame, the subject selected (phd/data/track.h)
   std::string format_note;            // how the keypoint layout was decided
+  bool normalised = false;            // the coordinates were read as shares of the image size
   phd::TrackSummary track;
   smpl::BodyModel model;
   std::unique_ptr<phd::PointPrior> prior;
@@ -327,6 +328,14 @@ FitInputs load_inputs(const FitJob& job, bool quiet) {
   in.kps = std::move(seq.frames);
   in.format_note = seq.format_note;
   if (!quiet) std::fprintf(stderr, "phd_fit: %zu frames of keypoints: %s\n", in.kps.size(), in.format_note.c_str());
+  // Coordinates in [0, 1] are a share of the image size, never pixels (a whole person inside one pixel).
+  in.normalised = phd::normalised_coordinates(in.kps);
+  if (in.normalised) {
+    phd::scale_coordinates(in.kps, job.K.width, job.K.height);
+    if (!quiet)
+      std::fprintf(stderr, "phd_fit: %s: every keypoint lies in [0, 1] x [0, 1]: read as normalised, scaled by the image size %dx%d\n",
+                   job.keypoints.c_str(), job.K.width, job.K.height);
+  }
   if (!quiet && job.focal_assumed)
     std::fprintf(stderr,
                  "phd_fit: no camera given: focal length assumed %.0f px (%.2f x the %dx%d image's diagonal); the depths are only as "
@@ -342,7 +351,14 @@ FitInputs load_inputs(const FitJob& job, bool quiet) {
   const bool prior_needed = job.fit.prior || (job.init.empty() && !job.previous_init);
   if (prior_needed) in.prior.reset(new phd::PointPrior(phd::PointPrior::load(job.weights)));
   if (!job.init.empty()) in.init = read_init_file(job.init, in.kps.size());
-  if (job.shape.empty() && job.calibration != "auto") in.cal = read_calibration(job, seq.format);
+  if (job.shape.empty() && job.calibration != "auto") {
+    in.cal = read_calibration(job, seq.format);
+    std::vector<phd::Keypoints2D> cal = {in.cal};
+    if (phd::normalised_coordinates(cal)) {
+      phd::scale_coordinates(cal, job.K.width, job.K.height);
+      in.cal = cal[0];
+    }
+  }
   if (job.shape.empty() && job.calibration == "auto") {  // the video's frame closest to a rest pose
     const int f = phd::pick_rest_frame(in.kps);
     if (f < 0)
@@ -595,6 +611,7 @@ json::Value results_json(const FitJob& job, const FitInputs& in, const FitShape&
   results.set("settings", settings_json(job));
   json::Value kp = json::Value::object();
   kp.set("layout", in.format_note);
+  kp.set("normalised_coordinates", in.normalised);
   kp.set("subject_chosen_in_frame", in.track.first);
   kp.set("subject_lost_frames", in.track.lost_frames);
   results.set("keypoints", kp);
