@@ -519,6 +519,7 @@ KeypointSequence read_keypoint_sequence(const std::string& path, KeypointFormat 
   if (nn::is_dir(path)) {
     for (const std::string& n : nn::list_dir(path))
       if (n.size() > 5 && n.compare(n.size() - 5, 5, ".json") == 0) files.push_back(path + "/" + n);
+    std::sort(files.begin(), files.end(), natural_less);  // frame_2 before frame_10: the video's order
     if (files.empty()) throw nn::IoError(path + ": no .json keypoint files in the folder");
   } else {
     files.push_back(path);

@@ -78,7 +78,8 @@ struct KeypointSequence {
   std::string format_note;  // e.g. "body25b (told from the geometry: 97 of 100 files)"
 };
 
-// A folder (every *.json in it) or one file.
+// A folder (every *.json in it, in the natural order of the names: frame_2 before frame_10)
+// or one file.
 KeypointSequence read_keypoint_sequence(const std::string& path, KeypointFormat format = KeypointFormat::Auto);
 // Its frames.
 std::vector<Keypoints2D> read_keypoints(const std::string& path, KeypointFormat format = KeypointFormat::Auto);

@@ -338,6 +338,13 @@ TEST_CASE("keypoint files round-trip", "[io][keypoints]") {
   CHECK(seq[1].format == KeypointFormat::Coco17);
   for (int i = 0; i < 51; ++i) CHECK(seq[1].coco[i] == kp[i]);
   CHECK(seq[1].has_bbox);
+  // Frame numbers without zero padding are read in the video's order, not the names' text order.
+  nn::make_dirs("build/test_kp/unpadded");
+  for (int f : {0, 1, 2, 9, 10, 11, 100})
+    write_coco_keypoints("build/test_kp/unpadded/frame_" + std::to_string(f) + ".json", kp, bbox, 0.5f);
+  std::vector<std::string> order;
+  for (const Keypoints2D& k : read_keypoints("build/test_kp/unpadded")) order.push_back(k.image);
+  CHECK(order == std::vector<std::string>{"frame_0", "frame_1", "frame_2", "frame_9", "frame_10", "frame_11", "frame_100"});
   // BODY_25 as the demo tools write it, read back through the geometry test.
   const Body b;
   float op[75];
