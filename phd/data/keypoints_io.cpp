@@ -275,6 +275,14 @@ std::vector<RawImage> raw_images(const std::string& text, const std::string& pat
       if (coco_person(path, js[i], int(i), false, p)) im.people.push_back(std::move(p));
     }
   } else if (js.is_object()) {
+    if (!js.find("keypoints")) {  // e.g. a camera file among the keypoint files
+      std::string keys;
+      for (size_t i = 0; i < js.members().size() && i < 6; ++i) keys += (i ? ", " : "") + js.members()[i].first;
+      bad(path,
+          "not a keypoint file: an object with none of \"people\" (OpenPose), \"instance_info\" (mmpose) and \"keypoints\" "
+          "(COCO)" +
+              (keys.empty() ? std::string(" (it is empty)") : "; its keys: " + keys + (js.members().size() > 6 ? ", ..." : "")));
+    }
     RawPerson p;
     if (coco_person(path, js, 0, false, p)) im.people.push_back(std::move(p));
   } else {
