@@ -1,6 +1,7 @@
 #include "phd/data/keypoints_io.h"
 
 #include <algorithm>
+#include <cctype>
 #include <cmath>
 #include <cstdio>
 #include <map>
@@ -8,6 +9,7 @@
 
 #include "nn/io/io.h"
 #include "nn/io/json.h"
+#include "nn/io/toml.h"
 
 namespace phd {
 
@@ -572,37 +574,169 @@ void write_openpose_keypoints(const std::string& path, const float kp[75]) {
   nn::write_file_atomic(path, root.dump() + "\n");
 }
 
-smpl::Camera read_camera(const std::string& path) {
-  const json::Value js = parse_text(nn::read_file(path), path);
-  if (!js.is_object()) bad(path, "a camera file is a JSON object");
-  auto num = [&](const char* key, double fallback, bool required) {
-    const json::Value* v = js.find(key);
-    if (!v) {
-      if (required) bad(path, std::string("missing \"") + key + "\"");
-      return fallback;
-    }
-    if (!v->is_number() || !std::isfinite(v->as_number())) bad(path, std::string("\"") + key + "\" is not a finite number");
+namespace {
+
+const char* const kMatrixKeys[] = {"K", "camera_matrix", "intrinsics", "intrinsic_matrix", "matrix"};
+const char* const kSizeKeys[] = {"size", "image_size", "resolution"};
+
+bool is_camera_object(const json::Value& v) {
+  if (!v.is_object()) return false;
+  for (const char* k : {"fx", "focal"})
+    if (v.find(k)) return true;
+  for (const char* k : kMatrixKeys)
+    if (v.find(k)) return true;
+  return false;
+}
+
+// The nine numbers of a 3 x 3 matrix: nested rows, nine numbers, or OpenCV's {"rows": 3, "cols": 3, "data": [...]}.
+std::vector<double> matrix3(const std::string& where, const json::Value& m) {
+  const json::Value* data = &m;
+  if (m.is_object()) {
+    data = m.find("data");
+    if (!data) bad(where, "the intrinsic matrix object has no \"data\"");
+  }
+  std::vector<double> out;
+  auto add = [&](const json::Value& x) {
+    if (!x.is_number() || !std::isfinite(x.as_number())) bad(where, "the intrinsic matrix holds something other than finite numbers");
+    out.push_back(x.as_number());
+  };
+  if (!data->is_array()) bad(where, "the intrinsic matrix is not an array");
+  for (size_t i = 0; i < data->size(); ++i) {
+    const json::Value& r = (*data)[i];
+    if (r.is_array())
+      for (size_t j = 0; j < r.size(); ++j) add(r[j]);
+    else
+      add(r);
+  }
+  if (out.size() != 9) bad(where, "the intrinsic matrix has " + std::to_string(out.size()) + " numbers, expected 3 x 3");
+  if (out[1] != 0 || out[3] != 0 || out[6] != 0 || out[7] != 0 || out[8] != 1)
+    bad(where, "the intrinsic matrix is not [[fx, 0, cx], [0, fy, cy], [0, 0, 1]] (skew or a scaled last row are not read)");
+  return out;
+}
+
+// One camera's object (where: the file, and "#name" in a file of several).
+smpl::Camera camera_from(const std::string& where, const json::Value& js) {
+  auto num = [&](const json::Value* v, const std::string& key) {
+    if (!v->is_number() || !std::isfinite(v->as_number())) bad(where, "\"" + key + "\" is not a finite number");
     return v->as_number();
   };
-  smpl::Camera K;
-  const double w = num("width", 0, true), h = num("height", 0, true);
+  auto opt = [&](const char* key, double fallback) {
+    const json::Value* v = js.find(key);
+    return v ? num(v, key) : fallback;
+  };
+  double w = -1, h = -1;
+  for (const char* k : kSizeKeys)
+    if (const json::Value* v = js.find(k)) {
+      if (!v->is_array() || v->size() != 2) bad(where, std::string("\"") + k + "\" must be [width, height]");
+      w = num(&(*v)[0], k), h = num(&(*v)[1], k);
+    }
+  if (w < 0) {
+    const json::Value* vw = js.find("width") ? js.find("width") : js.find("image_width");
+    const json::Value* vh = js.find("height") ? js.find("height") : js.find("image_height");
+    if (!vw) bad(where, "missing \"width\" (or \"size\": [width, height])");
+    if (!vh) bad(where, "missing \"height\" (or \"size\": [width, height])");
+    w = num(vw, "width"), h = num(vh, "height");
+  }
   if (w < 1 || h < 1 || w > 65536 || h > 65536 || w != std::floor(w) || h != std::floor(h))
-    bad(path, "\"width\" and \"height\" must be whole numbers of pixels in [1, 65536]");
-  if (w * h > double(1 << 30)) bad(path, "the image is above 2^30 pixels (" + nn::number_text(w) + " x " + nn::number_text(h) + ")");
+    bad(where, "\"width\" and \"height\" must be whole numbers of pixels in [1, 65536]");
+  if (w * h > double(1 << 30)) bad(where, "the image is above 2^30 pixels (" + nn::number_text(w) + " x " + nn::number_text(h) + ")");
+  smpl::Camera K;
   K.width = int(w);
   K.height = int(h);
-  const bool has_focal = js.find("focal") != nullptr;
-  const double f = has_focal ? num("focal", 0, true) : 0;
-  K.fx = num("fx", f, !has_focal);
-  K.fy = num("fy", has_focal ? f : K.fx, false);
+  K.cx = 0.5 * (K.width - 1);
+  K.cy = 0.5 * (K.height - 1);
+  const json::Value* m = nullptr;
+  for (const char* k : kMatrixKeys)
+    if (!m) m = js.find(k);
+  if (m) {
+    const std::vector<double> a = matrix3(where, *m);
+    K.fx = a[0], K.fy = a[4], K.cx = a[2], K.cy = a[5];
+  } else {
+    const bool has_focal = js.find("focal") != nullptr;
+    const double f = has_focal ? opt("focal", 0) : 0;
+    if (!has_focal && !js.find("fx")) bad(where, "missing \"fx\" (or \"focal\", or an intrinsic matrix \"K\")");
+    K.fx = opt("fx", f);
+    K.fy = opt("fy", has_focal ? f : K.fx);
+    K.cx = opt("cx", K.cx);
+    K.cy = opt("cy", K.cy);
+  }
   if (!(K.fx >= 1e-3 && K.fx <= 1e6) || !(K.fy >= 1e-3 && K.fy <= 1e6))
-    bad(path, "the focal length must be in [0.001, 1e6] pixels, got " + nn::number_text(K.fx) + " / " + nn::number_text(K.fy));
-  K.cx = num("cx", 0.5 * (K.width - 1), false);
-  K.cy = num("cy", 0.5 * (K.height - 1), false);
+    bad(where, "the focal length must be in [0.001, 1e6] pixels, got " + nn::number_text(K.fx) + " / " + nn::number_text(K.fy));
   // The principal point within ten image sizes of the image (beyond, a projection overflows nothing but means nothing).
   if (std::fabs(K.cx) > 10.0 * K.width || std::fabs(K.cy) > 10.0 * K.height)
-    bad(path, "the principal point (" + nn::number_text(K.cx) + ", " + nn::number_text(K.cy) + ") lies far outside the image");
+    bad(where, "the principal point (" + nn::number_text(K.cx) + ", " + nn::number_text(K.cy) + ") lies far outside the image");
   return K;
+}
+
+// Letters and digits only, lower case: "cam_01" and ".../Cam01/..." compare.
+std::string alnum_lower(const std::string& s) {
+  std::string out;
+  for (char c : s)
+    if (std::isalnum(static_cast<unsigned char>(c))) out += char(std::tolower(static_cast<unsigned char>(c)));
+  return out;
+}
+
+bool is_toml(const std::string& path, const std::string& text) {
+  if (path.size() > 5 && alnum_lower(path.substr(path.size() - 5)) == "toml") return true;
+  const size_t first = text.find_first_not_of(" \t\r\n");
+  return first != std::string::npos && text[first] == '[' && text.find("\n") != std::string::npos && text.find('=') != std::string::npos &&
+         text.compare(first, 2, "[{") != 0 && text.compare(first, 2, "[[") != 0 && text.find('{') == std::string::npos;
+}
+
+}  // namespace
+
+smpl::Camera read_camera(const std::string& path, const CameraChoice& choice, std::string* chosen) {
+  const std::string text = nn::read_file(path);
+  json::Value js;
+  if (is_toml(path, text)) {
+    try {
+      js = nn::parse_toml(text, path);
+    } catch (const json::Error& e) {
+      throw nn::IoError(e.what());
+    }
+  } else {
+    js = parse_text(text, path);
+  }
+  if (!js.is_object()) bad(path, "a camera file is a JSON object (or a calibration TOML)");
+  if (chosen) chosen->clear();
+  if (is_camera_object(js) || js.find("width") || js.find("size")) {
+    if (!choice.name.empty()) bad(path, "holds one camera; --camera-name " + choice.name + " names none");
+    return camera_from(path, js);
+  }
+  // Several cameras: the tables / members that are cameras, by their key or their "name".
+  std::vector<std::pair<std::string, const json::Value*>> cams;
+  for (const json::Value::Member& m : js.members()) {
+    if (!is_camera_object(m.second)) continue;
+    const json::Value* n = m.second.find("name");
+    cams.push_back({n && n->is_string() ? n->as_string() : m.first, &m.second});
+  }
+  if (cams.empty()) bad(path, "no camera in the file (an object with \"fx\" or \"focal\", or an intrinsic matrix)");
+  std::string names;
+  for (const auto& c : cams) names += (names.empty() ? "" : ", ") + c.first;
+  int pick = cams.size() == 1 ? 0 : -1;
+  if (!choice.name.empty()) {
+    pick = -1;
+    for (size_t i = 0; i < cams.size(); ++i)
+      if (cams[i].first == choice.name || alnum_lower(cams[i].first) == alnum_lower(choice.name)) pick = int(i);
+    if (pick < 0) bad(path, "no camera named " + choice.name + " (it holds " + names + ")");
+  } else if (pick < 0 && !choice.hint.empty()) {  // exactly one camera's name in the hint (the keypoint path)
+    const std::string hint = alnum_lower(choice.hint);
+    for (size_t i = 0; i < cams.size(); ++i) {
+      const std::string n = alnum_lower(cams[i].first);
+      if (n.empty() || hint.find(n) == std::string::npos) continue;
+      if (pick >= 0) {
+        pick = -2;
+        break;
+      }
+      pick = int(i);
+    }
+  }
+  if (pick < 0)
+    bad(path,
+        "holds " + std::to_string(cams.size()) + " cameras (" + names + "): name one with --camera-name" +
+            (choice.hint.empty() ? std::string() : " (the keypoint path names " + std::string(pick == -2 ? "several" : "none") + ")"));
+  if (chosen) *chosen = cams[size_t(pick)].first;
+  return camera_from(path + "#" + cams[size_t(pick)].first, *cams[size_t(pick)].second);
 }
 
 json::Value camera_json(const smpl::Camera& K) {

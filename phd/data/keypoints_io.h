@@ -106,9 +106,23 @@ void write_openpose_keypoints(const std::string& path, const float kp25[75]);
 // BODY_25 index of each COCO-17 keypoint.
 extern const int kBody25OfCoco[smpl::kCocoKeypoints];
 
-// {"width": W, "height": H, "fx": F, "fy": F, "cx": C, "cy": C} ("focal" may replace
-// fx and fy; cx, cy default to the image centre).
-smpl::Camera read_camera(const std::string& path);
+// A camera file, told from its content:
+//   JSON {"width": W, "height": H, "fx": F, "fy": F, "cx": C, "cy": C} ("focal" may replace
+//   fx and fy; cx, cy default to the image centre), or the intrinsics as a 3 x 3 matrix
+//   ("K", "camera_matrix", "intrinsics", "intrinsic_matrix" or "matrix": nested rows, nine
+//   numbers, or OpenCV's {"rows": 3, "cols": 3, "data": [...]}) with the size as "size" /
+//   "image_size" / "resolution" [w, h] or "image_width" / "image_height";
+//   several such cameras as the members of one JSON object, or a calibration TOML (Pose2Sim,
+//   Anipose: a [table] per camera with size = [w, h] and matrix = [[fx, 0, cx], [0, fy,
+//   cy], [0, 0, 1]]). Lens distortion and the extrinsics are not read.
+// Of several cameras, the one named choice.name (a table's key or its "name"; letters and
+// digits compared, case aside), else the one whose name appears in choice.hint (e.g. the
+// keypoint folder's path: "cam_01" in ".../cam01/..."), when exactly one does; *chosen gets
+// its name ("" for a file of one camera). Throws nn::IoError naming the file and the problem.
+struct CameraChoice {
+  std::string name, hint;
+};
+smpl::Camera read_camera(const std::string& path, const CameraChoice& choice = {}, std::string* chosen = nullptr);
 void write_camera(const std::string& path, const smpl::Camera& K);
 // The camera file's object (results files embed it).
 json::Value camera_json(const smpl::Camera& K);

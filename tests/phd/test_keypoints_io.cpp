@@ -429,3 +429,79 @@ TEST_CASE("camera and subject files round-trip with defaults", "[io][keypoints]"
   CHECK(s.height == 1.81);
   CHECK(std::isnan(s.weight));
 }
+
+TEST_CASE("cameras are read from intrinsic matrices and from calibrations of several cameras", "[io][keypoints]") {
+  auto check = [](const smpl::Camera& K, int w, int h, double fx, double fy, double cx, double cy) {
+    CHECK(K.width == w);
+    CHECK(K.height == h);
+    CHECK(K.fx == fx);
+    CHECK(K.fy == fy);
+    CHECK(K.cx == cx);
+    CHECK(K.cy == cy);
+  };
+  check(read_camera(write("cam_K.json", "{\"K\": [[1500, 0, 640], [0, 1510, 360], [0, 0, 1]], \"width\": 1280, \"height\": 720}")), 1280,
+        720, 1500, 1510, 640, 360);
+  check(read_camera(write("cam_flat.json", "{\"camera_matrix\": [1500, 0, 640, 0, 1500, 360, 0, 0, 1], \"size\": [1280, 720]}")), 1280, 720,
+        1500, 1500, 640, 360);
+  check(read_camera(write("cam_cv.json",
+                          "{\"image_width\": 640, \"image_height\": 480, \"camera_matrix\": {\"rows\": 3, \"cols\": 3, \"data\": "
+                          "[500, 0, 320, 0, 505, 240, 0, 0, 1]}}")),
+        640, 480, 500, 505, 320, 240);
+  // A calibration of several cameras: chosen by name, or by the one name in the keypoint path.
+  const std::string toml = write("Calib.toml",
+                                 "[cam_01]\nname = \"cam_01\"\nsize = [ 1088.0, 1920.0]\n"
+                                 "matrix = [ [ 1681.0, 0.0, 533.0], [ 0.0, 1680.0, 948.0], [ 0.0, 0.0, 1.0]]\n"
+                                 "distortions = [ -0.0007, 0.0021, 0.0, 0.0]\n\n"
+                                 "[cam_02]\nname = \"cam_02\"\nsize = [ 1920.0, 1080.0]\n"
+                                 "matrix = [ [ 1400.0, 0.0, 960.0], [ 0.0, 1400.0, 540.0], [ 0.0, 0.0, 1.0]]\n");
+  std::string chosen;
+  check(read_camera(toml, {"cam_02", ""}, &chosen), 1920, 1080, 1400, 1400, 960, 540);
+  CHECK(chosen == "cam_02");
+  check(read_camera(toml, {"", "videos/trial3/cam01/keypoints"}, &chosen), 1088, 1920, 1681, 1680, 533, 948);
+  CHECK(chosen == "cam_01");
+  check(read_camera(toml, {"CAM-02", ""}), 1920, 1080, 1400, 1400, 960, 540);  // letters and digits compared
+  CHECK_THROWS_WITH(read_camera(toml), Catch::Contains("holds 2 cameras (cam_01, cam_02): name one with --camera-name"));
+  CHECK_THROWS_WITH(read_camera(toml, {"", "videos/side"}), Catch::Contains("the keypoint path names none"));
+  CHECK_THROWS_WITH(read_camera(toml, {"", "cam_01_vs_cam_02"}), Catch::Contains("the keypoint path names several"));
+  CHECK_THROWS_WITH(read_camera(toml, {"cam_09", ""}), Catch::Contains("no camera named cam_09 (it holds cam_01, cam_02)"));
+  const std::string many = write("cams.json",
+                                 "{\"left\": {\"width\": 640, \"height\": 480, \"fx\": 500}, \"right\": {\"width\": 640, "
+                                 "\"height\": 480, \"fx\": 510}}");
+  check(read_camera(many, {"right", ""}), 640, 480, 510, 510, 319.5, 239.5);
+  // Bad matrices and sizes, each named.
+  const std::pair<const char*, const char*> bad_rows[] = {
+      {"{\"K\": [[1500, 0, 640], [0, 1510, 360]], \"width\": 1280, \"height\": 720}", "has 6 numbers, expected 3 x 3"},
+      {"{\"K\": [[1500, 2, 640], [0, 1510, 360], [0, 0, 1]], \"width\": 1280, \"height\": 720}", "skew"},
+      {"{\"K\": [[1500, 0, 640], [0, 1510, 360], [0, 0, 1]], \"size\": [1280]}", "\"size\" must be [width, height]"},
+      {"{\"K\": [[1500, 0, 640], [0, \"x\", 360], [0, 0, 1]], \"width\": 1280, \"height\": 720}", "other than finite numbers"},
+      {"{\"K\": {\"rows\": 3}, \"width\": 1280, \"height\": 720}", "has no \"data\""},
+  };
+  for (const auto& r : bad_rows) {
+    INFO(r.first);
+    CHECK_THROWS_WITH(read_camera(write("cam_bad.json", r.first)), Catch::Contains("cam_bad.json") && Catch::Contains(r.second));
+  }
+  CHECK_THROWS_WITH(read_camera(write("cam_one.json", "{\"width\": 10, \"height\": 10, \"fx\": 5}"), {"cam_01", ""}),
+                    Catch::Contains("holds one camera"));
+  CHECK_THROWS_WITH(read_camera(write("bad.toml", "[cam]\nmatrix = {a = 1}\n")), Catch::Contains("bad.toml:2: inline tables"));
+}
+
+TEST_CASE("the real Pose2Sim calibration gives each camera's intrinsics", "[io][keypoints][real]") {
+  const std::string shared = testutil::shared_data();
+  if (shared.empty()) {
+    WARN("SKIPPED: no real recordings under ../shared/data (set PHD_SHARED_DATA)");
+    return;
+  }
+  const std::string dir = shared + "/real/pose2sim_balancing";
+  for (const char* cam : {"cam01", "cam03"}) {
+    INFO(cam);
+    std::string chosen;
+    const smpl::Camera K = read_camera(dir + "/source/Calib_qualisys.toml", {"", dir + "/" + cam + "/keypoints_body25b"}, &chosen);
+    const smpl::Camera J = read_camera(dir + "/" + cam + "/camera.json");  // made from it (data.md), with the video's width
+    CHECK(chosen == std::string("cam_0") + cam[4]);
+    CHECK(K.fx == Approx(J.fx).epsilon(1e-6));
+    CHECK(K.fy == Approx(J.fy).epsilon(1e-6));
+    CHECK(K.cx == Approx(J.cx).epsilon(1e-6));
+    CHECK(K.cy == Approx(J.cy).epsilon(1e-6));
+    CHECK(K.height == J.height);
+  }
+}

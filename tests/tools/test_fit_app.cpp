@@ -292,6 +292,37 @@ TEST_CASE("phd_fit without a camera assumes the focal length from the image size
   CHECK_THROWS_WITH(app::parse_fit_job(a, none), Catch::Contains("no_such_frames: no such folder"));
 }
 
+TEST_CASE("phd_fit takes a camera of a calibration, and the frames' size over a padded one", "[app]") {
+  nn::make_dirs(kRoot + "/calib_frames");
+  render::Image(320, 240, render::Color{0, 0, 0}).save_png(kRoot + "/calib_frames/000000.png");
+  nn::write_file_atomic(kRoot + "/Calib.toml",
+                        "[side]\nsize = [330.0, 240.0]\nmatrix = [[400.0, 0.0, 160.0], [0.0, 400.0, 120.0], [0.0, 0.0, 1.0]]\n"
+                        "[front]\nsize = [320.0, 240.0]\nmatrix = [[300.0, 0.0, 160.0], [0.0, 300.0, 120.0], [0.0, 0.0, 1.0]]\n");
+  const std::vector<std::string> rest = {"--keypoints", kDemo + "/frames", "--shape", kDemo + "/truth.json", "--out", kRoot + "/calib"};
+  auto job_with = [&](std::vector<std::string> a) {
+    a.insert(a.end(), rest.begin(), rest.end());
+    app::FitJob job;
+    REQUIRE(app::parse_fit_job(a, job));
+    return job;
+  };
+  const app::FitJob side = job_with({"--camera", kRoot + "/Calib.toml", "--camera-name", "side", "--frames", kRoot + "/calib_frames"});
+  CHECK(side.camera_name == "side");
+  CHECK(side.K.fx == 400);
+  CHECK(side.K.width == 320);  // the frames' size: the calibration's 330 is 10 px of padding
+  CHECK(side.K.cx == 160);     // the principal point kept
+  CHECK_THAT(side.size_note, Catch::Contains("the frames are 320x240, the camera says 330x240"));
+  const app::FitJob front = job_with({"--camera", kRoot + "/Calib.toml", "--camera-name", "front"});
+  CHECK(front.K.fx == 300);
+  CHECK(front.size_note.empty());
+  app::FitJob bad;
+  std::vector<std::string> a = {"--camera-name", "side", "--width", "320", "--height-px", "240"};
+  a.insert(a.end(), rest.begin(), rest.end());
+  CHECK_THROWS_WITH(app::parse_fit_job(a, bad), Catch::Contains("--camera-name needs --camera"));
+  std::vector<std::string> b = {"--camera", kRoot + "/Calib.toml"};
+  b.insert(b.end(), rest.begin(), rest.end());
+  CHECK_THROWS_WITH(app::parse_fit_job(b, bad), Catch::Contains("holds 2 cameras (side, front)"));
+}
+
 TEST_CASE("phd_fit reads keypoints normalised to the image size as such", "[app]") {
   const std::string dir = kRoot + "/normalised_frames";
   nn::make_dirs(dir);

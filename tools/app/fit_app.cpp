@@ -35,8 +35,8 @@ namespace {
 const char* const kDemo = "examples/demo/subject_00";
 
 // The options that name or describe an input: given none of them, phd_fit fits the demo.
-const char* const kInputOptions[] = {"keypoints", "camera",  "focal",  "width",  "height-px", "calibration", "rest",
-                                     "shape",     "subject", "height", "weight", "frames",    "init",        "truth"};
+const char* const kInputOptions[] = {"keypoints", "camera",  "camera-name", "focal",  "width",  "height-px", "calibration", "rest",
+                                     "shape",     "subject", "height",      "weight", "frames", "init",      "truth"};
 
 json::Value numbers(const double* x, int n) {
   json::Value a = json::Value::array();
@@ -147,7 +147,11 @@ Cli fit_cli() {
               "the subject is this person (its place in the file) of the first frame that has it; default: the most "
               "confident and largest, then followed from frame to frame")
       .option("person-box", "", "the subject is the person overlapping this box x0,y0,x1,y1 (pixels) in the first frame")
-      .option("camera", "", "camera JSON: width, height, fx, fy, cx, cy (pixels)")
+      .option("camera", "",
+              "camera file: JSON with width, height, fx, fy, cx, cy (pixels) or a 3x3 intrinsic matrix \"K\" and the size; or "
+              "a calibration of several cameras (JSON, or Pose2Sim / Anipose Calib.toml)")
+      .option("camera-name", "",
+              "the camera of a calibration of several (its table or \"name\"); default: the one whose name is in the --keypoints path")
       .option("focal", "",
               "instead of --camera: the focal length in pixels (needs --width and --height-px; the centre is the image centre); "
               "without either, it is assumed from the image size (0.75 x its diagonal), which --width / --height-px or --frames give")
@@ -211,7 +215,7 @@ bool first_image_size(const std::string& dir, int* width, int* height) {
   return false;
 }
 
-smpl::Camera read_job_camera(const Cli& cli, bool* focal_assumed) {
+smpl::Camera read_job_camera(const Cli& cli, bool* focal_assumed, std::string* camera_name) {
   smpl::Camera K;
   *focal_assumed = false;
   auto size_options = [&] {
@@ -220,7 +224,7 @@ smpl::Camera read_job_camera(const Cli& cli, bool* focal_assumed) {
     if (double(K.width) * K.height > double(1 << 30)) throw UsageError("--width x --height-px is above 2^30 pixels");
   };
   if (!cli.str("camera").empty()) {
-    K = phd::read_camera(cli.str("camera"));
+    K = phd::read_camera(cli.str("camera"), {cli.str("camera-name"), cli.str("keypoints")}, camera_name);
   } else if (!cli.str("focal").empty()) {
     if (cli.str("width").empty() || cli.str("height-px").empty()) throw UsageError("--focal needs --width and --height-px");
     K.fx = K.fy = cli.num("focal", 1e-3, 1e6);
@@ -336,6 +340,9 @@ FitInputs load_inputs(const FitJob& job, bool quiet) {
       std::fprintf(stderr, "phd_fit: %s: every keypoint lies in [0, 1] x [0, 1]: read as normalised, scaled by the image size %dx%d\n",
                    job.keypoints.c_str(), job.K.width, job.K.height);
   }
+  if (!quiet && !job.size_note.empty()) std::fprintf(stderr, "phd_fit: %s\n", job.size_note.c_str());
+  if (!quiet && !job.camera_name.empty())
+    std::fprintf(stderr, "phd_fit: camera %s of %s\n", job.camera_name.c_str(), job.camera_file.c_str());
   if (!quiet && job.focal_assumed)
     std::fprintf(stderr,
                  "phd_fit: no camera given: focal length assumed %.0f px (%.2f x the %dx%d image's diagonal); the depths are only as "
@@ -587,6 +594,7 @@ json::Value settings_json(const FitJob& job) {
   settings.set("sequence_stage", seq);
   json::Value camera = phd::camera_json(job.K);
   camera.set("focal_assumed", job.focal_assumed);
+  if (!job.camera_name.empty()) camera.set("name", job.camera_name);
   settings.set("camera", camera);
   return settings;
 }
@@ -860,7 +868,19 @@ bool parse_fit_job(const std::vector<std::string>& args, FitJob& job) {
   fo.batch = int(cli.integer("batch", 1, 4096));
   fo.guidance = cli.num("guidance", 0, 20);
   fo.sampler_steps = int(cli.integer("sampler-steps", 1, 1000));
-  job.K = read_job_camera(cli, &job.focal_assumed);
+  if (!cli.str("camera-name").empty() && cli.str("camera").empty()) throw UsageError("--camera-name needs --camera");
+  job.camera_file = cli.str("camera");
+  job.K = read_job_camera(cli, &job.focal_assumed, &job.camera_name);
+  // A calibration's image size may carry a codec's padding to a multiple of 16 (1088 rows
+  // for a 1080-pixel video): within 16 pixels, the video frames' own size is the image's.
+  int fw = 0, fh = 0;
+  if (!cli.str("frames").empty() && !job.focal_assumed && first_image_size(cli.str("frames"), &fw, &fh) &&
+      (fw != job.K.width || fh != job.K.height) && std::abs(fw - job.K.width) < 16 && std::abs(fh - job.K.height) < 16) {
+    job.size_note = "the frames are " + std::to_string(fw) + "x" + std::to_string(fh) + ", the camera says " + std::to_string(job.K.width) +
+                    "x" + std::to_string(job.K.height) + " (padding): the frames' size taken";
+    job.K.width = fw;
+    job.K.height = fh;
+  }
   read_job_measurements(cli, job);
   const std::string rest = cli.str("rest");
   if (rest != "T" && rest != "I" && rest != "auto") throw UsageError("--rest must be T, I or auto");
