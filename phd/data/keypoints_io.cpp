@@ -660,11 +660,7 @@ smpl::Camera camera_from(const std::string& where, const json::Value& js) {
     K.cx = opt("cx", K.cx);
     K.cy = opt("cy", K.cy);
   }
-  if (!(K.fx >= 1e-3 && K.fx <= 1e6) || !(K.fy >= 1e-3 && K.fy <= 1e6))
-    bad(where, "the focal length must be in [0.001, 1e6] pixels, got " + nn::number_text(K.fx) + " / " + nn::number_text(K.fy));
-  // The principal point within ten image sizes of the image (beyond, a projection overflows nothing but means nothing).
-  if (std::fabs(K.cx) > 10.0 * K.width || std::fabs(K.cy) > 10.0 * K.height)
-    bad(where, "the principal point (" + nn::number_text(K.cx) + ", " + nn::number_text(K.cy) + ") lies far outside the image");
+  check_camera(K, where);
   return K;
 }
 
@@ -684,6 +680,22 @@ bool is_toml(const std::string& path, const std::string& text) {
 }
 
 }  // namespace
+
+void check_camera(const smpl::Camera& K, const std::string& where) {
+  if (!(K.fx >= 1e-3 && K.fx <= 1e6) || !(K.fy >= 1e-3 && K.fy <= 1e6))
+    bad(where, "the focal length must be in [0.001, 1e6] pixels, got " + nn::number_text(K.fx) + " / " + nn::number_text(K.fy));
+  // A pinhole camera's focal length below a tenth of the image's larger side would see more
+  // than 157 degrees: intrinsics normalised to the image size (fx 1.2, cx 0.5), or a fisheye.
+  const double side = std::max(K.width, K.height);
+  if (K.fx < 0.1 * side || K.fy < 0.1 * side)
+    bad(where, "the focal length (" + nn::number_text(K.fx) + " / " + nn::number_text(K.fy) + " px) is under a tenth of the " +
+                   std::to_string(K.width) + "x" + std::to_string(K.height) +
+                   " image's side, a field of view over 157 degrees: give the intrinsics in pixels (normalised ones times the "
+                   "image size); fisheye lenses are not modelled");
+  // The principal point within ten image sizes of the image (beyond, a projection overflows nothing but means nothing).
+  if (std::fabs(K.cx) > 10.0 * K.width || std::fabs(K.cy) > 10.0 * K.height)
+    bad(where, "the principal point (" + nn::number_text(K.cx) + ", " + nn::number_text(K.cy) + ") lies far outside the image");
+}
 
 smpl::Camera read_camera(const std::string& path, const CameraChoice& choice, std::string* chosen) {
   const std::string text = nn::read_file(path);

@@ -250,6 +250,7 @@ smpl::Camera read_job_camera(const Cli& cli, bool* focal_assumed, std::string* c
   if (K.width <= 0 || K.height <= 0)
     throw nn::IoError((cli.str("camera").empty() ? std::string("--width/--height-px") : cli.str("camera")) +
                       ": the image size must be positive");
+  if (cli.str("camera").empty()) phd::check_camera(K, "--focal");  // a file's camera is checked as it is read
   return K;
 }
 
