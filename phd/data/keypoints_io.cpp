@@ -170,30 +170,6 @@ std::string stem(const std::string& path) {
   return n;
 }
 
-// Digits compare as numbers ("frame2" < "frame10"), the rest as text.
-bool natural_less(const std::string& a, const std::string& b) {
-  size_t i = 0, j = 0;
-  while (i < a.size() && j < b.size()) {
-    if (std::isdigit(static_cast<unsigned char>(a[i])) && std::isdigit(static_cast<unsigned char>(b[j]))) {
-      size_t i2 = i, j2 = j;
-      while (i2 < a.size() && std::isdigit(static_cast<unsigned char>(a[i2]))) ++i2;
-      while (j2 < b.size() && std::isdigit(static_cast<unsigned char>(b[j2]))) ++j2;
-      const std::string da = a.substr(i, i2 - i), db = b.substr(j, j2 - j);
-      const std::string ta = da.substr(std::min(da.find_first_not_of('0'), da.size())),
-                        tb = db.substr(std::min(db.find_first_not_of('0'), db.size()));
-      if (ta.size() != tb.size()) return ta.size() < tb.size();
-      if (ta != tb) return ta < tb;
-      i = i2;
-      j = j2;
-    } else {
-      if (a[i] != b[j]) return a[i] < b[j];
-      ++i;
-      ++j;
-    }
-  }
-  return a.size() - i < b.size() - j;
-}
-
 std::string image_key(const std::string& path, const json::Value& id) {
   if (id.is_string()) return stem(id.as_string());
   const double v = number(path, id, "\"image_id\"");
@@ -439,6 +415,29 @@ Keypoints2D convert(const RawImage& im, KeypointFormat f) {
 }
 
 }  // namespace
+
+bool natural_less(const std::string& a, const std::string& b) {
+  size_t i = 0, j = 0;
+  while (i < a.size() && j < b.size()) {
+    if (std::isdigit(static_cast<unsigned char>(a[i])) && std::isdigit(static_cast<unsigned char>(b[j]))) {
+      size_t i2 = i, j2 = j;
+      while (i2 < a.size() && std::isdigit(static_cast<unsigned char>(a[i2]))) ++i2;
+      while (j2 < b.size() && std::isdigit(static_cast<unsigned char>(b[j2]))) ++j2;
+      const std::string da = a.substr(i, i2 - i), db = b.substr(j, j2 - j);
+      const std::string ta = da.substr(std::min(da.find_first_not_of('0'), da.size())),
+                        tb = db.substr(std::min(db.find_first_not_of('0'), db.size()));
+      if (ta.size() != tb.size()) return ta.size() < tb.size();
+      if (ta != tb) return ta < tb;
+      i = i2;
+      j = j2;
+    } else {
+      if (a[i] != b[j]) return a[i] < b[j];
+      ++i;
+      ++j;
+    }
+  }
+  return a.size() - i < b.size() - j;
+}
 
 const char* format_name(KeypointFormat f) { return f == KeypointFormat::Auto ? "auto" : layout(f).name; }
 

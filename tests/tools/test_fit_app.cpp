@@ -323,6 +323,36 @@ TEST_CASE("phd_fit takes a camera of a calibration, and the frames' size over a 
   CHECK_THROWS_WITH(app::parse_fit_job(b, bad), Catch::Contains("holds 2 cameras (side, front)"));
 }
 
+TEST_CASE("phd_fit pairs frames with keypoints by order when no name matches", "[app]") {
+  // A COCO results file names its images by number; the video's frames are named otherwise.
+  std::string results = "[";
+  for (int i = 0; i < 2; ++i) {
+    const phd::Keypoints2D k = phd::read_keypoints_file(demo_frame(i));
+    results += std::string(i ? ", " : "") + "{\"image_id\": " + std::to_string(i + 1) + ", \"category_id\": 1, \"keypoints\": [";
+    for (int j = 0; j < 51; ++j) results += (j ? ", " : "") + std::to_string(k.coco[j]);
+    results += "], \"score\": 0.9}";
+  }
+  nn::write_file_atomic(kRoot + "/results_coco.json", results + "]");
+  const std::string dir = kRoot + "/named_frames";
+  nn::remove_tree(dir);
+  nn::make_dirs(dir);
+  render::Image(960, 540, render::Color{200, 0, 0}).save_png(dir + "/clip_00009.png");
+  render::Image(960, 540, render::Color{0, 200, 0}).save_png(dir + "/clip_00010.png");
+  std::vector<std::string> a = base_args("by_order", kRoot + "/results_coco.json");
+  set_arg(a, "--frames", dir);
+  a.erase(std::find(a.begin(), a.end(), "--no-images"));
+  REQUIRE(app::fit_app(a, true).code == 0);
+  // The overlays are named after the keypoint frames ("1", "2"), drawn on clip_00009 then clip_00010.
+  CHECK(nn::file_exists(kRoot + "/by_order_out/overlays/1.png"));
+  CHECK(nn::file_exists(kRoot + "/by_order_out/overlays/2.png"));
+  CHECK(int(render::Image::load(kRoot + "/by_order_out/overlays/1.png").at(950, 530).r) > 150);  // clip_00009: red
+  CHECK(int(render::Image::load(kRoot + "/by_order_out/overlays/2.png").at(950, 530).g) > 150);  // clip_00010: green
+  render::Image(960, 540, render::Color{0, 0, 0}).save_png(dir + "/clip_00011.png");             // three images for two frames
+  const app::FitResult r = app::fit_app(a, true);
+  CHECK(r.code == 1);
+  CHECK_THAT(r.message, Catch::Contains("its 3 images are not one per keypoint frame (2)"));
+}
+
 TEST_CASE("phd_fit reads keypoints normalised to the image size as such", "[app]") {
   const std::string dir = kRoot + "/normalised_frames";
   nn::make_dirs(dir);

@@ -200,19 +200,28 @@ void parse(Cli& cli, std::vector<std::string> args) {
   cli.parse(int(argv.size()), argv.data());
 }
 
-// The size of the first PNG or JPEG in a folder of video frames (they all have one size:
-// find_images checks each against the camera); false when there is none.
-bool first_image_size(const std::string& dir, int* width, int* height) {
-  if (!nn::is_dir(dir)) throw nn::IoError(dir + ": no such folder");
+// The PNG / JPEG files of a folder, in the natural order of their names.
+std::vector<std::string> image_files(const std::string& dir) {
+  std::vector<std::string> out;
   for (const std::string& n : nn::list_dir(dir)) {
     const size_t dot = n.rfind('.');
     std::string ext = dot == std::string::npos ? "" : n.substr(dot + 1);
     for (char& c : ext) c = char(std::tolower(static_cast<unsigned char>(c)));
-    if (ext != "png" && ext != "jpg" && ext != "jpeg") continue;
-    render::Image::info(dir + "/" + n, width, height);
-    return true;
+    if (ext == "png" || ext == "jpg" || ext == "jpeg") out.push_back(n);
   }
-  return false;
+  std::sort(out.begin(), out.end(), phd::natural_less);
+  for (std::string& n : out) n = dir + "/" + n;
+  return out;
+}
+
+// The size of the first PNG or JPEG in a folder of video frames (they all have one size:
+// find_images checks each against the camera); false when there is none.
+bool first_image_size(const std::string& dir, int* width, int* height) {
+  if (!nn::is_dir(dir)) throw nn::IoError(dir + ": no such folder");
+  const std::vector<std::string> all = image_files(dir);
+  if (all.empty()) return false;
+  render::Image::info(all[0], width, height);
+  return true;
 }
 
 smpl::Camera read_job_camera(const Cli& cli, bool* focal_assumed, std::string* camera_name) {
@@ -288,29 +297,44 @@ struct FitInputs {
 };
 
 // The video frame named like each keypoint frame (OpenPose's <image>_keypoints.json is
-// <image>), checked for its size without decoding it: the overlays decode one at a time.
-std::vector<std::string> find_images(const FitJob& job, const std::vector<phd::Keypoints2D>& kps, int* missing) {
+// <image>); when no name matches and the folder holds one image per keypoint frame (a COCO
+// results file's numeric image ids, say), the images in the order of their names, with a
+// note. Each is checked for its size without decoding it: the overlays decode one at a time.
+std::vector<std::string> find_images(const FitJob& job, const std::vector<phd::Keypoints2D>& kps, int* missing, std::string* note) {
   std::vector<std::string> images(kps.size());
   *missing = 0;
   if (job.images.empty() || !job.overlays) return images;
   const std::string& dir = job.images;
-  if (!nn::file_exists(dir)) throw nn::IoError(dir + ": no such folder");
+  if (!nn::is_dir(dir)) throw nn::IoError(dir + ": no such folder");
   for (size_t i = 0; i < kps.size(); ++i) {
     for (const char* ext : {".png", ".jpg", ".jpeg", ".PNG", ".JPG", ".JPEG"}) {
       const std::string p = dir + "/" + kps[i].image + ext;
-      if (!nn::file_exists(p)) continue;
-      int w = 0, h = 0;
-      render::Image::info(p, &w, &h);
-      if (w != job.K.width || h != job.K.height)
-        throw nn::IoError(p + ": the image is " + std::to_string(w) + "x" + std::to_string(h) + ", the camera says " +
-                          std::to_string(job.K.width) + "x" + std::to_string(job.K.height));
-      images[i] = p;
-      break;
+      if (nn::file_exists(p)) {
+        images[i] = p;
+        break;
+      }
     }
     *missing += images[i].empty();
   }
-  if (*missing == int(kps.size()))
-    throw nn::IoError(dir + ": no image named like the keypoint frames (looked for " + dir + "/" + kps[0].image + ".png or .jpg)");
+  if (*missing == int(kps.size())) {
+    const std::vector<std::string> all = image_files(dir);
+    if (all.size() != kps.size())
+      throw nn::IoError(dir + ": no image named like the keypoint frames (looked for " + dir + "/" + kps[0].image +
+                        ".png or .jpg), and its " + std::to_string(all.size()) + " images are not one per keypoint frame (" +
+                        std::to_string(kps.size()) + ")");
+    images = all;
+    *missing = 0;
+    *note = dir + ": no image named like the keypoint frames; its " + std::to_string(all.size()) +
+            " images taken in the order of their names, one per frame";
+  }
+  for (const std::string& p : images) {
+    if (p.empty()) continue;
+    int w = 0, h = 0;
+    render::Image::info(p, &w, &h);
+    if (w != job.K.width || h != job.K.height)
+      throw nn::IoError(p + ": the image is " + std::to_string(w) + "x" + std::to_string(h) + ", the camera says " +
+                        std::to_string(job.K.width) + "x" + std::to_string(job.K.height));
+  }
   return images;
 }
 
@@ -375,7 +399,9 @@ FitInputs load_inputs(const FitJob& job, bool quiet) {
                         "or --shape FILE");
     in.cal = in.kps[size_t(f)];
   }
-  in.images = find_images(job, in.kps, &in.missing_images);
+  std::string images_note;
+  in.images = find_images(job, in.kps, &in.missing_images, &images_note);
+  if (!quiet && !images_note.empty()) std::fprintf(stderr, "phd_fit: %s\n", images_note.c_str());
   if (!job.truth.empty()) {
     in.truth = eval::read_truth(job.truth);
     if (in.truth.frames.size() != in.kps.size())
