@@ -353,6 +353,29 @@ TEST_CASE("phd_fit pairs frames with keypoints by order when no name matches", "
   CHECK_THAT(r.message, Catch::Contains("its 3 images are not one per keypoint frame (2)"));
 }
 
+TEST_CASE("phd_fit on a video that never shows the whole body falls back to the mean shape, saying so", "[app]") {
+  const std::string dir = kRoot + "/upper_frames";
+  nn::make_dirs(dir);
+  for (int i = 0; i < 3; ++i) {  // a webcam's view: the legs (hips down) never seen
+    const phd::Keypoints2D k = phd::read_keypoints_file(demo_frame(i));
+    float kp[51];
+    std::copy(k.coco, k.coco + 51, kp);
+    for (int j = 13; j < 17; ++j) kp[j * 3] = kp[j * 3 + 1] = kp[j * 3 + 2] = 0;
+    phd::write_coco_keypoints(dir + "/" + std::to_string(i) + ".json", kp, k.bbox, k.score);
+  }
+  std::vector<std::string> a = base_args("upper", dir);
+  set_arg(a, "--calibration", "auto");
+  const app::FitResult r = app::fit_app(a, true);
+  REQUIRE(r.code == 0);
+  REQUIRE_FALSE(r.warnings.empty());
+  CHECK_THAT(r.warnings[0],
+             Catch::Contains("no frame shows the whole body") && Catch::Contains("the mean shape scaled to the given height"));
+  const json::Value res = json::Value::parse(nn::read_file(kRoot + "/upper_out/results.json"));
+  CHECK_THAT(res.at("subject").at("source").as_string(), Catch::Contains("mean shape scaled to the given height"));
+  CHECK(res.at("subject").at("height").as_number() == Approx(res.at("subject").at("given_height").as_number()).margin(0.005));
+  for (size_t f = 0; f < 3; ++f) CHECK(res.at("frames")[f].at("ok").as_bool());
+}
+
 TEST_CASE("phd_fit reads keypoints normalised to the image size as such", "[app]") {
   const std::string dir = kRoot + "/normalised_frames";
   nn::make_dirs(dir);

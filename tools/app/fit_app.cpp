@@ -286,6 +286,7 @@ struct FitInputs {
   std::vector<phd::Keypoints2D> kps;  // every frame, the subject selected (phd/data/track.h)
   std::string format_note;            // how the keypoint layout was decided
   bool normalised = false;            // the coordinates were read as shares of the image size
+  bool no_rest_frame = false;         // --calibration auto found no frame showing the whole body
   phd::TrackSummary track;
   smpl::BodyModel model;
   std::unique_ptr<phd::PointPrior> prior;
@@ -393,11 +394,8 @@ FitInputs load_inputs(const FitJob& job, bool quiet) {
   }
   if (job.shape.empty() && job.calibration == "auto") {  // the video's frame closest to a rest pose
     const int f = phd::pick_rest_frame(in.kps);
-    if (f < 0)
-      throw nn::IoError(job.keypoints +
-                        ": --calibration auto: no frame shows the whole body (every limb's keypoints); give --calibration FILE "
-                        "or --shape FILE");
-    in.cal = in.kps[size_t(f)];
+    if (f >= 0) in.cal = in.kps[size_t(f)];
+    in.no_rest_frame = f < 0;  // make_shape falls back to the mean shape (scaled to the height when given)
   }
   std::string images_note;
   in.images = find_images(job, in.kps, &in.missing_images, &images_note);
@@ -424,6 +422,15 @@ FitShape make_shape(const FitJob& job, const FitInputs& in, bool quiet) {
   if (!job.shape.empty()) {
     s.beta = read_shape_file(job.shape, model.B);
     s.subject.set("source", job.shape);
+  } else if (in.no_rest_frame) {  // e.g. a webcam's upper body: no frame to calibrate from
+    if (job.shape_dims > model.B)
+      throw UsageError("--shape-dims " + std::to_string(job.shape_dims) + ": the body model has " + std::to_string(model.B) +
+                       " components");
+    s.beta = phd::height_shape(model, job.height, job.shape_dims);
+    const std::string what = job.height > 0 ? "the mean shape scaled to the given height" : "the mean shape (no height given)";
+    s.subject.set("source", what + "; --calibration auto: no frame shows the whole body");
+    s.warnings.push_back(job.keypoints + ": --calibration auto: no frame shows the whole body (every limb's keypoints); the shape is " +
+                         what + " (give --calibration FILE or --shape FILE for the subject's own)");
   } else {
     if (job.shape_dims > model.B)
       throw UsageError("--shape-dims " + std::to_string(job.shape_dims) + ": the body model has " + std::to_string(model.B) +
