@@ -9,6 +9,7 @@
 
 #include "nn/io/io.h"
 #include "nn/io/json.h"
+#include "nn/io/npz.h"
 #include "nn/io/toml.h"
 
 namespace phd {
@@ -384,6 +385,73 @@ bool points_box(const float* xyc, int n, float box[4]) {
   return true;
 }
 
+// NumPy keypoints (.npy, or an .npz with one array or a "keypoints" one, and optionally
+// "scores" / "confidence" / "keypoint_scores"): [frames, K, 2 or 3], [frames, people, K, 2
+// or 3], or [K, 2 or 3] for one image; confidences 1 where the array has none. A point with
+// a non-finite number is absent (NumPy's way of writing a missing point); a person with none
+// present is nobody. Frames are named by their index, zero-padded to six digits.
+std::vector<RawImage> array_images(const std::string& path) {
+  npz::Array xy, conf;
+  bool has_conf = false;
+  const bool is_npz = path.size() > 4 && path.compare(path.size() - 4, 4, ".npz") == 0;
+  if (is_npz) {
+    const npz::NpzFile z = npz::NpzFile::load(path);
+    const std::vector<std::string> keys = z.keys();
+    std::string names;
+    for (const std::string& k : keys) names += (names.empty() ? "" : ", ") + k;
+    const npz::Array* a = keys.size() == 1 ? z.find(keys[0]) : nullptr;
+    for (const char* k : {"keypoints", "keypoints_2d", "kpts", "poses_2d"})
+      if (!a) a = z.find(k);
+    if (!a) bad(path, "no keypoint array: give one array, or one named \"keypoints\" (it holds " + names + ")");
+    xy = *a;
+    for (const char* k : {"scores", "confidence", "keypoint_scores"})
+      if (const npz::Array* c = z.find(k); c && !has_conf) conf = *c, has_conf = true;
+  } else {
+    xy = npz::parse_npy(nn::read_file(path), path);
+  }
+  std::vector<int64_t> sh = xy.shape;
+  if (sh.size() == 2) sh.insert(sh.begin(), 1);      // one image
+  if (sh.size() == 3) sh.insert(sh.begin() + 1, 1);  // one person per frame
+  auto shape_text = [&] {
+    std::string t;
+    for (int64_t d : xy.shape) t += (t.empty() ? "" : ", ") + std::to_string(d);
+    return "(" + t + ")";
+  };
+  if (sh.size() != 4 || (sh[3] != 2 && sh[3] != 3) || sh[2] < 1)
+    bad(path, "a keypoint array is [frames, K, 2 or 3] or [frames, people, K, 2 or 3]; this one is " + shape_text());
+  const int64_t T = sh[0], P = sh[1], K = sh[2], C = sh[3];
+  if (T * P * K > (int64_t(1) << 28)) bad(path, "the keypoint array " + shape_text() + " is too large");
+  if (has_conf && conf.numel() != T * P * K)
+    bad(path, "the confidences hold " + std::to_string(conf.numel()) + " numbers for " + std::to_string(T * P * K) + " points");
+  if (has_conf && C == 3) bad(path, "both a third coordinate and a confidence array: give one");
+  const std::vector<float> v = xy.to_f32();
+  const std::vector<float> cv = has_conf ? conf.to_f32() : std::vector<float>();
+  std::vector<RawImage> out(static_cast<size_t>(T));
+  for (int64_t t = 0; t < T; ++t) {
+    char name[32];
+    std::snprintf(name, sizeof name, "%06lld", static_cast<long long>(t));
+    out[size_t(t)].name = name;
+    out[size_t(t)].source = path + "#" + name;
+    for (int64_t p = 0; p < P; ++p) {
+      RawPerson r;
+      r.index = int(p);
+      r.xyc.assign(size_t(K) * 3, 0.f);
+      int present = 0;
+      for (int64_t k = 0; k < K; ++k) {
+        const int64_t i = (t * P + p) * K + k;
+        const float x = v[size_t(i * C)], y = v[size_t(i * C + 1)];
+        const float c = C == 3 ? v[size_t(i * C + 2)] : has_conf ? cv[size_t(i)] : 1.f;
+        if (!std::isfinite(x) || !std::isfinite(y) || !std::isfinite(c)) continue;  // absent
+        if (c < 0) bad(out[size_t(t)].source, "person " + std::to_string(p) + " point " + std::to_string(k) + " has a negative confidence");
+        r.xyc[size_t(k) * 3] = x, r.xyc[size_t(k) * 3 + 1] = y, r.xyc[size_t(k) * 3 + 2] = c;
+        present += c > 0;
+      }
+      if (present > 0) out[size_t(t)].people.push_back(std::move(r));
+    }
+  }
+  return out;
+}
+
 // The frame in the common layout; people with no confident point are dropped.
 Keypoints2D convert(const RawImage& im, KeypointFormat f) {
   const Layout& L = layout(f);
@@ -534,7 +602,10 @@ KeypointSequence read_keypoint_sequence(const std::string& path, KeypointFormat 
     files.push_back(path);
   }
   std::vector<std::vector<RawImage>> raw;
-  for (const std::string& f : files) raw.push_back(raw_images(nn::read_file(f), f));
+  for (const std::string& f : files) {
+    const std::string ext = f.size() > 4 ? f.substr(f.size() - 4) : "";
+    raw.push_back(ext == ".npy" || ext == ".npz" ? array_images(f) : raw_images(nn::read_file(f), f));
+  }
   KeypointSequence seq;
   seq.format = decide_format(raw, format, &seq.format_note);
   for (const auto& f : raw)

@@ -7,6 +7,7 @@
 #include <functional>
 
 #include "nn/io/io.h"
+#include "nn/io/npz.h"
 #include "phd/data/keypoints_io.h"
 #include "phd/data/track.h"
 #include "tests/test_util.h"
@@ -248,6 +249,62 @@ TEST_CASE("coordinates normalised to [0, 1] are told from pixels and scaled", "[
   CHECK_FALSE(normalised_coordinates(mixed));
   // Nobody seen at all: nothing to tell.
   CHECK_FALSE(normalised_coordinates({parse_keypoints("[]", "none.json")}));
+}
+
+TEST_CASE("NumPy keypoint arrays are read: .npy and .npz, one person or several, NaN as absent", "[io][keypoints]") {
+  const Body b;
+  // [3 frames, 17, 3]: the body, shifted 10 px a frame.
+  std::vector<float> v;
+  for (int t = 0; t < 3; ++t)
+    for (int k = 0; k < 51; ++k) v.push_back(b.coco[k] + (k % 3 == 0 ? 10.f * t : 0.f));
+  nn::write_file_atomic("build/test_kp/kp.npy", npz::write_npy(npz::Array::from_f32({3, 17, 3}, v)));
+  const std::vector<Keypoints2D> f = read_keypoints("build/test_kp/kp.npy");
+  REQUIRE(f.size() == 3);
+  CHECK(f[0].image == "000000");
+  CHECK(f[2].image == "000002");
+  CHECK(f[2].format == KeypointFormat::Coco17);
+  check_coco(f[0], b);
+  CHECK(f[2].coco[0] == Approx(b.coco[0] + 20));
+  // .npz: [x, y] pairs with a "scores" array beside them, one point missing as NaN, two people in frame 1.
+  std::vector<float> xy, sc;
+  for (int t = 0; t < 2; ++t)
+    for (int p = 0; p < 2; ++p)
+      for (int k = 0; k < 17; ++k) {
+        const bool nobody = t == 0 && p == 1, missing = t == 1 && p == 0 && k == 5;
+        xy.push_back(nobody || missing ? NAN : b.coco[3 * k] + 300.f * p);
+        xy.push_back(nobody || missing ? NAN : b.coco[3 * k + 1]);
+        sc.push_back(p == 1 ? 0.5f : 0.9f);
+      }
+  npz::NpzFile z;
+  z.set("keypoints", npz::Array::from_f32({2, 2, 17, 2}, xy));
+  z.set("scores", npz::Array::from_f32({2, 2, 17}, sc));
+  z.set("fps", npz::Array::from_f64({}, {30}));
+  z.save("build/test_kp/kp.npz");
+  const std::vector<Keypoints2D> g = read_keypoints("build/test_kp/kp.npz");
+  REQUIRE(g.size() == 2);
+  CHECK(g[0].people.size() == 1);  // the NaN person is nobody
+  REQUIRE(g[1].people.size() == 2);
+  CHECK(g[1].people[0].coco[5 * 3 + 2] == 0);  // the NaN point is absent
+  CHECK(g[1].people[0].coco[6 * 3 + 2] == Approx(0.9f));
+  CHECK(g[1].subject == 0);  // the more confident
+  // Bad arrays, each named.
+  nn::write_file_atomic("build/test_kp/bad_shape.npy", npz::write_npy(npz::Array::from_f32({3, 17}, std::vector<float>(51, 1.f))));
+  CHECK_THROWS_WITH(read_keypoints("build/test_kp/bad_shape.npy"),
+                    Catch::Contains("bad_shape.npy") && Catch::Contains("this one is (3, 17)"));
+  npz::NpzFile two;
+  two.set("a", npz::Array::from_f32({1, 17, 3}, std::vector<float>(51, 1.f)));
+  two.set("b", npz::Array::from_f32({1, 17, 3}, std::vector<float>(51, 1.f)));
+  two.save("build/test_kp/two.npz");
+  CHECK_THROWS_WITH(read_keypoints("build/test_kp/two.npz"), Catch::Contains("no keypoint array") && Catch::Contains("it holds a, b"));
+  npz::NpzFile both;
+  both.set("keypoints", npz::Array::from_f32({1, 17, 3}, std::vector<float>(51, 1.f)));
+  both.set("scores", npz::Array::from_f32({1, 17}, std::vector<float>(17, 1.f)));
+  both.save("build/test_kp/both.npz");
+  CHECK_THROWS_WITH(read_keypoints("build/test_kp/both.npz"), Catch::Contains("both a third coordinate and a confidence array"));
+  std::vector<float> neg(51, 1.f);
+  neg[2] = -0.5f;
+  nn::write_file_atomic("build/test_kp/neg.npy", npz::write_npy(npz::Array::from_f32({1, 17, 3}, neg)));
+  CHECK_THROWS_WITH(read_keypoints("build/test_kp/neg.npy"), Catch::Contains("neg.npy#000000") && Catch::Contains("negative confidence"));
 }
 
 TEST_CASE("the subject is tracked across frames and never swapped for a bystander", "[keypoints][track]") {

@@ -139,8 +139,9 @@ Cli fit_cli() {
           "space guided by the PointDiT point prior. Without arguments: the shipped demo (examples/demo). Many videos: "
           "phd_fit --jobs FILE [--shard I/N] [options for every job] (phd_fit --jobs FILE --help; tools/app/jobs_app.h).");
   cli.option("keypoints", "",
-             "a folder of per-frame keypoint JSON files, or one file (one image, or many: COCO results, AlphaPose, mmpose video): "
-             "COCO-17 (mmpose, ViTPose), OpenPose BODY_25 / BODY_25B / COCO-18, Halpe-26")
+             "a folder of per-frame keypoint JSON files, or one file (one image, or many: COCO results, AlphaPose, mmpose video; "
+             "or a NumPy .npy / .npz array [frames, (people,) K, 2 or 3]): COCO-17 (mmpose, ViTPose), OpenPose BODY_25 / BODY_25B / "
+             "COCO-18, Halpe-26")
       .option("keypoint-format", "auto",
               "auto (from the content; BODY_25 vs BODY_25B from the geometry), coco17, body25, body25b, coco18 or halpe26")
       .option("person-index", "",
