@@ -85,7 +85,8 @@ int run_eval(int argc, char** argv) {
       .option("weights", "weights/pointdit.safetensors", "PointDiT weights")
       .option("out", "out/eval", "output folder: results.json and report.md")
       .option("real", "",
-              "instead of --bench: real recordings DIR[,DIR...] (keypoints*/, camera.json, truth_markers_camera.json; "
+              "instead of --bench: real recordings DIR[,DIR...] (keypoints*/, camera.json or a Calib*.toml here or one folder up, "
+              "truth_markers_camera.json; "
               "optional calibration*.json, subject.json, frames/): phd_fit on each, scored against the 3D pseudo-truth")
       .option("height", "", "with --real: the person's height in metres")
       .option("weight", "", "with --real: the person's weight in kg")

@@ -28,12 +28,22 @@ std::string base_name(const std::string& path) {
   return p.substr(p.find_last_of('/') + 1);
 }
 
+// The folder's camera: camera.json, else a Calib*.toml (Pose2Sim's calibration of every
+// camera) in it or in its parent, of which phd_fit takes the camera named in the keypoint path.
+std::string camera_file(const std::string& dir) {
+  if (nn::file_exists(dir + "/camera.json")) return dir + "/camera.json";
+  for (const std::string& d : {dir, dir + "/.."})
+    for (const char* prefix : {"Calib", "calib"})
+      for (const std::string& f : entries(d, prefix))
+        if (f.size() > 5 && f.compare(f.size() - 5, 5, ".toml") == 0) return f;
+  throw nn::IoError(dir + ": no camera.json (nor a Calib*.toml here or in the folder above)");
+}
+
 // phd_fit's arguments for one folder.
 std::vector<std::string> fit_args(const RealEvalJob& job, const std::string& dir, const std::string& out) {
   const std::vector<std::string> kp = entries(dir, "keypoints");
   if (kp.empty()) throw nn::IoError(dir + ": no keypoints* folder (the detector's per-frame files)");
-  if (!nn::file_exists(dir + "/camera.json")) throw nn::IoError(dir + ": no camera.json");
-  std::vector<std::string> a = {"--keypoints", kp[0], "--camera", dir + "/camera.json", "--out", out};
+  std::vector<std::string> a = {"--keypoints", kp[0], "--camera", camera_file(dir), "--out", out};
   const std::vector<std::string> cal = entries(dir, "calibration");
   if (!cal.empty()) {
     a.insert(a.end(), {"--calibration", cal[0], "--rest", job.rest});

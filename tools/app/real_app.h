@@ -2,7 +2,8 @@
 // folder as a user would run it, then scored against the folder's 3D pseudo-truth
 // (eval/real.h). A folder holds:
 //   keypoints*/                 the detector's per-frame files, unchanged (any layout phd_fit reads)
-//   camera.json                 the intrinsics
+//   camera.json                 the intrinsics (or a Calib*.toml here or in the folder above, of
+//                               which phd_fit takes the camera named in the keypoint path)
 //   calibration*.json           optional: a rest-pose frame for SHAPify (else the mean shape)
 //   subject.json                optional: height (m) and weight (kg) (else --height / --weight)
 //   frames/                     optional: the video frames, for the overlays
