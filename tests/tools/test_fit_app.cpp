@@ -60,6 +60,14 @@ void set_arg(std::vector<std::string>& a, const std::string& key, const std::str
   a.push_back(value);
 }
 
+// The job parse_fit_job makes of `extra` followed by `rest`.
+app::FitJob job_with(const std::vector<std::string>& rest, std::vector<std::string> extra) {
+  extra.insert(extra.end(), rest.begin(), rest.end());
+  app::FitJob job;
+  REQUIRE(app::parse_fit_job(extra, job));
+  return job;
+}
+
 struct Case {
   std::string name;
   std::vector<std::string> args;
@@ -265,24 +273,18 @@ TEST_CASE("phd_fit without a camera assumes the focal length from the image size
   nn::make_dirs(kRoot + "/nocam_frames");
   render::Image(320, 240, render::Color{0, 0, 0}).save_png(kRoot + "/nocam_frames/000000.png");
   const std::vector<std::string> rest = {"--keypoints", kDemo + "/frames", "--shape", kDemo + "/truth.json", "--out", kRoot + "/nocam"};
-  auto job_with = [&](std::vector<std::string> a) {
-    a.insert(a.end(), rest.begin(), rest.end());
-    app::FitJob job;
-    REQUIRE(app::parse_fit_job(a, job));
-    return job;
-  };
-  const app::FitJob sized = job_with({"--width", "960", "--height-px", "540"});
+  const app::FitJob sized = job_with(rest, {"--width", "960", "--height-px", "540"});
   CHECK(sized.focal_assumed);
   CHECK(sized.K.fx == Approx(app::kAssumedFocalPerDiagonal * std::hypot(960.0, 540.0)));
   CHECK(sized.K.fy == sized.K.fx);
   CHECK(sized.K.cx == 479.5);
   CHECK(sized.K.cy == 269.5);
-  const app::FitJob framed = job_with({"--frames", kRoot + "/nocam_frames"});  // the size of the video's frames
+  const app::FitJob framed = job_with(rest, {"--frames", kRoot + "/nocam_frames"});  // the size of the video's frames
   CHECK(framed.focal_assumed);
   CHECK(framed.K.width == 320);
   CHECK(framed.K.height == 240);
   CHECK(framed.K.fx == Approx(0.75 * 400));
-  const app::FitJob given = job_with({"--focal", "800", "--width", "960", "--height-px", "540"});
+  const app::FitJob given = job_with(rest, {"--focal", "800", "--width", "960", "--height-px", "540"});
   CHECK_FALSE(given.focal_assumed);
   CHECK(given.K.fx == 800);
   app::FitJob none;
@@ -299,19 +301,14 @@ TEST_CASE("phd_fit takes a camera of a calibration, and the frames' size over a 
                         "[side]\nsize = [330.0, 240.0]\nmatrix = [[400.0, 0.0, 160.0], [0.0, 400.0, 120.0], [0.0, 0.0, 1.0]]\n"
                         "[front]\nsize = [320.0, 240.0]\nmatrix = [[300.0, 0.0, 160.0], [0.0, 300.0, 120.0], [0.0, 0.0, 1.0]]\n");
   const std::vector<std::string> rest = {"--keypoints", kDemo + "/frames", "--shape", kDemo + "/truth.json", "--out", kRoot + "/calib"};
-  auto job_with = [&](std::vector<std::string> a) {
-    a.insert(a.end(), rest.begin(), rest.end());
-    app::FitJob job;
-    REQUIRE(app::parse_fit_job(a, job));
-    return job;
-  };
-  const app::FitJob side = job_with({"--camera", kRoot + "/Calib.toml", "--camera-name", "side", "--frames", kRoot + "/calib_frames"});
+  const app::FitJob side =
+      job_with(rest, {"--camera", kRoot + "/Calib.toml", "--camera-name", "side", "--frames", kRoot + "/calib_frames"});
   CHECK(side.camera_name == "side");
   CHECK(side.K.fx == 400);
   CHECK(side.K.width == 320);  // the frames' size: the calibration's 330 is 10 px of padding
   CHECK(side.K.cx == 160);     // the principal point kept
   CHECK_THAT(side.size_note, Catch::Contains("the frames are 320x240, the camera says 330x240"));
-  const app::FitJob front = job_with({"--camera", kRoot + "/Calib.toml", "--camera-name", "front"});
+  const app::FitJob front = job_with(rest, {"--camera", kRoot + "/Calib.toml", "--camera-name", "front"});
   CHECK(front.K.fx == 300);
   CHECK(front.size_note.empty());
   app::FitJob bad;
