@@ -752,6 +752,8 @@ bool is_toml(const std::string& path, const std::string& text) {
 }  // namespace
 
 void check_camera(const smpl::Camera& K, const std::string& where) {
+  if (K.width < 1 || K.height < 1)
+    bad(where, "the image size must be positive, got " + std::to_string(K.width) + "x" + std::to_string(K.height));
   if (!(K.fx >= 1e-3 && K.fx <= 1e6) || !(K.fy >= 1e-3 && K.fy <= 1e6))
     bad(where, "the focal length must be in [0.001, 1e6] pixels, got " + nn::number_text(K.fx) + " / " + nn::number_text(K.fy));
   // A pinhole camera's focal length below a tenth of the image's larger side would see more

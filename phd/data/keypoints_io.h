@@ -126,9 +126,10 @@ struct CameraChoice {
   std::string name, hint;
 };
 smpl::Camera read_camera(const std::string& path, const CameraChoice& choice = {}, std::string* chosen = nullptr);
-// Throws nn::IoError ("where: ...") unless the focal lengths lie in [0.1 x the image's larger
-// side, 1e6] pixels (shorter: normalised intrinsics, or a lens past 157 degrees) and the
-// principal point within ten image sizes of the image. read_camera checks with it.
+// Throws nn::IoError ("where: ...") unless the image size is positive, the focal lengths
+// lie in [0.1 x the image's larger side, 1e6] pixels (shorter: normalised intrinsics, or a
+// lens past 157 degrees) and the principal point within ten image sizes of the image.
+// read_camera checks with it, and phd_fit with it for --focal and the assumed camera.
 void check_camera(const smpl::Camera& K, const std::string& where);
 void write_camera(const std::string& path, const smpl::Camera& K);
 // The camera file's object (results files embed it).

@@ -66,9 +66,9 @@ struct SequenceOptions {
   //   0.25: 51.7 / 104.6, 25.6 / 28.8     1: 52.6 / 105.5, 16.9 / 20.7     4: 59.7 / 119.5, 18.4 / 22.4
   //   0.5:  51.0 / 104.2, 19.1 / 22.5     2: 56.8 / 112.9, 17.2 / 21.4
   // Less smoothing of the limbs lets their per-frame noise through faster than the real
-  // motion (on the fast clip 07_12 the stage's accel, 43-48, is near the truth's own
-  // acceleration, 45-52: the per-frame fits do not see the feet's real accelerations
-  // through their noise); more costs MPJPE. 1 it is.
+  // motion (on the running clip 07_12 the stage's accel, 43-48, is near the truth's own
+  // acceleration, 45-52: the per-frame fits get the strides wrong, so there is no real leg
+  // motion to keep); more costs MPJPE. 1 it is.
   double smooth_limbs = 1;
   double lambda_depth = 10, eps_depth = 0.002;
   bool smooth = true;  // the camera-space joints' acceleration term

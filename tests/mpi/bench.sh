@@ -24,7 +24,7 @@ STEPS=${BENCH_STEPS:-20}
 # The shipped weights' configuration, read from their safetensors header's metadata.
 CONFIG=$(head -c 4096 weights/pointdit.safetensors | tr -d '\\' | grep -ao '"config":"{[^}]*}' || true)
 cfg() { echo "$CONFIG" | grep -o "\"$1\":[0-9]*" | cut -d: -f2; }
-if [ -z "$(cfg width)" ] || [ -z "$(cfg depth)" ] || [ -z "$(cfg heads)" ] || [ -z "$(cfg mlp_ratio)" ]; then
+if [ -z "$(cfg width)" ] || [ -z "$(cfg depth)" ] || [ -z "$(cfg heads)" ] || [ -z "$(cfg mlp_ratio)" ] || [ -z "$(cfg shape_dims)" ]; then
   echo "tests/mpi/bench.sh: cannot read the network configuration from weights/pointdit.safetensors" >&2
   exit 1
 fi

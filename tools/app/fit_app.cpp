@@ -255,12 +255,8 @@ smpl::Camera read_job_camera(const Cli& cli, bool* focal_assumed, std::string* c
     K.cx = 0.5 * (K.width - 1);
     K.cy = 0.5 * (K.height - 1);
   }
-  if (!(K.fx > 0) || !(K.fy > 0) || !std::isfinite(K.fx) || !std::isfinite(K.fy))
-    throw nn::IoError((cli.str("camera").empty() ? std::string("--focal") : cli.str("camera")) + ": the focal length must be positive");
-  if (K.width <= 0 || K.height <= 0)
-    throw nn::IoError((cli.str("camera").empty() ? std::string("--width/--height-px") : cli.str("camera")) +
-                      ": the image size must be positive");
-  if (cli.str("camera").empty()) phd::check_camera(K, "--focal");  // a file's camera is checked as it is read
+  // A file's camera is checked as it is read; the others here, by the same rules.
+  if (cli.str("camera").empty()) phd::check_camera(K, *focal_assumed ? "the assumed camera" : "--focal");
   return K;
 }
 
