@@ -348,6 +348,20 @@ TEST_CASE("phd_fit pairs frames with keypoints by order when no name matches", "
   const app::FitResult r = app::fit_app(a, true);
   CHECK(r.code == 1);
   CHECK_THAT(r.message, Catch::Contains("its 3 images are not one per keypoint frame (2)"));
+  // Named like the keypoint frames, in any case of the extension: matched by name, whatever
+  // else the folder holds.
+  const std::string named = kRoot + "/case_frames";
+  nn::remove_tree(named);
+  nn::make_dirs(named);
+  render::Image(960, 540, render::Color{200, 0, 0}).save_png(named + "/1.Png");
+  render::Image(960, 540, render::Color{0, 200, 0}).save_png(named + "/2.PNG");
+  render::Image(960, 540, render::Color{0, 0, 0}).save_png(named + "/thumbnail.png");
+  set_arg(a, "--frames", named);
+  const app::FitResult m = app::fit_app(a, true);
+  INFO(m.message);
+  REQUIRE(m.code == 0);
+  CHECK(int(render::Image::load(kRoot + "/by_order_out/overlays/1.png").at(950, 530).r) > 150);
+  CHECK(int(render::Image::load(kRoot + "/by_order_out/overlays/2.png").at(950, 530).g) > 150);
 }
 
 TEST_CASE("phd_fit on a video that never shows the whole body falls back to the mean shape, saying so", "[app]") {

@@ -8,6 +8,7 @@
 #include <cmath>
 #include <cstdio>
 #include <limits>
+#include <map>
 #include <memory>
 
 #include "eval/benchmark.h"
@@ -304,18 +305,21 @@ std::vector<std::string> find_images(const FitJob& job, const std::vector<phd::K
   if (job.images.empty() || !job.overlays) return images;
   const std::string& dir = job.images;
   if (!nn::is_dir(dir)) throw nn::IoError(dir + ": no such folder");
+  // Each image under its name without the extension (any case of .png, .jpg, .jpeg) and
+  // under its whole name: a frame's name may come with its extension (a COCO file_name).
+  const std::vector<std::string> all = image_files(dir);
+  std::map<std::string, std::string> by_name;
+  for (const std::string& p : all) {
+    const std::string name = p.substr(dir.size() + 1);
+    by_name.emplace(name, p);
+    by_name.emplace(name.substr(0, name.rfind('.')), p);
+  }
   for (size_t i = 0; i < kps.size(); ++i) {
-    for (const char* ext : {".png", ".jpg", ".jpeg", ".PNG", ".JPG", ".JPEG"}) {
-      const std::string p = dir + "/" + kps[i].image + ext;
-      if (nn::file_exists(p)) {
-        images[i] = p;
-        break;
-      }
-    }
+    const auto it = by_name.find(kps[i].image);
+    if (it != by_name.end()) images[i] = it->second;
     *missing += images[i].empty();
   }
   if (*missing == int(kps.size())) {
-    const std::vector<std::string> all = image_files(dir);
     if (all.size() != kps.size())
       throw nn::IoError(dir + ": no image named like the keypoint frames (looked for " + dir + "/" + kps[0].image +
                         ".png or .jpg), and its " + std::to_string(all.size()) + " images are not one per keypoint frame (" +
