@@ -77,26 +77,102 @@ Person merged(const Person& a, const Person& b) {
   return m;
 }
 
-// The candidate of frame f that continues ref, or -1; a merged pair is appended to f.people.
-int follow(Keypoints2D& f, const Person& ref, int gap, const TrackOptions& opt) {
-  int best = -1;
-  double best_cost = INFINITY;
-  const double max_d = opt.max_distance * (1 + opt.widen_per_frame * std::max(0, gap - 1));
-  for (size_t i = 0; i < f.people.size(); ++i) {
-    const double cost = continuation_cost(ref, f.people[i], max_d, opt);
-    if (cost < best_cost) best_cost = cost, best = int(i);
+// A person followed from frame to frame: the subject or someone else in view. `vx, vy`: the
+// box centre's motion per frame between its last two sightings (0 after one).
+struct Track {
+  Person last;
+  int last_seen = 0;
+  double vx = 0, vy = 0;
+};
+
+// Where t's person is expected `gap` frames after it was last seen: its points and box moved
+// by its motion, for at most kPredictFrames frames (a person who stops does not fly on).
+constexpr int kPredictFrames = 3;
+Person predicted(const Track& t, int gap) {
+  Person p = t.last;
+  const double n = std::min(gap, kPredictFrames);
+  const float dx = float(t.vx * n), dy = float(t.vy * n);
+  for (int k = 0; k < smpl::kCocoKeypoints; ++k) p.coco[3 * k] += dx, p.coco[3 * k + 1] += dy;
+  p.bbox[0] += dx, p.bbox[1] += dy;
+  return p;
+}
+
+void update(Track& t, const Person& p, int frame) {
+  const int gap = frame - t.last_seen;
+  t.vx = (p.bbox[0] + 0.5 * p.bbox[2] - t.last.bbox[0] - 0.5 * t.last.bbox[2]) / gap;
+  t.vy = (p.bbox[1] + 0.5 * p.bbox[3] - t.last.bbox[1] - 0.5 * t.last.bbox[3]) / gap;
+  t.last = p;
+  t.last_seen = frame;
+}
+
+// The tolerance on the keypoint distance after `gap` frames unseen.
+double max_distance(int gap, const TrackOptions& opt) { return opt.max_distance * (1 + opt.widen_per_frame * std::max(0, gap - 1)); }
+
+// A candidate within this much cost of another track's claim on it could be either person.
+constexpr double kAmbiguous = 0.15;
+// A detection overlapping the subject's box by more than this is the subject's again.
+constexpr double kDuplicateIou = 0.5;
+// Others' tracks unseen for longer than this are forgotten.
+constexpr int kForgetFrames = 30;
+
+// Frame f's candidates given to the tracks (tracks[0] the subject): the pair of least cost
+// first, each track and candidate at most once (ties to the lower indices: deterministic).
+// Returns the subject's candidate, or -1 when it has none, or when the candidate it took
+// continues another track nearly as well (a bystander crossing in front of the subject: no
+// frame can tell them apart, so neither is taken as the subject). A merged pair of the
+// unclaimed candidates may continue the subject (appended to f.people).
+int associate(Keypoints2D& f, std::vector<Track>& tracks, int frame, const TrackOptions& opt) {
+  const size_t nt = tracks.size(), nc = f.people.size();
+  std::vector<double> cost(nt * nc, INFINITY);
+  for (size_t t = 0; t < nt; ++t) {
+    const int gap = frame - tracks[t].last_seen;
+    const Person ref = predicted(tracks[t], gap);
+    for (size_t c = 0; c < nc; ++c) cost[t * nc + c] = continuation_cost(ref, f.people[c], max_distance(gap, opt), opt);
   }
-  if (best >= 0) return best;
-  Person best_pair;
-  for (size_t i = 0; i < f.people.size(); ++i)
-    for (size_t j = i + 1; j < f.people.size(); ++j) {
-      const Person m = merged(f.people[i], f.people[j]);
-      const double cost = continuation_cost(ref, m, max_d, opt);
-      if (cost < best_cost) best_cost = cost, best_pair = m, best = 0;
+  std::vector<int> of_track(nt, -1), of_candidate(nc, -1);
+  for (;;) {
+    size_t bt = 0, bc = 0;
+    double best = INFINITY;
+    for (size_t t = 0; t < nt; ++t)
+      for (size_t c = 0; c < nc; ++c)
+        if (of_track[t] < 0 && of_candidate[c] < 0 && cost[t * nc + c] < best) best = cost[t * nc + c], bt = t, bc = c;
+    if (!(best < INFINITY)) break;
+    of_track[bt] = int(bc), of_candidate[bc] = int(bt);
+  }
+  int subject = of_track.empty() ? -1 : of_track[0];
+  if (subject >= 0)
+    for (size_t t = 1; t < nt; ++t)
+      if (frame - tracks[t].last_seen <= kPredictFrames && cost[t * nc + size_t(subject)] < cost[size_t(subject)] + kAmbiguous)
+        subject = -1;
+  if (subject < 0 && of_track[0] < 0 && nt > 0) {
+    // Two unclaimed detections of one body split in two (upper and lower half, say).
+    const int gap = frame - tracks[0].last_seen;
+    const Person ref = predicted(tracks[0], gap);
+    double best = INFINITY;
+    Person pair;
+    for (size_t i = 0; i < nc; ++i)
+      for (size_t j = i + 1; j < nc; ++j) {
+        if (of_candidate[i] >= 0 || of_candidate[j] >= 0) continue;
+        const Person m = merged(f.people[i], f.people[j]);
+        const double c = continuation_cost(ref, m, max_distance(gap, opt), opt);
+        if (c < best) best = c, pair = m;
+      }
+    if (best < INFINITY) {
+      f.people.push_back(pair);
+      of_candidate.push_back(0);
+      subject = int(f.people.size()) - 1;
     }
-  if (best < 0) return -1;
-  f.people.push_back(best_pair);
-  return int(f.people.size()) - 1;
+  }
+  // Every track that took a candidate moves on (the subject's only when taken as such);
+  // candidates nobody claimed start tracks of their own, but for a second detection of the
+  // subject (a detector's duplicate, or part of the body) on the subject's box.
+  for (size_t t = 0; t < nt; ++t)
+    if (of_track[t] >= 0 && (t > 0 || subject == of_track[0])) update(tracks[t], f.people[size_t(of_track[t])], frame);
+  if (subject >= 0 && subject != of_track[0]) update(tracks[0], f.people[size_t(subject)], frame);
+  for (size_t c = 0; c < nc; ++c)
+    if (of_candidate[c] < 0 && !(box_iou(f.people[c].bbox, tracks[0].last.bbox) > kDuplicateIou))
+      tracks.push_back(Track{f.people[c], frame});
+  return subject;
 }
 
 }  // namespace
@@ -118,18 +194,20 @@ TrackSummary track_subject(std::vector<Keypoints2D>& frames, const TrackOptions&
     throw std::invalid_argument(opt.person_index >= 0 ? "--person-index " + std::to_string(opt.person_index) + ": no frame has that person"
                                                       : std::string("--person-box: no person overlaps it in any frame"));
   if (s.first < 0) return s;
-  Person ref = frames[f].people[size_t(s.chosen)];
-  int last_seen = int(f);
+  std::vector<Track> tracks{Track{frames[f].people[size_t(s.chosen)], int(f)}};
+  for (size_t i = 0; i < frames[f].people.size(); ++i)
+    if (int(i) != s.chosen && !(box_iou(frames[f].people[i].bbox, tracks[0].last.bbox) > kDuplicateIou))
+      tracks.push_back(Track{frames[f].people[i], int(f)});
   for (++f; f < frames.size(); ++f) {
-    const int c = follow(frames[f], ref, int(f) - last_seen, opt);
+    const int c = associate(frames[f], tracks, int(f), opt);
     frames[f].select(c);
-    if (c >= 0) {
-      ref = frames[f].people[size_t(c)];
-      last_seen = int(f);
-    } else if (!frames[f].people.empty()) {
+    if (c < 0 && !frames[f].people.empty()) {
       s.lost[f] = true;
       ++s.lost_frames;
     }
+    // Forget the others' tracks long unseen (the subject's is kept, its tolerance widening).
+    tracks.erase(std::remove_if(tracks.begin() + 1, tracks.end(), [&](const Track& t) { return int(f) - t.last_seen > kForgetFrames; }),
+                 tracks.end());
   }
   return s;
 }

@@ -2,14 +2,21 @@
 //
 // The subject is chosen once, in the first frame with anyone in it: the person given by
 // --person-index (its place in the file) or --person-box (the most overlapping), else the
-// most confident and largest (score x box height). In every later frame it is the
-// candidate that overlaps the last seen subject's box (IoU) or lies close to its keypoints
-// (mean distance over the points seen in both, as a share of the box diagonal), with a box
-// of similar height; the tolerance widens slowly with the frames since it was last seen.
-// When no single candidate qualifies, two candidates merged (a body the detector split in
-// two, upper and lower half) may: the merged person is appended to the frame's people.
-// A frame where no candidate qualifies has no subject (flagged subject_lost by the
-// caller): the subject is never swapped for a bystander. Deterministic, one pass.
+// most confident and largest (score x box height). From then on every person in view is
+// followed (the subject and the others, each a track): in every later frame the candidates
+// go to the tracks that they continue best, the pair of least cost first, where a candidate
+// continues a track when it overlaps the box where that person is expected (its last box
+// moved by its motion per frame, for at most 3 frames) by IoU or lies close to its
+// keypoints (mean distance over the points seen in both, as a share of the box diagonal),
+// with a box of similar height; the subject's tolerance widens slowly with the frames since
+// it was last seen. So a bystander walking in front of the subject keeps its own track and
+// is not taken for the subject, and when both stand at one place (a candidate that
+// continues another recent track nearly as well) the frame has no subject. When no single
+// candidate continues the subject, two unclaimed ones merged (a body the detector split in
+// two, upper and lower half) may: the merged person is appended to the frame's people. A
+// second detection on the subject's box starts no track of its own. A frame where no
+// candidate qualifies has no subject (flagged subject_lost by the caller): the subject is
+// never swapped for a bystander. Deterministic, one pass.
 #pragma once
 
 #include <string>

@@ -356,6 +356,70 @@ TEST_CASE("the subject is tracked across frames and never swapped for a bystande
   CHECK_THROWS_WITH(track_subject(copy, nobody), Catch::Contains("--person-index 7"));
 }
 
+TEST_CASE("a bystander crossing the subject is never taken for the subject", "[keypoints][track]") {
+  // Each case: frames of people at these x offsets (the same body); the subject is the first
+  // person of frame 0. Per frame the subject's expected offset, or kNone where no frame can
+  // tell it (only the bystander seen, or both at one place): then no subject at all.
+  const float kNone = 1e9f;
+  struct Case {
+    const char* name;
+    std::vector<std::vector<float>> people;
+    std::vector<float> subject;
+  };
+  std::vector<Case> cases;
+  {
+    // The subject stands still; a bystander walks across in front of it, hiding it in frames 4-6.
+    Case c{"occlusion by a passer-by", {}, {}};
+    for (int f = 0; f <= 10; ++f) {
+      const float passer = -500.f + 100.f * f;
+      const bool hidden = std::fabs(passer) <= 100;
+      // After the occlusion the passer-by comes first in the file.
+      c.people.push_back(hidden ? std::vector<float>{passer} : f > 6 ? std::vector<float>{passer, 0.f} : std::vector<float>{0.f, passer});
+      c.subject.push_back(hidden ? kNone : 0.f);
+    }
+    cases.push_back(c);
+  }
+  {
+    // Two people walking towards each other, both always seen, crossing at frame 5.
+    Case c{"two people crossing", {}, {}};
+    for (int f = 0; f <= 10; ++f) {
+      const float a = -400.f + 80.f * f, b = 400.f - 80.f * f;
+      c.people.push_back(f < 5 ? std::vector<float>{a, b} : std::vector<float>{b, a});  // the file's order changes too
+      c.subject.push_back(f == 5 ? kNone : a);
+    }
+    cases.push_back(c);
+  }
+  {
+    // A detector's duplicate of the subject (5 px off) in every frame: still the subject.
+    Case c{"a duplicate detection", {}, {}};
+    for (int f = 0; f <= 5; ++f) {
+      c.people.push_back({20.f * f, 20.f * f + 5, -400});
+      c.subject.push_back(20.f * f);
+    }
+    cases.push_back(c);
+  }
+  for (const Case& c : cases) {
+    INFO(c.name);
+    std::vector<Keypoints2D> frames;
+    for (size_t f = 0; f < c.people.size(); ++f) {
+      std::string text;
+      for (float dx : c.people[f])
+        text += (text.empty() ? "" : ", ") + std::string("{\"keypoints\": ") + coco17(Body(dx)) + ", \"score\": 0.9}";
+      frames.push_back(parse_keypoints("[" + text + "]", "f" + std::to_string(f)));
+    }
+    track_subject(frames);
+    for (size_t f = 0; f < frames.size(); ++f) {
+      INFO("frame " << f);
+      if (c.subject[f] == kNone) {
+        CHECK(frames[f].subject == -1);
+      } else {
+        REQUIRE(frames[f].subject >= 0);
+        CHECK(frames[f].coco[0] == Approx(500 + c.subject[f]));
+      }
+    }
+  }
+}
+
 TEST_CASE("the real Pose2Sim BODY_25B folders are read and tracked to the subject", "[keypoints][track][real]") {
   const std::string shared = testutil::shared_data();
   if (shared.empty() || !nn::file_exists(shared + "/real/pose2sim_balancing/cam01/keypoints_body25b")) {
