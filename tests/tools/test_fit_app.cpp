@@ -387,6 +387,30 @@ TEST_CASE("phd_fit on a video that never shows the whole body falls back to the 
   for (size_t f = 0; f < 3; ++f) CHECK(res.at("frames")[f].at("ok").as_bool());
 }
 
+TEST_CASE("phd_fit warns when many keypoints lie outside the camera's image", "[app]") {
+  // The demo's 960 x 540 keypoints (the person at x 445-490 px) with a smaller portrait
+  // camera: every keypoint lies right of its 300 px width.
+  const std::string cam = kRoot + "/portrait_camera.json";
+  nn::write_file_atomic(cam, "{\"width\": 300, \"height\": 400, \"fx\": 743, \"fy\": 743, \"cx\": 150, \"cy\": 200}");
+  std::vector<std::string> a = base_args("portrait", frames_dir("portrait"));
+  set_arg(a, "--camera", cam);
+  const app::FitResult r = app::fit_app(a, true);
+  REQUIRE(r.code == 0);  // a warning, never an error: keypoints of a crop in a larger image's pixels are real too
+  const std::string all = [&] {
+    std::string t;
+    for (const std::string& w : r.warnings) t += w + "\n";
+    return t;
+  }();
+  CHECK_THAT(all, Catch::Contains("confident keypoints lie outside the camera's 300x400 image") && Catch::Contains("far beyond it"));
+  const json::Value res = json::Value::parse(nn::read_file(kRoot + "/portrait_out/results.json"));
+  CHECK_THAT(res.at("keypoints").at("outside_image").as_string(), Catch::Contains("300x400"));
+  // The demo's own camera: no such warning.
+  std::vector<std::string> b = base_args("landscape", frames_dir("landscape"));
+  REQUIRE(app::fit_app(b, true).code == 0);
+  const json::Value ok = json::Value::parse(nn::read_file(kRoot + "/landscape_out/results.json"));
+  CHECK(ok.at("keypoints").at("outside_image").as_string().empty());
+}
+
 TEST_CASE("phd_fit reads keypoints normalised to the image size as such", "[app]") {
   const std::string dir = kRoot + "/normalised_frames";
   nn::make_dirs(dir);

@@ -285,6 +285,7 @@ struct FitInputs {
   std::string format_note;            // how the keypoint layout was decided
   bool normalised = false;            // the coordinates were read as shares of the image size
   bool no_rest_frame = false;         // --calibration auto found no frame showing the whole body
+  std::string image_note;             // a warning: many keypoints outside the camera's image
   phd::TrackSummary track;
   smpl::BodyModel model;
   std::unique_ptr<phd::PointPrior> prior;
@@ -353,6 +354,44 @@ phd::Keypoints2D read_calibration(const FitJob& job, phd::KeypointFormat video) 
   }
 }
 
+// Detectors place keypoints inside the image they saw (a few beyond its edge, for a limb
+// the edge cut off). When more than 1 in 20 of the confident ones lie beyond it by more than
+// 2 % of its side, the camera may not be this video's (a portrait video with a landscape
+// camera, say: the principal point is then elsewhere too, and the fit puts the body metres
+// from where the video shows it), or limbs are out of view: a warning (returned). Never an
+// error: a crop's keypoints in the full image's coordinates are as real.
+std::string check_keypoints_in_image(const std::vector<phd::Keypoints2D>& frames, const smpl::Camera& K, const std::string& source) {
+  int seen = 0, far = 0, beyond = 0;
+  double x_lo = INFINITY, x_hi = -INFINITY, y_lo = INFINITY, y_hi = -INFINITY;
+  auto outside = [&](const float* p, double margin) {
+    const double mx = margin * K.width, my = margin * K.height;
+    return p[0] < -mx || p[0] > K.width + mx || p[1] < -my || p[1] > K.height + my;
+  };
+  auto count = [&](const float* pts, int n) {
+    for (int k = 0; k < n; ++k) {
+      const float* p = pts + 3 * k;
+      if (!(p[2] >= 0.3f) || !std::isfinite(p[0]) || !std::isfinite(p[1])) continue;  // the confident ones
+      ++seen;
+      x_lo = std::min(x_lo, double(p[0])), x_hi = std::max(x_hi, double(p[0]));
+      y_lo = std::min(y_lo, double(p[1])), y_hi = std::max(y_hi, double(p[1]));
+      far += outside(p, 0.1);
+      beyond += outside(p, 0.02);
+    }
+  };
+  for (const phd::Keypoints2D& f : frames)
+    for (const phd::Person& p : f.people) count(p.coco, smpl::kCocoKeypoints), count(p.feet, phd::kFeet);
+  if (seen < 10 || beyond * 20 <= seen) return "";
+  char buf[400];
+  std::snprintf(buf, sizeof buf,
+                ": %d of the %d confident keypoints lie outside the camera's %dx%d image (they span x %.0f to %.0f, y %.0f to %.0f px)",
+                beyond, seen, K.width, K.height, x_lo, x_hi, y_lo, y_hi);
+  if (far * 10 > seen)
+    return source + buf +
+           ", far beyond it: the camera is not this video's (width and height swapped, a portrait video with a landscape camera?), "
+           "or the keypoints are not in its pixels; the depths and positions are off if so";
+  return source + buf + ": is the camera this video's (width and height swapped?), or are limbs out of view?";
+}
+
 FitInputs load_inputs(const FitJob& job, bool quiet) {
   FitInputs in;
   phd::KeypointSequence seq = phd::read_keypoint_sequence(job.keypoints, job.format);
@@ -367,6 +406,7 @@ FitInputs load_inputs(const FitJob& job, bool quiet) {
       std::fprintf(stderr, "phd_fit: %s: every keypoint lies in [0, 1] x [0, 1]: read as normalised, scaled by the image size %dx%d\n",
                    job.keypoints.c_str(), job.K.width, job.K.height);
   }
+  in.image_note = check_keypoints_in_image(in.kps, job.K, job.keypoints);
   if (!quiet && !job.size_note.empty()) std::fprintf(stderr, "phd_fit: %s\n", job.size_note.c_str());
   if (!quiet && !job.camera_name.empty())
     std::fprintf(stderr, "phd_fit: camera %s of %s\n", job.camera_name.c_str(), job.camera_file.c_str());
@@ -392,6 +432,7 @@ FitInputs load_inputs(const FitJob& job, bool quiet) {
       phd::scale_coordinates(cal, job.K.width, job.K.height);
       in.cal = cal[0];
     }
+    if (in.image_note.empty()) in.image_note = check_keypoints_in_image(cal, job.K, job.calibration);
   }
   if (job.shape.empty() && job.calibration == "auto") {  // the video's frame closest to a rest pose
     const int f = phd::pick_rest_frame(in.kps);
@@ -655,6 +696,7 @@ json::Value results_json(const FitJob& job, const FitInputs& in, const FitShape&
   json::Value kp = json::Value::object();
   kp.set("layout", in.format_note);
   kp.set("normalised_coordinates", in.normalised);
+  kp.set("outside_image", in.image_note);  // "": the confident keypoints lie in the camera's image
   kp.set("subject_chosen_in_frame", in.track.first);
   kp.set("subject_lost_frames", in.track.lost_frames);
   results.set("keypoints", kp);
@@ -789,6 +831,7 @@ void collect_warnings(const FitInputs& in, const FitRun& run, std::vector<std::s
     ++listed;
   }
   if (more) out.push_back("... and " + std::to_string(more) + " more flagged frames (results.json lists every frame's flags)");
+  if (!in.image_note.empty()) out.push_back(in.image_note);
   if (in.missing_images) out.push_back(std::to_string(in.missing_images) + " frames have no image in the --frames folder (drawn on grey)");
 }
 
