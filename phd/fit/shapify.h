@@ -53,8 +53,14 @@ struct ShapifyOptions {
   double poor_share = 0.02;
   // Every rate follows a cosine from 1x down to lr_final x over the iterations (1 = constant).
   double lr_final = 0.01;
-  // lambda_beta, lambda_h, lambda_w with and without measurements.
-  double with_measurements[3] = {0.1, 100, 10};
+  // lambda_beta, lambda_h, lambda_w with and without measurements (h in metres, w in kg).
+  // The paper's lambda_h is 100: against lambda_w 10, one kilogram then costs as much as
+  // 10 cm, and both terms are L1, so where the keypoints favour another build the fit keeps
+  // the weight and gives up the height (on the real Pose2Sim rest frame: 1.72 m and 120 kg
+  // given, 1.81 m fitted; 1.50 m and 100 kg, 1.74 m). At 1000 (1 cm as much as 1 kg) every
+  // such pair is met to the centimetre and the kilogram, with the same keypoint error
+  // (10.9 px against 10.6 for the subject's own 1.72 m and 70 kg).
+  double with_measurements[3] = {0.1, 1000, 10};
   double without_measurements[3] = {1, 1, 1};
 };
 
