@@ -168,6 +168,15 @@ TEST_CASE("phd_fit reports every bad input clearly and writes nothing", "[app]")
     cases.push_back({"--init of 1e300", a, 1, {"huge_init.json", "[-100, 100]"}});
   }
   {
+    // A JSON file that is no init file (a camera file given by mistake): the file named, and what an init file holds.
+    std::vector<std::string> a = base_args("init_camera", good);
+    set_arg(a, "--init", kDemo + "/camera.json");
+    cases.push_back({"--init of a camera file", a, 1, {"camera.json: not an init file", "JSON list of per-frame poses"}});
+    nn::write_file_atomic(kRoot + "/keyless_init.json", "{\"frames\": [{\"phi\": [0, 0, 0]}, {}]}");
+    set_arg(a, "--init", kRoot + "/keyless_init.json");
+    cases.push_back({"--init frame without theta", a, 1, {"keyless_init.json: frame 0", "\"theta\""}});
+  }
+  {
     std::vector<std::string> a = base_args("truth", good);  // 2 keypoint frames, the demo's truth has 48
     set_arg(a, "--truth", kDemo + "/truth.json");
     cases.push_back({"--truth of another length", a, 1, {"truth.json", "48 truth frames for 2"}});

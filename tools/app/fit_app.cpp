@@ -68,31 +68,43 @@ std::vector<double> read_shape_file(const std::string& path, int model_b) {
 }
 
 // The external initialisation: a JSON list (one per frame) or {"frames": [...]}, each
-// {"theta": [69], "phi": [3]} or {"pose": [72]}.
+// {"theta": [69], "phi": [3]} or {"pose": [72]}. Any other JSON (a camera file given by
+// mistake, say) is an error naming the file and what an init file holds.
 std::vector<std::vector<double>> read_init_file(const std::string& path, size_t frames) {
   const json::Value v = json::Value::parse(nn::read_file(path), path);
-  const json::Value& list = v.is_array() ? v : v.at("frames");
+  const char* const expected =
+      "an init file is a JSON list of per-frame poses or {\"frames\": [...]}, each {\"phi\", \"theta\"} or {\"pose\"}";
+  const json::Value* frames_member = v.is_object() ? v.find("frames") : nullptr;
+  if (!v.is_array() && !(frames_member && frames_member->is_array()))
+    throw nn::IoError(path + ": not an init file (" + (v.is_object() ? "no \"frames\" list" : std::string("not a list")) + "; " + expected +
+                      ")");
+  const json::Value& list = v.is_array() ? v : *frames_member;
   if (list.size() != frames)
     throw nn::IoError(path + ": " + std::to_string(list.size()) + " initial poses for " + std::to_string(frames) + " frames");
   std::vector<std::vector<double>> out;
   for (size_t i = 0; i < list.size(); ++i) {
     const json::Value& f = list[i];
+    const std::string where = path + ": frame " + std::to_string(i);
     std::vector<double> pose;
     auto append = [&](const json::Value& a, size_t n, const char* what) {
-      if (!a.is_array() || a.size() != n)
-        throw nn::IoError(path + ": frame " + std::to_string(i) + ": " + what + " must have " + std::to_string(n) + " numbers");
+      if (!a.is_array() || a.size() != n) throw nn::IoError(where + ": " + what + " must have " + std::to_string(n) + " numbers");
       for (const json::Value& x : a.elements()) {
         // Axis-angle radians: anything beyond +-100 is no rotation anyone meant (and 1e300 is inf as a float).
         if (!x.is_number() || !(std::fabs(x.as_number()) <= 100))
-          throw nn::IoError(path + ": frame " + std::to_string(i) + ": " + what + " must hold finite numbers in [-100, 100]");
+          throw nn::IoError(where + ": " + what + " must hold finite numbers in [-100, 100]");
         pose.push_back(x.as_number());
       }
     };
-    if (const json::Value* p = f.find("pose")) {
+    const json::Value* p = f.is_object() ? f.find("pose") : nullptr;
+    const json::Value* phi = f.is_object() ? f.find("phi") : nullptr;
+    const json::Value* theta = f.is_object() ? f.find("theta") : nullptr;
+    if (p) {
       append(*p, 72, "pose");
+    } else if (phi && theta) {
+      append(*phi, 3, "phi");
+      append(*theta, 69, "theta");
     } else {
-      append(f.at("phi"), 3, "phi");
-      append(f.at("theta"), 69, "theta");
+      throw nn::IoError(where + ": neither \"pose\" nor both \"phi\" and \"theta\" (" + expected + ")");
     }
     out.push_back(pose);
   }
