@@ -20,6 +20,17 @@ TEST_CASE("an exception becomes the program's exit status and one message", "[ap
     CHECK(f.code == 2);
     CHECK(f.message == "--x is bad (see phd_test --help)");
   }
+  // Cli's unknown-option message points at --help already: the hint is not added twice.
+  try {
+    app::Cli cli("phd_test", "test");
+    std::vector<char*> argv = {const_cast<char*>("phd_test"), const_cast<char*>("--#")};
+    cli.parse(int(argv.size()), argv.data());
+    FAIL("no UsageError");
+  } catch (const std::exception&) {
+    const app::Failure f = app::current_failure(" (see phd_test --help)");
+    CHECK(f.code == 2);
+    CHECK(f.message == "unknown option --# (see phd_test --help)");
+  }
   try {
     throw std::runtime_error("broken");
   } catch (const std::exception&) {

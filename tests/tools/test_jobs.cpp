@@ -120,6 +120,17 @@ TEST_CASE("phd_fit --jobs: a bad jobs file is refused with the file, the line an
   const std::vector<JobLine> j = read_jobs(kRoot + "/jobs_ok.txt");
   REQUIRE(j.size() == 1);
   CHECK(j[0].args == std::vector<std::string>{"--keypoints", "a b", "--strict", "--out", "o1"});
+  // A trailing comment (a '#' starting a word) is no option; a '#' inside a word or quotes is
+  // kept; a UTF-8 byte-order mark is no part of the first key.
+  nn::write_file_atomic(kRoot + "/jobs_comments.txt",
+                        "\xEF\xBB\xBFkeypoints=k out=o1 # the first video\n"
+                        "  # an indented comment\n"
+                        "keypoints=k#2 camera=\"c #1.json\" out=o2\t#tab then comment strict\n");
+  const std::vector<JobLine> c = read_jobs(kRoot + "/jobs_comments.txt");
+  REQUIRE(c.size() == 2);
+  CHECK(c[0].args == std::vector<std::string>{"--keypoints", "k", "--out", "o1"});
+  CHECK(c[1].args == std::vector<std::string>{"--keypoints", "k#2", "--camera", "c #1.json", "--out", "o2"});
+  CHECK(c[1].line == 3);
   CHECK(jobs_main({"--jobs", kRoot + "/jobs_ok.txt", "--shard", "2/2"}) == 2);
   CHECK(jobs_main({"--jobs", kRoot + "/jobs_ok.txt", "--out", "x"}) == 2);
   CHECK(jobs_main({"--shard", "0/2"}) == 2);

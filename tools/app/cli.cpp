@@ -122,7 +122,10 @@ Failure current_failure(const std::string& usage_hint) {
   try {
     throw;
   } catch (const UsageError& e) {
-    return {2, e.what() + usage_hint};
+    // A message that points at --help already (Cli's "unknown option --x (see phd_fit
+    // --help)") gets no second pointer.
+    const std::string m = e.what();
+    return {2, m.find(" --help)") != std::string::npos ? m : m + usage_hint};
   } catch (const std::exception& e) {
     return {1, e.what()};
   }

@@ -67,7 +67,8 @@ class Cli {
 };
 
 // How the programs end on an exception: a UsageError is bad usage (status 2, its message
-// followed by usage_hint), any other exception a failure (status 1, its message).
+// followed by usage_hint unless it points at --help already), any other exception a failure
+// (status 1, its message).
 struct Failure {
   int code;
   std::string message;

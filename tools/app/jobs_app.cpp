@@ -26,12 +26,16 @@ namespace app {
 
 namespace {
 
-// One line's tokens: split at blanks outside double quotes, the quotes removed.
+// One line's tokens: split at blanks outside double quotes, the quotes removed; a '#' that
+// starts a token (at the line's start or after a blank, outside quotes) begins a comment
+// running to the end of the line ("out=fits/a  # the first video"), while one inside a
+// token or quotes is kept (out=take#2).
 std::vector<std::string> tokens_of(const std::string& line, const std::string& where) {
   std::vector<std::string> out;
   std::string cur;
   bool quoted = false, any = false;
   for (char c : line) {
+    if (c == '#' && !quoted && !any) break;
     if (c == '"') {
       quoted = !quoted;
       any = true;
@@ -224,8 +228,9 @@ const char* kJobsHelp =
     "  keypoints=vids/a/kp camera=vids/a/camera.json calibration=vids/a/rest.json height=1.80 out=fits/a\n"
     "  keypoints=vids/b/kp focal=1450 width=1920 height-px=1080 shape=people/b.json strict out=fits/b\n"
     "A line holds phd_fit's options as key=value (a switch: its name alone; a value with spaces in double\n"
-    "quotes); keypoints= and out= are required; blank lines and lines starting with # are skipped. Options\n"
-    "given beside --jobs go to every job, before its own (a job's own wins). Jobs are\n"
+    "quotes); keypoints= and out= are required; a # starting a word begins a comment to the end of the line,\n"
+    "and blank lines are skipped. Options given beside --jobs go to every job, before its own (a job's\n"
+    "own wins). Jobs are\n"
     "numbered 0, 1, ... in file order; --shard I/N (default 0/1) runs those whose number is I modulo N\n"
     "(Slurm: --shard $SLURM_ARRAY_TASK_ID/$SLURM_ARRAY_TASK_COUNT). Each job writes OUT.log and\n"
     "OUT.status.json (state done / failed, exit code, the message naming the problem, timings) beside its\n"
@@ -271,7 +276,8 @@ JobsOptions parse_jobs_args(const std::vector<std::string>& args, bool* help) {
 }  // namespace
 
 std::vector<JobLine> read_jobs(const std::string& path) {
-  const std::string text = nn::read_file(path);
+  std::string text = nn::read_file(path);
+  if (text.compare(0, 3, "\xEF\xBB\xBF") == 0) text.erase(0, 3);  // a UTF-8 byte-order mark, as Windows editors save
   std::vector<JobLine> jobs;
   std::map<std::string, int> out_line;
   size_t at = 0;
@@ -281,7 +287,7 @@ std::vector<JobLine> read_jobs(const std::string& path) {
     const std::string where = path + ":" + std::to_string(line);
     const std::vector<std::string> tokens = tokens_of(text.substr(at, end - at), where);
     at = end + 1;
-    if (tokens.empty() || tokens[0][0] == '#') continue;
+    if (tokens.empty()) continue;  // blank, or only a comment
     JobLine j = job_of(tokens, where);
     j.index = int(jobs.size());
     j.line = line;

@@ -5,8 +5,10 @@
 // out= required, e.g.
 //     keypoints=vids/a/kp camera=vids/a/camera.json calibration=vids/a/rest.json height=1.80 out=fits/a
 //     keypoints=vids/b/kp focal=1450 width=1920 height-px=1080 shape=people/b.json strict out=fits/b
-// Blank lines and lines starting with '#' are skipped; jobs are numbered 0, 1, ... in file
-// order (comments not counted), and --shard I/N runs the jobs whose number is I modulo N (for
+// A '#' starting a word (at the line's start or after a blank, outside quotes) begins a comment
+// to the end of the line; blank lines are skipped, and a UTF-8 byte-order mark at the file's start
+// is ignored. Jobs are numbered 0, 1, ... in file order (comment lines not counted), and
+// --shard I/N runs the jobs whose number is I modulo N (for
 // a Slurm array: --shard $SLURM_ARRAY_TASK_ID/$SLURM_ARRAY_TASK_COUNT). Paths are as on the
 // command line (relative to the working folder). Options given beside --jobs go to every job,
 // before the job's own (so a job's own value wins: phd_fit keeps an option's last value).
