@@ -264,6 +264,37 @@ TEST_CASE("phd_fit skips a frame without keypoints and fits the rest", "[app]") 
   CHECK(nn::file_exists(r.out_dir + "/subject.obj"));
 }
 
+TEST_CASE("phd_fit reads a calibration frame from a NumPy file of one frame, as --keypoints reads them", "[app]") {
+  nn::make_dirs(kRoot);
+  const phd::Keypoints2D cal = phd::read_keypoints_file(kDemo + "/calibration.json");
+  const std::vector<float> one(cal.coco, cal.coco + 51);
+  nn::write_file_atomic(kRoot + "/calibration.npy", npz::write_npy(npz::Array::from_f32({17, 3}, one)));
+  npz::NpzFile z;
+  z.set("keypoints", npz::Array::from_f32({1, 17, 3}, one));
+  z.save(kRoot + "/calibration.npz");
+  std::vector<float> two = one;
+  two.insert(two.end(), one.begin(), one.end());
+  nn::write_file_atomic(kRoot + "/calibration2.npy", npz::write_npy(npz::Array::from_f32({2, 17, 3}, two)));
+  const std::string good = frames_dir("npy_cal");
+  std::vector<std::string> a = base_args("npy_cal", good);
+  REQUIRE(app::fit_app(a, true).code == 0);
+  const json::Value beta = json::Value::parse(nn::read_file(kRoot + "/npy_cal_out/results.json")).at("subject").at("beta");
+  for (const char* f : {"calibration.npy", "calibration.npz"}) {
+    INFO(f);
+    set_arg(a, "--calibration", kRoot + "/" + f);
+    const app::FitResult r = app::fit_app(a, true);
+    INFO(r.message);
+    REQUIRE(r.code == 0);
+    const json::Value b = json::Value::parse(nn::read_file(kRoot + "/npy_cal_out/results.json")).at("subject").at("beta");
+    REQUIRE(b.size() == beta.size());
+    for (size_t k = 0; k < b.size(); ++k) CHECK(b[k].as_number() == Approx(beta[k].as_number()).margin(1e-6));  // the same frame
+  }
+  set_arg(a, "--calibration", kRoot + "/calibration2.npy");
+  const app::FitResult r = app::fit_app(a, true);
+  CHECK(r.code == 1);
+  CHECK_THAT(r.message, Catch::Contains("calibration2.npy: 2 frames of keypoints; the calibration is one rest-pose frame"));
+}
+
 TEST_CASE("phd_fit without input options fits the demo, with the other options as given", "[app]") {
   app::FitJob job;
   REQUIRE(app::parse_fit_job({"--out", kRoot + "/demo_out", "--iterations", "3"}, job));

@@ -171,7 +171,9 @@ Cli fit_cli() {
               "without either, it is assumed from the image size (0.75 x its diagonal), which --width / --height-px or --frames give")
       .option("width", "", "image width in pixels (with --focal, or alone for an assumed focal length)")
       .option("height-px", "", "image height in pixels (with --focal, or alone for an assumed focal length)")
-      .option("calibration", "auto", "the rest-pose frame's keypoint file for SHAPify, or auto: the video's frame closest to a rest pose")
+      .option("calibration", "auto",
+              "the rest-pose frame's keypoint file for SHAPify (JSON of one image, or a .npy / .npz of one frame), or auto: the "
+              "video's frame closest to a rest pose")
       .option("rest", "auto", "the calibration frame's pose: T (T-pose), I (arms down) or auto (both tried)")
       .option("shape", "", "instead of --calibration: a known shape, JSON [beta...] or {\"beta\": [...]}")
       .option("subject", "", "subject JSON with height (m) and weight (kg), instead of --height / --weight")
@@ -353,16 +355,30 @@ std::vector<std::string> find_images(const FitJob& job, const std::vector<phd::K
   return images;
 }
 
+// One keypoint frame of a file: JSON of one image, or a NumPy array (.npy / .npz, as
+// --keypoints reads them) of exactly one frame.
+phd::Keypoints2D read_one_frame(const std::string& path, phd::KeypointFormat f) {
+  const size_t dot = path.rfind('.');
+  const std::string ext = dot == std::string::npos ? "" : path.substr(dot);
+  if (ext != ".npy" && ext != ".npz") return phd::read_keypoints_file(path, f);
+  const std::vector<phd::Keypoints2D> frames = phd::read_keypoint_sequence(path, f).frames;
+  if (frames.size() != 1)
+    throw nn::IoError(path + ": " + std::to_string(frames.size()) +
+                      " frames of keypoints; the calibration is one rest-pose frame ([K, 2 or 3], [1, K, 2 or 3] or [1, people, K, 2 "
+                      "or 3])");
+  return frames[0];
+}
+
 // The calibration frame, in the video's layout when the video's was told from geometry
 // (both come from the same detector).
 phd::Keypoints2D read_calibration(const FitJob& job, phd::KeypointFormat video) {
   const bool openpose75 = video == phd::KeypointFormat::Body25 || video == phd::KeypointFormat::Body25B;
   const phd::KeypointFormat f = job.format != phd::KeypointFormat::Auto ? job.format : openpose75 ? video : phd::KeypointFormat::Auto;
   try {
-    return phd::read_keypoints_file(job.calibration, f);
+    return read_one_frame(job.calibration, f);
   } catch (const nn::IoError&) {
     if (f == phd::KeypointFormat::Auto) throw;
-    return phd::read_keypoints_file(job.calibration);  // another layout after all: its own
+    return read_one_frame(job.calibration, phd::KeypointFormat::Auto);  // another layout after all: its own
   }
 }
 
