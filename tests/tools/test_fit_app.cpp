@@ -210,11 +210,16 @@ TEST_CASE("phd_fit reports every bad input clearly and writes nothing", "[app]")
     nn::write_file_atomic(kRoot + "/long_shape.json", "{\"beta\": [" + many + "]}");  // more components than the model has
     nn::write_file_atomic(kRoot + "/broken_shape.json", "{\"beta\": [0.1, ");
     nn::write_file_atomic(kRoot + "/text_shape.json", "{\"beta\": [\"a\"]}");
-    for (const char* f : {"long_shape.json", "broken_shape.json", "text_shape.json"}) {
+    nn::write_file_atomic(kRoot + "/huge_shape.json", "[0.5, 1681, 0]");
+    const std::vector<std::pair<const char*, const char*>> shapes = {{"long_shape.json", "shape components"},
+                                                                     {"broken_shape.json", "expected a value"},
+                                                                     {"text_shape.json", "beta[0] is not a finite number"},
+                                                                     {"huge_shape.json", "beta[1] = 1681 is outside [-10, 10]"}};
+    for (const auto& [f, says] : shapes) {
       std::vector<std::string> a = base_args("shapefile", good);
       a.erase(a.begin() + 4, a.begin() + 6);  // no --calibration
       set_arg(a, "--shape", kRoot + "/" + f);
-      cases.push_back({std::string("bad --shape ") + f, a, 1, {f}});
+      cases.push_back({std::string("bad --shape ") + f, a, 1, {f, says}});
     }
   }
   for (const Case& c : cases) {

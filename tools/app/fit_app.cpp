@@ -53,9 +53,10 @@ std::vector<double> read_shape_file(const std::string& path, int model_b) {
     const json::Value v = json::Value::parse(nn::read_file(path), path);
     const json::Value& b = v.is_array() ? v : v.at("beta");
     for (const json::Value& x : b.elements()) {
-      if (!x.is_number() || !std::isfinite(x.as_number())) throw nn::IoError(path + ": beta must hold finite numbers");
+      const std::string component = "beta[" + std::to_string(beta.size()) + "]";
+      if (!x.is_number() || !std::isfinite(x.as_number())) throw nn::IoError(path + ": " + component + " is not a finite number");
       if (std::fabs(x.as_number()) > 10)
-        throw nn::IoError(path + ": beta component " + nn::number_text(x.as_number()) + " is outside [-10, 10]");
+        throw nn::IoError(path + ": " + component + " = " + nn::number_text(x.as_number()) + " is outside [-10, 10]");
       beta.push_back(x.as_number());
     }
   } catch (const json::Error& e) {
