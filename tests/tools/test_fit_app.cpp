@@ -222,6 +222,27 @@ TEST_CASE("phd_fit reports every bad input clearly and writes nothing", "[app]")
       cases.push_back({std::string("bad --shape ") + f, a, 1, {f, says}});
     }
   }
+  // Options that would silently override or void each other: usage errors (the --shape
+  // one ignored the calibration frame).
+  const std::vector<std::vector<std::string>> conflicts = {{"--shape", kDemo + "/truth.json"},
+                                                           {"--focal", "1000"},
+                                                           {"--width", "960"},
+                                                           {"--previous-init", "--init", kRoot + "/huge_init.json"},
+                                                           {"--person-index", "0", "--person-box", "0,0,10,10"}};
+  const std::vector<std::string> conflict_says = {"give --shape or --calibration, not both", "give --camera or --focal, not both",
+                                                  "--width with --camera", "give --init or --previous-init, not both",
+                                                  "give --person-index or --person-box, not both"};
+  for (size_t i = 0; i < conflicts.size(); ++i) {
+    std::vector<std::string> a = base_args("conflict", good);
+    a.insert(a.end(), conflicts[i].begin(), conflicts[i].end());
+    cases.push_back({conflict_says[i], a, 2, {conflict_says[i]}});
+  }
+  for (const char* o : {"--rest", "--shape-dims"}) {
+    std::vector<std::string> a = base_args("conflict", good);
+    a.erase(a.begin() + 4, a.begin() + 6);  // no --calibration
+    a.insert(a.end(), {"--shape", kDemo + "/truth.json", o, o == std::string("--rest") ? "I" : "4"});
+    cases.push_back({std::string(o) + " with --shape", a, 2, {o, "--shape replaces"}});
+  }
   for (const Case& c : cases) {
     SECTION(c.name) {
       const app::FitResult r = app::fit_app(c.args, true);

@@ -943,6 +943,21 @@ bool parse_box(const std::string& text, float box[4]) {
   return true;
 }
 
+// Options of which one would silently override or void the other are refused together (the
+// --height / --weight over --subject override is meant: read_job_measurements).
+void refuse_conflicts(const Cli& cli) {
+  const std::pair<const char*, const char*> either[] = {
+      {"shape", "calibration"}, {"camera", "focal"}, {"init", "previous-init"}, {"person-index", "person-box"}};
+  for (const auto& [a, b] : either)
+    if (cli.has(a) && cli.has(b)) throw UsageError(std::string("give --") + a + " or --" + b + ", not both");
+  if (cli.has("shape"))
+    for (const char* o : {"rest", "shape-dims"})
+      if (cli.has(o)) throw UsageError(std::string("--") + o + " is for SHAPify of a calibration frame, which --shape replaces: give one");
+  if (cli.has("camera"))
+    for (const char* o : {"width", "height-px"})
+      if (cli.has(o)) throw UsageError(std::string("--") + o + " with --camera: the camera file gives the image size");
+}
+
 }  // namespace
 
 bool parse_fit_job(const std::vector<std::string>& args, FitJob& job) {
@@ -966,6 +981,7 @@ bool parse_fit_job(const std::vector<std::string>& args, FitJob& job) {
     if (!nn::file_exists(d))
       throw nn::IoError(std::string(kDemo) + ": the demo is missing (run from the repository root, or give --keypoints)");
   }
+  refuse_conflicts(cli);
   job.keypoints = cli.str("keypoints");
   if (job.keypoints.empty()) throw UsageError("--keypoints is required");
   job.threads = int(cli.integer("threads", 0, 1024));
