@@ -222,6 +222,22 @@ TEST_CASE("phd_fit reports every bad input clearly and writes nothing", "[app]")
       cases.push_back({std::string("bad --shape ") + f, a, 1, {f, says}});
     }
   }
+  // Outputs over each other or over an input, however spelled: refused before any work.
+  {
+    const std::string out = kRoot + "/overwrite_out";
+    const std::vector<std::pair<std::vector<std::string>, std::string>> rows = {
+        {{"--bvh", out + "/results.json"}, "phd_fit writes its results.json there"},
+        {{"--gltf", "./" + out + "//overlays/../subject.obj"}, "phd_fit writes its subject.obj there"},
+        {{"--bvh", out + "/overlays/motion.bvh"}, "the overlays folder"},
+        {{"--bvh", out + "/"}, "that is the --out folder"},
+        {{"--bvh", kRoot + "/same.bvh", "--gltf", "./" + kRoot + "/same.bvh"}, "--bvh and --gltf name one file"},
+        {{"--gltf", kDemo + "/camera.json"}, "that is the --camera input"}};
+    for (const auto& [extra, says] : rows) {
+      std::vector<std::string> a = base_args("overwrite", good);
+      a.insert(a.end(), extra.begin(), extra.end());
+      cases.push_back({"overwrite: " + says, a, 2, {says}});
+    }
+  }
   // Options that would silently override or void each other: usage errors (the --shape
   // one ignored the calibration frame).
   const std::vector<std::vector<std::string>> conflicts = {{"--shape", kDemo + "/truth.json"},
@@ -568,6 +584,24 @@ TEST_CASE("phd_fit on real-video faults: empty frames skipped, --strict, nobody 
   const app::FitResult e = app::fit_app(o, true);
   CHECK(e.code == 2);
   CHECK(e.message.find("--out") != std::string::npos);
+}
+
+TEST_CASE("phd_fit stages an animation inside --out however its path is spelled, and makes its folder", "[app]") {
+  nn::make_dirs(kRoot);
+  const std::string out = kRoot + "/spelled_out";
+  nn::remove_tree(out);
+  nn::remove_tree(kRoot + "/spelled_anim");
+  std::vector<std::string> a = base_args("spelled", frames_dir("spelled"));
+  a.insert(a.end(), {"--bvh", "./" + out + "/x/../motion.bvh", "--gltf", kRoot + "/spelled_anim/motion.glb"});
+  const app::FitResult r = app::fit_app(a, true);
+  INFO(r.message);
+  REQUIRE(r.code == 0);
+  CHECK(nn::file_exists(out + "/motion.bvh"));
+  CHECK(nn::file_exists(kRoot + "/spelled_anim/motion.glb"));
+  // Rerun: the old folder is replaced, and the BVH is in the new one (written beside the
+  // staged folder, it went away with the old one).
+  REQUIRE(app::fit_app(a, true).code == 0);
+  CHECK(nn::file_exists(out + "/motion.bvh"));
 }
 
 TEST_CASE("phd_fit fits every shared real detector file as a user would", "[app][real]") {

@@ -110,6 +110,8 @@ TEST_CASE("phd_fit --jobs: a bad jobs file is refused with the file, the line an
       {"keypoints=k --out o\n", "jobs_bad.txt:1: \"--out\" is not key=value"},
       {"keypoints=\"k out=o\n", "jobs_bad.txt:1: a double quote is not closed"},
       {"keypoints=k out=\n", "jobs_bad.txt:1: out= has no value"},
+      {"keypoints=k out=o bvh=o.log\n", "jobs_bad.txt:1: bvh=o.log is the job's .log file"},
+      {"keypoints=k out=o/ gltf=./o.status.json\n", "jobs_bad.txt:1: gltf=./o.status.json is the job's .status.json file"},
   };
   for (const Row& r : rows) {
     nn::write_file_atomic(kRoot + "/jobs_bad.txt", r.text);

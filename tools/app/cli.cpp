@@ -1,9 +1,14 @@
 // tools/app/cli.cpp — the option parser and the programs' shared handling of errors and subcommands.
 #include "tools/app/cli.h"
 
+#include <limits.h>
+#include <stdlib.h>
+#include <unistd.h>
+
 #include <cfloat>
 #include <climits>
 #include <cstdio>
+#include <memory>
 
 #include "nn/io/parse.h"
 
@@ -117,6 +122,47 @@ std::string Cli::output_path(const std::string& name) const {
 }
 
 std::string Cli::input_path(const std::string& name) const { return has(name) ? str(name) : nn::resource_path(str(name)); }
+
+std::string normal_path(const std::string& path) {
+  std::string abs = path;
+  if (abs.empty() || abs[0] != '/') {
+    char cwd[PATH_MAX];
+    abs = std::string(getcwd(cwd, sizeof cwd) ? cwd : ".") + "/" + abs;
+  }
+  std::vector<std::string> parts;
+  size_t at = 0;
+  while (at <= abs.size()) {
+    size_t slash = abs.find('/', at);
+    if (slash == std::string::npos) slash = abs.size();
+    const std::string part = abs.substr(at, slash - at);
+    at = slash + 1;
+    if (part.empty() || part == ".") continue;
+    if (part == "..") {
+      if (!parts.empty()) parts.pop_back();
+      continue;
+    }
+    parts.push_back(part);
+  }
+  // The longest prefix that exists, with its symbolic links resolved; the rest as written.
+  for (size_t n = parts.size() + 1; n-- > 0;) {
+    std::string prefix = "/";
+    for (size_t i = 0; i < n; ++i) prefix += (i ? "/" : "") + parts[i];
+    const std::unique_ptr<char, void (*)(void*)> real(realpath(prefix.c_str(), nullptr), free);
+    if (!real) continue;
+    std::string out = real.get();
+    for (size_t i = n; i < parts.size(); ++i) out += (out.back() == '/' ? "" : "/") + parts[i];
+    return out;
+  }
+  std::string out;
+  for (const std::string& p : parts) out += "/" + p;
+  return out.empty() ? "/" : out;
+}
+
+bool path_within(const std::string& path, const std::string& folder) {
+  const std::string p = normal_path(path), f = normal_path(folder);
+  const std::string prefix = f == "/" ? f : f + "/";
+  return p == f || p.compare(0, prefix.size(), prefix) == 0;
+}
 
 Failure current_failure(const std::string& usage_hint) {
   try {

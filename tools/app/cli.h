@@ -66,6 +66,15 @@ class Cli {
   const Opt* find(const std::string& name) const;
 };
 
+// path made absolute (against the working folder) and normalised: empty and "." parts
+// dropped, ".." taking back the part before it, no trailing '/', and the longest prefix that
+// exists with its symbolic links resolved; so two spellings of one output ("out/a.bvh",
+// "./out//x/../a.bvh") compare equal, and a program can refuse outputs that would overwrite
+// each other before any work.
+std::string normal_path(const std::string& path);
+// True when path is folder or lies inside it (both normalised).
+bool path_within(const std::string& path, const std::string& folder);
+
 // How the programs end on an exception: a UsageError is bad usage (status 2, its message
 // followed by usage_hint unless it points at --help already), any other exception a failure
 // (status 1, its message).

@@ -72,6 +72,12 @@ int export_command(int argc, char** argv) {
   const double fps = cli.num("fps");
   if (!(fps > 0 && fps <= 1000)) throw UsageError("--fps must be in (0, 1000]");
   const std::string path = cli.positional()[0];
+  // No output over the other or over the input (--bvh RESULTS.json replaced the results).
+  for (const char* o : {"bvh", "gltf"})
+    if (!cli.str(o).empty() && normal_path(cli.str(o)) == normal_path(path))
+      throw UsageError(std::string("--") + o + " " + cli.str(o) + ": that is the results.json read (give the animation another name)");
+  if (!cli.str("bvh").empty() && !cli.str("gltf").empty() && normal_path(cli.str("bvh")) == normal_path(cli.str("gltf")))
+    throw UsageError("--bvh and --gltf name one file (" + cli.str("gltf") + "): give each its own");
   json::Value js;
   anim::Motion m;
   smpl::Camera K;

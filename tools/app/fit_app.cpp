@@ -880,10 +880,11 @@ void check_run(const FitJob& job, const FitInputs& in, const FitRun& run) {
 
 // --bvh and --gltf: the fitted frames as an animation (skipped frames hold the last pose).
 // path, or where it is until commit() when it lies inside the output folder.
+// Compared normalised: "./OUT/motion.bvh" lies in OUT as much as "OUT/motion.bvh" (written
+// beside the staged folder, it went with the old OUT at commit()).
 std::string staged_file(const nn::StagedFolder& staged, const std::string& path) {
-  const std::string& out = staged.target();
-  const std::string prefix = out.back() == '/' ? out : out + "/";
-  return path.compare(0, prefix.size(), prefix) == 0 ? staged.path() + "/" + path.substr(prefix.size()) : path;
+  const std::string out = normal_path(staged.target()), p = normal_path(path);
+  return path_within(p, out) && p != out ? staged.path() + p.substr(out.size()) : path;
 }
 
 void write_animation(const FitJob& job, const nn::StagedFolder& staged, const FitInputs& in, const std::vector<double>& beta,
@@ -900,8 +901,16 @@ void write_animation(const FitJob& job, const nn::StagedFolder& staged, const Fi
     m.pelvis.push_back(pelvis);
     m.valid.push_back(f.ok);
   }
-  if (!job.bvh.empty()) anim::write_bvh(staged_file(staged, job.bvh), in.model, m);
-  if (!job.gltf.empty()) anim::write_glb(staged_file(staged, job.gltf), in.model, m, {}, &job.K);
+  // Both made (and checked) before either is written: a motion one exporter refuses leaves
+  // neither file. Their folders are made, as the --out folder is.
+  const std::string bvh = job.bvh.empty() ? "" : anim::bvh_text(in.model, m, {}, job.bvh);
+  const std::string glb = job.gltf.empty() ? "" : anim::glb_bytes(in.model, m, {}, &job.K, job.gltf);
+  for (const auto& [path, bytes] : {std::make_pair(job.bvh, &bvh), std::make_pair(job.gltf, &glb)}) {
+    if (path.empty()) continue;
+    const std::string to = staged_file(staged, path);
+    nn::make_parent_dirs(to);
+    nn::write_file_atomic(to, *bytes);
+  }
 }
 
 void print_summary(const FitJob& job, const FitResult& res, const FitRun& run, const std::string& metrics) {
@@ -941,6 +950,34 @@ bool parse_box(const std::string& text, float box[4]) {
   }
   if (!(box[2] > box[0] && box[3] > box[1])) throw UsageError("--person-box: x1 must exceed x0 and y1 exceed y0");
   return true;
+}
+
+// What phd_fit writes in its --out folder (write_results, write_meshes, write_overlays,
+// nn::StagedFolder's marker); the folders with everything in them.
+const char* const kOutFiles[] = {"results.json", "subject.obj", "subject.json", "contact_sheet.png", nn::StagedFolder::kMarker};
+const char* const kOutFolders[] = {"overlays", "meshes"};
+
+// --bvh and --gltf must not overwrite each other, another output or an input: refused
+// before any work (--bvh OUT/results.json wrote BVH text over the results, exit 0).
+void refuse_overwrites(const FitJob& job) {
+  const std::string out = normal_path(job.out);
+  const std::pair<std::string, std::string> inputs[] = {
+      {"--keypoints", job.keypoints}, {"--camera", job.camera_file},    {"--calibration", job.calibration},
+      {"--shape", job.shape},         {"--frames", job.images},         {"--init", job.init},
+      {"--truth", job.truth},         {"--body-model", job.body_model}, {"--weights", job.weights}};
+  for (const auto& [option, path] : {std::make_pair("--bvh", job.bvh), std::make_pair("--gltf", job.gltf)}) {
+    if (path.empty()) continue;
+    const std::string p = normal_path(path), what = std::string(option) + " " + path + ": ";
+    if (p == out) throw UsageError(what + "that is the --out folder (give the animation a file name)");
+    for (const char* f : kOutFiles)
+      if (p == out + "/" + f) throw UsageError(what + "phd_fit writes its " + f + " there (give the animation another name)");
+    for (const char* f : kOutFolders)
+      if (path_within(p, out + "/" + f)) throw UsageError(what + "phd_fit writes the " + f + " folder there (give another path)");
+    for (const auto& [input, file] : inputs)
+      if (!file.empty() && file != "auto" && p == normal_path(file)) throw UsageError(what + "that is the " + input + " input");
+  }
+  if (!job.bvh.empty() && !job.gltf.empty() && normal_path(job.bvh) == normal_path(job.gltf))
+    throw UsageError("--bvh and --gltf name one file (" + job.gltf + "): give each its own");
 }
 
 // Options of which one would silently override or void the other are refused together (the
@@ -1035,6 +1072,7 @@ bool parse_fit_job(const std::vector<std::string>& args, FitJob& job) {
   if (cli.has("person-box")) job.track.has_box = parse_box(cli.str("person-box"), job.track.box);
   job.bvh = cli.str("bvh");
   job.gltf = cli.str("gltf");
+  refuse_overwrites(job);
   job.fps = cli.num("fps", 1e-3, 1000);
   job.strict = cli.on("strict");
   job.obj = cli.on("obj");

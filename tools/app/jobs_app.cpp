@@ -73,6 +73,13 @@ JobLine job_of(const std::vector<std::string>& tokens, const std::string& where)
   if (!has_keypoints) throw nn::IoError(where + ": the job has no keypoints=");
   while (j.out.size() > 1 && j.out.back() == '/') j.out.pop_back();
   if (j.out.empty()) throw nn::IoError(where + ": the job has no out= (its output folder)");
+  // The runner writes OUT.log and OUT.status.json beside the folder: no animation over them.
+  for (size_t i = 0; i + 1 < j.args.size(); ++i)
+    if (j.args[i] == "--bvh" || j.args[i] == "--gltf")
+      for (const std::string& mine : {j.out + ".log", j.out + ".status.json"})
+        if (normal_path(j.args[i + 1]) == normal_path(mine))
+          throw nn::IoError(where + ": " + j.args[i].substr(2) + "=" + j.args[i + 1] + " is the job's " + mine.substr(j.out.size()) +
+                            " file, which the runner writes");
   return j;
 }
 
