@@ -20,11 +20,31 @@ namespace {
 void appendf(std::string& out, const char* fmt, ...) __attribute__((format(printf, 2, 3)));
 void appendf(std::string& out, const char* fmt, ...) {
   char buf[256];
-  va_list ap;
+  va_list ap, again;
   va_start(ap, fmt);
+  va_copy(again, ap);
   const int n = std::vsnprintf(buf, sizeof buf, fmt, ap);
   va_end(ap);
-  out.append(buf, size_t(std::min<int>(n, int(sizeof buf) - 1)));
+  if (n >= int(sizeof buf)) {  // never cut a line short: the whole text, however long
+    std::string big(size_t(n) + 1, '\0');
+    std::vsnprintf(&big[0], big.size(), fmt, again);
+    big.resize(size_t(n));
+    out += big;
+  } else if (n > 0) {
+    out.append(buf, size_t(n));
+  }
+  va_end(again);
+}
+
+// The last line of defence for every number written (check_motion has seen the inputs
+// finite, but the units or the shape can still carry one past a double, or past any
+// sensible size): a non-finite value, or one beyond kMaxValue in the file's units, refuses
+// the export instead of writing "inf" or a 300-digit number.
+constexpr double kMaxValue = 1e9;
+void check_value(double v, const std::string& what, const std::string& where) {
+  if (!std::isfinite(v) || std::fabs(v) > kMaxValue)
+    throw std::invalid_argument(what + ": cannot export the motion: " + where + " is " + (std::isfinite(v) ? "beyond 1e9" : "not finite") +
+                                " (" + nn::number_text(v) + ")");
 }
 
 // a + 2 pi k nearest to ref.
@@ -108,6 +128,11 @@ std::string bvh_text(const smpl::BodyModel& model, const Motion& motion, const E
   const std::vector<double> J = model.shaped_joints(motion.beta.data(), nb);
   const std::vector<Vec3> ends = end_sites(model, model.shaped_vertices(motion.beta.data(), nb), J);
   const double s = options.bvh_units_per_metre;
+  for (int j = 0; j < kJoints; ++j)
+    for (int k = 0; k < 3; ++k) {
+      check_value(J[3 * size_t(j) + size_t(k)] * s, what, std::string("the rest joint ") + kSmplJointNames[j]);
+      check_value(ends[size_t(j)](k) * s, what, std::string("the end site of ") + kSmplJointNames[j]);
+    }
   std::string out = "HIERARCHY\n";
   write_joint(out, 0, 0, J, ends, s);
 
@@ -125,10 +150,13 @@ std::string bvh_text(const smpl::BodyModel& model, const Motion& motion, const E
   std::vector<Vec3> prev(kJoints);
   for (size_t i = 0; i < poses.size(); ++i) {
     const FramePose& f = poses[i];
+    const std::string frame = "frame " + std::to_string(i);
+    for (int k = 0; k < 3; ++k) check_value(f.pelvis(k) * s, what, frame + "'s pelvis position");
     appendf(out, "%.6f %.6f %.6f", f.pelvis.x() * s, f.pelvis.y() * s, f.pelvis.z() * s);
     for (int j : order) {
       prev[size_t(j)] = euler_zyx(f.R[j], i ? &prev[size_t(j)] : nullptr);
       const Vec3 d = prev[size_t(j)] * (180 / M_PI);
+      for (int k = 0; k < 3; ++k) check_value(d(k), what, frame + "'s " + kSmplJointNames[j] + " rotation");
       appendf(out, " %.6f %.6f %.6f", d.x(), d.y(), d.z());
     }
     out += '\n';

@@ -2,6 +2,7 @@
 #include "smpl/export/gltf.h"
 
 #include <algorithm>
+#include <cfloat>
 #include <cmath>
 #include <cstdint>
 #include <cstdlib>
@@ -24,8 +25,29 @@ constexpr int kUnsignedByte = 5121, kUnsignedShort = 5123, kUnsignedInt = 5125, 
 constexpr int kArrayBuffer = 34962, kElementArrayBuffer = 34963;
 constexpr int kJointNode0 = 1;  // node of SMPL joint 0
 
+// Every float the file stores, and every number of its JSON, must be a finite float: a
+// viewer reads them as floats (check_motion has seen the inputs finite, but a pelvis of 1e308
+// m is inf as a float). Throws std::invalid_argument naming the output and the part.
+void check_floats(const float* v, size_t n, const std::string& what, const char* part) {
+  for (size_t i = 0; i < n; ++i)
+    if (!std::isfinite(v[i]))
+      throw std::invalid_argument(what + ": cannot export the motion: the " + part + " are not finite as floats (value " +
+                                  std::to_string(i) + ")");
+}
+bool json_floats_finite(const json::Value& v) {
+  if (v.is_number()) return std::fabs(v.as_number()) <= FLT_MAX;  // false for NaN too
+  if (v.is_array())
+    for (const json::Value& e : v.elements())
+      if (!json_floats_finite(e)) return false;
+  if (v.is_object())
+    for (const json::Value::Member& m : v.members())
+      if (!json_floats_finite(m.second)) return false;
+  return true;
+}
+
 // The binary chunk with its bufferViews and accessors.
 struct Bin {
+  std::string what;  // the output, in messages
   std::string bytes;
   json::Value views = json::Value::array(), accessors = json::Value::array();
 
@@ -56,7 +78,8 @@ struct Bin {
   }
   // Floats of `width` components each, with their per-component min and max (exactly
   // the stored floats, as the validator checks).
-  int floats(const std::vector<float>& v, int width, const char* type, int target, bool bounds) {
+  int floats(const std::vector<float>& v, int width, const char* type, int target, bool bounds, const char* part) {
+    check_floats(v.data(), v.size(), what, part);
     const int vw = view(v.data(), v.size() * sizeof(float), target);
     if (!bounds) return accessor(vw, 0, kFloat, v.size() / size_t(width), type);
     json::Value lo = json::Value::array(), hi = json::Value::array();
@@ -124,13 +147,13 @@ void top4_weights(const smpl::BodyModel& m, std::vector<uint8_t>* joints, std::v
 json::Value mesh_json(const smpl::BodyModel& model, const std::vector<double>& X, Bin& bin) {
   const std::vector<float> pos(X.begin(), X.end());
   json::Value attr = json::Value::object();
-  attr.set("POSITION", bin.floats(pos, 3, "VEC3", kArrayBuffer, true));
-  attr.set("NORMAL", bin.floats(vertex_normals(X, model.faces, model.V), 3, "VEC3", kArrayBuffer, false));
+  attr.set("POSITION", bin.floats(pos, 3, "VEC3", kArrayBuffer, true, "mesh positions"));
+  attr.set("NORMAL", bin.floats(vertex_normals(X, model.faces, model.V), 3, "VEC3", kArrayBuffer, false, "mesh normals"));
   std::vector<uint8_t> joints;
   std::vector<float> weights;
   top4_weights(model, &joints, &weights);
   attr.set("JOINTS_0", bin.accessor(bin.view(joints.data(), joints.size(), kArrayBuffer), 0, kUnsignedByte, size_t(model.V), "VEC4"));
-  attr.set("WEIGHTS_0", bin.floats(weights, 4, "VEC4", kArrayBuffer, false));
+  attr.set("WEIGHTS_0", bin.floats(weights, 4, "VEC4", kArrayBuffer, false, "skin weights"));
   int indices;
   if (model.V <= 65535) {  // 65535 is the primitive restart value of unsigned short
     const std::vector<uint16_t> f(model.faces.begin(), model.faces.end());
@@ -173,7 +196,7 @@ void skeleton_json(const std::vector<double>& J, Bin& bin, json::Value& nodes, j
   }
   skin = json::Value::object();
   skin.set("name", "skeleton");
-  skin.set("inverseBindMatrices", bin.floats(ibm, 16, "MAT4", 0, false));
+  skin.set("inverseBindMatrices", bin.floats(ibm, 16, "MAT4", 0, false, "inverse bind matrices"));
   skin.set("joints", std::move(joints));
   skin.set("skeleton", kJointNode0);
 }
@@ -196,7 +219,8 @@ json::Value animation_json(const std::vector<FramePose>& poses, double fps, Bin&
       for (int k = 0; k < 4; ++k) o[k] = float(dot < 0 ? -c[k] : c[k]);
     }
   }
-  const int input = bin.floats(time, 1, "SCALAR", 0, true);  // samplers' inputs need min/max
+  const int input = bin.floats(time, 1, "SCALAR", 0, true, "key times");  // samplers' inputs need min/max
+  check_floats(rot.data(), rot.size(), bin.what, "joint rotations");
   const int rview = bin.view(rot.data(), rot.size() * sizeof(float), 0);
   json::Value samplers = json::Value::array(), channels = json::Value::array();
   auto track = [&](int output, int node, const char* path) {
@@ -214,7 +238,7 @@ json::Value animation_json(const std::vector<FramePose>& poses, double fps, Bin&
     channels.push_back(std::move(c));
   };
   for (int j = 0; j < kJoints; ++j) track(bin.accessor(rview, size_t(j) * N * 16, kFloat, N, "VEC4"), kJointNode0 + j, "rotation");
-  track(bin.floats(transl, 3, "VEC3", 0, false), kJointNode0, "translation");
+  track(bin.floats(transl, 3, "VEC3", 0, false, "pelvis positions"), kJointNode0, "translation");
   json::Value a = json::Value::object();
   a.set("name", "motion");
   a.set("channels", std::move(channels));
@@ -299,6 +323,7 @@ std::string glb_bytes(const smpl::BodyModel& model, const Motion& motion, const 
     throw std::invalid_argument(what + ": the camera needs fy > 0 and a positive image size");
   const int nb = int(motion.beta.size());
   Bin bin;
+  bin.what = what;
   json::Value nodes = json::Value::array(), skin;
   json::Value body = json::Value::object();
   body.set("name", "subject");
@@ -345,6 +370,8 @@ std::string glb_bytes(const smpl::BodyModel& model, const Motion& motion, const 
   doc.set("buffers", json::Value::array()).push_back(std::move(buffer));
   doc.set("bufferViews", std::move(bin.views));
   doc.set("accessors", std::move(bin.accessors));
+  if (!json_floats_finite(doc))
+    throw std::invalid_argument(what + ": cannot export the motion: a number of its JSON is not finite as a float");
   return glb(plain_integers(doc.dump()), std::move(bin.bytes));
 }
 

@@ -426,3 +426,26 @@ TEST_CASE("exporters name the file in their errors", "[export]") {
   CHECK_THROWS_AS(anim::write_glb(kDir + "/no/such/dir/x.glb", bm, m), nn::IoError);
   CHECK_THROWS_WITH(anim::write_bvh(kDir + "/no/such/dir/x.bvh", bm, m), Catch::Contains(kDir + "/no/such/dir/x.bvh"));
 }
+
+// The last line of defence: a finite motion whose numbers overflow on the way out (a pelvis
+// of 1e308 m is inf in centimetres and as a float) is refused, naming the file and the
+// part, and nothing is written.
+TEST_CASE("exporters refuse numbers that are not finite in the file, writing nothing", "[export]") {
+  const smpl::BodyModel& bm = model();
+  nn::make_dirs(kDir);
+  anim::Motion m = test_motion(2, {}, 13);
+  m.pelvis[1][2] = 1e308;
+  for (const char* f : {"/huge.bvh", "/huge.glb"}) std::remove((kDir + f).c_str());
+  CHECK_THROWS_WITH(anim::write_bvh(kDir + "/huge.bvh", bm, m),
+                    Catch::Contains("huge.bvh: cannot export the motion: frame 1's pelvis position is not finite"));
+  CHECK_THROWS_WITH(anim::write_glb(kDir + "/huge.glb", bm, m),
+                    Catch::Contains("huge.glb: cannot export the motion: the pelvis positions"));
+  m.pelvis[1][2] = 1e12;  // finite in centimetres, but no sensible size: no 300-digit numbers either
+  CHECK_THROWS_WITH(anim::bvh_text(bm, m, {}, "x.bvh"), Catch::Contains("frame 1's pelvis position is beyond 1e9"));
+  CHECK_FALSE(nn::file_exists(kDir + "/huge.bvh"));
+  CHECK_FALSE(nn::file_exists(kDir + "/huge.glb"));
+  m = test_motion(2, {}, 13);
+  m.beta[0] = 1e300;  // the rest mesh and skeleton overflow
+  CHECK_THROWS_WITH(anim::bvh_text(bm, m, {}, "x.bvh"), Catch::Contains("x.bvh: cannot export the motion: the rest joint"));
+  CHECK_THROWS_WITH(anim::glb_bytes(bm, m, {}, nullptr, "x.glb"), Catch::Contains("x.glb: cannot export the motion"));
+}

@@ -6,6 +6,7 @@
 // output folders are made.
 #include <catch2/catch.hpp>
 
+#include <cmath>
 #include <cstdio>
 #include <string>
 #include <utility>
@@ -342,6 +343,84 @@ TEST_CASE("phd_eval writes a complete folder, replacing its own earlier one", "[
   CHECK(nn::read_file(out + "/results.json") != "from an earlier run");
   CHECK(nn::file_exists(out + "/report.md"));
   CHECK(nn::file_exists(out + "/" + nn::StagedFolder::kMarker));
+}
+
+namespace {
+
+// A phd_fit results.json of one frame with `edit` applied to its values (hand-edited, say;
+// a NaN is written as null, as json::Value::dump writes it).
+struct Values {
+  std::vector<double> phi = {3, 0, 0}, theta = std::vector<double>(69, 0.1), pelvis = {0, 0.1, 3}, beta = {0.5, -0.2};
+  double width = 960;
+};
+std::string edited_results(const std::string& name, void (*edit)(Values&)) {
+  Values v;
+  edit(v);
+  json::Value f = json::Value::object();
+  f.set("ok", true);
+  f.set("phi", json::Value::array(v.phi.begin(), v.phi.end()));
+  f.set("theta", json::Value::array(v.theta.begin(), v.theta.end()));
+  f.set("pelvis", json::Value::array(v.pelvis.begin(), v.pelvis.end()));
+  json::Value camera = json::Value::parse("{\"height\": 540, \"fx\": 800, \"fy\": 800, \"cx\": 480, \"cy\": 270}");
+  camera.set("width", v.width);
+  json::Value settings = json::Value::object();
+  settings.set("body_model", "weights/body/phd_neutral.npz");
+  settings.set("camera", camera);
+  json::Value subject = json::Value::object();
+  subject.set("beta", json::Value::array(v.beta.begin(), v.beta.end()));
+  json::Value r = json::Value::object();
+  r.set("settings", settings);
+  r.set("subject", subject);
+  r.set("frames", json::Value::array()).push_back(f);
+  const std::string path = kRoot + "/" + name + ".json";
+  nn::make_dirs(kRoot);
+  nn::write_file_atomic(path, r.dump(1));
+  return path;
+}
+
+}  // namespace
+
+TEST_CASE("phd_body export refuses a results.json whose values are absurd, naming the field", "[app]") {
+  const std::string bvh = kRoot + "/edited.bvh", glb = kRoot + "/edited.glb";
+  auto args = [&](const std::string& results) {
+    return std::vector<std::string>{"phd_body", "export", results, "--bvh", bvh, "--gltf", glb};
+  };
+  REQUIRE(run(app::body_main, args(edited_results("results_good", [](Values&) {}))).code == 0);  // the unedited file exports
+  nn::remove_tree(bvh);
+  nn::remove_tree(glb);
+  const std::vector<Case> cases = {
+      {"pelvis 1e308",
+       app::body_main,
+       args(edited_results("results_pelvis", [](Values& v) { v.pelvis[2] = 1e308; })),
+       1,
+       {"results_pelvis.json: frames[0].pelvis[2] = 1e+308 is outside [-10000, 10000] (metres)"},
+       {bvh, glb}},
+      {"theta null",
+       app::body_main,
+       args(edited_results("results_theta", [](Values& v) { v.theta[5] = NAN; })),
+       1,
+       {"results_theta.json: frames[0].theta[5] is not a finite number"},
+       {bvh, glb}},
+      {"phi 1e9",
+       app::body_main,
+       args(edited_results("results_phi", [](Values& v) { v.phi[1] = 1e9; })),
+       1,
+       {"results_phi.json: frames[0].phi[1] = 1e+09 is outside [-100, 100] (radians)"},
+       {bvh, glb}},
+      {"beta 1681",
+       app::body_main,
+       args(edited_results("results_beta", [](Values& v) { v.beta[1] = 1681; })),
+       1,
+       {"results_beta.json: subject.beta[1] = 1681 is outside [-10, 10]"},
+       {bvh, glb}},
+      {"camera width 1e300",
+       app::body_main,
+       args(edited_results("results_camera", [](Values& v) { v.width = 1e300; })),
+       1,
+       {"results_camera.json: settings.camera.width = 1e+300 is not a whole number"},
+       {bvh, glb}},
+  };
+  check_cases(cases);
 }
 
 TEST_CASE("phd_body refuses bad options and bad body models", "[app]") {

@@ -1,11 +1,13 @@
 // tools/app/export_app.cpp — phd_body export: results.json -> anim::Motion -> BVH / glTF.
 #include "tools/app/export_app.h"
 
+#include <cmath>
 #include <cstdio>
 #include <string>
 
 #include "nn/io/io.h"
 #include "nn/io/json.h"
+#include "phd/data/keypoints_io.h"
 #include "smpl/export/bvh.h"
 #include "smpl/export/gltf.h"
 #include "tools/app/cli.h"
@@ -14,14 +16,25 @@ namespace app {
 
 namespace {
 
-// n finite numbers of a JSON array into out; an IoError naming the file otherwise.
-void read_numbers(const json::Value& a, size_t n, double* out, const std::string& path, const std::string& what) {
+// n numbers of a JSON array into out, each finite and within [-limit, limit]; an IoError
+// naming the file and the field otherwise (a hand-edited pelvis of 1e308 became inf in the
+// BVH and the glTF).
+void read_numbers(const json::Value& a, size_t n, double* out, const std::string& path, const std::string& what, double limit,
+                  const char* unit) {
   if (!a.is_array() || a.size() != n) throw nn::IoError(path + ": " + what + " must hold " + std::to_string(n) + " numbers");
   for (size_t i = 0; i < n; ++i) {
-    if (!a[i].is_number() || !std::isfinite(a[i].as_number())) throw nn::IoError(path + ": " + what + " has a non-finite value");
+    const std::string field = what + "[" + std::to_string(i) + "]";
+    if (!a[i].is_number() || !std::isfinite(a[i].as_number())) throw nn::IoError(path + ": " + field + " is not a finite number");
+    if (std::fabs(a[i].as_number()) > limit)
+      throw nn::IoError(path + ": " + field + " = " + nn::number_text(a[i].as_number()) + " is outside [-" + nn::number_text(limit) + ", " +
+                        nn::number_text(limit) + "] " + unit);
     out[i] = a[i].as_number();
   }
 }
+
+// The ranges of what phd_fit reads and writes: beta as --shape takes it, axis-angle radians
+// as --init takes them, the pelvis within 10 km of the camera.
+constexpr double kBetaLimit = 10, kAngleLimit = 100, kPelvisLimit = 1e4;
 
 // The motion of a phd_fit results.json (skipped frames invalid: the exporters hold the last pose).
 anim::Motion read_motion(const std::string& path, const json::Value& js, double fps) {
@@ -29,7 +42,7 @@ anim::Motion read_motion(const std::string& path, const json::Value& js, double 
   m.fps = fps;
   const json::Value& beta = js.at("subject").at("beta");
   m.beta.resize(beta.size());
-  read_numbers(beta, beta.size(), m.beta.data(), path, "subject.beta");
+  read_numbers(beta, beta.size(), m.beta.data(), path, "subject.beta", kBetaLimit, "(shape components)");
   const json::Value& frames = js.at("frames");
   for (size_t i = 0; i < frames.size(); ++i) {
     const json::Value& f = frames[i];
@@ -37,10 +50,10 @@ anim::Motion read_motion(const std::string& path, const json::Value& js, double 
     std::array<double, 3> pelvis{};
     const bool ok = f.at("ok").as_bool();
     if (ok) {
-      const std::string w = "frame " + std::to_string(i);
-      read_numbers(f.at("phi"), 3, pose.data(), path, w + " phi");
-      read_numbers(f.at("theta"), 69, pose.data() + 3, path, w + " theta");
-      read_numbers(f.at("pelvis"), 3, pelvis.data(), path, w + " pelvis");
+      const std::string w = "frames[" + std::to_string(i) + "].";
+      read_numbers(f.at("phi"), 3, pose.data(), path, w + "phi", kAngleLimit, "(radians)");
+      read_numbers(f.at("theta"), 69, pose.data() + 3, path, w + "theta", kAngleLimit, "(radians)");
+      read_numbers(f.at("pelvis"), 3, pelvis.data(), path, w + "pelvis", kPelvisLimit, "(metres)");
     }
     m.pose.push_back(pose);
     m.pelvis.push_back(pelvis);
@@ -49,11 +62,19 @@ anim::Motion read_motion(const std::string& path, const json::Value& js, double 
   return m;
 }
 
-smpl::Camera read_camera(const json::Value& js) {
+// settings.camera, checked by phd_fit's rules (phd::check_camera); the size a whole number
+// before it becomes an int.
+smpl::Camera read_camera(const std::string& path, const json::Value& js) {
   const json::Value& c = js.at("settings").at("camera");
   smpl::Camera K;
   K.fx = c.at("fx").as_number(), K.fy = c.at("fy").as_number(), K.cx = c.at("cx").as_number(), K.cy = c.at("cy").as_number();
+  for (const char* k : {"width", "height"}) {
+    const double v = c.at(k).as_number();
+    if (!(v >= 1 && v <= 1e6 && v == std::floor(v)))
+      throw nn::IoError(path + ": settings.camera." + k + " = " + nn::number_text(v) + " is not a whole number in [1, 1e6]");
+  }
   K.width = int(c.at("width").as_number()), K.height = int(c.at("height").as_number());
+  phd::check_camera(K, path + ": settings.camera");
   return K;
 }
 
@@ -85,7 +106,7 @@ int export_command(int argc, char** argv) {
   try {
     js = json::Value::parse(nn::read_file(path), path);
     m = read_motion(path, js, fps);
-    K = read_camera(js);
+    K = read_camera(path, js);
     if (model_path.empty()) model_path = js.at("settings").at("body_model").as_string();
   } catch (const json::Error& e) {
     throw nn::IoError(path + ": not a phd_fit results.json (" + e.what() + ")");
