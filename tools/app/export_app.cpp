@@ -114,8 +114,11 @@ int export_command(int argc, char** argv) {
   const smpl::BodyModel model = smpl::BodyModel::load(model_path);
   anim::ExportOptions o;
   if (cli.on("camera-frame")) o.frame = anim::RootFrame::Camera;
-  if (!cli.str("bvh").empty()) anim::write_bvh(cli.str("bvh"), model, m, o);
-  if (!cli.str("gltf").empty()) anim::write_glb(cli.str("gltf"), model, m, o, &K);
+  // Both made (and checked) before either is written: one the exporters refuse leaves neither.
+  const std::string bvh = cli.str("bvh").empty() ? "" : anim::bvh_text(model, m, o, cli.str("bvh"));
+  const std::string glb = cli.str("gltf").empty() ? "" : anim::glb_bytes(model, m, o, &K, cli.str("gltf"));
+  if (!cli.str("bvh").empty()) nn::write_file_atomic(cli.str("bvh"), bvh);
+  if (!cli.str("gltf").empty()) nn::write_file_atomic(cli.str("gltf"), glb);
   std::printf("phd_body export: %d frames of %s%s%s\n", m.frames(), path.c_str(),
               cli.str("bvh").empty() ? "" : (" -> " + cli.str("bvh")).c_str(),
               cli.str("gltf").empty() ? "" : (" -> " + cli.str("gltf")).c_str());
