@@ -258,7 +258,9 @@ ShapifyResult Shapifier::run(const ShapifyInput& in) const {
   const double* pp[3] = {ps.get(prm.xy).data, ps.get(prm.xy).data + 1, ps.get(prm.z).data};
   for (int c = 0; c < 3; ++c) res.transl[c] = *pp[c] - J[size_t(c)];
   res.poor_threshold_px = opt_.poor_share * obj.box_side;
-  res.poor = !(res.loss_rep <= res.poor_threshold_px);
+  res.box_px = obj.box_side;
+  res.too_small = !(obj.box_side >= opt_.min_box_px);
+  res.poor = !(res.loss_rep <= res.poor_threshold_px) || res.too_small;
   res.fallback_beta = height_shape(model, in.height, nb);
   res.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return res;

@@ -51,6 +51,10 @@ struct ShapifyOptions {
   // The quality verdict: the fit is poor when its keypoint error (loss_rep, pixels) is above
   // poor_share x the person box's side.
   double poor_share = 0.02;
+  // ... and when the person's box is under min_box_px on a side: a person 20 px tall fits to
+  // a tenth of a pixel, yet its keypoints, a few pixels off each, cannot tell one build from
+  // another (at 100 px a pixel is 1 % of the height).
+  double min_box_px = 100;
   // Every rate follows a cosine from 1x down to lr_final x over the iterations (1 = constant).
   double lr_final = 0.01;
   // lambda_beta, lambda_h, lambda_w with and without measurements (h in metres, w in kg).
@@ -83,9 +87,12 @@ struct ShapifyResult {
   double seconds = 0;
   double start_yaw = 0;             // the winning start's yaw0 (radians)
   RestPose rest = RestPose::TPose;  // and rest pose
-  // The verdict: poor when loss_rep > poor_threshold_px (ShapifyOptions::poor_share); then
+  // The verdict: poor when loss_rep > poor_threshold_px (ShapifyOptions::poor_share) or the
+  // person is too small (min_box_px); then
   // use fallback_beta (height_shape of the given height, the zero shape without one).
   bool poor = false;
+  bool too_small = false;  // poor because the person's box is under ShapifyOptions::min_box_px
+  double box_px = 0;       // the person's box side, pixels
   double poor_threshold_px = 0;
   std::vector<double> fallback_beta;  // [shape_dims]
   // The shape to use: beta, or fallback_beta when poor.

@@ -536,16 +536,15 @@ FitShape make_shape(const FitJob& job, const FitInputs& in, bool quiet) {
     c.set("weight_term", sr.loss_weight);
     c.set("seconds", sr.seconds);
     s.subject.set("calibration", c);
+    c.set("box_px", sr.box_px);
+    const std::string why = sr.too_small ? "the person is " + nn::number_text(sr.box_px) + " px tall, too small to tell a build from"
+                                         : "keypoint error " + nn::number_text(sr.loss_rep) + " px";
     if (!quiet)
       std::fprintf(stderr, "phd_fit: SHAPify of %s %.2f s: height %.3f m, weight %.1f kg, keypoint error %.1f px%s\n", cal.source.c_str(),
                    sr.seconds, sr.height, sr.weight, sr.loss_rep,
-                   sr.poor ? (" above the poor-fit threshold " + nn::number_text(sr.poor_threshold_px) +
-                              " px: using the mean shape scaled to the given height instead")
-                                 .c_str()
-                           : "");
+                   sr.poor ? ("; the fit is poor (" + why + "): using the mean shape scaled to the given height instead").c_str() : "");
     if (sr.poor)
-      s.warnings.push_back(cal.source + ": the calibration fit is poor (keypoint error " + nn::number_text(sr.loss_rep) +
-                           " px); the shape is the mean shape scaled to the height");
+      s.warnings.push_back(cal.source + ": the calibration fit is poor (" + why + "); the shape is the mean shape scaled to the height");
   }
   const smpl::VolumePolynomial vol(model, int(s.beta.size()));
   s.subject.set("beta", numbers(s.beta.data(), int(s.beta.size())));
