@@ -213,6 +213,31 @@ TEST_CASE("SHAPify recovers the shape from a rest-pose frame", "[shapify]") {
   CHECK(without_scaled < zero_scaled);
 }
 
+TEST_CASE("SHAPify meets a given height with an unusual weight, and calls a tiny person poor", "[shapify]") {
+  nn::Rng rng(5);
+  std::vector<double> beta = sample_shape(model(), rng);
+  beta.resize(10);
+  const Observation o = calibration_frame(beta, RestPose::TPose, 0.2);
+  ShapifyInput in;
+  std::copy(o.coco, o.coco + 51, in.coco);
+  in.K = o.K;
+  in.rest = RestPose::TPose;
+  in.height = smpl::body_height(model(), beta.data(), 10);
+  in.weight = smpl::body_weight(model(), beta.data(), 10) + 40;  // 40 kg more than the body in view
+  const ShapifyResult heavy = shapify(model(), in);
+  CHECK(heavy.height == Approx(in.height).margin(0.01));
+  CHECK(heavy.weight == Approx(in.weight).margin(1.0));
+  CHECK_FALSE(heavy.too_small);
+  // The same frame shrunk about its first keypoint to a twentieth: a person some 25 px tall.
+  for (int k = 1; k < 17; ++k)
+    for (int d = 0; d < 2; ++d) in.coco[3 * k + d] = o.coco[d] + 0.05f * (o.coco[3 * k + d] - o.coco[d]);
+  const ShapifyResult tiny = shapify(model(), in);
+  CHECK(tiny.box_px < 100);
+  CHECK(tiny.too_small);
+  CHECK(tiny.poor);
+  CHECK(tiny.shape() == tiny.fallback_beta);
+}
+
 TEST_CASE("SHAPify on the real Pose2Sim rest frames: keypoint error within the verdict or a fall-back", "[shapify][real]") {
   const std::string root = testutil::shared_data();
   if (root.empty()) {
