@@ -388,8 +388,11 @@ bool points_box(const float* xyc, int n, float box[4]) {
 // NumPy keypoints (.npy, or an .npz with one array or a "keypoints" one, and optionally
 // "scores" / "confidence" / "keypoint_scores"): [frames, K, 2 or 3], [frames, people, K, 2
 // or 3], or [K, 2 or 3] for one image; confidences 1 where the array has none. A point with
-// a non-finite number is absent (NumPy's way of writing a missing point); a person with none
-// present is nobody. Frames are named by their index, zero-padded to six digits.
+// a non-finite number is absent (NumPy's way of writing a missing point), and so is one at
+// exactly (0, 0) when there is no confidence to say otherwise: detectors write (0, 0) for a
+// point they did not find (OpenPose with confidence 0), and read as seen it would pull the
+// body to the image corner. A person with none present is nobody. Frames are named by their
+// index, zero-padded to six digits.
 std::vector<RawImage> array_images(const std::string& path) {
   npz::Array xy, conf;
   bool has_conf = false;
@@ -442,6 +445,7 @@ std::vector<RawImage> array_images(const std::string& path) {
         const float x = v[size_t(i * C)], y = v[size_t(i * C + 1)];
         const float c = C == 3 ? v[size_t(i * C + 2)] : has_conf ? cv[size_t(i)] : 1.f;
         if (!std::isfinite(x) || !std::isfinite(y) || !std::isfinite(c)) continue;  // absent
+        if (C == 2 && !has_conf && x == 0 && y == 0) continue;                      // undetected, not the corner
         if (c < 0) bad(out[size_t(t)].source, "person " + std::to_string(p) + " point " + std::to_string(k) + " has a negative confidence");
         r.xyc[size_t(k) * 3] = x, r.xyc[size_t(k) * 3 + 1] = y, r.xyc[size_t(k) * 3 + 2] = c;
         present += c > 0;

@@ -307,6 +307,53 @@ TEST_CASE("NumPy keypoint arrays are read: .npy and .npz, one person or several,
   CHECK_THROWS_WITH(read_keypoints("build/test_kp/neg.npy"), Catch::Contains("neg.npy#000000") && Catch::Contains("negative confidence"));
 }
 
+TEST_CASE("NumPy points at (0, 0) without a confidence are undetected, not the image corner", "[io][keypoints]") {
+  // Frame 0 has the left wrist (9) at (0, 0), frame 1 the whole second person: what a
+  // detector writes for what it did not find. With a confidence beside it the confidence decides.
+  const Body b;
+  struct Row {
+    const char* name;
+    std::vector<int64_t> shape;  // of the coordinates
+    bool scores;                 // a "scores" array beside them (.npz)
+    float wrist_confidence;      // frame 0's point 9 as read
+    size_t people;               // in frame 1
+  };
+  const Row rows[] = {
+      {"zero_tk2.npy", {2, 17, 2}, false, 0.f, 1},
+      {"zero_tpk2.npz", {2, 2, 17, 2}, false, 0.f, 1},
+      {"zero_scored.npz", {2, 2, 17, 2}, true, 0.9f, 2},
+  };
+  for (const Row& r : rows) {
+    INFO(r.name);
+    const int64_t people = r.shape.size() == 4 ? r.shape[1] : 1;
+    std::vector<float> xy, sc;
+    for (int t = 0; t < 2; ++t)
+      for (int64_t p = 0; p < people; ++p)
+        for (int k = 0; k < 17; ++k) {
+          const bool zero = (t == 0 && p == 0 && k == 9) || (t == 1 && p == 1);
+          xy.push_back(zero ? 0.f : b.coco[3 * k] + 300.f * float(p));
+          xy.push_back(zero ? 0.f : b.coco[3 * k + 1]);
+          sc.push_back(0.9f);
+        }
+    const std::string path = "build/test_kp/" + std::string(r.name);
+    if (r.shape.size() == 3) {
+      nn::write_file_atomic(path, npz::write_npy(npz::Array::from_f32(r.shape, xy)));
+    } else {
+      npz::NpzFile z;
+      z.set("keypoints", npz::Array::from_f32(r.shape, xy));
+      if (r.scores) z.set("scores", npz::Array::from_f32({2, people, 17}, sc));
+      z.save(path);
+    }
+    const std::vector<Keypoints2D> f = read_keypoints(path);
+    REQUIRE(f.size() == 2);
+    const Person& p = f[0].people.at(0);
+    CHECK(p.coco[9 * 3 + 2] == Approx(r.wrist_confidence));
+    CHECK(p.coco[10 * 3 + 2] > 0.5f);  // the other wrist is seen
+    CHECK(f[1].people.size() == r.people);
+    if (!r.scores) CHECK(p.bbox[0] == Approx(b.c(10)[0]));  // the box is the body's, not stretched to the corner
+  }
+}
+
 TEST_CASE("the subject is tracked across frames and never swapped for a bystander", "[keypoints][track]") {
   // The subject walks right; a bystander (smaller, to the left) is more confident in some
   // frames; in frame 3 the subject is missing; in frame 5 only the bystander is there.
