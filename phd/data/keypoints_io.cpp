@@ -77,7 +77,7 @@ double number(const std::string& path, const json::Value& v, const std::string& 
   return x;
 }
 
-// Flat [x, y, c] * n (c clamped to [0, 1]; a negative confidence is an error).
+// Flat [x, y, c] * n (a negative confidence is an error; confidences_to_shares scales the rest).
 std::vector<float> flat_points(const std::string& path, const json::Value& arr, const std::string& what) {
   if (!arr.is_array()) bad(path, what + " is not an array");
   if (arr.size() % 3 != 0)
@@ -86,7 +86,7 @@ std::vector<float> flat_points(const std::string& path, const json::Value& arr, 
   for (size_t i = 0; i < arr.size(); ++i) {
     const double v = number(path, arr[i], what + ": keypoint " + std::to_string(i / 3) + (i % 3 == 2 ? " score" : " coordinate"));
     if (i % 3 == 2 && v < 0) bad(path, what + ": keypoint " + std::to_string(i / 3) + " has a negative score");
-    out[i] = float(i % 3 == 2 ? std::min(v, 1.0) : v);
+    out[i] = float(v);
   }
   return out;
 }
@@ -104,7 +104,7 @@ std::vector<float> pair_points(const std::string& path, const json::Value& kp, c
     out[3 * i + 1] = float(number(path, p[1], what + " keypoint " + std::to_string(i) + " y"));
     const double c = scores ? number(path, (*scores)[i], what + " keypoint " + std::to_string(i) + " score") : 1.0;
     if (c < 0) bad(path, what + " keypoint " + std::to_string(i) + " has a negative score");
-    out[3 * i + 2] = float(std::min(c, 1.0));
+    out[3 * i + 2] = float(c);
   }
   return out;
 }
@@ -268,6 +268,40 @@ std::vector<RawImage> raw_images(const std::string& text, const std::string& pat
     bad(path, "neither a COCO keypoint list, an mmpose prediction, a COCO results list nor an OpenPose file");
   }
   return {im};
+}
+
+// Above this a video's largest confidence is a percent. Scores a little above 1 are shares
+// that overshoot (RTMPose's SimCC scores reach 1.1, Detectron2's normalised heatmap scores 5
+// and more: mmpose issues 2755, 3122; detectron2 4422), while a percent video's best point is
+// well above 50 (the real OpenPose videos in examples/ and ../shared score 0.72 to 0.85 at best).
+constexpr float kPercentAbove = 50;
+
+// Every confidence as a share of 1, decided per video (a folder, or one file) from the
+// largest one: up to 1 as it is; up to kPercentAbove a share that overshoots, read as 1;
+// up to 100 a percent (OpenPose-like exporters that write 0-100), divided by 100; above
+// 100 an error naming the file. The note says what was done ("" when nothing).
+std::string confidences_to_shares(std::vector<std::vector<RawImage>>& files) {
+  float top = 0;
+  std::string where;
+  for (const auto& f : files)
+    for (const RawImage& im : f)
+      for (const RawPerson& p : im.people)
+        for (size_t k = 0; k < p.xyc.size() / 3; ++k)
+          if (p.xyc[3 * k + 2] > top) {
+            top = p.xyc[3 * k + 2];
+            where = im.source + ": person " + std::to_string(p.index) + " point " + std::to_string(k);
+          }
+  if (top <= 1) return "";
+  if (top > 100)
+    throw nn::IoError(where + " has the confidence " + nn::number_text(top) +
+                      ": above 100, neither a share of 1 nor a percent (confidences are in [0, 1], or [0, 100] as percent)");
+  const bool percent = top > kPercentAbove;
+  for (auto& f : files)
+    for (RawImage& im : f)
+      for (RawPerson& p : im.people)
+        for (size_t k = 2; k < p.xyc.size(); k += 3) p.xyc[k] = percent ? p.xyc[k] / 100 : std::min(p.xyc[k], 1.f);
+  return percent ? "confidences read as percent (the largest is " + nn::number_text(top) + "), divided by 100"
+                 : "confidences above 1 (the largest is " + nn::number_text(top) + ") read as 1";
 }
 
 // The layouts a person of this many points can be in (two for 25).
@@ -577,7 +611,8 @@ void Keypoints2D::select(int person) {
 }
 
 std::vector<Keypoints2D> parse_keypoint_frames(const std::string& text, const std::string& source, KeypointFormat format) {
-  const std::vector<std::vector<RawImage>> files = {raw_images(text, source)};
+  std::vector<std::vector<RawImage>> files = {raw_images(text, source)};
+  confidences_to_shares(files);
   std::string note;
   const KeypointFormat f = decide_format(files, format, &note);
   std::vector<Keypoints2D> out;
@@ -611,7 +646,9 @@ KeypointSequence read_keypoint_sequence(const std::string& path, KeypointFormat 
     raw.push_back(ext == ".npy" || ext == ".npz" ? array_images(f) : raw_images(nn::read_file(f), f));
   }
   KeypointSequence seq;
+  const std::string confidence_note = confidences_to_shares(raw);
   seq.format = decide_format(raw, format, &seq.format_note);
+  if (!confidence_note.empty()) seq.format_note += "; " + confidence_note;
   for (const auto& f : raw)
     for (const RawImage& im : f) seq.frames.push_back(convert(im, seq.format));
   return seq;

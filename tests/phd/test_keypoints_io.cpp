@@ -354,6 +354,63 @@ TEST_CASE("NumPy points at (0, 0) without a confidence are undetected, not the i
   }
 }
 
+TEST_CASE("confidences in percent are read as shares, decided per video", "[io][keypoints]") {
+  // The body with every confidence c, in a COCO list, an OpenPose BODY_25 file and the
+  // mmpose >= 1.0 layout; each row a folder of two such files (the second with a lower
+  // confidence), so that the largest of the folder decides for both.
+  const auto with = [](float c) {
+    Body b;
+    for (int k = 0; k < 17; ++k) b.coco[3 * k + 2] = c;
+    for (int k = 0; k < 6; ++k) b.feet[3 * k + 2] = c;
+    return b;
+  };
+  const std::function<std::string(const Body&)> layouts[] = {
+      [](const Body& b) { return "[{\"keypoints\": " + coco17(b) + "}]"; },
+      [](const Body& b) { return openpose({body25(b)}); },
+      [](const Body& b) { return mmpose1(b, false); },
+  };
+  struct Row {
+    const char* dir;
+    float first, second;  // the two files' confidences
+    float read_first, read_second;
+    const char* note;  // in the format note ("" none)
+  };
+  const Row rows[] = {
+      {"conf_shares", 0.9f, 0.5f, 0.9f, 0.5f, ""},
+      {"conf_overshoot", 1.1f, 0.5f, 1.f, 0.5f, "confidences above 1 (the largest is 1.1) read as 1"},
+      {"conf_percent", 90.f, 0.5f, 0.9f, 0.005f, "confidences read as percent (the largest is 90), divided by 100"},
+      {"conf_percent_full", 100.f, 60.f, 1.f, 0.6f, "confidences read as percent"},
+  };
+  for (size_t l = 0; l < 3; ++l)
+    for (const Row& r : rows) {
+      const std::string dir = std::string(r.dir) + "_" + std::to_string(l);
+      INFO(dir);
+      write(dir + "/a.json", layouts[l](with(r.first)));
+      write(dir + "/b.json", layouts[l](with(r.second)));
+      const KeypointSequence s = read_keypoint_sequence("build/test_kp/" + dir);
+      INFO(s.format_note);
+      REQUIRE(s.frames.size() == 2);
+      CHECK(s.frames[0].coco[2] == Approx(r.read_first));
+      CHECK(s.frames[1].coco[16 * 3 + 2] == Approx(r.read_second));
+      if (*r.note)
+        CHECK(s.format_note.find(r.note) != std::string::npos);
+      else
+        CHECK(s.format_note.find("confidence") == std::string::npos);
+    }
+  // NumPy confidences too, and one file alone.
+  const Body plain;
+  std::vector<float> v(plain.coco, plain.coco + 51);
+  for (int k = 0; k < 17; ++k) v[size_t(3 * k + 2)] = 80.f;
+  nn::write_file_atomic("build/test_kp/conf_percent.npy", npz::write_npy(npz::Array::from_f32({1, 17, 3}, v)));
+  CHECK(read_keypoints("build/test_kp/conf_percent.npy")[0].coco[2] == Approx(0.8f));
+  CHECK(read_keypoints_file(write("conf_one.json", "[{\"keypoints\": " + coco17(with(75.f)) + "}]")).coco[2] == Approx(0.75f));
+  // Above 100: neither, an error naming the file and the point.
+  write("conf_over/a.json", "[{\"keypoints\": " + coco17(with(0.9f)) + "}]");
+  write("conf_over/b.json", "[{\"keypoints\": " + coco17(with(250.f)) + "}]");
+  CHECK_THROWS_WITH(read_keypoint_sequence("build/test_kp/conf_over"),
+                    Catch::Contains("conf_over/b.json: person 0 point 0 has the confidence 250") && Catch::Contains("above 100"));
+}
+
 TEST_CASE("the subject is tracked across frames and never swapped for a bystander", "[keypoints][track]") {
   // The subject walks right; a bystander (smaller, to the left) is more confident in some
   // frames; in frame 3 the subject is missing; in frame 5 only the bystander is there.
