@@ -270,6 +270,47 @@ std::vector<RawImage> raw_images(const std::string& text, const std::string& pat
   return {im};
 }
 
+// A many-image file's images as a video's frames when the ids are its frame numbers:
+// detectors leave out the images with nobody (COCO results from Detectron2 or AlphaPose,
+// mmpose's video predictions), so ids 0, 1, 2, 4 are five frames of which frame 3 had nobody,
+// not four neighbours for the sequence stage. The ids are frame numbers when every one is a
+// whole number (digits only: a JSON integer, or an image name such as 000123.jpg), none is
+// repeated, and they span at most twice their count plus 10: the subject found in about half
+// the frames or more, or a short clip with a run of empty ones. A COCO image set's ids are
+// far sparser (val2017: 5,000 ids over 139 to 581,781, a span of 116 times the count) and
+// stay as they are. Each missing id becomes a frame with nobody (as OpenPose's "people": []),
+// named like the others (zero-padded alike when every name has the same length); returns
+// how many were filled.
+int fill_missing_ids(std::vector<RawImage>& images, const std::string& path) {
+  if (images.size() < 2) return 0;
+  std::vector<long long> ids;
+  const size_t width = images[0].name.size();
+  bool same_width = true;
+  for (const RawImage& im : images) {
+    const std::string& n = im.name;
+    if (n.empty() || n.size() > 15 || n.find_first_not_of("0123456789") != std::string::npos) return 0;
+    ids.push_back(std::stoll(n));
+    if (ids.size() > 1 && ids[ids.size() - 1] <= ids[ids.size() - 2]) return 0;  // repeated (the names are in order)
+    same_width = same_width && n.size() == width;
+  }
+  const long long count = static_cast<long long>(ids.size()), span = ids.back() - ids.front() + 1;
+  if (span == count || span > 2 * count + 10) return 0;
+  std::vector<RawImage> out;
+  out.reserve(size_t(span));
+  size_t next = 0;
+  for (long long id = ids.front(); id <= ids.back(); ++id) {
+    if (ids[next] == id) {
+      out.push_back(std::move(images[next++]));
+      continue;
+    }
+    char name[32];
+    std::snprintf(name, sizeof name, "%0*lld", same_width ? int(width) : 0, id);
+    out.push_back(RawImage{name, path + "#" + name, {}});
+  }
+  images = std::move(out);
+  return int(span - count);
+}
+
 // Above this a video's largest confidence is a percent. Scores a little above 1 are shares
 // that overshoot (RTMPose's SimCC scores reach 1.1, Detectron2's normalised heatmap scores 5
 // and more: mmpose issues 2755, 3122; detectron2 4422), while a percent video's best point is
@@ -612,6 +653,7 @@ void Keypoints2D::select(int person) {
 
 std::vector<Keypoints2D> parse_keypoint_frames(const std::string& text, const std::string& source, KeypointFormat format) {
   std::vector<std::vector<RawImage>> files = {raw_images(text, source)};
+  fill_missing_ids(files[0], source);
   confidences_to_shares(files);
   std::string note;
   const KeypointFormat f = decide_format(files, format, &note);
@@ -641,13 +683,19 @@ KeypointSequence read_keypoint_sequence(const std::string& path, KeypointFormat 
     files.push_back(path);
   }
   std::vector<std::vector<RawImage>> raw;
+  int filled = 0;
   for (const std::string& f : files) {
     const std::string ext = f.size() > 4 ? f.substr(f.size() - 4) : "";
     raw.push_back(ext == ".npy" || ext == ".npz" ? array_images(f) : raw_images(nn::read_file(f), f));
+    filled += fill_missing_ids(raw.back(), f);
   }
   KeypointSequence seq;
   const std::string confidence_note = confidences_to_shares(raw);
   seq.format = decide_format(raw, format, &seq.format_note);
+  if (filled > 0)
+    seq.format_note += "; " + std::to_string(filled) +
+                       (filled == 1 ? " missing image id filled as a frame" : " missing image ids filled as frames") +
+                       " with nobody (the detector leaves them out)";
   if (!confidence_note.empty()) seq.format_note += "; " + confidence_note;
   for (const auto& f : raw)
     for (const RawImage& im : f) seq.frames.push_back(convert(im, seq.format));

@@ -354,6 +354,81 @@ TEST_CASE("NumPy points at (0, 0) without a confidence are undetected, not the i
   }
 }
 
+TEST_CASE("a many-image file's missing frame ids are frames with nobody", "[io][keypoints]") {
+  // COCO results and mmpose video predictions leave out the images where nobody was found;
+  // when the ids are a video's frame numbers the gaps are frames without candidates.
+  const Body b;
+  const std::string k = coco17(b);
+  const auto results = [&](const std::vector<std::string>& ids) {
+    std::string s;
+    for (const std::string& id : ids)
+      s +=
+          (s.empty() ? "" : ", ") + std::string("{\"image_id\": ") + id + ", \"category_id\": 1, \"keypoints\": " + k + ", \"score\": 0.9}";
+    return "[" + s + "]";
+  };
+  const auto mmpose_video = [&](const std::vector<std::string>& ids) {
+    std::string kp, sc, s;
+    for (int i = 0; i < 17; ++i) {
+      kp += (i ? ", " : "") + std::string("[") + std::to_string(b.c(i)[0]) + ", " + std::to_string(b.c(i)[1]) + "]";
+      sc += (i ? ", " : "") + std::string("0.9");
+    }
+    for (const std::string& id : ids)
+      s += (s.empty() ? "" : ", ") + std::string("{\"frame_id\": ") + id + ", \"instances\": [{\"keypoints\": [" + kp +
+           "], \"keypoint_scores\": [" + sc + "]}]}";
+    return "{\"meta_info\": {}, \"instance_info\": [" + s + "]}";
+  };
+  struct Row {
+    const char* name;
+    std::string text;
+    std::vector<std::string> images;  // the frames' names, "-" before a filled one's
+    const char* note;                 // in the format note ("" none)
+  };
+  const Row rows[] = {
+      {"gap_results.json",
+       results({"0", "1", "2", "4", "5", "6"}),
+       {"0", "1", "2", "-3", "4", "5", "6"},
+       "1 missing image id filled as a frame with nobody"},
+      {"gap_unordered.json", results({"12", "10", "15"}), {"10", "-11", "12", "-13", "-14", "15"}, "3 missing image ids filled"},
+      {"gap_names.json",
+       results({"\"000008.jpg\"", "\"000010.jpg\"", "\"000011.jpg\""}),
+       {"000008", "-000009", "000010", "000011"},
+       "1 missing image id"},
+      {"gap_mmpose.json", mmpose_video({"0", "1", "3"}), {"0", "1", "-2", "3"}, "1 missing image id"},
+      // Twice the count plus 10 is the widest span read as a video: 3 ids over 16 frames, not 17.
+      {"gap_widest.json",
+       results({"1", "2", "16"}),
+       {"1", "2", "-3", "-4", "-5", "-6", "-7", "-8", "-9", "-10", "-11", "-12", "-13", "-14", "-15", "16"},
+       "13 missing image ids"},
+      {"gap_too_wide.json", results({"1", "2", "17"}), {"1", "2", "17"}, ""},
+      // A COCO image set's sparse ids, names that are not numbers, no gap: as they are.
+      {"gap_coco_set.json", results({"397133", "37777", "252219"}), {"37777", "252219", "397133"}, ""},
+      {"gap_letters.json", results({"\"img1.jpg\"", "\"img3.jpg\""}), {"img1", "img3"}, ""},
+      {"gap_none.json", results({"3", "4", "5"}), {"3", "4", "5"}, ""},
+  };
+  for (const Row& r : rows) {
+    INFO(r.name);
+    const std::string path = write(r.name, r.text);
+    const KeypointSequence s = read_keypoint_sequence(path);
+    INFO(s.format_note);
+    REQUIRE(s.frames.size() == r.images.size());
+    for (size_t i = 0; i < r.images.size(); ++i) {
+      const bool filled = r.images[i][0] == '-';
+      const std::string name = filled ? r.images[i].substr(1) : r.images[i];
+      CHECK(s.frames[i].image == name);
+      CHECK(s.frames[i].source == path + "#" + name);
+      CHECK(s.frames[i].people.size() == (filled ? 0u : 1u));
+      CHECK(s.frames[i].subject == (filled ? -1 : 0));
+      if (!filled) check_coco(s.frames[i], b);
+    }
+    if (*r.note)
+      CHECK(s.format_note.find(r.note) != std::string::npos);
+    else
+      CHECK(s.format_note.find("missing") == std::string::npos);
+  }
+  // parse_keypoint_frames (one file's text) fills alike.
+  CHECK(parse_keypoint_frames(results({"0", "2"}), "gaps.json").size() == 3);
+}
+
 TEST_CASE("confidences in percent are read as shares, decided per video", "[io][keypoints]") {
   // The body with every confidence c, in a COCO list, an OpenPose BODY_25 file and the
   // mmpose >= 1.0 layout; each row a folder of two such files (the second with a lower
