@@ -358,9 +358,14 @@ KeypointFormat format_of_count(const std::string& path, int points) {
   }
 }
 
-// +1: the person looks like BODY_25, -1: like BODY_25B, 0: cannot tell. Two cues, each
-// decisive where its points are seen: BODY_25's 15, 16 are the eyes by the nose (0), BODY_25B's
-// the ankles; BODY_25's 8 is the mid-hip between the hips 9 and 12, BODY_25B's 8 an elbow.
+// +1: the person looks like BODY_25, -1: like BODY_25B, 0: cannot tell. Three cues, each
+// decisive where its points are seen, and each a ratio of distances, so that pixels and
+// coordinates normalised to the image read alike:
+//   BODY_25's 15, 16 are the eyes by the nose (0), BODY_25B's the ankles;
+//   BODY_25's 8 is the mid-hip between the hips 9 and 12, BODY_25B's 8 an elbow;
+//   BODY_25B's 17 is the neck between the shoulders 5 and 6 (0.4 shoulder widths off at most
+//   in the real Pose2Sim videos), BODY_25's 17 an ear, far from the middle of the upper arm
+//   5-6 (1.2 upper arms and more): the cue an upper body alone (legs out of the frame) gives.
 int body25_vote(const RawPerson& p) {
   const auto at = [&](int i) { return &p.xyc[size_t(i) * 3]; };
   const auto seen = [&](int i) { return at(i)[2] > 0.3f; };
@@ -370,18 +375,30 @@ int body25_vote(const RawPerson& p) {
     if (seen(i))
       for (int d = 0; d < 2; ++d) lo[d] = std::min(lo[d], at(i)[d]), hi[d] = std::max(hi[d], at(i)[d]), n += d == 0;
   const double scale = std::max(hi[0] - lo[0], hi[1] - lo[1]);
-  if (n < 6 || !(scale > 10)) return 0;
-  const auto dist = [&](int a, const float* b) { return std::hypot(double(at(a)[0] - b[0]), double(at(a)[1] - b[1])) / scale; };
+  // Too small to tell: under 10 pixels, or 1 % of the image (10 pixels of a 1000-pixel
+  // image) when every seen point lies in [0, 1], coordinates normalised to the image.
+  const bool unit = lo[0] >= 0 && lo[1] >= 0 && hi[0] <= 1 && hi[1] <= 1;
+  if (n < 6 || !(scale > (unit ? 0.01 : 10))) return 0;
+  const auto dist = [&](int a, const float* b) { return std::hypot(double(at(a)[0] - b[0]), double(at(a)[1] - b[1])); };
+  const auto mid = [&](int a, int b, float m[2]) {
+    for (int d = 0; d < 2; ++d) m[d] = 0.5f * (at(a)[d] + at(b)[d]);
+  };
   int vote = 0;
   double eye = 0;
   int eyes = 0;
   for (int j : {15, 16})
-    if (seen(0) && seen(j)) eye += dist(j, at(0)), ++eyes;
+    if (seen(0) && seen(j)) eye += dist(j, at(0)) / scale, ++eyes;
   if (eyes) vote += eye / eyes < 0.25 ? 1 : eye / eyes > 0.45 ? -1 : 0;
+  float m[2];
   if (seen(8) && seen(9) && seen(12)) {
-    const float mid[2] = {0.5f * (at(9)[0] + at(12)[0]), 0.5f * (at(9)[1] + at(12)[1])};
-    const double m = dist(8, mid);
-    vote += m < 0.1 ? 1 : m > 0.2 ? -1 : 0;
+    mid(9, 12, m);
+    const double h = dist(8, m) / scale;
+    vote += h < 0.1 ? 1 : h > 0.2 ? -1 : 0;
+  }
+  if (seen(17) && seen(5) && seen(6) && dist(5, at(6)) > 0.1 * scale) {  // the shoulders (or upper arm) not seen end-on
+    mid(5, 6, m);
+    const double neck = dist(17, m) / dist(5, at(6));
+    vote += neck < 0.6 ? -1 : neck > 0.9 ? 1 : 0;
   }
   return vote > 0 ? 1 : vote < 0 ? -1 : 0;
 }
@@ -431,8 +448,8 @@ KeypointFormat decide_format(const std::vector<std::vector<RawImage>>& files, Ke
     }
   if (v25 == 0 && v25b == 0)
     bad(first_source,
-        "75 numbers per person, but no frame shows whether they are OpenPose BODY_25 or BODY_25B (nose and eyes, or hips, not seen): "
-        "give --keypoint-format body25 or body25b");
+        "75 numbers per person, but no frame shows whether they are OpenPose BODY_25 or BODY_25B (neither nose and eyes, hips, nor "
+        "neck and shoulders seen): give --keypoint-format body25 or body25b");
   const bool is25 = v25 > v25b;
   const int minority = is25 ? v25b : v25;
   if (minority > (v25 + v25b) / 20)  // 5 % of the files may be too odd to read

@@ -205,6 +205,56 @@ TEST_CASE("BODY_25 and BODY_25B are told apart by geometry, per folder", "[io][k
   CHECK_THROWS_WITH(read_keypoint_sequence("build/test_kp/ophead"), Catch::Contains("give --keypoint-format body25 or body25b"));
 }
 
+TEST_CASE("BODY_25 and BODY_25B are told apart in normalised coordinates and from the upper body alone", "[io][keypoints]") {
+  // OpenPose points with the ones out of view at (0, 0, 0), optionally as shares of a
+  // 1000 x 1000 image (as MediaPipe-style exporters write them).
+  const auto file = [](std::string pts, const std::vector<int>& unseen, bool unit) {
+    std::vector<double> v;
+    for (size_t a = 1, b; a < pts.size(); a = b + 1) {
+      b = pts.find_first_of(",]", a);
+      v.push_back(std::stod(pts.substr(a, b - a)));
+    }
+    for (int i : unseen) v[size_t(3 * i)] = v[size_t(3 * i + 1)] = v[size_t(3 * i + 2)] = 0;
+    std::vector<std::array<float, 3>> out;
+    for (size_t i = 0; i < v.size(); i += 3)
+      out.push_back({float(unit ? v[i] / 1000 : v[i]), float(unit ? v[i + 1] / 1000 : v[i + 1]), float(v[i + 2])});
+    return openpose({xyc_list(out)});
+  };
+  const std::vector<int> legs25 = {8, 9, 10, 11, 12, 13, 14, 19, 20, 21, 22, 23, 24};  // mid-hip, legs, feet
+  const std::vector<int> legs25b = {11, 12, 13, 14, 15, 16, 19, 20, 21, 22, 23, 24};   // hips, legs, feet
+  struct Row {
+    const char* dir;
+    bool b;      // BODY_25B
+    bool unit;   // normalised coordinates
+    bool upper;  // legs out of the frame
+  };
+  const Row rows[] = {
+      {"geo_25_px", false, false, false},       {"geo_25b_px", true, false, false},       {"geo_25_unit", false, true, false},
+      {"geo_25b_unit", true, true, false},      {"geo_25_upper", false, false, true},     {"geo_25b_upper", true, false, true},
+      {"geo_25_upper_unit", false, true, true}, {"geo_25b_upper_unit", true, true, true},
+  };
+  for (const Row& r : rows) {
+    INFO(r.dir);
+    for (int f = 0; f < 3; ++f) {
+      const Body b(float(10 * f));
+      write(std::string(r.dir) + "/f" + std::to_string(f) + ".json",
+            file(r.b ? body25b(b) : body25(b), r.upper ? (r.b ? legs25b : legs25) : std::vector<int>{}, r.unit));
+    }
+    const KeypointSequence s = read_keypoint_sequence("build/test_kp/" + std::string(r.dir));
+    INFO(s.format_note);
+    CHECK(s.format == (r.b ? KeypointFormat::Body25B : KeypointFormat::Body25));
+    CHECK(s.format_note.find("told from the geometry: 3 of 3 files") != std::string::npos);
+    CHECK(s.frames[0].coco[5 * 3] == Approx(r.unit ? 0.56f : 560.f));  // the left shoulder, where it is
+  }
+  // An upper body whose neck and shoulders are not seen either (nose and eyes only, BODY_25B):
+  // nothing tells, and the message says what to give.
+  write("geo_face/f0.json",
+        file(body25b(Body()), {3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16, 17, 18, 19, 20, 21, 22, 23, 24}, false));
+  CHECK_THROWS_WITH(read_keypoint_sequence("build/test_kp/geo_face"), Catch::Contains("geo_face/f0.json") &&
+                                                                          Catch::Contains("neck and shoulders") &&
+                                                                          Catch::Contains("give --keypoint-format body25 or body25b"));
+}
+
 TEST_CASE("frames without a person are frames without candidates, not errors", "[io][keypoints]") {
   std::string zeros = "[";
   for (int i = 0; i < 25; ++i) zeros += std::string(i ? ", " : "") + "0, 0, 0";
