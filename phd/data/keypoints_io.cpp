@@ -406,11 +406,14 @@ int body25_vote(const RawPerson& p) {
 // The layout of a set of files (a folder is decided as a whole); note says how.
 KeypointFormat decide_format(const std::vector<std::vector<RawImage>>& files, KeypointFormat requested, std::string* note) {
   KeypointFormat counted = KeypointFormat::Coco17;
-  bool any = false;
+  bool any = false, usable = false;  // usable: a person with two points seen, as convert needs
   std::string first_source;
   for (const auto& f : files)
     for (const RawImage& im : f)
       for (const RawPerson& p : im.people) {
+        int seen = 0;
+        for (size_t k = 2; k < p.xyc.size(); k += 3) seen += p.xyc[k] > 0;
+        usable = usable || seen >= 2;
         const KeypointFormat c = format_of_count(im.source, int(p.xyc.size() / 3));
         if (any && c != counted)
           bad(im.source, "person " + std::to_string(p.index) + " has " + std::to_string(p.xyc.size()) + " numbers where " + first_source +
@@ -446,6 +449,12 @@ KeypointFormat decide_format(const std::vector<std::vector<RawImage>>& files, Ke
       if (v > 0 && v25++ == 0) first25 = im.source;
       if (v < 0 && v25b++ == 0) first25b = im.source;
     }
+  if (v25 == 0 && v25b == 0 && !usable) {
+    // Every person all zeros, or one point at most (OpenPose writes nobody so too): no person
+    // in any frame, which the fit says naming the folder, rather than a layout nothing could tell.
+    *note = "OpenPose, 75 numbers: no person in any frame (none with two keypoints seen), no layout to tell (read as body25)";
+    return KeypointFormat::Body25;
+  }
   if (v25 == 0 && v25b == 0)
     bad(first_source,
         "75 numbers per person, but no frame shows whether they are OpenPose BODY_25 or BODY_25B (neither nose and eyes, hips, nor "

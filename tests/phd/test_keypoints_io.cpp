@@ -198,9 +198,9 @@ TEST_CASE("BODY_25 and BODY_25B are told apart by geometry, per folder", "[io][k
   write("opmix/c.json", openpose({body25b(Body())}));
   CHECK_THROWS_WITH(read_keypoint_sequence("build/test_kp/opmix"),
                     Catch::Contains("looks like OpenPose") && Catch::Contains("--keypoint-format"));
-  // Nothing to tell from (only a head seen): an error asking for the format.
+  // Nothing to tell from (only a head seen: the nose and two points by it): an error asking for the format.
   std::string head = "[";
-  for (int i = 0; i < 25; ++i) head += std::string(i ? ", " : "") + (i < 1 ? "500, 200, 0.9" : "0, 0, 0");
+  for (int i = 0; i < 25; ++i) head += std::string(i ? ", " : "") + (i < 3 ? std::to_string(490 + 10 * i) + ", 200, 0.9" : "0, 0, 0");
   write("ophead/a.json", openpose({head + "]"}));
   CHECK_THROWS_WITH(read_keypoint_sequence("build/test_kp/ophead"), Catch::Contains("give --keypoint-format body25 or body25b"));
 }
@@ -271,6 +271,18 @@ TEST_CASE("frames without a person are frames without candidates, not errors", "
   }
   const Keypoints2D z = read_keypoints_file(write("none_zero.json", openpose({zeros + "]"})), KeypointFormat::Body25);
   CHECK(z.people.empty());
+  // A video whose every frame is all zeros (75 numbers): no person in any frame, not a
+  // layout nothing could tell; the fit then says so naming the folder.
+  for (int f = 0; f < 3; ++f) write("none_video/f" + std::to_string(f) + ".json", openpose({zeros + "]"}));
+  const KeypointSequence zv = read_keypoint_sequence("build/test_kp/none_video");
+  REQUIRE(zv.frames.size() == 3);
+  for (const Keypoints2D& k : zv.frames) CHECK(k.people.empty());
+  CHECK(zv.format_note.find("no person in any frame") != std::string::npos);
+  // One seen point now and then is not a person either; two are, and then the layout is asked for.
+  std::string one = zeros;
+  one.replace(1, 7, "500, 200, 0.9");
+  for (int f = 0; f < 3; ++f) write("none_video1/f" + std::to_string(f) + ".json", openpose({(f == 1 ? one : zeros) + "]"}));
+  CHECK(read_keypoint_sequence("build/test_kp/none_video1").format_note.find("no person in any frame") != std::string::npos);
   // A COCO file whose people all score -1 still gives the keypoints (never uninitialised).
   const Keypoints2D neg = read_keypoints_file(write("neg_score.json", "[{\"keypoints\": " + coco17(Body()) + ", \"score\": -1}]"));
   REQUIRE(neg.subject == 0);

@@ -571,7 +571,18 @@ TEST_CASE("phd_fit on real-video faults: empty frames skipped, --strict, nobody 
   nn::write_file_atomic(none + "/000000.json", "{\"people\": []}");
   const app::FitResult n = app::fit_app(base_args("none", none), true);
   CHECK(n.code == 1);
-  CHECK(n.message.find("none_frames: no person in any frame") != std::string::npos);
+  CHECK(n.message.find("none_frames: no person in any frame (its one frame has") != std::string::npos);
+  // OpenPose files of 75 zeros a frame: the same, never the BODY_25 / BODY_25B question.
+  const std::string zeros = kRoot + "/zero_frames";
+  nn::make_dirs(zeros);
+  std::string z = "[0";
+  for (int i = 1; i < 75; ++i) z += ", 0";
+  for (int f = 0; f < 3; ++f)
+    nn::write_file_atomic(zeros + "/00000" + std::to_string(f) + ".json", "{\"people\": [{\"pose_keypoints_2d\": " + z + "]}]}");
+  const app::FitResult zr = app::fit_app(base_args("zero", zeros), true);
+  CHECK(zr.code == 1);
+  CHECK(zr.message.find("zero_frames: no person in any frame (none of its 3 frames has a person with two keypoints seen)") !=
+        std::string::npos);
   // Bad values of the new options are usage errors.
   std::vector<std::string> b = base_args("badfmt", frames_dir("badfmt"));
   set_arg(b, "--keypoint-format", "body21");

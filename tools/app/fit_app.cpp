@@ -449,7 +449,11 @@ FitInputs load_inputs(const FitJob& job, bool quiet) {
   } catch (const std::invalid_argument& e) {
     throw UsageError(e.what());
   }
-  if (in.track.first < 0) throw nn::IoError(job.keypoints + ": no person in any frame");
+  if (in.track.first < 0)
+    throw nn::IoError(
+        job.keypoints + ": no person in any frame (" +
+        (in.kps.size() == 1 ? std::string("its one frame has") : "none of its " + std::to_string(in.kps.size()) + " frames has") +
+        " a person with two keypoints seen)");
   in.model = smpl::BodyModel::load(job.body_model);
   const bool prior_needed = job.fit.prior || (job.init.empty() && !job.previous_init);
   if (prior_needed) in.prior.reset(new phd::PointPrior(phd::PointPrior::load(job.weights)));
