@@ -16,12 +16,16 @@
 //   halpe26  AlphaPose Halpe-26: COCO-17, head, neck, hip, then the feet (78 numbers).
 // Under `auto` the layout follows from the content (the count of numbers, the keys) and,
 // for the two 75-number layouts, from the geometry: BODY_25's index 1 is the neck between
-// the shoulders (2, 5), BODY_25B's an eye by the nose; a folder is decided as a whole,
-// and files that disagree are an error naming one.
+// the shoulders (2, 5), BODY_25B's an eye by the nose (and, for an upper body, BODY_25B's
+// 17 the neck between the shoulders 5, 6, BODY_25's an ear); a folder is decided as a
+// whole, and files that disagree are an error naming one. Confidences are shares of 1; a
+// video whose largest is above 50 (and at most 100) is in percent and divided by 100.
 //
 // Every person of a frame is kept (`people`); which one is the subject is decided across
 // frames (phd/data/track.h). A frame with nobody (OpenPose's "people": [], Pose2Sim's
-// [{}], an empty list, all confidences zero) is a frame without candidates, not an error.
+// [{}], an empty list, all confidences zero) is a frame without candidates, not an error;
+// so is each frame id a COCO results or mmpose video file leaves out when its ids are a
+// video's frame numbers (filled, named like the others, and said in the format note).
 // Coordinates are image pixels. Every malformed file is an IoError naming the file and
 // what is wrong.
 #pragma once
