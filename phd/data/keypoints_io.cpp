@@ -879,12 +879,60 @@ void check_camera(const smpl::Camera& K, const std::string& where) {
                    std::to_string(K.width) + "x" + std::to_string(K.height) +
                    " image's side, a field of view over 157 degrees: give the intrinsics in pixels (normalised ones times the "
                    "image size); fisheye lenses are not modelled");
+  // Pixels are square to a few per cent in every camera made today; a factor 2 is a typing
+  // error (fy = 3 fx puts the body metres off without a warning).
+  if (!(K.fy <= 2 * K.fx && K.fx <= 2 * K.fy))
+    bad(where, "fx and fy (" + nn::number_text(K.fx) + " / " + nn::number_text(K.fy) + " px) differ by more than a factor 2");
   // The principal point within ten image sizes of the image (beyond, a projection overflows nothing but means nothing).
   if (std::fabs(K.cx) > 10.0 * K.width || std::fabs(K.cy) > 10.0 * K.height)
     bad(where, "the principal point (" + nn::number_text(K.cx) + ", " + nn::number_text(K.cy) + ") lies far outside the image");
 }
 
-smpl::Camera read_camera(const std::string& path, const CameraChoice& choice, std::string* chosen) {
+std::vector<std::string> camera_doubts(const smpl::Camera& K) {
+  std::vector<std::string> out;
+  if (K.cx < -0.5 * K.width || K.cx > 1.5 * K.width || K.cy < -0.5 * K.height || K.cy > 1.5 * K.height)
+    out.push_back("the principal point (" + nn::number_text(K.cx) + ", " + nn::number_text(K.cy) + ") lies more than half the " +
+                  std::to_string(K.width) + "x" + std::to_string(K.height) +
+                  " image outside it: right for a crop of a larger image, otherwise the intrinsics are another image size's");
+  const double aspect = K.fy / K.fx;
+  if (!(aspect >= 0.9 && aspect <= 1.1))
+    out.push_back("fy / fx = " + nn::number_text(aspect) + ": pixels this far from square are rare (is one focal length mistyped?)");
+  return out;
+}
+
+// The lens distortion a camera object holds ("": none, or all zero).
+std::string distortion_of(const json::Value& js) {
+  for (const char* k : {"dist", "distortion", "distortions", "dist_coeffs", "distortion_coefficients", "D", "k1", "k2", "p1", "p2"}) {
+    const json::Value* v = js.find(k);
+    if (!v) continue;
+    bool nonzero = v->is_number() && v->as_number() != 0;
+    std::vector<const json::Value*> todo{v};
+    while (!todo.empty() && !nonzero) {
+      const json::Value* x = todo.back();
+      todo.pop_back();
+      if (x->is_number()) nonzero = x->as_number() != 0;
+      if (x->is_array())
+        for (size_t i = 0; i < x->size(); ++i) todo.push_back(&(*x)[i]);
+      if (x->is_object() && x->find("data")) todo.push_back(x->find("data"));
+    }
+    if (nonzero) return k;
+  }
+  return "";
+}
+
+void camera_notes(const std::string& where, const json::Value& js, const smpl::Camera& K, std::vector<std::string>* notes) {
+  if (!notes) return;
+  const std::string d = distortion_of(js);
+  if (!d.empty())
+    notes->push_back(where + ": lens distortion (\"" + d +
+                     "\") is not modelled: the keypoints are taken as undistorted pixels (undistort them first for a wide-angle lens)");
+  bool matrix = false;
+  for (const char* k : kMatrixKeys) matrix = matrix || js.find(k);
+  if (!matrix && (!js.find("cx") || !js.find("cy"))) notes->push_back(where + ": no principal point (cx, cy): the image centre assumed");
+  for (const std::string& doubt : camera_doubts(K)) notes->push_back(where + ": " + doubt);
+}
+
+smpl::Camera read_camera(const std::string& path, const CameraChoice& choice, std::string* chosen, std::vector<std::string>* notes) {
   const std::string text = nn::read_file(path);
   json::Value js;
   if (is_toml(path, text)) {
@@ -900,7 +948,9 @@ smpl::Camera read_camera(const std::string& path, const CameraChoice& choice, st
   if (chosen) chosen->clear();
   if (is_camera_object(js) || js.find("width") || js.find("size")) {
     if (!choice.name.empty()) bad(path, "holds one camera; --camera-name " + choice.name + " names none");
-    return camera_from(path, js);
+    const smpl::Camera K = camera_from(path, js);
+    camera_notes(path, js, K, notes);
+    return K;
   }
   // Several cameras: the tables / members that are cameras, by their key or their "name".
   std::vector<std::pair<std::string, const json::Value*>> cams;
@@ -935,7 +985,10 @@ smpl::Camera read_camera(const std::string& path, const CameraChoice& choice, st
         "holds " + std::to_string(cams.size()) + " cameras (" + names + "): name one with --camera-name" +
             (choice.hint.empty() ? std::string() : " (the keypoint path names " + std::string(pick == -2 ? "several" : "none") + ")"));
   if (chosen) *chosen = cams[size_t(pick)].first;
-  return camera_from(path + "#" + cams[size_t(pick)].first, *cams[size_t(pick)].second);
+  const std::string where = path + "#" + cams[size_t(pick)].first;
+  const smpl::Camera K = camera_from(where, *cams[size_t(pick)].second);
+  camera_notes(where, *cams[size_t(pick)].second, K, notes);
+  return K;
 }
 
 json::Value camera_json(const smpl::Camera& K) {

@@ -126,13 +126,23 @@ extern const int kBody25OfCoco[smpl::kCocoKeypoints];
 // digits compared, case aside), else the one whose name appears in choice.hint (e.g. the
 // keypoint folder's path: "cam_01" in ".../cam01/..."), when exactly one does; *chosen gets
 // its name ("" for a file of one camera). Throws nn::IoError naming the file and the problem.
+// *notes (when given) gets what was read but is not used or was assumed: non-zero lens
+// distortion coefficients (not modelled), a principal point missing (the image centre),
+// and camera_doubts' lines.
 struct CameraChoice {
   std::string name, hint;
 };
-smpl::Camera read_camera(const std::string& path, const CameraChoice& choice = {}, std::string* chosen = nullptr);
+smpl::Camera read_camera(const std::string& path, const CameraChoice& choice = {}, std::string* chosen = nullptr,
+                         std::vector<std::string>* notes = nullptr);
+// What a camera may have but seldom does, one line each ("" nothing): a principal point
+// more than half the image outside it (a crop of a larger image's camera, or the intrinsics
+// of another image size), pixels far from square (fy / fx outside [0.9, 1.1]: real
+// calibrations agree within a few per cent).
+std::vector<std::string> camera_doubts(const smpl::Camera& K);
 // Throws nn::IoError ("where: ...") unless the image size is positive, the focal lengths
 // lie in [0.1 x the image's larger side, 1e6] pixels (shorter: normalised intrinsics, or a
-// lens past 157 degrees) and the principal point within ten image sizes of the image.
+// lens past 157 degrees) within a factor 2 of each other, and the principal point within ten
+// image sizes of the image.
 // read_camera checks with it, and phd_fit with it for --focal and the assumed camera.
 void check_camera(const smpl::Camera& K, const std::string& where);
 void write_camera(const std::string& path, const smpl::Camera& K);

@@ -762,6 +762,7 @@ TEST_CASE("bad keypoint, camera and subject files give one clear message each", 
       {"cam_too_big.json", "{\"width\": 65536, \"height\": 65536, \"fx\": 90}", "2^30 pixels"},
       {"cam_size.json", "{\"height\": 100, \"fx\": 5}", "missing \"width\""},
       {"cam_frac.json", "{\"width\": 10.5, \"height\": 100, \"fx\": 5}", "whole numbers"},
+      {"cam_aspect.json", "{\"width\": 1080, \"height\": 1920, \"fx\": 1681, \"fy\": 5043}", "differ by more than a factor 2"},
   };
   for (const Row& r : camera_rows) {
     const std::string p = write(r.name, r.text);
@@ -792,6 +793,39 @@ TEST_CASE("camera and subject files round-trip with defaults", "[io][keypoints]"
   const Subject s = read_subject("build/test_kp/s.json");
   CHECK(s.height == 1.81);
   CHECK(std::isnan(s.weight));
+}
+
+TEST_CASE("what a camera file holds but is not used, or was assumed, is noted", "[io][keypoints]") {
+  struct Row {
+    const char* name;
+    std::string text;
+    std::vector<std::string> expect;  // one note containing each; empty: no note
+  };
+  const Row rows[] = {
+      {"cam_plain.json", "{\"width\": 1920, \"height\": 1080, \"fx\": 1450, \"fy\": 1452, \"cx\": 960, \"cy\": 540}", {}},
+      {"cam_zero_dist.json", "{\"width\": 1920, \"height\": 1080, \"fx\": 1450, \"cx\": 960, \"cy\": 540, \"dist\": [0, 0, 0, 0]}", {}},
+      {"cam_dist.json",
+       "{\"width\": 1920, \"height\": 1080, \"fx\": 1450, \"cx\": 960, \"cy\": 540, \"dist\": [0.1, -0.02, 0, 0]}",
+       {"lens distortion (\"dist\") is not modelled"}},
+      {"cam_opencv_dist.json",
+       "{\"K\": [[1450, 0, 960], [0, 1450, 540], [0, 0, 1]], \"size\": [1920, 1080], \"distortion_coefficients\": {\"data\": [0, 0.3]}}",
+       {"\"distortion_coefficients\") is not modelled"}},
+      {"cam_no_centre.json", "{\"width\": 1920, \"height\": 1080, \"fx\": 1450}", {"no principal point (cx, cy): the image centre"}},
+      {"cam_far_centre.json",
+       "{\"width\": 1080, \"height\": 1920, \"fx\": 1681, \"cx\": 5000, \"cy\": 948}",
+       {"lies more than half the 1080x1920 image outside it"}},
+      {"cam_oblong.json",
+       "{\"width\": 1920, \"height\": 1080, \"fx\": 1450, \"fy\": 1800, \"cx\": 960, \"cy\": 540}",
+       {"pixels this far from square"}},
+  };
+  for (const Row& r : rows) {
+    INFO(r.name);
+    std::vector<std::string> notes;
+    const std::string p = write(r.name, r.text);
+    read_camera(p, {}, nullptr, &notes);
+    REQUIRE(notes.size() == r.expect.size());
+    for (size_t i = 0; i < notes.size(); ++i) CHECK_THAT(notes[i], Catch::Contains(p) && Catch::Contains(r.expect[i]));
+  }
 }
 
 TEST_CASE("cameras are read from intrinsic matrices and from calibrations of several cameras", "[io][keypoints]") {

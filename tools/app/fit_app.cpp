@@ -241,7 +241,7 @@ bool first_image_size(const std::string& dir, int* width, int* height) {
   return true;
 }
 
-smpl::Camera read_job_camera(const Cli& cli, bool* focal_assumed, std::string* camera_name) {
+smpl::Camera read_job_camera(const Cli& cli, bool* focal_assumed, std::string* camera_name, std::vector<std::string>* notes) {
   smpl::Camera K;
   *focal_assumed = false;
   auto size_options = [&] {
@@ -250,7 +250,7 @@ smpl::Camera read_job_camera(const Cli& cli, bool* focal_assumed, std::string* c
     if (double(K.width) * K.height > double(1 << 30)) throw UsageError("--width x --height-px is above 2^30 pixels");
   };
   if (!cli.str("camera").empty()) {
-    K = phd::read_camera(cli.str("camera"), {cli.str("camera-name"), cli.str("keypoints")}, camera_name);
+    K = phd::read_camera(cli.str("camera"), {cli.str("camera-name"), cli.str("keypoints")}, camera_name, notes);
   } else if (!cli.str("focal").empty()) {
     if (cli.str("width").empty() || cli.str("height-px").empty()) throw UsageError("--focal needs --width and --height-px");
     K.fx = K.fy = cli.num("focal", 1e-3, 1e6);
@@ -1033,7 +1033,7 @@ bool parse_fit_job(const std::vector<std::string>& args, FitJob& job) {
   fo.sampler_steps = int(cli.integer("sampler-steps", 1, 1000));
   if (!cli.str("camera-name").empty() && cli.str("camera").empty()) throw UsageError("--camera-name needs --camera");
   job.camera_file = cli.str("camera");
-  job.K = read_job_camera(cli, &job.focal_assumed, &job.camera_name);
+  job.K = read_job_camera(cli, &job.focal_assumed, &job.camera_name, &job.camera_notes);
   // A calibration's image size may carry a codec's padding to a multiple of 16 (1088 rows
   // for a 1080-pixel video): within 16 pixels, the video frames' own size is the image's.
   int fw = 0, fh = 0;
@@ -1094,6 +1094,7 @@ FitResult fit_app(const std::vector<std::string>& args, bool quiet) {
     const std::string& dir = staged.path();
     job.fit.init = !in.init.empty() ? phd::InitSource::Given : job.previous_init ? phd::InitSource::Previous : phd::InitSource::PriorSample;
     const FitShape shape = make_shape(job, in, quiet);
+    res.warnings.insert(res.warnings.end(), job.camera_notes.begin(), job.camera_notes.end());
     res.warnings.insert(res.warnings.end(), shape.warnings.begin(), shape.warnings.end());
     FitRun run = fit_frames(job, in, shape.beta, quiet);
     collect_warnings(in, run, res.warnings);

@@ -24,12 +24,13 @@ struct FitJob {
   phd::KeypointFormat format = phd::KeypointFormat::Auto;
   phd::TrackOptions track;  // which person is the subject
   smpl::Camera K;
-  bool focal_assumed = false;            // no camera given: K's focal length is kAssumedFocalPerDiagonal's
-  std::string camera_file, camera_name;  // --camera; the camera chosen in a calibration of several ("": one)
-  std::string size_note;                 // the image size taken from the frames instead of the camera's ("": none)
-  std::string images;                    // --frames: the video frames behind the overlays ("": none)
-  std::string init;                      // initial poses ("": none)
-  std::string truth;                     // a benchmark truth.json to score the fit against ("": none)
+  bool focal_assumed = false;             // no camera given: K's focal length is kAssumedFocalPerDiagonal's
+  std::string camera_file, camera_name;   // --camera; the camera chosen in a calibration of several ("": one)
+  std::string size_note;                  // the image size taken from the frames instead of the camera's ("": none)
+  std::vector<std::string> camera_notes;  // what the camera file holds but is not used, or was assumed (phd::read_camera)
+  std::string images;                     // --frames: the video frames behind the overlays ("": none)
+  std::string init;                       // initial poses ("": none)
+  std::string truth;                      // a benchmark truth.json to score the fit against ("": none)
   std::string body_model, weights;
   // The shape: a known one from a file, else SHAPify of a rest-pose frame, with the
   // person's height (m) and weight (kg) when height > 0.
