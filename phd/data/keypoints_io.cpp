@@ -14,6 +14,11 @@
 
 namespace phd {
 
+// Normalised coordinates are shares of the image size: [0, 1], and a little beyond for a
+// point the exporter places past the edge (MediaPipe's landmarks of a limb out of view).
+// In pixels that window would hold a whole person inside two pixels.
+constexpr float kNormalisedLo = -0.25f, kNormalisedHi = 1.25f;
+
 const int kBody25OfCoco[smpl::kCocoKeypoints] = {0, 16, 15, 18, 17, 5, 2, 6, 3, 7, 4, 12, 9, 13, 10, 14, 11};
 
 namespace {
@@ -376,8 +381,8 @@ int body25_vote(const RawPerson& p) {
       for (int d = 0; d < 2; ++d) lo[d] = std::min(lo[d], at(i)[d]), hi[d] = std::max(hi[d], at(i)[d]), n += d == 0;
   const double scale = std::max(hi[0] - lo[0], hi[1] - lo[1]);
   // Too small to tell: under 10 pixels, or 1 % of the image (10 pixels of a 1000-pixel
-  // image) when every seen point lies in [0, 1], coordinates normalised to the image.
-  const bool unit = lo[0] >= 0 && lo[1] >= 0 && hi[0] <= 1 && hi[1] <= 1;
+  // image) when every seen point lies in the normalised window (normalised_coordinates).
+  const bool unit = lo[0] >= kNormalisedLo && lo[1] >= kNormalisedLo && hi[0] <= kNormalisedHi && hi[1] <= kNormalisedHi;
   if (n < 6 || !(scale > (unit ? 0.01 : 10))) return 0;
   const auto dist = [&](int a, const float* b) { return std::hypot(double(at(a)[0] - b[0]), double(at(a)[1] - b[1])); };
   const auto mid = [&](int a, int b, float m[2]) {
@@ -627,7 +632,7 @@ bool normalised_coordinates(const std::vector<Keypoints2D>& frames) {
     for (int k = 0; k < n; ++k) {
       const float* p = pts + k * 3;
       if (!(p[2] > 0)) continue;
-      if (!(p[0] >= 0 && p[0] <= 1 && p[1] >= 0 && p[1] <= 1)) return false;
+      if (!(p[0] >= kNormalisedLo && p[0] <= kNormalisedHi && p[1] >= kNormalisedLo && p[1] <= kNormalisedHi)) return false;
       ++seen;
     }
     return true;

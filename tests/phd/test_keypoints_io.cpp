@@ -311,6 +311,16 @@ TEST_CASE("coordinates normalised to [0, 1] are told from pixels and scaled", "[
   CHECK_FALSE(normalised_coordinates(mixed));
   // Nobody seen at all: nothing to tell.
   CHECK_FALSE(normalised_coordinates({parse_keypoints("[]", "none.json")}));
+  // A point a little past the image's edge (a MediaPipe landmark of a foot out of view) is
+  // still a share of the image; one at 2 is not.
+  for (const float x : {-0.03f, 1.2f, 2.0f}) {
+    std::string past = "[{\"keypoints\": [";
+    for (int k = 0; k < 17; ++k)
+      past += (k ? ", " : "") + std::to_string(k == 15 ? x : b.c(k)[0] / 1000) + ", " + std::to_string(b.c(k)[1] / 1000) + ", 0.9";
+    past += "]}]";
+    INFO("x " << x);
+    CHECK(normalised_coordinates({parse_keypoints(past, "past.json")}) == (x < 1.25f));
+  }
 }
 
 TEST_CASE("NumPy keypoint arrays are read: .npy and .npz, one person or several, NaN as absent", "[io][keypoints]") {
