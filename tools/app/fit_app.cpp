@@ -432,8 +432,10 @@ FitInputs load_inputs(const FitJob& job, bool quiet) {
   if (in.normalised) {
     phd::scale_coordinates(in.kps, job.K.width, job.K.height);
     if (!quiet)
-      std::fprintf(stderr, "phd_fit: %s: every keypoint lies in [0, 1] x [0, 1] (or a little beyond): read as normalised, scaled by the image size %dx%d\n",
-                   job.keypoints.c_str(), job.K.width, job.K.height);
+      std::fprintf(
+          stderr,
+          "phd_fit: %s: every keypoint lies in [0, 1] x [0, 1] (or a little beyond): read as normalised, scaled by the image size %dx%d\n",
+          job.keypoints.c_str(), job.K.width, job.K.height);
   }
   in.image_note = check_keypoints_in_image(in.kps, job.K, job.keypoints);
   if (!quiet && !job.size_note.empty()) std::fprintf(stderr, "phd_fit: %s\n", job.size_note.c_str());
