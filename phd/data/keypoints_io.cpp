@@ -316,6 +316,55 @@ int fill_missing_ids(std::vector<RawImage>& images, const std::string& path) {
   return int(span - count);
 }
 
+// A folder of one file per frame whose names number the frames (cam01.0000, frame_12,
+// 000123_keypoints) with some numbers missing: a pipeline that writes a file only where it
+// found someone, or frames deleted by hand. Under the same rule as fill_missing_ids (the
+// names alike but for their last run of digits, every number distinct, a span of at most
+// twice the count plus 10), each missing number becomes a frame with nobody, named like
+// the others, so that the video keeps its timing (the sequence stage's neighbours, the
+// animation's frames). Returns how many were filled.
+int fill_missing_files(std::vector<std::vector<RawImage>>& files, const std::string& dir) {
+  if (files.size() < 2) return 0;
+  struct Numbered {
+    std::string head, digits, tail;
+  };
+  std::vector<Numbered> parts;
+  std::vector<long long> numbers;
+  for (const auto& f : files) {
+    if (f.size() != 1) return 0;  // a file of several images (their own ids decide)
+    const std::string& n = f[0].name;
+    const size_t last = n.find_last_of("0123456789");
+    if (last == std::string::npos) return 0;
+    size_t first = last;
+    while (first > 0 && std::isdigit(static_cast<unsigned char>(n[first - 1]))) --first;
+    if (last - first + 1 > 15) return 0;
+    parts.push_back({n.substr(0, first), n.substr(first, last - first + 1), n.substr(last + 1)});
+    if (parts.back().head != parts[0].head || parts.back().tail != parts[0].tail) return 0;
+    numbers.push_back(std::stoll(parts.back().digits));
+    if (numbers.size() > 1 && numbers[numbers.size() - 1] <= numbers[numbers.size() - 2]) return 0;  // in natural order: distinct
+  }
+  const long long count = static_cast<long long>(numbers.size()), span = numbers.back() - numbers.front() + 1;
+  if (span == count || span > 2 * count + 10) return 0;
+  const size_t width = parts[0].digits.size();
+  bool same_width = true;
+  for (const Numbered& q : parts) same_width = same_width && q.digits.size() == width;
+  std::vector<std::vector<RawImage>> out;
+  out.reserve(size_t(span));
+  size_t next = 0;
+  for (long long id = numbers.front(); id <= numbers.back(); ++id) {
+    if (numbers[next] == id) {
+      out.push_back(std::move(files[next++]));
+      continue;
+    }
+    char digits[32];
+    std::snprintf(digits, sizeof digits, "%0*lld", same_width ? int(width) : 0, id);
+    const std::string name = parts[0].head + digits + parts[0].tail;
+    out.push_back({RawImage{name, dir + "/" + name + " (no file)", {}}});
+  }
+  files = std::move(out);
+  return int(span - count);
+}
+
 // Above this a video's largest confidence is a percent. Scores a little above 1 are shares
 // that overshoot (RTMPose's SimCC scores reach 1.1, Detectron2's normalised heatmap scores 5
 // and more: mmpose issues 2755, 3122; detectron2 4422), while a percent video's best point is
@@ -720,6 +769,7 @@ KeypointSequence read_keypoint_sequence(const std::string& path, KeypointFormat 
     raw.push_back(ext == ".npy" || ext == ".npz" ? array_images(f) : raw_images(nn::read_file(f), f));
     filled += fill_missing_ids(raw.back(), f);
   }
+  const int filled_files = nn::is_dir(path) ? fill_missing_files(raw, path) : 0;
   KeypointSequence seq;
   const std::string confidence_note = confidences_to_shares(raw);
   seq.format = decide_format(raw, format, &seq.format_note);
@@ -727,6 +777,11 @@ KeypointSequence read_keypoint_sequence(const std::string& path, KeypointFormat 
     seq.format_note += "; " + std::to_string(filled) +
                        (filled == 1 ? " missing image id filled as a frame" : " missing image ids filled as frames") +
                        " with nobody (the detector leaves them out)";
+  if (filled_files > 0)
+    seq.format_note += "; " + std::to_string(filled_files) +
+                       (filled_files == 1 ? " frame number missing among the files filled as a frame"
+                                          : " frame numbers missing among the files filled as frames") +
+                       " with nobody";
   if (!confidence_note.empty()) seq.format_note += "; " + confidence_note;
   for (const auto& f : raw)
     for (const RawImage& im : f) seq.frames.push_back(convert(im, seq.format));

@@ -8,6 +8,7 @@
 
 #include "nn/io/io.h"
 #include "nn/io/npz.h"
+#include "nn/io/staged.h"
 #include "phd/data/keypoints_io.h"
 #include "phd/data/track.h"
 #include "tests/test_util.h"
@@ -499,6 +500,40 @@ TEST_CASE("a many-image file's missing frame ids are frames with nobody", "[io][
   }
   // parse_keypoint_frames (one file's text) fills alike.
   CHECK(parse_keypoint_frames(results({"0", "2"}), "gaps.json").size() == 3);
+  // A folder of one file per frame, numbers missing among the names: filled alike; names
+  // that differ elsewhere, or numbers too sparse, stay as they are.
+  struct Folder {
+    const char* name;
+    std::vector<std::string> files;   // stems
+    std::vector<std::string> frames;  // "-" before a filled one
+  };
+  const Folder folders[] = {
+      {"gap_dir", {"cam01.0000", "cam01.0001", "cam01.0004"}, {"cam01.0000", "cam01.0001", "-cam01.0002", "-cam01.0003", "cam01.0004"}},
+      {"gap_dir_openpose",
+       {"v_000000000007_keypoints", "v_000000000009_keypoints"},
+       {"v_000000000007", "-v_000000000008", "v_000000000009"}},
+      {"gap_dir_unpadded", {"frame_8", "frame_10"}, {"frame_8", "-frame_9", "frame_10"}},
+      {"gap_dir_other_names", {"walk_1", "run_3"}, {"run_3", "walk_1"}},
+      {"gap_dir_sparse", {"f1", "f2", "f40"}, {"f1", "f2", "f40"}},
+  };
+  for (const Folder& f : folders) {
+    INFO(f.name);
+    const std::string dir = "build/test_kp/" + std::string(f.name);
+    nn::remove_tree(dir);
+    nn::make_dirs(dir);
+    for (const std::string& stem : f.files) nn::write_file_atomic(dir + "/" + stem + ".json", "[{\"keypoints\": " + coco17(b) + "}]");
+    const KeypointSequence s = read_keypoint_sequence(dir);
+    INFO(s.format_note);
+    REQUIRE(s.frames.size() == f.frames.size());
+    int filled = 0;
+    for (size_t i = 0; i < f.frames.size(); ++i) {
+      const bool gap = f.frames[i][0] == '-';
+      filled += gap;
+      CHECK(s.frames[i].image == (gap ? f.frames[i].substr(1) : f.frames[i]));
+      CHECK(s.frames[i].people.size() == (gap ? 0u : 1u));
+    }
+    CHECK((s.format_note.find("missing among the files") != std::string::npos) == (filled > 0));
+  }
 }
 
 TEST_CASE("confidences in percent are read as shares, decided per video", "[io][keypoints]") {
