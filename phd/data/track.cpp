@@ -124,10 +124,17 @@ constexpr int kForgetFrames = 30;
 int associate(Keypoints2D& f, std::vector<Track>& tracks, int frame, const TrackOptions& opt) {
   const size_t nt = tracks.size(), nc = f.people.size();
   std::vector<double> cost(nt * nc, INFINITY);
+  // cost: from where the person is expected (moving on as it moved); stopped: from where it
+  // was last seen, for the doubt below (a bystander who stops in front of the subject).
+  std::vector<double> stopped(nt * nc, INFINITY);
   for (size_t t = 0; t < nt; ++t) {
     const int gap = frame - tracks[t].last_seen;
     const Person ref = predicted(tracks[t], gap);
-    for (size_t c = 0; c < nc; ++c) cost[t * nc + c] = continuation_cost(ref, f.people[c], max_distance(gap, opt), opt);
+    const double d = max_distance(gap, opt);
+    for (size_t c = 0; c < nc; ++c) {
+      cost[t * nc + c] = continuation_cost(ref, f.people[c], d, opt);
+      stopped[t * nc + c] = continuation_cost(tracks[t].last, f.people[c], d, opt);
+    }
   }
   std::vector<int> of_track(nt, -1), of_candidate(nc, -1);
   for (;;) {
@@ -142,8 +149,7 @@ int associate(Keypoints2D& f, std::vector<Track>& tracks, int frame, const Track
   int subject = of_track.empty() ? -1 : of_track[0];
   if (subject >= 0)
     for (size_t t = 1; t < nt; ++t)
-      if (frame - tracks[t].last_seen <= kPredictFrames && cost[t * nc + size_t(subject)] < cost[size_t(subject)] + kAmbiguous)
-        subject = -1;
+      if (std::min(cost[t * nc + size_t(subject)], stopped[t * nc + size_t(subject)]) < cost[size_t(subject)] + kAmbiguous) subject = -1;
   if (subject < 0 && of_track[0] < 0 && nt > 0) {
     // Two unclaimed detections of one body split in two (upper and lower half, say).
     const int gap = frame - tracks[0].last_seen;

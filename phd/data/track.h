@@ -11,7 +11,8 @@
 // with a box of similar height; the subject's tolerance widens slowly with the frames since
 // it was last seen. So a bystander walking in front of the subject keeps its own track and
 // is not taken for the subject, and when both stand at one place (a candidate that
-// continues another recent track nearly as well) the frame has no subject. When no single
+// continues another track nearly as well, moving on or stopped where it was last seen)
+// the frame has no subject. When no single
 // candidate continues the subject, two unclaimed ones merged (a body the detector split in
 // two, upper and lower half) may: the merged person is appended to the frame's people. A
 // second detection on the subject's box starts no track of its own. A frame where no
