@@ -147,9 +147,17 @@ int associate(Keypoints2D& f, std::vector<Track>& tracks, int frame, const Track
     of_track[bt] = int(bc), of_candidate[bc] = int(bt);
   }
   int subject = of_track.empty() ? -1 : of_track[0];
-  if (subject >= 0)
+  if (subject >= 0) {
+    const size_t c = size_t(subject);
     for (size_t t = 1; t < nt; ++t)
-      if (std::min(cost[t * nc + size_t(subject)], stopped[t * nc + size_t(subject)]) < cost[size_t(subject)] + kAmbiguous) subject = -1;
+      if (std::min(cost[t * nc + c], stopped[t * nc + c]) < cost[c] + kAmbiguous) {
+        // Either person may be the one seen: the other's track waits there, standing
+        // (its last sighting's time kept, so that a long doubt ends with it forgotten).
+        subject = -1;
+        tracks[t].last = f.people[c];
+        tracks[t].vx = tracks[t].vy = 0;
+      }
+  }
   if (subject < 0 && of_track[0] < 0 && nt > 0) {
     // Two unclaimed detections of one body split in two (upper and lower half, say).
     const int gap = frame - tracks[0].last_seen;

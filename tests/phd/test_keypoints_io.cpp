@@ -676,6 +676,18 @@ TEST_CASE("a bystander crossing the subject is never taken for the subject", "[k
     cases.push_back(c);
   }
   {
+    // A bystander walks in, stops in front of the subject (frames 10-13), walks on; the
+    // subject is detected only where the two are 100 px apart or more.
+    Case c{"a bystander who stops in front", {}, {}};
+    for (int f = 0; f < 20; ++f) {
+      const float by = f <= 10 ? -400.f + 40.f * f : f <= 13 ? 0.f : 40.f * (f - 13);
+      const bool hidden = std::fabs(by) < 100;
+      c.people.push_back(hidden ? std::vector<float>{by} : std::vector<float>{0.f, by});
+      c.subject.push_back(hidden ? kNone : 0.f);
+    }
+    cases.push_back(c);
+  }
+  {
     // A detector's duplicate of the subject (5 px off) in every frame: still the subject.
     Case c{"a duplicate detection", {}, {}};
     for (int f = 0; f <= 5; ++f) {
