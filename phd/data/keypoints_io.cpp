@@ -14,10 +14,10 @@
 
 namespace phd {
 
-// Normalised coordinates are shares of the image size: [0, 1], and a little beyond for a
-// point the exporter places past the edge (MediaPipe's landmarks of a limb out of view).
-// In pixels that window would hold a whole person inside two pixels.
-constexpr float kNormalisedLo = -0.25f, kNormalisedHi = 1.25f;
+// Normalised coordinates are shares of the image size: [0, 1], and beyond for a point the
+// exporter places past the edge (MediaPipe's landmarks of a limb out of view, a wild
+// point). In pixels that window would hold a whole person inside three pixels.
+constexpr float kNormalisedLo = -1.0f, kNormalisedHi = 2.0f;
 
 const int kBody25OfCoco[smpl::kCocoKeypoints] = {0, 16, 15, 18, 17, 5, 2, 6, 3, 7, 4, 12, 9, 13, 10, 14, 11};
 
@@ -960,32 +960,52 @@ std::vector<std::string> camera_doubts(const smpl::Camera& K) {
   return out;
 }
 
-// The lens distortion a camera object holds ("": none, or all zero).
-std::string distortion_of(const json::Value& js) {
-  for (const char* k : {"dist", "distortion", "distortions", "dist_coeffs", "distortion_coefficients", "D", "k1", "k2", "p1", "p2"}) {
+// The lens distortion coefficients a camera object holds, in OpenCV's order (k1, k2, p1,
+// p2, k3, ...), under the key *key; empty when there are none.
+std::vector<double> distortion_of(const json::Value& js, std::string* key) {
+  std::vector<double> out;
+  for (const char* k : {"dist", "distortion", "distortions", "dist_coeffs", "distortion_coefficients", "D"}) {
     const json::Value* v = js.find(k);
     if (!v) continue;
-    bool nonzero = v->is_number() && v->as_number() != 0;
-    std::vector<const json::Value*> todo{v};
-    while (!todo.empty() && !nonzero) {
+    std::vector<const json::Value*> todo{v};  // depth first, in order: nested rows, {"data": [...]}
+    while (!todo.empty()) {
       const json::Value* x = todo.back();
       todo.pop_back();
-      if (x->is_number()) nonzero = x->as_number() != 0;
+      if (x->is_number()) out.push_back(x->as_number());
       if (x->is_array())
-        for (size_t i = 0; i < x->size(); ++i) todo.push_back(&(*x)[i]);
+        for (size_t i = x->size(); i-- > 0;) todo.push_back(&(*x)[i]);
       if (x->is_object() && x->find("data")) todo.push_back(x->find("data"));
     }
-    if (nonzero) return k;
+    *key = k;
+    return out;
   }
-  return "";
+  for (const char* k : {"k1", "k2", "p1", "p2", "k3"}) {
+    const json::Value* v = js.find(k);
+    out.push_back(v && v->is_number() ? v->as_number() : 0.0);
+    if (v) *key = k;
+  }
+  return out;
+}
+
+// How far (pixels) the distortion moves the image's farthest corner, roughly: the radial
+// terms exactly, the tangential ones bounded.
+double distortion_shift_px(const std::vector<double>& d, const smpl::Camera& K) {
+  auto at = [&](size_t i) { return i < d.size() && std::isfinite(d[i]) ? d[i] : 0.0; };
+  const double x = std::max(K.cx, K.width - K.cx) / K.fx, y = std::max(K.cy, K.height - K.cy) / K.fy, r2 = x * x + y * y;
+  const double radial = at(0) * r2 + at(1) * r2 * r2 + at(4) * r2 * r2 * r2;
+  const double tangential = 2 * std::fabs(at(2)) * x * y + std::fabs(at(3)) * (r2 + 2 * x * x);
+  return K.fx * (std::sqrt(r2) * std::fabs(radial) + tangential);
 }
 
 void camera_notes(const std::string& where, const json::Value& js, const smpl::Camera& K, std::vector<std::string>* notes) {
   if (!notes) return;
-  const std::string d = distortion_of(js);
-  if (!d.empty())
-    notes->push_back(where + ": lens distortion (\"" + d +
-                     "\") is not modelled: the keypoints are taken as undistorted pixels (undistort them first for a wide-angle lens)");
+  std::string key;
+  const std::vector<double> d = distortion_of(js, &key);
+  const double shift = distortion_shift_px(d, K);
+  if (!(shift <= 2))  // under 2 pixels at the corners: below a detector's own error
+    notes->push_back(where + ": lens distortion (\"" + key + "\") moves the image's corners by about " +
+                     nn::number_text(std::round(shift)) +
+                     " px and is not modelled: the keypoints are taken as undistorted pixels (undistort them first for a wide-angle lens)");
   bool matrix = false;
   for (const char* k : kMatrixKeys) matrix = matrix || js.find(k);
   if (!matrix && (!js.find("cx") || !js.find("cy"))) notes->push_back(where + ": no principal point (cx, cy): the image centre assumed");

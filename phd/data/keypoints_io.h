@@ -98,9 +98,9 @@ std::vector<Keypoints2D> parse_keypoint_frames(const std::string& text, const st
 Keypoints2D parse_keypoints(const std::string& text, const std::string& source, KeypointFormat format = KeypointFormat::Auto);
 Keypoints2D read_keypoints_file(const std::string& path, KeypointFormat format = KeypointFormat::Auto);
 // True when every point with a positive confidence, of every person in every frame (at
-// least one point in all), lies in [-0.25, 1.25] x [-0.25, 1.25]: coordinates normalised to
-// the image size (as MediaPipe and some exporters write them, a point past the edge a little
-// beyond [0, 1]) rather than pixels, which would put a whole person inside two pixels.
+// least one point in all), lies in [-1, 2] x [-1, 2]: coordinates normalised to the image
+// size (as MediaPipe and some exporters write them, a point past the edge beyond [0, 1])
+// rather than pixels, which would put a whole person inside three pixels.
 bool normalised_coordinates(const std::vector<Keypoints2D>& frames);
 // Every x times sx and y times sy: the people's points and boxes and the selected subject's.
 void scale_coordinates(std::vector<Keypoints2D>& frames, double sx, double sy);

@@ -312,15 +312,15 @@ TEST_CASE("coordinates normalised to [0, 1] are told from pixels and scaled", "[
   CHECK_FALSE(normalised_coordinates(mixed));
   // Nobody seen at all: nothing to tell.
   CHECK_FALSE(normalised_coordinates({parse_keypoints("[]", "none.json")}));
-  // A point a little past the image's edge (a MediaPipe landmark of a foot out of view) is
-  // still a share of the image; one at 2 is not.
-  for (const float x : {-0.03f, 1.2f, 2.0f}) {
+  // A point past the image's edge (a MediaPipe landmark of a foot out of view) is still a
+  // share of the image; one at 2.5 is not.
+  for (const float x : {-0.03f, 1.3f, -0.9f, 2.5f}) {
     std::string past = "[{\"keypoints\": [";
     for (int k = 0; k < 17; ++k)
       past += (k ? ", " : "") + std::to_string(k == 15 ? x : b.c(k)[0] / 1000) + ", " + std::to_string(b.c(k)[1] / 1000) + ", 0.9";
     past += "]}]";
     INFO("x " << x);
-    CHECK(normalised_coordinates({parse_keypoints(past, "past.json")}) == (x < 1.25f));
+    CHECK(normalised_coordinates({parse_keypoints(past, "past.json")}) == (x < 2.0f));
   }
 }
 
@@ -863,10 +863,14 @@ TEST_CASE("what a camera file holds but is not used, or was assumed, is noted", 
       {"cam_zero_dist.json", "{\"width\": 1920, \"height\": 1080, \"fx\": 1450, \"cx\": 960, \"cy\": 540, \"dist\": [0, 0, 0, 0]}", {}},
       {"cam_dist.json",
        "{\"width\": 1920, \"height\": 1080, \"fx\": 1450, \"cx\": 960, \"cy\": 540, \"dist\": [0.1, -0.02, 0, 0]}",
-       {"lens distortion (\"dist\") is not modelled"}},
+       {"lens distortion (\"dist\") moves the image's corners by about 56 px and is not modelled"}},
+      // Pose2Sim's real k1 of -0.0007 moves the corners by a fifth of a pixel: nothing to say.
+      {"cam_slight_dist.json",
+       "{\"width\": 1080, \"height\": 1920, \"fx\": 1681, \"cx\": 533, \"cy\": 948, \"dist\": [-0.0007, 0, 0, 0]}",
+       {}},
       {"cam_opencv_dist.json",
        "{\"K\": [[1450, 0, 960], [0, 1450, 540], [0, 0, 1]], \"size\": [1920, 1080], \"distortion_coefficients\": {\"data\": [0, 0.3]}}",
-       {"\"distortion_coefficients\") is not modelled"}},
+       {"\"distortion_coefficients\") moves the image's corners by about 110 px"}},
       {"cam_no_centre.json", "{\"width\": 1920, \"height\": 1080, \"fx\": 1450}", {"no principal point (cx, cy): the image centre"}},
       {"cam_far_centre.json",
        "{\"width\": 1080, \"height\": 1920, \"fx\": 1681, \"cx\": 5000, \"cy\": 948}",

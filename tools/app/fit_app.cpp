@@ -384,7 +384,7 @@ phd::Keypoints2D read_calibration(const FitJob& job, phd::KeypointFormat video) 
 }
 
 // Detectors place keypoints inside the image they saw (a few beyond its edge, for a limb
-// the edge cut off). When more than 1 in 20 of the confident ones lie beyond it by more than
+// the edge cut off). When more than 1 in 50 of the confident ones lie beyond it by more than
 // 2 % of its side, the camera may not be this video's (a portrait video with a landscape
 // camera, say: the principal point is then elsewhere too, and the fit puts the body metres
 // from where the video shows it), or limbs are out of view: a warning (returned). Never an
@@ -409,7 +409,7 @@ std::string check_keypoints_in_image(const std::vector<phd::Keypoints2D>& frames
   };
   for (const phd::Keypoints2D& f : frames)
     for (const phd::Person& p : f.people) count(p.coco, smpl::kCocoKeypoints), count(p.feet, phd::kFeet);
-  if (seen < 10 || beyond * 20 <= seen) return "";
+  if (seen < 10 || beyond * 50 <= seen) return "";
   char buf[400];
   std::snprintf(buf, sizeof buf,
                 ": %d of the %d confident keypoints lie outside the camera's %dx%d image (they span x %.0f to %.0f, y %.0f to %.0f px)",
