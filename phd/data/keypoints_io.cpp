@@ -373,30 +373,38 @@ constexpr float kPercentAbove = 50;
 
 // Every confidence as a share of 1, decided per video (a folder, or one file) from the
 // largest one: up to 1 as it is; up to kPercentAbove a share that overshoots, read as 1;
-// up to 100 a percent (OpenPose-like exporters that write 0-100), divided by 100; above
+// up to 100, with most seen points above 1 too, a percent (OpenPose-like exporters that
+// write 0-100), divided by 100 (a few stray ones up to 100 in a video of shares: read as 1); above
 // 100 an error naming the file. The note says what was done ("" when nothing).
 std::string confidences_to_shares(std::vector<std::vector<RawImage>>& files) {
   float top = 0;
   std::string where;
+  long long positive = 0, above_one = 0;
   for (const auto& f : files)
     for (const RawImage& im : f)
       for (const RawPerson& p : im.people)
-        for (size_t k = 0; k < p.xyc.size() / 3; ++k)
-          if (p.xyc[3 * k + 2] > top) {
-            top = p.xyc[3 * k + 2];
+        for (size_t k = 0; k < p.xyc.size() / 3; ++k) {
+          const float c = p.xyc[3 * k + 2];
+          positive += c > 0;
+          above_one += c > 1;
+          if (c > top) {
+            top = c;
             where = im.source + ": person " + std::to_string(p.index) + " point " + std::to_string(k);
           }
+        }
   if (top <= 1) return "";
   if (top > 100)
     throw nn::IoError(where + " has the confidence " + nn::number_text(top) +
                       ": above 100, neither a share of 1 nor a percent (confidences are in [0, 1], or [0, 100] as percent)");
-  const bool percent = top > kPercentAbove;
+  // Percent when most seen points are above 1 too (in percent every point that is seen
+  // is); a few stray ones above 50 in a video of shares are shares that overshoot.
+  const bool percent = top > kPercentAbove && 2 * above_one >= positive;
   for (auto& f : files)
     for (RawImage& im : f)
       for (RawPerson& p : im.people)
         for (size_t k = 2; k < p.xyc.size(); k += 3) p.xyc[k] = percent ? p.xyc[k] / 100 : std::min(p.xyc[k], 1.f);
   return percent ? "confidences read as percent (the largest is " + nn::number_text(top) + "), divided by 100"
-                 : "confidences above 1 (the largest is " + nn::number_text(top) + ") read as 1";
+                 : std::to_string(above_one) + " confidences above 1 (the largest is " + nn::number_text(top) + ") read as 1";
 }
 
 // The layouts a person of this many points can be in (two for 25).

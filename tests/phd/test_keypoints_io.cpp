@@ -591,6 +591,18 @@ TEST_CASE("confidences in percent are read as shares, decided per video", "[io][
   write("conf_over/b.json", "[{\"keypoints\": " + coco17(with(250.f)) + "}]");
   CHECK_THROWS_WITH(read_keypoint_sequence("build/test_kp/conf_over"),
                     Catch::Contains("conf_over/b.json: person 0 point 0 has the confidence 250") && Catch::Contains("above 100"));
+  // One stray confidence of 55 in a video of shares: the shares stay, the stray one is 1.
+  Body odd;
+  odd.coco[3 * 4 + 2] = 55;
+  const std::string dir = "build/test_kp/stray_percent";
+  nn::make_dirs(dir);
+  nn::write_file_atomic(dir + "/0.json", "[{\"keypoints\": " + coco17(odd) + "}]");
+  nn::write_file_atomic(dir + "/1.json", "[{\"keypoints\": " + coco17(Body()) + "}]");
+  const KeypointSequence st = read_keypoint_sequence(dir);
+  INFO(st.format_note);
+  CHECK(st.frames[0].coco[3 * 0 + 2] == Approx(0.9f));
+  CHECK(st.frames[0].coco[3 * 4 + 2] == 1.0f);
+  CHECK_THAT(st.format_note, Catch::Contains("1 confidences above 1 (the largest is 55) read as 1"));
 }
 
 TEST_CASE("the subject is tracked across frames and never swapped for a bystander", "[keypoints][track]") {
