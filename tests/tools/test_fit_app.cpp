@@ -493,6 +493,19 @@ TEST_CASE("phd_fit warns when many keypoints lie outside the camera's image", "[
   CHECK(ok.at("keypoints").at("outside_image").as_string().empty());
 }
 
+TEST_CASE("phd_fit meets a given height and weight, and warns when the shape is far outside the population", "[app]") {
+  std::vector<std::string> a = base_args("heavy", frames_dir("heavy"));
+  a.insert(a.end(), {"--height", "1.50", "--weight", "150"});
+  const app::FitResult r = app::fit_app(a, true);
+  REQUIRE(r.code == 0);
+  std::string all;
+  for (const std::string& w : r.warnings) all += w + "\n";
+  CHECK_THAT(all, Catch::Contains("the shape meeting the given height and weight lies far outside the body model's population"));
+  const json::Value res = json::Value::parse(nn::read_file(kRoot + "/heavy_out/results.json"));
+  CHECK(res.at("subject").at("height").as_number() == Approx(1.50).margin(0.01));
+  CHECK(res.at("subject").at("weight").as_number() == Approx(150).margin(1.5));
+}
+
 TEST_CASE("phd_fit reads keypoints normalised to the image size as such", "[app]") {
   const std::string dir = kRoot + "/normalised_frames";
   nn::make_dirs(dir);

@@ -294,6 +294,8 @@ void read_job_measurements(const Cli& cli, FitJob& job) {
 
 // ---- the run ------------------------------------------------------------------------
 
+constexpr double kMaxUsualBeta = 5;  // shape components beyond this many standard deviations: warned about
+
 // Everything read and checked before the work starts.
 struct FitInputs {
   std::vector<phd::Keypoints2D> kps;  // every frame, the subject selected (phd/data/track.h)
@@ -551,6 +553,15 @@ FitShape make_shape(const FitJob& job, const FitInputs& in, bool quiet) {
                    sr.poor ? ("; the fit is poor (" + why + "): using the mean shape scaled to the given height instead").c_str() : "");
     if (sr.poor)
       s.warnings.push_back(cal.source + ": the calibration fit is poor (" + why + "); the shape is the mean shape scaled to the height");
+    // Shape components beyond about +-5 lie outside the body model's population (the
+    // components are in standard deviations): a height and weight met there, a very heavy
+    // or very light build for the height, give a mesh that may look unlike the person.
+    double largest = 0;
+    for (double b : s.beta) largest = std::max(largest, std::fabs(b));
+    if (!sr.poor && largest > kMaxUsualBeta)
+      s.warnings.push_back(cal.source + (job.height > 0 ? ": the shape meeting the given height and weight" : ": the fitted shape") +
+                           " lies far outside the body model's population (a " + "component at " +
+                           nn::number_text(std::round(largest * 10) / 10) + " standard deviations): the mesh may look unlike the person");
   }
   const smpl::VolumePolynomial vol(model, int(s.beta.size()));
   s.subject.set("beta", numbers(s.beta.data(), int(s.beta.size())));
