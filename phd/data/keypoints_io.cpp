@@ -275,61 +275,69 @@ std::vector<RawImage> raw_images(const std::string& text, const std::string& pat
   return {im};
 }
 
+// Items numbered as a video's frames with some numbers missing (numbers[i] is items[i]'s):
+// when the numbers rise strictly and span at most twice their count plus 10 (the subject
+// found in about half the frames or more, or a short clip with a run of empty ones), each
+// missing number gets the item missing(its digits, zero-padded to width), in order.
+// Returns how many were filled (0: left as they are).
+template <typename T, typename Missing>
+int fill_numbered_gaps(std::vector<T>& items, const std::vector<long long>& numbers, int width, Missing missing) {
+  if (numbers.size() < 2) return 0;
+  for (size_t i = 1; i < numbers.size(); ++i)
+    if (numbers[i] <= numbers[i - 1]) return 0;  // repeated (the names are in natural order)
+  const long long count = static_cast<long long>(numbers.size()), span = numbers.back() - numbers.front() + 1;
+  if (span == count || span > 2 * count + 10) return 0;
+  std::vector<T> out;
+  out.reserve(size_t(span));
+  size_t next = 0;
+  for (long long id = numbers.front(); id <= numbers.back(); ++id) {
+    if (numbers[next] == id) {
+      out.push_back(std::move(items[next++]));
+      continue;
+    }
+    char digits[32];
+    std::snprintf(digits, sizeof digits, "%0*lld", width, id);
+    out.push_back(missing(std::string(digits)));
+  }
+  items = std::move(out);
+  return int(span - count);
+}
+
 // A many-image file's images as a video's frames when the ids are its frame numbers:
 // detectors leave out the images with nobody (COCO results from Detectron2 or AlphaPose,
 // mmpose's video predictions), so ids 0, 1, 2, 4 are five frames of which frame 3 had nobody,
 // not four neighbours for the sequence stage. The ids are frame numbers when every one is a
-// whole number (digits only: a JSON integer, or an image name such as 000123.jpg), none is
-// repeated, and they span at most twice their count plus 10: the subject found in about half
-// the frames or more, or a short clip with a run of empty ones. A COCO image set's ids are
-// far sparser (val2017: 5,000 ids over 139 to 581,781, a span of 116 times the count) and
-// stay as they are. Each missing id becomes a frame with nobody (as OpenPose's "people": []),
-// named like the others (zero-padded alike when every name has the same length); returns
-// how many were filled.
+// whole number (digits only: a JSON integer, or an image name such as 000123.jpg) and they
+// pass fill_numbered_gaps' rule. A COCO image set's ids are far sparser (val2017: 5,000 ids
+// over 139 to 581,781, a span of 116 times the count) and stay as they are. Each missing id
+// becomes a frame with nobody (as OpenPose's "people": []), named like the others
+// (zero-padded alike when every name has the same length); returns how many were filled.
 int fill_missing_ids(std::vector<RawImage>& images, const std::string& path) {
-  if (images.size() < 2) return 0;
   std::vector<long long> ids;
-  const size_t width = images[0].name.size();
+  const size_t width = images.empty() ? 0 : images[0].name.size();
   bool same_width = true;
   for (const RawImage& im : images) {
     const std::string& n = im.name;
     if (n.empty() || n.size() > 15 || n.find_first_not_of("0123456789") != std::string::npos) return 0;
     ids.push_back(std::stoll(n));
-    if (ids.size() > 1 && ids[ids.size() - 1] <= ids[ids.size() - 2]) return 0;  // repeated (the names are in order)
     same_width = same_width && n.size() == width;
   }
-  const long long count = static_cast<long long>(ids.size()), span = ids.back() - ids.front() + 1;
-  if (span == count || span > 2 * count + 10) return 0;
-  std::vector<RawImage> out;
-  out.reserve(size_t(span));
-  size_t next = 0;
-  for (long long id = ids.front(); id <= ids.back(); ++id) {
-    if (ids[next] == id) {
-      out.push_back(std::move(images[next++]));
-      continue;
-    }
-    char name[32];
-    std::snprintf(name, sizeof name, "%0*lld", same_width ? int(width) : 0, id);
-    out.push_back(RawImage{name, path + "#" + name, {}});
-  }
-  images = std::move(out);
-  return int(span - count);
+  return fill_numbered_gaps(images, ids, same_width ? int(width) : 0, [&](const std::string& name) {
+    return RawImage{name, path + "#" + name, {}};
+  });
 }
 
 // A folder of one file per frame whose names number the frames (cam01.0000, frame_12,
 // 000123_keypoints) with some numbers missing: a pipeline that writes a file only where it
-// found someone, or frames deleted by hand. Under the same rule as fill_missing_ids (the
-// names alike but for their last run of digits, every number distinct, a span of at most
-// twice the count plus 10), each missing number becomes a frame with nobody, named like
-// the others, so that the video keeps its timing (the sequence stage's neighbours, the
-// animation's frames). Returns how many were filled.
+// found someone, or frames deleted by hand. When the names are alike but for their last run
+// of digits and those pass fill_numbered_gaps' rule, each missing number becomes a frame
+// with nobody, named like the others, so that the video keeps its timing (the sequence
+// stage's neighbours, the animation's frames). Returns how many were filled.
 int fill_missing_files(std::vector<std::vector<RawImage>>& files, const std::string& dir) {
-  if (files.size() < 2) return 0;
-  struct Numbered {
-    std::string head, digits, tail;
-  };
-  std::vector<Numbered> parts;
+  std::string head, tail;
   std::vector<long long> numbers;
+  size_t width = 0;
+  bool same_width = true;
   for (const auto& f : files) {
     if (f.size() != 1) return 0;  // a file of several images (their own ids decide)
     const std::string& n = f[0].name;
@@ -337,32 +345,17 @@ int fill_missing_files(std::vector<std::vector<RawImage>>& files, const std::str
     if (last == std::string::npos) return 0;
     size_t first = last;
     while (first > 0 && std::isdigit(static_cast<unsigned char>(n[first - 1]))) --first;
-    if (last - first + 1 > 15) return 0;
-    parts.push_back({n.substr(0, first), n.substr(first, last - first + 1), n.substr(last + 1)});
-    if (parts.back().head != parts[0].head || parts.back().tail != parts[0].tail) return 0;
-    numbers.push_back(std::stoll(parts.back().digits));
-    if (numbers.size() > 1 && numbers[numbers.size() - 1] <= numbers[numbers.size() - 2]) return 0;  // in natural order: distinct
+    const size_t digits = last - first + 1;
+    if (digits > 15) return 0;
+    if (numbers.empty()) head = n.substr(0, first), tail = n.substr(last + 1), width = digits;
+    if (n.substr(0, first) != head || n.substr(last + 1) != tail) return 0;
+    numbers.push_back(std::stoll(n.substr(first, digits)));
+    same_width = same_width && digits == width;
   }
-  const long long count = static_cast<long long>(numbers.size()), span = numbers.back() - numbers.front() + 1;
-  if (span == count || span > 2 * count + 10) return 0;
-  const size_t width = parts[0].digits.size();
-  bool same_width = true;
-  for (const Numbered& q : parts) same_width = same_width && q.digits.size() == width;
-  std::vector<std::vector<RawImage>> out;
-  out.reserve(size_t(span));
-  size_t next = 0;
-  for (long long id = numbers.front(); id <= numbers.back(); ++id) {
-    if (numbers[next] == id) {
-      out.push_back(std::move(files[next++]));
-      continue;
-    }
-    char digits[32];
-    std::snprintf(digits, sizeof digits, "%0*lld", same_width ? int(width) : 0, id);
-    const std::string name = parts[0].head + digits + parts[0].tail;
-    out.push_back({RawImage{name, dir + "/" + name + " (no file)", {}}});
-  }
-  files = std::move(out);
-  return int(span - count);
+  return fill_numbered_gaps(files, numbers, same_width ? int(width) : 0, [&](const std::string& digits) {
+    const std::string name = head + digits + tail;
+    return std::vector<RawImage>{RawImage{name, dir + "/" + name + " (no file)", {}}};
+  });
 }
 
 // Above this a video's largest confidence is a percent. Scores a little above 1 are shares
@@ -830,6 +823,13 @@ void write_openpose_keypoints(const std::string& path, const float kp[75]) {
 namespace {
 
 const char* const kMatrixKeys[] = {"K", "camera_matrix", "intrinsics", "intrinsic_matrix", "matrix"};
+
+// The camera object's 3 x 3 intrinsic matrix under one of kMatrixKeys, or null.
+const json::Value* intrinsic_matrix(const json::Value& js) {
+  for (const char* k : kMatrixKeys)
+    if (const json::Value* m = js.find(k)) return m;
+  return nullptr;
+}
 const char* const kSizeKeys[] = {"size", "image_size", "resolution"};
 
 bool is_camera_object(const json::Value& v) {
@@ -898,9 +898,7 @@ smpl::Camera camera_from(const std::string& where, const json::Value& js) {
   K.height = int(h);
   K.cx = 0.5 * (K.width - 1);
   K.cy = 0.5 * (K.height - 1);
-  const json::Value* m = nullptr;
-  for (const char* k : kMatrixKeys)
-    if (!m) m = js.find(k);
+  const json::Value* m = intrinsic_matrix(js);
   if (m) {
     const std::vector<double> a = matrix3(where, *m);
     K.fx = a[0], K.fy = a[4], K.cx = a[2], K.cy = a[5];
@@ -1014,9 +1012,8 @@ void camera_notes(const std::string& where, const json::Value& js, const smpl::C
     notes->push_back(where + ": lens distortion (\"" + key + "\") moves the image's corners by about " +
                      nn::number_text(std::round(shift)) +
                      " px and is not modelled: the keypoints are taken as undistorted pixels (undistort them first for a wide-angle lens)");
-  bool matrix = false;
-  for (const char* k : kMatrixKeys) matrix = matrix || js.find(k);
-  if (!matrix && (!js.find("cx") || !js.find("cy"))) notes->push_back(where + ": no principal point (cx, cy): the image centre assumed");
+  if (!intrinsic_matrix(js) && (!js.find("cx") || !js.find("cy")))
+    notes->push_back(where + ": no principal point (cx, cy): the image centre assumed");
   for (const std::string& doubt : camera_doubts(K)) notes->push_back(where + ": " + doubt);
 }
 

@@ -123,18 +123,11 @@ constexpr int kForgetFrames = 30;
 // unclaimed candidates may continue the subject (appended to f.people).
 int associate(Keypoints2D& f, std::vector<Track>& tracks, int frame, const TrackOptions& opt) {
   const size_t nt = tracks.size(), nc = f.people.size();
-  std::vector<double> cost(nt * nc, INFINITY);
-  // cost: from where the person is expected (moving on as it moved); stopped: from where it
-  // was last seen, for the doubt below (a bystander who stops in front of the subject).
-  std::vector<double> stopped(nt * nc, INFINITY);
+  std::vector<double> cost(nt * nc, INFINITY);  // from where each person is expected
   for (size_t t = 0; t < nt; ++t) {
     const int gap = frame - tracks[t].last_seen;
     const Person ref = predicted(tracks[t], gap);
-    const double d = max_distance(gap, opt);
-    for (size_t c = 0; c < nc; ++c) {
-      cost[t * nc + c] = continuation_cost(ref, f.people[c], d, opt);
-      stopped[t * nc + c] = continuation_cost(tracks[t].last, f.people[c], d, opt);
-    }
+    for (size_t c = 0; c < nc; ++c) cost[t * nc + c] = continuation_cost(ref, f.people[c], max_distance(gap, opt), opt);
   }
   std::vector<int> of_track(nt, -1), of_candidate(nc, -1);
   for (;;) {
@@ -146,34 +139,39 @@ int associate(Keypoints2D& f, std::vector<Track>& tracks, int frame, const Track
     if (!(best < INFINITY)) break;
     of_track[bt] = int(bc), of_candidate[bc] = int(bt);
   }
-  int subject = of_track.empty() ? -1 : of_track[0];
+  int subject = of_track[0];
   if (subject >= 0) {
+    // Another person's track that continues the subject's candidate nearly as well, moving
+    // on as it moved or stopped where it was last seen (a bystander who stops in front of
+    // the subject), makes the frame doubtful.
     const size_t c = size_t(subject);
-    for (size_t t = 1; t < nt; ++t)
-      if (std::min(cost[t * nc + c], stopped[t * nc + c]) < cost[c] + kAmbiguous) {
+    for (size_t t = 1; t < nt; ++t) {
+      const double stopped = continuation_cost(tracks[t].last, f.people[c], max_distance(frame - tracks[t].last_seen, opt), opt);
+      if (std::min(cost[t * nc + c], stopped) < cost[c] + kAmbiguous) {
         // Either person may be the one seen: the other's track waits there, standing
         // (its last sighting's time kept, so that a long doubt ends with it forgotten).
         subject = -1;
         tracks[t].last = f.people[c];
         tracks[t].vx = tracks[t].vy = 0;
       }
+    }
   }
-  if (subject < 0 && of_track[0] < 0 && nt > 0) {
+  if (of_track[0] < 0) {
     // Two unclaimed detections of one body split in two (upper and lower half, say).
     const int gap = frame - tracks[0].last_seen;
     const Person ref = predicted(tracks[0], gap);
+    const double d = max_distance(gap, opt);
     double best = INFINITY;
     Person pair;
     for (size_t i = 0; i < nc; ++i)
       for (size_t j = i + 1; j < nc; ++j) {
         if (of_candidate[i] >= 0 || of_candidate[j] >= 0) continue;
         const Person m = merged(f.people[i], f.people[j]);
-        const double c = continuation_cost(ref, m, max_distance(gap, opt), opt);
+        const double c = continuation_cost(ref, m, d, opt);
         if (c < best) best = c, pair = m;
       }
     if (best < INFINITY) {
       f.people.push_back(pair);
-      of_candidate.push_back(0);
       subject = int(f.people.size()) - 1;
     }
   }
