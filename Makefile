@@ -115,6 +115,11 @@ $(BUILD)/%.o: %.cpp
 # only when the compiler may assume floating-point traps are off; it changes no result.
 $(BUILD)/nn/kernels.o: CXXFLAGS += -fno-trapping-math
 
+# The SIMD kernels' rounding is part of their contract (the 512-bit GEMM kernel gives the
+# 256-bit one's bits; the exp and GELU lanes follow the portable loops' order): every
+# multiply and add as written, none fused by the compiler into an FMA it chose.
+$(BUILD)/nn/simd_avx2.o: CXXFLAGS += -ffp-contract=off
+
 # stb_image 2.27 (Debian's libstb-dev) shifts by more than 31 bits and overflows an int
 # on some malformed JPEGs (fixed upstream in 2.28; tests/nn/test_fuzz_regressions.cpp holds
 # such a file): harmless on the CPUs we build for (garbage pixels, no memory error), and not

@@ -15,6 +15,14 @@
 // Every element of C is one sequential FMA chain over k = 0 .. K-1, whatever the tasks,
 // the thread count or the position of the element in a block: results are bit-identical
 // for any thread count and any blocking, and equal to gemm_reference up to rounding.
+//
+// On CPUs with AVX-512F (wide_available()), step 2 runs a 6 x 32 micro-kernel instead: two
+// strips at once, one 512-bit register per row and strip, twice the work per instruction.
+// Its chain of FMAs per element is the same, so are its bits. exp, the softmax row's
+// exp-and-sum pass and GELU (forward and backward) likewise take 16 lanes at a time with
+// the 8-lane code's operations lane by lane (the softmax sum adds each 16-lane block's low
+// half, then its high half, to the 8 partial sums: the 8-lane loop's order). The file is
+// built with -ffp-contract=off so that the compiler fuses no multiply and add of its own.
 #pragma once
 
 #include <cstdint>
@@ -27,6 +35,13 @@ bool available();
 // Enables or disables the path (default: enabled where the CPU has it; the environment
 // variable PHD_SIMD=0 disables it at start). For tests and benchmarks.
 void set_enabled(bool on);
+
+// True when, in addition, the CPU has AVX-512F and the wide kernels are enabled (default:
+// where the CPU has it; PHD_SIMD=avx2 disables them at start): the GEMM then runs a 6 x 32
+// micro-kernel on 512-bit registers, with the same FMA chain per element, so its results are
+// bit-identical to the 256-bit kernel's. For tests and benchmarks.
+bool wide_available();
+void set_wide_enabled(bool on);
 
 // C[M,N] = alpha op(A) op(B) + beta C (+ bias[j] on every row when bias is not null),
 // row-major, as nn::gemm (beta 0 ignores C). Tasks over 24-row blocks run in parallel when

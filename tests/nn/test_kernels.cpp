@@ -3,6 +3,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <vector>
 
 #include "nn/kernels.h"
@@ -92,7 +93,17 @@ void each_float_path(F&& f) {
     WARN("this CPU (or build) has no AVX2/FMA: that path is not tested here");
     return;
   }
-  INFO("AVX2/FMA path");
+  avx2::set_wide_enabled(false);
+  {
+    INFO("AVX2/FMA path, 256-bit kernels");
+    f();
+  }
+  avx2::set_wide_enabled(true);
+  if (!avx2::wide_available()) {
+    WARN("this CPU has no AVX-512F: the 512-bit GEMM kernel is not tested here");
+    return;
+  }
+  INFO("AVX2/FMA path with the 512-bit GEMM kernel");
   f();
 }
 
@@ -168,6 +179,63 @@ TEST_CASE("the AVX2 GEMM computes each element as one FMA chain over k, whatever
         INFO("K=" << K << " ta=" << ta << " tb=" << tb);
         CHECK(C == chain);
       }
+}
+
+TEST_CASE("the 512-bit GEMM kernel gives the 256-bit kernel's bits", "[nn][kernels][determinism]") {
+  if (!avx2::wide_available()) {
+    WARN("this CPU (or build) has no AVX-512F: the 512-bit GEMM kernel is not tested here");
+    return;
+  }
+  Rng rng(33);
+  // Odd and even strip counts, edges of a strip, one and several chunks of k, beta, bias.
+  const int shapes[][3] = {{1, 1, 1}, {7, 16, 5}, {13, 17, 31}, {29, 48, 385}, {50, 283, 32}, {283, 32, 283}, {6, 3, 1000}, {61, 95, 64}};
+  for (const auto& sh : shapes)
+    for (int ta = 0; ta < 2; ++ta)
+      for (int tb = 0; tb < 2; ++tb)
+        for (int variant = 0; variant < 3; ++variant) {
+          const int M = sh[0], N = sh[1], K = sh[2], lda = ta ? M : K, ldb = tb ? K : N;
+          auto A = random_vec<float>(rng, size_t(M) * K), B = random_vec<float>(rng, size_t(N) * K);
+          auto bias = random_vec<float>(rng, size_t(N)), C0 = random_vec<float>(rng, size_t(M) * N);
+          const float alpha = variant == 0 ? 1.0f : 0.37f, beta = variant == 1 ? 0.8f : 0.0f;
+          const float* b = variant == 2 ? bias.data() : nullptr;
+          std::vector<float> narrow = C0, wide = C0;
+          avx2::set_wide_enabled(false);
+          avx2::gemm(ta, tb, M, N, K, alpha, A.data(), lda, B.data(), ldb, beta, narrow.data(), N, true, b);
+          avx2::set_wide_enabled(true);
+          avx2::gemm(ta, tb, M, N, K, alpha, A.data(), lda, B.data(), ldb, beta, wide.data(), N, true, b);
+          INFO("M=" << M << " N=" << N << " K=" << K << " ta=" << ta << " tb=" << tb << " variant " << variant);
+          CHECK(narrow == wide);
+        }
+}
+
+TEST_CASE("the 16-lane exp, softmax rows and GELU give the 8-lane ones' bits", "[nn][kernels][determinism]") {
+  if (!avx2::wide_available()) {
+    WARN("this CPU (or build) has no AVX-512F: the 16-lane kernels are not tested here");
+    return;
+  }
+  Rng rng(34);
+  for (int n : {1, 8, 15, 16, 17, 31, 283, 1000}) {
+    auto x = random_vec<float>(rng, size_t(n));
+    for (float& v : x) v *= 9;
+    if (n > 2) x[1] = NAN, x[2] = -200;  // NaN stays NaN, underflow to 0
+    const auto g = random_vec<float>(rng, size_t(n));
+    auto run = [&](bool wide) {
+      avx2::set_wide_enabled(wide);
+      std::vector<float> e(x.size()), s = x, y(x.size()), gx(x.size(), 0.25f);
+      avx2::exp(x.data(), e.data(), n);
+      if (n > 2) s[1] = 0;  // a row without NaN: its sum is finite
+      avx2::softmax_row(s.data(), n);
+      avx2::gelu(x.data(), y.data(), n);
+      avx2::gelu_backward(x.data(), g.data(), gx.data(), n, true);
+      std::vector<float> all;
+      for (const auto* v : {&e, &s, &y, &gx}) all.insert(all.end(), v->begin(), v->end());
+      return all;
+    };
+    const auto narrow = run(false), wide = run(true);
+    INFO("n=" << n);
+    REQUIRE(narrow.size() == wide.size());
+    CHECK(std::memcmp(narrow.data(), wide.data(), sizeof(float) * narrow.size()) == 0);  // NaN bits too
+  }
 }
 
 TEST_CASE("exp_array is within 2 ulp of std::exp, with the right limits", "[nn][kernels]") {
