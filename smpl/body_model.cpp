@@ -45,8 +45,21 @@ std::string shape_str(const std::vector<int64_t>& s) {
   return r + (s.size() == 1 ? ",)" : ")");
 }
 
+// The array, nullptr if absent; an entry that is present but unreadable (a pickled scipy
+// sparse matrix or chumpy array, strings, Fortran order) is an error saying how to fix it.
+const npz::Array* optional(const npz::NpzFile& f, const std::string& key) {
+  if (const std::string* why = f.unreadable(key)) {
+    const bool pickled = why->find("pickled") != std::string::npos;
+    throw nn::IoError(
+        *why + (pickled
+                    ? "; store \"" + key + "\" as a plain numeric array (a scipy sparse matrix: m.toarray(); a chumpy array: np.asarray(x))"
+                    : std::string()));
+  }
+  return f.find(key);
+}
+
 const npz::Array& need(const npz::NpzFile& f, const std::string& key, const std::vector<int64_t>& shape) {
-  const npz::Array* a = f.find(key);
+  const npz::Array* a = optional(f, key);
   if (!a) bad(f.source(), "missing key \"" + key + "\" (not an SMPL-layout body model?)");
   bool ok = a->shape.size() == shape.size();
   for (size_t i = 0; ok && i < shape.size(); ++i) ok = shape[i] < 0 || a->shape[i] == shape[i];
@@ -76,7 +89,7 @@ BodyModel BodyModel::load(const std::string& path) {
   const npz::Array& sd = need(f, "shapedirs", {m.V, 3, -1});
   m.B = int(sd.shape[2]);
   m.shapedirs = sd.to_f64();
-  if (const npz::Array* pd = f.find("posedirs")) {
+  if (const npz::Array* pd = optional(f, "posedirs")) {
     if (pd->shape != std::vector<int64_t>{m.V, 3, kPoseBlend})
       bad(path, "\"posedirs\" has shape " + shape_str(pd->shape) + ", expected (" + std::to_string(m.V) + ", 3, 207)");
     m.posedirs = pd->to_f64();
@@ -104,7 +117,7 @@ BodyModel BodyModel::load(const std::string& path) {
       bad(path, "kintree_table: parent of joint " + std::to_string(j) + " is " + std::to_string(p) + ", SMPL's is " +
                     std::to_string(kParents[j]));
   }
-  const bool ours = f.find("extra_joint_vertex_ids") != nullptr;
+  const bool ours = f.unreadable("extra_joint_vertex_ids") || f.find("extra_joint_vertex_ids") != nullptr;
   if (ours) {
     m.extra_vertex_ids = to_ids(need(f, "extra_joint_vertex_ids", {kExtra}), m.V, path, "extra_joint_vertex_ids");
     m.surface_vertex_ids = to_ids(need(f, "surface_vertex_ids", {kSurface}), m.V, path, "surface_vertex_ids");

@@ -106,6 +106,12 @@ constexpr DTypeName kDTypes[] = {{DType::f4, "f4"}, {DType::f8, "f8"}, {DType::i
                                  {DType::i4, "i4"}, {DType::i8, "i8"}, {DType::u1, "u1"}, {DType::u2, "u2"},
                                  {DType::u4, "u4"}, {DType::u8, "u8"}, {DType::b1, "b1"}};
 
+// An array this reader cannot represent (a dtype it does not know, pickled objects,
+// Fortran order, big-endian): the file is sound, so an .npz keeps its other arrays.
+struct Unsupported : nn::IoError {
+  using nn::IoError::IoError;
+};
+
 // ---- .npy header: the Python dict literal numpy writes ----
 
 struct Header {
@@ -200,7 +206,7 @@ struct HeaderParser {
         once(have_descr, key);
         skip_ws();
         if (i < s.size() && s[i] == '[')
-          throw nn::IoError(source + ": structured dtypes (a list of fields) are not supported: " + printable(s));
+          throw Unsupported(source + ": structured dtypes (a list of fields) are not supported: " + printable(s));
         h.descr = quoted();
       } else if (key == "fortran_order") {
         once(have_order, key);
@@ -230,14 +236,14 @@ DType parse_descr(const std::string& d, const std::string& source) {
   const bool has_order = order == '<' || order == '>' || order == '|' || order == '=';
   const std::string code = has_order ? d.substr(1) : d;
   if (!code.empty() && code[0] == 'O')
-    throw nn::IoError(source + ": object arrays ('" + printable(d) + "', pickled Python objects) are not supported");
+    throw Unsupported(source + ": object arrays ('" + printable(d) + "', pickled Python objects) are not supported");
   for (const DTypeName& t : kDTypes) {
     if (code != t.code) continue;
     if (order == '>' && item_size(t.type) > 1)
-      throw nn::IoError(source + ": big-endian dtype '" + printable(d) + "' is not supported (save with a '<' dtype)");
+      throw Unsupported(source + ": big-endian dtype '" + printable(d) + "' is not supported (save with a '<' dtype)");
     return t.type;
   }
-  throw nn::IoError(source + ": unsupported dtype '" + printable(d) + "' (supported: f4 f8 i1 i2 i4 i8 u1 u2 u4 u8 b1, little-endian)");
+  throw Unsupported(source + ": unsupported dtype '" + printable(d) + "' (supported: f4 f8 i1 i2 i4 i8 u1 u2 u4 u8 b1, little-endian)");
 }
 
 Array parse_npy_bytes(const char* p, size_t n, const std::string& source) {
@@ -261,7 +267,7 @@ Array parse_npy_bytes(const char* p, size_t n, const std::string& source) {
   const Header h = HeaderParser{text, source}.parse();
   Array a;
   a.dtype = parse_descr(h.descr, source);
-  if (h.fortran_order) throw fail("Fortran-order arrays are not supported (save np.ascontiguousarray(a) instead)");
+  if (h.fortran_order) throw Unsupported(source + ": Fortran-order arrays are not supported (save np.ascontiguousarray(a) instead)");
   a.shape = h.shape;
   const uint64_t need = bytes_needed(a.shape, item_size(a.dtype));
   const size_t have = n - prefix - size_t(hlen);
@@ -585,8 +591,12 @@ NpzFile NpzFile::from_bytes(const std::string& bytes, const std::string& source)
     }
     const uint32_t crc = crc32(data, size);
     if (crc != e.crc) throw bad("CRC-32 mismatch (directory " + hex32(uint32_t(e.crc)) + ", data " + hex32(crc) + "; corrupt file)");
-    if (f.arrays_.count(key)) throw bad("appears twice");
-    f.arrays_.emplace(key, parse_npy_bytes(data, size, entry));
+    if (f.arrays_.count(key) || f.unreadable_.count(key)) throw bad("appears twice");
+    try {
+      f.arrays_.emplace(key, parse_npy_bytes(data, size, entry));
+    } catch (const Unsupported& u) {
+      f.unreadable_.emplace(key, u.what());  // an error only if asked for
+    }
     f.order_.push_back(key);
   }
   return f;
@@ -602,6 +612,7 @@ std::string NpzFile::to_bytes(bool compress) const {
   std::vector<Written> dir;
   std::string out;
   for (const std::string& key : order_) {
+    if (!arrays_.count(key)) continue;  // an unreadable entry of a loaded file
     const std::string npy = write_npy(arrays_.at(key));
     Written w{key + ".npy", 0, 0, crc32(npy.data(), npy.size()), npy.size(), npy.size(), out.size()};
     for (char ch : w.name)
@@ -703,6 +714,7 @@ std::string NpzFile::to_bytes(bool compress) const {
 void NpzFile::save(const std::string& path, bool compress) const { nn::write_file_atomic(path, to_bytes(compress)); }
 
 const Array* NpzFile::find(const std::string& key) const {
+  if (const std::string* why = unreadable(key)) throw nn::IoError(*why);
   const auto it = arrays_.find(key);
   return it == arrays_.end() ? nullptr : &it->second;
 }
@@ -715,9 +727,14 @@ const Array& NpzFile::at(const std::string& key) const {
 
 std::vector<std::string> NpzFile::keys() const { return order_; }
 
+const std::string* NpzFile::unreadable(const std::string& key) const {
+  const auto it = unreadable_.find(key);
+  return it == unreadable_.end() ? nullptr : &it->second;
+}
+
 void NpzFile::set(const std::string& key, Array a) {
   check_consistent(a, "npz: array \"" + key + "\"");
-  if (!arrays_.count(key)) order_.push_back(key);
+  if (!arrays_.count(key) && !unreadable_.erase(key)) order_.push_back(key);
   arrays_[key] = std::move(a);
 }
 

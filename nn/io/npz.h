@@ -10,10 +10,13 @@
 //
 // Read: little-endian (or byte-order-free) f4 f8 i1 i2 i4 i8 u1 u2 u4 u8 b1, C order.
 // Every problem in a file (bad magic or signature, truncation, a malformed header,
-// Fortran order, big-endian or object dtypes, an unsupported compression method, a
-// CRC-32 mismatch) throws nn::IoError whose message starts with the source name, and
-// for an .npz entry continues `entry "KEY": ...`. Every offset and size is checked
-// against the buffer before use.
+// Fortran order, big-endian, string or object dtypes, an unsupported compression
+// method, a CRC-32 mismatch) throws nn::IoError whose message starts with the source
+// name, and for an .npz entry continues `entry "KEY": ...`. Every offset and size is
+// checked against the buffer before use. An .npz entry that is sound but holds an array
+// this reader cannot represent (a string, a pickled object, Fortran order, big-endian:
+// SMPL files converted from pickles carry such extras) does not stop the load: the
+// error is thrown only when that key is asked for. Pickles are never executed.
 // Write: .npy version 1.0 (2.0 when the header does not fit), data 64-byte aligned as
 // numpy does; .npz entries stored, or deflated when that is smaller; ZIP64 records
 // only where a size, offset or count needs them.
@@ -68,15 +71,20 @@ class NpzFile {
   std::string to_bytes(bool compress = false) const;
   void save(const std::string& path, bool compress = false) const;  // atomic
 
+  // nullptr for a missing key; throws nn::IoError with the reason for an unreadable one.
   const Array* find(const std::string& key) const;
   const Array& at(const std::string& key) const;  // throws nn::IoError "SOURCE: no array \"KEY\""
-  std::vector<std::string> keys() const;          // in archive (or insertion) order
+  std::vector<std::string> keys() const;          // in archive (or insertion) order, unreadable ones too
+  // The reason an entry of the archive cannot be read ("SOURCE: entry \"KEY\": object
+  // arrays ..."), or nullptr if it can (or is absent). to_bytes() leaves such entries out.
+  const std::string* unreadable(const std::string& key) const;
   // Adds or replaces; std::invalid_argument if the array's data does not match its shape.
   void set(const std::string& key, Array a);
   const std::string& source() const { return source_; }
 
  private:
   std::map<std::string, Array> arrays_;
+  std::map<std::string, std::string> unreadable_;  // key -> the error
   std::vector<std::string> order_;
   std::string source_ = "<memory>";
 };

@@ -171,7 +171,7 @@ TEST_CASE("npy: refused files name the problem", "[npz]") {
   using Catch::Contains;
   auto load_npy = [](const std::string& name) { return npz::parse_npy(nn::read_file(fixture(name)), name); };
   CHECK_THROWS_WITH(load_npy("bad_fortran.npy"), Contains("bad_fortran.npy: Fortran-order arrays are not supported"));
-  CHECK_THROWS_WITH(NpzFile::load(fixture("bad_fortran.npz")),
+  CHECK_THROWS_WITH(NpzFile::load(fixture("bad_fortran.npz")).at("shapedirs"),
                     Contains("bad_fortran.npz: entry \"shapedirs\": Fortran-order arrays are not supported"));
   CHECK_THROWS_WITH(load_npy("bad_bigendian.npy"), Contains("big-endian dtype '>f8' is not supported"));
   CHECK_THROWS_WITH(load_npy("bad_object.npy"), Contains("object arrays ('|O', pickled Python objects)"));
@@ -218,6 +218,30 @@ TEST_CASE("npy: refused files name the problem", "[npz]") {
   CHECK_THROWS_WITH(
       npz::parse_npy(npy_with_header("{'descr': '<f8', 'fortran_order': False, 'shape': (99999999999, 99999999999, 99999999999)}", 0), "h"),
       Contains("impossibly large"));
+}
+
+TEST_CASE("npz: arrays the reader cannot represent fail only when asked for", "[npz]") {
+  using Catch::Contains;
+  // extras.npz: betas beside a string, a pickled dict, a Fortran-order and a big-endian array.
+  const NpzFile f = NpzFile::load(fixture("extras.npz"));
+  CHECK(f.keys() == std::vector<std::string>{"betas", "bs_style", "pose_training_info", "shapedirs", "big"});
+  CHECK(f.at("betas").to_f64() == std::vector<double>{0, 1, 2});
+  CHECK(f.unreadable("betas") == nullptr);
+  CHECK(f.unreadable("absent") == nullptr);
+  CHECK(f.find("absent") == nullptr);
+  REQUIRE(f.unreadable("bs_style") != nullptr);
+  CHECK_THAT(*f.unreadable("bs_style"), Contains("extras.npz: entry \"bs_style\": unsupported dtype '<U3'"));
+  CHECK_THROWS_WITH(f.at("bs_style"), Contains("unsupported dtype '<U3'"));
+  CHECK_THROWS_WITH(f.find("pose_training_info"), Contains("entry \"pose_training_info\": object arrays"));
+  CHECK_THROWS_WITH(f.at("shapedirs"), Contains("Fortran-order arrays are not supported"));
+  CHECK_THROWS_WITH(f.at("big"), Contains("big-endian dtype '>f8'"));
+  // Saved again: the readable arrays only; a replaced entry becomes readable.
+  NpzFile g = f;
+  g.set("shapedirs", Array::from_f64({2}, {1, 2}));
+  CHECK(g.unreadable("shapedirs") == nullptr);
+  const NpzFile h = NpzFile::from_bytes(g.to_bytes(), "h.npz");
+  CHECK(h.keys() == std::vector<std::string>{"betas", "shapedirs"});
+  CHECK(h.at("shapedirs").to_f64() == std::vector<double>{1, 2});
 }
 
 TEST_CASE("npz: every truncation is an error, never a crash", "[npz]") {

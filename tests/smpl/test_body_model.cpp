@@ -39,6 +39,27 @@ Tensor<double> input(nn::Tape<double>& tp, const Shape& s, const std::vector<dou
   return t;
 }
 
+// An archive of our writer's (stored entries) with entry KEY's npy header text `from`
+// replaced by `to` (the same length), its CRC-32 fixed: a dtype our writer cannot write.
+std::string retype_entry(std::string zip, const std::string& key, const std::string& from, const std::string& to) {
+  REQUIRE(from.size() == to.size());
+  const std::string name = key + ".npy";
+  const size_t local = zip.find(name) - 30, central = zip.find(name, local + 30 + name.size()) - 46;
+  auto le32 = [&](size_t at) {
+    uint32_t v = 0;
+    for (int i = 3; i >= 0; --i) v = (v << 8) | static_cast<unsigned char>(zip[at + size_t(i)]);
+    return v;
+  };
+  const size_t data = local + 30 + name.size(), size = le32(local + 18);
+  const size_t at = zip.find(from, data);
+  REQUIRE(at < data + 128);
+  zip.replace(at, from.size(), to);
+  const uint32_t crc = nn::crc32(zip.data() + data, size);
+  for (size_t where : {local + 14, central + 16})
+    for (int i = 0; i < 4; ++i) zip[where + size_t(i)] = char((crc >> (8 * i)) & 0xFF);
+  return zip;
+}
+
 }  // namespace
 
 TEST_CASE("the shipped models load and have sane measurements", "[smpl]") {
@@ -292,6 +313,16 @@ TEST_CASE("model files with problems give clear errors", "[smpl][npz]") {
   ids.save(dir + "/ids.npz");
   CHECK_THROWS_WITH(BodyModel::load(dir + "/ids.npz"), Catch::Contains("999999"));
   CHECK_THROWS_WITH(BodyModel::load(dir + "/none.npz"), Catch::Contains("cannot open"));
+  // A pickled J_regressor (a scipy sparse matrix saved by np.savez): refused, never
+  // unpickled, with the fix; an unreadable extra array the model does not use is ignored.
+  nn::write_file_atomic(dir + "/pickled.npz", retype_entry(good.to_bytes(), "J_regressor", "'<f4'", "'|O' "));
+  CHECK_THROWS_WITH(BodyModel::load(dir + "/pickled.npz"),
+                    Catch::Contains(dir + "/pickled.npz: entry \"J_regressor\": object arrays") && Catch::Contains(".toarray()"));
+  npz::NpzFile extra = good;
+  extra.set("bs_style", npz::Array::from_u8({3}, {'l', 'b', 's'}));
+  nn::write_file_atomic(dir + "/extra.npz", retype_entry(extra.to_bytes(), "bs_style", "'|u1'", "'<U3'"));
+  CHECK_THROWS_WITH(npz::NpzFile::load(dir + "/extra.npz").at("bs_style"), Catch::Contains("unsupported dtype '<U3'"));
+  CHECK(BodyModel::load(dir + "/extra.npz").V == model().V);
 }
 
 TEST_CASE("a file without our keys loads as SMPL (ids computed)", "[smpl]") {

@@ -16,6 +16,10 @@ The C++ test mirrors the values of ARRAYS below; change both together.
   bad_*                      cases the reader must refuse: Fortran order (.npy and in an
                              .npz), big-endian, object (pickled), complex, an .npz cut in
                              the middle, an .npy whose data is cut short
+  extras.npz                 one readable array beside arrays the reader cannot represent
+                             (a string, a pickled dict, Fortran order, big-endian), as SMPL
+                             files converted from pickles carry them: the load succeeds and
+                             only asking for those keys is an error
 """
 import io
 import os
@@ -25,7 +29,7 @@ import zlib
 
 import numpy as np
 
-OUT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "tests", "data", "npz")
+OUT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "tests", "data", "npz")
 
 ARRAYS = {
     "f4": (np.arange(12, dtype=np.float32).reshape(3, 4) * np.float32(0.5) - np.float32(2)).astype(np.float32),
@@ -108,6 +112,12 @@ def check_same(name, expected):
             assert z[k].dtype == v.dtype and z[k].shape == v.shape and np.array_equal(z[k], v), (name, k)
 
 
+def write_extras():
+    np.savez(path("extras.npz"), betas=np.arange(3.0), bs_style=np.array("lbs"),
+             pose_training_info=np.array({"a": 1}, dtype=object),
+             shapedirs=np.asfortranarray(np.ones((3, 2))), big=np.arange(4, dtype=">f8"))
+
+
 def main():
     os.makedirs(OUT, exist_ok=True)
     np.savez(path("all_dtypes.npz"), **ARRAYS)
@@ -149,6 +159,7 @@ def main():
     np.save(path("bad_bigendian.npy"), np.arange(4, dtype=">f8"))
     np.save(path("bad_object.npy"), np.array([1, "a", None], dtype=object), allow_pickle=True)
     np.save(path("bad_complex.npy"), np.array([1 + 2j]))
+    write_extras()
     whole = open(path("all_dtypes.npz"), "rb").read()
     with open(path("bad_truncated.npz"), "wb") as f:
         f.write(whole[: len(whole) // 2])
