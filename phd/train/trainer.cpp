@@ -391,9 +391,13 @@ void Trainer::load_checkpoint(const std::string& path) {
     values.push_back(
         finite(st.read_f32("net/" + e.name, std::vector<int64_t>(e.shape.d, e.shape.d + e.shape.ndim)), "net/" + e.name, false));
   }
-  const std::vector<float> m = finite(st.read_f32("adam/m"), "adam/m", false), v = finite(st.read_f32("adam/v"), "adam/v", true);
-  std::vector<float> mean = finite(st.read_f32("norm/mean"), "norm/mean", false),
-                     stddev = finite(st.read_f32("norm/std"), "norm/std", true);
+  // Shapes checked too: a checkpoint edited or written elsewhere (with a valid checksum)
+  // must not leave the optimiser or the normaliser a different size from the network.
+  const std::vector<int64_t> adam_shape{int64_t(adam_.m().size())}, norm_shape{int64_t(norm_.mean.size())};
+  const std::vector<float> m = finite(st.read_f32("adam/m", adam_shape), "adam/m", false),
+                           v = finite(st.read_f32("adam/v", adam_shape), "adam/v", true);
+  std::vector<float> mean = finite(st.read_f32("norm/mean", norm_shape), "norm/mean", false),
+                     stddev = finite(st.read_f32("norm/std", norm_shape), "norm/std", true);
   for (size_t i = 0; i < stddev.size(); ++i)
     if (!(stddev[i] > 0)) throw nn::IoError(path + ": tensor \"norm/std\" value " + std::to_string(i) + " is zero");
   for (int i = 0; i < ps.count(); ++i) std::copy(values[size_t(i)].begin(), values[size_t(i)].end(), ps.values() + ps.entry(i).offset);

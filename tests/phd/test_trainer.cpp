@@ -97,8 +97,24 @@ TEST_CASE("a damaged or edited checkpoint is refused with the file and the probl
       st = out;
     };
   };
+  // Rebuilds the file from good with one tensor cut to its first `keep` values.
+  const auto cut_tensor = [&](const std::string& name, int64_t keep) {
+    return [=, &good](nn::SafeTensors& st) {
+      nn::SafeTensors out;
+      for (const auto& e : good.entries()) {
+        const std::vector<float> v = good.read_f32(e.name);
+        out.add_f32(e.name, e.name == name ? std::vector<int64_t>{keep} : e.shape, v.data());
+      }
+      out.metadata = good.metadata;
+      st = out;
+    };
+  };
   const Row rows[] = {
       {"NaN Adam moment", with_tensor("adam/m", NAN, 3), "\"adam/m\" value 3 is not finite"},
+      {"short normaliser", cut_tensor("norm/mean", 3), "tensor \"norm/mean\" has shape [3], expected [849]"},
+      {"short normaliser std", cut_tensor("norm/std", 6), "tensor \"norm/std\" has shape [6], expected [849]"},
+      {"short Adam moment", cut_tensor("adam/m", 3), "tensor \"adam/m\" has shape [3], expected ["},
+      {"short second moment", cut_tensor("adam/v", 3), "tensor \"adam/v\" has shape [3], expected ["},
       {"negative second moment", with_tensor("adam/v", -1.f, 0), "\"adam/v\" value 0 is negative"},
       {"zero normaliser", with_tensor("norm/std", 0.f, 5), "\"norm/std\" value 5 is zero"},
       {"negative step", [](nn::SafeTensors& st) { st.metadata["step"] = "-1"; }, "\"step\": -1 is below"},
