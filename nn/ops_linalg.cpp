@@ -119,7 +119,9 @@ static void linear_backward(Tape<T>& tp, const Node<T>& n) {
   const Tensor<T>& x = n.in[0];
   const Tensor<T>& W = n.in[1];
   const int in = W.dim(1), out = W.dim(0);
-  const int rows = int(x.numel() / in);
+  int64_t leading = 1;  // the rows (no division: in may be 0)
+  for (int d = 0; d + 1 < x.ndim(); ++d) leading *= x.dim(d);
+  const int rows = int(leading);
   const T* g = n.out.grad;
   const bool ref = tp.reference_kernels;
   if (x.grad) gemm_any<T>(ref, false, false, rows, in, out, g, out, W.data, in, (n.fresh & 1u) ? T(0) : T(1), x.grad, in);
@@ -136,7 +138,8 @@ Tensor<T> linear(Tape<T>& tp, const Tensor<T>& x, const Tensor<T>& W, const type
   if (x.ndim() < 1 || x.dim(-1) != in) fail("linear", "input " + x.shape.str() + " does not match weight " + W.shape.str());
   if (bias && (bias->ndim() != 1 || bias->dim(0) != out))
     fail("linear", "bias " + bias->shape.str() + " does not match weight " + W.shape.str());
-  const int64_t rows = x.numel() / in;
+  int64_t rows = 1;  // the leading dimensions (no division: in may be 0, a layer of no inputs)
+  for (int d = 0; d + 1 < x.ndim(); ++d) rows *= x.dim(d);
   Shape os = x.shape;
   os.dim(-1) = out;
   Recorder<T> r = bias ? Recorder<T>(tp, op_linear, {x, W, *bias}) : Recorder<T>(tp, op_linear, {x, W});

@@ -243,3 +243,21 @@ TEST_CASE("ops reject bad shapes with a message", "[nn][tape]") {
   const int bad[] = {7};
   CHECK_THROWS_WITH(gather_rows(tp, a, bad, 1), Catch::Contains("out of range"));
 }
+
+TEMPLATE_TEST_CASE("a linear layer of no inputs gives its bias (zero without one)", "[nn][tape]", float, double) {
+  // beta [1, 0] through a body layer: no shape components (an empty beta in a file).
+  Tape<TestType> tp;
+  Tensor<TestType> x = tp.leaf(Shape{2, 3, 0}, true);
+  Tensor<TestType> w = tp.leaf(Shape{5, 0}, true);
+  Tensor<TestType> b = tp.leaf(Shape{5}, true);
+  for (int j = 0; j < 5; ++j) b.data[j] = TestType(j + 1);
+  const Tensor<TestType> y = linear(tp, x, w, &b), z = linear(tp, x, w, nullptr);
+  REQUIRE(y.shape == Shape{2, 3, 5});
+  REQUIRE(z.shape == Shape{2, 3, 5});
+  for (int64_t i = 0; i < y.numel(); ++i) {
+    CHECK(y.data[i] == TestType(i % 5 + 1));
+    CHECK(z.data[i] == TestType(0));
+  }
+  tp.backward(sum_all(tp, y));
+  for (int j = 0; j < 5; ++j) CHECK(b.grad[j] == TestType(6));
+}
