@@ -13,6 +13,7 @@
 
 #include "eval/baselines/smplify.h"
 #include "eval/metrics.h"
+#include "nn/io/io.h"
 #include "phd/fit/shapify.h"
 #include "smpl/body_layer.h"
 #include "smpl/rotation.h"
@@ -427,6 +428,12 @@ Report evaluate(const Benchmark& bench, const smpl::BodyModel& model, const phd:
   rep.subjects = int(bench.subjects.size());
   rep.frames_per_subject = bench.subjects.empty() ? 0 : int(bench.subjects[0].frames.size());
   rep.options = opt;
+  // Checked before any fit: the truth's shape is scored through this body model.
+  for (const BenchSubject& sub : bench.subjects)
+    if (sub.beta.size() > size_t(model.B))
+      throw nn::IoError(sub.dir + "/truth.json: the true shape has " + std::to_string(sub.beta.size()) + " components, more than the " +
+                        std::to_string(model.B) + " of the body model " + model.source +
+                        " (the benchmark was made with another body model?)");
   const int nb = std::min(opt.shape_dims, model.B);
   bool need_mean = false;
   for (const Method& m : methods) {

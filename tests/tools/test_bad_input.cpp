@@ -132,6 +132,12 @@ std::string small_bench(const std::string& name, int frames, void (*edit)(json::
   return dir;
 }
 
+void long_beta(json::Value& truth) {
+  json::Value beta = json::Value::array();
+  for (int b = 0; b < 20; ++b) beta.push_back(0.1);
+  truth.set("beta", beta);
+}
+
 void drop_beta(json::Value& truth) {
   json::Value t = json::Value::object();
   for (const json::Value::Member& m : truth.members())
@@ -291,7 +297,7 @@ TEST_CASE("phd_data benchmark keeps the old folder when it fails", "[app]") {
 TEST_CASE("phd_eval refuses bad options and bad benchmarks", "[app]") {
   const std::string out = kRoot + "/eval_out";
   const std::vector<std::string> none = {out + "/results.json", out + "/report.md"};
-  const std::string no_beta = small_bench("no_beta", 2, drop_beta);
+  const std::string no_beta = small_bench("no_beta", 2, drop_beta), beta20 = small_bench("beta20", 2, long_beta);
   auto args = [&](std::vector<std::string> extra) {
     std::vector<std::string> a = {"phd_eval", "--out", out, "--iterations", "1", "--methods", "data"};
     a.insert(a.end(), extra.begin(), extra.end());
@@ -305,6 +311,12 @@ TEST_CASE("phd_eval refuses bad options and bad benchmarks", "[app]") {
       {"--subjects x", app::eval_main, args({"--subjects", "x"}), 2, {"--subjects", "whole number"}, none},
       {"--out empty", app::eval_main, {"phd_eval", "--out", ""}, 2, {"--out", "nothing"}, {}},
       {"truth.json without beta", app::eval_main, args({"--bench", no_beta}), 1, {"subject_00/truth.json", "missing key \"beta\""}, none},
+      {"truth.json with more shape components than the body model",
+       app::eval_main,
+       args({"--bench", beta20}),
+       1,
+       {"subject_00/truth.json", "the true shape has 20 components, more than the 16 of the body model", "phd_neutral.npz"},
+       none},
       {"unknown method", app::eval_main, args({"--methods", "bogus"}), 2, {"--methods", "bogus"}, none},
       {"--seq-set unknown", app::eval_main, args({"--seq-set", "lambda_bogus=1"}), 2, {"--seq-set", "lambda_bogus", "known: window"}, none},
       {"--seq-set negative", app::eval_main, args({"--seq-set", "lambda_smooth=-1"}), 2, {"--seq-set", "lambda_smooth=-1", ">= 0"}, none},
