@@ -1,6 +1,7 @@
 #include "eval/benchmark.h"
 
 #include <algorithm>
+#include <cmath>
 
 #include "nn/io/io.h"
 #include "nn/io/json.h"
@@ -67,7 +68,10 @@ Benchmark load_benchmark(const std::string& dir, int max_subjects, int max_frame
   const std::string bpath = dir + "/benchmark.json";
   try {
     const json::Value meta = read_json(bpath);
-    b.seed = int(meta.at("seed").as_number());
+    const double seed = meta.at("seed").as_number();
+    if (!(seed >= 0 && seed < 18446744073709551616.0 && seed == std::floor(seed)))  // checked before it becomes an integer
+      throw nn::IoError(bpath + ": \"seed\" is " + nn::number_text(seed) + ", not a whole number in [0, 2^64)");
+    b.seed = uint64_t(seed);
     b.split = meta.at("split").as_string();
     const json::Value& subs = meta.at("subjects");
     for (size_t s = 0; s < subs.size(); ++s) {

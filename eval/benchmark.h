@@ -2,6 +2,7 @@
 // the camera, measurements, calibration frame, sequence keypoints and the truth.
 #pragma once
 
+#include <cstdint>
 #include <string>
 #include <vector>
 
@@ -43,7 +44,7 @@ struct BenchSubject {
 
 struct Benchmark {
   std::string dir;
-  int seed = 0;
+  uint64_t seed = 0;  // phd_data benchmark --seed: up to LONG_MAX
   std::string split;
   std::vector<BenchSubject> subjects;
 };

@@ -485,7 +485,7 @@ json::Value to_json(const Report& r) {
   json::Value v = json::Value::object();
   v.set("benchmark", r.bench_dir);
   v.set("split", r.split);
-  v.set("benchmark_seed", r.bench_seed);
+  v.set("benchmark_seed", (unsigned long long)r.bench_seed);
   v.set("subjects", r.subjects);
   v.set("frames_per_subject", r.frames_per_subject);
   v.set("weights", r.weights);
@@ -600,10 +600,10 @@ std::string markdown(const Report& r, const std::string& command) {
   s += "# Evaluation report\n\n";
   s += "Made by:\n\n```sh\n" + command + "\n```\n\n";
   std::snprintf(line, sizeof line,
-                "Benchmark `%s` (split %s, seed %d): %d subjects x %d frames. Fitting: %d iterations, a distillation round every %d, "
+                "Benchmark `%s` (split %s, seed %llu): %d subjects x %d frames. Fitting: %d iterations, a distillation round every %d, "
                 "guidance %g, sampler steps %d, batch %d, seed %llu, %d %s per frame. Weights: `%s`.\n\n",
-                r.bench_dir.c_str(), r.split.c_str(), r.bench_seed, r.subjects, r.frames_per_subject, r.options.iterations,
-                r.options.refresh_every, r.options.guidance, r.options.fit.sampler_steps, r.options.batch,
+                r.bench_dir.c_str(), r.split.c_str(), (unsigned long long)r.bench_seed, r.subjects, r.frames_per_subject,
+                r.options.iterations, r.options.refresh_every, r.options.guidance, r.options.fit.sampler_steps, r.options.batch,
                 (unsigned long long)r.options.seed, r.options.fit.hypotheses, r.options.fit.hypotheses == 1 ? "hypothesis" : "hypotheses",
                 r.weights.c_str());
   s += line;

@@ -107,7 +107,8 @@ struct ShapeResult {
 
 struct Report {
   std::string bench_dir, split, weights;
-  int bench_seed = 0, subjects = 0, frames_per_subject = 0;
+  uint64_t bench_seed = 0;
+  int subjects = 0, frames_per_subject = 0;
   EvalOptions options;
   std::vector<ShapeResult> shapes;
   std::vector<MethodResult> methods;

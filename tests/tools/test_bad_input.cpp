@@ -14,6 +14,7 @@
 
 #include <unistd.h>
 
+#include "eval/benchmark.h"
 #include "nn/io/io.h"
 #include "nn/io/json.h"
 #include "nn/io/npz.h"
@@ -330,6 +331,19 @@ TEST_CASE("phd_eval refuses bad options and bad benchmarks", "[app]") {
       {"--fit-set renoise 1", app::eval_main, args({"--fit-set", "renoise_level=1"}), 2, {"--fit-set", "(0, 1)"}, none},
   };
   check_cases(cases);
+}
+
+TEST_CASE("a benchmark's seed is read whole, and one beyond 64 bits is refused", "[app]") {
+  const std::string bench = small_bench("seed", 1), out = kRoot + "/seed_out";
+  json::Value meta = json::Value::parse(nn::read_file(bench + "/benchmark.json"));
+  meta.set("seed", 3000000000.0);  // phd_data benchmark --seed takes up to LONG_MAX; an int held -2147483648
+  nn::write_file_atomic(bench + "/benchmark.json", meta.dump());
+  CHECK(eval::load_benchmark(bench).seed == 3000000000ULL);
+  meta.set("seed", 1e300);
+  nn::write_file_atomic(bench + "/benchmark.json", meta.dump());
+  const Run r = run(app::eval_main, {"phd_eval", "--bench", bench, "--out", out});
+  CHECK(r.code == 1);
+  CHECK(r.err.find(bench + "/benchmark.json: \"seed\" is 1e+300, not a whole number") != std::string::npos);
 }
 
 TEST_CASE("phd_eval says when --frames asks for more frames than a subject has", "[app]") {
