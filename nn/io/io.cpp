@@ -31,8 +31,13 @@ std::string read_file(const std::string& path) {
   return out;
 }
 
-void write_file_atomic(const std::string& path, const std::string& bytes) {
-  const std::string tmp = path + ".tmp." + std::to_string(long(getpid()));
+namespace {
+
+std::string temporary_sibling(const std::string& path) { return path + ".tmp." + std::to_string(long(getpid())); }
+
+// Writes bytes to path's temporary sibling, which it returns; nothing left on failure.
+std::string write_temporary(const std::string& path, const std::string& bytes) {
+  const std::string tmp = temporary_sibling(path);
   FILE* f = std::fopen(tmp.c_str(), "wb");
   if (!f) throw IoError(path + ": cannot write: " + std::strerror(errno));
   const bool ok = std::fwrite(bytes.data(), 1, bytes.size(), f) == bytes.size();
@@ -41,6 +46,32 @@ void write_file_atomic(const std::string& path, const std::string& bytes) {
     std::remove(tmp.c_str());
     throw IoError(path + ": write failed (disk full?)");
   }
+  return tmp;
+}
+
+}  // namespace
+
+void write_files_atomic(const std::vector<std::pair<std::string, std::string>>& files) {
+  std::vector<std::string> written;  // the temporary siblings so far
+  try {
+    for (const auto& f : files) {
+      if (is_dir(f.first)) throw IoError(f.first + ": is a folder, not a file to write");
+      written.push_back(write_temporary(f.first, f.second));
+    }
+  } catch (const IoError&) {
+    for (const std::string& tmp : written) std::remove(tmp.c_str());
+    throw;
+  }
+  for (size_t i = 0; i < files.size(); ++i)
+    if (std::rename(written[i].c_str(), files[i].first.c_str()) != 0) {
+      const int e = errno;
+      for (size_t k = i; k < files.size(); ++k) std::remove(written[k].c_str());
+      throw IoError(files[i].first + ": cannot replace: " + std::strerror(e));
+    }
+}
+
+void write_file_atomic(const std::string& path, const std::string& bytes) {
+  const std::string tmp = write_temporary(path, bytes);
   if (std::rename(tmp.c_str(), path.c_str()) != 0) {
     const int e = errno;
     std::remove(tmp.c_str());

@@ -5,6 +5,7 @@
 #include <cstdint>
 #include <stdexcept>
 #include <string>
+#include <utility>
 #include <vector>
 
 namespace nn {
@@ -20,6 +21,10 @@ std::string read_file(const std::string& path);
 // Writes to PATH.tmp.<pid> and renames it over PATH, so a reader never sees a half
 // written file and an interrupted run leaves no partial output. Throws IoError.
 void write_file_atomic(const std::string& path, const std::string& bytes);
+// Several files (path, bytes) written together: each to its temporary sibling first, and
+// renamed into place only when every one is written, so a failure (an unwritable folder, a
+// full disk, a path that is a folder) leaves none of them new. Throws IoError naming the file.
+void write_files_atomic(const std::vector<std::pair<std::string, std::string>>& files);
 
 bool file_exists(const std::string& path);
 bool is_dir(const std::string& path);

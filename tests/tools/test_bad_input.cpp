@@ -449,6 +449,28 @@ TEST_CASE("phd_body export refuses a results.json whose values are absurd, namin
   check_cases(cases);
 }
 
+TEST_CASE("phd_body export writes both of its files or neither", "[app]") {
+  const std::string results = edited_results("results_both", [](Values&) {}), bvh = kRoot + "/both.bvh";
+  const std::string folder = kRoot + "/a_folder";
+  nn::make_dirs(folder);
+  const std::vector<Case> cases = {
+      {"--gltf in a missing folder",
+       app::body_main,
+       {"phd_body", "export", results, "--bvh", bvh, "--gltf", kRoot + "/no_such_folder/x.glb"},
+       1,
+       {"no_such_folder/x.glb: cannot write"},
+       {bvh, bvh + ".tmp." + std::to_string(long(getpid()))}},
+      {"--gltf a folder",
+       app::body_main,
+       {"phd_body", "export", results, "--bvh", bvh, "--gltf", folder},
+       1,
+       {"a_folder: is a folder"},
+       {bvh, bvh + ".tmp." + std::to_string(long(getpid()))}},
+  };
+  check_cases(cases);
+  CHECK(nn::is_dir(folder));
+}
+
 TEST_CASE("phd_body refuses bad options and bad body models", "[app]") {
   const std::string png = kRoot + "/body.png";
   const std::string nan_model = model_with_nan("J_regressor");

@@ -4,6 +4,8 @@
 #include <cmath>
 #include <cstdio>
 #include <string>
+#include <utility>
+#include <vector>
 
 #include "nn/io/io.h"
 #include "nn/io/json.h"
@@ -117,8 +119,10 @@ int export_command(int argc, char** argv) {
   // Both made (and checked) before either is written: one the exporters refuse leaves neither.
   const std::string bvh = cli.str("bvh").empty() ? "" : anim::bvh_text(model, m, o, cli.str("bvh"));
   const std::string glb = cli.str("gltf").empty() ? "" : anim::glb_bytes(model, m, o, &K, cli.str("gltf"));
-  if (!cli.str("bvh").empty()) nn::write_file_atomic(cli.str("bvh"), bvh);
-  if (!cli.str("gltf").empty()) nn::write_file_atomic(cli.str("gltf"), glb);
+  std::vector<std::pair<std::string, std::string>> files;  // both or neither (an unwritable --gltf left a new --bvh)
+  if (!cli.str("bvh").empty()) files.emplace_back(cli.str("bvh"), bvh);
+  if (!cli.str("gltf").empty()) files.emplace_back(cli.str("gltf"), glb);
+  nn::write_files_atomic(files);
   std::printf("phd_body export: %d frames of %s%s%s\n", m.frames(), path.c_str(),
               cli.str("bvh").empty() ? "" : (" -> " + cli.str("bvh")).c_str(),
               cli.str("gltf").empty() ? "" : (" -> " + cli.str("gltf")).c_str());
