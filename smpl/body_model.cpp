@@ -143,7 +143,9 @@ BodyModel BodyModel::load(const std::string& path) {
   return m;
 }
 
-void BodyModel::save(const std::string& path) const {
+void BodyModel::save(const std::string& path) const { nn::write_file_atomic(path, to_bytes()); }
+
+std::string BodyModel::to_bytes() const {
   npz::NpzFile f;
   auto f64 = [](std::vector<int64_t> shape, const std::vector<double>& v) { return npz::Array::from_f64(shape, v); };
   // The large arrays in float32, as SMPL ships them.
@@ -171,7 +173,7 @@ void BodyModel::save(const std::string& path) const {
   f.set("height_vertex_ids", i64({3}, std::vector<int>(height_vertex_ids, height_vertex_ids + 3)));
   f.set("mean_height", f64({}, {mean_height}));
   f.set("mean_weight", f64({}, {mean_weight}));
-  f.save(path, /*compress=*/true);
+  return f.to_bytes(/*compress=*/true);
 }
 
 void BodyModel::finalize() {

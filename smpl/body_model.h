@@ -73,6 +73,7 @@ struct BodyModel {
   static BodyModel load(const std::string& path);
   // Writes our layout (posedirs only if non-empty). Atomic.
   void save(const std::string& path) const;
+  std::string to_bytes() const;  // the .npz save() writes
   // Checks sizes and indices, and computes J_template and J_shapedirs.
   void finalize();
 

@@ -509,6 +509,26 @@ TEST_CASE("phd_body refuses bad options and bad body models", "[app]") {
        2,
        {"--components"},
        {kRoot + "/made"}},
+      // The names are checked before any model is built (the data folder is not even read):
+      // a bad second name used to come after the first model was written.
+      {"make --genders neutral,bogus",
+       app::body_main,
+       {"phd_body", "make", "--genders", "neutral,bogus", "--makehuman", kRoot + "/no_makehuman", "--out", kRoot + "/made"},
+       2,
+       {"--genders", "\"bogus\" is not neutral, female or male"},
+       {kRoot + "/made"}},
+      {"make --genders twice",
+       app::body_main,
+       {"phd_body", "make", "--genders", "male,male", "--makehuman", kRoot + "/no_makehuman", "--out", kRoot + "/made"},
+       2,
+       {"--genders", "\"male\" is named twice"},
+       {kRoot + "/made"}},
+      {"make --genders empty",
+       app::body_main,
+       {"phd_body", "make", "--genders", ",", "--out", kRoot + "/made"},
+       2,
+       {"--genders", "no model named"},
+       {kRoot + "/made"}},
   };
   check_cases(cases);
 }

@@ -1,10 +1,12 @@
 // tools/app/body_app.cpp — phd_body's commands: build, inspect and picture body models.
 #include "tools/app/body_app.h"
 
+#include <algorithm>
 #include <climits>
 #include <cmath>
 #include <cstdio>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "nn/io/io.h"
@@ -34,10 +36,21 @@ int cmd_make(int argc, char** argv) {
   const int samples = int(cli.integer("samples", 1, 1000000)), components = int(cli.integer("components", 1, 300));
   const uint64_t seed = uint64_t(cli.integer("seed", 0, LONG_MAX));
   const std::string out = cli.output_path("out");
-  std::string genders = cli.str("genders") + ",";
-  for (size_t at; (at = genders.find(',')) != std::string::npos; genders.erase(0, at + 1)) {
-    const std::string g = genders.substr(0, at);
+  // Every name checked before the first build (a bad second name used to come after the
+  // first model was built and written); the models are written together at the end.
+  std::vector<std::string> genders;
+  std::string list = cli.str("genders") + ",";
+  for (size_t at; (at = list.find(',')) != std::string::npos; list.erase(0, at + 1)) {
+    const std::string g = list.substr(0, at);
     if (g.empty()) continue;
+    if (g != "neutral" && g != "female" && g != "male") throw UsageError("--genders: \"" + g + "\" is not neutral, female or male");
+    if (std::find(genders.begin(), genders.end(), g) != genders.end()) throw UsageError("--genders: \"" + g + "\" is named twice");
+    genders.push_back(g);
+  }
+  if (genders.empty()) throw UsageError("--genders: no model named (neutral, female and / or male)");
+  std::vector<std::pair<std::string, std::string>> files;
+  std::string summary;
+  for (const std::string& g : genders) {
     smpl::MakeHumanOptions opt;
     opt.data_dir = cli.input_path("makehuman");
     opt.gender = g;
@@ -48,16 +61,21 @@ int cmd_make(int argc, char** argv) {
     smpl::MakeHumanReport rep;
     smpl::BodyModel m = smpl::build_from_makehuman(opt, &rep, [&](const std::string& step, double f) { bar.update(long(f * 1000), step); });
     bar.finish();
-    nn::make_dirs(out);
     const std::string path = out + "/phd_" + g + ".npz";
-    m.save(path);
-    std::printf("%s: %d vertices, %d faces, %d shape components, built in %.1f s\n", path.c_str(), m.V, m.F, m.B, rep.seconds);
-    std::printf("  held-out PCA reconstruction error: %.2f mm mean vertex (10 components), %.2f mm (all %d)\n", rep.pca_error_mm_10,
-                rep.pca_error_mm_all, m.B);
-    std::printf("  variance explained by 10 components: %.3f %%\n", 100 * rep.explained_variance_10);
-    std::printf("  joint regressor vs the rig's joints on held-out phenotypes: %.2f mm mean, %.2f mm 95th percentile, %.2f mm max\n",
-                rep.regressor_error_mm, rep.regressor_error_p95_mm, rep.regressor_error_max_mm);
+    files.emplace_back(path, m.to_bytes());
+    char text[640];
+    std::snprintf(text, sizeof text,
+                  "%s: %d vertices, %d faces, %d shape components, built in %.1f s\n"
+                  "  held-out PCA reconstruction error: %.2f mm mean vertex (10 components), %.2f mm (all %d)\n"
+                  "  variance explained by 10 components: %.3f %%\n"
+                  "  joint regressor vs the rig's joints on held-out phenotypes: %.2f mm mean, %.2f mm 95th percentile, %.2f mm max\n",
+                  path.c_str(), m.V, m.F, m.B, rep.seconds, rep.pca_error_mm_10, rep.pca_error_mm_all, m.B, 100 * rep.explained_variance_10,
+                  rep.regressor_error_mm, rep.regressor_error_p95_mm, rep.regressor_error_max_mm);
+    summary += text;
   }
+  nn::make_dirs(out);
+  nn::write_files_atomic(files);  // all the models or none
+  std::fputs(summary.c_str(), stdout);
   return 0;
 }
 
