@@ -1,6 +1,8 @@
 #include "phd/train/motion_data.h"
 
 #include <algorithm>
+#include <climits>
+#include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <map>
@@ -78,9 +80,24 @@ PoseDataset PoseDataset::load(const std::string& path) {
   const npz::NpzFile f = npz::NpzFile::load(path);
   PoseDataset d;
   auto need = [&](const char* key) -> const npz::Array& { return f.at(key); };
+  auto bad = [&](const std::string& what) { return nn::IoError(path + ": " + what); };
+  // Integers checked in int64 before they become ints (clip 2^32 read as clip 0).
+  auto ints = [&](const char* key, int64_t lo, int64_t hi) {
+    std::vector<int> out;
+    for (int64_t v : need(key).to_i64()) {
+      if (v < lo || v > hi)
+        throw bad(std::string("\"") + key + "\" holds " + std::to_string(v) + ", outside [" + std::to_string(lo) + ", " +
+                  std::to_string(hi) + "]");
+      out.push_back(int(v));
+    }
+    return out;
+  };
   d.poses = need("poses").to_f32();
   d.transl = need("transl").to_f32();
-  for (int64_t v : need("clip").to_i64()) d.clip.push_back(int(v));
+  for (const auto& [key, v] : {std::make_pair("poses", &d.poses), std::make_pair("transl", &d.transl)})
+    for (size_t i = 0; i < v->size(); ++i)
+      if (!std::isfinite((*v)[i])) throw bad(std::string("\"") + key + "\" value " + std::to_string(i) + " is not finite");
+  d.clip = ints("clip", 0, INT_MAX);
   const npz::Array& names = need("clip_names");
   std::string s(names.data.begin(), names.data.end());
   for (size_t at = 0; at <= s.size();) {
@@ -89,16 +106,18 @@ PoseDataset PoseDataset::load(const std::string& path) {
     if (nl == std::string::npos) break;
     at = nl + 1;
   }
-  for (int64_t v : need("clip_subject").to_i64()) d.clip_subject.push_back(int(v));
-  for (int64_t v : need("clip_split").to_i64()) d.clip_split.push_back(int(v));
-  d.fps = need("fps").to_f64()[0];
+  d.clip_subject = ints("clip_subject", INT_MIN, INT_MAX);
+  d.clip_split = ints("clip_split", 0, 2);
+  const std::vector<double> fps = need("fps").to_f64();
+  if (fps.size() != 1 || !(fps[0] > 0 && fps[0] <= 1000))
+    throw bad("\"fps\" must be one frame rate in (0, 1000], it holds " +
+              (fps.size() == 1 ? nn::number_text(fps[0]) : std::to_string(fps.size()) + " numbers"));
+  d.fps = fps[0];
   const size_t N = d.clip.size(), C = d.clip_names.size();
   if (d.poses.size() != N * smpl::kPoseDims || d.transl.size() != N * 3 || d.clip_subject.size() != C || d.clip_split.size() != C)
     throw nn::IoError(path + ": pose dataset arrays disagree in length");
   for (int c : d.clip)
     if (c < 0 || size_t(c) >= C) throw nn::IoError(path + ": clip index out of range");
-  for (int s : d.clip_split)
-    if (s < 0 || s > 2) throw nn::IoError(path + ": clip_split value " + std::to_string(s) + " (must be 0, 1 or 2)");
   return d;
 }
 

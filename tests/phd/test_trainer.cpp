@@ -8,6 +8,7 @@
 
 #include "eval/validation.h"
 #include "nn/io/io.h"
+#include "nn/io/npz.h"
 #include "nn/io/safetensors.h"
 #include "nn/parallel.h"
 #include "phd/train/trainer.h"
@@ -274,4 +275,37 @@ TEST_CASE("a decaying run resumes bit for bit inside the decay, and its checkpoi
   longer.steps = 20;  // the decay would start elsewhere: refused
   Trainer c(longer, d, model());
   CHECK_THROWS_WITH(c.load_checkpoint(path), Catch::Contains("other training options"));
+}
+
+TEST_CASE("a pose dataset with bad values is refused naming the file and the array", "[trainer][io]") {
+  nn::make_dirs("build/test_trainer_poses");
+  const std::string good = "build/test_trainer_poses/good.npz", bad = "build/test_trainer_poses/bad.npz";
+  tiny_dataset().save(good);
+  CHECK(PoseDataset::load(good).frames() == 40);
+  struct Row {
+    const char* key;
+    npz::Array value;
+    const char* expect;
+  };
+  std::vector<float> nan_poses(40 * 72, 0.f), inf_transl(40 * 3, 0.f);
+  nan_poses[100] = NAN;
+  inf_transl[7] = INFINITY;
+  std::vector<int64_t> wrapped_clip(40, 0);
+  wrapped_clip[3] = int64_t(1) << 32;  // an int would hold 0, a valid clip
+  const Row rows[] = {
+      {"poses", npz::Array::from_f32({40, 72}, nan_poses), "\"poses\" value 100 is not finite"},
+      {"transl", npz::Array::from_f32({40, 3}, inf_transl), "\"transl\" value 7 is not finite"},
+      {"clip", npz::Array::from_i64({40}, wrapped_clip), "\"clip\" holds 4294967296, outside [0, 2147483647]"},
+      {"clip_split", npz::Array::from_i64({2}, {0, 3}), "\"clip_split\" holds 3, outside [0, 2]"},
+      {"fps", npz::Array::from_f64({0}, {}), "\"fps\" must be one frame rate in (0, 1000], it holds 0 numbers"},  // read [0]: a crash
+      {"fps", npz::Array::from_f64({}, {0}), "\"fps\" must be one frame rate in (0, 1000], it holds 0"},
+      {"fps", npz::Array::from_f64({}, {NAN}), "\"fps\" must be one frame rate in (0, 1000], it holds nan"},
+  };
+  for (const Row& r : rows) {
+    INFO(r.key << ": " << r.expect);
+    npz::NpzFile f = npz::NpzFile::load(good);
+    f.set(r.key, r.value);
+    f.save(bad);
+    CHECK_THROWS_WITH(PoseDataset::load(bad), Catch::Contains(bad + ": " + r.expect));
+  }
 }
