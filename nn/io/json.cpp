@@ -101,7 +101,14 @@ class Parser {
     for (;;) {
       skip_ws();
       if (peek() != '"') error("expected a string key");
+      const size_t key_at = pos_;
       std::string key = string();
+      // A second value of a key would silently replace the first (a safetensors header
+      // naming a tensor twice read one of them from the other's bytes): refused.
+      if (v.find(key)) {
+        pos_ = key_at;
+        error("duplicate key \"" + key + "\"");
+      }
       skip_ws();
       expect(':');
       skip_ws();

@@ -3,7 +3,9 @@
 // Value is a tree of null / bool / number (double) / string / array / object;
 // objects keep their keys in file order. parse() throws json::Error whose message
 // names the source, line and column ("keypoints.json:3:17: expected ','"). Nesting
-// is limited to 512 levels so hostile input cannot exhaust the stack.
+// is limited to 512 levels so hostile input cannot exhaust the stack. A key given twice
+// in one object is an error (RFC 8259 leaves it open; a silent last-one-wins read a
+// safetensors tensor named twice from the other's bytes).
 #pragma once
 
 #include <cstddef>

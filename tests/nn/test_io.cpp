@@ -44,6 +44,9 @@ TEST_CASE("malformed JSON gives a located message", "[io][json]") {
   std::string deep(2000, '[');
   CHECK_THROWS_WITH(json::Value::parse(deep), Catch::Contains("nesting"));
   CHECK_THROWS_WITH(json::Value::parse("[1]").at("k"), Catch::Contains("expected an object"));
+  // A key twice in one object is refused at the second; the same key in two objects is fine.
+  CHECK_THROWS_WITH(json::Value::parse("{\"a\": 1, \"b\": 2, \"a\": 3}", "d.json"), Catch::StartsWith("d.json:1:18: duplicate key \"a\""));
+  CHECK(json::Value::parse("{\"a\": {\"a\": 1}, \"b\": [{\"a\": 2}, {\"a\": 3}]}").at("a").at("a").as_number() == 1);
 }
 
 TEST_CASE("half precision conversion", "[io][safetensors]") {
@@ -80,6 +83,14 @@ TEST_CASE("safetensors round trip and errors", "[io][safetensors]") {
   wrong.replace(at, 5, "\"F32\"");  // size no longer matches the shape
   CHECK_THROWS_WITH(SafeTensors::from_bytes(wrong, "x"), Catch::Contains("bytes, its shape needs"));
   CHECK_THROWS_WITH(SafeTensors::load("/nonexistent/w.safetensors"), Catch::Contains("/nonexistent/w.safetensors: cannot open"));
+  // A tensor named twice: refused (the second entry had replaced the first, its bytes read
+  // from wherever the second's offsets pointed).
+  std::string twice =
+      "{\"a\":{\"dtype\":\"F32\",\"shape\":[1],\"data_offsets\":[0,4]},"
+      "\"a\":{\"dtype\":\"F32\",\"shape\":[1],\"data_offsets\":[4,8]}}";
+  twice = std::string(1, char(twice.size())) + std::string(7, '\0') + twice + std::string(8, '\0');
+  CHECK_THROWS_WITH(SafeTensors::from_bytes(twice, "d.safetensors"),
+                    Catch::Contains("d.safetensors") && Catch::Contains("duplicate key \"a\""));
 }
 
 TEST_CASE("atomic writes leave no temporary file", "[io]") {
