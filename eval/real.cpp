@@ -75,7 +75,9 @@ RealTruth load_real_truth(const std::string& path) {
 
 RealScores score_real(const std::vector<RealFit>& fits, const RealTruth& truth) {
   RealScores s;
-  s.frames = int(truth.frames.size());
+  s.truth_frames = int(truth.frames.size());
+  s.fitted_frames = int(fits.size());
+  s.frames = std::max(s.truth_frames, s.fitted_frames);
   std::vector<double> pa, root, depth, facing, jump, truth_jump;
   double prev_z = std::nan(""), prev_truth_z = std::nan("");
   for (size_t f = 0; f < truth.frames.size(); ++f) {

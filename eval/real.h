@@ -41,7 +41,10 @@ struct RealFit {
 };
 
 struct RealScores {
-  int frames = 0, scored = 0;
+  // frames: of the recording, the larger of the truth's and the fit's counts (a truth file
+  // shorter than the video leaves the rest unscored, and says so); the figures below are
+  // means over the scored frames, meaningless (0) when none is.
+  int frames = 0, scored = 0, truth_frames = 0, fitted_frames = 0;
   double pa_mpjpe_mm = 0, root_aligned_mm = 0;
   double depth_mean_mm = 0, depth_median_abs_mm = 0;
   int depth_over_500mm = 0;
@@ -49,7 +52,7 @@ struct RealScores {
   double jump_median_mm = 0, jump_max_mm = 0, truth_jump_median_mm = 0;
   double point_pa_mm[kRealPoints] = {};  // each point's mean error after the frame's similarity alignment (PA-MPJPE by point)
 };
-// fits[i] is truth frame i (fits may be shorter: the rest count as not fitted).
+// fits[i] is truth frame i (either may be shorter: the rest count as not scored).
 RealScores score_real(const std::vector<RealFit>& fits, const RealTruth& truth);
 
 }  // namespace eval

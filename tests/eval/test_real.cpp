@@ -86,3 +86,18 @@ TEST_CASE("the real-recording truth reader names the file and the problem", "[ev
   CHECK(t.frames[0][0] == 1);
   CHECK(std::isnan(t.frames[0][3]));
 }
+
+TEST_CASE("real-recording scores count the frames of the longer of the truth and the fit", "[eval][real]") {
+  RealTruth t;
+  for (int f = 0; f < 3; ++f) t.frames.push_back(body(3.0));
+  std::vector<RealFit> fits(5, fit_of(body(3.0)));
+  const RealScores a = score_real(fits, t);  // a truth file missing the last two frames
+  CHECK(a.frames == 5);
+  CHECK(a.truth_frames == 3);
+  CHECK(a.fitted_frames == 5);
+  CHECK(a.scored == 3);
+  fits.resize(2);
+  const RealScores b = score_real(fits, t);
+  CHECK(b.frames == 3);
+  CHECK(b.scored == 2);
+}

@@ -7,6 +7,7 @@
 #include <string>
 
 #include "nn/io/io.h"
+#include "nn/io/json.h"
 #include "nn/io/staged.h"
 #include "phd/data/keypoints_io.h"
 #include "tools/app/real_app.h"
@@ -71,4 +72,44 @@ TEST_CASE("phd_eval --real scores the shipped example, its camera from camera.js
   app::RealEvalJob c = a;
   c.dirs = {kRoot + "/bare"};
   CHECK_THROWS_WITH(app::run_real_eval(c), Catch::Contains("bare: no camera.json (nor a Calib*.toml"));
+}
+
+TEST_CASE("phd_eval --real says when the truth is short and gives no figures when nothing is scored", "[app][real]") {
+  // The shipped example with its truth cut to 6 of 12 frames, and with every point absent.
+  const std::string truth = nn::read_file(nn::resource_path(kExample + "/truth_markers_camera.json"));
+  auto copy_with_truth = [&](const std::string& dir, const std::string& truth_text) {
+    nn::remove_tree(dir);
+    nn::make_dirs(dir + "/keypoints_body25b");
+    const std::string from = nn::resource_path(kExample);
+    for (const std::string& n : nn::list_dir(from + "/keypoints_body25b"))
+      nn::write_file_atomic(dir + "/keypoints_body25b/" + n, nn::read_file(from + "/keypoints_body25b/" + n));
+    for (const char* f : {"camera.json", "calibration_body25b.json", "subject.json"})
+      nn::write_file_atomic(dir + "/" + f, nn::read_file(from + "/" + f));
+    nn::write_file_atomic(dir + "/truth_markers_camera.json", truth_text);
+  };
+  json::Value t = json::Value::parse(truth);
+  json::Value first = json::Value::array(), empty = json::Value::array();
+  for (size_t f = 0; f < t.at("frames").size(); ++f) {
+    if (f < 6) first.push_back(t.at("frames")[f]);
+    empty.push_back(json::Value::object());
+  }
+  json::Value shorter = t, none = t;
+  shorter.set("frames", first);
+  none.set("frames", empty);
+  copy_with_truth(kRoot + "/short", shorter.dump());
+  copy_with_truth(kRoot + "/none", none.dump());
+  app::RealEvalJob job;
+  job.dirs = {kRoot + "/short", kRoot + "/none"};
+  job.out = kRoot + "/short_out";
+  job.fit_args = {"--iterations", "5"};
+  REQUIRE(app::run_real_eval(job) == 0);
+  const std::string report = nn::read_file(job.out + "/real_report.md");
+  INFO(report);
+  CHECK(report_row(report, "short").find("| 6 / 12 |") != std::string::npos);  // was "6 / 6"
+  CHECK(report.find("short/truth_markers_camera.json has 6 frames, the keypoints 12") != std::string::npos);
+  // Nothing scored: no row of zeros that reads as a perfect fit.
+  const std::string none_row = report_row(report, "none");
+  CHECK(none_row.find("| none | 0 / 12 |") == 0);
+  CHECK(none_row.find("| n/a | n/a | n/a | n/a | n/a | n/a | n/a |") != std::string::npos);
+  CHECK(report.find("none: no frame scored") != std::string::npos);
 }

@@ -78,6 +78,10 @@ std::vector<eval::RealFit> read_fits(const std::string& path) {
 
 std::string row(const std::string& name, const eval::RealScores& s, int flagged) {
   char b[512];
+  if (s.scored == 0) {  // no figure to give: never a row of zeros that reads as a perfect fit
+    std::snprintf(b, sizeof b, "| %s | 0 / %d | %d | n/a | n/a | n/a | n/a | n/a | n/a | n/a |", name.c_str(), s.frames, flagged);
+    return b;
+  }
   std::snprintf(b, sizeof b, "| %s | %d / %d | %d | %.1f | %.1f | %+.0f | %.0f | %d | %.1f / %.1f | %.0f / %.0f (truth %.0f) |",
                 name.c_str(), s.scored, s.frames, flagged, s.pa_mpjpe_mm, s.root_aligned_mm, s.depth_mean_mm, s.depth_median_abs_mm,
                 s.depth_over_500mm, s.facing_mean_deg, s.facing_median_deg, s.jump_median_mm, s.jump_max_mm, s.truth_jump_median_mm);
@@ -96,6 +100,7 @@ int run_real_eval(const RealEvalJob& job) {
   by_point += "\n|---|";
   for (int k = 0; k < eval::kRealPoints; ++k) by_point += "---|";
   by_point += "\n";
+  std::string notes;  // frame counts that differ, recordings with nothing scored
   for (const std::string& dir : job.dirs) {
     const std::string name = base_name(dir);
     const eval::RealTruth truth = eval::load_real_truth(dir + "/truth_markers_camera.json");
@@ -110,13 +115,26 @@ int run_real_eval(const RealEvalJob& job) {
     const eval::RealScores s = eval::score_real(read_fits(out + "/results.json"), truth);
     md += row(name, s, flagged) + "\n";
     by_point += "| " + name + " |";
-    for (double e : s.point_pa_mm) by_point += " " + std::to_string(int(std::lround(e))) + " |";
+    for (double e : s.point_pa_mm) by_point += s.scored ? " " + std::to_string(int(std::lround(e))) + " |" : std::string(" n/a |");
     by_point += "\n";
+    if (s.truth_frames != s.fitted_frames) {
+      const std::string note = truth.source + " has " + std::to_string(s.truth_frames) + " frames, the keypoints " +
+                               std::to_string(s.fitted_frames) + ": frame i of one is frame i of the other, the " +
+                               std::to_string(s.frames - std::min(s.truth_frames, s.fitted_frames)) + " beyond are not scored";
+      std::fprintf(stderr, "phd_eval: warning: %s\n", note.c_str());
+      notes += "- " + note + "\n";
+    }
+    if (s.scored == 0) {
+      const std::string note = name + ": no frame scored (none is both fitted and complete in the truth)";
+      std::fprintf(stderr, "phd_eval: warning: %s\n", note.c_str());
+      notes += "- " + note + "\n";
+    }
   }
   std::string report =
       "# Real recordings\n\nphd_fit on each folder as a user runs it (raw detector files), scored against the folder's "
       "3D pseudo-truth (eval/real.h: 13 points, hips, knees, ankles, shoulders, elbows, wrists, nose).\n\n" +
-      md + "\nPA-MPJPE by point (mm, the mean over the scored frames of each point's error after the frame's alignment):\n\n" + by_point;
+      md + (notes.empty() ? "" : "\n" + notes) +
+      "\nPA-MPJPE by point (mm, the mean over the scored frames of each point's error after the frame's alignment):\n\n" + by_point;
   nn::write_file_atomic(job.out + "/real_report.md", report);
   std::printf("%s\nwrote %s/real_report.md\n", report.c_str(), job.out.c_str());
   return 0;
