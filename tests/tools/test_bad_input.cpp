@@ -311,6 +311,13 @@ TEST_CASE("phd_eval refuses bad options and bad benchmarks", "[app]") {
       {"--guidance 1e400", app::eval_main, args({"--guidance", "1e400"}), 2, {"--guidance", "out of range"}, none},
       {"--subjects x", app::eval_main, args({"--subjects", "x"}), 2, {"--subjects", "whole number"}, none},
       {"--out empty", app::eval_main, {"phd_eval", "--out", ""}, 2, {"--out", "nothing"}, {}},
+      // With --real an empty --out was the root: the fits went to /real/NAME.
+      {"--real --out empty",
+       app::eval_main,
+       {"phd_eval", "--real", "examples/pose2sim_cam01", "--iterations", "1", "--out", ""},
+       2,
+       {"--out", "nothing"},
+       {"/real/pose2sim_cam01"}},
       {"truth.json without beta", app::eval_main, args({"--bench", no_beta}), 1, {"subject_00/truth.json", "missing key \"beta\""}, none},
       {"truth.json with more shape components than the body model",
        app::eval_main,

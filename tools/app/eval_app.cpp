@@ -43,7 +43,7 @@ int run_real(const Cli& cli) {
     at = comma + 1;
   }
   if (job.dirs.empty()) throw UsageError("--real needs a folder");
-  job.out = cli.str("out");
+  job.out = cli.output_path("out");  // not "": that wrote to /real
   if (cli.has("height") != cli.has("weight")) throw UsageError("give both --height and --weight, or neither");
   if (cli.has("height")) job.height = cli.num("height", 0.5, 2.6), job.weight = cli.num("weight", 10, 400);
   job.rest = cli.str("rest");
