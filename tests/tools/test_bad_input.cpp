@@ -184,6 +184,12 @@ TEST_CASE("phd_train refuses bad options before it trains", "[app]") {
                    none});
   cases.push_back({"--sigma-shift 0", app::train_main, args({"--sigma-shift", "0"}), 2, {"--sigma-shift", "below"}, none});
   cases.push_back({"--init missing", app::train_main, args({"--init", kRoot + "/none.safetensors"}), 1, {"none.safetensors"}, none});
+  cases.push_back({"--out and --checkpoint one file",
+                   app::train_main,
+                   {"phd_train", "--out", out, "--checkpoint", "./" + out, "--steps", "1"},
+                   2,
+                   {"--out and --checkpoint name one file"},
+                   none});
   check_cases(cases);
 }
 

@@ -162,6 +162,8 @@ int run_train(int argc, char** argv, phd::ProcessGroup& group) {
   const long checkpoint_every = cli.integer("checkpoint-every", 1, kMaxSteps), val_every = cli.integer("val-every", 1, kMaxSteps);
   const int val_frames = int(cli.integer("val-frames", 1, 100000));
   const std::string out = cli.output_path("out"), ckpt = cli.output_path("checkpoint");
+  if (normal_path(out) == normal_path(ckpt))  // the checkpoint, written after the weights, replaced them: exit 0, no weights
+    throw UsageError("--out and --checkpoint name one file (" + out + "): the checkpoint would replace the weights; give each its own");
   if (o.model.width % o.model.heads != 0)
     throw UsageError("--width " + std::to_string(o.model.width) + " is not divisible by --heads " + std::to_string(o.model.heads));
   const smpl::BodyModel model = smpl::BodyModel::load(cli.input_path("body-model"));
