@@ -226,6 +226,12 @@ PointDiTModel<T> PointDiTModel<T>::load(const std::string& path, std::vector<std
   auto it = st.metadata.find("config");
   if (it == st.metadata.end()) throw nn::IoError(path + ": no PointDiT config in the safetensors metadata");
   PointDiTModel<T> m(PointDiTConfig::from_json(it->second, path));
+  // phd_train's checkpoint (net/NAME, adam/..., train_options) given where weights go.
+  if (st.metadata.count("train_options") && m.ps_.count() > 0 && !st.find(m.ps_.entry(0).name))
+    throw nn::IoError(path +
+                      ": a phd_train checkpoint, not weights: give the weights the run wrote (its --out), "
+                      "or continue the run with phd_train --resume --checkpoint " +
+                      path);
   for (int i = 0; i < m.ps_.count(); ++i) {
     const auto& e = m.ps_.entry(i);
     const std::vector<float> v = st.read_f32(e.name, std::vector<int64_t>(e.shape.d, e.shape.d + e.shape.ndim));

@@ -11,6 +11,7 @@
 #include "nn/io/npz.h"
 #include "nn/io/safetensors.h"
 #include "nn/parallel.h"
+#include "phd/model/prior.h"
 #include "phd/train/trainer.h"
 #include "tests/phd/train_fixtures.h"
 
@@ -308,4 +309,16 @@ TEST_CASE("a pose dataset with bad values is refused naming the file and the arr
     f.save(bad);
     CHECK_THROWS_WITH(PoseDataset::load(bad), Catch::Contains(bad + ": " + r.expect));
   }
+}
+
+TEST_CASE("a checkpoint given where weights go is named as one", "[trainer][io]") {
+  Trainer a(tiny_options(), tiny_dataset(), model());
+  a.save_checkpoint("build/test_trainer_as_weights.ckpt");
+  // was: "no tensor \"point_in.weight\"" (the checkpoint's names start net/)
+  CHECK_THROWS_WITH(
+      PointPrior::load("build/test_trainer_as_weights.ckpt"),
+      Catch::Contains("build/test_trainer_as_weights.ckpt: a phd_train checkpoint, not weights") && Catch::Contains("--resume"));
+  TrainOptions o = tiny_options();
+  o.init = "build/test_trainer_as_weights.ckpt";
+  CHECK_THROWS_WITH(Trainer(o, tiny_dataset(), model()), Catch::Contains("a phd_train checkpoint, not weights"));
 }
