@@ -12,6 +12,7 @@
 #include "nn/parallel.h"
 #include "nn/params.h"
 #include "optim/adam.h"
+#include "phd/fit/judge.h"
 #include "phd/fit/losses.h"
 #include "smpl/rotation.h"
 
@@ -299,11 +300,15 @@ SequenceFit SequenceFitter::refine(const std::vector<FrameInput>& frames, const 
   out.frames = per_frame;
   out.interpolated.assign(size_t(n), 0);
   out.segment.assign(size_t(n), -1);
+  // The fitted frames: a per-frame fit that is not finite (a wild keypoint's overflow) is
+  // filled like a skipped one; in a window it would make every frame's result NaN.
+  std::vector<char> fitted(static_cast<size_t>(n));
+  for (int i = 0; i < n; ++i) fitted[size_t(i)] = per_frame[size_t(i)].ok && fit_is_finite(per_frame[size_t(i)]);
   // The segments [first, last] of fitted frames, split at cuts.
   std::vector<std::pair<int, int>> segs;
   int prev = -1;
   for (int i = 0; i < n; ++i) {
-    if (!per_frame[size_t(i)].ok) continue;
+    if (!fitted[size_t(i)]) continue;
     if (prev < 0 || is_cut(frames[size_t(prev)], frames[size_t(i)], opt_.cut_fraction)) segs.push_back({i, i});
     segs.back().second = i;
     prev = i;
@@ -315,7 +320,7 @@ SequenceFit SequenceFitter::refine(const std::vector<FrameInput>& frames, const 
     int last = a;
     for (int i = a; i <= b; ++i) {
       out.segment[size_t(i)] = int(s);
-      if (!per_frame[size_t(i)].ok) continue;
+      if (!fitted[size_t(i)]) continue;
       for (int k = last + 1; k < i; ++k) {
         interpolate(per_frame[size_t(last)], per_frame[size_t(i)], double(k - last) / (i - last), J0.data(), out.frames[size_t(k)]);
         out.interpolated[size_t(k)] = 1;

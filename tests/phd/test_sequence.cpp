@@ -13,6 +13,7 @@
 #include "nn/parallel.h"
 #include "nn/rng.h"
 #include "phd/data/synth.h"
+#include "phd/fit/judge.h"
 #include "phd/fit/sequence.h"
 #include "phd/train/motion_data.h"
 #include "smpl/body_layer.h"
@@ -198,6 +199,27 @@ TEST_CASE("a skipped frame is interpolated and marked; the stage is bit-identica
   for (int f = 0; f < kFrames; ++f) {
     CHECK(std::memcmp(one.frames[size_t(f)].pose, two.frames[size_t(f)].pose, sizeof one.frames[0].pose) == 0);
     CHECK(std::memcmp(one.frames[size_t(f)].pelvis, two.frames[size_t(f)].pelvis, sizeof one.frames[0].pelvis) == 0);
+  }
+}
+
+TEST_CASE("a per-frame fit that is not finite is filled like a skipped frame, the others stay finite", "[sequence]") {
+  const std::vector<double> beta(10, 0.0);
+  const std::vector<FrameInput> in = inputs(smooth_sequence(beta));
+  SequenceOptions so;
+  so.iterations = 5;
+  const SequenceFitter sf(model(), nullptr, beta, per_frame_options(), so);
+  std::vector<FrameFit> per_frame = fit_one_thread(sf, in);
+  // A keypoint at 3e38 px (finite in the file) overflows its frame's fit: ok, but NaN.
+  per_frame[9].pose[5] = std::nan("");
+  per_frame[9].pelvis[2] = std::nan("");
+  REQUIRE(per_frame[9].ok);
+  nn::ThreadLimit one(1);
+  const SequenceFit r = sf.refine(in, per_frame);
+  for (int f = 0; f < kFrames; ++f) {
+    INFO("frame " << f);
+    CHECK(r.frames[size_t(f)].ok);
+    CHECK(fit_is_finite(r.frames[size_t(f)]));
+    CHECK(int(r.interpolated[size_t(f)]) == (f == 9 ? 1 : 0));
   }
 }
 
