@@ -4,6 +4,7 @@
 #include <cctype>
 #include <cmath>
 #include <cstdio>
+#include <limits>
 #include <map>
 #include <stdexcept>
 
@@ -74,11 +75,14 @@ struct RawImage {
   std::vector<RawPerson> people;
 };
 
-// A finite number, or an IoError naming what it is.
+// A finite number that a float holds (points and boxes are kept as floats: 1e39 would be
+// infinity there), or an IoError naming what it is.
 double number(const std::string& path, const json::Value& v, const std::string& what) {
   if (!v.is_number()) bad(path, what + " is not a number");
   const double x = v.as_number();
   if (!std::isfinite(x)) bad(path, what + " is non-finite (" + (std::isnan(x) ? "NaN" : "infinity") + ")");
+  if (std::fabs(x) > double(std::numeric_limits<float>::max()))
+    bad(path, what + " is " + nn::number_text(x) + ", beyond any pixel coordinate or score (above 3.4e38, a float's range)");
   return x;
 }
 
