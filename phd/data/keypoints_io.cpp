@@ -760,8 +760,14 @@ Keypoints2D read_keypoints_file(const std::string& path, KeypointFormat format) 
 KeypointSequence read_keypoint_sequence(const std::string& path, KeypointFormat format) {
   std::vector<std::string> files;
   if (nn::is_dir(path)) {
-    for (const std::string& n : nn::list_dir(path))
-      if (n.size() > 5 && n.compare(n.size() - 5, 5, ".json") == 0) files.push_back(path + "/" + n);
+    // Every *.json (any case of the extension) but hidden files, which no detector writes:
+    // macOS's "._000001.json" beside each file copied to a USB disk or a zip, an editor's
+    // backups. A folder named *.json is no file either.
+    for (const std::string& n : nn::list_dir(path)) {
+      std::string ext = n.size() > 5 ? n.substr(n.size() - 5) : "";
+      for (char& c : ext) c = char(std::tolower(static_cast<unsigned char>(c)));
+      if (ext == ".json" && n[0] != '.' && !nn::is_dir(path + "/" + n)) files.push_back(path + "/" + n);
+    }
     std::sort(files.begin(), files.end(), natural_less);  // frame_2 before frame_10: the video's order
     if (files.empty()) throw nn::IoError(path + ": no .json keypoint files in the folder");
   } else {

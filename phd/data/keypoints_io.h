@@ -85,7 +85,8 @@ struct KeypointSequence {
 // Names in natural order: digit runs compare as numbers ("frame2" < "frame10"), the rest as text.
 bool natural_less(const std::string& a, const std::string& b);
 
-// A folder (every *.json in it, in the natural order of the names: frame_2 before frame_10)
+// A folder (every *.json in it, any case of the extension, hidden files and folders left out,
+// in the natural order of the names: frame_2 before frame_10)
 // or one file.
 KeypointSequence read_keypoint_sequence(const std::string& path, KeypointFormat format = KeypointFormat::Auto);
 // Its frames.

@@ -290,6 +290,21 @@ TEST_CASE("frames without a person are frames without candidates, not errors", "
   check_coco(neg, Body());
 }
 
+TEST_CASE("a keypoint folder's hidden files and subfolders are no frames; any case of .json is", "[io][keypoints]") {
+  const std::string d = "build/test_kp/hidden_video";
+  nn::remove_tree(d);
+  write("hidden_video/000000.json", "[" + coco_person(1, 0) + "]");
+  write("hidden_video/000001.JSON", "[" + coco_person(1, 10) + "]");
+  write("hidden_video/._000000.json", std::string("\0\5\26\7\0\2\0\0Mac OS X", 16));  // macOS AppleDouble
+  write("hidden_video/.000001.json.swp", "x");
+  write("hidden_video/old.json/000000.json", "[" + coco_person(1, 50) + "]");  // a folder named like a file
+  const KeypointSequence seq = read_keypoint_sequence(d);
+  REQUIRE(seq.frames.size() == 2);
+  CHECK(seq.frames[0].image == "000000");
+  CHECK(seq.frames[1].image == "000001");
+  CHECK(seq.frames[1].coco[0] == 10);
+}
+
 TEST_CASE("coordinates normalised to [0, 1] are told from pixels and scaled", "[io][keypoints]") {
   // The upright body in shares of a 1000 x 1000 image (x / 1000, y / 1000).
   const Body b;

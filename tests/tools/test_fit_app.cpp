@@ -417,6 +417,8 @@ TEST_CASE("phd_fit pairs frames with keypoints by order when no name matches", "
   nn::make_dirs(dir);
   render::Image(960, 540, render::Color{200, 0, 0}).save_png(dir + "/clip_00009.png");
   render::Image(960, 540, render::Color{0, 200, 0}).save_png(dir + "/clip_00010.png");
+  nn::write_file_atomic(dir + "/._clip_00009.png", std::string("\0\5\26\7\0\2\0\0Mac OS X", 16));  // macOS AppleDouble: no image
+  nn::make_dirs(dir + "/thumbs.png");                                                              // a folder: no image
   std::vector<std::string> a = base_args("by_order", kRoot + "/results_coco.json");
   set_arg(a, "--frames", dir);
   a.erase(std::find(a.begin(), a.end(), "--no-images"));

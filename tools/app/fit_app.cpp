@@ -217,10 +217,12 @@ void parse(Cli& cli, std::vector<std::string> args) {
   cli.parse(int(argv.size()), argv.data());
 }
 
-// The PNG / JPEG files of a folder, in the natural order of their names.
+// The PNG / JPEG files of a folder, in the natural order of their names; hidden files (macOS's
+// "._000001.png" beside each image copied to a USB disk) and folders are none.
 std::vector<std::string> image_files(const std::string& dir) {
   std::vector<std::string> out;
   for (const std::string& n : nn::list_dir(dir)) {
+    if (n[0] == '.' || nn::is_dir(dir + "/" + n)) continue;
     const size_t dot = n.rfind('.');
     std::string ext = dot == std::string::npos ? "" : n.substr(dot + 1);
     for (char& c : ext) c = char(std::tolower(static_cast<unsigned char>(c)));
