@@ -46,6 +46,35 @@ std::string value_as_json(const std::string& text, int* depth, const std::string
   return out;
 }
 
+// TOML allows a comma after an array's last element, JSON does not: each such comma dropped
+// (outside strings). Python's toml package writes one in every array (Anipose's calibration.toml:
+// size = [ 1920, 1080,]).
+std::string drop_trailing_commas(const std::string& json) {
+  std::string out;
+  bool in_string = false;
+  for (size_t i = 0; i < json.size(); ++i) {
+    const char c = json[i];
+    if (in_string) {
+      out += c;
+      if (c == '\\' && i + 1 < json.size()) out += json[++i];
+      if (c == '"') in_string = false;
+      continue;
+    }
+    if (c == '"') in_string = true;
+    if (c == ']') {
+      size_t k = out.size();
+      while (k > 0 && std::isspace(static_cast<unsigned char>(out[k - 1]))) --k;
+      if (k > 0 && out[k - 1] == ',') {
+        size_t b = k - 1;  // the element before the comma ("[,]" stays wrong)
+        while (b > 0 && std::isspace(static_cast<unsigned char>(out[b - 1]))) --b;
+        if (b > 0 && out[b - 1] != '[' && out[b - 1] != ',') out.erase(k - 1, 1);
+      }
+    }
+    out += c;
+  }
+  return out;
+}
+
 // A key or table name: bare, or one "quoted" string.
 std::string name_of(const std::string& raw, const std::string& where) {
   const std::string k = trim(raw);
@@ -68,7 +97,7 @@ json::Value parse_toml(const std::string& text, const std::string& source) {
   auto finish_value = [&] {
     if (table->find(key)) throw json::Error(key_where + ": \"" + key + "\" is given twice");
     try {
-      table->set(key, json::Value::parse(value, key_where));
+      table->set(key, json::Value::parse(drop_trailing_commas(value), key_where));
     } catch (const json::Error& e) {
       throw json::Error(key_where + ": the value of \"" + key + "\" is not read (" + e.what() + ")");
     }

@@ -6,7 +6,7 @@
 // tables, `[[...]]`, are refused), `key = value` lines (bare or "quoted" keys), values that
 // are numbers (with `_` separators and a leading `+`), "basic" or 'literal' strings without
 // escapes beyond JSON's, true / false, and arrays of these over as many lines as their
-// brackets take; `#` comments. Not read (refused with a message): inline tables, dates,
+// brackets take (a comma after the last element allowed); `#` comments. Not read (refused with a message): inline tables, dates,
 // multi-line strings, inf / nan. A key or table given twice is refused.
 #pragma once
 

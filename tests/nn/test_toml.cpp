@@ -36,6 +36,26 @@ TEST_CASE("the TOML subset reads a calibration file's tables", "[io][toml]") {
   CHECK(v.members()[1].first == "cam_01");
 }
 
+TEST_CASE("TOML arrays may end with a comma, as Python's toml package writes them (Anipose)", "[io][toml]") {
+  const std::string text =
+      "[cam_0]\n"
+      "name = \"A,]\"\n"
+      "size = [ 1920, 1080,]\n"
+      "matrix = [ [ 1400.0, 0.0, 960.0,], [ 0.0, 1400.0, 540.0,],\n"
+      "  [ 0.0, 0.0, 1.0,],\n"
+      "]\n";
+  const json::Value v = nn::parse_toml(text, "calibration.toml");
+  const json::Value& c = v.at("cam_0");
+  CHECK(c.at("name").as_string() == "A,]");
+  REQUIRE(c.at("size").size() == 2);
+  CHECK(c.at("size")[1].as_number() == 1080);
+  REQUIRE(c.at("matrix").size() == 3);
+  CHECK(c.at("matrix")[2].size() == 3);
+  CHECK(c.at("matrix")[1][2].as_number() == 540);
+  CHECK_THROWS_WITH(nn::parse_toml("x = [,]\n", "t.toml"), Catch::Contains("the value of \"x\" is not read"));
+  CHECK_THROWS_WITH(nn::parse_toml("x = [1,,]\n", "t.toml"), Catch::Contains("the value of \"x\" is not read"));
+}
+
 TEST_CASE("TOML the subset does not read is refused, naming the line", "[io][toml]") {
   const std::pair<const char*, const char*> rows[] = {
       {"a = 1\nb = {x = 1}\n", "t.toml:2: inline tables"},
