@@ -448,6 +448,35 @@ TEST_CASE("phd_fit pairs frames with keypoints by order when no name matches", "
   CHECK(int(render::Image::load(kRoot + "/by_order_out/overlays/2.png").at(950, 530).g) > 150);
 }
 
+TEST_CASE("phd_fit keeps the fit when a video frame does not decode: that overlay on grey, a warning", "[app]") {
+  // A 16 x 16 JPEG (the fuzz regression's, at the size it was encoded at) cut short before
+  // its end marker: its header passes the check before the fit, stb's decoder then fails.
+  std::string jpeg = nn::read_file("tests/fuzz/regressions/jpeg_9000x7000_in_613_bytes.jpg");
+  const size_t sof = jpeg.find("\xFF\xC0");
+  REQUIRE(sof != std::string::npos);
+  for (size_t at : {sof + 5, sof + 7}) jpeg[at] = 0, jpeg[at + 1] = 16;
+  const std::string dir = kRoot + "/cut_jpeg_frames";
+  nn::remove_tree(dir);
+  nn::make_dirs(dir);
+  nn::write_file_atomic(dir + "/000000.jpg", jpeg);
+  nn::write_file_atomic(dir + "/000001.jpg", jpeg.substr(0, jpeg.size() - 2));  // no end marker
+  nn::write_file_atomic(kRoot + "/camera16.json", "{\"width\": 16, \"height\": 16, \"fx\": 20}");
+  std::vector<std::string> a = base_args("cut_jpeg", frames_dir("cut_jpeg"));
+  a.erase(std::find(a.begin(), a.end(), "--no-images"));
+  set_arg(a, "--camera", kRoot + "/camera16.json");
+  set_arg(a, "--frames", dir);
+  const app::FitResult r = app::fit_app(a, true);
+  INFO(r.message);
+  REQUIRE(r.code == 0);
+  std::string warnings;
+  for (const std::string& w : r.warnings) warnings += w + "\n";
+  CHECK_THAT(warnings, Catch::Contains(dir + "/000001.jpg: cannot decode image") && Catch::Contains("its overlay drawn on grey"));
+  CHECK_THAT(warnings, !Catch::Contains("000000.jpg"));
+  CHECK(nn::file_exists(r.out_dir + "/results.json"));
+  CHECK(nn::file_exists(r.out_dir + "/overlays/000000.png"));
+  CHECK(nn::file_exists(r.out_dir + "/overlays/000001.png"));
+}
+
 TEST_CASE("phd_fit on a video that never shows the whole body falls back to the mean shape, saying so", "[app]") {
   const std::string dir = kRoot + "/upper_frames";
   nn::make_dirs(dir);

@@ -840,15 +840,24 @@ void write_meshes(const std::string& dir, const FitInputs& in, const std::vector
   }
 }
 
-// overlays/NNNNNN.png of every frame and a contact sheet of up to 12 of them.
-void write_overlays(const FitJob& job, const std::string& dir, const FitInputs& in, const std::vector<double>& beta, const FitRun& run) {
+// overlays/NNNNNN.png of every frame and a contact sheet of up to 12 of them. A video frame
+// that does not decode (a JPEG cut short: its header, checked before the fit, is whole) gets
+// its overlay on grey and a line in warnings (the first 5, then a count), not the loss of the fit.
+void write_overlays(const FitJob& job, const std::string& dir, const FitInputs& in, const std::vector<double>& beta, const FitRun& run,
+                    std::vector<std::string>& warnings) {
   nn::make_dirs(dir + "/overlays");
   const smpl::BodyLayer<float> layer(in.model);
   std::vector<render::Image> tiles;
   const size_t step = std::max<size_t>(1, run.fits.size() / 12);
+  int undecoded = 0;
   for (size_t i = 0; i < run.fits.size(); ++i) {
     // One video frame decoded at a time: memory stays flat in the video's length.
-    const render::Image frame = in.images[i].empty() ? render::Image() : render::Image::load(in.images[i]);
+    render::Image frame;
+    try {
+      if (!in.images[i].empty()) frame = render::Image::load(in.images[i]);
+    } catch (const nn::IoError& e) {
+      if (undecoded++ < 5) warnings.push_back(std::string(e.what()) + ": its overlay drawn on grey");
+    }
     std::string note = run.fits[i].ok ? "" : "skipped: " + skip_reason(in.kps[i], run.flags[i]);
     if (run.fits[i].ok && run.flags[i])
       for (const std::string& n : phd::flag_names(run.flags[i])) note += (note.empty() ? "" : ", ") + n;
@@ -861,6 +870,8 @@ void write_overlays(const FitJob& job, const std::string& dir, const FitInputs& 
     }
   }
   render::contact_sheet(tiles, 4, render::Color{255, 255, 255}, 4).save_png(dir + "/contact_sheet.png");
+  if (undecoded > 5)
+    warnings.push_back("... and " + std::to_string(undecoded - 5) + " more video frames that do not decode (drawn on grey)");
 }
 
 // The frames that need the user's attention, one line each (the first 5, then a count).
@@ -1120,7 +1131,7 @@ FitResult fit_app(const std::vector<std::string>& args, bool quiet) {
     smpl::write_obj(dir + "/subject.obj", in.model.shaped_vertices(shape.beta.data(), int(shape.beta.size())), in.model.faces);
     nn::write_file_atomic(dir + "/subject.json", shape.subject.dump(1) + "\n");  // --shape reads it back
     if (job.obj) write_meshes(dir, in, shape.beta, run);
-    if (job.overlays) write_overlays(job, dir, in, shape.beta, run);
+    if (job.overlays) write_overlays(job, dir, in, shape.beta, run, res.warnings);
     write_animation(job, staged, in, shape.beta, run);
     staged.commit();
     res.out_dir = job.out;
