@@ -586,6 +586,22 @@ std::vector<RawImage> array_images(const std::string& path) {
   if (T * P * K > (int64_t(1) << 28)) bad(path, "the keypoint array " + shape_text() + " is too large");
   if (has_conf && conf.numel() != T * P * K)
     bad(path, "the confidences hold " + std::to_string(conf.numel()) + " numbers for " + std::to_string(T * P * K) + " points");
+  // One confidence per point in the points' order: the keypoints' shape but its last axis,
+  // axes of 1 aside ([frames, 1, K] or [frames, K, 1] for [frames, K, 2]). The same count in
+  // another shape ([K, frames]: a transposed array) would give each point another's confidence.
+  std::vector<int64_t> per_point(xy.shape.begin(), xy.shape.end() - 1);
+  const auto squeezed = [](std::vector<int64_t> s) {
+    s.erase(std::remove(s.begin(), s.end(), int64_t(1)), s.end());
+    return s;
+  };
+  if (has_conf && squeezed(conf.shape) != squeezed(per_point)) {
+    std::string want;
+    for (int64_t d : per_point) want += (want.empty() ? "" : ", ") + std::to_string(d);
+    std::string got;
+    for (int64_t d : conf.shape) got += (got.empty() ? "" : ", ") + std::to_string(d);
+    bad(path, "the confidences are (" + got + "), the keypoints " + shape_text() + ": one confidence per point is (" + want +
+                  ") (a transposed array?)");
+  }
   if (has_conf && C == 3) bad(path, "both a third coordinate and a confidence array: give one");
   const std::vector<float> v = xy.to_f32();
   const std::vector<float> cv = has_conf ? conf.to_f32() : std::vector<float>();

@@ -375,6 +375,19 @@ TEST_CASE("NumPy keypoint arrays are read: .npy and .npz, one person or several,
   CHECK(g[1].people[0].coco[5 * 3 + 2] == 0);  // the NaN point is absent
   CHECK(g[1].people[0].coco[6 * 3 + 2] == Approx(0.9f));
   CHECK(g[1].subject == 0);  // the more confident
+  // Confidences in another shape of the same count (transposed: [K, frames]) are refused:
+  // each point would get another's.
+  npz::NpzFile tr;
+  tr.set("keypoints", npz::Array::from_f32({2, 17, 2}, std::vector<float>(68, 5.f)));
+  tr.set("scores", npz::Array::from_f32({17, 2}, std::vector<float>(34, 0.5f)));
+  tr.save("build/test_kp/transposed.npz");
+  CHECK_THROWS_WITH(read_keypoints("build/test_kp/transposed.npz"),
+                    Catch::Contains("transposed.npz: the confidences are (17, 2), the keypoints (2, 17, 2)"));
+  for (const std::vector<int64_t>& same : {std::vector<int64_t>{2, 17, 1}, std::vector<int64_t>{2, 1, 17}}) {  // axes of 1 aside
+    tr.set("scores", npz::Array::from_f32(same, std::vector<float>(34, 0.5f)));
+    tr.save("build/test_kp/axis_of_one.npz");
+    CHECK(read_keypoints("build/test_kp/axis_of_one.npz")[1].coco[2] == Approx(0.5f));
+  }
   // Bad arrays, each named.
   nn::write_file_atomic("build/test_kp/bad_shape.npy", npz::write_npy(npz::Array::from_f32({3, 17}, std::vector<float>(51, 1.f))));
   CHECK_THROWS_WITH(read_keypoints("build/test_kp/bad_shape.npy"),
