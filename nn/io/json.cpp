@@ -19,7 +19,12 @@ class Parser {
   Value document() {
     // A UTF-8 byte-order mark (Windows editors write one) is not part of the text.
     if (s_.compare(0, 3, "\xEF\xBB\xBF") == 0) pos_ = 3;
+    // UTF-16 or UTF-32 (a byte-order mark FF FE / FE FF, or a zero byte in the first two:
+    // JSON text never holds one), as Windows PowerShell's '>' and Notepad's "Unicode" write it.
+    if (s_.compare(0, 2, "\xFF\xFE") == 0 || s_.compare(0, 2, "\xFE\xFF") == 0 || s_.find('\0') < 2)
+      error("the text is UTF-16 or UTF-32, not UTF-8: save the file as UTF-8");
     skip_ws();
+    if (at_end()) error(pos_ == 0 && s_.empty() ? "the file is empty (no JSON value)" : "no JSON value, only blanks");
     Value v = value(0);
     skip_ws();
     if (pos_ != s_.size()) error("unexpected text after the JSON value");

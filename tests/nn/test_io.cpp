@@ -41,6 +41,12 @@ TEST_CASE("malformed JSON gives a located message", "[io][json]") {
     CHECK_THROWS_AS(json::Value::parse(t, "f.json"), json::Error);
   }
   CHECK_THROWS_WITH(json::Value::parse("{\n  \"a\": [1,\n  2 x]}", "k.json"), Catch::StartsWith("k.json:3:5:"));
+  // Not UTF-8 text, or no text at all: said as such.
+  const std::string utf16le("\xFF\xFE[\0]\0", 6), utf16_no_bom("[\0]\0", 4), utf16be("\xFE\xFF\0[\0]", 6);
+  for (const std::string& t : {utf16le, utf16_no_bom, utf16be})
+    CHECK_THROWS_WITH(json::Value::parse(t, "u.json"), Catch::StartsWith("u.json:1:1: the text is UTF-16 or UTF-32, not UTF-8"));
+  CHECK_THROWS_WITH(json::Value::parse("", "e.json"), Catch::Contains("e.json:1:1: the file is empty"));
+  CHECK_THROWS_WITH(json::Value::parse(" \r\n", "b.json"), Catch::Contains("no JSON value, only blanks"));
   std::string deep(2000, '[');
   CHECK_THROWS_WITH(json::Value::parse(deep), Catch::Contains("nesting"));
   CHECK_THROWS_WITH(json::Value::parse("[1]").at("k"), Catch::Contains("expected an object"));
