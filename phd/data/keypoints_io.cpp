@@ -1045,6 +1045,14 @@ void camera_notes(const std::string& where, const json::Value& js, const smpl::C
 
 smpl::Camera read_camera(const std::string& path, const CameraChoice& choice, std::string* chosen, std::vector<std::string>* notes) {
   const std::string text = nn::read_file(path);
+  // OpenCV's FileStorage (cv::FileStorage, calibrateCamera samples, ROS and many rigs) writes
+  // YAML or XML: not read, said so with what to write instead.
+  const size_t start = std::min(text.find_first_not_of(" \t\r\n\xEF\xBB\xBF"), text.size());
+  if (text.compare(start, 5, "%YAML") == 0 || text.compare(start, 5, "<?xml") == 0 || text.compare(start, 15, "<opencv_storage") == 0 ||
+      text.find("!!opencv-matrix") != std::string::npos)
+    bad(path,
+        "an OpenCV FileStorage file (YAML / XML), which is not read: give the camera as JSON, {\"width\": W, \"height\": H, \"K\": "
+        "[[fx, 0, cx], [0, fy, cy], [0, 0, 1]]} (camera_matrix's data row by row, the image size as image_width / image_height)");
   json::Value js;
   if (is_toml(path, text)) {
     try {

@@ -862,6 +862,13 @@ TEST_CASE("bad keypoint, camera and subject files give one clear message each", 
       {"cam_size.json", "{\"height\": 100, \"fx\": 5}", "missing \"width\""},
       {"cam_frac.json", "{\"width\": 10.5, \"height\": 100, \"fx\": 5}", "whole numbers"},
       {"cam_aspect.json", "{\"width\": 1080, \"height\": 1920, \"fx\": 1681, \"fy\": 5043}", "differ by more than a factor 2"},
+      {"cam_opencv.yml",
+       "%YAML:1.0\n---\nimage_width: 1920\ncamera_matrix: !!opencv-matrix\n   rows: 3\n   cols: 3\n   dt: d\n   data: [ 1400., 0., 960., "
+       "0., 1400., 540., 0., 0., 1. ]\n",
+       "an OpenCV FileStorage file (YAML / XML), which is not read: give the camera as JSON"},
+      {"cam_opencv_nohead.yaml", "camera_matrix: !!opencv-matrix\n  rows: 3\n", "an OpenCV FileStorage file"},
+      {"cam_opencv.xml", "<?xml version=\"1.0\"?>\n<opencv_storage>\n<camera_matrix type_id=\"opencv-matrix\">",
+       "an OpenCV FileStorage file"},
   };
   for (const Row& r : camera_rows) {
     const std::string p = write(r.name, r.text);
