@@ -7,6 +7,7 @@
 #include <cmath>
 #include <cstdio>
 #include <string>
+#include <tuple>
 #include <vector>
 
 #include "nn/io/io.h"
@@ -138,6 +139,15 @@ TEST_CASE("phd_fit reports every bad input clearly and writes nothing", "[app]")
     set_arg(a, "--height", "-1.7");
     set_arg(a, "--weight", "70");
     cases.push_back({"negative height", a, 2, {"--height"}});
+  }
+  for (const auto& [file, text, says] : {std::make_tuple("weight_only.json", "{\"weight\": 70}", "it has no \"height\""),
+                                         std::make_tuple("empty_subject.json", "{}", "it has neither")}) {
+    nn::make_dirs(kRoot);
+    nn::write_file_atomic(kRoot + "/" + file, text);
+    std::vector<std::string> a = base_args("subject", good);
+    set_arg(a, "--subject", kRoot + "/" + file);
+    cases.push_back(
+        {std::string("subject file: ") + text, a, 1, {file, "needs both \"height\" (metres) and \"weight\" (kilograms)", says}});
   }
   {
     std::vector<std::string> a = base_args("option", good);

@@ -286,7 +286,13 @@ void read_job_measurements(const Cli& cli, FitJob& job) {
     const phd::Subject s = phd::read_subject(cli.str("subject"));
     height = s.height;
     weight = s.weight;
-    if (!(height > 0) || !(weight > 0)) throw nn::IoError(cli.str("subject") + ": height and weight must be positive");
+    // read_subject checks the ranges of those given; --subject needs both (a file with one
+    // of them, or an empty one, is no subject, whatever --height / --weight add).
+    if (!(height > 0) || !(weight > 0))
+      throw nn::IoError(cli.str("subject") + ": a subject file needs both \"height\" (metres) and \"weight\" (kilograms); it has " +
+                        (height > 0   ? "no \"weight\""
+                         : weight > 0 ? "no \"height\""
+                                      : "neither"));
   }
   // The ranges of a subject file (phd::read_subject): metres and kilograms.
   if (!cli.str("height").empty()) height = cli.num("height", 0.5, 2.6);
