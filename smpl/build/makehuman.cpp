@@ -158,13 +158,24 @@ Target read_target(const std::string& path) {
   return t;
 }
 
+// A vertex id of a MakeHuman JSON file: a whole number naming one of base.obj's vertices.
+int vertex_id(const json::Value& v, const std::string& path, const std::string& where) {
+  const double x = v.as_number();
+  if (!(x >= 0 && x < kAllVerts) || x != std::floor(x))
+    throw nn::IoError(path + ": " + where + ": vertex id " + json::Value(x).dump() + " is not a vertex of base.obj (0 .. " +
+                      std::to_string(kAllVerts - 1) + ")");
+  return int(x);
+}
+
 std::map<std::string, std::vector<int>> read_groups(const std::string& path) {
   const json::Value js = json::Value::parse(nn::read_file(path), path);
   std::map<std::string, std::vector<int>> g;
   for (const auto& m : js.members()) {
     std::vector<int>& ids = g[m.first];
     for (const json::Value& r : m.second.elements())
-      for (int i = int(r[0].as_number()); i <= int(r[1].as_number()); ++i) ids.push_back(i);
+      for (int i = vertex_id(r[0], path, "group \"" + m.first + "\""), last = vertex_id(r[1], path, "group \"" + m.first + "\""); i <= last;
+           ++i)
+        ids.push_back(i);
   }
   return g;
 }
@@ -323,7 +334,8 @@ Rig read_rig(const std::string& dir, const std::map<std::string, std::vector<int
         if (g == groups.end()) throw nn::IoError(rig_path + ": bone \"" + b + "\" uses unknown vertex group \"" + cube + "\"");
         ids = g->second;
       } else {
-        for (const json::Value& v : head.at("vertex_indices").elements()) ids.push_back(int(v.as_number()));
+        for (const json::Value& v : head.at("vertex_indices").elements())
+          ids.push_back(vertex_id(v, rig_path, std::string("bone \"") + b + "\""));
       }
       // Mean of means: each location bone counts once.
       for (int v : ids) loc.push_back(v);
@@ -335,7 +347,7 @@ Rig read_rig(const std::string& dir, const std::map<std::string, std::vector<int
       const json::Value* list = bw.find(b);
       if (!list) continue;
       for (const json::Value& e : list->elements()) {
-        const int v = int(e[0].as_number());
+        const int v = vertex_id(e[0], w_path, std::string("weights of \"") + b + "\"");
         if (v < kBodyVerts) r.weights[size_t(v) * kJoints + size_t(j)] += e[1].as_number();
       }
     }

@@ -4,6 +4,7 @@
 
 #include <cmath>
 #include <cstdio>
+#include <filesystem>
 #include <set>
 
 #include <Eigen/LU>
@@ -13,6 +14,7 @@
 #include "nn/io/npz.h"
 #include "smpl/body_layer.h"
 #include "smpl/body_model.h"
+#include "smpl/build/makehuman.h"
 #include "smpl/rotation.h"
 #include "tests/test_util.h"
 
@@ -373,4 +375,33 @@ TEST_CASE("OBJ export writes every vertex and face", "[smpl]") {
   const std::string s = nn::read_file("build/test_tri.obj");
   CHECK(s == "v 0.000000 0.000000 0.000000\nv 1.000000 0.000000 0.000000\nv 0.000000 1.000000 0.000000\nf 1 2 3\n");
   std::remove("build/test_tri.obj");
+}
+
+TEST_CASE("MakeHuman data with a vertex id outside base.obj is an error naming the file, not a write out of bounds", "[smpl][makehuman]") {
+  const std::string shared = testutil::shared_data();
+  if (shared.empty() || !nn::file_exists(shared + "/makehuman/rigs/standard/weights.game_engine.json")) {
+    WARN("skipped: no ../shared/data/makehuman (the MakeHuman data)");
+    return;
+  }
+  const std::string src = shared + "/makehuman", dir = "build/test_makehuman_bad";
+  std::filesystem::remove_all(dir);
+  std::filesystem::create_directories(dir + "/rigs/standard");
+  for (const char* e : {"3dobjs", "mesh_metadata", "poses", "targets"})
+    std::filesystem::create_directory_symlink(std::filesystem::absolute(src + "/" + e), dir + "/" + e);
+  std::filesystem::create_symlink(std::filesystem::absolute(src + "/rigs/standard/rig.game_engine.json"),
+                                  dir + "/rigs/standard/rig.game_engine.json");
+  // The first weight's vertex id made negative (it indexed the weight table as it was).
+  std::string w = nn::read_file(src + "/rigs/standard/weights.game_engine.json");
+  const size_t at = w.find("\"ball_l\": [");
+  REQUIRE(at != std::string::npos);
+  const size_t id = w.find_first_of("0123456789", w.find('[', w.find('[', at) + 1));
+  w.insert(id, "-");
+  nn::write_file_atomic(dir + "/rigs/standard/weights.game_engine.json", w);
+  smpl::MakeHumanOptions o;
+  o.data_dir = dir;
+  o.samples = 12;
+  o.holdout = 1;
+  o.components = 10;
+  CHECK_THROWS_WITH(smpl::build_from_makehuman(o, nullptr, [](const std::string&, double) {}),
+                    Catch::Contains("weights.game_engine.json") && Catch::Contains("is not a vertex of base.obj"));
 }
