@@ -106,7 +106,9 @@ void bench::run_summary() {
         return gflop /
                bench::median_seconds([&] { nn::gemm<float>(false, false, G, G, G, 1.f, A.data(), G, B.data(), G, 0.f, C.data(), G); }, 3);
       },
-      nn::avx2::available() ? "AVX2/FMA path" : "Eigen path (no AVX2/FMA)");
+      nn::avx2::wide_available() ? "AVX2/FMA path, 512-bit kernels"
+      : nn::avx2::available()    ? "AVX2/FMA path"
+                                 : "Eigen path (no AVX2/FMA)");
   row("GEMM limit: 1024^3 matmul, Eigen (one thread per tile)", "GFLOP/s", true, [&] {
     Eigen::Map<const Eigen::MatrixXf> a(A.data(), G, G), b(B.data(), G, G);
     Eigen::Map<Eigen::MatrixXf> c(C.data(), G, G);
@@ -272,7 +274,10 @@ void bench::run_summary() {
   }
 
   // The table.
-  std::printf("\n## make bench: PHD performance on this machine (%s)\n\n", nn::avx2::available() ? "AVX2/FMA kernels" : "portable kernels");
+  std::printf("\n## make bench: PHD performance on this machine (%s)\n\n", nn::avx2::wide_available()
+                                                                               ? "AVX2/FMA kernels, 512-bit where AVX-512F"
+                                                                           : nn::avx2::available() ? "AVX2/FMA kernels"
+                                                                                                   : "portable kernels");
   std::printf("| figure | 2 threads | 1 thread | speed-up 1->2 | PyTorch (2 thr) | PyTorch / ours |\n|---|---|---|---|---|---|\n");
   auto torch_for = [&](const Row& r, double& t) {
     for (int i = 0; i < 3; ++i) {
