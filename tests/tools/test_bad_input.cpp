@@ -479,6 +479,13 @@ TEST_CASE("phd_body export writes both of its files or neither", "[app]") {
        1,
        {"a_folder: is a folder"},
        {bvh, bvh + ".tmp." + std::to_string(long(getpid()))}},
+      // A frame longer than 60 s: a BVH that readers (ours included) refuse.
+      {"--fps 0.001",
+       app::body_main,
+       {"phd_body", "export", results, "--bvh", bvh, "--fps", "0.001"},
+       2,
+       {"--fps", "0.001", "below the smallest allowed value"},
+       {bvh}},
   };
   check_cases(cases);
   CHECK(nn::is_dir(folder));

@@ -64,3 +64,18 @@ TEST_CASE("options are parsed strictly, with ranges, and overflow is an error", 
   CHECK(parsed({}).output_path("out") == "o");
   CHECK_THROWS_WITH(parsed({"--out", ""}).output_path("out"), "--out: needs a path, got nothing");
 }
+
+TEST_CASE("a height given in centimetres is refused with the value in metres", "[app]") {
+  auto height = [](const char* v) {
+    app::Cli cli("phd_test", "test");
+    cli.option("height", "", "metres");
+    std::vector<char*> argv = {const_cast<char*>("phd_test"), const_cast<char*>("--height"), const_cast<char*>(v)};
+    cli.parse(int(argv.size()), argv.data());
+    return cli.height_m("height");
+  };
+  CHECK(height("1.80") == 1.80);
+  CHECK_THROWS_WITH(height("180"), "--height 180: the height is in metres (180 cm is --height 1.80)");
+  CHECK_THROWS_AS(height("180"), app::UsageError);
+  CHECK_THROWS_WITH(height("3"), Catch::Contains("above the largest allowed value, 2.6"));
+  CHECK_THROWS_WITH(height("0.2"), Catch::Contains("below the smallest allowed value, 0.5"));
+}

@@ -104,6 +104,16 @@ double Cli::num(const std::string& name, double lo, double hi) const {
 
 double Cli::num(const std::string& name) const { return num(name, -DBL_MAX, DBL_MAX); }
 
+double Cli::height_m(const std::string& name) const {
+  const double v = num(name);
+  if (v >= 50 && v <= 260) {
+    char m[32];
+    std::snprintf(m, sizeof m, "%.2f", v / 100);
+    throw UsageError("--" + name + " " + str(name) + ": the height is in metres (" + str(name) + " cm is --" + name + " " + m + ")");
+  }
+  return num(name, 0.5, 2.6);
+}
+
 long Cli::integer(const std::string& name, long lo, long hi) const {
   try {
     return long(nn::parse_integer(str(name), lo, hi, "--" + name));

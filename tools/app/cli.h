@@ -42,6 +42,9 @@ class Cli {
   // largest allowed value, 1000000"). Without a range: any finite number, any int.
   double num(const std::string& name, double lo, double hi) const;
   double num(const std::string& name) const;
+  // A person's height in metres, [0.5, 2.6]; a value that reads as centimetres (50-260) is
+  // refused with the value in metres to give instead.
+  double height_m(const std::string& name) const;
   long integer(const std::string& name, long lo, long hi) const;
   long integer(const std::string& name) const;
   // An output file or folder: the value, which must not be empty (a UsageError: "--out ''"

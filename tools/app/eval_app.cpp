@@ -45,7 +45,7 @@ int run_real(const Cli& cli) {
   if (job.dirs.empty()) throw UsageError("--real needs a folder");
   job.out = cli.output_path("out");  // not "": that wrote to /real
   if (cli.has("height") != cli.has("weight")) throw UsageError("give both --height and --weight, or neither");
-  if (cli.has("height")) job.height = cli.num("height", 0.5, 2.6), job.weight = cli.num("weight", 10, 400);
+  if (cli.has("height")) job.height = cli.height_m("height"), job.weight = cli.num("weight", 10, 400);
   job.rest = cli.str("rest");
   job.overlays = cli.on("overlays");
   for (const char* o : {"iterations", "batch", "refresh-every", "guidance", "sampler-steps", "seed", "body-model", "weights"})

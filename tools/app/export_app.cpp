@@ -92,8 +92,8 @@ int export_command(int argc, char** argv) {
   if (cli.parse_or_help(argc, argv, 2)) return 0;
   if (cli.positional().size() != 1) throw UsageError("give one results.json");
   if (cli.str("bvh").empty() && cli.str("gltf").empty()) throw UsageError("give --bvh FILE and / or --gltf FILE");
-  const double fps = cli.num("fps");
-  if (!(fps > 0 && fps <= 1000)) throw UsageError("--fps must be in (0, 1000]");
+  // A frame at most 60 s long: the longest frame time a BVH reader here (and most others) takes.
+  const double fps = cli.num("fps", 1.0 / 60, 1000);
   const std::string path = cli.positional()[0];
   // No output over the other or over the input (--bvh RESULTS.json replaced the results).
   for (const char* o : {"bvh", "gltf"})

@@ -295,7 +295,7 @@ void read_job_measurements(const Cli& cli, FitJob& job) {
                                       : "neither"));
   }
   // The ranges of a subject file (phd::read_subject): metres and kilograms.
-  if (!cli.str("height").empty()) height = cli.num("height", 0.5, 2.6);
+  if (!cli.str("height").empty()) height = cli.height_m("height");
   if (!cli.str("weight").empty()) weight = cli.num("weight", 10, 400);
   if ((height > 0) != (weight > 0)) throw UsageError("give both --height and --weight, or neither");
 }
