@@ -48,6 +48,21 @@ std::string options_json(const TrainOptions& o) {
   return v.dump();
 }
 
+// The top-level keys in which two JSON objects differ, as "key: was (now)" pairs; a key
+// one side lacks shows as "absent". For the checkpoint's refusals.
+std::string json_differences(const std::string& saved, const std::string& now) {
+  const json::Value a = json::Value::parse(saved, "checkpoint"), b = json::Value::parse(now, "this run");
+  std::string out;
+  auto add = [&](const std::string& k, const json::Value* x, const json::Value* y) {
+    if (x && y && x->dump() == y->dump()) return;
+    out += (out.empty() ? "" : ", ") + k + " " + (x ? x->dump() : "absent") + " (this run: " + (y ? y->dump() : "absent") + ")";
+  };
+  for (const auto& m : a.members()) add(m.first, &m.second, b.find(m.first));
+  for (const auto& m : b.members())
+    if (!a.find(m.first)) add(m.first, nullptr, &m.second);
+  return out;
+}
+
 }  // namespace
 
 double lr_factor(const TrainOptions& opt, long step) {
@@ -367,8 +382,12 @@ void Trainer::load_checkpoint(const std::string& path) {
     if (it == st.metadata.end()) throw nn::IoError(path + ": not a training checkpoint (no \"" + k + "\")");
     return it->second;
   };
-  if (meta("config") != opt_.model.to_json()) throw nn::IoError(path + ": the checkpoint's network config differs from this run's");
-  if (meta("train_options") != options_json(opt_)) throw nn::IoError(path + ": the checkpoint was made with other training options");
+  if (meta("config") != opt_.model.to_json())
+    throw nn::IoError(
+        path + ": the checkpoint's network config differs from this run's: " + json_differences(meta("config"), opt_.model.to_json()));
+  if (meta("train_options") != options_json(opt_))
+    throw nn::IoError(
+        path + ": the checkpoint was made with other training options: " + json_differences(meta("train_options"), options_json(opt_)));
   // Every value checked before any is used: a damaged checkpoint must not train on.
   auto finite = [&](const std::vector<float>& v, const std::string& name, bool non_negative) {
     for (size_t i = 0; i < v.size(); ++i)

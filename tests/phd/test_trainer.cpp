@@ -72,7 +72,8 @@ TEST_CASE("resuming from a checkpoint repeats the loss curve bit for bit", "[tra
   TrainOptions other = tiny_options();
   other.lr = 1e-3;
   Trainer c(other, d, model());
-  CHECK_THROWS_WITH(c.load_checkpoint("build/test_trainer.ckpt"), Catch::Contains("other training options"));
+  CHECK_THROWS_WITH(c.load_checkpoint("build/test_trainer.ckpt"), Catch::Contains("other training options: lr "));
+  CHECK_THROWS_WITH(c.load_checkpoint("build/test_trainer.ckpt"), Catch::Contains("(this run: 0.001)"));
 }
 
 TEST_CASE("a damaged or edited checkpoint is refused with the file and the problem", "[trainer][io]") {
@@ -175,7 +176,7 @@ TEST_CASE("micro-batches: the same run with 1 and 2 threads, and the same step a
   // The checkpoint records the part count: a run with another count refuses it.
   b.save_checkpoint("build/test_trainer_mb.ckpt");
   Trainer c(one, d, model());
-  CHECK_THROWS_WITH(c.load_checkpoint("build/test_trainer_mb.ckpt"), Catch::Contains("other training options"));
+  CHECK_THROWS_WITH(c.load_checkpoint("build/test_trainer_mb.ckpt"), Catch::Contains("other training options: micro_batches "));
   TrainOptions bad = o;
   bad.micro_batches = 9;
   CHECK_THROWS(Trainer(bad, d, model()));
