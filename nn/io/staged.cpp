@@ -64,7 +64,8 @@ StagedFolder::StagedFolder(const std::string& out) : target_(out) {
   remove_stale(parent, base);
   tmp_ = target_ + ".tmp-" + std::to_string(long(getpid()));
   remove_tree(tmp_);  // an earlier StagedFolder of this process that could not clean up
-  if (mkdir(tmp_.c_str(), 0777) != 0) throw IoError(tmp_ + ": cannot create folder: " + std::strerror(errno));
+  if (mkdir(tmp_.c_str(), 0777) != 0)
+    throw IoError(target_ + ": cannot write the output folder (its temporary sibling " + tmp_ + ": " + std::strerror(errno) + ")");
 }
 
 StagedFolder::~StagedFolder() {

@@ -173,3 +173,12 @@ TEST_CASE("make_parent_dirs makes the folder holding a file, and nothing for a b
   nn::write_file_atomic(dir + "/plain", "x");
   CHECK_THROWS_WITH(nn::make_parent_dirs(dir + "/plain/file.json"), Catch::Contains("exists and is not a folder"));
 }
+
+TEST_CASE("an output folder that cannot be made is named as the output, not by its temporary", "[nn][staged]") {
+  if (!nn::file_exists("/proc/self")) {
+    WARN("skipped: no /proc (a folder where nothing can be created, even as root)");
+    return;
+  }
+  CHECK_THROWS_WITH(nn::StagedFolder("/proc/phd_test_out"),
+                    Catch::StartsWith("/proc/phd_test_out: cannot write the output folder (its temporary sibling /proc/phd_test_out.tmp-"));
+}
