@@ -44,23 +44,20 @@ bool cpu_has_avx512f() {
 #endif
 }
 
-bool env_enabled() {
+// PHD_SIMD: "0" the portable loops, "avx2" the 256-bit kernels alone, unset (or anything
+// else) every kernel the CPU has.
+bool env_is(const char* value) {
   const char* v = std::getenv("PHD_SIMD");
-  return !(v && std::strcmp(v, "0") == 0);
-}
-
-bool env_wide_enabled() {
-  const char* v = std::getenv("PHD_SIMD");
-  return !(v && (std::strcmp(v, "0") == 0 || std::strcmp(v, "avx2") == 0));
+  return v && std::strcmp(v, value) == 0;
 }
 
 std::atomic<bool>& enabled_flag() {
-  static std::atomic<bool> on(env_enabled());
+  static std::atomic<bool> on(!env_is("0"));
   return on;
 }
 
 std::atomic<bool>& wide_flag() {
-  static std::atomic<bool> on(env_wide_enabled());
+  static std::atomic<bool> on(!env_is("0") && !env_is("avx2"));
   return on;
 }
 
