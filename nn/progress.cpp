@@ -19,6 +19,9 @@ double ProgressBar::elapsed() const { return std::chrono::duration<double>(std::
 
 void ProgressBar::update(long done, const std::string& note) {
   done_ = done;
+  note_ = note;
+  // Off a terminal the end's line is finish()'s: drawing it here too printed the end twice.
+  if (!tty_ && done >= total_) return;
   const auto now = std::chrono::steady_clock::now();
   const double since = std::chrono::duration<double>(now - last_).count();
   if (since < (tty_ ? 0.1 : 5.0) && done < total_) return;
@@ -29,7 +32,7 @@ void ProgressBar::update(long done, const std::string& note) {
 void ProgressBar::finish(const std::string& note) {
   if (finished_) return;
   finished_ = true;
-  draw(note, true);
+  draw(note.empty() ? note_ : note, true);
 }
 
 void ProgressBar::draw(const std::string& note, bool final) {

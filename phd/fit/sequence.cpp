@@ -282,17 +282,18 @@ void SequenceFitter::optimise(const std::vector<FrameInput>& frames, const std::
   w.finish(cur);
 }
 
-SequenceFit SequenceFitter::fit(const std::vector<FrameInput>& frames, FitTiming* timing,
-                                const std::function<void(int, int)>& progress) const {
+SequenceFit SequenceFitter::fit(const std::vector<FrameInput>& frames, FitTiming* timing, const std::function<void(int, int)>& progress,
+                                const std::function<void(int, int)>& refine_progress) const {
   FitTiming t;
   const std::vector<FrameFit> per_frame = fitter_.fit(frames, &t, progress);
-  SequenceFit r = refine(frames, per_frame);
+  SequenceFit r = refine(frames, per_frame, refine_progress);
   t.total += r.seconds;
   if (timing) *timing = t;
   return r;
 }
 
-SequenceFit SequenceFitter::refine(const std::vector<FrameInput>& frames, const std::vector<FrameFit>& per_frame) const {
+SequenceFit SequenceFitter::refine(const std::vector<FrameInput>& frames, const std::vector<FrameFit>& per_frame,
+                                   const std::function<void(int, int)>& progress) const {
   if (per_frame.size() != frames.size()) throw std::invalid_argument("SequenceFitter::refine: one per-frame fit per frame");
   const auto t0 = std::chrono::steady_clock::now();
   const int n = int(frames.size());
@@ -337,6 +338,7 @@ SequenceFit SequenceFitter::refine(const std::vector<FrameInput>& frames, const 
     while (true) {
       const int e = std::min(s + opt_.window, end);
       optimise(frames, targets, out.interpolated, s, e, held, out.frames);
+      if (progress) progress(e, n);
       if (e == end) break;
       s = e - opt_.overlap - 2;
       held = 2;
@@ -354,6 +356,7 @@ SequenceFit SequenceFitter::refine(const std::vector<FrameInput>& frames, const 
         out.segment[size_t(k)] = int(s);
       }
   }
+  if (progress) progress(n, n);
   out.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return out;
 }

@@ -99,12 +99,16 @@ class SequenceFitter {
   const SequenceOptions& options() const { return opt_; }
 
   // The frames of one video in order: the per-frame fits (timing and progress as
-  // Fitter::fit; timing->total then includes the sequence stage), then refine().
+  // Fitter::fit; timing->total then includes the sequence stage), then refine() (with
+  // refine_progress).
   SequenceFit fit(const std::vector<FrameInput>& frames, FitTiming* timing = nullptr,
-                  const std::function<void(int, int)>& progress = nullptr) const;
+                  const std::function<void(int, int)>& progress = nullptr,
+                  const std::function<void(int, int)>& refine_progress = nullptr) const;
   // The sequence stage alone, from given per-frame fits (one per frame, !ok for skipped).
-  // Deterministic for any thread count.
-  SequenceFit refine(const std::vector<FrameInput>& frames, const std::vector<FrameFit>& per_frame) const;
+  // Deterministic for any thread count. progress(done, total) after each window, done the
+  // frames finished (a long video's stage takes a minute: 18,000 frames at 300 frames/s).
+  SequenceFit refine(const std::vector<FrameInput>& frames, const std::vector<FrameFit>& per_frame,
+                     const std::function<void(int, int)>& progress = nullptr) const;
 
  private:
   const smpl::BodyModel* m_;

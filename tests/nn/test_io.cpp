@@ -1,10 +1,11 @@
-// JSON, safetensors, the RNG, the arena and the tape printer.
+// JSON, safetensors, the RNG, the arena, the tape printer and the progress display.
 #include <catch2/catch.hpp>
 
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <sstream>
+#include <string>
 
 #include <unistd.h>
 #include <vector>
@@ -13,6 +14,7 @@
 #include "nn/io/json.h"
 #include "nn/io/safetensors.h"
 #include "nn/ops.h"
+#include "nn/progress.h"
 #include "nn/rng.h"
 #include "tests/test_util.h"
 
@@ -306,4 +308,30 @@ TEST_CASE("a tape profile counts each op kind's forward and backward calls; with
   CHECK(s.find("backward by op kind") != std::string::npos);
   CHECK(s.find("forward by op kind") < s.size());
   CHECK(s.find("linear") != std::string::npos);
+}
+
+TEST_CASE("off a terminal the progress display prints its end once, with the last note", "[io][progress]") {
+  // stderr into a file for the bar's lifetime (a file is no terminal).
+  char path[] = "/tmp/phd_progress_XXXXXX";
+  const int fd = mkstemp(path);
+  REQUIRE(fd >= 0);
+  std::fflush(stderr);
+  const int saved = dup(2);
+  dup2(fd, 2);
+  {
+    nn::ProgressBar bar("work", 3, "items");
+    for (long i = 1; i <= 3; ++i) bar.update(i, "loss " + std::to_string(i));
+    bar.finish();
+    bar.finish();  // a second finish prints nothing
+  }
+  std::fflush(stderr);
+  dup2(saved, 2);
+  close(saved);
+  close(fd);
+  const std::string out = nn::read_file(path);
+  std::remove(path);
+  INFO(out);
+  CHECK(std::count(out.begin(), out.end(), '\n') == 1);  // updates within 5 s draw nothing; the end once
+  CHECK(out.find("work [########################] 100% 3/3") == 0);
+  CHECK(out.find("loss 3") != std::string::npos);
 }

@@ -223,6 +223,29 @@ TEST_CASE("a per-frame fit that is not finite is filled like a skipped frame, th
   }
 }
 
+TEST_CASE("the stage reports its progress window by window, ending at every frame", "[sequence]") {
+  const std::vector<double> beta(10, 0.0);
+  const std::vector<FrameInput> in = inputs(smooth_sequence(beta));
+  SequenceOptions so;
+  so.iterations = 2;
+  so.window = 10;
+  so.overlap = 2;
+  const SequenceFitter sf(model(), nullptr, beta, per_frame_options(), so);
+  const std::vector<FrameFit> per_frame = fit_one_thread(sf, in);
+  nn::ThreadLimit one(1);
+  std::vector<std::pair<int, int>> calls;
+  sf.refine(in, per_frame, [&](int done, int total) { calls.push_back({done, total}); });
+  REQUIRE(calls.size() >= 3);  // 24 frames in windows of 10: three windows, then the end
+  for (size_t i = 0; i < calls.size(); ++i) {
+    INFO("call " << i << ": " << calls[i].first << " / " << calls[i].second);
+    CHECK(calls[i].second == kFrames);
+    CHECK(calls[i].first > 0);
+    if (i > 0) CHECK(calls[i].first >= calls[i - 1].first);
+  }
+  CHECK(calls.front().first < kFrames);
+  CHECK(calls.back().first == kFrames);
+}
+
 TEST_CASE("a cut starts a new segment; frames outside any fitted frame hold the nearest", "[sequence]") {
   const std::vector<double> beta(10, 0.0);
   const std::vector<Observation> obs = smooth_sequence(beta);

@@ -609,8 +609,18 @@ FitRun fit_frames(const FitJob& job, const FitInputs& in, const std::vector<doub
   };
   if (job.sequence && frames.size() >= 3) {  // a video: the per-frame fits, then the sequence stage over them
     const phd::SequenceFitter sf(in.model, in.prior.get(), beta, job.fit, job.seq);
-    phd::SequenceFit sq = sf.fit(frames, &run.timing, progress);
+    std::unique_ptr<nn::ProgressBar> stage;  // the per-frame fits' bar ends, the stage's starts
+    const auto stage_progress = [&](int done, int total) {
+      if (quiet) return;
+      if (!stage) {
+        if (bar) bar->finish();
+        stage.reset(new nn::ProgressBar("sequence stage", total, "frames"));
+      }
+      stage->update(done);
+    };
+    phd::SequenceFit sq = sf.fit(frames, &run.timing, progress, stage_progress);
     if (bar) bar->finish();
+    if (stage) stage->finish();
     run.fits = std::move(sq.frames);
     run.interpolated = std::move(sq.interpolated);
     run.sequence_seconds = sq.seconds;
