@@ -137,16 +137,18 @@ void read_score(const std::string& path, const json::Value& o, const char* key, 
   if (const json::Value* s = o.find(key)) p.score = number(path, *s, what + " \"" + key + "\"");
 }
 
-// An OpenPose person; false for the empty person Pose2Sim writes ({} or an empty array).
+// An OpenPose person; false for the empty person Pose2Sim writes ({} or an empty array),
+// and for null (a person or point list written by a script from Python's None).
 bool openpose_person(const std::string& path, const json::Value& o, int index, RawPerson& p) {
   const std::string what = "person " + std::to_string(index);
+  if (o.is_null()) return false;
   if (!o.is_object()) bad(path, what + " is not an object");
   const json::Value* arr = o.find("pose_keypoints_2d");
   if (!arr) {
     if (o.size() == 0) return false;
     bad(path, what + " has no \"pose_keypoints_2d\"");
   }
-  if (arr->is_array() && arr->size() == 0) return false;
+  if (arr->is_null() || (arr->is_array() && arr->size() == 0)) return false;
   p.xyc = flat_points(path, *arr, what + " pose_keypoints_2d");
   p.index = index;
   return true;
@@ -155,13 +157,14 @@ bool openpose_person(const std::string& path, const json::Value& o, int index, R
 // A COCO-style person: {"keypoints": [51 or 78 numbers] | [[x, y]] with "keypoint_scores", "bbox", "score"}.
 bool coco_person(const std::string& path, const json::Value& o, int index, bool mmpose1, RawPerson& p) {
   const std::string what = "person " + std::to_string(index);
+  if (o.is_null()) return false;  // as OpenPose's
   if (!o.is_object()) bad(path, what + " is not an object");
   const json::Value* kp = o.find("keypoints");
   if (!kp) {
     if (o.size() == 0) return false;
     bad(path, what + " has no \"keypoints\"");
   }
-  if (kp->is_array() && kp->size() == 0) return false;
+  if (kp->is_null() || (kp->is_array() && kp->size() == 0)) return false;
   const bool pairs = kp->is_array() && (*kp)[0].is_array();
   p.xyc = pairs ? pair_points(path, *kp, o.find("keypoint_scores"), what) : flat_points(path, *kp, what + " keypoints");
   if (const json::Value* bb = o.find("bbox")) read_bbox(path, *bb, mmpose1, what, p);
@@ -603,7 +606,18 @@ std::vector<RawImage> array_images(const std::string& path) {
                   ") (a transposed array?)");
   }
   if (has_conf && C == 3) bad(path, "both a third coordinate and a confidence array: give one");
-  const std::vector<float> v = xy.to_f32();
+  std::vector<float> v = xy.to_f32();
+  // An integer array's third column is no confidence in [0, 1] (cast to int, every one would
+  // be 0 or 1): it is read as COCO's visibility flag (0 not labelled, 1 labelled but hidden,
+  // 2 seen), every labelled point at confidence 1; other values are refused.
+  const bool integer = xy.dtype != npz::DType::f4 && xy.dtype != npz::DType::f8;
+  if (integer && C == 3)
+    for (size_t i = 2; i < v.size(); i += 3) {
+      if (v[i] != 0 && v[i] != 1 && v[i] != 2)
+        bad(path, "an integer keypoint array's third column holds " + std::to_string(long(v[i])) +
+                      ": it is read as a visibility flag (0, 1 or 2); store confidences as floats");
+      v[i] = v[i] > 0 ? 1.f : 0.f;
+    }
   const std::vector<float> cv = has_conf ? conf.to_f32() : std::vector<float>();
   std::vector<RawImage> out(static_cast<size_t>(T));
   for (int64_t t = 0; t < T; ++t) {

@@ -262,7 +262,11 @@ TEST_CASE("frames without a person are frames without candidates, not errors", "
   const char* cases[][2] = {{"none_openpose.json", "{\"version\": 1.3, \"people\": []}"},
                             {"none_pose2sim.json", "{\"version\": 1.3, \"people\": [{}]}"},
                             {"none_coco.json", "[]"},
-                            {"none_empty_kp.json", "{\"people\": [{\"pose_keypoints_2d\": []}]}"}};
+                            {"none_empty_kp.json", "{\"people\": [{\"pose_keypoints_2d\": []}]}"},
+                            {"none_null.json", "{\"version\": 1.3, \"people\": [null]}"},
+                            {"none_null_kp.json", "{\"people\": [{\"pose_keypoints_2d\": null}]}"},
+                            {"none_null_coco.json", "[null]"},
+                            {"none_null_coco_kp.json", "[{\"keypoints\": null, \"score\": 0.9}]"}};
   for (const auto& c : cases) {
     INFO(c[0]);
     const Keypoints2D k = read_keypoints_file(write(c[0], c[1]));
@@ -406,6 +410,22 @@ TEST_CASE("NumPy keypoint arrays are read: .npy and .npz, one person or several,
   neg[2] = -0.5f;
   nn::write_file_atomic("build/test_kp/neg.npy", npz::write_npy(npz::Array::from_f32({1, 17, 3}, neg)));
   CHECK_THROWS_WITH(read_keypoints("build/test_kp/neg.npy"), Catch::Contains("neg.npy#000000") && Catch::Contains("negative confidence"));
+  // Integer pixels with COCO's visibility flags (0 not labelled, 1 hidden, 2 seen): every
+  // labelled point at confidence 1, where a 2 was a weight of 2 and a float confidence cast to
+  // int silently became 0 or 1. A value no flag has is refused.
+  std::vector<int32_t> flags(51);
+  for (int k = 0; k < 17; ++k) flags[size_t(3 * k)] = 400 + k, flags[size_t(3 * k + 1)] = 300 + 10 * k, flags[size_t(3 * k + 2)] = k % 3;
+  nn::write_file_atomic("build/test_kp/flags.npy", npz::write_npy(npz::Array::from_i32({1, 17, 3}, flags)));
+  const Keypoints2D fl = read_keypoints("build/test_kp/flags.npy")[0];
+  for (int k = 0; k < 17; ++k) {
+    INFO("point " << k);
+    CHECK(fl.coco[3 * k + 2] == (k % 3 == 0 ? 0.f : 1.f));
+    if (k % 3) CHECK(fl.coco[3 * k] == float(400 + k));
+  }
+  flags[5] = 7;
+  nn::write_file_atomic("build/test_kp/flags7.npy", npz::write_npy(npz::Array::from_i32({1, 17, 3}, flags)));
+  CHECK_THROWS_WITH(read_keypoints("build/test_kp/flags7.npy"),
+                    Catch::Contains("flags7.npy") && Catch::Contains("third column holds 7") && Catch::Contains("as floats"));
 }
 
 TEST_CASE("NumPy points at (0, 0) without a confidence are undetected, not the image corner", "[io][keypoints]") {
