@@ -588,7 +588,9 @@ struct FitRun {
   std::vector<uint32_t> flags;        // per frame (phd/fit/judge.h)
   double sequence_seconds = -1;       // the sequence stage's time (-1: per-frame fitting)
   phd::FitTiming timing;
-  std::vector<std::vector<double>> points;  // per fitted frame: the prior's points (surface, then the 45 joints)
+  // Per fitted frame: the 45 joints in camera coordinates (the tail of the prior's points; the
+  // 238 surface points before them are not kept: 5.7 KB a frame, 600 MB over an hour of video).
+  std::vector<std::vector<double>> joints;
 };
 
 FitRun fit_frames(const FitJob& job, const FitInputs& in, const std::vector<double>& beta, bool quiet) {
@@ -630,19 +632,24 @@ FitRun fit_frames(const FitJob& job, const FitInputs& in, const std::vector<doub
   }
   run.interpolated.resize(run.fits.size(), 0);
   const phd::PointFitter pf(in.model, int(beta.size()));
-  run.points.resize(run.fits.size());
-  for (size_t i = 0; i < run.fits.size(); ++i)
-    if (run.fits[i].ok) run.points[i] = pf.points(run.fits[i].pose, run.fits[i].transl, beta);
+  run.joints.resize(run.fits.size());
+  const auto finite = [](const std::vector<double>& v) {
+    for (double x : v)
+      if (!std::isfinite(x)) return false;
+    return true;
+  };
+  std::vector<uint8_t> points_finite(run.fits.size(), 1);
+  for (size_t i = 0; i < run.fits.size(); ++i) {
+    if (!run.fits[i].ok) continue;
+    const std::vector<double> points = pf.points(run.fits[i].pose, run.fits[i].transl, beta);
+    points_finite[i] = finite(points);
+    run.joints[i].assign(points.begin() + smpl::kSurface * 3, points.end());
+  }
   std::vector<phd::FrameEvidence> evidence(run.fits.size());
   for (size_t i = 0; i < run.fits.size(); ++i) evidence[i] = {in.kps[i].coco, bool(in.track.lost[i]), bool(run.interpolated[i])};
   run.flags = phd::judge_frames(run.fits, evidence, job.K, smpl::body_height(in.model, beta.data(), int(beta.size())));
   for (size_t i = 0; i < run.fits.size(); ++i) {
-    const auto finite = [](const std::vector<double>& v) {
-      for (double x : v)
-        if (!std::isfinite(x)) return false;
-      return true;
-    };
-    if (run.fits[i].ok && !finite(run.points[i])) run.flags[i] |= phd::kNonFinite;
+    if (run.fits[i].ok && !points_finite[i]) run.flags[i] |= phd::kNonFinite;
     if (run.flags[i] & phd::kNonFinite) run.fits[i].ok = false;  // a non-finite result is a failure, never ok
   }
   return run;
@@ -658,7 +665,7 @@ std::string skip_reason(const phd::Keypoints2D& kp, uint32_t flags) {
   return "fewer than 2 keypoints with confidence and finite coordinates";
 }
 
-json::Value frame_json(const phd::Keypoints2D& kp, const phd::FrameFit& r, uint32_t flags, const std::vector<double>& points) {
+json::Value frame_json(const phd::Keypoints2D& kp, const phd::FrameFit& r, uint32_t flags, const std::vector<double>& joints45) {
   json::Value f = json::Value::object();
   f.set("file", kp.source);
   f.set("ok", r.ok);
@@ -674,8 +681,8 @@ json::Value frame_json(const phd::Keypoints2D& kp, const phd::FrameFit& r, uint3
   f.set("theta", numbers(r.pose + 3, 69));
   f.set("pelvis", numbers(r.pelvis, 3));
   f.set("transl", numbers(r.transl, 3));
-  f.set("joints24", numbers(&points[size_t(smpl::kSurface) * 3], 72));
-  f.set("joints45", numbers(&points[size_t(smpl::kSurface) * 3], 135));
+  f.set("joints24", numbers(joints45.data(), 72));
+  f.set("joints45", numbers(joints45.data(), 135));
   if (flags & phd::kInterpolated) {  // no keypoints were fitted: no losses, and why
     f.set("interpolated", skip_reason(kp, flags));
     return f;
@@ -797,7 +804,7 @@ void write_results(const std::string& path, const std::string& shown, const json
   if (!f) throw nn::IoError(path + ": cannot open for writing");
   bool ok = std::fwrite(text.data(), 1, text.size(), f) == text.size();
   for (size_t i = 0; i < run.fits.size() && ok; ++i) {
-    const json::Value fr = frame_json(in.kps[i], run.fits[i], run.flags[i], run.points[i]);
+    const json::Value fr = frame_json(in.kps[i], run.fits[i], run.flags[i], run.joints[i]);
     if (json::find_nonfinite(fr, &where)) {
       std::fclose(f);
       throw nn::IoError(shown + ": not written: .frames[" + std::to_string(i) + "]" + where + " is not finite");
@@ -819,7 +826,7 @@ std::string score_against_truth(const std::string& path, const eval::SubjectTrut
     if (!run.fits[i].ok) continue;
     float a[72];
     const float* b = truth.frames[i].joints24;
-    for (int k = 0; k < 72; ++k) a[k] = float(run.points[i][size_t(smpl::kSurface * 3 + k)]);
+    for (int k = 0; k < 72; ++k) a[k] = float(run.joints[i][size_t(k)]);
     mp += eval::mpjpe(a, b, 24);
     pa += eval::pa_mpjpe(a, b, 24);
     cm += eval::c_mpjpe(a, b, 24);
