@@ -30,6 +30,32 @@ double keypoint_distance(const Person& ref, const Person& c) {
   return n >= 3 && diag > 0 ? sum / n / diag : INFINITY;
 }
 
+// The median of v (not empty; reordered).
+double median(std::vector<double>& v) {
+  std::nth_element(v.begin(), v.begin() + std::ptrdiff_t(v.size() / 2), v.end());
+  return v[v.size() / 2];
+}
+
+// The sizes of the COCO points seen in both, in ref and in c: the median distance of those
+// points from their median point; false when fewer than 3 are shared. A body whose legs
+// leave the image (or come back) keeps the size of what is seen of it, where its box halves,
+// and one stray point (a detector's point at x = 0) changes neither.
+bool shared_sizes(const Person& ref, const Person& c, double* size_ref, double* size_c) {
+  std::vector<int> shared;
+  for (int k = 0; k < smpl::kCocoKeypoints; ++k)
+    if (ref.coco[3 * k + 2] > 0 && c.coco[3 * k + 2] > 0) shared.push_back(k);
+  if (shared.size() < 3) return false;
+  auto size = [&](const Person& p) {
+    std::vector<double> x, y, d;
+    for (int k : shared) x.push_back(p.coco[3 * k]), y.push_back(p.coco[3 * k + 1]);
+    const double mx = median(x), my = median(y);
+    for (int k : shared) d.push_back(std::hypot(p.coco[3 * k] - mx, p.coco[3 * k + 1] - my));
+    return median(d);
+  };
+  *size_ref = size(ref), *size_c = size(c);
+  return true;
+}
+
 // The first choice in frame f, or -1.
 int initial_choice(const Keypoints2D& f, const TrackOptions& opt) {
   int best = -1;
@@ -51,9 +77,13 @@ int initial_choice(const Keypoints2D& f, const TrackOptions& opt) {
   return best_value > -INFINITY ? best : -1;
 }
 
-// How well candidate c continues ref (lower is better); +inf when it does not qualify.
-double continuation_cost(const Person& ref, const Person& c, double max_d, const TrackOptions& opt) {
-  const double h0 = std::max(1.f, ref.bbox[3]), h1 = std::max(1.f, c.bbox[3]);
+// How well candidate c continues ref (lower is better); +inf when it does not qualify. The
+// sizes compared are the boxes' heights, or with `shared` the sizes of the points seen in
+// both (where at least 3 are).
+double continuation_cost(const Person& ref, const Person& c, double max_d, const TrackOptions& opt, bool shared = false) {
+  double h0 = ref.bbox[3], h1 = c.bbox[3];
+  if (!shared || !shared_sizes(ref, c, &h0, &h1)) h0 = ref.bbox[3], h1 = c.bbox[3];
+  h0 = std::max(1.0, h0), h1 = std::max(1.0, h1);
   if (std::max(h0 / h1, h1 / h0) > opt.max_height_ratio) return INFINITY;
   const double iou = box_iou(ref.bbox, c.bbox), d = keypoint_distance(ref, c);
   if (iou < opt.min_iou && !(d <= max_d)) return INFINITY;
@@ -97,10 +127,22 @@ Person predicted(const Track& t, int gap) {
   return p;
 }
 
+// The motion per frame: the median shift of the COCO points seen in both sightings (one
+// stray point, or limbs leaving the image, move the box but not the person), else of the box
+// centre.
 void update(Track& t, const Person& p, int frame) {
   const int gap = frame - t.last_seen;
-  t.vx = (p.bbox[0] + 0.5 * p.bbox[2] - t.last.bbox[0] - 0.5 * t.last.bbox[2]) / gap;
-  t.vy = (p.bbox[1] + 0.5 * p.bbox[3] - t.last.bbox[1] - 0.5 * t.last.bbox[3]) / gap;
+  std::vector<double> dx, dy;
+  for (int k = 0; k < smpl::kCocoKeypoints; ++k)
+    if (t.last.coco[3 * k + 2] > 0 && p.coco[3 * k + 2] > 0)
+      dx.push_back(p.coco[3 * k] - t.last.coco[3 * k]), dy.push_back(p.coco[3 * k + 1] - t.last.coco[3 * k + 1]);
+  if (dx.size() >= 3) {
+    t.vx = median(dx) / gap;
+    t.vy = median(dy) / gap;
+  } else {
+    t.vx = (p.bbox[0] + 0.5 * p.bbox[2] - t.last.bbox[0] - 0.5 * t.last.bbox[2]) / gap;
+    t.vy = (p.bbox[1] + 0.5 * p.bbox[3] - t.last.bbox[1] - 0.5 * t.last.bbox[3]) / gap;
+  }
   t.last = p;
   t.last_seen = frame;
 }
@@ -163,9 +205,11 @@ int associate(Keypoints2D& f, std::vector<Track>& tracks, int frame, const Track
     const double d = max_distance(gap, opt);
     double best = INFINITY;
     Person pair;
+    // Both halves must lie on the subject's points: a bystander is no half of it.
+    auto on_subject = [&](size_t i) { return of_candidate[i] < 0 && keypoint_distance(ref, f.people[i]) <= d; };
     for (size_t i = 0; i < nc; ++i)
       for (size_t j = i + 1; j < nc; ++j) {
-        if (of_candidate[i] >= 0 || of_candidate[j] >= 0) continue;
+        if (!on_subject(i) || !on_subject(j)) continue;
         const Person m = merged(f.people[i], f.people[j]);
         const double c = continuation_cost(ref, m, d, opt);
         if (c < best) best = c, pair = m;
@@ -174,6 +218,15 @@ int associate(Keypoints2D& f, std::vector<Track>& tracks, int frame, const Track
       f.people.push_back(pair);
       subject = int(f.people.size()) - 1;
     }
+    // Else one whose box is shorter or taller than the subject's but whose points are the
+    // subject's, at its scale: the legs left the image (a person walking towards the
+    // camera), or came back.
+    int single = -1;
+    for (size_t c = 0; c < nc && subject < 0; ++c) {
+      const double cost_c = of_candidate[c] >= 0 ? INFINITY : continuation_cost(ref, f.people[c], d, opt, true);
+      if (cost_c < best) best = cost_c, single = int(c);
+    }
+    if (subject < 0) subject = single;
   }
   // Every track that took a candidate moves on (the subject's only when taken as such);
   // candidates nobody claimed start tracks of their own, but for a second detection of the

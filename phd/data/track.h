@@ -8,7 +8,9 @@
 // continues a track when it overlaps the box where that person is expected (its last box
 // moved by its motion per frame, for at most 3 frames) by IoU or lies close to its
 // keypoints (mean distance over the points seen in both, as a share of the box diagonal),
-// with a box of similar height; the subject's tolerance widens slowly with the frames since
+// of similar size (the spread of the points seen in both: a body whose legs leave the image
+// is the same body; the boxes' heights when fewer than 3 are shared), its motion the median
+// shift of those points (one stray point moves the box, not the person); the subject's tolerance widens slowly with the frames since
 // it was last seen. So a bystander walking in front of the subject keeps its own track and
 // is not taken for the subject, and when both stand at one place (a candidate that
 // continues another track nearly as well, moving on or stopped where it was last seen)
@@ -34,7 +36,7 @@ struct TrackOptions {
   double min_iou = 0.3;           // overlap with the last seen box that keeps a candidate
   double max_distance = 0.25;     // or mean keypoint distance / box diagonal at most this
   double widen_per_frame = 0.25;  // max_distance grows by this share per frame since last seen
-  double max_height_ratio = 1.6;  // the boxes' heights differ by at most this factor
+  double max_height_ratio = 1.6;  // the sizes (of the points seen in both, else the boxes' heights) differ by at most this factor
 };
 
 struct TrackSummary {

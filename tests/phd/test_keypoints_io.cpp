@@ -778,6 +778,58 @@ TEST_CASE("a bystander crossing the subject is never taken for the subject", "[k
   }
 }
 
+TEST_CASE("a subject whose legs leave the image, or with one stray point, is still the subject", "[keypoints][track]") {
+  // Each frame: the subject (first) and a smaller bystander at the left, as COCO-17 JSON.
+  auto frame = [](const Body& subject, int f) {
+    const Body bystander(-380, 0.4f);
+    return parse_keypoints(
+        "[{\"keypoints\": " + coco17(subject) + ", \"score\": 0.9}, {\"keypoints\": " + coco17(bystander) + ", \"score\": 0.9}]",
+        "f" + std::to_string(f));
+  };
+  auto without = [](Body b, int from, int to) {
+    for (int k = from; k <= to; ++k) b.coco[3 * k] = b.coco[3 * k + 1] = b.coco[3 * k + 2] = 0;
+    return b;
+  };
+  SECTION("walking towards the camera: the knees and ankles out of view in frames 3-6, the box half as tall") {
+    std::vector<Keypoints2D> frames;
+    for (int f = 0; f < 10; ++f) {
+      const Body b(0, 1 + 0.02f * f);
+      frames.push_back(frame(f >= 3 && f <= 6 ? without(b, 13, 16) : b, f));
+    }
+    const TrackSummary s = track_subject(frames);
+    CHECK(s.lost_frames == 0);
+    for (size_t f = 0; f < frames.size(); ++f) {
+      INFO("frame " << f);
+      REQUIRE(frames[f].subject == 0);
+    }
+  }
+  SECTION("the upper body only (a desk), the nose at x = 0 in frame 3 (a detector's stray point)") {
+    std::vector<Keypoints2D> frames;
+    for (int f = 0; f < 10; ++f) {
+      Body b = without(Body(2.f * f), 11, 16);
+      if (f == 3) b.coco[0] = 0;
+      frames.push_back(frame(b, f));
+    }
+    const TrackSummary s = track_subject(frames);
+    CHECK(s.lost_frames == 0);
+    for (size_t f = 0; f < frames.size(); ++f) {
+      INFO("frame " << f);
+      REQUIRE(frames[f].subject == 0);
+      CHECK(frames[f].coco[3] == Approx(510 + 2 * f));  // the left eye
+    }
+  }
+  SECTION("two other people side by side, 160 px either side of the subject, are not merged into it") {
+    std::vector<Keypoints2D> frames;
+    for (int f = 0; f < 3; ++f) frames.push_back(frame(Body(0), f));
+    frames.push_back(parse_keypoints(
+        "[{\"keypoints\": " + coco17(Body(-160)) + ", \"score\": 0.9}, {\"keypoints\": " + coco17(Body(160)) + ", \"score\": 0.9}]", "f3"));
+    const TrackSummary s = track_subject(frames);
+    CHECK(frames[3].subject == -1);
+    CHECK(s.lost[3]);
+    CHECK(frames[3].people.size() == 2);  // no merged person appended
+  }
+}
+
 TEST_CASE("the real Pose2Sim BODY_25B folders are read and tracked to the subject", "[keypoints][track][real]") {
   const std::string shared = testutil::shared_data();
   if (shared.empty() || !nn::file_exists(shared + "/real/pose2sim_balancing/cam01/keypoints_body25b")) {
