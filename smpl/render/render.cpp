@@ -326,6 +326,66 @@ class JpegCheck {
   }
 };
 
+// The EXIF orientation of a JPEG (1 to 8; 1 when it has none, or an unreadable one): the
+// Orientation tag (0x0112) of the first APP1 "Exif" segment's IFD0, before the first scan.
+// Phones store a portrait picture as landscape with 6 ("rotate 90 degrees clockwise to
+// show"); OpenCV's imread, which most keypoint detectors read frames with, applies it,
+// stb_image does not.
+int jpeg_orientation(const std::string& s) {
+  auto byte = [&](size_t k) { return k < s.size() ? unsigned(uint8_t(s[k])) : 0u; };
+  size_t i = 0;
+  while (byte(i) == 0xFF) ++i;
+  ++i;  // SOI
+  while (i + 4 <= s.size() && byte(i) == 0xFF) {
+    while (byte(i) == 0xFF && i < s.size()) ++i;
+    const unsigned m = byte(i++);
+    if (m == 0xDA || m == 0xD9 || i + 2 > s.size()) return 1;  // the first scan, or the end: none
+    const size_t length = byte(i) << 8 | byte(i + 1);
+    if (length < 2 || i + length > s.size()) return 1;
+    if (m == 0xE1 && length >= 8 + 8 && s.compare(i + 2, 6, std::string("Exif\0\0", 6)) == 0) {
+      const size_t base = i + 8, end = i + length;  // the TIFF header, and the segment's end
+      const bool le = byte(base) == 'I' && byte(base + 1) == 'I';
+      if (!le && !(byte(base) == 'M' && byte(base + 1) == 'M')) return 1;
+      auto u16 = [&](size_t k) { return k + 2 > end ? 0u : le ? byte(k) | byte(k + 1) << 8 : byte(k) << 8 | byte(k + 1); };
+      auto u32 = [&](size_t k) { return k + 4 > end ? 0u : le ? u16(k) | u16(k + 2) << 16 : u16(k) << 16 | u16(k + 2); };
+      if (u16(base + 2) != 42) return 1;
+      const size_t ifd = base + u32(base + 4);
+      const unsigned entries = u16(ifd);
+      for (unsigned e = 0; e < entries && ifd + 2 + 12 * (e + 1) <= end; ++e) {
+        const size_t at = ifd + 2 + 12 * e;
+        if (u16(at) != 0x0112) continue;
+        const unsigned v = u16(at + 2) == 3 ? u16(at + 8) : 0;  // SHORT
+        return v >= 1 && v <= 8 ? int(v) : 1;
+      }
+      return 1;
+    }
+    i += length;
+  }
+  return 1;
+}
+
+// The picture as shown: `data` (w x h, RGB) turned and mirrored by EXIF orientation o.
+void orient(const uint8_t* data, int w, int h, int o, Image& out) {
+  const bool swap = o >= 5;
+  out = Image(swap ? h : w, swap ? w : h, Color{0, 0, 0});
+  for (int y = 0; y < out.height; ++y)
+    for (int x = 0; x < out.width; ++x) {
+      // The stored pixel (sx, sy) shown at (x, y).
+      int sx = x, sy = y;
+      switch (o) {
+        case 2: sx = w - 1 - x; break;
+        case 3: sx = w - 1 - x, sy = h - 1 - y; break;
+        case 4: sy = h - 1 - y; break;
+        case 5: sx = y, sy = x; break;
+        case 6: sx = y, sy = h - 1 - x; break;
+        case 7: sx = w - 1 - y, sy = h - 1 - x; break;
+        case 8: sx = w - 1 - y, sy = x; break;
+        default: break;
+      }
+      std::memcpy(&out.pixels[(size_t(y) * size_t(out.width) + size_t(x)) * 3], data + (size_t(sy) * size_t(w) + size_t(sx)) * 3, 3);
+    }
+}
+
 // A Huffman-coded JPEG (all stb_image reads) spends at least one bit on every 8 x 8
 // block of every component (the DC code), so a valid file holds at most 512 pixels per
 // byte. stb_image decodes a truncated JPEG in full from zero bits, so without this a
@@ -360,7 +420,13 @@ void probe(const std::string& bytes, const std::string& name, int* w, int* h) {
 
 }  // namespace
 
-void Image::info(const std::string& path, int* width, int* height) { probe(nn::read_file(path), path, width, height); }
+void Image::info(const std::string& path, int* width, int* height, int* orientation) {
+  const std::string bytes = nn::read_file(path);
+  probe(bytes, path, width, height);
+  const int o = is_jpeg(bytes) ? jpeg_orientation(bytes) : 1;
+  if (o >= 5) std::swap(*width, *height);
+  if (orientation) *orientation = o;
+}
 
 Image Image::decode(const std::string& bytes, const std::string& name) {
   int w = 0, h = 0, channels = 0;
@@ -368,14 +434,19 @@ Image Image::decode(const std::string& bytes, const std::string& name) {
   const auto* buffer = reinterpret_cast<const stbi_uc*>(bytes.data());
   uint8_t* data = stbi_load_from_memory(buffer, int(bytes.size()), &w, &h, &channels, 3);
   if (!data) throw nn::IoError(name + ": cannot decode image: " + stbi_failure_reason());
+  const int o = is_jpeg(bytes) ? jpeg_orientation(bytes) : 1;
   Image im;
   try {
-    im = Image(w, h, Color{0, 0, 0});
+    if (o == 1) {
+      im = Image(w, h, Color{0, 0, 0});
+      std::memcpy(im.pixels.data(), data, im.pixels.size());
+    } else {
+      orient(data, w, h, o, im);  // as shown, as OpenCV reads it
+    }
   } catch (const std::invalid_argument&) {
     stbi_image_free(data);
     throw nn::IoError(name + ": image too large (" + size_str(w, h) + ")");
   }
-  std::memcpy(im.pixels.data(), data, im.pixels.size());
   stbi_image_free(data);
   return im;
 }

@@ -63,11 +63,15 @@ struct Image {
   // need) or has a malformed JPEG
   // structure stb_image 2.27 does not survive (a Huffman table of more than 256 codes, a
   // scan using a table no DHT / DQT defined, a bad frame header); such files are
-  // rejected before stb_image allocates or decodes anything.
+  // rejected before stb_image allocates or decodes anything. A JPEG's EXIF orientation
+  // (a phone's portrait picture stored landscape, tagged "rotate 90") is applied, as
+  // OpenCV's imread and image viewers do: the picture as shown.
   static Image load(const std::string& path);
   // The size a PNG or JPEG file declares, after the same checks as load, without decoding
-  // its pixels (so that a video's frames can be checked before any is decoded).
-  static void info(const std::string& path, int* width, int* height);
+  // its pixels (so that a video's frames can be checked before any is decoded): the size
+  // as shown (width and height swapped for an EXIF orientation of 5 to 8). `orientation`,
+  // when given: the EXIF orientation (1 to 8; 1 for none, and for every PNG).
+  static void info(const std::string& path, int* width, int* height, int* orientation = nullptr);
   // The same from bytes in memory; `name` is used in the messages.
   static Image decode(const std::string& bytes, const std::string& name);
   std::string encode_png() const;  // throws std::runtime_error for an empty image

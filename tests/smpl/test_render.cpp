@@ -9,6 +9,8 @@
 #include <cstring>
 #include <limits>
 
+#include <stb_image_write.h>
+
 #ifdef _OPENMP
 #include <omp.h>
 #endif
@@ -411,6 +413,78 @@ TEST_CASE("PNG save and load round-trip; errors name the file", "[render][io]") 
   CHECK_THROWS_WITH(Image::load("build/no-such-image.png"), Catch::Contains("build/no-such-image.png"));
   CHECK_THROWS_WITH(Image::decode("not an image", "junk.png"), Catch::StartsWith("junk.png: cannot decode image"));
   CHECK_THROWS_AS(Image().save_png("build/empty.png"), nn::IoError);
+}
+
+namespace {
+
+// A JPEG of 32 x 16 pixels in four 16 x 8 blocks (red, green above; blue, white below),
+// with an EXIF APP1 segment of the given orientation (0: none) and byte order.
+std::string jpeg_with_orientation(int orientation, bool little_endian) {
+  Image im(32, 16, kBlack);
+  const Color c[4] = {{255, 0, 0}, {0, 255, 0}, {0, 0, 255}, {255, 255, 255}};
+  for (int y = 0; y < 16; ++y)
+    for (int x = 0; x < 32; ++x) std::memcpy(&im.pixels[size_t(3 * (32 * y + x))], &c[(y >= 8) * 2 + (x >= 16)], 3);
+  std::string jpeg;
+  stbi_write_jpg_to_func(
+      [](void* ctx, void* data, int size) { static_cast<std::string*>(ctx)->append(static_cast<char*>(data), size_t(size)); }, &jpeg, 32,
+      16, 3, im.pixels.data(), 95);
+  if (orientation == 0) return jpeg;
+  auto u16 = [&](unsigned v) {
+    return little_endian ? std::string{char(v & 255), char(v >> 8)} : std::string{char(v >> 8), char(v & 255)};
+  };
+  auto u32 = [&](unsigned v) { return little_endian ? u16(v & 0xFFFF) + u16(v >> 16) : u16(v >> 16) + u16(v & 0xFFFF); };
+  // TIFF header, IFD0 of two entries (an ImageWidth first, then the Orientation), no next IFD.
+  const std::string tiff = std::string(little_endian ? "II" : "MM") + u16(42) + u32(8) + u16(2) + u16(0x0100) + u16(3) + u32(1) + u16(32) +
+                           u16(0) + u16(0x0112) + u16(3) + u32(1) + u16(unsigned(orientation)) + u16(0) + u32(0);
+  const std::string body = std::string("Exif\0\0", 6) + tiff;
+  const size_t length = body.size() + 2;
+  const std::string app1 = std::string("\xFF\xE1", 2) + char(length >> 8) + char(length & 255) + body;
+  return jpeg.substr(0, 2) + app1 + jpeg.substr(2);
+}
+
+}  // namespace
+
+TEST_CASE("a JPEG's EXIF orientation is applied: the picture as shown, as OpenCV reads it", "[render][io]") {
+  // The colours at the shown picture's corners (top left, top right, bottom left, bottom
+  // right) per orientation: R(ed), G(reen), B(lue), W(hite); stored: R G / B W.
+  const char* corners[9] = {"RGBW", "RGBW", "GRWB", "WBGR", "BWRG", "RBGW", "BRWG", "WGBR", "GWRB"};
+  auto name = [](const Image& im, int x, int y) {
+    const uint8_t* p = &im.pixels[size_t(3 * (im.width * y + x))];
+    return p[0] > 128 && p[1] > 128 ? 'W' : p[0] > 128 ? 'R' : p[1] > 128 ? 'G' : 'B';
+  };
+  for (int o = 0; o <= 8; ++o)
+    for (bool le : {true, false}) {
+      INFO("orientation " << o << (le ? " II" : " MM"));
+      const std::string bytes = jpeg_with_orientation(o, le);
+      const Image im = Image::decode(bytes, "mem.jpg");
+      const bool turned = o >= 5;
+      CHECK(im.width == (turned ? 16 : 32));
+      CHECK(im.height == (turned ? 32 : 16));
+      const int r = im.width - 3, b = im.height - 3;
+      const std::string seen = {name(im, 2, 2), name(im, r, 2), name(im, 2, b), name(im, r, b)};
+      CHECK(seen == corners[o]);
+      const std::string path = "build/test_render_orientation.jpg";
+      nn::write_file_atomic(path, bytes);
+      int w = 0, h = 0, orientation = -1;
+      Image::info(path, &w, &h, &orientation);
+      CHECK(w == im.width);
+      CHECK(h == im.height);
+      CHECK(orientation == (o == 0 ? 1 : o));
+      std::remove(path.c_str());
+    }
+  // A broken EXIF segment (cut short, an IFD offset past its end, an orientation of 9) is no
+  // orientation, never a crash.
+  const std::string good = jpeg_with_orientation(6, true);
+  std::string past = good;
+  past[2 + 4 + 6 + 4] = char(0x7F);  // IFD0 offset 0x7F: past the segment
+  std::string nine = good;
+  nine[2 + 4 + 6 + 8 + 2 + 12 + 8] = 9;
+  for (const std::string& bytes : {past, nine}) {
+    const Image im = Image::decode(bytes, "mem.jpg");
+    CHECK(im.width == 32);
+    CHECK(im.height == 16);
+  }
+  CHECK_THROWS_AS(Image::decode(good.substr(0, 30), "cut.jpg"), nn::IoError);
 }
 
 TEST_CASE("image paste, downscale, resize and contact sheet", "[render]") {

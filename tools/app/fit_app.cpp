@@ -355,14 +355,24 @@ std::vector<std::string> find_images(const FitJob& job, const std::vector<phd::K
     *note = dir + ": no image named like the keypoint frames; its " + std::to_string(all.size()) +
             " images taken in the order of their names, one per frame";
   }
+  int turned = 0, orientation = 1;  // frames with an EXIF orientation; the first one's
+  std::string first_turned;
   for (const std::string& p : images) {
     if (p.empty()) continue;
-    int w = 0, h = 0;
-    render::Image::info(p, &w, &h);
+    int w = 0, h = 0, o = 1;
+    render::Image::info(p, &w, &h, &o);
+    if (o != 1 && turned++ == 0) first_turned = p, orientation = o;
     if (w != job.K.width || h != job.K.height)
-      throw nn::IoError(p + ": the image is " + std::to_string(w) + "x" + std::to_string(h) + ", the camera says " +
-                        std::to_string(job.K.width) + "x" + std::to_string(job.K.height));
+      throw nn::IoError(p + ": the image is " + std::to_string(w) + "x" + std::to_string(h) + (o >= 5 ? " as shown" : "") +
+                        ", the camera says " + std::to_string(job.K.width) + "x" + std::to_string(job.K.height) +
+                        (o != 1 ? " (its EXIF orientation " + std::to_string(o) + " is applied, as OpenCV and image viewers do)" : ""));
   }
+  if (turned > 0)
+    *note += (note->empty() ? "" : "; ") + first_turned + (turned > 1 ? " and " + std::to_string(turned - 1) + " more frames" : "") +
+             ": EXIF orientation " + std::to_string(orientation) +
+             (orientation >= 5 ? " (stored turned by 90 degrees)" : " (stored turned or mirrored)") +
+             ", applied as OpenCV and image viewers do: the overlays show the picture upright, as a detector reading it with OpenCV "
+             "saw it (keypoints from one that read the stored pixels land beside the body)";
   return images;
 }
 
