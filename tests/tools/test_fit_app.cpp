@@ -510,7 +510,7 @@ TEST_CASE("phd_fit on a video that never shows the whole body falls back to the 
   for (size_t f = 0; f < 3; ++f) CHECK(res.at("frames")[f].at("ok").as_bool());
 }
 
-TEST_CASE("phd_fit warns when many keypoints lie outside the camera's image", "[app]") {
+TEST_CASE("phd_fit warns when many keypoints lie outside the camera's image, or all in its top-left quarter", "[app]") {
   // The demo's 960 x 540 keypoints (the person at x 445-490 px) with a smaller portrait
   // camera: every keypoint lies right of its 300 px width.
   const std::string cam = kRoot + "/portrait_camera.json";
@@ -527,6 +527,18 @@ TEST_CASE("phd_fit warns when many keypoints lie outside the camera's image", "[
   CHECK_THAT(all, Catch::Contains("confident keypoints lie outside the camera's 300x400 image") && Catch::Contains("far beyond it"));
   const json::Value res = json::Value::parse(nn::read_file(kRoot + "/portrait_out/results.json"));
   CHECK_THAT(res.at("keypoints").at("outside_image").as_string(), Catch::Contains("300x400"));
+  // A camera of twice the size (the keypoints detected on a half-size copy, read as the full
+  // frames' pixels): every keypoint in its top-left quarter.
+  const std::string big = kRoot + "/double_camera.json";
+  nn::write_file_atomic(big, "{\"width\": 1920, \"height\": 1080, \"fx\": 1486, \"fy\": 1486, \"cx\": 959.5, \"cy\": 539.5}");
+  std::vector<std::string> d = base_args("double", frames_dir("double"));
+  set_arg(d, "--camera", big);
+  const app::FitResult rd = app::fit_app(d, true);
+  REQUIRE(rd.code == 0);
+  std::string double_warnings;
+  for (const std::string& w : rd.warnings) double_warnings += w + "\n";
+  CHECK_THAT(double_warnings, Catch::Contains("lies in the top-left quarter of the camera's 1920x1080 image") &&
+                                  Catch::Contains("a downscaled copy of the frames (960x540 or smaller)"));
   // The demo's own camera: no such warning.
   std::vector<std::string> b = base_args("landscape", frames_dir("landscape"));
   REQUIRE(app::fit_app(b, true).code == 0);

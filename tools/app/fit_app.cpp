@@ -407,7 +407,8 @@ phd::Keypoints2D read_calibration(const FitJob& job, phd::KeypointFormat video) 
 // the edge cut off). When more than 1 in 50 of the confident ones lie beyond it by more than
 // 2 % of its side, the camera may not be this video's (a portrait video with a landscape
 // camera, say: the principal point is then elsewhere too, and the fit puts the body metres
-// from where the video shows it), or limbs are out of view: a warning (returned). Never an
+// from where the video shows it), or limbs are out of view: a warning (returned). So is
+// every one of them in the image's top-left quarter (a downscaled copy's pixels). Never an
 // error: a crop's keypoints in the full image's coordinates are as real.
 std::string check_keypoints_in_image(const std::vector<phd::Keypoints2D>& frames, const smpl::Camera& K, const std::string& source) {
   int seen = 0, far = 0, beyond = 0;
@@ -429,8 +430,21 @@ std::string check_keypoints_in_image(const std::vector<phd::Keypoints2D>& frames
   };
   for (const phd::Keypoints2D& f : frames)
     for (const phd::Person& p : f.people) count(p.coco, smpl::kCocoKeypoints), count(p.feet, phd::kFeet);
-  if (seen < 10 || beyond * 50 <= seen) return "";
+  if (seen < 10) return "";
   char buf[400];
+  // Every one in the top-left quarter (or ninth, ...) of the image, over the whole video:
+  // detections on a downscaled copy of the frames, read as pixels of the full size, put the
+  // person where the overlay shows nobody and twice as far (or more) from the camera.
+  const double share = std::max((x_hi + 1) / K.width, (y_hi + 1) / K.height);  // of the image's side
+  if (beyond == 0 && share <= 0.5) {
+    std::snprintf(buf, sizeof buf,
+                  ": every one of the %d confident keypoints lies in the top-left quarter of the camera's %dx%d image (x up to %.0f, "
+                  "y up to %.0f px): were they detected on a downscaled copy of the frames (%dx%d or smaller)?",
+                  seen, K.width, K.height, x_hi, y_hi, K.width / 2, K.height / 2);
+    return source + buf +
+           " Then the camera is not theirs: scale them to its size, or give the copy's camera; the depths and positions are off if so";
+  }
+  if (beyond * 50 <= seen) return "";
   std::snprintf(buf, sizeof buf,
                 ": %d of the %d confident keypoints lie outside the camera's %dx%d image (they span x %.0f to %.0f, y %.0f to %.0f px)",
                 beyond, seen, K.width, K.height, x_lo, x_hi, y_lo, y_hi);
