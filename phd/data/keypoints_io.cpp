@@ -833,6 +833,36 @@ std::vector<Keypoints2D> read_keypoints(const std::string& path, KeypointFormat 
   return read_keypoint_sequence(path, format).frames;
 }
 
+std::vector<uint8_t> frame_number_gaps(const std::vector<Keypoints2D>& frames) {
+  std::vector<uint8_t> gaps(frames.size(), 0);
+  std::vector<long long> numbers;
+  for (const Keypoints2D& k : frames) {
+    const std::string& n = k.image;
+    const size_t end = n.find_last_of("0123456789");
+    if (end == std::string::npos) return gaps;
+    size_t begin = end;
+    while (begin > 0 && std::isdigit(static_cast<unsigned char>(n[begin - 1]))) --begin;
+    if (end + 1 - begin > 15) return gaps;
+    numbers.push_back(std::stoll(n.substr(begin, end + 1 - begin)));
+    if (numbers.size() > 1 && numbers.back() <= numbers[numbers.size() - 2]) return gaps;
+  }
+  if (numbers.size() < 3) return gaps;
+  std::vector<long long> steps;
+  for (size_t i = 1; i < numbers.size(); ++i) steps.push_back(numbers[i] - numbers[i - 1]);
+  std::vector<long long> sorted = steps;
+  std::sort(sorted.begin(), sorted.end());
+  long long step = sorted[0];
+  size_t best = 0;
+  for (size_t i = 0; i < sorted.size();) {  // the most common step (the smallest of equals)
+    size_t j = i;
+    while (j < sorted.size() && sorted[j] == sorted[i]) ++j;
+    if (j - i > best) best = j - i, step = sorted[i];
+    i = j;
+  }
+  for (size_t i = 0; i < steps.size(); ++i) gaps[i + 1] = steps[i] > step;
+  return gaps;
+}
+
 bool all_zero_confidence(const Keypoints2D& k) {
   for (int i = 0; i < smpl::kCocoKeypoints; ++i)
     if (k.coco[3 * i + 2] > 0) return false;

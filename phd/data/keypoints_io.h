@@ -30,6 +30,7 @@
 // what is wrong.
 #pragma once
 
+#include <cstdint>
 #include <string>
 #include <vector>
 
@@ -84,6 +85,13 @@ struct KeypointSequence {
 
 // Names in natural order: digit runs compare as numbers ("frame2" < "frame10"), the rest as text.
 bool natural_less(const std::string& a, const std::string& b);
+
+// Per frame: true where frames of the video are missing just before it. The frames' numbers
+// are the last digit run of their image names (cam01.0042 is 42); the video's step is the
+// most common difference between neighbours (1, or 5 for every fifth frame kept), and a
+// frame whose number lies more than one step past its predecessor's follows a gap. All
+// false when the names do not number the frames (a name without digits, numbers not rising).
+std::vector<uint8_t> frame_number_gaps(const std::vector<Keypoints2D>& frames);
 
 // A folder (every *.json in it, any case of the extension, hidden files and folders left out,
 // in the natural order of the names: frame_2 before frame_10)

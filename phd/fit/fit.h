@@ -145,6 +145,10 @@ struct FrameInput {
   smpl::Camera K;
   bool has_init = false;  // for InitSource::Given
   double init_pose[72];   // phi (camera axes) then theta
+  // Frames of the video are missing just before this one (its number jumps further than the
+  // video's step, phd::frame_number_gaps): the sequence stage starts a new segment here
+  // instead of smoothing across the gap as if the frames were neighbours.
+  bool gap_before = false;
 };
 
 struct FrameFit {

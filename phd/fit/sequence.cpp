@@ -305,14 +305,18 @@ SequenceFit SequenceFitter::refine(const std::vector<FrameInput>& frames, const 
   // filled like a skipped one; in a window it would make every frame's result NaN.
   std::vector<char> fitted(static_cast<size_t>(n));
   for (int i = 0; i < n; ++i) fitted[size_t(i)] = per_frame[size_t(i)].ok && fit_is_finite(per_frame[size_t(i)]);
-  // The segments [first, last] of fitted frames, split at cuts.
+  // The segments [first, last] of fitted frames, split at cuts and at gaps in the frame
+  // numbers (a gap before a skipped frame splits at the next fitted one).
   std::vector<std::pair<int, int>> segs;
   int prev = -1;
+  bool gap = false;
   for (int i = 0; i < n; ++i) {
+    gap = gap || frames[size_t(i)].gap_before;
     if (!fitted[size_t(i)]) continue;
-    if (prev < 0 || is_cut(frames[size_t(prev)], frames[size_t(i)], opt_.cut_fraction)) segs.push_back({i, i});
+    if (prev < 0 || gap || is_cut(frames[size_t(prev)], frames[size_t(i)], opt_.cut_fraction)) segs.push_back({i, i});
     segs.back().second = i;
     prev = i;
+    gap = false;
   }
   const std::vector<double> J0 = m_->shaped_joints(beta_.data(), int(beta_.size()));
   for (size_t s = 0; s < segs.size(); ++s) {

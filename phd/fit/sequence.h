@@ -17,7 +17,8 @@
 //
 // Segments: the usable frames (phd::has_usable_keypoints) in order; a cut (every keypoint
 // seen in two consecutive usable frames moved by more than cut_fraction of the person box
-// side) starts a new segment, and no smoothing crosses it. Skipped frames inside a
+// side) starts a new segment, and so does a gap in the frame numbers (FrameInput::gap_before):
+// no smoothing crosses either. Skipped frames inside a
 // segment are filled by interpolation (slerp of every joint rotation, the pelvis linearly),
 // then smoothed with the others without a data term; before the first or after the last
 // fitted frame of a segment (and between segments) the nearest fitted frame is held.

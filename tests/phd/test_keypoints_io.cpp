@@ -1085,3 +1085,30 @@ TEST_CASE("the real Pose2Sim calibration gives each camera's intrinsics", "[io][
     CHECK(K.height == J.height);
   }
 }
+
+TEST_CASE("gaps in the frame numbers are found from the image names, at the video's own step", "[io][keypoints]") {
+  struct Row {
+    std::vector<std::string> names;
+    std::vector<int> gaps;  // the frames after a gap
+  };
+  const Row rows[] = {
+      {{"f0001", "f0002", "f0003", "f0004"}, {}},  // consecutive
+      {{"cam01.0020", "cam01.0021", "cam01.0022", "cam01.0040", "cam01.0041", "cam01.0042"}, {3}},
+      {{"frame_0001", "frame_0005", "frame_0009", "frame_0013"}, {}},  // every fourth frame kept: the step is 4
+      {{"frame_0001", "frame_0005", "frame_0009", "frame_0021", "frame_0025"}, {3}},
+      {{"000000", "000001", "000003", "000004", "000005"}, {2}},  // one frame left out
+      {{"a", "b", "c"}, {}},                                      // no numbers
+      {{"f3", "f2", "f5"}, {}},                                   // not rising
+      {{"f1", "f9"}, {}},                                         // too few to tell a step
+  };
+  for (const Row& row : rows) {
+    std::vector<Keypoints2D> frames(row.names.size());
+    for (size_t i = 0; i < frames.size(); ++i) frames[i].image = row.names[i];
+    const std::vector<uint8_t> g = frame_number_gaps(frames);
+    REQUIRE(g.size() == frames.size());
+    for (size_t i = 0; i < g.size(); ++i) {
+      INFO(row.names[0] << ".. frame " << i);
+      CHECK(bool(g[i]) == (std::find(row.gaps.begin(), row.gaps.end(), int(i)) != row.gaps.end()));
+    }
+  }
+}

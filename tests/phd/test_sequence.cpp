@@ -269,6 +269,27 @@ TEST_CASE("a cut starts a new segment; frames outside any fitted frame hold the 
   CHECK(std::memcmp(r.frames[0].pose, r.frames[1].pose, sizeof r.frames[0].pose) == 0);  // held, not smoothed
 }
 
+TEST_CASE("a gap in the frame numbers starts a new segment, also when the frame after it is skipped", "[sequence]") {
+  const std::vector<double> beta(10, 0.0);
+  std::vector<FrameInput> in = inputs(smooth_sequence(beta));
+  in.resize(16);
+  in[6].gap_before = true;                                  // frames missing between 5 and 6
+  in[11].gap_before = true;                                 // and between 10 and 11, where 11 is skipped
+  for (int k = 0; k < 17; ++k) in[11].coco[k * 3 + 2] = 0;  // so the segment starts at 12
+  SequenceOptions so;
+  so.iterations = 5;
+  const SequenceFitter sf(model(), nullptr, beta, per_frame_options(), so);
+  nn::ThreadLimit one(1);
+  const SequenceFit r = sf.fit(in);
+  for (int f = 0; f < 16; ++f) {
+    INFO("frame " << f);
+    CHECK(r.segment[size_t(f)] == (f < 6 ? 0 : f < 12 ? 1 : 2));
+  }
+  // Without the gaps: one segment.
+  for (FrameInput& x : in) x.gap_before = false;
+  for (int s : sf.fit(in).segment) CHECK(s == 0);
+}
+
 TEST_CASE("the sequence options are checked in one place, naming the setting", "[sequence]") {
   auto message = [](SequenceOptions so) -> std::string {
     try {

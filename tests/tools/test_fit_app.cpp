@@ -725,3 +725,22 @@ TEST_CASE("phd_fit fits every shared real detector file as a user would", "[app]
   // The overlay was drawn on the real frame (OpenPose's <image>_keypoints.json naming).
   CHECK(nn::file_exists(kRoot + "/real_case/overlays/im1010.png"));
 }
+
+TEST_CASE("phd_fit starts a new sequence segment after a gap in the frame numbers and says so", "[app]") {
+  // Frames 0-4 and 40-47 of the demo: too few to fill the gap with empty frames (13 files over
+  // 48 numbers), so frame 40 follows frame 4 and is no neighbour of it.
+  const std::string d = kRoot + "/gap_frames";
+  nn::make_dirs(d);
+  for (int i : {0, 1, 2, 3, 4, 40, 41, 42, 43, 44, 45, 46, 47}) {
+    char name[32];
+    std::snprintf(name, sizeof name, "/%06d.json", i);
+    nn::write_file_atomic(d + name, nn::read_file(demo_frame(i)));
+  }
+  std::vector<std::string> a = base_args("gap", d);
+  const app::FitResult r = app::fit_app(a, true);
+  REQUIRE(r.code == 0);
+  const json::Value res = json::Value::parse(nn::read_file(kRoot + "/gap_out/results.json"));
+  CHECK(res.at("keypoints").at("frame_number_gaps").as_number() == 1);
+  CHECK(res.at("sequence_segments").as_number() == 2);
+  CHECK(res.at("frames").size() == 13);
+}

@@ -611,6 +611,8 @@ struct FitRun {
   std::vector<uint8_t> interpolated;  // per frame: filled in by the sequence stage, not fitted
   std::vector<uint32_t> flags;        // per frame (phd/fit/judge.h)
   double sequence_seconds = -1;       // the sequence stage's time (-1: per-frame fitting)
+  int segments = 0;                   // the sequence stage's (a cut or a gap in the frame numbers starts one)
+  int gaps = 0;                       // frames after a gap in the frame numbers
   phd::FitTiming timing;
   // Per fitted frame: the 45 joints in camera coordinates (the tail of the prior's points; the
   // 238 surface points before them are not kept: 5.7 KB a frame, 600 MB over an hour of video).
@@ -619,15 +621,18 @@ struct FitRun {
 
 FitRun fit_frames(const FitJob& job, const FitInputs& in, const std::vector<double>& beta, bool quiet) {
   std::vector<phd::FrameInput> frames(in.kps.size());
+  const std::vector<uint8_t> gaps = phd::frame_number_gaps(in.kps);
+  FitRun run;
   for (size_t i = 0; i < in.kps.size(); ++i) {
     std::copy(in.kps[i].coco, in.kps[i].coco + 51, frames[i].coco);
     frames[i].K = job.K;
+    frames[i].gap_before = gaps[i];
+    run.gaps += gaps[i];
     if (!in.init.empty()) {
       frames[i].has_init = true;
       std::copy(in.init[i].begin(), in.init[i].end(), frames[i].init_pose);
     }
   }
-  FitRun run;
   std::unique_ptr<nn::ProgressBar> bar;
   if (!quiet) bar.reset(new nn::ProgressBar("fitting", long(frames.size()), "frames"));
   const auto progress = [&](int done, int) {
@@ -650,6 +655,7 @@ FitRun fit_frames(const FitJob& job, const FitInputs& in, const std::vector<doub
     run.fits = std::move(sq.frames);
     run.interpolated = std::move(sq.interpolated);
     run.sequence_seconds = sq.seconds;
+    for (int s : sq.segment) run.segments = std::max(run.segments, s + 1);
   } else {
     run.fits = phd::Fitter(in.model, in.prior.get(), beta, job.fit).fit(frames, &run.timing, progress);
     if (bar) bar->finish();
@@ -793,7 +799,9 @@ json::Value results_json(const FitJob& job, const FitInputs& in, const FitShape&
   kp.set("outside_image", in.image_note);  // "": the confident keypoints lie in the camera's image
   kp.set("subject_chosen_in_frame", in.track.first);
   kp.set("subject_lost_frames", in.track.lost_frames);
+  kp.set("frame_number_gaps", run.gaps);  // frames after missing frame numbers: no smoothing across
   results.set("keypoints", kp);
+  if (run.sequence_seconds >= 0) results.set("sequence_segments", run.segments);
   json::Value counts = json::Value::object();
   const std::vector<int> n = flag_counts(run.flags);
   for (int b = 0; b < phd::kFrameFlagCount; ++b) counts.set(phd::flag_name(b), n[size_t(b)]);
@@ -1003,6 +1011,11 @@ void print_summary(const FitJob& job, const FitResult& res, const FitRun& run, c
     for (uint8_t x : run.interpolated) filled += x;
     std::printf("phd_fit: sequence stage %.1f s (smoothed over time; %d frames interpolated; --per-frame to fit each frame alone)\n",
                 run.sequence_seconds, filled);
+    if (run.segments > 1 || run.gaps > 0)
+      std::printf(
+          "phd_fit: sequence stage in %d segment%s, none smoothed across another (gaps in the frame numbers: %d; a cut "
+          "also starts one)\n",
+          run.segments, run.segments == 1 ? "" : "s", run.gaps);
   }
   const std::string flagged = flag_summary(run.flags);
   std::printf("phd_fit: frames flagged: %s\n", flagged.empty() ? "none" : flagged.c_str());
