@@ -104,14 +104,19 @@ void finish_frame(FrameFit& r, const float* d, const smpl::Mat3& R_ref, const fl
     r.transl[c] = r.pelvis[c] - J0[c];
   }
   std::copy(init.begin(), init.end(), r.init_pose);
-  double e = 0, cs = 0;
+  double e = 0, cs = 0, worst = -1, worst_c = 0;
+  int seen = 0;
   for (int k = 0; k < smpl::kCocoKeypoints; ++k) {
     const double c = conf[k];
     if (c <= 0) continue;
-    e += c * std::hypot(uv[k * 2] - obs[k * 2], uv[k * 2 + 1] - obs[k * 2 + 1]);
+    const double ek = std::hypot(uv[k * 2] - obs[k * 2], uv[k * 2 + 1] - obs[k * 2 + 1]);
+    e += c * ek;
     cs += c;
+    ++seen;
+    if (ek > worst) worst = ek, worst_c = c;
   }
   r.reprojection_px = cs > 0 ? e / cs : 0;
+  r.reprojection_trimmed_px = seen >= 8 ? (e - worst_c * worst) / (cs - worst_c) : r.reprojection_px;
 }
 
 Fitter::Fitter(const smpl::BodyModel& model, const PointPrior* prior, std::vector<double> beta, FitOptions opt)

@@ -160,6 +160,11 @@ struct FrameFit {
   // Final terms: the mean confidence-weighted keypoint error (pixels) over all keypoints,
   // the data term as optimised, and the last L_p and L_a (0 without the prior).
   double reprojection_px = 0, data = 0, point_loss = 0, angle_loss = 0;
+  // The same mean without the keypoint of the largest error when at least 8 are seen: one
+  // wrong detection (a bystander's nose, a point at the image edge), which the robust data
+  // term lets go, moves reprojection_px by tens of pixels on a body that fits the rest.
+  // phd/fit/judge.h flags high_reprojection by this one.
+  double reprojection_trimmed_px = 0;
   int hypothesis = 0;  // the hypothesis kept (FitOptions::hypotheses)
 };
 

@@ -68,7 +68,7 @@ std::vector<uint32_t> judge_frames(const std::vector<FrameFit>& fits, const std:
     }
     usable[i] = true;
     const double extent = i < evidence.size() && evidence[i].coco ? keypoint_extent(evidence[i].coco) : 0;
-    if (f.reprojection_px > std::max(opt.reprojection_min_px, opt.reprojection_share * extent)) flags[i] |= kHighReprojection;
+    if (f.reprojection_trimmed_px > std::max(opt.reprojection_min_px, opt.reprojection_share * extent)) flags[i] |= kHighReprojection;
     if (z < opt.min_depth_m) flags[i] |= kImplausibleDepth;
     if (extent > 0 && extent < opt.min_extent_px) flags[i] |= kImplausibleDepth;
     if (extent > 0 && height_m > 0) {

@@ -4,7 +4,10 @@
 //   skipped            not fitted: no person, or fewer than 2 usable keypoints
 //   subject_lost       people in the frame, none of them the tracked subject (phd/data/track.h)
 //   non_finite         a parameter or joint of the fit is NaN or infinite
-//   high_reprojection  the mean confidence-weighted keypoint error exceeds
+//   high_reprojection  the mean confidence-weighted keypoint error, without the one keypoint
+//                      of the largest error when 8 or more are seen (FrameFit::
+//                      reprojection_trimmed_px: one wrong detection does not flag a body that
+//                      fits the rest), exceeds
 //                      max(reprojection_min_px, reprojection_share x the keypoints' extent)
 //   implausible_depth  the pelvis depth z lies outside [depth_low, depth_high] x f H / e
 //                      (f the focal length, H the subject's height, e the keypoints' extent

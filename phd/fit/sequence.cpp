@@ -51,7 +51,7 @@ void interpolate(const FrameFit& a, const FrameFit& b, double t, const double* J
     r.transl[c] = r.pelvis[c] - J0[c];
   }
   std::copy(r.pose, r.pose + kPoseDims, r.init_pose);
-  r.reprojection_px = r.data = r.point_loss = r.angle_loss = 0;
+  r.reprojection_px = r.reprojection_trimmed_px = r.data = r.point_loss = r.angle_loss = 0;
 }
 
 // Charbonnier penalties per row of a [rows, 3] (or [rows, 1]) acceleration: sqrt(|a|^2 + eps^2) - eps.

@@ -203,6 +203,13 @@ TEST_CASE("one keypoint 500 px off moves the pelvis far with the plain term, not
                 moved(off[i], ref[i]), ref[i].reprojection_px);
     CHECK(moved(on[i], ref[i]) < 0.1);
     mean_off += moved(off[i], ref[i]) / double(clean.size());
+    // The robust fit lets the nose go: its mean keypoint error carries the 500 px, the
+    // trimmed mean (what high_reprojection judges) is the clean fit's, within a few pixels.
+    INFO("frame " << i << ": " << on[i].reprojection_px << " px, trimmed " << on[i].reprojection_trimmed_px << " px, clean "
+                  << ref[i].reprojection_trimmed_px << " px");
+    CHECK(on[i].reprojection_px > 15);
+    CHECK(on[i].reprojection_trimmed_px < ref[i].reprojection_trimmed_px + 3);
+    CHECK(ref[i].reprojection_trimmed_px <= ref[i].reprojection_px);
   }
   CHECK(mean_off > 0.3);
 }

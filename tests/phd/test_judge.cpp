@@ -25,7 +25,7 @@ struct Frame {
     for (double& v : fit.pose) v = 0;
     for (int d = 0; d < 3; ++d) fit.transl[d] = 0;
     fit.pelvis[0] = 0, fit.pelvis[1] = 0.05, fit.pelvis[2] = z;
-    fit.reprojection_px = 4;
+    fit.reprojection_px = fit.reprojection_trimmed_px = 4;
   }
 };
 }  // namespace
@@ -43,7 +43,10 @@ TEST_CASE("every frame is judged: one row per flag", "[fit][judge]") {
       {"skipped", [](Frame& f, FrameEvidence&) { f.fit.ok = false; }, kSkipped},
       {"subject lost", [](Frame& f, FrameEvidence& e) { f.fit.ok = false, e.subject_lost = true; }, kSkipped | kSubjectLost},
       {"non-finite", [](Frame& f, FrameEvidence&) { f.fit.pose[7] = NAN; }, kNonFinite},
-      {"high reprojection", [](Frame& f, FrameEvidence&) { f.fit.reprojection_px = 19753; }, kHighReprojection},
+      {"high reprojection", [](Frame& f, FrameEvidence&) { f.fit.reprojection_px = f.fit.reprojection_trimmed_px = 19753; },
+       kHighReprojection},
+      // One keypoint 500 px off that the robust term let go: the mean is high, the rest fits.
+      {"one wrong keypoint", [](Frame& f, FrameEvidence&) { f.fit.reprojection_px = 40; }, 0},
       {"too close (0.18 m, the leaning-back Human3.6M case)", [](Frame& f, FrameEvidence&) { f.fit.pelvis[2] = 0.18; }, kImplausibleDepth},
       {"too far for its size", [](Frame& f, FrameEvidence&) { f.fit.pelvis[2] = 12; }, kImplausibleDepth},
       {"behind the camera", [](Frame& f, FrameEvidence&) { f.fit.pelvis[2] = -3; }, kImplausibleDepth | kOutsideView},

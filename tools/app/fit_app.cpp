@@ -719,6 +719,7 @@ json::Value frame_json(const phd::Keypoints2D& kp, const phd::FrameFit& r, uint3
   }
   json::Value l = json::Value::object();
   l.set("reprojection_px", r.reprojection_px);
+  l.set("reprojection_trimmed_px", r.reprojection_trimmed_px);  // without the worst keypoint: what high_reprojection judges
   l.set("data", r.data);
   l.set("point", r.point_loss);
   l.set("angle", r.angle_loss);
