@@ -14,6 +14,12 @@
 //            indices 0-16 in COCO order, 17 neck, 18 head top, 19-24 the feet.
 //   coco18   OpenPose COCO-18 (--model_pose COCO): 54 numbers.
 //   halpe26  AlphaPose Halpe-26: COCO-17, head, neck, hip, then the feet (78 numbers).
+//   wholebody133  COCO-WholeBody (mmpose wholebody models, RTMPose / RTMW, DWPose, rtmlib): 0-16
+//            COCO-17, 17-22 the feet (left big toe, small toe, heel, then right), 23-90 the
+//            face, 91-132 the hands (399 numbers; face and hands are not read).
+//   halpe136 AlphaPose Halpe full body (halpe_136): 0-25 as Halpe-26, 26-93 the face, 94-135
+//            the hands (408 numbers; face and hands are not read).
+//   Each of these in any of the containers above (mmpose 0.x / 1.x, COCO results, AlphaPose).
 // Under `auto` the layout follows from the content (the count of numbers, the keys) and,
 // for the two 75-number layouts, from the geometry: BODY_25's index 1 is the neck between
 // the shoulders (2, 5), BODY_25B's an eye by the nose (and, for an upper body, BODY_25B's
@@ -43,7 +49,7 @@ namespace phd {
 constexpr int kFeet = 6;            // big toe, small toe, heel; left then right (smpl::kExtraNames[5..10])
 constexpr int kFirstFootExtra = 5;  // the feet's first index among the body model's 21 vertex keypoints
 
-enum class KeypointFormat { Auto, Coco17, Body25, Body25B, Coco18, Halpe26 };
+enum class KeypointFormat { Auto, Coco17, Body25, Body25B, Coco18, Halpe26, WholeBody133, Halpe136 };
 const char* format_name(KeypointFormat f);          // "coco17", "body25", ...
 KeypointFormat parse_format(const std::string& s);  // throws std::invalid_argument naming the choices
 

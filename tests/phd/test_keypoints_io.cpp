@@ -94,6 +94,50 @@ std::string halpe26(const Body& b) {
   for (int i : foot) v.push_back(P(b.feet + 3 * i));
   return xyc_list(v);
 }
+// The whole-body layouts: the body and feet, then face and hands (points far from the body,
+// some unseen, so that reading one as a body point would show).
+std::vector<std::array<float, 3>> face_and_hands(int count) {
+  std::vector<std::array<float, 3>> v;
+  for (int i = 0; i < count; ++i) v.push_back({3000.f + float(i), 3000.f, i % 3 == 0 ? 0.f : 0.7f});
+  return v;
+}
+std::vector<std::array<float, 3>> wholebody133_points(const Body& b) {
+  std::vector<std::array<float, 3>> v;
+  for (int i = 0; i < 17; ++i) v.push_back(P(b.c(i)));
+  for (int i = 0; i < 6; ++i) v.push_back(P(b.feet + 3 * i));  // LBigToe, LSmallToe, LHeel, RBigToe, RSmallToe, RHeel
+  for (const auto& p : face_and_hands(68 + 42)) v.push_back(p);
+  return v;
+}
+std::string wholebody133(const Body& b) { return xyc_list(wholebody133_points(b)); }
+std::string halpe136(const Body& b) {
+  std::vector<std::array<float, 3>> v;
+  for (int i = 0; i < 17; ++i) v.push_back(P(b.c(i)));
+  v.push_back({b.c(0)[0], b.c(0)[1] - 40, 0.9f});
+  v.push_back(mid(b.c(5), b.c(6)));
+  v.push_back(mid(b.c(11), b.c(12)));
+  const int foot[6] = {0, 3, 1, 4, 2, 5};  // LBigToe, RBigToe, LSmallToe, RSmallToe, LHeel, RHeel
+  for (int i : foot) v.push_back(P(b.feet + 3 * i));
+  for (const auto& p : face_and_hands(68 + 42)) v.push_back(p);
+  return xyc_list(v);
+}
+// mmpose >= 1.0 with a wholebody model (RTMW, DWPose): [x, y] pairs and keypoint_scores.
+std::string mmpose1_wholebody(const Body& b) {
+  std::string kp, sc;
+  const std::vector<std::array<float, 3>> v = wholebody133_points(b);
+  for (size_t k = 0; k < v.size(); ++k) {
+    kp += (k ? ", " : "") + std::string("[") + std::to_string(v[k][0]) + ", " + std::to_string(v[k][1]) + "]";
+    sc += (k ? ", " : "") + std::to_string(v[k][2]);
+  }
+  return "{\"meta_info\": {\"dataset_name\": \"coco_wholebody\"}, \"instance_info\": [{\"keypoints\": [" + kp +
+         "], \"keypoint_scores\": [" + sc + "], \"bbox\": [[400, 150, 600, 800]], \"bbox_score\": 0.97}]}";
+}
+// AlphaPose's results with the halpe136 model: "box" x, y, w, h, "idx", a score near 3.
+std::string alphapose136(const Body& b) {
+  return "[{\"image_id\": \"0.jpg\", \"category_id\": 1, \"keypoints\": " + halpe136(b) +
+         ", \"score\": 2.9, \"box\": [400, 150, 200, 650], \"idx\": 1}, {\"image_id\": \"1.jpg\", \"category_id\": 1, "
+         "\"keypoints\": " +
+         halpe136(b) + ", \"score\": 2.8, \"box\": [400, 150, 200, 650], \"idx\": 1}]";
+}
 std::string coco17(const Body& b) {
   std::vector<std::array<float, 3>> v;
   for (int i = 0; i < 17; ++i) v.push_back(P(b.c(i)));
@@ -150,6 +194,16 @@ TEST_CASE("every detector layout is read into COCO-17, by content", "[io][keypoi
       {"mmpose1.json", mmpose1(b, false), KeypointFormat::Coco17, 1, false},
       {"mmpose1_video.json", mmpose1(b, true), KeypointFormat::Coco17, 2, false},
       {"results.json", coco_results(b), KeypointFormat::Coco17, 2, false},
+      {"wholebody133_mmpose1.json", mmpose1_wholebody(b), KeypointFormat::WholeBody133, 1, true},
+      {"wholebody133_mmpose0.json", "[{\"keypoints\": " + wholebody133(b) + ", \"bbox\": [400, 150, 200, 650], \"score\": 0.9}]",
+       KeypointFormat::WholeBody133, 1, true},
+      {"wholebody133_results.json",
+       "[{\"image_id\": 3, \"keypoints\": " + wholebody133(b) + ", \"score\": 0.9}, {\"image_id\": 4, \"keypoints\": " + wholebody133(b) +
+           ", \"score\": 0.9}]",
+       KeypointFormat::WholeBody133, 2, true},
+      {"wholebody133_openpose.json", openpose({wholebody133(b)}), KeypointFormat::WholeBody133, 1, true},
+      {"halpe136_alphapose.json", alphapose136(b), KeypointFormat::Halpe136, 2, true},
+      {"halpe136_one.json", "{\"keypoints\": " + halpe136(b) + "}", KeypointFormat::Halpe136, 1, true},
   };
   for (const Row& r : rows) {
     INFO(r.name);
@@ -159,7 +213,14 @@ TEST_CASE("every detector layout is read into COCO-17, by content", "[io][keypoi
     for (const Keypoints2D& k : s.frames) {
       check_coco(k, b);
       for (int i = 0; i < 6; ++i) CHECK(k.feet[3 * i + 2] == (r.feet ? Approx(0.8f) : Approx(0.f)));
-      if (r.feet) CHECK(k.feet[3 * 2] == Approx(b.feet[3 * 2]));  // left heel
+      // Each foot point where the body model's keypoints are (smpl::kExtraNames[5..10]): left
+      // big toe, small toe, heel, then the right ones; the left foot on the left ankle's side.
+      if (r.feet)
+        for (int i = 0; i < 18; ++i) {
+          INFO("foot value " << i);
+          CHECK(k.feet[i] == Approx(b.feet[i]).margin(1e-3));
+        }
+      if (r.feet) CHECK((k.feet[0] - k.coco[3 * 16]) * (k.coco[3 * 15] - k.coco[3 * 16]) > 0);
     }
   }
   // Many images in one file: frames by image name (natural order), the best person of each.
@@ -176,7 +237,12 @@ TEST_CASE("every detector layout is read into COCO-17, by content", "[io][keypoi
   CHECK_THROWS_WITH(read_keypoint_sequence("build/test_kp/coco18.json", KeypointFormat::Body25),
                     Catch::Contains("coco18.json") && Catch::Contains("needs 75 numbers"));
   CHECK(parse_format("body25b") == KeypointFormat::Body25B);
-  CHECK_THROWS_WITH(parse_format("body21"), Catch::Contains("auto, coco17, body25, body25b, coco18, halpe26"));
+  CHECK_THROWS_WITH(parse_format("body21"), Catch::Contains("auto, coco17, body25, body25b, coco18, halpe26, wholebody133, halpe136"));
+  CHECK(parse_format("wholebody133") == KeypointFormat::WholeBody133);
+  CHECK(parse_format("halpe136") == KeypointFormat::Halpe136);
+  CHECK(read_keypoint_sequence("build/test_kp/halpe136_one.json", KeypointFormat::Halpe136).format == KeypointFormat::Halpe136);
+  CHECK_THROWS_WITH(read_keypoint_sequence("build/test_kp/halpe136_one.json", KeypointFormat::WholeBody133),
+                    Catch::Contains("needs 399 numbers"));
 }
 
 TEST_CASE("BODY_25 and BODY_25B are told apart by geometry, per folder", "[io][keypoints]") {
@@ -902,6 +968,7 @@ TEST_CASE("bad keypoint, camera and subject files give one clear message each", 
   const Row keypoint_rows[] = {
       {"malformed.json", "[{\"keypoints\": [1, 2,", "malformed JSON"},
       {"count.json", "[" + coco_person(1, 0, 16) + "]", "has 48 numbers (16 keypoints); expected 51 (COCO-17)"},
+      {"count134.json", "[" + coco_person(1, 0, 134) + "]", "399 (COCO-WholeBody, 133 keypoints) or 408 (Halpe-136)"},
       {"count3.json", "[{\"keypoints\": [1, 2, 0.5, 3]}]", "not a multiple of 3"},
       {"nan2.json", "[" + coco_person(1, 0).replace(coco_person(1, 0).find("0.000000"), 8, "NaN") + "]", "coordinate is non-finite (NaN)"},
       {"inf.json", "[" + coco_person(1, 0).replace(coco_person(1, 0).find("0.9"), 3, "Infinity") + "]", "score is non-finite (infinity)"},
