@@ -158,6 +158,8 @@ bool openpose_person(const std::string& path, const json::Value& o, int index, R
 }
 
 // A COCO-style person: {"keypoints": [51 or 78 numbers] | [[x, y]] with "keypoint_scores", "bbox", "score"}.
+// The box is corners under mmpose >= 1.0 (mmpose1, or keypoints as [x, y] pairs: its
+// inferencer writes a bare list of such people, "bbox": [[x0, y0, x1, y1]]), else x, y, w, h.
 bool coco_person(const std::string& path, const json::Value& o, int index, bool mmpose1, RawPerson& p) {
   const std::string what = "person " + std::to_string(index);
   if (o.is_null()) return false;  // as OpenPose's
@@ -170,7 +172,7 @@ bool coco_person(const std::string& path, const json::Value& o, int index, bool 
   if (kp->is_null() || (kp->is_array() && kp->size() == 0)) return false;
   const bool pairs = kp->is_array() && (*kp)[0].is_array();
   p.xyc = pairs ? pair_points(path, *kp, o.find("keypoint_scores"), what) : flat_points(path, *kp, what + " keypoints");
-  if (const json::Value* bb = o.find("bbox")) read_bbox(path, *bb, mmpose1, what, p);
+  if (const json::Value* bb = o.find("bbox")) read_bbox(path, *bb, mmpose1 || pairs, what, p);
   read_score(path, o, "score", what, p);
   if (std::isnan(p.score)) read_score(path, o, "bbox_score", what, p);
   p.index = index;
@@ -214,9 +216,9 @@ std::vector<RawImage> results_images(const std::string& path, const json::Value&
   return out;
 }
 
-// mmpose >= 1.0: {"instance_info": [instance...]} or, for a video, [{"frame_id", "instances"}].
-std::vector<RawImage> mmpose_images(const std::string& path, const json::Value& js) {
-  const json::Value& info = js.at("instance_info");
+// mmpose >= 1.0: {"instance_info": [instance...]} or, for a video, [{"frame_id", "instances"}]
+// (info: the array; its inferencer writes the video's array alone, without "instance_info").
+std::vector<RawImage> mmpose_images(const std::string& path, const json::Value& info) {
   if (!info.is_array()) bad(path, "\"instance_info\" is not an array");
   const bool video = info.size() > 0 && info[0].is_object() && info[0].find("frame_id");
   std::vector<RawImage> out;
@@ -237,7 +239,7 @@ std::vector<RawImage> mmpose_images(const std::string& path, const json::Value& 
   for (size_t f = 0; f < info.size(); ++f) {
     const json::Value& fr = info[f];
     if (!fr.is_object() || !fr.find("frame_id") || !fr.find("instances"))
-      bad(path, "instance_info entry " + std::to_string(f) + " needs \"frame_id\" and \"instances\"");
+      bad(path, "video frame entry " + std::to_string(f) + " needs \"frame_id\" and \"instances\"");
     RawImage im;
     im.name = image_key(path, fr.at("frame_id"));
     im.source = path + "#" + im.name;
@@ -260,7 +262,9 @@ std::vector<RawImage> raw_images(const std::string& text, const std::string& pat
     }
     return {im};
   }
-  if (js.is_object() && js.find("instance_info")) return mmpose_images(path, js);
+  if (js.is_object() && js.find("instance_info")) return mmpose_images(path, js.at("instance_info"));
+  if (js.is_array() && js.size() > 0 && js[0].is_object() && js[0].find("frame_id") && js[0].find("instances"))
+    return mmpose_images(path, js);  // MMPoseInferencer's video predictions
   if (js.is_array() && js.size() > 0 && js[0].is_object() && js[0].find("image_id")) return results_images(path, js);
   RawImage im{stem(path), path, {}};
   if (js.is_array()) {

@@ -6,7 +6,9 @@
 //            "bbox": [x, y, w, h], "score"}] (or one such object); mmpose >= 1.0 predictions
 //            {"instance_info": [{"keypoints": [[x, y]] x 17, "keypoint_scores": [17],
 //            "bbox": [[x0, y0, x1, y1]], "bbox_score"}]} and its video form
-//            {"instance_info": [{"frame_id", "instances": [...]}]}; COCO results
+//            {"instance_info": [{"frame_id", "instances": [...]}]}, and MMPoseInferencer's
+//            pred_out_dir files: the instances as a bare list per image, [{"frame_id",
+//            "instances"}] per video (boxes as corners wherever the keypoints are pairs); COCO results
 //            (Detectron2, AlphaPose --format coco): [{"image_id", "keypoints": [51], "score"}]
 //            for many images in one file.
 //   body25   OpenPose BODY_25: {"people": [{"pose_keypoints_2d": [x, y, c] x 25}]}.

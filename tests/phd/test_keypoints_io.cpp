@@ -148,7 +148,9 @@ std::string openpose(const std::vector<std::string>& people) {
   for (size_t i = 0; i < people.size(); ++i) s += (i ? ", " : "") + std::string("{\"pose_keypoints_2d\": ") + people[i] + "}";
   return s + "]}";
 }
-std::string mmpose1(const Body& b, bool video) {
+// mmpose >= 1.0: the demo's {"meta_info", "instance_info"}, or (bare) MMPoseInferencer's
+// pred_out_dir files: a list of instances per image, [{"frame_id", "instances"}] per video.
+std::string mmpose1(const Body& b, bool video, bool bare = false) {
   std::string kp, sc;
   for (int k = 0; k < 17; ++k) {
     kp += (k ? ", " : "") + std::string("[") + std::to_string(b.c(k)[0]) + ", " + std::to_string(b.c(k)[1]) + "]";
@@ -156,9 +158,10 @@ std::string mmpose1(const Body& b, bool video) {
   }
   const std::string inst =
       "{\"keypoints\": [" + kp + "], \"keypoint_scores\": [" + sc + "], \"bbox\": [[400, 150, 600, 800]], \"bbox_score\": 0.97}";
+  const std::string frames = "[{\"frame_id\": 2, \"instances\": [" + inst + "]}, {\"frame_id\": 1, \"instances\": [" + inst + "]}]";
+  if (bare) return video ? frames : "[" + inst + "]";
   if (!video) return "{\"meta_info\": {\"dataset_name\": \"coco\"}, \"instance_info\": [" + inst + "]}";
-  return "{\"meta_info\": {}, \"instance_info\": [{\"frame_id\": 2, \"instances\": [" + inst + "]}, {\"frame_id\": 1, \"instances\": [" +
-         inst + "]}]}";
+  return "{\"meta_info\": {}, \"instance_info\": " + frames + "}";
 }
 std::string coco_results(const Body& b) {
   const std::string k = coco17(b);
@@ -193,6 +196,8 @@ TEST_CASE("every detector layout is read into COCO-17, by content", "[io][keypoi
       {"halpe26.json", "[{\"image_id\": \"a.jpg\", \"keypoints\": " + halpe26(b) + ", \"score\": 2.5}]", KeypointFormat::Halpe26, 1, true},
       {"mmpose1.json", mmpose1(b, false), KeypointFormat::Coco17, 1, false},
       {"mmpose1_video.json", mmpose1(b, true), KeypointFormat::Coco17, 2, false},
+      {"mmpose1_inferencer.json", mmpose1(b, false, true), KeypointFormat::Coco17, 1, false},
+      {"mmpose1_inferencer_video.json", mmpose1(b, true, true), KeypointFormat::Coco17, 2, false},
       {"results.json", coco_results(b), KeypointFormat::Coco17, 2, false},
       {"wholebody133_mmpose1.json", mmpose1_wholebody(b), KeypointFormat::WholeBody133, 1, true},
       {"wholebody133_mmpose0.json", "[{\"keypoints\": " + wholebody133(b) + ", \"bbox\": [400, 150, 200, 650], \"score\": 0.9}]",
@@ -232,6 +237,15 @@ TEST_CASE("every detector layout is read into COCO-17, by content", "[io][keypoi
   const KeypointSequence vid = read_keypoint_sequence("build/test_kp/mmpose1_video.json");
   CHECK(vid.frames[0].image == "1");
   CHECK(vid.frames[0].bbox[2] == Approx(200));  // corners -> x, y, w, h
+  // MMPoseInferencer's files: the same corners, the same frames.
+  for (const char* name : {"build/test_kp/mmpose1_inferencer.json", "build/test_kp/mmpose1_inferencer_video.json"}) {
+    INFO(name);
+    const KeypointSequence inf = read_keypoint_sequence(name);
+    CHECK(inf.frames[0].has_bbox);
+    CHECK(inf.frames[0].bbox[2] == Approx(200));
+    CHECK(inf.frames[0].bbox[3] == Approx(650));
+  }
+  CHECK(read_keypoint_sequence("build/test_kp/mmpose1_inferencer_video.json").frames[0].image == "1");
   // The format can be forced; a count that does not fit it is an error naming the file.
   CHECK(read_keypoint_sequence("build/test_kp/body25.json", KeypointFormat::Body25B).format == KeypointFormat::Body25B);
   CHECK_THROWS_WITH(read_keypoint_sequence("build/test_kp/coco18.json", KeypointFormat::Body25),
