@@ -103,7 +103,9 @@ std::vector<float> flat_points(const std::string& path, const json::Value& arr, 
   return out;
 }
 
-// mmpose >= 1.0: "keypoints": [[x, y]] * n and "keypoint_scores": [n].
+// mmpose >= 1.0: "keypoints": [[x, y]] * n and "keypoint_scores": [n]. Without scores, a
+// point [x, y, score] (rtmlib's keypoints and scores stacked, as exporters write them) has its
+// score third; [x, y] alone is seen (confidence 1).
 std::vector<float> pair_points(const std::string& path, const json::Value& kp, const json::Value* scores, const std::string& what) {
   if (!kp.is_array()) bad(path, what + " \"keypoints\" is not an array");
   if (scores && (!scores->is_array() || scores->size() != kp.size()))
@@ -114,7 +116,8 @@ std::vector<float> pair_points(const std::string& path, const json::Value& kp, c
     if (!p.is_array() || p.size() < 2) bad(path, what + " keypoint " + std::to_string(i) + " is not [x, y]");
     out[3 * i] = float(number(path, p[0], what + " keypoint " + std::to_string(i) + " x"));
     out[3 * i + 1] = float(number(path, p[1], what + " keypoint " + std::to_string(i) + " y"));
-    const double c = scores ? number(path, (*scores)[i], what + " keypoint " + std::to_string(i) + " score") : 1.0;
+    const json::Value* sc = scores ? &(*scores)[i] : p.size() >= 3 ? &p[2] : nullptr;
+    const double c = sc ? number(path, *sc, what + " keypoint " + std::to_string(i) + " score") : 1.0;
     if (c < 0) bad(path, what + " keypoint " + std::to_string(i) + " has a negative score");
     out[3 * i + 2] = float(c);
   }

@@ -246,6 +246,16 @@ TEST_CASE("every detector layout is read into COCO-17, by content", "[io][keypoi
     CHECK(inf.frames[0].bbox[3] == Approx(650));
   }
   CHECK(read_keypoint_sequence("build/test_kp/mmpose1_inferencer_video.json").frames[0].image == "1");
+  // Nested [x, y, score] without "keypoint_scores": the third number is the confidence (a
+  // point not found, (0, 0) with 0, stays unseen rather than a confident point at the corner).
+  std::string triplets;
+  for (int k = 0; k < 17; ++k)
+    triplets += (k ? ", " : "") + std::string("[") + std::to_string(k == 13 ? 0.f : b.c(k)[0]) + ", " +
+                std::to_string(k == 13 ? 0.f : b.c(k)[1]) + ", " + (k == 13 ? "0" : "0.9") + "]";
+  const Keypoints2D tri = read_keypoints_file(write("triplets.json", "[{\"keypoints\": [" + triplets + "]}]"));
+  CHECK(tri.coco[3 * 0 + 2] == Approx(0.9f));
+  CHECK(tri.coco[3 * 13 + 2] == 0.f);
+  CHECK(tri.bbox[0] == Approx(b.c(10)[0]));
   // The format can be forced; a count that does not fit it is an error naming the file.
   CHECK(read_keypoint_sequence("build/test_kp/body25.json", KeypointFormat::Body25B).format == KeypointFormat::Body25B);
   CHECK_THROWS_WITH(read_keypoint_sequence("build/test_kp/coco18.json", KeypointFormat::Body25),
