@@ -125,12 +125,13 @@ std::vector<float> pair_points(const std::string& path, const json::Value& kp, c
 }
 
 // "bbox": [x, y, w, h] (xywh) or [[x0, y0, x1, y1]] / [x0, y0, x1, y1, score] (corners).
-void read_bbox(const std::string& path, const json::Value& bb, bool corners, const std::string& what, RawPerson& p) {
+void read_bbox(const std::string& path, const json::Value& bb, bool corners, const std::string& what, RawPerson& p,
+               const char* key = "bbox") {
   const json::Value& b = bb.is_array() && bb.size() == 1 && bb[0].is_array() ? bb[0] : bb;
   if (!b.is_array() || b.size() < 4)
-    bad(path, what + " \"bbox\" must be [x, y, w, h]" + (corners ? std::string(" or [[x0, y0, x1, y1]]") : ""));
+    bad(path, what + " \"" + key + "\" must be [x, y, w, h]" + (corners ? std::string(" or [[x0, y0, x1, y1]]") : ""));
   double v[4];
-  for (int i = 0; i < 4; ++i) v[i] = number(path, b[size_t(i)], what + " \"bbox\"");
+  for (int i = 0; i < 4; ++i) v[i] = number(path, b[size_t(i)], what + " \"" + key + "\"");
   if (corners) {
     v[2] -= v[0];
     v[3] -= v[1];
@@ -175,7 +176,10 @@ bool coco_person(const std::string& path, const json::Value& o, int index, bool 
   if (kp->is_null() || (kp->is_array() && kp->size() == 0)) return false;
   const bool pairs = kp->is_array() && (*kp)[0].is_array();
   p.xyc = pairs ? pair_points(path, *kp, o.find("keypoint_scores"), what) : flat_points(path, *kp, what + " keypoints");
-  if (const json::Value* bb = o.find("bbox")) read_bbox(path, *bb, mmpose1 || pairs, what, p);
+  if (const json::Value* bb = o.find("bbox"))
+    read_bbox(path, *bb, mmpose1 || pairs, what, p);
+  else if (const json::Value* box = o.find("box"))  // AlphaPose's results: x, y, w, h
+    read_bbox(path, *box, false, what, p, "box");
   read_score(path, o, "score", what, p);
   if (std::isnan(p.score)) read_score(path, o, "bbox_score", what, p);
   p.index = index;

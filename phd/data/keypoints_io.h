@@ -10,7 +10,7 @@
 //            pred_out_dir files: the instances as a bare list per image, [{"frame_id",
 //            "instances"}] per video (boxes as corners wherever the keypoints are pairs); COCO results
 //            (Detectron2, AlphaPose --format coco): [{"image_id", "keypoints": [51], "score"}]
-//            for many images in one file.
+//            for many images in one file (AlphaPose's "box": x, y, w, h, as the detector's box).
 //   body25   OpenPose BODY_25: {"people": [{"pose_keypoints_2d": [x, y, c] x 25}]}.
 //   body25b  OpenPose BODY_25B (Pose2Sim's default): the same file, 75 numbers, but
 //            indices 0-16 in COCO order, 17 neck, 18 head top, 19-24 the feet.

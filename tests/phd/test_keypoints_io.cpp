@@ -246,6 +246,12 @@ TEST_CASE("every detector layout is read into COCO-17, by content", "[io][keypoi
     CHECK(inf.frames[0].bbox[3] == Approx(650));
   }
   CHECK(read_keypoint_sequence("build/test_kp/mmpose1_inferencer_video.json").frames[0].image == "1");
+  // AlphaPose's "box" (x, y, w, h) is the detector's box.
+  const KeypointSequence ap = read_keypoint_sequence("build/test_kp/halpe136_alphapose.json");
+  CHECK(ap.frames[0].has_bbox);
+  CHECK(ap.frames[0].people[0].detector_bbox);
+  CHECK(ap.frames[0].bbox[1] == Approx(150));
+  CHECK(ap.frames[0].bbox[3] == Approx(650));
   // Nested [x, y, score] without "keypoint_scores": the third number is the confidence (a
   // point not found, (0, 0) with 0, stays unseen rather than a confident point at the corner).
   std::string triplets;
@@ -1005,6 +1011,7 @@ TEST_CASE("bad keypoint, camera and subject files give one clear message each", 
       {"camera_among.json", "{\"width\": 960, \"height\": 540, \"fx\": 1000}", "not a keypoint file: an object with none of"},
       {"empty_object.json", "{}", "not a keypoint file"},
       {"badbox.json", "[{\"keypoints\": " + coco17(Body()) + ", \"bbox\": [1, 2]}]", "\"bbox\" must be"},
+      {"badbox_alphapose.json", "[{\"image_id\": \"1.jpg\", \"keypoints\": " + coco17(Body()) + ", \"box\": [1, 2]}]", "\"box\" must be"},
       {"mixed.json", "[" + coco_person(1, 0) + ", {\"keypoints\": " + halpe26(Body()) + "}]", "one layout per video"},
       {"twoimages.json", coco_results(Body()), "holds 2 images where one frame was expected"},
   };
