@@ -89,6 +89,11 @@ double number(const std::string& path, const json::Value& v, const std::string& 
   return x;
 }
 
+// A point's number written as missing: NaN (Python's json.dump of a NumPy NaN) or null (the
+// exporters that keep to strict JSON). Such a point is absent (0, 0, confidence 0), as a NaN
+// is in a NumPy array; infinity stays an error (no exporter's way of saying "not found").
+bool missing_number(const json::Value& v) { return v.is_null() || (v.is_number() && std::isnan(v.as_number())); }
+
 // Flat [x, y, c] * n (a negative confidence is an error; confidences_to_shares scales the rest).
 std::vector<float> flat_points(const std::string& path, const json::Value& arr, const std::string& what) {
   if (!arr.is_array()) bad(path, what + " is not an array");
@@ -96,6 +101,10 @@ std::vector<float> flat_points(const std::string& path, const json::Value& arr, 
     bad(path, what + " has " + std::to_string(arr.size()) + " numbers, not a multiple of 3 ([x, y, score] per keypoint)");
   std::vector<float> out(arr.size());
   for (size_t i = 0; i < arr.size(); ++i) {
+    if (missing_number(arr[i - i % 3]) || missing_number(arr[i - i % 3 + 1]) || missing_number(arr[i - i % 3 + 2])) {
+      out[i] = 0;  // absent
+      continue;
+    }
     const double v = number(path, arr[i], what + ": keypoint " + std::to_string(i / 3) + (i % 3 == 2 ? " score" : " coordinate"));
     if (i % 3 == 2 && v < 0) bad(path, what + ": keypoint " + std::to_string(i / 3) + " has a negative score");
     out[i] = float(v);
@@ -114,9 +123,10 @@ std::vector<float> pair_points(const std::string& path, const json::Value& kp, c
   for (size_t i = 0; i < kp.size(); ++i) {
     const json::Value& p = kp[i];
     if (!p.is_array() || p.size() < 2) bad(path, what + " keypoint " + std::to_string(i) + " is not [x, y]");
+    const json::Value* sc = scores ? &(*scores)[i] : p.size() >= 3 ? &p[2] : nullptr;
+    if (missing_number(p[0]) || missing_number(p[1]) || (sc && missing_number(*sc))) continue;  // absent: 0, 0, 0
     out[3 * i] = float(number(path, p[0], what + " keypoint " + std::to_string(i) + " x"));
     out[3 * i + 1] = float(number(path, p[1], what + " keypoint " + std::to_string(i) + " y"));
-    const json::Value* sc = scores ? &(*scores)[i] : p.size() >= 3 ? &p[2] : nullptr;
     const double c = sc ? number(path, *sc, what + " keypoint " + std::to_string(i) + " score") : 1.0;
     if (c < 0) bad(path, what + " keypoint " + std::to_string(i) + " has a negative score");
     out[3 * i + 2] = float(c);

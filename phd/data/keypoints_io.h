@@ -34,7 +34,8 @@
 // [{}], an empty list, all confidences zero) is a frame without candidates, not an error;
 // so is each frame id a COCO results or mmpose video file leaves out when its ids are a
 // video's frame numbers (filled, named like the others, and said in the format note).
-// Coordinates are image pixels. Every malformed file is an IoError naming the file and
+// Coordinates are image pixels; a point with NaN or null for x, y or its score is absent
+// (confidence 0), as exporters write a point not found. Every malformed file is an IoError naming the file and
 // what is wrong.
 #pragma once
 

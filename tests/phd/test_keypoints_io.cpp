@@ -524,6 +524,36 @@ TEST_CASE("NumPy keypoint arrays are read: .npy and .npz, one person or several,
                     Catch::Contains("flags7.npy") && Catch::Contains("third column holds 7") && Catch::Contains("as floats"));
 }
 
+TEST_CASE("JSON points written as NaN or null are absent, as NaN is in NumPy arrays", "[io][keypoints]") {
+  const Body b;
+  std::string flat = coco17(b), pairs, scores;
+  for (int k = 0; k < 17; ++k) {
+    const bool gone = k == 13 || k == 14;  // the knees: NaN, null
+    const std::string x = k == 13 ? "NaN" : k == 14 ? "null" : std::to_string(b.c(k)[0]);
+    pairs += (k ? ", " : "") + std::string("[") + x + ", " + (gone ? x : std::to_string(b.c(k)[1])) + "]";
+    scores += (k ? ", " : "") + (k == 14 ? std::string("NaN") : std::to_string(b.c(k)[2]));
+  }
+  // Flat: the left knee's x NaN, the right knee's all null.
+  const std::string lx = std::to_string(b.c(13)[0]),
+                    r = std::to_string(b.c(14)[0]) + ", " + std::to_string(b.c(14)[1]) + ", " + std::to_string(b.c(14)[2]);
+  flat.replace(flat.find(lx), lx.size(), "NaN");
+  flat.replace(flat.find(r), r.size(), "null, null, null");
+  const Keypoints2D f = read_keypoints_file(write("nan_flat.json", "[{\"keypoints\": " + flat + ", \"score\": 0.9}]"));
+  const Keypoints2D m =
+      read_keypoints_file(write("nan_pairs.json", "[{\"keypoints\": [" + pairs + "], \"keypoint_scores\": [" + scores + "]}]"));
+  for (const Keypoints2D* k : {&f, &m}) {
+    INFO(k->source);
+    for (int c : {13, 14})
+      for (int d = 0; d < 3; ++d) CHECK(k->coco[3 * c + d] == 0.f);
+    CHECK(k->coco[3 * 15] == Approx(b.c(15)[0]));
+    CHECK(k->coco[3 * 15 + 2] == Approx(0.9f));
+  }
+  // A person with every point NaN is nobody; infinity is still an error.
+  std::string all;
+  for (int k = 0; k < 17; ++k) all += (k ? ", " : "") + std::string("NaN, NaN, NaN");
+  CHECK(read_keypoints_file(write("nan_all.json", "[{\"keypoints\": [" + all + "]}]")).people.empty());
+}
+
 TEST_CASE("NumPy points at (0, 0) without a confidence are undetected, not the image corner", "[io][keypoints]") {
   // Frame 0 has the left wrist (9) at (0, 0), frame 1 the whole second person: what a
   // detector writes for what it did not find. With a confidence beside it the confidence decides.
@@ -1000,7 +1030,6 @@ TEST_CASE("bad keypoint, camera and subject files give one clear message each", 
       {"count.json", "[" + coco_person(1, 0, 16) + "]", "has 48 numbers (16 keypoints); expected 51 (COCO-17)"},
       {"count134.json", "[" + coco_person(1, 0, 134) + "]", "399 (COCO-WholeBody, 133 keypoints) or 408 (Halpe-136)"},
       {"count3.json", "[{\"keypoints\": [1, 2, 0.5, 3]}]", "not a multiple of 3"},
-      {"nan2.json", "[" + coco_person(1, 0).replace(coco_person(1, 0).find("0.000000"), 8, "NaN") + "]", "coordinate is non-finite (NaN)"},
       {"inf.json", "[" + coco_person(1, 0).replace(coco_person(1, 0).find("0.9"), 3, "Infinity") + "]", "score is non-finite (infinity)"},
       {"beyond_float.json", "[" + coco_person(1, 0).replace(coco_person(1, 0).find("0.000000"), 8, "1e39") + "]",
        "coordinate is 1e+39, beyond any pixel coordinate"},

@@ -97,8 +97,9 @@ TEST_CASE("phd_fit reports every bad input clearly and writes nothing", "[app]")
   {
     std::string text = nn::read_file(demo_frame(1));
     const size_t p = text.find('[', text.find("keypoints"));
-    text = text.substr(0, p + 1) + "NaN" + text.substr(text.find(',', p));
-    cases.push_back({"NaN coordinate", base_args("nan", frames_dir("nan", text)), 1, {"000001.json", "non-finite"}});
+    // (NaN or null is a point not found, as exporters write it: absent, not an error.)
+    text = text.substr(0, p + 1) + "Infinity" + text.substr(text.find(',', p));
+    cases.push_back({"infinite coordinate", base_args("inf", frames_dir("inf", text)), 1, {"000001.json", "non-finite (infinity)"}});
   }
   {
     nn::write_file_atomic(kRoot + "/zero_focal.json", "{\"width\": 960, \"height\": 540, \"fx\": 0, \"fy\": 0, \"cx\": 480, \"cy\": 270}");
