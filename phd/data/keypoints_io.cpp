@@ -267,17 +267,36 @@ std::vector<RawImage> mmpose_images(const std::string& path, const json::Value& 
   return out;
 }
 
+// An OpenPose frame {"people": [...]}, the image name and source given.
+RawImage openpose_image(const json::Value& js, const std::string& name, const std::string& source) {
+  const json::Value& people = js.at("people");
+  if (!people.is_array()) bad(source, "\"people\" is not an array");
+  RawImage im{name, source, {}};
+  for (size_t i = 0; i < people.size(); ++i) {
+    RawPerson p;
+    if (openpose_person(source, people[i], int(i), p)) im.people.push_back(std::move(p));
+  }
+  return im;
+}
+
+// AlphaPose --format open's one file: an OpenPose frame per image, keyed by the image's name
+// ({"1.jpg": {"version": "AlphaPose v0.3", "people": [...]}, ...}; sep-json/ holds the same
+// frames one file each). True when every member is such a frame.
+bool openpose_frames_by_image(const json::Value& js) {
+  if (!js.is_object() || js.members().empty()) return false;
+  for (const auto& m : js.members())
+    if (!m.second.is_object() || !m.second.find("people")) return false;
+  return true;
+}
+
 std::vector<RawImage> raw_images(const std::string& text, const std::string& path) {
   const json::Value js = parse_text(text, path);
-  if (js.is_object() && js.find("people")) {  // OpenPose
-    const json::Value& people = js.at("people");
-    if (!people.is_array()) bad(path, "\"people\" is not an array");
-    RawImage im{stem(path), path, {}};
-    for (size_t i = 0; i < people.size(); ++i) {
-      RawPerson p;
-      if (openpose_person(path, people[i], int(i), p)) im.people.push_back(std::move(p));
-    }
-    return {im};
+  if (js.is_object() && js.find("people")) return {openpose_image(js, stem(path), path)};  // OpenPose
+  if (openpose_frames_by_image(js)) {
+    std::vector<RawImage> out;
+    for (const auto& m : js.members()) out.push_back(openpose_image(m.second, stem(m.first), path + "#" + stem(m.first)));
+    std::sort(out.begin(), out.end(), [](const RawImage& a, const RawImage& b) { return natural_less(a.name, b.name); });
+    return out;
   }
   if (js.is_object() && js.find("instance_info")) return mmpose_images(path, js.at("instance_info"));
   if (js.is_array() && js.size() > 0 && js[0].is_object() && js[0].find("frame_id") && js[0].find("instances"))

@@ -14,7 +14,8 @@
 //   body25   OpenPose BODY_25: {"people": [{"pose_keypoints_2d": [x, y, c] x 25}]}.
 //   body25b  OpenPose BODY_25B (Pose2Sim's default): the same file, 75 numbers, but
 //            indices 0-16 in COCO order, 17 neck, 18 head top, 19-24 the feet.
-//   coco18   OpenPose COCO-18 (--model_pose COCO): 54 numbers.
+//   coco18   OpenPose COCO-18 (--model_pose COCO): 54 numbers; also AlphaPose --format open
+//            (its sep-json/ files, or its one file of such frames keyed by image name).
 //   halpe26  AlphaPose Halpe-26: COCO-17, head, neck, hip, then the feet (78 numbers).
 //   wholebody133  COCO-WholeBody (mmpose wholebody models, RTMPose / RTMW, DWPose, rtmlib): 0-16
 //            COCO-17, 17-22 the feet (left big toe, small toe, heel, then right), 23-90 the

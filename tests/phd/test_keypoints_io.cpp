@@ -209,6 +209,8 @@ TEST_CASE("every detector layout is read into COCO-17, by content", "[io][keypoi
       {"wholebody133_openpose.json", openpose({wholebody133(b)}), KeypointFormat::WholeBody133, 1, true},
       {"halpe136_alphapose.json", alphapose136(b), KeypointFormat::Halpe136, 2, true},
       {"halpe136_one.json", "{\"keypoints\": " + halpe136(b) + "}", KeypointFormat::Halpe136, 1, true},
+      {"alphapose_open.json", "{\"10.jpg\": " + openpose({coco18(b)}) + ", \"9.jpg\": " + openpose({coco18(b)}) + "}",
+       KeypointFormat::Coco18, 2, false},
   };
   for (const Row& r : rows) {
     INFO(r.name);
@@ -246,6 +248,14 @@ TEST_CASE("every detector layout is read into COCO-17, by content", "[io][keypoi
     CHECK(inf.frames[0].bbox[3] == Approx(650));
   }
   CHECK(read_keypoint_sequence("build/test_kp/mmpose1_inferencer_video.json").frames[0].image == "1");
+  // AlphaPose --format open's one file: the images in natural order, an empty one a frame with nobody.
+  CHECK(read_keypoint_sequence("build/test_kp/alphapose_open.json").frames[0].image == "9");
+  const KeypointSequence op = read_keypoint_sequence(
+      write("alphapose_open3.json", "{\"b10.jpg\": " + openpose({coco18(b)}) + ", \"b9.jpg\": " + openpose({}) + "}"));
+  REQUIRE(op.frames.size() == 2);
+  CHECK(op.frames[0].image == "b9");
+  CHECK(op.frames[0].people.empty());
+  CHECK(op.frames[1].source == "build/test_kp/alphapose_open3.json#b10");
   // AlphaPose's "box" (x, y, w, h) is the detector's box.
   const KeypointSequence ap = read_keypoint_sequence("build/test_kp/halpe136_alphapose.json");
   CHECK(ap.frames[0].has_bbox);
