@@ -485,6 +485,19 @@ TEST_CASE("NumPy keypoint arrays are read: .npy and .npz, one person or several,
   CHECK(g[1].people[0].coco[5 * 3 + 2] == 0);  // the NaN point is absent
   CHECK(g[1].people[0].coco[6 * 3 + 2] == Approx(0.9f));
   CHECK(g[1].subject == 0);  // the more confident
+  // rtmlib's Wholebody (DWPose, RTMW) saved as arrays: keypoints [frames, people, 133, 2] and
+  // scores [frames, people, 133]; the feet at 17-22, face and hands ignored.
+  std::vector<float> wxy, wsc;
+  for (const auto& p : wholebody133_points(b)) wxy.push_back(p[0]), wxy.push_back(p[1]), wsc.push_back(p[2]);
+  npz::NpzFile w;
+  w.set("keypoints", npz::Array::from_f32({1, 1, 133, 2}, wxy));
+  w.set("scores", npz::Array::from_f32({1, 1, 133}, wsc));
+  w.save("build/test_kp/rtmlib_wholebody.npz");
+  const KeypointSequence wb = read_keypoint_sequence("build/test_kp/rtmlib_wholebody.npz");
+  CHECK(wb.format == KeypointFormat::WholeBody133);
+  REQUIRE(wb.frames.size() == 1);
+  check_coco(wb.frames[0], b);
+  for (int i = 0; i < 18; ++i) CHECK(wb.frames[0].feet[i] == Approx(b.feet[i]).margin(1e-3));
   // Confidences in another shape of the same count (transposed: [K, frames]) are refused:
   // each point would get another's.
   npz::NpzFile tr;
