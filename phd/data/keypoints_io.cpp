@@ -27,9 +27,10 @@ namespace {
 // Where each layout keeps the COCO-17 points and the feet (-1: not in the layout).
 const int kCoco18OfCoco[smpl::kCocoKeypoints] = {0, 15, 14, 17, 16, 5, 2, 6, 3, 7, 4, 11, 8, 12, 9, 13, 10};
 const int kIdentity17[smpl::kCocoKeypoints] = {0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16};
-const int kOpenPoseFeet[kFeet] = {19, 20, 21, 22, 23, 24};   // BODY_25 and BODY_25B alike
-const int kHalpeFeet[kFeet] = {20, 22, 24, 21, 23, 25};      // Halpe-26 and Halpe-136 alike
-const int kWholeBodyFeet[kFeet] = {17, 18, 19, 20, 21, 22};  // COCO-WholeBody: left big, small toe, heel, then right
+const int kOpenPoseFeet[kFeet] = {19, 20, 21, 22, 23, 24};     // BODY_25 and BODY_25B alike
+const int kHalpeFeet[kFeet] = {20, 22, 24, 21, 23, 25};        // Halpe-26 and Halpe-136 alike
+const int kWholeBodyFeet[kFeet] = {17, 18, 19, 20, 21, 22};    // COCO-WholeBody: left big, small toe, heel, then right
+const int kOpenPose134Feet[kFeet] = {18, 19, 20, 21, 22, 23};  // the same after the neck rtmlib inserts at 17
 const int kNoFeet[kFeet] = {-1, -1, -1, -1, -1, -1};
 
 struct Layout {
@@ -45,8 +46,9 @@ const Layout kLayouts[] = {
     {KeypointFormat::Body25B, "body25b", 25, kIdentity17, kOpenPoseFeet},
     {KeypointFormat::Coco18, "coco18", 18, kCoco18OfCoco, kNoFeet},
     {KeypointFormat::Halpe26, "halpe26", 26, kIdentity17, kHalpeFeet},
-    {KeypointFormat::WholeBody133, "wholebody133", 133, kIdentity17, kWholeBodyFeet},  // face 23-90, hands 91-132: not read
-    {KeypointFormat::Halpe136, "halpe136", 136, kIdentity17, kHalpeFeet},              // face 26-93, hands 94-135: not read
+    {KeypointFormat::WholeBody133, "wholebody133", 133, kIdentity17, kWholeBodyFeet},    // face 23-90, hands 91-132: not read
+    {KeypointFormat::Halpe136, "halpe136", 136, kIdentity17, kHalpeFeet},                // face 26-93, hands 94-135: not read
+    {KeypointFormat::OpenPose134, "openpose134", 134, kCoco18OfCoco, kOpenPose134Feet},  // face 24-91, hands 92-133: not read
 };
 const Layout& layout(KeypointFormat f) {
   for (const Layout& l : kLayouts)
@@ -458,11 +460,13 @@ KeypointFormat format_of_count(const std::string& path, int points) {
     case 25: return KeypointFormat::Auto;  // BODY_25 or BODY_25B: the geometry tells
     case 26: return KeypointFormat::Halpe26;
     case 133: return KeypointFormat::WholeBody133;
+    case 134: return KeypointFormat::OpenPose134;
     case 136: return KeypointFormat::Halpe136;
     default:
       bad(path, "a person has " + std::to_string(points * 3) + " numbers (" + std::to_string(points) +
                     " keypoints); expected 51 (COCO-17), 54 (OpenPose COCO-18), 75 (OpenPose BODY_25 / BODY_25B), 78 (Halpe-26), "
-                    "399 (COCO-WholeBody, 133 keypoints) or 408 (Halpe-136)");
+                    "399 (COCO-WholeBody, 133 keypoints), 402 (its OpenPose order, 134: DWPose / rtmlib to_openpose) or 408 "
+                    "(Halpe-136)");
   }
 }
 

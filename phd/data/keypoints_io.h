@@ -20,6 +20,9 @@
 //   wholebody133  COCO-WholeBody (mmpose wholebody models, RTMPose / RTMW, DWPose, rtmlib): 0-16
 //            COCO-17, 17-22 the feet (left big toe, small toe, heel, then right), 23-90 the
 //            face, 91-132 the hands (399 numbers; face and hands are not read).
+//   openpose134  COCO-WholeBody in OpenPose's order (DWPose, rtmlib's to_openpose=True): a neck
+//            inserted, 0-17 as COCO-18, 18-23 the feet as wholebody133's, 24-91 the face,
+//            92-133 the hands (402 numbers).
 //   halpe136 AlphaPose Halpe full body (halpe_136): 0-25 as Halpe-26, 26-93 the face, 94-135
 //            the hands (408 numbers; face and hands are not read).
 //   Each of these in any of the containers above (mmpose 0.x / 1.x, COCO results, AlphaPose).
@@ -53,7 +56,7 @@ namespace phd {
 constexpr int kFeet = 6;            // big toe, small toe, heel; left then right (smpl::kExtraNames[5..10])
 constexpr int kFirstFootExtra = 5;  // the feet's first index among the body model's 21 vertex keypoints
 
-enum class KeypointFormat { Auto, Coco17, Body25, Body25B, Coco18, Halpe26, WholeBody133, Halpe136 };
+enum class KeypointFormat { Auto, Coco17, Body25, Body25B, Coco18, Halpe26, WholeBody133, Halpe136, OpenPose134 };
 const char* format_name(KeypointFormat f);          // "coco17", "body25", ...
 KeypointFormat parse_format(const std::string& s);  // throws std::invalid_argument naming the choices
 

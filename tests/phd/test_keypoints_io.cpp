@@ -109,6 +109,15 @@ std::vector<std::array<float, 3>> wholebody133_points(const Body& b) {
   return v;
 }
 std::string wholebody133(const Body& b) { return xyc_list(wholebody133_points(b)); }
+// DWPose / rtmlib to_openpose: COCO-18 (a neck added), then wholebody133's feet, face, hands.
+std::string openpose134(const Body& b) {
+  const std::vector<std::array<float, 3>> w = wholebody133_points(b);
+  const int coco_of[18] = {0, -1, 6, 8, 10, 5, 7, 9, 12, 14, 16, 11, 13, 15, 2, 1, 4, 3};
+  std::vector<std::array<float, 3>> v;
+  for (int i = 0; i < 18; ++i) v.push_back(coco_of[i] >= 0 ? P(b.c(coco_of[i])) : mid(b.c(5), b.c(6)));
+  v.insert(v.end(), w.begin() + 17, w.end());
+  return xyc_list(v);
+}
 std::string halpe136(const Body& b) {
   std::vector<std::array<float, 3>> v;
   for (int i = 0; i < 17; ++i) v.push_back(P(b.c(i)));
@@ -208,6 +217,7 @@ TEST_CASE("every detector layout is read into COCO-17, by content", "[io][keypoi
        KeypointFormat::WholeBody133, 2, true},
       {"wholebody133_openpose.json", openpose({wholebody133(b)}), KeypointFormat::WholeBody133, 1, true},
       {"halpe136_alphapose.json", alphapose136(b), KeypointFormat::Halpe136, 2, true},
+      {"openpose134.json", "[{\"keypoints\": " + openpose134(b) + ", \"score\": 0.9}]", KeypointFormat::OpenPose134, 1, true},
       {"halpe136_one.json", "{\"keypoints\": " + halpe136(b) + "}", KeypointFormat::Halpe136, 1, true},
       {"alphapose_open.json", "{\"10.jpg\": " + openpose({coco18(b)}) + ", \"9.jpg\": " + openpose({coco18(b)}) + "}",
        KeypointFormat::Coco18, 2, false},
@@ -277,7 +287,8 @@ TEST_CASE("every detector layout is read into COCO-17, by content", "[io][keypoi
   CHECK_THROWS_WITH(read_keypoint_sequence("build/test_kp/coco18.json", KeypointFormat::Body25),
                     Catch::Contains("coco18.json") && Catch::Contains("needs 75 numbers"));
   CHECK(parse_format("body25b") == KeypointFormat::Body25B);
-  CHECK_THROWS_WITH(parse_format("body21"), Catch::Contains("auto, coco17, body25, body25b, coco18, halpe26, wholebody133, halpe136"));
+  CHECK_THROWS_WITH(parse_format("body21"),
+                    Catch::Contains("auto, coco17, body25, body25b, coco18, halpe26, wholebody133, halpe136, openpose134"));
   CHECK(parse_format("wholebody133") == KeypointFormat::WholeBody133);
   CHECK(parse_format("halpe136") == KeypointFormat::Halpe136);
   CHECK(read_keypoint_sequence("build/test_kp/halpe136_one.json", KeypointFormat::Halpe136).format == KeypointFormat::Halpe136);
@@ -1051,7 +1062,7 @@ TEST_CASE("bad keypoint, camera and subject files give one clear message each", 
   const Row keypoint_rows[] = {
       {"malformed.json", "[{\"keypoints\": [1, 2,", "malformed JSON"},
       {"count.json", "[" + coco_person(1, 0, 16) + "]", "has 48 numbers (16 keypoints); expected 51 (COCO-17)"},
-      {"count134.json", "[" + coco_person(1, 0, 134) + "]", "399 (COCO-WholeBody, 133 keypoints) or 408 (Halpe-136)"},
+      {"count135.json", "[" + coco_person(1, 0, 135) + "]", "399 (COCO-WholeBody, 133 keypoints), 402 (its OpenPose order"},
       {"count3.json", "[{\"keypoints\": [1, 2, 0.5, 3]}]", "not a multiple of 3"},
       {"inf.json", "[" + coco_person(1, 0).replace(coco_person(1, 0).find("0.9"), 3, "Infinity") + "]", "score is non-finite (infinity)"},
       {"beyond_float.json", "[" + coco_person(1, 0).replace(coco_person(1, 0).find("0.000000"), 8, "1e39") + "]",
