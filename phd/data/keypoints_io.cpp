@@ -520,6 +520,7 @@ KeypointFormat decide_format(const std::vector<std::vector<RawImage>>& files, Ke
   KeypointFormat counted = KeypointFormat::Coco17;
   bool any = false, usable = false;  // usable: a person with two points seen, as convert needs
   std::string first_source;
+  int first_points = 0;
   for (const auto& f : files)
     for (const RawImage& im : f)
       for (const RawPerson& p : im.people) {
@@ -530,7 +531,7 @@ KeypointFormat decide_format(const std::vector<std::vector<RawImage>>& files, Ke
         if (any && c != counted)
           bad(im.source, "person " + std::to_string(p.index) + " has " + std::to_string(p.xyc.size()) + " numbers where " + first_source +
                              " has another layout: one layout per video");
-        if (!any) first_source = im.source;
+        if (!any) first_source = im.source, first_points = int(p.xyc.size() / 3);
         counted = c;
         any = true;
       }
@@ -541,9 +542,13 @@ KeypointFormat decide_format(const std::vector<std::vector<RawImage>>& files, Ke
   if (requested != KeypointFormat::Auto) {
     const bool fits = counted == KeypointFormat::Auto ? (requested == KeypointFormat::Body25 || requested == KeypointFormat::Body25B)
                                                       : counted == requested;
-    if (!fits)
-      bad(first_source, std::string("--keypoint-format ") + format_name(requested) + " needs " +
-                            std::to_string(layout(requested).points * 3) + " numbers per person");
+    if (!fits) {
+      const int n = layout(requested).points;
+      const std::string fit = counted == KeypointFormat::Auto ? "body25 or body25b" : format_name(counted);
+      bad(first_source, std::string("--keypoint-format ") + format_name(requested) + " needs " + std::to_string(n) + " keypoints (" +
+                            std::to_string(3 * n) + " numbers) per person; this file's have " + std::to_string(first_points) +
+                            ", which is " + fit + " (give auto or " + fit + ")");
+    }
     *note = std::string(format_name(requested)) + " (as given)";
     return requested;
   }

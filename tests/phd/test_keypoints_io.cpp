@@ -285,15 +285,22 @@ TEST_CASE("every detector layout is read into COCO-17, by content", "[io][keypoi
   // The format can be forced; a count that does not fit it is an error naming the file.
   CHECK(read_keypoint_sequence("build/test_kp/body25.json", KeypointFormat::Body25B).format == KeypointFormat::Body25B);
   CHECK_THROWS_WITH(read_keypoint_sequence("build/test_kp/coco18.json", KeypointFormat::Body25),
-                    Catch::Contains("coco18.json") && Catch::Contains("needs 75 numbers"));
+                    Catch::Contains("coco18.json") &&
+                        Catch::Contains("needs 25 keypoints (75 numbers) per person; this file's have 18, which is coco18"));
   CHECK(parse_format("body25b") == KeypointFormat::Body25B);
   CHECK_THROWS_WITH(parse_format("body21"),
                     Catch::Contains("auto, coco17, body25, body25b, coco18, halpe26, wholebody133, halpe136, openpose134"));
   CHECK(parse_format("wholebody133") == KeypointFormat::WholeBody133);
   CHECK(parse_format("halpe136") == KeypointFormat::Halpe136);
   CHECK(read_keypoint_sequence("build/test_kp/halpe136_one.json", KeypointFormat::Halpe136).format == KeypointFormat::Halpe136);
-  CHECK_THROWS_WITH(read_keypoint_sequence("build/test_kp/halpe136_one.json", KeypointFormat::WholeBody133),
-                    Catch::Contains("needs 399 numbers"));
+  CHECK_THROWS_WITH(
+      read_keypoint_sequence("build/test_kp/halpe136_one.json", KeypointFormat::WholeBody133),
+      Catch::Contains("needs 133 keypoints (399 numbers) per person; this file's have 136, which is halpe136 (give auto or halpe136)"));
+  // mmpose 1.x pairs count as keypoints too; 75 numbers name both OpenPose layouts.
+  CHECK_THROWS_WITH(read_keypoint_sequence("build/test_kp/wholebody133_mmpose1.json", KeypointFormat::Halpe136),
+                    Catch::Contains("this file's have 133, which is wholebody133"));
+  CHECK_THROWS_WITH(read_keypoint_sequence("build/test_kp/body25.json", KeypointFormat::Coco17),
+                    Catch::Contains("which is body25 or body25b"));
 }
 
 TEST_CASE("BODY_25 and BODY_25B are told apart by geometry, per folder", "[io][keypoints]") {
