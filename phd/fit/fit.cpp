@@ -79,13 +79,13 @@ bool has_usable_keypoints(const FrameInput& f) {
   return seen >= 2;
 }
 
-void keypoint_rows(const FrameInput& f, float* K4, float* obs, float* conf) {
+void keypoint_rows(const FrameInput& f, float* K4, float* obs, float* conf, bool feet) {
   K4[0] = float(f.K.fx);
   K4[1] = float(f.K.fy);
   K4[2] = float(f.K.cx);
   K4[3] = float(f.K.cy);
-  for (int k = 0; k < smpl::kCocoKeypoints; ++k) {
-    const float* p = f.coco + k * 3;
+  for (int k = 0; k < (feet ? kFitKeypoints : smpl::kCocoKeypoints); ++k) {
+    const float* p = k < smpl::kCocoKeypoints ? f.coco + k * 3 : f.feet + (k - smpl::kCocoKeypoints) * 3;
     const bool ok = usable_keypoint(p);
     obs[k * 2] = ok ? p[0] : 0.f;
     obs[k * 2 + 1] = ok ? p[1] : 0.f;
@@ -94,7 +94,7 @@ void keypoint_rows(const FrameInput& f, float* K4, float* obs, float* conf) {
 }
 
 void finish_frame(FrameFit& r, const float* d, const smpl::Mat3& R_ref, const float* theta, const float* p, const double* J0,
-                  const float* uv, const float* obs, const float* conf, const std::vector<double>& init) {
+                  const float* uv, const float* obs, const float* conf, const std::vector<double>& init, int keypoints) {
   r.ok = true;
   const smpl::Vec3 phi = smpl::matrix_to_axis_angle(smpl::axis_angle_to_matrix(smpl::Vec3(d[0], d[1], d[2])) * R_ref);
   for (int c = 0; c < 3; ++c) r.pose[c] = phi[c];
@@ -106,7 +106,7 @@ void finish_frame(FrameFit& r, const float* d, const smpl::Mat3& R_ref, const fl
   std::copy(init.begin(), init.end(), r.init_pose);
   double e = 0, cs = 0, worst = -1, worst_c = 0;
   int seen = 0;
-  for (int k = 0; k < smpl::kCocoKeypoints; ++k) {
+  for (int k = 0; k < keypoints; ++k) {
     const double c = conf[k];
     if (c <= 0) continue;
     const double ek = std::hypot(uv[k * 2] - obs[k * 2], uv[k * 2 + 1] - obs[k * 2 + 1]);
@@ -248,7 +248,7 @@ class Fitter::FitState {
   // the first distillation round, or without the prior / the angle term): the backward
   // runs on the sum of `total`, the final report reads the terms frame by frame.
   struct Terms {
-    Tensor<float> uv;  // [N, 17, 2] pixels
+    Tensor<float> uv;  // [N, kFitKeypoints, 2] pixels
     Tensor<float> data, point, angle, total;
   };
 
@@ -290,8 +290,8 @@ class Fitter::FitState {
   std::unique_ptr<optim::Adam<float>> adam_;
   nn::Tape<float> tp_;
   std::vector<float> current_;            // [N, 283, 3] the last forward's points
-  std::vector<float> wk_;                 // [N, 17, 2] the last forward's data weights
-  std::vector<float> wr_;                 // [N, 17] the same per keypoint, for the robust term
+  std::vector<float> wk_;                 // [N, kFitKeypoints, 2] the last forward's data weights
+  std::vector<float> wr_;                 // [N, kFitKeypoints] the same per keypoint, for the robust term
   std::vector<float> x0_;                 // [N, 283, 3] pelvis-relative targets (empty before the first round)
   std::vector<float> delta_g_, theta_g_;  // the targets' root delta and theta
 
@@ -319,16 +319,16 @@ Fitter::FitState::FitState(const Fitter& fitter, const std::vector<FrameInput>& 
       N(int(idx_.size())),
       Rref_(size_t(N) * 9),
       K4_(size_t(N) * 4),
-      obs_(size_t(N) * smpl::kCocoKeypoints * 2),
-      conf_(size_t(N) * smpl::kCocoKeypoints),
+      obs_(size_t(N) * kFitKeypoints * 2),
+      conf_(size_t(N) * kFitKeypoints),
       side_(static_cast<size_t>(N)),
       inv_sigma_(static_cast<size_t>(N)),
       Rref_m_(static_cast<size_t>(N)),
       beta_f_(fitter.beta_.begin(), fitter.beta_.end()),
       wpoint_(static_cast<size_t>(kPoints)),
       current_(size_t(N) * kPoints * 3),
-      wk_(size_t(N) * smpl::kCocoKeypoints * 2),
-      wr_(size_t(N) * smpl::kCocoKeypoints),
+      wk_(size_t(N) * kFitKeypoints * 2),
+      wr_(size_t(N) * kFitKeypoints),
       delta_g_(size_t(N) * 3),
       theta_g_(size_t(N) * kThetaDims) {
   setup_optimiser();
@@ -375,16 +375,16 @@ Fitter::FitState::FitState(const FitState& from, const std::vector<int>& rows)
       N(int(rows.size())),
       Rref_(pick_rows(from.Rref_, rows, 9)),
       K4_(pick_rows(from.K4_, rows, 4)),
-      obs_(pick_rows(from.obs_, rows, smpl::kCocoKeypoints * 2)),
-      conf_(pick_rows(from.conf_, rows, smpl::kCocoKeypoints)),
+      obs_(pick_rows(from.obs_, rows, kFitKeypoints * 2)),
+      conf_(pick_rows(from.conf_, rows, kFitKeypoints)),
       side_(pick_rows(from.side_, rows, 1)),
       inv_sigma_(pick_rows(from.inv_sigma_, rows, 1)),
       Rref_m_(pick_rows(from.Rref_m_, rows, 1)),
       beta_f_(from.beta_f_),
       wpoint_(static_cast<size_t>(kPoints)),
       current_(pick_rows(from.current_, rows, kPoints * 3)),
-      wk_(size_t(N) * smpl::kCocoKeypoints * 2),
-      wr_(size_t(N) * smpl::kCocoKeypoints),
+      wk_(size_t(N) * kFitKeypoints * 2),
+      wr_(size_t(N) * kFitKeypoints),
       x0_(pick_rows(from.x0_, rows, kPoints * 3)),
       delta_g_(pick_rows(from.delta_g_, rows, 3)),
       theta_g_(pick_rows(from.theta_g_, rows, kThetaDims)) {
@@ -419,7 +419,7 @@ void Fitter::FitState::init_frame(int i) {
   Rref_m_[size_t(i)] = smpl::axis_angle_to_matrix(smpl::Vec3(pose[0], pose[1], pose[2]));
   for (int k = 0; k < 9; ++k) Rref_[size_t(i * 9 + k)] = float(Rref_m_[size_t(i)](k / 3, k % 3));
   for (int k = 0; k < kThetaDims; ++k) ps_.get(id_theta_).data[i * kThetaDims + k] = float(pose[size_t(3 + k)]);
-  keypoint_rows(f, &K4_[size_t(i) * 4], &obs_[size_t(i) * smpl::kCocoKeypoints * 2], &conf_[size_t(i) * smpl::kCocoKeypoints]);
+  keypoint_rows(f, &K4_[size_t(i) * 4], &obs_[size_t(i) * kFitKeypoints * 2], &conf_[size_t(i) * kFitKeypoints], true);
   float box[4];
   side_[size_t(i)] = person_box(f.coco, box) ? std::max(box[2], 1.f) : float(std::max(f.K.width, f.K.height));
   inv_sigma_[size_t(i)] = opt_.robust_sigma > 0 ? float(1 / robust_sigma_px(f.coco, f.K, opt_.robust_sigma)) : 0.f;
@@ -471,17 +471,17 @@ Fitter::FitState::Terms Fitter::FitState::forward(int it, int stage_override) {
   timing_.body_model += std::chrono::duration<double>(t_losses - t_body).count();
   const int stage = stage_override >= 0 ? stage_override : schedule_stage(it);
   for (int i = 0; i < N; ++i)
-    for (int k = 0; k < smpl::kCocoKeypoints; ++k) {
-      const float w = scheduled(k, stage) ? float(opt_.lambda_data) * conf_[size_t(i * smpl::kCocoKeypoints + k)] / side_[size_t(i)] : 0.f;
-      wk_[size_t((i * smpl::kCocoKeypoints + k) * 2)] = wk_[size_t((i * smpl::kCocoKeypoints + k) * 2 + 1)] = w;
-      wr_[size_t(i * smpl::kCocoKeypoints + k)] = w;
+    for (int k = 0; k < kFitKeypoints; ++k) {
+      const float w = scheduled(k, stage) ? float(opt_.lambda_data) * conf_[size_t(i * kFitKeypoints + k)] / side_[size_t(i)] : 0.f;
+      wk_[size_t((i * kFitKeypoints + k) * 2)] = wk_[size_t((i * kFitKeypoints + k) * 2 + 1)] = w;
+      wr_[size_t(i * kFitKeypoints + k)] = w;
     }
   Terms t;
-  t.uv = project_points(tp, coco_rows(tp, nn::slice(tp, X, 1, kPelvis, kPoints)), tp.constant(Shape{N, 4}, K4_.data()));
-  const Tensor<float> obs = tp.constant(Shape{N, smpl::kCocoKeypoints, 2}, obs_.data());
-  t.data = opt_.robust_sigma > 0 ? keypoint_robust(tp, t.uv, obs, tp.constant(Shape{N, smpl::kCocoKeypoints}, wr_.data()),
+  t.uv = project_points(tp, fit_rows(tp, nn::slice(tp, X, 1, kPelvis, kPoints)), tp.constant(Shape{N, 4}, K4_.data()));
+  const Tensor<float> obs = tp.constant(Shape{N, kFitKeypoints, 2}, obs_.data());
+  t.data = opt_.robust_sigma > 0 ? keypoint_robust(tp, t.uv, obs, tp.constant(Shape{N, kFitKeypoints}, wr_.data()),
                                                    tp.constant(Shape{N, 1}, inv_sigma_.data()))
-                                 : keypoint_l1(tp, t.uv, obs, tp.constant(Shape{N, smpl::kCocoKeypoints, 2}, wk_.data()));
+                                 : keypoint_l1(tp, t.uv, obs, tp.constant(Shape{N, kFitKeypoints, 2}, wk_.data()));
   t.total = t.data;
   if (opt_.prior && !x0_.empty()) {
     t.point = point_term(X);
@@ -563,8 +563,8 @@ void Fitter::FitState::finish(std::vector<FrameFit>& out) {
   for (int i = 0; i < N; ++i) {
     FrameFit& r = out[size_t(idx_[size_t(i)])];
     finish_frame(r, ps_.get(id_delta_).data + i * 3, Rref_m_[size_t(i)], ps_.get(id_theta_).data + i * kThetaDims,
-                 ps_.get(id_p_).data + i * 3, J0.data(), t.uv.data + i * smpl::kCocoKeypoints * 2,
-                 &obs_[size_t(i) * smpl::kCocoKeypoints * 2], &conf_[size_t(i) * smpl::kCocoKeypoints], init_[size_t(i)]);
+                 ps_.get(id_p_).data + i * 3, J0.data(), t.uv.data + i * kFitKeypoints * 2, &obs_[size_t(i) * kFitKeypoints * 2],
+                 &conf_[size_t(i) * kFitKeypoints], init_[size_t(i)], kFitKeypoints);
     r.data = t.data.data[i];
     r.hypothesis = hyp_.empty() ? 0 : hyp_[size_t(i)];
     r.point_loss = t.point.data ? t.point.data[i] : 0;

@@ -26,6 +26,7 @@
 #include <vector>
 
 #include "phd/data/synth.h"
+#include "phd/fit/losses.h"
 #include "phd/fit/point_fitter.h"
 #include "phd/model/prior.h"
 #include "smpl/body_layer.h"
@@ -141,7 +142,8 @@ struct FitOptions {
 };
 
 struct FrameInput {
-  float coco[51];  // COCO-17 pixels and confidence
+  float coco[51];              // COCO-17 pixels and confidence
+  float feet[kFeet * 3] = {};  // the foot points (confidence 0: the layout has none, e.g. COCO-17)
   smpl::Camera K;
   bool has_init = false;  // for InitSource::Given
   double init_pose[72];   // phi (camera axes) then theta
@@ -178,17 +180,20 @@ bool usable_keypoint(const float* p);
 // others. Shared by every fitter.
 bool has_usable_keypoints(const FrameInput& f);
 
-// Frame f's rows of a batch's constants: K4 [4] = (fx, fy, cx, cy), obs [17 * 2] the
-// keypoint pixels and conf [17] their confidences (0, pixels 0, for an unusable keypoint).
-// Shared by the prior-guided fitter and the SMPLify-style baseline.
-void keypoint_rows(const FrameInput& f, float* K4, float* obs, float* conf);
+// Frame f's rows of a batch's constants: K4 [4] = (fx, fy, cx, cy), obs [K * 2] the
+// keypoint pixels and conf [K] their confidences (0, pixels 0, for an unusable keypoint),
+// K = 17 (COCO-17) or, with feet, kFitKeypoints (then the foot points). Shared by the
+// prior-guided fitter, the sequence stage and the SMPLify-style baseline (COCO-17 only).
+void keypoint_rows(const FrameInput& f, float* K4, float* obs, float* conf, bool feet = false);
 
 // Fills a fitted frame's parameters and reprojection error from the optimiser's state of
 // frame i: the root delta [3] about R_ref, theta [69], the pelvis p [3] (J0: the shape's
-// rest pelvis), and the final pixels uv [17 * 2] against obs [17 * 2] with conf [17].
-// Shared by the prior-guided fitter and the SMPLify-style baseline.
+// rest pelvis), and the final pixels uv [K * 2] against obs [K * 2] with conf [K] (K
+// keypoints: 17, or kFitKeypoints with the feet). Shared by the prior-guided fitter and the
+// SMPLify-style baseline.
 void finish_frame(FrameFit& r, const float* delta, const smpl::Mat3& R_ref, const float* theta, const float* p, const double* J0,
-                  const float* uv, const float* obs, const float* conf, const std::vector<double>& init);
+                  const float* uv, const float* obs, const float* conf, const std::vector<double>& init,
+                  int keypoints = smpl::kCocoKeypoints);
 
 struct FitTiming {
   double total = 0, network = 0, point_fitter = 0;  // seconds

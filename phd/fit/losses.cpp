@@ -78,14 +78,39 @@ Tensor<T> project_points(nn::Tape<T>& tp, const Tensor<T>& X, const Tensor<T>& K
   return nn::custom(tp, {X, nn::detach(K4)}, out, &project_backward<T>, nullptr, 6.0 * N * P);
 }
 
+namespace {
+
+// Rows `from45[0..K)` of each frame's joints45 [N, 45, 3] -> [N, K, 3].
+template <typename T>
+Tensor<T> joint_rows(nn::Tape<T>& tp, const Tensor<T>& J45, const int* from45, int K) {
+  const int N = J45.dim(0);
+  std::vector<int> idx(size_t(N) * size_t(K));
+  for (int i = 0; i < N; ++i)
+    for (int k = 0; k < K; ++k) idx[size_t(i * K + k)] = i * smpl::kJoints45 + from45[k];
+  const Tensor<T> rows = nn::gather_rows(tp, nn::reshape(tp, J45, Shape{N * smpl::kJoints45, 3}), idx.data(), N * K);
+  return nn::reshape(tp, rows, Shape{N, K, 3});
+}
+
+// COCO-17, then the feet: the keypoint vertices after the face's five (smpl::kExtraNames[5..10]).
+struct FitFrom45 {
+  int idx[kFitKeypoints];
+  FitFrom45() {
+    for (int k = 0; k < smpl::kCocoKeypoints; ++k) idx[k] = smpl::kCocoFrom45[k];
+    for (int k = 0; k < kFeet; ++k) idx[smpl::kCocoKeypoints + k] = smpl::kJoints + 5 + k;
+  }
+};
+const FitFrom45 kFitFrom45;
+
+}  // namespace
+
 template <typename T>
 Tensor<T> coco_rows(nn::Tape<T>& tp, const Tensor<T>& J45) {
-  const int N = J45.dim(0);
-  std::vector<int> idx(size_t(N) * smpl::kCocoKeypoints);
-  for (int i = 0; i < N; ++i)
-    for (int k = 0; k < smpl::kCocoKeypoints; ++k) idx[size_t(i * smpl::kCocoKeypoints + k)] = i * smpl::kJoints45 + smpl::kCocoFrom45[k];
-  const Tensor<T> rows = nn::gather_rows(tp, nn::reshape(tp, J45, Shape{N * smpl::kJoints45, 3}), idx.data(), N * smpl::kCocoKeypoints);
-  return nn::reshape(tp, rows, Shape{N, smpl::kCocoKeypoints, 3});
+  return joint_rows(tp, J45, smpl::kCocoFrom45, smpl::kCocoKeypoints);
+}
+
+template <typename T>
+Tensor<T> fit_rows(nn::Tape<T>& tp, const Tensor<T>& J45) {
+  return joint_rows(tp, J45, kFitFrom45.idx, kFitKeypoints);
 }
 
 template <typename T>
@@ -185,6 +210,7 @@ bool solve_pelvis(const double* rel, const float* coco, const smpl::Camera& K, d
   template Tensor<T> place_in_camera(nn::Tape<T>&, const Tensor<T>&, int, const Tensor<T>&, const Tensor<T>&, const Tensor<T>&); \
   template Tensor<T> project_points(nn::Tape<T>&, const Tensor<T>&, const Tensor<T>&);                                           \
   template Tensor<T> coco_rows(nn::Tape<T>&, const Tensor<T>&);                                                                  \
+  template Tensor<T> fit_rows(nn::Tape<T>&, const Tensor<T>&);                                                                   \
   template Tensor<T> keypoint_l1(nn::Tape<T>&, const Tensor<T>&, const Tensor<T>&, const Tensor<T>&);                            \
   template Tensor<T> keypoint_robust(nn::Tape<T>&, const Tensor<T>&, const Tensor<T>&, const Tensor<T>&, const Tensor<T>&);      \
   template Tensor<T> height_weight(nn::Tape<T>&, const smpl::BodyModel&, const smpl::VolumePolynomial&, const Tensor<T>&);

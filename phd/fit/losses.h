@@ -15,11 +15,18 @@
 #include <vector>
 
 #include "nn/ops.h"
+#include "phd/data/keypoints_io.h"
 #include "phd/data/synth.h"
 #include "smpl/body_model.h"
 #include "smpl/rotation.h"
 
 namespace phd {
+
+// The keypoints of the prior-guided fitter's and the sequence stage's data terms: COCO-17,
+// then the six foot points (phd::kFeet order: big toe, small toe, heel, left then right; the
+// body model's keypoint vertices smpl::kExtraNames[5..10]). The prior's condition stays on
+// COCO-17, as it was trained.
+constexpr int kFitKeypoints = smpl::kCocoKeypoints + kFeet;
 
 // The root rotation of a body standing upright and facing the camera (model +Y up, +Z
 // front -> camera -Y, -Z): diag(1, -1, -1).
@@ -40,6 +47,10 @@ nn::Tensor<T> project_points(nn::Tape<T>& tp, const nn::Tensor<T>& X, const nn::
 // The COCO-17 rows of joints45 [N, 45, 3] -> [N, 17, 3].
 template <typename T>
 nn::Tensor<T> coco_rows(nn::Tape<T>& tp, const nn::Tensor<T>& J45);
+// The rows of the fitters' keypoints (phd::kFitKeypoints: COCO-17, then the six foot points)
+// of joints45 [N, 45, 3] -> [N, 23, 3].
+template <typename T>
+nn::Tensor<T> fit_rows(nn::Tape<T>& tp, const nn::Tensor<T>& J45);
 
 // Per frame [N]: sum_k w[n, k] (|u - u_obs| + |v - v_obs|): uv, obs [N, K, 2], w [N, K, 1] or
 // [N, K, 2] (constant: confidences times any per-frame normalisation and keypoint schedule).

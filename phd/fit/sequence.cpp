@@ -105,7 +105,7 @@ class SequenceFitter::Window {
   int id_delta_ = 0, id_theta_ = 0, id_p_ = 0;
   std::unique_ptr<optim::Adam<float>> adam_;
   nn::Tape<float> tp_;
-  Tensor<float> uv_, data_;  // the last forward's pixels [W, 17, 2] and data terms [W]
+  Tensor<float> uv_, data_;  // the last forward's pixels [W, kFitKeypoints, 2] and data terms [W]
 
   void init_frame(int i, const FrameInput& f, const FrameFit& target, bool interpolated, const FrameFit& start);
   Tensor<float> forward();
@@ -120,10 +120,10 @@ SequenceFitter::Window::Window(const SequenceFitter& s, const std::vector<FrameI
       W(end - begin),
       Rref_(size_t(W) * 9),
       K4_(size_t(W) * 4),
-      obs_(size_t(W) * kCocoKeypoints * 2),
-      conf_(size_t(W) * kCocoKeypoints),
-      wk_(size_t(W) * kCocoKeypoints * 2),
-      wr_(size_t(W) * kCocoKeypoints),
+      obs_(size_t(W) * kFitKeypoints * 2),
+      conf_(size_t(W) * kFitKeypoints),
+      wk_(size_t(W) * kFitKeypoints * 2),
+      wr_(size_t(W) * kFitKeypoints),
       inv_sigma_(size_t(W), 0.f),
       rel_target_(size_t(W) * kJoints * 3),
       theta_target_(size_t(W) * kThetaDims),
@@ -171,12 +171,12 @@ void SequenceFitter::Window::init_frame(int i, const FrameInput& f, const FrameF
   for (int k = 0; k < kThetaDims; ++k) ps_.get(id_theta_).data[i * kThetaDims + k] = float(start.pose[3 + k]);
   for (int c = 0; c < 3; ++c) ps_.get(id_p_).data[i * 3 + c] = float(start.pelvis[c]);
   start_[size_t(i)].assign(start.pose, start.pose + kPoseDims);
-  keypoint_rows(f, &K4_[size_t(i) * 4], &obs_[size_t(i) * kCocoKeypoints * 2], &conf_[size_t(i) * kCocoKeypoints]);
+  keypoint_rows(f, &K4_[size_t(i) * 4], &obs_[size_t(i) * kFitKeypoints * 2], &conf_[size_t(i) * kFitKeypoints], true);
   const float side = std::max(box_side(f), 1.f);
-  for (int k = 0; k < kCocoKeypoints; ++k) {
-    const float w = interpolated ? 0.f : float(opt_.lambda_data) * conf_[size_t(i * kCocoKeypoints + k)] / side;
-    wk_[size_t((i * kCocoKeypoints + k) * 2)] = wk_[size_t((i * kCocoKeypoints + k) * 2 + 1)] = w;
-    wr_[size_t(i * kCocoKeypoints + k)] = w;
+  for (int k = 0; k < kFitKeypoints; ++k) {
+    const float w = interpolated ? 0.f : float(opt_.lambda_data) * conf_[size_t(i * kFitKeypoints + k)] / side;
+    wk_[size_t((i * kFitKeypoints + k) * 2)] = wk_[size_t((i * kFitKeypoints + k) * 2 + 1)] = w;
+    wr_[size_t(i * kFitKeypoints + k)] = w;
   }
   // The robust term's scale, as the per-frame fit's (so that a keypoint it discounted stays discounted).
   if (opt_.robust_sigma > 0 && !interpolated) inv_sigma_[size_t(i)] = float(1 / robust_sigma_px(f.coco, f.K, opt_.robust_sigma));
@@ -196,11 +196,11 @@ Tensor<float> SequenceFitter::Window::forward() {
   const Tensor<float> pose = nn::concat(tp, {tp.zeros(Shape{W, 1, 3}), ps_.get(id_theta_)}, 1);
   const Tensor<float> X = place_in_camera(tp, s_.layer_.joints45(tp, beta, pose), 0, ps_.get(id_delta_),
                                           tp.constant(Shape{W, 3, 3}, Rref_.data()), ps_.get(id_p_));
-  uv_ = project_points(tp, coco_rows(tp, X), tp.constant(Shape{W, 4}, K4_.data()));
-  const Tensor<float> obs = tp.constant(Shape{W, kCocoKeypoints, 2}, obs_.data());
-  data_ = opt_.robust_sigma > 0 ? keypoint_robust(tp, uv_, obs, tp.constant(Shape{W, kCocoKeypoints}, wr_.data()),
-                                                  tp.constant(Shape{W, 1}, inv_sigma_.data()))
-                                : keypoint_l1(tp, uv_, obs, tp.constant(Shape{W, kCocoKeypoints, 2}, wk_.data()));
+  uv_ = project_points(tp, fit_rows(tp, X), tp.constant(Shape{W, 4}, K4_.data()));
+  const Tensor<float> obs = tp.constant(Shape{W, kFitKeypoints, 2}, obs_.data());
+  data_ = opt_.robust_sigma > 0
+              ? keypoint_robust(tp, uv_, obs, tp.constant(Shape{W, kFitKeypoints}, wr_.data()), tp.constant(Shape{W, 1}, inv_sigma_.data()))
+              : keypoint_l1(tp, uv_, obs, tp.constant(Shape{W, kFitKeypoints, 2}, wk_.data()));
   Tensor<float> total = nn::sum_all(tp, data_);
   // The pull toward the per-frame fits: pelvis-relative joints, theta, pelvis.
   const Tensor<float> J = nn::slice(tp, X, 1, 0, kJoints);
@@ -247,8 +247,8 @@ void SequenceFitter::Window::finish(std::vector<FrameFit>& cur) {
     FrameFit& r = cur[size_t(begin_ + i)];
     const FrameFit before = r;
     finish_frame(r, ps_.get(id_delta_).data + i * 3, Rref_m_[size_t(i)], ps_.get(id_theta_).data + i * kThetaDims,
-                 ps_.get(id_p_).data + i * 3, J0.data(), uv_.data + i * kCocoKeypoints * 2, &obs_[size_t(i) * kCocoKeypoints * 2],
-                 &conf_[size_t(i) * kCocoKeypoints], start_[size_t(i)]);
+                 ps_.get(id_p_).data + i * 3, J0.data(), uv_.data + i * kFitKeypoints * 2, &obs_[size_t(i) * kFitKeypoints * 2],
+                 &conf_[size_t(i) * kFitKeypoints], start_[size_t(i)], kFitKeypoints);
     std::copy(before.init_pose, before.init_pose + kPoseDims, r.init_pose);  // where the per-frame fit started
     r.data = data_.data[i];
     r.point_loss = before.point_loss;

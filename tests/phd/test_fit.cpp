@@ -319,3 +319,54 @@ TEST_CASE("the sampler's steps: one network pass for the start and one per round
   opt.sampler_steps = 0;
   CHECK_THROWS_AS(Fitter(model(), prior, beta, opt), std::invalid_argument);
 }
+
+TEST_CASE("the foot points, where the layout has them, enter the data term and bring the feet nearer the truth", "[fit]") {
+  const std::vector<double> beta(10, 0.0);
+  const std::vector<Observation> obs = observations(4, 41, beta);
+  // The start: the truth with both ankles (SMPL joints 7, 8) turned 0.6 rad about x, which
+  // moves the toes and heels but no COCO-17 keypoint: only the foot points can undo it.
+  std::vector<FrameInput> plain = inputs(obs);
+  for (size_t i = 0; i < obs.size(); ++i) {
+    plain[i].has_init = true;
+    std::copy(obs[i].pose, obs[i].pose + 72, plain[i].init_pose);
+    for (int j : {7, 8}) plain[i].init_pose[j * 3] += 0.6;
+  }
+  std::vector<FrameInput> feet = plain;
+  for (size_t i = 0; i < obs.size(); ++i)
+    for (int k = 0; k < kFeet; ++k) {  // the true toes and heels (joints45 29-34), projected
+      const float* X = &obs[i].joints45[size_t(smpl::kJoints + 5 + k) * 3];
+      feet[i].feet[k * 3] = float(obs[i].K.fx * X[0] / X[2] + obs[i].K.cx);
+      feet[i].feet[k * 3 + 1] = float(obs[i].K.fy * X[1] / X[2] + obs[i].K.cy);
+      feet[i].feet[k * 3 + 2] = 0.9f;
+    }
+  FitOptions opt;
+  opt.prior = false;
+  opt.init = InitSource::Given;
+  const std::vector<FrameFit> a = Fitter(model(), nullptr, beta, opt).fit(plain);
+  const std::vector<FrameFit> b = Fitter(model(), nullptr, beta, opt).fit(feet);
+  // The six foot points' error, pelvis-aligned (mm), over the frames.
+  const PointFitter pf(model(), int(beta.size()));
+  auto foot_error = [&](const std::vector<FrameFit>& fits) {
+    double e = 0;
+    for (size_t i = 0; i < obs.size(); ++i) {
+      const std::vector<double> pts = pf.points(fits[i].pose, fits[i].transl, beta);
+      const double* J = &pts[size_t(smpl::kSurface) * 3];
+      const float* T = obs[i].joints45.data();
+      for (int k = 0; k < kFeet; ++k) {
+        const int j = smpl::kJoints + 5 + k;
+        double d2 = 0;
+        for (int c = 0; c < 3; ++c) d2 += std::pow((J[j * 3 + c] - J[c]) - (T[j * 3 + c] - T[c]), 2);
+        e += 1e3 * std::sqrt(d2) / double(obs.size() * kFeet);
+      }
+    }
+    return e;
+  };
+  const double without = foot_error(a), with = foot_error(b);
+  std::printf("foot points, 4 synthetic frames, ankles turned at the start, data term: %.1f mm without them in the data, %.1f mm with\n",
+              without, with);
+  CHECK(with < 0.8 * without);  // 68 against 99 mm when written
+  for (size_t i = 0; i < obs.size(); ++i) {
+    INFO("frame " << i);
+    CHECK(b[i].reprojection_px < 2 * a[i].reprojection_px + 2);  // the feet are fitted as well as the rest
+  }
+}

@@ -627,6 +627,7 @@ FitRun fit_frames(const FitJob& job, const FitInputs& in, const std::vector<doub
   FitRun run;
   for (size_t i = 0; i < in.kps.size(); ++i) {
     std::copy(in.kps[i].coco, in.kps[i].coco + 51, frames[i].coco);
+    std::copy(in.kps[i].feet, in.kps[i].feet + phd::kFeet * 3, frames[i].feet);
     frames[i].K = job.K;
     frames[i].gap_before = gaps[i];
     run.gaps += gaps[i];
