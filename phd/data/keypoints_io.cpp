@@ -144,6 +144,13 @@ void read_bbox(const std::string& path, const json::Value& bb, bool corners, con
     bad(path, what + " \"" + key + "\" must be [x, y, w, h]" + (corners ? std::string(" or [[x0, y0, x1, y1]]") : ""));
   double v[4];
   for (int i = 0; i < 4; ++i) v[i] = number(path, b[size_t(i)], what + " \"" + key + "\"");
+  // Five numbers are mmdet's [x0, y0, x1, y1, score] (mmpose 0.x's pose results carry the
+  // detector's boxes so), read as corners when they are ordered as corners are; the score
+  // stands for the person's unless a "score" is given.
+  if (b.size() == 5 && &b == &bb && v[2] > v[0] && v[3] > v[1]) {
+    corners = true;
+    p.score = float(number(path, b[4], what + " \"" + key + "\" score"));
+  }
   if (corners) {
     v[2] -= v[0];
     v[3] -= v[1];

@@ -266,6 +266,21 @@ TEST_CASE("every detector layout is read into COCO-17, by content", "[io][keypoi
   CHECK(op.frames[0].image == "b9");
   CHECK(op.frames[0].people.empty());
   CHECK(op.frames[1].source == "build/test_kp/alphapose_open3.json#b10");
+  // mmpose 0.x's pose results with mmdet's boxes: [x0, y0, x1, y1, score], read as corners,
+  // the score the person's; a fifth number after a box whose corners are not ordered
+  // (x, y, w, h, score) leaves it x, y, w, h.
+  const Keypoints2D five =
+      read_keypoints_file(write("bbox5.json", "[{\"keypoints\": " + coco17(b) + ", \"bbox\": [400, 150, 600, 800, 0.93]}]"));
+  REQUIRE(five.has_bbox);
+  CHECK(five.bbox[0] == Approx(400));
+  CHECK(five.bbox[2] == Approx(200));
+  CHECK(five.bbox[3] == Approx(650));
+  CHECK(five.score == Approx(0.93));
+  const Keypoints2D xywh = read_keypoints_file(
+      write("bbox5b.json", "[{\"keypoints\": " + coco17(b) + ", \"bbox\": [400, 150, 200, 100, 0.93], \"score\": 0.5}]"));
+  CHECK(xywh.bbox[2] == Approx(200));
+  CHECK(xywh.bbox[3] == Approx(100));
+  CHECK(xywh.score == Approx(0.5));
   // AlphaPose's "box" (x, y, w, h) is the detector's box.
   const KeypointSequence ap = read_keypoint_sequence("build/test_kp/halpe136_alphapose.json");
   CHECK(ap.frames[0].has_bbox);
