@@ -4,13 +4,14 @@
 #include <cmath>
 
 #include "phd/data/keypoints_io.h"
+#include "smpl/rotation.h"
 
 namespace phd {
 
 namespace {
 
-const char* const kNames[kFrameFlagCount] = {"skipped",           "subject_lost", "non_finite",  "high_reprojection",
-                                             "implausible_depth", "outside_view", "interpolated"};
+const char* const kNames[kFrameFlagCount] = {"skipped",           "subject_lost", "non_finite",   "high_reprojection",
+                                             "implausible_depth", "outside_view", "interpolated", "facing_flip"};
 
 // The keypoints' extent in pixels (the larger side of the box of points with confidence
 // > 0.3); 0 when fewer than 4 such points.
@@ -23,6 +24,29 @@ double keypoint_extent(const float* coco) {
     for (int d = 0; d < 2; ++d) lo[d] = std::min(lo[d], double(coco[3 * k + d])), hi[d] = std::max(hi[d], double(coco[3 * k + d]));
   }
   return n >= 4 ? std::max(hi[0] - lo[0], hi[1] - lo[1]) : 0;
+}
+
+// Facing flips (judge.h): a usable frame whose front (phi applied to the model's +Z) lies
+// more than facing_flip_deg from that of more than half of the usable frames within
+// +-facing_window, at least 2 of them.
+void flag_facing_flips(const std::vector<FrameFit>& fits, const std::vector<bool>& usable, const JudgeOptions& opt,
+                       std::vector<uint32_t>& flags) {
+  const size_t n = fits.size();
+  const size_t w = size_t(std::max(0, opt.facing_window));
+  std::vector<smpl::Vec3> front(n, smpl::Vec3::Zero());
+  for (size_t i = 0; i < n; ++i)
+    if (usable[i]) front[i] = smpl::axis_angle_to_matrix(smpl::Vec3(fits[i].pose[0], fits[i].pose[1], fits[i].pose[2])).col(2);
+  const double cos_max = std::cos(opt.facing_flip_deg * M_PI / 180);
+  for (size_t i = 0; i < n; ++i) {
+    if (!usable[i]) continue;
+    int seen = 0, away = 0;
+    for (size_t j = i >= w ? i - w : 0; j <= std::min(n - 1, i + w); ++j) {
+      if (j == i || !usable[j]) continue;
+      ++seen;
+      if (front[i].dot(front[j]) < cos_max) ++away;
+    }
+    if (seen >= 2 && 2 * away > seen) flags[i] |= kFacingFlip;
+  }
 }
 
 }  // namespace
@@ -96,6 +120,7 @@ std::vector<uint32_t> judge_frames(const std::vector<FrameFit>& fits, const std:
     const double z = fits[i].pelvis[2];
     if (std::fabs(z - med) > std::max(opt.jump_m, opt.jump_share * z)) flags[i] |= kImplausibleDepth;
   }
+  flag_facing_flips(fits, usable, opt, flags);
   return flags;
 }
 

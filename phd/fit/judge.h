@@ -21,6 +21,22 @@
 //   outside_view       the pelvis projects outside the image by more than a tenth of its size,
 //                      or lies behind the camera
 //   interpolated       filled in from neighbouring frames, not fitted (set by the sequence stage)
+//   facing_flip        the body faces more than facing_flip_deg (90) away from where it faces in
+//                      most of the fitted frames within +-facing_window (5) frames (more than
+//                      half of those, and at least 2): the body's front (the root rotation phi
+//                      applied to the model's +Z) turned round. It is the fit following a
+//                      left/right swap of the keypoints (a detector's, or a mirrored frame),
+//                      which fits the 2D as well as the truth does: the swapped labels are the
+//                      body turned about its vertical, so no other flag sees it. No body turns
+//                      that fast: beyond 90 degrees against most of +-5 frames takes 90
+//                      degrees in 3 frames, 900 degrees/s at 30 frames/s; the fastest turn in
+//                      the 58 CMU BVH clips (7028 frames at 30 frames/s) is 77 degrees in 5
+//                      frames, and the rule flags none of their true root rotations. A run of
+//                      up to 5 swapped frames is caught; a fit that turned only part way (a
+//                      sequence stage's blend) is not. Measured: clean tune-s2 and
+//                      bench/cmu-val fits (1440 frames, per frame and sequence) and the
+//                      Pose2Sim recording (200) none flagged; 5 mirrored frames in each of the
+//                      8 tune-s2 subjects: 22 of 40 per frame, 12 of 40 with the sequence stage
 #pragma once
 
 #include <cstdint>
@@ -40,8 +56,9 @@ enum FrameFlag : uint32_t {
   kImplausibleDepth = 1u << 4,
   kOutsideView = 1u << 5,
   kInterpolated = 1u << 6,
+  kFacingFlip = 1u << 7,
 };
-constexpr int kFrameFlagCount = 7;
+constexpr int kFrameFlagCount = 8;
 const char* flag_name(int bit);  // "skipped", ... for bit 0 .. kFrameFlagCount - 1
 std::vector<std::string> flag_names(uint32_t flags);
 
@@ -49,6 +66,8 @@ struct JudgeOptions {
   double reprojection_min_px = 15, reprojection_share = 0.06;
   double depth_low = 0.25, depth_high = 1.3, min_depth_m = 0.3, min_extent_px = 8;
   double jump_m = 0.3, jump_share = 0.1;
+  double facing_flip_deg = 90;
+  int facing_window = 5;
 };
 
 // What judging a frame needs besides its fit: the keypoints it was fitted to (COCO-17

@@ -56,6 +56,10 @@ TEST_CASE("every frame is judged: one row per flag", "[fit][judge]") {
        [](Frame& f, FrameEvidence& e) { f.fit.reprojection_px = 500, e.coco = nullptr, e.interpolated = true; }, kInterpolated},
       {"interpolated, subject lost", [](Frame&, FrameEvidence& e) { e.subject_lost = e.interpolated = true; },
        kInterpolated | kSubjectLost},
+      // The keypoints' left and right swapped in one frame: the fit turned the body round
+      // (a half turn about the vertical) and fits the 2D as well; its neighbours face ahead.
+      {"turned round against its neighbours (a left/right swap)", [](Frame& f, FrameEvidence&) { f.fit.pose[1] = M_PI; }, kFacingFlip},
+      {"turned 80 degrees: a body can", [](Frame& f, FrameEvidence&) { f.fit.pose[1] = 80 * M_PI / 180; }, 0},
   };
   for (const Row& r : rows) {
     INFO(r.name);
@@ -87,5 +91,21 @@ TEST_CASE("every frame is judged: one row per flag", "[fit][judge]") {
   for (int i = 0; i < 5; ++i) tiny.emplace_back(850.0 + i);
   for (int i = 0; i < 5; ++i) fits.push_back(tiny[size_t(i)].fit), ev[size_t(i)].coco = tiny[size_t(i)].coco;
   for (uint32_t f : judge_frames(fits, ev, K, 1.7)) CHECK(f == kImplausibleDepth);
+  // Facing over 20 frames: a steady turn of 25 degrees a frame (750 degrees/s at 30 frames/s,
+  // faster than any CMU motion) is not flagged; a run of 5 frames turned round (a mirrored
+  // stretch of keypoints) is, each of them, and nothing else.
+  const auto facing = [&](const std::function<double(int)>& yaw) {
+    std::vector<Frame> turn;
+    std::vector<FrameFit> yawed;
+    std::vector<FrameEvidence> e20(20);
+    for (int i = 0; i < 20; ++i) turn.emplace_back(4.0);
+    for (int i = 0; i < 20; ++i)
+      turn[size_t(i)].fit.pose[1] = yaw(i), yawed.push_back(turn[size_t(i)].fit), e20[size_t(i)].coco = turn[size_t(i)].coco;
+    return judge_frames(yawed, e20, K, 1.7);
+  };
+  for (uint32_t f : facing([](int i) { return 25 * M_PI / 180 * i; })) CHECK(f == 0);
+  const std::vector<uint32_t> mirrored = facing([](int i) { return i >= 7 && i < 12 ? M_PI : 0.0; });
+  for (int i = 0; i < 20; ++i) CHECK(mirrored[size_t(i)] == (i >= 7 && i < 12 ? kFacingFlip : 0u));
   CHECK(flag_names(kSkipped | kOutsideView) == std::vector<std::string>{"skipped", "outside_view"});
+  CHECK(flag_names(kFacingFlip) == std::vector<std::string>{"facing_flip"});
 }
