@@ -26,16 +26,16 @@ double keypoint_extent(const float* coco) {
   return n >= 4 ? std::max(hi[0] - lo[0], hi[1] - lo[1]) : 0;
 }
 
-// Facing flips (judge.h): a usable frame whose front (phi applied to the model's +Z) lies
-// more than facing_flip_deg from that of more than half of the usable frames within
-// +-facing_window, at least 2 of them.
+// Facing flips (judge.h): a usable frame whose left-right axis (phi applied to the model's
+// +X) lies more than facing_flip_deg from that of more than half of the usable frames
+// within +-facing_window, at least 2 of them.
 void flag_facing_flips(const std::vector<FrameFit>& fits, const std::vector<bool>& usable, const JudgeOptions& opt,
                        std::vector<uint32_t>& flags) {
   const size_t n = fits.size();
   const size_t w = size_t(std::max(0, opt.facing_window));
-  std::vector<smpl::Vec3> front(n, smpl::Vec3::Zero());
+  std::vector<smpl::Vec3> side(n, smpl::Vec3::Zero());
   for (size_t i = 0; i < n; ++i)
-    if (usable[i]) front[i] = smpl::axis_angle_to_matrix(smpl::Vec3(fits[i].pose[0], fits[i].pose[1], fits[i].pose[2])).col(2);
+    if (usable[i]) side[i] = smpl::axis_angle_to_matrix(smpl::Vec3(fits[i].pose[0], fits[i].pose[1], fits[i].pose[2])).col(0);
   const double cos_max = std::cos(opt.facing_flip_deg * M_PI / 180);
   for (size_t i = 0; i < n; ++i) {
     if (!usable[i]) continue;
@@ -43,7 +43,7 @@ void flag_facing_flips(const std::vector<FrameFit>& fits, const std::vector<bool
     for (size_t j = i >= w ? i - w : 0; j <= std::min(n - 1, i + w); ++j) {
       if (j == i || !usable[j]) continue;
       ++seen;
-      if (front[i].dot(front[j]) < cos_max) ++away;
+      if (side[i].dot(side[j]) < cos_max) ++away;
     }
     if (seen >= 2 && 2 * away > seen) flags[i] |= kFacingFlip;
   }

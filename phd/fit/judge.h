@@ -21,22 +21,27 @@
 //   outside_view       the pelvis projects outside the image by more than a tenth of its size,
 //                      or lies behind the camera
 //   interpolated       filled in from neighbouring frames, not fitted (set by the sequence stage)
-//   facing_flip        the body faces more than facing_flip_deg (90) away from where it faces in
-//                      most of the fitted frames within +-facing_window (5) frames (more than
-//                      half of those, and at least 2): the body's front (the root rotation phi
-//                      applied to the model's +Z) turned round. It is the fit following a
-//                      left/right swap of the keypoints (a detector's, or a mirrored frame),
-//                      which fits the 2D as well as the truth does: the swapped labels are the
-//                      body turned about its vertical, so no other flag sees it. No body turns
-//                      that fast: beyond 90 degrees against most of +-5 frames takes 90
-//                      degrees in 3 frames, 900 degrees/s at 30 frames/s; the fastest turn in
-//                      the 58 CMU BVH clips (7028 frames at 30 frames/s) is 77 degrees in 5
-//                      frames, and the rule flags none of their true root rotations. A run of
-//                      up to 5 swapped frames is caught; a fit that turned only part way (a
-//                      sequence stage's blend) is not. Measured: clean tune-s2 and
-//                      bench/cmu-val fits (1440 frames, per frame and sequence) and the
-//                      Pose2Sim recording (200) none flagged; 5 mirrored frames in each of the
-//                      8 tune-s2 subjects: 22 of 40 per frame, 12 of 40 with the sequence stage
+//   facing_flip        the body's left-right axis (the root rotation phi applied to the model's
+//                      +X) lies more than facing_flip_deg (90) from its direction in most of
+//                      the fitted frames within +-facing_window (5) frames (more than half of
+//                      those, and at least 2): the body turned round against its neighbours.
+//                      It is the fit following a left/right swap of the keypoints (a
+//                      detector's, or a mirrored frame), which fits the 2D about as well as
+//                      the truth does (the swapped labels are the body turned about its
+//                      vertical), so that no other flag sees it. No body turns that fast:
+//                      beyond 90 degrees against most of +-5 frames takes 90 degrees in 3
+//                      frames, 900 degrees/s at 30 frames/s; the fastest turn in the 58 CMU BVH
+//                      clips (7028 frames at 30 frames/s) is 77 degrees in 5 frames, and the
+//                      rule flags none of their true root rotations. A run of up to 5 swapped
+//                      frames is caught (in a sequence's first or last 5 frames a good frame
+//                      next to such a run may be flagged with it); a fit that turned only part
+//                      way (the sequence stage's blend) is not. Measured: clean tune-s2 and
+//                      bench/cmu-val fits, 1440 frames per frame and with the sequence stage,
+//                      1 flagged (per frame, and itself 214 mm MPJPE off), the Pose2Sim
+//                      recording (200) none; 5 mirrored frames in each of the 8 tune-s2
+//                      subjects: 25 of 40 flagged per frame (none before), 13 of 40 with the
+//                      sequence stage; 5 in each Pose2Sim camera: 10 of 10 per frame (none
+//                      before; with the sequence stage their keypoint error flags them already)
 #pragma once
 
 #include <cstdint>
