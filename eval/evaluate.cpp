@@ -738,6 +738,7 @@ const std::vector<Field<phd::SequenceOptions>>& sequence_fields() {
       {"lambda_depth", &S::lambda_depth, nullptr, nullptr},
       {"eps_depth", &S::eps_depth, nullptr, nullptr, 0, 1e300, true},
       {"cut_fraction", &S::cut_fraction, nullptr, nullptr, 0, 1e300, true},
+      {"reject_flagged", nullptr, nullptr, &S::reject_flagged},
   };
   return f;
 }

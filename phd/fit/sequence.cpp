@@ -292,6 +292,29 @@ SequenceFit SequenceFitter::fit(const std::vector<FrameInput>& frames, FitTiming
   return r;
 }
 
+std::vector<uint32_t> SequenceFitter::rejected_fits(const std::vector<FrameInput>& frames, const std::vector<FrameFit>& per_frame,
+                                                    const std::vector<char>& fitted) const {
+  const size_t n = frames.size();
+  std::vector<uint32_t> rejected(n, 0);
+  size_t first = 0, count = 0;
+  while (first < n && !fitted[first]) ++first;
+  if (!opt_.reject_flagged || first == n) return rejected;
+  std::vector<FrameEvidence> evidence(n);
+  for (size_t i = 0; i < n; ++i) evidence[i].coco = frames[i].coco;
+  const std::vector<uint32_t> flags =
+      judge_frames(per_frame, evidence, frames[first].K, smpl::body_height(*m_, beta_.data(), int(beta_.size())));
+  const uint32_t bad = kHighReprojection | kImplausibleDepth | kOutsideView | kFacingFlip;
+  size_t total = 0;
+  for (size_t i = 0; i < n; ++i) {
+    if (!fitted[i]) continue;
+    ++total;
+    rejected[i] = flags[i] & bad;
+    count += rejected[i] != 0;
+  }
+  if (3 * count > total) std::fill(rejected.begin(), rejected.end(), 0u);
+  return rejected;
+}
+
 SequenceFit SequenceFitter::refine(const std::vector<FrameInput>& frames, const std::vector<FrameFit>& per_frame,
                                    const std::function<void(int, int)>& progress) const {
   if (per_frame.size() != frames.size()) throw std::invalid_argument("SequenceFitter::refine: one per-frame fit per frame");
@@ -305,6 +328,9 @@ SequenceFit SequenceFitter::refine(const std::vector<FrameInput>& frames, const 
   // filled like a skipped one; in a window it would make every frame's result NaN.
   std::vector<char> fitted(static_cast<size_t>(n));
   for (int i = 0; i < n; ++i) fitted[size_t(i)] = per_frame[size_t(i)].ok && fit_is_finite(per_frame[size_t(i)]);
+  out.rejected = rejected_fits(frames, per_frame, fitted);
+  for (int i = 0; i < n; ++i)
+    if (out.rejected[size_t(i)]) fitted[size_t(i)] = 0;
   // The segments [first, last] of fitted frames, split at cuts and at gaps in the frame
   // numbers (a gap before a skipped frame splits at the next fitted one).
   std::vector<std::pair<int, int>> segs;

@@ -75,6 +75,14 @@ struct SequenceOptions {
   bool smooth = true;  // the camera-space joints' acceleration term
   bool depth = true;   // the pelvis depth's acceleration term
   double cut_fraction = 0.5;
+  // Per-frame fits that phd/fit/judge.h rejects (high_reprojection, implausible_depth,
+  // outside_view, facing_flip: a scrambled or mirrored frame's fit) are no targets: they are
+  // filled like skipped frames (from their neighbours, flagged interpolated). As targets
+  // they pulled the frames around them along: one scrambled frame moved 36 neighbours (about
+  // +-8 frames) 0.5-1.5 m in depth, unflagged. Not when more than a third of a video's fitted
+  // frames are rejected (a camera that is not the video's, say): then there would be little
+  // left to fill from, and every frame keeps its fit and its flags.
+  bool reject_flagged = true;
   // Throws std::invalid_argument naming the first setting out of range (window >= 4,
   // overlap >= 0, window - overlap >= 3, iterations >= 0); SequenceFitter checks with it.
   void check() const;
@@ -84,7 +92,10 @@ struct SequenceFit {
   std::vector<FrameFit> frames;       // one per input frame; ok for every frame of a segment
   std::vector<uint8_t> interpolated;  // 1: no usable keypoints, filled from its neighbours
   std::vector<int> segment;           // the frame's segment (0, 1, ... in order; -1: no fitted frame at all)
-  double seconds = 0;                 // the sequence stage alone (the per-frame fits not included)
+  // Per frame: the judge's flags of its per-frame fit when that fit was rejected and the
+  // frame interpolated instead (SequenceOptions::reject_flagged), else 0.
+  std::vector<uint32_t> rejected;
+  double seconds = 0;  // the sequence stage alone (the per-frame fits not included)
 };
 
 // True when b looks like a different shot from a: every keypoint usable in both moved by
@@ -119,6 +130,10 @@ class SequenceFitter {
   smpl::BodyLayer<float> layer_;
   class Window;  // one window's optimisation (sequence.cpp)
 
+  // Per frame: the judge's flags that reject its per-frame fit as a target (0: kept; all 0
+  // when SequenceOptions::reject_flagged is off or more than a third would be rejected).
+  std::vector<uint32_t> rejected_fits(const std::vector<FrameInput>& frames, const std::vector<FrameFit>& per_frame,
+                                      const std::vector<char>& fitted) const;
   // Frames [begin, end) of cur optimised (the first `held` fixed), targets the per-frame fits.
   void optimise(const std::vector<FrameInput>& frames, const std::vector<FrameFit>& targets, const std::vector<uint8_t>& interpolated,
                 int begin, int end, int held, std::vector<FrameFit>& cur) const;

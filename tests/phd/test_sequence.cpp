@@ -290,6 +290,43 @@ TEST_CASE("a gap in the frame numbers starts a new segment, also when the frame 
   for (int s : sf.fit(in).segment) CHECK(s == 0);
 }
 
+TEST_CASE("a per-frame fit the judge rejects is filled from its neighbours, not followed by them", "[sequence][judge]") {
+  const std::vector<double> beta(10, 0.0);
+  const std::vector<FrameInput> in = inputs(smooth_sequence(beta));
+  SequenceOptions so;
+  so.iterations = 40;
+  const SequenceFitter sf(model(), nullptr, beta, per_frame_options(), so);
+  std::vector<FrameFit> per_frame = fit_one_thread(sf, in);
+  // Frame 12's fit as a scrambled frame's: 3 m too far, its keypoints not met.
+  per_frame[12].pelvis[2] += 3;
+  per_frame[12].transl[2] += 3;
+  per_frame[12].reprojection_px = per_frame[12].reprojection_trimmed_px = 300;
+  nn::ThreadLimit one(1);
+  const SequenceFit r = sf.refine(in, per_frame);
+  so.reject_flagged = false;
+  const SequenceFit kept = SequenceFitter(model(), nullptr, beta, per_frame_options(), so).refine(in, per_frame);
+  CHECK(r.interpolated[12] == 1);
+  CHECK((r.rejected[12] & kHighReprojection) != 0);
+  CHECK(kept.rejected[12] == 0);
+  CHECK(kept.interpolated[12] == 0);
+  // Rejected, frame 12 is what a skipped frame is: the stage's result to the bit that of the
+  // same fits with frame 12 not fitted at all. Kept, it pulls its neighbours along in depth.
+  std::vector<FrameFit> skipped = per_frame;
+  skipped[12].ok = false;
+  so.reject_flagged = true;
+  const SequenceFit s = SequenceFitter(model(), nullptr, beta, per_frame_options(), so).refine(in, skipped);
+  double worst_kept = 0;
+  for (int f = 0; f < kFrames; ++f) {
+    INFO("frame " << f);
+    CHECK(std::memcmp(r.frames[size_t(f)].pose, s.frames[size_t(f)].pose, sizeof r.frames[0].pose) == 0);
+    CHECK(std::memcmp(r.frames[size_t(f)].pelvis, s.frames[size_t(f)].pelvis, sizeof r.frames[0].pelvis) == 0);
+    if (f != 12) CHECK(r.rejected[size_t(f)] == 0);
+    if (f != 12) worst_kept = std::max(worst_kept, std::abs(kept.frames[size_t(f)].pelvis[2] - r.frames[size_t(f)].pelvis[2]));
+  }
+  INFO("kept, the bad fit moved a neighbour's depth by " << worst_kept << " m");
+  CHECK(worst_kept > 0.3);
+}
+
 TEST_CASE("the sequence options are checked in one place, naming the setting", "[sequence]") {
   auto message = [](SequenceOptions so) -> std::string {
     try {

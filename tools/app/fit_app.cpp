@@ -611,6 +611,7 @@ FitShape make_shape(const FitJob& job, const FitInputs& in, bool quiet) {
 struct FitRun {
   std::vector<phd::FrameFit> fits;
   std::vector<uint8_t> interpolated;  // per frame: filled in by the sequence stage, not fitted
+  std::vector<uint32_t> rejected;     // per frame: the flags of a per-frame fit the stage rejected (filled instead)
   std::vector<uint32_t> flags;        // per frame (phd/fit/judge.h)
   double sequence_seconds = -1;       // the sequence stage's time (-1: per-frame fitting)
   int segments = 0;                   // the sequence stage's (a cut or a gap in the frame numbers starts one)
@@ -657,6 +658,7 @@ FitRun fit_frames(const FitJob& job, const FitInputs& in, const std::vector<doub
     if (stage) stage->finish();
     run.fits = std::move(sq.frames);
     run.interpolated = std::move(sq.interpolated);
+    run.rejected = std::move(sq.rejected);
     run.sequence_seconds = sq.seconds;
     for (int s : sq.segment) run.segments = std::max(run.segments, s + 1);
   } else {
@@ -664,6 +666,7 @@ FitRun fit_frames(const FitJob& job, const FitInputs& in, const std::vector<doub
     if (bar) bar->finish();
   }
   run.interpolated.resize(run.fits.size(), 0);
+  run.rejected.resize(run.fits.size(), 0);
   const phd::PointFitter pf(in.model, int(beta.size()));
   run.joints.resize(run.fits.size());
   const auto finite = [](const std::vector<double>& v) {
@@ -698,7 +701,8 @@ std::string skip_reason(const phd::Keypoints2D& kp, uint32_t flags) {
   return "fewer than 2 keypoints with confidence and finite coordinates";
 }
 
-json::Value frame_json(const phd::Keypoints2D& kp, const phd::FrameFit& r, uint32_t flags, const std::vector<double>& joints45) {
+json::Value frame_json(const phd::Keypoints2D& kp, const phd::FrameFit& r, uint32_t flags, uint32_t rejected,
+                       const std::vector<double>& joints45) {
   json::Value f = json::Value::object();
   f.set("file", kp.source);
   f.set("ok", r.ok);
@@ -717,7 +721,13 @@ json::Value frame_json(const phd::Keypoints2D& kp, const phd::FrameFit& r, uint3
   f.set("joints24", numbers(joints45.data(), 72));
   f.set("joints45", numbers(joints45.data(), 135));
   if (flags & phd::kInterpolated) {  // no keypoints were fitted: no losses, and why
-    f.set("interpolated", skip_reason(kp, flags));
+    std::string why = skip_reason(kp, flags);
+    if (rejected) {
+      why.clear();
+      for (const std::string& n : phd::flag_names(rejected)) why += (why.empty() ? "" : ", ") + n;
+      why = "its own fit was flagged " + why + ": filled from the neighbouring frames instead";
+    }
+    f.set("interpolated", why);
     return f;
   }
   json::Value l = json::Value::object();
@@ -840,7 +850,7 @@ void write_results(const std::string& path, const std::string& shown, const json
   if (!f) throw nn::IoError(path + ": cannot open for writing");
   bool ok = std::fwrite(text.data(), 1, text.size(), f) == text.size();
   for (size_t i = 0; i < run.fits.size() && ok; ++i) {
-    const json::Value fr = frame_json(in.kps[i], run.fits[i], run.flags[i], run.joints[i]);
+    const json::Value fr = frame_json(in.kps[i], run.fits[i], run.flags[i], run.rejected[i], run.joints[i]);
     if (json::find_nonfinite(fr, &where)) {
       std::fclose(f);
       throw nn::IoError(shown + ": not written: .frames[" + std::to_string(i) + "]" + where + " is not finite");
@@ -1011,10 +1021,12 @@ void print_summary(const FitJob& job, const FitResult& res, const FitRun& run, c
               timing.total > 0 ? 100 * timing.network / timing.total : 0.0, out.c_str(),
               job.overlays ? (", pictures in " + out + "/overlays and " + out + "/contact_sheet.png").c_str() : "");
   if (run.sequence_seconds >= 0) {
-    int filled = 0;
+    int filled = 0, rejected = 0;
     for (uint8_t x : run.interpolated) filled += x;
-    std::printf("phd_fit: sequence stage %.1f s (smoothed over time; %d frames interpolated; --per-frame to fit each frame alone)\n",
-                run.sequence_seconds, filled);
+    for (uint32_t x : run.rejected) rejected += x != 0;
+    std::printf("phd_fit: sequence stage %.1f s (smoothed over time; %d frames interpolated%s; --per-frame to fit each frame alone)\n",
+                run.sequence_seconds, filled,
+                rejected ? (", " + std::to_string(rejected) + " of them for a per-frame fit the judge rejected").c_str() : "");
     if (run.segments > 1 || run.gaps > 0)
       std::printf(
           "phd_fit: sequence stage in %d segment%s, none smoothed across another (gaps in the frame numbers: %d; a cut "
