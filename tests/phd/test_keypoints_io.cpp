@@ -78,13 +78,14 @@ std::string body25b(const Body& b) {
   for (int i = 0; i < 6; ++i) v.push_back(P(b.feet + 3 * i));
   return xyc_list(v);
 }
-std::string coco18(const Body& b) {
+std::vector<std::array<float, 3>> coco18_points(const Body& b) {
   const int coco_of[18] = {0, -1, 6, 8, 10, 5, 7, 9, 12, 14, 16, 11, 13, 15, 2, 1, 4, 3};
   std::vector<std::array<float, 3>> v;
   for (int i = 0; i < 18; ++i) v.push_back(coco_of[i] >= 0 ? P(b.c(coco_of[i])) : mid(b.c(5), b.c(6)));
-  return xyc_list(v);
+  return v;
 }
-std::string halpe26(const Body& b) {
+std::string coco18(const Body& b) { return xyc_list(coco18_points(b)); }
+std::vector<std::array<float, 3>> halpe26_points(const Body& b) {
   std::vector<std::array<float, 3>> v;
   for (int i = 0; i < 17; ++i) v.push_back(P(b.c(i)));
   v.push_back({b.c(0)[0], b.c(0)[1] - 40, 0.9f});
@@ -92,8 +93,9 @@ std::string halpe26(const Body& b) {
   v.push_back(mid(b.c(11), b.c(12)));
   const int foot[6] = {0, 3, 1, 4, 2, 5};  // LBigToe, RBigToe, LSmallToe, RSmallToe, LHeel, RHeel
   for (int i : foot) v.push_back(P(b.feet + 3 * i));
-  return xyc_list(v);
+  return v;
 }
+std::string halpe26(const Body& b) { return xyc_list(halpe26_points(b)); }
 // The whole-body layouts: the body and feet, then face and hands (points far from the body,
 // some unseen, so that reading one as a body point would show).
 std::vector<std::array<float, 3>> face_and_hands(int count) {
@@ -112,20 +114,13 @@ std::string wholebody133(const Body& b) { return xyc_list(wholebody133_points(b)
 // DWPose / rtmlib to_openpose: COCO-18 (a neck added), then wholebody133's feet, face, hands.
 std::string openpose134(const Body& b) {
   const std::vector<std::array<float, 3>> w = wholebody133_points(b);
-  const int coco_of[18] = {0, -1, 6, 8, 10, 5, 7, 9, 12, 14, 16, 11, 13, 15, 2, 1, 4, 3};
-  std::vector<std::array<float, 3>> v;
-  for (int i = 0; i < 18; ++i) v.push_back(coco_of[i] >= 0 ? P(b.c(coco_of[i])) : mid(b.c(5), b.c(6)));
+  std::vector<std::array<float, 3>> v = coco18_points(b);
   v.insert(v.end(), w.begin() + 17, w.end());
   return xyc_list(v);
 }
+// Halpe-26, then face and hands.
 std::string halpe136(const Body& b) {
-  std::vector<std::array<float, 3>> v;
-  for (int i = 0; i < 17; ++i) v.push_back(P(b.c(i)));
-  v.push_back({b.c(0)[0], b.c(0)[1] - 40, 0.9f});
-  v.push_back(mid(b.c(5), b.c(6)));
-  v.push_back(mid(b.c(11), b.c(12)));
-  const int foot[6] = {0, 3, 1, 4, 2, 5};  // LBigToe, RBigToe, LSmallToe, RSmallToe, LHeel, RHeel
-  for (int i : foot) v.push_back(P(b.feet + 3 * i));
+  std::vector<std::array<float, 3>> v = halpe26_points(b);
   for (const auto& p : face_and_hands(68 + 42)) v.push_back(p);
   return xyc_list(v);
 }
