@@ -334,6 +334,23 @@ std::vector<RawImage> raw_images(const std::string& text, const std::string& pat
   return {im};
 }
 
+// The last digit run of a name (cam01.0042: 42, at 6, 4 digits); false when there is none or
+// it is too long for a number (over 15 digits).
+struct NameNumber {
+  size_t first = 0, digits = 0;
+  long long value = 0;
+};
+bool last_number(const std::string& n, NameNumber* out) {
+  const size_t last = n.find_last_of("0123456789");
+  if (last == std::string::npos) return false;
+  size_t first = last;
+  while (first > 0 && std::isdigit(static_cast<unsigned char>(n[first - 1]))) --first;
+  const size_t digits = last - first + 1;
+  if (digits > 15) return false;
+  *out = {first, digits, std::stoll(n.substr(first, digits))};
+  return true;
+}
+
 // Items numbered as a video's frames with some numbers missing (numbers[i] is items[i]'s):
 // when the numbers rise strictly and span at most twice their count plus 10 (the subject
 // found in about half the frames or more, or a short clip with a run of empty ones), each
@@ -400,16 +417,13 @@ int fill_missing_files(std::vector<std::vector<RawImage>>& files, const std::str
   for (const auto& f : files) {
     if (f.size() != 1) return 0;  // a file of several images (their own ids decide)
     const std::string& n = f[0].name;
-    const size_t last = n.find_last_of("0123456789");
-    if (last == std::string::npos) return 0;
-    size_t first = last;
-    while (first > 0 && std::isdigit(static_cast<unsigned char>(n[first - 1]))) --first;
-    const size_t digits = last - first + 1;
-    if (digits > 15) return 0;
-    if (numbers.empty()) head = n.substr(0, first), tail = n.substr(last + 1), width = digits;
-    if (n.substr(0, first) != head || n.substr(last + 1) != tail) return 0;
-    numbers.push_back(std::stoll(n.substr(first, digits)));
-    same_width = same_width && digits == width;
+    NameNumber num;
+    if (!last_number(n, &num)) return 0;
+    const size_t end = num.first + num.digits;
+    if (numbers.empty()) head = n.substr(0, num.first), tail = n.substr(end), width = num.digits;
+    if (n.substr(0, num.first) != head || n.substr(end) != tail) return 0;
+    numbers.push_back(num.value);
+    same_width = same_width && num.digits == width;
   }
   return fill_numbered_gaps(files, numbers, same_width ? int(width) : 0, [&](const std::string& digits) {
     const std::string name = head + digits + tail;
@@ -901,13 +915,9 @@ std::vector<uint8_t> frame_number_gaps(const std::vector<Keypoints2D>& frames) {
   std::vector<uint8_t> gaps(frames.size(), 0);
   std::vector<long long> numbers;
   for (const Keypoints2D& k : frames) {
-    const std::string& n = k.image;
-    const size_t end = n.find_last_of("0123456789");
-    if (end == std::string::npos) return gaps;
-    size_t begin = end;
-    while (begin > 0 && std::isdigit(static_cast<unsigned char>(n[begin - 1]))) --begin;
-    if (end + 1 - begin > 15) return gaps;
-    numbers.push_back(std::stoll(n.substr(begin, end + 1 - begin)));
+    NameNumber num;
+    if (!last_number(k.image, &num)) return gaps;
+    numbers.push_back(num.value);
     if (numbers.size() > 1 && numbers.back() <= numbers[numbers.size() - 2]) return gaps;
   }
   if (numbers.size() < 3) return gaps;
