@@ -668,24 +668,21 @@ FitRun fit_frames(const FitJob& job, const FitInputs& in, const std::vector<doub
   run.interpolated.resize(run.fits.size(), 0);
   run.rejected.resize(run.fits.size(), 0);
   const phd::PointFitter pf(in.model, int(beta.size()));
-  run.joints.resize(run.fits.size());
+  std::vector<phd::FrameEvidence> evidence(run.fits.size());
+  for (size_t i = 0; i < run.fits.size(); ++i) evidence[i] = {in.kps[i].coco, bool(in.track.lost[i]), bool(run.interpolated[i])};
+  run.flags = phd::judge_frames(run.fits, evidence, job.K, smpl::body_height(in.model, beta.data(), int(beta.size())));
   const auto finite = [](const std::vector<double>& v) {
     for (double x : v)
       if (!std::isfinite(x)) return false;
     return true;
   };
-  std::vector<uint8_t> points_finite(run.fits.size(), 1);
+  run.joints.resize(run.fits.size());
   for (size_t i = 0; i < run.fits.size(); ++i) {
-    if (!run.fits[i].ok) continue;
-    const std::vector<double> points = pf.points(run.fits[i].pose, run.fits[i].transl, beta);
-    points_finite[i] = finite(points);
-    run.joints[i].assign(points.begin() + smpl::kSurface * 3, points.end());
-  }
-  std::vector<phd::FrameEvidence> evidence(run.fits.size());
-  for (size_t i = 0; i < run.fits.size(); ++i) evidence[i] = {in.kps[i].coco, bool(in.track.lost[i]), bool(run.interpolated[i])};
-  run.flags = phd::judge_frames(run.fits, evidence, job.K, smpl::body_height(in.model, beta.data(), int(beta.size())));
-  for (size_t i = 0; i < run.fits.size(); ++i) {
-    if (run.fits[i].ok && !points_finite[i]) run.flags[i] |= phd::kNonFinite;
+    if (run.fits[i].ok) {
+      const std::vector<double> points = pf.points(run.fits[i].pose, run.fits[i].transl, beta);
+      if (!finite(points)) run.flags[i] |= phd::kNonFinite;
+      run.joints[i].assign(points.begin() + smpl::kSurface * 3, points.end());
+    }
     if (run.flags[i] & phd::kNonFinite) run.fits[i].ok = false;  // a non-finite result is a failure, never ok
   }
   return run;
