@@ -745,3 +745,40 @@ TEST_CASE("phd_fit starts a new sequence segment after a gap in the frame number
   CHECK(res.at("sequence_segments").as_number() == 2);
   CHECK(res.at("frames").size() == 13);
 }
+
+TEST_CASE("phd_fit swaps back a frame's left and right legs that the frames around contradict", "[app]") {
+  // Demo frames 0-9, frame 5's knees and ankles exchanged as a detector does in a side view.
+  const std::string d = kRoot + "/swap_frames";
+  nn::make_dirs(d);
+  for (int i = 0; i < 10; ++i) {
+    const json::Value v = json::Value::parse(nn::read_file(demo_frame(i)));
+    std::vector<double> k;
+    for (const json::Value& x : v[0].at("keypoints").elements()) k.push_back(x.as_number());
+    if (i == 5)
+      for (int a : {13, 15})
+        for (int c = 0; c < 3; ++c) std::swap(k[size_t(3 * a + c)], k[size_t(3 * (a + 1) + c)]);
+    json::Value person = json::Value::object(), file = json::Value::array();
+    person.set("keypoints", json::Value::array(k.begin(), k.end()));
+    file.push_back(person);
+    char name[32];
+    std::snprintf(name, sizeof name, "/%06d.json", i);
+    nn::write_file_atomic(d + name, file.dump());
+  }
+  for (bool keep : {false, true}) {
+    std::vector<std::string> a = base_args(keep ? "swap_keep" : "swap", d);
+    if (keep) a.push_back("--keep-labels");
+    REQUIRE(app::fit_app(a, true).code == 0);
+    const json::Value res = json::Value::parse(nn::read_file(kRoot + (keep ? "/swap_keep_out" : "/swap_out") + "/results.json"));
+    CHECK(res.at("keypoints").at("left_right_swapped_frames").as_number() == (keep ? 0 : 1));
+    for (size_t i = 0; i < 10; ++i) {
+      INFO("frame " << i << (keep ? ", --keep-labels" : ""));
+      const json::Value* s = res.at("frames")[i].find("left_right_swapped");
+      if (i == 5 && !keep) {
+        REQUIRE(s);
+        CHECK(s->dump() == "[\"knees\",\"ankles\"]");
+      } else {
+        CHECK(s == nullptr);
+      }
+    }
+  }
+}

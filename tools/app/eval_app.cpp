@@ -50,7 +50,7 @@ int run_real(const Cli& cli) {
   job.overlays = cli.on("overlays");
   for (const char* o : {"iterations", "batch", "refresh-every", "guidance", "sampler-steps", "seed", "body-model", "weights"})
     if (cli.has(o)) job.fit_args.insert(job.fit_args.end(), {std::string("--") + o, cli.str(o)});
-  for (const char* f : {"per-frame", "previous-init"})
+  for (const char* f : {"per-frame", "previous-init", "keep-labels"})
     if (cli.on(f)) job.fit_args.push_back(std::string("--") + f);
   return run_real_eval(job);
 }
@@ -93,7 +93,8 @@ int run_eval(int argc, char** argv) {
       .option("rest", "I", "with --real: the calibration frame's pose (T or I)");
   cli.flag("overlays", "with --real: also draw phd_fit's overlays")
       .flag("per-frame", "with --real: phd_fit --per-frame (every frame on its own, no sequence stage)")
-      .flag("previous-init", "with --real: phd_fit --previous-init");
+      .flag("previous-init", "with --real: phd_fit --previous-init")
+      .flag("keep-labels", "with --real: phd_fit --keep-labels (the detector's left and right as they are)");
   if (cli.parse_or_help(argc, argv)) return 0;
   if (cli.has("real")) return run_real(cli);
   std::vector<eval::Method> methods;

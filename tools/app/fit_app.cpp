@@ -20,6 +20,7 @@
 #include "nn/parallel.h"
 #include "nn/progress.h"
 #include "phd/data/keypoints_io.h"
+#include "phd/data/relabel.h"
 #include "phd/fit/judge.h"
 #include "phd/fit/sequence.h"
 #include "smpl/body_layer.h"
@@ -209,6 +210,9 @@ Cli fit_cli() {
       .flag("previous-init", "start each frame from the previous frame's result")
       .flag("obj", "also write meshes/NNNNNN.obj per frame")
       .flag("no-images", "skip the overlay pictures and the contact sheet")
+      .flag("keep-labels",
+            "keep the detector's left and right as they are (default: a part whose labels the frames around contradict, a "
+            "knee or ankle pair swapped or a mirrored body, is swapped back)")
       .flag("strict", "fail (exit 1, nothing written) when any frame is flagged (skipped, subject_lost, high_reprojection, ...)");
   return cli;
 }
@@ -304,6 +308,31 @@ void read_job_measurements(const Cli& cli, FitJob& job) {
 
 // ---- the run ------------------------------------------------------------------------
 
+// The names of the parts in a phd::fix_left_right_swaps mask.
+json::Value swapped_parts(uint32_t mask) {
+  json::Value names = json::Value::array();
+  for (int p = 0; p < phd::kSwapPartCount; ++p)
+    if (mask & (1u << p)) names.push_back(phd::swap_part_name(p));
+  return names;
+}
+
+// "phd_fit: left/right swapped back in 3 frames (knees 2, ankles 1) ..." when any was.
+void print_swaps(const std::vector<uint32_t>& swapped) {
+  int frames = 0, per_part[phd::kSwapPartCount] = {};
+  for (uint32_t x : swapped) {
+    frames += x != 0;
+    for (int p = 0; p < phd::kSwapPartCount; ++p) per_part[p] += (x >> p) & 1;
+  }
+  if (!frames) return;
+  std::string parts;
+  for (int p = 0; p < phd::kSwapPartCount; ++p)
+    if (per_part[p]) parts += (parts.empty() ? "" : ", ") + std::string(phd::swap_part_name(p)) + " " + std::to_string(per_part[p]);
+  std::fprintf(stderr,
+               "phd_fit: the detector's left and right swapped back where the frames around contradict them: %d frame%s (%s; "
+               "results.json: left_right_swapped; --keep-labels keeps them)\n",
+               frames, frames == 1 ? "" : "s", parts.c_str());
+}
+
 constexpr double kMaxUsualBeta = 5;  // shape components beyond this many standard deviations: warned about
 
 // Everything read and checked before the work starts.
@@ -314,6 +343,7 @@ struct FitInputs {
   bool no_rest_frame = false;         // --calibration auto found no frame showing the whole body
   std::string image_note;             // a warning: many keypoints outside the camera's image
   phd::TrackSummary track;
+  std::vector<uint32_t> swapped;  // per frame: the parts whose left and right were swapped back (phd/data/relabel.h)
   smpl::BodyModel model;
   std::unique_ptr<phd::PointPrior> prior;
   std::vector<std::vector<double>> init;  // empty: none given
@@ -492,6 +522,9 @@ FitInputs load_inputs(const FitJob& job, bool quiet) {
         job.keypoints + ": no person in any frame (" +
         (in.kps.size() == 1 ? std::string("its one frame has") : "none of its " + std::to_string(in.kps.size()) + " frames has") +
         " a person with two keypoints seen)");
+  if (job.relabel) in.swapped = phd::fix_left_right_swaps(in.kps, phd::frame_number_gaps(in.kps));
+  in.swapped.resize(in.kps.size(), 0);
+  if (!quiet) print_swaps(in.swapped);
   in.model = smpl::BodyModel::load(job.body_model);
   const bool prior_needed = job.fit.prior || (job.init.empty() && !job.previous_init);
   if (prior_needed) in.prior.reset(new phd::PointPrior(phd::PointPrior::load(job.weights)));
@@ -698,7 +731,7 @@ std::string skip_reason(const phd::Keypoints2D& kp, uint32_t flags) {
   return "fewer than 2 keypoints with confidence and finite coordinates";
 }
 
-json::Value frame_json(const phd::Keypoints2D& kp, const phd::FrameFit& r, uint32_t flags, uint32_t rejected,
+json::Value frame_json(const phd::Keypoints2D& kp, const phd::FrameFit& r, uint32_t flags, uint32_t rejected, uint32_t swapped,
                        const std::vector<double>& joints45) {
   json::Value f = json::Value::object();
   f.set("file", kp.source);
@@ -707,6 +740,7 @@ json::Value frame_json(const phd::Keypoints2D& kp, const phd::FrameFit& r, uint3
   for (const std::string& n : phd::flag_names(flags)) fl.push_back(n);
   f.set("flags", fl);
   f.set("people", int(kp.people.size()));
+  if (swapped) f.set("left_right_swapped", swapped_parts(swapped));  // the detector's labels, swapped back
   if (!r.ok) {
     f.set("skipped", skip_reason(kp, flags));
     return f;
@@ -810,7 +844,10 @@ json::Value results_json(const FitJob& job, const FitInputs& in, const FitShape&
   kp.set("outside_image", in.image_note);  // "": the confident keypoints lie in the camera's image
   kp.set("subject_chosen_in_frame", in.track.first);
   kp.set("subject_lost_frames", in.track.lost_frames);
-  kp.set("frame_number_gaps", run.gaps);  // frames after missing frame numbers: no smoothing across
+  int swapped = 0;
+  for (uint32_t x : in.swapped) swapped += x != 0;
+  kp.set("left_right_swapped_frames", swapped);  // frames whose detector labels were swapped back (phd/data/relabel.h)
+  kp.set("frame_number_gaps", run.gaps);         // frames after missing frame numbers: no smoothing across
   results.set("keypoints", kp);
   if (run.sequence_seconds >= 0) results.set("sequence_segments", run.segments);
   json::Value counts = json::Value::object();
@@ -847,7 +884,7 @@ void write_results(const std::string& path, const std::string& shown, const json
   if (!f) throw nn::IoError(path + ": cannot open for writing");
   bool ok = std::fwrite(text.data(), 1, text.size(), f) == text.size();
   for (size_t i = 0; i < run.fits.size() && ok; ++i) {
-    const json::Value fr = frame_json(in.kps[i], run.fits[i], run.flags[i], run.rejected[i], run.joints[i]);
+    const json::Value fr = frame_json(in.kps[i], run.fits[i], run.flags[i], run.rejected[i], in.swapped[i], run.joints[i]);
     if (json::find_nonfinite(fr, &where)) {
       std::fclose(f);
       throw nn::IoError(shown + ": not written: .frames[" + std::to_string(i) + "]" + where + " is not finite");
@@ -1179,6 +1216,7 @@ bool parse_fit_job(const std::vector<std::string>& args, FitJob& job) {
   job.strict = cli.on("strict");
   job.obj = cli.on("obj");
   job.overlays = !cli.on("no-images");
+  job.relabel = !cli.on("keep-labels");
   return true;
 }
 

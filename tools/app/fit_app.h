@@ -42,6 +42,7 @@ struct FitJob {
   // The fitting. fit.init is settled once the initial poses are read.
   phd::FitOptions fit;
   bool previous_init = false;
+  bool relabel = true;  // undo the detector's left/right swaps over the video (phd/data/relabel.h)
   // A video (3 or more frames): the sequence stage after the per-frame fits
   // (phd/fit/sequence.h), unless --per-frame.
   bool sequence = true;
