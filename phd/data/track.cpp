@@ -163,14 +163,21 @@ constexpr int kForgetFrames = 30;
 // continues another track nearly as well (a bystander crossing in front of the subject: no
 // frame can tell them apart, so neither is taken as the subject). A merged pair of the
 // unclaimed candidates may continue the subject (appended to f.people).
-int associate(Keypoints2D& f, std::vector<Track>& tracks, int frame, const TrackOptions& opt) {
+int associate(Keypoints2D& f, std::vector<Track>& tracks, Track& subject_before, int frame, const TrackOptions& opt) {
   const size_t nt = tracks.size(), nc = f.people.size();
   std::vector<double> cost(nt * nc, INFINITY);  // from where each person is expected
-  for (size_t t = 0; t < nt; ++t) {
-    const int gap = frame - tracks[t].last_seen;
-    const Person ref = predicted(tracks[t], gap);
-    for (size_t c = 0; c < nc; ++c) cost[t * nc + c] = continuation_cost(ref, f.people[c], max_distance(gap, opt), opt);
-  }
+  // The tolerance widens with the frames since the track's last sighting (`seen`).
+  const auto costs_from = [&](const Track& track, int seen, double* row) {
+    const Person ref = predicted(track, frame - track.last_seen);
+    for (size_t c = 0; c < nc; ++c) row[c] = continuation_cost(ref, f.people[c], max_distance(frame - seen, opt), opt);
+  };
+  for (size_t t = 0; t < nt; ++t) costs_from(tracks[t], tracks[t].last_seen, &cost[t * nc]);
+  // The subject may also continue its sighting before the last: the last may have been
+  // someone else taken for it (a frame spliced in from another video, the subject hidden
+  // behind a look-alike), and followed from there the subject was lost for good.
+  std::vector<double> before(nc, INFINITY);
+  if (subject_before.last_seen >= 0) costs_from(subject_before, tracks[0].last_seen, before.data());
+  for (size_t c = 0; c < nc; ++c) cost[c] = std::min(cost[c], before[c]);
   std::vector<int> of_track(nt, -1), of_candidate(nc, -1);
   for (;;) {
     size_t bt = 0, bc = 0;
@@ -231,9 +238,17 @@ int associate(Keypoints2D& f, std::vector<Track>& tracks, int frame, const Track
   // Every track that took a candidate moves on (the subject's only when taken as such);
   // candidates nobody claimed start tracks of their own, but for a second detection of the
   // subject (a detector's duplicate, or part of the body) on the subject's box.
-  for (size_t t = 0; t < nt; ++t)
-    if (of_track[t] >= 0 && (t > 0 || subject == of_track[0])) update(tracks[t], f.people[size_t(of_track[t])], frame);
-  if (subject >= 0 && subject != of_track[0]) update(tracks[0], f.people[size_t(subject)], frame);
+  if (subject >= 0) {
+    const Track last = tracks[0];
+    if (subject < int(nc) && before[size_t(subject)] < INFINITY &&
+        !(continuation_cost(predicted(last, frame - last.last_seen), f.people[size_t(subject)], max_distance(frame - last.last_seen, opt),
+                            opt) <= before[size_t(subject)]))
+      tracks[0] = subject_before;  // continued from the sighting before the last
+    subject_before = last;
+    update(tracks[0], f.people[size_t(subject)], frame);
+  }
+  for (size_t t = 1; t < nt; ++t)
+    if (of_track[t] >= 0) update(tracks[t], f.people[size_t(of_track[t])], frame);
   for (size_t c = 0; c < nc; ++c)
     if (of_candidate[c] < 0 && !(box_iou(f.people[c].bbox, tracks[0].last.bbox) > kDuplicateIou))
       tracks.push_back(Track{f.people[c], frame});
@@ -260,11 +275,12 @@ TrackSummary track_subject(std::vector<Keypoints2D>& frames, const TrackOptions&
                                                       : std::string("--person-box: no person overlaps it in any frame"));
   if (s.first < 0) return s;
   std::vector<Track> tracks{Track{frames[f].people[size_t(s.chosen)], int(f)}};
+  Track subject_before{Person{}, -1};  // the subject's sighting before its last (last_seen -1: none)
   for (size_t i = 0; i < frames[f].people.size(); ++i)
     if (int(i) != s.chosen && !(box_iou(frames[f].people[i].bbox, tracks[0].last.bbox) > kDuplicateIou))
       tracks.push_back(Track{frames[f].people[i], int(f)});
   for (++f; f < frames.size(); ++f) {
-    const int c = associate(frames[f], tracks, int(f), opt);
+    const int c = associate(frames[f], tracks, subject_before, int(f), opt);
     frames[f].select(c);
     if (c < 0 && !frames[f].people.empty()) {
       s.lost[f] = true;

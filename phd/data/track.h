@@ -19,7 +19,9 @@
 // two, upper and lower half) may: the merged person is appended to the frame's people. A
 // second detection on the subject's box starts no track of its own. A frame where no
 // candidate qualifies has no subject (flagged subject_lost by the caller): the subject is
-// never swapped for a bystander. Deterministic, one pass.
+// never swapped for a bystander. The subject may also continue its sighting before the last
+// (the last may have been someone else taken for it: a frame spliced in from another video).
+// Deterministic, one pass.
 #pragma once
 
 #include <string>

@@ -883,7 +883,7 @@ TEST_CASE("a bystander crossing the subject is never taken for the subject", "[k
   // Each case: frames of people at these x offsets (the same body); the subject is the first
   // person of frame 0. Per frame the subject's expected offset, or kNone where no frame can
   // tell it (only the bystander seen, or both at one place): then no subject at all.
-  const float kNone = 1e9f;
+  const float kNone = 1e9f, kAny = -1e9f;  // kAny: either answer
   struct Case {
     const char* name;
     std::vector<std::vector<float>> people;
@@ -925,6 +925,17 @@ TEST_CASE("a bystander crossing the subject is never taken for the subject", "[k
     cases.push_back(c);
   }
   {
+    // One frame of another video spliced in: someone 150 px to the right, close enough to be
+    // taken for the subject (the fit judges that frame); from the next frame on the subject
+    // again (followed from the spliced person, 150 px a frame on, it was lost for 8 frames).
+    Case c{"a frame spliced in", {}, {}};
+    for (int f = 0; f < 14; ++f) {
+      c.people.push_back({f == 5 ? 150.f : 0.f});
+      c.subject.push_back(f == 5 ? kAny : 0.f);
+    }
+    cases.push_back(c);
+  }
+  {
     // A detector's duplicate of the subject (5 px off) in every frame: still the subject.
     Case c{"a duplicate detection", {}, {}};
     for (int f = 0; f <= 5; ++f) {
@@ -945,6 +956,7 @@ TEST_CASE("a bystander crossing the subject is never taken for the subject", "[k
     track_subject(frames);
     for (size_t f = 0; f < frames.size(); ++f) {
       INFO("frame " << f);
+      if (c.subject[f] == kAny) continue;
       if (c.subject[f] == kNone) {
         CHECK(frames[f].subject == -1);
       } else {
