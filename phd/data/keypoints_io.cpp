@@ -437,11 +437,21 @@ int fill_missing_files(std::vector<std::vector<RawImage>>& files, const std::str
 // well above 50 (the real OpenPose videos in examples/ and ../shared score 0.72 to 0.85 at best).
 constexpr float kPercentAbove = 50;
 
+// How many of a person's n points are the body: a whole-body layout's body and feet, which
+// come first (its face and hands are not read, and their scores, SimCC maxima in RTMW and
+// DWPose, run far above 1 where the body's are shares), else all n.
+size_t body_points(size_t n) {
+  for (const Layout& l : kLayouts)
+    if (size_t(l.points) == n && n > 100) return size_t(*std::max_element(l.feet, l.feet + kFeet)) + 1;
+  return n;
+}
+
 // Every confidence as a share of 1, decided per video (a folder, or one file) from the
-// largest one: up to 1 as it is; up to kPercentAbove a share that overshoots, read as 1;
-// up to 100, with most seen points above 1 too, a percent (OpenPose-like exporters that
-// write 0-100), divided by 100 (a few stray ones up to 100 in a video of shares: read as 1); above
-// 100 an error naming the file. The note says what was done ("" when nothing).
+// largest of the body points' (body_points): up to 1 as it is; up to kPercentAbove a share
+// that overshoots, read as 1; up to 100, with most seen body points above 1 too, a percent
+// (OpenPose-like exporters that write 0-100), divided by 100 (a few stray ones up to 100 in
+// a video of shares: read as 1); above 100 an error naming the file. The note says what was
+// done ("" when nothing).
 std::string confidences_to_shares(std::vector<std::vector<RawImage>>& files) {
   float top = 0;
   std::string where;
@@ -449,7 +459,7 @@ std::string confidences_to_shares(std::vector<std::vector<RawImage>>& files) {
   for (const auto& f : files)
     for (const RawImage& im : f)
       for (const RawPerson& p : im.people)
-        for (size_t k = 0; k < p.xyc.size() / 3; ++k) {
+        for (size_t k = 0; k < body_points(p.xyc.size() / 3); ++k) {
           const float c = p.xyc[3 * k + 2];
           positive += c > 0;
           above_one += c > 1;

@@ -830,6 +830,28 @@ TEST_CASE("confidences in percent are read as shares, decided per video", "[io][
   CHECK_THAT(st.format_note, Catch::Contains("1 confidences above 1 (the largest is 55) read as 1"));
 }
 
+// A whole-body model's face and hand scores are not read, and some (RTMW's, DWPose's SimCC
+// maxima) run far above 1 while its body points are shares: they neither make a video of
+// shares percent (the body read at a hundredth) nor, above 100, an error.
+TEST_CASE("a whole-body layout's face and hand scores do not decide the confidences' scale", "[io][keypoints]") {
+  for (const float face : {60.f, 250.f}) {
+    std::vector<std::array<float, 3>> v = wholebody133_points(Body());
+    for (size_t k = 23; k < v.size(); ++k) v[k][2] = face;
+    const std::string p = write("face_scores_" + std::to_string(int(face)) + ".json", "[{\"keypoints\": " + xyc_list(v) + "}]");
+    INFO(p);
+    const KeypointSequence s = read_keypoint_sequence(p);
+    CHECK(s.frames[0].coco[2] == Approx(0.9f));
+    CHECK(s.frames[0].feet[2] == Approx(0.8f));
+    CHECK(s.format_note.find("confidence") == std::string::npos);
+  }
+  // The body's own scores in percent still are.
+  std::vector<std::array<float, 3>> v = wholebody133_points(Body());
+  for (size_t k = 0; k < 23; ++k) v[k][2] = 90;
+  const KeypointSequence s = read_keypoint_sequence(write("body_percent.json", "[{\"keypoints\": " + xyc_list(v) + "}]"));
+  CHECK(s.frames[0].coco[2] == Approx(0.9f));
+  CHECK_THAT(s.format_note, Catch::Contains("confidences read as percent"));
+}
+
 TEST_CASE("the subject is tracked across frames and never swapped for a bystander", "[keypoints][track]") {
   // The subject walks right; a bystander (smaller, to the left) is more confident in some
   // frames; in frame 3 the subject is missing; in frame 5 only the bystander is there.
