@@ -139,11 +139,13 @@ bool is_jpeg(const std::string& s) {
 // large image with a few bytes of pixel data makes it allocate the whole inflated size
 // up front. Both are rejected here, before stb sees the file: every chunk up to IEND
 // must lie within the file, and the IDAT data must be able to inflate to the declared
-// pixels (deflate expands at most 1032:1).
+// pixels (deflate expands at most 1032:1). So is a file that ends before IEND (cut short:
+// stb fails on it, with no message).
 void check_png_chunks(const std::string& s, const std::string& name) {
   uint64_t idat = 0;
   double raw_bytes = 0;  // at least this many bytes of scanlines (from IHDR)
-  for (size_t at = 8; at + 8 <= s.size();) {
+  size_t at = 8;
+  for (; at + 8 <= s.size();) {
     const uint64_t length = be32(s, at);
     const std::string type = chunk_name(s, at + 4);
     const uint64_t left = s.size() - at - 8;
@@ -170,6 +172,8 @@ void check_png_chunks(const std::string& s, const std::string& name) {
     throw nn::IoError(name + ": corrupt PNG: " + std::to_string(idat) + " bytes of compressed pixel data cannot hold the " + declared +
                       " bytes of pixels the header declares");
   }
+  if (at + 8 > s.size())
+    throw nn::IoError(name + ": corrupt PNG: the file ends at byte " + std::to_string(s.size()) + " without an IEND chunk (truncated?)");
 }
 
 // stb_image (v2.27) is not safe on every malformed JPEG, so its input is checked first
@@ -396,10 +400,21 @@ constexpr uint64_t kMaxJpegPixelsPerByte = 512;
 
 namespace {
 
+// stb's reason for a failure, as text: it can be empty (a PNG chunk type of zero bytes
+// read past the end) or hold the file's raw bytes (an unknown chunk's type).
+std::string stb_reason() {
+  const char* r = stbi_failure_reason();
+  std::string t = r ? r : "";
+  for (char& c : t)
+    if (uint8_t(c) < 32 || uint8_t(c) > 126) c = '?';
+  return t.empty() ? "corrupt data" : t;
+}
+
 // Every check Image::decode makes before stb decodes pixels; the declared size into w, h.
 void probe(const std::string& bytes, const std::string& name, int* w, int* h) {
   if (bytes.size() > size_t(INT_MAX)) throw nn::IoError(name + ": image file too large");
   const bool png = is_png(bytes), jpeg = !png && is_jpeg(bytes);
+  if (bytes.empty()) throw nn::IoError(name + ": cannot decode image: the file is empty (0 bytes)");
   if (!png && !jpeg) throw nn::IoError(name + ": cannot decode image: not a PNG or JPEG file");
   if (png) check_png_chunks(bytes, name);
   if (jpeg) JpegCheck(bytes, name).run();
@@ -408,7 +423,7 @@ void probe(const std::string& bytes, const std::string& name, int* w, int* h) {
   // The size first: stb allocates (and, for JPEG, decodes) whatever size the header
   // declares, even when the data for it is missing.
   if (!stbi_info_from_memory(buffer, int(bytes.size()), w, h, &channels))
-    throw nn::IoError(name + ": cannot decode image: " + stbi_failure_reason());
+    throw nn::IoError(name + ": cannot decode image: " + stb_reason());
   const uint64_t pixels = uint64_t(std::max(*w, 0)) * uint64_t(std::max(*h, 0));
   if (pixels > kMaxDecodedPixels)
     throw nn::IoError(name + ": image too large (" + size_str(*w, *h) + "; at most " + std::to_string(kMaxDecodedPixels / 1000000) +
@@ -433,7 +448,7 @@ Image Image::decode(const std::string& bytes, const std::string& name) {
   probe(bytes, name, &w, &h);
   const auto* buffer = reinterpret_cast<const stbi_uc*>(bytes.data());
   uint8_t* data = stbi_load_from_memory(buffer, int(bytes.size()), &w, &h, &channels, 3);
-  if (!data) throw nn::IoError(name + ": cannot decode image: " + stbi_failure_reason());
+  if (!data) throw nn::IoError(name + ": cannot decode image: " + stb_reason());
   const int o = is_jpeg(bytes) ? jpeg_orientation(bytes) : 1;
   Image im;
   try {

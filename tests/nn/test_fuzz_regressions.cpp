@@ -135,7 +135,7 @@ TEST_CASE("Image::decode reads only PNG and JPEG", "[render][fuzz]") {
   put_be32(bmp, 2, 0), bmp[2] = char(58);  // file size 58, little endian
   bmp[10] = char(54), bmp[14] = char(40), bmp[18] = char(1), bmp[22] = char(1), bmp[26] = char(1), bmp[28] = char(24);
   CHECK_THROWS_WITH(Image::decode(bmp, "frame.bmp"), "frame.bmp: cannot decode image: not a PNG or JPEG file");
-  CHECK_THROWS_WITH(Image::decode("", "empty.png"), "empty.png: cannot decode image: not a PNG or JPEG file");
+  CHECK_THROWS_WITH(Image::decode("", "empty.png"), "empty.png: cannot decode image: the file is empty (0 bytes)");
 }
 
 // NOT FIXED (in stb_image 2.27, nn/io/stb_impl.cpp): a 465-byte 16 x 16 baseline JPEG

@@ -415,6 +415,27 @@ TEST_CASE("PNG save and load round-trip; errors name the file", "[render][io]") 
   CHECK_THROWS_AS(Image().save_png("build/empty.png"), nn::IoError);
 }
 
+// Frames damaged as copies damage them: each a message naming the file and what is wrong,
+// in printable text (stb's own was empty for a file cut before IEND, and held the raw
+// bytes of a chunk type with a flipped bit, which stb knows no chunk of).
+TEST_CASE("a damaged PNG is refused with a message that says how", "[render][io]") {
+  Image im(16, 16, kBlack);
+  const std::string png = im.encode_png();
+  const size_t iend = png.rfind("IEND") - 4;
+  std::string flipped = png;
+  flipped[40] = char(uint8_t(flipped[40]) ^ 0xFF);  // IDAT -> IDA\xAB
+  const std::pair<std::string, const char*> rows[] = {
+      {"", "x.png: cannot decode image: the file is empty (0 bytes)"},
+      {png.substr(0, 33), "x.png: corrupt PNG: the file ends at byte 33 without an IEND chunk (truncated?)"},
+      {png.substr(0, iend), "without an IEND chunk (truncated?)"},
+      {flipped, "x.png: cannot decode image: IDA? PNG chunk not known"},
+  };
+  for (const auto& [bytes, says] : rows) {
+    INFO(says);
+    CHECK_THROWS_WITH(Image::decode(bytes, "x.png"), Catch::Contains(says));
+  }
+}
+
 namespace {
 
 // A JPEG of 32 x 16 pixels in four 16 x 8 blocks (red, green above; blue, white below),
