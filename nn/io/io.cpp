@@ -35,8 +35,14 @@ namespace {
 
 std::string temporary_sibling(const std::string& path) { return path + ".tmp." + std::to_string(long(getpid())); }
 
-// Writes bytes to path's temporary sibling, which it returns; nothing left on failure.
+// Writes bytes to path's temporary sibling, which it returns; nothing left on failure. A
+// path that is no regular file (a device such as /dev/null or /dev/full, a pipe, a socket,
+// or a link to one: /dev/stdout) is refused first: the rename would replace that node with
+// a file (as root, /dev/null itself).
 std::string write_temporary(const std::string& path, const std::string& bytes) {
+  struct stat st;
+  if (stat(path.c_str(), &st) == 0 && !S_ISREG(st.st_mode) && !S_ISDIR(st.st_mode))
+    throw IoError(path + ": not a regular file (a device, pipe or socket), which is not replaced: give the path of a file");
   const std::string tmp = temporary_sibling(path);
   FILE* f = std::fopen(tmp.c_str(), "wb");
   if (!f) throw IoError(path + ": cannot write: " + std::strerror(errno));

@@ -7,6 +7,7 @@
 #include <sstream>
 #include <string>
 
+#include <sys/stat.h>
 #include <unistd.h>
 #include <vector>
 
@@ -107,6 +108,30 @@ TEST_CASE("atomic writes leave no temporary file", "[io]") {
   CHECK(read_file(p) == "hello");
   CHECK_THROWS_AS(write_file_atomic("/nonexistent-dir/x.txt", "x"), IoError);
   std::remove(p.c_str());
+}
+
+// --bvh /dev/null (or /dev/full, /dev/stdout) renamed a file over the device node: as root
+// /dev/null became a regular file. A FIFO here stands for the device (replacing it harms nothing).
+TEST_CASE("atomic writes refuse to replace what is no regular file: a device, a pipe, a link to one", "[io]") {
+  const std::string fifo = "build/test_atomic.fifo", link = "build/test_atomic_link.fifo";
+  std::remove(fifo.c_str());
+  std::remove(link.c_str());
+  std::remove("build/test_atomic_first.txt");
+  REQUIRE(mkfifo(fifo.c_str(), 0600) == 0);
+  REQUIRE(symlink("test_atomic.fifo", link.c_str()) == 0);
+  for (const std::string& p : {fifo, link}) {
+    INFO(p);
+    CHECK_THROWS_WITH(write_file_atomic(p, "x"),
+                      p + ": not a regular file (a device, pipe or socket), which is not replaced: give the path of a file");
+    CHECK_THROWS_WITH(write_files_atomic({{"build/test_atomic_first.txt", "a"}, {p, "x"}}), Catch::Contains("not a regular file"));
+    CHECK_FALSE(file_exists(p + ".tmp." + std::to_string(long(getpid()))));
+  }
+  struct stat st;
+  CHECK((lstat(fifo.c_str(), &st) == 0 && S_ISFIFO(st.st_mode)));
+  CHECK((lstat(link.c_str(), &st) == 0 && S_ISLNK(st.st_mode)));
+  CHECK_FALSE(file_exists("build/test_atomic_first.txt"));
+  std::remove(fifo.c_str());
+  std::remove(link.c_str());
 }
 
 TEST_CASE("list_dir names a folder's entries sorted; is_dir tells folders from files", "[io]") {
