@@ -1162,7 +1162,14 @@ void camera_notes(const std::string& where, const json::Value& js, const smpl::C
   std::string key;
   const std::vector<double> d = distortion_of(js, &key);
   const double shift = distortion_shift_px(d, K);
-  if (!(shift <= 2))  // under 2 pixels at the corners: below a detector's own error
+  // A fisheye calibration (Pose2Sim's and Anipose's "fisheye = true"): its coefficients are
+  // another model's (k1 to k4 of the angle), so the shift above would be wrong too.
+  const json::Value* fisheye = js.find("fisheye");
+  if (fisheye && fisheye->is_bool() && fisheye->as_bool())
+    notes->push_back(where +
+                     ": fisheye = true: the fisheye lens model is not read, and the keypoints are taken as pinhole pixels; "
+                     "far from the image centre the fit is off (undistort the keypoints first)");
+  else if (!(shift <= 2))  // under 2 pixels at the corners: below a detector's own error
     notes->push_back(where + ": lens distortion (\"" + key + "\") moves the image's corners by about " +
                      nn::number_text(std::round(shift)) +
                      " px and is not modelled: the keypoints are taken as undistorted pixels (undistort them first for a wide-angle lens)");
@@ -1251,18 +1258,29 @@ json::Value camera_json(const smpl::Camera& K) {
 
 void write_camera(const std::string& path, const smpl::Camera& K) { nn::write_file_atomic(path, camera_json(K).dump(2) + "\n"); }
 
+namespace {
+
+// A subject file's measurement `key`, which must be a number in (lo, hi) of `unit`; else an
+// error saying what it is (a height of 175 or 1750: its metres).
+double measurement(const std::string& path, const json::Value& v, const char* key, double lo, double hi, const char* unit) {
+  const double x = v.is_number() ? v.as_number() : std::nan("");
+  if (x > lo && x < hi) return x;
+  std::string is = v.is_number() ? nn::number_text(x) : v.is_null() ? "null" : "not a number";
+  if (v.is_string()) is = "the text \"" + v.as_string() + "\", not a number";
+  if (std::string(key) == "height" && ((x > 50 && x < 260) || (x > 500 && x < 2600)))
+    is += x < 260 ? " (centimetres? give " + nn::number_text(x / 100) + ")" : " (millimetres? give " + nn::number_text(x / 1000) + ")";
+  bad(path,
+      "\"" + std::string(key) + "\" must be in " + unit + ", in (" + nn::number_text(lo) + ", " + nn::number_text(hi) + "); it is " + is);
+}
+
+}  // namespace
+
 Subject read_subject(const std::string& path) {
   const json::Value js = parse_text(nn::read_file(path), path);
   if (!js.is_object()) bad(path, "a subject file is a JSON object");
   Subject s{std::nan(""), std::nan("")};
-  if (const json::Value* h = js.find("height")) {
-    if (!h->is_number() || !(h->as_number() > 0.5 && h->as_number() < 2.6)) bad(path, "\"height\" must be in metres, in (0.5, 2.6)");
-    s.height = h->as_number();
-  }
-  if (const json::Value* w = js.find("weight")) {
-    if (!w->is_number() || !(w->as_number() > 10 && w->as_number() < 400)) bad(path, "\"weight\" must be in kilograms, in (10, 400)");
-    s.weight = w->as_number();
-  }
+  if (const json::Value* h = js.find("height")) s.height = measurement(path, *h, "height", 0.5, 2.6, "metres");
+  if (const json::Value* w = js.find("weight")) s.weight = measurement(path, *w, "weight", 10, 400, "kilograms");
   return s;
 }
 

@@ -150,8 +150,8 @@ extern const int kBody25OfCoco[smpl::kCocoKeypoints];
 // keypoint folder's path: "cam_01" in ".../cam01/..."), when exactly one does; *chosen gets
 // its name ("" for a file of one camera). Throws nn::IoError naming the file and the problem.
 // *notes (when given) gets what was read but is not used or was assumed: non-zero lens
-// distortion coefficients (not modelled), a principal point missing (the image centre),
-// and camera_doubts' lines.
+// distortion coefficients (not modelled), a fisheye calibration ("fisheye = true": not
+// modelled either), a principal point missing (the image centre), and camera_doubts' lines.
 struct CameraChoice {
   std::string name, hint;
 };

@@ -1161,6 +1161,12 @@ TEST_CASE("bad keypoint, camera and subject files give one clear message each", 
   }
   CHECK_THROWS_WITH(read_subject(write("subj.json", "{\"height\": -1.7}")), Catch::Contains("\"height\" must be in metres"));
   CHECK_THROWS_WITH(read_subject(write("subj2.json", "{\"weight\": 7000}")), Catch::Contains("\"weight\" must be in kilograms"));
+  // The value read is said, and a height in centimetres or millimetres as such.
+  CHECK_THROWS_WITH(read_subject(write("subj_cm.json", "{\"height\": 175, \"weight\": 70}")),
+                    Catch::Contains("subj_cm.json: \"height\" must be in metres, in (0.5, 2.6); it is 175 (centimetres? give 1.75)"));
+  CHECK_THROWS_WITH(read_subject(write("subj_mm.json", "{\"height\": 1750}")), Catch::Contains("it is 1750 (millimetres? give 1.75)"));
+  CHECK_THROWS_WITH(read_subject(write("subj_text.json", "{\"height\": 1.75, \"weight\": \"70\"}")),
+                    Catch::Contains("\"weight\" must be in kilograms, in (10, 400); it is the text \"70\", not a number"));
 }
 
 TEST_CASE("camera and subject files round-trip with defaults", "[io][keypoints]") {
@@ -1204,6 +1210,13 @@ TEST_CASE("what a camera file holds but is not used, or was assumed, is noted", 
       {"cam_opencv_dist.json",
        "{\"K\": [[1450, 0, 960], [0, 1450, 540], [0, 0, 1]], \"size\": [1920, 1080], \"distortion_coefficients\": {\"data\": [0, 0.3]}}",
        {"\"distortion_coefficients\") moves the image's corners by about 110 px"}},
+      {"cam_fisheye.toml",
+       "[cam_01]\nsize = [1920, 1080]\nmatrix = [[1450, 0, 960], [0, 1450, 540], [0, 0, 1]]\ndistortions = [0.1, 0.02, 0, 0]\n"
+       "fisheye = true\n",
+       {"fisheye = true: the fisheye lens model is not read"}},
+      {"cam_pinhole.toml",
+       "[cam_01]\nsize = [1920, 1080]\nmatrix = [[1450, 0, 960], [0, 1450, 540], [0, 0, 1]]\ndistortions = [0, 0, 0, 0]\nfisheye = false\n",
+       {}},
       {"cam_no_centre.json", "{\"width\": 1920, \"height\": 1080, \"fx\": 1450}", {"no principal point (cx, cy): the image centre"}},
       {"cam_far_centre.json",
        "{\"width\": 1080, \"height\": 1920, \"fx\": 1681, \"cx\": 5000, \"cy\": 948}",
