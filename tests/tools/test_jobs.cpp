@@ -112,6 +112,12 @@ TEST_CASE("phd_fit --jobs: a bad jobs file is refused with the file, the line an
       {"keypoints=k out=\n", "jobs_bad.txt:1: out= has no value"},
       {"keypoints=k out=o bvh=o.log\n", "jobs_bad.txt:1: bvh=o.log is the job's .log file"},
       {"keypoints=k out=o/ gltf=./o.status.json\n", "jobs_bad.txt:1: gltf=./o.status.json is the job's .status.json file"},
+      // One folder however spelled, or one inside the other (each job replaces its whole folder).
+      {"keypoints=k out=fits/a\nkeypoints=k out=./fits//a\n", "jobs_bad.txt:2: out=./fits//a is also the output of line 1"},
+      {"keypoints=k out=fits/a\nkeypoints=k out=fits/a/b\n", "jobs_bad.txt:2: out=fits/a/b lies inside the output of line 1"},
+      {"keypoints=k out=fits/a/b\n\nkeypoints=k out=fits/a\n", "jobs_bad.txt:3: out=fits/a holds the output of line 1"},
+      // A NUL ended the program's argument: out=o\0x wrote the job's log and status over o.
+      {std::string("keypoints=k out=o\0x\n", 20), "jobs_bad.txt:1: holds a NUL byte"},
   };
   for (const Row& r : rows) {
     nn::write_file_atomic(kRoot + "/jobs_bad.txt", r.text);

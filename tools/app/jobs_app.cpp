@@ -7,6 +7,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cerrno>
 #include <chrono>
 #include <csignal>
@@ -35,6 +36,9 @@ std::vector<std::string> tokens_of(const std::string& line, const std::string& w
   std::string cur;
   bool quoted = false, any = false;
   for (char c : line) {
+    // A program's argument ends at a NUL: the job's out= would name another folder, its log
+    // and status written over it.
+    if (c == '\0') throw nn::IoError(where + ": holds a NUL byte (a binary file, or a text saved as UTF-16?)");
     if (c == '#' && !quoted && !any) break;
     if (c == '"') {
       quoted = !quoted;
@@ -280,6 +284,23 @@ JobsOptions parse_jobs_args(const std::vector<std::string>& args, bool* help) {
   return o;
 }
 
+// Throws unless out (normalised) is neither another job's output, however spelled, nor
+// inside one or around one (each job replaces its whole folder: a nested one is lost, or
+// stops the other's rerun); outs maps the outputs so far to their lines.
+void check_own_folder(std::map<std::string, int>& outs, const JobLine& j, const std::string& where) {
+  const std::string p = normal_path(j.out);
+  const auto other = [&](int line) { return " the output of line " + std::to_string(line) + " (each job needs a folder of its own)"; };
+  if (outs.count(p)) throw nn::IoError(where + ": out=" + j.out + " is also" + other(outs[p]));
+  for (std::string up = p; up.rfind('/') != std::string::npos && up.size() > 1;) {
+    up = up.substr(0, std::max<size_t>(up.rfind('/'), 1));
+    if (outs.count(up)) throw nn::IoError(where + ": out=" + j.out + " lies inside" + other(outs[up]));
+  }
+  const auto in = outs.lower_bound(p + "/");
+  if (in != outs.end() && in->first.compare(0, p.size() + 1, p + "/") == 0)
+    throw nn::IoError(where + ": out=" + j.out + " holds" + other(in->second));
+  outs.emplace(p, j.line);
+}
+
 }  // namespace
 
 std::vector<JobLine> read_jobs(const std::string& path) {
@@ -298,8 +319,7 @@ std::vector<JobLine> read_jobs(const std::string& path) {
     JobLine j = job_of(tokens, where);
     j.index = int(jobs.size());
     j.line = line;
-    if (!out_line.emplace(j.out, line).second)
-      throw nn::IoError(where + ": out=" + j.out + " is also the output of line " + std::to_string(out_line[j.out]));
+    check_own_folder(out_line, j, where);
     jobs.push_back(j);
   }
   if (jobs.empty()) throw nn::IoError(path + ": no jobs (one line per video: keypoints=DIR ... out=DIR)");

@@ -2,7 +2,8 @@
 //
 // The jobs file has one job (one video) per line: whitespace-separated phd_fit options written
 // key=value (a switch as its bare name; a value with spaces in double quotes), keypoints= and
-// out= required, e.g.
+// out= required (each job's out= a folder of its own: not another job's however spelled, nor
+// inside or around one), e.g.
 //     keypoints=vids/a/kp camera=vids/a/camera.json calibration=vids/a/rest.json height=1.80 out=fits/a
 //     keypoints=vids/b/kp focal=1450 width=1920 height-px=1080 shape=people/b.json strict out=fits/b
 // A '#' starting a word (at the line's start or after a blank, outside quotes) begins a comment
