@@ -346,6 +346,32 @@ TEST_CASE("phd_eval refuses bad options and bad benchmarks", "[app]") {
   check_cases(cases);
 }
 
+// --real: a recording that fails leaves no fit of the others (the first one's stayed in
+// OUT/real, without a report), and two recordings of one name are refused (they shared
+// OUT/real/NAME, the second replacing the first's fit).
+TEST_CASE("phd_eval --real leaves no fit behind when a recording fails", "[app][real]") {
+  const std::string out = kRoot + "/real_out", bad = kRoot + "/real_bad/nokp";
+  nn::remove_tree(out);
+  nn::make_dirs(bad);
+  nn::write_file_atomic(bad + "/truth_markers_camera.json", nn::read_file("examples/pose2sim_cam01/truth_markers_camera.json"));
+  const std::vector<std::string> none = {out + "/real", out + "/real_report.md"};
+  const std::vector<Case> cases = {
+      {"a recording without keypoints after a good one",
+       app::eval_main,
+       {"phd_eval", "--real", "examples/pose2sim_cam01," + bad, "--iterations", "1", "--out", out},
+       1,
+       {"real_bad/nokp: no keypoints* folder"},
+       none},
+      {"two recordings of one name",
+       app::eval_main,
+       {"phd_eval", "--real", "examples/pose2sim_cam01,./examples/pose2sim_cam01/", "--out", out},
+       2,
+       {"are both named pose2sim_cam01"},
+       none},
+  };
+  check_cases(cases);
+}
+
 TEST_CASE("a benchmark's seed is read whole, and one beyond 64 bits is refused", "[app]") {
   const std::string bench = small_bench("seed", 1), out = kRoot + "/seed_out";
   json::Value meta = json::Value::parse(nn::read_file(bench + "/benchmark.json"));

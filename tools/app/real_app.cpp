@@ -7,6 +7,8 @@
 #include "eval/real.h"
 #include "nn/io/io.h"
 #include "nn/io/json.h"
+#include "nn/io/staged.h"
+#include "tools/app/cli.h"
 #include "tools/app/fit_app.h"
 
 namespace app {
@@ -91,6 +93,12 @@ std::string row(const std::string& name, const eval::RealScores& s, int flagged)
 }  // namespace
 
 int run_real_eval(const RealEvalJob& job) {
+  // Each recording's fit goes to OUT/real/<its folder's name>: two of one name would share it.
+  for (size_t i = 0; i < job.dirs.size(); ++i)
+    for (size_t k = 0; k < i; ++k)
+      if (base_name(job.dirs[i]) == base_name(job.dirs[k]))
+        throw UsageError("--real: " + job.dirs[k] + " and " + job.dirs[i] + " are both named " + base_name(job.dirs[i]) +
+                         ", and each recording's fit goes to OUT/real/<its name>: give folders of different names");
   std::string md =
       "| recording | frames scored | frames flagged | PA-MPJPE (mm) | root-aligned (mm) | mid-hip depth error, mean (mm) | median abs (mm) "
       "| "
@@ -101,11 +109,13 @@ int run_real_eval(const RealEvalJob& job) {
   for (int k = 0; k < eval::kRealPoints; ++k) by_point += "---|";
   by_point += "\n";
   std::string notes;  // frame counts that differ, recordings with nothing scored
+  // OUT/real appears with every recording's fit or not at all: a recording that fails
+  // leaves none of the others' (nor a report of them).
+  nn::StagedFolder staged(job.out + "/real");
   for (const std::string& dir : job.dirs) {
     const std::string name = base_name(dir);
     const eval::RealTruth truth = eval::load_real_truth(dir + "/truth_markers_camera.json");
-    const std::string out = job.out + "/real/" + name;
-    nn::make_dirs(job.out + "/real");
+    const std::string out = staged.path() + "/" + name;
     std::fprintf(stderr, "phd_eval: fitting %s\n", dir.c_str());
     const FitResult r = fit_app(fit_args(job, dir, out));
     if (r.code != 0) throw nn::IoError(dir + ": phd_fit failed: " + r.message);
@@ -135,6 +145,7 @@ int run_real_eval(const RealEvalJob& job) {
       "3D pseudo-truth (eval/real.h: 13 points, hips, knees, ankles, shoulders, elbows, wrists, nose).\n\n" +
       md + (notes.empty() ? "" : "\n" + notes) +
       "\nPA-MPJPE by point (mm, the mean over the scored frames of each point's error after the frame's alignment):\n\n" + by_point;
+  staged.commit();
   nn::write_file_atomic(job.out + "/real_report.md", report);
   std::printf("%s\nwrote %s/real_report.md\n", report.c_str(), job.out.c_str());
   return 0;
