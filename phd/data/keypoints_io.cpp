@@ -661,6 +661,9 @@ std::vector<RawImage> array_images(const std::string& path) {
   } else {
     xy = npz::parse_npy(nn::read_file(path), path);
   }
+  // A mask (np.save of `kp > 0`, say) holds no coordinates: read as 0 and 1 it looked normalised.
+  if (xy.dtype == npz::DType::b1 || (has_conf && conf.dtype == npz::DType::b1))
+    bad(path, "a boolean array holds no keypoints: give the coordinates (and confidences) as numbers");
   std::vector<int64_t> sh = xy.shape;
   if (sh.size() == 2) sh.insert(sh.begin(), 1);      // one image
   if (sh.size() == 3) sh.insert(sh.begin() + 1, 1);  // one person per frame

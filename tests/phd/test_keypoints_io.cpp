@@ -571,6 +571,8 @@ TEST_CASE("NumPy keypoint arrays are read: .npy and .npz, one person or several,
   }
   flags[5] = 7;
   nn::write_file_atomic("build/test_kp/flags7.npy", npz::write_npy(npz::Array::from_i32({1, 17, 3}, flags)));
+  nn::write_file_atomic("build/test_kp/mask.npy", npz::write_npy(npz::Array::from_bool({1, 17, 3}, std::vector<bool>(51, true))));
+  CHECK_THROWS_WITH(read_keypoints("build/test_kp/mask.npy"), Catch::Contains("mask.npy: a boolean array holds no keypoints"));
   CHECK_THROWS_WITH(read_keypoints("build/test_kp/flags7.npy"),
                     Catch::Contains("flags7.npy") && Catch::Contains("third column holds 7") && Catch::Contains("as floats"));
 }
