@@ -451,6 +451,10 @@ TEST_CASE("phd_body export refuses a results.json whose values are absurd, namin
     return std::vector<std::string>{"phd_body", "export", results, "--bvh", bvh, "--gltf", glb};
   };
   REQUIRE(run(app::body_main, args(edited_results("results_good", [](Values&) {}))).code == 0);  // the unedited file exports
+  const std::string no_frame_ok = kRoot + "/results_none_ok.json";
+  std::string text = nn::read_file(kRoot + "/results_good.json");
+  REQUIRE(text.find("\"ok\": true") != std::string::npos);
+  nn::write_file_atomic(no_frame_ok, text.replace(text.find("\"ok\": true"), 10, "\"ok\": false"));
   nn::remove_tree(bvh);
   nn::remove_tree(glb);
   const std::vector<Case> cases = {
@@ -484,6 +488,14 @@ TEST_CASE("phd_body export refuses a results.json whose values are absurd, namin
        1,
        {"results_camera.json: settings.camera.width = 1e+300 is not a whole number"},
        {bvh, glb}},
+      // Said of the results read (the exporters' messages named the file they would write).
+      {"beta longer than the body model's",
+       app::body_main,
+       args(edited_results("results_beta17", [](Values& v) { v.beta.assign(17, 0.1); })),
+       1,
+       {"results_beta17.json: subject.beta has 17 components, more than the 16 of the body model"},
+       {bvh, glb}},
+      {"no frame ok", app::body_main, args(no_frame_ok), 1, {"results_none_ok.json: no frame has \"ok\": true"}, {bvh, glb}},
   };
   check_cases(cases);
 }

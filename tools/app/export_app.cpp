@@ -1,6 +1,7 @@
 // tools/app/export_app.cpp — phd_body export: results.json -> anim::Motion -> BVH / glTF.
 #include "tools/app/export_app.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <string>
@@ -61,6 +62,11 @@ anim::Motion read_motion(const std::string& path, const json::Value& js, double 
     m.pelvis.push_back(pelvis);
     m.valid.push_back(ok);
   }
+  // Said of the file read (the exporters name the file they would write).
+  if (frames.size() == 0) throw nn::IoError(path + ": holds no frames: no motion to export");
+  if (std::find(m.valid.begin(), m.valid.end(), true) == m.valid.end())
+    throw nn::IoError(path + ": no frame has \"ok\": true (all " + std::to_string(frames.size()) +
+                      " were skipped or failed): no motion to export");
   return m;
 }
 
@@ -114,6 +120,9 @@ int export_command(int argc, char** argv) {
     throw nn::IoError(path + ": not a phd_fit results.json (" + e.what() + ")");
   }
   const smpl::BodyModel model = smpl::BodyModel::load(model_path);
+  if (int(m.beta.size()) > model.B)
+    throw nn::IoError(path + ": subject.beta has " + std::to_string(m.beta.size()) + " components, more than the " +
+                      std::to_string(model.B) + " of the body model " + model_path);
   anim::ExportOptions o;
   if (cli.on("camera-frame")) o.frame = anim::RootFrame::Camera;
   // Both made (and checked) before either is written: one the exporters refuse leaves neither.
