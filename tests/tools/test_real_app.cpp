@@ -3,6 +3,7 @@
 // same folder with its camera as a Pose2Sim Calib.toml of several cameras one folder up.
 #include <catch2/catch.hpp>
 
+#include <cmath>
 #include <cstdio>
 #include <string>
 
@@ -112,4 +113,27 @@ TEST_CASE("phd_eval --real says when the truth is short and gives no figures whe
   CHECK(none_row.find("| none | 0 / 12 |") == 0);
   CHECK(none_row.find("| n/a | n/a | n/a | n/a | n/a | n/a | n/a |") != std::string::npos);
   CHECK(report.find("none: no frame scored") != std::string::npos);
+}
+
+TEST_CASE("phd_eval --real can leave the focal length and the rest-pose frame to phd_fit", "[app][real]") {
+  // The shipped example as a user without a calibration runs it: the image size only (the
+  // assumed focal length) and --calibration auto (a frame of the video, not the folder's
+  // calibration_body25b.json).
+  app::RealEvalJob job;
+  job.dirs = {nn::resource_path(kExample)};
+  job.out = kRoot + "/automatic";
+  job.fit_args = {"--iterations", "5"};
+  job.assumed_focal = true;
+  job.calibration = "auto";
+  REQUIRE(app::run_real_eval(job) == 0);
+  const json::Value r = json::Value::parse(nn::read_file(job.out + "/real/pose2sim_cam01/results.json"));
+  const json::Value& cam = r.at("settings").at("camera");
+  CHECK(cam.at("focal_assumed").as_bool());
+  const smpl::Camera K = phd::read_camera(kExample + "/camera.json");
+  CHECK(cam.at("width").as_number() == K.width);
+  CHECK(cam.at("fx").as_number() == Approx(0.75 * std::hypot(K.width, K.height)).epsilon(1e-3));
+  const std::string source = r.at("subject").at("source").as_string();
+  INFO(source);
+  CHECK(source.find("keypoints_body25b/") != std::string::npos);
+  CHECK(source.find("calibration_body25b.json") == std::string::npos);
 }

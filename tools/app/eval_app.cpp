@@ -47,6 +47,11 @@ int run_real(const Cli& cli) {
   if (cli.has("height") != cli.has("weight")) throw UsageError("give both --height and --weight, or neither");
   if (cli.has("height")) job.height = cli.height_m("height"), job.weight = cli.num("weight", 10, 400);
   job.rest = cli.str("rest");
+  if (cli.has("calibration")) {
+    if (cli.str("calibration") != "auto") throw UsageError("--calibration: only auto (the folder's calibration*.json is the other choice)");
+    job.calibration = "auto";
+  }
+  job.assumed_focal = cli.on("assumed-focal");
   job.overlays = cli.on("overlays");
   for (const char* o : {"iterations", "batch", "refresh-every", "guidance", "sampler-steps", "seed", "body-model", "weights"})
     if (cli.has(o)) job.fit_args.insert(job.fit_args.end(), {std::string("--") + o, cli.str(o)});
@@ -90,8 +95,11 @@ int run_eval(int argc, char** argv) {
               "optional calibration*.json, subject.json, frames/): phd_fit on each, scored against the 3D pseudo-truth")
       .option("height", "", "with --real: the person's height in metres")
       .option("weight", "", "with --real: the person's weight in kg")
-      .option("rest", "I", "with --real: the calibration frame's pose (T or I)");
+      .option("rest", "I", "with --real: the calibration frame's pose (T or I)")
+      .option("calibration", "",
+              "with --real: auto: phd_fit picks the rest-pose frame from the video (the folder's calibration*.json ignored)");
   cli.flag("overlays", "with --real: also draw phd_fit's overlays")
+      .flag("assumed-focal", "with --real: phd_fit gets only camera.json's image size, so it assumes the focal length (fit_app.h)")
       .flag("per-frame", "with --real: phd_fit --per-frame (every frame on its own, no sequence stage)")
       .flag("previous-init", "with --real: phd_fit --previous-init")
       .flag("keep-labels", "with --real: phd_fit --keep-labels (the detector's left and right as they are)");

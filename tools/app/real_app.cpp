@@ -8,6 +8,7 @@
 #include "nn/io/io.h"
 #include "nn/io/json.h"
 #include "nn/io/staged.h"
+#include "phd/data/keypoints_io.h"
 #include "tools/app/cli.h"
 #include "tools/app/fit_app.h"
 
@@ -45,9 +46,17 @@ std::string camera_file(const std::string& dir) {
 std::vector<std::string> fit_args(const RealEvalJob& job, const std::string& dir, const std::string& out) {
   const std::vector<std::string> kp = entries(dir, "keypoints");
   if (kp.empty()) throw nn::IoError(dir + ": no keypoints* folder (the detector's per-frame files)");
-  std::vector<std::string> a = {"--keypoints", kp[0], "--camera", camera_file(dir), "--out", out};
+  std::vector<std::string> a = {"--keypoints", kp[0], "--out", out};
+  if (job.assumed_focal) {
+    const smpl::Camera K = phd::read_camera(camera_file(dir));
+    a.insert(a.end(), {"--width", std::to_string(K.width), "--height-px", std::to_string(K.height)});
+  } else {
+    a.insert(a.end(), {"--camera", camera_file(dir)});
+  }
   const std::vector<std::string> cal = entries(dir, "calibration");
-  if (!cal.empty()) {
+  if (!job.calibration.empty()) {
+    a.insert(a.end(), {"--calibration", job.calibration});
+  } else if (!cal.empty()) {
     a.insert(a.end(), {"--calibration", cal[0], "--rest", job.rest});
   } else {
     nn::write_file_atomic(out + ".zero_shape.json", "[0]\n");

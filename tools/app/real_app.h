@@ -21,6 +21,8 @@ struct RealEvalJob {
   std::vector<std::string> fit_args;  // passed to phd_fit (iterations, seed, ...)
   double height = 0, weight = 0;      // 0: from the folder's subject.json, if any
   std::string rest = "I";
+  std::string calibration;     // "auto": phd_fit picks the rest frame from the video (calibration*.json ignored)
+  bool assumed_focal = false;  // phd_fit gets only camera.json's image size (its assumed focal length)
   bool overlays = false;
 };
 
