@@ -113,7 +113,9 @@ struct Track {
   Person last;
   int last_seen = 0;
   double vx = 0, vy = 0;
+  int born = 0;  // the frame of its first sighting
 };
+Track new_track(const Person& p, int frame) { return Track{p, frame, 0, 0, frame}; }
 
 // Where t's person is expected `gap` frames after it was last seen: its points and box moved
 // by its motion, for at most kPredictFrames frames (a person who stops does not fly on).
@@ -188,6 +190,10 @@ int associate(Keypoints2D& f, std::vector<Track>& tracks, Track& subject_before,
     if (!(best < INFINITY)) break;
     of_track[bt] = int(bc), of_candidate[bc] = int(bt);
   }
+  // A track born after the subject was last seen never stood beside it: it may be the
+  // subject itself, come back in part first (walking into the image: a knee, then the leg,
+  // then the body), so it neither makes the subject doubtful nor keeps its candidate from it.
+  auto newcomer = [&](int t) { return t > 0 && tracks[size_t(t)].born > tracks[0].last_seen; };
   int subject = of_track[0];
   if (subject >= 0) {
     // Another person's track that continues the subject's candidate nearly as well, moving
@@ -195,6 +201,7 @@ int associate(Keypoints2D& f, std::vector<Track>& tracks, Track& subject_before,
     // the subject), makes the frame doubtful.
     const size_t c = size_t(subject);
     for (size_t t = 1; t < nt; ++t) {
+      if (newcomer(int(t))) continue;
       const double stopped = continuation_cost(tracks[t].last, f.people[c], max_distance(frame - tracks[t].last_seen, opt), opt);
       if (std::min(cost[t * nc + c], stopped) < cost[c] + kAmbiguous) {
         // Either person may be the one seen: the other's track waits there, standing
@@ -205,6 +212,7 @@ int associate(Keypoints2D& f, std::vector<Track>& tracks, Track& subject_before,
       }
     }
   }
+  std::vector<bool> ended(nt, false);
   if (of_track[0] < 0) {
     // Two unclaimed detections of one body split in two (upper and lower half, say).
     const int gap = frame - tracks[0].last_seen;
@@ -212,14 +220,16 @@ int associate(Keypoints2D& f, std::vector<Track>& tracks, Track& subject_before,
     const double d = max_distance(gap, opt);
     double best = INFINITY;
     Person pair;
+    int halves[2] = {-1, -1};
     // Both halves must lie on the subject's points: a bystander is no half of it.
-    auto on_subject = [&](size_t i) { return of_candidate[i] < 0 && keypoint_distance(ref, f.people[i]) <= d; };
+    auto free = [&](size_t i) { return of_candidate[i] < 0 || newcomer(of_candidate[i]); };
+    auto on_subject = [&](size_t i) { return free(i) && keypoint_distance(ref, f.people[i]) <= d; };
     for (size_t i = 0; i < nc; ++i)
       for (size_t j = i + 1; j < nc; ++j) {
         if (!on_subject(i) || !on_subject(j)) continue;
         const Person m = merged(f.people[i], f.people[j]);
         const double c = continuation_cost(ref, m, d, opt);
-        if (c < best) best = c, pair = m;
+        if (c < best) best = c, pair = m, halves[0] = int(i), halves[1] = int(j);
       }
     if (best < INFINITY) {
       f.people.push_back(pair);
@@ -230,10 +240,13 @@ int associate(Keypoints2D& f, std::vector<Track>& tracks, Track& subject_before,
     // camera), or came back.
     int single = -1;
     for (size_t c = 0; c < nc && subject < 0; ++c) {
-      const double cost_c = of_candidate[c] >= 0 ? INFINITY : continuation_cost(ref, f.people[c], d, opt, true);
+      const double cost_c = !free(c) ? INFINITY : continuation_cost(ref, f.people[c], d, opt, true);
       if (cost_c < best) best = cost_c, single = int(c);
     }
-    if (subject < 0) subject = single;
+    if (subject < 0) subject = single, halves[0] = single, halves[1] = -1;
+    // A newcomer whose candidate the subject took was the subject: its track ends here.
+    for (size_t t = 1; t < nt; ++t)
+      if (of_track[t] >= 0 && (of_track[t] == halves[0] || of_track[t] == halves[1])) ended[t] = true, of_track[t] = -1;
   }
   // Every track that took a candidate moves on (the subject's only when taken as such);
   // candidates nobody claimed start tracks of their own, but for a second detection of the
@@ -251,7 +264,9 @@ int associate(Keypoints2D& f, std::vector<Track>& tracks, Track& subject_before,
     if (of_track[t] >= 0) update(tracks[t], f.people[size_t(of_track[t])], frame);
   for (size_t c = 0; c < nc; ++c)
     if (of_candidate[c] < 0 && !(box_iou(f.people[c].bbox, tracks[0].last.bbox) > kDuplicateIou))
-      tracks.push_back(Track{f.people[c], frame});
+      tracks.push_back(new_track(f.people[c], frame));
+  for (size_t t = nt; t-- > 1;)
+    if (ended[t]) tracks.erase(tracks.begin() + std::ptrdiff_t(t));
   return subject;
 }
 
@@ -274,11 +289,11 @@ TrackSummary track_subject(std::vector<Keypoints2D>& frames, const TrackOptions&
     throw std::invalid_argument(opt.person_index >= 0 ? "--person-index " + std::to_string(opt.person_index) + ": no frame has that person"
                                                       : std::string("--person-box: no person overlaps it in any frame"));
   if (s.first < 0) return s;
-  std::vector<Track> tracks{Track{frames[f].people[size_t(s.chosen)], int(f)}};
+  std::vector<Track> tracks{new_track(frames[f].people[size_t(s.chosen)], int(f))};
   Track subject_before{Person{}, -1};  // the subject's sighting before its last (last_seen -1: none)
   for (size_t i = 0; i < frames[f].people.size(); ++i)
     if (int(i) != s.chosen && !(box_iou(frames[f].people[i].bbox, tracks[0].last.bbox) > kDuplicateIou))
-      tracks.push_back(Track{frames[f].people[i], int(f)});
+      tracks.push_back(new_track(frames[f].people[i], int(f)));
   for (++f; f < frames.size(); ++f) {
     const int c = associate(frames[f], tracks, subject_before, int(f), opt);
     frames[f].select(c);

@@ -14,7 +14,10 @@
 // it was last seen. So a bystander walking in front of the subject keeps its own track and
 // is not taken for the subject, and when both stand at one place (a candidate that
 // continues another track nearly as well, moving on or stopped where it was last seen)
-// the frame has no subject. When no single
+// the frame has no subject. A track born while the subject was unseen never stood beside
+// it and may be the subject itself coming back in part (a knee, then the leg, then the
+// body): it neither makes the subject doubtful nor keeps a candidate from it, and its
+// track ends when the subject takes its candidate. When no single
 // candidate continues the subject, two unclaimed ones merged (a body the detector split in
 // two, upper and lower half) may: the merged person is appended to the frame's people. A
 // second detection on the subject's box starts no track of its own. A frame where no

@@ -1031,6 +1031,41 @@ TEST_CASE("a subject whose legs leave the image, or with one stray point, is sti
       CHECK(frames[f].coco[3] == Approx(510 + 2 * f));  // the left eye
     }
   }
+  SECTION("walking out of the image and back: part of the body, then nobody, then part again") {
+    // Leaving: the right arm and hip (frame 4), the right knee and ankle alone (5), then
+    // out (6-9, the bystander alone); back: the ankle (10), the knee and ankle (11), the
+    // right elbow and both legs (12), all but the head (13), the whole body (14-19). The
+    // partial sightings that share no point with the one before start tracks of their own,
+    // which took the subject's candidates for the rest of the clip.
+    auto only = [](const Body& b, std::initializer_list<int> keep) {
+      Body o = b;
+      for (int k = 0; k < 17; ++k)
+        if (std::find(keep.begin(), keep.end(), k) == keep.end()) o.coco[3 * k] = o.coco[3 * k + 1] = o.coco[3 * k + 2] = 0;
+      return o;
+    };
+    std::vector<Keypoints2D> frames;
+    const Body b;
+    for (int f = 0; f < 20; ++f) {
+      if (f >= 6 && f <= 9) {
+        frames.push_back(parse_keypoints("[{\"keypoints\": " + coco17(Body(-380, 0.4f)) + ", \"score\": 0.9}]", "f" + std::to_string(f)));
+        continue;
+      }
+      const Body seen = f == 4    ? only(b, {6, 8, 10, 12})
+                        : f == 5  ? only(b, {14, 16})
+                        : f == 10 ? only(b, {16})
+                        : f == 11 ? only(b, {14, 16})
+                        : f == 12 ? only(b, {8, 11, 12, 13, 14, 15, 16})
+                        : f == 13 ? without(b, 0, 4)
+                                  : b;
+      frames.push_back(frame(seen, f));
+    }
+    track_subject(frames);
+    for (int f = 13; f < 20; ++f) {
+      INFO("frame " << f);
+      CHECK(frames[size_t(f)].subject == 0);
+    }
+    for (int f = 6; f <= 9; ++f) CHECK(frames[size_t(f)].subject == -1);  // never the bystander
+  }
   SECTION("two other people side by side, 160 px either side of the subject, are not merged into it") {
     std::vector<Keypoints2D> frames;
     for (int f = 0; f < 3; ++f) frames.push_back(frame(Body(0), f));
