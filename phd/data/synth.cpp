@@ -82,8 +82,18 @@ bool keypoint_box(const float* kp, int count, float min_conf, float box[4]) {
   return true;
 }
 
+float confident_min(const float coco[smpl::kCocoKeypoints * 3]) {
+  float c[smpl::kCocoKeypoints];
+  int n = 0;
+  for (int k = 0; k < smpl::kCocoKeypoints; ++k)
+    if (coco[3 * k + 2] > 0 && std::isfinite(coco[3 * k + 2])) c[n++] = coco[3 * k + 2];
+  if (n == 0) return 0.3f;
+  std::nth_element(c, c + n / 2, c + n);
+  return std::min(0.3f, 0.5f * c[n / 2]);
+}
+
 bool person_box(const float coco[smpl::kCocoKeypoints * 3], float box[4]) {
-  return keypoint_box(coco, smpl::kCocoKeypoints, 0.3f, box) || keypoint_box(coco, smpl::kCocoKeypoints, 1e-6f, box);
+  return keypoint_box(coco, smpl::kCocoKeypoints, confident_min(coco), box) || keypoint_box(coco, smpl::kCocoKeypoints, 1e-6f, box);
 }
 
 void Synthesizer::sample_camera(const std::vector<float>& J, nn::Rng& rng, smpl::Camera* K, double R[9], double C[3]) const {

@@ -106,8 +106,15 @@ extern const std::vector<std::pair<int, int>> kCocoEdges;
 // The person's box from keypoints above min_conf: their extent, enlarged 1.2x and made
 // square about its centre (x, y, w, h in pixels). Returns false if fewer than 2 points.
 bool keypoint_box(const float* kp, int count, float min_conf, float box[4]);
-// The person's box as training saw it: from the COCO-17 keypoints of confidence >= 0.3,
-// else from any with confidence > 0. False if fewer than 2 such points.
+// The confidence from which a COCO-17 point counts as confidently seen: 0.3 (training's
+// detector model puts its inliers at 0.55-1 and its outliers at 0.05-0.4), or half the
+// median confidence of the person's detected points when that is lower: a detector whose
+// confidences run low (a weak model, a blurred video: 0.1-0.45) would otherwise have the
+// person's box, and the judge's extent, drawn round a random part of the body.
+float confident_min(const float coco[smpl::kCocoKeypoints * 3]);
+// The person's box as training saw it: from the COCO-17 keypoints of confidence >=
+// confident_min (0.3 on training's detections), else from any with confidence > 0. False
+// if fewer than 2 such points.
 bool person_box(const float coco[smpl::kCocoKeypoints * 3], float box[4]);
 
 }  // namespace phd

@@ -4,6 +4,7 @@
 #include <cmath>
 
 #include "phd/data/keypoints_io.h"
+#include "phd/data/synth.h"
 #include "smpl/rotation.h"
 
 namespace phd {
@@ -14,12 +15,14 @@ const char* const kNames[kFrameFlagCount] = {"skipped",           "subject_lost"
                                              "implausible_depth", "outside_view", "interpolated", "facing_flip"};
 
 // The keypoints' extent in pixels (the larger side of the box of points with confidence
-// > 0.3); 0 when fewer than 4 such points.
+// >= confident_min, phd/data/synth.h: 0.3, or less for a detector whose confidences run
+// low); 0 when fewer than 4 such points.
 double keypoint_extent(const float* coco) {
   double lo[2] = {INFINITY, INFINITY}, hi[2] = {-INFINITY, -INFINITY};
   int n = 0;
+  const float min_conf = confident_min(coco);
   for (int k = 0; k < smpl::kCocoKeypoints; ++k) {
-    if (!(coco[3 * k + 2] > 0.3f)) continue;
+    if (!(coco[3 * k + 2] >= min_conf)) continue;
     ++n;
     for (int d = 0; d < 2; ++d) lo[d] = std::min(lo[d], double(coco[3 * k + d])), hi[d] = std::max(hi[d], double(coco[3 * k + d]));
   }

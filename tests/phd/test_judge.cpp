@@ -60,6 +60,21 @@ TEST_CASE("every frame is judged: one row per flag", "[fit][judge]") {
       // (a half turn about the vertical) and fits the 2D as well; its neighbours face ahead.
       {"turned round against its neighbours (a left/right swap)", [](Frame& f, FrameEvidence&) { f.fit.pose[1] = M_PI; }, kFacingFlip},
       {"turned 80 degrees: a body can", [](Frame& f, FrameEvidence&) { f.fit.pose[1] = 80 * M_PI / 180; }, 0},
+      // A detector whose confidences run low (0.25 for every point; phd/data/synth.h
+      // confident_min): the body is judged at its size as with confident points, where no
+      // point above 0.3 had left it no size (every frame flagged beyond 15 px, any depth let through).
+      {"low confidences, 20 px off a body 380 px tall (within 6 %)",
+       [](Frame& f, FrameEvidence&) {
+         for (int k = 0; k < 17; ++k) f.coco[3 * k + 2] = 0.25f;
+         f.fit.reprojection_px = f.fit.reprojection_trimmed_px = 20;
+       },
+       0},
+      {"low confidences, too far for its size",
+       [](Frame& f, FrameEvidence&) {
+         for (int k = 0; k < 17; ++k) f.coco[3 * k + 2] = 0.25f;
+         f.fit.pelvis[2] = 12;
+       },
+       kImplausibleDepth},
   };
   for (const Row& r : rows) {
     INFO(r.name);

@@ -157,3 +157,26 @@ TEST_CASE("rest poses: T is the template, I lowers the arms", "[synth]") {
   // The left arm (+X in the template) now points down.
   CHECK((R * smpl::Vec3(1, 0, 0)).y() < -0.99);
 }
+
+TEST_CASE("the person's box does not depend on the detector's confidence scale", "[synth]") {
+  // A body 600 px tall: the arms and head at 0.8-0.9, the legs at 0.45, one wrong point
+  // (a nose 400 px to the side) at 0.1.
+  float coco[51];
+  for (int k = 0; k < 17; ++k) {
+    coco[3 * k] = float(500 + 20 * (k % 3)), coco[3 * k + 1] = 200 + 600.f * float(k) / 16;
+    coco[3 * k + 2] = k >= 11 ? 0.45f : 0.85f;
+  }
+  coco[0] = 100, coco[2] = 0.1f;
+  float box[4], weak_box[4];
+  REQUIRE(person_box(coco, box));
+  CHECK(box[3] == Approx(1.2f * (200 + 600 - (200 + 600 / 16.f))));  // the whole body, the wrong nose left out
+  CHECK(confident_min(coco) == 0.3f);                                // training's threshold, for training's confidences
+  // The same detections from a detector whose confidences run half as high: the same box
+  // (the 0.3 of before drew it round the arms and head, the legs at 0.225 left out).
+  float weak[51];
+  std::copy(coco, coco + 51, weak);
+  for (int k = 0; k < 17; ++k) weak[3 * k + 2] *= 0.5f;
+  REQUIRE(person_box(weak, weak_box));
+  for (int i = 0; i < 4; ++i) CHECK(weak_box[i] == Approx(box[i]));
+  CHECK(confident_min(weak) == Approx(0.2125f));
+}

@@ -117,7 +117,7 @@ class Variant:
             if c > 0:
                 if a.jitter > 0:
                     x, y = x + rng.gauss(0, a.jitter), y + rng.gauss(0, a.jitter)
-                c *= a.conf_scale
+                c = min(1.0, c * a.conf_scale)
                 if (a.drop > 0 and rng.random() < a.drop) or (border is not None and x > border):
                     x, y, c = drop(None)
             out.append([x, y, c])
