@@ -767,6 +767,23 @@ Keypoints2D convert(const RawImage& im, KeypointFormat f) {
 
 }  // namespace
 
+bool keypoints_on_a_line(const float* coco) {
+  double n = 0, mx = 0, my = 0;
+  for (int c = 0; c < smpl::kCocoKeypoints; ++c)
+    if (coco[3 * c + 2] > 0) ++n, mx += coco[3 * c], my += coco[3 * c + 1];
+  if (n < 5) return false;
+  mx /= n, my /= n;
+  double sxx = 0, syy = 0, sxy = 0;
+  for (int c = 0; c < smpl::kCocoKeypoints; ++c) {
+    if (!(coco[3 * c + 2] > 0)) continue;
+    const double dx = coco[3 * c] - mx, dy = coco[3 * c + 1] - my;
+    sxx += dx * dx, syy += dy * dy, sxy += dx * dy;
+  }
+  const double mean = 0.5 * (sxx + syy), root = std::sqrt(0.25 * (sxx - syy) * (sxx - syy) + sxy * sxy);
+  const double major = mean + root, minor = std::max(0.0, mean - root);
+  return minor <= 0.02 * 0.02 * major;
+}
+
 bool natural_less(const std::string& a, const std::string& b) {
   size_t i = 0, j = 0;
   while (i < a.size() && j < b.size()) {

@@ -97,6 +97,12 @@ struct KeypointSequence {
   std::string format_note;  // e.g. "body25b (told from the geometry: 97 of 100 files)"
 };
 
+// True when 5 or more of the COCO points (coco [51]) are seen and they all lie on one line or
+// at one spot: their spread across the line of best fit under 2 % of their spread along it (a
+// real body's is 10 % or more even side-on with the arms down). No detector sees a body so:
+// an exporter wrote one coordinate for both, or a constant.
+bool keypoints_on_a_line(const float* coco);
+
 // Names in natural order: digit runs compare as numbers ("frame2" < "frame10"), the rest as text.
 bool natural_less(const std::string& a, const std::string& b);
 

@@ -854,6 +854,55 @@ TEST_CASE("a whole-body layout's face and hand scores do not decide the confiden
   CHECK_THAT(s.format_note, Catch::Contains("confidences read as percent"));
 }
 
+TEST_CASE("keypoints that all lie on one line or at one spot are no body", "[keypoints]") {
+  struct Row {
+    const char* name;
+    std::function<void(Body&)> spoil;
+    bool line;
+  };
+  const std::vector<Row> rows = {
+      {"a body", [](Body&) {}, false},
+      {"y written as a constant",
+       [](Body& b) {
+         for (int k = 0; k < 17; ++k) b.coco[3 * k + 1] = 300;
+       },
+       true},
+      {"x written as y",
+       [](Body& b) {
+         for (int k = 0; k < 17; ++k) b.coco[3 * k] = b.coco[3 * k + 1];
+       },
+       true},
+      {"every point at one spot",
+       [](Body& b) {
+         for (int k = 0; k < 17; ++k) b.coco[3 * k] = 5, b.coco[3 * k + 1] = 5;
+       },
+       true},
+      {"side-on, arms down: 4 % across",
+       [](Body& b) {
+         for (int k = 0; k < 17; ++k) b.coco[3 * k] = 500 + 0.05f * (b.coco[3 * k + 1] - 500) * ((k % 3) - 1.f);
+       },
+       false},
+      {"four points in a row (too few to tell)",
+       [](Body& b) {
+         for (int k = 4; k < 17; ++k) b.coco[3 * k + 2] = 0;
+         for (int k = 0; k < 4; ++k) b.coco[3 * k + 1] = 200;
+       },
+       false},
+      {"on a line but for an unseen point",
+       [](Body& b) {
+         for (int k = 0; k < 17; ++k) b.coco[3 * k + 1] = 300;
+         b.coco[3 * 5 + 1] = 900, b.coco[3 * 5 + 2] = 0;
+       },
+       true},
+  };
+  for (const Row& r : rows) {
+    INFO(r.name);
+    Body b;
+    r.spoil(b);
+    CHECK(keypoints_on_a_line(b.coco) == r.line);
+  }
+}
+
 TEST_CASE("the subject is tracked across frames and never swapped for a bystander", "[keypoints][track]") {
   // The subject walks right; a bystander (smaller, to the left) is more confident in some
   // frames; in frame 3 the subject is missing; in frame 5 only the bystander is there.

@@ -782,3 +782,32 @@ TEST_CASE("phd_fit swaps back a frame's left and right legs that the frames arou
     }
   }
 }
+
+TEST_CASE("phd_fit skips a frame whose keypoints all lie on one line, saying why", "[app]") {
+  // Demo frames 0-5, frame 2's y written as a constant (an exporter's fault): no body to fit.
+  const std::string d = kRoot + "/line_frames";
+  nn::make_dirs(d);
+  for (int i = 0; i < 6; ++i) {
+    const json::Value v = json::Value::parse(nn::read_file(demo_frame(i)));
+    std::vector<double> k;
+    for (const json::Value& x : v[0].at("keypoints").elements()) k.push_back(x.as_number());
+    if (i == 2)
+      for (int p = 0; p < 17; ++p) k[size_t(3 * p + 1)] = 300;
+    json::Value person = json::Value::object(), file = json::Value::array();
+    person.set("keypoints", json::Value::array(k.begin(), k.end()));
+    file.push_back(person);
+    char name[32];
+    std::snprintf(name, sizeof name, "/%06d.json", i);
+    nn::write_file_atomic(d + name, file.dump());
+  }
+  std::vector<std::string> a = base_args("line", d);
+  a.push_back("--per-frame");
+  REQUIRE(app::fit_app(a, true).code == 0);
+  const json::Value res = json::Value::parse(nn::read_file(kRoot + "/line_out/results.json"));
+  for (size_t i = 0; i < 6; ++i) {
+    INFO("frame " << i);
+    const json::Value& f = res.at("frames")[i];
+    CHECK(f.at("ok").as_bool() == (i != 2));
+    if (i == 2) CHECK_THAT(f.at("skipped").as_string(), Catch::Contains("all lie on one line"));
+  }
+}

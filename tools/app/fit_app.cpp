@@ -343,7 +343,8 @@ struct FitInputs {
   bool no_rest_frame = false;         // --calibration auto found no frame showing the whole body
   std::string image_note;             // a warning: many keypoints outside the camera's image
   phd::TrackSummary track;
-  std::vector<uint32_t> swapped;  // per frame: the parts whose left and right were swapped back (phd/data/relabel.h)
+  std::vector<uint32_t> swapped;   // per frame: the parts whose left and right were swapped back (phd/data/relabel.h)
+  std::vector<uint8_t> on_a_line;  // per frame: the subject's keypoints all on one line (skipped)
   smpl::BodyModel model;
   std::unique_ptr<phd::PointPrior> prior;
   std::vector<std::vector<double>> init;  // empty: none given
@@ -352,6 +353,24 @@ struct FitInputs {
   int missing_images = 0;
   eval::SubjectTruth truth;  // --truth, read and checked before the fit
 };
+
+// People whose keypoints all lie on one line are no body (an exporter's fault): dropped
+// before the tracking, the frame's skip saying why when nobody is left.
+void drop_line_people(FitInputs& in) {
+  in.on_a_line.assign(in.kps.size(), 0);
+  for (size_t i = 0; i < in.kps.size(); ++i) {
+    std::vector<phd::Person>& people = in.kps[i].people;
+    const size_t n = people.size();
+    people.erase(std::remove_if(people.begin(), people.end(), [](const phd::Person& p) { return phd::keypoints_on_a_line(p.coco); }),
+                 people.end());
+    if (people.size() == n) continue;
+    in.on_a_line[i] = 1;
+    int best = -1;  // as read: the highest-scoring one (the tracker chooses again)
+    for (size_t k = 0; k < people.size(); ++k)
+      if (best < 0 || people[k].score > people[size_t(best)].score) best = int(k);
+    in.kps[i].select(best);
+  }
+}
 
 // The video frame named like each keypoint frame (OpenPose's <image>_keypoints.json is
 // <image>); when no name matches and the folder holds one image per keypoint frame (a COCO
@@ -512,6 +531,7 @@ FitInputs load_inputs(const FitJob& job, bool quiet) {
                  "phd_fit: no camera given: focal length assumed %.0f px (%.2f x the %dx%d image's diagonal); the depths are only as "
                  "right as that (give --camera or --focal)\n",
                  job.K.fx, kAssumedFocalPerDiagonal, job.K.width, job.K.height);
+  drop_line_people(in);
   try {
     in.track = phd::track_subject(in.kps, job.track);
   } catch (const std::invalid_argument& e) {
@@ -724,15 +744,19 @@ FitRun fit_frames(const FitJob& job, const FitInputs& in, const std::vector<doub
 // ---- the writers ------------------------------------------------------------------
 
 // Why a frame was not fitted, for results.json and the warnings.
-std::string skip_reason(const phd::Keypoints2D& kp, uint32_t flags) {
+std::string skip_reason(const phd::Keypoints2D& kp, uint32_t flags, bool on_a_line) {
+  if (on_a_line && kp.people.empty())
+    return "the person's keypoints all lie on one line or at one spot: no body (an exporter that wrote one coordinate for both?)";
   if (flags & phd::kNonFinite) return "the fit is not finite";
   if (flags & phd::kSubjectLost) return "the subject is not among the people detected";
   if (kp.people.empty()) return "no person in the frame";
   return "fewer than 2 keypoints with confidence and finite coordinates";
 }
 
-json::Value frame_json(const phd::Keypoints2D& kp, const phd::FrameFit& r, uint32_t flags, uint32_t rejected, uint32_t swapped,
+json::Value frame_json(const FitInputs& in, size_t i, const phd::FrameFit& r, uint32_t flags, uint32_t rejected,
                        const std::vector<double>& joints45) {
+  const phd::Keypoints2D& kp = in.kps[i];
+  const uint32_t swapped = in.swapped[i];
   json::Value f = json::Value::object();
   f.set("file", kp.source);
   f.set("ok", r.ok);
@@ -742,7 +766,7 @@ json::Value frame_json(const phd::Keypoints2D& kp, const phd::FrameFit& r, uint3
   f.set("people", int(kp.people.size()));
   if (swapped) f.set("left_right_swapped", swapped_parts(swapped));  // the detector's labels, swapped back
   if (!r.ok) {
-    f.set("skipped", skip_reason(kp, flags));
+    f.set("skipped", skip_reason(kp, flags, in.on_a_line[i]));
     return f;
   }
   f.set("phi", numbers(r.pose, 3));
@@ -752,7 +776,7 @@ json::Value frame_json(const phd::Keypoints2D& kp, const phd::FrameFit& r, uint3
   f.set("joints24", numbers(joints45.data(), 72));
   f.set("joints45", numbers(joints45.data(), 135));
   if (flags & phd::kInterpolated) {  // no keypoints were fitted: no losses, and why
-    std::string why = skip_reason(kp, flags);
+    std::string why = skip_reason(kp, flags, in.on_a_line[i]);
     if (rejected) {
       why.clear();
       for (const std::string& n : phd::flag_names(rejected)) why += (why.empty() ? "" : ", ") + n;
@@ -884,7 +908,7 @@ void write_results(const std::string& path, const std::string& shown, const json
   if (!f) throw nn::IoError(path + ": cannot open for writing");
   bool ok = std::fwrite(text.data(), 1, text.size(), f) == text.size();
   for (size_t i = 0; i < run.fits.size() && ok; ++i) {
-    const json::Value fr = frame_json(in.kps[i], run.fits[i], run.flags[i], run.rejected[i], in.swapped[i], run.joints[i]);
+    const json::Value fr = frame_json(in, i, run.fits[i], run.flags[i], run.rejected[i], run.joints[i]);
     if (json::find_nonfinite(fr, &where)) {
       std::fclose(f);
       throw nn::IoError(shown + ": not written: .frames[" + std::to_string(i) + "]" + where + " is not finite");
@@ -961,7 +985,7 @@ void write_overlays(const FitJob& job, const std::string& dir, const FitInputs& 
     } catch (const nn::IoError& e) {
       if (undecoded++ < 5) warnings.push_back(std::string(e.what()) + ": its overlay drawn on grey");
     }
-    std::string note = run.fits[i].ok ? "" : "skipped: " + skip_reason(in.kps[i], run.flags[i]);
+    std::string note = run.fits[i].ok ? "" : "skipped: " + skip_reason(in.kps[i], run.flags[i], in.on_a_line[i]);
     if (run.fits[i].ok && run.flags[i])
       for (const std::string& n : phd::flag_names(run.flags[i])) note += (note.empty() ? "" : ", ") + n;
     const render::Image im = overlay(layer, beta, run.fits[i], job.K, in.kps[i].coco, frame.empty() ? nullptr : &frame, note);
@@ -988,7 +1012,8 @@ void collect_warnings(const FitInputs& in, const FitRun& run, std::vector<std::s
     }
     std::string names;
     for (const std::string& n : phd::flag_names(run.flags[i])) names += (names.empty() ? "" : ", ") + n;
-    out.push_back(in.kps[i].source + ": " + names + (run.fits[i].ok ? "" : " (" + skip_reason(in.kps[i], run.flags[i]) + ")"));
+    out.push_back(in.kps[i].source + ": " + names +
+                  (run.fits[i].ok ? "" : " (" + skip_reason(in.kps[i], run.flags[i], in.on_a_line[i]) + ")"));
     ++listed;
   }
   if (more) out.push_back("... and " + std::to_string(more) + " more flagged frames (results.json lists every frame's flags)");
