@@ -55,6 +55,9 @@ bool iequals(std::string_view a, std::string_view b) {
 // Blank within a line: every whitespace byte but the newline.
 inline bool blank(char c) { return c == ' ' || c == '\t' || c == '\r' || c == '\v' || c == '\f'; }
 inline bool space(char c) { return blank(c) || c == '\n'; }
+// Where a file's text starts: after a UTF-8 byte-order mark (as Windows editors and some
+// exporters save), which is no token ("expected HIERARCHY, found '\xef\xbb\xbfHIERARCHY'").
+inline const char* text_start(const std::string& text) { return text.data() + (text.compare(0, 3, "\xEF\xBB\xBF") == 0 ? 3 : 0); }
 
 [[noreturn]] void fail_at(const std::string& source, int line, const std::string& what) {
   throw nn::IoError(source + ":" + std::to_string(line) + ": " + what);
@@ -135,7 +138,7 @@ void check_size(const std::string& source, int line, double frames, double joint
 // Whitespace-separated tokens with line numbers; '#' and "//" start comments. The
 // MOTION data is read straight from p_ / end_ / line_.
 struct Tokens {
-  Tokens(const std::string& text, const std::string& source) : p_(text.data()), end_(text.data() + text.size()), source_(source) {}
+  Tokens(const std::string& text, const std::string& source) : p_(text_start(text)), end_(text.data() + text.size()), source_(source) {}
 
   [[noreturn]] void fail(const std::string& what) const { fail_at(source_, line_, what); }
   int line() const { return line_; }
@@ -571,7 +574,7 @@ namespace {
 // Lines with their numbers, '#' comments stripped, split on blanks.
 class Lines {
  public:
-  explicit Lines(const std::string& text) : p_(text.data()), end_(text.data() + text.size()) {}
+  explicit Lines(const std::string& text) : p_(text_start(text)), end_(text.data() + text.size()) {}
   // The next line's tokens; false at the end of the text.
   bool next(std::vector<std::string_view>* tokens) {
     if (p_ >= end_) return false;
@@ -932,7 +935,7 @@ AmcValues read_amc_values(const Asf& asf, const std::string& text, const std::st
   long long& frames = a.frames;
   long long last_number = 0;
   std::vector<double> nums;
-  const char* p = text.data();
+  const char* p = text_start(text);
   const char* const end = text.data() + text.size();
   int line = 0;
   while (p < end) {

@@ -155,7 +155,7 @@ TEST_CASE("BVH: CRLF, comments, spacing and odd channel layouts", "[mocap]") {
   std::string crlf = replace_all(kToy, "\n", "\r\n");
   crlf = replace_all(crlf, "  JOINT knee", "  # a comment line\r\n  JOINT   knee   // trailing comment");
   crlf = replace_all(crlf, "MOTION", "\t\r\nMOTION");
-  const Clip b = mocap::parse_bvh(crlf, "crlf.bvh");
+  const Clip b = mocap::parse_bvh("\xEF\xBB\xBF" + crlf, "crlf.bvh");  // with a UTF-8 byte-order mark, as Windows tools save
   REQUIRE(b.frames == a.frames);
   REQUIRE(b.joint_count() == a.joint_count());
   for (int f = 0; f < a.frames; ++f) {
@@ -392,8 +392,9 @@ const char* kAmc =
 }  // namespace
 
 TEST_CASE("ASF/AMC: a tiny skeleton with a bone axis, by hand", "[mocap]") {
-  const std::string asf_path = write_temp("tiny.asf", replace_all(kAsf, "\n", "\r\n"));
-  const std::string amc_path = write_temp("tiny.amc", kAmc);
+  // CRLF, and each with a UTF-8 byte-order mark.
+  const std::string asf_path = write_temp("tiny.asf", "\xEF\xBB\xBF" + replace_all(kAsf, "\n", "\r\n"));
+  const std::string amc_path = write_temp("tiny.amc", "\xEF\xBB\xBF" + std::string(kAmc));
   const mocap::Asf asf = mocap::read_asf(asf_path);
   REQUIRE(asf.bones.size() == 4);
   CHECK(asf.metres_per_unit == Approx(0.0254 / 0.45));
