@@ -58,10 +58,23 @@ const Layout& layout(KeypointFormat f) {
 
 [[noreturn]] void bad(const std::string& path, const std::string& what) { throw nn::IoError(path + ": " + what); }
 
+// What a file that is no JSON text is, from its first bytes ("" when it is none of these):
+// an image or a NumPy file given where the JSON goes ("1:1: expected a value" said nothing).
+std::string binary_kind(const std::string& text) {
+  if (text.compare(0, 8, "\x89PNG\r\n\x1a\n") == 0) return "a PNG image";
+  if (text.compare(0, 3, "\xFF\xD8\xFF") == 0) return "a JPEG image";
+  if (text.compare(0, 6, "\x93NUMPY") == 0) return "a NumPy .npy array";
+  if (text.compare(0, 4, "PK\x03\x04") == 0) return "a ZIP archive (a NumPy .npz?)";
+  if (text.size() > 8 && text[7] == '\0' && text[8] == '{') return "a safetensors file";  // its header length, then the header
+  return "";
+}
+
 json::Value parse_text(const std::string& text, const std::string& path) {
   try {
     return json::Value::parse(text, path, /*allow_nonfinite=*/true);
   } catch (const json::Error& e) {
+    const std::string kind = binary_kind(text);
+    if (!kind.empty()) throw nn::IoError(path + ": " + kind + ", not a JSON file");
     throw nn::IoError(std::string(e.what()) + " (malformed JSON)");
   }
 }
@@ -318,6 +331,8 @@ std::vector<RawImage> raw_images(const std::string& text, const std::string& pat
       if (coco_person(path, js[i], int(i), false, p)) im.people.push_back(std::move(p));
     }
   } else if (js.is_object()) {
+    if (js.find("settings") && js.find("frames") && js.find("subject"))
+      bad(path, "a phd_fit results.json (its output), not a keypoint file: give the detector's files the fit read");
     if (!js.find("keypoints")) {  // e.g. a camera file among the keypoint files
       std::string keys;
       for (size_t i = 0; i < js.members().size() && i < 6; ++i) keys += (i ? ", " : "") + js.members()[i].first;

@@ -1214,6 +1214,11 @@ TEST_CASE("bad keypoint, camera and subject files give one clear message each", 
       {"badbox_alphapose.json", "[{\"image_id\": \"1.jpg\", \"keypoints\": " + coco17(Body()) + ", \"box\": [1, 2]}]", "\"box\" must be"},
       {"mixed.json", "[" + coco_person(1, 0) + ", {\"keypoints\": " + halpe26(Body()) + "}]", "one layout per video"},
       {"twoimages.json", coco_results(Body()), "holds 2 images where one frame was expected"},
+      // Other files given for keypoints: a video frame, a NumPy file under a .json name, a fit's results.
+      {"frame.png", std::string("\x89PNG\r\n\x1a\n\0\0\0\rIHDR", 16), "frame.png: a PNG image, not a JSON file"},
+      {"npz.json", std::string("PK\x03\x04\x14\0\0\0", 8), "npz.json: a ZIP archive (a NumPy .npz?), not a JSON file"},
+      {"results.json", "{\"settings\": {}, \"keypoints\": {\"layout\": \"coco17\"}, \"subject\": {}, \"frames\": []}",
+       "results.json: a phd_fit results.json (its output), not a keypoint file"},
   };
   for (const Row& r : keypoint_rows) {
     const std::string p = write(r.name, r.text);
