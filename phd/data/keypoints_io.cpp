@@ -750,6 +750,19 @@ std::vector<RawImage> array_images(const std::string& path) {
   return out;
 }
 
+// Two files of a folder for one image (000002.json beside OpenPose's 000002_keypoints.json,
+// or the same image id in two results files): the video would show that frame twice.
+void refuse_repeated_frames(const std::vector<std::vector<RawImage>>& files) {
+  std::map<std::string, std::string> source_of;
+  for (const auto& f : files)
+    for (const RawImage& im : f) {
+      const auto [at, fresh] = source_of.emplace(im.name, im.source);
+      if (!fresh)
+        bad(im.source, "a second file for image " + im.name + " (the first: " + at->second +
+                           "): one file per frame (a copy, or two videos in one folder?)");
+    }
+}
+
 // The frame in the common layout; people with no confident point are dropped.
 Keypoints2D convert(const RawImage& im, KeypointFormat f) {
   const Layout& L = layout(f);
@@ -933,6 +946,7 @@ KeypointSequence read_keypoint_sequence(const std::string& path, KeypointFormat 
     raw.push_back(ext == ".npy" || ext == ".npz" ? array_images(f) : raw_images(nn::read_file(f), f));
     filled += fill_missing_ids(raw.back(), f);
   }
+  if (nn::is_dir(path)) refuse_repeated_frames(raw);
   const int filled_files = nn::is_dir(path) ? fill_missing_files(raw, path) : 0;
   KeypointSequence seq;
   const std::string confidence_note = confidences_to_shares(raw);

@@ -441,6 +441,15 @@ TEST_CASE("a keypoint folder's hidden files and subfolders are no frames; any ca
   CHECK(seq.frames[0].image == "000000");
   CHECK(seq.frames[1].image == "000001");
   CHECK(seq.frames[1].coco[0] == 10);
+  // Two files for one image (a copy beside OpenPose's name, or one id in two results files) are refused.
+  write("repeated/000001.json", "[" + coco_person(1, 0) + "]");
+  write("repeated/000001_keypoints.json", "[" + coco_person(1, 0) + "]");
+  CHECK_THROWS_WITH(
+      read_keypoint_sequence("build/test_kp/repeated"),
+      Catch::Contains("repeated/000001_keypoints.json: a second file for image 000001 (the first: build/test_kp/repeated/000001.json)"));
+  write("repeated_ids/a.json", coco_results(Body()));
+  write("repeated_ids/b.json", coco_results(Body()));
+  CHECK_THROWS_WITH(read_keypoint_sequence("build/test_kp/repeated_ids"), Catch::Contains("b.json#img9: a second file for image img9"));
 }
 
 TEST_CASE("coordinates normalised to [0, 1] are told from pixels and scaled", "[io][keypoints]") {
