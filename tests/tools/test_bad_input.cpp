@@ -347,9 +347,9 @@ TEST_CASE("phd_eval refuses bad options and bad benchmarks", "[app]") {
 }
 
 // --real: a recording that fails leaves no fit of the others (the first one's stayed in
-// OUT/real, without a report), and two recordings of one name are refused (they shared
-// OUT/real/NAME, the second replacing the first's fit).
-TEST_CASE("phd_eval --real leaves no fit behind when a recording fails", "[app][real]") {
+// OUT/real, without a report); two recordings of one name are refused (they shared
+// OUT/real/NAME, the second replacing the first's fit), and so are the benchmark's options.
+TEST_CASE("phd_eval --real leaves no fit behind when a recording fails, and refuses what it would ignore", "[app][real]") {
   const std::string out = kRoot + "/real_out", bad = kRoot + "/real_bad/nokp";
   nn::remove_tree(out);
   nn::make_dirs(bad);
@@ -361,6 +361,19 @@ TEST_CASE("phd_eval --real leaves no fit behind when a recording fails", "[app][
        {"phd_eval", "--real", "examples/pose2sim_cam01," + bad, "--iterations", "1", "--out", out},
        1,
        {"real_bad/nokp: no keypoints* folder"},
+       none},
+      // One mode's options in the other did nothing (--real DIR --bench B scored DIR alone).
+      {"--real with --bench",
+       app::eval_main,
+       {"phd_eval", "--real", "examples/pose2sim_cam01", "--bench", kBench, "--out", out},
+       2,
+       {"--bench is an option of the benchmark evaluation, which --real replaces"},
+       none},
+      {"--overlays without --real",
+       app::eval_main,
+       {"phd_eval", "--overlays", "--out", out},
+       2,
+       {"--overlays is an option of --real"},
        none},
       {"two recordings of one name",
        app::eval_main,

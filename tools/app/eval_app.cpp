@@ -33,8 +33,20 @@ void for_each_assignment(const std::string& list, const char* option, const std:
   }
 }
 
+// The options of one mode are refused in the other, where they did nothing, silently
+// (--real DIR --bench B scored DIR alone).
+void refuse_other_mode(const Cli& cli, bool real) {
+  const char* const benchmark_only[] = {"bench", "methods", "subjects", "frames", "fit-set", "seq-set"};
+  const char* const real_only[] = {"height", "weight", "rest", "overlays", "per-frame", "previous-init"};
+  for (const char* o : real ? benchmark_only : real_only)
+    if (cli.has(o))
+      throw UsageError(std::string("--") + o +
+                       (real ? " is an option of the benchmark evaluation, which --real replaces" : " is an option of --real"));
+}
+
 // --real: the folders, and phd_fit's options from ours.
 int run_real(const Cli& cli) {
+  refuse_other_mode(cli, true);
   RealEvalJob job;
   const std::string list = cli.str("real");
   for (size_t at = 0; at <= list.size();) {
@@ -53,7 +65,7 @@ int run_real(const Cli& cli) {
   }
   job.assumed_focal = cli.on("assumed-focal");
   job.overlays = cli.on("overlays");
-  for (const char* o : {"iterations", "batch", "refresh-every", "guidance", "sampler-steps", "seed", "body-model", "weights"})
+  for (const char* o : {"iterations", "batch", "refresh-every", "guidance", "sampler-steps", "seed", "hypotheses", "body-model", "weights"})
     if (cli.has(o)) job.fit_args.insert(job.fit_args.end(), {std::string("--") + o, cli.str(o)});
   for (const char* f : {"per-frame", "previous-init", "keep-labels"})
     if (cli.on(f)) job.fit_args.push_back(std::string("--") + f);
@@ -105,6 +117,7 @@ int run_eval(int argc, char** argv) {
       .flag("keep-labels", "with --real: phd_fit --keep-labels (the detector's left and right as they are)");
   if (cli.parse_or_help(argc, argv)) return 0;
   if (cli.has("real")) return run_real(cli);
+  refuse_other_mode(cli, false);
   std::vector<eval::Method> methods;
   try {
     methods = eval::parse_methods(cli.str("methods"));
