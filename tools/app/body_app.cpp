@@ -2,6 +2,7 @@
 #include "tools/app/body_app.h"
 
 #include <algorithm>
+#include <cctype>
 #include <climits>
 #include <cmath>
 #include <cstdio>
@@ -109,6 +110,12 @@ int cmd_render(int argc, char** argv) {
   if (cli.parse_or_help(argc, argv, 2)) return 0;
   const int H = int(cli.integer("size", 16, 4096)), W = H * 3 / 4;
   const std::string out = cli.output_path("out");
+  // The picture is a PNG whatever the name: r.jpg held PNG bytes, which readers going by the
+  // name take for a damaged JPEG.
+  const size_t dot = out.rfind('.');
+  std::string ext = dot == std::string::npos ? "" : out.substr(dot);
+  for (char& c : ext) c = char(std::tolower(static_cast<unsigned char>(c)));
+  if (ext != ".png") throw UsageError("--out " + out + ": the picture is written as PNG: give a name ending in .png");
   const std::string path = cli.positional().empty() ? nn::resource_path(kDefaultModel) : cli.positional()[0];
   const smpl::BodyModel m = smpl::BodyModel::load(path);
   struct Shape {
