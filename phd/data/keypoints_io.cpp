@@ -56,6 +56,15 @@ const Layout& layout(KeypointFormat f) {
   throw std::logic_error("keypoints: no layout for the automatic format");
 }
 
+// How many of a person's n points are the body: a whole-body layout's body and feet, which
+// come first (its face and hands are not read, and their scores, SimCC maxima in RTMW and
+// DWPose, run far above 1 where the body's are shares), else all n.
+size_t body_points(size_t n) {
+  for (const Layout& l : kLayouts)
+    if (size_t(l.points) == n && n > 100) return size_t(*std::max_element(l.feet, l.feet + kFeet)) + 1;
+  return n;
+}
+
 [[noreturn]] void bad(const std::string& path, const std::string& what) { throw nn::IoError(path + ": " + what); }
 
 // What a file that is no JSON text is, from its first bytes ("" when it is none of these):
@@ -121,8 +130,11 @@ std::vector<float> flat_points(const std::string& path, const json::Value& arr, 
       continue;
     }
     const double v = number(path, arr[i], what + ": keypoint " + std::to_string(i / 3) + (i % 3 == 2 ? " score" : " coordinate"));
-    if (i % 3 == 2 && v < 0) bad(path, what + ": keypoint " + std::to_string(i / 3) + " has a negative score");
-    out[i] = float(v);
+    // A negative score is an error where it is read; a whole-body model's face and hand
+    // points are not (mmpose's SimCC decoding leaves their scores <= 0 where nothing is found).
+    if (i % 3 == 2 && v < 0 && i / 3 < body_points(arr.size() / 3))
+      bad(path, what + ": keypoint " + std::to_string(i / 3) + " has a negative score");
+    out[i] = i % 3 == 2 ? float(std::max(v, 0.0)) : float(v);
   }
   return out;
 }
@@ -143,8 +155,8 @@ std::vector<float> pair_points(const std::string& path, const json::Value& kp, c
     out[3 * i] = float(number(path, p[0], what + " keypoint " + std::to_string(i) + " x"));
     out[3 * i + 1] = float(number(path, p[1], what + " keypoint " + std::to_string(i) + " y"));
     const double c = sc ? number(path, *sc, what + " keypoint " + std::to_string(i) + " score") : 1.0;
-    if (c < 0) bad(path, what + " keypoint " + std::to_string(i) + " has a negative score");
-    out[3 * i + 2] = float(c);
+    if (c < 0 && i < body_points(kp.size())) bad(path, what + " keypoint " + std::to_string(i) + " has a negative score");
+    out[3 * i + 2] = float(std::max(c, 0.0));
   }
   return out;
 }
@@ -452,15 +464,6 @@ int fill_missing_files(std::vector<std::vector<RawImage>>& files, const std::str
 // well above 50 (the real OpenPose videos in examples/ and ../shared score 0.72 to 0.85 at best).
 constexpr float kPercentAbove = 50;
 
-// How many of a person's n points are the body: a whole-body layout's body and feet, which
-// come first (its face and hands are not read, and their scores, SimCC maxima in RTMW and
-// DWPose, run far above 1 where the body's are shares), else all n.
-size_t body_points(size_t n) {
-  for (const Layout& l : kLayouts)
-    if (size_t(l.points) == n && n > 100) return size_t(*std::max_element(l.feet, l.feet + kFeet)) + 1;
-  return n;
-}
-
 // Every confidence as a share of 1, decided per video (a folder, or one file) from the
 // largest of the body points' (body_points): up to 1 as it is; up to kPercentAbove a share
 // that overshoots, read as 1; up to 100, with most seen body points above 1 too, a percent
@@ -740,8 +743,9 @@ std::vector<RawImage> array_images(const std::string& path) {
         const float c = C == 3 ? v[size_t(i * C + 2)] : has_conf ? cv[size_t(i)] : 1.f;
         if (!std::isfinite(x) || !std::isfinite(y) || !std::isfinite(c)) continue;  // absent
         if (C == 2 && !has_conf && x == 0 && y == 0) continue;                      // undetected, not the corner
-        if (c < 0) bad(out[size_t(t)].source, "person " + std::to_string(p) + " point " + std::to_string(k) + " has a negative confidence");
-        r.xyc[size_t(k) * 3] = x, r.xyc[size_t(k) * 3 + 1] = y, r.xyc[size_t(k) * 3 + 2] = c;
+        if (c < 0 && size_t(k) < body_points(size_t(K)))                            // as flat_points: a face or hand point's is not read
+          bad(out[size_t(t)].source, "person " + std::to_string(p) + " point " + std::to_string(k) + " has a negative confidence");
+        r.xyc[size_t(k) * 3] = x, r.xyc[size_t(k) * 3 + 1] = y, r.xyc[size_t(k) * 3 + 2] = std::max(c, 0.f);
         present += c > 0;
       }
       if (present > 0) out[size_t(t)].people.push_back(std::move(r));

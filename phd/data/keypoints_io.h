@@ -32,7 +32,8 @@
 // 17 the neck between the shoulders 5, 6, BODY_25's an ear); a folder is decided as a
 // whole, and files that disagree are an error naming one. Confidences are shares of 1; a
 // video whose largest is above 50 (and at most 100) is in percent and divided by 100 (the
-// body's points decide: a whole-body layout's face and hand scores are not counted).
+// body's points decide: a whole-body layout's face and hand scores are not counted, and a
+// negative one of theirs, unlike a body point's, is no error).
 //
 // Every person of a frame is kept (`people`); which one is the subject is decided across
 // frames (phd/data/track.h). A frame with nobody (OpenPose's "people": [], Pose2Sim's

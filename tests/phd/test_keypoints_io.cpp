@@ -844,7 +844,7 @@ TEST_CASE("confidences in percent are read as shares, decided per video", "[io][
 // A whole-body model's face and hand scores are not read, and some (RTMW's, DWPose's SimCC
 // maxima) run far above 1 while its body points are shares: they neither make a video of
 // shares percent (the body read at a hundredth) nor, above 100, an error.
-TEST_CASE("a whole-body layout's face and hand scores do not decide the confidences' scale", "[io][keypoints]") {
+TEST_CASE("a whole-body layout's face and hand scores neither decide the confidences' scale nor fail the file", "[io][keypoints]") {
   for (const float face : {60.f, 250.f}) {
     std::vector<std::array<float, 3>> v = wholebody133_points(Body());
     for (size_t k = 23; k < v.size(); ++k) v[k][2] = face;
@@ -854,6 +854,25 @@ TEST_CASE("a whole-body layout's face and hand scores do not decide the confiden
     CHECK(s.frames[0].coco[2] == Approx(0.9f));
     CHECK(s.frames[0].feet[2] == Approx(0.8f));
     CHECK(s.format_note.find("confidence") == std::string::npos);
+  }
+  // A face or hand point's negative score (mmpose's SimCC decoding where nothing is found) is
+  // not read either, in a list, as mmpose's pairs and in NumPy; a body point's still is an error.
+  {
+    std::vector<std::array<float, 3>> v = wholebody133_points(Body());
+    v[40][2] = -1;
+    CHECK(read_keypoints_file(write("face_negative.json", "[{\"keypoints\": " + xyc_list(v) + "}]")).coco[2] == Approx(0.9f));
+    std::string mm = mmpose1_wholebody(Body());
+    size_t at = mm.find("\"keypoint_scores\": [") + 20;
+    for (int k = 0; k < 40; ++k) at = mm.find(", ", at) + 2;  // the score of point 40, a face point
+    mm.replace(at, mm.find(',', at) - at, "-1");
+    CHECK(read_keypoints_file(write("face_negative_mmpose.json", mm)).coco[2] == Approx(0.9f));
+    std::vector<float> flat;
+    for (const auto& p : v) flat.insert(flat.end(), p.begin(), p.end());
+    nn::write_file_atomic("build/test_kp/face_negative.npy", npz::write_npy(npz::Array::from_f32({1, 133, 3}, flat)));
+    CHECK(read_keypoints("build/test_kp/face_negative.npy")[0].coco[2] == Approx(0.9f));
+    v[3][2] = -1;
+    CHECK_THROWS_WITH(read_keypoints_file(write("body_negative.json", "[{\"keypoints\": " + xyc_list(v) + "}]")),
+                      Catch::Contains("keypoint 3 has a negative score"));
   }
   // The body's own scores in percent still are.
   std::vector<std::array<float, 3>> v = wholebody133_points(Body());
