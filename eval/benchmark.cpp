@@ -18,21 +18,33 @@ json::Value read_json(const std::string& path) {
   }
 }
 
-std::vector<double> numbers(const json::Value& v, size_t n, const std::string& what, const std::string& path) {
+// n numbers (any count for n = 0), each within [-limit, limit]: a hand-edited joint of 1e300
+// became infinity, and the fit failed at its end ("results.json: not written: .metrics.mpjpe_mm
+// is not finite") instead of naming the truth.
+std::vector<double> numbers(const json::Value& v, size_t n, const std::string& what, const std::string& path, double limit) {
   if (!v.is_array() || (n && v.size() != n))
     throw nn::IoError(path + ": " + what + " must be an array of " + std::to_string(n) + " numbers");
   std::vector<double> out;
-  for (const json::Value& x : v.elements()) out.push_back(x.as_number());
+  for (const json::Value& x : v.elements()) {
+    out.push_back(x.as_number());
+    if (!(std::fabs(out.back()) <= limit))
+      throw nn::IoError(path + ": " + what + "[" + std::to_string(out.size() - 1) + "] = " + nn::number_text(out.back()) +
+                        " is outside [-" + nn::number_text(limit) + ", " + nn::number_text(limit) + "]");
+  }
   return out;
 }
 
-TruthFrame truth_frame(const json::Value& v, const std::string& path, bool joints) {
+// The ranges of a truth (phd_fit's: radians as --init takes them, metres within 10 km).
+constexpr double kAngleLimit = 100, kMetreLimit = 1e4, kBetaLimit = 10;
+
+TruthFrame truth_frame(const json::Value& v, const std::string& path, const std::string& where, bool joints) {
   TruthFrame t{};
-  const std::vector<double> pose = numbers(v.at("pose"), 72, "pose", path), tr = numbers(v.at("transl"), 3, "transl", path);
+  const std::vector<double> pose = numbers(v.at("pose"), 72, where + "pose", path, kAngleLimit),
+                            tr = numbers(v.at("transl"), 3, where + "transl", path, kMetreLimit);
   std::copy(pose.begin(), pose.end(), t.pose);
   std::copy(tr.begin(), tr.end(), t.transl);
   if (joints) {
-    const std::vector<double> j = numbers(v.at("joints24"), 72, "joints24", path);
+    const std::vector<double> j = numbers(v.at("joints24"), 72, where + "joints24", path, kMetreLimit);
     for (int k = 0; k < 72; ++k) t.joints24[k] = float(j[size_t(k)]);
   }
   return t;
@@ -44,17 +56,17 @@ SubjectTruth read_truth(const std::string& path, int max_frames) {
   SubjectTruth t;
   try {
     const json::Value truth = read_json(path);
-    t.beta = numbers(truth.at("beta"), 0, "beta", path);
+    t.beta = numbers(truth.at("beta"), 0, "beta", path, kBetaLimit);
     t.height = truth.at("height").as_number();
     t.weight = truth.at("weight").as_number();
     t.clip = truth.at("clip").as_string();
     const json::Value& ct = truth.at("calibration");
-    t.calibration = truth_frame(ct, path, false);
+    t.calibration = truth_frame(ct, path, "calibration.", false);
     t.rest = ct.at("rest_pose").as_string() == "I" ? phd::RestPose::IPose : phd::RestPose::TPose;
     const json::Value& frames = truth.at("frames");
     for (size_t f = 0; f < frames.size(); ++f) {
       if (max_frames > 0 && int(f) >= max_frames) break;
-      t.frames.push_back(truth_frame(frames[f], path, true));
+      t.frames.push_back(truth_frame(frames[f], path, "frames[" + std::to_string(f) + "].", true));
     }
   } catch (const json::Error& e) {
     throw nn::IoError(json::in_source(path, e));

@@ -191,6 +191,20 @@ TEST_CASE("phd_fit reports every bad input clearly and writes nothing", "[app]")
     std::vector<std::string> a = base_args("truth", good);  // 2 keypoint frames, the demo's truth has 48
     set_arg(a, "--truth", kDemo + "/truth.json");
     cases.push_back({"--truth of another length", a, 1, {"truth.json", "48 truth frames for 2"}});
+    // A joint of 1e300 failed the run at its end, naming results.json ("mpjpe_mm is not finite").
+    json::Value truth = json::Value::parse(nn::read_file(kDemo + "/truth.json"));
+    json::Value frame = truth.at("frames")[1];
+    std::vector<double> j;
+    for (const json::Value& x : frame.at("joints24").elements()) j.push_back(x.as_number());
+    j[0] = 1e300;
+    frame.set("joints24", json::Value::array(j.begin(), j.end()));
+    json::Value frames = json::Value::array();
+    frames.push_back(truth.at("frames")[0]);
+    frames.push_back(frame);
+    truth.set("frames", frames);
+    nn::write_file_atomic(kRoot + "/huge_truth.json", truth.dump());
+    set_arg(a, "--truth", kRoot + "/huge_truth.json");
+    cases.push_back({"--truth with a joint of 1e300", a, 1, {"huge_truth.json: frames[1].joints24[0] = 1e+300 is outside"}});
   }
   // Every number option has a range: each row is a usage error naming the option.
   const std::vector<std::pair<std::string, std::string>> out_of_range = {
