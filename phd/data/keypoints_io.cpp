@@ -200,7 +200,10 @@ bool openpose_person(const std::string& path, const json::Value& o, int index, R
     bad(path, what + " has no \"pose_keypoints_2d\"");
   }
   if (arr->is_null() || (arr->is_array() && arr->size() == 0)) return false;
-  p.xyc = flat_points(path, *arr, what + " pose_keypoints_2d");
+  // A list of [x, y, c] rows (scripts that write OpenPose's layout from a NumPy array), or
+  // OpenPose's own flat list: "75 numbers, not a multiple of 3" said nothing of 25 rows.
+  const bool rows = arr->is_array() && (*arr)[0].is_array();
+  p.xyc = rows ? pair_points(path, *arr, nullptr, what + " pose_keypoints_2d") : flat_points(path, *arr, what + " pose_keypoints_2d");
   p.index = index;
   return true;
 }
@@ -242,6 +245,8 @@ std::string stem(const std::string& path) {
 std::string image_key(const std::string& path, const json::Value& id) {
   if (id.is_string()) return stem(id.as_string());
   const double v = number(path, id, "\"image_id\"");
+  // Printed whole, 1.4 and 0.6 were both image 1: their people merged into one frame.
+  if (v != std::floor(v)) bad(path, "\"image_id\" " + nn::number_text(v) + " is not a whole number (nor an image's name)");
   char buf[32];
   std::snprintf(buf, sizeof buf, "%.0f", v);
   return buf;

@@ -142,6 +142,13 @@ std::string alphapose136(const Body& b) {
          "\"keypoints\": " +
          halpe136(b) + ", \"score\": 2.8, \"box\": [400, 150, 200, 650], \"idx\": 1}]";
 }
+// A flat [x, y, c, x, y, c, ...] list text as rows [[x, y, c], ...].
+std::string rows_of(const std::string& flat) {
+  std::string out = "[[";
+  int commas = 0;
+  for (char c : flat.substr(1, flat.size() - 2)) out += c == ',' && ++commas % 3 == 0 ? std::string("], [") : std::string(1, c);
+  return out + "]]";
+}
 std::string coco17(const Body& b) {
   std::vector<std::array<float, 3>> v;
   for (int i = 0; i < 17; ++i) v.push_back(P(b.c(i)));
@@ -211,6 +218,8 @@ TEST_CASE("every detector layout is read into COCO-17, by content", "[io][keypoi
            ", \"score\": 0.9}]",
        KeypointFormat::WholeBody133, 2, true},
       {"wholebody133_openpose.json", openpose({wholebody133(b)}), KeypointFormat::WholeBody133, 1, true},
+      // OpenPose's layout as [x, y, c] rows (a script's np.tolist() of a [25, 3] array).
+      {"body25_rows.json", openpose({rows_of(body25(b))}), KeypointFormat::Body25, 1, true},
       {"halpe136_alphapose.json", alphapose136(b), KeypointFormat::Halpe136, 2, true},
       {"openpose134.json", "[{\"keypoints\": " + openpose134(b) + ", \"score\": 0.9}]", KeypointFormat::OpenPose134, 1, true},
       {"halpe136_one.json", "{\"keypoints\": " + halpe136(b) + "}", KeypointFormat::Halpe136, 1, true},
@@ -1242,6 +1251,7 @@ TEST_CASE("bad keypoint, camera and subject files give one clear message each", 
       {"badbox_alphapose.json", "[{\"image_id\": \"1.jpg\", \"keypoints\": " + coco17(Body()) + ", \"box\": [1, 2]}]", "\"box\" must be"},
       {"mixed.json", "[" + coco_person(1, 0) + ", {\"keypoints\": " + halpe26(Body()) + "}]", "one layout per video"},
       {"twoimages.json", coco_results(Body()), "holds 2 images where one frame was expected"},
+      {"fraction_id.json", "[{\"image_id\": 1.4, \"keypoints\": " + coco17(Body()) + "}]", "\"image_id\" 1.4 is not a whole number"},
       // Other files given for keypoints: a video frame, a NumPy file under a .json name, a fit's results.
       {"frame.png", std::string("\x89PNG\r\n\x1a\n\0\0\0\rIHDR", 16), "frame.png: a PNG image, not a JSON file"},
       {"npz.json", std::string("PK\x03\x04\x14\0\0\0", 8), "npz.json: a ZIP archive (a NumPy .npz?), not a JSON file"},
