@@ -5,6 +5,7 @@
 #include <climits>
 #include <cstdio>
 #include <functional>
+#include <vector>
 #include <string>
 
 #include "eval/evaluate.h"
@@ -36,8 +37,9 @@ void for_each_assignment(const std::string& list, const char* option, const std:
 // The options of one mode are refused in the other, where they did nothing, silently
 // (--real DIR --bench B scored DIR alone).
 void refuse_other_mode(const Cli& cli, bool real) {
-  const char* const benchmark_only[] = {"bench", "methods", "subjects", "frames", "fit-set", "seq-set"};
-  const char* const real_only[] = {"height", "weight", "rest", "overlays", "per-frame", "previous-init"};
+  const std::vector<const char*> benchmark_only = {"bench", "methods", "subjects", "frames", "fit-set", "seq-set"};
+  const std::vector<const char*> real_only = {"height",        "weight",    "rest",          "calibration", "overlays",
+                                              "assumed-focal", "per-frame", "previous-init", "keep-labels"};
   for (const char* o : real ? benchmark_only : real_only)
     if (cli.has(o))
       throw UsageError(std::string("--") + o +
