@@ -11,8 +11,8 @@ namespace phd {
 
 namespace {
 
-const char* const kNames[kFrameFlagCount] = {"skipped",           "subject_lost", "non_finite",   "high_reprojection",
-                                             "implausible_depth", "outside_view", "interpolated", "facing_flip"};
+const char* const kNames[kFrameFlagCount] = {"skipped",      "subject_lost", "non_finite",  "high_reprojection", "implausible_depth",
+                                             "outside_view", "interpolated", "facing_flip", "partial_body"};
 
 // The keypoints' extent in pixels (the larger side of the box of points with confidence
 // >= confident_min, phd/data/synth.h: 0.3, or less for a detector whose confidences run
@@ -27,6 +27,13 @@ double keypoint_extent(const float* coco) {
     for (int d = 0; d < 2; ++d) lo[d] = std::min(lo[d], double(coco[3 * k + d])), hi[d] = std::max(hi[d], double(coco[3 * k + d]));
   }
   return n >= 4 ? std::max(hi[0] - lo[0], hi[1] - lo[1]) : 0;
+}
+
+// No hip, or no knee and no ankle, confidently seen (judge.h, partial_body).
+bool partial_body(const float* coco) {
+  const float min_conf = confident_min(coco);
+  auto seen = [&](int k) { return coco[3 * k + 2] > 0 && coco[3 * k + 2] >= min_conf; };
+  return !(seen(11) || seen(12)) || !(seen(13) || seen(14) || seen(15) || seen(16));
 }
 
 // Facing flips (judge.h): a usable frame whose left-right axis (phi applied to the model's
@@ -95,6 +102,7 @@ std::vector<uint32_t> judge_frames(const std::vector<FrameFit>& fits, const std:
     }
     usable[i] = true;
     const double extent = i < evidence.size() && evidence[i].coco ? keypoint_extent(evidence[i].coco) : 0;
+    if (i < evidence.size() && evidence[i].coco && partial_body(evidence[i].coco)) flags[i] |= kPartialBody;
     if (f.reprojection_trimmed_px > std::max(opt.reprojection_min_px, opt.reprojection_share * extent)) flags[i] |= kHighReprojection;
     if (z < opt.min_depth_m) flags[i] |= kImplausibleDepth;
     if (extent > 0 && extent < opt.min_extent_px) flags[i] |= kImplausibleDepth;

@@ -42,6 +42,17 @@
 //                      subjects: 25 of 40 flagged per frame (none before), 13 of 40 with the
 //                      sequence stage; 5 in each Pose2Sim camera: 10 of 10 per frame (none
 //                      before; with the sequence stage their keypoint error flags them already)
+//   partial_body       no hip, or no knee and no ankle, confidently seen (confidence >=
+//                      confident_min, phd/data/synth.h): the legs out of the image (a desk
+//                      or webcam video, a person walking in or out) or hidden, so the legs'
+//                      pose, and with them the pelvis and its depth, are the prior's guess,
+//                      not fitted. On the Pose2Sim recording with the hips and legs dropped
+//                      the fits were 160-200 mm PA-MPJPE and 0.3-0.6 m off in depth, most
+//                      frames under no other flag (the unchanged recording: none flagged).
+//                      Ankles alone out of view (the feet cut by the image's lower edge, a
+//                      common phone framing) are not flagged: the knees still place the legs.
+//                      No reason for the sequence stage to refuse the fit (sequence.h): the
+//                      part seen is fitted as well as ever.
 #pragma once
 
 #include <cstdint>
@@ -62,8 +73,9 @@ enum FrameFlag : uint32_t {
   kOutsideView = 1u << 5,
   kInterpolated = 1u << 6,
   kFacingFlip = 1u << 7,
+  kPartialBody = 1u << 8,
 };
-constexpr int kFrameFlagCount = 8;
+constexpr int kFrameFlagCount = 9;
 const char* flag_name(int bit);  // "skipped", ... for bit 0 .. kFrameFlagCount - 1
 std::vector<std::string> flag_names(uint32_t flags);
 

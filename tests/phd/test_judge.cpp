@@ -69,6 +69,15 @@ TEST_CASE("every frame is judged: one row per flag", "[fit][judge]") {
          f.fit.reprojection_px = f.fit.reprojection_trimmed_px = 20;
        },
        0},
+      // The legs out of the image (a webcam, a desk): their pose and the pelvis depth are guesses.
+      {"the hips up only: no knee or ankle seen",
+       [](Frame& f, FrameEvidence&) {
+         for (int k = 13; k <= 16; ++k) f.coco[3 * k + 2] = 0;
+       },
+       kPartialBody},
+      {"no hip seen", [](Frame& f, FrameEvidence&) { f.coco[3 * 11 + 2] = f.coco[3 * 12 + 2] = 0; }, kPartialBody},
+      {"the ankles cut by the image's edge, the knees seen", [](Frame& f, FrameEvidence&) { f.coco[3 * 15 + 2] = f.coco[3 * 16 + 2] = 0; },
+       0},
       {"low confidences, too far for its size",
        [](Frame& f, FrameEvidence&) {
          for (int k = 0; k < 17; ++k) f.coco[3 * k + 2] = 0.25f;
@@ -123,4 +132,5 @@ TEST_CASE("every frame is judged: one row per flag", "[fit][judge]") {
   for (int i = 0; i < 20; ++i) CHECK(mirrored[size_t(i)] == (i >= 7 && i < 12 ? kFacingFlip : 0u));
   CHECK(flag_names(kSkipped | kOutsideView) == std::vector<std::string>{"skipped", "outside_view"});
   CHECK(flag_names(kFacingFlip) == std::vector<std::string>{"facing_flip"});
+  CHECK(flag_names(kPartialBody) == std::vector<std::string>{"partial_body"});
 }

@@ -12,6 +12,8 @@ subject's points are changed (other people stay as detected) unless said otherwi
 
   --stride N          keep every N-th frame (a video at 1/N the frame rate), renumbered
                       0, 1, 2, ... (the truth likewise)
+  --keep-numbers      with --stride: the files keep their numbers (0, 2, 4, ...: frames
+                      extracted with a step, named by their place in the video)
   --scale S           the image scaled by S (a lower-resolution video): points and camera
   --upper             the hips and everything below dropped (a desk / webcam video)
   --crop-bottom F     the image cut at row F x height: points below it dropped, the
@@ -144,6 +146,7 @@ def main():
     p.add_argument("src")
     p.add_argument("dst")
     p.add_argument("--stride", type=int, default=1)
+    p.add_argument("--keep-numbers", action="store_true")
     p.add_argument("--scale", type=float, default=1)
     p.add_argument("--upper", action="store_true")
     p.add_argument("--crop-bottom", type=float)
@@ -197,7 +200,7 @@ def main():
             set_points(person, v.everyone(pts, row))
             kept_people.append(person)
         doc["people"] = kept_people
-        save(os.path.join(kp_dst, "%s.%04d.json" % (stem, new_i)), doc)
+        save(os.path.join(kp_dst, "%s.%04d.json" % (stem, old_i if args.keep_numbers else new_i)), doc)
     truth["frames"] = [truth["frames"][i] for i in kept if i < len(truth["frames"])]
     save(os.path.join(args.dst, "truth_markers_camera.json"), truth)
     if not args.no_calibration:
