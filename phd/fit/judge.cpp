@@ -29,11 +29,11 @@ double keypoint_extent(const float* coco) {
   return n >= 4 ? std::max(hi[0] - lo[0], hi[1] - lo[1]) : 0;
 }
 
-// No hip, or no knee and no ankle, confidently seen (judge.h, partial_body).
+// No shoulder, no hip, or no knee and no ankle, confidently seen (judge.h, partial_body).
 bool partial_body(const float* coco) {
   const float min_conf = confident_min(coco);
   auto seen = [&](int k) { return coco[3 * k + 2] > 0 && coco[3 * k + 2] >= min_conf; };
-  return !(seen(11) || seen(12)) || !(seen(13) || seen(14) || seen(15) || seen(16));
+  return !(seen(5) || seen(6)) || !(seen(11) || seen(12)) || !(seen(13) || seen(14) || seen(15) || seen(16));
 }
 
 // Facing flips (judge.h): a usable frame whose left-right axis (phi applied to the model's

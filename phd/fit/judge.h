@@ -42,17 +42,15 @@
 //                      subjects: 25 of 40 flagged per frame (none before), 13 of 40 with the
 //                      sequence stage; 5 in each Pose2Sim camera: 10 of 10 per frame (none
 //                      before; with the sequence stage their keypoint error flags them already)
-//   partial_body       no hip, or no knee and no ankle, confidently seen (confidence >=
-//                      confident_min, phd/data/synth.h): the legs out of the image (a desk
-//                      or webcam video, a person walking in or out) or hidden, so the legs'
-//                      pose, and with them the pelvis and its depth, are the prior's guess,
-//                      not fitted. On the Pose2Sim recording with the hips and legs dropped
-//                      the fits were 160-200 mm PA-MPJPE and 0.3-0.6 m off in depth, most
-//                      frames under no other flag (the unchanged recording: none flagged).
-//                      Ankles alone out of view (the feet cut by the image's lower edge, a
-//                      common phone framing) are not flagged: the knees still place the legs.
-//                      No reason for the sequence stage to refuse the fit (sequence.h): the
-//                      part seen is fitted as well as ever.
+//   partial_body       no shoulder, no hip, or no knee and no ankle, confidently seen
+//                      (confidence >= confident_min, phd/data/synth.h): the legs out of the
+//                      image (a desk or webcam video) or hidden, or the person half out of
+//                      it (walking in or out), so the unseen part's pose, and with the legs
+//                      the pelvis and its depth, are the prior's guess, not fitted. On the Pose2Sim recording with the hips and legs
+//                      dropped the fits were 160-200 mm PA-MPJPE and 0.3-0.6 m off in depth, most frames under no other flag (the unchanged
+//                      recording: none flagged). Ankles alone out of view (the feet cut by the image's lower edge, a common phone framing)
+//                      are not flagged: the knees still place the legs. No reason for the sequence stage to refuse the fit (sequence.h):
+//                      the part seen is fitted as well as ever.
 #pragma once
 
 #include <cstdint>

@@ -76,6 +76,8 @@ TEST_CASE("every frame is judged: one row per flag", "[fit][judge]") {
        },
        kPartialBody},
       {"no hip seen", [](Frame& f, FrameEvidence&) { f.coco[3 * 11 + 2] = f.coco[3 * 12 + 2] = 0; }, kPartialBody},
+      {"no shoulder seen (walking into the image legs first)", [](Frame& f, FrameEvidence&) { f.coco[3 * 5 + 2] = f.coco[3 * 6 + 2] = 0; },
+       kPartialBody},
       {"the ankles cut by the image's edge, the knees seen", [](Frame& f, FrameEvidence&) { f.coco[3 * 15 + 2] = f.coco[3 * 16 + 2] = 0; },
        0},
       {"low confidences, too far for its size",
