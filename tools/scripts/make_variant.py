@@ -201,7 +201,10 @@ def main():
             kept_people.append(person)
         doc["people"] = kept_people
         save(os.path.join(kp_dst, "%s.%04d.json" % (stem, old_i if args.keep_numbers else new_i)), doc)
-    truth["frames"] = [truth["frames"][i] for i in kept if i < len(truth["frames"])]
+    if args.keep_numbers:  # frame i is still file i: the frames left out have no truth
+        truth["frames"] = [fr if i in kept else {} for i, fr in enumerate(truth["frames"])]
+    else:
+        truth["frames"] = [truth["frames"][i] for i in kept if i < len(truth["frames"])]
     save(os.path.join(args.dst, "truth_markers_camera.json"), truth)
     if not args.no_calibration:
         for name in os.listdir(args.src):
