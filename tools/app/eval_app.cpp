@@ -5,8 +5,8 @@
 #include <climits>
 #include <cstdio>
 #include <functional>
-#include <vector>
 #include <string>
+#include <vector>
 
 #include "eval/evaluate.h"
 #include "nn/io/io.h"
