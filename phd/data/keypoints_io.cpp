@@ -792,6 +792,7 @@ Keypoints2D convert(const RawImage& im, KeypointFormat f) {
     double mean = 0;
     for (int c = 0; c < smpl::kCocoKeypoints; ++c) mean += p.coco[3 * c + 2] / smpl::kCocoKeypoints;
     p.score = float(std::isnan(r.score) ? mean : r.score);
+    p.detector_score = !std::isnan(r.score);
     p.index = r.index;
     k.people.push_back(p);
   }

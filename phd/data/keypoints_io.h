@@ -69,6 +69,7 @@ struct Person {
   float bbox[4] = {0, 0, 0, 0};          // x, y, w, h: the detector's box, else from the keypoints
   bool detector_bbox = false;            // bbox came from the file
   float score = 0;                       // the detector's score, else the mean keypoint confidence
+  bool detector_score = false;           // score came from the file
   int index = 0;                         // its place in the file
 };
 

@@ -4,6 +4,8 @@
 #include <cmath>
 #include <stdexcept>
 
+#include "phd/data/synth.h"
+
 namespace phd {
 
 double box_iou(const float a[4], const float b[4]) {
@@ -56,6 +58,29 @@ bool shared_sizes(const Person& ref, const Person& c, double* size_ref, double* 
   return true;
 }
 
+// How likely p is the subject when nothing says: confident and large (near). Confident: the
+// detector's score, else the mean confidence of the points seen (a body whose legs are out of
+// the image is no less sure of what it shows). Large: its box's height, or 4 x its shoulder
+// width where that is more (the shoulders span about a quarter of the height: a body cut at
+// the waist keeps its scale). By the box alone, and the mean over all 17 points, a desk
+// video's subject lost to a full-body bystander twice as far away (Pose2Sim with the legs
+// dropped: the bystander fitted 3.3 m too far, unflagged).
+double choice_value(const Person& p) {
+  double conf = p.score;
+  if (!p.detector_score) {
+    double sum = 0;
+    int n = 0;
+    for (int k = 0; k < smpl::kCocoKeypoints; ++k)
+      if (p.coco[3 * k + 2] > 0) sum += p.coco[3 * k + 2], ++n;
+    conf = n ? sum / n : 0;
+  }
+  double size = p.bbox[3];
+  const float *l = p.coco + 3 * 5, *r = p.coco + 3 * 6;
+  const float seen = confident_min(p.coco);
+  if (l[2] >= seen && r[2] >= seen) size = std::max(size, 4 * std::hypot(double(l[0] - r[0]), double(l[1] - r[1])));
+  return conf * size;
+}
+
 // The first choice in frame f, or -1.
 int initial_choice(const Keypoints2D& f, const TrackOptions& opt) {
   int best = -1;
@@ -70,7 +95,7 @@ int initial_choice(const Keypoints2D& f, const TrackOptions& opt) {
       v = box_iou(box, p.bbox);
       if (!(v > 0)) v = -INFINITY;
     } else {
-      v = double(p.score) * p.bbox[3];
+      v = choice_value(p);
     }
     if (v > best_value) best_value = v, best = int(i);
   }

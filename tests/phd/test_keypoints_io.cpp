@@ -1089,6 +1089,18 @@ TEST_CASE("a subject whose legs leave the image, or with one stray point, is sti
     for (int k = from; k <= to; ++k) b.coco[3 * k] = b.coco[3 * k + 1] = b.coco[3 * k + 2] = 0;
     return b;
   };
+  SECTION("a desk video: the subject cut at the waist is chosen over a full-body bystander twice as far") {
+    // No scores in the file: the upper body's 11 points are as sure as the bystander's 17, and
+    // its shoulders say it is the larger (its box is 260 px tall, the bystander's 295).
+    const Body subject = without(Body(200), 11, 16), bystander(-300, 0.5f);
+    for (bool subject_first : {true, false}) {
+      const std::string a = "{\"keypoints\": " + coco17(subject) + "}", b = "{\"keypoints\": " + coco17(bystander) + "}";
+      std::vector<Keypoints2D> frames = {parse_keypoints("[" + (subject_first ? a + ", " + b : b + ", " + a) + "]", "f0")};
+      track_subject(frames);
+      REQUIRE(frames[0].subject >= 0);
+      CHECK(frames[0].coco[0] == Approx(700));  // the subject's nose
+    }
+  }
   SECTION("walking towards the camera: the knees and ankles out of view in frames 3-6, the box half as tall") {
     std::vector<Keypoints2D> frames;
     for (int f = 0; f < 10; ++f) {
