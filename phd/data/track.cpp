@@ -198,7 +198,7 @@ int associate(Keypoints2D& f, std::vector<Track>& tracks, Track& subject_before,
     const Person ref = predicted(track, frame - track.last_seen);
     for (size_t c = 0; c < nc; ++c) row[c] = continuation_cost(ref, f.people[c], max_distance(frame - seen, opt), opt);
   };
-  for (size_t t = 0; t < nt; ++t) costs_from(tracks[t], tracks[t].last_seen, &cost[t * nc]);
+  for (size_t t = 0; t < nt; ++t) costs_from(tracks[t], tracks[t].last_seen, cost.data() + t * nc);  // (a frame with nobody: no row)
   // The subject may also continue its sighting before the last: the last may have been
   // someone else taken for it (a frame spliced in from another video, the subject hidden
   // behind a look-alike), and followed from there the subject was lost for good.
