@@ -41,8 +41,9 @@ LDFLAGS :=
 LDLIBS := -lm
 
 ifeq ($(DEBUG),1)
-CXXFLAGS += -O0 -g -fno-omit-frame-pointer -fsanitize=address,undefined
-LDFLAGS += -fsanitize=address,undefined
+# Undefined behaviour stops the run (the default only printed it, and the tests passed).
+CXXFLAGS += -O0 -g -fno-omit-frame-pointer -fsanitize=address,undefined -fno-sanitize-recover=undefined
+LDFLAGS += -fsanitize=address,undefined -fno-sanitize-recover=undefined
 else
 CXXFLAGS += -O2 -g0
 endif
