@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <functional>
 #include <string>
 #include <tuple>
 #include <vector>
@@ -38,6 +39,26 @@ std::string frames_dir(const std::string& name, const std::string& second = "") 
   nn::make_dirs(d);
   nn::write_file_atomic(d + "/000000.json", nn::read_file(demo_frame(0)));
   nn::write_file_atomic(d + "/000001.json", second.empty() ? nn::read_file(demo_frame(1)) : second);
+  return d;
+}
+
+// A folder of demo frames 0..n-1, each rewritten as one person's "keypoints" list after
+// spoil(frame, its 51 numbers).
+std::string spoiled_demo_frames(const std::string& name, int n, const std::function<void(int, std::vector<double>&)>& spoil) {
+  const std::string d = kRoot + "/" + name + "_frames";
+  nn::make_dirs(d);
+  for (int i = 0; i < n; ++i) {
+    const json::Value v = json::Value::parse(nn::read_file(demo_frame(i)));
+    std::vector<double> k;
+    for (const json::Value& x : v[0].at("keypoints").elements()) k.push_back(x.as_number());
+    spoil(i, k);
+    json::Value person = json::Value::object(), file = json::Value::array();
+    person.set("keypoints", json::Value::array(k.begin(), k.end()));
+    file.push_back(person);
+    char fname[32];
+    std::snprintf(fname, sizeof fname, "/%06d.json", i);
+    nn::write_file_atomic(d + fname, file.dump());
+  }
   return d;
 }
 
@@ -762,22 +783,11 @@ TEST_CASE("phd_fit starts a new sequence segment after a gap in the frame number
 
 TEST_CASE("phd_fit swaps back a frame's left and right legs that the frames around contradict", "[app]") {
   // Demo frames 0-9, frame 5's knees and ankles exchanged as a detector does in a side view.
-  const std::string d = kRoot + "/swap_frames";
-  nn::make_dirs(d);
-  for (int i = 0; i < 10; ++i) {
-    const json::Value v = json::Value::parse(nn::read_file(demo_frame(i)));
-    std::vector<double> k;
-    for (const json::Value& x : v[0].at("keypoints").elements()) k.push_back(x.as_number());
+  const std::string d = spoiled_demo_frames("swap", 10, [](int i, std::vector<double>& k) {
     if (i == 5)
       for (int a : {13, 15})
         for (int c = 0; c < 3; ++c) std::swap(k[size_t(3 * a + c)], k[size_t(3 * (a + 1) + c)]);
-    json::Value person = json::Value::object(), file = json::Value::array();
-    person.set("keypoints", json::Value::array(k.begin(), k.end()));
-    file.push_back(person);
-    char name[32];
-    std::snprintf(name, sizeof name, "/%06d.json", i);
-    nn::write_file_atomic(d + name, file.dump());
-  }
+  });
   for (bool keep : {false, true}) {
     std::vector<std::string> a = base_args(keep ? "swap_keep" : "swap", d);
     if (keep) a.push_back("--keep-labels");
@@ -799,21 +809,10 @@ TEST_CASE("phd_fit swaps back a frame's left and right legs that the frames arou
 
 TEST_CASE("phd_fit skips a frame whose keypoints all lie on one line, saying why", "[app]") {
   // Demo frames 0-5, frame 2's y written as a constant (an exporter's fault): no body to fit.
-  const std::string d = kRoot + "/line_frames";
-  nn::make_dirs(d);
-  for (int i = 0; i < 6; ++i) {
-    const json::Value v = json::Value::parse(nn::read_file(demo_frame(i)));
-    std::vector<double> k;
-    for (const json::Value& x : v[0].at("keypoints").elements()) k.push_back(x.as_number());
+  const std::string d = spoiled_demo_frames("line", 6, [](int i, std::vector<double>& k) {
     if (i == 2)
       for (int p = 0; p < 17; ++p) k[size_t(3 * p + 1)] = 300;
-    json::Value person = json::Value::object(), file = json::Value::array();
-    person.set("keypoints", json::Value::array(k.begin(), k.end()));
-    file.push_back(person);
-    char name[32];
-    std::snprintf(name, sizeof name, "/%06d.json", i);
-    nn::write_file_atomic(d + name, file.dump());
-  }
+  });
   std::vector<std::string> a = base_args("line", d);
   a.push_back("--per-frame");
   REQUIRE(app::fit_app(a, true).code == 0);
