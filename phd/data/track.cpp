@@ -204,6 +204,7 @@ int associate(Keypoints2D& f, std::vector<Track>& tracks, Track& subject_before,
   // behind a look-alike), and followed from there the subject was lost for good.
   std::vector<double> before(nc, INFINITY);
   if (subject_before.last_seen >= 0) costs_from(subject_before, tracks[0].last_seen, before.data());
+  const std::vector<double> from_last(cost.begin(), cost.begin() + std::ptrdiff_t(nc));
   for (size_t c = 0; c < nc; ++c) cost[c] = std::min(cost[c], before[c]);
   std::vector<int> of_track(nt, -1), of_candidate(nc, -1);
   for (;;) {
@@ -278,9 +279,7 @@ int associate(Keypoints2D& f, std::vector<Track>& tracks, Track& subject_before,
   // subject (a detector's duplicate, or part of the body) on the subject's box.
   if (subject >= 0) {
     const Track last = tracks[0];
-    if (subject < int(nc) && before[size_t(subject)] < INFINITY &&
-        !(continuation_cost(predicted(last, frame - last.last_seen), f.people[size_t(subject)], max_distance(frame - last.last_seen, opt),
-                            opt) <= before[size_t(subject)]))
+    if (subject < int(nc) && before[size_t(subject)] < INFINITY && !(from_last[size_t(subject)] <= before[size_t(subject)]))
       tracks[0] = subject_before;  // continued from the sighting before the last
     subject_before = last;
     update(tracks[0], f.people[size_t(subject)], frame);
