@@ -214,6 +214,10 @@ Tensor<float> SequenceFitter::Window::forward() {
     total = nn::add(tp, total,
                     nn::sum_all(tp, nn::mul(tp, charbonnier(tp, second_difference(tp, J), 2, opt_.eps_smooth),
                                             tp.constant(Shape{W - 2, kJoints}, smooth_w_.data()))));
+  if (W >= 3 && opt_.smooth && opt_.lambda_smooth_rel > 0)
+    total = nn::add(
+        tp, total,
+        nn::scale(tp, nn::sum_all(tp, charbonnier(tp, second_difference(tp, rel), 2, opt_.eps_smooth)), opt_.lambda_smooth_rel / kJoints));
   if (W >= 3 && opt_.depth) {
     const Tensor<float> z = nn::slice(tp, ps_.get(id_p_), 1, 2, 3);
     total =

@@ -7,6 +7,7 @@
 //     + lambda_joints sum_t mean_j |rel_tj - rel*_tj|                  (pull toward the per-frame fit:
 //     + lambda_theta sum_t |theta_t - theta*_t| + lambda_pelvis sum_t |p_t - p*_t|   pelvis-relative joints, pose, pelvis)
 //     + lambda_smooth sum_t mean_j rho(J_{t+1,j} - 2 J_tj + J_{t-1,j}; eps_smooth)   (camera-space joints)
+//     + lambda_smooth_rel sum_t mean_j rho(rel_{t+1,j} - 2 rel_tj + rel_{t-1,j}; eps_smooth)  (pelvis-relative)
 //     + lambda_depth sum_t rho(p_{t+1,z} - 2 p_tz + p_{t-1,z}; eps_depth)             (pelvis depth)
 // rho(a; eps) = sqrt(|a|^2 + eps^2) - eps (Charbonnier: quadratic below eps, linear above, so
 // a real fast movement costs in proportion to its size, not its square). Windows of
@@ -53,14 +54,15 @@ struct SequenceOptions {
   //   lambda_smooth 30:  65.6 / 108.3, 20.0 / 23.2      lambda_smooth 100: 74.8 / 123.0, 16.7 / 21.7
   //   lambda_smooth 50:  68.8 / 113.0, 17.6 / 21.5      lambda_smooth 300: 78.7 / 133.4, 16.2 / 22.2
   // (lambda_data 30 at lambda_smooth 100 is lambda_smooth 33's result): 50 takes 6 mm off
-  // MPJPE and 10 off C-MPJPE for 1 mm/frame^2 of accel, accel_cam unchanged.
+  // MPJPE and 10 off C-MPJPE for 1 mm/frame^2 of accel, accel_cam unchanged (30 since the
+  // pelvis-relative term below, Dec 24, session 12).
   int iterations = 200;
   double lr_theta = 3e-2, lr_phi = 3e-2, lr_p = 1e-1;
   double lr_final = 0.1;                            // the rates' cosine decay ends at this fraction
   double lambda_data = FitOptions{}.lambda_data;    // as the per-frame fit (box-side units)
   double robust_sigma = FitOptions{}.robust_sigma;  // the per-frame fit's robust data term (0: the plain L1)
   double lambda_joints = 1, lambda_theta = 0.1, lambda_pelvis = 0.1;
-  double lambda_smooth = 50, eps_smooth = 0.002;  // metres / frame^2
+  double lambda_smooth = 30, eps_smooth = 0.002;  // metres / frame^2
   // lambda_smooth's factor on the limbs' joints (knees, ankles, feet, elbows, wrists, hands),
   // which move fastest in real motion. On the tuning set (8 subjects, fitting seeds 1-2,
   // 100 iterations; MPJPE / C-MPJPE mm, accel / accel_cam mm/frame^2, docs/RESULTS.md Table 7):
@@ -71,8 +73,23 @@ struct SequenceOptions {
   // acceleration, 45-52: the per-frame fits get the strides wrong, so there is no real leg
   // motion to keep); more costs MPJPE. 1 it is.
   double smooth_limbs = 1;
+  // The pelvis-relative joints' acceleration, the quantity `accel` measures (VIBE / TCMR /
+  // WHAM): lambda_smooth_rel sum_t mean_j rho(rel_{t+1,j} - 2 rel_tj + rel_{t-1,j}; eps_smooth).
+  // The camera-space term above smooths rel only where the pelvis's own acceleration is
+  // small: inside rho's linear part a joint's relative jitter hardly changes the cost. On the
+  // tuning set (8 subjects, seeds 1 / 2, 100 iterations; MPJPE / C-MPJPE mm, accel /
+  // accel_cam mm/frame^2, each the mean of the two seeds, spread 0.2-1.4):
+  //   lambda_smooth 50, no rel term (the default before):  52.8 / 104.1, 16.8 / 20.7
+  //   lambda_smooth 75, no rel term:                       55.9 / 109.5, 16.5 / 21.1
+  //   50, rel 10 / 25 / 50 / 100:  53.2 / 104.2, 15.5 / 20.1   54.4 / 106.4, 14.8 / 19.9
+  //                                56.6 / 109.6, 14.4 / 19.9   58.8 / 112.7, 14.1 / 19.8
+  //   30, rel 25:  52.4 / 102.1, 14.7 / 19.2      30, rel 50: 54.4 / 104.6, 14.1 / 18.9
+  //   40, rel 40:  54.4 / 105.8, 14.4 / 19.3      20, rel 50: 53.4 / 102.7, 14.1 / 18.8
+  // (30, 25) is at or below the old default in all four (accel -2.1, the slow clips' jitter
+  // more than halved), while more camera-space smoothing buys little accel for its MPJPE.
+  double lambda_smooth_rel = 25;
   double lambda_depth = 10, eps_depth = 0.002;
-  bool smooth = true;  // the camera-space joints' acceleration term
+  bool smooth = true;  // the joints' acceleration terms (camera-space and pelvis-relative)
   bool depth = true;   // the pelvis depth's acceleration term
   double cut_fraction = 0.5;
   // Per-frame fits that phd/fit/judge.h rejects (high_reprojection, implausible_depth,

@@ -175,6 +175,24 @@ TEST_CASE("smooth_limbs scales the limbs' acceleration term alone", "[sequence]"
   CHECK_THROWS_WITH(bad.check(), Catch::Contains("smooth_limbs"));
 }
 
+TEST_CASE("lambda_smooth_rel lowers the pelvis-relative acceleration error", "[sequence]") {
+  const std::vector<double> beta(10, 0.0);
+  const std::vector<Observation> obs = smooth_sequence(beta);
+  const std::vector<FrameInput> in = inputs(obs);
+  const std::vector<FrameFit> per_frame = fit_one_thread(SequenceFitter(model(), nullptr, beta, per_frame_options()), in);
+  const std::vector<float> truth = truth_joints(obs);
+  auto accel = [&](double rel) {  // accel (pelvis-aligned, the literature's) of a refine() at this weight
+    SequenceOptions so;
+    so.lambda_smooth_rel = rel;
+    const std::vector<float> b = joints(SequenceFitter(model(), nullptr, beta, per_frame_options(), so).refine(in, per_frame).frames, beta);
+    return eval::accel_error_aligned(b.data(), truth.data(), kFrames, 24);
+  };
+  const double a0 = accel(0), a25 = accel(25), a100 = accel(100);
+  INFO("accel " << 1e3 * a0 << " -> " << 1e3 * a25 << " -> " << 1e3 * a100 << " mm/frame^2 (lambda_smooth_rel 0, 25, 100)");
+  CHECK(a25 < a0);
+  CHECK(a100 < a25);
+}
+
 TEST_CASE("a skipped frame is interpolated and marked; the stage is bit-identical with 1 and 2 threads", "[sequence][determinism]") {
   const std::vector<double> beta(10, 0.0);
   const std::vector<Observation> obs = smooth_sequence(beta);

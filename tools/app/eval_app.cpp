@@ -99,7 +99,7 @@ int run_eval(int argc, char** argv) {
       .option("seq-set", "",
               "the sequence stage's settings (methods phd-seq*), name=value[,name=value...] (window, overlap, iterations, lr_theta, "
               "lr_phi, lr_p, lr_final, lambda_data, robust_sigma, lambda_joints, lambda_theta, lambda_pelvis, lambda_smooth, "
-              "eps_smooth, lambda_depth, eps_depth, cut_fraction, reject_flagged)")
+              "smooth_limbs, lambda_smooth_rel, eps_smooth, lambda_depth, eps_depth, cut_fraction, reject_flagged)")
       .option("body-model", "weights/body/phd_neutral.npz", "body model (.npz)")
       .option("weights", "weights/pointdit.safetensors", "PointDiT weights")
       .option("out", "out/eval", "output folder: results.json and report.md")

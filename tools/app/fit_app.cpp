@@ -835,6 +835,7 @@ json::Value settings_json(const FitJob& job) {
   seq.set("overlap", job.seq.overlap);
   seq.set("iterations", job.seq.iterations);
   seq.set("lambda_smooth", job.seq.lambda_smooth);
+  seq.set("lambda_smooth_rel", job.seq.lambda_smooth_rel);
   seq.set("lambda_depth", job.seq.lambda_depth);
   settings.set("sequence_stage", seq);
   json::Value camera = phd::camera_json(job.K);
