@@ -1,5 +1,6 @@
 #include "nn/io/json.h"
 
+#include <algorithm>
 #include <charconv>
 #include <cmath>
 #include <cstdint>
@@ -227,6 +228,28 @@ class Parser {
     }
   }
 
+  // Whether the JSON number s_[begin, end) (its syntax already checked) is below 1 in
+  // magnitude: the power of ten of its first non-zero digit plus its exponent is negative.
+  bool below_one(size_t begin, size_t end) const {
+    size_t i = begin + (s_[begin] == '-' ? 1 : 0);
+    long long lead = -1;  // the power of ten of the first non-zero digit, before the exponent
+    if (s_[i] != '0') {
+      while (i < end && s_[i] >= '0' && s_[i] <= '9') ++i, ++lead;
+    } else {
+      ++i;
+      if (i < end && s_[i] == '.')
+        for (++i; i < end && s_[i] == '0'; ++i) --lead;
+    }
+    while (i < end && s_[i] != 'e' && s_[i] != 'E') ++i;
+    if (i == end) return lead < 0;
+    ++i;
+    const bool negative = s_[i] == '-';
+    if (s_[i] == '+' || s_[i] == '-') ++i;
+    long long exponent = 0;  // saturated: only its sign against lead matters
+    for (; i < end; ++i) exponent = std::min(exponent * 10 + (s_[i] - '0'), 1000000000LL);
+    return lead + (negative ? -exponent : exponent) < 0;
+  }
+
   double number() {
     const size_t start = pos_;
     if (peek() == '-') ++pos_;
@@ -250,6 +273,10 @@ class Parser {
     }
     double v = 0;
     const auto r = std::from_chars(s_.data() + start, s_.data() + pos_, v);
+    // from_chars says "out of range" both for a magnitude above the largest double and for
+    // one below the smallest subnormal (1e-330): the latter reads as the nearest double, a
+    // zero of its sign, as other JSON readers read it; only the former is an error.
+    if (r.ec == std::errc::result_out_of_range && below_one(start, pos_)) return s_[start] == '-' ? -0.0 : 0.0;
     if (r.ec == std::errc::result_out_of_range) {
       pos_ = start;
       error("number out of range");

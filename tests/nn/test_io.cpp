@@ -6,6 +6,7 @@
 #include <cstdio>
 #include <sstream>
 #include <string>
+#include <utility>
 
 #include <sys/stat.h>
 #include <unistd.h>
@@ -34,6 +35,27 @@ TEST_CASE("JSON parses and round-trips", "[io][json]") {
   CHECK(again.dump() == v.dump());
   CHECK(json::Value(0.1).dump() == "0.1");  // shortest round trip
   CHECK(json::Value(std::nan("")).dump() == "null");
+}
+
+TEST_CASE("JSON numbers below the smallest double read as the nearest one; only those above the largest are refused", "[io][json]") {
+  // Each text and the double it reads as (1e-330 was refused as "number out of range").
+  const std::string tiny_fraction = "0." + std::string(400, '0') + "1e5";  // 1e-396
+  const std::vector<std::pair<std::string, double>> rows = {{"1e-330", 0.0},
+                                                            {"-1e-330", -0.0},
+                                                            {"4e-320", 4e-320},
+                                                            {"2.4703282292062328e-324", 4.9406564584124654e-324},
+                                                            {"1e-99999999999999999999", 0.0},
+                                                            {tiny_fraction, 0.0},
+                                                            {"123.5e-400", 0.0}};
+  for (const auto& [text, want] : rows) {
+    INFO("input: " << text);
+    const double v = json::Value::parse("[" + text + "]", "u.json")[0].as_number();
+    CHECK(v == want);
+    CHECK(std::signbit(v) == std::signbit(want));
+  }
+  const std::string huge_integer = "1" + std::string(400, '0') + "e-10";  // 1e390
+  for (const std::string& text : {std::string("1e400"), std::string("-1e400"), huge_integer, std::string("0.5e99999999999999999999")})
+    CHECK_THROWS_WITH(json::Value::parse("[" + text + "]", "o.json"), Catch::StartsWith("o.json:1:2: number out of range"));
 }
 
 TEST_CASE("malformed JSON gives a located message", "[io][json]") {
