@@ -118,7 +118,11 @@ double number(const std::string& path, const json::Value& v, const std::string& 
 // is in a NumPy array; infinity stays an error (no exporter's way of saying "not found").
 bool missing_number(const json::Value& v) { return v.is_null() || (v.is_number() && std::isnan(v.as_number())); }
 
-// Flat [x, y, c] * n (a negative confidence is an error; confidences_to_shares scales the rest).
+// A point's score as read: a negative one is a point not found (confidence 0), as detectors
+// and converters write -1 for it and mmpose's SimCC decoding leaves <= 0 where nothing is found.
+double seen_score(double c) { return std::max(c, 0.0); }
+
+// Flat [x, y, c] * n (a negative confidence is 0; confidences_to_shares scales the rest).
 std::vector<float> flat_points(const std::string& path, const json::Value& arr, const std::string& what) {
   if (!arr.is_array()) bad(path, what + " is not an array");
   if (arr.size() % 3 != 0)
@@ -130,11 +134,7 @@ std::vector<float> flat_points(const std::string& path, const json::Value& arr, 
       continue;
     }
     const double v = number(path, arr[i], what + ": keypoint " + std::to_string(i / 3) + (i % 3 == 2 ? " score" : " coordinate"));
-    // A negative score is an error where it is read; a whole-body model's face and hand
-    // points are not (mmpose's SimCC decoding leaves their scores <= 0 where nothing is found).
-    if (i % 3 == 2 && v < 0 && i / 3 < body_points(arr.size() / 3))
-      bad(path, what + ": keypoint " + std::to_string(i / 3) + " has a negative score");
-    out[i] = i % 3 == 2 ? float(std::max(v, 0.0)) : float(v);
+    out[i] = i % 3 == 2 ? float(seen_score(v)) : float(v);
   }
   return out;
 }
@@ -155,8 +155,7 @@ std::vector<float> pair_points(const std::string& path, const json::Value& kp, c
     out[3 * i] = float(number(path, p[0], what + " keypoint " + std::to_string(i) + " x"));
     out[3 * i + 1] = float(number(path, p[1], what + " keypoint " + std::to_string(i) + " y"));
     const double c = sc ? number(path, *sc, what + " keypoint " + std::to_string(i) + " score") : 1.0;
-    if (c < 0 && i < body_points(kp.size())) bad(path, what + " keypoint " + std::to_string(i) + " has a negative score");
-    out[3 * i + 2] = float(std::max(c, 0.0));
+    out[3 * i + 2] = float(seen_score(c));
   }
   return out;
 }
@@ -748,9 +747,7 @@ std::vector<RawImage> array_images(const std::string& path) {
         const float c = C == 3 ? v[size_t(i * C + 2)] : has_conf ? cv[size_t(i)] : 1.f;
         if (!std::isfinite(x) || !std::isfinite(y) || !std::isfinite(c)) continue;  // absent
         if (C == 2 && !has_conf && x == 0 && y == 0) continue;                      // undetected, not the corner
-        if (c < 0 && size_t(k) < body_points(size_t(K)))                            // as flat_points: a face or hand point's is not read
-          bad(out[size_t(t)].source, "person " + std::to_string(p) + " point " + std::to_string(k) + " has a negative confidence");
-        r.xyc[size_t(k) * 3] = x, r.xyc[size_t(k) * 3 + 1] = y, r.xyc[size_t(k) * 3 + 2] = std::max(c, 0.f);
+        r.xyc[size_t(k) * 3] = x, r.xyc[size_t(k) * 3 + 1] = y, r.xyc[size_t(k) * 3 + 2] = float(seen_score(c));
         present += c > 0;
       }
       if (present > 0) out[size_t(t)].people.push_back(std::move(r));

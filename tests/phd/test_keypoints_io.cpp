@@ -571,10 +571,6 @@ TEST_CASE("NumPy keypoint arrays are read: .npy and .npz, one person or several,
   both.set("scores", npz::Array::from_f32({1, 17}, std::vector<float>(17, 1.f)));
   both.save("build/test_kp/both.npz");
   CHECK_THROWS_WITH(read_keypoints("build/test_kp/both.npz"), Catch::Contains("both a third coordinate and a confidence array"));
-  std::vector<float> neg(51, 1.f);
-  neg[2] = -0.5f;
-  nn::write_file_atomic("build/test_kp/neg.npy", npz::write_npy(npz::Array::from_f32({1, 17, 3}, neg)));
-  CHECK_THROWS_WITH(read_keypoints("build/test_kp/neg.npy"), Catch::Contains("neg.npy#000000") && Catch::Contains("negative confidence"));
   // Integer pixels with COCO's visibility flags (0 not labelled, 1 hidden, 2 seen): every
   // labelled point at confidence 1, where a 2 was a weight of 2 and a float confidence cast to
   // int silently became 0 or 1. A value no flag has is refused.
@@ -623,6 +619,49 @@ TEST_CASE("JSON points written as NaN or null are absent, as NaN is in NumPy arr
   std::string all;
   for (int k = 0; k < 17; ++k) all += (k ? ", " : "") + std::string("NaN, NaN, NaN");
   CHECK(read_keypoints_file(write("nan_all.json", "[{\"keypoints\": [" + all + "]}]")).people.empty());
+}
+
+TEST_CASE("a body point's negative score is a point not found (confidence 0), in every form", "[io][keypoints]") {
+  // Detectors and converters write -1 (or another negative score) for a point they did not
+  // find; each row failed the file ("keypoint 3 has a negative score").
+  const Body b;
+  std::vector<std::array<float, 3>> v;
+  for (int k = 0; k < 17; ++k) v.push_back(P(b.c(k)));
+  auto with = [&](float score) {
+    std::vector<std::array<float, 3>> w = v;
+    w[3][2] = score;
+    return w;
+  };
+  std::string pairs, scores, triples;
+  for (int k = 0; k < 17; ++k) {
+    const std::string x = std::to_string(v[size_t(k)][0]), y = std::to_string(v[size_t(k)][1]);
+    const std::string c = k == 3 ? "-1" : std::to_string(v[size_t(k)][2]);
+    pairs += (k ? ", [" : "[") + x + ", " + y + "]";
+    scores += (k ? ", " : "") + c;
+    triples += (k ? ", [" : "[") + x + ", " + y + ", " + c + "]";
+  }
+  std::vector<float> flat;
+  for (const auto& p : with(-1)) flat.insert(flat.end(), p.begin(), p.end());
+  nn::write_file_atomic("build/test_kp/negative.npy", npz::write_npy(npz::Array::from_f32({1, 17, 3}, flat)));
+  const std::vector<std::pair<std::string, std::string>> rows = {
+      {"a flat list, -1", write("negative_flat.json", "[{\"keypoints\": " + xyc_list(with(-1)) + "}]")},
+      {"a flat list, -0.5", write("negative_half.json", "[{\"keypoints\": " + xyc_list(with(-0.5f)) + "}]")},
+      {"mmpose's keypoint_scores",
+       write("negative_pairs.json", "[{\"keypoints\": [" + pairs + "], \"keypoint_scores\": [" + scores + "]}]")},
+      {"[x, y, score] points", write("negative_triples.json", "[{\"keypoints\": [" + triples + "]}]")},
+      {"NumPy", "build/test_kp/negative.npy"}};
+  for (const auto& [name, path] : rows) {
+    INFO(name << ": " << path);
+    const Keypoints2D k = read_keypoints(path)[0];
+    CHECK(k.coco[3 * 3 + 2] == 0.f);
+    CHECK(k.coco[3 * 4 + 2] == Approx(0.9f));
+    CHECK(k.coco[3 * 4] == Approx(b.c(4)[0]));
+  }
+  // NaN and infinity stay what they were: absent, an error.
+  std::string inf = xyc_list(with(-1));
+  inf.replace(inf.find("-1.000000"), 9, "-Infinity");
+  CHECK_THROWS_WITH(read_keypoints_file(write("negative_inf.json", "[{\"keypoints\": " + inf + "}]")),
+                    Catch::Contains("negative_inf.json") && Catch::Contains("score is non-finite (infinity)"));
 }
 
 TEST_CASE("NumPy points at (0, 0) without a confidence are undetected, not the image corner", "[io][keypoints]") {
@@ -865,7 +904,7 @@ TEST_CASE("a whole-body layout's face and hand scores neither decide the confide
     CHECK(s.format_note.find("confidence") == std::string::npos);
   }
   // A face or hand point's negative score (mmpose's SimCC decoding where nothing is found) is
-  // not read either, in a list, as mmpose's pairs and in NumPy; a body point's still is an error.
+  // not read either, in a list, as mmpose's pairs and in NumPy; a body point's is unseen.
   {
     std::vector<std::array<float, 3>> v = wholebody133_points(Body());
     v[40][2] = -1;
@@ -880,8 +919,7 @@ TEST_CASE("a whole-body layout's face and hand scores neither decide the confide
     nn::write_file_atomic("build/test_kp/face_negative.npy", npz::write_npy(npz::Array::from_f32({1, 133, 3}, flat)));
     CHECK(read_keypoints("build/test_kp/face_negative.npy")[0].coco[2] == Approx(0.9f));
     v[3][2] = -1;
-    CHECK_THROWS_WITH(read_keypoints_file(write("body_negative.json", "[{\"keypoints\": " + xyc_list(v) + "}]")),
-                      Catch::Contains("keypoint 3 has a negative score"));
+    CHECK(read_keypoints_file(write("body_negative.json", "[{\"keypoints\": " + xyc_list(v) + "}]")).coco[3 * 3 + 2] == 0.f);
   }
   // The body's own scores in percent still are.
   std::vector<std::array<float, 3>> v = wholebody133_points(Body());
@@ -1253,7 +1291,6 @@ TEST_CASE("bad keypoint, camera and subject files give one clear message each", 
       {"inf.json", "[" + coco_person(1, 0).replace(coco_person(1, 0).find("0.9"), 3, "Infinity") + "]", "score is non-finite (infinity)"},
       {"beyond_float.json", "[" + coco_person(1, 0).replace(coco_person(1, 0).find("0.000000"), 8, "1e39") + "]",
        "coordinate is 1e+39, beyond any pixel coordinate"},
-      {"neg.json", "[" + coco_person(1, 0).replace(coco_person(1, 0).find("0.9"), 3, "-0.5") + "]", "negative score"},
       {"nokey.json", "[{\"points\": []}]", "has no \"keypoints\""},
       {"noposekey.json", "{\"people\": [{\"face\": []}]}", "has no \"pose_keypoints_2d\""},
       {"number.json", "42", "neither a COCO keypoint list"},
