@@ -257,10 +257,17 @@ TEST_CASE("phd_fit reports every bad input clearly and writes nothing", "[app]")
     nn::write_file_atomic(kRoot + "/broken_shape.json", "{\"beta\": [0.1, ");
     nn::write_file_atomic(kRoot + "/text_shape.json", "{\"beta\": [\"a\"]}");
     nn::write_file_atomic(kRoot + "/huge_shape.json", "[0.5, 1681, 0]");
+    // SMPL's name "betas" (was "missing key \"beta\""), read and checked as "beta" is.
+    nn::write_file_atomic(kRoot + "/huge_betas.json", "{\"betas\": [[0.5, 1681, 0]]}");
+    nn::write_file_atomic(kRoot + "/long_betas.json", "{\"betas\": [" + many + "]}");
+    nn::write_file_atomic(kRoot + "/two_shapes.json", "{\"beta\": [0.1, 0.2], \"betas\": [0.1, 0.3]}");
     const std::vector<std::pair<const char*, const char*>> shapes = {{"long_shape.json", "shape components"},
                                                                      {"broken_shape.json", "expected a value"},
                                                                      {"text_shape.json", "beta[0] is not a finite number"},
-                                                                     {"huge_shape.json", "beta[1] = 1681 is outside [-10, 10]"}};
+                                                                     {"huge_shape.json", "beta[1] = 1681 is outside [-10, 10]"},
+                                                                     {"huge_betas.json", "betas[1] = 1681 is outside [-10, 10]"},
+                                                                     {"long_betas.json", "400 shape components"},
+                                                                     {"two_shapes.json", "\"beta\" and \"betas\" differ"}};
     for (const auto& [f, says] : shapes) {
       std::vector<std::string> a = base_args("shapefile", good);
       a.erase(a.begin() + 4, a.begin() + 6);  // no --calibration
@@ -317,6 +324,28 @@ TEST_CASE("phd_fit reports every bad input clearly and writes nothing", "[app]")
         if (c.args[i] == "--out") out = c.args[i + 1];
       CHECK_FALSE(nn::file_exists(out + "/results.json"));
     }
+  }
+}
+
+TEST_CASE("phd_fit reads a --shape file as SMPL tools write it: {\"betas\": [...]}, also as one row", "[app]") {
+  nn::make_dirs(kRoot);
+  const std::string good = frames_dir("betas");
+  std::vector<std::string> a = base_args("betas", good);
+  a.erase(a.begin() + 4, a.begin() + 6);  // no --calibration
+  for (const char* text :
+       {"{\"betas\": [0.5, -1.25, 2]}", "{\"betas\": [[0.5, -1.25, 2]]}", "{\"beta\": [0.5, -1.25, 2], \"betas\": [0.5, -1.25, 2]}"}) {
+    INFO(text);
+    nn::write_file_atomic(kRoot + "/betas.json", text);
+    set_arg(a, "--shape", kRoot + "/betas.json");
+    const app::FitResult r = app::fit_app(a, true);
+    INFO(r.message);
+    REQUIRE(r.code == 0);
+    const json::Value beta = json::Value::parse(nn::read_file(kRoot + "/betas_out/results.json")).at("subject").at("beta");
+    REQUIRE(beta.size() >= 3);
+    CHECK(beta[0].as_number() == 0.5);
+    CHECK(beta[1].as_number() == -1.25);
+    CHECK(beta[2].as_number() == 2);
+    for (size_t k = 3; k < beta.size(); ++k) CHECK(beta[k].as_number() == 0);
   }
 }
 

@@ -46,15 +46,24 @@ json::Value numbers(const double* x, int n) {
   return a;
 }
 
-// --shape: [beta...] or {"beta": [...]} (subject.json of an earlier run), at most the body
-// model's B components (fewer are padded with zeros by the body model).
+// --shape: [beta...], {"beta": [...]} (subject.json of an earlier run) or {"betas": [...]}
+// (the SMPL tools' name; a file with both must give them equal), the list also as one row
+// [[beta...]] (a (1, n) array as NumPy's tolist writes it); at most the body model's B
+// components (fewer are padded with zeros by the body model).
 std::vector<double> read_shape_file(const std::string& path, int model_b) {
   std::vector<double> beta;
+  std::string key = "beta";
   try {
     const json::Value v = json::Value::parse(nn::read_file(path), path);
-    const json::Value& b = v.is_array() ? v : v.at("beta");
-    for (const json::Value& x : b.elements()) {
-      const std::string component = "beta[" + std::to_string(beta.size()) + "]";
+    const json::Value* b = v.is_array() ? &v : v.find("beta");
+    if (const json::Value* betas = v.is_object() ? v.find("betas") : nullptr) {
+      if (b && b->dump() != betas->dump()) throw nn::IoError(path + ": \"beta\" and \"betas\" differ: give the shape once");
+      if (!b) b = betas, key = "betas";
+    }
+    if (!b) b = &v.at("beta");  // the message names the missing key
+    if (b->is_array() && b->size() == 1 && (*b)[0].is_array()) b = &(*b)[0];
+    for (const json::Value& x : b->elements()) {
+      const std::string component = key + "[" + std::to_string(beta.size()) + "]";
       if (!x.is_number() || !std::isfinite(x.as_number())) throw nn::IoError(path + ": " + component + " is not a finite number");
       if (std::fabs(x.as_number()) > 10)
         throw nn::IoError(path + ": " + component + " = " + nn::number_text(x.as_number()) + " is outside [-10, 10]");
@@ -63,7 +72,7 @@ std::vector<double> read_shape_file(const std::string& path, int model_b) {
   } catch (const json::Error& e) {
     throw nn::IoError(json::in_source(path, e));
   }
-  if (beta.empty()) throw nn::IoError(path + ": beta is empty");
+  if (beta.empty()) throw nn::IoError(path + ": " + key + " is empty");
   if (int(beta.size()) > model_b)
     throw nn::IoError(path + ": " + std::to_string(beta.size()) + " shape components, the body model has " + std::to_string(model_b));
   return beta;
@@ -179,7 +188,7 @@ Cli fit_cli() {
               "the rest-pose frame's keypoint file for SHAPify (JSON of one image, or a .npy / .npz of one frame), or auto: the "
               "video's frame closest to a rest pose")
       .option("rest", "auto", "the calibration frame's pose: T (T-pose), I (arms down) or auto (both tried)")
-      .option("shape", "", "instead of --calibration: a known shape, JSON [beta...] or {\"beta\": [...]}")
+      .option("shape", "", "instead of --calibration: a known shape, JSON [beta...], {\"beta\": [...]} or {\"betas\": [...]}")
       .option("subject", "", "subject JSON with height (m) and weight (kg), instead of --height / --weight")
       .option("height", "", "the person's height in metres (optional; improves the shape)")
       .option("weight", "", "the person's weight in kg (optional, with --height)")
