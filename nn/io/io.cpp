@@ -36,13 +36,9 @@ namespace {
 std::string temporary_sibling(const std::string& path) { return path + ".tmp." + std::to_string(long(getpid())); }
 
 // Writes bytes to path's temporary sibling, which it returns; nothing left on failure. A
-// path that is no regular file (a device such as /dev/null or /dev/full, a pipe, a socket,
-// or a link to one: /dev/stdout) is refused first: the rename would replace that node with
-// a file (as root, /dev/null itself).
+// path that is no regular file is refused first (check_write_target).
 std::string write_temporary(const std::string& path, const std::string& bytes) {
-  struct stat st;
-  if (stat(path.c_str(), &st) == 0 && !S_ISREG(st.st_mode) && !S_ISDIR(st.st_mode))
-    throw IoError(path + ": not a regular file (a device, pipe or socket), which is not replaced: give the path of a file");
+  check_write_target(path);
   const std::string tmp = temporary_sibling(path);
   FILE* f = std::fopen(tmp.c_str(), "wb");
   if (!f) throw IoError(path + ": cannot write: " + std::strerror(errno));
@@ -57,13 +53,20 @@ std::string write_temporary(const std::string& path, const std::string& bytes) {
 
 }  // namespace
 
+void check_write_target(const std::string& path) {
+  struct stat st;
+  if (stat(path.c_str(), &st) != 0) return;
+  if (S_ISDIR(st.st_mode)) throw IoError(path + ": is a folder, not a file to write");
+  // A device such as /dev/null or /dev/full, a pipe, a socket, or a link to one (/dev/stdout):
+  // the rename would replace that node with a file (as root, /dev/null itself).
+  if (!S_ISREG(st.st_mode))
+    throw IoError(path + ": not a regular file (a device, pipe or socket), which is not replaced: give the path of a file");
+}
+
 void write_files_atomic(const std::vector<std::pair<std::string, std::string>>& files) {
   std::vector<std::string> written;  // the temporary siblings so far
   try {
-    for (const auto& f : files) {
-      if (is_dir(f.first)) throw IoError(f.first + ": is a folder, not a file to write");
-      written.push_back(write_temporary(f.first, f.second));
-    }
+    for (const auto& f : files) written.push_back(write_temporary(f.first, f.second));
   } catch (const IoError&) {
     for (const std::string& tmp : written) std::remove(tmp.c_str());
     throw;

@@ -25,6 +25,11 @@ void write_file_atomic(const std::string& path, const std::string& bytes);
 // renamed into place only when every one is written, so a failure (an unwritable folder, a
 // full disk, a path that is a folder) leaves none of them new. Throws IoError naming the file.
 void write_files_atomic(const std::vector<std::pair<std::string, std::string>>& files);
+// Throws IoError naming path when an atomic write would not replace it: a folder, or no
+// regular file (a device, pipe or socket, or a link to one); nothing for a regular file or
+// a path that does not exist. The writes above check it; a program checks its output files
+// with it before its work, so that such a target fails at once, not after the work.
+void check_write_target(const std::string& path);
 
 bool file_exists(const std::string& path);
 bool is_dir(const std::string& path);

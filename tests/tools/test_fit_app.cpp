@@ -11,6 +11,8 @@
 #include <tuple>
 #include <vector>
 
+#include <sys/stat.h>
+
 #include "nn/io/io.h"
 #include "nn/io/json.h"
 #include "nn/io/npz.h"
@@ -347,6 +349,35 @@ TEST_CASE("phd_fit reads a --shape file as SMPL tools write it: {\"betas\": [...
     CHECK(beta[2].as_number() == 2);
     for (size_t k = 3; k < beta.size(); ++k) CHECK(beta[k].as_number() == 0);
   }
+}
+
+TEST_CASE("phd_fit refuses a --bvh or --gltf that is no file to write before any work", "[app]") {
+  // A pipe, a device, a folder: each was refused only after the whole fit, by the write.
+  nn::make_dirs(kRoot + "/target_folder.glb");
+  const std::string fifo = kRoot + "/target.fifo";
+  std::remove(fifo.c_str());
+  REQUIRE(mkfifo(fifo.c_str(), 0600) == 0);
+  const std::string good = frames_dir("target");
+  const std::vector<std::tuple<std::string, std::string, std::string>> rows = {
+      {"--bvh", fifo, "not a regular file (a device, pipe or socket)"},
+      {"--gltf", fifo, "not a regular file (a device, pipe or socket)"},
+      {"--bvh", "/dev/null", "not a regular file (a device, pipe or socket)"},
+      {"--gltf", kRoot + "/target_folder.glb", "is a folder, not a file to write"}};
+  for (const auto& [option, path, says] : rows) {
+    INFO(option << " " << path);
+    std::vector<std::string> a = base_args("target", good);
+    nn::remove_tree(kRoot + "/target_out");
+    set_arg(a, option, path);
+    app::FitJob job;
+    CHECK_THROWS_WITH(app::parse_fit_job(a, job), Catch::StartsWith(path + ": " + says));  // with the options, before the inputs are read
+    const app::FitResult r = app::fit_app(a, true);
+    CHECK(r.code == 1);
+    CHECK_THAT(r.message, Catch::StartsWith(path + ": " + says));
+    CHECK_FALSE(nn::file_exists(kRoot + "/target_out"));
+  }
+  struct stat st;
+  CHECK((lstat(fifo.c_str(), &st) == 0 && S_ISFIFO(st.st_mode)));
+  std::remove(fifo.c_str());
 }
 
 TEST_CASE("phd_fit skips a frame without keypoints and fits the rest", "[app]") {

@@ -1131,8 +1131,9 @@ bool parse_box(const std::string& text, float box[4]) {
 const char* const kOutFiles[] = {"results.json", "subject.obj", "subject.json", "contact_sheet.png", nn::StagedFolder::kMarker};
 const char* const kOutFolders[] = {"overlays", "meshes"};
 
-// --bvh and --gltf must not overwrite each other, another output or an input: refused
-// before any work (--bvh OUT/results.json wrote BVH text over the results, exit 0).
+// --bvh and --gltf must not overwrite each other, another output or an input, nor name what
+// is no file to write: refused before any work (--bvh OUT/results.json wrote BVH text over
+// the results, exit 0).
 void refuse_overwrites(const FitJob& job) {
   const std::string out = normal_path(job.out);
   const std::pair<std::string, std::string> inputs[] = {
@@ -1152,6 +1153,11 @@ void refuse_overwrites(const FitJob& job) {
   }
   if (!job.bvh.empty() && !job.gltf.empty() && normal_path(job.bvh) == normal_path(job.gltf))
     throw UsageError("--bvh and --gltf name one file (" + job.gltf + "): give each its own");
+  // A target the write would refuse (a folder, a device, a pipe) is refused now, not after
+  // the fit (--bvh to a pipe failed only then). One inside --out is written to the staged
+  // folder, which replaces the old one whole.
+  for (const std::string& path : {job.bvh, job.gltf})
+    if (!path.empty() && !path_within(normal_path(path), out)) nn::check_write_target(path);
 }
 
 // Options of which one would silently override or void the other are refused together (the
