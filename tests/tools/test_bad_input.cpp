@@ -355,13 +355,29 @@ TEST_CASE("phd_eval --real leaves no fit behind when a recording fails, and refu
   nn::make_dirs(bad);
   nn::write_file_atomic(bad + "/truth_markers_camera.json", nn::read_file("examples/pose2sim_cam01/truth_markers_camera.json"));
   const std::vector<std::string> none = {out + "/real", out + "/real_report.md"};
+  // A failed run left OUT (and the parents it made) behind, empty.
+  const std::string malformed = kRoot + "/real_bad/malformed", fresh = kRoot + "/real_fresh";
+  nn::make_dirs(malformed);
+  nn::write_file_atomic(malformed + "/truth_markers_camera.json", "{\"frames\": [");
   const std::vector<Case> cases = {
       {"a recording without keypoints after a good one",
        app::eval_main,
        {"phd_eval", "--real", "examples/pose2sim_cam01," + bad, "--iterations", "1", "--out", out},
        1,
        {"real_bad/nokp: no keypoints* folder"},
-       none},
+       {out}},
+      {"a recording folder that does not exist, --out two folders deep",
+       app::eval_main,
+       {"phd_eval", "--real", kRoot + "/real_bad/no_such_recording", "--iterations", "1", "--out", fresh + "/a/b"},
+       1,
+       {"real_bad/no_such_recording/truth_markers_camera.json"},
+       {fresh}},
+      {"a malformed truth file",
+       app::eval_main,
+       {"phd_eval", "--real", malformed, "--iterations", "1", "--out", out},
+       1,
+       {"real_bad/malformed/truth_markers_camera.json"},
+       {out}},
       // One mode's options in the other did nothing (--real DIR --bench B scored DIR alone).
       {"--real with --bench",
        app::eval_main,
@@ -383,6 +399,11 @@ TEST_CASE("phd_eval --real leaves no fit behind when a recording fails, and refu
        none},
   };
   check_cases(cases);
+  // An --out the user had, even empty, stays.
+  nn::make_dirs(out);
+  CHECK(run(app::eval_main, {"phd_eval", "--real", malformed, "--iterations", "1", "--out", out}).code == 1);
+  CHECK(nn::is_dir(out));
+  CHECK(nn::list_dir(out).empty());
 }
 
 TEST_CASE("a benchmark's seed is read whole, and one beyond 64 bits is refused", "[app]") {

@@ -4,6 +4,8 @@
 #include <algorithm>
 #include <cstdio>
 
+#include <unistd.h>
+
 #include "eval/real.h"
 #include "nn/io/io.h"
 #include "nn/io/json.h"
@@ -99,9 +101,8 @@ std::string row(const std::string& name, const eval::RealScores& s, int flagged)
   return b;
 }
 
-}  // namespace
-
-int run_real_eval(const RealEvalJob& job) {
+// run_real_eval once OUT's folders are known to come out again on a failure.
+int fit_and_score(const RealEvalJob& job) {
   // Each recording's fit goes to OUT/real/<its folder's name>: two of one name would share it.
   for (size_t i = 0; i < job.dirs.size(); ++i)
     for (size_t k = 0; k < i; ++k)
@@ -158,6 +159,22 @@ int run_real_eval(const RealEvalJob& job) {
   nn::write_file_atomic(job.out + "/real_report.md", report);
   std::printf("%s\nwrote %s/real_report.md\n", report.c_str(), job.out.c_str());
   return 0;
+}
+
+}  // namespace
+
+int run_real_eval(const RealEvalJob& job) {
+  // The folders OUT/real needs that are not there yet (OUT and its missing parents, deepest
+  // first): a run that fails removes them again when they are empty, so that it leaves
+  // nothing new behind (an empty OUT stayed). A folder that was there before is never removed.
+  std::vector<std::string> made;
+  for (std::string d = job.out; !d.empty() && !nn::file_exists(d); d = nn::parent_dir(d)) made.push_back(d);
+  try {
+    return fit_and_score(job);
+  } catch (...) {
+    for (const std::string& d : made) rmdir(d.c_str());  // an empty folder only: one with entries stays
+    throw;
+  }
 }
 
 }  // namespace app

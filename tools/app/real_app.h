@@ -29,7 +29,7 @@ struct RealEvalJob {
 // Fits and scores every folder; writes OUT/real/<name>/ (phd_fit's outputs; OUT/real is
 // replaced whole, with every folder's fit or, when one fails, none) and OUT/real_report.md;
 // prints the table. Throws nn::IoError naming a folder that lacks a file, UsageError for two
-// folders of one name.
+// folders of one name; a run that throws leaves no folder it made (OUT, its parents).
 int run_real_eval(const RealEvalJob& job);
 
 }  // namespace app
