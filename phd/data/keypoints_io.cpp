@@ -793,10 +793,7 @@ Keypoints2D convert(const RawImage& im, KeypointFormat f) {
     p.index = r.index;
     k.people.push_back(p);
   }
-  int best = -1;
-  for (size_t i = 0; i < k.people.size(); ++i)
-    if (best < 0 || k.people[i].score > k.people[size_t(best)].score) best = int(i);
-  k.select(best);
+  k.select_highest();
   return k;
 }
 
@@ -907,6 +904,13 @@ void Keypoints2D::select(int person) {
   std::copy(p.bbox, p.bbox + 4, bbox);
   has_bbox = p.detector_bbox;
   score = p.score;
+}
+
+void Keypoints2D::select_highest() {
+  int best = -1;
+  for (size_t i = 0; i < people.size(); ++i)
+    if (best < 0 || people[i].score > people[size_t(best)].score) best = int(i);
+  select(best);
 }
 
 std::vector<Keypoints2D> parse_keypoint_frames(const std::string& text, const std::string& source, KeypointFormat format) {

@@ -89,6 +89,7 @@ struct Keypoints2D {
   float score = 0;
 
   void select(int person);  // sets subject and copies that person's points (-1: none)
+  void select_highest();    // select() of the highest-scoring person, the first of equals (none when nobody)
 };
 
 // What was read from a file or folder, frames in order (files by name; the images of a

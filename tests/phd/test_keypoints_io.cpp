@@ -1275,6 +1275,16 @@ TEST_CASE("keypoint files round-trip", "[io][keypoints]") {
   const Keypoints2D m = read_keypoints_file(write("multi.json", "[" + coco_person(0.3, 0) + ", " + coco_person(0.9, 100) + "]"));
   CHECK(m.people.size() == 2);
   CHECK(m.coco[0] == 100.0f);
+  // select_highest: the first of equal scores; nobody when the frame has none.
+  Keypoints2D e = m;
+  e.people[1].score = e.people[0].score;
+  e.select_highest();
+  CHECK(e.subject == 0);
+  CHECK(e.coco[0] == m.people[0].coco[0]);
+  e.people.clear();
+  e.select_highest();
+  CHECK(e.subject == -1);
+  CHECK(e.coco[0] == 0.f);
 }
 
 TEST_CASE("bad keypoint, camera and subject files give one clear message each", "[io][keypoints]") {

@@ -325,14 +325,13 @@ json::Value swapped_parts(uint32_t mask) {
   return names;
 }
 
-// "phd_fit: left/right swapped back in 3 frames (knees 2, ankles 1) ..." when any was.
-void print_swaps(const std::vector<uint32_t>& swapped) {
-  int frames = 0, per_part[phd::kSwapPartCount] = {};
-  for (uint32_t x : swapped) {
-    frames += x != 0;
-    for (int p = 0; p < phd::kSwapPartCount; ++p) per_part[p] += (x >> p) & 1;
-  }
+// "phd_fit: left/right swapped back in 3 frames (knees 2, ankles 1) ..." when any was
+// (frames: those of swapped not 0).
+void print_swaps(const std::vector<uint32_t>& swapped, int frames) {
   if (!frames) return;
+  int per_part[phd::kSwapPartCount] = {};
+  for (uint32_t x : swapped)
+    for (int p = 0; p < phd::kSwapPartCount; ++p) per_part[p] += (x >> p) & 1;
   std::string parts;
   for (int p = 0; p < phd::kSwapPartCount; ++p)
     if (per_part[p]) parts += (parts.empty() ? "" : ", ") + std::string(phd::swap_part_name(p)) + " " + std::to_string(per_part[p]);
@@ -353,6 +352,7 @@ struct FitInputs {
   std::string image_note;             // a warning: many keypoints outside the camera's image
   phd::TrackSummary track;
   std::vector<uint32_t> swapped;   // per frame: the parts whose left and right were swapped back (phd/data/relabel.h)
+  int swapped_frames = 0;          // the frames of swapped not 0
   std::vector<uint8_t> on_a_line;  // per frame: the subject's keypoints all on one line (skipped)
   smpl::BodyModel model;
   std::unique_ptr<phd::PointPrior> prior;
@@ -374,10 +374,7 @@ void drop_line_people(FitInputs& in) {
                  people.end());
     if (people.size() == n) continue;
     in.on_a_line[i] = 1;
-    int best = -1;  // as read: the highest-scoring one (the tracker chooses again)
-    for (size_t k = 0; k < people.size(); ++k)
-      if (best < 0 || people[k].score > people[size_t(best)].score) best = int(k);
-    in.kps[i].select(best);
+    in.kps[i].select_highest();  // as read (the tracker chooses again)
   }
 }
 
@@ -553,7 +550,8 @@ FitInputs load_inputs(const FitJob& job, bool quiet) {
         " a person with two keypoints seen)");
   if (job.relabel) in.swapped = phd::fix_left_right_swaps(in.kps, phd::frame_number_gaps(in.kps));
   in.swapped.resize(in.kps.size(), 0);
-  if (!quiet) print_swaps(in.swapped);
+  in.swapped_frames = int(in.swapped.size()) - int(std::count(in.swapped.begin(), in.swapped.end(), 0u));
+  if (!quiet) print_swaps(in.swapped, in.swapped_frames);
   in.model = smpl::BodyModel::load(job.body_model);
   const bool prior_needed = job.fit.prior || (job.init.empty() && !job.previous_init);
   if (prior_needed) in.prior.reset(new phd::PointPrior(phd::PointPrior::load(job.weights)));
@@ -878,10 +876,8 @@ json::Value results_json(const FitJob& job, const FitInputs& in, const FitShape&
   kp.set("outside_image", in.image_note);  // "": the confident keypoints lie in the camera's image
   kp.set("subject_chosen_in_frame", in.track.first);
   kp.set("subject_lost_frames", in.track.lost_frames);
-  int swapped = 0;
-  for (uint32_t x : in.swapped) swapped += x != 0;
-  kp.set("left_right_swapped_frames", swapped);  // frames whose detector labels were swapped back (phd/data/relabel.h)
-  kp.set("frame_number_gaps", run.gaps);         // frames after missing frame numbers: no smoothing across
+  kp.set("left_right_swapped_frames", in.swapped_frames);  // frames whose detector labels were swapped back (phd/data/relabel.h)
+  kp.set("frame_number_gaps", run.gaps);                   // frames after missing frame numbers: no smoothing across
   results.set("keypoints", kp);
   if (run.sequence_seconds >= 0) results.set("sequence_segments", run.segments);
   json::Value counts = json::Value::object();
