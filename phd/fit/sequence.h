@@ -54,7 +54,7 @@ struct SequenceOptions {
   //   lambda_smooth 30:  65.6 / 108.3, 20.0 / 23.2      lambda_smooth 100: 74.8 / 123.0, 16.7 / 21.7
   //   lambda_smooth 50:  68.8 / 113.0, 17.6 / 21.5      lambda_smooth 300: 78.7 / 133.4, 16.2 / 22.2
   // (lambda_data 30 at lambda_smooth 100 is lambda_smooth 33's result): 50 takes 6 mm off
-  // MPJPE and 10 off C-MPJPE for 1 mm/frame^2 of accel, accel_cam unchanged (30 since the
+  // MPJPE and 10 off C-MPJPE for 1 mm/frame^2 of accel, accel_cam unchanged (10 since the
   // pelvis-relative term below, Dec 24, session 12).
   int iterations = 200;
   double lr_theta = 3e-2, lr_phi = 3e-2, lr_p = 1e-1;
@@ -62,7 +62,7 @@ struct SequenceOptions {
   double lambda_data = FitOptions{}.lambda_data;    // as the per-frame fit (box-side units)
   double robust_sigma = FitOptions{}.robust_sigma;  // the per-frame fit's robust data term (0: the plain L1)
   double lambda_joints = 1, lambda_theta = 0.1, lambda_pelvis = 0.1;
-  double lambda_smooth = 30, eps_smooth = 0.002;  // metres / frame^2
+  double lambda_smooth = 10, eps_smooth = 0.002;  // metres / frame^2
   // lambda_smooth's factor on the limbs' joints (knees, ankles, feet, elbows, wrists, hands),
   // which move fastest in real motion. On the tuning set (8 subjects, fitting seeds 1-2,
   // 100 iterations; MPJPE / C-MPJPE mm, accel / accel_cam mm/frame^2, docs/RESULTS.md Table 7):
@@ -78,16 +78,24 @@ struct SequenceOptions {
   // The camera-space term above smooths rel only where the pelvis's own acceleration is
   // small: inside rho's linear part a joint's relative jitter hardly changes the cost. On the
   // tuning set (8 subjects, seeds 1 / 2, 100 iterations; MPJPE / C-MPJPE mm, accel /
-  // accel_cam mm/frame^2, each the mean of the two seeds, spread 0.2-1.4):
-  //   lambda_smooth 50, no rel term (the default before):  52.8 / 104.1, 16.8 / 20.7
-  //   lambda_smooth 75, no rel term:                       55.9 / 109.5, 16.5 / 21.1
-  //   50, rel 10 / 25 / 50 / 100:  53.2 / 104.2, 15.5 / 20.1   54.4 / 106.4, 14.8 / 19.9
-  //                                56.6 / 109.6, 14.4 / 19.9   58.8 / 112.7, 14.1 / 19.8
-  //   30, rel 25:  52.4 / 102.1, 14.7 / 19.2      30, rel 50: 54.4 / 104.6, 14.1 / 18.9
-  //   40, rel 40:  54.4 / 105.8, 14.4 / 19.3      20, rel 50: 53.4 / 102.7, 14.1 / 18.8
-  // (30, 25) is at or below the old default in all four (accel -2.1, the slow clips' jitter
-  // more than halved), while more camera-space smoothing buys little accel for its MPJPE.
-  double lambda_smooth_rel = 25;
+  // accel_cam mm/frame^2, each the mean of the two seeds, spread 0.2-1.4 mm, 0.1-0.3):
+  //   lambda_smooth (ls) 50, no rel term (the default before): 52.8 / 104.1, 16.8 / 20.7
+  //   ls 75, no rel term:                                      55.9 / 109.5, 16.5 / 21.1
+  //   ls 50, rel 10 / 25 / 50 / 100:  53.2 / 104.2, 15.5 / 20.1    54.4 / 106.4, 14.8 / 19.9
+  //                                   56.6 / 109.6, 14.4 / 19.9    58.8 / 112.7, 14.1 / 19.8
+  //   ls 30, rel 25 / 35 / 50:        52.4 / 102.1, 14.7 / 19.2    53.2 / 103.2, 14.4 / 19.0
+  //                                   54.4 / 104.6, 14.1 / 18.9
+  //   ls 20, rel 25 / 35 / 50:        51.3 / 100.7, 14.8 / 19.2    52.1 / 101.4, 14.3 / 18.9
+  //                                   53.4 / 102.7, 14.1 / 18.8
+  //   ls 15, rel 35 / 40:             51.7 / 100.2, 14.4 / 19.0    52.1 / 100.5, 14.2 / 19.0
+  //   ls 10, rel 35 / 50:             51.1 / 98.8, 14.4 / 19.3     52.7 / 100.2, 14.0 / 19.3
+  //   ls 25, rel 25 / 35:             52.0 / 101.3, 14.7 / 19.2    52.7 / 102.1, 14.3 / 18.9
+  //   ls 40, rel 40:                  54.4 / 105.8, 14.4 / 19.3    ls 0, rel 40: 51.2 / 99.0, 14.6 / 32.0
+  // The rule, fixed before choosing: the lowest MPJPE among the settings within 0.5 of the
+  // lowest accel (13.9). That is ls 10, rel 35: every figure at or below the old default's
+  // (accel -2.4, the slow clips' jitter more than halved, MPJPE -1.7, C-MPJPE -5.3); without
+  // the camera-space term the pelvis's path is left unsmoothed (accel_cam 32).
+  double lambda_smooth_rel = 35;
   double lambda_depth = 10, eps_depth = 0.002;
   bool smooth = true;  // the joints' acceleration terms (camera-space and pelvis-relative)
   bool depth = true;   // the pelvis depth's acceleration term

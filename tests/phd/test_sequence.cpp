@@ -155,6 +155,8 @@ TEST_CASE("smooth_limbs scales the limbs' acceleration term alone", "[sequence]"
   auto accel = [&](double limbs, const std::vector<int>& js) {
     SequenceOptions so;
     so.smooth_limbs = limbs;
+    so.lambda_smooth = 50;  // the camera-space term alone, at a weight where its share shows
+    so.lambda_smooth_rel = 0;
     const std::vector<float> b = joints(SequenceFitter(model(), nullptr, beta, per_frame_options(), so).refine(in, per_frame).frames, beta);
     std::vector<float> pb, pt;
     for (int f = 0; f < kFrames; ++f)
