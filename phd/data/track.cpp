@@ -102,6 +102,13 @@ int initial_choice(const Keypoints2D& f, const TrackOptions& opt) {
   return best_value > -INFINITY ? best : -1;
 }
 
+// The COCO points seen.
+int seen_points(const Person& p) {
+  int n = 0;
+  for (int k = 0; k < smpl::kCocoKeypoints; ++k) n += p.coco[3 * k + 2] > 0;
+  return n;
+}
+
 // How well candidate c continues ref (lower is better); +inf when it does not qualify. The
 // sizes compared are the boxes' heights, or with `shared` the sizes of the points seen in
 // both (where at least 3 are).
@@ -139,19 +146,60 @@ struct Track {
   int last_seen = 0;
   double vx = 0, vy = 0;
   int born = 0;  // the frame of its first sighting
+  // Its last sighting that was no fragment of it (a fragment: fewer than half the points of
+  // the most it showed since kForgetFrames frames before its last whole sighting): two
+  // points of a body that a passer-by hides say little of where the rest is, or of its size
+  // (followed from them alone the subject was lost for good once the passer-by had gone).
+  // With the motion it had then.
+  Person whole;
+  int whole_seen = 0, most = 0;
+  double whole_vx = 0, whole_vy = 0;
+  bool beside = false;  // seen in a frame where the subject was too
 };
-Track new_track(const Person& p, int frame) { return Track{p, frame, 0, 0, frame}; }
+Track new_track(const Person& p, int frame, bool beside) {
+  Track t;
+  t.last = t.whole = p;
+  t.last_seen = t.whole_seen = t.born = frame;
+  t.most = seen_points(p);
+  t.beside = beside;
+  return t;
+}
 
-// Where t's person is expected `gap` frames after it was last seen: its points and box moved
-// by its motion, for at most kPredictFrames frames (a person who stops does not fly on).
+// Where a person seen at p is expected `gap` frames later: its points and box moved by its
+// motion, for at most kPredictFrames frames (a person who stops does not fly on).
 constexpr int kPredictFrames = 3;
-Person predicted(const Track& t, int gap) {
-  Person p = t.last;
+Person moved(Person p, double vx, double vy, int gap) {
   const double n = std::min(gap, kPredictFrames);
-  const float dx = float(t.vx * n), dy = float(t.vy * n);
+  const float dx = float(vx * n), dy = float(vy * n);
   for (int k = 0; k < smpl::kCocoKeypoints; ++k) p.coco[3 * k] += dx, p.coco[3 * k + 1] += dy;
   p.bbox[0] += dx, p.bbox[1] += dy;
   return p;
+}
+
+// Others' tracks unseen for longer than this are forgotten; a track's whole sighting is
+// used for as long.
+constexpr int kForgetFrames = 30;
+
+// A sighting moved to where the person is expected, and the frames since it.
+struct Ref {
+  Person p;
+  int gap;
+};
+// Where t's person is expected in `frame`: from its last sighting, and from its last whole
+// one when the last was a fragment.
+std::vector<Ref> expected(const Track& t, int frame) {
+  std::vector<Ref> r{{moved(t.last, t.vx, t.vy, frame - t.last_seen), frame - t.last_seen}};
+  if (t.whole_seen != t.last_seen && frame - t.whole_seen <= kForgetFrames)
+    r.push_back({moved(t.whole, t.whole_vx, t.whole_vy, frame - t.whole_seen), frame - t.whole_seen});
+  return r;
+}
+
+// How well c continues the track seen at refs: the best of its references (+inf when none
+// qualifies).
+double track_cost(const std::vector<Ref>& refs, const Person& c, double max_d, const TrackOptions& opt, bool shared = false) {
+  double cost = INFINITY;
+  for (const Ref& r : refs) cost = std::min(cost, continuation_cost(r.p, c, max_d, opt, shared));
+  return cost;
 }
 
 // The motion per frame: the median shift of the COCO points seen in both sightings (one
@@ -172,6 +220,9 @@ void update(Track& t, const Person& p, int frame) {
   }
   t.last = p;
   t.last_seen = frame;
+  const int n = seen_points(p);
+  if (frame - t.whole_seen > kForgetFrames) t.most = n;  // it is seen so now
+  if (2 * n >= t.most) t.whole = p, t.whole_seen = frame, t.whole_vx = t.vx, t.whole_vy = t.vy, t.most = std::max(t.most, n);
 }
 
 // The tolerance on the keypoint distance after `gap` frames unseen.
@@ -181,117 +232,185 @@ double max_distance(int gap, const TrackOptions& opt) { return opt.max_distance 
 constexpr double kAmbiguous = 0.15;
 // A detection overlapping the subject's box by more than this is the subject's again.
 constexpr double kDuplicateIou = 0.5;
-// Others' tracks unseen for longer than this are forgotten.
-constexpr int kForgetFrames = 30;
 
-// Frame f's candidates given to the tracks (tracks[0] the subject): the pair of least cost
-// first, each track and candidate at most once (ties to the lower indices: deterministic).
-// Returns the subject's candidate, or -1 when it has none, or when the candidate it took
-// continues another track nearly as well (a bystander crossing in front of the subject: no
-// frame can tell them apart, so neither is taken as the subject). A merged pair of the
-// unclaimed candidates may continue the subject (appended to f.people).
-int associate(Keypoints2D& f, std::vector<Track>& tracks, Track& subject_before, int frame, const TrackOptions& opt) {
-  const size_t nt = tracks.size(), nc = f.people.size();
-  std::vector<double> cost(nt * nc, INFINITY);  // from where each person is expected
-  // The tolerance widens with the frames since the track's last sighting (`seen`).
-  const auto costs_from = [&](const Track& track, int seen, double* row) {
-    const Person ref = predicted(track, frame - track.last_seen);
-    for (size_t c = 0; c < nc; ++c) row[c] = continuation_cost(ref, f.people[c], max_distance(frame - seen, opt), opt);
-  };
-  for (size_t t = 0; t < nt; ++t) costs_from(tracks[t], tracks[t].last_seen, cost.data() + t * nc);  // (a frame with nobody: no row)
+// Frame f's candidates given to the tracks (tracks[0] the subject), see associate().
+class Association {
+ public:
+  Association(Keypoints2D& f, std::vector<Track>& tracks, Track& before, int frame, const TrackOptions& opt)
+      : f_(f), tracks_(tracks), before_(before), frame_(frame), opt_(opt), nt_(tracks.size()), nc_(f.people.size()) {}
+  int run() {
+    costs();
+    pair_up();
+    subject_ = of_track_[0];
+    if (subject_ >= 0) doubt();
+    if (of_track_[0] < 0) from_parts();
+    commit();
+    return subject_;
+  }
+
+ private:
+  // A track never seen beside the subject (born while the subject was unseen, and not seen
+  // with it since) may be the subject itself, come back in part first (walking into the
+  // image: a knee, then the leg, then the body), so it neither makes the subject doubtful
+  // nor keeps its candidate from it. (By its birth alone, a track of the subject's first fragment back outlived the subject's
+  // return through another and took its candidate for good.)
+  bool newcomer(int t) const {
+    const Track& k = tracks_[size_t(t)];
+    return t > 0 && !k.beside;
+  }
+  // The tolerance widens with the frames since the track's last sighting (`seen`); others'
+  // for at most kPredictFrames frames (a track seen once, 30 frames before, took the
+  // subject's upper half, where the detector had split it in two).
+  double tolerance(size_t t, int seen) const {
+    return max_distance(t == 0 ? frame_ - seen : std::min(frame_ - seen, kPredictFrames + 1), opt_);
+  }
+  void costs();
+  void pair_up();
+  void doubt();
+  void from_parts();
+  void commit();
+
+  Keypoints2D& f_;
+  std::vector<Track>& tracks_;
+  Track& before_;
+  const int frame_;
+  const TrackOptions& opt_;
+  const size_t nt_, nc_;
+  std::vector<double> cost_;         // [nt, nc] from where each person is expected
+  std::vector<double> from_last_;    // the subject's row from its last sighting
+  std::vector<double> from_before_;  // and from the one before
+  std::vector<int> of_track_, of_candidate_;
+  std::vector<bool> ended_;
+  int halves_[2] = {-1, -1};  // the candidates the subject was made of, when not its own
+  int subject_ = -1;
+};
+
+void Association::costs() {
+  cost_.assign(nt_ * nc_, INFINITY);
+  from_before_.assign(nc_, INFINITY);
+  for (size_t t = 0; t < nt_; ++t) {
+    const std::vector<Ref> refs = expected(tracks_[t], frame_);
+    for (size_t c = 0; c < nc_; ++c) {
+      cost_[t * nc_ + c] = track_cost(refs, f_.people[c], tolerance(t, tracks_[t].last_seen), opt_);
+    }
+  }
   // The subject may also continue its sighting before the last: the last may have been
   // someone else taken for it (a frame spliced in from another video, the subject hidden
   // behind a look-alike), and followed from there the subject was lost for good.
-  std::vector<double> before(nc, INFINITY);
-  if (subject_before.last_seen >= 0) costs_from(subject_before, tracks[0].last_seen, before.data());
-  const std::vector<double> from_last(cost.begin(), cost.begin() + std::ptrdiff_t(nc));
-  for (size_t c = 0; c < nc; ++c) cost[c] = std::min(cost[c], before[c]);
-  std::vector<int> of_track(nt, -1), of_candidate(nc, -1);
+  from_last_.assign(cost_.begin(), cost_.begin() + std::ptrdiff_t(nc_));
+  if (before_.last_seen < 0) return;
+  const std::vector<Ref> refs = expected(before_, frame_);
+  for (size_t c = 0; c < nc_; ++c) {
+    from_before_[c] = track_cost(refs, f_.people[c], tolerance(0, tracks_[0].last_seen), opt_);
+    cost_[c] = std::min(cost_[c], from_before_[c]);
+  }
+}
+
+// The pair of least cost first, each track and candidate at most once (ties to the lower
+// indices: deterministic).
+void Association::pair_up() {
+  of_track_.assign(nt_, -1), of_candidate_.assign(nc_, -1);
   for (;;) {
     size_t bt = 0, bc = 0;
     double best = INFINITY;
-    for (size_t t = 0; t < nt; ++t)
-      for (size_t c = 0; c < nc; ++c)
-        if (of_track[t] < 0 && of_candidate[c] < 0 && cost[t * nc + c] < best) best = cost[t * nc + c], bt = t, bc = c;
+    for (size_t t = 0; t < nt_; ++t)
+      for (size_t c = 0; c < nc_; ++c)
+        if (of_track_[t] < 0 && of_candidate_[c] < 0 && cost_[t * nc_ + c] < best) best = cost_[t * nc_ + c], bt = t, bc = c;
     if (!(best < INFINITY)) break;
-    of_track[bt] = int(bc), of_candidate[bc] = int(bt);
+    of_track_[bt] = int(bc), of_candidate_[bc] = int(bt);
   }
-  // A track born after the subject was last seen never stood beside it: it may be the
-  // subject itself, come back in part first (walking into the image: a knee, then the leg,
-  // then the body), so it neither makes the subject doubtful nor keeps its candidate from it.
-  auto newcomer = [&](int t) { return t > 0 && tracks[size_t(t)].born > tracks[0].last_seen; };
-  int subject = of_track[0];
-  if (subject >= 0) {
-    // Another person's track that continues the subject's candidate nearly as well, moving
-    // on as it moved or stopped where it was last seen (a bystander who stops in front of
-    // the subject), makes the frame doubtful.
-    const size_t c = size_t(subject);
-    for (size_t t = 1; t < nt; ++t) {
-      if (newcomer(int(t))) continue;
-      const double stopped = continuation_cost(tracks[t].last, f.people[c], max_distance(frame - tracks[t].last_seen, opt), opt);
-      if (std::min(cost[t * nc + c], stopped) < cost[c] + kAmbiguous) {
-        // Either person may be the one seen: the other's track waits there, standing
-        // (its last sighting's time kept, so that a long doubt ends with it forgotten).
-        subject = -1;
-        tracks[t].last = f.people[c];
-        tracks[t].vx = tracks[t].vy = 0;
-      }
+}
+
+// Another person's track that continues the subject's candidate nearly as well, moving on as
+// it moved or stopped where it was last seen (a bystander who stops in front of the
+// subject), makes the frame doubtful.
+void Association::doubt() {
+  const size_t c = size_t(subject_);
+  for (size_t t = 1; t < nt_; ++t) {
+    if (newcomer(int(t))) continue;
+    Track& k = tracks_[t];
+    const double stopped = continuation_cost(k.last, f_.people[c], tolerance(t, k.last_seen), opt_);
+    if (std::min(cost_[t * nc_ + c], stopped) < cost_[c] + kAmbiguous) {
+      // Either person may be the one seen: the other's track waits there, standing (its
+      // last sighting's time kept, so that a long doubt ends with it forgotten).
+      subject_ = -1;
+      k.last = f_.people[c];
+      k.vx = k.vy = 0;
     }
   }
-  std::vector<bool> ended(nt, false);
-  if (of_track[0] < 0) {
-    // Two unclaimed detections of one body split in two (upper and lower half, say).
-    const int gap = frame - tracks[0].last_seen;
-    const Person ref = predicted(tracks[0], gap);
-    const double d = max_distance(gap, opt);
-    double best = INFINITY;
-    Person pair;
-    int halves[2] = {-1, -1};
-    // Both halves must lie on the subject's points: a bystander is no half of it.
-    auto free = [&](size_t i) { return of_candidate[i] < 0 || newcomer(of_candidate[i]); };
-    auto on_subject = [&](size_t i) { return free(i) && keypoint_distance(ref, f.people[i]) <= d; };
-    for (size_t i = 0; i < nc; ++i)
-      for (size_t j = i + 1; j < nc; ++j) {
-        if (!on_subject(i) || !on_subject(j)) continue;
-        const Person m = merged(f.people[i], f.people[j]);
-        const double c = continuation_cost(ref, m, d, opt);
-        if (c < best) best = c, pair = m, halves[0] = int(i), halves[1] = int(j);
-      }
-    if (best < INFINITY) {
-      f.people.push_back(pair);
-      subject = int(f.people.size()) - 1;
+}
+
+// No single candidate continues the subject: two unclaimed detections of one body split in
+// two (upper and lower half, say), merged; else one whose box is shorter or taller than the
+// subject's but whose points are the subject's, at its scale (the legs left the image, a
+// person walking towards the camera, or came back).
+void Association::from_parts() {
+  const std::vector<Ref> refs = expected(tracks_[0], frame_);
+  const double d = tolerance(0, tracks_[0].last_seen);
+  double best = INFINITY;
+  Person pair;
+  // Both halves must lie on the subject's points: a bystander is no half of it.
+  auto free = [&](size_t i) { return of_candidate_[i] < 0 || newcomer(of_candidate_[i]); };
+  auto on_subject = [&](size_t i) {
+    for (const Ref& r : refs)
+      if (keypoint_distance(r.p, f_.people[i]) <= d) return free(i);
+    return false;
+  };
+  for (size_t i = 0; i < nc_; ++i)
+    for (size_t j = i + 1; j < nc_; ++j) {
+      if (!on_subject(i) || !on_subject(j)) continue;
+      const Person m = merged(f_.people[i], f_.people[j]);
+      const double c = track_cost(refs, m, d, opt_);
+      if (c < best) best = c, pair = m, halves_[0] = int(i), halves_[1] = int(j);
     }
-    // Else one whose box is shorter or taller than the subject's but whose points are the
-    // subject's, at its scale: the legs left the image (a person walking towards the
-    // camera), or came back.
-    int single = -1;
-    for (size_t c = 0; c < nc && subject < 0; ++c) {
-      const double cost_c = !free(c) ? INFINITY : continuation_cost(ref, f.people[c], d, opt, true);
-      if (cost_c < best) best = cost_c, single = int(c);
-    }
-    if (subject < 0) subject = single, halves[0] = single, halves[1] = -1;
-    // A newcomer whose candidate the subject took was the subject: its track ends here.
-    for (size_t t = 1; t < nt; ++t)
-      if (of_track[t] >= 0 && (of_track[t] == halves[0] || of_track[t] == halves[1])) ended[t] = true, of_track[t] = -1;
+  if (best < INFINITY) {
+    f_.people.push_back(pair);
+    subject_ = int(f_.people.size()) - 1;
   }
-  // Every track that took a candidate moves on (the subject's only when taken as such);
-  // candidates nobody claimed start tracks of their own, but for a second detection of the
-  // subject (a detector's duplicate, or part of the body) on the subject's box.
-  if (subject >= 0) {
-    const Track last = tracks[0];
-    if (subject < int(nc) && before[size_t(subject)] < INFINITY && !(from_last[size_t(subject)] <= before[size_t(subject)]))
-      tracks[0] = subject_before;  // continued from the sighting before the last
-    subject_before = last;
-    update(tracks[0], f.people[size_t(subject)], frame);
+  int single = -1;
+  for (size_t c = 0; c < nc_ && subject_ < 0; ++c) {
+    const double cost_c = !free(c) ? INFINITY : track_cost(refs, f_.people[c], d, opt_, true);
+    if (cost_c < best) best = cost_c, single = int(c);
   }
-  for (size_t t = 1; t < nt; ++t)
-    if (of_track[t] >= 0) update(tracks[t], f.people[size_t(of_track[t])], frame);
-  for (size_t c = 0; c < nc; ++c)
-    if (of_candidate[c] < 0 && !(box_iou(f.people[c].bbox, tracks[0].last.bbox) > kDuplicateIou))
-      tracks.push_back(new_track(f.people[c], frame));
-  for (size_t t = nt; t-- > 1;)
-    if (ended[t]) tracks.erase(tracks.begin() + std::ptrdiff_t(t));
-  return subject;
+  if (subject_ < 0) subject_ = single, halves_[0] = single, halves_[1] = -1;
+  // A newcomer whose candidate the subject took was the subject: its track ends here.
+  ended_.assign(nt_, false);
+  for (size_t t = 1; t < nt_; ++t)
+    if (of_track_[t] >= 0 && (of_track_[t] == halves_[0] || of_track_[t] == halves_[1])) ended_[t] = true, of_track_[t] = -1;
+}
+
+// Every track that took a candidate moves on (the subject's only when taken as such);
+// candidates nobody claimed start tracks of their own, but for the halves merged into the
+// subject and a second detection of the subject (a detector's duplicate, or part of the
+// body) on the subject's box. (A half's track stood beside the subject: when the subject
+// next went out of view it made the person seen in its place doubtful, and took the
+// subject's own candidate on its return, for good.)
+void Association::commit() {
+  if (subject_ >= 0) {
+    const Track last = tracks_[0];
+    const size_t s = size_t(subject_);
+    if (s < nc_ && from_before_[s] < INFINITY && !(from_last_[s] <= from_before_[s]))
+      tracks_[0] = before_;  // continued from the sighting before the last
+    before_ = last;
+    update(tracks_[0], f_.people[s], frame_);
+  }
+  for (size_t t = 1; t < nt_; ++t)
+    if (of_track_[t] >= 0) update(tracks_[t], f_.people[size_t(of_track_[t])], frame_), tracks_[t].beside |= subject_ >= 0;
+  for (size_t c = 0; c < nc_; ++c)
+    if (of_candidate_[c] < 0 && int(c) != halves_[0] && int(c) != halves_[1] &&
+        !(box_iou(f_.people[c].bbox, tracks_[0].last.bbox) > kDuplicateIou))
+      tracks_.push_back(new_track(f_.people[c], frame_, subject_ >= 0));
+  for (size_t t = ended_.size(); t-- > 1;)
+    if (ended_[t]) tracks_.erase(tracks_.begin() + std::ptrdiff_t(t));
+}
+
+// Frame f's candidates given to the tracks (tracks[0] the subject): the pair of least cost
+// first. Returns the subject's candidate, or -1 when it has none, or when the candidate it
+// took continues another track nearly as well (a bystander crossing in front of the
+// subject: no frame can tell them apart, so neither is taken as the subject). A merged pair
+// of the unclaimed candidates may continue the subject (appended to f.people).
+int associate(Keypoints2D& f, std::vector<Track>& tracks, Track& subject_before, int frame, const TrackOptions& opt) {
+  return Association(f, tracks, subject_before, frame, opt).run();
 }
 
 }  // namespace
@@ -313,11 +432,12 @@ TrackSummary track_subject(std::vector<Keypoints2D>& frames, const TrackOptions&
     throw std::invalid_argument(opt.person_index >= 0 ? "--person-index " + std::to_string(opt.person_index) + ": no frame has that person"
                                                       : std::string("--person-box: no person overlaps it in any frame"));
   if (s.first < 0) return s;
-  std::vector<Track> tracks{new_track(frames[f].people[size_t(s.chosen)], int(f))};
-  Track subject_before{Person{}, -1};  // the subject's sighting before its last (last_seen -1: none)
+  std::vector<Track> tracks{new_track(frames[f].people[size_t(s.chosen)], int(f), true)};
+  Track subject_before;  // the subject's sighting before its last (last_seen -1: none)
+  subject_before.last_seen = -1;
   for (size_t i = 0; i < frames[f].people.size(); ++i)
     if (int(i) != s.chosen && !(box_iou(frames[f].people[i].bbox, tracks[0].last.bbox) > kDuplicateIou))
-      tracks.push_back(new_track(frames[f].people[i], int(f)));
+      tracks.push_back(new_track(frames[f].people[i], int(f), true));
   for (++f; f < frames.size(); ++f) {
     const int c = associate(frames[f], tracks, subject_before, int(f), opt);
     frames[f].select(c);

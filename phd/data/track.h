@@ -10,20 +10,24 @@
 // keypoints (mean distance over the points seen in both, as a share of the box diagonal),
 // of similar size (the spread of the points seen in both: a body whose legs leave the image
 // is the same body; the boxes' heights when fewer than 3 are shared), its motion the median
-// shift of those points (one stray point moves the box, not the person); the subject's tolerance widens slowly with the frames since
-// it was last seen. So a bystander walking in front of the subject keeps its own track and
+// shift of those points (one stray point moves the box, not the person); the subject's
+// tolerance widens slowly with the frames since it was last seen (others' for 3 frames at
+// most). A track is expected from its last sighting and, when that was a fragment of the body
+// (fewer than half the points it had shown: two points of a body a passer-by hides), from its
+// last whole one too. So a bystander walking in front of the subject keeps its own track and
 // is not taken for the subject, and when both stand at one place (a candidate that
 // continues another track nearly as well, moving on or stopped where it was last seen)
-// the frame has no subject. A track born while the subject was unseen never stood beside
-// it and may be the subject itself coming back in part (a knee, then the leg, then the
-// body): it neither makes the subject doubtful nor keeps a candidate from it, and its
-// track ends when the subject takes its candidate. When no single
+// the frame has no subject. A track never seen beside the subject (born while it was
+// unseen, and not seen with it since) may be the subject itself coming back in part (a knee,
+// then the leg, then the body): it neither makes the subject doubtful nor keeps a candidate
+// from it, and its track ends when the subject takes its candidate. When no single
 // candidate continues the subject, two unclaimed ones merged (a body the detector split in
-// two, upper and lower half) may: the merged person is appended to the frame's people. A
-// second detection on the subject's box starts no track of its own. A frame where no
-// candidate qualifies has no subject (flagged subject_lost by the caller): the subject is
-// never swapped for a bystander. The subject may also continue its sighting before the last
-// (the last may have been someone else taken for it: a frame spliced in from another video).
+// two, upper and lower half) may: the merged person is appended to the frame's people, and
+// its halves start no tracks. A second detection on the subject's box starts no track of its
+// own. A frame where no candidate qualifies has no subject (flagged subject_lost by the
+// caller): the subject is never swapped for a bystander. The subject may also continue its
+// sighting before the last (the last may have been someone else taken for it: a frame
+// spliced in from another video).
 // Deterministic, one pass.
 #pragma once
 
