@@ -71,7 +71,7 @@ const std::vector<Method>& known_methods() {
     x->init = InitSource::Previous;
     x = add("phd-seq", "the full method, then the sequence stage over each subject's frames (phd/fit/sequence.h)");
     x->sequence = true;
-    x = add("phd-seq-no-smooth", "the sequence stage without the joints' acceleration term");
+    x = add("phd-seq-no-smooth", "the sequence stage without the joints' acceleration terms (camera-space and pelvis-relative)");
     x->sequence = true;
     x->sequence_smooth = false;
     x = add("phd-seq-no-depth", "the sequence stage without the pelvis depth's acceleration term");
