@@ -113,6 +113,20 @@ std::vector<float> truth_joints(const std::vector<Observation>& obs) {
   return out;
 }
 
+// The smooth sequence with its per-frame fits, refined under given sequence options (the
+// tests that compare one option's settings).
+struct Refinable {
+  const std::vector<double> beta = std::vector<double>(10, 0.0);
+  const std::vector<Observation> obs = smooth_sequence(beta);
+  const std::vector<FrameInput> in = inputs(obs);
+  const std::vector<FrameFit> per_frame = fit_one_thread(SequenceFitter(model(), nullptr, beta, per_frame_options()), in);
+  const std::vector<float> truth = truth_joints(obs);
+  // Camera-space joints [F, 24, 3] of refine() with these options.
+  std::vector<float> refined(const SequenceOptions& so) const {
+    return joints(SequenceFitter(model(), nullptr, beta, per_frame_options(), so).refine(in, per_frame).frames, beta);
+  }
+};
+
 double mean_mpjpe(const std::vector<float>& a, const std::vector<float>& b) {
   double e = 0;
   for (int f = 0; f < kFrames; ++f) e += eval::mpjpe(&a[size_t(f) * 72], &b[size_t(f) * 72], 24) / kFrames;
@@ -146,24 +160,20 @@ TEST_CASE("the sequence stage is smoother and nearer the truth than per-frame fi
 }
 
 TEST_CASE("smooth_limbs scales the limbs' acceleration term alone", "[sequence]") {
-  const std::vector<double> beta(10, 0.0);
-  const std::vector<Observation> obs = smooth_sequence(beta);
-  const std::vector<FrameInput> in = inputs(obs);
-  const std::vector<FrameFit> per_frame = fit_one_thread(SequenceFitter(model(), nullptr, beta, per_frame_options()), in);
-  const std::vector<float> truth = truth_joints(obs);
+  const Refinable r;
   // The camera-space acceleration error of joints js of a refine() with this smooth_limbs.
   auto accel = [&](double limbs, const std::vector<int>& js) {
     SequenceOptions so;
     so.smooth_limbs = limbs;
     so.lambda_smooth = 50;  // the camera-space term alone, at a weight where its share shows
     so.lambda_smooth_rel = 0;
-    const std::vector<float> b = joints(SequenceFitter(model(), nullptr, beta, per_frame_options(), so).refine(in, per_frame).frames, beta);
+    const std::vector<float> b = r.refined(so);
     std::vector<float> pb, pt;
     for (int f = 0; f < kFrames; ++f)
       for (int j : js)
         for (int c = 0; c < 3; ++c) {
           pb.push_back(b[size_t((f * 24 + j) * 3 + c)]);
-          pt.push_back(truth[size_t((f * 24 + j) * 3 + c)]);
+          pt.push_back(r.truth[size_t((f * 24 + j) * 3 + c)]);
         }
     return eval::accel_error(pb.data(), pt.data(), kFrames, int(js.size()));
   };
@@ -178,16 +188,12 @@ TEST_CASE("smooth_limbs scales the limbs' acceleration term alone", "[sequence]"
 }
 
 TEST_CASE("lambda_smooth_rel lowers the pelvis-relative acceleration error", "[sequence]") {
-  const std::vector<double> beta(10, 0.0);
-  const std::vector<Observation> obs = smooth_sequence(beta);
-  const std::vector<FrameInput> in = inputs(obs);
-  const std::vector<FrameFit> per_frame = fit_one_thread(SequenceFitter(model(), nullptr, beta, per_frame_options()), in);
-  const std::vector<float> truth = truth_joints(obs);
+  const Refinable r;
   auto accel = [&](double rel) {  // accel (pelvis-aligned, the literature's) of a refine() at this weight
     SequenceOptions so;
     so.lambda_smooth_rel = rel;
-    const std::vector<float> b = joints(SequenceFitter(model(), nullptr, beta, per_frame_options(), so).refine(in, per_frame).frames, beta);
-    return eval::accel_error_aligned(b.data(), truth.data(), kFrames, 24);
+    const std::vector<float> b = r.refined(so);
+    return eval::accel_error_aligned(b.data(), r.truth.data(), kFrames, 24);
   };
   const double a0 = accel(0), a25 = accel(25), a100 = accel(100);
   INFO("accel " << 1e3 * a0 << " -> " << 1e3 * a25 << " -> " << 1e3 * a100 << " mm/frame^2 (lambda_smooth_rel 0, 25, 100)");
