@@ -78,13 +78,20 @@ std::string binary_kind(const std::string& text) {
   return "";
 }
 
+// A file whose text is not JSON at all (cut short, empty): in a folder of frames, the one
+// frame is unreadable (read_keypoint_sequence), where a well-formed file of the wrong kind
+// is an error.
+struct MalformedJson : nn::IoError {
+  using nn::IoError::IoError;
+};
+
 json::Value parse_text(const std::string& text, const std::string& path) {
   try {
     return json::Value::parse(text, path, /*allow_nonfinite=*/true);
   } catch (const json::Error& e) {
     const std::string kind = binary_kind(text);
     if (!kind.empty()) throw nn::IoError(path + ": " + kind + ", not a JSON file");
-    throw nn::IoError(std::string(e.what()) + " (malformed JSON)");
+    throw MalformedJson(std::string(e.what()) + " (malformed JSON)");
   }
 }
 
@@ -100,6 +107,7 @@ struct RawImage {
   std::string name;  // the image's name without extension
   std::string source;
   std::vector<RawPerson> people;
+  std::string unreadable;  // why the file is not read (Keypoints2D::unreadable)
 };
 
 // A finite number that a float holds (points and boxes are kept as floats: 1e39 would be
@@ -309,7 +317,7 @@ std::vector<RawImage> mmpose_images(const std::string& path, const json::Value& 
 RawImage openpose_image(const json::Value& js, const std::string& name, const std::string& source) {
   const json::Value& people = js.at("people");
   if (!people.is_array()) bad(source, "\"people\" is not an array");
-  RawImage im{name, source, {}};
+  RawImage im{name, source, {}, ""};
   for (size_t i = 0; i < people.size(); ++i) {
     RawPerson p;
     if (openpose_person(source, people[i], int(i), p)) im.people.push_back(std::move(p));
@@ -340,7 +348,7 @@ std::vector<RawImage> raw_images(const std::string& text, const std::string& pat
   if (js.is_array() && js.size() > 0 && js[0].is_object() && js[0].find("frame_id") && js[0].find("instances"))
     return mmpose_images(path, js);  // MMPoseInferencer's video predictions
   if (js.is_array() && js.size() > 0 && js[0].is_object() && js[0].find("image_id")) return results_images(path, js);
-  RawImage im{stem(path), path, {}};
+  RawImage im{stem(path), path, {}, ""};
   if (js.is_array()) {
     for (size_t i = 0; i < js.size(); ++i) {
       RawPerson p;
@@ -430,7 +438,7 @@ int fill_missing_ids(std::vector<RawImage>& images, const std::string& path) {
     same_width = same_width && n.size() == width;
   }
   return fill_numbered_gaps(images, ids, same_width ? int(width) : 0, [&](const std::string& name) {
-    return RawImage{name, path + "#" + name, {}};
+    return RawImage{name, path + "#" + name, {}, ""};
   });
 }
 
@@ -458,7 +466,7 @@ int fill_missing_files(std::vector<std::vector<RawImage>>& files, const std::str
   }
   return fill_numbered_gaps(files, numbers, same_width ? int(width) : 0, [&](const std::string& digits) {
     const std::string name = head + digits + tail;
-    return std::vector<RawImage>{RawImage{name, dir + "/" + name + " (no file)", {}}};
+    return std::vector<RawImage>{RawImage{name, dir + "/" + name + " (no file)", {}, ""}};
   });
 }
 
@@ -775,6 +783,7 @@ Keypoints2D convert(const RawImage& im, KeypointFormat f) {
   Keypoints2D k;
   k.source = im.source;
   k.image = im.name;
+  k.unreadable = im.unreadable;
   k.format = f;
   for (const RawPerson& r : im.people) {
     Person p;
@@ -951,12 +960,27 @@ KeypointSequence read_keypoint_sequence(const std::string& path, KeypointFormat 
     files.push_back(path);
   }
   std::vector<std::vector<RawImage>> raw;
-  int filled = 0;
+  int filled = 0, unreadable_files = 0;
+  std::string first_unreadable;
   for (const std::string& f : files) {
     const std::string ext = f.size() > 4 ? f.substr(f.size() - 4) : "";
-    raw.push_back(ext == ".npy" || ext == ".npz" ? array_images(f) : raw_images(nn::read_file(f), f));
+    try {
+      raw.push_back(ext == ".npy" || ext == ".npz" ? array_images(f) : raw_images(nn::read_file(f), f));
+    } catch (const MalformedJson& e) {
+      // One file of a folder of frames that is not JSON at all (a detector stopped in the
+      // middle of writing it, an empty file): that frame is read as one with nobody, so that
+      // one broken file does not stop the video; the frame is skipped and says why. Not
+      // when it is most of the folder (a folder of something else): then an error.
+      if (files.size() < 2) throw;
+      raw.push_back({RawImage{stem(f), f, {}, e.what()}});
+      if (unreadable_files++ == 0) first_unreadable = e.what();
+      continue;
+    }
     filled += fill_missing_ids(raw.back(), f);
   }
+  if (2 * unreadable_files > int(files.size()))
+    throw nn::IoError(first_unreadable + "; " + std::to_string(unreadable_files) + " of the folder's " + std::to_string(files.size()) +
+                      " .json files are not JSON: not a folder of keypoint files?");
   if (nn::is_dir(path)) refuse_repeated_frames(raw);
   const int filled_files = nn::is_dir(path) ? fill_missing_files(raw, path) : 0;
   KeypointSequence seq;
@@ -972,6 +996,12 @@ KeypointSequence read_keypoint_sequence(const std::string& path, KeypointFormat 
                                           : " frame numbers missing among the files filled as frames") +
                        " with nobody";
   if (!confidence_note.empty()) seq.format_note += "; " + confidence_note;
+  if (unreadable_files > 0)
+    seq.format_note +=
+        "; " + std::to_string(unreadable_files) +
+        (unreadable_files == 1 ? " file is not JSON (cut short or empty) and is read as a frame with nobody: "
+                               : " files are not JSON (cut short or empty) and are read as frames with nobody, the first: ") +
+        first_unreadable;
   for (const auto& f : raw)
     for (const RawImage& im : f) seq.frames.push_back(convert(im, seq.format));
   return seq;

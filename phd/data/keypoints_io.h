@@ -77,6 +77,9 @@ struct Person {
 struct Keypoints2D {
   std::string source;  // the file (and "#image" for many-image files)
   std::string image;   // the image's name without extension, to find it in --frames
+  // Why the file could not be read ("" when it was): a file of a folder that is not JSON at
+  // all (cut short, empty), read as a frame with nobody (read_keypoint_sequence).
+  std::string unreadable;
   KeypointFormat format = KeypointFormat::Coco17;
   std::vector<Person> people;  // every usable person, in file order
   // The subject: after read, the highest-scoring person; after tracking, the tracked one

@@ -461,6 +461,35 @@ TEST_CASE("a keypoint folder's hidden files and subfolders are no frames; any ca
   CHECK_THROWS_WITH(read_keypoint_sequence("build/test_kp/repeated_ids"), Catch::Contains("b.json#img9: a second file for image img9"));
 }
 
+TEST_CASE("a folder's file cut short or empty is a frame with nobody that says why; most of the folder so is an error", "[io][keypoints]") {
+  const std::string d = "build/test_kp/cut_video";
+  nn::remove_tree(d);
+  for (int f = 0; f < 5; ++f) write("cut_video/" + std::to_string(f) + ".json", "[" + coco_person(1, 100 + 10 * f) + "]");
+  write("cut_video/2.json", "[" + coco_person(1, 20).substr(0, 40));  // a detector stopped while writing it
+  write("cut_video/4.json", "");                                      // or before
+  const KeypointSequence seq = read_keypoint_sequence(d);
+  REQUIRE(seq.frames.size() == 5);
+  for (int f = 0; f < 5; ++f) {
+    INFO("frame " << f);
+    const bool cut = f == 2 || f == 4;
+    CHECK(seq.frames[size_t(f)].image == std::to_string(f));
+    CHECK(seq.frames[size_t(f)].people.size() == (cut ? 0u : 1u));
+    CHECK(seq.frames[size_t(f)].unreadable.empty() == !cut);
+    if (!cut) CHECK(seq.frames[size_t(f)].coco[0] == float(100 + 10 * f));
+  }
+  CHECK_THAT(seq.frames[2].unreadable, Catch::Contains("cut_video/2.json") && Catch::Contains("malformed JSON"));
+  CHECK_THAT(seq.frames[4].unreadable, Catch::Contains("cut_video/4.json") && Catch::Contains("empty"));
+  CHECK_THAT(seq.format_note, Catch::Contains("2 files are not JSON") && Catch::Contains("cut_video/2.json"));
+  // A well-formed file of another kind is still an error, and so is a folder most of whose
+  // files are not JSON, or one such file given alone.
+  write("cut_video/camera.json", "{\"width\": 960, \"height\": 540}");
+  CHECK_THROWS_WITH(read_keypoint_sequence(d), Catch::Contains("camera.json: not a keypoint file"));
+  nn::remove_tree(d + "/camera.json");
+  write("cut_video/1.json", "not json");
+  CHECK_THROWS_WITH(read_keypoint_sequence(d), Catch::Contains("3 of the folder's 5 .json files are not JSON"));
+  CHECK_THROWS_WITH(read_keypoint_sequence(d + "/4.json"), Catch::Contains("4.json") && Catch::Contains("malformed JSON"));
+}
+
 TEST_CASE("coordinates normalised to [0, 1] are told from pixels and scaled", "[io][keypoints]") {
   // The upright body in shares of a 1000 x 1000 image (x / 1000, y / 1000).
   const Body b;

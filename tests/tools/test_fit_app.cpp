@@ -109,8 +109,12 @@ TEST_CASE("phd_fit reports every bad input clearly and writes nothing", "[app]")
     Case c{"missing keypoints", base_args("missing", kRoot + "/no_such_dir"), 1, {"no_such_dir"}};
     cases.push_back(c);
   }
-  cases.push_back(
-      {"malformed JSON", base_args("malformed", frames_dir("malformed", "{\"keypoints\": [1, 2,")), 1, {"000001.json", "JSON"}});
+  // One file given as the keypoints (in a folder of frames, one such file is a frame with
+  // nobody: tests/phd/test_keypoints_io.cpp).
+  cases.push_back({"malformed JSON",
+                   base_args("malformed", frames_dir("malformed", "{\"keypoints\": [1, 2,") + "/000001.json"),
+                   1,
+                   {"000001.json", "JSON"}});
   {
     std::string ten = "[{\"keypoints\": [";
     for (int i = 0; i < 30; ++i) ten += std::to_string(i + 1) + (i + 1 < 30 ? "," : "");
@@ -683,10 +687,17 @@ TEST_CASE("phd_fit reads keypoints normalised to the image size as such", "[app]
 TEST_CASE("phd_fit on real-video faults: empty frames skipped, --strict, nobody at all, flags and animations", "[app]") {
   nn::make_dirs(kRoot);
   nn::remove_tree(kRoot + "/empty_out");  // an older run's folder
-  // Frame 1 with nobody in it, as OpenPose and Pose2Sim write it: skipped when each frame is
-  // fitted alone, interpolated from its neighbours by the sequence stage (the default).
+  // Frame 1 with nobody in it, as OpenPose and Pose2Sim write it, or a file cut short (a
+  // detector stopped while writing it): skipped when each frame is fitted alone,
+  // interpolated from its neighbours by the sequence stage (the default).
+  const char* const no_person = "\"no person in the frame\"";
+  const char* const cut_short = "\"the file could not be read: ";
+  const std::pair<const char*, const char*> empties[] = {{"{\"version\": 1.3, \"people\": []}", no_person},
+                                                         {"{\"version\": 1.3, \"people\": [{}]}", no_person},
+                                                         {"[]", no_person},
+                                                         {"{\"version\": 1.3, \"people\": [{\"pose_keypoints_2d\": [1", cut_short}};
   for (const bool per_frame : {true, false})
-    for (const char* empty : {"{\"version\": 1.3, \"people\": []}", "{\"version\": 1.3, \"people\": [{}]}", "[]"}) {
+    for (const auto& [empty, why] : empties) {
       INFO(empty << (per_frame ? " --per-frame" : " with the sequence stage"));
       const std::string dir = frames_dir("empty", empty);
       nn::write_file_atomic(dir + "/000002.json", nn::read_file(demo_frame(2)));  // the empty frame between two
@@ -697,7 +708,7 @@ TEST_CASE("phd_fit on real-video faults: empty frames skipped, --strict, nobody 
       INFO(r.message);
       REQUIRE(r.code == 0);
       const std::string res = nn::read_file(r.out_dir + "/results.json");
-      CHECK(res.find("\"no person in the frame\"") != std::string::npos);
+      CHECK(res.find(why) != std::string::npos);
       CHECK(res.find(per_frame ? "\"skipped\": 1" : "\"interpolated\": 1") != std::string::npos);  // flag_counts
       CHECK(res.find(per_frame ? "\"interpolated\": 1" : "\"skipped\": 1") == std::string::npos);
       CHECK(nn::file_exists(kRoot + "/empty_out/motion.bvh"));  // inside the output folder: staged with it

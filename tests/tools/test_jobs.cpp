@@ -19,11 +19,14 @@ namespace {
 const std::string kRoot = "build/test_jobs";
 const std::string kDemo = "examples/demo/subject_00";
 
+// A folder of two demo frames; broken: the second a camera file, not keypoints (a file cut
+// short would be one frame with nobody, not a failed job).
 std::string frames(const std::string& name, bool broken) {
   const std::string d = kRoot + "/" + name;
   nn::make_dirs(d);
   nn::write_file_atomic(d + "/000000.json", nn::read_file(kDemo + "/frames/000000.json"));
-  nn::write_file_atomic(d + "/000001.json", broken ? std::string("{\"keypoints\": [1, 2,") : nn::read_file(kDemo + "/frames/000001.json"));
+  nn::write_file_atomic(d + "/000001.json",
+                        broken ? std::string("{\"width\": 960, \"height\": 540}") : nn::read_file(kDemo + "/frames/000001.json"));
   return d;
 }
 
@@ -73,7 +76,7 @@ TEST_CASE("phd_fit --jobs: a broken job fails alone, with its problem named; a r
   const std::string msg = a.at("message").as_string();
   INFO(msg);
   CHECK(msg.find("000001.json") != std::string::npos);
-  CHECK(msg.find("JSON") != std::string::npos);
+  CHECK(msg.find("not a keypoint file") != std::string::npos);
   CHECK(status("b").at("state").as_string() == "done");
   CHECK(status("c").at("seconds").as_number() > 0);
   CHECK(nn::file_exists(kRoot + "/c/results.json"));

@@ -756,6 +756,7 @@ std::string skip_reason(const phd::Keypoints2D& kp, uint32_t flags, bool on_a_li
     return "the person's keypoints all lie on one line or at one spot: no body (an exporter that wrote one coordinate for both?)";
   if (flags & phd::kNonFinite) return "the fit is not finite";
   if (flags & phd::kSubjectLost) return "the subject is not among the people detected";
+  if (!kp.unreadable.empty()) return "the file could not be read: " + kp.unreadable;
   if (kp.people.empty()) return "no person in the frame";
   return "fewer than 2 keypoints with confidence and finite coordinates";
 }
