@@ -587,6 +587,33 @@ TEST_CASE("phd_fit keeps the fit when a video frame does not decode: that overla
   CHECK(nn::file_exists(r.out_dir + "/overlays/000001.png"));
 }
 
+TEST_CASE("phd_fit keeps the fit when a video frame's header does not read; no image that reads is an error", "[app]") {
+  const std::string dir = kRoot + "/cut_png_frames";
+  nn::remove_tree(dir);
+  nn::make_dirs(dir);
+  render::Image(960, 540, render::Color{200, 0, 0}).save_png(dir + "/000000.png");
+  const std::string png = nn::read_file(dir + "/000000.png");
+  nn::write_file_atomic(dir + "/000001.png", png.substr(0, 60));  // cut inside its first chunk
+  std::vector<std::string> a = base_args("cut_png", frames_dir("cut_png"));
+  a.erase(std::find(a.begin(), a.end(), "--no-images"));
+  set_arg(a, "--frames", dir);
+  const app::FitResult r = app::fit_app(a, true);
+  INFO(r.message);
+  REQUIRE(r.code == 0);
+  std::string warnings;
+  for (const std::string& w : r.warnings) warnings += w + "\n";
+  CHECK_THAT(warnings, Catch::Contains("1 frames have no image in the --frames folder that reads (drawn on grey)"));
+  CHECK(int(render::Image::load(r.out_dir + "/overlays/000000.png").at(950, 530).r) > 150);  // its picture
+  CHECK(nn::file_exists(r.out_dir + "/overlays/000001.png"));                                // on grey
+  // Every image broken: the folder is no video's frames; an error naming the first, nothing written.
+  nn::write_file_atomic(dir + "/000000.png", png.substr(0, 60));
+  set_arg(a, "--out", kRoot + "/cut_png_all_out");
+  const app::FitResult e = app::fit_app(a, true);
+  CHECK(e.code == 1);
+  CHECK_THAT(e.message, Catch::Contains(dir + "/000000.png") && Catch::Contains("every other"));
+  CHECK_FALSE(nn::file_exists(kRoot + "/cut_png_all_out"));
+}
+
 TEST_CASE("phd_fit on a video that never shows the whole body falls back to the mean shape, saying so", "[app]") {
   const std::string dir = kRoot + "/upper_frames";
   nn::make_dirs(dir);

@@ -248,14 +248,23 @@ std::vector<std::string> image_files(const std::string& dir) {
   return out;
 }
 
-// The size of the first PNG or JPEG in a folder of video frames (they all have one size:
-// find_images checks each against the camera); false when there is none.
+// The size of the first PNG or JPEG in a folder of video frames whose header reads (they
+// all have one size: find_images checks each against the camera); false when there is none,
+// the first one's error when none reads.
 bool first_image_size(const std::string& dir, int* width, int* height) {
   if (!nn::is_dir(dir)) throw nn::IoError(dir + ": no such folder");
   const std::vector<std::string> all = image_files(dir);
   if (all.empty()) return false;
-  render::Image::info(all[0], width, height);
-  return true;
+  std::string first_error;
+  for (const std::string& p : all) {
+    try {
+      render::Image::info(p, width, height);
+      return true;
+    } catch (const nn::IoError& e) {
+      if (first_error.empty()) first_error = e.what();
+    }
+  }
+  throw nn::IoError(first_error + " (and every other image in the folder)");
 }
 
 smpl::Camera read_job_camera(const Cli& cli, bool* focal_assumed, std::string* camera_name, std::vector<std::string>* notes) {
@@ -382,6 +391,8 @@ void drop_line_people(FitInputs& in) {
 // <image>); when no name matches and the folder holds one image per keypoint frame (a COCO
 // results file's numeric image ids, say), the images in the order of their names, with a
 // note. Each is checked for its size without decoding it: the overlays decode one at a time.
+// One whose header does not read (a file cut short, not an image) is drawn on grey like a
+// missing one, with a note; an error only when no image found reads.
 std::vector<std::string> find_images(const FitJob& job, const std::vector<phd::Keypoints2D>& kps, int* missing, std::string* note) {
   std::vector<std::string> images(kps.size());
   *missing = 0;
@@ -413,17 +424,32 @@ std::vector<std::string> find_images(const FitJob& job, const std::vector<phd::K
             " images taken in the order of their names, one per frame";
   }
   int turned = 0, orientation = 1;  // frames with an EXIF orientation; the first one's
-  std::string first_turned;
-  for (const std::string& p : images) {
+  std::string first_turned, first_broken;
+  int broken = 0, present = 0;  // images whose header does not read: drawn on grey, as a missing one
+  for (std::string& p : images) {
     if (p.empty()) continue;
+    ++present;
     int w = 0, h = 0, o = 1;
-    render::Image::info(p, &w, &h, &o);
+    try {
+      render::Image::info(p, &w, &h, &o);
+    } catch (const nn::IoError& e) {
+      if (broken++ == 0) first_broken = e.what();
+      p.clear();
+      ++*missing;
+      continue;
+    }
     if (o != 1 && turned++ == 0) first_turned = p, orientation = o;
     if (w != job.K.width || h != job.K.height)
       throw nn::IoError(p + ": the image is " + std::to_string(w) + "x" + std::to_string(h) + (o >= 5 ? " as shown" : "") +
                         ", the camera says " + std::to_string(job.K.width) + "x" + std::to_string(job.K.height) +
                         (o != 1 ? " (its EXIF orientation " + std::to_string(o) + " is applied, as OpenCV and image viewers do)" : ""));
   }
+  if (broken > 0 && broken == present) throw nn::IoError(first_broken + " (and every other video frame found: not images?)");
+  if (broken > 0)
+    *note += (note->empty() ? "" : "; ") + std::to_string(broken) +
+             (broken == 1 ? " video frame does not read as an image (drawn on grey): "
+                          : " video frames do not read as images (drawn on grey), the first: ") +
+             first_broken;
   if (turned > 0)
     *note += (note->empty() ? "" : "; ") + first_turned + (turned > 1 ? " and " + std::to_string(turned - 1) + " more frames" : "") +
              ": EXIF orientation " + std::to_string(orientation) +
@@ -1025,7 +1051,8 @@ void collect_warnings(const FitInputs& in, const FitRun& run, std::vector<std::s
   }
   if (more) out.push_back("... and " + std::to_string(more) + " more flagged frames (results.json lists every frame's flags)");
   if (!in.image_note.empty()) out.push_back(in.image_note);
-  if (in.missing_images) out.push_back(std::to_string(in.missing_images) + " frames have no image in the --frames folder (drawn on grey)");
+  if (in.missing_images)
+    out.push_back(std::to_string(in.missing_images) + " frames have no image in the --frames folder that reads (drawn on grey)");
 }
 
 // The run fails when no frame could be fitted, or with --strict when any frame is flagged.
