@@ -335,6 +335,16 @@ bool openpose_frames_by_image(const json::Value& js) {
   return true;
 }
 
+// What an object that is no keypoint file looks like, as a hint ("" when nothing known): a
+// camera or a subject file in the folder of keypoint files (phd_fit's own inputs beside them).
+std::string what_else(const json::Value& js) {
+  if ((js.find("fx") || js.find("K")) && js.find("width"))
+    return ": a camera file? Give it as --camera, and the keypoint files alone as --keypoints (a file, or a folder of them)";
+  if (js.find("height") && js.find("weight"))
+    return ": a subject file? Give it as --subject, and the keypoint files alone as --keypoints (a file, or a folder of them)";
+  return "";
+}
+
 std::vector<RawImage> raw_images(const std::string& text, const std::string& path) {
   const json::Value js = parse_text(text, path);
   if (js.is_object() && js.find("people")) return {openpose_image(js, stem(path), path)};  // OpenPose
@@ -363,7 +373,8 @@ std::vector<RawImage> raw_images(const std::string& text, const std::string& pat
       bad(path,
           "not a keypoint file: an object with none of \"people\" (OpenPose), \"instance_info\" (mmpose) and \"keypoints\" "
           "(COCO)" +
-              (keys.empty() ? std::string(" (it is empty)") : "; its keys: " + keys + (js.members().size() > 6 ? ", ..." : "")));
+              (keys.empty() ? std::string(" (it is empty)") : "; its keys: " + keys + (js.members().size() > 6 ? ", ..." : "")) +
+              what_else(js));
     }
     RawPerson p;
     if (coco_person(path, js, 0, false, p)) im.people.push_back(std::move(p));

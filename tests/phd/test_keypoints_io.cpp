@@ -482,9 +482,13 @@ TEST_CASE("a folder's file cut short or empty is a frame with nobody that says w
   CHECK_THAT(seq.format_note, Catch::Contains("2 files are not JSON") && Catch::Contains("cut_video/2.json"));
   // A well-formed file of another kind is still an error, and so is a folder most of whose
   // files are not JSON, or one such file given alone.
-  write("cut_video/camera.json", "{\"width\": 960, \"height\": 540}");
-  CHECK_THROWS_WITH(read_keypoint_sequence(d), Catch::Contains("camera.json: not a keypoint file"));
+  write("cut_video/camera.json", "{\"width\": 960, \"height\": 540, \"fx\": 800}");
+  CHECK_THROWS_WITH(read_keypoint_sequence(d),
+                    Catch::Contains("camera.json: not a keypoint file") && Catch::Contains("a camera file? Give it as --camera"));
   nn::remove_tree(d + "/camera.json");
+  write("cut_video/subject.json", "{\"height\": 1.7, \"weight\": 60}");
+  CHECK_THROWS_WITH(read_keypoint_sequence(d), Catch::Contains("a subject file? Give it as --subject"));
+  nn::remove_tree(d + "/subject.json");
   write("cut_video/1.json", "not json");
   CHECK_THROWS_WITH(read_keypoint_sequence(d), Catch::Contains("3 of the folder's 5 .json files are not JSON"));
   CHECK_THROWS_WITH(read_keypoint_sequence(d + "/4.json"), Catch::Contains("4.json") && Catch::Contains("malformed JSON"));
