@@ -32,6 +32,10 @@ const int kHalpeFeet[kFeet] = {20, 22, 24, 21, 23, 25};        // Halpe-26 and H
 const int kWholeBodyFeet[kFeet] = {17, 18, 19, 20, 21, 22};    // COCO-WholeBody: left big, small toe, heel, then right
 const int kOpenPose134Feet[kFeet] = {18, 19, 20, 21, 22, 23};  // the same after the neck rtmlib inserts at 17
 const int kNoFeet[kFeet] = {-1, -1, -1, -1, -1, -1};
+// MediaPipe Pose (BlazePose 33): its eyes (not the inner or outer corners), ears, limbs; the
+// feet: the foot tip (foot_index) as the big toe, no small toe, the heel.
+const int kBlaze33OfCoco[smpl::kCocoKeypoints] = {0, 2, 5, 7, 8, 11, 12, 13, 14, 15, 16, 23, 24, 25, 26, 27, 28};
+const int kBlaze33Feet[kFeet] = {31, -1, 29, 32, -1, 30};
 
 struct Layout {
   KeypointFormat format;
@@ -49,6 +53,7 @@ const Layout kLayouts[] = {
     {KeypointFormat::WholeBody133, "wholebody133", 133, kIdentity17, kWholeBodyFeet},    // face 23-90, hands 91-132: not read
     {KeypointFormat::Halpe136, "halpe136", 136, kIdentity17, kHalpeFeet},                // face 26-93, hands 94-135: not read
     {KeypointFormat::OpenPose134, "openpose134", 134, kCoco18OfCoco, kOpenPose134Feet},  // face 24-91, hands 92-133: not read
+    {KeypointFormat::BlazePose33, "blazepose33", 33, kBlaze33OfCoco, kBlaze33Feet},      // mouth, hands, eye corners: not read
 };
 const Layout& layout(KeypointFormat f) {
   for (const Layout& l : kLayouts)
@@ -531,13 +536,15 @@ KeypointFormat format_of_count(const std::string& path, int points) {
     case 18: return KeypointFormat::Coco18;
     case 25: return KeypointFormat::Auto;  // BODY_25 or BODY_25B: the geometry tells
     case 26: return KeypointFormat::Halpe26;
+    case 33: return KeypointFormat::BlazePose33;
     case 133: return KeypointFormat::WholeBody133;
     case 134: return KeypointFormat::OpenPose134;
     case 136: return KeypointFormat::Halpe136;
     default:
       bad(path, "a person has " + std::to_string(points * 3) + " numbers (" + std::to_string(points) +
                     " keypoints); expected 51 (COCO-17), 54 (OpenPose COCO-18), 75 (OpenPose BODY_25 / BODY_25B), 78 (Halpe-26), "
-                    "399 (COCO-WholeBody, 133 keypoints), 402 (its OpenPose order, 134: DWPose / rtmlib to_openpose) or 408 "
+                    "99 (MediaPipe Pose / BlazePose, 33 keypoints), 399 (COCO-WholeBody, 133 keypoints), 402 (its OpenPose order, 134: "
+                    "DWPose / rtmlib to_openpose) or 408 "
                     "(Halpe-136)");
   }
 }
@@ -713,8 +720,13 @@ std::vector<RawImage> array_images(const std::string& path) {
     for (int64_t d : xy.shape) t += (t.empty() ? "" : ", ") + std::to_string(d);
     return "(" + t + ")";
   };
-  if (sh.size() != 4 || (sh[3] != 2 && sh[3] != 3) || sh[2] < 1)
-    bad(path, "a keypoint array is [frames, K, 2 or 3] or [frames, people, K, 2 or 3]; this one is " + shape_text());
+  // MediaPipe's landmarks saved whole are 33 x (x, y, z, visibility): z is not read.
+  const bool mediapipe = sh.size() == 4 && sh[3] == 4 && sh[2] == 33;
+  if (sh.size() != 4 || (sh[3] != 2 && sh[3] != 3 && !mediapipe) || sh[2] < 1)
+    bad(path,
+        "a keypoint array is [frames, K, 2 or 3] or [frames, people, K, 2 or 3] (or MediaPipe's [frames, 33, 4]: x, y, z, "
+        "visibility); this one is " +
+            shape_text());
   const int64_t T = sh[0], P = sh[1], K = sh[2], C = sh[3];
   if (T * P * K > (int64_t(1) << 28)) bad(path, "the keypoint array " + shape_text() + " is too large");
   if (has_conf && conf.numel() != T * P * K)
@@ -735,12 +747,13 @@ std::vector<RawImage> array_images(const std::string& path) {
     bad(path, "the confidences are (" + got + "), the keypoints " + shape_text() + ": one confidence per point is (" + want +
                   ") (a transposed array?)");
   }
-  if (has_conf && C == 3) bad(path, "both a third coordinate and a confidence array: give one");
+  if (has_conf && C >= 3) bad(path, "both a third coordinate and a confidence array: give one");
   std::vector<float> v = xy.to_f32();
   // An integer array's third column is no confidence in [0, 1] (cast to int, every one would
   // be 0 or 1): it is read as COCO's visibility flag (0 not labelled, 1 labelled but hidden,
   // 2 seen), every labelled point at confidence 1; other values are refused.
   const bool integer = xy.dtype != npz::DType::f4 && xy.dtype != npz::DType::f8;
+  if (integer && C == 4) bad(path, "an integer array of MediaPipe landmarks (x, y, z, visibility): store them as floats");
   if (integer && C == 3)
     for (size_t i = 2; i < v.size(); i += 3) {
       if (v[i] != 0 && v[i] != 1 && v[i] != 2)
@@ -763,7 +776,7 @@ std::vector<RawImage> array_images(const std::string& path) {
       for (int64_t k = 0; k < K; ++k) {
         const int64_t i = (t * P + p) * K + k;
         const float x = v[size_t(i * C)], y = v[size_t(i * C + 1)];
-        const float c = C == 3 ? v[size_t(i * C + 2)] : has_conf ? cv[size_t(i)] : 1.f;
+        const float c = C >= 3 ? v[size_t(i * C + C - 1)] : has_conf ? cv[size_t(i)] : 1.f;
         if (!std::isfinite(x) || !std::isfinite(y) || !std::isfinite(c)) continue;  // absent
         if (C == 2 && !has_conf && x == 0 && y == 0) continue;                      // undetected, not the corner
         r.xyc[size_t(k) * 3] = x, r.xyc[size_t(k) * 3 + 1] = y, r.xyc[size_t(k) * 3 + 2] = float(seen_score(c));

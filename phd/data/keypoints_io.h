@@ -25,6 +25,11 @@
 //            92-133 the hands (402 numbers).
 //   halpe136 AlphaPose Halpe full body (halpe_136): 0-25 as Halpe-26, 26-93 the face, 94-135
 //            the hands (408 numbers; face and hands are not read).
+//   blazepose33  MediaPipe Pose (BlazePose) landmarks: 0 nose, 2 / 5 the eyes, 7 / 8 the ears,
+//            11-16 shoulders, elbows, wrists, 23-28 hips, knees, ankles, 29 / 30 the heels,
+//            31 / 32 the foot tips (read as the big toes), left before right (99 numbers; as
+//            MediaPipe writes them, x, y often normalised to the image, then scaled; a NumPy
+//            [frames, 33, 4] array is x, y, z, visibility, z not read).
 //   Each of these in any of the containers above (mmpose 0.x / 1.x, COCO results, AlphaPose).
 // Under `auto` the layout follows from the content (the count of numbers, the keys) and,
 // for the two 75-number layouts, from the geometry: BODY_25's index 1 is the neck between
@@ -58,7 +63,7 @@ namespace phd {
 constexpr int kFeet = 6;            // big toe, small toe, heel; left then right (smpl::kExtraNames[5..10])
 constexpr int kFirstFootExtra = 5;  // the feet's first index among the body model's 21 vertex keypoints
 
-enum class KeypointFormat { Auto, Coco17, Body25, Body25B, Coco18, Halpe26, WholeBody133, Halpe136, OpenPose134 };
+enum class KeypointFormat { Auto, Coco17, Body25, Body25B, Coco18, Halpe26, WholeBody133, Halpe136, OpenPose134, BlazePose33 };
 const char* format_name(KeypointFormat f);          // "coco17", "body25", ...
 KeypointFormat parse_format(const std::string& s);  // throws std::invalid_argument naming the choices
 

@@ -322,6 +322,50 @@ TEST_CASE("every detector layout is read into COCO-17, by content", "[io][keypoi
                     Catch::Contains("which is body25 or body25b"));
 }
 
+TEST_CASE("MediaPipe Pose (BlazePose 33) landmarks are read: JSON, and NumPy x, y, z, visibility, normalised", "[io][keypoints]") {
+  const Body b;
+  // The 33 landmarks: the COCO points at their places, the foot tips and heels at the toes'
+  // and heels', the rest (eye corners, mouth, hands) far away so that reading one would show.
+  const int coco_at[17] = {0, 2, 5, 7, 8, 11, 12, 13, 14, 15, 16, 23, 24, 25, 26, 27, 28};
+  std::vector<std::array<float, 3>> v(33, std::array<float, 3>{3000.f, 3000.f, 0.7f});
+  for (int k = 0; k < 17; ++k) v[size_t(coco_at[k])] = {b.c(k)[0], b.c(k)[1], b.c(k)[2]};
+  const int foot_at[6] = {31, -1, 29, 32, -1, 30};  // big toe (the foot tip), no small toe, heel; left, right
+  for (int i = 0; i < 6; ++i)
+    if (foot_at[i] >= 0) v[size_t(foot_at[i])] = {b.feet[3 * i], b.feet[3 * i + 1], b.feet[3 * i + 2]};
+  auto check = [&](const Keypoints2D& k, float tol) {
+    for (int i = 0; i < 17; ++i)
+      for (int d = 0; d < 2; ++d) CHECK(k.coco[3 * i + d] == Approx(b.c(i)[d]).margin(tol));
+    for (int i = 0; i < 6; ++i) {
+      INFO("foot point " << i);
+      CHECK(k.feet[3 * i + 2] == (foot_at[i] >= 0 ? Approx(0.8f) : Approx(0.f)));
+      if (foot_at[i] >= 0)
+        for (int d = 0; d < 2; ++d) CHECK(k.feet[3 * i + d] == Approx(b.feet[3 * i + d]).margin(tol));
+    }
+  };
+  const KeypointSequence js = read_keypoint_sequence(write("blazepose33.json", "[{\"keypoints\": " + xyc_list(v) + "}]"));
+  CHECK(js.format == KeypointFormat::BlazePose33);
+  CHECK_THAT(js.format_note, Catch::Contains("blazepose33"));
+  REQUIRE(js.frames.size() == 1);
+  check(js.frames[0], 1e-3f);
+  CHECK(parse_format("blazepose33") == KeypointFormat::BlazePose33);
+  // As MediaPipe's landmarks come, saved whole: [frames, 33, 4] = x, y normalised to the image,
+  // z (not read), visibility.
+  const float W = 1000, H = 1000;
+  std::vector<float> a;
+  for (int f = 0; f < 2; ++f)
+    for (const auto& p : v) a.insert(a.end(), {p[0] / W, p[1] / H, -0.3f, p[2]});
+  nn::write_file_atomic("build/test_kp/mediapipe.npy", npz::write_npy(npz::Array::from_f32({2, 33, 4}, a)));
+  KeypointSequence np = read_keypoint_sequence("build/test_kp/mediapipe.npy");
+  CHECK(np.format == KeypointFormat::BlazePose33);
+  REQUIRE(np.frames.size() == 2);
+  CHECK(normalised_coordinates(np.frames));
+  scale_coordinates(np.frames, W, H);
+  check(np.frames[1], 0.05f);
+  // Four numbers per point are MediaPipe's only: another count is refused, naming the shape.
+  nn::write_file_atomic("build/test_kp/four.npy", npz::write_npy(npz::Array::from_f32({1, 17, 4}, std::vector<float>(68, 0.5f))));
+  CHECK_THROWS_WITH(read_keypoint_sequence("build/test_kp/four.npy"), Catch::Contains("(1, 17, 4)"));
+}
+
 TEST_CASE("BODY_25 and BODY_25B are told apart by geometry, per folder", "[io][keypoints]") {
   for (int variant = 0; variant < 2; ++variant) {
     const std::string dir = std::string("build/test_kp/op") + (variant ? "25b" : "25");

@@ -162,14 +162,14 @@ Cli fit_cli() {
           "(SHAPify, with the person's height and weight if known), then each frame's pose and position in camera "
           "space guided by the PointDiT point prior. Without arguments: the shipped demo (examples/demo). Many videos: "
           "phd_fit --jobs FILE [--shard I/N] [options for every job] (phd_fit --jobs FILE --help; tools/app/jobs_app.h).");
-  cli.option(
-         "keypoints", "",
-         "a folder of per-frame keypoint JSON files, or one file (one image, or many: COCO results, AlphaPose, mmpose video; "
-         "or a NumPy .npy / .npz array [frames, (people,) K, 2 or 3]): COCO-17 (mmpose, ViTPose), OpenPose BODY_25 / BODY_25B / "
-         "COCO-18, Halpe-26; whole body: COCO-WholeBody 133 (RTMPose / RTMW, DWPose) and its OpenPose order (134), Halpe-136 (AlphaPose)")
+  cli.option("keypoints", "",
+             "a folder of per-frame keypoint JSON files, or one file (one image, or many: COCO results, AlphaPose, mmpose video; "
+             "or a NumPy .npy / .npz array [frames, (people,) K, 2 or 3]): COCO-17 (mmpose, ViTPose), OpenPose BODY_25 / BODY_25B / "
+             "COCO-18, Halpe-26, MediaPipe Pose (BlazePose 33); whole body: COCO-WholeBody 133 (RTMPose / RTMW, DWPose) and its OpenPose "
+             "order (134), Halpe-136 (AlphaPose)")
       .option("keypoint-format", "auto",
               "auto (from the content; BODY_25 vs BODY_25B from the geometry), coco17, body25, body25b, coco18, halpe26, wholebody133, "
-              "openpose134 or halpe136")
+              "openpose134, halpe136 or blazepose33")
       .option("person-index", "",
               "the subject is this person (its place in the file) of the first frame that has it; default: the most "
               "confident and largest, then followed from frame to frame")
