@@ -173,6 +173,36 @@ std::vector<float> pair_points(const std::string& path, const json::Value& kp, c
   return out;
 }
 
+// MediaPipe's landmarks as JSON (protobuf's MessageToJson / MessageToDict of pose_landmarks,
+// or the Tasks API's NormalizedLandmark objects): [{"x", "y", "z", "visibility"}] * n, the
+// confidence "visibility" (else "presence", else 1); z is not read.
+std::vector<float> landmark_points(const std::string& path, const json::Value& list, const std::string& what) {
+  std::vector<float> out(list.size() * 3);
+  for (size_t i = 0; i < list.size(); ++i) {
+    const json::Value& o = list[i];
+    const std::string w = what + " landmark " + std::to_string(i);
+    if (!o.is_object()) bad(path, w + " is not an object {\"x\", \"y\", ...}");
+    const json::Value *x = o.find("x"), *y = o.find("y");
+    const json::Value* c = o.find("visibility") ? o.find("visibility") : o.find("presence");
+    if (!x || !y) bad(path, w + " has no \"x\" and \"y\"");
+    if (missing_number(*x) || missing_number(*y) || (c && missing_number(*c))) continue;  // absent
+    out[3 * i] = float(number(path, *x, w + " x"));
+    out[3 * i + 1] = float(number(path, *y, w + " y"));
+    out[3 * i + 2] = float(seen_score(c ? number(path, *c, w + " visibility") : 1.0));
+  }
+  return out;
+}
+
+// The landmark lists of a MediaPipe file: {"landmark": [...]} (one person, protobuf), or
+// {"landmarks" or "pose_landmarks": [...] (one person) or [[...], ...] (one per person)}.
+// Null when the object holds none of these keys.
+const json::Value* landmark_lists(const json::Value& js) {
+  if (!js.is_object()) return nullptr;
+  for (const char* k : {"landmark", "landmarks", "pose_landmarks"})
+    if (const json::Value* v = js.find(k)) return v;
+  return nullptr;
+}
+
 // "bbox": [x, y, w, h] (xywh) or [[x0, y0, x1, y1]] / [x0, y0, x1, y1, score] (corners).
 void read_bbox(const std::string& path, const json::Value& bb, bool corners, const std::string& what, RawPerson& p,
                const char* key = "bbox") {
@@ -340,6 +370,22 @@ bool openpose_frames_by_image(const json::Value& js) {
   return true;
 }
 
+RawImage landmark_image(const std::string& path, const json::Value& lists) {
+  RawImage im{stem(path), path, {}, ""};
+  if (!lists.is_array()) bad(path, "the landmarks are not a list");
+  const bool many = lists.size() > 0 && lists[0].is_array();
+  for (size_t i = 0; i < (many ? lists.size() : size_t(lists.size() > 0)); ++i) {
+    const json::Value& one = many ? lists[i] : lists;
+    if (!one.is_array()) bad(path, "person " + std::to_string(i) + "'s landmarks are not a list");
+    if (one.size() == 0) continue;
+    RawPerson p;
+    p.xyc = landmark_points(path, one, "person " + std::to_string(i));
+    p.index = int(i);
+    im.people.push_back(std::move(p));
+  }
+  return im;
+}
+
 // What an object that is no keypoint file looks like, as a hint ("" when nothing known): a
 // camera or a subject file in the folder of keypoint files (phd_fit's own inputs beside them).
 std::string what_else(const json::Value& js) {
@@ -360,6 +406,7 @@ std::vector<RawImage> raw_images(const std::string& text, const std::string& pat
     return out;
   }
   if (js.is_object() && js.find("instance_info")) return mmpose_images(path, js.at("instance_info"));
+  if (const json::Value* lm = landmark_lists(js)) return {landmark_image(path, *lm)};  // MediaPipe
   if (js.is_array() && js.size() > 0 && js[0].is_object() && js[0].find("frame_id") && js[0].find("instances"))
     return mmpose_images(path, js);  // MMPoseInferencer's video predictions
   if (js.is_array() && js.size() > 0 && js[0].is_object() && js[0].find("image_id")) return results_images(path, js);
@@ -376,8 +423,8 @@ std::vector<RawImage> raw_images(const std::string& text, const std::string& pat
       std::string keys;
       for (size_t i = 0; i < js.members().size() && i < 6; ++i) keys += (i ? ", " : "") + js.members()[i].first;
       bad(path,
-          "not a keypoint file: an object with none of \"people\" (OpenPose), \"instance_info\" (mmpose) and \"keypoints\" "
-          "(COCO)" +
+          "not a keypoint file: an object with none of \"people\" (OpenPose), \"instance_info\" (mmpose), \"landmark(s)\" "
+          "(MediaPipe) and \"keypoints\" (COCO)" +
               (keys.empty() ? std::string(" (it is empty)") : "; its keys: " + keys + (js.members().size() > 6 ? ", ..." : "")) +
               what_else(js));
     }

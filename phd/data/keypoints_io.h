@@ -29,7 +29,10 @@
 //            11-16 shoulders, elbows, wrists, 23-28 hips, knees, ankles, 29 / 30 the heels,
 //            31 / 32 the foot tips (read as the big toes), left before right (99 numbers; as
 //            MediaPipe writes them, x, y often normalised to the image, then scaled; a NumPy
-//            [frames, 33, 4] array is x, y, z, visibility, z not read).
+//            [frames, 33, 4] array is x, y, z, visibility, z not read). Also as MediaPipe's
+//            JSON: {"landmark": [{"x", "y", "z", "visibility"}]} (protobuf's MessageToJson)
+//            or {"landmarks" / "pose_landmarks": [...] or one list per person}, one file per
+//            frame; the confidence is "visibility" (else "presence", else 1).
 //   Each of these in any of the containers above (mmpose 0.x / 1.x, COCO results, AlphaPose).
 // Under `auto` the layout follows from the content (the count of numbers, the keys) and,
 // for the two 75-number layouts, from the geometry: BODY_25's index 1 is the neck between

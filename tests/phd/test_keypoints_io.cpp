@@ -348,6 +348,28 @@ TEST_CASE("MediaPipe Pose (BlazePose 33) landmarks are read: JSON, and NumPy x, 
   REQUIRE(js.frames.size() == 1);
   check(js.frames[0], 1e-3f);
   CHECK(parse_format("blazepose33") == KeypointFormat::BlazePose33);
+  // MediaPipe's own JSON: protobuf's {"landmark": [{x, y, z, visibility}]}, the Tasks API's
+  // pose_landmarks (a list per person), normalised to the image.
+  auto landmarks = [&](float dx) {
+    std::string t = "[";
+    for (size_t i = 0; i < v.size(); ++i)
+      t += std::string(i ? ", " : "") + "{\"x\": " + std::to_string((v[i][0] + dx) / 1000) + ", \"y\": " + std::to_string(v[i][1] / 1000) +
+           ", \"z\": -0.2, \"visibility\": " + std::to_string(v[i][2]) + "}";
+    return t + "]";
+  };
+  for (const std::string& text :
+       {"{\"landmark\": " + landmarks(0) + "}", "{\"pose_landmarks\": [" + landmarks(0) + ", " + landmarks(-300) + "]}"}) {
+    INFO(text.substr(0, 20));
+    std::vector<Keypoints2D> fr = read_keypoint_sequence(write("mediapipe.json", text)).frames;
+    REQUIRE(fr.size() == 1);
+    CHECK(fr[0].format == KeypointFormat::BlazePose33);
+    CHECK(fr[0].people.size() == (text[2] == 'p' ? 2u : 1u));
+    scale_coordinates(fr, 1000, 1000);
+    fr[0].select(0);
+    check(fr[0], 0.05f);
+  }
+  CHECK_THROWS_WITH(read_keypoint_sequence(write("mediapipe_bad.json", "{\"landmark\": [{\"y\": 0.5}]}")),
+                    Catch::Contains("mediapipe_bad.json") && Catch::Contains("landmark 0 has no \"x\" and \"y\""));
   // As MediaPipe's landmarks come, saved whole: [frames, 33, 4] = x, y normalised to the image,
   // z (not read), visibility.
   const float W = 1000, H = 1000;
