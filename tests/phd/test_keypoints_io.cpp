@@ -1411,7 +1411,14 @@ TEST_CASE("bad keypoint, camera and subject files give one clear message each", 
       {"twoimages.json", coco_results(Body()), "holds 2 images where one frame was expected"},
       {"fraction_id.json", "[{\"image_id\": 1.4, \"keypoints\": " + coco17(Body()) + "}]", "\"image_id\" 1.4 is not a whole number"},
       // Other files given for keypoints: a video frame, a NumPy file under a .json name, a fit's results.
-      {"frame.png", std::string("\x89PNG\r\n\x1a\n\0\0\0\rIHDR", 16), "frame.png: a PNG image, not a JSON file"},
+      {"frame.png", std::string("\x89PNG\r\n\x1a\n\0\0\0\rIHDR", 16),
+       "frame.png: a PNG image, not a JSON file: phd_fit reads a 2D detector's"},
+      {"clip.mp4",
+       std::string("\0\0\0\x18"
+                   "ftypmp42\0\0\0\0",
+                   16),
+       "clip.mp4: a video (MP4 / MOV), not a JSON file: phd_fit reads"},
+      {"clip.webm", std::string("\x1A\x45\xDF\xA3\x9F\x42\x86\x81", 8), "clip.webm: a video (MKV / WebM)"},
       {"npz.json", std::string("PK\x03\x04\x14\0\0\0", 8), "npz.json: a ZIP archive (a NumPy .npz?), not a JSON file"},
       {"results.json", "{\"settings\": {}, \"keypoints\": {\"layout\": \"coco17\"}, \"subject\": {}, \"frames\": []}",
        "results.json: a phd_fit results.json (its output), not a keypoint file"},
@@ -1422,6 +1429,12 @@ TEST_CASE("bad keypoint, camera and subject files give one clear message each", 
     CHECK_THROWS_WITH(read_keypoints_file(p), Catch::Contains(p) && Catch::Contains(r.expect));
   }
   CHECK_THROWS_WITH(read_keypoints_file("build/test_kp/absent.json"), Catch::Contains("absent.json: cannot open"));
+  // A folder of the video's frames given for the keypoints: said so.
+  nn::remove_tree("build/test_kp/pictures");
+  write("pictures/000000.png", std::string("\x89PNG\r\n\x1a\n", 8));
+  write("pictures/000001.JPG", std::string("\xFF\xD8\xFF", 3));
+  CHECK_THROWS_WITH(read_keypoint_sequence("build/test_kp/pictures"),
+                    Catch::Contains("no .json keypoint files in the folder (it holds 2 images, the video's frames?"));
   const Row camera_rows[] = {
       {"cam_zero.json", "{\"width\": 100, \"height\": 100, \"focal\": 0}", "focal length must be in"},
       {"cam_neg.json", "{\"width\": 100, \"height\": 100, \"fx\": -5}", "focal length must be in"},
