@@ -818,6 +818,18 @@ std::vector<RawImage> array_images(const std::string& path) {
                       ": it is read as a visibility flag (0, 1 or 2); store confidences as floats");
       v[i] = v[i] > 0 ? 1.f : 0.f;
     }
+  // MediaPipe's landmarks saved as x, y, z (its visibility left out): z is a depth about the
+  // hips, negative for half the points, where a confidence is never negative (a missing
+  // point's -1 aside). Read as confidences, they would silently hide half the body.
+  if (K == 33 && C == 3 && !integer) {
+    size_t negative = 0, finite = 0;
+    for (size_t i = 2; i < v.size(); i += 3)
+      if (std::isfinite(v[i])) ++finite, negative += v[i] < 0 && v[i] != -1.f;
+    if (4 * negative > finite)
+      bad(path, "33 points whose third number is negative for " + std::to_string(negative) + " of " + std::to_string(finite) +
+                    ": MediaPipe's x, y, z rather than x, y, confidence? Save x, y, z, visibility ([frames, 33, 4]) or x, y, "
+                    "visibility");
+  }
   const std::vector<float> cv = has_conf ? conf.to_f32() : std::vector<float>();
   std::vector<RawImage> out(static_cast<size_t>(T));
   for (int64_t t = 0; t < T; ++t) {

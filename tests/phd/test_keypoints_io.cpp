@@ -383,6 +383,11 @@ TEST_CASE("MediaPipe Pose (BlazePose 33) landmarks are read: JSON, and NumPy x, 
   CHECK(normalised_coordinates(np.frames));
   scale_coordinates(np.frames, W, H);
   check(np.frames[1], 0.05f);
+  // Saved as x, y, z (without the visibility), z read as confidences would hide half the body: refused.
+  std::vector<float> xyz;
+  for (size_t i = 0; i < a.size(); i += 4) xyz.insert(xyz.end(), {a[i], a[i + 1], i % 8 == 0 ? -0.2f : 0.1f});
+  nn::write_file_atomic("build/test_kp/mediapipe_xyz.npy", npz::write_npy(npz::Array::from_f32({2, 33, 3}, xyz)));
+  CHECK_THROWS_WITH(read_keypoint_sequence("build/test_kp/mediapipe_xyz.npy"), Catch::Contains("MediaPipe's x, y, z"));
   // Four numbers per point are MediaPipe's only: another count is refused, naming the shape.
   nn::write_file_atomic("build/test_kp/four.npy", npz::write_npy(npz::Array::from_f32({1, 17, 4}, std::vector<float>(68, 0.5f))));
   CHECK_THROWS_WITH(read_keypoint_sequence("build/test_kp/four.npy"), Catch::Contains("(1, 17, 4)"));
