@@ -25,7 +25,7 @@
 //            92-133 the hands (402 numbers).
 //   halpe136 AlphaPose Halpe full body (halpe_136): 0-25 as Halpe-26, 26-93 the face, 94-135
 //            the hands (408 numbers; face and hands are not read).
-//   blazepose33  MediaPipe Pose (BlazePose) landmarks: 0 nose, 2 / 5 the eyes, 7 / 8 the ears,
+//   blazepose33  MediaPipe Pose (BlazePose) landmarks, also ML Kit's pose detection's: 0 nose, 2 / 5 the eyes, 7 / 8 the ears,
 //            11-16 shoulders, elbows, wrists, 23-28 hips, knees, ankles, 29 / 30 the heels,
 //            31 / 32 the foot tips (read as the big toes), left before right (99 numbers; as
 //            MediaPipe writes them, x, y often normalised to the image, then scaled; a NumPy
