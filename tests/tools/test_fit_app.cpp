@@ -84,6 +84,21 @@ void set_arg(std::vector<std::string>& a, const std::string& key, const std::str
   a.push_back(value);
 }
 
+// base_args with the overlays drawn on the video frames in `frames`.
+std::vector<std::string> args_with_frames(const std::string& name, const std::string& keypoints, const std::string& frames) {
+  std::vector<std::string> a = base_args(name, keypoints);
+  a.erase(std::find(a.begin(), a.end(), "--no-images"));
+  set_arg(a, "--frames", frames);
+  return a;
+}
+
+// A run's warnings, one a line.
+std::string joined(const std::vector<std::string>& lines) {
+  std::string t;
+  for (const std::string& l : lines) t += l + "\n";
+  return t;
+}
+
 // The job parse_fit_job makes of `extra` followed by `rest`.
 app::FitJob job_with(const std::vector<std::string>& rest, std::vector<std::string> extra) {
   extra.insert(extra.end(), rest.begin(), rest.end());
@@ -529,9 +544,7 @@ TEST_CASE("phd_fit pairs frames with keypoints by order when no name matches", "
   render::Image(960, 540, render::Color{0, 200, 0}).save_png(dir + "/clip_00010.png");
   nn::write_file_atomic(dir + "/._clip_00009.png", std::string("\0\5\26\7\0\2\0\0Mac OS X", 16));  // macOS AppleDouble: no image
   nn::make_dirs(dir + "/thumbs.png");                                                              // a folder: no image
-  std::vector<std::string> a = base_args("by_order", kRoot + "/results_coco.json");
-  set_arg(a, "--frames", dir);
-  a.erase(std::find(a.begin(), a.end(), "--no-images"));
+  std::vector<std::string> a = args_with_frames("by_order", kRoot + "/results_coco.json", dir);
   REQUIRE(app::fit_app(a, true).code == 0);
   // The overlays are named after the keypoint frames ("1", "2"), drawn on clip_00009 then clip_00010.
   CHECK(nn::file_exists(kRoot + "/by_order_out/overlays/1.png"));
@@ -571,15 +584,12 @@ TEST_CASE("phd_fit keeps the fit when a video frame does not decode: that overla
   nn::write_file_atomic(dir + "/000000.jpg", jpeg);
   nn::write_file_atomic(dir + "/000001.jpg", jpeg.substr(0, jpeg.size() - 2));  // no end marker
   nn::write_file_atomic(kRoot + "/camera16.json", "{\"width\": 16, \"height\": 16, \"fx\": 20}");
-  std::vector<std::string> a = base_args("cut_jpeg", frames_dir("cut_jpeg"));
-  a.erase(std::find(a.begin(), a.end(), "--no-images"));
+  std::vector<std::string> a = args_with_frames("cut_jpeg", frames_dir("cut_jpeg"), dir);
   set_arg(a, "--camera", kRoot + "/camera16.json");
-  set_arg(a, "--frames", dir);
   const app::FitResult r = app::fit_app(a, true);
   INFO(r.message);
   REQUIRE(r.code == 0);
-  std::string warnings;
-  for (const std::string& w : r.warnings) warnings += w + "\n";
+  const std::string warnings = joined(r.warnings);
   CHECK_THAT(warnings, Catch::Contains(dir + "/000001.jpg: cannot decode image") && Catch::Contains("its overlay drawn on grey"));
   CHECK_THAT(warnings, !Catch::Contains("000000.jpg"));
   CHECK(nn::file_exists(r.out_dir + "/results.json"));
@@ -594,15 +604,11 @@ TEST_CASE("phd_fit keeps the fit when a video frame's header does not read; no i
   render::Image(960, 540, render::Color{200, 0, 0}).save_png(dir + "/000000.png");
   const std::string png = nn::read_file(dir + "/000000.png");
   nn::write_file_atomic(dir + "/000001.png", png.substr(0, 60));  // cut inside its first chunk
-  std::vector<std::string> a = base_args("cut_png", frames_dir("cut_png"));
-  a.erase(std::find(a.begin(), a.end(), "--no-images"));
-  set_arg(a, "--frames", dir);
+  std::vector<std::string> a = args_with_frames("cut_png", frames_dir("cut_png"), dir);
   const app::FitResult r = app::fit_app(a, true);
   INFO(r.message);
   REQUIRE(r.code == 0);
-  std::string warnings;
-  for (const std::string& w : r.warnings) warnings += w + "\n";
-  CHECK_THAT(warnings, Catch::Contains("1 frames have no image in the --frames folder that reads (drawn on grey)"));
+  CHECK_THAT(joined(r.warnings), Catch::Contains("1 frames have no image in the --frames folder that reads (drawn on grey)"));
   CHECK(int(render::Image::load(r.out_dir + "/overlays/000000.png").at(950, 530).r) > 150);  // its picture
   CHECK(nn::file_exists(r.out_dir + "/overlays/000001.png"));                                // on grey
   // Every image broken: the folder is no video's frames; an error naming the first, nothing written.
@@ -646,11 +652,7 @@ TEST_CASE("phd_fit warns when many keypoints lie outside the camera's image, or 
   set_arg(a, "--camera", cam);
   const app::FitResult r = app::fit_app(a, true);
   REQUIRE(r.code == 0);  // a warning, never an error: keypoints of a crop in a larger image's pixels are real too
-  const std::string all = [&] {
-    std::string t;
-    for (const std::string& w : r.warnings) t += w + "\n";
-    return t;
-  }();
+  const std::string all = joined(r.warnings);
   CHECK_THAT(all, Catch::Contains("confident keypoints lie outside the camera's 300x400 image") && Catch::Contains("far beyond it"));
   const json::Value res = json::Value::parse(nn::read_file(kRoot + "/portrait_out/results.json"));
   CHECK_THAT(res.at("keypoints").at("outside_image").as_string(), Catch::Contains("300x400"));
@@ -662,10 +664,8 @@ TEST_CASE("phd_fit warns when many keypoints lie outside the camera's image, or 
   set_arg(d, "--camera", big);
   const app::FitResult rd = app::fit_app(d, true);
   REQUIRE(rd.code == 0);
-  std::string double_warnings;
-  for (const std::string& w : rd.warnings) double_warnings += w + "\n";
-  CHECK_THAT(double_warnings, Catch::Contains("lies in the top-left quarter of the camera's 1920x1080 image") &&
-                                  Catch::Contains("a downscaled copy of the frames (960x540 or smaller)"));
+  CHECK_THAT(joined(rd.warnings), Catch::Contains("lies in the top-left quarter of the camera's 1920x1080 image") &&
+                                      Catch::Contains("a downscaled copy of the frames (960x540 or smaller)"));
   // The demo's own camera: no such warning.
   std::vector<std::string> b = base_args("landscape", frames_dir("landscape"));
   REQUIRE(app::fit_app(b, true).code == 0);
@@ -678,9 +678,8 @@ TEST_CASE("phd_fit meets a given height and weight, and warns when the shape is 
   a.insert(a.end(), {"--height", "1.50", "--weight", "150"});
   const app::FitResult r = app::fit_app(a, true);
   REQUIRE(r.code == 0);
-  std::string all;
-  for (const std::string& w : r.warnings) all += w + "\n";
-  CHECK_THAT(all, Catch::Contains("the shape meeting the given height and weight lies far outside the body model's population"));
+  CHECK_THAT(joined(r.warnings),
+             Catch::Contains("the shape meeting the given height and weight lies far outside the body model's population"));
   const json::Value res = json::Value::parse(nn::read_file(kRoot + "/heavy_out/results.json"));
   CHECK(res.at("subject").at("height").as_number() == Approx(1.50).margin(0.01));
   CHECK(res.at("subject").at("weight").as_number() == Approx(150).margin(1.5));
