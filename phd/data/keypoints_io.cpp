@@ -72,20 +72,23 @@ size_t body_points(size_t n) {
 
 [[noreturn]] void bad(const std::string& path, const std::string& what) { throw nn::IoError(path + ": " + what); }
 
-// What a file that is no JSON text is, from its first bytes ("" when it is none of these):
-// an image or a NumPy file given where the JSON goes ("1:1: expected a value" said nothing).
-// What phd_fit reads instead: a detector's output, not the pictures it was run on.
+// What phd_fit reads instead of pictures: a detector's output, not the frames it was run on.
 constexpr const char* kNotPictures =
     ": phd_fit reads a 2D detector's keypoints (OpenPose, mmpose, MediaPipe, ... run on the video's frames), and the frames "
     "themselves only for the overlays (--frames)";
 
-std::string binary_kind(const std::string& text) {
+// What a file that is no JSON text is, from its first bytes ("" when it is none of these):
+// an image or a NumPy file given where the JSON goes ("1:1: expected a value" said nothing).
+// *picture: it is an image or a video (what a detector runs on, not what it writes).
+std::string binary_kind(const std::string& text, bool* picture) {
+  *picture = true;
   if (text.compare(0, 8, "\x89PNG\r\n\x1a\n") == 0) return "a PNG image";
   if (text.compare(0, 3, "\xFF\xD8\xFF") == 0) return "a JPEG image";
   // Videos: ISO media (MP4, MOV, M4V: a box "ftyp" at byte 4), Matroska / WebM (EBML), AVI.
   if (text.size() >= 8 && text.compare(4, 4, "ftyp") == 0) return "a video (MP4 / MOV)";
   if (text.compare(0, 4, "\x1A\x45\xDF\xA3") == 0) return "a video (MKV / WebM)";
   if (text.size() >= 12 && text.compare(0, 4, "RIFF") == 0 && text.compare(8, 4, "AVI ") == 0) return "a video (AVI)";
+  *picture = false;
   if (text.compare(0, 6, "\x93NUMPY") == 0) return "a NumPy .npy array";
   if (text.compare(0, 4, "PK\x03\x04") == 0) return "a ZIP archive (a NumPy .npz?)";
   if (text.size() > 8 && text[7] == '\0' && text[8] == '{') return "a safetensors file";  // its header length, then the header
@@ -103,8 +106,8 @@ json::Value parse_text(const std::string& text, const std::string& path) {
   try {
     return json::Value::parse(text, path, /*allow_nonfinite=*/true);
   } catch (const json::Error& e) {
-    const std::string kind = binary_kind(text);
-    const bool picture = kind.compare(0, 7, "a video") == 0 || kind.find("image") != std::string::npos;
+    bool picture = false;
+    const std::string kind = binary_kind(text, &picture);
     if (!kind.empty()) throw nn::IoError(path + ": " + kind + ", not a JSON file" + (picture ? kNotPictures : ""));
     throw MalformedJson(std::string(e.what()) + " (malformed JSON)");
   }
@@ -1042,19 +1045,16 @@ KeypointSequence read_keypoint_sequence(const std::string& path, KeypointFormat 
     // Every *.json (any case of the extension) but hidden files, which no detector writes:
     // macOS's "._000001.json" beside each file copied to a USB disk or a zip, an editor's
     // backups. A folder named *.json is no file either.
+    int pictures = 0;  // PNG / JPEG files: said when there is no .json (the video's frames given instead)
     for (const std::string& n : nn::list_dir(path)) {
-      std::string ext = n.size() > 5 ? n.substr(n.size() - 5) : "";
+      const size_t dot = n.find_last_of('.');
+      std::string ext = dot == std::string::npos ? "" : n.substr(dot);
       for (char& c : ext) c = char(std::tolower(static_cast<unsigned char>(c)));
       if (ext == ".json" && n[0] != '.' && !nn::is_dir(path + "/" + n)) files.push_back(path + "/" + n);
+      pictures += ext == ".png" || ext == ".jpg" || ext == ".jpeg";
     }
     std::sort(files.begin(), files.end(), natural_less);  // frame_2 before frame_10: the video's order
     if (files.empty()) {
-      int pictures = 0;
-      for (const std::string& n : nn::list_dir(path)) {
-        std::string ext = n.substr(n.find_last_of('.') == std::string::npos ? n.size() : n.find_last_of('.'));
-        for (char& c : ext) c = char(std::tolower(static_cast<unsigned char>(c)));
-        pictures += ext == ".png" || ext == ".jpg" || ext == ".jpeg";
-      }
       throw nn::IoError(
           path + ": no .json keypoint files in the folder" +
           (pictures > 0 ? " (it holds " + std::to_string(pictures) + " images, the video's frames?" + kNotPictures + ")" : std::string()));
