@@ -125,7 +125,7 @@ struct RawImage {
   std::string name;  // the image's name without extension
   std::string source;
   std::vector<RawPerson> people;
-  std::string unreadable;  // why the file is not read (Keypoints2D::unreadable)
+  std::string unreadable = {};  // why the file is not read (Keypoints2D::unreadable); left out where it was read
 };
 
 // A finite number that a float holds (points and boxes are kept as floats: 1e39 would be
@@ -365,7 +365,7 @@ std::vector<RawImage> mmpose_images(const std::string& path, const json::Value& 
 RawImage openpose_image(const json::Value& js, const std::string& name, const std::string& source) {
   const json::Value& people = js.at("people");
   if (!people.is_array()) bad(source, "\"people\" is not an array");
-  RawImage im{name, source, {}, ""};
+  RawImage im{name, source, {}};
   for (size_t i = 0; i < people.size(); ++i) {
     RawPerson p;
     if (openpose_person(source, people[i], int(i), p)) im.people.push_back(std::move(p));
@@ -384,7 +384,7 @@ bool openpose_frames_by_image(const json::Value& js) {
 }
 
 RawImage landmark_image(const std::string& path, const json::Value& lists) {
-  RawImage im{stem(path), path, {}, ""};
+  RawImage im{stem(path), path, {}};
   if (!lists.is_array()) bad(path, "the landmarks are not a list");
   const bool many = lists.size() > 0 && lists[0].is_array();
   for (size_t i = 0; i < (many ? lists.size() : size_t(lists.size() > 0)); ++i) {
@@ -423,7 +423,7 @@ std::vector<RawImage> raw_images(const std::string& text, const std::string& pat
   if (js.is_array() && js.size() > 0 && js[0].is_object() && js[0].find("frame_id") && js[0].find("instances"))
     return mmpose_images(path, js);  // MMPoseInferencer's video predictions
   if (js.is_array() && js.size() > 0 && js[0].is_object() && js[0].find("image_id")) return results_images(path, js);
-  RawImage im{stem(path), path, {}, ""};
+  RawImage im{stem(path), path, {}};
   if (js.is_array()) {
     for (size_t i = 0; i < js.size(); ++i) {
       RawPerson p;
@@ -514,7 +514,7 @@ int fill_missing_ids(std::vector<RawImage>& images, const std::string& path) {
     same_width = same_width && n.size() == width;
   }
   return fill_numbered_gaps(images, ids, same_width ? int(width) : 0, [&](const std::string& name) {
-    return RawImage{name, path + "#" + name, {}, ""};
+    return RawImage{name, path + "#" + name, {}};
   });
 }
 
@@ -542,7 +542,7 @@ int fill_missing_files(std::vector<std::vector<RawImage>>& files, const std::str
   }
   return fill_numbered_gaps(files, numbers, same_width ? int(width) : 0, [&](const std::string& digits) {
     const std::string name = head + digits + tail;
-    return std::vector<RawImage>{RawImage{name, dir + "/" + name + " (no file)", {}, ""}};
+    return std::vector<RawImage>{RawImage{name, dir + "/" + name + " (no file)", {}}};
   });
 }
 
