@@ -148,20 +148,38 @@ bool missing_number(const json::Value& v) { return v.is_null() || (v.is_number()
 // and converters write -1 for it and mmpose's SimCC decoding leaves <= 0 where nothing is found.
 double seen_score(double c) { return std::max(c, 0.0); }
 
+// MediaPipe's 33 landmarks written as x, y, z (its visibility left out): z is a depth about
+// the hips, negative for about half the points, where a confidence is never negative (a
+// missing point's -1 aside). Read as confidences, they would silently hide half the body.
+// thirds: the 33 third numbers as written (NaN for a missing point).
+void refuse_xyz_landmarks(const std::string& path, const std::vector<double>& thirds, const std::string& what) {
+  size_t negative = 0, finite = 0;
+  for (double c : thirds)
+    if (std::isfinite(c)) ++finite, negative += c < 0 && c != -1;
+  if (thirds.size() == 33 && 4 * negative > finite)
+    bad(path, what + ": 33 points whose third number is negative for " + std::to_string(negative) + " of " + std::to_string(finite) +
+                  ": MediaPipe's x, y, z rather than x, y, confidence? Write x, y, visibility (or the landmarks as "
+                  "{\"x\", \"y\", \"z\", \"visibility\"} objects)");
+}
+
 // Flat [x, y, c] * n (a negative confidence is 0; confidences_to_shares scales the rest).
 std::vector<float> flat_points(const std::string& path, const json::Value& arr, const std::string& what) {
   if (!arr.is_array()) bad(path, what + " is not an array");
   if (arr.size() % 3 != 0)
     bad(path, what + " has " + std::to_string(arr.size()) + " numbers, not a multiple of 3 ([x, y, score] per keypoint)");
   std::vector<float> out(arr.size());
+  std::vector<double> thirds;
   for (size_t i = 0; i < arr.size(); ++i) {
     if (missing_number(arr[i - i % 3]) || missing_number(arr[i - i % 3 + 1]) || missing_number(arr[i - i % 3 + 2])) {
       out[i] = 0;  // absent
+      if (i % 3 == 2) thirds.push_back(std::nan(""));
       continue;
     }
     const double v = number(path, arr[i], what + ": keypoint " + std::to_string(i / 3) + (i % 3 == 2 ? " score" : " coordinate"));
     out[i] = i % 3 == 2 ? float(seen_score(v)) : float(v);
+    if (i % 3 == 2) thirds.push_back(v);
   }
+  refuse_xyz_landmarks(path, thirds, what);
   return out;
 }
 
@@ -173,16 +191,22 @@ std::vector<float> pair_points(const std::string& path, const json::Value& kp, c
   if (scores && (!scores->is_array() || scores->size() != kp.size()))
     bad(path, what + " \"keypoint_scores\" must hold one score per keypoint (" + std::to_string(kp.size()) + ")");
   std::vector<float> out(kp.size() * 3);
+  std::vector<double> thirds;  // the third numbers of [x, y, c] rows (no separate scores)
   for (size_t i = 0; i < kp.size(); ++i) {
     const json::Value& p = kp[i];
     if (!p.is_array() || p.size() < 2) bad(path, what + " keypoint " + std::to_string(i) + " is not [x, y]");
     const json::Value* sc = scores ? &(*scores)[i] : p.size() >= 3 ? &p[2] : nullptr;
-    if (missing_number(p[0]) || missing_number(p[1]) || (sc && missing_number(*sc))) continue;  // absent: 0, 0, 0
+    if (missing_number(p[0]) || missing_number(p[1]) || (sc && missing_number(*sc))) {
+      if (!scores) thirds.push_back(std::nan(""));
+      continue;  // absent: 0, 0, 0
+    }
     out[3 * i] = float(number(path, p[0], what + " keypoint " + std::to_string(i) + " x"));
     out[3 * i + 1] = float(number(path, p[1], what + " keypoint " + std::to_string(i) + " y"));
     const double c = sc ? number(path, *sc, what + " keypoint " + std::to_string(i) + " score") : 1.0;
     out[3 * i + 2] = float(seen_score(c));
+    if (!scores) thirds.push_back(sc ? c : 1.0);
   }
+  refuse_xyz_landmarks(path, thirds, what);
   return out;
 }
 

@@ -388,6 +388,23 @@ TEST_CASE("MediaPipe Pose (BlazePose 33) landmarks are read: JSON, and NumPy x, 
   for (size_t i = 0; i < a.size(); i += 4) xyz.insert(xyz.end(), {a[i], a[i + 1], i % 8 == 0 ? -0.2f : 0.1f});
   nn::write_file_atomic("build/test_kp/mediapipe_xyz.npy", npz::write_npy(npz::Array::from_f32({2, 33, 3}, xyz)));
   CHECK_THROWS_WITH(read_keypoint_sequence("build/test_kp/mediapipe_xyz.npy"), Catch::Contains("MediaPipe's x, y, z"));
+  // The same in JSON: a flat list (OpenPose's layout or COCO results') or [x, y, z] rows.
+  std::vector<std::array<float, 3>> vz = v;
+  for (size_t i = 0; i < vz.size(); ++i) vz[i][2] = i % 2 ? -0.15f : 0.05f;
+  std::string flat = "[";
+  for (size_t i = 0; i < vz.size(); ++i)
+    flat += std::string(i ? ", " : "") + std::to_string(vz[i][0]) + ", " + std::to_string(vz[i][1]) + ", " + std::to_string(vz[i][2]);
+  flat += "]";
+  for (const std::string& text : {"{\"people\": [{\"pose_keypoints_2d\": " + flat + "}]}", "[{\"keypoints\": " + flat + "}]",
+                                  "[{\"keypoints\": " + xyc_list(vz) + "}]"}) {
+    INFO(text.substr(0, 30));
+    CHECK_THROWS_WITH(read_keypoint_sequence(write("mediapipe_xyz.json", text)),
+                      Catch::Contains("mediapipe_xyz.json") && Catch::Contains("MediaPipe's x, y, z"));
+  }
+  // A detector's -1 for points it did not find is no depth: 33 points with many -1 read.
+  std::vector<std::array<float, 3>> vm = v;
+  for (size_t i = 0; i < vm.size(); i += 2) vm[i] = {-1.f, -1.f, -1.f};
+  CHECK(read_keypoint_sequence(write("blazepose33_missing.json", "[{\"keypoints\": " + xyc_list(vm) + "}]")).frames.size() == 1);
   // Four numbers per point are MediaPipe's only: another count is refused, naming the shape.
   nn::write_file_atomic("build/test_kp/four.npy", npz::write_npy(npz::Array::from_f32({1, 17, 4}, std::vector<float>(68, 0.5f))));
   CHECK_THROWS_WITH(read_keypoint_sequence("build/test_kp/four.npy"), Catch::Contains("(1, 17, 4)"));
