@@ -17,11 +17,13 @@
 
 #include "nn/io/io.h"
 #include "nn/io/json.h"
+#include "nn/io/npz.h"
 #include "nn/rng.h"
 #include "smpl/body_layer.h"
 #include "smpl/body_model.h"
 #include "smpl/export/bvh.h"
 #include "smpl/export/gltf.h"
+#include "smpl/export/smpl_npz.h"
 #include "smpl/mocap/readers.h"
 #include "smpl/rotation.h"
 
@@ -275,6 +277,51 @@ TEST_CASE("BVH export reads back through read_bvh to the body model's posed join
     CHECK(worst < 1e-6);
     CHECK(worst_rot < 1e-6);
   }
+}
+
+// The .npz read back as SMPL's own code would use it: the body model posed by poses, betas
+// and trans (vertices = model + trans) lands on the motion's joints in the output frame.
+TEST_CASE("SMPL-parameter .npz export poses the body model onto the motion's joints", "[export]") {
+  const smpl::BodyModel& bm = model();
+  const anim::Motion m = test_motion(5, {0, 3}, 17);
+  const std::vector<double> ref = posed(bm, m, false);
+  const std::vector<int> held = anim::held_frames(m);
+  const int F = m.frames();
+  for (anim::RootFrame frame : {anim::RootFrame::World, anim::RootFrame::Camera}) {
+    anim::ExportOptions opt;
+    const std::string path = output_path(frame, "npz", &opt);
+    anim::write_smpl_npz(path, bm, m, opt);
+    const npz::NpzFile f = npz::NpzFile::load(path);
+    CHECK(f.keys() == std::vector<std::string>{"poses", "trans", "betas", "mocap_framerate", "valid"});
+    CHECK(f.at("poses").shape == std::vector<int64_t>{F, 72});
+    CHECK(f.at("trans").shape == std::vector<int64_t>{F, 3});
+    CHECK(f.at("betas").to_f64() == m.beta);
+    CHECK(f.at("mocap_framerate").shape.empty());
+    CHECK(f.at("mocap_framerate").to_f64() == std::vector<double>{30});
+    CHECK(f.at("valid").dtype == npz::DType::b1);
+    CHECK(f.at("valid").to_f64() == std::vector<double>{0, 1, 1, 0, 1});
+    const std::vector<double> poses = f.at("poses").to_f64(), trans = f.at("trans").to_f64();
+    nn::Tape<double> tp;
+    nn::Tensor<double> beta = tp.leaf(nn::Shape{1, int(m.beta.size())}, false), pose = tp.leaf(nn::Shape{F, kJoints, 3}, false),
+                       transl = tp.leaf(nn::Shape{F, 3}, false);
+    std::copy(m.beta.begin(), m.beta.end(), beta.data);
+    std::copy(poses.begin(), poses.end(), pose.data);
+    std::copy(trans.begin(), trans.end(), transl.data);
+    const nn::Tensor<double> J = smpl::BodyLayer<double>(bm).joints24(tp, beta, pose, &transl);
+    const Mat3 C = anim::output_axes(frame);
+    double worst = 0;
+    for (int i = 0; i < F; ++i) {
+      for (int j = 0; j < kJoints; ++j) {
+        const Vec3 want = C * row(ref, size_t(held[size_t(i)]) * kJoints + size_t(j));
+        worst = std::max(worst, (row(std::vector<double>(J.data, J.data + J.numel()), size_t(i) * kJoints + size_t(j)) - want).norm());
+      }
+      for (int k = 3; k < 72; ++k) CHECK(poses[size_t(72 * i + k)] == m.pose[size_t(held[size_t(i)])][size_t(k)]);
+    }
+    INFO("worst joint error " << worst << " m");
+    CHECK(worst < 1e-9);
+  }
+  anim::Motion none = test_motion(2, {0, 1}, 17);
+  CHECK_THROWS_WITH(anim::smpl_npz_bytes(bm, none, {}, "x.npz"), "x.npz: cannot export the motion: no valid frame");
 }
 
 TEST_CASE("GLB export: chunks, mesh, skin and animation match the body model; re-skinning reproduces the body layer", "[export]") {

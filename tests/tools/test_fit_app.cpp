@@ -305,6 +305,8 @@ TEST_CASE("phd_fit reports every bad input clearly and writes nothing", "[app]")
         {{"--bvh", out + "/overlays/motion.bvh"}, "the overlays folder"},
         {{"--bvh", out + "/"}, "that is the --out folder"},
         {{"--bvh", kRoot + "/same.bvh", "--gltf", "./" + kRoot + "/same.bvh"}, "--bvh and --gltf name one file"},
+        {{"--gltf", kRoot + "/same.glb", "--npz", kRoot + "//same.glb"}, "--gltf and --npz name one file"},
+        {{"--npz", out + "/subject.json"}, "phd_fit writes its subject.json there"},
         {{"--gltf", kDemo + "/camera.json"}, "that is the --camera input"}};
     for (const auto& [extra, says] : rows) {
       std::vector<std::string> a = base_args("overwrite", good);
@@ -802,12 +804,20 @@ TEST_CASE("phd_fit stages an animation inside --out however its path is spelled,
   nn::remove_tree(out);
   nn::remove_tree(kRoot + "/spelled_anim");
   std::vector<std::string> a = base_args("spelled", frames_dir("spelled"));
-  a.insert(a.end(), {"--bvh", "./" + out + "/x/../motion.bvh", "--gltf", kRoot + "/spelled_anim/motion.glb"});
+  a.insert(a.end(),
+           {"--bvh", "./" + out + "/x/../motion.bvh", "--gltf", kRoot + "/spelled_anim/motion.glb", "--npz", out + "//motion.npz"});
   const app::FitResult r = app::fit_app(a, true);
   INFO(r.message);
   REQUIRE(r.code == 0);
   CHECK(nn::file_exists(out + "/motion.bvh"));
   CHECK(nn::file_exists(kRoot + "/spelled_anim/motion.glb"));
+  // The SMPL parameters: one row per frame, the frames' poses as results.json has them.
+  const npz::NpzFile params = npz::NpzFile::load(out + "/motion.npz");
+  const json::Value res = json::Value::parse(nn::read_file(out + "/results.json"), "results.json");
+  const size_t F = res.at("frames").size();
+  CHECK(params.at("poses").shape == std::vector<int64_t>{int64_t(F), 72});
+  const std::vector<double> poses = params.at("poses").to_f64();
+  CHECK(poses[3] == Approx(res.at("frames")[0].at("theta")[0].as_number()).margin(1e-6));
   // Rerun: the old folder is replaced, and the BVH is in the new one (written beside the
   // staged folder, it went away with the old one).
   REQUIRE(app::fit_app(a, true).code == 0);

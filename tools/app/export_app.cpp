@@ -13,6 +13,7 @@
 #include "phd/data/keypoints_io.h"
 #include "smpl/export/bvh.h"
 #include "smpl/export/gltf.h"
+#include "smpl/export/smpl_npz.h"
 #include "tools/app/cli.h"
 
 namespace app {
@@ -89,24 +90,31 @@ smpl::Camera read_camera(const std::string& path, const json::Value& js) {
 }  // namespace
 
 int export_command(int argc, char** argv) {
-  Cli cli("phd_body export RESULTS.json", "Write a phd_fit run's motion (its results.json) as BVH and / or binary glTF.");
+  Cli cli("phd_body export RESULTS.json",
+          "Write a phd_fit run's motion (its results.json) as BVH, binary glTF and / or SMPL parameters (.npz).");
   cli.option("bvh", "", "the motion as BVH (the subject's skeleton, centimetres)")
       .option("gltf", "", "the mesh, its skin, the motion and the video camera as binary glTF 2.0 (.glb)")
+      .option("npz", "", "SMPL parameters of the motion (.npz: poses, trans, betas, mocap_framerate, valid)")
       .option("fps", "30", "the video's frame rate")
       .option("body-model", "", "body model .npz (default: the one the fit used)");
   cli.flag("camera-frame", "root motion in the camera frame (x right, y down, z forward) instead of the Y-up world");
   if (cli.parse_or_help(argc, argv, 2)) return 0;
   if (cli.positional().size() != 1) throw UsageError("give one results.json");
-  if (cli.str("bvh").empty() && cli.str("gltf").empty()) throw UsageError("give --bvh FILE and / or --gltf FILE");
+  const char* const outputs[] = {"bvh", "gltf", "npz"};
+  if (cli.str("bvh").empty() && cli.str("gltf").empty() && cli.str("npz").empty())
+    throw UsageError("give --bvh FILE, --gltf FILE and / or --npz FILE");
   // A frame at most 60 s long: the longest frame time a BVH reader here (and most others) takes.
   const double fps = cli.num("fps", 1.0 / 60, 1000);
   const std::string path = cli.positional()[0];
   // No output over the other or over the input (--bvh RESULTS.json replaced the results).
-  for (const char* o : {"bvh", "gltf"})
+  for (const char* o : outputs)
     if (!cli.str(o).empty() && normal_path(cli.str(o)) == normal_path(path))
       throw UsageError(std::string("--") + o + " " + cli.str(o) + ": that is the results.json read (give the animation another name)");
-  if (!cli.str("bvh").empty() && !cli.str("gltf").empty() && normal_path(cli.str("bvh")) == normal_path(cli.str("gltf")))
-    throw UsageError("--bvh and --gltf name one file (" + cli.str("gltf") + "): give each its own");
+  for (int a = 0; a < 3; ++a)
+    for (int b = a + 1; b < 3; ++b)
+      if (!cli.str(outputs[a]).empty() && normal_path(cli.str(outputs[a])) == normal_path(cli.str(outputs[b])))
+        throw UsageError(std::string("--") + outputs[a] + " and --" + outputs[b] + " name one file (" + cli.str(outputs[b]) +
+                         "): give each its own");
   json::Value js;
   anim::Motion m;
   smpl::Camera K;
@@ -125,16 +133,15 @@ int export_command(int argc, char** argv) {
                       std::to_string(model.B) + " of the body model " + model_path);
   anim::ExportOptions o;
   if (cli.on("camera-frame")) o.frame = anim::RootFrame::Camera;
-  // Both made (and checked) before either is written: one the exporters refuse leaves neither.
-  const std::string bvh = cli.str("bvh").empty() ? "" : anim::bvh_text(model, m, o, cli.str("bvh"));
-  const std::string glb = cli.str("gltf").empty() ? "" : anim::glb_bytes(model, m, o, &K, cli.str("gltf"));
-  std::vector<std::pair<std::string, std::string>> files;  // both or neither (an unwritable --gltf left a new --bvh)
-  if (!cli.str("bvh").empty()) files.emplace_back(cli.str("bvh"), bvh);
-  if (!cli.str("gltf").empty()) files.emplace_back(cli.str("gltf"), glb);
+  // All made (and checked) before any is written: one the exporters refuse leaves none.
+  std::vector<std::pair<std::string, std::string>> files;  // all or none (an unwritable --gltf left a new --bvh)
+  if (!cli.str("bvh").empty()) files.emplace_back(cli.str("bvh"), anim::bvh_text(model, m, o, cli.str("bvh")));
+  if (!cli.str("gltf").empty()) files.emplace_back(cli.str("gltf"), anim::glb_bytes(model, m, o, &K, cli.str("gltf")));
+  if (!cli.str("npz").empty()) files.emplace_back(cli.str("npz"), anim::smpl_npz_bytes(model, m, o, cli.str("npz")));
   nn::write_files_atomic(files);
-  std::printf("phd_body export: %d frames of %s%s%s\n", m.frames(), path.c_str(),
-              cli.str("bvh").empty() ? "" : (" -> " + cli.str("bvh")).c_str(),
-              cli.str("gltf").empty() ? "" : (" -> " + cli.str("gltf")).c_str());
+  std::string written;
+  for (const auto& f : files) written += " -> " + f.first;
+  std::printf("phd_body export: %d frames of %s%s\n", m.frames(), path.c_str(), written.c_str());
   return 0;
 }
 

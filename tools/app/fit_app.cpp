@@ -26,6 +26,7 @@
 #include "smpl/body_layer.h"
 #include "smpl/export/bvh.h"
 #include "smpl/export/gltf.h"
+#include "smpl/export/smpl_npz.h"
 #include "smpl/render/render.h"
 #include "tools/app/cli.h"
 #include "tools/app/jobs_app.h"
@@ -212,6 +213,7 @@ Cli fit_cli() {
               "prior samples per frame, the best by the fitting objective kept (1: one start)")
       .option("bvh", "", "also write the motion as BVH (the subject's skeleton, Y-up world, centimetres)")
       .option("gltf", "", "also write the mesh, its skin and the motion as binary glTF 2.0 (.glb), with the video camera")
+      .option("npz", "", "also write the motion as SMPL parameters (.npz: poses, trans, betas, mocap_framerate, valid; Y-up world)")
       .option("fps", "30", "the video's frame rate: the animations' frame time");
   cli.flag("per-frame", "fit every frame on its own (no sequence stage; the default for 3 or more frames smooths them over time)")
       .flag("no-prior", "fit the 2D keypoints only (no point distillation)")
@@ -1069,7 +1071,7 @@ void check_run(const FitJob& job, const FitInputs& in, const FitRun& run) {
     }() + ")");
 }
 
-// --bvh and --gltf: the fitted frames as an animation (skipped frames hold the last pose).
+// --bvh, --gltf and --npz: the fitted frames as an animation (skipped frames hold the last pose).
 // path, or where it is until commit() when it lies inside the output folder.
 // Compared normalised: "./OUT/motion.bvh" lies in OUT as much as "OUT/motion.bvh" (written
 // beside the staged folder, it went with the old OUT at commit()).
@@ -1080,7 +1082,7 @@ std::string staged_file(const nn::StagedFolder& staged, const std::string& path)
 
 void write_animation(const FitJob& job, const nn::StagedFolder& staged, const FitInputs& in, const std::vector<double>& beta,
                      const FitRun& run) {
-  if (job.bvh.empty() && job.gltf.empty()) return;
+  if (job.bvh.empty() && job.gltf.empty() && job.npz.empty()) return;
   anim::Motion m;
   m.beta = beta;
   m.fps = job.fps;
@@ -1092,11 +1094,12 @@ void write_animation(const FitJob& job, const nn::StagedFolder& staged, const Fi
     m.pelvis.push_back(pelvis);
     m.valid.push_back(f.ok);
   }
-  // Both made (and checked) before either is written: a motion one exporter refuses leaves
-  // neither file. Their folders are made, as the --out folder is.
+  // All made (and checked) before any is written: a motion one exporter refuses leaves no
+  // file. Their folders are made, as the --out folder is.
   const std::string bvh = job.bvh.empty() ? "" : anim::bvh_text(in.model, m, {}, job.bvh);
   const std::string glb = job.gltf.empty() ? "" : anim::glb_bytes(in.model, m, {}, &job.K, job.gltf);
-  for (const auto& [path, bytes] : {std::make_pair(job.bvh, &bvh), std::make_pair(job.gltf, &glb)}) {
+  const std::string npz = job.npz.empty() ? "" : anim::smpl_npz_bytes(in.model, m, {}, job.npz);
+  for (const auto& [path, bytes] : {std::make_pair(job.bvh, &bvh), std::make_pair(job.gltf, &glb), std::make_pair(job.npz, &npz)}) {
     if (path.empty()) continue;
     const std::string to = staged_file(staged, path);
     nn::make_parent_dirs(to);
@@ -1130,6 +1133,7 @@ void print_summary(const FitJob& job, const FitResult& res, const FitRun& run, c
   std::printf("phd_fit: frames flagged: %s\n", flagged.empty() ? "none" : flagged.c_str());
   if (!job.bvh.empty()) std::printf("phd_fit: motion as BVH in %s\n", job.bvh.c_str());
   if (!job.gltf.empty()) std::printf("phd_fit: mesh, skin and motion as glTF in %s\n", job.gltf.c_str());
+  if (!job.npz.empty()) std::printf("phd_fit: SMPL parameters of the motion in %s\n", job.npz.c_str());
   if (!metrics.empty()) std::printf("phd_fit: %s\n", metrics.c_str());
 }
 
@@ -1155,16 +1159,17 @@ bool parse_box(const std::string& text, float box[4]) {
 const char* const kOutFiles[] = {"results.json", "subject.obj", "subject.json", "contact_sheet.png", nn::StagedFolder::kMarker};
 const char* const kOutFolders[] = {"overlays", "meshes"};
 
-// --bvh and --gltf must not overwrite each other, another output or an input, nor name what
-// is no file to write: refused before any work (--bvh OUT/results.json wrote BVH text over
-// the results, exit 0).
+// --bvh, --gltf and --npz must not overwrite each other, another output or an input, nor
+// name what is no file to write: refused before any work (--bvh OUT/results.json wrote BVH
+// text over the results, exit 0).
 void refuse_overwrites(const FitJob& job) {
   const std::string out = normal_path(job.out);
   const std::pair<std::string, std::string> inputs[] = {
       {"--keypoints", job.keypoints}, {"--camera", job.camera_file},    {"--calibration", job.calibration},
       {"--shape", job.shape},         {"--frames", job.images},         {"--init", job.init},
       {"--truth", job.truth},         {"--body-model", job.body_model}, {"--weights", job.weights}};
-  for (const auto& [option, path] : {std::make_pair("--bvh", job.bvh), std::make_pair("--gltf", job.gltf)}) {
+  const std::pair<const char*, std::string> animations[] = {{"--bvh", job.bvh}, {"--gltf", job.gltf}, {"--npz", job.npz}};
+  for (const auto& [option, path] : animations) {
     if (path.empty()) continue;
     const std::string p = normal_path(path), what = std::string(option) + " " + path + ": ";
     if (p == out) throw UsageError(what + "that is the --out folder (give the animation a file name)");
@@ -1175,12 +1180,15 @@ void refuse_overwrites(const FitJob& job) {
     for (const auto& [input, file] : inputs)
       if (!file.empty() && file != "auto" && p == normal_path(file)) throw UsageError(what + "that is the " + input + " input");
   }
-  if (!job.bvh.empty() && !job.gltf.empty() && normal_path(job.bvh) == normal_path(job.gltf))
-    throw UsageError("--bvh and --gltf name one file (" + job.gltf + "): give each its own");
+  for (size_t a = 0; a < 3; ++a)
+    for (size_t b = a + 1; b < 3; ++b)
+      if (!animations[a].second.empty() && normal_path(animations[a].second) == normal_path(animations[b].second))
+        throw UsageError(std::string(animations[a].first) + " and " + animations[b].first + " name one file (" + animations[b].second +
+                         "): give each its own");
   // A target the write would refuse (a folder, a device, a pipe) is refused now, not after
   // the fit (--bvh to a pipe failed only then). One inside --out is written to the staged
   // folder, which replaces the old one whole.
-  for (const std::string& path : {job.bvh, job.gltf})
+  for (const auto& [option, path] : animations)
     if (!path.empty() && !path_within(normal_path(path), out)) nn::check_write_target(path);
 }
 
@@ -1276,6 +1284,7 @@ bool parse_fit_job(const std::vector<std::string>& args, FitJob& job) {
   if (cli.has("person-box")) job.track.has_box = parse_box(cli.str("person-box"), job.track.box);
   job.bvh = cli.str("bvh");
   job.gltf = cli.str("gltf");
+  job.npz = cli.str("npz");
   refuse_overwrites(job);
   job.fps = cli.num("fps", 1e-3, 1000);
   job.strict = cli.on("strict");

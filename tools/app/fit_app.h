@@ -50,11 +50,11 @@ struct FitJob {
   int threads = 0;  // OpenMP threads (0: the default)
   // The outputs.
   std::string out;
-  bool obj = false;       // meshes/NNNNNN.obj per frame
-  bool overlays = true;   // overlays/ and contact_sheet.png
-  std::string bvh, gltf;  // the motion as BVH / binary glTF ("": not written)
-  double fps = 30;        // the video's frame rate (the animations' frame time)
-  bool strict = false;    // a flagged frame is an error
+  bool obj = false;            // meshes/NNNNNN.obj per frame
+  bool overlays = true;        // overlays/ and contact_sheet.png
+  std::string bvh, gltf, npz;  // the motion as BVH / binary glTF / SMPL parameters (.npz) ("": not written)
+  double fps = 30;             // the video's frame rate (the animations' frame time)
+  bool strict = false;         // a flagged frame is an error
 };
 
 // Without --camera or --focal, the focal length in pixels is assumed to be this share of

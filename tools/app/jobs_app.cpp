@@ -79,7 +79,7 @@ JobLine job_of(const std::vector<std::string>& tokens, const std::string& where)
   if (j.out.empty()) throw nn::IoError(where + ": the job has no out= (its output folder)");
   // The runner writes OUT.log and OUT.status.json beside the folder: no animation over them.
   for (size_t i = 0; i + 1 < j.args.size(); ++i)
-    if (j.args[i] == "--bvh" || j.args[i] == "--gltf")
+    if (j.args[i] == "--bvh" || j.args[i] == "--gltf" || j.args[i] == "--npz")
       for (const std::string& mine : {j.out + ".log", j.out + ".status.json"})
         if (normal_path(j.args[i + 1]) == normal_path(mine))
           throw nn::IoError(where + ": " + j.args[i].substr(2) + "=" + j.args[i + 1] + " is the job's " + mine.substr(j.out.size()) +
