@@ -59,6 +59,55 @@ void flag_facing_flips(const std::vector<FrameFit>& fits, const std::vector<bool
   }
 }
 
+double median_of(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  const size_t n = v.size();
+  return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
+}
+
+// Depth islands (judge.h, implausible_depth): the usable frames split where the depth level
+// steps, and the runs between a step and a step back flagged.
+void flag_depth_islands(const std::vector<FrameFit>& fits, const std::vector<bool>& usable, const JudgeOptions& opt,
+                        std::vector<uint32_t>& flags) {
+  std::vector<size_t> u;  // the usable frames, in order
+  for (size_t i = 0; i < fits.size(); ++i)
+    if (usable[i]) u.push_back(i);
+  const size_t m = u.size(), k = size_t(std::max(1, opt.level_window));
+  if (m < 2 * k) return;
+  auto z = [&](size_t q) { return fits[u[q]].pelvis[2]; };
+  auto level = [&](size_t a, size_t b) {  // the median depth of usable frames [a, b)
+    std::vector<double> zs;
+    for (size_t q = a; q < b; ++q) zs.push_back(z(q));
+    return median_of(zs);
+  };
+  auto apart = [&](double a, double b) { return std::fabs(a - b) > std::max(opt.jump_m, opt.jump_share * std::min(a, b)); };
+  // A step at p: the level of the k frames from p against the k before differs by more than
+  // the jump rule's margin, and at least half of that between frames p - 1 and p (a person
+  // walking toward the camera changes the level too, but gradually).
+  std::vector<size_t> cut = {0};
+  double last = 0;  // the last step's change
+  for (size_t p = k; p + k <= m; ++p) {
+    const double before = level(p - k, p), after = level(p, p + k), d = after - before;
+    if (!apart(before, after) || std::fabs(z(p) - z(p - 1)) < 0.5 * std::fabs(d)) continue;
+    if (cut.size() > 1 && p - cut.back() < k && d * last > 0) {  // one step per change: the larger frame-to-frame one
+      if (std::fabs(z(p) - z(p - 1)) > std::fabs(z(cut.back()) - z(cut.back() - 1))) cut.back() = p;
+      continue;
+    }
+    cut.push_back(p);
+    last = d;
+  }
+  cut.push_back(m);
+  // An island: a run whose level is apart from the runs either side of it, which are not apart
+  // from each other, and no longer than either of them (the subject is the one seen longer).
+  for (size_t r = 1; r + 2 < cut.size(); ++r) {
+    const size_t a = cut[r], b = cut[r + 1];
+    const double mid = level(a, b), prev = level(cut[r - 1], a), next = level(b, cut[r + 2]);
+    if (!apart(mid, prev) || !apart(mid, next) || apart(prev, next)) continue;
+    if (b - a > a - cut[r - 1] || b - a > cut[r + 2] - b) continue;
+    for (size_t q = a; q < b; ++q) flags[u[q]] |= kImplausibleDepth;
+  }
+}
+
 }  // namespace
 
 const char* flag_name(int bit) { return bit >= 0 && bit < kFrameFlagCount ? kNames[bit] : "unknown"; }
@@ -126,11 +175,11 @@ std::vector<uint32_t> judge_frames(const std::vector<FrameFit>& fits, const std:
     for (size_t j = i >= 2 ? i - 2 : 0; j <= std::min(n - 1, i + 2); ++j)
       if (usable[j]) zs.push_back(fits[j].pelvis[2]);
     if (zs.size() < 3) continue;
-    std::sort(zs.begin(), zs.end());
-    const double med = zs.size() % 2 ? zs[zs.size() / 2] : 0.5 * (zs[zs.size() / 2 - 1] + zs[zs.size() / 2]);
+    const double med = median_of(zs);
     const double z = fits[i].pelvis[2];
     if (std::fabs(z - med) > std::max(opt.jump_m, opt.jump_share * z)) flags[i] |= kImplausibleDepth;
   }
+  flag_depth_islands(fits, usable, opt, flags);
   flag_facing_flips(fits, usable, opt, flags);
   return flags;
 }

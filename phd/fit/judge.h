@@ -17,7 +17,19 @@
 //                      whole body that small: the keypoints are not pixels, and the depth
 //                      that fits them, f H / e, is hundreds of metres),
 //                      or it jumps against the neighbouring frames: |z - median of the
-//                      fitted z within +-2 frames, itself included| > max(jump_m, jump_share x z)
+//                      fitted z within +-2 frames, itself included| > max(jump_m, jump_share x z),
+//                      or it lies in a run of frames whose depth level stepped away and back:
+//                      the median z of the level_window (5) fitted frames from frame p against
+//                      that of the 5 before differs by more than max(jump_m, jump_share x the
+//                      smaller), at least half of it between frames p - 1 and p (a step: no
+//                      walking person changes depth so); a run between two steps whose level
+//                      is so apart from the runs either side, which are not apart from each
+//                      other, and no longer than either, is flagged. It is another person of
+//                      another size followed in the subject's place (fitted with the subject's
+//                      shape, at the depth that size implies: on the Pose2Sim recording with a
+//                      stand-in 0.85x the subject's size in frames 40-59, 0.5-0.7 m too far and
+//                      no other flag), or a block of failed fits. A run of 3 or more frames;
+//                      shorter ones the +-2 rule sees.
 //   outside_view       the pelvis projects outside the image by more than a tenth of its size,
 //                      or lies behind the camera
 //   interpolated       filled in from neighbouring frames, not fitted (set by the sequence stage)
@@ -81,6 +93,7 @@ struct JudgeOptions {
   double reprojection_min_px = 15, reprojection_share = 0.06;
   double depth_low = 0.25, depth_high = 1.3, min_depth_m = 0.3, min_extent_px = 8;
   double jump_m = 0.3, jump_share = 0.1;
+  int level_window = 5;  // frames either side of a depth step
   double facing_flip_deg = 90;
   int facing_window = 5;
 };

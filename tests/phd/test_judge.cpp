@@ -132,6 +132,42 @@ TEST_CASE("every frame is judged: one row per flag", "[fit][judge]") {
   for (uint32_t f : facing([](int i) { return 25 * M_PI / 180 * i; })) CHECK(f == 0);
   const std::vector<uint32_t> mirrored = facing([](int i) { return i >= 7 && i < 12 ? M_PI : 0.0; });
   for (int i = 0; i < 20; ++i) CHECK(mirrored[size_t(i)] == (i >= 7 && i < 12 ? kFacingFlip : 0u));
+  // Depth levels over 40 frames (each frame's keypoints at its own depth, so that the size
+  // rule agrees with every one): a run that steps 20 % away and back (another person, 0.85x
+  // the subject's size, followed in its place) is flagged, each of its frames and nothing
+  // else; a person walking from 3 to 5 m, a step with no way back, a run that does not come
+  // back to the level before it, and a run longer than the frames around it are not.
+  const auto levels = [&](const std::function<double(int)>& depth) {
+    std::vector<Frame> at;
+    std::vector<FrameFit> zs;
+    std::vector<FrameEvidence> e40(40);
+    for (int i = 0; i < 40; ++i) at.emplace_back(depth(i) + 0.01 * ((i * 7) % 3));
+    for (int i = 0; i < 40; ++i) zs.push_back(at[size_t(i)].fit), e40[size_t(i)].coco = at[size_t(i)].coco;
+    return judge_frames(zs, e40, K, 1.7);
+  };
+  struct Levels {
+    const char* name;
+    std::function<double(int)> depth;
+    int flag_from, flag_to;  // frames [from, to) flagged, the others not
+  };
+  const Levels level_rows[] = {
+      {"a stand-in in frames 15-24", [](int i) { return i >= 15 && i < 25 ? 4.0 / 0.85 : 4.0; }, 15, 25},
+      {"a stand-in nearer, 3 frames", [](int i) { return i >= 20 && i < 23 ? 3.2 : 4.0; }, 20, 23},
+      {"walking from 3 to 5 m", [](int i) { return 3.0 + 0.05 * i; }, 0, 0},
+      {"one step, no way back", [](int i) { return i >= 20 ? 4.8 : 4.0; }, 0, 0},
+      {"away and on further, not back", [](int i) { return i < 15   ? 4.0
+                                                           : i < 25 ? 4.8
+                                                                    : 5.8; }, 0, 0},
+      {"a run longer than those around it", [](int i) { return i >= 8 && i < 32 ? 4.8 : 4.0; }, 0, 0},
+  };
+  for (const Levels& r : level_rows) {
+    INFO(r.name);
+    const std::vector<uint32_t> f = levels(r.depth);
+    for (int i = 0; i < 40; ++i) {
+      INFO("frame " << i);
+      CHECK(f[size_t(i)] == (i >= r.flag_from && i < r.flag_to ? kImplausibleDepth : 0u));
+    }
+  }
   CHECK(flag_names(kSkipped | kOutsideView) == std::vector<std::string>{"skipped", "outside_view"});
   CHECK(flag_names(kFacingFlip) == std::vector<std::string>{"facing_flip"});
   CHECK(flag_names(kPartialBody) == std::vector<std::string>{"partial_body"});
