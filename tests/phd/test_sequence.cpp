@@ -353,6 +353,33 @@ TEST_CASE("a per-frame fit the judge rejects is filled from its neighbours, not 
   CHECK(worst_kept > 0.3);
 }
 
+// Another person of 0.8x the subject's size followed in frames 8-13 (its fits with the
+// subject's shape a quarter farther, their keypoints met as well as ever): the judge sees the
+// depth level step away and back, and the stage fills those frames from the subject's.
+TEST_CASE("a run of fits at another depth level (a stand-in) is filled from the subject's frames", "[sequence][judge]") {
+  const std::vector<double> beta(10, 0.0);
+  const std::vector<FrameInput> in = inputs(smooth_sequence(beta));
+  SequenceOptions so;
+  so.iterations = 40;
+  const SequenceFitter sf(model(), nullptr, beta, per_frame_options(), so);
+  std::vector<FrameFit> per_frame = fit_one_thread(sf, in);
+  std::vector<FrameFit> islanded = per_frame;
+  for (int f = 8; f < 14; ++f) {
+    const double dz = 0.25 * islanded[size_t(f)].pelvis[2];
+    islanded[size_t(f)].pelvis[2] += dz;
+    islanded[size_t(f)].transl[2] += dz;
+  }
+  nn::ThreadLimit one(1);
+  const SequenceFit r = sf.refine(in, islanded);
+  for (int f = 0; f < kFrames; ++f) {
+    INFO("frame " << f);
+    CHECK(r.interpolated[size_t(f)] == (f >= 8 && f < 14 ? 1 : 0));
+    CHECK((r.rejected[size_t(f)] & kImplausibleDepth) == (f >= 8 && f < 14 ? kImplausibleDepth : 0u));
+    // Filled between the subject's frames 7 and 14: within 0.2 m of the clean fit's depth (1 m off as followed).
+    if (f >= 8 && f < 14) CHECK(std::abs(r.frames[size_t(f)].pelvis[2] - per_frame[size_t(f)].pelvis[2]) < 0.2);
+  }
+}
+
 TEST_CASE("the sequence options are checked in one place, naming the setting", "[sequence]") {
   auto message = [](SequenceOptions so) -> std::string {
     try {
