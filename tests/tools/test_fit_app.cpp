@@ -372,7 +372,7 @@ TEST_CASE("phd_fit reads a --shape file as SMPL tools write it: {\"betas\": [...
   }
 }
 
-TEST_CASE("phd_fit refuses a --bvh or --gltf that is no file to write before any work", "[app]") {
+TEST_CASE("phd_fit refuses a --bvh, --gltf or --npz that is no file to write before any work", "[app]") {
   // A pipe, a device, a folder: each was refused only after the whole fit, by the write.
   nn::make_dirs(kRoot + "/target_folder.glb");
   const std::string fifo = kRoot + "/target.fifo";
@@ -383,7 +383,9 @@ TEST_CASE("phd_fit refuses a --bvh or --gltf that is no file to write before any
       {"--bvh", fifo, "not a regular file (a device, pipe or socket)"},
       {"--gltf", fifo, "not a regular file (a device, pipe or socket)"},
       {"--bvh", "/dev/null", "not a regular file (a device, pipe or socket)"},
-      {"--gltf", kRoot + "/target_folder.glb", "is a folder, not a file to write"}};
+      {"--gltf", kRoot + "/target_folder.glb", "is a folder, not a file to write"},
+      {"--npz", fifo, "not a regular file (a device, pipe or socket)"},
+      {"--npz", kRoot + "/target_folder.glb", "is a folder, not a file to write"}};
   for (const auto& [option, path, says] : rows) {
     INFO(option << " " << path);
     std::vector<std::string> a = base_args("target", good);
