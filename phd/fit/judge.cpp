@@ -82,13 +82,14 @@ void flag_depth_islands(const std::vector<FrameFit>& fits, const std::vector<boo
   };
   auto apart = [&](double a, double b) { return std::fabs(a - b) > std::max(opt.jump_m, opt.jump_share * std::min(a, b)); };
   // A step at p: the level of the k frames from p against the k before differs by more than
-  // the jump rule's margin, and at least half of that between frames p - 1 and p (a person
-  // walking toward the camera changes the level too, but gradually).
+  // the jump rule's margin, and at least half of that between frames p - 1 and p, which are
+  // at most one skipped frame apart (a person walking toward the camera changes the level
+  // too, but gradually; one out of view for a while may come back anywhere).
   std::vector<size_t> cut = {0};
   double last = 0;  // the last step's change
   for (size_t p = k; p + k <= m; ++p) {
     const double before = level(p - k, p), after = level(p, p + k), d = after - before;
-    if (!apart(before, after) || std::fabs(z(p) - z(p - 1)) < 0.5 * std::fabs(d)) continue;
+    if (u[p] - u[p - 1] > 2 || !apart(before, after) || std::fabs(z(p) - z(p - 1)) < 0.5 * std::fabs(d)) continue;
     if (cut.size() > 1 && p - cut.back() < k && d * last > 0) {  // one step per change: the larger frame-to-frame one
       if (std::fabs(z(p) - z(p - 1)) > std::fabs(z(cut.back()) - z(cut.back() - 1))) cut.back() = p;
       continue;

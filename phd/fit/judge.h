@@ -21,8 +21,9 @@
 //                      or it lies in a run of frames whose depth level stepped away and back:
 //                      the median z of the level_window (5) fitted frames from frame p against
 //                      that of the 5 before differs by more than max(jump_m, jump_share x the
-//                      smaller), at least half of it between frames p - 1 and p (a step: no
-//                      walking person changes depth so); a run between two steps whose level
+//                      smaller), at least half of it between frames p - 1 and p, at most one
+//                      skipped frame apart (a step: no walking person changes depth so; one
+//                      out of view for a while may come back anywhere); a run between two steps whose level
 //                      is so apart from the runs either side, which are not apart from each
 //                      other, and no longer than either, is flagged. It is another person of
 //                      another size followed in the subject's place (fitted with the subject's

@@ -141,8 +141,11 @@ TEST_CASE("every frame is judged: one row per flag", "[fit][judge]") {
     std::vector<Frame> at;
     std::vector<FrameFit> zs;
     std::vector<FrameEvidence> e40(40);
-    for (int i = 0; i < 40; ++i) at.emplace_back(depth(i) + 0.01 * ((i * 7) % 3));
-    for (int i = 0; i < 40; ++i) zs.push_back(at[size_t(i)].fit), e40[size_t(i)].coco = at[size_t(i)].coco;
+    for (int i = 0; i < 40; ++i) at.emplace_back(std::isnan(depth(i)) ? 4.0 : depth(i) + 0.01 * ((i * 7) % 3));
+    for (int i = 0; i < 40; ++i) {
+      at[size_t(i)].fit.ok = !std::isnan(depth(i));  // NaN: a frame without the subject
+      zs.push_back(at[size_t(i)].fit), e40[size_t(i)].coco = at[size_t(i)].coco;
+    }
     return judge_frames(zs, e40, K, 1.7);
   };
   struct Levels {
@@ -159,13 +162,20 @@ TEST_CASE("every frame is judged: one row per flag", "[fit][judge]") {
                                                            : i < 25 ? 4.8
                                                                     : 5.8; }, 0, 0},
       {"a run longer than those around it", [](int i) { return i >= 8 && i < 32 ? 4.8 : 4.0; }, 0, 0},
+      {"a stand-in across one skipped frame", [](int i) { return i == 15            ? NAN
+                                                                 : i > 15 && i < 25 ? 4.8
+                                                                                    : 4.0; }, 16, 25},
+      {"out of view twice, back 0.8 m farther in between",
+       [](int i) { return (i >= 12 && i < 16) || (i >= 24 && i < 28) ? NAN
+                          : i >= 16 && i < 24                        ? 4.8
+                                                                     : 4.0; }, 0, 0},
   };
   for (const Levels& r : level_rows) {
     INFO(r.name);
     const std::vector<uint32_t> f = levels(r.depth);
     for (int i = 0; i < 40; ++i) {
       INFO("frame " << i);
-      CHECK(f[size_t(i)] == (i >= r.flag_from && i < r.flag_to ? kImplausibleDepth : 0u));
+      CHECK((f[size_t(i)] & ~kSkipped) == (i >= r.flag_from && i < r.flag_to ? kImplausibleDepth : 0u));
     }
   }
   CHECK(flag_names(kSkipped | kOutsideView) == std::vector<std::string>{"skipped", "outside_view"});
