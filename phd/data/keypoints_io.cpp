@@ -151,15 +151,22 @@ double seen_score(double c) { return std::max(c, 0.0); }
 // MediaPipe's 33 landmarks written as x, y, z (its visibility left out): z is a depth about
 // the hips, negative for about half the points, where a confidence is never negative (a
 // missing point's -1 aside). Read as confidences, they would silently hide half the body.
-// thirds: the 33 third numbers as written (NaN for a missing point).
-void refuse_xyz_landmarks(const std::string& path, const std::vector<double>& thirds, const std::string& what) {
+// thirds: the third numbers as written (NaN for a missing point), of 33-point people;
+// refused, naming `what` and saying how to write them instead (`instead`), when more than a
+// quarter of the finite ones are negative.
+void refuse_xyz_landmarks(const std::string& path, const std::vector<double>& thirds, const std::string& what, const char* instead) {
   size_t negative = 0, finite = 0;
   for (double c : thirds)
     if (std::isfinite(c)) ++finite, negative += c < 0 && c != -1;
-  if (thirds.size() == 33 && 4 * negative > finite)
-    bad(path, what + ": 33 points whose third number is negative for " + std::to_string(negative) + " of " + std::to_string(finite) +
-                  ": MediaPipe's x, y, z rather than x, y, confidence? Write x, y, visibility (or the landmarks as "
-                  "{\"x\", \"y\", \"z\", \"visibility\"} objects)");
+  if (4 * negative > finite)
+    bad(path, what + "33 points whose third number is negative for " + std::to_string(negative) + " of " + std::to_string(finite) +
+                  ": MediaPipe's x, y, z rather than x, y, confidence? " + instead);
+}
+// One person's 33 points in JSON.
+void refuse_xyz_landmarks(const std::string& path, const std::vector<double>& thirds, const std::string& what) {
+  if (thirds.size() == 33)
+    refuse_xyz_landmarks(path, thirds, what + ": ",
+                         "Write x, y, visibility (or the landmarks as {\"x\", \"y\", \"z\", \"visibility\"} objects)");
 }
 
 // Flat [x, y, c] * n (a negative confidence is 0; confidences_to_shares scales the rest).
@@ -845,17 +852,11 @@ std::vector<RawImage> array_images(const std::string& path) {
                       ": it is read as a visibility flag (0, 1 or 2); store confidences as floats");
       v[i] = v[i] > 0 ? 1.f : 0.f;
     }
-  // MediaPipe's landmarks saved as x, y, z (its visibility left out): z is a depth about the
-  // hips, negative for half the points, where a confidence is never negative (a missing
-  // point's -1 aside). Read as confidences, they would silently hide half the body.
+  // MediaPipe's landmarks saved as x, y, z (its visibility left out), over the whole array.
   if (K == 33 && C == 3 && !integer) {
-    size_t negative = 0, finite = 0;
-    for (size_t i = 2; i < v.size(); i += 3)
-      if (std::isfinite(v[i])) ++finite, negative += v[i] < 0 && v[i] != -1.f;
-    if (4 * negative > finite)
-      bad(path, "33 points whose third number is negative for " + std::to_string(negative) + " of " + std::to_string(finite) +
-                    ": MediaPipe's x, y, z rather than x, y, confidence? Save x, y, z, visibility ([frames, 33, 4]) or x, y, "
-                    "visibility");
+    std::vector<double> thirds;
+    for (size_t i = 2; i < v.size(); i += 3) thirds.push_back(v[i]);
+    refuse_xyz_landmarks(path, thirds, "", "Save x, y, z, visibility ([frames, 33, 4]) or x, y, visibility");
   }
   const std::vector<float> cv = has_conf ? conf.to_f32() : std::vector<float>();
   std::vector<RawImage> out(static_cast<size_t>(T));
