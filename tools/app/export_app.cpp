@@ -89,6 +89,28 @@ smpl::Camera read_camera(const std::string& path, const json::Value& js) {
 
 }  // namespace
 
+std::vector<std::pair<std::string, std::string>> AnimationPaths::options() const {
+  return {{"--bvh", bvh}, {"--gltf", gltf}, {"--npz", npz}};
+}
+
+void refuse_one_file(const AnimationPaths& paths) {
+  const std::vector<std::pair<std::string, std::string>> o = paths.options();
+  for (size_t a = 0; a < o.size(); ++a)
+    for (size_t b = a + 1; b < o.size(); ++b)
+      if (!o[a].second.empty() && normal_path(o[a].second) == normal_path(o[b].second))
+        throw UsageError(o[a].first + " and " + o[b].first + " name one file (" + o[b].second + "): give each its own");
+}
+
+std::vector<std::pair<std::string, std::string>> animation_files(const smpl::BodyModel& model, const anim::Motion& motion,
+                                                                 const anim::ExportOptions& options, const smpl::Camera* camera,
+                                                                 const AnimationPaths& paths) {
+  std::vector<std::pair<std::string, std::string>> files;
+  if (!paths.bvh.empty()) files.emplace_back(paths.bvh, anim::bvh_text(model, motion, options, paths.bvh));
+  if (!paths.gltf.empty()) files.emplace_back(paths.gltf, anim::glb_bytes(model, motion, options, camera, paths.gltf));
+  if (!paths.npz.empty()) files.emplace_back(paths.npz, anim::smpl_npz_bytes(model, motion, options, paths.npz));
+  return files;
+}
+
 int export_command(int argc, char** argv) {
   Cli cli("phd_body export RESULTS.json",
           "Write a phd_fit run's motion (its results.json) as BVH, binary glTF and / or SMPL parameters (.npz).");
@@ -100,21 +122,16 @@ int export_command(int argc, char** argv) {
   cli.flag("camera-frame", "root motion in the camera frame (x right, y down, z forward) instead of the Y-up world");
   if (cli.parse_or_help(argc, argv, 2)) return 0;
   if (cli.positional().size() != 1) throw UsageError("give one results.json");
-  const char* const outputs[] = {"bvh", "gltf", "npz"};
-  if (cli.str("bvh").empty() && cli.str("gltf").empty() && cli.str("npz").empty())
-    throw UsageError("give --bvh FILE, --gltf FILE and / or --npz FILE");
+  const AnimationPaths paths{cli.str("bvh"), cli.str("gltf"), cli.str("npz")};
+  if (paths.bvh.empty() && paths.gltf.empty() && paths.npz.empty()) throw UsageError("give --bvh FILE, --gltf FILE and / or --npz FILE");
   // A frame at most 60 s long: the longest frame time a BVH reader here (and most others) takes.
   const double fps = cli.num("fps", 1.0 / 60, 1000);
   const std::string path = cli.positional()[0];
   // No output over the other or over the input (--bvh RESULTS.json replaced the results).
-  for (const char* o : outputs)
-    if (!cli.str(o).empty() && normal_path(cli.str(o)) == normal_path(path))
-      throw UsageError(std::string("--") + o + " " + cli.str(o) + ": that is the results.json read (give the animation another name)");
-  for (int a = 0; a < 3; ++a)
-    for (int b = a + 1; b < 3; ++b)
-      if (!cli.str(outputs[a]).empty() && normal_path(cli.str(outputs[a])) == normal_path(cli.str(outputs[b])))
-        throw UsageError(std::string("--") + outputs[a] + " and --" + outputs[b] + " name one file (" + cli.str(outputs[b]) +
-                         "): give each its own");
+  for (const auto& [option, file] : paths.options())
+    if (!file.empty() && normal_path(file) == normal_path(path))
+      throw UsageError(option + " " + file + ": that is the results.json read (give the animation another name)");
+  refuse_one_file(paths);
   json::Value js;
   anim::Motion m;
   smpl::Camera K;
@@ -133,12 +150,8 @@ int export_command(int argc, char** argv) {
                       std::to_string(model.B) + " of the body model " + model_path);
   anim::ExportOptions o;
   if (cli.on("camera-frame")) o.frame = anim::RootFrame::Camera;
-  // All made (and checked) before any is written: one the exporters refuse leaves none.
-  std::vector<std::pair<std::string, std::string>> files;  // all or none (an unwritable --gltf left a new --bvh)
-  if (!cli.str("bvh").empty()) files.emplace_back(cli.str("bvh"), anim::bvh_text(model, m, o, cli.str("bvh")));
-  if (!cli.str("gltf").empty()) files.emplace_back(cli.str("gltf"), anim::glb_bytes(model, m, o, &K, cli.str("gltf")));
-  if (!cli.str("npz").empty()) files.emplace_back(cli.str("npz"), anim::smpl_npz_bytes(model, m, o, cli.str("npz")));
-  nn::write_files_atomic(files);
+  const std::vector<std::pair<std::string, std::string>> files = animation_files(model, m, o, &K, paths);
+  nn::write_files_atomic(files);  // all or none (an unwritable --gltf left a new --bvh)
   std::string written;
   for (const auto& f : files) written += " -> " + f.first;
   std::printf("phd_body export: %d frames of %s%s\n", m.frames(), path.c_str(), written.c_str());

@@ -24,11 +24,10 @@
 #include "phd/fit/judge.h"
 #include "phd/fit/sequence.h"
 #include "smpl/body_layer.h"
-#include "smpl/export/bvh.h"
-#include "smpl/export/gltf.h"
-#include "smpl/export/smpl_npz.h"
+#include "smpl/export/motion.h"
 #include "smpl/render/render.h"
 #include "tools/app/cli.h"
+#include "tools/app/export_app.h"
 #include "tools/app/jobs_app.h"
 
 namespace app {
@@ -1094,16 +1093,11 @@ void write_animation(const FitJob& job, const nn::StagedFolder& staged, const Fi
     m.pelvis.push_back(pelvis);
     m.valid.push_back(f.ok);
   }
-  // All made (and checked) before any is written: a motion one exporter refuses leaves no
-  // file. Their folders are made, as the --out folder is.
-  const std::string bvh = job.bvh.empty() ? "" : anim::bvh_text(in.model, m, {}, job.bvh);
-  const std::string glb = job.gltf.empty() ? "" : anim::glb_bytes(in.model, m, {}, &job.K, job.gltf);
-  const std::string npz = job.npz.empty() ? "" : anim::smpl_npz_bytes(in.model, m, {}, job.npz);
-  for (const auto& [path, bytes] : {std::make_pair(job.bvh, &bvh), std::make_pair(job.gltf, &glb), std::make_pair(job.npz, &npz)}) {
-    if (path.empty()) continue;
+  // All made (and checked) before any is written. Their folders are made, as the --out folder is.
+  for (const auto& [path, bytes] : animation_files(in.model, m, {}, &job.K, {job.bvh, job.gltf, job.npz})) {
     const std::string to = staged_file(staged, path);
     nn::make_parent_dirs(to);
-    nn::write_file_atomic(to, *bytes);
+    nn::write_file_atomic(to, bytes);
   }
 }
 
@@ -1168,10 +1162,10 @@ void refuse_overwrites(const FitJob& job) {
       {"--keypoints", job.keypoints}, {"--camera", job.camera_file},    {"--calibration", job.calibration},
       {"--shape", job.shape},         {"--frames", job.images},         {"--init", job.init},
       {"--truth", job.truth},         {"--body-model", job.body_model}, {"--weights", job.weights}};
-  const std::pair<const char*, std::string> animations[] = {{"--bvh", job.bvh}, {"--gltf", job.gltf}, {"--npz", job.npz}};
-  for (const auto& [option, path] : animations) {
+  const AnimationPaths paths{job.bvh, job.gltf, job.npz};
+  for (const auto& [option, path] : paths.options()) {
     if (path.empty()) continue;
-    const std::string p = normal_path(path), what = std::string(option) + " " + path + ": ";
+    const std::string p = normal_path(path), what = option + " " + path + ": ";
     if (p == out) throw UsageError(what + "that is the --out folder (give the animation a file name)");
     for (const char* f : kOutFiles)
       if (p == out + "/" + f) throw UsageError(what + "phd_fit writes its " + f + " there (give the animation another name)");
@@ -1180,15 +1174,11 @@ void refuse_overwrites(const FitJob& job) {
     for (const auto& [input, file] : inputs)
       if (!file.empty() && file != "auto" && p == normal_path(file)) throw UsageError(what + "that is the " + input + " input");
   }
-  for (size_t a = 0; a < 3; ++a)
-    for (size_t b = a + 1; b < 3; ++b)
-      if (!animations[a].second.empty() && normal_path(animations[a].second) == normal_path(animations[b].second))
-        throw UsageError(std::string(animations[a].first) + " and " + animations[b].first + " name one file (" + animations[b].second +
-                         "): give each its own");
+  refuse_one_file(paths);
   // A target the write would refuse (a folder, a device, a pipe) is refused now, not after
   // the fit (--bvh to a pipe failed only then). One inside --out is written to the staged
   // folder, which replaces the old one whole.
-  for (const auto& [option, path] : animations)
+  for (const auto& [option, path] : paths.options())
     if (!path.empty() && !path_within(normal_path(path), out)) nn::check_write_target(path);
 }
 
