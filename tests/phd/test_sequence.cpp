@@ -127,6 +127,23 @@ struct Refinable {
   }
 };
 
+// The smooth sequence, a sequence stage of `iterations` (otherwise the default options) and
+// its per-frame fits on one thread: the start of the tests that spoil some per-frame fits.
+struct Staged {
+  const std::vector<double> beta = std::vector<double>(10, 0.0);
+  const std::vector<FrameInput> in = inputs(smooth_sequence(beta));
+  SequenceOptions so;
+  const SequenceFitter sf;
+  std::vector<FrameFit> per_frame;
+  explicit Staged(int iterations)
+      : so(with_iterations(iterations)), sf(model(), nullptr, beta, per_frame_options(), so), per_frame(fit_one_thread(sf, in)) {}
+  static SequenceOptions with_iterations(int iterations) {
+    SequenceOptions o;
+    o.iterations = iterations;
+    return o;
+  }
+};
+
 double mean_mpjpe(const std::vector<float>& a, const std::vector<float>& b) {
   double e = 0;
   for (int f = 0; f < kFrames; ++f) e += eval::mpjpe(&a[size_t(f) * 72], &b[size_t(f) * 72], 24) / kFrames;
@@ -229,18 +246,13 @@ TEST_CASE("a skipped frame is interpolated and marked; the stage is bit-identica
 }
 
 TEST_CASE("a per-frame fit that is not finite is filled like a skipped frame, the others stay finite", "[sequence]") {
-  const std::vector<double> beta(10, 0.0);
-  const std::vector<FrameInput> in = inputs(smooth_sequence(beta));
-  SequenceOptions so;
-  so.iterations = 5;
-  const SequenceFitter sf(model(), nullptr, beta, per_frame_options(), so);
-  std::vector<FrameFit> per_frame = fit_one_thread(sf, in);
+  Staged t(5);
   // A keypoint at 3e38 px (finite in the file) overflows its frame's fit: ok, but NaN.
-  per_frame[9].pose[5] = std::nan("");
-  per_frame[9].pelvis[2] = std::nan("");
-  REQUIRE(per_frame[9].ok);
+  t.per_frame[9].pose[5] = std::nan("");
+  t.per_frame[9].pelvis[2] = std::nan("");
+  REQUIRE(t.per_frame[9].ok);
   nn::ThreadLimit one(1);
-  const SequenceFit r = sf.refine(in, per_frame);
+  const SequenceFit r = t.sf.refine(t.in, t.per_frame);
   for (int f = 0; f < kFrames; ++f) {
     INFO("frame " << f);
     CHECK(r.frames[size_t(f)].ok);
@@ -317,30 +329,25 @@ TEST_CASE("a gap in the frame numbers starts a new segment, also when the frame 
 }
 
 TEST_CASE("a per-frame fit the judge rejects is filled from its neighbours, not followed by them", "[sequence][judge]") {
-  const std::vector<double> beta(10, 0.0);
-  const std::vector<FrameInput> in = inputs(smooth_sequence(beta));
-  SequenceOptions so;
-  so.iterations = 40;
-  const SequenceFitter sf(model(), nullptr, beta, per_frame_options(), so);
-  std::vector<FrameFit> per_frame = fit_one_thread(sf, in);
+  Staged t(40);
   // Frame 12's fit as a scrambled frame's: 3 m too far, its keypoints not met.
-  per_frame[12].pelvis[2] += 3;
-  per_frame[12].transl[2] += 3;
-  per_frame[12].reprojection_px = per_frame[12].reprojection_trimmed_px = 300;
+  t.per_frame[12].pelvis[2] += 3;
+  t.per_frame[12].transl[2] += 3;
+  t.per_frame[12].reprojection_px = t.per_frame[12].reprojection_trimmed_px = 300;
   nn::ThreadLimit one(1);
-  const SequenceFit r = sf.refine(in, per_frame);
-  so.reject_flagged = false;
-  const SequenceFit kept = SequenceFitter(model(), nullptr, beta, per_frame_options(), so).refine(in, per_frame);
+  const SequenceFit r = t.sf.refine(t.in, t.per_frame);
+  t.so.reject_flagged = false;
+  const SequenceFit kept = SequenceFitter(model(), nullptr, t.beta, per_frame_options(), t.so).refine(t.in, t.per_frame);
   CHECK(r.interpolated[12] == 1);
   CHECK((r.rejected[12] & kHighReprojection) != 0);
   CHECK(kept.rejected[12] == 0);
   CHECK(kept.interpolated[12] == 0);
   // Rejected, frame 12 is what a skipped frame is: the stage's result to the bit that of the
   // same fits with frame 12 not fitted at all. Kept, it pulls its neighbours along in depth.
-  std::vector<FrameFit> skipped = per_frame;
+  std::vector<FrameFit> skipped = t.per_frame;
   skipped[12].ok = false;
-  so.reject_flagged = true;
-  const SequenceFit s = SequenceFitter(model(), nullptr, beta, per_frame_options(), so).refine(in, skipped);
+  t.so.reject_flagged = true;
+  const SequenceFit s = SequenceFitter(model(), nullptr, t.beta, per_frame_options(), t.so).refine(t.in, skipped);
   double worst_kept = 0;
   for (int f = 0; f < kFrames; ++f) {
     INFO("frame " << f);
@@ -357,26 +364,21 @@ TEST_CASE("a per-frame fit the judge rejects is filled from its neighbours, not 
 // subject's shape a quarter farther, their keypoints met as well as ever): the judge sees the
 // depth level step away and back, and the stage fills those frames from the subject's.
 TEST_CASE("a run of fits at another depth level (a stand-in) is filled from the subject's frames", "[sequence][judge]") {
-  const std::vector<double> beta(10, 0.0);
-  const std::vector<FrameInput> in = inputs(smooth_sequence(beta));
-  SequenceOptions so;
-  so.iterations = 40;
-  const SequenceFitter sf(model(), nullptr, beta, per_frame_options(), so);
-  std::vector<FrameFit> per_frame = fit_one_thread(sf, in);
-  std::vector<FrameFit> islanded = per_frame;
+  Staged t(40);
+  std::vector<FrameFit> islanded = t.per_frame;
   for (int f = 8; f < 14; ++f) {
     const double dz = 0.25 * islanded[size_t(f)].pelvis[2];
     islanded[size_t(f)].pelvis[2] += dz;
     islanded[size_t(f)].transl[2] += dz;
   }
   nn::ThreadLimit one(1);
-  const SequenceFit r = sf.refine(in, islanded);
+  const SequenceFit r = t.sf.refine(t.in, islanded);
   for (int f = 0; f < kFrames; ++f) {
     INFO("frame " << f);
     CHECK(r.interpolated[size_t(f)] == (f >= 8 && f < 14 ? 1 : 0));
     CHECK((r.rejected[size_t(f)] & kImplausibleDepth) == (f >= 8 && f < 14 ? kImplausibleDepth : 0u));
     // Filled between the subject's frames 7 and 14: within 0.2 m of the clean fit's depth (1 m off as followed).
-    if (f >= 8 && f < 14) CHECK(std::abs(r.frames[size_t(f)].pelvis[2] - per_frame[size_t(f)].pelvis[2]) < 0.2);
+    if (f >= 8 && f < 14) CHECK(std::abs(r.frames[size_t(f)].pelvis[2] - t.per_frame[size_t(f)].pelvis[2]) < 0.2);
   }
 }
 
