@@ -195,6 +195,12 @@ void finish_frame(FrameFit& r, const float* delta, const smpl::Mat3& R_ref, cons
                   const float* uv, const float* obs, const float* conf, const std::vector<double>& init,
                   int keypoints = smpl::kCocoKeypoints);
 
+// A fit made in a camera whose coordinates are R X of another's X (e.g. the video's camera
+// turned upright, phd/data/upright.h), expressed in that other camera: the root rotation, the
+// start's root rotation and the pelvis turned by R^T, the translation re-derived from the
+// pelvis (J0: the shape's rest pelvis). The joint rotations and the errors do not change.
+void rotate_fit(FrameFit& f, const smpl::Mat3& R, const double* J0);
+
 struct FitTiming {
   double total = 0, network = 0, point_fitter = 0;  // seconds
   // The optimisation's own parts (seconds): the body model's forward (shape, pose, skin,

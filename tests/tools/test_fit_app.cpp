@@ -933,3 +933,65 @@ TEST_CASE("phd_fit skips a frame whose keypoints all lie on one line, saying why
     if (i == 2) CHECK_THAT(f.at("skipped").as_string(), Catch::Contains("all lie on one line"));
   }
 }
+
+TEST_CASE("phd_fit fits a video turned by a quarter turn as the upright one, in the turned camera", "[app]") {
+  // Demo frames 0-9 and the calibration frame turned clockwise (a phone video decoded
+  // without its rotation flag), with the camera turned likewise.
+  const json::Value cam = json::Value::parse(nn::read_file(kDemo + "/camera.json"));
+  const double W = cam.at("width").as_number(), H = cam.at("height").as_number();
+  const auto turn = [&](std::vector<double>& k) {
+    for (size_t j = 0; j < k.size(); j += 3) {
+      const double x = k[j], y = k[j + 1];
+      k[j] = (H - 1) - y, k[j + 1] = x;
+    }
+  };
+  const std::string d = spoiled_demo_frames("turned", 10, [&](int, std::vector<double>& k) { turn(k); });
+  const std::string up = spoiled_demo_frames("upright", 10, [](int, std::vector<double>&) {});
+  json::Value tc = json::Value::object();
+  tc.set("width", H);
+  tc.set("height", W);
+  tc.set("fx", cam.at("fy").as_number());
+  tc.set("fy", cam.at("fx").as_number());
+  tc.set("cx", (H - 1) - cam.at("cy").as_number());
+  tc.set("cy", cam.at("cx").as_number());
+  nn::write_file_atomic(kRoot + "/turned_camera.json", tc.dump());
+  const json::Value cal = json::Value::parse(nn::read_file(kDemo + "/calibration.json"));
+  std::vector<double> ck;
+  for (const json::Value& x : cal[0].at("keypoints").elements()) ck.push_back(x.as_number());
+  turn(ck);
+  json::Value person = json::Value::object(), file = json::Value::array();
+  person.set("keypoints", json::Value::array(ck.begin(), ck.end()));
+  file.push_back(person);
+  nn::write_file_atomic(kRoot + "/turned_calibration.json", file.dump());
+
+  std::vector<std::string> a = base_args("turned", d), b = base_args("upright", up);
+  set_arg(a, "--camera", kRoot + "/turned_camera.json");
+  set_arg(a, "--calibration", kRoot + "/turned_calibration.json");
+  const app::FitResult ra = app::fit_app(a, true), rb = app::fit_app(b, true);
+  REQUIRE(ra.code == 0);
+  REQUIRE(rb.code == 0);
+  const json::Value ta = json::Value::parse(nn::read_file(kRoot + "/turned_out/results.json"));
+  const json::Value tb = json::Value::parse(nn::read_file(kRoot + "/upright_out/results.json"));
+  CHECK(ta.at("keypoints").at("quarter_turns").as_number() == 3);  // three more turns stand it up
+  CHECK(tb.at("keypoints").at("quarter_turns").as_number() == 0);
+  for (size_t c = 0; c < 10; ++c)  // the same shape, up to float rounding through SHAPify
+    CHECK(ta.at("subject").at("beta")[c].as_number() == Approx(tb.at("subject").at("beta")[c].as_number()).margin(0.02));
+  for (size_t i = 0; i < 10; ++i) {
+    INFO("frame " << i);
+    const json::Value& fa = ta.at("frames")[i];
+    const json::Value& fb = tb.at("frames")[i];
+    REQUIRE(fa.at("ok").as_bool());
+    REQUIRE(fb.at("ok").as_bool());
+    // The turned camera sees the upright fit's joints at (-y, x, z).
+    const json::Value& ja = fa.at("joints24");
+    const json::Value& jb = fb.at("joints24");
+    double worst = 0;
+    for (size_t j = 0; j < 24; ++j) {
+      const double x = jb[j * 3].as_number(), y = jb[j * 3 + 1].as_number(), z = jb[j * 3 + 2].as_number();
+      worst = std::max({worst, std::fabs(ja[j * 3].as_number() + y), std::fabs(ja[j * 3 + 1].as_number() - x),
+                        std::fabs(ja[j * 3 + 2].as_number() - z)});
+    }
+    CHECK(worst < 0.03);  // metres: the same fit up to float rounding through SHAPify (the shape above) and the fit
+    CHECK(fa.at("flags").dump() == fb.at("flags").dump());
+  }
+}

@@ -21,6 +21,7 @@
 #include "nn/progress.h"
 #include "phd/data/keypoints_io.h"
 #include "phd/data/relabel.h"
+#include "phd/data/upright.h"
 #include "phd/fit/judge.h"
 #include "phd/fit/sequence.h"
 #include "smpl/body_layer.h"
@@ -351,6 +352,40 @@ void print_swaps(const std::vector<uint32_t>& swapped, int frames) {
                frames, frames == 1 ? "" : "s", parts.c_str());
 }
 
+// The subject's COCO-17 points of every frame.
+std::vector<const float*> subject_points(const std::vector<phd::Keypoints2D>& kps) {
+  std::vector<const float*> out;
+  for (const phd::Keypoints2D& k : kps) out.push_back(k.coco);
+  return out;
+}
+
+// The frames with the subject's points turned k quarter turns (phd/data/upright.h).
+std::vector<phd::Keypoints2D> turned(std::vector<phd::Keypoints2D> kps, const smpl::Camera& K, int k) {
+  for (phd::Keypoints2D& f : kps) {
+    phd::turn_points(f.coco, smpl::kCocoKeypoints, K, k);
+    phd::turn_points(f.feet, phd::kFeet, K, k);
+  }
+  return kps;
+}
+
+// A pose's root rotation (axis-angle, pose[0..3)) turned by R.
+void turn_root(double* pose, const smpl::Mat3& R) {
+  const smpl::Vec3 w = smpl::matrix_to_axis_angle(R * smpl::axis_angle_to_matrix(smpl::Vec3(pose[0], pose[1], pose[2])));
+  for (int c = 0; c < 3; ++c) pose[c] = w[c];
+}
+
+void print_turns(const phd::UprightVote& v, const std::string& source) {
+  std::fprintf(stderr,
+               "phd_fit: %s: the person's torso points %s in %d of the %d frames where it is seen: the video is turned (a "
+               "phone's rotation not applied?); fitted in the camera turned upright by %d degrees clockwise, the results in the "
+               "video's own camera\n",
+               source.c_str(),
+               v.turns == 1   ? "to the image's left"
+               : v.turns == 2 ? "down"
+                              : "to the image's right",
+               v.votes[v.turns], v.voting, 90 * v.turns);
+}
+
 constexpr double kMaxUsualBeta = 5;  // shape components beyond this many standard deviations: warned about
 
 // Everything read and checked before the work starts.
@@ -368,7 +403,12 @@ struct FitInputs {
   std::unique_ptr<phd::PointPrior> prior;
   std::vector<std::vector<double>> init;  // empty: none given
   phd::Keypoints2D cal;                   // the calibration frame (without --shape)
-  std::vector<std::string> images;        // per frame the video frame's file; "" where there is none
+  // The video turned by quarter turns (a phone's rotation not applied; phd/data/upright.h):
+  // fitted in the camera turned upright, the results turned back. cal_turns: the calibration
+  // frame's own (its torso's, else the video's).
+  phd::UprightVote upright;
+  int cal_turns = 0;
+  std::vector<std::string> images;  // per frame the video frame's file; "" where there is none
   int missing_images = 0;
   eval::SubjectTruth truth;  // --truth, read and checked before the fit
 };
@@ -579,6 +619,8 @@ FitInputs load_inputs(const FitJob& job, bool quiet) {
   in.swapped.resize(in.kps.size(), 0);
   in.swapped_frames = int(in.swapped.size()) - int(std::count(in.swapped.begin(), in.swapped.end(), 0u));
   if (!quiet) print_swaps(in.swapped, in.swapped_frames);
+  in.upright = phd::upright_turns(subject_points(in.kps));
+  if (!quiet && in.upright.turns) print_turns(in.upright, job.keypoints);
   in.model = smpl::BodyModel::load(job.body_model);
   const bool prior_needed = job.fit.prior || (job.init.empty() && !job.previous_init);
   if (prior_needed) in.prior.reset(new phd::PointPrior(phd::PointPrior::load(job.weights)));
@@ -593,9 +635,13 @@ FitInputs load_inputs(const FitJob& job, bool quiet) {
     if (in.image_note.empty()) in.image_note = check_keypoints_in_image(cal, job.K, job.calibration);
   }
   if (job.shape.empty() && job.calibration == "auto") {  // the video's frame closest to a rest pose
-    const int f = phd::pick_rest_frame(in.kps);
+    const int f = phd::pick_rest_frame(in.upright.turns ? turned(in.kps, job.K, in.upright.turns) : in.kps);
     if (f >= 0) in.cal = in.kps[size_t(f)];
     in.no_rest_frame = f < 0;  // make_shape falls back to the mean shape (scaled to the height when given)
+  }
+  if (job.shape.empty() && !in.no_rest_frame) {
+    const phd::UprightVote own = phd::upright_turns({in.cal.coco});
+    in.cal_turns = own.voting ? own.turns : in.upright.turns;
   }
   std::string images_note;
   in.images = find_images(job, in.kps, &in.missing_images, &images_note);
@@ -641,7 +687,8 @@ FitShape make_shape(const FitJob& job, const FitInputs& in, bool quiet) {
     so.shape_dims = job.shape_dims;
     phd::ShapifyInput si;
     std::copy(cal.coco, cal.coco + 51, si.coco);
-    si.K = job.K;
+    si.K = phd::turn_camera(job.K, in.cal_turns);  // the shape does not depend on the camera's roll
+    phd::turn_points(si.coco, smpl::kCocoKeypoints, job.K, in.cal_turns);
     si.rest = job.rest;
     si.height = job.height;
     si.weight = job.weight;
@@ -711,6 +758,8 @@ struct FitRun {
 
 FitRun fit_frames(const FitJob& job, const FitInputs& in, const std::vector<double>& beta, bool quiet) {
   std::vector<phd::FrameInput> frames(in.kps.size());
+  const int turns = in.upright.turns;
+  const smpl::Mat3 R_turn = phd::quarter_turn_rotation(turns);
   const std::vector<uint8_t> gaps = phd::frame_number_gaps(in.kps);
   FitRun run;
   for (size_t i = 0; i < in.kps.size(); ++i) {
@@ -722,6 +771,12 @@ FitRun fit_frames(const FitJob& job, const FitInputs& in, const std::vector<doub
     if (!in.init.empty()) {
       frames[i].has_init = true;
       std::copy(in.init[i].begin(), in.init[i].end(), frames[i].init_pose);
+    }
+    if (turns) {  // fitted in the camera turned upright
+      phd::turn_points(frames[i].coco, smpl::kCocoKeypoints, job.K, turns);
+      phd::turn_points(frames[i].feet, phd::kFeet, job.K, turns);
+      frames[i].K = phd::turn_camera(job.K, turns);
+      if (frames[i].has_init) turn_root(frames[i].init_pose, R_turn);
     }
   }
   std::unique_ptr<nn::ProgressBar> bar;
@@ -751,6 +806,11 @@ FitRun fit_frames(const FitJob& job, const FitInputs& in, const std::vector<doub
   } else {
     run.fits = phd::Fitter(in.model, in.prior.get(), beta, job.fit).fit(frames, &run.timing, progress);
     if (bar) bar->finish();
+  }
+  if (turns) {  // back into the video's camera
+    const std::vector<double> J0 = in.model.shaped_joints(beta.data(), int(beta.size()));
+    for (phd::FrameFit& f : run.fits)
+      if (f.ok) phd::rotate_fit(f, R_turn, J0.data());
   }
   run.interpolated.resize(run.fits.size(), 0);
   run.rejected.resize(run.fits.size(), 0);
@@ -906,6 +966,7 @@ json::Value results_json(const FitJob& job, const FitInputs& in, const FitShape&
   kp.set("subject_lost_frames", in.track.lost_frames);
   kp.set("left_right_swapped_frames", in.swapped_frames);  // frames whose detector labels were swapped back (phd/data/relabel.h)
   kp.set("frame_number_gaps", run.gaps);                   // frames after missing frame numbers: no smoothing across
+  kp.set("quarter_turns", in.upright.turns);               // the video fitted turned by this many quarter turns (phd/data/upright.h)
   results.set("keypoints", kp);
   if (run.sequence_seconds >= 0) results.set("sequence_segments", run.segments);
   json::Value counts = json::Value::object();
