@@ -247,7 +247,8 @@ BenchmarkSummary write_benchmark(const std::string& dir, const PoseDataset& data
   if (opt.subjects < 1 || opt.frames < 1) throw std::invalid_argument("benchmark: need at least one subject and one frame");
   ClipIndex clips = index_clips(data, opt.split);
   nn::make_dirs(dir);
-  BenchmarkWriter wr{dir, data, model, opt, std::move(clips), Synthesizer(model, opt.cameras), smpl::BodyLayer<float>(model), {}};
+  BenchmarkWriter wr{dir, data, model, opt, std::move(clips), Synthesizer(model, opt.cameras, opt.noise), smpl::BodyLayer<float>(model),
+                     {}};
   BenchmarkSummary sum;
   json::Value meta = json::Value::object();
   meta.set("seed", (unsigned long long)opt.seed);

@@ -29,6 +29,7 @@ struct BenchmarkOptions {
   uint64_t seed = 1;
   bool contact_sheet = true;
   CameraSampling cameras;      // where the phones stand (and how big their videos are)
+  DetectorNoise noise;         // the detections (phd/data/synth.h; self_occlusion: phd_data benchmark --self-occlusion)
   bool render_frames = false;  // also subject_XX/images/NNNNNN.png: the body rendered as a video frame
   int first_subject = 0;       // subject numbering starts here (a demo picks one of a set)
 };

@@ -28,9 +28,46 @@ const std::vector<std::pair<int, int>> kCocoEdges = {{15, 13}, {13, 11}, {16, 14
                                                      {0, 2},   {1, 3},   {2, 4},   {3, 5},   {4, 6}};
 
 Synthesizer::Synthesizer(const smpl::BodyModel& model, CameraSampling cams, DetectorNoise noise)
-    : model_(&model), layer_(model), cams_(cams), noise_(noise) {}
+    : model_(&model), layer_(model), cams_(cams), noise_(noise) {
+  const std::vector<int> part = model.vertex_part();
+  for (int v : model.surface_vertex_ids) surface_part_.push_back(part[size_t(v)]);
+}
 
-void Synthesizer::detect(const float* exact, double depth, nn::Rng& rng, float* out, const smpl::Camera* K) const {
+namespace {
+
+// The SMPL joints of the limb beyond COCO-17 point k (its own joint first), for the limbs'
+// joints; none (-1) for the face, shoulders and hips.
+void own_limb(int k, int out[3]) {
+  static const int limbs[17][3] = {{-1, -1, -1}, {-1, -1, -1}, {-1, -1, -1}, {-1, -1, -1}, {-1, -1, -1}, {-1, -1, -1},
+                                   {-1, -1, -1}, {18, 20, 22}, {19, 21, 23}, {20, 22, -1}, {21, 23, -1}, {-1, -1, -1},
+                                   {-1, -1, -1}, {4, 7, 10},   {5, 8, 11},   {7, 10, -1},  {8, 11, -1}};
+  for (int c = 0; c < 3; ++c) out[c] = limbs[k][c];
+}
+
+}  // namespace
+
+void self_occluded(const float* points, const int* surface_part, const DetectorNoise& noise, bool hidden[smpl::kCocoKeypoints]) {
+  for (int k = 0; k < smpl::kCocoKeypoints; ++k) {
+    const float* p = points + (smpl::kSurface + smpl::kCocoFrom45[k]) * 3;
+    hidden[k] = false;
+    if (!(p[2] > 0)) continue;
+    int own[3];
+    own_limb(k, own);
+    // Compared on the image plane at the point's depth: the occluder's ray passes within
+    // occluder_radius of the point.
+    const double x = p[0] / p[2], y = p[1] / p[2], r = noise.occluder_radius / p[2];
+    for (int v = 0; v < smpl::kSurface && !hidden[k]; ++v) {
+      const float* q = points + v * 3;
+      if (!(q[2] > 0.01f) || q[2] > p[2] - noise.occluder_depth) continue;
+      const int part = surface_part[v];
+      if (part == own[0] || part == own[1] || part == own[2]) continue;
+      const double dx = q[0] / q[2] - x, dy = q[1] / q[2] - y;
+      hidden[k] = dx * dx + dy * dy < r * r;
+    }
+  }
+}
+
+void Synthesizer::detect(const float* exact, double depth, nn::Rng& rng, float* out, const smpl::Camera* K, const bool* hidden) const {
   for (int k = 0; k < smpl::kCocoKeypoints; ++k) {
     float* o = out + 3 * k;
     o[0] = exact[2 * k];
@@ -39,7 +76,15 @@ void Synthesizer::detect(const float* exact, double depth, nn::Rng& rng, float* 
     if (!noise_.enabled) continue;
     const double sigma = noise_.pixel_sigma * (0.5 + 0.25 * depth) * kCocoKappa[k] / 0.05;
     const double u = rng.uniform();
-    if (u < noise_.missing_prob) {
+    if (hidden && hidden[k]) {  // the body hides it: missing, or a poor guess at a low confidence
+      if (u < noise_.hidden_missing_prob) {
+        o[0] = o[1] = o[2] = 0;
+      } else {
+        o[0] += float(rng.normal() * sigma * noise_.hidden_sigma_scale);
+        o[1] += float(rng.normal() * sigma * noise_.hidden_sigma_scale);
+        o[2] = float(rng.uniform(noise_.hidden_conf_lo, noise_.hidden_conf_hi));
+      }
+    } else if (u < noise_.missing_prob) {
       o[0] = o[1] = o[2] = 0;
     } else if (u < noise_.missing_prob + noise_.outlier_prob) {
       o[0] += float(rng.normal() * noise_.outlier_sigma);
@@ -187,7 +232,9 @@ void Synthesizer::finish(Observation& o, const WorldPose& wp, const double* worl
   o.joints45.assign(o.points.begin() + smpl::kSurface * 3, o.points.end());
   float exact[smpl::kCocoKeypoints * 2];
   for (int k = 0; k < smpl::kCocoKeypoints; ++k) project(K, &o.joints45[size_t(smpl::kCocoFrom45[k]) * 3], exact + 2 * k);
-  detect(exact, o.joints45[2], rng, o.coco, &K);
+  bool hidden[smpl::kCocoKeypoints];
+  if (noise_.enabled && noise_.self_occlusion) self_occluded(o.points.data(), surface_part_.data(), noise_, hidden);
+  detect(exact, o.joints45[2], rng, o.coco, &K, noise_.enabled && noise_.self_occlusion ? hidden : nullptr);
   if (!keypoint_box(o.coco, smpl::kCocoKeypoints, 0.3f, o.bbox)) {
     float all[smpl::kCocoKeypoints * 3];
     for (int k = 0; k < smpl::kCocoKeypoints; ++k) {

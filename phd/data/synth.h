@@ -46,7 +46,22 @@ struct DetectorNoise {
   double swap_prob = 0.01;                         // left/right swap of one limb pair
   double missing_prob = 0.02;
   bool enabled = true;  // false: exact projections with confidence 1
+  // Self-occlusion (off by default; phd_train --self-occlusion): a point with a surface
+  // point of the body more than occluder_depth nearer the camera within occluder_radius of
+  // its ray (metres, at the point's depth) is hidden, as a real detector sees it: missing
+  // with hidden_missing_prob, else a guess hidden_sigma_scale times as noisy as an inlier
+  // at a confidence in [hidden_conf_lo, hidden_conf_hi].
+  bool self_occlusion = false;
+  double occluder_depth = 0.15, occluder_radius = 0.06;
+  double hidden_missing_prob = 0.3, hidden_sigma_scale = 4, hidden_conf_lo = 0.1, hidden_conf_hi = 0.45;
 };
+
+// Which COCO-17 points of a body are hidden by the body itself (DetectorNoise's rule):
+// points [283 * 3] in camera coordinates (the 238 surface points, then the 45 joints),
+// surface_part [238] each surface point's body part (BodyModel::vertex_part), hidden[17]
+// out. A limb's joint (elbow, wrist, knee, ankle) is never hidden by its own limb beyond it
+// (the foot in front of its ankle is how an ankle is seen); the face is, by the head.
+void self_occluded(const float* points, const int* surface_part, const DetectorNoise& noise, bool hidden[smpl::kCocoKeypoints]);
 
 struct Observation {
   // Truth.
@@ -76,7 +91,9 @@ class Synthesizer {
 
   // Detector-like 2D keypoints from exact projections (COCO order) into out[17 * 3].
   // Points outside the image (when K is given) are missing: confidence 0.
-  void detect(const float* exact_xy, double depth, nn::Rng& rng, float* out, const smpl::Camera* K = nullptr) const;
+  // hidden[17] (optional): the points the body hides (self_occluded), detected as such.
+  void detect(const float* exact_xy, double depth, nn::Rng& rng, float* out, const smpl::Camera* K = nullptr,
+              const bool* hidden = nullptr) const;
   // A phone-like camera that sees the given world joints ([F * 45, 3]: one or more frames).
   void sample_camera(const std::vector<float>& world_joints, nn::Rng& rng, smpl::Camera* K, double R[9], double C[3]) const;
 
@@ -87,6 +104,7 @@ class Synthesizer {
   smpl::BodyLayer<double> layer_;
   CameraSampling cams_;
   DetectorNoise noise_;
+  std::vector<int> surface_part_;  // [238] the body part of each surface point
   // Fills o (whose beta is set) from the pose's world points [283, 3] and the camera.
   void finish(Observation& o, const WorldPose& wp, const double* world_points, const smpl::Camera& K, const double R[9], const double C[3],
               nn::Rng& rng) const;

@@ -28,6 +28,12 @@ optim::AdamConfig adam_config(const TrainOptions& o) {
   return c;
 }
 
+DetectorNoise detector_noise(const TrainOptions& o) {
+  DetectorNoise n;
+  n.self_occlusion = o.self_occlusion;
+  return n;
+}
+
 std::string options_json(const TrainOptions& o) {
   json::Value v = json::Value::object();
   v.set("batch", o.batch);
@@ -41,6 +47,7 @@ std::string options_json(const TrainOptions& o) {
   if (o.sigma_shift != 1.0) v.set("sigma_shift", o.sigma_shift);  // absent: 1 (the runs before the option)
   if (!o.init.empty()) v.set("init", o.init);
   if (o.micro_batches != 1) v.set("micro_batches", o.micro_batches);
+  if (o.self_occlusion) v.set("self_occlusion", true);  // absent: false (the runs before the option)
   if (o.decay_steps != 0) {  // absent: 0 (the runs before the option); the decay's place depends on the run's length
     v.set("decay_steps", (long long)o.decay_steps);
     v.set("steps", (long long)o.steps);
@@ -77,7 +84,12 @@ double lr_factor(const TrainOptions& opt, long step) {
 }
 
 Trainer::Trainer(const TrainOptions& opt, const PoseDataset& data, const smpl::BodyModel& model)
-    : opt_(opt), data_(data), model_(model), synth_(model), net_(opt.model), adam_(net_.params(), adam_config(opt)) {
+    : opt_(opt),
+      data_(data),
+      model_(model),
+      synth_(model, CameraSampling{}, detector_noise(opt)),
+      net_(opt.model),
+      adam_(net_.params(), adam_config(opt)) {
   if (opt.model.shape_dims > model.B) throw std::invalid_argument("trainer: the model has fewer shape dimensions than the network");
   train_frames_ = data.split_frames(0);
   val_frames_ = data.split_frames(1);

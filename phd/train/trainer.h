@@ -53,6 +53,9 @@ struct TrainOptions {
   // parts' gradients summed in part order. The results depend on this number, never on the
   // thread count. 1: the whole batch on one tape, the ops parallel inside.
   int micro_batches = 1;
+  // The synthetic detections hide the points the body hides (DetectorNoise::self_occlusion,
+  // phd/data/synth.h): the condition then tells the network a hidden point from a seen one.
+  bool self_occlusion = false;
 };
 
 // The learning rate's factor at 0-based step `step` of a run of opt.steps steps: a linear

@@ -180,3 +180,45 @@ TEST_CASE("the person's box does not depend on the detector's confidence scale",
   for (int i = 0; i < 4; ++i) CHECK(weak_box[i] == Approx(box[i]));
   CHECK(confident_min(weak) == Approx(0.2125f));
 }
+
+TEST_CASE("self-occlusion hides the face from behind, never a point in plain view", "[synth]") {
+  DetectorNoise n;
+  n.self_occlusion = true;
+  const Synthesizer syn(model(), CameraSampling{}, n);
+  const std::vector<double> beta(10, 0.0);
+  const std::vector<double> J0 = model().shaped_joints(beta.data(), 10);
+  WorldPose wp{};  // the T-pose at the origin, facing +z
+  smpl::Camera K;
+  // A camera 4 m in front at the pelvis's height, and one 4 m behind.
+  const double front[9] = {1, 0, 0, 0, -1, 0, 0, 0, -1}, behind[9] = {-1, 0, 0, 0, -1, 0, 0, 0, 1};
+  const double C_front[3] = {0, J0[1], 4}, C_behind[3] = {0, J0[1], -4};
+  nn::Rng rng(3);
+  const Observation of = syn.observe_with_camera(wp, beta, K, front, C_front, rng);
+  const Observation ob = syn.observe_with_camera(wp, beta, K, behind, C_behind, rng);
+  const std::vector<int> part = model().vertex_part();
+  std::vector<int> surface_part;
+  for (int v : model().surface_vertex_ids) surface_part.push_back(part[size_t(v)]);
+  bool hf[17], hb[17];
+  self_occluded(of.points.data(), surface_part.data(), n, hf);
+  self_occluded(ob.points.data(), surface_part.data(), n, hb);
+  for (int k : {0, 1, 2, 5, 6, 9, 10, 11, 12, 15, 16}) {  // nose, eyes, shoulders, wrists, hips, ankles
+    INFO("point " << k);
+    CHECK_FALSE(hf[k]);
+  }
+  for (int k : {0, 1, 2}) CHECK(hb[k]);                    // the face, from behind
+  for (int k : {5, 6, 9, 10, 15, 16}) CHECK_FALSE(hb[k]);  // shoulders, arms out, ankles
+  // Detected as hidden: missing or a low-confidence guess; the seen ones as before.
+  for (int k : {0, 1, 2}) CHECK(ob.coco[k * 3 + 2] < 0.5f);
+  // Over random poses and cameras, a minority of points is hidden.
+  const std::vector<Observation> obs = syn.observe(random_poses(200, 9), {beta}, 11);
+  int hidden = 0;
+  for (const Observation& o : obs) {
+    bool h[17];
+    self_occluded(o.points.data(), surface_part.data(), n, h);
+    for (bool x : h) hidden += x;
+  }
+  const double share = double(hidden) / (200.0 * 17);
+  WARN("hidden share " << share);
+  CHECK(share > 0.03);
+  CHECK(share < 0.4);
+}

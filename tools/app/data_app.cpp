@@ -223,6 +223,9 @@ int cmd_benchmark(int argc, char** argv) {
       .option("seed", "1", "random seed")
       .option("body-model", kModel, "body model (.npz)")
       .option("out", "bench/cmu-val", "output folder");
+  cli.flag("self-occlusion",
+           "the detections hide the points the body hides (phd/data/synth.h DetectorNoise; the training's "
+           "phd_train --self-occlusion)");
   if (cli.parse_or_help(argc, argv, 2)) return 0;
   phd::PoseDataset d;
   const std::string split_arg = cli.str("split");
@@ -233,6 +236,7 @@ int cmd_benchmark(int argc, char** argv) {
   bo.subjects = int(cli.integer("subjects", 1, 10000));
   bo.frames = int(cli.integer("frames", 1, kMaxFrames));
   bo.seed = uint64_t(cli.integer("seed", 0, LONG_MAX));
+  bo.noise.self_occlusion = cli.on("self-occlusion");
   nn::StagedFolder out(cli.output_path("out"));
   const smpl::BodyModel model = smpl::BodyModel::load(cli.input_path("body-model"));
   if (!cli.str("cmu").empty()) {

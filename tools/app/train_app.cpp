@@ -128,6 +128,9 @@ Cli train_cli() {
               "the batch cut into this many parts of consecutive samples, trained in parallel on copies of the network, "
               "gradients summed in part order (1: one tape); under mpirun rank r of R takes parts [r M / R, (r + 1) M / R)")
       .option("heldout-frames", "64", "frames of the held-out motion kinds (split 2) validated beside the validation frames (0: none)");
+  cli.flag("self-occlusion",
+           "the synthetic detections hide the points the body hides (missing, or a poor guess at a low confidence; "
+           "phd/data/synth.h DetectorNoise)");
   cli.flag("resume", "continue from --checkpoint (same options: the run continues bit for bit)");
   cli.flag("profile",
            "print the per-part timing of the steps (synthesis, noise, forward, backward, optimiser, validation) and the op kinds "
@@ -157,6 +160,7 @@ int run_train(int argc, char** argv, phd::ProcessGroup& group) {
   o.init = cli.str("init").empty() ? "" : cli.input_path("init");
   const int heldout_frames = int(cli.integer("heldout-frames", 0, 100000));
   o.micro_batches = int(cli.integer("micro-batches", 1, 65536));
+  o.self_occlusion = cli.on("self-occlusion");
   if (o.micro_batches > o.batch)
     throw UsageError("--micro-batches " + std::to_string(o.micro_batches) + " is more than --batch " + std::to_string(o.batch));
   const long checkpoint_every = cli.integer("checkpoint-every", 1, kMaxSteps), val_every = cli.integer("val-every", 1, kMaxSteps);
