@@ -77,4 +77,33 @@ UprightVote upright_turns(const std::vector<const float*>& coco_frames, double m
   return v;
 }
 
+bool torso_roll(const float* kp, double* theta, double min_conf) {
+  *theta = 0;
+  for (int j : {5, 6, 11, 12})
+    if (!(kp[j * 3 + 2] >= min_conf) || !std::isfinite(kp[j * 3]) || !std::isfinite(kp[j * 3 + 1])) return false;
+  const double dx = 0.5 * (kp[5 * 3] + kp[6 * 3]) - 0.5 * (kp[11 * 3] + kp[12 * 3]);
+  const double dy = 0.5 * (kp[5 * 3 + 1] + kp[6 * 3 + 1]) - 0.5 * (kp[11 * 3 + 1] + kp[12 * 3 + 1]);
+  if (!(std::hypot(dx, dy) > 0)) return false;
+  // (x, y) -> (c x - s y, s x + c y) takes the direction at angle atan2(dy, dx) to -pi / 2.
+  *theta = std::remainder(-M_PI / 2 - std::atan2(dy, dx), 2 * M_PI);
+  return true;
+}
+
+smpl::Camera roll_camera(const smpl::Camera& K) {
+  smpl::Camera c = K;
+  c.fx = c.fy = std::sqrt(K.fx * K.fy);
+  return c;
+}
+
+void roll_points(float* pts, int n, const smpl::Camera& K, double theta) {
+  const double c = std::cos(theta), s = std::sin(theta), f = std::sqrt(K.fx * K.fy);
+  for (int i = 0; i < n; ++i) {
+    float* p = pts + i * 3;
+    if (!(p[2] > 0) || !std::isfinite(p[0]) || !std::isfinite(p[1])) continue;
+    const double x = (p[0] - K.cx) / K.fx, y = (p[1] - K.cy) / K.fy;
+    p[0] = float(K.cx + f * (c * x - s * y));
+    p[1] = float(K.cy + f * (s * x + c * y));
+  }
+}
+
 }  // namespace phd

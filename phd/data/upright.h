@@ -37,4 +37,17 @@ struct UprightVote {
 };
 UprightVote upright_turns(const std::vector<const float*>& coco_frames, double min_conf = 0.2);
 
+// A camera rolled by theta about its optical axis sees the point X of the original camera at
+// R_z(theta) X; with square pixels (roll_camera: fx' = fy' = sqrt(fx fy), the principal point
+// kept) its image is the original's turned by theta about the principal point, exactly.
+// torso_roll: the theta that turns the COCO-17 torso (hips' to shoulders' midpoint) onto the
+// image's up; false (theta 0) when a shoulder or hip is not seen at min_conf. SHAPify's
+// rest frame is fitted so rolled (the person stands upright, so the torso's slant is the
+// camera's roll and the view's perspective).
+bool torso_roll(const float* coco, double* theta, double min_conf = 0.2);
+smpl::Camera roll_camera(const smpl::Camera& K);
+// Points (x, y, confidence) [n * 3] of camera K into roll_camera(K) rolled by theta, in
+// place (unseen points left as they are).
+void roll_points(float* pts, int n, const smpl::Camera& K, double theta);
+
 }  // namespace phd

@@ -133,3 +133,40 @@ TEST_CASE("a fit turned back poses the body where the other camera sees it", "[u
     for (int j = 3; j < smpl::kPoseDims; ++j) CHECK(g.pose[j] == f.pose[j]);  // the joint rotations unchanged
   }
 }
+
+TEST_CASE("a rolled camera's image is the rolled points; the torso's roll stands it up", "[upright]") {
+  smpl::Camera K;
+  K.width = 1080, K.height = 1920, K.fx = 1500, K.fy = 1520, K.cx = 539.5, K.cy = 959.5;
+  nn::Rng rng(8);
+  for (double theta : {0.3, -0.6, 2.0}) {
+    const smpl::Camera Kr = roll_camera(K);
+    CHECK(Kr.fx == Kr.fy);
+    CHECK(Kr.fx == Approx(std::sqrt(K.fx * K.fy)));
+    const double c = std::cos(theta), s = std::sin(theta);
+    smpl::Mat3 R;
+    R << c, -s, 0, s, c, 0, 0, 0, 1;
+    for (int i = 0; i < 10; ++i) {
+      const smpl::Vec3 X(rng.uniform(-1, 1), rng.uniform(-1, 1), rng.uniform(2, 6));
+      double uv[2], uvr[2];
+      project_d(K, X, uv);
+      project_d(Kr, R * X, uvr);
+      float p[3] = {float(uv[0]), float(uv[1]), 1};
+      roll_points(p, 1, K, theta);
+      CHECK(p[0] == Approx(uvr[0]).margin(2e-3));
+      CHECK(p[1] == Approx(uvr[1]).margin(2e-3));
+    }
+  }
+  // A person slanted by 25 degrees: the torso's roll turns it back onto the image's up.
+  std::vector<float> person = upright_person(540, 960);
+  roll_points(person.data(), 17, K, 25 * M_PI / 180);
+  double theta = 0;
+  REQUIRE(torso_roll(person.data(), &theta));
+  CHECK(theta * 180 / M_PI == Approx(-25).margin(1.0));  // K's fx and fy differ by 1 %
+  roll_points(person.data(), 17, roll_camera(K), theta);
+  double again = 1;
+  REQUIRE(torso_roll(person.data(), &again));
+  CHECK(std::fabs(again) < 1e-4);
+  person[5 * 3 + 2] = 0;  // a shoulder not seen: no roll
+  CHECK_FALSE(torso_roll(person.data(), &theta));
+  CHECK(theta == 0);
+}

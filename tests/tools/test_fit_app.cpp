@@ -64,6 +64,22 @@ std::string spoiled_demo_frames(const std::string& name, int n, const std::funct
   return d;
 }
 
+// The demo's calibration frame rewritten as one person's "keypoints" list after spoil(its
+// 51 numbers); returns the file.
+std::string spoiled_demo_calibration(const std::string& name, const std::function<void(std::vector<double>&)>& spoil) {
+  const json::Value cal = json::Value::parse(nn::read_file(kDemo + "/calibration.json"));
+  std::vector<double> k;
+  for (const json::Value& x : cal[0].at("keypoints").elements()) k.push_back(x.as_number());
+  spoil(k);
+  json::Value person = json::Value::object(), file = json::Value::array();
+  person.set("keypoints", json::Value::array(k.begin(), k.end()));
+  file.push_back(person);
+  const std::string path = kRoot + "/" + name + "_calibration.json";
+  nn::make_dirs(kRoot);
+  nn::write_file_atomic(path, file.dump());
+  return path;
+}
+
 std::vector<std::string> base_args(const std::string& name, const std::string& keypoints) {
   return {"--keypoints",   keypoints,
           "--camera",      kDemo + "/camera.json",
@@ -955,18 +971,11 @@ TEST_CASE("phd_fit fits a video turned by a quarter turn as the upright one, in 
   tc.set("cx", (H - 1) - cam.at("cy").as_number());
   tc.set("cy", cam.at("cx").as_number());
   nn::write_file_atomic(kRoot + "/turned_camera.json", tc.dump());
-  const json::Value cal = json::Value::parse(nn::read_file(kDemo + "/calibration.json"));
-  std::vector<double> ck;
-  for (const json::Value& x : cal[0].at("keypoints").elements()) ck.push_back(x.as_number());
-  turn(ck);
-  json::Value person = json::Value::object(), file = json::Value::array();
-  person.set("keypoints", json::Value::array(ck.begin(), ck.end()));
-  file.push_back(person);
-  nn::write_file_atomic(kRoot + "/turned_calibration.json", file.dump());
+  const std::string turned_cal = spoiled_demo_calibration("turned", turn);
 
   std::vector<std::string> a = base_args("turned", d), b = base_args("upright", up);
   set_arg(a, "--camera", kRoot + "/turned_camera.json");
-  set_arg(a, "--calibration", kRoot + "/turned_calibration.json");
+  set_arg(a, "--calibration", turned_cal);
   const app::FitResult ra = app::fit_app(a, true), rb = app::fit_app(b, true);
   REQUIRE(ra.code == 0);
   REQUIRE(rb.code == 0);
@@ -994,4 +1003,32 @@ TEST_CASE("phd_fit fits a video turned by a quarter turn as the upright one, in 
     CHECK(worst < 0.03);  // metres: the same fit up to float rounding through SHAPify (the shape above) and the fit
     CHECK(fa.at("flags").dump() == fb.at("flags").dump());
   }
+}
+
+TEST_CASE("phd_fit calibrates the shape from a rest frame of a tilted camera", "[app]") {
+  // The demo's calibration frame and frames 0-9 seen by the demo camera rolled 25 degrees
+  // about its optical axis (a tilted phone): SHAPify's own roll moves a few degrees, so the
+  // frame is fitted again in the camera rolled upright, and that fit is kept.
+  const json::Value cam = json::Value::parse(nn::read_file(kDemo + "/camera.json"));
+  const double cx = cam.at("cx").as_number(), cy = cam.at("cy").as_number(), a = 25 * M_PI / 180;
+  const auto roll = [&](std::vector<double>& k) {
+    for (size_t j = 0; j < k.size(); j += 3) {
+      const double x = k[j] - cx, y = k[j + 1] - cy;
+      k[j] = cx + std::cos(a) * x - std::sin(a) * y, k[j + 1] = cy + std::sin(a) * x + std::cos(a) * y;
+    }
+  };
+  const std::string d = spoiled_demo_frames("tilted", 10, [&](int, std::vector<double>& k) { roll(k); });
+  std::vector<std::string> args = base_args("tilted", d);
+  set_arg(args, "--calibration", spoiled_demo_calibration("tilted", roll));
+  REQUIRE(app::fit_app(args, true).code == 0);
+  REQUIRE(app::fit_app(base_args("upright_cal", spoiled_demo_frames("upright_cal", 10, [](int, std::vector<double>&) {})), true).code == 0);
+  const json::Value t = json::Value::parse(nn::read_file(kRoot + "/tilted_out/results.json")).at("subject");
+  const json::Value u = json::Value::parse(nn::read_file(kRoot + "/upright_cal_out/results.json")).at("subject");
+  CHECK_FALSE(t.at("calibration").at("poor").as_bool());
+  CHECK(t.at("calibration").at("rolled_deg").as_number() == Approx(-25).margin(5));  // the demo frame's own torso slants 3 degrees
+  CHECK(u.at("calibration").at("rolled_deg").as_number() == 0);
+  // As well fitted as the upright frame (2.4 against 2.6 px; without the rolled fit 4.6).
+  CHECK(t.at("calibration").at("reprojection_px").as_number() < 1.2 * u.at("calibration").at("reprojection_px").as_number());
+  for (size_t c = 0; c < 4; ++c)  // the leading shape components as from the upright frame
+    CHECK(t.at("beta")[c].as_number() == Approx(u.at("beta")[c].as_number()).margin(0.3));
 }

@@ -386,7 +386,9 @@ void print_turns(const phd::UprightVote& v, const std::string& source) {
                v.votes[v.turns], v.voting, 90 * v.turns);
 }
 
-constexpr double kMaxUsualBeta = 5;  // shape components beyond this many standard deviations: warned about
+constexpr double kMaxUsualBeta = 5;
+constexpr double kRestRollDeg = 5;  // a rest frame's torso slanted more than this: SHAPify in the camera rolled upright  // shape
+                                    // components beyond this many standard deviations: warned about
 
 // Everything read and checked before the work starts.
 struct FitInputs {
@@ -689,12 +691,26 @@ FitShape make_shape(const FitJob& job, const FitInputs& in, bool quiet) {
     std::copy(cal.coco, cal.coco + 51, si.coco);
     si.K = phd::turn_camera(job.K, in.cal_turns);  // the shape does not depend on the camera's roll
     phd::turn_points(si.coco, smpl::kCocoKeypoints, job.K, in.cal_turns);
+
     si.rest = job.rest;
     si.height = job.height;
     si.weight = job.weight;
     phd::ShapifyResult sr;
+    double roll = 0;
     try {
-      sr = phd::Shapifier(model, so).run(si);
+      const phd::Shapifier shapifier(model, so);
+      sr = shapifier.run(si);
+      // A rest frame slanted by more than kRestRollDeg (a tilted camera, a high one's
+      // perspective) is fitted again in the camera rolled upright (SHAPify's own roll moves a
+      // few degrees at most), and the fit of the lower keypoint error kept.
+      double theta = 0;
+      if (phd::torso_roll(si.coco, &theta) && std::fabs(theta) > kRestRollDeg * M_PI / 180) {
+        phd::ShapifyInput rolled = si;
+        phd::roll_points(rolled.coco, smpl::kCocoKeypoints, si.K, theta);
+        rolled.K = phd::roll_camera(si.K);
+        phd::ShapifyResult r = shapifier.run(rolled);
+        if (r.loss_rep < sr.loss_rep) sr = std::move(r), roll = theta;
+      }
     } catch (const std::invalid_argument& e) {
       throw nn::IoError(cal.source + ": " + std::string(e.what()).substr(std::string("shapify: ").size()));
     }
@@ -707,6 +723,7 @@ FitShape make_shape(const FitJob& job, const FitInputs& in, bool quiet) {
     c.set("poor_threshold_px", sr.poor_threshold_px);
     c.set("rest", sr.rest == phd::RestPose::IPose ? "I" : "T");
     c.set("start_yaw_deg", sr.start_yaw * 180 / M_PI);
+    c.set("rolled_deg", roll * 180 / M_PI + 90 * in.cal_turns);  // the camera turned this much for the fit
     c.set("beta_term", sr.loss_beta);
     c.set("height_term", sr.loss_height);
     c.set("weight_term", sr.loss_weight);
