@@ -34,6 +34,12 @@ DetectorNoise detector_noise(const TrainOptions& o) {
   return n;
 }
 
+CameraSampling camera_sampling(const TrainOptions& o) {
+  CameraSampling c;
+  c.roll_sigma_deg = o.roll_sigma_deg;
+  return c;
+}
+
 std::string options_json(const TrainOptions& o) {
   json::Value v = json::Value::object();
   v.set("batch", o.batch);
@@ -47,7 +53,8 @@ std::string options_json(const TrainOptions& o) {
   if (o.sigma_shift != 1.0) v.set("sigma_shift", o.sigma_shift);  // absent: 1 (the runs before the option)
   if (!o.init.empty()) v.set("init", o.init);
   if (o.micro_batches != 1) v.set("micro_batches", o.micro_batches);
-  if (o.self_occlusion) v.set("self_occlusion", true);  // absent: false (the runs before the option)
+  if (o.self_occlusion) v.set("self_occlusion", true);                   // absent: false (the runs before the option)
+  if (o.roll_sigma_deg != 3) v.set("roll_sigma_deg", o.roll_sigma_deg);  // absent: 3
   if (o.decay_steps != 0) {  // absent: 0 (the runs before the option); the decay's place depends on the run's length
     v.set("decay_steps", (long long)o.decay_steps);
     v.set("steps", (long long)o.steps);
@@ -87,7 +94,7 @@ Trainer::Trainer(const TrainOptions& opt, const PoseDataset& data, const smpl::B
     : opt_(opt),
       data_(data),
       model_(model),
-      synth_(model, CameraSampling{}, detector_noise(opt)),
+      synth_(model, camera_sampling(opt), detector_noise(opt)),
       net_(opt.model),
       adam_(net_.params(), adam_config(opt)) {
   if (opt.model.shape_dims > model.B) throw std::invalid_argument("trainer: the model has fewer shape dimensions than the network");

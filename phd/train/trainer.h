@@ -56,6 +56,8 @@ struct TrainOptions {
   // The synthetic detections hide the points the body hides (DetectorNoise::self_occlusion,
   // phd/data/synth.h): the condition then tells the network a hidden point from a seen one.
   bool self_occlusion = false;
+  // The synthetic cameras' roll about their axis, N(0, roll_sigma_deg^2) (CameraSampling).
+  double roll_sigma_deg = 3;
 };
 
 // The learning rate's factor at 0-based step `step` of a run of opt.steps steps: a linear

@@ -222,7 +222,8 @@ int cmd_benchmark(int argc, char** argv) {
       .option("frames", "60", "frames per sequence")
       .option("seed", "1", "random seed")
       .option("body-model", kModel, "body model (.npz)")
-      .option("out", "bench/cmu-val", "output folder");
+      .option("out", "bench/cmu-val", "output folder")
+      .option("roll-sigma", "3", "the cameras' roll about their axis, standard deviation in degrees (a tilted phone)");
   cli.flag("self-occlusion",
            "the detections hide the points the body hides (phd/data/synth.h DetectorNoise; the training's "
            "phd_train --self-occlusion)");
@@ -237,6 +238,7 @@ int cmd_benchmark(int argc, char** argv) {
   bo.frames = int(cli.integer("frames", 1, kMaxFrames));
   bo.seed = uint64_t(cli.integer("seed", 0, LONG_MAX));
   bo.noise.self_occlusion = cli.on("self-occlusion");
+  bo.cameras.roll_sigma_deg = cli.num("roll-sigma", 0, 90);
   nn::StagedFolder out(cli.output_path("out"));
   const smpl::BodyModel model = smpl::BodyModel::load(cli.input_path("body-model"));
   if (!cli.str("cmu").empty()) {

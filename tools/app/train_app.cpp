@@ -127,6 +127,7 @@ Cli train_cli() {
       .option("micro-batches", "2",
               "the batch cut into this many parts of consecutive samples, trained in parallel on copies of the network, "
               "gradients summed in part order (1: one tape); under mpirun rank r of R takes parts [r M / R, (r + 1) M / R)")
+      .option("roll-sigma", "3", "the synthetic cameras' roll about their axis, standard deviation in degrees")
       .option("heldout-frames", "64", "frames of the held-out motion kinds (split 2) validated beside the validation frames (0: none)");
   cli.flag("self-occlusion",
            "the synthetic detections hide the points the body hides (missing, or a poor guess at a low confidence; "
@@ -161,6 +162,7 @@ int run_train(int argc, char** argv, phd::ProcessGroup& group) {
   const int heldout_frames = int(cli.integer("heldout-frames", 0, 100000));
   o.micro_batches = int(cli.integer("micro-batches", 1, 65536));
   o.self_occlusion = cli.on("self-occlusion");
+  o.roll_sigma_deg = cli.num("roll-sigma", 0, 90);
   if (o.micro_batches > o.batch)
     throw UsageError("--micro-batches " + std::to_string(o.micro_batches) + " is more than --batch " + std::to_string(o.batch));
   const long checkpoint_every = cli.integer("checkpoint-every", 1, kMaxSteps), val_every = cli.integer("val-every", 1, kMaxSteps);
