@@ -28,9 +28,13 @@ const std::vector<std::pair<int, int>> kCocoEdges = {{15, 13}, {13, 11}, {16, 14
                                                      {0, 2},   {1, 3},   {2, 4},   {3, 5},   {4, 6}};
 
 Synthesizer::Synthesizer(const smpl::BodyModel& model, CameraSampling cams, DetectorNoise noise)
-    : model_(&model), layer_(model), cams_(cams), noise_(noise) {
+    : model_(&model), layer_(model), cams_(cams), noise_(noise), surface_part_(surface_parts(model)) {}
+
+std::vector<int> surface_parts(const smpl::BodyModel& model) {
   const std::vector<int> part = model.vertex_part();
-  for (int v : model.surface_vertex_ids) surface_part_.push_back(part[size_t(v)]);
+  std::vector<int> out;
+  for (int v : model.surface_vertex_ids) out.push_back(part[size_t(v)]);
+  return out;
 }
 
 namespace {
@@ -233,8 +237,9 @@ void Synthesizer::finish(Observation& o, const WorldPose& wp, const double* worl
   float exact[smpl::kCocoKeypoints * 2];
   for (int k = 0; k < smpl::kCocoKeypoints; ++k) project(K, &o.joints45[size_t(smpl::kCocoFrom45[k]) * 3], exact + 2 * k);
   bool hidden[smpl::kCocoKeypoints];
-  if (noise_.enabled && noise_.self_occlusion) self_occluded(o.points.data(), surface_part_.data(), noise_, hidden);
-  detect(exact, o.joints45[2], rng, o.coco, &K, noise_.enabled && noise_.self_occlusion ? hidden : nullptr);
+  const bool occlusion = noise_.enabled && noise_.self_occlusion;
+  if (occlusion) self_occluded(o.points.data(), surface_part_.data(), noise_, hidden);
+  detect(exact, o.joints45[2], rng, o.coco, &K, occlusion ? hidden : nullptr);
   if (!keypoint_box(o.coco, smpl::kCocoKeypoints, 0.3f, o.bbox)) {
     float all[smpl::kCocoKeypoints * 3];
     for (int k = 0; k < smpl::kCocoKeypoints; ++k) {

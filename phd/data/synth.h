@@ -62,6 +62,8 @@ struct DetectorNoise {
 // out. A limb's joint (elbow, wrist, knee, ankle) is never hidden by its own limb beyond it
 // (the foot in front of its ankle is how an ankle is seen); the face is, by the head.
 void self_occluded(const float* points, const int* surface_part, const DetectorNoise& noise, bool hidden[smpl::kCocoKeypoints]);
+// The body part (BodyModel::vertex_part) of each of the model's 238 surface points.
+std::vector<int> surface_parts(const smpl::BodyModel& model);
 
 struct Observation {
   // Truth.

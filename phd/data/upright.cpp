@@ -2,13 +2,22 @@
 #include "phd/data/upright.h"
 
 #include <cmath>
-#include <utility>
 
 namespace phd {
 
 namespace {
 
 int wrap(int k) { return ((k % 4) + 4) % 4; }
+
+// The COCO-17 torso's direction in the image, hips' midpoint to shoulders' (shoulders 5, 6;
+// hips 11, 12); false when one of them is not seen at min_conf or the two midpoints meet.
+bool torso_direction(const float* kp, double min_conf, double* dx, double* dy) {
+  for (int j : {5, 6, 11, 12})
+    if (!(kp[j * 3 + 2] >= min_conf) || !std::isfinite(kp[j * 3]) || !std::isfinite(kp[j * 3 + 1])) return false;
+  *dx = 0.5 * (kp[5 * 3] + kp[6 * 3]) - 0.5 * (kp[11 * 3] + kp[12 * 3]);
+  *dy = 0.5 * (kp[5 * 3 + 1] + kp[6 * 3 + 1]) - 0.5 * (kp[11 * 3 + 1] + kp[12 * 3 + 1]);
+  return std::hypot(*dx, *dy) > 0;
+}
 
 }  // namespace
 
@@ -51,13 +60,8 @@ smpl::Mat3 quarter_turn_rotation(int k) {
 UprightVote upright_turns(const std::vector<const float*>& coco_frames, double min_conf) {
   UprightVote v;
   for (const float* kp : coco_frames) {
-    // COCO-17: shoulders 5, 6; hips 11, 12.
-    bool seen = true;
-    for (int j : {5, 6, 11, 12}) seen = seen && kp[j * 3 + 2] >= min_conf && std::isfinite(kp[j * 3]) && std::isfinite(kp[j * 3 + 1]);
-    if (!seen) continue;
-    double dx = 0.5 * (kp[5 * 3] + kp[6 * 3]) - 0.5 * (kp[11 * 3] + kp[12 * 3]);
-    double dy = 0.5 * (kp[5 * 3 + 1] + kp[6 * 3 + 1]) - 0.5 * (kp[11 * 3 + 1] + kp[12 * 3 + 1]);
-    if (!(std::hypot(dx, dy) > 0)) continue;
+    double dx = 0, dy = 0;
+    if (!torso_direction(kp, min_conf, &dx, &dy)) continue;
     // The turns after which the torso points most nearly up (-y): each turn takes a
     // direction (dx, dy) to (-dy, dx).
     int best = 0;
@@ -79,11 +83,8 @@ UprightVote upright_turns(const std::vector<const float*>& coco_frames, double m
 
 bool torso_roll(const float* kp, double* theta, double min_conf) {
   *theta = 0;
-  for (int j : {5, 6, 11, 12})
-    if (!(kp[j * 3 + 2] >= min_conf) || !std::isfinite(kp[j * 3]) || !std::isfinite(kp[j * 3 + 1])) return false;
-  const double dx = 0.5 * (kp[5 * 3] + kp[6 * 3]) - 0.5 * (kp[11 * 3] + kp[12 * 3]);
-  const double dy = 0.5 * (kp[5 * 3 + 1] + kp[6 * 3 + 1]) - 0.5 * (kp[11 * 3 + 1] + kp[12 * 3 + 1]);
-  if (!(std::hypot(dx, dy) > 0)) return false;
+  double dx = 0, dy = 0;
+  if (!torso_direction(kp, min_conf, &dx, &dy)) return false;
   // (x, y) -> (c x - s y, s x + c y) takes the direction at angle atan2(dy, dx) to -pi / 2.
   *theta = std::remainder(-M_PI / 2 - std::atan2(dy, dx), 2 * M_PI);
   return true;

@@ -119,12 +119,15 @@ void finish_frame(FrameFit& r, const float* d, const smpl::Mat3& R_ref, const fl
   r.reprojection_trimmed_px = seen >= 8 ? (e - worst_c * worst) / (cs - worst_c) : r.reprojection_px;
 }
 
+void rotate_root(double* pose, const smpl::Mat3& R) {
+  const smpl::Vec3 w = smpl::matrix_to_axis_angle(R * smpl::axis_angle_to_matrix(smpl::Vec3(pose[0], pose[1], pose[2])));
+  for (int c = 0; c < 3; ++c) pose[c] = w[c];
+}
+
 void rotate_fit(FrameFit& f, const smpl::Mat3& R, const double* J0) {
   const smpl::Mat3 Rt = R.transpose();
-  for (double* pose : {f.pose, f.init_pose}) {
-    const smpl::Vec3 w = smpl::matrix_to_axis_angle(Rt * smpl::axis_angle_to_matrix(smpl::Vec3(pose[0], pose[1], pose[2])));
-    for (int c = 0; c < 3; ++c) pose[c] = w[c];
-  }
+  rotate_root(f.pose, Rt);
+  rotate_root(f.init_pose, Rt);
   const smpl::Vec3 p = Rt * smpl::Vec3(f.pelvis[0], f.pelvis[1], f.pelvis[2]);
   for (int c = 0; c < 3; ++c) {
     f.pelvis[c] = p[c];

@@ -200,6 +200,8 @@ void finish_frame(FrameFit& r, const float* delta, const smpl::Mat3& R_ref, cons
 // start's root rotation and the pelvis turned by R^T, the translation re-derived from the
 // pelvis (J0: the shape's rest pelvis). The joint rotations and the errors do not change.
 void rotate_fit(FrameFit& f, const smpl::Mat3& R, const double* J0);
+// A pose's root rotation (axis-angle, pose[0..3), camera axes) turned by R: R R_root.
+void rotate_root(double* pose, const smpl::Mat3& R);
 
 struct FitTiming {
   double total = 0, network = 0, point_fitter = 0;  // seconds

@@ -195,9 +195,7 @@ TEST_CASE("self-occlusion hides the face from behind, never a point in plain vie
   nn::Rng rng(3);
   const Observation of = syn.observe_with_camera(wp, beta, K, front, C_front, rng);
   const Observation ob = syn.observe_with_camera(wp, beta, K, behind, C_behind, rng);
-  const std::vector<int> part = model().vertex_part();
-  std::vector<int> surface_part;
-  for (int v : model().surface_vertex_ids) surface_part.push_back(part[size_t(v)]);
+  const std::vector<int> surface_part = surface_parts(model());
   bool hf[17], hb[17];
   self_occluded(of.points.data(), surface_part.data(), n, hf);
   self_occluded(ob.points.data(), surface_part.data(), n, hb);

@@ -5,6 +5,7 @@
 #include <catch2/catch.hpp>
 
 #include <cmath>
+#include <functional>
 #include <vector>
 
 #include "nn/rng.h"
@@ -20,6 +21,23 @@ namespace {
 void project_d(const smpl::Camera& K, const smpl::Vec3& X, double uv[2]) {
   uv[0] = K.fx * X.x() / X.z() + K.cx;
   uv[1] = K.fy * X.y() / X.z() + K.cy;
+}
+
+// For n camera points X from draw(): move (turn_points, roll_points) takes the pixel where K
+// sees X to where K2 sees R X, within margin px, and keeps the point's confidence.
+void check_image_map(const smpl::Camera& K, const smpl::Camera& K2, const smpl::Mat3& R, const std::function<void(float*)>& move,
+                     const std::function<smpl::Vec3()>& draw, int n, double margin) {
+  for (int i = 0; i < n; ++i) {
+    const smpl::Vec3 X = draw();
+    double uv[2], uv2[2];
+    project_d(K, X, uv);
+    project_d(K2, R * X, uv2);
+    float p[3] = {float(uv[0]), float(uv[1]), 0.5f};
+    move(p);
+    CHECK(p[0] == Approx(uv2[0]).margin(margin));
+    CHECK(p[1] == Approx(uv2[1]).margin(margin));
+    CHECK(p[2] == 0.5f);
+  }
 }
 
 // COCO-17 points of an upright person (head up, -y) standing at (x, y) in the image.
@@ -46,17 +64,9 @@ TEST_CASE("a turned image is the turned camera's image of the turned point; four
     CHECK(Kt.width == (k % 2 ? K.height : K.width));
     const smpl::Mat3 R = quarter_turn_rotation(k);
     CHECK((R * R.transpose() - smpl::Mat3::Identity()).norm() < 1e-15);
-    for (int i = 0; i < 20; ++i) {
-      const smpl::Vec3 X(rng.uniform(-2, 2), rng.uniform(-1.5, 1.5), rng.uniform(2, 9));
-      double uv[2], uvt[2];
-      project_d(K, X, uv);
-      project_d(Kt, R * X, uvt);
-      float p[3] = {float(uv[0]), float(uv[1]), 0.5f};
-      turn_points(p, 1, K, k);
-      CHECK(p[0] == Approx(uvt[0]).margin(1e-3));
-      CHECK(p[1] == Approx(uvt[1]).margin(1e-3));
-      CHECK(p[2] == 0.5f);
-    }
+    check_image_map(
+        K, Kt, R, [&](float* p) { turn_points(p, 1, K, k); },
+        [&] { return smpl::Vec3(rng.uniform(-2, 2), rng.uniform(-1.5, 1.5), rng.uniform(2, 9)); }, 20, 1e-3);
   }
   // The image's corners go to corners, and four turns give back every number exactly.
   float corners[12] = {0, 0, 1, float(K.width - 1), 0, 1, 0, float(K.height - 1), 1, float(K.width - 1), float(K.height - 1), 1};
@@ -145,16 +155,9 @@ TEST_CASE("a rolled camera's image is the rolled points; the torso's roll stands
     const double c = std::cos(theta), s = std::sin(theta);
     smpl::Mat3 R;
     R << c, -s, 0, s, c, 0, 0, 0, 1;
-    for (int i = 0; i < 10; ++i) {
-      const smpl::Vec3 X(rng.uniform(-1, 1), rng.uniform(-1, 1), rng.uniform(2, 6));
-      double uv[2], uvr[2];
-      project_d(K, X, uv);
-      project_d(Kr, R * X, uvr);
-      float p[3] = {float(uv[0]), float(uv[1]), 1};
-      roll_points(p, 1, K, theta);
-      CHECK(p[0] == Approx(uvr[0]).margin(2e-3));
-      CHECK(p[1] == Approx(uvr[1]).margin(2e-3));
-    }
+    check_image_map(
+        K, Kr, R, [&](float* p) { roll_points(p, 1, K, theta); },
+        [&] { return smpl::Vec3(rng.uniform(-1, 1), rng.uniform(-1, 1), rng.uniform(2, 6)); }, 10, 2e-3);
   }
   // A person slanted by 25 degrees: the torso's roll turns it back onto the image's up.
   std::vector<float> person = upright_person(540, 960);

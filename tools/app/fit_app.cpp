@@ -368,12 +368,6 @@ std::vector<phd::Keypoints2D> turned(std::vector<phd::Keypoints2D> kps, const sm
   return kps;
 }
 
-// A pose's root rotation (axis-angle, pose[0..3)) turned by R.
-void turn_root(double* pose, const smpl::Mat3& R) {
-  const smpl::Vec3 w = smpl::matrix_to_axis_angle(R * smpl::axis_angle_to_matrix(smpl::Vec3(pose[0], pose[1], pose[2])));
-  for (int c = 0; c < 3; ++c) pose[c] = w[c];
-}
-
 void print_turns(const phd::UprightVote& v, const std::string& source) {
   std::fprintf(stderr,
                "phd_fit: %s: the person's torso points %s in %d of the %d frames where it is seen: the video is turned (a "
@@ -386,9 +380,8 @@ void print_turns(const phd::UprightVote& v, const std::string& source) {
                v.votes[v.turns], v.voting, 90 * v.turns);
 }
 
-constexpr double kMaxUsualBeta = 5;
-constexpr double kRestRollDeg = 5;  // a rest frame's torso slanted more than this: SHAPify in the camera rolled upright  // shape
-                                    // components beyond this many standard deviations: warned about
+constexpr double kMaxUsualBeta = 5;  // shape components beyond this many standard deviations: warned about
+constexpr double kRestRollDeg = 5;   // a rest frame's torso slanted more than this: SHAPify in the camera rolled upright too
 
 // Everything read and checked before the work starts.
 struct FitInputs {
@@ -691,7 +684,6 @@ FitShape make_shape(const FitJob& job, const FitInputs& in, bool quiet) {
     std::copy(cal.coco, cal.coco + 51, si.coco);
     si.K = phd::turn_camera(job.K, in.cal_turns);  // the shape does not depend on the camera's roll
     phd::turn_points(si.coco, smpl::kCocoKeypoints, job.K, in.cal_turns);
-
     si.rest = job.rest;
     si.height = job.height;
     si.weight = job.weight;
@@ -709,7 +701,9 @@ FitShape make_shape(const FitJob& job, const FitInputs& in, bool quiet) {
         phd::roll_points(rolled.coco, smpl::kCocoKeypoints, si.K, theta);
         rolled.K = phd::roll_camera(si.K);
         phd::ShapifyResult r = shapifier.run(rolled);
+        const double both = sr.seconds + r.seconds;  // the time reported is the two fits'
         if (r.loss_rep < sr.loss_rep) sr = std::move(r), roll = theta;
+        sr.seconds = both;
       }
     } catch (const std::invalid_argument& e) {
       throw nn::IoError(cal.source + ": " + std::string(e.what()).substr(std::string("shapify: ").size()));
@@ -793,7 +787,7 @@ FitRun fit_frames(const FitJob& job, const FitInputs& in, const std::vector<doub
       phd::turn_points(frames[i].coco, smpl::kCocoKeypoints, job.K, turns);
       phd::turn_points(frames[i].feet, phd::kFeet, job.K, turns);
       frames[i].K = phd::turn_camera(job.K, turns);
-      if (frames[i].has_init) turn_root(frames[i].init_pose, R_turn);
+      if (frames[i].has_init) phd::rotate_root(frames[i].init_pose, R_turn);
     }
   }
   std::unique_ptr<nn::ProgressBar> bar;
