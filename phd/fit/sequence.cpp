@@ -363,7 +363,9 @@ SequenceFit SequenceFitter::refine(const std::vector<FrameInput>& frames, const 
       last = i;
     }
   }
-  // The windows of each segment, one after another.
+  // The windows of each segment, one after another. Progress 0 first, so that a bar drawn
+  // from these calls times the stage from its start, not from the end of its first window.
+  if (progress) progress(0, n);
   const std::vector<FrameFit> targets = out.frames;
   for (const auto& seg : segs) {
     const int a = seg.first, end = seg.second + 1;

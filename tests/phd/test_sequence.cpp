@@ -261,7 +261,7 @@ TEST_CASE("a per-frame fit that is not finite is filled like a skipped frame, th
   }
 }
 
-TEST_CASE("the stage reports its progress window by window, ending at every frame", "[sequence]") {
+TEST_CASE("the stage reports its progress from 0 before the first window, window by window, ending at every frame", "[sequence]") {
   const std::vector<double> beta(10, 0.0);
   const std::vector<FrameInput> in = inputs(smooth_sequence(beta));
   SequenceOptions so;
@@ -273,14 +273,15 @@ TEST_CASE("the stage reports its progress window by window, ending at every fram
   nn::ThreadLimit one(1);
   std::vector<std::pair<int, int>> calls;
   sf.refine(in, per_frame, [&](int done, int total) { calls.push_back({done, total}); });
-  REQUIRE(calls.size() >= 3);  // 24 frames in windows of 10: three windows, then the end
+  REQUIRE(calls.size() >= 4);       // 24 frames in windows of 10: the start, three windows, then the end
+  CHECK(calls.front().first == 0);  // before any work: a bar times the stage from its start
   for (size_t i = 0; i < calls.size(); ++i) {
     INFO("call " << i << ": " << calls[i].first << " / " << calls[i].second);
     CHECK(calls[i].second == kFrames);
-    CHECK(calls[i].first > 0);
+    if (i > 0) CHECK(calls[i].first > 0);
     if (i > 0) CHECK(calls[i].first >= calls[i - 1].first);
   }
-  CHECK(calls.front().first < kFrames);
+  CHECK(calls[1].first < kFrames);
   CHECK(calls.back().first == kFrames);
 }
 
