@@ -735,6 +735,8 @@ const std::vector<Field<phd::SequenceOptions>>& sequence_fields() {
       {"lambda_smooth", &S::lambda_smooth, nullptr, nullptr},
       {"smooth_limbs", &S::smooth_limbs, nullptr, nullptr},
       {"lambda_smooth_rel", &S::lambda_smooth_rel, nullptr, nullptr},
+      {"still_boost", &S::still_boost, nullptr, nullptr, 1, 1e300},
+      {"still_speed", &S::still_speed, nullptr, nullptr, 0, 1e300, true},
       {"eps_smooth", &S::eps_smooth, nullptr, nullptr, 0, 1e300, true},
       {"lambda_depth", &S::lambda_depth, nullptr, nullptr},
       {"eps_depth", &S::eps_depth, nullptr, nullptr, 0, 1e300, true},

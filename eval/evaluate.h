@@ -76,7 +76,7 @@ void set_fit_option(phd::FitOptions& fo, const std::string& assignment);
 std::string fit_option_changes(const phd::FitOptions& fo);
 // name=value into the sequence stage's settings (phd_eval --seq-set): window, overlap,
 // iterations, lr_theta, lr_phi, lr_p, lr_final, lambda_data, robust_sigma, lambda_joints,
-// lambda_theta, lambda_pelvis, lambda_smooth, smooth_limbs, lambda_smooth_rel, eps_smooth,
+// lambda_theta, lambda_pelvis, lambda_smooth, smooth_limbs, lambda_smooth_rel, still_boost, still_speed, eps_smooth,
 // lambda_depth, eps_depth, cut_fraction (phd/fit/sequence.h). Throws std::invalid_argument as set_fit_option (window -
 // overlap >= 3 is the caller's to check once all are set).
 void set_sequence_option(phd::SequenceOptions& so, const std::string& assignment);

@@ -86,7 +86,8 @@ bool is_cut(const FrameInput& a, const FrameInput& b, double fraction) {
 class SequenceFitter::Window {
  public:
   Window(const SequenceFitter& s, const std::vector<FrameInput>& frames, const std::vector<FrameFit>& targets,
-         const std::vector<uint8_t>& interpolated, int begin, int end, int held, const std::vector<FrameFit>& cur);
+         const std::vector<uint8_t>& interpolated, int begin, int end, int held, const std::vector<FrameFit>& cur,
+         const std::vector<FrameFit>* motion);
   // Adam step it on the window's loss (the held frames put back after it).
   void step(int it);
   // The optimised frames into cur (the held ones unchanged).
@@ -98,6 +99,7 @@ class SequenceFitter::Window {
   const int begin_, held_, W;
   std::vector<float> Rref_, K4_, obs_, conf_, wk_, wr_, inv_sigma_, rel_target_, theta_target_, p_target_, beta_f_;
   std::vector<float> smooth_w_;  // [W - 2, 24]: each joint's acceleration weight (lambda_smooth / 24, limbs scaled)
+  std::vector<float> rel_w_;     // [W - 2, 24]: the pelvis-relative term's (lambda_smooth_rel / 24, still joints boosted)
   std::vector<smpl::Mat3> Rref_m_;
   std::vector<float> held_theta_, held_p_;  // the held frames' parameters
   std::vector<std::vector<double>> start_;  // each frame's starting pose (FrameFit::init_pose)
@@ -108,11 +110,16 @@ class SequenceFitter::Window {
   Tensor<float> uv_, data_;  // the last forward's pixels [W, kFitKeypoints, 2] and data terms [W]
 
   void init_frame(int i, const FrameInput& f, const FrameFit& target, bool interpolated, const FrameFit& start);
+  // The pelvis-relative camera-space joints [W, 24, 3] of fits[begin, begin + W).
+  std::vector<float> relative_joints(const std::vector<FrameFit>& fits);
+  // rel_w_ from the motion of motion_rel [W, 24, 3] (SequenceOptions::still_boost); uniform when empty.
+  void set_relative_weights(const std::vector<float>& motion_rel);
   Tensor<float> forward();
 };
 
 SequenceFitter::Window::Window(const SequenceFitter& s, const std::vector<FrameInput>& frames, const std::vector<FrameFit>& targets,
-                               const std::vector<uint8_t>& interpolated, int begin, int end, int held, const std::vector<FrameFit>& cur)
+                               const std::vector<uint8_t>& interpolated, int begin, int end, int held, const std::vector<FrameFit>& cur,
+                               const std::vector<FrameFit>* motion)
     : s_(s),
       opt_(s.opt_),
       begin_(begin),
@@ -146,22 +153,44 @@ SequenceFitter::Window::Window(const SequenceFitter& s, const std::vector<FrameI
   held_theta_.assign(theta.data, theta.data + held * kThetaDims);
   held_p_.assign(p.data, p.data + held * 3);
   // The pull's joint targets: the per-frame fits' pelvis-relative camera-space joints.
-  {
-    nn::NoGrad<float> ng(tp_);
-    std::vector<float> pose(size_t(W) * kPoseDims, 0.f), zero(size_t(W) * 3, 0.f);
-    for (int i = 0; i < W; ++i)
-      std::copy(targets[size_t(begin + i)].pose, targets[size_t(begin + i)].pose + kPoseDims, &pose[size_t(i) * kPoseDims]);
-    const Tensor<float> J = s.layer_.joints24(tp_, tp_.constant(Shape{1, int(beta_f_.size())}, beta_f_.data()),
-                                              tp_.constant(Shape{W, kJoints, 3}, pose.data()));
-    for (int i = 0; i < W; ++i)
-      for (int j = 0; j < kJoints; ++j)
-        for (int c = 0; c < 3; ++c)
-          rel_target_[size_t((i * kJoints + j) * 3 + c)] = J.data[(i * kJoints + j) * 3 + c] - J.data[i * kJoints * 3 + c];
-  }
+  rel_target_ = relative_joints(targets);
+  set_relative_weights(motion ? relative_joints(*motion) : std::vector<float>());
   adam_ = std::make_unique<optim::Adam<float>>(ps_, optim::AdamConfig{});
   adam_->add_group({id_theta_}, opt_.lr_theta);
   adam_->add_group({id_delta_}, opt_.lr_phi);
   adam_->add_group({id_p_}, opt_.lr_p);
+}
+
+std::vector<float> SequenceFitter::Window::relative_joints(const std::vector<FrameFit>& fits) {
+  nn::NoGrad<float> ng(tp_);
+  std::vector<float> pose(size_t(W) * kPoseDims, 0.f), rel(size_t(W) * kJoints * 3);
+  for (int i = 0; i < W; ++i)
+    std::copy(fits[size_t(begin_ + i)].pose, fits[size_t(begin_ + i)].pose + kPoseDims, &pose[size_t(i) * kPoseDims]);
+  const Tensor<float> J =
+      s_.layer_.joints24(tp_, tp_.constant(Shape{1, int(beta_f_.size())}, beta_f_.data()), tp_.constant(Shape{W, kJoints, 3}, pose.data()));
+  for (int i = 0; i < W; ++i)
+    for (int j = 0; j < kJoints; ++j)
+      for (int c = 0; c < 3; ++c) rel[size_t((i * kJoints + j) * 3 + c)] = J.data[(i * kJoints + j) * 3 + c] - J.data[i * kJoints * 3 + c];
+  tp_.reset();
+  return rel;
+}
+
+void SequenceFitter::Window::set_relative_weights(const std::vector<float>& start_rel) {
+  const float base = float(opt_.lambda_smooth_rel / kJoints);
+  rel_w_.assign(size_t(std::max(W - 2, 0)) * kJoints, base);
+  if (start_rel.empty() || opt_.still_boost == 1) return;
+  for (int i = 0; i + 2 < W; ++i) {  // the acceleration at frame c = i + 1
+    const int c = i + 1, lo = std::max(c - 2, 0), hi = std::min(c + 2, W - 1);
+    for (int j = 0; j < kJoints; ++j) {
+      double d2 = 0;
+      for (int k = 0; k < 3; ++k) {
+        const double d = double(start_rel[size_t((hi * kJoints + j) * 3 + k)]) - start_rel[size_t((lo * kJoints + j) * 3 + k)];
+        d2 += d * d;
+      }
+      const double v = std::sqrt(d2) / (hi - lo) / opt_.still_speed;  // speed in units of still_speed
+      rel_w_[size_t(i * kJoints + j)] = float(base * (1 + (opt_.still_boost - 1) * std::exp(-v * v)));
+    }
+  }
 }
 
 // Frame i's constants and start: the rotation reference is the start's root, so delta starts at 0.
@@ -215,9 +244,9 @@ Tensor<float> SequenceFitter::Window::forward() {
                     nn::sum_all(tp, nn::mul(tp, charbonnier(tp, second_difference(tp, J), 2, opt_.eps_smooth),
                                             tp.constant(Shape{W - 2, kJoints}, smooth_w_.data()))));
   if (W >= 3 && opt_.smooth && opt_.lambda_smooth_rel > 0)
-    total = nn::add(
-        tp, total,
-        nn::scale(tp, nn::sum_all(tp, charbonnier(tp, second_difference(tp, rel), 2, opt_.eps_smooth)), opt_.lambda_smooth_rel / kJoints));
+    total = nn::add(tp, total,
+                    nn::sum_all(tp, nn::mul(tp, charbonnier(tp, second_difference(tp, rel), 2, opt_.eps_smooth),
+                                            tp.constant(Shape{W - 2, kJoints}, rel_w_.data()))));
   if (W >= 3 && opt_.depth) {
     const Tensor<float> z = nn::slice(tp, ps_.get(id_p_), 1, 2, 3);
     total =
@@ -268,6 +297,9 @@ void SequenceOptions::check() const {
   if (iterations < 0) throw std::invalid_argument("sequence stage: iterations must not be negative (" + std::to_string(iterations) + ")");
   if (!(smooth_limbs >= 0))
     throw std::invalid_argument("sequence stage: smooth_limbs must not be negative (" + std::to_string(smooth_limbs) + ")");
+  if (!(still_boost >= 1))
+    throw std::invalid_argument("sequence stage: still_boost must be at least 1 (" + std::to_string(still_boost) + ")");
+  if (!(still_speed > 0)) throw std::invalid_argument("sequence stage: still_speed must be positive (" + std::to_string(still_speed) + ")");
 }
 
 SequenceFitter::SequenceFitter(const smpl::BodyModel& model, const PointPrior* prior, std::vector<double> beta, FitOptions fit,
@@ -277,11 +309,12 @@ SequenceFitter::SequenceFitter(const smpl::BodyModel& model, const PointPrior* p
 }
 
 void SequenceFitter::optimise(const std::vector<FrameInput>& frames, const std::vector<FrameFit>& targets,
-                              const std::vector<uint8_t>& interpolated, int begin, int end, int held, std::vector<FrameFit>& cur) const {
+                              const std::vector<uint8_t>& interpolated, int begin, int end, int held, std::vector<FrameFit>& cur,
+                              const std::vector<FrameFit>* motion) const {
   // One thread: a window's loops are small (32 frames x 45 joints), and on the shared 2 cores two threads
   // made the stage 35x slower (3.5 ms against 124 ms per frame on the tuning set).
   nn::ThreadLimit one(1);
-  Window w(*this, frames, targets, interpolated, begin, end, held, cur);
+  Window w(*this, frames, targets, interpolated, begin, end, held, cur, motion);
   for (int it = 0; it < opt_.iterations; ++it) w.step(it);
   w.finish(cur);
 }
@@ -366,18 +399,25 @@ SequenceFit SequenceFitter::refine(const std::vector<FrameInput>& frames, const 
   // The windows of each segment, one after another. Progress 0 first, so that a bar drawn
   // from these calls times the stage from its start, not from the end of its first window.
   if (progress) progress(0, n);
+  // With still_boost, the first pass is a probe: its result's motion weighs the still joints
+  // up in a second pass, which starts again from the per-frame fits.
   const std::vector<FrameFit> targets = out.frames;
-  for (const auto& seg : segs) {
-    const int a = seg.first, end = seg.second + 1;
-    if (end - a < 3) continue;
-    int s = a, held = 0;
-    while (true) {
-      const int e = std::min(s + opt_.window, end);
-      optimise(frames, targets, out.interpolated, s, e, held, out.frames);
-      if (progress) progress(e, n);
-      if (e == end) break;
-      s = e - opt_.overlap - 2;
-      held = 2;
+  const int passes = opt_.still_boost != 1 ? 2 : 1;
+  std::vector<FrameFit> probe;
+  for (int pass = 0; pass < passes; ++pass) {
+    if (pass == 1) probe = out.frames, out.frames = targets;
+    for (const auto& seg : segs) {
+      const int a = seg.first, end = seg.second + 1;
+      if (end - a < 3) continue;
+      int s = a, held = 0;
+      while (true) {
+        const int e = std::min(s + opt_.window, end);
+        optimise(frames, targets, out.interpolated, s, e, held, out.frames, pass > 0 ? &probe : nullptr);
+        if (progress) progress(int((long(pass) * n + e) / passes), n);
+        if (e == end) break;
+        s = e - opt_.overlap - 2;
+        held = 2;
+      }
     }
   }
   // Before the first segment, between segments and after the last: the nearest result held.

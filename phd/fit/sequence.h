@@ -7,10 +7,11 @@
 //     + lambda_joints sum_t mean_j |rel_tj - rel*_tj|                  (pull toward the per-frame fit:
 //     + lambda_theta sum_t |theta_t - theta*_t| + lambda_pelvis sum_t |p_t - p*_t|   pelvis-relative joints, pose, pelvis)
 //     + lambda_smooth sum_t mean_j rho(J_{t+1,j} - 2 J_tj + J_{t-1,j}; eps_smooth)   (camera-space joints)
-//     + lambda_smooth_rel sum_t mean_j rho(rel_{t+1,j} - 2 rel_tj + rel_{t-1,j}; eps_smooth)  (pelvis-relative)
+//     + lambda_smooth_rel sum_t mean_j w_tj rho(rel_{t+1,j} - 2 rel_tj + rel_{t-1,j}; eps_smooth)  (pelvis-relative)
 //     + lambda_depth sum_t rho(p_{t+1,z} - 2 p_tz + p_{t-1,z}; eps_depth)             (pelvis depth)
 // rho(a; eps) = sqrt(|a|^2 + eps^2) - eps (Charbonnier: quadratic below eps, linear above, so
-// a real fast movement costs in proportion to its size, not its square). Windows of
+// a real fast movement costs in proportion to its size, not its square); w_tj = 1 in a first
+// pass, then larger where that pass's joint is still, in a second (still_boost). Windows of
 // `window` frames; each later window holds the two frames before its start fixed at the
 // previous window's result (the acceleration across the boundary stays penalised) and
 // re-optimises the previous window's last `overlap` frames, so memory is bounded for any
@@ -96,6 +97,23 @@ struct SequenceOptions {
   // (accel -2.4, the slow clips' jitter more than halved, MPJPE -1.7, C-MPJPE -5.3); without
   // the camera-space term the pelvis's path is left unsmoothed (accel_cam 32).
   double lambda_smooth_rel = 35;
+  // Motion-adaptive smoothing: where a joint is still, its pelvis-relative acceleration term
+  // weighs up to still_boost times more. The stage runs once as above, a probe; each joint's
+  // pelvis-relative speed v in the probe's result at each frame (its change over +-2 frames)
+  // sets the factor 1 + (still_boost - 1) exp(-(v / still_speed)^2), and the stage runs
+  // again from the per-frame fits with those weights. A still body's residual wander (the
+  // slow clips' 3-7 mm/frame^2 of accel where the truth's own is 0.5) is smoothed more, a
+  // limb in real fast motion (the running clip's 100 mm/frame) keeps the weight above. On
+  // the tuning set (8 subjects, seeds 1 / 2 averaged, 100 iterations; MPJPE / C-MPJPE mm,
+  // accel / accel_cam mm/frame^2; the one pass: 51.3 / 98.9, 14.5 / 19.6):
+  //   still_speed 0.01: still_boost 2 / 3 / 5 / 10   50.7 / 98.3, 13.7 / 19.1   50.7 / 98.1, 13.5 / 18.8
+  //                                                   50.6 / 97.8, 13.3 / 18.6   51.5 / 98.5, 13.2 / 18.4
+  //   still_boost 3: still_speed 0.005 / 0.02         51.0 / 98.5, 13.8 / 19.0   51.0 / 97.8, 13.4 / 18.8
+  // (the second pass started from the probe's result rather than from the per-frame fits:
+  // 52.2 mm MPJPE at still_boost 10 against 51.5, as 400 iterations cost, the data term's
+  // longer optimisation fitting the keypoints' noise). The rule of lambda_smooth_rel's choice (the lowest MPJPE within 0.5 of
+  // the lowest accel) picks still_boost 5: every figure below the one pass's. 1: one pass.
+  double still_boost = 5, still_speed = 0.01;  // -, metres / frame
   double lambda_depth = 10, eps_depth = 0.002;
   bool smooth = true;  // the joints' acceleration terms (camera-space and pelvis-relative)
   bool depth = true;   // the pelvis depth's acceleration term
@@ -109,7 +127,8 @@ struct SequenceOptions {
   // left to fill from, and every frame keeps its fit and its flags.
   bool reject_flagged = true;
   // Throws std::invalid_argument naming the first setting out of range (window >= 4,
-  // overlap >= 0, window - overlap >= 3, iterations >= 0); SequenceFitter checks with it.
+  // overlap >= 0, window - overlap >= 3, iterations >= 0, still_boost >= 1, still_speed > 0);
+  // SequenceFitter checks with it.
   void check() const;
 };
 
@@ -159,9 +178,10 @@ class SequenceFitter {
   // when SequenceOptions::reject_flagged is off or more than a third would be rejected).
   std::vector<uint32_t> rejected_fits(const std::vector<FrameInput>& frames, const std::vector<FrameFit>& per_frame,
                                       const std::vector<char>& fitted) const;
-  // Frames [begin, end) of cur optimised (the first `held` fixed), targets the per-frame fits.
+  // Frames [begin, end) of cur optimised (the first `held` fixed), targets the per-frame fits;
+  // motion (or null): the fits whose motion sets the pelvis-relative term's weights (still_boost).
   void optimise(const std::vector<FrameInput>& frames, const std::vector<FrameFit>& targets, const std::vector<uint8_t>& interpolated,
-                int begin, int end, int held, std::vector<FrameFit>& cur) const;
+                int begin, int end, int held, std::vector<FrameFit>& cur, const std::vector<FrameFit>* motion) const;
 };
 
 }  // namespace phd

@@ -1,6 +1,7 @@
 // The sequence stage (phd/fit/sequence.h, docs/method.md §14): on a synthetic sequence of a
 // known smooth motion seen with noisy keypoints, its output is smoother (both accelerations)
-// and nearer the truth than the per-frame fits; a skipped frame is interpolated and marked;
+// and nearer the truth than the per-frame fits; the motion-adaptive weight smooths a still
+// body more and leaves a fast joint's weight; a skipped frame is interpolated and marked;
 // a cut starts a new segment; the result is bit-identical with 1 and 2 threads; bad
 // settings are refused by SequenceOptions::check.
 #include <catch2/catch.hpp>
@@ -31,8 +32,9 @@ const smpl::BodyModel& model() {
 constexpr int kFrames = 24;
 
 // A smooth motion: every joint rotation eased (cosine) from one validation pose to another,
-// the body turning by 0.3 rad and walking 0.6 m sideways, 4 m in front of a fixed camera.
-std::vector<Observation> smooth_sequence(const std::vector<double>& beta) {
+// the body turning by 0.3 rad and walking 0.6 m sideways, 4 m in front of a fixed camera;
+// still: the first pose held in place all along (only the keypoints' noise changes).
+std::vector<Observation> smooth_sequence(const std::vector<double>& beta, bool still = false) {
   static const PoseDataset ds = PoseDataset::load("weights/data/cmu_poses.npz");
   const std::vector<int> val = ds.split_frames(1);
   const float* a = &ds.poses[size_t(val[10]) * 72];
@@ -43,7 +45,7 @@ std::vector<Observation> smooth_sequence(const std::vector<double>& beta) {
   nn::Rng rng(7);
   std::vector<Observation> out;
   for (int t = 0; t < kFrames; ++t) {
-    const double u = double(t) / (kFrames - 1), s = 0.5 - 0.5 * std::cos(M_PI * u);
+    const double u = still ? 0.0 : double(t) / (kFrames - 1), s = 0.5 - 0.5 * std::cos(M_PI * u);
     WorldPose w;
     for (int j = 1; j < smpl::kJoints; ++j) {
       auto q = [&](const float* p) {
@@ -116,8 +118,9 @@ std::vector<float> truth_joints(const std::vector<Observation>& obs) {
 // The smooth sequence with its per-frame fits, refined under given sequence options (the
 // tests that compare one option's settings).
 struct Refinable {
+  explicit Refinable(bool still = false) : obs(smooth_sequence(beta, still)) {}
   const std::vector<double> beta = std::vector<double>(10, 0.0);
-  const std::vector<Observation> obs = smooth_sequence(beta);
+  const std::vector<Observation> obs;
   const std::vector<FrameInput> in = inputs(obs);
   const std::vector<FrameFit> per_frame = fit_one_thread(SequenceFitter(model(), nullptr, beta, per_frame_options()), in);
   const std::vector<float> truth = truth_joints(obs);
@@ -216,6 +219,42 @@ TEST_CASE("lambda_smooth_rel lowers the pelvis-relative acceleration error", "[s
   INFO("accel " << 1e3 * a0 << " -> " << 1e3 * a25 << " -> " << 1e3 * a100 << " mm/frame^2 (lambda_smooth_rel 0, 25, 100)");
   CHECK(a25 < a0);
   CHECK(a100 < a25);
+}
+
+TEST_CASE("still_boost smooths a still body's wander; a joint faster than still_speed keeps the one-pass weight", "[sequence]") {
+  SequenceOptions one, boosted;
+  one.still_boost = 1;
+  boosted.still_boost = 3;
+  auto errors = [&](const Refinable& r, const SequenceOptions& so, double* accel, double* mpjpe) {
+    const std::vector<float> b = r.refined(so);
+    *accel = eval::accel_error_aligned(b.data(), r.truth.data(), kFrames, 24);
+    *mpjpe = mean_mpjpe(b, r.truth);
+    return b;
+  };
+  double a1, a3, m1, m3;
+  const Refinable still(true);  // one pose held, only the keypoints' noise moving
+  errors(still, one, &a1, &m1);
+  errors(still, boosted, &a3, &m3);
+  INFO("still body: accel " << 1e3 * a1 << " -> " << 1e3 * a3 << " mm/frame^2, MPJPE " << 1e3 * m1 << " -> " << 1e3 * m3 << " mm");
+  CHECK(a3 < 0.7 * a1);
+  CHECK(m3 < m1 + 0.5e-3);
+  const Refinable moving;  // joints eased between two poses, at most about 20 mm/frame
+  const std::vector<float> b1 = errors(moving, one, &a1, &m1);
+  errors(moving, boosted, &a3, &m3);
+  INFO("moving body: accel " << 1e3 * a1 << " -> " << 1e3 * a3 << " mm/frame^2, MPJPE " << 1e3 * m1 << " -> " << 1e3 * m3 << " mm");
+  CHECK(a3 <= a1);
+  CHECK(m3 < m1 + 0.5e-3);
+  // Nothing is still below a speed of 1 micrometre per frame: the second pass, from the same
+  // start with the same weights, is the first bit for bit.
+  SequenceOptions none = boosted;
+  none.still_speed = 1e-6;
+  CHECK(moving.refined(none) == b1);
+  SequenceOptions bad;
+  bad.still_boost = 0.5;
+  CHECK_THROWS_WITH(bad.check(), Catch::Contains("still_boost must be at least 1"));
+  bad = {};
+  bad.still_speed = 0;
+  CHECK_THROWS_WITH(bad.check(), Catch::Contains("still_speed must be positive"));
 }
 
 TEST_CASE("a skipped frame is interpolated and marked; the stage is bit-identical with 1 and 2 threads", "[sequence][determinism]") {

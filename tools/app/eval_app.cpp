@@ -96,10 +96,11 @@ int run_eval(int argc, char** argv) {
               "other fitting settings, name=value[,name=value...] (lambda_data, lambda_prior, lambda_p, lambda_phi, lambda_theta, "
               "lr_theta, lr_phi, lr_p, angle_term, renoise_level, robust_sigma, hypothesis_warmup, min_chain, keypoint_schedule, "
               "resolve_pelvis)")
-      .option("seq-set", "",
-              "the sequence stage's settings (methods phd-seq*), name=value[,name=value...] (window, overlap, iterations, lr_theta, "
-              "lr_phi, lr_p, lr_final, lambda_data, robust_sigma, lambda_joints, lambda_theta, lambda_pelvis, lambda_smooth, "
-              "smooth_limbs, lambda_smooth_rel, eps_smooth, lambda_depth, eps_depth, cut_fraction, reject_flagged)")
+      .option(
+          "seq-set", "",
+          "the sequence stage's settings (methods phd-seq*), name=value[,name=value...] (window, overlap, iterations, lr_theta, "
+          "lr_phi, lr_p, lr_final, lambda_data, robust_sigma, lambda_joints, lambda_theta, lambda_pelvis, lambda_smooth, "
+          "smooth_limbs, lambda_smooth_rel, still_boost, still_speed, eps_smooth, lambda_depth, eps_depth, cut_fraction, reject_flagged)")
       .option("body-model", "weights/body/phd_neutral.npz", "body model (.npz)")
       .option("weights", "weights/pointdit.safetensors", "PointDiT weights")
       .option("out", "out/eval", "output folder: results.json and report.md")

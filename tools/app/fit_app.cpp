@@ -942,6 +942,8 @@ json::Value settings_json(const FitJob& job) {
   seq.set("iterations", job.seq.iterations);
   seq.set("lambda_smooth", job.seq.lambda_smooth);
   seq.set("lambda_smooth_rel", job.seq.lambda_smooth_rel);
+  seq.set("still_boost", job.seq.still_boost);
+  seq.set("still_speed", job.seq.still_speed);
   seq.set("lambda_depth", job.seq.lambda_depth);
   settings.set("sequence_stage", seq);
   json::Value camera = phd::camera_json(job.K);
