@@ -906,6 +906,43 @@ TEST_CASE("phd_fit starts a new sequence segment after a gap in the frame number
   CHECK(res.at("frames").size() == 13);
 }
 
+TEST_CASE("phd_fit --smoothing scales the sequence stage's acceleration terms: the motion steadier as it grows", "[app]") {
+  const std::string d = spoiled_demo_frames("smoothing", 12, [](int, std::vector<double>&) {});
+  const std::vector<std::string> rest = base_args("smoothing", d);
+  const app::FitJob job = job_with(rest, {"--smoothing", "2.5"});
+  const phd::SequenceOptions so;
+  CHECK(job.seq.lambda_smooth == 2.5 * so.lambda_smooth);
+  CHECK(job.seq.lambda_smooth_rel == 2.5 * so.lambda_smooth_rel);
+  CHECK(job.seq.lambda_depth == 2.5 * so.lambda_depth);
+  CHECK(job.seq.lambda_data == so.lambda_data);
+  // The mean second difference of the camera-space joints (mm/frame^2) of a run at each setting.
+  auto jitter = [&](const std::string& s) {
+    std::vector<std::string> a = base_args("smoothing_" + s, d);
+    set_arg(a, "--smoothing", s);
+    REQUIRE(app::fit_app(a, true).code == 0);
+    const json::Value res = json::Value::parse(nn::read_file(kRoot + "/smoothing_" + s + "_out/results.json"));
+    CHECK(res.at("settings").at("sequence_stage").at("smoothing").as_number() == std::stod(s));
+    const json::Value& frames = res.at("frames");
+    double sum = 0;
+    int n = 0;
+    for (size_t t = 1; t + 1 < frames.size(); ++t)
+      for (size_t k = 0; k < 72; k += 3) {
+        double a2 = 0;
+        for (size_t c = 0; c < 3; ++c) {
+          const double x = frames[t + 1].at("joints24")[k + c].as_number() - 2 * frames[t].at("joints24")[k + c].as_number() +
+                           frames[t - 1].at("joints24")[k + c].as_number();
+          a2 += x * x;
+        }
+        sum += std::sqrt(a2) * 1e3, ++n;
+      }
+    return sum / n;
+  };
+  const double low = jitter("0.25"), mid = jitter("1"), high = jitter("4");
+  INFO("mean acceleration " << low << " / " << mid << " / " << high << " mm/frame^2 at --smoothing 0.25 / 1 / 4");
+  CHECK(high < mid);
+  CHECK(mid < low);
+}
+
 TEST_CASE("phd_fit swaps back a frame's left and right legs that the frames around contradict", "[app]") {
   // Demo frames 0-9, frame 5's knees and ankles exchanged as a detector does in a side view.
   const std::string d = spoiled_demo_frames("swap", 10, [](int i, std::vector<double>& k) {

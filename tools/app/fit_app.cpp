@@ -214,7 +214,11 @@ Cli fit_cli() {
       .option("bvh", "", "also write the motion as BVH (the subject's skeleton, Y-up world, centimetres)")
       .option("gltf", "", "also write the mesh, its skin and the motion as binary glTF 2.0 (.glb), with the video camera")
       .option("npz", "", "also write the motion as SMPL parameters (.npz: poses, trans, betas, mocap_framerate, valid; Y-up world)")
-      .option("fps", "30", "the video's frame rate: the animations' frame time");
+      .option("fps", "30", "the video's frame rate: the animations' frame time")
+      .option("smoothing", "1",
+              "the sequence stage's smoothing over time: its acceleration terms' weights times this, from 0.1 to 100 (below 1: "
+              "each frame nearer its own keypoints, jitter and all; 2-4: steadier, for an animation of slow motion, fast motion "
+              "loses detail; --per-frame: no stage)");
   cli.flag("per-frame", "fit every frame on its own (no sequence stage; the default for 3 or more frames smooths them over time)")
       .flag("no-prior", "fit the 2D keypoints only (no point distillation)")
       .flag("no-angle", "point distillation with the point term only (no angle term)")
@@ -937,6 +941,7 @@ json::Value settings_json(const FitJob& job) {
   settings.set("hypotheses", fo.hypotheses);
   json::Value seq = json::Value::object();
   seq.set("on", job.sequence);
+  seq.set("smoothing", job.smoothing);
   seq.set("window", job.seq.window);
   seq.set("overlap", job.seq.overlap);
   seq.set("iterations", job.seq.iterations);
@@ -1333,6 +1338,10 @@ bool parse_fit_job(const std::vector<std::string>& args, FitJob& job) {
   fo.hypotheses = int(cli.integer("hypotheses", 1, 64));
   job.previous_init = cli.on("previous-init");
   job.sequence = !cli.on("per-frame");
+  job.smoothing = cli.num("smoothing", 0.1, 100);
+  job.seq.lambda_smooth *= job.smoothing;
+  job.seq.lambda_smooth_rel *= job.smoothing;
+  job.seq.lambda_depth *= job.smoothing;
   job.images = cli.str("frames");
   job.init = cli.str("init");
   job.truth = cli.str("truth");

@@ -46,8 +46,9 @@ struct FitJob {
   // A video (3 or more frames): the sequence stage after the per-frame fits
   // (phd/fit/sequence.h), unless --per-frame.
   bool sequence = true;
-  phd::SequenceOptions seq;
-  int threads = 0;  // OpenMP threads (0: the default)
+  phd::SequenceOptions seq;  // the acceleration terms' weights already times smoothing
+  double smoothing = 1;      // --smoothing
+  int threads = 0;           // OpenMP threads (0: the default)
   // The outputs.
   std::string out;
   bool obj = false;            // meshes/NNNNNN.obj per frame
