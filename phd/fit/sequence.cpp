@@ -175,16 +175,16 @@ std::vector<float> SequenceFitter::Window::relative_joints(const std::vector<Fra
   return rel;
 }
 
-void SequenceFitter::Window::set_relative_weights(const std::vector<float>& start_rel) {
+void SequenceFitter::Window::set_relative_weights(const std::vector<float>& motion_rel) {
   const float base = float(opt_.lambda_smooth_rel / kJoints);
   rel_w_.assign(size_t(std::max(W - 2, 0)) * kJoints, base);
-  if (start_rel.empty() || opt_.still_boost == 1) return;
+  if (motion_rel.empty() || opt_.still_boost == 1) return;
   for (int i = 0; i + 2 < W; ++i) {  // the acceleration at frame c = i + 1
     const int c = i + 1, lo = std::max(c - 2, 0), hi = std::min(c + 2, W - 1);
     for (int j = 0; j < kJoints; ++j) {
       double d2 = 0;
       for (int k = 0; k < 3; ++k) {
-        const double d = double(start_rel[size_t((hi * kJoints + j) * 3 + k)]) - start_rel[size_t((lo * kJoints + j) * 3 + k)];
+        const double d = double(motion_rel[size_t((hi * kJoints + j) * 3 + k)]) - motion_rel[size_t((lo * kJoints + j) * 3 + k)];
         d2 += d * d;
       }
       const double v = std::sqrt(d2) / (hi - lo) / opt_.still_speed;  // speed in units of still_speed
@@ -400,9 +400,11 @@ SequenceFit SequenceFitter::refine(const std::vector<FrameInput>& frames, const 
   // from these calls times the stage from its start, not from the end of its first window.
   if (progress) progress(0, n);
   // With still_boost, the first pass is a probe: its result's motion weighs the still joints
-  // up in a second pass, which starts again from the per-frame fits.
+  // up in a second pass, which starts again from the per-frame fits. Without the
+  // pelvis-relative term there is nothing to weigh, and the second pass would repeat the first.
   const std::vector<FrameFit> targets = out.frames;
-  const int passes = opt_.still_boost != 1 ? 2 : 1;
+  const bool weighed = opt_.still_boost != 1 && opt_.smooth && opt_.lambda_smooth_rel > 0;
+  const int passes = weighed ? 2 : 1;
   std::vector<FrameFit> probe;
   for (int pass = 0; pass < passes; ++pass) {
     if (pass == 1) probe = out.frames, out.frames = targets;

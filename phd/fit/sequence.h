@@ -111,8 +111,9 @@ struct SequenceOptions {
   //   still_boost 3: still_speed 0.005 / 0.02         51.0 / 98.5, 13.8 / 19.0   51.0 / 97.8, 13.4 / 18.8
   // (the second pass started from the probe's result rather than from the per-frame fits:
   // 52.2 mm MPJPE at still_boost 10 against 51.5, as 400 iterations cost, the data term's
-  // longer optimisation fitting the keypoints' noise). The rule of lambda_smooth_rel's choice (the lowest MPJPE within 0.5 of
-  // the lowest accel) picks still_boost 5: every figure below the one pass's. 1: one pass.
+  // longer optimisation fitting the keypoints' noise). The rule of lambda_smooth_rel's choice
+  // (the lowest MPJPE within 0.5 of the lowest accel) picks still_boost 5: every figure below
+  // the one pass's. 1: one pass.
   double still_boost = 5, still_speed = 0.01;  // -, metres / frame
   double lambda_depth = 10, eps_depth = 0.002;
   bool smooth = true;  // the joints' acceleration terms (camera-space and pelvis-relative)
