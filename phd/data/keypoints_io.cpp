@@ -24,7 +24,8 @@ const int kBody25OfCoco[smpl::kCocoKeypoints] = {0, 16, 15, 18, 17, 5, 2, 6, 3, 
 
 namespace {
 
-// Where each layout keeps the COCO-17 points and the feet (-1: not in the layout).
+// Where each layout keeps the COCO-17 points, the feet and the top of the head (-1: not in the
+// layout).
 const int kCoco18OfCoco[smpl::kCocoKeypoints] = {0, 15, 14, 17, 16, 5, 2, 6, 3, 7, 4, 11, 8, 12, 9, 13, 10};
 const int kIdentity17[smpl::kCocoKeypoints] = {0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16};
 const int kOpenPoseFeet[kFeet] = {19, 20, 21, 22, 23, 24};     // BODY_25 and BODY_25B alike
@@ -43,17 +44,18 @@ struct Layout {
   int points;
   const int* coco;
   const int* feet;
+  int head_top;
 };
 const Layout kLayouts[] = {
-    {KeypointFormat::Coco17, "coco17", 17, kIdentity17, kNoFeet},
-    {KeypointFormat::Body25, "body25", 25, kBody25OfCoco, kOpenPoseFeet},
-    {KeypointFormat::Body25B, "body25b", 25, kIdentity17, kOpenPoseFeet},
-    {KeypointFormat::Coco18, "coco18", 18, kCoco18OfCoco, kNoFeet},
-    {KeypointFormat::Halpe26, "halpe26", 26, kIdentity17, kHalpeFeet},
-    {KeypointFormat::WholeBody133, "wholebody133", 133, kIdentity17, kWholeBodyFeet},    // face 23-90, hands 91-132: not read
-    {KeypointFormat::Halpe136, "halpe136", 136, kIdentity17, kHalpeFeet},                // face 26-93, hands 94-135: not read
-    {KeypointFormat::OpenPose134, "openpose134", 134, kCoco18OfCoco, kOpenPose134Feet},  // face 24-91, hands 92-133: not read
-    {KeypointFormat::BlazePose33, "blazepose33", 33, kBlaze33OfCoco, kBlaze33Feet},      // mouth, hands, eye corners: not read
+    {KeypointFormat::Coco17, "coco17", 17, kIdentity17, kNoFeet, -1},
+    {KeypointFormat::Body25, "body25", 25, kBody25OfCoco, kOpenPoseFeet, -1},
+    {KeypointFormat::Body25B, "body25b", 25, kIdentity17, kOpenPoseFeet, 18},
+    {KeypointFormat::Coco18, "coco18", 18, kCoco18OfCoco, kNoFeet, -1},
+    {KeypointFormat::Halpe26, "halpe26", 26, kIdentity17, kHalpeFeet, 17},
+    {KeypointFormat::WholeBody133, "wholebody133", 133, kIdentity17, kWholeBodyFeet, -1},    // face 23-90, hands 91-132: not read
+    {KeypointFormat::Halpe136, "halpe136", 136, kIdentity17, kHalpeFeet, 17},                // face 26-93, hands 94-135: not read
+    {KeypointFormat::OpenPose134, "openpose134", 134, kCoco18OfCoco, kOpenPose134Feet, -1},  // face 24-91, hands 92-133: not read
+    {KeypointFormat::BlazePose33, "blazepose33", 33, kBlaze33OfCoco, kBlaze33Feet, -1},      // mouth, hands, eye corners: not read
 };
 const Layout& layout(KeypointFormat f) {
   for (const Layout& l : kLayouts)
@@ -912,6 +914,7 @@ Keypoints2D convert(const RawImage& im, KeypointFormat f) {
       for (int d = 0; d < 3; ++d) p.coco[3 * c + d] = r.xyc[size_t(L.coco[c]) * 3 + size_t(d)];
     for (int c = 0; c < kFeet; ++c)
       for (int d = 0; d < 3; ++d) p.feet[3 * c + d] = L.feet[c] < 0 ? 0.f : r.xyc[size_t(L.feet[c]) * 3 + size_t(d)];
+    for (int d = 0; d < 3; ++d) p.head_top[d] = L.head_top < 0 ? 0.f : r.xyc[size_t(L.head_top) * 3 + size_t(d)];
     float box[4];
     if (!points_box(p.coco, smpl::kCocoKeypoints, box)) continue;  // nobody usable
     p.detector_bbox = r.has_bbox;
@@ -993,7 +996,7 @@ bool normalised_coordinates(const std::vector<Keypoints2D>& frames) {
   };
   for (const Keypoints2D& f : frames)
     for (const Person& p : f.people)
-      if (!inside(p.coco, smpl::kCocoKeypoints) || !inside(p.feet, kFeet)) return false;
+      if (!inside(p.coco, smpl::kCocoKeypoints) || !inside(p.feet, kFeet) || !inside(p.head_top, 1)) return false;
   return seen > 0;
 }
 
@@ -1012,10 +1015,12 @@ void scale_coordinates(std::vector<Keypoints2D>& frames, double sx, double sy) {
     for (Person& p : f.people) {
       scale(p.coco, smpl::kCocoKeypoints);
       scale(p.feet, kFeet);
+      scale(p.head_top, 1);
       scale_box(p.bbox);
     }
     scale(f.coco, smpl::kCocoKeypoints);
     scale(f.feet, kFeet);
+    scale(f.head_top, 1);
     scale_box(f.bbox);
   }
 }
@@ -1024,6 +1029,7 @@ void Keypoints2D::select(int person) {
   subject = person;
   std::fill(coco, coco + smpl::kCocoKeypoints * 3, 0.f);
   std::fill(feet, feet + kFeet * 3, 0.f);
+  std::fill(head_top, head_top + 3, 0.f);
   std::fill(bbox, bbox + 4, 0.f);
   has_bbox = false;
   score = 0;
@@ -1031,6 +1037,7 @@ void Keypoints2D::select(int person) {
   const Person& p = people.at(size_t(person));
   std::copy(p.coco, p.coco + smpl::kCocoKeypoints * 3, coco);
   std::copy(p.feet, p.feet + kFeet * 3, feet);
+  std::copy(p.head_top, p.head_top + 3, head_top);
   std::copy(p.bbox, p.bbox + 4, bbox);
   has_bbox = p.detector_bbox;
   score = p.score;

@@ -131,6 +131,7 @@ Person merged(const Person& a, const Person& b) {
     if (b.coco[3 * k + 2] > m.coco[3 * k + 2]) std::copy(b.coco + 3 * k, b.coco + 3 * k + 3, m.coco + 3 * k);
   for (int k = 0; k < kFeet; ++k)
     if (b.feet[3 * k + 2] > m.feet[3 * k + 2]) std::copy(b.feet + 3 * k, b.feet + 3 * k + 3, m.feet + 3 * k);
+  if (b.head_top[2] > m.head_top[2]) std::copy(b.head_top, b.head_top + 3, m.head_top);
   const float x0 = std::min(a.bbox[0], b.bbox[0]), y0 = std::min(a.bbox[1], b.bbox[1]);
   const float x1 = std::max(a.bbox[0] + a.bbox[2], b.bbox[0] + b.bbox[2]), y1 = std::max(a.bbox[1] + a.bbox[3], b.bbox[1] + b.bbox[3]);
   m.bbox[0] = x0, m.bbox[1] = y0, m.bbox[2] = x1 - x0, m.bbox[3] = y1 - y0;

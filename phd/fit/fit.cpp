@@ -46,7 +46,7 @@ uint64_t stream(uint64_t seed, int frame, int round, int hyp = 0) {
 bool scheduled(int k, int stage) {
   if (stage >= 2) return true;
   const bool torso = k == 5 || k == 6 || k == 11 || k == 12;
-  const bool middle = k <= 4 || k == 7 || k == 8 || k == 13 || k == 14;
+  const bool middle = k <= 4 || k == kHeadTopRow || k == 7 || k == 8 || k == 13 || k == 14;
   return torso || (stage == 1 && middle);
 }
 
@@ -79,13 +79,13 @@ bool has_usable_keypoints(const FrameInput& f) {
   return seen >= 2;
 }
 
-void keypoint_rows(const FrameInput& f, float* K4, float* obs, float* conf, bool feet) {
+void keypoint_rows(const FrameInput& f, float* K4, float* obs, float* conf, bool all) {
   K4[0] = float(f.K.fx);
   K4[1] = float(f.K.fy);
   K4[2] = float(f.K.cx);
   K4[3] = float(f.K.cy);
-  for (int k = 0; k < (feet ? kFitKeypoints : smpl::kCocoKeypoints); ++k) {
-    const float* p = k < smpl::kCocoKeypoints ? f.coco + k * 3 : f.feet + (k - smpl::kCocoKeypoints) * 3;
+  for (int k = 0; k < (all ? kFitKeypoints : smpl::kCocoKeypoints); ++k) {
+    const float* p = k < smpl::kCocoKeypoints ? f.coco + k * 3 : k < kHeadTopRow ? f.feet + (k - smpl::kCocoKeypoints) * 3 : f.head_top;
     const bool ok = usable_keypoint(p);
     obs[k * 2] = ok ? p[0] : 0.f;
     obs[k * 2 + 1] = ok ? p[1] : 0.f;
@@ -144,6 +144,7 @@ Fitter::Fitter(const smpl::BodyModel& model, const PointPrior* prior, std::vecto
       point_fitter_(model, std::min<int>(int(beta_.size()), model.B)) {
   if (beta_.empty() || int(beta_.size()) > model.B)
     throw std::invalid_argument("Fitter: beta must have 1 .. " + std::to_string(model.B) + " components");
+  head_ = head_top_rows(model, beta_.data(), int(beta_.size()));
   if ((opt_.prior || opt_.init == InitSource::PriorSample) && !prior_)
     throw std::invalid_argument("Fitter: the prior is needed (point distillation or prior-sample init)");
   if (opt_.iterations < 0 || opt_.refresh_every < 1 || opt_.batch < 1 || opt_.sampler_steps < 1)
@@ -493,7 +494,7 @@ Fitter::FitState::Terms Fitter::FitState::forward(int it, int stage_override) {
       wr_[size_t(i * kFitKeypoints + k)] = w;
     }
   Terms t;
-  t.uv = project_points(tp, fit_rows(tp, nn::slice(tp, X, 1, kPelvis, kPoints)), tp.constant(Shape{N, 4}, K4_.data()));
+  t.uv = project_points(tp, fit_rows(tp, nn::slice(tp, X, 1, kPelvis, kPoints), f_.head_), tp.constant(Shape{N, 4}, K4_.data()));
   const Tensor<float> obs = tp.constant(Shape{N, kFitKeypoints, 2}, obs_.data());
   t.data = opt_.robust_sigma > 0 ? keypoint_robust(tp, t.uv, obs, tp.constant(Shape{N, kFitKeypoints}, wr_.data()),
                                                    tp.constant(Shape{N, 1}, inv_sigma_.data()))

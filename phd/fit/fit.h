@@ -144,6 +144,7 @@ struct FitOptions {
 struct FrameInput {
   float coco[51];              // COCO-17 pixels and confidence
   float feet[kFeet * 3] = {};  // the foot points (confidence 0: the layout has none, e.g. COCO-17)
+  float head_top[3] = {};      // the top of the head (confidence 0: the layout has none)
   smpl::Camera K;
   bool has_init = false;  // for InitSource::Given
   double init_pose[72];   // phi (camera axes) then theta
@@ -182,14 +183,15 @@ bool has_usable_keypoints(const FrameInput& f);
 
 // Frame f's rows of a batch's constants: K4 [4] = (fx, fy, cx, cy), obs [K * 2] the
 // keypoint pixels and conf [K] their confidences (0, pixels 0, for an unusable keypoint),
-// K = 17 (COCO-17) or, with feet, kFitKeypoints (then the foot points). Shared by the
-// prior-guided fitter, the sequence stage and the SMPLify-style baseline (COCO-17 only).
-void keypoint_rows(const FrameInput& f, float* K4, float* obs, float* conf, bool feet = false);
+// K = 17 (COCO-17) or, with all, kFitKeypoints (then the foot points and the top of the
+// head). Shared by the prior-guided fitter, the sequence stage and the SMPLify-style
+// baseline (COCO-17 only).
+void keypoint_rows(const FrameInput& f, float* K4, float* obs, float* conf, bool all = false);
 
 // Fills a fitted frame's parameters and reprojection error from the optimiser's state of
 // frame i: the root delta [3] about R_ref, theta [69], the pelvis p [3] (J0: the shape's
 // rest pelvis), and the final pixels uv [K * 2] against obs [K * 2] with conf [K] (K
-// keypoints: 17, or kFitKeypoints with the feet). Shared by the prior-guided fitter and the
+// keypoints: 17, or kFitKeypoints). Shared by the prior-guided fitter and the
 // SMPLify-style baseline.
 void finish_frame(FrameFit& r, const float* delta, const smpl::Mat3& R_ref, const float* theta, const float* p, const double* J0,
                   const float* uv, const float* obs, const float* conf, const std::vector<double>& init,
@@ -235,6 +237,7 @@ class Fitter {
   FitOptions opt_;
   smpl::BodyLayer<float> layer_;
   PointFitter point_fitter_;  // reads poses off point clouds (prior samples, distillation targets)
+  HeadTopRows head_;          // the top of the head of this shape (losses.h fit_rows)
   class FitState;             // one batch's optimisation (fit.cpp)
 
   // Fits the frames idx of `frames` with the inits given in init[] (72 each, in idx order).

@@ -93,10 +93,10 @@ Tensor<T> joint_rows(nn::Tape<T>& tp, const Tensor<T>& J45, const int* from45, i
 
 // COCO-17, then the feet: the keypoint vertices after the face's five (smpl::kExtraNames[5..10]).
 struct FitFrom45 {
-  int idx[kFitKeypoints];
+  int idx[kHeadTopRow];
   FitFrom45() {
     for (int k = 0; k < smpl::kCocoKeypoints; ++k) idx[k] = smpl::kCocoFrom45[k];
-    for (int k = 0; k < kFeet; ++k) idx[smpl::kCocoKeypoints + k] = smpl::kJoints + 5 + k;
+    for (int k = 0; k < kFeet; ++k) idx[smpl::kCocoKeypoints + k] = smpl::kJoints + kFirstFootExtra + k;
   }
 };
 const FitFrom45 kFitFrom45;
@@ -108,9 +108,34 @@ Tensor<T> coco_rows(nn::Tape<T>& tp, const Tensor<T>& J45) {
   return joint_rows(tp, J45, smpl::kCocoFrom45, smpl::kCocoKeypoints);
 }
 
+const int kHeadFrom45[kHeadPoints] = {15, smpl::kJoints + 0, smpl::kJoints + 1, smpl::kJoints + 2, smpl::kJoints + 3, smpl::kJoints + 4};
+
+HeadTopRows head_top_rows(const smpl::BodyModel& model, const double* beta, int nbeta) {
+  const std::vector<double> V = model.shaped_vertices(beta, nbeta), J = model.shaped_joints(beta, nbeta);
+  // Rows 0-2 the points' coordinates, row 3 ones: A w = (crown, 1), least norm w = A^T (A A^T)^-1 b.
+  Eigen::Matrix<double, 4, kHeadPoints> A;
+  for (int i = 0; i < kHeadPoints; ++i) {
+    const int j = kHeadFrom45[i];
+    const double* x = j < smpl::kJoints ? &J[size_t(j) * 3] : &V[size_t(model.extra_vertex_ids[size_t(j - smpl::kJoints)]) * 3];
+    A.col(i) << x[0], x[1], x[2], 1.0;
+  }
+  const double* crown = &V[size_t(model.height_vertex_ids[0]) * 3];
+  const Eigen::Vector4d b(crown[0], crown[1], crown[2], 1.0);
+  const Eigen::Matrix<double, kHeadPoints, 1> w = A.transpose() * (A * A.transpose()).ldlt().solve(b);
+  HeadTopRows r;
+  for (int i = 0; i < kHeadPoints; ++i) r.w[i] = float(w[i]);
+  return r;
+}
+
 template <typename T>
-Tensor<T> fit_rows(nn::Tape<T>& tp, const Tensor<T>& J45) {
-  return joint_rows(tp, J45, kFitFrom45.idx, kFitKeypoints);
+Tensor<T> fit_rows(nn::Tape<T>& tp, const Tensor<T>& J45, const HeadTopRows& head) {
+  const int N = J45.dim(0);
+  const Tensor<T> rows = joint_rows(tp, J45, kFitFrom45.idx, kHeadTopRow);
+  // [N, 6, 3]^T [6, 1] -> [N, 3, 1]: the crown of each frame.
+  T w[kHeadPoints];
+  for (int i = 0; i < kHeadPoints; ++i) w[i] = T(head.w[i]);
+  const Tensor<T> crown = nn::matmul(tp, joint_rows(tp, J45, kHeadFrom45, kHeadPoints), tp.constant(Shape{kHeadPoints, 1}, w), true);
+  return nn::concat(tp, {rows, nn::reshape(tp, crown, Shape{N, 1, 3})}, 1);
 }
 
 template <typename T>
@@ -210,7 +235,7 @@ bool solve_pelvis(const double* rel, const float* coco, const smpl::Camera& K, d
   template Tensor<T> place_in_camera(nn::Tape<T>&, const Tensor<T>&, int, const Tensor<T>&, const Tensor<T>&, const Tensor<T>&); \
   template Tensor<T> project_points(nn::Tape<T>&, const Tensor<T>&, const Tensor<T>&);                                           \
   template Tensor<T> coco_rows(nn::Tape<T>&, const Tensor<T>&);                                                                  \
-  template Tensor<T> fit_rows(nn::Tape<T>&, const Tensor<T>&);                                                                   \
+  template Tensor<T> fit_rows(nn::Tape<T>&, const Tensor<T>&, const HeadTopRows&);                                               \
   template Tensor<T> keypoint_l1(nn::Tape<T>&, const Tensor<T>&, const Tensor<T>&, const Tensor<T>&);                            \
   template Tensor<T> keypoint_robust(nn::Tape<T>&, const Tensor<T>&, const Tensor<T>&, const Tensor<T>&, const Tensor<T>&);      \
   template Tensor<T> height_weight(nn::Tape<T>&, const smpl::BodyModel&, const smpl::VolumePolynomial&, const Tensor<T>&);

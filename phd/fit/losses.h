@@ -24,9 +24,25 @@ namespace phd {
 
 // The keypoints of the prior-guided fitter's and the sequence stage's data terms: COCO-17,
 // then the six foot points (phd::kFeet order: big toe, small toe, heel, left then right; the
-// body model's keypoint vertices smpl::kExtraNames[5..10]). The prior's condition stays on
-// COCO-17, as it was trained.
-constexpr int kFitKeypoints = smpl::kCocoKeypoints + kFeet;
+// body model's keypoint vertices smpl::kExtraNames[5..10]), then the top of the head (the
+// mesh's crown, smpl::BodyModel::height_vertex_ids[0]; HeadTopRows). The prior's condition
+// stays on COCO-17, as it was trained.
+constexpr int kHeadTopRow = smpl::kCocoKeypoints + kFeet;
+constexpr int kFitKeypoints = kHeadTopRow + 1;
+
+// The top of the head as a fixed affine combination of head points among the 45 joints (the
+// head joint, the nose, the eyes and the ears): all of them move with the head alone (skinned
+// to the head joint), so the combination that gives the crown on the subject's rest mesh gives
+// it in every pose, exactly for our model (no pose blend shapes, the head's vertices wholly on
+// the head joint) and to within the blending of a real SMPL file's. No change to the 45 joints
+// or to the prior's points.
+constexpr int kHeadPoints = 6;
+extern const int kHeadFrom45[kHeadPoints];  // 15 (head), 24 (nose), 25-28 (eyes, ears)
+struct HeadTopRows {
+  float w[kHeadPoints] = {};  // crown = sum_i w_i J45[kHeadFrom45[i]], sum_i w_i = 1
+};
+// The weights of the rest mesh of shape beta [nbeta] (the least-norm affine weights).
+HeadTopRows head_top_rows(const smpl::BodyModel& model, const double* beta, int nbeta);
 
 // The root rotation of a body standing upright and facing the camera (model +Y up, +Z
 // front -> camera -Y, -Z): diag(1, -1, -1).
@@ -47,10 +63,10 @@ nn::Tensor<T> project_points(nn::Tape<T>& tp, const nn::Tensor<T>& X, const nn::
 // The COCO-17 rows of joints45 [N, 45, 3] -> [N, 17, 3].
 template <typename T>
 nn::Tensor<T> coco_rows(nn::Tape<T>& tp, const nn::Tensor<T>& J45);
-// The rows of the fitters' keypoints (phd::kFitKeypoints: COCO-17, then the six foot points)
-// of joints45 [N, 45, 3] -> [N, 23, 3].
+// The rows of the fitters' keypoints (phd::kFitKeypoints: COCO-17, the six foot points, the
+// top of the head by head's weights) of joints45 [N, 45, 3] -> [N, 24, 3].
 template <typename T>
-nn::Tensor<T> fit_rows(nn::Tape<T>& tp, const nn::Tensor<T>& J45);
+nn::Tensor<T> fit_rows(nn::Tape<T>& tp, const nn::Tensor<T>& J45, const HeadTopRows& head);
 
 // Per frame [N]: sum_k w[n, k] (|u - u_obs| + |v - v_obs|): uv, obs [N, K, 2], w [N, K, 1] or
 // [N, K, 2] (constant: confidences times any per-frame normalisation and keypoint schedule).

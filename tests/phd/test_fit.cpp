@@ -14,10 +14,12 @@
 #include "eval/metrics.h"
 #include "nn/io/io.h"
 #include "nn/parallel.h"
+#include "nn/rng.h"
 #include "phd/data/synth.h"
 #include "phd/fit/fit.h"
 #include "phd/model/flow.h"
 #include "phd/train/motion_data.h"
+#include "smpl/body_layer.h"
 #include "smpl/rotation.h"
 #include "tests/test_fit_util.h"
 
@@ -368,5 +370,90 @@ TEST_CASE("the foot points, where the layout has them, enter the data term and b
   for (size_t i = 0; i < obs.size(); ++i) {
     INFO("frame " << i);
     CHECK(b[i].reprojection_px < 2 * a[i].reprojection_px + 2);  // the feet are fitted as well as the rest
+  }
+}
+
+TEST_CASE("the top of the head, a fixed combination of the head's points, is the mesh's crown in every pose and shape", "[fit]") {
+  const smpl::BodyModel& m = model();
+  const smpl::BodyLayer<double> layer(m);
+  const int crown = m.height_vertex_ids[0];
+  for (uint64_t seed : {3u, 4u}) {
+    nn::Rng rng(seed);
+    const int N = 4;
+    std::vector<double> beta(10), pose(size_t(N) * 72);
+    for (double& b : beta) b = 1.5 * rng.normal();
+    for (double& a : pose) a = 0.5 * rng.normal();  // the neck and head turned far as well
+    const HeadTopRows head = head_top_rows(m, beta.data(), int(beta.size()));
+    double sum = 0;
+    for (float w : head.w) sum += w;
+    CHECK(sum == Approx(1.0).margin(1e-5));  // affine: a shift of the body shifts the crown alike
+    nn::Tape<double> tp;
+    const nn::Tensor<double> b = tp.constant(nn::Shape{1, 10}, beta.data()), p = tp.constant(nn::Shape{N, 24, 3}, pose.data());
+    const nn::Tensor<double> V = layer.vertices(tp, b, p), rows = fit_rows(tp, layer.joints45(tp, b, p), head);
+    REQUIRE(rows.dim(1) == kFitKeypoints);
+    for (int i = 0; i < N; ++i)
+      for (int c = 0; c < 3; ++c) {
+        INFO("seed " << seed << " frame " << i << " axis " << c);
+        // The weights are stored as float: about 1e-7 of the head's 0.2 m span.
+        CHECK(rows.data[size_t((i * kFitKeypoints + kHeadTopRow) * 3 + c)] ==
+              Approx(V.data[(size_t(i) * size_t(m.V) + size_t(crown)) * 3 + size_t(c)]).margin(1e-5));
+      }
+  }
+}
+
+TEST_CASE("the top of the head, where the layout has it, enters the data term and turns a bowed head back", "[fit]") {
+  const std::vector<double> beta(10, 0.0);
+  const std::vector<Observation> obs = observations(4, 43, beta);
+  // Seen from behind: no nose, eyes or ears. The start: the truth with the head (joint 15)
+  // bowed 0.6 rad about x, which moves no other COCO-17 keypoint: only the top of the head
+  // can undo it.
+  std::vector<FrameInput> plain = inputs(obs);
+  for (size_t i = 0; i < obs.size(); ++i) {
+    plain[i].has_init = true;
+    std::copy(obs[i].pose, obs[i].pose + 72, plain[i].init_pose);
+    plain[i].init_pose[15 * 3] += 0.6;
+    for (int k = 0; k < 5; ++k) plain[i].coco[k * 3 + 2] = 0;
+  }
+  const HeadTopRows head = head_top_rows(model(), beta.data(), int(beta.size()));
+  // The crown of joints45 J [45 * 3] (pelvis-relative when J0 is the pelvis).
+  auto crown = [&](const auto* J, int c) {
+    double x = 0;
+    for (int i = 0; i < kHeadPoints; ++i) x += double(head.w[i]) * (double(J[kHeadFrom45[i] * 3 + c]) - double(J[c]));
+    return x;
+  };
+  std::vector<FrameInput> top = plain;
+  for (size_t i = 0; i < obs.size(); ++i) {  // the true crown, projected
+    const float* J = obs[i].joints45.data();
+    double X[3];
+    for (int c = 0; c < 3; ++c) X[c] = crown(J, c) + double(J[c]);
+    top[i].head_top[0] = float(obs[i].K.fx * X[0] / X[2] + obs[i].K.cx);
+    top[i].head_top[1] = float(obs[i].K.fy * X[1] / X[2] + obs[i].K.cy);
+    top[i].head_top[2] = 0.9f;
+  }
+  FitOptions opt;
+  opt.prior = false;
+  opt.init = InitSource::Given;
+  const std::vector<FrameFit> a = Fitter(model(), nullptr, beta, opt).fit(plain);
+  const std::vector<FrameFit> b = Fitter(model(), nullptr, beta, opt).fit(top);
+  // The crown's error, pelvis-aligned (mm), over the frames.
+  const PointFitter pf(model(), int(beta.size()));
+  auto crown_error = [&](const std::vector<FrameFit>& fits) {
+    double e = 0;
+    for (size_t i = 0; i < obs.size(); ++i) {
+      const std::vector<double> pts = pf.points(fits[i].pose, fits[i].transl, beta);
+      const double* J = &pts[size_t(smpl::kSurface) * 3];
+      double d2 = 0;
+      for (int c = 0; c < 3; ++c) d2 += std::pow(crown(J, c) - crown(obs[i].joints45.data(), c), 2);
+      e += 1e3 * std::sqrt(d2) / double(obs.size());
+    }
+    return e;
+  };
+  const double without = crown_error(a), with = crown_error(b);
+  std::printf("top of the head, 4 synthetic frames seen without a face, the head bowed at the start: %.1f mm without it, %.1f mm with\n",
+              without, with);
+  CHECK(with < 0.7 * without);  // 50 against 84 mm when written
+  for (size_t i = 0; i < obs.size(); ++i) {
+    INFO("frame " << i);
+    CHECK(b[i].reprojection_px < 2 * a[i].reprojection_px + 2);
   }
 }

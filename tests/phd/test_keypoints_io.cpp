@@ -197,14 +197,16 @@ TEST_CASE("every detector layout is read into COCO-17, by content", "[io][keypoi
     KeypointFormat format;
     size_t frames;
     bool feet;
+    bool head_top = false;  // BODY_25B's HeadTop, Halpe's Head
   };
   const Row rows[] = {
       {"coco17.json", "[{\"keypoints\": " + coco17(b) + ", \"score\": 0.9}]", KeypointFormat::Coco17, 1, false},
       {"coco17_one.json", "{\"keypoints\": " + coco17(b) + "}", KeypointFormat::Coco17, 1, false},
       {"body25.json", openpose({body25(b)}), KeypointFormat::Body25, 1, true},
-      {"body25b.json", openpose({body25b(b)}), KeypointFormat::Body25B, 1, true},
+      {"body25b.json", openpose({body25b(b)}), KeypointFormat::Body25B, 1, true, true},
       {"coco18.json", openpose({coco18(b)}), KeypointFormat::Coco18, 1, false},
-      {"halpe26.json", "[{\"image_id\": \"a.jpg\", \"keypoints\": " + halpe26(b) + ", \"score\": 2.5}]", KeypointFormat::Halpe26, 1, true},
+      {"halpe26.json", "[{\"image_id\": \"a.jpg\", \"keypoints\": " + halpe26(b) + ", \"score\": 2.5}]", KeypointFormat::Halpe26, 1, true,
+       true},
       {"mmpose1.json", mmpose1(b, false), KeypointFormat::Coco17, 1, false},
       {"mmpose1_video.json", mmpose1(b, true), KeypointFormat::Coco17, 2, false},
       {"mmpose1_inferencer.json", mmpose1(b, false, true), KeypointFormat::Coco17, 1, false},
@@ -220,9 +222,9 @@ TEST_CASE("every detector layout is read into COCO-17, by content", "[io][keypoi
       {"wholebody133_openpose.json", openpose({wholebody133(b)}), KeypointFormat::WholeBody133, 1, true},
       // OpenPose's layout as [x, y, c] rows (a script's np.tolist() of a [25, 3] array).
       {"body25_rows.json", openpose({rows_of(body25(b))}), KeypointFormat::Body25, 1, true},
-      {"halpe136_alphapose.json", alphapose136(b), KeypointFormat::Halpe136, 2, true},
+      {"halpe136_alphapose.json", alphapose136(b), KeypointFormat::Halpe136, 2, true, true},
       {"openpose134.json", "[{\"keypoints\": " + openpose134(b) + ", \"score\": 0.9}]", KeypointFormat::OpenPose134, 1, true},
-      {"halpe136_one.json", "{\"keypoints\": " + halpe136(b) + "}", KeypointFormat::Halpe136, 1, true},
+      {"halpe136_one.json", "{\"keypoints\": " + halpe136(b) + "}", KeypointFormat::Halpe136, 1, true, true},
       {"alphapose_open.json", "{\"10.jpg\": " + openpose({coco18(b)}) + ", \"9.jpg\": " + openpose({coco18(b)}) + "}",
        KeypointFormat::Coco18, 2, false},
   };
@@ -242,6 +244,10 @@ TEST_CASE("every detector layout is read into COCO-17, by content", "[io][keypoi
           CHECK(k.feet[i] == Approx(b.feet[i]).margin(1e-3));
         }
       if (r.feet) CHECK((k.feet[0] - k.coco[3 * 16]) * (k.coco[3 * 15] - k.coco[3 * 16]) > 0);
+      // The top of the head, 40 px above the nose in these bodies, where the layout has one.
+      CHECK(k.head_top[2] == (r.head_top ? Approx(0.9f) : Approx(0.f)));
+      if (r.head_top) CHECK(k.head_top[0] == Approx(b.c(0)[0]).margin(1e-3));
+      if (r.head_top) CHECK(k.head_top[1] == Approx(b.c(0)[1] - 40).margin(1e-3));
     }
   }
   // Many images in one file: frames by image name (natural order), the best person of each.

@@ -368,6 +368,7 @@ std::vector<phd::Keypoints2D> turned(std::vector<phd::Keypoints2D> kps, const sm
   for (phd::Keypoints2D& f : kps) {
     phd::turn_points(f.coco, smpl::kCocoKeypoints, K, k);
     phd::turn_points(f.feet, phd::kFeet, K, k);
+    phd::turn_points(f.head_top, 1, K, k);
   }
   return kps;
 }
@@ -552,7 +553,7 @@ std::string check_keypoints_in_image(const std::vector<phd::Keypoints2D>& frames
     }
   };
   for (const phd::Keypoints2D& f : frames)
-    for (const phd::Person& p : f.people) count(p.coco, smpl::kCocoKeypoints), count(p.feet, phd::kFeet);
+    for (const phd::Person& p : f.people) count(p.coco, smpl::kCocoKeypoints), count(p.feet, phd::kFeet), count(p.head_top, 1);
   if (seen < 10) return "";
   char buf[400];
   // Every one in the top-left quarter (or ninth, ...) of the image, over the whole video:
@@ -780,6 +781,7 @@ FitRun fit_frames(const FitJob& job, const FitInputs& in, const std::vector<doub
   for (size_t i = 0; i < in.kps.size(); ++i) {
     std::copy(in.kps[i].coco, in.kps[i].coco + 51, frames[i].coco);
     std::copy(in.kps[i].feet, in.kps[i].feet + phd::kFeet * 3, frames[i].feet);
+    std::copy(in.kps[i].head_top, in.kps[i].head_top + 3, frames[i].head_top);
     frames[i].K = job.K;
     frames[i].gap_before = gaps[i];
     run.gaps += gaps[i];
@@ -790,6 +792,7 @@ FitRun fit_frames(const FitJob& job, const FitInputs& in, const std::vector<doub
     if (turns) {  // fitted in the camera turned upright
       phd::turn_points(frames[i].coco, smpl::kCocoKeypoints, job.K, turns);
       phd::turn_points(frames[i].feet, phd::kFeet, job.K, turns);
+      phd::turn_points(frames[i].head_top, 1, job.K, turns);
       frames[i].K = phd::turn_camera(job.K, turns);
       if (frames[i].has_init) phd::rotate_root(frames[i].init_pose, R_turn);
     }
