@@ -93,6 +93,7 @@ struct MethodResult {
   std::string name, description;
   int frames = 0;
   double mpjpe = 0, pa_mpjpe = 0, mve = 0, pa_mve = 0, c_mpjpe = 0, pelvis = 0;  // mm
+  double depth = 0, depth_abs = 0;  // the pelvis's depth (camera z) minus the truth's: mean, mean of |.| (mm)
   double reprojection_px = 0;
   double accel = 0, accel_cam = 0;    // mm / frame^2: pelvis-aligned joints (VIBE / TCMR / WHAM), camera-space joints
   int accel_frames = 0;               // the frames the accelerations average over (both neighbours fitted too)

@@ -59,9 +59,22 @@ struct SequenceOptions {
   // pelvis-relative term below, Dec 24, session 12).
   int iterations = 200;
   double lr_theta = 3e-2, lr_phi = 3e-2, lr_p = 1e-1;
-  double lr_final = 0.1;                            // the rates' cosine decay ends at this fraction
-  double lambda_data = FitOptions{}.lambda_data;    // as the per-frame fit (box-side units)
-  double robust_sigma = FitOptions{}.robust_sigma;  // the per-frame fit's robust data term (0: the plain L1)
+  double lr_final = 0.1;                          // the rates' cosine decay ends at this fraction
+  double lambda_data = FitOptions{}.lambda_data;  // as the per-frame fit (box-side units)
+  // The robust data term's scale (FitOptions::robust_sigma, a share of the person box's side;
+  // 0: the plain L1). The per-frame fit's 0.05 lets go of a keypoint 2 % of the box off by half
+  // (influence (sigma / (sigma + e))^2), and the stage then let the smoothness and the
+  // per-frame targets override real detections: on camera 01 of the Pose2Sim recording a
+  // correct raised wrist (confidence 0.6-0.7, 8 px from the pseudo-truth) stayed 100-125 px
+  // off for 30 frames. The flagged frames are no targets (reject_flagged), so the stage's
+  // inputs have met the robust per-frame fit already. On the tuning set (8 subjects, seeds
+  // 1 / 2 averaged, 100 iterations; MPJPE / C-MPJPE mm, accel mm/frame^2; spread 1.0-1.2 mm):
+  //   0.05 (the per-frame fit's): 50.6 / 97.8, 13.3    0.1: 48.3 / 93.8, 13.3
+  //   0.2: 47.6 / 92.3, 13.7    0.3: 47.6 / 92.2, 13.9    0.5: 47.6 / 91.6, 14.2    0: 48.4 / 91.8, 15.0
+  // every seed 2.5-3.1 mm better at 0.2 than at 0.05. By lambda_smooth_rel's rule (the lowest
+  // MPJPE within 0.5 of the lowest accel) 0.2 it is; the per-frame fit stays at 0.05 (0.1 /
+  // 0.2 there: C-MPJPE +2.8 / +7.5 mm, the stage's result unchanged).
+  double robust_sigma = 0.2;
   double lambda_joints = 1, lambda_theta = 0.1, lambda_pelvis = 0.1;
   double lambda_smooth = 10, eps_smooth = 0.002;  // metres / frame^2
   // lambda_smooth's factor on the limbs' joints (knees, ankles, feet, elbows, wrists, hands),

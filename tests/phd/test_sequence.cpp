@@ -448,3 +448,27 @@ TEST_CASE("the sequence options are checked in one place, naming the setting", "
   CHECK_THAT(message(so), Catch::Contains("iterations"));
   CHECK_THROWS_AS(SequenceFitter(model(), nullptr, std::vector<double>(10, 0.0), per_frame_options(), so), std::invalid_argument);
 }
+
+TEST_CASE("a keypoint far off for a run of frames moves the stage's body little (the robust term), the plain L1 follows it", "[sequence]") {
+  // The per-frame fits from the clean keypoints; the stage's keypoints with the left wrist
+  // 300 px to the side in frames 8-15 (a bystander's wrist taken for the subject's, a run too
+  // long and too plausible frame by frame for the judge to reject).
+  const Refinable r;
+  std::vector<FrameInput> bad = r.in;
+  for (int f = 8; f < 16; ++f) bad[size_t(f)].coco[9 * 3] += 300;
+  auto moved = [&](double sigma) {  // the largest joint displacement (m) the bad wrist causes
+    SequenceOptions so;
+    so.robust_sigma = sigma;
+    const SequenceFitter sf(model(), nullptr, r.beta, per_frame_options(), so);
+    const std::vector<float> a = joints(sf.refine(r.in, r.per_frame).frames, r.beta),
+                             b = joints(sf.refine(bad, r.per_frame).frames, r.beta);
+    double m = 0;
+    for (size_t k = 0; k < a.size(); k += 3)
+      m = std::max(m, std::sqrt(std::pow(a[k] - b[k], 2) + std::pow(a[k + 1] - b[k + 1], 2) + std::pow(a[k + 2] - b[k + 2], 2)));
+    return m;
+  };
+  const double robust = moved(SequenceOptions{}.robust_sigma), plain = moved(0);
+  INFO("largest joint displacement: " << 1e3 * robust << " mm robust, " << 1e3 * plain << " mm plain L1");
+  CHECK(robust < 0.5 * plain);  // 17 against 99 mm when written
+  CHECK(robust < 0.05);
+}
