@@ -622,6 +622,24 @@ std::string confidences_to_shares(std::vector<std::vector<RawImage>>& files) {
                  : std::to_string(above_one) + " confidences above 1 (the largest is " + nn::number_text(top) + ") read as 1";
 }
 
+// No detector writes a point this far from its image: pixels of the largest sensors run to
+// 1e4-1e5, normalised coordinates to about 1.
+constexpr double kFarCoordinate = 1e7;
+
+// An IoError naming the first seen point (confidence > 0) of any person beyond
+// kFarCoordinate on either axis: a corrupt file (or a wrong unit), which as data would throw
+// the body anywhere and, before that, the person's box and the layout's geometry with it.
+void refuse_far_points(const std::vector<std::vector<RawImage>>& files) {
+  for (const auto& f : files)
+    for (const RawImage& im : f)
+      for (const RawPerson& p : im.people)
+        for (size_t k = 0; k + 2 < p.xyc.size(); k += 3)
+          if (p.xyc[k + 2] > 0 && (std::fabs(p.xyc[k]) > kFarCoordinate || std::fabs(p.xyc[k + 1]) > kFarCoordinate))
+            bad(im.source, "person " + std::to_string(p.index) + " point " + std::to_string(k / 3) + " is at (" +
+                               nn::number_text(p.xyc[k]) + ", " + nn::number_text(p.xyc[k + 1]) +
+                               "), beyond 1e7 from any image (a corrupt file, or not pixels?)");
+}
+
 // The layouts a person of this many points can be in (two for 25).
 KeypointFormat format_of_count(const std::string& path, int points) {
   switch (points) {
@@ -1053,6 +1071,7 @@ void Keypoints2D::select_highest() {
 std::vector<Keypoints2D> parse_keypoint_frames(const std::string& text, const std::string& source, KeypointFormat format) {
   std::vector<std::vector<RawImage>> files = {raw_images(text, source)};
   fill_missing_ids(files[0], source);
+  refuse_far_points(files);
   confidences_to_shares(files);
   std::string note;
   const KeypointFormat f = decide_format(files, format, &note);
@@ -1119,6 +1138,7 @@ KeypointSequence read_keypoint_sequence(const std::string& path, KeypointFormat 
   if (nn::is_dir(path)) refuse_repeated_frames(raw);
   const int filled_files = nn::is_dir(path) ? fill_missing_files(raw, path) : 0;
   KeypointSequence seq;
+  refuse_far_points(raw);
   const std::string confidence_note = confidences_to_shares(raw);
   seq.format = decide_format(raw, format, &seq.format_note);
   if (filled > 0)

@@ -160,6 +160,15 @@ TEST_CASE("phd_fit reports every bad input clearly and writes nothing", "[app]")
     cases.push_back({"infinite coordinate", base_args("inf", frames_dir("inf", text)), 1, {"000001.json", "non-finite (infinity)"}});
   }
   {
+    std::string text = nn::read_file(demo_frame(1));
+    const size_t p = text.find('[', text.find("keypoints"));
+    // Finite, and a float holds it, but no image reaches it (it used to throw the body's box
+    // and a 75-number file's layout vote anywhere).
+    text = text.substr(0, p + 1) + "1e30" + text.substr(text.find(',', p));
+    cases.push_back(
+        {"coordinate far beyond any image", base_args("far", frames_dir("far", text)), 1, {"000001.json", "point 0", "beyond 1e7"}});
+  }
+  {
     nn::write_file_atomic(kRoot + "/zero_focal.json", "{\"width\": 960, \"height\": 540, \"fx\": 0, \"fy\": 0, \"cx\": 480, \"cy\": 270}");
     std::vector<std::string> a = base_args("focal", good);
     set_arg(a, "--camera", kRoot + "/zero_focal.json");
