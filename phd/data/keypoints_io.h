@@ -65,8 +65,6 @@ namespace phd {
 
 constexpr int kFeet = 6;            // big toe, small toe, heel; left then right (smpl::kExtraNames[5..10])
 constexpr int kFirstFootExtra = 5;  // the feet's first index among the body model's 21 vertex keypoints
-// The top of the head, in the layouts that have it (OpenPose BODY_25B's HeadTop, Halpe's Head):
-// the crown of the body model's mesh (smpl::BodyModel::height_vertex_ids[0]).
 
 enum class KeypointFormat { Auto, Coco17, Body25, Body25B, Coco18, Halpe26, WholeBody133, Halpe136, OpenPose134, BlazePose33 };
 const char* format_name(KeypointFormat f);          // "coco17", "body25", ...
@@ -76,7 +74,7 @@ KeypointFormat parse_format(const std::string& s);  // throws std::invalid_argum
 struct Person {
   float coco[smpl::kCocoKeypoints * 3];  // x, y, confidence in COCO-17 order (confidence 0: absent)
   float feet[kFeet * 3];                 // the foot points, or confidence 0 when the layout has none
-  float head_top[3];                     // the top of the head, or confidence 0 when the layout has none
+  float head_top[3];                     // the top of the head (BODY_25B, Halpe), or confidence 0 when the layout has none
   float bbox[4] = {0, 0, 0, 0};          // x, y, w, h: the detector's box, else from the keypoints
   bool detector_bbox = false;            // bbox came from the file
   float score = 0;                       // the detector's score, else the mean keypoint confidence
