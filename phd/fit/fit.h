@@ -220,6 +220,7 @@ class Fitter {
   // prior may be null when opt.prior is false and the init is not a prior sample.
   Fitter(const smpl::BodyModel& model, const PointPrior* prior, std::vector<double> beta, FitOptions opt = {});
   const FitOptions& options() const { return opt_; }
+  const HeadTopRows& head_top() const { return head_; }  // the top of the head of the fitter's shape (losses.h fit_rows)
 
   // Fits the frames: in batches of opt.batch when each frame starts on its own (prior
   // sample or given init), in side-by-side chains when each starts from the previous one

@@ -225,7 +225,7 @@ Tensor<float> SequenceFitter::Window::forward() {
   const Tensor<float> pose = nn::concat(tp, {tp.zeros(Shape{W, 1, 3}), ps_.get(id_theta_)}, 1);
   const Tensor<float> X = place_in_camera(tp, s_.layer_.joints45(tp, beta, pose), 0, ps_.get(id_delta_),
                                           tp.constant(Shape{W, 3, 3}, Rref_.data()), ps_.get(id_p_));
-  uv_ = project_points(tp, fit_rows(tp, X, s_.head_), tp.constant(Shape{W, 4}, K4_.data()));
+  uv_ = project_points(tp, fit_rows(tp, X, s_.fitter_.head_top()), tp.constant(Shape{W, 4}, K4_.data()));
   const Tensor<float> obs = tp.constant(Shape{W, kFitKeypoints, 2}, obs_.data());
   data_ = opt_.robust_sigma > 0
               ? keypoint_robust(tp, uv_, obs, tp.constant(Shape{W, kFitKeypoints}, wr_.data()), tp.constant(Shape{W, 1}, inv_sigma_.data()))
@@ -306,7 +306,6 @@ SequenceFitter::SequenceFitter(const smpl::BodyModel& model, const PointPrior* p
                                SequenceOptions opt)
     : m_(&model), beta_(beta), fitter_(model, prior, std::move(beta), fit), opt_(opt), layer_(model) {
   opt_.check();
-  head_ = head_top_rows(model, beta_.data(), int(beta_.size()));
 }
 
 void SequenceFitter::optimise(const std::vector<FrameInput>& frames, const std::vector<FrameFit>& targets,

@@ -186,8 +186,7 @@ class SequenceFitter {
   Fitter fitter_;
   SequenceOptions opt_;
   smpl::BodyLayer<float> layer_;
-  HeadTopRows head_;  // the top of the head of this shape (losses.h fit_rows)
-  class Window;       // one window's optimisation (sequence.cpp)
+  class Window;  // one window's optimisation (sequence.cpp)
 
   // Per frame: the judge's flags that reject its per-frame fit as a target (0: kept; all 0
   // when SequenceOptions::reject_flagged is off or more than a third would be rejected).

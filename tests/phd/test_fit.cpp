@@ -37,6 +37,15 @@ std::vector<Observation> observations(int n, uint64_t seed, const std::vector<do
 }
 
 std::vector<FrameInput> inputs(const std::vector<Observation>& obs) { return testutil::frame_inputs(obs); }
+// The same, each frame starting from its true pose (a given init).
+std::vector<FrameInput> truth_started(const std::vector<Observation>& obs) {
+  std::vector<FrameInput> in = inputs(obs);
+  for (size_t i = 0; i < in.size(); ++i) {
+    in[i].has_init = true;
+    std::copy(obs[i].pose, obs[i].pose + 72, in[i].init_pose);
+  }
+  return in;
+}
 
 // Mean MPJPE (mm, pelvis-aligned) of fits against the truth.
 double mpjpe_mm(const std::vector<Observation>& obs, const std::vector<FrameFit>& fits, const std::vector<double>& beta) {
@@ -47,6 +56,26 @@ double mpjpe_mm(const std::vector<Observation>& obs, const std::vector<FrameFit>
     float j[72];
     for (int k = 0; k < 72; ++k) j[k] = float(pts[size_t(smpl::kSurface * 3 + k)]);
     e += 1e3 * eval::mpjpe(j, obs[i].joints45.data(), 24) / double(obs.size());
+  }
+  return e;
+}
+
+// The mean over the frames and over points k < count of point k's pelvis-aligned error (mm)
+// of fits against the truth. point(J, k, c): coordinate c of point k of joints45 J [45 * 3]
+// minus the pelvis's (J the fit's, in double, or the truth's, in float).
+template <typename Point>
+double point_error_mm(const std::vector<Observation>& obs, const std::vector<FrameFit>& fits, const std::vector<double>& beta, int count,
+                      Point point) {
+  const PointFitter pf(model(), int(beta.size()));
+  double e = 0;
+  for (size_t i = 0; i < obs.size(); ++i) {
+    const std::vector<double> pts = pf.points(fits[i].pose, fits[i].transl, beta);
+    const double* J = &pts[size_t(smpl::kSurface) * 3];
+    for (int k = 0; k < count; ++k) {
+      double d2 = 0;
+      for (int c = 0; c < 3; ++c) d2 += std::pow(point(J, k, c) - point(obs[i].joints45.data(), k, c), 2);
+      e += 1e3 * std::sqrt(d2) / double(obs.size() * size_t(count));
+    }
   }
   return e;
 }
@@ -179,11 +208,7 @@ TEST_CASE("point distillation ends nearer the truth than the data term alone", "
 TEST_CASE("one keypoint 500 px off moves the pelvis far with the plain term, not with the robust one", "[fit][robust]") {
   const std::vector<double> beta(10, 0.0);
   const std::vector<Observation> obs = observations(4, 34, beta);
-  std::vector<FrameInput> clean = inputs(obs);
-  for (size_t i = 0; i < clean.size(); ++i) {
-    clean[i].has_init = true;
-    std::copy(obs[i].pose, obs[i].pose + 72, clean[i].init_pose);
-  }
+  const std::vector<FrameInput> clean = truth_started(obs);
   std::vector<FrameInput> bad = clean;
   for (FrameInput& f : bad) {  // the nose, as the Pose2Sim detection of a bystander's (issue 15)
     f.coco[0] += 500;
@@ -327,12 +352,9 @@ TEST_CASE("the foot points, where the layout has them, enter the data term and b
   const std::vector<Observation> obs = observations(4, 41, beta);
   // The start: the truth with both ankles (SMPL joints 7, 8) turned 0.6 rad about x, which
   // moves the toes and heels but no COCO-17 keypoint: only the foot points can undo it.
-  std::vector<FrameInput> plain = inputs(obs);
-  for (size_t i = 0; i < obs.size(); ++i) {
-    plain[i].has_init = true;
-    std::copy(obs[i].pose, obs[i].pose + 72, plain[i].init_pose);
-    for (int j : {7, 8}) plain[i].init_pose[j * 3] += 0.6;
-  }
+  std::vector<FrameInput> plain = truth_started(obs);
+  for (FrameInput& f : plain)
+    for (int j : {7, 8}) f.init_pose[j * 3] += 0.6;
   std::vector<FrameInput> feet = plain;
   for (size_t i = 0; i < obs.size(); ++i)
     for (int k = 0; k < kFeet; ++k) {  // the true toes and heels (joints45 29-34), projected
@@ -347,23 +369,11 @@ TEST_CASE("the foot points, where the layout has them, enter the data term and b
   const std::vector<FrameFit> a = Fitter(model(), nullptr, beta, opt).fit(plain);
   const std::vector<FrameFit> b = Fitter(model(), nullptr, beta, opt).fit(feet);
   // The six foot points' error, pelvis-aligned (mm), over the frames.
-  const PointFitter pf(model(), int(beta.size()));
-  auto foot_error = [&](const std::vector<FrameFit>& fits) {
-    double e = 0;
-    for (size_t i = 0; i < obs.size(); ++i) {
-      const std::vector<double> pts = pf.points(fits[i].pose, fits[i].transl, beta);
-      const double* J = &pts[size_t(smpl::kSurface) * 3];
-      const float* T = obs[i].joints45.data();
-      for (int k = 0; k < kFeet; ++k) {
-        const int j = smpl::kJoints + 5 + k;
-        double d2 = 0;
-        for (int c = 0; c < 3; ++c) d2 += std::pow((J[j * 3 + c] - J[c]) - (T[j * 3 + c] - T[c]), 2);
-        e += 1e3 * std::sqrt(d2) / double(obs.size() * kFeet);
-      }
-    }
-    return e;
+  auto foot = [](const auto* J, int k, int c) {
+    const int j = smpl::kJoints + kFirstFootExtra + k;
+    return double(J[j * 3 + c]) - double(J[c]);
   };
-  const double without = foot_error(a), with = foot_error(b);
+  const double without = point_error_mm(obs, a, beta, kFeet, foot), with = point_error_mm(obs, b, beta, kFeet, foot);
   std::printf("foot points, 4 synthetic frames, ankles turned at the start, data term: %.1f mm without them in the data, %.1f mm with\n",
               without, with);
   CHECK(with < 0.8 * without);  // 68 against 99 mm when written
@@ -407,12 +417,10 @@ TEST_CASE("the top of the head, where the layout has it, enters the data term an
   // Seen from behind: no nose, eyes or ears. The start: the truth with the head (joint 15)
   // bowed 0.6 rad about x, which moves no other COCO-17 keypoint: only the top of the head
   // can undo it.
-  std::vector<FrameInput> plain = inputs(obs);
-  for (size_t i = 0; i < obs.size(); ++i) {
-    plain[i].has_init = true;
-    std::copy(obs[i].pose, obs[i].pose + 72, plain[i].init_pose);
-    plain[i].init_pose[15 * 3] += 0.6;
-    for (int k = 0; k < 5; ++k) plain[i].coco[k * 3 + 2] = 0;
+  std::vector<FrameInput> plain = truth_started(obs);
+  for (FrameInput& f : plain) {
+    f.init_pose[15 * 3] += 0.6;
+    for (int k = 0; k < 5; ++k) f.coco[k * 3 + 2] = 0;
   }
   const HeadTopRows head = head_top_rows(model(), beta.data(), int(beta.size()));
   // The crown of joints45 J [45 * 3] (pelvis-relative when J0 is the pelvis).
@@ -436,19 +444,8 @@ TEST_CASE("the top of the head, where the layout has it, enters the data term an
   const std::vector<FrameFit> a = Fitter(model(), nullptr, beta, opt).fit(plain);
   const std::vector<FrameFit> b = Fitter(model(), nullptr, beta, opt).fit(top);
   // The crown's error, pelvis-aligned (mm), over the frames.
-  const PointFitter pf(model(), int(beta.size()));
-  auto crown_error = [&](const std::vector<FrameFit>& fits) {
-    double e = 0;
-    for (size_t i = 0; i < obs.size(); ++i) {
-      const std::vector<double> pts = pf.points(fits[i].pose, fits[i].transl, beta);
-      const double* J = &pts[size_t(smpl::kSurface) * 3];
-      double d2 = 0;
-      for (int c = 0; c < 3; ++c) d2 += std::pow(crown(J, c) - crown(obs[i].joints45.data(), c), 2);
-      e += 1e3 * std::sqrt(d2) / double(obs.size());
-    }
-    return e;
-  };
-  const double without = crown_error(a), with = crown_error(b);
+  auto crown_point = [&](const auto* J, int, int c) { return crown(J, c); };
+  const double without = point_error_mm(obs, a, beta, 1, crown_point), with = point_error_mm(obs, b, beta, 1, crown_point);
   std::printf("top of the head, 4 synthetic frames seen without a face, the head bowed at the start: %.1f mm without it, %.1f mm with\n",
               without, with);
   CHECK(with < 0.7 * without);  // 50 against 84 mm when written
