@@ -717,6 +717,7 @@ const std::vector<Field<phd::FitOptions>>& fit_fields() {
       {"hypotheses", nullptr, &F::hypotheses, nullptr, 1, 64},
       {"hypothesis_warmup", nullptr, &F::hypothesis_warmup, nullptr, 0, 1e6},
       {"min_chain", nullptr, &F::min_chain, nullptr, 1, 1e6},
+      {"resolve_rounds", nullptr, &F::resolve_rounds, nullptr, -1, 1e6},
       {"hypothesis_average", nullptr, nullptr, &F::hypothesis_average},
       {"angle_term", nullptr, nullptr, &F::angle_term},
       {"keypoint_schedule", nullptr, nullptr, &F::keypoint_schedule},

@@ -71,6 +71,11 @@ std::vector<PointFit> fit_pose(const PointFitter& pf, int n, const float* clouds
 
 }  // namespace
 
+// Whether the refresh at iteration it re-solves the pelvis (FitOptions::resolve_rounds).
+bool resolves_at(const FitOptions& o, int it) {
+  return o.resolve_pelvis && it > 0 && (o.resolve_rounds < 0 || it / o.refresh_every <= o.resolve_rounds);
+}
+
 bool usable_keypoint(const float* p) { return std::isfinite(p[0]) && std::isfinite(p[1]) && std::isfinite(p[2]) && p[2] > 0; }
 
 bool has_usable_keypoints(const FrameInput& f) {
@@ -282,7 +287,7 @@ class Fitter::FitState {
   Terms forward(int it, int stage = -1);
   // One Adam step on the loss of iteration it.
   void step(int it);
-  // The refresh before iteration it: the pelvis re-solved (after the first), then a
+  // The refresh before iteration it: the pelvis re-solved if due (resolves_at), then a
   // distillation round (the points re-noised and denoised into the targets x0, which the
   // point fitter reads as the angle term's targets).
   void refresh(int it);
@@ -567,7 +572,7 @@ void Fitter::FitState::refresh(int it) {
     nn::NoGrad<float> ng(tp_);
     forward(it);  // the current points
   }
-  if (opt_.resolve_pelvis && it > 0) resolve_pelvis();
+  if (resolves_at(opt_, it)) resolve_pelvis();
   if (!opt_.prior) return;
   denoise_targets(it / opt_.refresh_every);
   if (opt_.angle_term) fit_targets();
@@ -591,7 +596,7 @@ void Fitter::FitState::finish(std::vector<FrameFit>& out) {
 
 void Fitter::run(FitState& s, int from, int to) const {
   for (int it = from; it < to; ++it) {
-    if (it % opt_.refresh_every == 0 && (opt_.prior || (opt_.resolve_pelvis && it > 0))) s.refresh(it);
+    if (it % opt_.refresh_every == 0 && (opt_.prior || resolves_at(opt_, it))) s.refresh(it);
     s.step(it);
   }
 }

@@ -82,9 +82,27 @@ struct FitOptions {
   // 19), so it is the default.
   int refresh_every = 25;
   // Re-solve p by weighted least squares of the projection equations (the current
-  // rotations held) at every refresh: p's Adam rate (1e-3 per step) alone moves the depth
-  // at most 0.1 m in 100 iterations, far less than a poor start is off at 5-10 m.
-  bool resolve_pelvis = true;
+  // rotations held) at refreshes: off by default; when on, at the first resolve_rounds
+  // refreshes (-1: every one; every one was the default until issue 17's session 18).
+  // Re-solving lets the depth follow the rotations as they over-fit the keypoints: a limb
+  // turned out of the image plane shortens the body's projection, and the re-solve brings
+  // the body nearer to make up for it. On the tuning set (8 subjects x 30 frames; fitting
+  // seeds 1 / 2; docs/RESULTS.md, session 18) phd-no-angle's mid-hip depth error (signed
+  // mean) went -26 / -38 mm at 100 iterations, -52 / -54 at 200, -69 / -73 at 300 with a
+  // re-solve at every refresh. MPJPE / C-MPJPE in mm, seeds 1 / 2, 100 -> 300 iterations:
+  //   every refresh    phd 60.6 / 62.6, 137.4 / 140.7 -> 60.4 / 60.7, 138.1 / 136.9
+  //                    phd-no-angle 62.9 / 64.4, 142.3 / 145.4 -> 63.0 / 64.2, 155.1 / 156.2
+  //   the first only   phd 60.7 / 62.6, 136.6 / 138.5 -> 59.8 / 60.4, 132.9 / 133.8
+  //                    phd-no-angle 62.8 / 64.3, 140.0 / 142.8 -> 62.3 / 63.4, 137.0 / 137.6
+  //   never            phd 60.7 / 62.6, 137.8 / 139.5 -> 59.9 / 60.4, 132.5 / 133.1
+  //                    phd-no-angle 62.6 / 64.2, 139.7 / 140.5 -> 62.5 / 63.4, 136.8 / 137.2
+  // (p's rate 3e-4 instead was worse: phd-no-angle C 158.7 / 161.1 at 300). The first only
+  // and never are the same here and on the real recording and its variants (PA-MPJPE within
+  // 0.5 mm). The re-solve was meant to mend a poor start's depth, but in 25 iterations at
+  // theta's rate (3e-3) the rotations move too little for it to; so never: p is the start's
+  // solve, then Adam's (1e-3 per step, at most 0.1 m in 100 iterations).
+  bool resolve_pelvis = false;
+  int resolve_rounds = -1;
   // The robust data term and pelvis solve (docs/method.md §7): sigma = robust_sigma x the
   // person box's side (pixels) in the saturating L1 rho(e) = sigma e / (sigma + e) of each
   // keypoint's L1 residual e (losses.h keypoint_robust), and in the re-weighting of the

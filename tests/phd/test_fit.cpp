@@ -125,6 +125,45 @@ TEST_CASE("fitting lowers the data term from a bad start", "[fit]") {
   CHECK(mpjpe_mm(obs, end, beta) < mpjpe_mm(obs, start, beta));
 }
 
+TEST_CASE("the pelvis is re-solved at the first resolve_rounds refreshes, then left to the optimiser", "[fit]") {
+  const std::vector<double> beta(10, 0.0);
+  const std::vector<Observation> obs = observations(6, 35, beta);
+  std::vector<FrameInput> in = inputs(obs);
+  rest_init(in);
+  FitOptions opt;
+  opt.prior = false;
+  opt.init = InitSource::Given;
+  opt.keypoint_schedule = false;  // the rotations at an iteration then do not depend on the total
+  opt.lr_p = 0;                   // p moves by the re-solves alone
+  auto fit = [&](int iterations, bool resolve, int rounds) {
+    FitOptions o = opt;
+    o.iterations = iterations;
+    o.resolve_pelvis = resolve;
+    o.resolve_rounds = rounds;
+    return Fitter(model(), nullptr, beta, o).fit(in);
+  };
+  const std::vector<FrameFit> start = fit(0, true, 1);
+  const std::vector<FrameFit> first = fit(26, true, 1);   // the refresh at 25 re-solves
+  const std::vector<FrameFit> later = fit(51, true, 1);   // the one at 50 does not
+  const std::vector<FrameFit> every = fit(51, true, -1);  // it does with rounds -1
+  const std::vector<FrameFit> two = fit(51, true, 2);
+  const std::vector<FrameFit> never = fit(51, false, -1);
+  auto same_pelvis = [](const FrameFit& a, const FrameFit& b) { return std::memcmp(a.pelvis, b.pelvis, sizeof a.pelvis) == 0; };
+  for (size_t i = 0; i < in.size(); ++i) {
+    INFO("frame " << i << ": depth " << start[i].pelvis[2] << " m at the start, " << first[i].pelvis[2] << " after 25 iterations");
+    CHECK_FALSE(same_pelvis(first[i], start[i]));
+    CHECK(same_pelvis(later[i], first[i]));
+    CHECK_FALSE(same_pelvis(every[i], first[i]));
+    CHECK(same_pelvis(two[i], every[i]));
+    CHECK(same_pelvis(never[i], start[i]));
+  }
+  // The default: never (FitOptions::resolve_pelvis).
+  FitOptions o = opt;
+  o.iterations = 51;
+  const std::vector<FrameFit> by_default = Fitter(model(), nullptr, beta, o).fit(in);
+  for (size_t i = 0; i < in.size(); ++i) CHECK(same_pelvis(by_default[i], never[i]));
+}
+
 TEST_CASE("a frame's fit does not depend on its batch or the thread count", "[fit][determinism]") {
   const std::vector<double> beta(10, 0.0);
   const std::vector<Observation> obs = observations(4, 32, beta);

@@ -95,7 +95,7 @@ int run_eval(int argc, char** argv) {
       .option("fit-set", "",
               "other fitting settings, name=value[,name=value...] (lambda_data, lambda_prior, lambda_p, lambda_phi, lambda_theta, "
               "lr_theta, lr_phi, lr_p, angle_term, renoise_level, robust_sigma, hypothesis_warmup, min_chain, keypoint_schedule, "
-              "resolve_pelvis)")
+              "resolve_pelvis, resolve_rounds)")
       .option(
           "seq-set", "",
           "the sequence stage's settings (methods phd-seq*), name=value[,name=value...] (window, overlap, iterations, lr_theta, "
