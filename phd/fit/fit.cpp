@@ -324,6 +324,7 @@ class Fitter::FitState {
   int schedule_stage(int it) const;
   Tensor<float> point_term(const Tensor<float>& X);
   Tensor<float> angle_term();
+  // p re-solved from the current points, the rotations held, where the solve succeeds.
   void resolve_pelvis();
   void denoise_targets(int round);
   void fit_targets();

@@ -82,27 +82,30 @@ struct FitOptions {
   // 19), so it is the default.
   int refresh_every = 25;
   // Re-solve p by weighted least squares of the projection equations (the current
-  // rotations held) at refreshes: off by default; when on, at the first resolve_rounds
-  // refreshes (-1: every one; every one was the default until issue 17's session 18).
-  // Re-solving lets the depth follow the rotations as they over-fit the keypoints: a limb
-  // turned out of the image plane shortens the body's projection, and the re-solve brings
-  // the body nearer to make up for it. On the tuning set (8 subjects x 30 frames; fitting
-  // seeds 1 / 2; docs/RESULTS.md, session 18) phd-no-angle's mid-hip depth error (signed
-  // mean) went -26 / -38 mm at 100 iterations, -52 / -54 at 200, -69 / -73 at 300 with a
-  // re-solve at every refresh. MPJPE / C-MPJPE in mm, seeds 1 / 2, 100 -> 300 iterations:
-  //   every refresh    phd 60.6 / 62.6, 137.4 / 140.7 -> 60.4 / 60.7, 138.1 / 136.9
-  //                    phd-no-angle 62.9 / 64.4, 142.3 / 145.4 -> 63.0 / 64.2, 155.1 / 156.2
-  //   the first only   phd 60.7 / 62.6, 136.6 / 138.5 -> 59.8 / 60.4, 132.9 / 133.8
-  //                    phd-no-angle 62.8 / 64.3, 140.0 / 142.8 -> 62.3 / 63.4, 137.0 / 137.6
-  //   never            phd 60.7 / 62.6, 137.8 / 139.5 -> 59.9 / 60.4, 132.5 / 133.1
-  //                    phd-no-angle 62.6 / 64.2, 139.7 / 140.5 -> 62.5 / 63.4, 136.8 / 137.2
-  // (p's rate 3e-4 instead was worse: phd-no-angle C 158.7 / 161.1 at 300). The first only
-  // and never are the same here and on the real recording and its variants (PA-MPJPE within
-  // 0.5 mm). The re-solve was meant to mend a poor start's depth, but in 25 iterations at
-  // theta's rate (3e-3) the rotations move too little for it to; so never: p is the start's
-  // solve, then Adam's (1e-3 per step, at most 0.1 m in 100 iterations).
-  bool resolve_pelvis = false;
-  int resolve_rounds = -1;
+  // rotations held) at the first resolve_rounds refreshes (-1: every one, the default until
+  // session 18): p's Adam rate (1e-3 per step) moves the depth at most 0.1 m in 100
+  // iterations, less than a start's depth is off when its pose is poor (a regressor's, the
+  // previous frame's: the pose's errors shorten its projection). But re-solving to the end lets the depth follow the rotations as they
+  // over-fit the keypoints: a limb turned out of the image plane shortens the body's
+  // projection, and the re-solve brings the body nearer to make up for it. On the tuning
+  // set (8 subjects x 30 frames; docs/RESULTS.md, session 18), phd-no-angle's mid-hip depth
+  // error (signed mean, fitting seeds 1 / 2) went -26 / -38 mm at 100 iterations, -52 / -54
+  // at 200, -69 / -73 at 300 with a re-solve at every refresh. MPJPE / PA-MPJPE / C-MPJPE in
+  // mm, seed 1, at 100 -> 300 iterations (phd-regressor-init: C-MPJPE only):
+  //   re-solves   phd                              phd-no-angle                     regressor-init
+  //   every       60.6/47.4/137.4 -> 60.4/47.5/138.1  62.9/49.7/142.3 -> 63.0/50.7/155.1  128.3 -> 126.7
+  //   first 3     (= every)       -> 59.8/47.0/132.0  (= every)       -> 62.2/50.1/136.0  128.3 -> 118.8
+  //   first 2     60.7/47.4/138.4 -> 59.8/47.0/133.9  62.8/49.6/142.2 -> 62.4/50.2/139.0  142.8 -> 124.7
+  //   first 1     60.7/47.4/136.6 -> 59.8/47.0/132.9  62.8/49.6/140.0 -> 62.3/50.2/137.0  185.6
+  //   never       60.7/47.4/137.8 -> 59.9/46.9/132.5  62.6/49.5/139.7 -> 62.5/50.2/136.8  327.3 -> 239.0
+  // (structured-init and previous-init starts go the same way: never 210.3 and 147.4 at 100,
+  // every 125.1 and 133.4). Tried and not kept: every re-solve kept only where it lowers the
+  // data term at once (C at 100: 136.1 / 139.1 / 154.9, the start's depth not mended); p's
+  // rate 3e-4 (phd-no-angle C 158.7 at 300). The first 3 it is: at the paper's 100 iterations (refreshes at 25, 50, 75) the fit
+  // is every-refresh's bit for bit; seed 2 100 -> 200 -> 300: phd 62.6 / 61.9 / 60.5 MPJPE,
+  // 140.7 / 139.5 / 134.7 C-MPJPE; phd-no-angle 64.4 / 64.3 / 63.3, 145.4 / 143.3 / 135.4.
+  bool resolve_pelvis = true;
+  int resolve_rounds = 3;
   // The robust data term and pelvis solve (docs/method.md §7): sigma = robust_sigma x the
   // person box's side (pixels) in the saturating L1 rho(e) = sigma e / (sigma + e) of each
   // keypoint's L1 residual e (losses.h keypoint_robust), and in the re-weighting of the

@@ -157,11 +157,15 @@ TEST_CASE("the pelvis is re-solved at the first resolve_rounds refreshes, then l
     CHECK(same_pelvis(two[i], every[i]));
     CHECK(same_pelvis(never[i], start[i]));
   }
-  // The default: never (FitOptions::resolve_pelvis).
-  FitOptions o = opt;
-  o.iterations = 51;
-  const std::vector<FrameFit> by_default = Fitter(model(), nullptr, beta, o).fit(in);
-  for (size_t i = 0; i < in.size(); ++i) CHECK(same_pelvis(by_default[i], never[i]));
+  // The default: the first 3 refreshes (25, 50, 75), not the one at 100.
+  const FitOptions defaults;
+  REQUIRE(defaults.resolve_pelvis);
+  REQUIRE(defaults.resolve_rounds == 3);
+  const std::vector<FrameFit> third = fit(76, true, 3), fourth = fit(101, true, 3), every4 = fit(101, true, -1);
+  for (size_t i = 0; i < in.size(); ++i) {
+    CHECK(same_pelvis(fourth[i], third[i]));
+    CHECK_FALSE(same_pelvis(every4[i], fourth[i]));
+  }
 }
 
 TEST_CASE("a frame's fit does not depend on its batch or the thread count", "[fit][determinism]") {
