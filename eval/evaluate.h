@@ -69,9 +69,9 @@ struct EvalOptions {
 // name=value into the fitting settings (phd_eval --fit-set): lambda_data, lambda_prior,
 // lambda_p, lambda_phi, lambda_theta, lr_theta, lr_phi, lr_p, angle_term (0/1; 0 turns
 // L_a off for every method), renoise_level, robust_sigma, hypotheses,
-// hypothesis_warmup, min_chain, keypoint_schedule (0/1), resolve_pelvis (0/1), resolve_rounds (-1: every
-// refresh). Throws
-// std::invalid_argument naming an unknown name or a bad value.
+// hypothesis_warmup, min_chain, keypoint_schedule (0/1), resolve_pelvis (0/1),
+// resolve_rounds (-1: every refresh). Throws std::invalid_argument naming an unknown name
+// or a bad value.
 void set_fit_option(phd::FitOptions& fo, const std::string& assignment);
 // The settings that differ from the defaults, as "name=value, ..." (empty: none).
 std::string fit_option_changes(const phd::FitOptions& fo);

@@ -69,12 +69,12 @@ std::vector<PointFit> fit_pose(const PointFitter& pf, int n, const float* clouds
   return pf.fit_batch(n, clouds, nullptr, {po});
 }
 
-}  // namespace
-
 // Whether the refresh at iteration it re-solves the pelvis (FitOptions::resolve_rounds).
 bool resolves_at(const FitOptions& o, int it) {
   return o.resolve_pelvis && it > 0 && (o.resolve_rounds < 0 || it / o.refresh_every <= o.resolve_rounds);
 }
+
+}  // namespace
 
 bool usable_keypoint(const float* p) { return std::isfinite(p[0]) && std::isfinite(p[1]) && std::isfinite(p[2]) && p[2] > 0; }
 

@@ -85,13 +85,14 @@ struct FitOptions {
   // rotations held) at the first resolve_rounds refreshes (-1: every one, the default until
   // session 18): p's Adam rate (1e-3 per step) moves the depth at most 0.1 m in 100
   // iterations, less than a start's depth is off when its pose is poor (a regressor's, the
-  // previous frame's: the pose's errors shorten its projection). But re-solving to the end lets the depth follow the rotations as they
-  // over-fit the keypoints: a limb turned out of the image plane shortens the body's
-  // projection, and the re-solve brings the body nearer to make up for it. On the tuning
-  // set (8 subjects x 30 frames; docs/RESULTS.md, session 18), phd-no-angle's mid-hip depth
-  // error (signed mean, fitting seeds 1 / 2) went -26 / -38 mm at 100 iterations, -52 / -54
-  // at 200, -69 / -73 at 300 with a re-solve at every refresh. MPJPE / PA-MPJPE / C-MPJPE in
-  // mm, seed 1, at 100 -> 300 iterations (phd-regressor-init: C-MPJPE only):
+  // previous frame's: the pose's errors shorten its projection). But re-solving to the end
+  // lets the depth follow the rotations as they over-fit the keypoints: a limb turned out
+  // of the image plane shortens the body's projection, and the re-solve brings the body
+  // nearer to make up for it. On the tuning set (8 subjects x 30 frames; docs/RESULTS.md,
+  // session 18), phd-no-angle's mid-hip depth error (signed mean, fitting seeds 1 / 2) went
+  // -26 / -38 mm at 100 iterations, -52 / -54 at 200, -69 / -73 at 300 with a re-solve at
+  // every refresh. MPJPE / PA-MPJPE / C-MPJPE in mm, seed 1, at 100 -> 300 iterations
+  // (phd-regressor-init: C-MPJPE only):
   //   re-solves   phd                              phd-no-angle                     regressor-init
   //   every       60.6/47.4/137.4 -> 60.4/47.5/138.1  62.9/49.7/142.3 -> 63.0/50.7/155.1  128.3 -> 126.7
   //   first 3     (= every)       -> 59.8/47.0/132.0  (= every)       -> 62.2/50.1/136.0  128.3 -> 118.8
@@ -101,9 +102,10 @@ struct FitOptions {
   // (structured-init and previous-init starts go the same way: never 210.3 and 147.4 at 100,
   // every 125.1 and 133.4). Tried and not kept: every re-solve kept only where it lowers the
   // data term at once (C at 100: 136.1 / 139.1 / 154.9, the start's depth not mended); p's
-  // rate 3e-4 (phd-no-angle C 158.7 at 300). The first 3 it is: at the paper's 100 iterations (refreshes at 25, 50, 75) the fit
-  // is every-refresh's bit for bit; seed 2 100 -> 200 -> 300: phd 62.6 / 61.9 / 60.5 MPJPE,
-  // 140.7 / 139.5 / 134.7 C-MPJPE; phd-no-angle 64.4 / 64.3 / 63.3, 145.4 / 143.3 / 135.4.
+  // rate 3e-4 (phd-no-angle C 158.7 at 300). The first 3 it is: at the paper's 100
+  // iterations (refreshes at 25, 50, 75) the fit is every-refresh's bit for bit; seed 2,
+  // 100 -> 200 -> 300: phd 62.6 / 61.9 / 60.5 MPJPE, 140.7 / 139.5 / 134.7 C-MPJPE;
+  // phd-no-angle 64.4 / 64.3 / 63.3, 145.4 / 143.3 / 135.4.
   bool resolve_pelvis = true;
   int resolve_rounds = 3;
   // The robust data term and pelvis solve (docs/method.md §7): sigma = robust_sigma x the
