@@ -383,6 +383,10 @@ void score_subject(const smpl::BodyModel& model, const smpl::BodyLayer<double>& 
     mr.pelvis += 1e3 * point_error(ja, jb);
     mr.depth += 1e3 * (double(ja[2]) - double(jb[2]));
     mr.depth_abs += 1e3 * std::fabs(double(ja[2]) - double(jb[2]));
+    double plane = 0, view = 0;
+    mpjpe_axes(ja, jb, kJ, &plane, &view);
+    mr.rel_plane += 1e3 * plane;
+    mr.rel_view += 1e3 * view;
     mr.mve += 1e3 * aligned_error(va.data(), vb.data(), model.V, ja, jb);
     mr.pa_mve += 1e3 * pa_mpjpe(va.data(), vb.data(), model.V);
     mr.reprojection_px += r.reprojection_px;
@@ -412,6 +416,8 @@ void average(MethodResult& mr, double seconds, double network) {
   mr.pelvis /= n;
   mr.depth /= n;
   mr.depth_abs /= n;
+  mr.rel_plane /= n;
+  mr.rel_view /= n;
   mr.mve /= n;
   mr.pa_mve /= n;
   mr.reprojection_px /= n;
@@ -530,6 +536,8 @@ json::Value to_json(const Report& r) {
     x.set("pelvis_mm", m.pelvis);
     x.set("pelvis_depth_mm", m.depth);
     x.set("pelvis_depth_abs_mm", m.depth_abs);
+    x.set("aligned_plane_mm", m.rel_plane);
+    x.set("aligned_view_mm", m.rel_view);
     x.set("reprojection_px", m.reprojection_px);
     x.set("accel_mm_per_frame2", m.accel);
     x.set("accel_cam_mm_per_frame2", m.accel_cam);
@@ -630,10 +638,12 @@ std::string markdown(const Report& r, const std::string& command) {
   std::snprintf(line, sizeof line, "| truth (its own acceleration) | | | | | | %.1f | %.1f | | |\n", r.truth_accel, r.truth_accel_cam);
   s += line;
   s += "\n## Table 2: camera coordinates\n\nThe pelvis's depth error: its camera z minus the truth's (positive: too far), the mean and the "
-       "mean of its absolute value.\n\n| method | C-MPJPE | pelvis error | depth error, mean | depth error, mean abs "
-       "|\n|---|---|---|---|---|\n";
+       "mean of its absolute value. The pelvis-aligned joints' error split along the camera's axes: the mean of its "
+       "image-plane part and of its part along the view.\n\n| method | C-MPJPE | pelvis error | depth error, mean | depth error, "
+       "mean abs | aligned, in the plane | aligned, along the view |\n|---|---|---|---|---|---|---|\n";
   for (const MethodResult& m : r.methods) {
-    std::snprintf(line, sizeof line, "| %s | %.1f | %.1f | %+.1f | %.1f |\n", m.name.c_str(), m.c_mpjpe, m.pelvis, m.depth, m.depth_abs);
+    std::snprintf(line, sizeof line, "| %s | %.1f | %.1f | %+.1f | %.1f | %.1f | %.1f |\n", m.name.c_str(), m.c_mpjpe, m.pelvis, m.depth,
+                  m.depth_abs, m.rel_plane, m.rel_view);
     s += line;
   }
   s += "\n## Table 3: shape (zero-pose mesh against the true shape)\n\n| shape | joint mean | joint max | vertex mean | vertex max "

@@ -95,6 +95,10 @@ struct MethodResult {
   int frames = 0;
   double mpjpe = 0, pa_mpjpe = 0, mve = 0, pa_mve = 0, c_mpjpe = 0, pelvis = 0;  // mm
   double depth = 0, depth_abs = 0;  // the pelvis's depth (camera z) minus the truth's: mean, mean of |.| (mm)
+  // The pelvis-aligned joints' error split along the camera's axes: the mean over joints of
+  // the image-plane part |(dx, dy)| and of the part along the view |dz| (mm). A 2D fit that
+  // over-fits the keypoints trades the first for the second (a limb turned out of the plane).
+  double rel_plane = 0, rel_view = 0;
   double reprojection_px = 0;
   double accel = 0, accel_cam = 0;    // mm / frame^2: pelvis-aligned joints (VIBE / TCMR / WHAM), camera-space joints
   int accel_frames = 0;               // the frames the accelerations average over (both neighbours fitted too)

@@ -29,6 +29,18 @@ double c_mpjpe(const float* a, const float* b, int n) {
   return s / n;
 }
 
+void mpjpe_axes(const float* a, const float* b, int n, double* plane, double* view) {
+  double sp = 0, sv = 0;
+  for (int j = 0; j < n; ++j) {
+    double d[3];
+    for (int c = 0; c < 3; ++c) d[c] = (double(a[3 * j + c]) - a[c]) - (double(b[3 * j + c]) - b[c]);
+    sp += std::hypot(d[0], d[1]);
+    sv += std::fabs(d[2]);
+  }
+  *plane = sp / n;
+  *view = sv / n;
+}
+
 double pa_mpjpe(const float* a, const float* b, int n, double* per_point) {
   Eigen::MatrixXd A(3, n), B(3, n);
   for (int j = 0; j < n; ++j)

@@ -13,6 +13,10 @@ double mpjpe(const float* a, const float* b, int n);
 double pa_mpjpe(const float* a, const float* b, int n, double* per_point = nullptr);
 // Without any alignment (camera coordinates).
 double c_mpjpe(const float* a, const float* b, int n);
+// MPJPE's error split along the camera's axes: after aligning the pelvis (joint 0), the
+// mean over the joints of the image-plane part |(dx, dy)| into *plane and of the part along
+// the view |dz| into *view (camera coordinates, z forward).
+void mpjpe_axes(const float* a, const float* b, int n, double* plane, double* view);
 
 // Mean distance of n points after moving a's reference point ra onto b's rb (MVE: the
 // mesh vertices with the pelvis joints as references).

@@ -49,6 +49,27 @@ TEST_CASE("metrics are zero or the known offset on transformed copies", "[eval]"
   CHECK(eval::aligned_error(shifted.data(), a.data(), n, zero, zero) == Approx(shift).epsilon(1e-6));
 }
 
+TEST_CASE("MPJPE split along the camera's axes: a shift is aligned away, a joint moved in z or x lands in its part", "[eval]") {
+  const int n = 24;
+  const std::vector<float> a = random_joints(n, 2);
+  std::vector<float> b = a;
+  for (int j = 0; j < n; ++j) b[size_t(j * 3 + 2)] += 5.f;  // the whole body farther: aligned away
+  double plane = -1, view = -1;
+  eval::mpjpe_axes(b.data(), a.data(), n, &plane, &view);
+  CHECK(plane == Approx(0).margin(1e-6));
+  CHECK(view == Approx(0).margin(1e-6));
+  b[size_t(3 * 3 + 2)] += 0.24f;  // joint 3 along the view
+  b[size_t(7 * 3 + 0)] -= 0.48f;  // joint 7 sideways, and 0.36 up
+  b[size_t(7 * 3 + 1)] += 0.36f;
+  eval::mpjpe_axes(b.data(), a.data(), n, &plane, &view);
+  CHECK(view == Approx(0.24 / n).epsilon(1e-4));  // float coordinates 5 m out
+  CHECK(plane == Approx(0.6 / n).epsilon(1e-4));
+  // The parts bound MPJPE: max(plane, view) <= MPJPE <= plane + view.
+  const double e = eval::mpjpe(b.data(), a.data(), n);
+  CHECK(e <= plane + view + 1e-9);
+  CHECK(e >= std::max(plane, view) - 1e-9);
+}
+
 TEST_CASE("acceleration error: zero for a constant-velocity offset, the bump otherwise", "[eval]") {
   const int frames = 10, n = 3;
   const std::vector<float> base = random_joints(frames * n, 2);
