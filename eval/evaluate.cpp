@@ -356,6 +356,8 @@ void score_subject(const smpl::BodyModel& model, const smpl::BodyLayer<double>& 
   constexpr int kJ = smpl::kJoints;
   const int F = int(fits.size());
   std::vector<float> fj(size_t(F) * kJ * 3), tj(size_t(F) * kJ * 3);
+  double sub_e = 0, sub_ec = 0;
+  int sub_n = 0;
   for (int f = 0; f < F; ++f) {
     const phd::FrameFit& r = fits[size_t(f)];
     if (!r.ok) continue;
@@ -377,9 +379,13 @@ void score_subject(const smpl::BodyModel& model, const smpl::BodyLayer<double>& 
       ja[k] = float(a.second.data[k]);
       jb[k] = float(b.second.data[k]);
     }
-    mr.mpjpe += 1e3 * mpjpe(ja, jb, kJ);
+    const double e = 1e3 * mpjpe(ja, jb, kJ), ec = 1e3 * c_mpjpe(ja, jb, kJ);
+    mr.mpjpe += e;
     mr.pa_mpjpe += 1e3 * pa_mpjpe(ja, jb, kJ);
-    mr.c_mpjpe += 1e3 * c_mpjpe(ja, jb, kJ);
+    mr.c_mpjpe += ec;
+    sub_e += e;
+    sub_ec += ec;
+    ++sub_n;
     mr.pelvis += 1e3 * point_error(ja, jb);
     mr.depth += 1e3 * (double(ja[2]) - double(jb[2]));
     mr.depth_abs += 1e3 * std::fabs(double(ja[2]) - double(jb[2]));
@@ -392,6 +398,8 @@ void score_subject(const smpl::BodyModel& model, const smpl::BodyLayer<double>& 
     mr.reprojection_px += r.reprojection_px;
     ++mr.frames;
   }
+  mr.subject_mpjpe.push_back(sub_n > 0 ? sub_e / sub_n : 0);
+  mr.subject_c_mpjpe.push_back(sub_n > 0 ? sub_ec / sub_n : 0);
   // Accelerations over the frames whose neighbours were fitted too (a skipped frame's zeros never count).
   std::vector<uint8_t> valid(static_cast<size_t>(F));
   for (int f = 0; f < F; ++f) valid[size_t(f)] = fits[size_t(f)].ok;
@@ -544,6 +552,11 @@ json::Value to_json(const Report& r) {
     json::Value by_subject = json::Value::array();
     for (double a : m.subject_accel) by_subject.push_back(a);
     x.set("subject_accel_mm_per_frame2", by_subject);
+    json::Value by_subject_e = json::Value::array(), by_subject_c = json::Value::array();
+    for (double e : m.subject_mpjpe) by_subject_e.push_back(e);
+    for (double e : m.subject_c_mpjpe) by_subject_c.push_back(e);
+    x.set("subject_mpjpe_mm", by_subject_e);
+    x.set("subject_c_mpjpe_mm", by_subject_c);
     x.set("seconds_per_frame", m.seconds_per_frame);
     x.set("network_share", m.network_share);
     ms.push_back(x);

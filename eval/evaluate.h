@@ -103,6 +103,9 @@ struct MethodResult {
   double accel = 0, accel_cam = 0;    // mm / frame^2: pelvis-aligned joints (VIBE / TCMR / WHAM), camera-space joints
   int accel_frames = 0;               // the frames the accelerations average over (both neighbours fitted too)
   std::vector<double> subject_accel;  // accel of each subject's sequence (mm / frame^2), in benchmark order
+  // Each subject's MPJPE and C-MPJPE (mm, the mean over its fitted frames; 0 for none), in
+  // benchmark order: a comparison's spread over subjects (results.json).
+  std::vector<double> subject_mpjpe, subject_c_mpjpe;
   double seconds_per_frame = 0, network_share = 0;
 };
 

@@ -52,3 +52,24 @@ TEST_CASE("phd-seq after phd reuses phd's per-frame fits and scores as when run 
   // The stage changed the per-frame fits (the rows differ), so the reuse is not a copy of phd's row.
   CHECK(together.methods[1].accel != together.methods[0].accel);
 }
+
+TEST_CASE("per-subject MPJPE and C-MPJPE average, frame-weighted, to the method's", "[eval]") {
+  const smpl::BodyModel model = smpl::BodyModel::load("weights/body/phd_neutral.npz");
+  const phd::PointPrior prior = phd::PointPrior::load("weights/pointdit.safetensors");
+  const eval::Benchmark bench = eval::load_benchmark("bench/cmu-val", 3, 2);
+  const eval::Report r = eval::evaluate(bench, model, &prior, eval::parse_methods("sample"), eval::EvalOptions{});
+  REQUIRE(r.methods.size() == 1);
+  const eval::MethodResult& m = r.methods[0];
+  REQUIRE(m.frames == 6);
+  REQUIRE(m.subject_mpjpe.size() == 3);
+  REQUIRE(m.subject_c_mpjpe.size() == 3);
+  double e = 0, c = 0;
+  for (int s = 0; s < 3; ++s) {
+    CHECK(m.subject_mpjpe[size_t(s)] > 0);
+    e += m.subject_mpjpe[size_t(s)] / 3;  // 2 frames each
+    c += m.subject_c_mpjpe[size_t(s)] / 3;
+  }
+  CHECK(e == Approx(m.mpjpe).epsilon(1e-9));
+  CHECK(c == Approx(m.c_mpjpe).epsilon(1e-9));
+  CHECK(m.subject_mpjpe[0] != m.subject_mpjpe[1]);  // not one value copied
+}
