@@ -324,13 +324,14 @@ std::vector<phd::FrameFit> fit_subject(const smpl::BodyModel& model, const phd::
   fo.iterations = m.optimise ? opt.iterations : 0;
   fo.prior = m.optimise && m.prior;
   fo.angle_term = m.angle_term && opt.fit.angle_term;
+  if (m.sequence && opt.sequence.per_frame_hypotheses > 0) fo.hypotheses = opt.sequence.per_frame_hypotheses;  // as phd_fit's
   if (!m.optimise) fo.hypotheses = 1;  // one prior sample
   fo.init = m.init;
   fo.batch = opt.batch;
   fo.seed = opt.seed;
   fo.refresh_every = opt.refresh_every;
   fo.guidance = opt.guidance;
-  const std::pair<size_t, std::string> key(s, per_frame_key(m));
+  const std::pair<size_t, std::string> key(s, per_frame_key(m) + "/" + std::to_string(fo.hypotheses));
   auto it = memo.find(key);
   if (it == memo.end()) {
     PerFrame pf;
@@ -742,6 +743,7 @@ const std::vector<Field<phd::FitOptions>>& fit_fields() {
       {"min_chain", nullptr, &F::min_chain, nullptr, 1, 1e6},
       {"resolve_rounds", nullptr, &F::resolve_rounds, nullptr, -1, 1e6},
       {"hypothesis_average", nullptr, nullptr, &F::hypothesis_average},
+      {"hypothesis_mean", nullptr, nullptr, &F::hypothesis_mean},
       {"angle_term", nullptr, nullptr, &F::angle_term},
       {"keypoint_schedule", nullptr, nullptr, &F::keypoint_schedule},
       {"resolve_pelvis", nullptr, nullptr, &F::resolve_pelvis},
@@ -753,6 +755,7 @@ const std::vector<Field<phd::SequenceOptions>>& sequence_fields() {
   using S = phd::SequenceOptions;
   static const std::vector<Field<S>> f = {
       {"window", nullptr, &S::window, nullptr, 4, 4096},
+      {"per_frame_hypotheses", nullptr, &S::per_frame_hypotheses, nullptr, 0, 64},
       {"overlap", nullptr, &S::overlap, nullptr, 0, 4093},
       {"iterations", nullptr, &S::iterations, nullptr, 0, 1e6},
       {"lr_theta", &S::lr_theta, nullptr, nullptr},

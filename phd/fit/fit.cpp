@@ -293,6 +293,10 @@ class Fitter::FitState {
   void refresh(int it);
   // The final state's parameters, reprojection error and loss terms into out.
   void finish(std::vector<FrameFit>& out);
+  // Row i (made from all's row i * K) set to the mean of all's rows i * K .. i * K + K - 1:
+  // the root rotation and each joint's by the chordal mean, p by the mean
+  // (FitOptions::hypothesis_mean).
+  void set_mean(const FitState& all, int K);
 
  private:
   const Fitter& f_;
@@ -537,6 +541,33 @@ void Fitter::FitState::resolve_pelvis() {
   }
 }
 
+void Fitter::FitState::set_mean(const FitState& all, int K) {
+  const float* delta = all.ps_.get(all.id_delta_).data;
+  const float* theta = all.ps_.get(all.id_theta_).data;
+  const float* p = all.ps_.get(all.id_p_).data;
+  auto rot = [](const float* a) { return smpl::axis_angle_to_matrix(smpl::Vec3(a[0], a[1], a[2])); };
+  for (int i = 0; i < N; ++i) {
+    smpl::Mat3 root = smpl::Mat3::Zero();
+    double pm[3] = {0, 0, 0};
+    for (int h = 0; h < K; ++h) {
+      const int r = i * K + h;
+      root += rot(delta + r * 3) * all.Rref_m_[size_t(r)];
+      for (int c = 0; c < 3; ++c) pm[c] += double(p[r * 3 + c]) / K;
+    }
+    const smpl::Vec3 d = smpl::matrix_to_axis_angle(smpl::project_to_so3(root) * Rref_m_[size_t(i)].transpose());
+    for (int c = 0; c < 3; ++c) {
+      ps_.get(id_delta_).data[i * 3 + c] = float(d[c]);
+      ps_.get(id_p_).data[i * 3 + c] = float(pm[c]);
+    }
+    for (int j = 0; j < kThetaDims / 3; ++j) {
+      smpl::Mat3 sum = smpl::Mat3::Zero();
+      for (int h = 0; h < K; ++h) sum += rot(theta + (i * K + h) * kThetaDims + j * 3);
+      const smpl::Vec3 a = smpl::matrix_to_axis_angle(smpl::project_to_so3(sum));
+      for (int c = 0; c < 3; ++c) ps_.get(id_theta_).data[i * kThetaDims + j * 3 + c] = float(a[c]);
+    }
+  }
+}
+
 // The pelvis-relative current points -> re-noised, denoised targets x0 (pelvis-relative).
 void Fitter::FitState::denoise_targets(int round) {
   std::vector<float> rel(current_.size());
@@ -638,6 +669,15 @@ void Fitter::fit_hypotheses(const std::vector<FrameInput>& frames, const std::ve
   }
   std::vector<std::vector<double>> init = prior_init(frames, rows_idx, rows_hyp, timing);
   FitState all(*this, frames, rows_idx, rows_hyp, std::move(init), timing);
+  if (opt_.hypothesis_mean && K > 1) {
+    run(all, 0, opt_.iterations);
+    std::vector<int> first(static_cast<size_t>(n));
+    for (int i = 0; i < n; ++i) first[size_t(i)] = i * K;
+    FitState s(all, first);
+    s.set_mean(all, K);
+    s.finish(out);
+    return;
+  }
   const int warm = std::max(0, std::min(opt_.hypothesis_warmup, opt_.iterations));
   run(all, 0, warm);
   const std::vector<double> o = all.objective(warm);

@@ -138,7 +138,8 @@ struct FitOptions {
   double guidance = 1.0;
   InitSource init = InitSource::PriorSample;
   // Several hypotheses per frame (InitSource::PriorSample only; ignored for the others):
-  // K prior samples per frame, batched through the network as K rows of the batch, each
+  // K prior samples per frame, batched through the network as K rows of the batch. By
+  // default their fits are averaged (hypothesis_mean, below); otherwise each is
   // fitted for the first hypothesis_warmup iterations; then per frame the row with the
   // lowest fitting objective (data term over all keypoints + L_p + L_a, as optimised) is
   // kept and goes on alone, its optimiser state and targets with it. Hypothesis 0 draws
@@ -149,12 +150,29 @@ struct FitOptions {
   //   K 4, no warm-up: 78.6 / 61.9 / 164.8, 35     K 4, warm-up 20: 79.5 / 62.6 / 167.6, 44
   //   K 4, the mean of the samples: 78.7 / 62.2 / 160.4, 35     K 8, the mean: 78.6 / 62.4 / 158.5, 55
   // K 4 gains 1.5-2.3 mm (the seed spread is 1.7 mm) for 1.75x the network, which would
-  // put phd_fit well under 20 frames/s; the default stays 1.
-  int hypotheses = 1;
+  // put phd_fit well under 20 frames/s; the default stayed 1. With one-step starts (T 1)
+  // the K starts lie close together (best of 4 +0.7 mm); what differs is where the rounds'
+  // re-noising takes each fit, so the authors' combination, each fitted to the end and the
+  // fits averaged (hypothesis_mean), is what gains (session 19, the tuning set, 8 x 30,
+  // seeds 1 / 2, 100 iterations; MPJPE / PA-MPJPE / C-MPJPE in mm, s per frame):
+  //   K 1:          60.6 / 47.4 / 137.4, 62.6 / 49.3 / 140.7   0.027   phd-no-angle 62.9, 64.4
+  //   K 2, mean:    59.6 / 46.7 / 135.7, 61.1 / 47.9 / 137.5   0.053                61.8, 63.4
+  //   K 3, mean:    59.0 / 46.1 / 134.2, 60.3 / 47.2 / 137.2   0.080                61.3, 62.7
+  //   K 4, mean:    58.6 / 45.7 / 134.4, 59.5 / 46.7 / 136.7   0.100                61.0, 61.9
+  // and at 300 iterations K 3 58.0 / 45.6 / 129.1 (seed 1), K 4 57.8 / 45.3 / 130.1, 58.2 /
+  // 45.3 / 130.9. K 3 takes 2 of K 4's 2.6 mm at 3x the single fit. Under the sequence
+  // stage it gains nothing (SequenceOptions::per_frame_hypotheses, 1 there).
+  int hypotheses = 3;
   int hypothesis_warmup = 0;
   // Instead of keeping the best: start from the mean of the K sampled clouds (each
   // pelvis-relative), read by the point fitter (the warm-up is then unused).
   bool hypothesis_average = false;
+  // The authors' combination (K > 1): each of the K fitted for all the iterations, then per
+  // frame the rotations averaged (per joint, the chordal mean: the sum of the K matrices
+  // projected onto SO(3)) and the pelvis positions averaged; the result's terms are
+  // measured against hypothesis 0's targets (the warm-up and hypothesis_average are then
+  // unused). false: the lowest objective after the warm-up kept (above).
+  bool hypothesis_mean = true;
   int batch = 32;  // frames fitted together (one network call per sampler step)
   // InitSource::Previous: the frames are cut into up to `batch` contiguous chains of at
   // least min_chain frames (fewer, longer chains for a short video), fitted side by side:

@@ -295,6 +295,8 @@ void SequenceOptions::check() const {
   if (overlap < 0) throw std::invalid_argument("sequence stage: overlap must not be negative" + wo);
   if (window - overlap < 3) throw std::invalid_argument("sequence stage: window - overlap must be at least 3" + wo);
   if (iterations < 0) throw std::invalid_argument("sequence stage: iterations must not be negative (" + std::to_string(iterations) + ")");
+  if (per_frame_hypotheses < 0)
+    throw std::invalid_argument("sequence stage: per_frame_hypotheses must not be negative (" + std::to_string(per_frame_hypotheses) + ")");
   if (!(smooth_limbs >= 0))
     throw std::invalid_argument("sequence stage: smooth_limbs must not be negative (" + std::to_string(smooth_limbs) + ")");
   if (!(still_boost >= 1))
@@ -302,9 +304,19 @@ void SequenceOptions::check() const {
   if (!(still_speed > 0)) throw std::invalid_argument("sequence stage: still_speed must be positive (" + std::to_string(still_speed) + ")");
 }
 
+namespace {
+
+// The per-frame fits' options under the stage (SequenceOptions::per_frame_hypotheses).
+FitOptions under_stage(FitOptions fit, const SequenceOptions& opt) {
+  if (opt.per_frame_hypotheses > 0) fit.hypotheses = opt.per_frame_hypotheses;
+  return fit;
+}
+
+}  // namespace
+
 SequenceFitter::SequenceFitter(const smpl::BodyModel& model, const PointPrior* prior, std::vector<double> beta, FitOptions fit,
                                SequenceOptions opt)
-    : m_(&model), beta_(beta), fitter_(model, prior, std::move(beta), fit), opt_(opt), layer_(model) {
+    : m_(&model), beta_(beta), fitter_(model, prior, std::move(beta), under_stage(fit, opt)), opt_(opt), layer_(model) {
   opt_.check();
 }
 

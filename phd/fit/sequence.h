@@ -39,6 +39,11 @@ namespace phd {
 
 struct SequenceOptions {
   int window = 32;  // frames optimised together
+  // The per-frame fits' FitOptions::hypotheses under the stage (0: the FitOptions' own). One:
+  // the stage averages over neighbouring frames what the mean of K fits averages over
+  // hypotheses (tuning set, phd-seq MPJPE 47.0 / 48.2 mm with one, 47.5 / 48.2 from the
+  // mean of 3, seeds 1 / 2; fit.h), at a third of the per-frame cost.
+  int per_frame_hypotheses = 1;
   int overlap = 8;  // frames of a window re-optimised by the next one
   // The constants were chosen on tuning sets (./phd_data benchmark --split val --frames 30
   // --seed 2, never the reported benchmark). On 4 subjects, from per-frame fits of MPJPE
@@ -162,7 +167,8 @@ bool is_cut(const FrameInput& a, const FrameInput& b, double fraction);
 
 class SequenceFitter {
  public:
-  // The per-frame fitter's arguments (fit.h), plus the sequence stage's options.
+  // The per-frame fitter's arguments (fit.h; its hypotheses replaced by
+  // opt.per_frame_hypotheses unless that is 0), plus the sequence stage's options.
   SequenceFitter(const smpl::BodyModel& model, const PointPrior* prior, std::vector<double> beta, FitOptions fit = {},
                  SequenceOptions opt = {});
   const Fitter& per_frame() const { return fitter_; }

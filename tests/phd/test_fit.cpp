@@ -308,6 +308,7 @@ TEST_CASE("one hypothesis is the single-start fit bit for bit, with or without a
   const std::vector<double> beta(10, 0.0);
   const std::vector<FrameInput> in = inputs(observations(3, 35, beta));
   FitOptions opt;
+  opt.hypotheses = 1;
   opt.iterations = 30;
   opt.refresh_every = 10;
   const std::vector<FrameFit> plain = Fitter(model(), prior, beta, opt).fit(in);
@@ -330,6 +331,7 @@ TEST_CASE("several hypotheses: the lowest objective after the warm-up is kept, f
   const std::vector<FrameInput> in = inputs(observations(4, 36, beta));
   // Warm-up = all the iterations: the kept row's end is the single-start fit of its seed.
   FitOptions opt;
+  opt.hypothesis_mean = false;
   opt.iterations = opt.hypothesis_warmup = 12;
   opt.refresh_every = 6;
   opt.seed = 5;
@@ -337,6 +339,7 @@ TEST_CASE("several hypotheses: the lowest objective after the warm-up is kept, f
   std::vector<std::vector<FrameFit>> single;
   for (int h = 0; h < K; ++h) {
     FitOptions o = opt;
+    o.hypotheses = 1;
     o.hypothesis_warmup = 0;
     o.seed = hypothesis_seed(opt.seed, h);
     single.push_back(Fitter(model(), prior, beta, o).fit(in));
@@ -361,6 +364,57 @@ TEST_CASE("several hypotheses: the lowest objective after the warm-up is kept, f
   // and the hypotheses do differ: not every frame keeps the first
   std::printf("hypotheses: %d of %zu frames kept another than the first\n", differ, in.size());
   CHECK(!same_fit(single[0][0], single[1][0]));
+}
+
+TEST_CASE("the mean of K fits: each hypothesis fitted to the end, the rotations' chordal mean and the pelvis's mean", "[fit][hypotheses]") {
+  const PointPrior* prior = shipped_prior();
+  if (!prior) {
+    WARN("SKIPPED: weights/pointdit.safetensors is not there (train it: ./phd_train)");
+    return;
+  }
+  const std::vector<double> beta(10, 0.0);
+  const std::vector<FrameInput> in = inputs(observations(3, 37, beta));
+  FitOptions opt;
+  opt.iterations = 12;
+  opt.refresh_every = 6;
+  opt.seed = 7;
+  const int K = 3;
+  std::vector<std::vector<FrameFit>> single;
+  for (int h = 0; h < K; ++h) {
+    FitOptions o = opt;
+    o.hypotheses = 1;
+    o.seed = hypothesis_seed(opt.seed, h);
+    single.push_back(Fitter(model(), prior, beta, o).fit(in));
+  }
+  opt.hypotheses = K;
+  opt.hypothesis_mean = true;
+  const auto [one, two] = fit_with_1_and_2_threads(prior, beta, opt, in);
+  for (size_t i = 0; i < in.size(); ++i) {
+    INFO("frame " << i);
+    REQUIRE(one[i].ok);
+    CHECK(same_fit(one[i], two[i]));
+    for (int c = 0; c < 3; ++c) {
+      double mean = 0;
+      for (int h = 0; h < K; ++h) mean += single[size_t(h)][i].pelvis[c] / K;
+      CHECK(one[i].pelvis[c] == Approx(mean).margin(1e-5));
+    }
+    // Each rotation (the root's, in camera axes, and every joint's) against the chordal mean
+    // of the K single-start fits' computed here.
+    double worst = 0;
+    for (int j = 0; j < 24; ++j) {
+      smpl::Mat3 sum = smpl::Mat3::Zero();
+      for (int h = 0; h < K; ++h) {
+        const double* a = &single[size_t(h)][i].pose[j * 3];
+        sum += smpl::axis_angle_to_matrix(smpl::Vec3(a[0], a[1], a[2]));
+      }
+      const double* a = &one[i].pose[j * 3];
+      const smpl::Mat3 d = smpl::project_to_so3(sum).transpose() * smpl::axis_angle_to_matrix(smpl::Vec3(a[0], a[1], a[2]));
+      worst = std::max(worst, smpl::matrix_to_axis_angle(d).norm());
+    }
+    CHECK(worst < 1e-5);
+    // The K fits differ (so the mean is not one of them).
+    CHECK(!same_fit(single[0][i], single[1][i]));
+  }
 }
 
 TEST_CASE("the sampler's steps: one network pass for the start and one per round by default, the grid's share of T otherwise",

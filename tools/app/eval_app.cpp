@@ -91,7 +91,8 @@ int run_eval(int argc, char** argv) {
               "steps of the prior's sampler from noise; a re-noised round runs the share its level leaves")
       .option("seed", "1", "random seed of the fitting (prior samples, re-noising)")
       .option("hypotheses", std::to_string(phd::FitOptions{}.hypotheses),
-              "prior samples per frame, the best by the fitting objective kept after the warm-up (1: one start)")
+              "prior samples per frame, each fitted, the fits averaged (1: one start; hypothesis_mean=0: the best by the "
+              "fitting objective after the warm-up); the phd-seq methods' per-frame fits one unless given")
       .option("fit-set", "",
               "other fitting settings, name=value[,name=value...] (lambda_data, lambda_prior, lambda_p, lambda_phi, lambda_theta, "
               "lr_theta, lr_phi, lr_p, angle_term, renoise_level, robust_sigma, hypothesis_warmup, min_chain, keypoint_schedule, "
@@ -142,6 +143,7 @@ int run_eval(int argc, char** argv) {
     throw UsageError(std::string("--seq-set: ") + e.what());
   }
   opt.fit.hypotheses = int(cli.integer("hypotheses", 1, 64));
+  if (cli.has("hypotheses")) opt.sequence.per_frame_hypotheses = opt.fit.hypotheses;  // the phd-seq methods' too
   const int subjects = int(cli.integer("subjects", 0, 1000000)), frames = int(cli.integer("frames", 0, 1000000));
   const std::string out = cli.output_path("out");
   const smpl::BodyModel model = smpl::BodyModel::load(cli.input_path("body-model"));

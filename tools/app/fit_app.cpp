@@ -210,7 +210,7 @@ Cli fit_cli() {
       .option("shape-dims", "10", "shape components fitted by SHAPify")
       .option("seed", "1", "random seed (prior samples and re-noising)")
       .option("hypotheses", std::to_string(phd::FitOptions{}.hypotheses),
-              "prior samples per frame, the best by the fitting objective kept (1: one start)")
+              "prior samples per frame, each fitted, the fits averaged (1: one start); under the sequence stage one unless given")
       .option("bvh", "", "also write the motion as BVH (the subject's skeleton, Y-up world, centimetres)")
       .option("gltf", "", "also write the mesh, its skin and the motion as binary glTF 2.0 (.glb), with the video camera")
       .option("npz", "", "also write the motion as SMPL parameters (.npz: poses, trans, betas, mocap_framerate, valid; Y-up world)")
@@ -941,10 +941,12 @@ json::Value settings_json(const FitJob& job) {
   const bool given = fo.init == phd::InitSource::Given, previous = fo.init == phd::InitSource::Previous;
   settings.set("init", given ? "given" : previous ? "previous frame" : "prior sample");
   settings.set("seed", double(fo.seed));
-  settings.set("hypotheses", fo.hypotheses);
+  settings.set("hypotheses", fo.hypotheses);  // without the sequence stage; under it sequence.per_frame_hypotheses
+  settings.set("hypothesis_mean", fo.hypothesis_mean);
   json::Value seq = json::Value::object();
   seq.set("on", job.sequence);
   seq.set("smoothing", job.smoothing);
+  seq.set("per_frame_hypotheses", job.seq.per_frame_hypotheses);
   seq.set("window", job.seq.window);
   seq.set("overlap", job.seq.overlap);
   seq.set("iterations", job.seq.iterations);
@@ -1339,6 +1341,7 @@ bool parse_fit_job(const std::vector<std::string>& args, FitJob& job) {
   fo.angle_term = !cli.on("no-angle");
   fo.seed = uint64_t(cli.integer("seed", 0, std::numeric_limits<long>::max()));
   fo.hypotheses = int(cli.integer("hypotheses", 1, 64));
+  if (cli.has("hypotheses")) job.seq.per_frame_hypotheses = fo.hypotheses;  // else one under the sequence stage
   job.previous_init = cli.on("previous-init");
   job.sequence = !cli.on("per-frame");
   job.smoothing = cli.num("smoothing", 0.1, 100);
