@@ -325,7 +325,7 @@ std::vector<phd::FrameFit> fit_subject(const smpl::BodyModel& model, const phd::
   fo.prior = m.optimise && m.prior;
   fo.angle_term = m.angle_term && opt.fit.angle_term;
   if (m.sequence && opt.sequence.per_frame_hypotheses > 0) fo.hypotheses = opt.sequence.per_frame_hypotheses;  // as phd_fit's
-  if (!m.optimise) fo.hypotheses = 1;  // one prior sample
+  if (!m.optimise) fo.hypotheses = 1;                                                                          // one prior sample
   fo.init = m.init;
   fo.batch = opt.batch;
   fo.seed = opt.seed;
