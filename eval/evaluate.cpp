@@ -517,6 +517,8 @@ json::Value to_json(const Report& r) {
   o.set("seed", double(r.options.seed));
   o.set("shape_dims", r.options.shape_dims);
   o.set("hypotheses", r.options.fit.hypotheses);
+  o.set("hypothesis_mean", r.options.fit.hypothesis_mean);
+  o.set("sequence_per_frame_hypotheses", r.options.sequence.per_frame_hypotheses);
   o.set("fit_changes", fit_option_changes(r.options.fit));
   o.set("sequence_changes", sequence_option_changes(r.options.sequence));
   v.set("options", o);
@@ -629,10 +631,13 @@ std::string markdown(const Report& r, const std::string& command) {
   s += "Made by:\n\n```sh\n" + command + "\n```\n\n";
   std::snprintf(line, sizeof line,
                 "Benchmark `%s` (split %s, seed %llu): %d subjects x %d frames. Fitting: %d iterations, a distillation round every %d, "
-                "guidance %g, sampler steps %d, batch %d, seed %llu, %d %s per frame. Weights: `%s`.\n\n",
+                "guidance %g, sampler steps %d, batch %d, seed %llu, %d %s per frame (%s; under the sequence stage %d). Weights: "
+                "`%s`.\n\n",
                 r.bench_dir.c_str(), r.split.c_str(), (unsigned long long)r.bench_seed, r.subjects, r.frames_per_subject,
                 r.options.iterations, r.options.refresh_every, r.options.guidance, r.options.fit.sampler_steps, r.options.batch,
                 (unsigned long long)r.options.seed, r.options.fit.hypotheses, r.options.fit.hypotheses == 1 ? "hypothesis" : "hypotheses",
+                r.options.fit.hypothesis_mean ? "their fits averaged" : "the best kept",
+                r.options.sequence.per_frame_hypotheses > 0 ? r.options.sequence.per_frame_hypotheses : r.options.fit.hypotheses,
                 r.weights.c_str());
   s += line;
   const std::string changes = fit_option_changes(r.options.fit);
