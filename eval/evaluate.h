@@ -60,7 +60,8 @@ struct EvalOptions {
   std::string gmm = "weights/gmm_pose.npz";  // the pose mixture of the smplify methods
   // The prior-guided methods' other settings (weights, rates, hypotheses, ...): each
   // method starts from these, then sets its own (prior, angle term, init) and the fields
-  // above. A method without optimisation (`sample`) keeps one hypothesis.
+  // above. A method without optimisation (`sample`) keeps one hypothesis; the sequence
+  // methods' per-frame fits take sequence.per_frame_hypotheses (as phd_fit under the stage).
   phd::FitOptions fit;
   // The sequence methods' stage (phd-seq*): these, then each method's own smooth / depth.
   phd::SequenceOptions sequence;

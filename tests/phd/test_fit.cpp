@@ -103,6 +103,20 @@ std::pair<std::vector<FrameFit>, std::vector<FrameFit>> fit_with_1_and_2_threads
   return {std::move(one), std::move(two)};
 }
 
+// The single-start fits of `in` that hypotheses 0 .. K - 1 of opt draw (seeds hypothesis_seed).
+std::vector<std::vector<FrameFit>> single_start_fits(const PointPrior* prior, const std::vector<double>& beta, const FitOptions& opt,
+                                                     const std::vector<FrameInput>& in, int K) {
+  std::vector<std::vector<FrameFit>> single;
+  for (int h = 0; h < K; ++h) {
+    FitOptions o = opt;
+    o.hypotheses = 1;
+    o.hypothesis_warmup = 0;
+    o.seed = hypothesis_seed(opt.seed, h);
+    single.push_back(Fitter(model(), prior, beta, o).fit(in));
+  }
+  return single;
+}
+
 }  // namespace
 
 TEST_CASE("fitting lowers the data term from a bad start", "[fit]") {
@@ -312,7 +326,6 @@ TEST_CASE("one hypothesis is the single-start fit bit for bit, with or without a
   opt.iterations = 30;
   opt.refresh_every = 10;
   const std::vector<FrameFit> plain = Fitter(model(), prior, beta, opt).fit(in);
-  opt.hypotheses = 1;
   opt.hypothesis_warmup = 12;  // the state carried over mid-way, between two rounds
   const std::vector<FrameFit> warm = Fitter(model(), prior, beta, opt).fit(in);
   for (size_t i = 0; i < in.size(); ++i) {
@@ -336,14 +349,7 @@ TEST_CASE("several hypotheses: the lowest objective after the warm-up is kept, f
   opt.refresh_every = 6;
   opt.seed = 5;
   const int K = 3;
-  std::vector<std::vector<FrameFit>> single;
-  for (int h = 0; h < K; ++h) {
-    FitOptions o = opt;
-    o.hypotheses = 1;
-    o.hypothesis_warmup = 0;
-    o.seed = hypothesis_seed(opt.seed, h);
-    single.push_back(Fitter(model(), prior, beta, o).fit(in));
-  }
+  const std::vector<std::vector<FrameFit>> single = single_start_fits(prior, beta, opt, in, K);
   opt.hypotheses = K;
   const auto [one, two] = fit_with_1_and_2_threads(prior, beta, opt, in);
   int differ = 0;
@@ -379,13 +385,7 @@ TEST_CASE("the mean of K fits: each hypothesis fitted to the end, the rotations'
   opt.refresh_every = 6;
   opt.seed = 7;
   const int K = 3;
-  std::vector<std::vector<FrameFit>> single;
-  for (int h = 0; h < K; ++h) {
-    FitOptions o = opt;
-    o.hypotheses = 1;
-    o.seed = hypothesis_seed(opt.seed, h);
-    single.push_back(Fitter(model(), prior, beta, o).fit(in));
-  }
+  const std::vector<std::vector<FrameFit>> single = single_start_fits(prior, beta, opt, in, K);
   opt.hypotheses = K;
   opt.hypothesis_mean = true;
   const auto [one, two] = fit_with_1_and_2_threads(prior, beta, opt, in);
