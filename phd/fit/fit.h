@@ -159,8 +159,8 @@ struct FitOptions {
   //   K 2, mean:    59.6 / 46.7 / 135.7, 61.1 / 47.9 / 137.5   0.053                61.8, 63.4
   //   K 3, mean:    59.0 / 46.1 / 134.2, 60.3 / 47.2 / 137.2   0.080                61.3, 62.7
   //   K 4, mean:    58.6 / 45.7 / 134.4, 59.5 / 46.7 / 136.7   0.100                61.0, 61.9
-  // and at 300 iterations K 3 58.0 / 45.6 / 129.1 (seed 1), K 4 57.8 / 45.3 / 130.1, 58.2 /
-  // 45.3 / 130.9. K 3 takes 2 of K 4's 2.6 mm at 3x the single fit. Under the sequence
+  // and at 300 iterations K 3 58.0 / 45.6 / 129.1, 58.5 / 45.8 / 131.7, K 4 57.8 / 45.3 /
+  // 130.1, 58.2 / 45.3 / 130.9. K 3 takes 2 of K 4's 2.6 mm at 3x the single fit. Under the sequence
   // stage it gains nothing (SequenceOptions::per_frame_hypotheses, 1 there).
   int hypotheses = 3;
   int hypothesis_warmup = 0;
