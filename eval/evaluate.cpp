@@ -324,8 +324,8 @@ std::vector<phd::FrameFit> fit_subject(const smpl::BodyModel& model, const phd::
   fo.iterations = m.optimise ? opt.iterations : 0;
   fo.prior = m.optimise && m.prior;
   fo.angle_term = m.angle_term && opt.fit.angle_term;
-  if (m.sequence && opt.sequence.per_frame_hypotheses > 0) fo.hypotheses = opt.sequence.per_frame_hypotheses;  // as phd_fit's
-  if (!m.optimise) fo.hypotheses = 1;                                                                          // one prior sample
+  if (m.sequence) fo = phd::under_stage(fo, opt.sequence);  // as phd_fit's
+  if (!m.optimise) fo.hypotheses = 1;                       // one prior sample
   fo.init = m.init;
   fo.batch = opt.batch;
   fo.seed = opt.seed;
@@ -637,8 +637,7 @@ std::string markdown(const Report& r, const std::string& command) {
                 r.options.iterations, r.options.refresh_every, r.options.guidance, r.options.fit.sampler_steps, r.options.batch,
                 (unsigned long long)r.options.seed, r.options.fit.hypotheses, r.options.fit.hypotheses == 1 ? "hypothesis" : "hypotheses",
                 r.options.fit.hypothesis_mean ? "their fits averaged" : "the best kept",
-                r.options.sequence.per_frame_hypotheses > 0 ? r.options.sequence.per_frame_hypotheses : r.options.fit.hypotheses,
-                r.weights.c_str());
+                phd::under_stage(r.options.fit, r.options.sequence).hypotheses, r.weights.c_str());
   s += line;
   const std::string changes = fit_option_changes(r.options.fit);
   if (!changes.empty()) s += "Other fitting settings changed from the defaults: " + changes + ".\n\n";

@@ -170,8 +170,8 @@ struct FitOptions {
   // The authors' combination (K > 1): each of the K fitted for all the iterations, then per
   // frame the rotations averaged (per joint, the chordal mean: the sum of the K matrices
   // projected onto SO(3)) and the pelvis positions averaged; the result's terms are
-  // measured against hypothesis 0's targets (the warm-up and hypothesis_average are then
-  // unused). false: the lowest objective after the warm-up kept (above).
+  // measured against hypothesis 0's targets (the warm-up is then unused; hypothesis_average,
+  // when set, comes first). false: the lowest objective after the warm-up kept (above).
   bool hypothesis_mean = true;
   int batch = 32;  // frames fitted together (one network call per sampler step)
   // InitSource::Previous: the frames are cut into up to `batch` contiguous chains of at

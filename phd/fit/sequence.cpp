@@ -304,15 +304,10 @@ void SequenceOptions::check() const {
   if (!(still_speed > 0)) throw std::invalid_argument("sequence stage: still_speed must be positive (" + std::to_string(still_speed) + ")");
 }
 
-namespace {
-
-// The per-frame fits' options under the stage (SequenceOptions::per_frame_hypotheses).
 FitOptions under_stage(FitOptions fit, const SequenceOptions& opt) {
   if (opt.per_frame_hypotheses > 0) fit.hypotheses = opt.per_frame_hypotheses;
   return fit;
 }
-
-}  // namespace
 
 SequenceFitter::SequenceFitter(const smpl::BodyModel& model, const PointPrior* prior, std::vector<double> beta, FitOptions fit,
                                SequenceOptions opt)

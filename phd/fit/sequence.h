@@ -165,6 +165,10 @@ struct SequenceFit {
 // more than `fraction` of the larger person box side (and at least 2 were seen in both).
 bool is_cut(const FrameInput& a, const FrameInput& b, double fraction);
 
+// The per-frame fits' options under the stage: fit with its hypotheses replaced by
+// opt.per_frame_hypotheses unless that is 0. SequenceFitter and phd_eval's phd-seq methods.
+FitOptions under_stage(FitOptions fit, const SequenceOptions& opt);
+
 class SequenceFitter {
  public:
   // The per-frame fitter's arguments (fit.h; its hypotheses replaced by
