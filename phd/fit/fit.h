@@ -59,8 +59,26 @@ struct FitOptions {
   // the third run's weights (round 4; defaults 68.0 / 54.0 / 149.4, mean of seeds 1-3,
   // spread 1.7 mm): lambda_p 1 +3.9 mm, lambda_theta 1 +2.8, lambda_p 0.3 / 0.05 and rates
   // x0.3 within the spread; 4 hypotheses +0.0; a round every 10 -2.0 at 2x the network.
+  // Session 21 (the eighth run's weights, the mean of 3 hypotheses; seeds 1 / 2 averaged,
+  // spread 1.7 / 1.1 / 5.2), phd and phd-no-angle at 100 -> 200 -> 300 iterations:
+  //   lambda_p 0.1   59.7 / 46.7 / 135.7 -> 59.0 / 46.2 -> 58.3 / 45.7 / 130.4;  62.0 / 49.1 -> 62.0 / 49.4 -> 61.7 / 49.5
+  //   lambda_p 0.2   59.7 / 46.5 / 135.5 -> 59.0 / 46.3 -> 58.1 / 45.7 / 129.8;  61.0 / 48.1 -> 60.7 / 48.3 -> 60.1 / 48.0
+  //   lambda_p 0.3   59.8 / 46.6 / 135.6 -> 59.1 / 46.4 -> 58.4 / 45.8 / 129.6;  60.8 / 47.9 -> 60.5 / 48.0 -> 59.7 / 47.5
+  //   lambda_p 0.5   60.2 / 46.9 / 135.7 ->             58.9 / 46.1 / 129.6;  60.8 / 47.7 ->             59.7 / 47.3
+  // A second tuning set (--frames 60 --seed 3, fitting seed 1), 100 -> 300 iterations:
+  //   lambda_p 0.1   phd 50.4 / 39.4 -> 50.2 / 39.6;  phd-no-angle 51.8 / 41.2 -> 52.6 / 42.4
+  //   lambda_p 0.2   phd 51.2 / 39.5 -> 50.6 / 39.5;  phd-no-angle 51.8 / 40.5 -> 51.9 / 41.1
+  //   lambda_p 0.3   phd 52.0 / 39.7 -> 51.3 / 39.6;  phd-no-angle 52.4 / 40.4 -> 52.0 / 40.7
+  //   lambda_p 0.5   phd 53.1 / 40.2 -> 52.4 / 40.1;  phd-no-angle 53.2 / 40.6 -> 52.5 / 40.6
+  //   lambda_p 1     phd 53.9 / 40.7 -> 53.3 / 40.6;  phd-no-angle 54.0 / 40.9 -> 53.3 / 40.8
+  // 0.3 is the weakest point term under which phd-no-angle's errors do not rise from 100 to
+  // 300 iterations over the two sets (PA-MPJPE 44.1 -> 44.1 averaged; 45.1 -> 46.0 at 0.1).
+  // It costs phd 0.9 mm MPJPE at 100 iterations averaged over the sets (inside the seed
+  // spread of 1.7; PA-MPJPE the same): the prior pulls the global orientation too (turning
+  // the targets onto the fit before L_p, tried, gave the drift back). The released code's
+  // weighting (1) is still 3x this.
   double lambda_data = 10, lambda_prior = 100;
-  double lambda_p = 0.1, lambda_phi = 0.1, lambda_theta = 0.1;
+  double lambda_p = 0.3, lambda_phi = 0.1, lambda_theta = 0.1;
   bool prior = true;       // point distillation (false: the data term only)
   bool angle_term = true;  // L_a (false: L_p only)
   bool keypoint_schedule = true;
