@@ -47,7 +47,7 @@ struct FitOptions {
   // benchmark; tools/scripts/sweep_fit.sh, docs/RESULTS.md), MPJPE / PA-MPJPE / C-MPJPE
   // in mm of phd at 100 iterations, fitting seed 1 (seeds 1-3 of these defaults with a round
   // every 20: 80.9 / 80.3 / 79.2 MPJPE, a 1.7 mm spread):
-  //   these (lambda_p 0.1 inside and out)            80.9 / 63.6 / 162.9 (300 its: 77.8 / 62.2 / 164.3)
+  //   then (lambda_p 0.1 inside and out)             80.9 / 63.6 / 162.9 (300 its: 77.8 / 62.2 / 164.3)
   //   the released code's L_p (lambda_p 1)           86.4 / 66.8 / 174.0 (300 its: 85.3 / 66.3 / 185.1)
   //   lambda_data 1                                  85.7 / 66.1 / 168.6
   //   lambda_theta 1 (the paper's)                   84.3 / 64.8 / 165.8
