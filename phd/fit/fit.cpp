@@ -174,6 +174,7 @@ std::vector<float> Fitter::sample(const std::vector<FrameInput>& frames, const s
   std::vector<float> clouds = prior_->sample(n, cond.data(), beta_, so, seeds.data(), start, &calls);
   timing.network += prior_->network_seconds() - net0;
   timing.network_calls += calls;
+  timing.network_rows += int64_t(calls) * n;
   return clouds;
 }
 

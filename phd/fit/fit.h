@@ -76,7 +76,11 @@ struct FitOptions {
   // It costs phd 0.9 mm MPJPE at 100 iterations averaged over the sets (inside the seed
   // spread of 1.7; PA-MPJPE the same): the prior pulls the global orientation too (turning
   // the targets onto the fit before L_p, tried, gave the drift back). The released code's
-  // weighting (1) is still 3x this.
+  // weighting (1) is still 3x this. What is left on cmu-val (session 22, seeds 1-4): phd
+  // falls from 100 to 300 in all three errors, phd-no-angle's PA-MPJPE rises 0.45 mm. Tried
+  // against it on the two sets, each within the spread of 0.3 (sweep_fit_round10.configs):
+  // a pseudo-Huber floor under the data term (0.005-0.02 of the box side), lr_phi 3e-4 and
+  // 1e-4, lr_theta 1e-3.
   double lambda_data = 10, lambda_prior = 100;
   double lambda_p = 0.3, lambda_phi = 0.1, lambda_theta = 0.1;
   bool prior = true;       // point distillation (false: the data term only)
@@ -270,7 +274,8 @@ struct FitTiming {
   // placement), the losses' forward (projection, data term, L_p, L_a), the backward pass
   // through both, and the Adam steps.
   double body_model = 0, losses = 0, backward = 0, optimiser = 0;
-  int network_calls = 0;  // batched calls
+  int network_calls = 0;     // batched calls
+  int64_t network_rows = 0;  // samples through the network: each call's rows (frames x hypotheses), summed
   int frames = 0;
 };
 

@@ -7,7 +7,7 @@
 //   point fitter fits/s (batch 1, 64); SHAPify ms per calibration frame
 //   fitting: ms per frame at batch 1, frames/s over a 64-frame sequence in batches of 32,
 //   with the split between PointDiT, point fitter, body model, losses, backward, optimiser
-//   ./phd_fit peak memory on the demo (/usr/bin/time -v), where both exist
+//   ./phd_fit on the demo with its defaults (frames/s) and its peak memory (/usr/bin/time -v), where both exist
 //
 // Every figure is a median over repeated runs (bench::median_seconds); nothing here is an
 // assertion, only measurements.
@@ -256,9 +256,37 @@ void bench::run_summary() {
       if (nn::max_threads() == 2) split = t;
       return 64 / s;
     });
-    fit_flops_per_frame = split.frames > 0 ? double(split.network_calls) / (split.frames / 32.0) * step_flops[1] / 32 : 0;
+    // Per sample and step the network's cost is the batch-32 step's over 32; a call carries a row per frame and hypothesis.
+    fit_flops_per_frame = split.frames > 0 ? double(split.network_rows) / split.frames * step_flops[1] / 32 : 0;
   } else {
     std::fprintf(stderr, "  fitting skipped: no weights/pointdit.safetensors\n");
+  }
+
+  // The product on the demo with its defaults (a video: per-frame fits, then the sequence
+  // stage): frames/s from the fitting time phd_fit reports itself (after loading and
+  // SHAPify), the median of 3 runs after one that checks it works. demo_fps: one run's
+  // frames/s, or -1 when phd_fit did not say how many frames it fitted in how long.
+  auto demo_fps = [] {
+    const std::string out =
+        run_command("OMP_NUM_THREADS=" + std::to_string(nn::max_threads()) + " ./phd_fit --out build/bench-fit --no-images 2>/dev/null");
+    int ok = 0;
+    size_t all = 0;
+    double s = 0;
+    const size_t hit = out.find(" frames fitted in ");
+    const size_t at = hit == std::string::npos ? hit : out.rfind("phd_fit: ", hit);
+    if (at == std::string::npos || std::sscanf(out.c_str() + at, "phd_fit: %d of %zu frames fitted in %lf s", &ok, &all, &s) != 3 || s <= 0)
+      return -1.0;
+    return ok / s;
+  };
+  if (!file_exists("phd_fit") || !file_exists("examples/demo") || demo_fps() < 0) {
+    std::fprintf(stderr, "  ./phd_fit on the demo skipped: no ./phd_fit or examples/demo, or the run failed\n");
+  } else {
+    row("./phd_fit on the demo (its default: per-frame fits + the sequence stage)", "frames/s", true, [&] {
+      std::vector<double> fps;
+      for (int rep = 0; rep < 3; ++rep) fps.push_back(demo_fps());
+      std::sort(fps.begin(), fps.end());
+      return fps[1];
+    });
   }
 
   // Peak memory of the product on the demo.

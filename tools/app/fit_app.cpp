@@ -968,6 +968,7 @@ json::Value timing_json(const phd::FitTiming& timing) {
   tj.set("seconds", timing.total);
   tj.set("network_seconds", timing.network);
   tj.set("network_calls", timing.network_calls);
+  tj.set("network_rows", double(timing.network_rows));
   tj.set("point_fitter_seconds", timing.point_fitter);
   tj.set("body_model_seconds", timing.body_model);
   tj.set("losses_seconds", timing.losses);
@@ -1190,7 +1191,7 @@ void print_summary(const FitJob& job, const FitResult& res, const FitRun& run, c
   const phd::FitTiming& timing = run.timing;
   const int ok = timing.frames;
   const std::string& out = job.out;
-  std::printf("phd_fit: %d of %zu frames fitted in %.1f s (%.0f ms per frame, PointDiT %.0f %%); results in %s/results.json%s\n", ok,
+  std::printf("phd_fit: %d of %zu frames fitted in %.2f s (%.0f ms per frame, PointDiT %.0f %%); results in %s/results.json%s\n", ok,
               run.fits.size(), timing.total, ok ? 1e3 * timing.total / ok : 0.0,
               timing.total > 0 ? 100 * timing.network / timing.total : 0.0, out.c_str(),
               job.overlays ? (", pictures in " + out + "/overlays and " + out + "/contact_sheet.png").c_str() : "");
