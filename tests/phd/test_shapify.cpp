@@ -128,50 +128,53 @@ TEST_CASE("camera/body ops pass gradient checks", "[shapify][gradcheck]") {
   CHECK(r.ok);
 }
 
+// Two frames of three keypoints, shared by the keypoint terms' tests: projections, observations,
+// weights, and keypoint k of frame n's L1 residual |du| + |dv|.
+namespace {
+const double kUv[12] = {10, 20, 30, 40, 50, 60, -1, -2, -3, -4, -5, -6};
+const double kObs[12] = {11, 18, 30, 41, 47, 60, 0, -2, -3, -1, -5, -9};
+const double kW[6] = {0.5, 1, 2, 0.25, 0, 3};
+double l1_residual(int n, int k) {
+  const int e0 = (n * 3 + k) * 2;
+  return std::fabs(kUv[e0] - kObs[e0]) + std::fabs(kUv[e0 + 1] - kObs[e0 + 1]);
+}
+}  // namespace
+
 TEST_CASE("the keypoint term has one value per frame: that frame's weighted L1", "[shapify]") {
   using nn::Shape;
-  const double uv[12] = {10, 20, 30, 40, 50, 60, -1, -2, -3, -4, -5, -6};
-  const double obs[12] = {11, 18, 30, 41, 47, 60, 0, -2, -3, -1, -5, -9};
-  const double w[6] = {0.5, 1, 2, 0.25, 0, 3};
   nn::Tape<double> tp;
   const nn::Tensor<double> l =
-      keypoint_l1(tp, tp.constant(Shape{2, 3, 2}, uv), tp.constant(Shape{2, 3, 2}, obs), tp.constant(Shape{2, 3, 1}, w));
+      keypoint_l1(tp, tp.constant(Shape{2, 3, 2}, kUv), tp.constant(Shape{2, 3, 2}, kObs), tp.constant(Shape{2, 3, 1}, kW));
   REQUIRE(l.numel() == 2);
   for (int n = 0; n < 2; ++n) {
     double e = 0;
-    for (int k = 0; k < 3; ++k) {
-      const int e0 = (n * 3 + k) * 2;
-      e += w[n * 3 + k] * (std::fabs(uv[e0] - obs[e0]) + std::fabs(uv[e0 + 1] - obs[e0 + 1]));
-    }
+    for (int k = 0; k < 3; ++k) e += kW[n * 3 + k] * l1_residual(n, k);
     CHECK(l.data[n] == Approx(e));
   }
 }
 
 TEST_CASE("the robust keypoint term: per frame the weighted saturating L1 sigma e / (sigma + e)", "[shapify][robust]") {
   using nn::Shape;
-  const double uv[12] = {10, 20, 30, 40, 50, 60, -1, -2, -3, -4, -5, -6};
-  const double obs[12] = {11, 18, 30, 41, 47, 60, 0, -2, -3, -1, -5, -9};
-  const double w[6] = {0.5, 1, 2, 0.25, 0, 3}, inv_sigma[2] = {0.2, 0.05};
+  const double inv_sigma[2] = {0.2, 0.05};
   nn::Tape<double> tp;
-  const nn::Tensor<double> l = keypoint_robust(tp, tp.constant(Shape{2, 3, 2}, uv), tp.constant(Shape{2, 3, 2}, obs),
-                                               tp.constant(Shape{2, 3}, w), tp.constant(Shape{2, 1}, inv_sigma));
+  const nn::Tensor<double> l = keypoint_robust(tp, tp.constant(Shape{2, 3, 2}, kUv), tp.constant(Shape{2, 3, 2}, kObs),
+                                               tp.constant(Shape{2, 3}, kW), tp.constant(Shape{2, 1}, inv_sigma));
   REQUIRE(l.numel() == 2);
   for (int n = 0; n < 2; ++n) {
     double want = 0;
     for (int k = 0; k < 3; ++k) {
-      const int e0 = (n * 3 + k) * 2;
-      const double e = std::fabs(uv[e0] - obs[e0]) + std::fabs(uv[e0 + 1] - obs[e0 + 1]), sigma = 1 / inv_sigma[n];
-      want += w[n * 3 + k] * sigma * e / (sigma + e);
+      const double e = l1_residual(n, k), sigma = 1 / inv_sigma[n];
+      want += kW[n * 3 + k] * sigma * e / (sigma + e);
     }
     CHECK(l.data[n] == Approx(want));
   }
   nn::Rng rng(6);
   std::vector<nn::GradInput> in(1);
   in[0].shape = Shape{2, 3, 2};
-  for (int i = 0; i < 12; ++i) in[0].values.push_back(obs[i] + 3 * rng.normal());
+  for (int i = 0; i < 12; ++i) in[0].values.push_back(kObs[i] + 3 * rng.normal());
   auto f = [&](nn::Tape<double>& t, const std::vector<nn::Tensor<double>>& x) {
     return nn::sum_all(
-        t, keypoint_robust(t, x[0], t.constant(Shape{2, 3, 2}, obs), t.constant(Shape{2, 3}, w), t.constant(Shape{2, 1}, inv_sigma)));
+        t, keypoint_robust(t, x[0], t.constant(Shape{2, 3, 2}, kObs), t.constant(Shape{2, 3}, kW), t.constant(Shape{2, 1}, inv_sigma)));
   };
   const nn::GradCheckResult r = nn::grad_check(f, in);
   INFO(r.message());
