@@ -739,6 +739,7 @@ const std::vector<Field<phd::FitOptions>>& fit_fields() {
       {"lr_theta", &F::lr_theta, nullptr, nullptr},
       {"lr_phi", &F::lr_phi, nullptr, nullptr},
       {"lr_p", &F::lr_p, nullptr, nullptr},
+      {"lr_final", &F::lr_final, nullptr, nullptr, 0, 1},
       {"renoise_level", &F::renoise_level, nullptr, nullptr, 0, 1, true},
       {"robust_sigma", &F::robust_sigma, nullptr, nullptr},
       {"sampler_steps", nullptr, &F::sampler_steps, nullptr, 1, 1000},

@@ -10,6 +10,7 @@
 // group's lr (for warm-up and decay schedules).
 #pragma once
 
+#include <cmath>
 #include <iosfwd>
 #include <vector>
 
@@ -61,6 +62,12 @@ class Adam {
   std::vector<T> m_, v_, vmax_;
   long t_ = 0;
 };
+
+// The cosine schedule's lr_scale at progress t in [0, 1]: 1 at t = 0, final_share at t = 1,
+// 1 throughout when final_share is 1.
+inline double cosine_decay(double t, double final_share) {
+  return final_share + (1 - final_share) * 0.5 * (1 + std::cos(3.14159265358979323846 * t));
+}
 
 // Scales all gradients so that their global L2 norm is at most max_norm (PyTorch's
 // clip_grad_norm_: factor max_norm / (norm + 1e-6) when below 1). Returns the norm

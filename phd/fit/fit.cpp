@@ -154,6 +154,7 @@ Fitter::Fitter(const smpl::BodyModel& model, const PointPrior* prior, std::vecto
     throw std::invalid_argument("Fitter: the prior is needed (point distillation or prior-sample init)");
   if (opt_.iterations < 0 || opt_.refresh_every < 1 || opt_.batch < 1 || opt_.sampler_steps < 1)
     throw std::invalid_argument("Fitter: bad iteration settings");
+  if (!(opt_.lr_final >= 0 && opt_.lr_final <= 1)) throw std::invalid_argument("Fitter: lr_final must lie in [0, 1]");
 }
 
 std::vector<float> Fitter::sample(const std::vector<FrameInput>& frames, const std::vector<int>& idx, const std::vector<int>& hyp,
@@ -524,6 +525,10 @@ Fitter::FitState::Terms Fitter::FitState::forward(int it, int stage_override) {
 }
 
 void Fitter::FitState::step(int it) {
+  // The rates' cosine decay (FitOptions::lr_final) with point distillation only: the data term alone has no
+  // rounds whose targets move it.
+  if (opt_.prior && opt_.lr_final != 1)
+    adam_->lr_scale = optim::cosine_decay(opt_.iterations > 1 ? double(it) / (opt_.iterations - 1) : 1.0, opt_.lr_final);
   const Terms t = forward(it);
   const auto t_backward = clock_type::now();
   adam_->zero_grad();

@@ -14,7 +14,8 @@
 // current 283 points are re-noised to sigma ~ 0.75 and denoised by PointDiT conditioned on
 // the keypoints and beta* into x0; (phi_g, theta_g) is the point fitter's reading of x0.
 // phi is optimised as a small rotation delta about a reference (phi = exp(delta) R_ref),
-// so the angle term compares deltas. Adam with per-group rates (theta 3e-3, phi and p 1e-3).
+// so the angle term compares deltas. Adam with per-group rates (theta 3e-3, phi and p 1e-3),
+// each following a cosine down to 0.1x of itself over the iterations (lr_final).
 //
 // Initialisation: a prior sample through the point fitter, a given pose (an external
 // regressor's output), or the previous frame's result; p by weighted linear least squares
@@ -40,6 +41,27 @@ enum class InitSource { PriorSample, Given, Previous };
 struct FitOptions {
   int iterations = 100;
   double lr_theta = 3e-3, lr_phi = 1e-3, lr_p = 1e-3;
+  // With point distillation (prior), the rates follow a cosine from 1x at the first
+  // iteration to lr_final x at the last (1: constant, the paper's and the released code's,
+  // the default until session 23; the data term alone keeps constant rates). At a
+  // constant rate each round's fresh targets keep moving the fit by Adam's full step to the
+  // end, and phd-no-angle's PA-MPJPE rose with iterations (session 22, cmu-val seeds 1-4:
+  // 48.7 -> 49.1 -> 49.2 mm at 100 -> 200 -> 300). On the two tuning sets (session 23,
+  // sweep_fit_round11.configs; first set seeds 1 / 2 averaged, the second set seeds 1 / 2),
+  // MPJPE / PA-MPJPE in mm at 100 -> 300 iterations:
+  //   constant      phd 59.8 / 46.6 -> 58.4 / 45.8, 51.9 / 39.9 -> 51.3 / 39.6
+  //                 phd-no-angle 60.8 / 47.9 -> 59.7 / 47.5, 52.3 / 40.5 -> 52.0 / 40.6
+  //   lr_final 0.3  phd 59.9 / 46.7 -> 58.2 / 45.7, 51.5 / 39.6 -> 50.7 / 39.2 (seed 1)
+  //                 phd-no-angle 60.7 / 47.6 -> 59.6 / 47.2, 51.8 / 40.2 -> 51.5 / 40.1 (seed 1)
+  //   lr_final 0.1  phd 60.0 / 46.7 -> 58.4 / 45.7, 51.6 / 39.7 -> 50.7 / 39.2
+  //                 phd-no-angle 60.8 / 47.6 -> 59.7 / 47.2, 51.8 / 40.2 -> 51.3 / 40.0
+  // (the seed spread 1.7 / 1.1 mm). At 0.1, MPJPE and PA-MPJPE of both methods fall or hold
+  // at 100 -> 200 -> 300 on each set and seed, where at constant rates phd-no-angle's
+  // PA-MPJPE went up and down (first set seed 1: 47.2 -> 47.7 -> 47.2; second set seed 2:
+  // 40.5 -> 40.8 -> 40.5); phd's C-MPJPE on the second set still rises (107.5 -> 111.0, at
+  // constant rates 108.3 -> 113.2). 0.3 and 0.1 are within 0.2 mm; 0.1 is the sequence
+  // stage's and SHAPify's.
+  double lr_final = 0.1;
   // The paper's constants are lambda_data 1, lambda_prior 100, (lambda_p, lambda_phi,
   // lambda_theta) = (0.1, 0.1, 1.0), with a data term whose normalisation it does not
   // give. Ours is in box-side units (above). Measured on the tuning set (issue 17;

@@ -259,7 +259,7 @@ void SequenceFitter::Window::step(int it) {
   // The rates follow a cosine down to lr_final: Adam's steps keep their size near the optimum, and at
   // full rate their jitter alone would be an acceleration.
   const double t = opt_.iterations > 1 ? double(it) / (opt_.iterations - 1) : 1.0;
-  adam_->lr_scale = opt_.lr_final + (1 - opt_.lr_final) * 0.5 * (1 + std::cos(M_PI * t));
+  adam_->lr_scale = optim::cosine_decay(t, opt_.lr_final);
   const Tensor<float> loss = forward();
   adam_->zero_grad();
   tp_.backward(loss);

@@ -197,7 +197,7 @@ StartFit fit_start(const smpl::BodyModel& model, const smpl::BodyLayer<double>& 
   nn::Tape<double> tp;
   for (int it = 0; it < opt.iterations; ++it) {
     const double t = opt.iterations > 1 ? double(it) / double(opt.iterations - 1) : 0.0;
-    f.prm->adam->lr_scale = opt.lr_final + (1 - opt.lr_final) * 0.5 * (1 + std::cos(M_PI * t));
+    f.prm->adam->lr_scale = optim::cosine_decay(t, opt.lr_final);
     const Terms terms = objective(tp, model, layer, vol, *f.prm, obj);
     f.prm->adam->zero_grad();
     tp.backward(terms.total);

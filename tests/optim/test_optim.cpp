@@ -98,6 +98,21 @@ TEST_CASE("parameter groups use their own learning rates", "[optim]") {
   CHECK(ps.get(a).data[0] == Approx(-0.15).epsilon(1e-5));
 }
 
+TEST_CASE("the cosine decay runs from 1 down to its final share", "[optim]") {
+  CHECK(optim::cosine_decay(0.0, 0.1) == 1.0);
+  CHECK(optim::cosine_decay(1.0, 0.1) == Approx(0.1).margin(1e-15));
+  CHECK(optim::cosine_decay(0.5, 0.1) == Approx(0.55));
+  CHECK(optim::cosine_decay(0.25, 0.0) == Approx(0.5 + 0.5 * std::sqrt(0.5)));
+  double last = 2;
+  for (int i = 0; i <= 20; ++i) {
+    const double t = i / 20.0, s = optim::cosine_decay(t, 0.3);
+    CHECK(s < last);  // strictly falling
+    CHECK(s >= 0.3 - 1e-15);
+    CHECK(optim::cosine_decay(t, 1.0) == 1.0);  // share 1: constant
+    last = s;
+  }
+}
+
 TEST_CASE("gradient clipping bounds the global norm", "[optim]") {
   ParamStore<float> ps;
   ps.add("a", Shape{3});

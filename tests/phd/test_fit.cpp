@@ -334,6 +334,46 @@ TEST_CASE("one hypothesis is the single-start fit bit for bit, with or without a
   }
 }
 
+TEST_CASE("with point distillation the rates decay to lr_final of themselves; the data term alone keeps them", "[fit]") {
+  const PointPrior* prior = shipped_prior();
+  if (!prior) {
+    WARN("SKIPPED: weights/pointdit.safetensors is not there (train it: ./phd_train)");
+    return;
+  }
+  const std::vector<double> beta(10, 0.0);
+  const std::vector<Observation> obs = observations(3, 37, beta);
+  const std::vector<FrameInput> in = inputs(obs);
+  FitOptions opt;
+  opt.hypotheses = 1;
+  opt.iterations = 40;
+  opt.refresh_every = 10;
+  REQUIRE(FitOptions{}.lr_final == 0.1);
+  auto fit = [&](bool prior_on, double lr_final) {
+    FitOptions o = opt;
+    o.prior = prior_on;
+    o.lr_final = lr_final;
+    return Fitter(model(), prior, beta, o).fit(in);
+  };
+  const std::vector<FrameFit> decayed = fit(true, 0.1), constant = fit(true, 1), frozen = fit(true, 0);
+  const std::vector<FrameFit> data_decayed = fit(false, 0.1), data_constant = fit(false, 1);
+  for (size_t i = 0; i < in.size(); ++i) {
+    INFO("frame " << i);
+    CHECK(!same_fit(decayed[i], constant[i]));
+    CHECK(!same_fit(frozen[i], decayed[i]));
+    CHECK(same_fit(data_decayed[i], data_constant[i]));
+    CHECK(decayed[i].ok);
+  }
+  for (size_t i = 0; i < in.size(); ++i)
+    std::printf("lr_final, frame %zu: reprojection %.2f px decayed (0.1), %.2f constant, %.2f frozen (0)\n", i, decayed[i].reprojection_px,
+                constant[i].reprojection_px, frozen[i].reprojection_px);
+  for (size_t i = 0; i < in.size(); ++i)
+    CHECK(decayed[i].reprojection_px < 1.5 * constant[i].reprojection_px + 1);  // as near the keypoints
+  for (double bad : {-0.1, 1.5, std::nan("")}) {
+    opt.lr_final = bad;
+    CHECK_THROWS_AS(Fitter(model(), prior, beta, opt), std::invalid_argument);
+  }
+}
+
 TEST_CASE("several hypotheses: the lowest objective after the warm-up is kept, for any thread count", "[fit][hypotheses]") {
   const PointPrior* prior = shipped_prior();
   if (!prior) {

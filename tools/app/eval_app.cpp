@@ -95,7 +95,7 @@ int run_eval(int argc, char** argv) {
               "fitting objective after the warm-up); the phd-seq methods' per-frame fits one unless given")
       .option("fit-set", "",
               "other fitting settings, name=value[,name=value...] (lambda_data, lambda_prior, lambda_p, lambda_phi, lambda_theta, "
-              "lr_theta, lr_phi, lr_p, angle_term, renoise_level, robust_sigma, hypothesis_warmup, min_chain, keypoint_schedule, "
+              "lr_theta, lr_phi, lr_p, lr_final, angle_term, renoise_level, robust_sigma, hypothesis_warmup, min_chain, keypoint_schedule, "
               "resolve_pelvis, resolve_rounds)")
       .option(
           "seq-set", "",
