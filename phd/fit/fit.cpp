@@ -525,9 +525,8 @@ Fitter::FitState::Terms Fitter::FitState::forward(int it, int stage_override) {
 }
 
 void Fitter::FitState::step(int it) {
-  // The rates' cosine decay (FitOptions::lr_final) with point distillation only: the data term alone has no
-  // rounds whose targets move it.
-  if (opt_.prior && opt_.lr_final != 1)
+  // The rates' cosine decay (FitOptions::lr_final): with point distillation from prior-sample starts only.
+  if (opt_.prior && opt_.init == InitSource::PriorSample && opt_.lr_final != 1)
     adam_->lr_scale = optim::cosine_decay(opt_.iterations > 1 ? double(it) / (opt_.iterations - 1) : 1.0, opt_.lr_final);
   const Terms t = forward(it);
   const auto t_backward = clock_type::now();

@@ -15,7 +15,7 @@
 // the keypoints and beta* into x0; (phi_g, theta_g) is the point fitter's reading of x0.
 // phi is optimised as a small rotation delta about a reference (phi = exp(delta) R_ref),
 // so the angle term compares deltas. Adam with per-group rates (theta 3e-3, phi and p 1e-3),
-// each following a cosine down to 0.1x of itself over the iterations (lr_final).
+// from prior-sample starts each following a cosine down to 0.1x of itself (lr_final).
 //
 // Initialisation: a prior sample through the point fitter, a given pose (an external
 // regressor's output), or the previous frame's result; p by weighted linear least squares
@@ -41,9 +41,14 @@ enum class InitSource { PriorSample, Given, Previous };
 struct FitOptions {
   int iterations = 100;
   double lr_theta = 3e-3, lr_phi = 1e-3, lr_p = 1e-3;
-  // With point distillation (prior), the rates follow a cosine from 1x at the first
-  // iteration to lr_final x at the last (1: constant, the paper's and the released code's,
-  // the default until session 23; the data term alone keeps constant rates). At a
+  // With point distillation (prior) from prior-sample starts, the rates follow a cosine from
+  // 1x at the first iteration to lr_final x at the last (1: constant, the paper's and the
+  // released code's, the default until session 23). Given and previous-frame starts, and
+  // the data term alone, keep constant rates: a start that is not the prior's has farther
+  // to travel, and on the tuning set (seed 1, 100 iterations, MPJPE / PA-MPJPE / C-MPJPE)
+  // phd-previous-init went 58.1 / 45.4 / 132.0 at constant rates, 59.3 / 48.5 / 134.7 at
+  // 0.3, 60.9 / 50.8 / 135.8 at 0.1, phd-regressor-init's C-MPJPE 87.9, 93.4, 102.9 (its
+  // MPJPE 47.9, 46.5, 48.4), phd-structured-init 52.6, 49.7, 50.2 (mixed). At a
   // constant rate each round's fresh targets keep moving the fit by Adam's full step to the
   // end, and phd-no-angle's PA-MPJPE rose with iterations (session 22, cmu-val seeds 1-4:
   // 48.7 -> 49.1 -> 49.2 mm at 100 -> 200 -> 300). On the two tuning sets (session 23,

@@ -334,7 +334,7 @@ TEST_CASE("one hypothesis is the single-start fit bit for bit, with or without a
   }
 }
 
-TEST_CASE("with point distillation the rates decay to lr_final of themselves; the data term alone keeps them", "[fit]") {
+TEST_CASE("from prior-sample starts the rates decay to lr_final of themselves; other starts and the data term alone keep them", "[fit]") {
   const PointPrior* prior = shipped_prior();
   if (!prior) {
     WARN("SKIPPED: weights/pointdit.safetensors is not there (train it: ./phd_train)");
@@ -348,19 +348,25 @@ TEST_CASE("with point distillation the rates decay to lr_final of themselves; th
   opt.iterations = 40;
   opt.refresh_every = 10;
   REQUIRE(FitOptions{}.lr_final == 0.1);
-  auto fit = [&](bool prior_on, double lr_final) {
+  const std::vector<FrameInput> given = truth_started(obs);
+  auto fit = [&](bool prior_on, double lr_final, InitSource init = InitSource::PriorSample) {
     FitOptions o = opt;
     o.prior = prior_on;
     o.lr_final = lr_final;
-    return Fitter(model(), prior, beta, o).fit(in);
+    o.init = init;
+    return Fitter(model(), prior, beta, o).fit(init == InitSource::Given ? given : in);
   };
   const std::vector<FrameFit> decayed = fit(true, 0.1), constant = fit(true, 1), frozen = fit(true, 0);
   const std::vector<FrameFit> data_decayed = fit(false, 0.1), data_constant = fit(false, 1);
+  const std::vector<FrameFit> given_decayed = fit(true, 0.1, InitSource::Given), given_constant = fit(true, 1, InitSource::Given);
+  const std::vector<FrameFit> chain_decayed = fit(true, 0.1, InitSource::Previous), chain_constant = fit(true, 1, InitSource::Previous);
   for (size_t i = 0; i < in.size(); ++i) {
     INFO("frame " << i);
     CHECK(!same_fit(decayed[i], constant[i]));
     CHECK(!same_fit(frozen[i], decayed[i]));
     CHECK(same_fit(data_decayed[i], data_constant[i]));
+    CHECK(same_fit(given_decayed[i], given_constant[i]));
+    CHECK(same_fit(chain_decayed[i], chain_constant[i]));
     CHECK(decayed[i].ok);
   }
   for (size_t i = 0; i < in.size(); ++i)
