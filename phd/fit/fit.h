@@ -107,7 +107,8 @@ struct FitOptions {
   // falls from 100 to 300 in all three errors, phd-no-angle's PA-MPJPE rises 0.45 mm. Tried
   // against it on the two sets, each within the spread of 0.3 (sweep_fit_round10.configs):
   // a pseudo-Huber floor under the data term (0.005-0.02 of the box side), lr_phi 3e-4 and
-  // 1e-4, lr_theta 1e-3.
+  // 1e-4, lr_theta 1e-3. The rates' decay (lr_final, above; session 23) halved it: +0.2 mm
+  // over seeds 1-4, both methods lower than before at every iteration count.
   double lambda_data = 10, lambda_prior = 100;
   double lambda_p = 0.3, lambda_phi = 0.1, lambda_theta = 0.1;
   bool prior = true;       // point distillation (false: the data term only)
