@@ -85,7 +85,7 @@ double lr_factor(const TrainOptions& opt, long step) {
   if (opt.decay_steps > 0 && step >= decay_from) {
     // Steps decay_from .. steps - 1 at (i + 1) / decay_steps of the half wave: the last step at 0.
     const double x = double(step - decay_from + 1) / double(opt.decay_steps);
-    f *= 0.5 * (1.0 + std::cos(M_PI * std::min(1.0, x)));
+    f *= optim::cosine_decay(std::min(1.0, x), 0.0);
   }
   return f;
 }

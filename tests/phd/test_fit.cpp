@@ -368,12 +368,10 @@ TEST_CASE("from prior-sample starts the rates decay to lr_final of themselves; o
     CHECK(same_fit(given_decayed[i], given_constant[i]));
     CHECK(same_fit(chain_decayed[i], chain_constant[i]));
     CHECK(decayed[i].ok);
-  }
-  for (size_t i = 0; i < in.size(); ++i)
     std::printf("lr_final, frame %zu: reprojection %.2f px decayed (0.1), %.2f constant, %.2f frozen (0)\n", i, decayed[i].reprojection_px,
                 constant[i].reprojection_px, frozen[i].reprojection_px);
-  for (size_t i = 0; i < in.size(); ++i)
     CHECK(decayed[i].reprojection_px < 1.5 * constant[i].reprojection_px + 1);  // as near the keypoints
+  }
   for (double bad : {-0.1, 1.5, std::nan("")}) {
     opt.lr_final = bad;
     CHECK_THROWS_AS(Fitter(model(), prior, beta, opt), std::invalid_argument);
